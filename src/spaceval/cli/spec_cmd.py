@@ -1,0 +1,115 @@
+"""``spaceval spec check`` and ``spaceval spec robustness``."""
+
+from __future__ import annotations
+
+import argparse
+
+from spaceval.cli.output import print_json
+from spaceval.mission import Mission, load_mission
+from spaceval.spec.formula import Formula, horizon, regions_used
+from spaceval.spec.printer import num, to_text
+from spaceval.spec.robustness import Evaluator, critical
+from spaceval.trajectory import read_trajectory
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("spec", help="check a mission's STL specification or evaluate a trajectory against it",
+                       description="Work with a mission's Signal Temporal Logic specification.")
+    ssub = p.add_subparsers(dest="spec_command", metavar="SUBCOMMAND")
+    ssub.required = True
+
+    c = ssub.add_parser("check", help="parse and validate a mission; print the formula, horizon and regions",
+                        description="Parse and validate MISSION; print the normalised full specification "
+                                    "(initial region, task, final region, obstacles), its horizon and regions.")
+    c.add_argument("mission", metavar="MISSION", help="mission YAML file")
+    c.add_argument("--json", action="store_true", help="print JSON (keys: formula, horizon, regions, ...)")
+    c.set_defaults(func=cmd_check)
+
+    r = ssub.add_parser("robustness", help="robustness ρ of a trajectory CSV against the mission's specification",
+                        description="Evaluate the spatial robustness ρ (paper eq. 2) at t = 0 of a trajectory "
+                                    "against the mission's full specification, with the sub-formula that "
+                                    "decides the value.")
+    r.add_argument("mission", metavar="MISSION", help="mission YAML file")
+    r.add_argument("--trajectory", "-t", required=True, metavar="FILE.csv",
+                   help="CSV with a 't' column [s] and one column per state dimension")
+    r.add_argument("--task-only", action="store_true",
+                   help="evaluate the task formula alone, without the initial/final/obstacle terms")
+    r.add_argument("--json", action="store_true", help="print JSON (keys: rho, satisfied, critical)")
+    r.set_defaults(func=cmd_robustness)
+
+
+def _region_rows(m: Mission) -> list[dict]:
+    used = set(regions_used(m.spec))
+    rows = []
+    for r in m.regions.values():
+        rows.append({"name": r.name, "dims": list(r.dims), "center": list(r.center), "widths": list(r.widths),
+                     "label": r.label, "color": r.color, "used": r.name in used})
+    return rows
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    m = load_mission(args.mission)
+    spec = m.spec
+    out = {
+        "mission": m.name,
+        "formula": to_text(spec),
+        "task": to_text(m.formula),
+        "horizon": horizon(spec),
+        "t_f": m.horizon,
+        "dt": m.dt,
+        "knots": m.n_knots,
+        "dimensions": list(m.dims),
+        "regions": _region_rows(m),
+        "workspace": {k: list(v) for k, v in m.workspace.items()},
+        "platforms": {"space": m.space_platform, "underwater": m.underwater_platform},
+    }
+    if args.json:
+        print_json(out)
+        return 0
+    print(f"mission   {m.name}  ({m.file})")
+    print(f"formula   {out['formula']}")
+    print(f"horizon   {num(out['horizon'])} s   (t_f = {num(m.horizon)} s, {m.n_knots} knots every {num(m.dt)} s)")
+    print(f"platforms space: {m.space_platform}, underwater: {m.underwater_platform}")
+    if m.workspace:
+        print("workspace " + ", ".join(f"{k} ∈ [{num(a)}, {num(b)}]" for k, (a, b) in m.workspace.items()))
+    print("regions")
+    for row in out["regions"]:
+        dims = ",".join(row["dims"])
+        c = ", ".join(f"{v:.4g}" for v in row["center"])
+        w = ", ".join(f"{v:.4g}" for v in row["widths"])
+        flag = "" if row["used"] else "   (not used by the specification)"
+        print(f"  {row['name']:<6} [{dims}]  center ({c})  widths ({w}){flag}")
+    return 0
+
+
+def evaluate(m: Mission, phi: Formula, path: str) -> dict:
+    dims = sorted({d for r in regions_used(phi) for d in m.regions[r].dims})
+    sig = read_trajectory(path, required=dims)
+    ev = Evaluator(sig, m.regions)
+    rho = float(ev.rho(phi)[0])
+    crit = critical(phi, ev, 0)
+    return {"rho": rho, "satisfied": rho >= 0, "critical": crit.as_dict(), "formula": to_text(phi),
+            "samples": len(sig), "duration": float(sig.t[-1] - sig.t[0]),
+            "_critical": crit, "_signal": sig}
+
+
+def cmd_robustness(args: argparse.Namespace) -> int:
+    m = load_mission(args.mission)
+    phi = m.formula if args.task_only else m.spec
+    res = evaluate(m, phi, args.trajectory)
+    crit = res.pop("_critical")
+    sig = res.pop("_signal")
+    hrz = horizon(phi)
+    if sig.t[-1] - sig.t[0] < hrz - 1e-9:
+        res["warning"] = (f"the trajectory covers {sig.t[-1] - sig.t[0]:g} s, less than the formula's "
+                          f"horizon {hrz:g} s: windows past its end are truncated")
+    if args.json:
+        print_json(res)
+        return 0
+    verdict = "satisfied" if res["satisfied"] else "VIOLATED"
+    print(f"rho        {res['rho']:.6g}   ({verdict})")
+    print(f"decided by {crit.describe()}")
+    print(f"trajectory {args.trajectory}: {res['samples']} samples over {res['duration']:g} s")
+    if "warning" in res:
+        print(f"warning    {res['warning']}")
+    return 0

@@ -1,0 +1,267 @@
+"""Load and validate a mission file.
+
+Format (see ``missions/planar.yaml`` for a commented example)::
+
+    name: planar
+    dimensions: [x, y, yaw]          # pose dimensions the mission plans over (planar: x, y, yaw)
+    horizon: 75                      # t_f [s]
+    dt: 1.5                          # knot spacing of the planner [s]; horizon/dt must be whole
+    regions:
+      A: {center: [2.25, -0.5, -pi/2], widths: [0.5, 0.5, pi/4], dims: [x, y, yaw], label: ..., color: ...}
+    formula: F[20,25] in(A) & ...    # the task φ
+    initial: X0                      # η(0) ∈ X0 (part of the specification: counts in ρ)
+    final: Xf                        # η(t_f) ∈ Xf
+    workspace: {x: [0, 5], y: [-1, 1]}
+    obstacles: [Obj]                 # regions avoided at every time: G[0,t_f] ¬in(Obj)
+    platforms: {space: atmos, underwater: bluerov2_heavy}
+    planner: {...}                   # see PlannerOptions
+
+The full specification that the planner satisfies and that ρ is reported for is
+``in(X0) ∧ φ ∧ F[t_f,t_f] in(Xf) ∧ G[0,t_f] ¬in(O) ...`` (:attr:`Mission.spec`).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from spaceval.errors import SpacevalError
+from spaceval.spec.formula import (
+    ANGLE_DIMS,
+    POSE_DIMS,
+    STATE_DIMS,
+    Always,
+    And,
+    Eventually,
+    Formula,
+    InRegion,
+    Interval,
+    Not,
+    Region,
+    horizon,
+    regions_used,
+)
+from spaceval.spec.parser import parse
+from spaceval.yamlio import Fields, YamlDoc, load_yaml, parse_yaml
+
+_TOP_FIELDS = {"name", "description", "dimensions", "horizon", "dt", "regions", "formula", "initial", "final",
+               "workspace", "obstacles", "platforms", "planner", "boundary", "wrap_angles"}
+_REGION_FIELDS = {"center", "widths", "dims", "label", "color"}
+_PLANNER_FIELDS = {"c1", "c2", "input_weights", "mode", "input_set", "envelope_shape", "rate_limit",
+                   "time_limit", "mip_gap", "solver", "rest_at_start", "rest_at_end", "threads"}
+
+
+@dataclass(frozen=True)
+class PlannerOptions:
+    """Options of the robust MILP planner (paper eq. 14; weights from the authors' planner)."""
+
+    c1: float = 1e4  # weight of ρ (c1 ≫ α, c1 ≫ c2)
+    c2: float = 0.1  # weight of the fuel term J(u)
+    input_weights: tuple[float, ...] = (1.0, 1.0, 1.0, 10.0, 10.0, 10.0)  # w_j in J = Σ_k Σ_j w_j |u_kj|
+    mode: str = "weighted"  # 'weighted' (eq. 14) or 'lexicographic' (max ρ, then α, then min fuel)
+    input_set: str = "envelope"  # 'envelope' (inscribed polytope of the thruster envelope) or 'box'
+    envelope_shape: str = "cube"  # inscribed shape when input_set = envelope
+    rate_limit: float = math.pi / 8  # |angular rate| bound [rad/s]
+    time_limit: float = 120.0  # [s]
+    mip_gap: float = 1e-6
+    solver: str = "highs"
+    rest_at_start: bool = True  # velocities zero at t = 0
+    rest_at_end: bool = True  # velocities zero at t = t_f
+    threads: int = 0  # 0: solver default
+
+
+@dataclass(frozen=True)
+class Mission:
+    name: str
+    file: str
+    dims: tuple[str, ...]
+    horizon: float
+    dt: float
+    regions: dict[str, Region]
+    formula_text: str
+    formula: Formula
+    initial: str | None
+    final: str | None
+    workspace: dict[str, tuple[float, float]]
+    obstacles: tuple[str, ...]
+    space_platform: str
+    underwater_platform: str
+    planner: PlannerOptions = field(default_factory=PlannerOptions)
+    description: str = ""
+
+    @property
+    def planar(self) -> bool:
+        return "z" not in self.dims
+
+    @property
+    def n_knots(self) -> int:
+        return int(round(self.horizon / self.dt)) + 1
+
+    @property
+    def spec(self) -> Formula:
+        """The full specification: initial region, task, final region and obstacle avoidance."""
+        parts: list[Formula] = []
+        if self.initial:
+            parts.append(InRegion(self.initial))
+        parts.append(self.formula)
+        if self.final:
+            parts.append(Eventually(Interval(self.horizon, self.horizon), InRegion(self.final)))
+        for o in self.obstacles:
+            parts.append(Always(Interval(0.0, self.horizon), Not(InRegion(o))))
+        if len(parts) == 1:
+            return parts[0]
+        flat: list[Formula] = []
+        for p in parts:
+            flat.extend(p.args if isinstance(p, And) else (p,))
+        return And(tuple(flat))
+
+
+def load_mission(path: str | Path) -> Mission:
+    """Load a mission YAML file; every problem is a :class:`SpacevalError` naming file, line and field."""
+    return _build(load_yaml(path))
+
+
+def parse_mission(text: str, file: str = "<string>") -> Mission:
+    return _build(parse_yaml(text, file))
+
+
+def _build(doc: YamlDoc) -> Mission:
+    if not isinstance(doc.data, dict):
+        raise SpacevalError("a mission file must be a YAML mapping (name, regions, formula, ...)", where=doc.file)
+    top = Fields(doc)
+    top.reject_unknown(_TOP_FIELDS)
+    name = top.string("name")
+    dims = tuple(top.string_list("dimensions"))
+    for i, d in enumerate(dims):
+        if d not in POSE_DIMS:
+            raise top.error(("dimensions", i), f"unknown pose dimension '{d}' (known: {', '.join(POSE_DIMS)})")
+    if len(set(dims)) != len(dims):
+        raise top.error("dimensions", "dimensions are repeated")
+    if not {"x", "y"} <= set(dims):
+        raise top.error("dimensions", "a mission plans at least over x and y")
+    t_f = top.number("horizon", positive=True)
+    dt = top.number("dt", positive=True)
+    steps = t_f / dt
+    if abs(steps - round(steps)) > 1e-9 * max(1.0, steps):
+        raise top.error("dt", f"horizon {t_f:g} s is not a whole number of knot steps of {dt:g} s")
+
+    regions = _regions(top, dims)
+    formula_text = top.string("formula")
+    where = top.doc.where(("formula",))
+    formula = parse(formula_text, dims=STATE_DIMS, source=where)
+    for r in regions_used(formula):
+        if r not in regions:
+            raise top.error("formula", f"unknown region '{r}' in in({r}) (defined: {', '.join(regions) or 'none'})")
+    hrz = horizon(formula)
+    if hrz > t_f + 1e-9:
+        warnings.warn(f"{where}: the formula looks {hrz:g} s ahead, past the mission horizon {t_f:g} s",
+                      stacklevel=2)
+
+    initial = _region_ref(top, "initial", regions)
+    final = _region_ref(top, "final", regions)
+    obstacles = tuple(top.string_list("obstacles", default=[]))
+    for i, o in enumerate(obstacles):
+        if o not in regions:
+            raise top.error(("obstacles", i), f"unknown region '{o}' (defined: {', '.join(regions)})")
+
+    workspace: dict[str, tuple[float, float]] = {}
+    if top.has("workspace"):
+        ws = top.sub("workspace")
+        for d in ws.node:
+            if d not in dims:
+                raise ws.error(d, f"unknown dimension '{d}' (the mission's dimensions: {', '.join(dims)})")
+            lo, hi = ws.vector(d, 2)
+            if not lo < hi:
+                raise ws.error(d, f"workspace bounds must have lower < upper, got [{lo:g}, {hi:g}]")
+            workspace[d] = (lo, hi)
+
+    plat = top.sub("platforms")
+    plat.reject_unknown({"space", "underwater"})
+    space = plat.string("space")
+    underwater = plat.string("underwater")
+
+    planner = _planner(top)
+    return Mission(
+        name=name, file=doc.file, dims=dims, horizon=t_f, dt=dt, regions=regions, formula_text=formula_text,
+        formula=formula, initial=initial, final=final, workspace=workspace, obstacles=obstacles,
+        space_platform=space, underwater_platform=underwater, planner=planner,
+        description=str(top.raw("description", "")),
+    )
+
+
+def _regions(top: Fields, dims: tuple[str, ...]) -> dict[str, Region]:
+    regs = top.sub("regions")
+    wrap_default = top.boolean("wrap_angles", default=True)
+    out: dict[str, Region] = {}
+    for rname in regs.node:
+        if not rname.isidentifier():
+            raise regs.error(rname, f"region name '{rname}' must be a name (letters, digits, _)")
+        r = regs.sub(rname)
+        r.reject_unknown(_REGION_FIELDS)
+        rdims = tuple(r.string_list("dims", default=list(dims)))
+        if not rdims:
+            raise r.error("dims", "a region constrains at least one dimension")
+        if len(set(rdims)) != len(rdims):
+            raise r.error("dims", "dimensions are repeated")
+        for i, d in enumerate(rdims):
+            if d not in dims:
+                raise r.error(("dims", i), f"unknown dimension '{d}' (the mission's dimensions: {', '.join(dims)})")
+        center = r.vector("center", len(rdims))
+        widths = r.vector("widths", len(rdims))
+        for i, w in enumerate(widths):
+            if not w > 0:
+                raise r.error(("widths", i), f"region width must be positive, got {w:g}")
+        out[rname] = Region(
+            name=rname, dims=rdims, center=tuple(center), widths=tuple(widths),
+            label=str(r.raw("label", "")), color=str(r.raw("color", "")),
+            wrap=tuple(wrap_default and d in ANGLE_DIMS for d in rdims),
+        )
+    if not out:
+        raise top.error("regions", "at least one region is needed")
+    return out
+
+
+def _region_ref(top: Fields, key: str, regions: dict[str, Region]) -> str | None:
+    if not top.has(key):
+        return None
+    name = top.string(key)
+    if name not in regions:
+        raise top.error(key, f"unknown region '{name}' (defined: {', '.join(regions)})")
+    return name
+
+
+def _planner(top: Fields) -> PlannerOptions:
+    if not top.has("planner"):
+        return PlannerOptions()
+    p = top.sub("planner")
+    p.reject_unknown(_PLANNER_FIELDS)
+    d = PlannerOptions()
+    mode = p.string("mode", d.mode)
+    if mode not in ("weighted", "lexicographic"):
+        raise p.error("mode", f"unknown mode '{mode}' (use weighted or lexicographic)")
+    input_set = p.string("input_set", d.input_set)
+    if input_set not in ("envelope", "box"):
+        raise p.error("input_set", f"unknown input set '{input_set}' (use envelope or box)")
+    shape = p.string("envelope_shape", d.envelope_shape)
+    if shape not in ("cube", "octahedron", "icosahedron"):
+        raise p.error("envelope_shape", f"unknown shape '{shape}' (use cube, octahedron or icosahedron)")
+    solver = p.string("solver", d.solver)
+    if solver not in ("highs", "gurobi", "scip"):
+        raise p.error("solver", f"unknown solver '{solver}' (use highs, gurobi or scip)")
+    weights = tuple(p.vector("input_weights", 6, list(d.input_weights)))
+    if any(w < 0 for w in weights):
+        raise p.error("input_weights", "weights must be non-negative")
+    threads = p.raw("threads", d.threads)
+    if not isinstance(threads, int) or isinstance(threads, bool) or threads < 0:
+        raise p.error("threads", "expected a whole number >= 0")
+    return PlannerOptions(
+        c1=p.number("c1", d.c1, positive=True), c2=p.number("c2", d.c2, nonneg=True), input_weights=weights,
+        mode=mode, input_set=input_set, envelope_shape=shape,
+        rate_limit=p.number("rate_limit", d.rate_limit, positive=True),
+        time_limit=p.number("time_limit", d.time_limit, positive=True),
+        mip_gap=p.number("mip_gap", d.mip_gap, nonneg=True), solver=solver,
+        rest_at_start=p.boolean("rest_at_start", d.rest_at_start), rest_at_end=p.boolean("rest_at_end", d.rest_at_end),
+        threads=threads,
+    )

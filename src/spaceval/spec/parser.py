@@ -1,0 +1,334 @@
+"""Text syntax of STL formulas: a hand-written tokenizer and recursive-descent parser.
+
+Why by hand: the grammar is small, and a hand parser gives the exact column, offending token and
+expected alternatives that the error messages promise (generic parser generators report less).
+
+Grammar, lowest precedence first (binary operators of equal precedence group as noted)::
+
+    formula  := implies
+    implies  := or ( '->' implies )?              right-associative
+    or       := and ( '|' and )*                  n-ary, flattened
+    and      := until ( '&' until )*              n-ary, flattened
+    until    := unary ( 'U' interval unary )?     not associative: write parentheses
+    unary    := '!' unary | 'F' interval unary | 'G' interval unary | atom
+    atom     := 'true' | 'false' | 'in' '(' NAME ')' | linear | '(' formula ')'
+    linear   := expr ('>=' | '>' | '<=' | '<') expr      (both sides linear in the dimensions)
+    expr     := term (('+' | '-') term)*
+    term     := ['-'] NUMBER ['*'] NAME | ['-'] NAME | ['-'] NUMBER
+    interval := '[' NUMBER ',' NUMBER ']'          seconds, closed
+
+Unicode forms: ◇ (F), □ (G), ∧ (&), ∨ (|), ¬ (!), → (->), ≥ (>=), ≤ (<=); ``&&``, ``||`` and
+``=>`` are accepted as well. Strict and non-strict comparisons have the same robustness.
+
+Unary operators bind tightest: ``F[0,1] in(A) & in(B)`` is ``(F[0,1] in(A)) & in(B)``.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+
+from spaceval.errors import SpacevalError
+from spaceval.spec.formula import (
+    STATE_DIMS,
+    Always,
+    And,
+    Eventually,
+    FalseF,
+    Formula,
+    Implies,
+    InRegion,
+    Interval,
+    Linear,
+    Not,
+    Or,
+    TrueF,
+    Until,
+)
+
+_UNICODE = {"◇": "F", "◊": "F", "□": "G", "◻": "G", "∧": "&", "∨": "|", "¬": "!", "→": "->", "⇒": "->",
+            "≥": ">=", "≤": "<=", "𝒰": "U"}
+
+_TOKEN_RE = re.compile(
+    r"""
+    (?P<ws>\s+)
+  | (?P<num>(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)
+  | (?P<op>->|=>|&&|\|\||>=|<=|[!&|()\[\],<>+\-*])
+  | (?P<name>[A-Za-z_][A-Za-z0-9_]*)
+    """,
+    re.VERBOSE,
+)
+
+
+@dataclass(frozen=True)
+class Token:
+    kind: str  # 'num', 'op', 'name', 'end'
+    text: str
+    col: int  # 1-based column in the original text
+
+    def show(self) -> str:
+        return "end of formula" if self.kind == "end" else f"'{self.text}'"
+
+
+class STLSyntaxError(SpacevalError):
+    """A parse error: ``column`` is 1-based."""
+
+    def __init__(self, message: str, column: int, source: str | None = None) -> None:
+        self.column = column
+        where = f"{source}: column {column}" if source else f"column {column}"
+        super().__init__(message, where=where)
+
+
+def tokenize(text: str, source: str | None = None) -> list[Token]:
+    tokens: list[Token] = []
+    i = 0
+    while i < len(text):
+        ch = text[i]
+        if ch in _UNICODE:
+            mapped = _UNICODE[ch]
+            kind = "name" if mapped in ("F", "G", "U") else "op"
+            tokens.append(Token(kind, {"->": "->"}.get(mapped, mapped), i + 1))
+            i += 1
+            continue
+        m = _TOKEN_RE.match(text, i)
+        if not m:
+            raise STLSyntaxError(f"unexpected character '{ch}'", i + 1, source)
+        kind = m.lastgroup or ""
+        if kind != "ws":
+            tok = m.group()
+            tok = {"=>": "->", "&&": "&", "||": "|"}.get(tok, tok)
+            tokens.append(Token(kind, tok, i + 1))
+        i = m.end()
+    tokens.append(Token("end", "", len(text) + 1))
+    return tokens
+
+
+_KEYWORDS = {"F", "G", "U", "in", "true", "false"}
+
+
+class _Parser:
+    def __init__(self, text: str, dims: tuple[str, ...], source: str | None) -> None:
+        self.text = text
+        self.dims = dims
+        self.source = source
+        self.toks = tokenize(text, source)
+        self.i = 0
+
+    # -- helpers
+    @property
+    def tok(self) -> Token:
+        return self.toks[self.i]
+
+    def advance(self) -> Token:
+        t = self.toks[self.i]
+        self.i += 1
+        return t
+
+    def fail(self, expected: str, tok: Token | None = None) -> STLSyntaxError:
+        t = tok or self.tok
+        return STLSyntaxError(f"unexpected {t.show()}, expected {expected}", t.col, self.source)
+
+    def expect_op(self, op: str, expected: str | None = None) -> Token:
+        if self.tok.kind == "op" and self.tok.text == op:
+            return self.advance()
+        raise self.fail(expected or f"'{op}'")
+
+    def at_op(self, *ops: str) -> bool:
+        return self.tok.kind == "op" and self.tok.text in ops
+
+    def at_name(self, *names: str) -> bool:
+        return self.tok.kind == "name" and self.tok.text in names
+
+    # -- grammar
+    def parse(self) -> Formula:
+        if self.tok.kind == "end":
+            raise STLSyntaxError("empty formula", 1, self.source)
+        phi = self.implies()
+        if self.tok.kind != "end":
+            if self.at_op(")"):
+                raise STLSyntaxError("unbalanced parentheses: ')' without a matching '('", self.tok.col, self.source)
+            raise self.fail("an operator ('&', '|', '->', 'U') or end of formula")
+        return phi
+
+    def implies(self) -> Formula:
+        lhs = self.or_()
+        if self.at_op("->"):
+            self.advance()
+            return Implies(lhs, self.implies())
+        return lhs
+
+    def or_(self) -> Formula:
+        args = [self.and_()]
+        while self.at_op("|"):
+            self.advance()
+            args.append(self.and_())
+        return args[0] if len(args) == 1 else Or(tuple(_flatten(Or, args)))
+
+    def and_(self) -> Formula:
+        args = [self.until()]
+        while self.at_op("&"):
+            self.advance()
+            args.append(self.until())
+        return args[0] if len(args) == 1 else And(tuple(_flatten(And, args)))
+
+    def until(self) -> Formula:
+        lhs = self.unary()
+        if self.at_name("U"):
+            self.advance()
+            iv = self.interval("U")
+            rhs = self.unary()
+            if self.at_name("U"):
+                raise STLSyntaxError("'U' is not associative: add parentheses", self.tok.col, self.source)
+            return Until(lhs, iv, rhs)
+        return lhs
+
+    def unary(self) -> Formula:
+        if self.at_op("!"):
+            self.advance()
+            return Not(self.unary())
+        if self.at_name("F", "G"):
+            op = self.advance().text
+            iv = self.interval(op)
+            arg = self.unary()
+            return Eventually(iv, arg) if op == "F" else Always(iv, arg)
+        return self.atom()
+
+    def interval(self, op: str) -> Interval:
+        start = self.expect_op("[", f"'[' after '{op}' (an interval such as [0,10])")
+        lo = self.number(f"the interval's lower bound (seconds) after '{op}['")
+        self.expect_op(",", "',' between the interval bounds")
+        hi = self.number("the interval's upper bound (seconds)")
+        self.expect_op("]", "']' closing the interval")
+        if lo < 0:
+            raise STLSyntaxError(f"interval [{lo:g},{hi:g}] has a negative bound", start.col, self.source)
+        if lo > hi:
+            raise STLSyntaxError(f"interval [{lo:g},{hi:g}] has lower bound > upper bound", start.col, self.source)
+        return Interval(lo, hi)
+
+    def number(self, expected: str) -> float:
+        neg = False
+        if self.at_op("-"):
+            self.advance()
+            neg = True
+        if self.tok.kind != "num":
+            raise self.fail(expected)
+        v = float(self.advance().text)
+        if not math.isfinite(v):
+            raise self.fail("a finite number")
+        return -v if neg else v
+
+    def atom(self) -> Formula:
+        t = self.tok
+        if self.at_op("("):
+            self.advance()
+            if self.tok.kind == "end":
+                raise STLSyntaxError("unbalanced parentheses: '(' is never closed", t.col, self.source)
+            phi = self.implies()
+            if self.tok.kind == "end":
+                raise STLSyntaxError("unbalanced parentheses: '(' is never closed", t.col, self.source)
+            self.expect_op(")", "')' or an operator ('&', '|', '->', 'U')")
+            return phi
+        if self.at_name("true"):
+            self.advance()
+            return TrueF()
+        if self.at_name("false"):
+            self.advance()
+            return FalseF()
+        if self.at_name("in"):
+            self.advance()
+            self.expect_op("(", "'(' after 'in'")
+            if self.tok.kind != "name":
+                raise self.fail("a region name inside in(...)")
+            name = self.advance().text
+            self.expect_op(")", "')' closing in(...)")
+            return InRegion(name)
+        if t.kind in ("num", "name") or self.at_op("-"):
+            if t.kind == "name" and t.text in ("U",):
+                raise self.fail("a formula")
+            return self.linear()
+        raise self.fail("a formula: 'true', 'false', 'in(REGION)', a comparison such as 'x >= 1', "
+                        "'!', 'F[a,b]', 'G[a,b]' or '('")
+
+    def linear(self) -> Formula:
+        lhs_c, lhs_k = self.expr()
+        if not self.at_op(">=", ">", "<=", "<"):
+            raise self.fail("a comparison operator ('>=', '>', '<=', '<')")
+        op = self.advance().text
+        rhs_c, rhs_k = self.expr()
+        coefs = dict(lhs_c)
+        for k, v in rhs_c.items():
+            coefs[k] = coefs.get(k, 0.0) - v
+        const = rhs_k - lhs_k  # lhs_lin - rhs_lin  op  rhs_k - lhs_k
+        if op in ("<=", "<"):
+            coefs = {k: -v for k, v in coefs.items()}
+            const = -const
+        if all(v == 0.0 for v in coefs.values()):
+            col = self.toks[self.i - 1].col
+            raise STLSyntaxError("comparison does not involve any state dimension", col, self.source)
+        return Linear.make(coefs, const)
+
+    def expr(self) -> tuple[dict[str, float], float]:
+        coefs: dict[str, float] = {}
+        const = 0.0
+        sign = 1.0
+        if self.at_op("-"):
+            self.advance()
+            sign = -1.0
+        elif self.at_op("+"):
+            self.advance()
+        while True:
+            name, value = self.term()
+            if name is None:
+                const += sign * value
+            else:
+                coefs[name] = coefs.get(name, 0.0) + sign * value
+            if self.at_op("+", "-"):
+                sign = 1.0 if self.advance().text == "+" else -1.0
+                continue
+            return coefs, const
+
+    def term(self) -> tuple[str | None, float]:
+        if self.tok.kind == "num":
+            value = float(self.advance().text)
+            if self.at_op("*"):
+                self.advance()
+                return self.dim_name(), value
+            if self.tok.kind == "name" and self.tok.text not in _KEYWORDS:
+                return self.dim_name(), value
+            return None, value
+        if self.tok.kind == "name":
+            return self.dim_name(), 1.0
+        raise self.fail("a number or a state dimension")
+
+    def dim_name(self) -> str:
+        t = self.tok
+        if t.kind != "name" or t.text in _KEYWORDS:
+            raise self.fail(f"a state dimension ({', '.join(self.dims)})")
+        if t.text not in self.dims:
+            raise STLSyntaxError(
+                f"unknown dimension '{t.text}' (known: {', '.join(self.dims)})", t.col, self.source
+            )
+        self.advance()
+        return t.text
+
+
+def _flatten(cls: type, args: list[Formula]) -> list[Formula]:
+    out: list[Formula] = []
+    for a in args:
+        if isinstance(a, cls):
+            out.extend(a.args)  # type: ignore[attr-defined]
+        else:
+            out.append(a)
+    return out
+
+
+def parse(text: str, dims: tuple[str, ...] = STATE_DIMS, source: str | None = None) -> Formula:
+    """Parse STL text into a formula tree.
+
+    ``dims`` are the dimension names allowed in linear predicates; ``source`` prefixes error
+    locations (e.g. ``planar.yaml:8: field formula``). Raises :class:`STLSyntaxError` with the column.
+    """
+    if not isinstance(text, str):
+        raise STLSyntaxError("formula must be text", 1, source)
+    return _Parser(text, tuple(dims), source).parse()

@@ -1,0 +1,82 @@
+"""Trajectories as CSV files: a ``t`` column [s] and one column per state dimension (DESIGN.md names)."""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from spaceval.errors import SpacevalError
+from spaceval.spec.robustness import Signal
+
+
+def read_trajectory(path: str | Path, required: Iterable[str] = ()) -> Signal:
+    """Read a trajectory CSV into a :class:`Signal`.
+
+    Errors (each a :class:`SpacevalError` naming the file and line): missing file, no ``t`` column,
+    a required column missing, a value that is not a number, NaN or infinite values, time not
+    strictly increasing.
+    """
+    p = Path(path)
+    try:
+        fh = p.open(newline="", encoding="utf-8")
+    except FileNotFoundError:
+        raise SpacevalError("trajectory file not found", where=str(p)) from None
+    except OSError as exc:
+        raise SpacevalError(f"cannot read trajectory ({exc})", where=str(p)) from None
+    with fh:
+        reader = csv.reader(fh)
+        try:
+            header = next(reader)
+        except StopIteration:
+            raise SpacevalError("trajectory file is empty", where=str(p)) from None
+        header = [h.strip() for h in header]
+        if "t" not in header:
+            raise SpacevalError(f"no 't' column (columns: {', '.join(header)})", where=f"{p}:1")
+        if len(set(header)) != len(header):
+            raise SpacevalError("repeated column names", where=f"{p}:1")
+        for r in required:
+            if r not in header:
+                raise SpacevalError(f"missing column '{r}' (columns: {', '.join(header)})", where=f"{p}:1")
+        rows: list[list[float]] = []
+        for lineno, row in enumerate(reader, start=2):
+            if not row or all(not c.strip() for c in row):
+                continue
+            if len(row) != len(header):
+                raise SpacevalError(f"expected {len(header)} values, got {len(row)}", where=f"{p}:{lineno}")
+            vals = []
+            for name, cell in zip(header, row, strict=True):
+                try:
+                    v = float(cell)
+                except ValueError:
+                    raise SpacevalError(f"column '{name}': '{cell.strip()}' is not a number",
+                                        where=f"{p}:{lineno}") from None
+                if not math.isfinite(v):
+                    raise SpacevalError(f"column '{name}' is {cell.strip()} (NaN or infinite)",
+                                        where=f"{p}:{lineno}")
+                vals.append(v)
+            if rows and vals[header.index("t")] <= rows[-1][header.index("t")]:
+                raise SpacevalError(
+                    f"time is not increasing: t = {vals[header.index('t')]:g} after {rows[-1][header.index('t')]:g}",
+                    where=f"{p}:{lineno}")
+            rows.append(vals)
+    if not rows:
+        raise SpacevalError("trajectory has no samples", where=str(p))
+    data = np.array(rows)
+    cols = {h: data[:, i] for i, h in enumerate(header) if h != "t"}
+    return Signal(data[:, header.index("t")], cols)
+
+
+def write_trajectory(path: str | Path, t: np.ndarray, columns: dict[str, np.ndarray],
+                     order: Sequence[str] | None = None) -> None:
+    """Write ``t`` and ``columns`` as CSV (full float precision, so reading back is exact)."""
+    names = list(order) if order is not None else list(columns)
+    data = np.column_stack([np.asarray(t, float)] + [np.asarray(columns[n], float) for n in names])
+    with Path(path).open("w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(["t", *names])
+        for row in data:
+            w.writerow([repr(float(v)) for v in row])
