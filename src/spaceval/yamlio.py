@@ -85,6 +85,8 @@ def parse_yaml(text: str, file: str = "<string>") -> YamlDoc:
         mark = exc.problem_mark or exc.context_mark
         where = f"{file}:{mark.line + 1}:{mark.column + 1}" if mark else file
         what = exc.problem or exc.context or "invalid YAML"
+        if exc.context and exc.context_mark and exc.problem_mark and exc.context_mark.line != mark.line:
+            what += f" ({exc.context} started at line {exc.context_mark.line + 1})"
         raise SpacevalError(f"YAML syntax error: {what}", where=where) from None
     except yaml.YAMLError as exc:
         raise SpacevalError(f"YAML error: {exc}", where=file) from None

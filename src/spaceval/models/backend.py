@@ -262,3 +262,44 @@ def matTvec(A: Sequence[Sequence[Scalar]], v: Vec) -> Vec:
     """Aᵀ v for a matrix given as rows of components."""
     n = len(A[0])
     return [dot([A[i][j] for i in range(len(A))], v) for j in range(n)]
+
+
+class CompiledFunction:
+    """Low-overhead numeric evaluation of a dense ``ca.Function`` (≈1 µs per call instead of ≈35 µs).
+
+    Arguments are copied into preallocated arrays that CasADi reads through a ``FunctionBuffer``; results
+    are returned as fresh NumPy arrays (1-D for column outputs, 2-D for matrices). Not re-entrant: use one
+    instance per thread. Falls back to an ordinary call when the CasADi build lacks ``Function.buffer``.
+    """
+
+    def __init__(self, fn: ca.Function) -> None:
+        self.function = fn
+        self._in_shapes = [fn.size_in(i) for i in range(fn.n_in())]
+        self._out_shapes = [fn.size_out(i) for i in range(fn.n_out())]
+        self._ins = [np.zeros(s[0] * s[1]) for s in self._in_shapes]
+        self._outs = [np.zeros(s[0] * s[1]) for s in self._out_shapes]
+        self._trigger = None
+        if hasattr(fn, "buffer"):
+            buf, trigger = fn.buffer()
+            for i, a in enumerate(self._ins):
+                buf.set_arg(i, memoryview(a))
+            for i, a in enumerate(self._outs):
+                buf.set_res(i, memoryview(a))
+            self._buf, self._trigger = buf, trigger
+
+    def __call__(self, *args: Any) -> Any:
+        if self._trigger is None:
+            res = self.function(*args)
+            res = res if isinstance(res, tuple) else (res,)
+            outs = [np.asarray(r, dtype=float).ravel(order="F") for r in res]
+        else:
+            for a, v in zip(self._ins, args, strict=True):
+                if v is None:
+                    a.fill(0.0)
+                else:
+                    # CasADi stores matrices column-major
+                    a[:] = np.ravel(v, order="F")
+            self._trigger()
+            outs = [a.copy() for a in self._outs]
+        shaped = [o.reshape(-1) if s[1] == 1 else o.reshape(s, order="F") for o, s in zip(outs, self._out_shapes, strict=True)]
+        return shaped[0] if len(shaped) == 1 else tuple(shaped)

@@ -92,7 +92,7 @@ class Not(Formula):
 
 @dataclass(frozen=True, eq=True)
 class And(Formula):
-    """n-ary conjunction (flattened by the parser: ``a & b & c`` is one node with three args)."""
+    """n-ary conjunction (the parser makes ``a & b & c`` one node with three args)."""
 
     args: tuple[Formula, ...]
 

@@ -7,8 +7,8 @@ Grammar, lowest precedence first (binary operators of equal precedence group as 
 
     formula  := implies
     implies  := or ( '->' implies )?              right-associative
-    or       := and ( '|' and )*                  n-ary, flattened
-    and      := until ( '&' until )*              n-ary, flattened
+    or       := and ( '|' and )*                  one n-ary node per chain
+    and      := until ( '&' until )*              one n-ary node per chain
     until    := unary ( 'U' interval unary )?     not associative: write parentheses
     unary    := '!' unary | 'F' interval unary | 'G' interval unary | atom
     atom     := 'true' | 'false' | 'in' '(' NAME ')' | linear | '(' formula ')'
@@ -19,6 +19,9 @@ Grammar, lowest precedence first (binary operators of equal precedence group as 
 
 Unicode forms: ◇ (F), □ (G), ∧ (&), ∨ (|), ¬ (!), → (->), ≥ (>=), ≤ (<=); ``&&``, ``||`` and
 ``=>`` are accepted as well. Strict and non-strict comparisons have the same robustness.
+
+A chain ``a & b & c`` is one n-ary node; ``a & (b & c)`` keeps its parentheses as a nested node,
+so that printing and parsing are exact inverses.
 
 Unary operators bind tightest: ``F[0,1] in(A) & in(B)`` is ``(F[0,1] in(A)) & in(B)``.
 """
@@ -163,14 +166,14 @@ class _Parser:
         while self.at_op("|"):
             self.advance()
             args.append(self.and_())
-        return args[0] if len(args) == 1 else Or(tuple(_flatten(Or, args)))
+        return args[0] if len(args) == 1 else Or(tuple(args))
 
     def and_(self) -> Formula:
         args = [self.until()]
         while self.at_op("&"):
             self.advance()
             args.append(self.until())
-        return args[0] if len(args) == 1 else And(tuple(_flatten(And, args)))
+        return args[0] if len(args) == 1 else And(tuple(args))
 
     def until(self) -> Formula:
         lhs = self.unary()
@@ -311,16 +314,6 @@ class _Parser:
             )
         self.advance()
         return t.text
-
-
-def _flatten(cls: type, args: list[Formula]) -> list[Formula]:
-    out: list[Formula] = []
-    for a in args:
-        if isinstance(a, cls):
-            out.extend(a.args)  # type: ignore[attr-defined]
-        else:
-            out.append(a)
-    return out
 
 
 def parse(text: str, dims: tuple[str, ...] = STATE_DIMS, source: str | None = None) -> Formula:

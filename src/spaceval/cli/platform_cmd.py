@@ -1,0 +1,168 @@
+"""``spaceval platform show NAME [--json]`` and ``spaceval platform list``: platform data and derived numbers."""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+from typing import Any
+
+import numpy as np
+
+from spaceval.cli.output import print_json
+from spaceval.platforms import WRENCH_LABELS, Platform, list_platforms, load_platform
+
+
+def wrench_range(p: Platform) -> dict[str, list[float]]:
+    """Per wrench component, the [min, max] the thrusters can produce alone on that axis [N, N·m]."""
+    lo, hi = p.thrusters.min, p.thrusters.max
+    out = {}
+    for i, lab in enumerate(WRENCH_LABELS):
+        g = p.G[i]
+        out[lab] = [float(np.sum(np.minimum(g * lo, g * hi))), float(np.sum(np.maximum(g * lo, g * hi)))]
+    return out
+
+
+def box_scale(p: Platform) -> float:
+    """Largest s such that s·U (on the controlled axes) lies in the thrusters' wrench zonotope.
+
+    s ≥ 1 means every wrench of the box U is producible, forces and torques simultaneously.
+    """
+    from spaceval.control.allocation import ThrusterAllocator
+
+    al = ThrusterAllocator.from_platform(p)
+    ax = list(p.wrench_axes)
+    lo, hi = p.U[0][ax], p.U[1][ax]
+    s = np.inf
+    for corner in itertools.product(*zip(lo, hi, strict=True)):
+        v = np.asarray(corner)
+        y = al.Q.T @ v
+        if np.linalg.norm(v - al.Q @ y) > 1e-12 * max(1.0, float(np.abs(v).max())):
+            return 0.0
+        hv = al.Hz @ y
+        pos = hv > 1e-15
+        if np.any(pos):
+            s = min(s, float(np.min(al.bz[pos] / hv[pos])))
+    return float(s)
+
+
+def platform_summary(p: Platform) -> dict[str, Any]:
+    """Plain-data description of a platform with derived quantities (SI units)."""
+    t = p.thrusters
+    d: dict[str, Any] = {
+        "name": p.name,
+        "kind": p.kind,
+        "planar": p.planar,
+        "file": p.file,
+        "description": p.description,
+        "mass": p.rigid_body.mass,
+        "inertia": p.rigid_body.inertia,
+        "thrusters": [
+            {"name": n, "position": t.positions[i], "direction": t.directions[i], "min": t.min[i], "max": t.max[i]}
+            for i, n in enumerate(t.names)
+        ],
+        "U": {"lower": p.U[0], "upper": p.U[1]},
+        "D": {"lower": p.D[0], "upper": p.D[1]},
+        "wrench_labels": list(WRENCH_LABELS),
+        "controlled_axes": [WRENCH_LABELS[i] for i in p.wrench_axes],
+        "allocation_matrix": p.G,
+        "allocation_rank": int(np.linalg.matrix_rank(p.G)),
+        "wrench_range": wrench_range(p),
+        "U_scale_achievable": box_scale(p),
+        "sources": list(p.sources),
+    }
+    if p.hydro is not None:
+        h = p.hydro
+        d["hydro"] = {
+            "added_mass": h.added_mass,
+            "linear_damping": h.linear_damping,
+            "quadratic_damping": h.quadratic_damping,
+            "weight": h.weight,
+            "buoyancy": h.buoyancy,
+            "r_g": h.r_g,
+            "r_b": h.r_b,
+        }
+    if p.orbit is not None:
+        d["orbit"] = {"altitude": p.orbit.altitude, "mu": p.orbit.mu, "mean_motion": p.orbit.mean_motion}
+    return d
+
+
+def _vec(v: Any, fmt: str = "{:8.4g}") -> str:
+    return "[" + ", ".join(fmt.format(float(x)) for x in np.asarray(v).reshape(-1)) + "]"
+
+
+def _print_human(d: dict[str, Any]) -> None:
+    rows = [
+        ("platform", d["name"]),
+        ("kind", d["kind"] + (" (planar)" if d["planar"] else "")),
+        ("file", d["file"]),
+        ("mass", f"{d['mass']:g} kg"),
+        ("inertia diag", _vec(np.diag(d["inertia"])) + " kg·m²"),
+        ("thrusters", str(len(d["thrusters"]))),
+        ("allocation rank", str(d["allocation_rank"])),
+        ("controlled axes", ", ".join(d["controlled_axes"])),
+        ("U upper", _vec(d["U"]["upper"]) + "  [N, N·m]"),
+        ("U lower", _vec(d["U"]["lower"])),
+        ("D upper", _vec(d["D"]["upper"])),
+        ("D lower", _vec(d["D"]["lower"])),
+        ("U scale achievable", f"{d['U_scale_achievable']:.4g}  (>= 1: whole box U producible)"),
+    ]
+    if "hydro" in d:
+        h = d["hydro"]
+        rows += [
+            ("weight / buoyancy", f"{h['weight']:.4g} N / {h['buoyancy']:.4g} N"),
+            ("added mass diag", _vec(np.diag(h["added_mass"]))),
+            ("linear damping", _vec(h["linear_damping"])),
+            ("quadratic damping", _vec(h["quadratic_damping"])),
+            ("r_g / r_b", _vec(h["r_g"]) + " / " + _vec(h["r_b"]) + " m"),
+        ]
+    if "orbit" in d:
+        o = d["orbit"]
+        rows += [("orbit", f"altitude {o['altitude'] / 1e3:g} km, n = {o['mean_motion']:.6g} rad/s")]
+    w = max(len(k) for k, _ in rows)
+    for k, v in rows:
+        print(f"{k:<{w}}  {v}")
+    print()
+    print(f"{'thruster':<8}  {'position [m]':<28}  {'direction':<28}  {'min [N]':>8}  {'max [N]':>8}")
+    for t in d["thrusters"]:
+        print(
+            f"{t['name']:<8}  {_vec(t['position'], '{:7.3f}'):<28}  {_vec(t['direction'], '{:7.3f}'):<28}"
+            f"  {t['min']:8.4g}  {t['max']:8.4g}"
+        )
+    print()
+    print(f"{'axis':<6}  {'min':>10}  {'max':>10}   (thrusters alone, per axis)")
+    for lab, (lo, hi) in d["wrench_range"].items():
+        print(f"{lab:<6}  {lo:10.4g}  {hi:10.4g}")
+
+
+def _show(args: argparse.Namespace) -> int:
+    p = load_platform(args.name)
+    d = platform_summary(p)
+    if args.json:
+        print_json(d)
+    else:
+        _print_human(d)
+    return 0
+
+
+def _list(args: argparse.Namespace) -> int:
+    names = list_platforms()
+    if args.json:
+        print_json(names)
+    else:
+        for n in names:
+            print(n)
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``platform show`` and ``platform list``."""
+    p = subparsers.add_parser("platform", help="show a platform's parameters and derived quantities")
+    sub = p.add_subparsers(dest="platform_command", metavar="ACTION")
+    sub.required = True
+    show = sub.add_parser("show", help="parameters and derived quantities of one platform")
+    show.add_argument("name", help=f"platform name ({', '.join(list_platforms())}) or path to a YAML file")
+    show.add_argument("--json", action="store_true", help="machine-readable output")
+    show.set_defaults(func=_show)
+    lst = sub.add_parser("list", help="names of the shipped platforms")
+    lst.add_argument("--json", action="store_true", help="machine-readable output")
+    lst.set_defaults(func=_list)

@@ -1,0 +1,322 @@
+"""A solver-neutral sparse MILP and its hand-off to HiGHS (default), SCIP or Gurobi.
+
+The planner builds one :class:`MilpModel` (columns with bounds and integrality, rows ``lo ≤ a·x ≤ hi``,
+a linear objective to *minimise*) and :func:`solve` passes the very same arrays to the chosen backend, so
+the three solvers see identical models. HiGHS comes through ``highspy`` (a dependency); SCIP
+(``pyscipopt``) and Gurobi (``gurobipy``) are imported lazily and reported as "not installed" cleanly.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from spaceval.errors import SolverError
+
+SOLVERS = ("highs", "scip", "gurobi")
+INF = math.inf
+
+
+@dataclass
+class MilpModel:
+    """``min c·x + offset`` s.t. ``row_lo ≤ A x ≤ row_hi``, ``lb ≤ x ≤ ub``, ``x_j ∈ ℤ`` for integer columns."""
+
+    lb: list[float] = field(default_factory=list)
+    ub: list[float] = field(default_factory=list)
+    cost: list[float] = field(default_factory=list)
+    integer: list[bool] = field(default_factory=list)
+    names: list[str] = field(default_factory=list)
+    row_idx: list[list[int]] = field(default_factory=list)
+    row_val: list[list[float]] = field(default_factory=list)
+    row_lo: list[float] = field(default_factory=list)
+    row_hi: list[float] = field(default_factory=list)
+    offset: float = 0.0
+
+    @property
+    def n_cols(self) -> int:
+        return len(self.lb)
+
+    @property
+    def n_rows(self) -> int:
+        return len(self.row_lo)
+
+    @property
+    def n_integer(self) -> int:
+        return int(sum(self.integer))
+
+    def add_var(self, lb: float = 0.0, ub: float = INF, integer: bool = False, name: str = "") -> int:
+        """A new column; returns its index."""
+        if lb > ub:
+            raise ValueError(f"variable {name or len(self.lb)}: lower bound {lb} > upper bound {ub}")
+        self.lb.append(float(lb))
+        self.ub.append(float(ub))
+        self.cost.append(0.0)
+        self.integer.append(bool(integer))
+        self.names.append(name or f"c{len(self.lb) - 1}")
+        return len(self.lb) - 1
+
+    def add_row(self, coefs: dict[int, float], lo: float = -INF, hi: float = INF) -> int:
+        """A new row ``lo ≤ Σ coefs[j] x_j ≤ hi`` (zero coefficients dropped); returns its index."""
+        idx = [int(j) for j, v in coefs.items() if v != 0.0]
+        val = [float(coefs[j]) for j in idx]
+        self.row_idx.append(idx)
+        self.row_val.append(val)
+        self.row_lo.append(float(lo))
+        self.row_hi.append(float(hi))
+        return len(self.row_lo) - 1
+
+    def set_objective(self, coefs: dict[int, float], offset: float = 0.0) -> None:
+        """Replace the objective (minimised) by ``Σ coefs[j] x_j + offset``."""
+        self.cost = [0.0] * self.n_cols
+        for j, v in coefs.items():
+            self.cost[j] += float(v)
+        self.offset = float(offset)
+
+    def csr(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Row-wise sparse matrix ``(start, index, value)``."""
+        start = np.zeros(self.n_rows + 1, dtype=np.int32)
+        start[1:] = np.cumsum([len(r) for r in self.row_idx])
+        index = np.fromiter((j for r in self.row_idx for j in r), dtype=np.int32, count=int(start[-1]))
+        value = np.fromiter((v for r in self.row_val for v in r), dtype=float, count=int(start[-1]))
+        return start, index, value
+
+    def max_violation(self, x: np.ndarray) -> float:
+        """Largest violation of bounds, rows and integrality by ``x`` (0 if feasible)."""
+        x = np.asarray(x, dtype=float)
+        lb, ub = np.array(self.lb), np.array(self.ub)
+        v = float(max(0.0, np.max(lb - x, initial=0.0), np.max(x - ub, initial=0.0)))
+        for idx, val, lo, hi in zip(self.row_idx, self.row_val, self.row_lo, self.row_hi, strict=True):
+            a = float(np.dot(val, x[idx])) if idx else 0.0
+            v = max(v, lo - a, a - hi)
+        ints = np.array(self.integer)
+        if ints.any():
+            v = max(v, float(np.max(np.abs(x[ints] - np.round(x[ints])))))
+        return v
+
+
+@dataclass
+class SolveResult:
+    """What a backend returned: ``status`` is one of ``optimal``, ``time_limit``, ``infeasible``,
+    ``unbounded``, ``interrupted``, ``error``; ``status_text`` is the solver's own wording."""
+
+    solver: str
+    status: str
+    status_text: str
+    x: np.ndarray | None
+    objective: float
+    bound: float
+    mip_gap: float
+    nodes: int
+    wall_time: float
+
+    @property
+    def has_solution(self) -> bool:
+        return self.x is not None
+
+
+def solver_available(name: str) -> str | None:
+    """``None`` if solver ``name`` can be used, else the reason (e.g. "pyscipopt not installed")."""
+    mod = {"highs": "highspy", "scip": "pyscipopt", "gurobi": "gurobipy"}.get(name)
+    if mod is None:
+        return f"unknown solver '{name}' (use {', '.join(SOLVERS)})"
+    try:
+        __import__(mod)
+    except ImportError:
+        return f"{mod} not installed"
+    return None
+
+
+def solve(
+    model: MilpModel,
+    solver: str = "highs",
+    time_limit: float = 120.0,
+    mip_gap: float = 1e-6,
+    threads: int = 0,
+    verbose: bool = False,
+    initial: np.ndarray | None = None,
+) -> SolveResult:
+    """Solve ``model`` with ``solver``; ``time_limit`` [s] wall clock, ``mip_gap`` relative.
+
+    ``initial`` is a full primal point used as a MIP start where the backend supports it. Raises
+    :class:`SolverError` if the solver is unavailable; a solver that stops without an incumbent is
+    reported through ``status`` (the planner turns it into a diagnosis).
+    """
+    why = solver_available(solver)
+    if why is not None:
+        raise SolverError(f"solver {solver}: {why}")
+    if solver == "highs":
+        return _solve_highs(model, time_limit, mip_gap, threads, verbose, initial)
+    if solver == "scip":
+        return _solve_scip(model, time_limit, mip_gap, threads, verbose, initial)
+    return _solve_gurobi(model, time_limit, mip_gap, threads, verbose, initial)
+
+
+# --- HiGHS -------------------------------------------------------------------------------------------------
+
+
+def _solve_highs(model: MilpModel, time_limit: float, mip_gap: float, threads: int, verbose: bool,
+                 initial: np.ndarray | None) -> SolveResult:
+    import highspy
+
+    h = highspy.Highs()
+    h.setOptionValue("output_flag", bool(verbose))
+    h.setOptionValue("log_to_console", bool(verbose))
+    h.setOptionValue("time_limit", float(time_limit))
+    h.setOptionValue("mip_rel_gap", float(mip_gap))
+    h.setOptionValue("mip_abs_gap", 1e-9)
+    h.setOptionValue("random_seed", 0)
+    if threads > 0:
+        h.setOptionValue("threads", int(threads))
+    lp = highspy.HighsLp()
+    lp.num_col_ = model.n_cols
+    lp.num_row_ = model.n_rows
+    lp.col_cost_ = np.array(model.cost, dtype=float)
+    lp.col_lower_ = np.array(model.lb, dtype=float)
+    lp.col_upper_ = np.array(model.ub, dtype=float)
+    lp.row_lower_ = np.array(model.row_lo, dtype=float)
+    lp.row_upper_ = np.array(model.row_hi, dtype=float)
+    lp.offset_ = float(model.offset)
+    start, index, value = model.csr()
+    lp.a_matrix_.format_ = highspy.MatrixFormat.kRowwise
+    lp.a_matrix_.num_col_ = model.n_cols
+    lp.a_matrix_.num_row_ = model.n_rows
+    lp.a_matrix_.start_ = start
+    lp.a_matrix_.index_ = index
+    lp.a_matrix_.value_ = value
+    if any(model.integer):
+        lp.integrality_ = [highspy.HighsVarType.kInteger if i else highspy.HighsVarType.kContinuous
+                           for i in model.integer]
+    h.passModel(lp)
+    if initial is not None:
+        sol = highspy.HighsSolution()
+        sol.col_value = [float(v) for v in initial]
+        sol.value_valid = True
+        h.setSolution(sol)
+    t0 = time.perf_counter()
+    h.run()
+    wall = time.perf_counter() - t0
+    ms = h.getModelStatus()
+    text = h.modelStatusToString(ms)
+    info = h.getInfo()
+    MS = highspy.HighsModelStatus
+    status = {
+        MS.kOptimal: "optimal",
+        MS.kTimeLimit: "time_limit",
+        MS.kInfeasible: "infeasible",
+        MS.kUnbounded: "unbounded",
+        MS.kUnboundedOrInfeasible: "infeasible",
+        MS.kInterrupt: "interrupted",
+        MS.kSolutionLimit: "time_limit",
+        MS.kIterationLimit: "time_limit",
+    }.get(ms, "error")
+    x = None
+    if int(info.primal_solution_status) == 2:  # kSolutionStatusFeasible
+        x = np.array(h.getSolution().col_value, dtype=float)
+    is_mip = any(model.integer)
+    gap = float(info.mip_gap) if is_mip else 0.0
+    bound = float(info.mip_dual_bound) if is_mip else float(info.objective_function_value)
+    nodes = int(info.mip_node_count) if is_mip else 0
+    obj = float(info.objective_function_value) if x is not None else math.nan
+    if status == "optimal" and x is None:
+        status = "error"
+    return SolveResult("highs", status, text, x, obj, bound, gap if math.isfinite(gap) else math.inf, max(nodes, 0),
+                       wall)
+
+
+# --- SCIP ------------------------------------------------------------------------------------------------
+
+
+def _solve_scip(model: MilpModel, time_limit: float, mip_gap: float, threads: int, verbose: bool,
+                initial: np.ndarray | None) -> SolveResult:
+    import pyscipopt
+
+    m = pyscipopt.Model()
+    if not verbose:
+        m.hideOutput()
+    m.setParam("limits/time", float(time_limit))
+    m.setParam("limits/gap", float(mip_gap))
+    m.setParam("limits/absgap", 1e-9)
+    xs = []
+    for j in range(model.n_cols):
+        lb = None if model.lb[j] == -INF else model.lb[j]
+        ub = None if model.ub[j] == INF else model.ub[j]
+        xs.append(m.addVar(name=model.names[j], vtype="I" if model.integer[j] else "C", lb=lb, ub=ub,
+                           obj=model.cost[j]))
+    for idx, val, lo, hi in zip(model.row_idx, model.row_val, model.row_lo, model.row_hi, strict=True):
+        expr = pyscipopt.quicksum(v * xs[j] for j, v in zip(idx, val, strict=True))
+        if lo == hi:
+            m.addCons(expr == lo)
+        else:
+            if lo > -INF:
+                m.addCons(expr >= lo)
+            if hi < INF:
+                m.addCons(expr <= hi)
+    if model.offset:
+        m.addObjoffset(model.offset)
+    if initial is not None:
+        sol = m.createSol()
+        for j, v in enumerate(initial):
+            m.setSolVal(sol, xs[j], float(v))
+        m.addSol(sol, free=True)
+    t0 = time.perf_counter()
+    m.optimize()
+    wall = time.perf_counter() - t0
+    st = m.getStatus()
+    status = {"optimal": "optimal", "timelimit": "time_limit", "gaplimit": "optimal", "infeasible": "infeasible",
+              "unbounded": "unbounded", "inforunbd": "infeasible", "userinterrupt": "interrupted"}.get(st, "error")
+    x = None
+    if m.getNSols() > 0:
+        best = m.getBestSol()
+        x = np.array([m.getSolVal(best, v) for v in xs])
+    obj = float(m.getObjVal()) if x is not None else math.nan
+    return SolveResult("scip", status, st, x, obj, float(m.getDualbound()), float(m.getGap()), int(m.getNNodes()),
+                       wall)
+
+
+# --- Gurobi ------------------------------------------------------------------------------------------------
+
+
+def _solve_gurobi(model: MilpModel, time_limit: float, mip_gap: float, threads: int, verbose: bool,
+                  initial: np.ndarray | None) -> SolveResult:
+    import gurobipy as gp
+    import scipy.sparse as sp
+
+    env = gp.Env(empty=True)
+    env.setParam("OutputFlag", 1 if verbose else 0)
+    env.start()
+    m = gp.Model(env=env)
+    m.Params.TimeLimit = float(time_limit)
+    m.Params.MIPGap = float(mip_gap)
+    if threads > 0:
+        m.Params.Threads = int(threads)
+    vtype = np.array([gp.GRB.INTEGER if i else gp.GRB.CONTINUOUS for i in model.integer])
+    x = m.addMVar(model.n_cols, lb=np.array(model.lb), ub=np.array(model.ub), obj=np.array(model.cost),
+                  vtype=vtype)
+    start, index, value = model.csr()
+    A = sp.csr_matrix((value, index, start), shape=(model.n_rows, model.n_cols))
+    lo, hi = np.array(model.row_lo), np.array(model.row_hi)
+    fin_hi, fin_lo = np.isfinite(hi), np.isfinite(lo)
+    if fin_hi.any():
+        m.addMConstr(A[fin_hi], x, "<", hi[fin_hi])
+    if fin_lo.any():
+        m.addMConstr(A[fin_lo], x, ">", lo[fin_lo])
+    m.ObjCon = model.offset
+    if initial is not None:
+        x.Start = np.asarray(initial, dtype=float)
+    t0 = time.perf_counter()
+    try:
+        m.optimize()
+    except gp.GurobiError as exc:
+        raise SolverError(f"gurobi: {exc}") from None
+    wall = time.perf_counter() - t0
+    G = gp.GRB
+    status = {G.OPTIMAL: "optimal", G.TIME_LIMIT: "time_limit", G.INFEASIBLE: "infeasible",
+              G.INF_OR_UNBD: "infeasible", G.UNBOUNDED: "unbounded", G.INTERRUPTED: "interrupted"}.get(m.Status,
+                                                                                                     "error")
+    xv = np.array(x.X) if m.SolCount > 0 else None
+    return SolveResult("gurobi", status, f"status {m.Status}", xv, float(m.ObjVal) if xv is not None else math.nan,
+                       float(m.ObjBound) if m.IsMIP else math.nan, float(m.MIPGap) if m.IsMIP else 0.0,
+                       int(m.NodeCount) if m.IsMIP else 0, wall)

@@ -1,0 +1,351 @@
+"""Platform data files (YAML) → :class:`Platform`.
+
+A platform is data, not code: ``spaceval/platforms/data/NAME.yaml`` (shipped: ``atmos``, ``cubesat``,
+``bluerov2_heavy``) or any YAML file with the same schema, given by its path. Every validation error is a
+:class:`~spaceval.errors.SpacevalError` naming file, line and field.
+
+Schema (SI units, FLU body frame; see the shipped files for commented examples)::
+
+    name: str                      # optional, defaults to the file stem
+    kind: space | underwater
+    planar: bool                   # optional (false); planar platforms act in (Fx, Fy, τz) only
+    description: str               # optional
+    sources: [str, ...]            # optional, references for the numbers
+    rigid_body: {mass: kg, inertia: [Jxx, Jyy, Jzz] or 3×3 (kg·m²)}
+    thrusters:                     # one mapping per thruster
+      - {name: str (optional), position: [x, y, z] (m), direction: unit [x, y, z], min: N, max: N}
+    limits:
+      U: [Ū (6)] | {lower: [6], upper: [6]}   # box of body wrenches [F_B (N), τ_B (N·m)]
+      D: [D̄ (6)] | {lower: [6], upper: [6]}   # disturbance box [F_d (N, W), τ_d (N·m, B)]
+    hydro:                         # underwater only
+      {added_mass: [6] or 6×6, linear_damping: [6], quadratic_damping: [6], displaced_volume: m³,
+       water_density: kg/m³, gravity: m/s² (optional, 9.81), r_g: [3] m, r_b: [3] m}
+    orbit: {altitude: m, mu: m³/s² (optional), earth_radius: m (optional)}   # space, optional
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from spaceval.errors import SpacevalError
+from spaceval.models.params import STANDARD_GRAVITY, HydroParams, OrbitParams, RigidBodyParams
+from spaceval.yamlio import Fields, YamlDoc, load_yaml, to_number
+
+WRENCH_LABELS: tuple[str, ...] = ("Fx", "Fy", "Fz", "tau_x", "tau_y", "tau_z")
+KINDS = ("space", "underwater")
+UNIT_TOL = 1e-6  # allowed | ||direction|| − 1 |
+
+
+@dataclass(frozen=True)
+class Thrusters:
+    """Thruster layout in the body frame (FLU).
+
+    ``positions`` (m×3) [m] and unit thrust ``directions`` (m×3); per-thruster force limits ``min`` and
+    ``max`` (m,) [N] (one-directional thrusters: min = 0; two-directional: min < 0).
+    """
+
+    positions: np.ndarray
+    directions: np.ndarray
+    min: np.ndarray
+    max: np.ndarray
+    names: tuple[str, ...] = ()
+
+    @property
+    def count(self) -> int:
+        """Number of thrusters m."""
+        return int(self.positions.shape[0])
+
+    def allocation_matrix(self) -> np.ndarray:
+        """G (6×m): body wrench [F_B (N); τ_B (N·m)] = G μ for thrust magnitudes μ [N]."""
+        torques = np.cross(self.positions, self.directions)
+        return np.vstack([self.directions.T, torques.T])
+
+
+@dataclass(frozen=True)
+class Platform:
+    """A robot platform: rigid body, thrusters, wrench limits U, disturbance box D (SI, FLU).
+
+    ``U`` and ``D`` are boxes ``(lower, upper)`` of 6-vectors ordered [Fx, Fy, Fz, τx, τy, τz]
+    (N, N·m); ``G`` is the 6×m allocation matrix ``[directions; positions × directions]``.
+    ``hydro`` is set for underwater platforms, ``orbit`` (optionally) for space ones. ``planar``
+    platforms act only on the wrench components ``wrench_axes`` = (Fx, Fy, τz).
+    """
+
+    name: str
+    kind: str
+    rigid_body: RigidBodyParams
+    thrusters: Thrusters
+    G: np.ndarray
+    U: tuple[np.ndarray, np.ndarray]
+    D: tuple[np.ndarray, np.ndarray]
+    planar: bool = False
+    hydro: HydroParams | None = None
+    orbit: OrbitParams | None = None
+    description: str = ""
+    sources: tuple[str, ...] = ()
+    file: str = ""
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def wrench_axes(self) -> tuple[int, ...]:
+        """Indices into [Fx, Fy, Fz, τx, τy, τz] the platform controls: (0, 1, 5) if planar, else all six."""
+        return (0, 1, 5) if self.planar else (0, 1, 2, 3, 4, 5)
+
+    @property
+    def force_axes(self) -> tuple[int, ...]:
+        """Force components used for the force envelope: (0, 1) if planar, else (0, 1, 2)."""
+        return (0, 1) if self.planar else (0, 1, 2)
+
+    @property
+    def torque_axes(self) -> tuple[int, ...]:
+        """Wrench indices of the torque envelope: (5,) (τz) if planar, else (3, 4, 5)."""
+        return (5,) if self.planar else (3, 4, 5)
+
+    @property
+    def U_bar(self) -> np.ndarray:
+        """Half-widths of U (6,) [N, N·m] (for the symmetric boxes of the paper)."""
+        return 0.5 * (self.U[1] - self.U[0])
+
+    @property
+    def D_bar(self) -> np.ndarray:
+        """Half-widths of D (6,) [N, N·m]."""
+        return 0.5 * (self.D[1] - self.D[0])
+
+
+def data_dir() -> Path:
+    """Folder of the shipped platform files."""
+    return Path(str(resources.files("spaceval.platforms") / "data"))
+
+
+def list_platforms() -> list[str]:
+    """Names of the shipped platforms (the YAML file stems), sorted."""
+    return sorted(p.stem for p in data_dir().glob("*.yaml"))
+
+
+def resolve_platform_file(name_or_path: str | Path) -> Path:
+    """The YAML file of a shipped platform name, or the given path if it names a file.
+
+    Raises :class:`SpacevalError` for an unknown name (listing the known ones).
+    """
+    s = str(name_or_path)
+    p = Path(s)
+    if s.endswith((".yaml", ".yml")) or p.is_file() or "/" in s or "\\" in s:
+        if not p.is_file():
+            raise SpacevalError("platform file not found", where=s)
+        return p
+    cand = data_dir() / f"{s}.yaml"
+    if not cand.is_file():
+        known = ", ".join(list_platforms())
+        raise SpacevalError(f"unknown platform '{s}' (known: {known}; or give a path to a YAML file)")
+    return cand
+
+
+def load_platform(name_or_path: str | Path) -> Platform:
+    """Load a platform by shipped name (``atmos``, ``cubesat``, ``bluerov2_heavy``) or YAML path.
+
+    Raises :class:`SpacevalError` naming file, line and field on any invalid content.
+    """
+    path = resolve_platform_file(name_or_path)
+    doc = load_yaml(path)
+    return platform_from_doc(doc, default_name=path.stem)
+
+
+def _matrix3(f: Fields, key: str) -> np.ndarray:
+    raw = f.raw(key)
+    if isinstance(raw, list) and raw and all(isinstance(r, list) for r in raw):
+        if len(raw) != 3:
+            raise f.error(key, f"expected 3 rows, got {len(raw)}")
+        rows = []
+        for i in range(3):
+            row = raw[i]
+            if len(row) != 3:
+                raise f.error((key, i), f"expected 3 numbers, got {len(row)}")
+            rows.append(_numbers(f, (key, i), row))
+        return np.array(rows)
+    return np.diag(f.vector(key, 3))
+
+
+def _numbers(f: Fields, path: tuple, values: list) -> list[float]:
+    out = []
+    for j, v in enumerate(values):
+        try:
+            out.append(to_number(v))
+        except ValueError as exc:
+            raise f.error((*path, j), str(exc)) from None
+    return out
+
+
+def _box(f: Fields, key: str, n: int = 6) -> tuple[np.ndarray, np.ndarray]:
+    raw = f.raw(key)
+    if isinstance(raw, list):
+        half = np.array(f.vector(key, n))
+        if np.any(half < 0):
+            i = int(np.argmax(half < 0))
+            raise f.error((key, i), f"half-width must be non-negative, got {half[i]:g}")
+        return -half, half
+    if isinstance(raw, dict):
+        sub = f.sub(key)
+        sub.reject_unknown({"lower", "upper"})
+        lo = np.array(sub.vector("lower", n))
+        hi = np.array(sub.vector("upper", n))
+        bad = np.nonzero(lo > hi)[0]
+        if bad.size:
+            i = int(bad[0])
+            raise sub.error(("lower", i), f"lower bound {lo[i]:g} exceeds upper bound {hi[i]:g}")
+        return lo, hi
+    raise f.error(key, "expected a list of 6 half-widths or a mapping {lower, upper}")
+
+
+def _rigid_body(f: Fields) -> RigidBodyParams:
+    rb = f.sub("rigid_body")
+    rb.reject_unknown({"mass", "inertia"})
+    mass = rb.number("mass", positive=True)
+    J = _matrix3(rb, "inertia")
+    if not np.allclose(J, J.T, atol=1e-12):
+        raise rb.error("inertia", "inertia must be symmetric")
+    if np.linalg.eigvalsh(J).min() <= 0:
+        raise rb.error("inertia", "inertia must be positive definite (all principal moments > 0)")
+    return RigidBodyParams(mass=mass, inertia=J)
+
+
+def _thrusters(f: Fields, planar: bool) -> Thrusters:
+    raw = f.raw("thrusters")
+    if not isinstance(raw, list) or not raw:
+        raise f.error("thrusters", "expected a non-empty list of thrusters")
+    pos, dirs, lo, hi, names = [], [], [], [], []
+    for i in range(len(raw)):
+        t = Fields(f.doc, (*f.path, "thrusters", i))
+        t.reject_unknown({"name", "position", "direction", "min", "max"})
+        names.append(t.string("name", f"T{i + 1}"))
+        p = np.array(t.vector("position", 3))
+        d = np.array(t.vector("direction", 3))
+        nd = float(np.linalg.norm(d))
+        if abs(nd - 1.0) > UNIT_TOL:
+            raise t.error("direction", f"direction must be a unit vector, its norm is {nd:.6g}")
+        if planar and abs(d[2]) > UNIT_TOL:
+            raise t.error("direction", "a planar platform's thrusters must push in the x-y plane (z = 0)")
+        mn = t.number("min")
+        mx = t.number("max")
+        if mn > mx:
+            raise t.error("min", f"min {mn:g} N exceeds max {mx:g} N")
+        if mn > 0 or mx < 0:
+            raise t.error("min", f"limits [{mn:g}, {mx:g}] N must contain 0 (a thruster can be off)")
+        pos.append(p)
+        dirs.append(d / nd)
+        lo.append(mn)
+        hi.append(mx)
+    return Thrusters(
+        positions=np.array(pos),
+        directions=np.array(dirs),
+        min=np.array(lo),
+        max=np.array(hi),
+        names=tuple(names),
+    )
+
+
+def _hydro(f: Fields, mass: float) -> HydroParams:
+    h = f.sub("hydro")
+    h.reject_unknown(
+        {
+            "added_mass",
+            "linear_damping",
+            "quadratic_damping",
+            "displaced_volume",
+            "water_density",
+            "gravity",
+            "r_g",
+            "r_b",
+        }
+    )
+    raw_ma = h.raw("added_mass")
+    if isinstance(raw_ma, list) and raw_ma and all(isinstance(r, list) for r in raw_ma):
+        if len(raw_ma) != 6 or any(len(r) != 6 for r in raw_ma):
+            raise h.error("added_mass", "expected a 6-vector or a 6×6 matrix")
+        MA = np.array([_numbers(h, ("added_mass", i), r) for i, r in enumerate(raw_ma)])
+    else:
+        MA = np.diag(h.vector("added_mass", 6))
+    if not np.allclose(MA, MA.T) or np.linalg.eigvalsh(0.5 * (MA + MA.T)).min() < -1e-12:
+        raise h.error("added_mass", "added mass must be symmetric positive semidefinite")
+    lin = np.array(h.vector("linear_damping", 6))
+    quad = np.array(h.vector("quadratic_damping", 6))
+    for key, arr in (("linear_damping", lin), ("quadratic_damping", quad)):
+        if np.any(arr < 0):
+            i = int(np.argmax(arr < 0))
+            raise h.error((key, i), f"damping coefficients must be non-negative, got {arr[i]:g}")
+    vol = h.number("displaced_volume", positive=True)
+    rho = h.number("water_density", positive=True)
+    g = h.number("gravity", STANDARD_GRAVITY, positive=True)
+    r_g = np.array(h.vector("r_g", 3))
+    r_b = np.array(h.vector("r_b", 3))
+    return HydroParams(
+        added_mass=MA,
+        linear_damping=lin,
+        quadratic_damping=quad,
+        weight=mass * g,
+        buoyancy=rho * g * vol,
+        r_g=r_g,
+        r_b=r_b,
+    )
+
+
+def _orbit(f: Fields) -> OrbitParams:
+    o = f.sub("orbit")
+    o.reject_unknown({"altitude", "mu", "earth_radius"})
+    defaults = OrbitParams()
+    return OrbitParams(
+        altitude=o.number("altitude", nonneg=True),
+        mu=o.number("mu", defaults.mu, positive=True),
+        earth_radius=o.number("earth_radius", defaults.earth_radius, positive=True),
+    )
+
+
+def platform_from_doc(doc: YamlDoc, default_name: str = "platform") -> Platform:
+    """Validate a parsed platform YAML document and build the :class:`Platform`."""
+    f = Fields(doc)
+    f.reject_unknown(
+        {"name", "kind", "planar", "description", "sources", "rigid_body", "thrusters", "limits", "hydro", "orbit"}
+    )
+    name = f.string("name", default_name)
+    kind = f.string("kind")
+    if kind not in KINDS:
+        raise f.error("kind", f"unknown kind '{kind}' (expected one of: {', '.join(KINDS)})")
+    planar = f.boolean("planar", False)
+    description = f.string("description", "")
+    sources = tuple(f.string_list("sources", []))
+    rb = _rigid_body(f)
+    thr = _thrusters(f, planar)
+    lim = f.sub("limits")
+    lim.reject_unknown({"U", "D"})
+    U = _box(lim, "U")
+    D = _box(lim, "D")
+    hydro = None
+    if kind == "underwater":
+        hydro = _hydro(f, rb.mass)
+    elif f.has("hydro"):
+        raise f.error("hydro", "a space platform has no hydrodynamic block")
+    orbit = None
+    if f.has("orbit"):
+        if kind != "space":
+            raise f.error("orbit", "only space platforms have an orbit block")
+        orbit = _orbit(f)
+    G = thr.allocation_matrix()
+    return Platform(
+        name=name,
+        kind=kind,
+        rigid_body=rb,
+        thrusters=thr,
+        G=G,
+        U=U,
+        D=D,
+        planar=planar,
+        hydro=hydro,
+        orbit=orbit,
+        description=description.strip(),
+        sources=sources,
+        file=doc.file,
+    )

@@ -1,0 +1,96 @@
+"""Thruster allocation: exact for feasible wrenches, saturating (and saying so) otherwise."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from spaceval.control.allocation import ThrusterAllocator
+from spaceval.platforms import load_platform
+
+NAMES = ["atmos", "cubesat", "bluerov2_heavy"]
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_feasible_wrenches_met_exactly(name: str) -> None:
+    p = load_platform(name)
+    al = ThrusterAllocator.from_platform(p)
+    rng = np.random.default_rng(3)
+    lo, hi = p.thrusters.min, p.thrusters.max
+    ax = list(p.wrench_axes)
+    for _ in range(150):
+        mu = rng.uniform(lo, hi)
+        if rng.random() < 0.3:  # push some onto the boundary
+            mu = np.where(rng.random(mu.size) < 0.5, lo, hi)
+        w = p.G @ mu
+        r = al.allocate(w)
+        assert not r.saturated
+        assert np.all(r.forces >= lo - 1e-12) and np.all(r.forces <= hi + 1e-12)
+        assert np.allclose(r.achieved, p.G @ r.forces, atol=0, rtol=0)
+        assert np.max(np.abs(r.achieved[ax] - w[ax])) <= 1e-9
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_min_norm_not_beaten_by_the_generating_forces(name: str) -> None:
+    p = load_platform(name)
+    al = ThrusterAllocator.from_platform(p)
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        mu = rng.uniform(p.thrusters.min, p.thrusters.max)
+        r = al.allocate(p.G @ mu)
+        assert np.linalg.norm(r.forces) <= np.linalg.norm(mu) + 1e-9
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_infeasible_wrenches_saturate(name: str) -> None:
+    p = load_platform(name)
+    al = ThrusterAllocator.from_platform(p)
+    rng = np.random.default_rng(4)
+    lo, hi = p.thrusters.min, p.thrusters.max
+    ax = list(p.wrench_axes)
+    n_sat = 0
+    for _ in range(60):
+        w = p.G @ rng.uniform(lo, hi) * 4.0
+        r = al.allocate(w)
+        assert np.all(r.forces >= lo - 1e-12) and np.all(r.forces <= hi + 1e-12)
+        assert np.allclose(r.achieved, p.G @ r.forces)
+        assert r.saturated == (not al.is_feasible(w))
+        if r.saturated:
+            n_sat += 1
+            assert np.linalg.norm(r.error[ax]) > 0
+            # the saturated result is not worse (weighted L1) than simply clipping the pseudo-inverse
+            mu_clip = np.clip(np.linalg.pinv(p.G[ax]) @ w[ax], lo, hi)
+            assert np.abs(r.error[ax]).sum() <= np.abs(p.G[ax] @ mu_clip - w[ax]).sum() + 1e-7
+    assert n_sat > 30
+
+
+def test_single_axis_saturation_value() -> None:
+    p = load_platform("atmos")
+    al = ThrusterAllocator.from_platform(p)
+    r = al.allocate(np.array([5.0, 0, 0, 0, 0, 0]))
+    assert r.saturated
+    assert r.achieved[0] == pytest.approx(2 * 0.7167, abs=1e-7)
+    assert abs(r.achieved[1]) < 1e-7 and abs(r.achieved[5]) < 1e-7
+
+
+def test_planar_ignores_uncontrolled_axes() -> None:
+    p = load_platform("atmos")
+    al = ThrusterAllocator.from_platform(p)
+    r = al.allocate(np.array([0.5, -0.3, 7.0, 1.0, 1.0, 0.1]))
+    assert not r.saturated
+    assert np.allclose(r.achieved[[0, 1, 5]], [0.5, -0.3, 0.1], atol=1e-12)
+
+
+def test_fast_enough_for_a_plant_loop() -> None:
+    import time
+
+    p = load_platform("bluerov2_heavy")
+    al = ThrusterAllocator.from_platform(p)
+    rng = np.random.default_rng(0)
+    W = [p.G @ rng.uniform(p.thrusters.min, p.thrusters.max) for _ in range(200)]
+    al.allocate(W[0])
+    t = time.perf_counter()
+    for w in W:
+        al.allocate(w)
+    per_call = (time.perf_counter() - t) / len(W)
+    assert per_call < 5e-3  # loose; real numbers in benchmarks/bench_envelope.py

@@ -1,0 +1,192 @@
+"""`spaceval spec check|robustness` on the shipped missions, and the bad-input catalogue (exit 2, one line)."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from spaceval.cli import main
+from spaceval.trajectory import write_trajectory
+
+ROOT = Path(__file__).resolve().parents[1]
+PLANAR = ROOT / "missions" / "planar.yaml"
+INSPECTION = ROOT / "missions" / "inspection3d.yaml"
+
+
+def run(capsys, *argv: str) -> tuple[int, str, str]:
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.mark.parametrize("mission", [PLANAR, INSPECTION])
+def test_spec_check_json(capsys, mission: Path) -> None:
+    code, out, err = run(capsys, "spec", "check", str(mission), "--json")
+    assert code == 0, err
+    data = json.loads(out)
+    assert {"formula", "horizon", "regions"} <= data.keys()
+    assert data["horizon"] == {"planar": 75.0, "inspection3d": 90.0}[data["mission"]]
+    names = {r["name"] for r in data["regions"]}
+    assert names >= {"X0"}
+
+
+def test_spec_check_text_shows_full_spec(capsys) -> None:
+    code, out, _ = run(capsys, "spec", "check", str(PLANAR))
+    assert code == 0
+    assert "in(X0) & F[20,25] in(A) & F[0,37] in(B) & (G[50,55] in(C1) | G[50,55] in(C2)) & F[75,75] in(Xf)" in out
+
+
+def planar_trajectory(path: Path, *, miss_a: bool = False) -> Path:
+    """Piecewise-linear waypoints through the region centres at the right times (rho = 0.25 by hand)."""
+    wp = [  # t, x, y, yaw
+        (0, 1.5, 0.0, 0.0), (10, 2.0, 0.5, -math.pi / 2), (20, 2.25, -0.5, -math.pi / 2),
+        (25, 2.25, -0.5, -math.pi / 2), (50, 3.0, 0.5, math.pi / 2), (55, 3.0, 0.5, math.pi / 2),
+        (75, 4.0, 0.0, 0.0),
+    ]
+    if miss_a:
+        wp[2] = (20, 2.25, 0.4, -math.pi / 2)
+        wp[3] = (25, 2.25, 0.4, -math.pi / 2)
+    w = np.array(wp, dtype=float)
+    t = np.arange(0, 75.0001, 0.1)
+    cols = {n: np.interp(t, w[:, 0], w[:, i + 1]) for i, n in enumerate(["x", "y", "yaw"])}
+    write_trajectory(path, t, cols)
+    return path
+
+
+def test_spec_robustness_on_a_satisfying_trajectory(capsys, tmp_path: Path) -> None:
+    traj = planar_trajectory(tmp_path / "ok.csv")
+    code, out, err = run(capsys, "spec", "robustness", str(PLANAR), "--trajectory", str(traj), "--json")
+    assert code == 0, err
+    data = json.loads(out)
+    assert data["satisfied"] is True
+    assert data["rho"] == pytest.approx(0.25, abs=1e-9)  # capped by the half-widths at the centres
+    assert set(data["critical"]) >= {"formula", "time", "value"}
+    code, out, _ = run(capsys, "spec", "robustness", str(PLANAR), "--trajectory", str(traj))
+    assert "satisfied" in out and "decided by" in out
+
+
+def test_spec_robustness_on_a_violating_trajectory_names_the_culprit(capsys, tmp_path: Path) -> None:
+    traj = planar_trajectory(tmp_path / "bad.csv", miss_a=True)
+    code, out, _ = run(capsys, "spec", "robustness", str(PLANAR), "--trajectory", str(traj), "--json")
+    assert code == 0
+    data = json.loads(out)
+    assert data["satisfied"] is False
+    assert data["rho"] == pytest.approx(-0.65, abs=1e-6)  # y = 0.4 vs A's upper face y <= -0.25
+    assert data["critical"]["formula"] == "in(A)"
+    assert data["critical"]["face"].startswith("y <=")
+
+
+MISSION_OK = PLANAR.read_text()
+
+
+def _bad_mission(tmp_path: Path, text: str) -> str:
+    p = tmp_path / "m.yaml"
+    p.write_text(text)
+    return str(p)
+
+
+@pytest.mark.parametrize(
+    ("edit", "fragments"),
+    [
+        (lambda s: s.replace("F[20,25] in(A)", "F[20,25] in(Q)"), ["unknown region 'Q'", "field formula"]),
+        (lambda s: s.replace("F[20,25] in(A)", "F[20,25] speed >= 1"), ["unknown dimension 'speed'"]),
+        (lambda s: s.replace("F[20,25]", "F[25,20]"), ["lower bound > upper bound", "column 2"]),
+        (lambda s: s.replace("F[20,25]", "F[-2,25]"), ["negative bound"]),
+        (lambda s: s.replace("(G[50,55]", "((G[50,55]"), ["never closed"]),
+        (lambda s: s.replace("formula: F[20,25]", "formula: ''\nx_: F[20,25]"), ["unknown field"]),
+        (lambda s: s.replace("formula: F[20,25] in(A) & F[0,37] in(B) & (G[50,55] in(C1) | G[50,55] in(C2))",
+                             "formula: '   '"), ["expected a non-empty string", "field formula"]),
+        (lambda s: s.replace("widths: [0.5, 0.5, pi/4], label: A", "widths: [0.5, -0.5, pi/4], label: A"),
+         ["field regions.A.widths[1]", "width must be positive"]),
+        (lambda s: s.replace("widths: [0.5, 0.5, pi/4], label: A", "widths: [0.5, 0, pi/4], label: A"),
+         ["width must be positive"]),
+        (lambda s: s.replace("horizon: 75", "horizon: [75]"), ["field horizon", "expected a number"]),
+        (lambda s: s.replace("horizon: 75", "horizon: seventy"), ["field horizon"]),
+        (lambda s: s.replace("dt: 1.5", "dt: 1.7"), ["not a whole number of knot steps"]),
+        (lambda s: s.replace("horizon: 75          # t_f [s] (paper)\n", ""), ["field horizon", "missing required field"]),
+        (lambda s: s.replace("regions:\n", "regions:\n  bad: [1, 2\n"), ["YAML syntax error"]),
+        (lambda s: s.replace("initial: X0", "initial: X9"), ["unknown region 'X9'", "field initial"]),
+        (lambda s: s.replace("space: atmos", "space: 3"), ["field platforms.space"]),
+        (lambda s: s.replace("dimensions: [x, y, yaw]", "dimensions: [x, y, heading]"), ["unknown pose dimension"]),
+        (lambda s: s.replace("mode: weighted", "") + "  mode: sometimes\n", ["unknown mode 'sometimes'"]),
+    ],
+)
+def test_bad_mission_gives_exit_2_and_one_line(capsys, tmp_path: Path, edit, fragments) -> None:
+    text = edit(MISSION_OK)
+    assert text != MISSION_OK
+    code, out, err = run(capsys, "spec", "check", _bad_mission(tmp_path, text))
+    assert code == 2
+    assert out == ""
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("spaceval: error: "), err
+    assert "Traceback" not in err
+    for frag in fragments:
+        assert frag in err, err
+    assert "m.yaml" in err
+
+
+def test_yaml_error_names_its_line(capsys, tmp_path: Path) -> None:
+    text = MISSION_OK.replace("regions:\n", "regions:\n  bad: [1, 2\n")
+    line = text.splitlines().index("  bad: [1, 2") + 1
+    code, _, err = run(capsys, "spec", "check", _bad_mission(tmp_path, text))
+    assert code == 2
+    assert f"line {line})" in err or f"m.yaml:{line}:" in err, err
+
+
+def test_field_error_names_its_line(capsys, tmp_path: Path) -> None:
+    text = MISSION_OK.replace("widths: [0.5, 0.5, pi/4], label: A", "widths: [0.5, -0.5, pi/4], label: A")
+    line = next(i for i, s in enumerate(text.splitlines(), 1) if "-0.5, pi/4], label: A" in s)
+    code, _, err = run(capsys, "spec", "check", _bad_mission(tmp_path, text))
+    assert code == 2 and f"m.yaml:{line}:" in err
+
+
+def test_interval_past_horizon_is_a_warning(capsys, tmp_path: Path) -> None:
+    text = MISSION_OK.replace("F[0,37] in(B)", "F[0,80] in(B)")
+    code, _, err = run(capsys, "spec", "check", _bad_mission(tmp_path, text))
+    assert code == 0
+    assert "warning" in err and "past the mission horizon" in err
+
+
+def test_missing_mission_file(capsys, tmp_path: Path) -> None:
+    code, _, err = run(capsys, "spec", "check", str(tmp_path / "nope.yaml"))
+    assert code == 2 and "file not found" in err
+
+
+@pytest.mark.parametrize(
+    ("csv", "fragment"),
+    [
+        ("t,x,y\n0,1,0\n1,1,0\n", "missing column 'yaw'"),
+        ("x,y,yaw\n0,1,0\n", "no 't' column"),
+        ("t,x,y,yaw\n0,1,0,0\n0,1,0,0\n", "time is not increasing"),
+        ("t,x,y,yaw\n0,1,0,0\n1,nan,0,0\n", "NaN"),
+        ("t,x,y,yaw\n0,1,0,0\n1,abc,0,0\n", "'abc' is not a number"),
+        ("t,x,y,yaw\n0,1,0\n", "expected 4 values, got 3"),
+        ("", "empty"),
+    ],
+)
+def test_bad_trajectory_csv(capsys, tmp_path: Path, csv: str, fragment: str) -> None:
+    p = tmp_path / "traj.csv"
+    p.write_text(csv)
+    code, out, err = run(capsys, "spec", "robustness", str(PLANAR), "--trajectory", str(p))
+    assert code == 2 and out == ""
+    assert fragment in err and "traj.csv" in err, err
+    assert len(err.strip().splitlines()) == 1
+
+
+def test_short_trajectory_warns(capsys, tmp_path: Path) -> None:
+    p = tmp_path / "short.csv"
+    write_trajectory(p, np.array([0.0, 1.0]), {"x": np.array([1.5, 1.5]), "y": np.zeros(2), "yaw": np.zeros(2)})
+    code, out, _ = run(capsys, "spec", "robustness", str(PLANAR), "--trajectory", str(p), "--json")
+    assert code == 0 and "warning" in json.loads(out)
+
+
+def test_help_on_every_subcommand(capsys) -> None:
+    for argv in (["--help"], ["spec", "--help"], ["spec", "check", "--help"], ["spec", "robustness", "--help"]):
+        with pytest.raises(SystemExit) as ei:
+            main(argv)
+        assert ei.value.code == 0
+        assert "usage" in capsys.readouterr().out
