@@ -18,7 +18,6 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import median_time, report  # noqa: E402
-
 from spaceval.mission import load_mission  # noqa: E402
 from spaceval.spec import Signal, robustness  # noqa: E402
 from spaceval.spec.formula import And, Eventually, Formula, InRegion, Not, Or  # noqa: E402
