@@ -1,0 +1,134 @@
+"""Metrics of a closed-loop run against its plan, and the validation verdict (paper §VI–VII).
+
+δ_φ, the maximal spatial deviation
+----------------------------------
+``δ_φ = max_t max_d |s_d(t) − s*_d(t)|`` over the pose dimensions ``d`` that the formula's predicates
+use (positions in metres, angles in radians, angle differences on the circle), with the plan ``s*``
+interpolated to the executed sample times. This is the L∞ deviation, chosen because every region
+predicate's robustness ``min_i (b_i − H_i s)`` has unit rows of ``H`` and so changes by at most the L∞
+deviation; min and max preserve that bound, so on a common time grid
+``|ρ_φ(exec) − ρ_φ(plan)| ≤ δ_φ``: ``δ_φ < ρ_φ(plan)`` *guarantees* that the executed trajectory
+satisfies φ. (The paper's figures show the same comparison, δ ≤ ρ.) Linear predicates with general
+coefficients scale the bound by ``‖a‖₁``; :func:`deviation` reports the per-dimension maxima too.
+
+Disturbance check
+-----------------
+Per axis j, the estimate ``d̂_j(t)`` is inside ``α·D`` when ``|d̂_j(t)| ≤ α·D̄_j``; reported with the
+fraction of time inside and the first exceedance time.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from spaceval.spec.formula import ANGLE_DIMS
+
+AXES = ("Fx", "Fy", "Fz", "tx", "ty", "tz")
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    return np.mod(a + np.pi, 2 * np.pi) - np.pi
+
+
+def interpolate_plan(t_plan: np.ndarray, values: np.ndarray, t: np.ndarray, angle: bool) -> np.ndarray:
+    """Plan values at times ``t`` (linear; angles unwrapped first so interpolation takes the short way).
+
+    Times outside the plan are clamped to its first and last knot.
+    """
+    v = np.unwrap(values) if angle else values
+    return np.interp(np.clip(t, t_plan[0], t_plan[-1]), t_plan, v)
+
+
+@dataclass(frozen=True)
+class Deviation:
+    delta: float  # δ_φ: max over time of the L∞ deviation over ``dims`` [m or rad]
+    time: float  # when it is reached [s]
+    dim: str  # which dimension sets it
+    per_dim: dict[str, float]  # max |deviation| per dimension
+    series: np.ndarray  # L∞ deviation at every executed sample
+
+    def as_dict(self) -> dict:
+        return {"delta": self.delta, "time": self.time, "dim": self.dim, "per_dim": self.per_dim}
+
+
+def deviation(
+    t: np.ndarray,
+    executed: dict[str, np.ndarray],
+    t_plan: np.ndarray,
+    plan: dict[str, np.ndarray],
+    dims: Sequence[str],
+) -> Deviation:
+    """δ_φ of an executed trajectory against the plan over ``dims`` (see the module docstring)."""
+    if not dims:
+        raise ValueError("deviation needs at least one dimension")
+    rows = []
+    for d in dims:
+        ref = interpolate_plan(np.asarray(t_plan), np.asarray(plan[d]), np.asarray(t), d in ANGLE_DIMS)
+        diff = np.asarray(executed[d]) - ref
+        if d in ANGLE_DIMS:
+            diff = _wrap(diff)
+        rows.append(np.abs(diff))
+    dev = np.vstack(rows)
+    series = dev.max(axis=0)
+    k = int(np.argmax(series))
+    return Deviation(
+        delta=float(series[k]), time=float(t[k]), dim=dims[int(np.argmax(dev[:, k]))],
+        per_dim={d: float(dev[i].max()) for i, d in enumerate(dims)}, series=series,
+    )
+
+
+@dataclass(frozen=True)
+class DisturbanceCheck:
+    within_bounds: bool  # every axis inside α·D̄ at every sample
+    first_exceedance_s: float | None  # earliest time any axis leaves α·D (None if never)
+    first_exceedance_axis: str | None
+    fraction_inside: dict[str, float]  # per axis, fraction of samples inside
+    peak_ratio: dict[str, float]  # per axis, max |d̂_j| / (α D̄_j)
+    bound: np.ndarray  # α·D̄ per axis
+
+    def as_dict(self) -> dict:
+        return {"within_bounds": self.within_bounds, "first_exceedance_s": self.first_exceedance_s,
+                "first_exceedance_axis": self.first_exceedance_axis, "fraction_inside": self.fraction_inside,
+                "peak_ratio": self.peak_ratio, "bound": self.bound.tolist()}
+
+
+def disturbance_check(
+    t: np.ndarray, d_hat: np.ndarray, d_bar: np.ndarray, alpha: float, axes: Sequence[str] = AXES,
+    t_start: float | None = None,
+) -> DisturbanceCheck:
+    """Compare estimates ``d_hat`` (n × m) with the box ``α·[−D̄, D̄]`` axis by axis.
+
+    ``t_start`` (optional) ignores samples before it, e.g. the EKF's convergence transient; the report
+    says what was checked, the caller decides and records it.
+    """
+    t = np.asarray(t, float)
+    d_hat = np.atleast_2d(np.asarray(d_hat, float))
+    bound = alpha * np.asarray(d_bar, float)
+    if d_hat.shape[1] != bound.size:
+        raise ValueError(f"estimates have {d_hat.shape[1]} axes, the bound {bound.size}")
+    mask = np.ones(t.size, bool) if t_start is None else t >= t_start
+    tt, dd = t[mask], d_hat[mask]
+    inside = np.abs(dd) <= bound[None, :] * (1 + 1e-12)
+    all_in = inside.all(axis=1)
+    first = None
+    first_axis = None
+    if not all_in.all():
+        k = int(np.argmax(~all_in))
+        first = float(tt[k])
+        j = int(np.argmax(np.abs(dd[k]) / np.where(bound > 0, bound, np.inf)))
+        first_axis = axes[j]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(bound > 0, np.abs(dd).max(axis=0, initial=0.0) / bound, np.inf)
+    return DisturbanceCheck(
+        within_bounds=bool(all_in.all()), first_exceedance_s=first, first_exceedance_axis=first_axis,
+        fraction_inside={a: float(inside[:, j].mean()) if inside.size else 1.0 for j, a in enumerate(axes)},
+        peak_ratio={a: float(ratio[j]) for j, a in enumerate(axes)}, bound=bound,
+    )
+
+
+def verdict(satisfied: bool, disturbances: DisturbanceCheck) -> str:
+    """``PASS`` iff the run satisfied its specification and its estimated disturbances stayed within α·D."""
+    return "PASS" if satisfied and disturbances.within_bounds else "FAIL"
