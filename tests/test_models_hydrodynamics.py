@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from spaceval.models.backend import ConstMatrix
 from spaceval.models.hydrodynamics import (
     UnderwaterModel,
     coriolis_c,
@@ -12,7 +13,6 @@ from spaceval.models.hydrodynamics import (
     rigid_body_mass_matrix,
     skew,
 )
-from spaceval.models.backend import ConstMatrix
 from spaceval.models.integrators import compiled_rk4_step, rk4_step, rollout
 from spaceval.models.params import HydroParams, RigidBodyParams
 from spaceval.models.quaternion import quat_from_euler, quat_to_euler, rotate

@@ -6,6 +6,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from spaceval.models.backend import CompiledFunction
 from spaceval.models.hydrodynamics import UnderwaterModel
 from spaceval.models.integrators import casadi_rk4_step, rk4_step
 from spaceval.models.params import HydroParams, OrbitParams, RigidBodyParams
@@ -116,3 +117,15 @@ def test_casadi_jacobian_matches_finite_difference() -> None:
     h = 1e-6
     J_fd = np.stack([(model.xdot(x + h * e, u) - model.xdot(x - h * e, u)) / (2 * h) for e in np.eye(13)], axis=1)
     assert np.allclose(J, J_fd, rtol=1e-6, atol=1e-6)
+
+
+def test_compiled_function_fallback_without_buffer() -> None:
+    """The plain-call fallback of CompiledFunction gives the same (column-major-correct) results."""
+    model = MODELS["uw_current"]
+    x = random_states(1, seed=11)[0]
+    for name in ("C", "xdot"):
+        fast = CompiledFunction(model.casadi_function(name))
+        args = (x,) if name == "C" else (x, np.ones(6), None)
+        ref = fast(*args)
+        fast._trigger = None
+        assert close(fast(*(a if a is not None else np.zeros(6) for a in args)), ref)

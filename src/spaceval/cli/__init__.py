@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 import warnings
 
@@ -39,22 +40,42 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _format_warning(message, category, filename, lineno, line=None) -> str:  # noqa: ANN001
-    return f"spaceval: warning: {message}\n"
-
-
 def main(argv: list[str] | None = None) -> int:
+    """Run the CLI; returns the exit code (0 success, 2 bad input or solver failure, 130 interrupted).
+
+    Warnings raised while a command runs (e.g. an interval past the mission horizon) are printed as
+    ``spaceval: warning: ...`` lines on stderr.
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
-    warnings.formatwarning = _format_warning
-    try:
-        return int(args.func(args) or 0)
-    except SpacevalError as exc:
-        print(f"spaceval: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("spaceval: interrupted", file=sys.stderr)
-        return 130
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            code = int(args.func(args) or 0)
+        except SpacevalError as exc:
+            code = 2
+            _flush_warnings(caught)
+            print(f"spaceval: error: {exc}", file=sys.stderr)
+            return code
+        except KeyboardInterrupt:
+            print("spaceval: interrupted", file=sys.stderr)
+            return 130
+        except BrokenPipeError:  # output piped into e.g. `head`: stop quietly
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+            return 0
+    _flush_warnings(caught)
+    return code
+
+
+def _flush_warnings(caught: list[warnings.WarningMessage]) -> None:
+    seen = set()
+    for w in caught:
+        if issubclass(w.category, (DeprecationWarning, PendingDeprecationWarning)):
+            continue
+        text = str(w.message)
+        if text not in seen:
+            seen.add(text)
+            print(f"spaceval: warning: {text}", file=sys.stderr)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -23,11 +23,10 @@ Planar platforms control (Fx, Fy, τz) only: the other components of the request
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from dataclasses import dataclass
-
 import os
 import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import linprog

@@ -20,7 +20,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from spaceval.models.backend import ConstMatrix, join_backend, split
+from spaceval.models.backend import CompiledFunction, ConstMatrix, join_backend, split
 from spaceval.models.control_affine import NU, NX, ControlAffineModel
 
 
@@ -41,6 +41,7 @@ class FeedbackEquivalence:
         self.T = underwater.mass_matrix @ space.mass_matrix_inv
         self._T = ConstMatrix(self.T)
         self._fn: dict[str, ca.Function] = {}
+        self._compiled: CompiledFunction | None = None
 
     def __call__(self, x: Any, u: Any) -> Any:
         """Underwater body wrench [N, N·m] that makes M_uw follow M_sp driven by ``u``.
@@ -62,6 +63,12 @@ class FeedbackEquivalence:
             x, u = sym.sym("x", NX), sym.sym("u", NU)
             self._fn[key] = ca.Function("u_sp_to_uw", [x, u], [self(x, u)], ["x", "u"], ["u_uw"])
         return self._fn[key]
+
+    def compiled(self) -> CompiledFunction:
+        """Fast numeric single-state law ``(x, u) -> u_uw`` (compiled SX behind a buffer, ≈1 µs)."""
+        if self._compiled is None:
+            self._compiled = CompiledFunction(self.casadi_function())
+        return self._compiled
 
 
 def feedback_equivalence_pinv(space: ControlAffineModel, underwater: ControlAffineModel, x: np.ndarray,

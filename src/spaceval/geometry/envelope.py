@@ -21,6 +21,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
 from spaceval.geometry.polytope import Polytope, chebyshev_center, inscribed_radius
 from spaceval.geometry.shapes import SHAPES, inscribed_shape
 from spaceval.geometry.zonotope import Zonotope, ZonotopeHRep

@@ -93,25 +93,13 @@ def alpha_max(u: np.ndarray, H: np.ndarray, b: np.ndarray, K: np.ndarray, D_bar:
 def rotation_matrix(q: Any) -> Any:
     """R(q) for a quaternion ``q = [qw, qx, qy, qz]`` (Hamilton, body → world), NumPy or CasADi.
 
-    The quaternion is normalised first.
+    The quaternion is normalised first; the formula is the models' (:mod:`spaceval.models.quaternion`).
     """
+    from spaceval.models.quaternion import quat_normalize, quat_to_rotmat
+
     if _is_casadi(q):
-        qv = q / ca.norm_2(q)
-        w, x, y, z = qv[0], qv[1], qv[2], qv[3]
-        return ca.vertcat(
-            ca.horzcat(1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
-            ca.horzcat(2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
-            ca.horzcat(2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)),
-        )
-    qv = np.asarray(q, dtype=float)
-    w, x, y, z = qv / np.linalg.norm(qv)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
+        return quat_to_rotmat(quat_normalize(ca.SX(q) if isinstance(q, ca.DM) else q))
+    return np.asarray(quat_to_rotmat(quat_normalize(np.asarray(q, dtype=float))), dtype=float)
 
 
 def disturbance_map(q: Any) -> Any:

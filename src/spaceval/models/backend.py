@@ -278,6 +278,8 @@ class CompiledFunction:
         self._out_shapes = [fn.size_out(i) for i in range(fn.n_out())]
         self._ins = [np.zeros(s[0] * s[1]) for s in self._in_shapes]
         self._outs = [np.zeros(s[0] * s[1]) for s in self._out_shapes]
+        self._in_col = [s[1] == 1 for s in self._in_shapes]
+        self._single_col = len(self._out_shapes) == 1 and self._out_shapes[0][1] == 1
         self._trigger = None
         if hasattr(fn, "buffer"):
             buf, trigger = fn.buffer()
@@ -293,13 +295,16 @@ class CompiledFunction:
             res = res if isinstance(res, tuple) else (res,)
             outs = [np.asarray(r, dtype=float).ravel(order="F") for r in res]
         else:
-            for a, v in zip(self._ins, args, strict=True):
+            for a, v, col in zip(self._ins, args, self._in_col, strict=True):
                 if v is None:
                     a.fill(0.0)
+                elif col:
+                    a[:] = v
                 else:
-                    # CasADi stores matrices column-major
-                    a[:] = np.ravel(v, order="F")
+                    a[:] = np.ravel(v, order="F")  # CasADi stores matrices column-major
             self._trigger()
+            if self._single_col:
+                return self._outs[0].copy()
             outs = [a.copy() for a in self._outs]
-        shaped = [o.reshape(-1) if s[1] == 1 else o.reshape(s, order="F") for o, s in zip(outs, self._out_shapes, strict=True)]
+        shaped = [o if s[1] == 1 else o.reshape(s, order="F") for o, s in zip(outs, self._out_shapes, strict=True)]
         return shaped[0] if len(shaped) == 1 else tuple(shaped)

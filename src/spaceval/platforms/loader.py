@@ -25,10 +25,9 @@ Schema (SI units, FLU body frame; see the shipped files for commented examples):
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -89,7 +88,6 @@ class Platform:
     description: str = ""
     sources: tuple[str, ...] = ()
     file: str = ""
-    extra: dict[str, Any] = field(default_factory=dict)
 
     @property
     def wrench_axes(self) -> tuple[int, ...]:
