@@ -166,3 +166,24 @@ def quat_angle_between(a: Any, b: Any) -> Any:
     if be is CASADI:
         return 2.0 * ca.acos(ca.fmin(1.0, ca.fabs(d)))
     return 2.0 * np.arccos(np.minimum(1.0, np.abs(d)))
+
+
+def quat_exp(rotvec: np.ndarray) -> np.ndarray:
+    """Unit quaternion of the rotation vector ``rotvec`` [rad] (axis × angle), NumPy ``(..., 3)``."""
+    r = np.asarray(rotvec, dtype=float)
+    angle = np.linalg.norm(r, axis=-1, keepdims=True)
+    half = 0.5 * angle
+    # sin(a/2)/a -> 1/2 as a -> 0 (Taylor to avoid 0/0)
+    k = np.where(angle > 1e-8, np.sin(half) / np.where(angle > 1e-8, angle, 1.0), 0.5 - angle**2 / 48.0)
+    return np.concatenate([np.cos(half), k * r], axis=-1)
+
+
+def quat_log(q: np.ndarray) -> np.ndarray:
+    """Rotation vector [rad] of a unit quaternion (the shorter rotation: angle in [0, π]), ``(..., 3)``."""
+    qa = np.asarray(quat_canonical(q), dtype=float)
+    w = np.clip(qa[..., :1], -1.0, 1.0)
+    v = qa[..., 1:]
+    s = np.linalg.norm(v, axis=-1, keepdims=True)
+    angle = 2.0 * np.arctan2(s, w)
+    k = np.where(s > 1e-12, angle / np.where(s > 1e-12, s, 1.0), 2.0 / np.maximum(w, 1e-300))
+    return k * v
