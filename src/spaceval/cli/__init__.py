@@ -18,6 +18,8 @@ from spaceval.errors import SpacevalError
 # Subcommand modules, in the order of the pipeline. Add one line per new command module.
 COMMAND_MODULES = [
     "spaceval.cli.spec_cmd",
+    "spaceval.cli.plan_cmd",
+    "spaceval.cli.map_cmd",
     "spaceval.cli.platform_cmd",
     "spaceval.cli.envelope_cmd",
 ]

@@ -1,0 +1,72 @@
+"""``spaceval map DIR``: re-time a written space plan for the underwater robot (paper eq. 15)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from spaceval.cli.output import print_json
+from spaceval.errors import SpacevalError
+from spaceval.mapping.io import map_plan, write_mapping
+from spaceval.mission import load_mission
+from spaceval.planning.plan_io import read_plan
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("map", help="time-scale a plan for the underwater robot at equal α (eq. 15)",
+                       description="Find the smallest underwater time step whose inputs fit U_uw ⊖ α*·K·D_uw "
+                                   "along the space plan's poses; write DIR/underwater_plan.csv, "
+                                   "underwater_plan.npz and mapping.json.")
+    p.add_argument("plan_dir", metavar="DIR", help="directory written by `spaceval plan`")
+    p.add_argument("--mission", metavar="MISSION", help="mission file (default: the one the plan records)")
+    p.add_argument("--platform", metavar="NAME", help="underwater platform (default: the mission's)")
+    p.add_argument("--json", action="store_true", help="print mapping.json")
+    p.set_defaults(func=cmd_map)
+
+
+def mission_of(plan_dir: Path, override: str | None) -> str:
+    if override:
+        return override
+    summary = plan_dir / "summary.json"
+    try:
+        data = json.loads(summary.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise SpacevalError("no summary.json: is this a directory written by `spaceval plan`?",
+                            where=str(plan_dir)) from None
+    except json.JSONDecodeError as exc:
+        raise SpacevalError(f"summary.json is not valid JSON ({exc.msg}, line {exc.lineno})",
+                            where=str(summary)) from None
+    f = data.get("mission_file")
+    if not f:
+        raise SpacevalError("the plan does not record its mission file: pass --mission", where=str(summary))
+    return str(f)
+
+
+def cmd_map(args: argparse.Namespace) -> int:
+    d = Path(args.plan_dir)
+    if not d.is_dir():
+        raise SpacevalError("not a directory", where=str(d))
+    mission = load_mission(mission_of(d, args.mission))
+    plan = read_plan(d)
+    m = map_plan(mission, plan.pose(), plan.velocity(), plan.dt, plan.alpha, plan.rho, args.platform)
+    write_mapping(m, d)
+    s = m.summary()
+    if args.json:
+        print_json(s)
+        return 0
+    rows = [
+        ("platform", s["platform"]),
+        ("dt", f"{s['dt_space']:g} s (space) -> {s['dt_underwater']:.4g} s (underwater)"),
+        ("t_f", f"{s['t_f_space']:g} s -> {s['t_f_underwater']:.4g} s  (speed-up {s['speedup']:.3f}x)"),
+        ("alpha", f"{s['alpha']:.6g} imposed, {s['alpha_underwater']:.6g} recomputed from the underwater inputs"),
+        ("rho", f"{s['rho_space']:.6g} (space), {s['rho_underwater']:.6g} (underwater, φ_uw)"),
+        ("phi_uw", s["formula_underwater"]),
+        ("binding", f"knot {s['binding']['knot']} (t = {s['binding']['t']:.4g} s), face {s['binding']['face']}"),
+        ("certified", "yes" if s["certified"] else "NO"),
+        ("output", str(d)),
+    ]
+    w = max(len(k) for k, _ in rows)
+    for k, v in rows:
+        print(f"{k:<{w}}  {v}")
+    return 0

@@ -1,0 +1,112 @@
+"""Map a written space plan (``plan.npz``) to the underwater robot and write the underwater plan files.
+
+Files in the plan directory: ``underwater_plan.csv`` (one row per underwater knot: ``t``; pose ``x y z``
+[m, W], ``roll pitch yaw`` [rad]; quaternion ``qw qx qy qz``; body velocities ``vx vy vz`` [m/s] and
+rates ``wx wy wz`` [rad/s]; body wrench ``Fx Fy Fz tx ty tz`` applied from that knot, zero on the last
+row), ``underwater_plan.npz`` and ``mapping.json``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from spaceval.cli.output import to_json
+from spaceval.errors import SpacevalError
+from spaceval.geometry import box_to_hrep
+from spaceval.mapping.time_scaling import TimeScaling, dynamics_residual, time_scale
+from spaceval.mission import Mission
+from spaceval.models.factory import nominal_model
+from spaceval.models.quaternion import quat_from_euler, quat_to_euler, rotate_inverse
+from spaceval.platforms import load_platform
+from spaceval.spec import Signal, robustness, scale_intervals, to_text
+from spaceval.spec.formula import POSE_DIMS
+from spaceval.trajectory import write_trajectory
+
+BODY_VEL = ("vx", "vy", "vz", "wx", "wy", "wz")
+WRENCH = ("Fx", "Fy", "Fz", "tx", "ty", "tz")
+
+
+@dataclass
+class Mapping:
+    scaling: TimeScaling
+    formula_underwater: str
+    rho_space: float
+    rho_underwater: float
+    dynamics_residual: float
+    platform: str
+
+    def summary(self) -> dict[str, Any]:
+        s = self.scaling
+        alpha_ok = abs(s.alpha_underwater - s.alpha) <= 0.01 * max(s.alpha, 1e-12)
+        rho_ok = abs(self.rho_underwater - self.rho_space) <= 1e-6
+        dyn_ok = self.dynamics_residual <= 1e-9
+        return {
+            "dt_space": s.dt_space, "dt_underwater": s.dt_underwater, "t_f_space": s.t_f_space,
+            "t_f_underwater": s.t_f_underwater, "speedup": s.speedup, "time_scale": s.scale, "alpha": s.alpha,
+            "alpha_underwater": s.alpha_underwater, "rho_space": self.rho_space,
+            "rho_underwater": self.rho_underwater, "formula_underwater": self.formula_underwater,
+            "platform": self.platform, "binding": {"knot": s.binding_knot, "t": float(s.t[s.binding_knot]),
+                                                   "face": s.binding_face},
+            "certification": {"alpha_within_1pct": alpha_ok, "rho_equal": rho_ok, "dynamics_residual":
+                              self.dynamics_residual, "dynamics_ok": dyn_ok},
+            "certified": alpha_ok and rho_ok and dyn_ok,
+        }
+
+
+def map_plan(mission: Mission, pose: np.ndarray, velocity: np.ndarray, dt: float, alpha: float,
+             rho_space: float, platform_name: str | None = None) -> Mapping:
+    """Eq. (15) for a space plan given by its knot poses (n, 6: x y z roll pitch yaw) and velocities
+    (n, 6: world velocity, Euler rates), knot spacing ``dt`` and robustness degree ``alpha``."""
+    platform = load_platform(platform_name or mission.underwater_platform)
+    if platform.kind != "underwater":
+        raise SpacevalError(f"platform '{platform.name}' is not an underwater platform")
+    model = nominal_model(platform)
+    H, b = box_to_hrep(*platform.U)
+    P = pose[:, :3]
+    Q = np.asarray(quat_from_euler(pose[:, 3:6]))
+    v_end_B = np.asarray(rotate_inverse(Q[-1], velocity[-1, :3]))
+    # Euler rates at the last knot -> body rates (zero for plans that end at rest, as both missions do)
+    end = np.concatenate([v_end_B, _euler_rates_to_body(pose[-1, 3:6], velocity[-1, 3:6])])
+    scaling = time_scale(dt, P, Q, model, H, b, platform.D_bar, alpha, end_twist=end)
+    phi_uw = scale_intervals(mission.spec, scaling.scale)
+    sig = Signal(scaling.t, {d: pose[:, i] for i, d in enumerate(POSE_DIMS)})
+    rho_uw = float(robustness(phi_uw, sig, mission.regions)[0])
+    return Mapping(scaling, to_text(phi_uw), rho_space, rho_uw,
+                   dynamics_residual(model, scaling.states, scaling.inputs, scaling.dt_underwater), platform.name)
+
+
+def _euler_rates_to_body(rpy: np.ndarray, rates: np.ndarray) -> np.ndarray:
+    """ω_B from ZYX Euler angles and their rates."""
+    r, p, _ = rpy
+    dr, dp, dy = rates
+    return np.array([dr - np.sin(p) * dy, np.cos(r) * dp + np.sin(r) * np.cos(p) * dy,
+                     -np.sin(r) * dp + np.cos(r) * np.cos(p) * dy])
+
+
+def write_mapping(m: Mapping, out_dir: str | Path) -> dict[str, Path]:
+    d = Path(out_dir)
+    s = m.scaling
+    n = s.t.size
+    u = np.vstack([s.inputs, np.zeros((1, 6))])
+    rpy = np.asarray(quat_to_euler(s.states[:, 3:7]))
+    rpy = np.unwrap(rpy, axis=0)
+    cols: dict[str, np.ndarray] = {}
+    for i, name in enumerate(("x", "y", "z")):
+        cols[name] = s.states[:, i]
+    for i, name in enumerate(("roll", "pitch", "yaw")):
+        cols[name] = rpy[:, i]
+    for i, name in enumerate(("qw", "qx", "qy", "qz")):
+        cols[name] = s.states[:, 3 + i]
+    for i, name in enumerate(BODY_VEL):
+        cols[name] = s.states[:, 7 + i]
+    for i, name in enumerate(WRENCH):
+        cols[name] = u[:, i]
+    paths = {"csv": d / "underwater_plan.csv", "npz": d / "underwater_plan.npz", "mapping": d / "mapping.json"}
+    write_trajectory(paths["csv"], s.t, cols)
+    np.savez(paths["npz"], t=s.t, states=s.states, inputs=u, dt=s.dt_underwater, alpha=s.alpha, n=n)
+    paths["mapping"].write_text(to_json(m.summary()) + "\n", encoding="utf-8")
+    return paths
