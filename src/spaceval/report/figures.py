@@ -1,0 +1,134 @@
+"""The paper's panels for one platform's run (Fig. 2–5): (b) planned and executed trajectory with the
+regions, (c) position with δ, (d) commanded force and torque with limits, (e) attitude, (f) estimated
+disturbances with ±α*·D.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.patches import Rectangle  # noqa: E402
+
+from spaceval.mission import Mission  # noqa: E402
+
+AXES = ("Fx", "Fy", "Fz", "τx", "τy", "τz")
+
+
+@dataclass
+class PanelData:
+    """Everything one platform's figure shows; arrays at the plant/controller rate unless noted."""
+
+    title: str
+    t: np.ndarray  # (n,) [s]
+    pos: np.ndarray  # (n, 3) executed position [m, W]
+    rpy: np.ndarray  # (n, 3) executed roll, pitch, yaw [rad]
+    plan_t: np.ndarray  # (k,) knot times [s]
+    plan_pos: np.ndarray  # (k, 3)
+    plan_rpy: np.ndarray  # (k, 3)
+    t_cmd: np.ndarray  # (m,) controller times [s]
+    wrench: np.ndarray  # (m, 6) commanded body wrench [N, N·m]
+    u_bar: np.ndarray  # (6,) |U| half-widths
+    u_tight: np.ndarray  # (m, 6) attitude-dependent half-widths of U ⊖ α*·K(x)·D at t_cmd
+    t_est: np.ndarray  # (e,) estimator times [s]
+    d_hat: np.ndarray  # (e, 6) disturbance estimate [F_d (W), τ_d (B)]
+    d_bound: np.ndarray  # (6,) α*·D̄
+    delta: np.ndarray  # (n,) L∞ deviation from the plan
+    rho: float  # the plan's ρ
+    axes_used: tuple[int, ...] = (0, 1, 2, 3, 4, 5)
+    notes: list[str] = field(default_factory=list)
+
+
+def _regions(ax, mission: Mission, i: int, j: int) -> None:
+    names = ("x", "y", "z")
+    di, dj = names[i], names[j]
+    for r in mission.regions.values():
+        if di not in r.dims or dj not in r.dims:
+            continue
+        a, b = r.dims.index(di), r.dims.index(dj)
+        color = r.color or "tab:gray"
+        ax.add_patch(Rectangle((r.lower[a], r.lower[b]), r.widths[a], r.widths[b], facecolor=color, alpha=0.25,
+                               edgecolor=color, lw=1.0))
+        ax.annotate(r.label or r.name, (r.center[a], r.center[b]), ha="center", va="center", fontsize=7)
+
+
+def platform_figure(p: PanelData, mission: Mission, path: str | Path) -> Path:
+    """Write the five-panel figure for one run; returns its path."""
+    fig = plt.figure(figsize=(15, 8.5), constrained_layout=True)
+    gs = fig.add_gridspec(3, 4)
+    # (b) trajectory
+    axb = fig.add_subplot(gs[:2, :2])
+    _regions(axb, mission, 0, 1)
+    axb.plot(p.plan_pos[:, 0], p.plan_pos[:, 1], "k:", lw=1.2, label="plan")
+    axb.plot(p.pos[:, 0], p.pos[:, 1], "C0", lw=1.5, label="executed")
+    step = max(1, len(p.t) // 40)
+    axb.quiver(p.pos[::step, 0], p.pos[::step, 1], np.cos(p.rpy[::step, 2]), np.sin(p.rpy[::step, 2]),
+               angles="xy", scale=30, width=0.003, color="C0", alpha=0.7)
+    if mission.workspace:
+        (x0, x1), (y0, y1) = mission.workspace.get("x", (None, None)), mission.workspace.get("y", (None, None))
+        if x0 is not None and y0 is not None:
+            axb.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, ls="--", ec="0.5"))
+    axb.set_aspect("equal")
+    axb.set_xlabel("x [m]")
+    axb.set_ylabel("y [m]")
+    axb.set_title("(b) planned and executed trajectory")
+    axb.legend(loc="best", fontsize=8)
+    # (c) position and δ
+    axc = fig.add_subplot(gs[0, 2])
+    for i, n in enumerate("xyz"):
+        axc.plot(p.t, p.pos[:, i], f"C{i}", label=n)
+        axc.plot(p.plan_t, p.plan_pos[:, i], f"C{i}:", lw=1)
+    axc.set_title(f"(c) position; δ = {np.max(p.delta):.3f} vs ρ = {p.rho:.3f}")
+    axc.set_ylabel("[m]")
+    axc.legend(fontsize=7, ncol=3)
+    axc2 = fig.add_subplot(gs[0, 3])
+    axc2.plot(p.t, p.delta, "C3")
+    axc2.axhline(p.rho, color="k", ls=":", label="ρ of the plan")
+    axc2.set_title("deviation δ(t) (L∞ over the formula's dims)")
+    axc2.legend(fontsize=7)
+    # (d) wrench
+    for col, (sl, name, unit) in enumerate(((slice(0, 3), "force", "N"), (slice(3, 6), "torque", "N·m"))):
+        ax = fig.add_subplot(gs[1, 2 + col])
+        for j in range(sl.start, sl.stop):
+            if j not in p.axes_used:
+                continue
+            c = f"C{j - sl.start}"
+            ax.plot(p.t_cmd, p.wrench[:, j], c, lw=1, label=AXES[j])
+            ax.axhline(p.u_bar[j], color=c, ls=":", lw=0.8)
+            ax.axhline(-p.u_bar[j], color=c, ls=":", lw=0.8)
+            ax.plot(p.t_cmd, p.u_tight[:, j], color=c, ls="--", lw=0.6)
+            ax.plot(p.t_cmd, -p.u_tight[:, j], color=c, ls="--", lw=0.6)
+        ax.set_title(f"(d) commanded {name}: U dotted, U ⊖ α*KD dashed")
+        ax.set_ylabel(f"[{unit}]")
+        ax.legend(fontsize=7, ncol=3)
+    # (e) attitude
+    axe = fig.add_subplot(gs[2, :2])
+    for i, n in enumerate(("roll", "pitch", "yaw")):
+        axe.plot(p.t, np.unwrap(p.rpy[:, i]), f"C{i}", label=n)
+        axe.plot(p.plan_t, p.plan_rpy[:, i], f"C{i}:", lw=1)
+    axe.set_title("(e) attitude (plan dotted)")
+    axe.set_ylabel("[rad]")
+    axe.set_xlabel("t [s]")
+    axe.legend(fontsize=7, ncol=3)
+    # (f) disturbances
+    for col, (sl, name, unit) in enumerate(((slice(0, 3), "force", "N"), (slice(3, 6), "torque", "N·m"))):
+        ax = fig.add_subplot(gs[2, 2 + col])
+        for j in range(sl.start, sl.stop):
+            c = f"C{j - sl.start}"
+            ax.plot(p.t_est, p.d_hat[:, j], c, lw=1, label=AXES[j])
+            ax.axhline(p.d_bound[j], color=c, ls=":", lw=0.8)
+            ax.axhline(-p.d_bound[j], color=c, ls=":", lw=0.8)
+        ax.set_title(f"(f) estimated {name} disturbance, ±α*D dotted")
+        ax.set_ylabel(f"[{unit}]")
+        ax.set_xlabel("t [s]")
+        ax.legend(fontsize=7, ncol=3)
+    fig.suptitle(p.title)
+    out = Path(path)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out

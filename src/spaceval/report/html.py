@@ -1,0 +1,98 @@
+"""The HTML report of a validation run: verdict, paper-versus-run table, figures, files."""
+
+from __future__ import annotations
+
+import html
+from pathlib import Path
+from typing import Any
+
+# The paper's headline numbers (../shared/reference/parameters.md §1), keyed by mission name.
+PAPER = {
+    "planar": {"alpha": 1.31, "t_f_space": 75.0, "t_f_underwater": 65.5, "speedup": 1.15, "rho": 0.25,
+               "delta_underwater": 0.11, "delta_space": 0.10},
+    "inspection3d": {"alpha": 1.61, "t_f_space": 90.0, "t_f_underwater": 80.4, "speedup": 1.11,
+                     "rho": 0.19, "delta_underwater": 0.13, "delta_space": 0.05},
+}
+
+_CSS = """
+body{font-family:system-ui,sans-serif;max-width:1200px;margin:2em auto;color:#222}
+h1{font-size:1.5em} table{border-collapse:collapse;margin:1em 0} td,th{border:1px solid #ccc;padding:4px 10px}
+th{background:#f4f4f4;text-align:left} .PASS{color:#0a0;font-weight:bold} .FAIL{color:#c00;font-weight:bold}
+img{max-width:100%;border:1px solid #ddd;margin:0.5em 0} code{background:#f4f4f4;padding:1px 4px}
+.note{color:#555;font-size:0.9em}
+"""
+
+
+def _fmt(v: Any) -> str:
+    if v is None:
+        return "—"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return html.escape(str(v))
+
+
+def _table(rows: list[tuple[Any, ...]], header: tuple[str, ...]) -> str:
+    out = ["<table><tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in header) + "</tr>"]
+    for r in rows:
+        out.append("<tr>" + "".join(f"<td>{_fmt(c)}</td>" for c in r) + "</tr>")
+    out.append("</table>")
+    return "\n".join(out)
+
+
+def write_report(summary: dict[str, Any], figures: dict[str, str], out_dir: str | Path) -> Path:
+    """Write ``index.html`` into ``out_dir``; ``figures`` maps a caption to a file name in ``out_dir``."""
+    uw, sp = summary["underwater"], summary["space"]
+    paper = PAPER.get(summary.get("mission", ""), {})
+    verdict = uw["verdict"]
+    parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>spaceval — {html.escape(summary['mission'])}"
+             f"</title><style>{_CSS}</style></head><body>",
+             f"<h1>Validation of <code>{html.escape(summary['mission'])}</code></h1>",
+             f"<p>Underwater verdict: <span class='{verdict}'>{verdict}</span> — "
+             + ("the underwater run satisfied φ_uw with estimated disturbances inside α*·D_uw: evidence that the "
+                "space mission succeeds under α*·D_sp." if verdict == "PASS" else
+                "the underwater run is <b>not</b> evidence of space operation: "
+                + html.escape(uw.get("reason", "")))
+             + "</p>",
+             f"<p>Space run (reference platform): φ_sp {'satisfied' if sp['satisfied'] else 'violated'}, "
+             f"disturbances {'inside' if sp['disturbance_within_bounds'] else 'outside'} α*·D_sp "
+             f"(verdict <span class='{sp['verdict']}'>{sp['verdict']}</span>).</p>"]
+    rows = [
+        ("α*", paper.get("alpha"), summary["alpha"]),
+        ("ρ of the plan", paper.get("rho"), summary["rho"]),
+        ("t_f space [s]", paper.get("t_f_space"), summary.get("t_f_space")),
+        ("t_f underwater [s]", paper.get("t_f_underwater"), summary.get("t_f_underwater")),
+        ("speed-up", paper.get("speedup"), summary.get("speedup")),
+        ("δ underwater", paper.get("delta_underwater"), uw["delta"]),
+        ("δ space", paper.get("delta_space"), sp["delta"]),
+        ("ρ executed underwater (plant rate)", None, uw["robustness"]),
+        ("ρ executed space (plant rate)", None, sp["robustness"]),
+        ("disturbances inside α*·D underwater", True, uw["disturbance_within_bounds"]),
+        ("disturbances inside α*·D space", True, sp["disturbance_within_bounds"]),
+    ]
+    parts.append("<h2>Paper versus this run</h2>")
+    parts.append(_table(rows, ("quantity", "paper", "this run")))
+    parts.append("<p class='note'>The paper's numbers come from hardware (BlueROV2, ATMOS) and Basilisk; here "
+                 "every platform is a simulated plant that differs from the controllers' models. See "
+                 "docs/planner.md for why α*, the durations and δ differ.</p>")
+    for name, run in (("underwater", uw), ("space", sp)):
+        parts.append(f"<h2>{name.capitalize()} run</h2>")
+        per_axis = run.get("disturbance", {})
+        drows = [(a, per_axis.get("fraction_inside", {}).get(a), per_axis.get("peak_ratio", {}).get(a))
+                 for a in ("Fx", "Fy", "Fz", "tx", "ty", "tz")]
+        parts.append(_table([("verdict", run["verdict"]), ("δ", run["delta"]), ("ρ executed (plant rate)",
+                                                                              run["robustness"]),
+                             ("ρ executed (knots)", run.get("robustness_knots")),
+                             ("φ satisfied", run["satisfied"]),
+                             ("first exceedance [s]", run["first_exceedance_s"]),
+                             ("plant", run.get("plant_description", run.get("plant")))], ("", "")))
+        parts.append(_table(drows, ("axis", "fraction of time inside α*·D", "peak |d̂| / (α*·D̄)")))
+    for caption, fname in figures.items():
+        parts.append(f"<h3>{html.escape(caption)}</h3><img src='{html.escape(fname)}' alt='{html.escape(caption)}'>")
+    parts.append("<h2>Files</h2><ul>" + "".join(f"<li><code>{html.escape(f)}</code></li>"
+                                                  for f in summary.get("files", [])) + "</ul>")
+    parts.append("</body></html>")
+    p = Path(out_dir) / "index.html"
+    p.write_text("\n".join(parts), encoding="utf-8")
+    return p
