@@ -35,6 +35,10 @@ obstacles: [Obj]
 workspace: {x: [0, 6.5], y: [-2, 2], z: [-2, 2]}
 platforms: {space: cubesat, underwater: bluerov2_heavy}
 planner:
+  # Lexicographic: max ρ, then max α at that ρ, then min fuel — the order that c1 ≫ α, c1 ≫ c2 of eq. 14 asks
+  # for. The weighted form of eq. 14 reaches the same ρ (π/16) but HiGHS needs ~4 minutes to prove it optimal
+  # here, against ~15 s staged (docs/planner.md).
+  mode: lexicographic
   c1: 1.0e4
   c2: 0.1
   input_weights: [1, 1, 1, 10, 10, 10]

@@ -8,8 +8,12 @@ the three solvers see identical models. HiGHS comes through ``highspy`` (a depen
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
+import sys
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -157,16 +161,36 @@ def solve(
 # --- HiGHS -------------------------------------------------------------------------------------------------
 
 
+@contextlib.contextmanager
+def _silenced_stdout(active: bool) -> Iterator[None]:
+    """Redirect the process's fd 1 to /dev/null (C-level banners, e.g. HiGHS's, bypass Python's stdout)."""
+    if not active:
+        yield
+        return
+    sys.stdout.flush()
+    saved = os.dup(1)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
+
+
 def _solve_highs(model: MilpModel, time_limit: float, mip_gap: float, threads: int, verbose: bool,
                  initial: np.ndarray | None) -> SolveResult:
     import highspy
 
-    h = highspy.Highs()
+    with _silenced_stdout(not verbose):
+        h = highspy.Highs()
     h.setOptionValue("output_flag", bool(verbose))
     h.setOptionValue("log_to_console", bool(verbose))
     h.setOptionValue("time_limit", float(time_limit))
     h.setOptionValue("mip_rel_gap", float(mip_gap))
     h.setOptionValue("mip_abs_gap", 1e-9)
+    h.setOptionValue("primal_feasibility_tolerance", 1e-9)
     h.setOptionValue("random_seed", 0)
     if threads > 0:
         h.setOptionValue("threads", int(threads))

@@ -1,0 +1,147 @@
+"""Plan files: ``plan.csv`` (one row per knot), ``plan.npz`` (arrays + model + options), ``summary.json``,
+and the figure ``plan.png``.
+
+``plan.csv`` columns: ``t`` [s]; pose ``x y z`` [m] and ``roll pitch yaw`` [rad]; velocities ``vx vy vz``
+(world frame, m/s) and ``wx wy wz`` (Euler-angle rates of roll, pitch, yaw, rad/s — the linear model's
+θ̇, not body rates); inputs ``Fx Fy Fz`` (world-frame force, N) and ``tx ty tz`` (torque on the Euler axes,
+N·m) applied from that knot to the next, zero on the last row. Planar missions fill z, roll, pitch and the
+unused velocity/input columns with 0.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from spaceval.cli.output import to_json
+from spaceval.errors import SpacevalError
+from spaceval.mission.loader import Mission
+from spaceval.planning.planner import WRENCH_NAMES, PlanResult, StageInfo
+from spaceval.spec.formula import POSE_DIMS, VELOCITY_DIMS, regions_used
+from spaceval.trajectory import write_trajectory
+
+CSV_COLUMNS = (*POSE_DIMS, *VELOCITY_DIMS, *WRENCH_NAMES)
+_META_KEYS = ("mission", "alpha", "alpha_milp", "rho", "rho_milp", "fuel", "objective", "status", "mip_gap", "nodes",
+              "solve_time_s", "solver", "mode", "input_set", "envelope_shape", "dt", "t_f", "options", "encoding",
+              "critical", "diagnosis", "platform")
+
+
+def write_plan(plan: PlanResult, out_dir: str | Path, mission: Mission | None = None,
+               certification: dict[str, Any] | None = None, figure: bool = True) -> dict[str, Path]:
+    """Write the plan files into ``out_dir`` (created); returns their paths by kind."""
+    d = Path(out_dir)
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise SpacevalError(f"cannot create output directory ({exc})", where=str(d)) from None
+    cols = {**dict(zip(POSE_DIMS, plan.pose().T, strict=True)),
+            **dict(zip(VELOCITY_DIMS, plan.velocity().T, strict=True)),
+            **dict(zip(WRENCH_NAMES, plan.wrench().T, strict=True))}
+    paths = {"csv": d / "plan.csv", "npz": d / "plan.npz", "summary": d / "summary.json"}
+    write_trajectory(paths["csv"], plan.t, cols, order=CSV_COLUMNS)
+    meta = {k: getattr(plan, k) for k in _META_KEYS}
+    meta["stages"] = [s.as_dict() for s in plan.stages]
+    meta["fixed_angles"] = list(plan.fixed_angles)
+    np.savez(paths["npz"], t=plan.t, pose=plan.pose(), velocity=plan.velocity(), wrench=plan.wrench(), X=plan.X,
+             U=plan.U, state_names=np.array(plan.state_names), input_names=np.array(plan.input_names), A=plan.A,
+             B=plan.B, H=plan.H, b=plan.b, s=plan.s, D_bar=plan.D_bar, axes=np.array(plan.axes),
+             alpha=plan.alpha, rho=plan.rho, rho_milp=plan.rho_milp, dt=plan.dt, t_f=plan.t_f,
+             options=to_json(plan.options), meta=to_json(meta))
+    summary = plan.summary()
+    summary["certified"] = bool(certification["certified"]) if certification is not None else None
+    summary["certification"] = certification
+    summary["files"] = {k: p.name for k, p in paths.items()}
+    if mission is not None:
+        summary["mission_file"] = str(Path(mission.file).resolve())
+    if figure and mission is not None:
+        paths["figure"] = d / "plan.png"
+        plot_plan(plan, mission, paths["figure"])
+        summary["files"]["figure"] = "plan.png"
+    paths["summary"].write_text(to_json(summary) + "\n", encoding="utf-8")
+    return paths
+
+
+def read_plan(path: str | Path) -> PlanResult:
+    """Read ``plan.npz`` (or a directory holding it) back into a :class:`PlanResult`."""
+    p = Path(path)
+    if p.is_dir():
+        p = p / "plan.npz"
+    if not p.exists():
+        raise SpacevalError("plan file not found", where=str(p))
+    with np.load(p, allow_pickle=False) as z:
+        meta = json.loads(str(z["meta"]))
+        arr = {k: z[k] for k in z.files}
+
+    def num(v: Any) -> float:
+        return float("nan") if v is None else float(v)  # to_json writes ±inf as the strings "inf"/"-inf"
+
+    stages = [StageInfo(**s) for s in meta.get("stages", [])]
+    return PlanResult(
+        mission=meta["mission"], t=arr["t"], state_names=tuple(str(s) for s in arr["state_names"]),
+        input_names=tuple(str(s) for s in arr["input_names"]), X=arr["X"], U=arr["U"], alpha=num(meta["alpha"]),
+        alpha_milp=num(meta["alpha_milp"]), rho=num(meta["rho"]), rho_milp=num(meta["rho_milp"]),
+        fuel=num(meta["fuel"]), objective=num(meta["objective"]), status=meta["status"],
+        mip_gap=num(meta["mip_gap"]), nodes=int(meta["nodes"]),
+        solve_time_s=num(meta["solve_time_s"]), solver=meta["solver"], mode=meta["mode"],
+        input_set=meta["input_set"], envelope_shape=meta["envelope_shape"], A=arr["A"], B=arr["B"], H=arr["H"],
+        b=arr["b"], s=arr["s"], D_bar=arr["D_bar"], axes=tuple(int(a) for a in arr["axes"]), dt=num(meta["dt"]),
+        t_f=num(meta["t_f"]), options=meta["options"], stages=stages, encoding=meta["encoding"],
+        critical=meta["critical"], fixed_angles=tuple(meta.get("fixed_angles", ())), diagnosis=meta["diagnosis"],
+        platform=meta.get("platform", ""),
+    )
+
+
+def plot_plan(plan: PlanResult, mission: Mission, path: str | Path) -> None:
+    """Figure of the plan with its regions (like the paper's Fig. 3b): x–y plane, plus x–z for 3-D missions.
+
+    Regions are rectangles in their colour (obstacles hatched), the plan a line through its knots with
+    heading arrows (yaw).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Rectangle
+
+    planes = [("x", "y")] if mission.planar else [("x", "y"), ("x", "z")]
+    fig, axs = plt.subplots(1, len(planes), figsize=(7 * len(planes), 4.2), squeeze=False)
+    pose = plan.pose()
+    idx = {d: i for i, d in enumerate(POSE_DIMS)}
+    used = regions_used(mission.spec)
+    for ax, (a, b) in zip(axs[0], planes, strict=True):
+        for name in used:
+            r = mission.regions[name]
+            if a not in r.dims:
+                continue
+            ia = r.dims.index(a)
+            lo_a, w_a = r.lower[ia], r.widths[ia]
+            if b in r.dims:
+                ib = r.dims.index(b)
+                lo_b, w_b = r.lower[ib], r.widths[ib]
+            else:
+                lo_b, w_b = mission.workspace.get(b, (-1.0, 1.0))[0], float(np.ptp(mission.workspace.get(b, (-1, 1))))
+            obst = name in mission.obstacles
+            ax.add_patch(Rectangle((lo_a, lo_b), w_a, w_b, facecolor=r.color or "lightgray", alpha=0.35,
+                                   edgecolor="k", hatch="//" if obst else None, lw=0.8))
+            ax.annotate(r.label or name, (lo_a + w_a / 2, lo_b + w_b / 2), ha="center", va="center", fontsize=9)
+        ax.plot(pose[:, idx[a]], pose[:, idx[b]], "-", color="k", lw=1.2)
+        ax.plot(pose[:, idx[a]], pose[:, idx[b]], ".", color="tab:orange", ms=4)
+        if (a, b) == ("x", "y"):
+            yaw = pose[:, idx["yaw"]]
+            ax.quiver(pose[:, 0], pose[:, 1], np.cos(yaw), np.sin(yaw), angles="xy", scale=30, width=0.003,
+                      color="tab:purple")
+        if a in mission.workspace:
+            ax.set_xlim(*mission.workspace[a])
+        if b in mission.workspace:
+            ax.set_ylim(*mission.workspace[b])
+        ax.set_aspect("equal")
+        ax.set_xlabel(f"{a} [m]")
+        ax.set_ylabel(f"{b} [m]")
+        ax.grid(alpha=0.3)
+    fig.suptitle(f"{plan.mission}: α* = {plan.alpha:.3f}, ρ = {plan.rho:.3f} ({plan.input_set} U, {plan.mode})")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

@@ -1,0 +1,572 @@
+"""The robust STL planner of paper eq. (14) on the linear planning model M_spL, as one MILP.
+
+Decision variables: knot states ``x_0..x_N`` (M_spL: planar ``[x, y, yaw, vx, vy, wz]``, 3-D
+``[p_W, θ, v_W, θ̇]``), inputs ``u_0..u_{N−1}`` (``[F_W, τ]`` on the platform's wrench axes), the disturbance
+scale ``α ≥ 0``, the robustness ``ρ`` (a lower-bound encoding of the full specification, see
+:mod:`spaceval.planning.stl_milp`) and ``|u|`` auxiliaries for the fuel term.
+
+Constraints:
+
+* dynamics ``x_{k+1} = A x_k + B u_k`` (forward Euler, :class:`spaceval.models.linear.LinearPlanningModel`);
+* ``u_k ∈ U_spL ⊖ α K D`` with ``K = I``: ``H u_k + α s ≤ b``, ``s = |H| D̄`` (exact support-function
+  tightening, linear in α; :func:`spaceval.geometry.tightening_coefficients`). ``U_spL`` is the inscribed
+  polytope of the thruster envelope (``input_set = envelope``) or the platform's box U (``box``);
+* positions inside the workspace at every knot; ``|θ̇| ≤ rate_limit``; rest (zero velocities and rates) at
+  t = 0 and t_f if asked; angles the specification never looks at (planar: roll, pitch implicitly; 3-D:
+  roll in the paper's missions) are held at 0 with zero rate and torque. In the decoupled linear model such
+  an angle influences nothing but the fuel and the torque used, both best at 0, so this loses no plan.
+
+Objective: ``weighted`` — ``min −α − c1 ρ + c2 Σ_k Σ_j w_j |u_kj|`` (eq. 14 with the mission's weights);
+``lexicographic`` — (1) ``max ρ``; (2) ``max α`` s.t. ``ρ ≥ ρ* − tol``; (3) ``min J`` s.t. also
+``α ≥ α* − tol``; each stage warm-started from the previous one.
+
+Bounds used for big-M values (all valid for every feasible point, so they cut off nothing):
+positions — the workspace box (required for x, y (, z)); velocities — ``|v_k| ≤ Δt ū/m · min(k, N − k)``
+with rest at both ends (ū the largest |u_j| in U_spL, from an LP); angles — with the rate limit,
+``|θ_k − θ_0| ≤ rate·t_k``, and ``θ_0 ∈ [c_0 − π, c_0 + π]`` (c_0 the initial region's centre or 0), which
+is without loss of generality when the angle appears only in wrapping regions: shifting a whole angle
+trajectory by 2π changes no constraint and no robustness value.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.optimize import linprog
+
+from spaceval.errors import SolverError, SpacevalError
+from spaceval.geometry import alpha_max, compute_envelopes, tightening_coefficients
+from spaceval.mission.loader import Mission, PlannerOptions
+from spaceval.models.linear import LinearPlanningModel
+from spaceval.planning.solvers import MilpModel, SolveResult, solve
+from spaceval.planning.stl_milp import Aff, EncodingStats, StlEncoder
+from spaceval.platforms.loader import Platform, load_platform
+from spaceval.spec.formula import (
+    ANGLE_DIMS,
+    POSE_DIMS,
+    STATE_DIMS,
+    VELOCITY_DIMS,
+    Formula,
+    dims_used,
+    regions_used,
+)
+from spaceval.spec.robustness import Evaluator, Signal, critical
+
+WRENCH_NAMES = ("Fx", "Fy", "Fz", "tx", "ty", "tz")
+RHO_TOL = 1e-7  # [m or rad] slack on ρ* when fixing it in later lexicographic stages
+ALPHA_TOL = 1e-7  # slack on α* in the fuel stage
+POSITION_DIMS = ("x", "y", "z")
+
+
+@dataclass
+class StageInfo:
+    """One solver call: what was optimised and how it ended."""
+
+    name: str
+    status: str
+    status_text: str
+    objective: float
+    mip_gap: float
+    nodes: int
+    wall_time: float
+
+    def as_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+@dataclass
+class PlanProblem:
+    """The assembled MILP with the column indices of every planner quantity."""
+
+    mission: Mission
+    options: PlannerOptions
+    platform: Platform
+    linear: LinearPlanningModel
+    milp: MilpModel
+    X: np.ndarray  # (N+1, nx) column indices of the states
+    U: np.ndarray  # (N, nu) column indices of the inputs
+    A_abs: dict[tuple[int, int], int]  # (k, j) -> column of |u_kj|
+    alpha: int
+    rho: int
+    rho_term: Aff | float
+    t: np.ndarray
+    H: np.ndarray
+    b: np.ndarray
+    s: np.ndarray
+    D_bar: np.ndarray
+    axes: tuple[int, ...]
+    fuel_weights: np.ndarray
+    fixed_angles: tuple[str, ...]
+    stats: EncodingStats
+    spec: Formula
+
+    def objective_weighted(self) -> dict[int, float]:
+        o = self.options
+        obj = {self.alpha: -1.0, self.rho: -o.c1}
+        for (_, j), c in self.A_abs.items():
+            obj[c] = obj.get(c, 0.0) + o.c2 * self.fuel_weights[j]
+        return obj
+
+    def fuel_objective(self) -> dict[int, float]:
+        return {c: self.fuel_weights[j] for (_, j), c in self.A_abs.items()}
+
+
+@dataclass
+class PlanResult:
+    """A plan and how it was obtained. Times [s], poses [m, rad], velocities world frame [m/s] and Euler
+    rates [rad/s], inputs world-frame force [N] and Euler-axis torque [N·m] applied from each knot on."""
+
+    mission: str
+    t: np.ndarray  # (n_knots,)
+    state_names: tuple[str, ...]
+    input_names: tuple[str, ...]
+    X: np.ndarray  # (n_knots, nx)
+    U: np.ndarray  # (n_knots, nu), last row zero
+    alpha: float  # α of the returned inputs (≤ the MILP's α by at most the feasibility tolerance)
+    alpha_milp: float
+    rho: float  # exact recursive robustness of the returned knot trajectory
+    rho_milp: float  # the MILP's optimal ρ (lexicographic: stage 1's max ρ)
+    fuel: float  # J = Σ_k Σ_j w_j |u_kj| [N, N·m weighted sums]
+    objective: float  # −α − c1 ρ + c2 J evaluated on the returned plan
+    status: str
+    mip_gap: float
+    nodes: int
+    solve_time_s: float
+    solver: str
+    mode: str
+    input_set: str
+    envelope_shape: str
+    A: np.ndarray
+    B: np.ndarray
+    H: np.ndarray
+    b: np.ndarray
+    s: np.ndarray
+    D_bar: np.ndarray
+    axes: tuple[int, ...]
+    dt: float
+    t_f: float
+    options: dict[str, Any]
+    stages: list[StageInfo]
+    encoding: dict[str, Any]
+    critical: dict[str, Any]
+    fixed_angles: tuple[str, ...] = ()
+    diagnosis: str | None = None
+    platform: str = ""
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def satisfied(self) -> bool:
+        return self.rho >= 0
+
+    def column(self, name: str) -> np.ndarray:
+        """A state or input column by name (zeros for dimensions the model does not carry)."""
+        if name in self.state_names:
+            return self.X[:, self.state_names.index(name)]
+        if name in self.input_names:
+            return self.U[:, self.input_names.index(name)]
+        return np.zeros(self.t.size)
+
+    def pose(self) -> np.ndarray:
+        """(n, 6): x y z [m], roll pitch yaw [rad]."""
+        return np.column_stack([self.column(d) for d in POSE_DIMS])
+
+    def velocity(self) -> np.ndarray:
+        """(n, 6): vx vy vz world frame [m/s], wx wy wz = Euler-angle rates (roll, pitch, yaw) [rad/s]."""
+        return np.column_stack([self.column(d) for d in VELOCITY_DIMS])
+
+    def wrench(self) -> np.ndarray:
+        """(n, 6): Fx Fy Fz [N] (world frame), tx ty tz [N·m]; zero on the last knot."""
+        return np.column_stack([self.column(d) for d in WRENCH_NAMES])
+
+    def signal(self) -> Signal:
+        """The knot trajectory as a :class:`Signal` over every state dimension."""
+        return Signal(self.t.copy(), {d: self.column(d).copy() for d in STATE_DIMS})
+
+    def summary(self) -> dict[str, Any]:
+        return {
+            "mission": self.mission, "alpha": self.alpha, "rho": self.rho, "t_f": self.t_f,
+            "status": self.status, "mip_gap": self.mip_gap, "solve_time_s": self.solve_time_s,
+            "nodes": self.nodes, "solver": self.solver, "mode": self.mode, "objective": self.objective,
+            "alpha_milp": self.alpha_milp, "rho_milp": self.rho_milp, "fuel": self.fuel,
+            "input_set": self.input_set, "envelope_shape": self.envelope_shape, "dt": self.dt,
+            "knots": int(self.t.size), "platform": self.platform, "diagnosis": self.diagnosis,
+            "critical": self.critical, "stages": [s.as_dict() for s in self.stages], "encoding": self.encoding,
+            "fixed_angles": list(self.fixed_angles),
+        }
+
+
+# --- building blocks --------------------------------------------------------------------------------------
+
+
+def resolve_options(mission: Mission, **overrides: Any) -> PlannerOptions:
+    """The mission's planner options with the non-None ``overrides`` applied (validated)."""
+    clean = {k: v for k, v in overrides.items() if v is not None}
+    unknown = set(clean) - {f.name for f in dataclasses.fields(PlannerOptions)}
+    if unknown:
+        raise SpacevalError(f"unknown planner option(s): {', '.join(sorted(unknown))}")
+    o = dataclasses.replace(mission.planner, **clean)
+    if o.mode not in ("weighted", "lexicographic"):
+        raise SpacevalError(f"unknown mode '{o.mode}' (use weighted or lexicographic)")
+    if o.input_set not in ("envelope", "box"):
+        raise SpacevalError(f"unknown input set '{o.input_set}' (use envelope or box)")
+    if o.solver not in ("highs", "scip", "gurobi"):
+        raise SpacevalError(f"unknown solver '{o.solver}' (use highs, scip or gurobi)")
+    return o
+
+
+def input_set(platform: Platform, options: PlannerOptions, planar: bool) -> tuple[np.ndarray, np.ndarray,
+                                                                                   tuple[int, ...]]:
+    """``(H, b, axes)``: U_spL = {u : H u ≤ b} over the wrench components ``axes`` (indices into
+    [Fx, Fy, Fz, τx, τy, τz]); planar missions use (Fx, Fy, τz)."""
+    axes = (0, 1, 5) if planar else (0, 1, 2, 3, 4, 5)
+    if not planar and platform.planar:
+        raise SpacevalError(f"platform '{platform.name}' is planar but the mission plans in 3-D")
+    if options.input_set == "box":
+        lo, hi = platform.U[0][list(axes)], platform.U[1][list(axes)]
+        n = len(axes)
+        H = np.vstack([np.eye(n), -np.eye(n)])
+        return H, np.concatenate([hi, -lo]), axes
+    env = compute_envelopes(platform, options.envelope_shape)
+    P, paxes = env.wrench_polytope()
+    cols = [paxes.index(a) if a in paxes else None for a in axes]
+    if any(c is None for c in cols):
+        raise SpacevalError(f"the envelope of '{platform.name}' does not cover the wrench axes {axes}")
+    H = P.H[:, cols]
+    keep = np.linalg.norm(H, axis=1) > 1e-12
+    return H[keep], P.b[keep], axes
+
+
+def _box_of(H: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Largest |u_j| over {H u ≤ b} for each component (LP), [units of u]."""
+    n = H.shape[1]
+    out = np.zeros(n)
+    for j in range(n):
+        for sgn in (1.0, -1.0):
+            c = np.zeros(n)
+            c[j] = -sgn
+            r = linprog(c, A_ub=H, b_ub=b, bounds=[(None, None)] * n, method="highs")
+            if r.status != 0:
+                raise SpacevalError("the input set U_spL is empty or unbounded")
+            out[j] = max(out[j], -r.fun)
+    return out
+
+
+def _used_dims(mission: Mission, spec: Formula) -> set[str]:
+    used = set(dims_used(spec))
+    for r in regions_used(spec):
+        used.update(mission.regions[r].dims)
+    return used
+
+
+def _wrap_only(mission: Mission, spec: Formula, dim: str) -> bool:
+    """Whether angle ``dim`` appears only in wrapping regions (then a 2π shift changes nothing)."""
+    if dim in dims_used(spec):
+        return False
+    for r in regions_used(spec):
+        reg = mission.regions[r]
+        if dim in reg.dims and not reg.wrap[reg.dims.index(dim)]:
+            return False
+    return True
+
+
+def check_geometry(mission: Mission) -> None:
+    """Pure geometry checks before solving: start/end regions and the workspace must overlap."""
+    missing = [d for d in POSITION_DIMS if d in mission.dims and d not in mission.workspace]
+    if missing:
+        raise SpacevalError(f"mission '{mission.name}': the workspace must bound every position dimension "
+                            f"(missing: {', '.join(missing)}); the MILP's big-M values are derived from it")
+    for role, name in (("initial", mission.initial), ("final", mission.final)):
+        if not name:
+            continue
+        reg = mission.regions[name]
+        for d, lo, hi in zip(reg.dims, reg.lower, reg.upper, strict=True):
+            if d in mission.workspace:
+                wlo, whi = mission.workspace[d]
+                if hi < wlo or lo > whi:
+                    raise SpacevalError(
+                        f"{role} region {name} lies outside the workspace: {d} ∈ [{lo:g}, {hi:g}] "
+                        f"vs workspace [{wlo:g}, {whi:g}]")
+
+
+def build_problem(mission: Mission, options: PlannerOptions, platform: Platform | None = None,
+                  relax: frozenset[str] = frozenset()) -> PlanProblem:
+    """Assemble the MILP of eq. (14) (``relax`` drops hard constraint groups, for diagnosis only:
+    ``rate``, ``rest``, ``workspace``)."""
+    platform = platform or load_platform(mission.space_platform)
+    planar = mission.planar
+    lin = LinearPlanningModel(platform.rigid_body, mission.dt, planar=planar)
+    H, b, axes = input_set(platform, options, planar)
+    D_bar = platform.D_bar[list(axes)]
+    s = tightening_coefficients(H, np.eye(len(axes)), D_bar)
+    umax = _box_of(H, b)
+    spec = mission.spec
+    used = _used_dims(mission, spec)
+    N = mission.n_knots - 1
+    t = np.arange(N + 1) * mission.dt
+    names = lin.state_names
+    nx, nu = lin.nx, lin.nu
+    k_half = nx // 2
+    gains = np.diag(lin.Bc[k_half:, :])  # 1/m or 1/J_ii per input
+    m = MilpModel()
+
+    fixed_angles = tuple(d for d in names[:k_half] if d in ANGLE_DIMS and d not in used)
+    rest_start = options.rest_at_start and "rest" not in relax
+    rest_end = options.rest_at_end and "rest" not in relax
+    rate = options.rate_limit if "rate" not in relax else math.inf
+
+    X = np.zeros((N + 1, nx), dtype=int)
+    for k in range(N + 1):
+        for i, d in enumerate(names):
+            if i < k_half:  # pose
+                if d in POSITION_DIMS:
+                    lo, hi = mission.workspace[d] if "workspace" not in relax else (-1e4, 1e4)
+                elif d in fixed_angles:
+                    lo = hi = 0.0
+                else:
+                    c0 = 0.0
+                    if mission.initial and d in mission.regions[mission.initial].dims:
+                        reg = mission.regions[mission.initial]
+                        c0 = reg.center[reg.dims.index(d)]
+                    if not _wrap_only(mission, spec, d):
+                        c0 = 0.0
+                    reach = rate * t[k] if math.isfinite(rate) else 1e4
+                    lo, hi = c0 - math.pi - reach, c0 + math.pi + reach
+            else:  # velocity / rate
+                j = i - k_half
+                pose_d = names[j]
+                if pose_d in fixed_angles:
+                    lo = hi = 0.0
+                else:
+                    steps = []
+                    if rest_start:
+                        steps.append(k)
+                    if rest_end:
+                        steps.append(N - k)
+                    vb = min(steps) * mission.dt * gains[j] * umax[j] if steps else math.inf
+                    if pose_d in POSITION_DIMS and "workspace" not in relax:
+                        wlo, whi = mission.workspace[pose_d]
+                        vb = min(vb, (whi - wlo) / mission.dt + mission.dt * gains[j] * umax[j])
+                    if pose_d in ANGLE_DIMS:
+                        vb = min(vb, rate)
+                    if not math.isfinite(vb):
+                        vb = 1e4
+                    lo, hi = -vb, vb
+            X[k, i] = m.add_var(lo, hi, name=f"{d}{k}")
+    input_names = [WRENCH_NAMES[a] for a in axes]
+    torque_of = {"roll": "tx", "pitch": "ty", "yaw": "tz"}
+    fixed_inputs = {torque_of[a] for a in fixed_angles}
+    Ucols = np.zeros((N, nu), dtype=int)
+    for k in range(N):
+        for j, nm in enumerate(input_names):
+            ub = 0.0 if nm in fixed_inputs else umax[j]
+            Ucols[k, j] = m.add_var(-ub, ub, name=f"{nm}{k}")
+    a_ub = float(np.min(b[s > 1e-12] / s[s > 1e-12])) if np.any(s > 1e-12) else 1e3
+    alpha = m.add_var(0.0, max(a_ub, 0.0), name="alpha")
+
+    # dynamics x_{k+1} − A x_k − B u_k = 0
+    A, B = lin.A, lin.B
+    for k in range(N):
+        for i in range(nx):
+            row = {int(X[k + 1, i]): 1.0}
+            for j in np.nonzero(A[i])[0]:
+                row[int(X[k, j])] = row.get(int(X[k, j]), 0.0) - A[i, j]
+            for j in np.nonzero(B[i])[0]:
+                row[int(Ucols[k, j])] = -B[i, j]
+            m.add_row(row, 0.0, 0.0)
+    # u_k ∈ U ⊖ α D:  H u + s α ≤ b
+    for k in range(N):
+        for r in range(H.shape[0]):
+            row = {int(Ucols[k, j]): float(H[r, j]) for j in range(nu) if H[r, j] != 0.0}
+            row[alpha] = float(s[r])
+            m.add_row(row, hi=float(b[r]))
+    # fuel auxiliaries a ≥ |u|
+    w_all = np.asarray(options.input_weights, dtype=float)
+    fuel_w = w_all[list(axes)]
+    A_abs: dict[tuple[int, int], int] = {}
+    if options.c2 > 0 or options.mode == "lexicographic":
+        for k in range(N):
+            for j, nm in enumerate(input_names):
+                if fuel_w[j] <= 0 or nm in fixed_inputs:
+                    continue
+                c = m.add_var(0.0, umax[j], name=f"abs_{nm}{k}")
+                A_abs[(k, j)] = c
+                m.add_row({c: 1.0, int(Ucols[k, j]): -1.0}, lo=0.0)
+                m.add_row({c: 1.0, int(Ucols[k, j]): 1.0}, lo=0.0)
+    # rest at start / end
+    for k, on in ((0, rest_start), (N, rest_end)):
+        if on:
+            for i in range(k_half, nx):
+                m.lb[X[k, i]] = m.ub[X[k, i]] = 0.0
+
+    def dim_term(name: str, k: int) -> Aff:
+        if name in names:
+            c = int(X[k, names.index(name)])
+            return Aff({c: 1.0}, 0.0, m.lb[c], m.ub[c])
+        return Aff({}, 0.0, 0.0, 0.0)
+
+    enc = StlEncoder(m, t, mission.regions, dim_term)
+    term = enc.encode(spec, 0)
+    lo, hi = (term.lo, term.hi) if isinstance(term, Aff) else (float(term), float(term))
+    if hi == math.inf:
+        raise SpacevalError("the specification's robustness is unbounded (+inf): it is trivially true")
+    if lo == -math.inf and hi == -math.inf:
+        raise SpacevalError("the specification's robustness is −inf for every plan: an eventually/until "
+                            "window lies entirely past the last knot")
+    rho = m.add_var(max(lo, -1e6), hi, name="rho")
+    if isinstance(term, Aff):
+        row = {rho: 1.0}
+        for j, v in term.coefs.items():
+            row[j] = row.get(j, 0.0) - v
+        m.add_row(row, hi=term.const)
+    return PlanProblem(mission, options, platform, lin, m, X, Ucols, A_abs, alpha, rho, term, t, H, b, s, D_bar,
+                       axes, fuel_w, fixed_angles, enc.stats, spec)
+
+
+# --- solving ------------------------------------------------------------------------------------------------
+
+
+def _run(prob: PlanProblem, name: str, objective: dict[int, float], stages: list[StageInfo], verbose: bool,
+         initial: np.ndarray | None, deadline: float) -> SolveResult:
+    o = prob.options
+    prob.milp.set_objective(objective)
+    remaining = max(deadline - time.perf_counter(), 1.0)
+    if verbose:
+        print(f"[plan] stage '{name}': {prob.milp.n_cols} columns ({prob.milp.n_integer} integer), "
+              f"{prob.milp.n_rows} rows, solver {o.solver}", flush=True)
+    res = solve(prob.milp, o.solver, time_limit=remaining, mip_gap=o.mip_gap, threads=o.threads,
+                verbose=verbose, initial=initial)
+    stages.append(StageInfo(name, res.status, res.status_text, res.objective, res.mip_gap, res.nodes,
+                            res.wall_time))
+    return res
+
+
+def plan(mission: Mission, platform: Platform | None = None, verbose: bool = False, diagnose: bool = True,
+         **overrides: Any) -> PlanResult:
+    """Solve eq. (14) for ``mission`` (options from the mission file, ``overrides`` e.g. ``mode=``,
+    ``input_set=``, ``solver=``, ``time_limit=`` [s]). Raises :class:`SolverError` if no plan is found
+    (with a diagnosis of which part of the mission fails); a plan with ρ < 0 is returned with
+    ``diagnosis`` set."""
+    opts = resolve_options(mission, **overrides)
+    check_geometry(mission)
+    t_start = time.perf_counter()
+    prob = build_problem(mission, opts, platform)
+    deadline = t_start + opts.time_limit
+    stages: list[StageInfo] = []
+    if opts.mode == "weighted":
+        res = _run(prob, "weighted", prob.objective_weighted(), stages, verbose, None, deadline)
+        _require(res, prob, diagnose)
+        x = res.x
+        rho_milp = float(x[prob.rho])
+        final = res
+    else:
+        r1 = _run(prob, "max rho", {prob.rho: -1.0}, stages, verbose, None, deadline)
+        _require(r1, prob, diagnose)
+        rho_star = float(r1.x[prob.rho])
+        prob.milp.add_row({prob.rho: 1.0}, lo=rho_star - RHO_TOL)
+        r2 = _run(prob, "max alpha", {prob.alpha: -1.0}, stages, verbose, r1.x, deadline)
+        x2 = r2.x if r2.has_solution else r1.x
+        alpha_star = float(x2[prob.alpha])
+        prob.milp.add_row({prob.alpha: 1.0}, lo=alpha_star - ALPHA_TOL)
+        r3 = _run(prob, "min fuel", prob.fuel_objective(), stages, verbose, x2, deadline)
+        x = r3.x if r3.has_solution else x2
+        rho_milp = rho_star
+        final = r1 if r1.status != "optimal" else (r2 if r2.status != "optimal" else r3)
+    wall = time.perf_counter() - t_start
+    return _result(prob, x, rho_milp, stages, final, wall, diagnose, verbose)
+
+
+def _require(res: SolveResult, prob: PlanProblem, diagnose: bool) -> None:
+    if res.has_solution:
+        return
+    if res.status == "infeasible":
+        msg = diagnose_infeasible(prob) if diagnose else "the MILP is infeasible"
+        raise SolverError(f"{prob.options.solver}: {res.status_text}: {msg}")
+    if res.status == "time_limit":
+        raise SolverError(f"{prob.options.solver}: {res.status_text} after {res.wall_time:.1f} s without a "
+                          "feasible plan (raise --time-limit)")
+    raise SolverError(f"{prob.options.solver}: {res.status_text}: no plan")
+
+
+def diagnose_infeasible(prob: PlanProblem) -> str:
+    """Which hard constraint group makes the MILP infeasible: re-solve with one group relaxed at a time."""
+    mission, opts = prob.mission, prob.options
+    for group, text in (("rate", f"the angular rate limit |θ̇| ≤ {opts.rate_limit:g} rad/s"),
+                        ("rest", "rest (zero velocity) at the start and end"),
+                        ("workspace", "the workspace bounds")):
+        relaxed = build_problem(mission, opts, prob.platform, relax=frozenset({group}))
+        relaxed.milp.set_objective({})
+        r = solve(relaxed.milp, opts.solver, time_limit=min(opts.time_limit, 30.0), mip_gap=1.0)
+        if r.has_solution:
+            return f"infeasible because of {text} (feasible without it)"
+    return "infeasible even without rate limits, rest conditions and workspace bounds"
+
+
+def _result(prob: PlanProblem, x: np.ndarray, rho_milp: float, stages: list[StageInfo], final: SolveResult,
+            wall: float, diagnose: bool, verbose: bool) -> PlanResult:
+    mission, opts, lin = prob.mission, prob.options, prob.linear
+    N = mission.n_knots - 1
+    U = np.zeros((N + 1, lin.nu))
+    U[:N] = x[prob.U]
+    # the plan's states are the exact roll-out of its inputs (removes the solver's feasibility tolerance)
+    X = lin.rollout(x[prob.X[0]], U[:N])
+    alpha_milp = float(x[prob.alpha])
+    a_in = alpha_max(U[:N], prob.H, prob.b, np.eye(lin.nu), prob.D_bar) if N > 0 else math.inf
+    alpha = float(min(alpha_milp, a_in))
+    fuel = float(np.sum(np.abs(U[:N]) * prob.fuel_weights[None, :]))
+    res = PlanResult(
+        mission=mission.name, t=prob.t.copy(), state_names=tuple(lin.state_names),
+        input_names=tuple(WRENCH_NAMES[a] for a in prob.axes), X=X, U=U, alpha=alpha, alpha_milp=alpha_milp,
+        rho=math.nan, rho_milp=rho_milp, fuel=fuel, objective=math.nan, status=final.status,
+        mip_gap=max(s.mip_gap for s in stages if math.isfinite(s.mip_gap)) if stages else math.nan,
+        nodes=sum(s.nodes for s in stages), solve_time_s=wall, solver=opts.solver, mode=opts.mode,
+        input_set=opts.input_set, envelope_shape=opts.envelope_shape, A=lin.A.copy(), B=lin.B.copy(),
+        H=prob.H.copy(), b=prob.b.copy(), s=np.asarray(prob.s, float).copy(), D_bar=prob.D_bar.copy(),
+        axes=prob.axes, dt=mission.dt, t_f=float(prob.t[-1]), options=dataclasses.asdict(opts), stages=stages,
+        encoding={**prob.stats.as_dict(), "columns": prob.milp.n_cols, "rows": prob.milp.n_rows,
+                  "integers": prob.milp.n_integer},
+        critical={}, fixed_angles=prob.fixed_angles, platform=prob.platform.name,
+    )
+    ev = Evaluator(res.signal(), mission.regions)
+    res.rho = float(ev.rho(prob.spec)[0])
+    res.critical = critical(prob.spec, ev, 0).as_dict()
+    res.objective = -res.alpha - opts.c1 * res.rho + opts.c2 * fuel
+    if res.rho < 0 or res.rho == 0:
+        res.diagnosis = _diagnose_rho(prob, res, diagnose)
+    return res
+
+
+def _diagnose_rho(prob: PlanProblem, res: PlanResult, diagnose: bool) -> str:
+    crit = res.critical
+    where = f"critical: {crit['formula']} at t = {crit['time']:g} s" + (f", face {crit['face']}"
+                                                                       if crit.get("face") else "")
+    best = res.rho_milp
+    if diagnose and prob.options.mode == "weighted":  # confirm with a pure max-ρ solve at α = 0
+        a_ub = prob.milp.ub[prob.alpha]
+        prob.milp.ub[prob.alpha] = 0.0
+        prob.milp.set_objective({prob.rho: -1.0})
+        r = solve(prob.milp, prob.options.solver, time_limit=prob.options.time_limit, mip_gap=prob.options.mip_gap)
+        prob.milp.ub[prob.alpha] = a_ub
+        if r.has_solution:
+            best = max(best, float(r.x[prob.rho]))
+    if best < 0:
+        return (f"unsatisfiable even with α = 0: max ρ = {best:.6g} < 0 with these dynamics and limits "
+                f"({where})")
+    return f"ρ > 0 impossible: max ρ = {best:.6g} ({where})"
+
+
+__all__ = [
+    "PlanProblem",
+    "PlanResult",
+    "StageInfo",
+    "build_problem",
+    "check_geometry",
+    "diagnose_infeasible",
+    "input_set",
+    "plan",
+    "resolve_options",
+]

@@ -1,0 +1,124 @@
+"""The planner on the paper's planar mission, certification (and its rejection of corrupted plans), CLI."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from spaceval.cli import main
+from spaceval.mission import load_mission, parse_mission
+from spaceval.planning import certify, plan, read_plan, write_plan
+from spaceval.planning.solvers import solver_available
+
+ROOT = Path(__file__).resolve().parents[1]
+PLANAR = ROOT / "missions" / "planar.yaml"
+
+SMALL = """
+name: small
+dimensions: [x, y, yaw]
+horizon: 10
+dt: 1
+regions:
+  X0: {dims: [x, y, yaw], center: [0.0, 0.0, 0.0], widths: [0.5, 0.5, 0.5]}
+  Xf: {dims: [x, y, yaw], center: [1.0, 0.5, 0.6], widths: [0.5, 0.5, 0.5]}
+formula: F[3,6] (x >= 0.3)
+initial: X0
+final: Xf
+workspace: {x: [-1, 2], y: [-1, 1.5]}
+platforms: {space: atmos, underwater: bluerov2_heavy}
+planner: {mode: lexicographic, input_set: envelope}
+"""
+
+
+@pytest.fixture(scope="module")
+def planar():
+    m = load_mission(PLANAR)
+    r = plan(m, mode="lexicographic")
+    return m, r
+
+
+@pytest.fixture(scope="module")
+def small():
+    m = parse_mission(SMALL)
+    return m, plan(m)
+
+
+def test_planar_mission_plans_and_certifies(planar):
+    m, r = planar
+    rep = certify(r, m)
+    print(f"\nplanar (envelope, lexicographic): alpha* = {r.alpha:.4f}, rho = {r.rho:.6f}, "
+          f"{r.solve_time_s:.2f} s, nonlinear δ = {rep.check('nonlinear').value:.4f}")
+    assert r.rho == pytest.approx(0.25, abs=1e-6)  # capped by X0/Xf half-width
+    assert 1.0 < r.alpha < 2.0
+    assert rep.certified, rep.as_dict()
+
+
+def test_certify_rejects_corrupted_plans(small):
+    m, r = small
+    assert certify(r, m, nonlinear=False).certified
+    bad_state = dataclasses.replace(r, X=r.X.copy())
+    bad_state.X[4, 0] += 1e-3
+    rep = certify(bad_state, m, nonlinear=False)
+    assert not rep.check("dynamics").passed and not rep.certified
+
+    bad_input = dataclasses.replace(r, U=r.U.copy())
+    k = 2
+    bad_input.U[k, 0] = r.b.max() - r.alpha * r.s.min() * 0.5  # beyond the tightened set
+    rep = certify(bad_input, m, nonlinear=False)
+    assert not rep.check("inputs").passed
+
+    bad_rho = dataclasses.replace(r, rho=r.rho + 0.01)
+    assert not certify(bad_rho, m, nonlinear=False).check("robustness").passed
+    bad_rho_milp = dataclasses.replace(r, rho_milp=r.rho + 0.01)
+    assert not certify(bad_rho_milp, m, nonlinear=False).certified
+
+
+def test_nonlinear_check_small(small):
+    m, r = small
+    rep = certify(r, m)
+    nl = rep.check("nonlinear")
+    assert nl.passed, nl.detail
+    assert nl.data["input_violation"] <= 1e-6
+    # a plan whose α is overstated cannot be tracked inside the tighter set: the input check fails
+    over = dataclasses.replace(r, alpha=r.alpha + 0.5)
+    assert not certify(over, m, nonlinear=False).check("inputs").passed
+
+
+def test_plan_files_roundtrip(small, tmp_path):
+    m, r = small
+    rep = certify(r, m, nonlinear=False)
+    paths = write_plan(r, tmp_path, m, rep.as_dict())
+    assert {p.name for p in paths.values()} >= {"plan.csv", "plan.npz", "summary.json", "plan.png"}
+    header = paths["csv"].read_text().splitlines()[0].split(",")
+    assert header == ["t", "x", "y", "z", "roll", "pitch", "yaw", "vx", "vy", "vz", "wx", "wy", "wz",
+                      "Fx", "Fy", "Fz", "tx", "ty", "tz"]
+    data = np.loadtxt(paths["csv"], delimiter=",", skiprows=1)
+    assert np.all(data[-1, 13:] == 0) and np.all(data[:, 3] == 0)
+    back = read_plan(tmp_path)
+    assert np.array_equal(back.X, r.X) and back.alpha == r.alpha and back.rho == r.rho
+    assert certify(back, m, nonlinear=False).certified
+    summary = json.loads(paths["summary"].read_text())
+    for key in ("alpha", "rho", "t_f", "status", "mip_gap", "solve_time_s", "certified", "certification", "nodes",
+                "solver", "mission", "objective"):
+        assert key in summary
+
+
+def test_cli_plan(tmp_path, capsys):
+    rc = main(["plan", str(PLANAR), "-o", str(tmp_path), "--json", "--no-nonlinear", "--mode", "weighted",
+               "--input-set", "box"])
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["rho"] == pytest.approx(0.25, abs=1e-6) and out["certified"] is True
+    assert (tmp_path / "plan.png").exists()
+
+
+def test_cli_errors(tmp_path, capsys):
+    assert main(["plan", str(tmp_path / "missing.yaml"), "-o", str(tmp_path)]) == 2
+    assert "error" in capsys.readouterr().err
+    if solver_available("scip") is not None:
+        assert main(["plan", str(PLANAR), "-o", str(tmp_path), "--solver", "scip", "--quiet"]) == 2
+        assert "not installed" in capsys.readouterr().err
