@@ -39,6 +39,12 @@ planner:
   # for. The weighted form of eq. 14 reaches the same ρ (π/16) but HiGHS needs ~4 minutes to prove it optimal
   # here, against ~15 s staged (docs/planner.md).
   mode: lexicographic
+  # The BlueROV2's body-frame limits (Ū_F = 21 N) against the paper's world-frame D̄_uw = 10 N leave nothing at
+  # some of this plan's attitudes once α > 1.21 (exact tightening under rotation; docs/mapping.md), so the
+  # uncapped α* ≈ 1.76 cannot be matched underwater. Cap α at what the BlueROV can reject at every attitude
+  # while holding its restoring wrench (its net weight and the CB-above-CG torque),
+  # so that both robots face the same α (the paper reports 1.61 with an axis-aligned tightening).
+  alpha_cap: underwater
   c1: 1.0e4
   c2: 0.1
   input_weights: [1, 1, 1, 10, 10, 10]

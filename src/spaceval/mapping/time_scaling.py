@@ -184,8 +184,12 @@ def time_scale(
     b_tight = b[None, :] - alpha * s
     if np.any(b_tight < -1e-12):
         k, i = np.unravel_index(int(np.argmin(b_tight)), b_tight.shape)
-        raise SpacevalError(f"U_uw ⊖ α*·K·D_uw is empty at knot {k} (face {i}): α* = {alpha:.4g} is more than the "
-                            "underwater robot can reject")
+        with np.errstate(divide="ignore"):
+            cap = float(np.min(np.where(s > 0, b[None, :] / np.where(s > 0, s, 1.0), np.inf)))
+        raise SpacevalError(
+            f"U_uw ⊖ α*·K(x)·D_uw is empty at knot {k} (face {i}): the underwater robot can reject at most "
+            f"α = {cap:.4g} at this plan's attitudes, the plan has α* = {alpha:.4g}. Plan with a cap on α "
+            "(mission planner option `alpha_cap: underwater`, or a number) to keep both robots at equal α")
     QA = a @ H.T
     QB = bb @ H.T
     QC = c @ H.T - b_tight

@@ -50,7 +50,8 @@ _TOP_FIELDS = {"name", "description", "dimensions", "horizon", "dt", "regions", 
                "workspace", "obstacles", "platforms", "planner", "boundary", "wrap_angles"}
 _REGION_FIELDS = {"center", "widths", "dims", "label", "color"}
 _PLANNER_FIELDS = {"c1", "c2", "input_weights", "mode", "input_set", "envelope_shape", "rate_limit",
-                   "time_limit", "mip_gap", "solver", "rest_at_start", "rest_at_end", "threads"}
+                   "time_limit", "mip_gap", "solver", "rest_at_start", "rest_at_end", "threads", "alpha_cap",
+                   "fuel_mip_gap", "fuel_time_limit"}
 
 
 @dataclass(frozen=True)
@@ -70,6 +71,14 @@ class PlannerOptions:
     rest_at_start: bool = True  # velocities zero at t = 0
     rest_at_end: bool = True  # velocities zero at t = t_f
     threads: int = 0  # 0: solver default
+    # Upper bound on α: None (none), a number, or "underwater" = the largest α the mission's underwater
+    # platform can reject at every attitude the mission can reach (so that the time scaling of eq. 15 is
+    # never empty; see docs/mapping.md)
+    alpha_cap: float | str | None = None
+    # lexicographic mode: the last stage (min fuel at ρ*, α*) stops at this relative gap or time [s];
+    # ρ* and α* are proven optimal before it starts
+    fuel_mip_gap: float = 0.01
+    fuel_time_limit: float = 30.0
 
 
 @dataclass(frozen=True)
@@ -256,7 +265,13 @@ def _planner(top: Fields) -> PlannerOptions:
     threads = p.raw("threads", d.threads)
     if not isinstance(threads, int) or isinstance(threads, bool) or threads < 0:
         raise p.error("threads", "expected a whole number >= 0")
+    cap = p.raw("alpha_cap", None)
+    if cap is not None and cap != "underwater":
+        cap = p.number("alpha_cap", positive=True)
     return PlannerOptions(
+        alpha_cap=cap,
+        fuel_mip_gap=p.number("fuel_mip_gap", d.fuel_mip_gap, nonneg=True),
+        fuel_time_limit=p.number("fuel_time_limit", d.fuel_time_limit, positive=True),
         c1=p.number("c1", d.c1, positive=True), c2=p.number("c2", d.c2, nonneg=True), input_weights=weights,
         mode=mode, input_set=input_set, envelope_shape=shape,
         rate_limit=p.number("rate_limit", d.rate_limit, positive=True),

@@ -40,7 +40,13 @@ import numpy as np
 from scipy.optimize import linprog
 
 from spaceval.errors import SolverError, SpacevalError
-from spaceval.geometry import alpha_max, compute_envelopes, tightening_coefficients
+from spaceval.geometry import (
+    alpha_max,
+    box_to_hrep,
+    compute_envelopes,
+    rotation_robust_coefficients,
+    tightening_coefficients,
+)
 from spaceval.mission.loader import Mission, PlannerOptions
 from spaceval.models.linear import LinearPlanningModel
 from spaceval.planning.solvers import MilpModel, SolveResult, solve
@@ -219,6 +225,40 @@ def resolve_options(mission: Mission, **overrides: Any) -> PlannerOptions:
     return o
 
 
+def alpha_cap_value(mission: Mission, options: PlannerOptions) -> float | None:
+    """The numeric upper bound on α from ``options.alpha_cap`` (see :class:`PlannerOptions`)."""
+    cap = options.alpha_cap
+    if cap is None:
+        return None
+    if cap != "underwater":
+        return float(cap)
+    uw = load_platform(mission.underwater_platform)
+    H, b = box_to_hrep(*uw.U)
+    if mission.planar:
+        # rotation about z only: sup over yaw of Σ_j |(K(ψ)ᵀ h_i)_j| D̄_j on a fine grid (the sup of a sum of
+        # |sinusoids|; a grid of 20 001 points is within 1e-7 of it), then a margin of 1e-6
+        psi = np.linspace(-np.pi, np.pi, 20001)
+        c, sn = np.cos(psi), np.sin(psi)
+        Kt = np.zeros((psi.size, 6, 6))
+        Kt[:, 0, 0], Kt[:, 0, 1], Kt[:, 1, 0], Kt[:, 1, 1] = c, sn, -sn, c
+        Kt[:, 2, 2] = 1.0
+        Kt[:, 3:, 3:] = np.eye(3)
+        s_rot = tightening_coefficients(H, Kt, uw.D_bar).max(axis=0) * (1 + 1e-6)
+    else:
+        s_rot = rotation_robust_coefficients(H, uw.D_bar)
+    # the robot must also hold its restoring wrench g(η) = [(W−B) k; (W r_g − B r_b) × k], k = R(q)ᵀ e_z:
+    # for face i, h_iᵀ g = kᵀ v_i with v_i = (W−B) h_F + h_τ × (W r_g − B r_b); max over unit k is ‖v_i‖
+    # (planar: the robot stays level, k = e_z, so |v_i,z|)
+    hold = np.zeros(H.shape[0])
+    if uw.hydro is not None:
+        hp = uw.hydro
+        c = hp.weight * hp.r_g - hp.buoyancy * hp.r_b
+        v = (hp.weight - hp.buoyancy) * H[:, :3] + np.cross(H[:, 3:], c)
+        hold = np.abs(v[:, 2]) if mission.planar else np.linalg.norm(v, axis=1)
+    pos = s_rot > 0
+    return float(np.min((b[pos] - hold[pos]) / s_rot[pos])) if pos.any() else None
+
+
 def input_set(platform: Platform, options: PlannerOptions, planar: bool) -> tuple[np.ndarray, np.ndarray,
                                                                                    tuple[int, ...]]:
     """``(H, b, axes)``: U_spL = {u : H u ≤ b} over the wrench components ``axes`` (indices into
@@ -366,6 +406,9 @@ def build_problem(mission: Mission, options: PlannerOptions, platform: Platform 
             ub = 0.0 if nm in fixed_inputs else umax[j]
             Ucols[k, j] = m.add_var(-ub, ub, name=f"{nm}{k}")
     a_ub = float(np.min(b[s > 1e-12] / s[s > 1e-12])) if np.any(s > 1e-12) else 1e3
+    cap = alpha_cap_value(mission, options)
+    if cap is not None:
+        a_ub = min(a_ub, cap)
     alpha = m.add_var(0.0, max(a_ub, 0.0), name="alpha")
 
     # dynamics x_{k+1} − A x_k − B u_k = 0
@@ -431,14 +474,15 @@ def build_problem(mission: Mission, options: PlannerOptions, platform: Platform 
 
 
 def _run(prob: PlanProblem, name: str, objective: dict[int, float], stages: list[StageInfo], verbose: bool,
-         initial: np.ndarray | None, deadline: float) -> SolveResult:
+         initial: np.ndarray | None, deadline: float, mip_gap: float | None = None) -> SolveResult:
     o = prob.options
     prob.milp.set_objective(objective)
     remaining = max(deadline - time.perf_counter(), 1.0)
+    gap = o.mip_gap if mip_gap is None else mip_gap
     if verbose:
         print(f"[plan] stage '{name}': {prob.milp.n_cols} columns ({prob.milp.n_integer} integer), "
               f"{prob.milp.n_rows} rows, solver {o.solver}", flush=True)
-    res = solve(prob.milp, o.solver, time_limit=remaining, mip_gap=o.mip_gap, threads=o.threads,
+    res = solve(prob.milp, o.solver, time_limit=remaining, mip_gap=gap, threads=o.threads,
                 verbose=verbose, initial=initial)
     stages.append(StageInfo(name, res.status, res.status_text, res.objective, res.mip_gap, res.nodes,
                             res.wall_time))
@@ -472,10 +516,12 @@ def plan(mission: Mission, platform: Platform | None = None, verbose: bool = Fal
         x2 = r2.x if r2.has_solution else r1.x
         alpha_star = float(x2[prob.alpha])
         prob.milp.add_row({prob.alpha: 1.0}, lo=alpha_star - ALPHA_TOL)
-        r3 = _run(prob, "min fuel", prob.fuel_objective(), stages, verbose, x2, deadline)
+        # the fuel stage is the last tie-break: ρ* and α* are already proven; it stops at its own gap or time
+        fuel_deadline = min(deadline, time.perf_counter() + opts.fuel_time_limit)
+        r3 = _run(prob, "min fuel", prob.fuel_objective(), stages, verbose, x2, fuel_deadline, opts.fuel_mip_gap)
         x = r3.x if r3.has_solution else x2
         rho_milp = rho_star
-        final = r1 if r1.status != "optimal" else (r2 if r2.status != "optimal" else r3)
+        final = r1 if r1.status != "optimal" else r2
     wall = time.perf_counter() - t_start
     return _result(prob, x, rho_milp, stages, final, wall, diagnose, verbose)
 
@@ -522,7 +568,8 @@ def _result(prob: PlanProblem, x: np.ndarray, rho_milp: float, stages: list[Stag
         mission=mission.name, t=prob.t.copy(), state_names=tuple(lin.state_names),
         input_names=tuple(WRENCH_NAMES[a] for a in prob.axes), X=X, U=U, alpha=alpha, alpha_milp=alpha_milp,
         rho=math.nan, rho_milp=rho_milp, fuel=fuel, objective=math.nan, status=final.status,
-        mip_gap=max(s.mip_gap for s in stages if math.isfinite(s.mip_gap)) if stages else math.nan,
+        mip_gap=max((s.mip_gap for s in stages if math.isfinite(s.mip_gap) and s.name != "min fuel"),
+                    default=math.nan),
         nodes=sum(s.nodes for s in stages), solve_time_s=wall, solver=opts.solver, mode=opts.mode,
         input_set=opts.input_set, envelope_shape=opts.envelope_shape, A=lin.A.copy(), B=lin.B.copy(),
         H=prob.H.copy(), b=prob.b.copy(), s=np.asarray(prob.s, float).copy(), D_bar=prob.D_bar.copy(),
