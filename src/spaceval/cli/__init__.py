@@ -22,6 +22,7 @@ COMMAND_MODULES = [
     "spaceval.cli.map_cmd",
     "spaceval.cli.platform_cmd",
     "spaceval.cli.envelope_cmd",
+    "spaceval.cli.bench_cmd",
 ]
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from spaceval.cli.output import print_json
+from spaceval.cli.output import print_json, print_rows
 from spaceval.errors import SpacevalError
 from spaceval.geometry import SHAPES, Envelope, Envelopes, compute_envelopes
 from spaceval.platforms import load_platform
@@ -78,9 +78,7 @@ def _run(args: argparse.Namespace) -> int:
     ]
     if plot:
         rows.append(("figure", plot))
-    w = max(len(k) for k, _ in rows)
-    for k, v in rows:
-        print(f"{k:<{w}}  {v}")
+    print_rows(rows)
     return 0
 
 

@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from spaceval.cli.output import print_json
+from spaceval.cli.output import print_json, print_rows
 from spaceval.errors import SpacevalError
 from spaceval.mapping.io import map_plan, write_mapping
 from spaceval.mission import load_mission
@@ -66,7 +66,5 @@ def cmd_map(args: argparse.Namespace) -> int:
         ("certified", "yes" if s["certified"] else "NO"),
         ("output", str(d)),
     ]
-    w = max(len(k) for k, _ in rows)
-    for k, v in rows:
-        print(f"{k:<{w}}  {v}")
+    print_rows(rows)
     return 0

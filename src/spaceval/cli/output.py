@@ -37,3 +37,12 @@ def to_json(obj: Any) -> str:
 
 def print_json(obj: Any) -> None:
     print(to_json(obj))
+
+
+def print_rows(rows: list[tuple[str, str]]) -> None:
+    """Print ``(label, value)`` rows as an aligned two-column table."""
+    if not rows:
+        return
+    w = max(len(k) for k, _ in rows)
+    for k, v in rows:
+        print(f"{k:<{w}}  {v}")

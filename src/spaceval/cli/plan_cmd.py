@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from spaceval.cli.output import print_json
+from spaceval.cli.output import print_json, print_rows
 from spaceval.errors import SpacevalError
 from spaceval.mission import load_mission
 from spaceval.planning.certify import certify
@@ -53,9 +53,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
                 ("certified", "yes" if rep.certified else "NO")]
         rows += [(f"  {c.name}", ("pass  " if c.passed else "FAIL  ") + c.detail) for c in rep.checks]
         rows.append(("output", str(paths["summary"].parent)))
-        w = max(len(k) for k, _ in rows)
-        for k, v in rows:
-            print(f"{k:<{w}}  {v}")
+        print_rows(rows)
     if res.diagnosis and res.rho < 0:
         raise SpacevalError(f"mission '{m.name}': {res.diagnosis} (plan written to {args.out})")
     return 0

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from spaceval.cli.output import print_json
+from spaceval.cli.output import print_json, print_rows
 from spaceval.platforms import WRENCH_LABELS, Platform, list_platforms, load_platform
 
 
@@ -118,9 +118,7 @@ def _print_human(d: dict[str, Any]) -> None:
     if "orbit" in d:
         o = d["orbit"]
         rows += [("orbit", f"altitude {o['altitude'] / 1e3:g} km, n = {o['mean_motion']:.6g} rad/s")]
-    w = max(len(k) for k, _ in rows)
-    for k, v in rows:
-        print(f"{k:<{w}}  {v}")
+    print_rows(rows)
     print()
     print(f"{'thruster':<8}  {'position [m]':<28}  {'direction':<28}  {'min [N]':>8}  {'max [N]':>8}")
     for t in d["thrusters"]:
