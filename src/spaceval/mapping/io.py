@@ -20,7 +20,7 @@ from spaceval.geometry import box_to_hrep
 from spaceval.mapping.time_scaling import TimeScaling, dynamics_residual, time_scale
 from spaceval.mission import Mission
 from spaceval.models.factory import nominal_model
-from spaceval.models.quaternion import quat_from_euler, quat_to_euler, rotate_inverse
+from spaceval.models.quaternion import euler_rates_to_body, quat_from_euler, quat_to_euler, rotate_inverse
 from spaceval.platforms import load_platform
 from spaceval.spec import Signal, robustness, scale_intervals, to_text
 from spaceval.spec.formula import POSE_DIMS
@@ -70,21 +70,13 @@ def map_plan(mission: Mission, pose: np.ndarray, velocity: np.ndarray, dt: float
     Q = np.asarray(quat_from_euler(pose[:, 3:6]))
     v_end_B = np.asarray(rotate_inverse(Q[-1], velocity[-1, :3]))
     # Euler rates at the last knot -> body rates (zero for plans that end at rest, as both missions do)
-    end = np.concatenate([v_end_B, _euler_rates_to_body(pose[-1, 3:6], velocity[-1, 3:6])])
+    end = np.concatenate([v_end_B, euler_rates_to_body(pose[-1, 3:6], velocity[-1, 3:6])])
     scaling = time_scale(dt, P, Q, model, H, b, platform.D_bar, alpha, end_twist=end)
     phi_uw = scale_intervals(mission.spec, scaling.scale)
     sig = Signal(scaling.t, {d: pose[:, i] for i, d in enumerate(POSE_DIMS)})
     rho_uw = float(robustness(phi_uw, sig, mission.regions)[0])
     return Mapping(scaling, to_text(phi_uw), rho_space, rho_uw,
                    dynamics_residual(model, scaling.states, scaling.inputs, scaling.dt_underwater), platform.name)
-
-
-def _euler_rates_to_body(rpy: np.ndarray, rates: np.ndarray) -> np.ndarray:
-    """ω_B from ZYX Euler angles and their rates."""
-    r, p, _ = rpy
-    dr, dp, dy = rates
-    return np.array([dr - np.sin(p) * dy, np.cos(r) * dp + np.sin(r) * np.cos(p) * dy,
-                     -np.sin(r) * dp + np.cos(r) * np.cos(p) * dy])
 
 
 def write_mapping(m: Mapping, out_dir: str | Path) -> dict[str, Path]:

@@ -81,6 +81,14 @@ def to_euler_c(q: Vec, be: Backend) -> Vec:
     return [roll, pitch, yaw]
 
 
+def euler_rates_to_body_c(rpy: Vec, rates: Vec, be: Backend) -> Vec:
+    """Body angular velocity ω_B [rad/s] of ZYX Euler angles [rad] and their rates [rad/s]."""
+    r, p = rpy[0], rpy[1]
+    dr, dp, dy = rates
+    sr, cr, sp, cp = be.sin(r), be.cos(r), be.sin(p), be.cos(p)
+    return [dr - sp * dy, cr * dp + sr * cp * dy, -sr * dp + cr * cp * dy]
+
+
 def normalize_c(q: Vec, be: Backend) -> Vec:
     n = be.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
     return [c / n for c in q]
@@ -134,6 +142,14 @@ def quat_to_euler(q: Any) -> Any:
     """Roll, pitch, yaw [rad] (ZYX) of a unit quaternion; roll, yaw in (-π, π], pitch in [-π/2, π/2]."""
     c, be = split(q, 4)
     return be.stack(to_euler_c(c, be))
+
+
+def euler_rates_to_body(rpy: Any, rates: Any) -> Any:
+    """Body angular velocity ω_B [rad/s] from roll-pitch-yaw (ZYX) [rad] and their rates [rad/s]."""
+    ac, be_a = split(rpy, 3)
+    rc, be_r = split(rates, 3)
+    be = join_backend(be_a, be_r)
+    return be.stack(euler_rates_to_body_c(ac, rc, be))
 
 
 def quat_normalize(q: Any) -> Any:

@@ -29,7 +29,7 @@ from spaceval.geometry import alpha_max
 from spaceval.mission.loader import Mission, PlannerOptions
 from spaceval.models.integrators import rk4_step
 from spaceval.models.linear import LinearPlanningModel
-from spaceval.models.quaternion import quat_from_euler, quat_to_euler
+from spaceval.models.quaternion import euler_rates_to_body, quat_from_euler, quat_to_euler, quat_to_rotmat
 from spaceval.models.rigid_body import SpaceRobotModel
 from spaceval.planning.planner import PlanResult, input_set, resolve_options
 from spaceval.platforms.loader import Platform, load_platform
@@ -139,22 +139,6 @@ def _check_dynamics(plan: PlanResult, platform: Platform, mission: Mission) -> C
 # --- 4. nonlinear tracking -----------------------------------------------------------------------------------
 
 
-def euler_rates_to_body(rpy: np.ndarray, rates: np.ndarray) -> np.ndarray:
-    """Body angular velocity [rad/s] from ZYX Euler angles and their rates (rows of (n, 3))."""
-    r, p = rpy[:, 0], rpy[:, 1]
-    dr, dp, dy = rates[:, 0], rates[:, 1], rates[:, 2]
-    return np.column_stack([dr - np.sin(p) * dy,
-                            np.cos(r) * dp + np.sin(r) * np.cos(p) * dy,
-                            -np.sin(r) * dp + np.cos(r) * np.cos(p) * dy])
-
-
-def _rot(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = q
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
-
-
 def plan_to_nonlinear_states(plan: PlanResult) -> np.ndarray:
     """(n, 13) ``[p_W, q, v_B, ω_B]`` of the plan's knots (Euler ZYX → quaternion, world → body)."""
     pose, vel = plan.pose(), plan.velocity()
@@ -163,7 +147,7 @@ def plan_to_nonlinear_states(plan: PlanResult) -> np.ndarray:
     out[:, 0:3] = pose[:, 0:3]
     out[:, 3:7] = q
     for k in range(plan.t.size):
-        out[k, 7:10] = _rot(q[k]).T @ vel[k, 0:3]
+        out[k, 7:10] = quat_to_rotmat(q[k]).T @ vel[k, 0:3]
     out[:, 10:13] = euler_rates_to_body(pose[:, 3:6], vel[:, 3:6])
     return out
 
@@ -236,7 +220,7 @@ def _check_nonlinear(plan: PlanResult, mission: Mission, platform: Platform, opt
     opti.set_initial(Xv, ref.T)
     u0 = np.zeros((len(axes), N))
     for k in range(N):
-        Rk = _rot(ref[k, 3:7])
+        Rk = quat_to_rotmat(ref[k, 3:7])
         w = plan.wrench()[k]
         w[:3] = Rk.T @ w[:3]
         u0[:, k] = w[list(axes)]
@@ -299,9 +283,9 @@ def _input_violation(Xs: np.ndarray, Us: np.ndarray, axes: tuple[int, ...], H6: 
         u6[list(axes)] = Us[:, k]
         q = Xs[k, 3:7] / np.linalg.norm(Xs[k, 3:7])
         K = np.eye(6)
-        K[:3, :3] = _rot(q).T
+        K[:3, :3] = quat_to_rotmat(q).T
         if world_force:
-            u6[:3] = _rot(q) @ u6[:3]
+            u6[:3] = quat_to_rotmat(q) @ u6[:3]
             K = np.eye(6)
         slack = b - H6 @ u6 - alpha * (np.abs(H6 @ K) @ D6)
         worst = max(worst, float(-slack.min()))

@@ -1,0 +1,224 @@
+"""Disturbance-estimating extended Kalman filter (paper §VI-A).
+
+Filter state ``s = [v_B (3) m/s, ω_B (3) rad/s, F_d (3) N (world), τ_d (3) N·m (body)]`` (12), measurement
+``z = [v_B, ω_B]`` (6), input the commanded body wrench ``u = [F_B, τ_B]`` (assumed applied). The velocity
+part follows the model's ``M ν̇ = φ(x) + u + F(η) d`` with the attitude ``q`` (and position, for orbital terms)
+taken from the measured pose and held over a prediction step; the disturbances are random walks. The
+discrete step is one RK4 step of the model's own ``xdot`` and its Jacobian comes from CasADi
+(one ``ca.Function`` (s, u, q, p, dt) -> (s⁺, ∂s⁺/∂s), built once per model object).
+
+Noise (defaults from parameters.md §5, read as standard deviations *per step* of length dt):
+
+* process, velocity: ``σ_v = σ_F / m · dt`` with ``σ_F = 0.6`` N (a force noise acting over the step);
+* process, rate: ``σ_ω,i = σ_τ / J_ii · dt`` with ``σ_τ = 0.12`` N·m (J from the model's mass matrix);
+* random walk of F_d: ``0.2 · dt`` N per step (×√15 for an underwater model: set automatically);
+* random walk of τ_d: ``0.05 · dt`` N·m per step;
+* measurement: ``σ_z,v = 0.01 · dt_meas`` m/s and ``σ_z,ω = 0.05 · dt_meas`` rad/s, with ``dt_meas`` the nominal
+  EKF period (default 0.02 s, the paper's 50 Hz). These are very small (mocap-grade velocities); increase them
+  for noisier sensors — every number is a field of :class:`EKFSettings`.
+* ``P₀ = 5 · I``.
+"""
+
+from __future__ import annotations
+
+import logging
+import weakref
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from spaceval.models.backend import CompiledFunction
+from spaceval.models.control_affine import ControlAffineModel
+from spaceval.models.hydrodynamics import UnderwaterModel
+from spaceval.models.integrators import rk4_step
+
+log = logging.getLogger(__name__)
+
+NS, NZ = 12, 6
+
+_STEP_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+@dataclass
+class EKFSettings:
+    """Noise and initialisation of :class:`DisturbanceEKF` (units in the field comments).
+
+    ``fd_scale=None`` picks √15 for an :class:`~spaceval.models.UnderwaterModel` and 1 otherwise.
+    """
+
+    dt: float = 0.02  # nominal EKF period [s] (scales the measurement noise)
+    P0: float = 5.0  # initial covariance, P₀ = P0·I [mixed units²]
+    sigma_force: float = 0.6  # process force noise [N]: σ_v = sigma_force / m · dt
+    sigma_torque: float = 0.12  # process torque noise [N·m]: σ_ω,i = sigma_torque / J_ii · dt
+    sigma_Fd: float = 0.2  # F_d random-walk rate [N/s]: σ = sigma_Fd · dt per step
+    sigma_taud: float = 0.05  # τ_d random-walk rate [N·m/s]: σ = sigma_taud · dt per step
+    fd_scale: float | None = None  # multiplier on sigma_Fd (None: √15 underwater, 1 in space)
+    meas_v: float = 0.01  # measurement std of v: meas_v · dt [m/s]
+    meas_w: float = 0.05  # measurement std of ω: meas_w · dt [rad/s]
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """EKF output at one time: filter state ``x`` (12) = [v_B, ω_B, F_d (W), τ_d (B)], covariance ``P`` (12×12),
+    the disturbance ``d_hat`` = [F_d [N, world], τ_d [N·m, body]] with covariance ``d_cov`` (6×6), and the
+    normalised innovation squared ``nis`` of the last measurement update (NaN after a pure prediction)."""
+
+    t: float
+    x: np.ndarray
+    P: np.ndarray
+    d_hat: np.ndarray
+    d_cov: np.ndarray
+    nis: float
+
+
+def discrete_step_function(model: ControlAffineModel) -> ca.Function:
+    """``ca.Function`` ``ekf_step`` (s (12), u (6), q (4), p (3), dt) -> (s⁺ (12), A = ∂s⁺/∂s (12×12)).
+
+    One RK4 step of ``model.xdot`` for the velocity states with p and q held, d a random walk. Cached per model.
+    """
+    fn = _STEP_CACHE.get(model)
+    if fn is not None:
+        return fn
+    s, u, q, p, dt = ca.SX.sym("s", NS), ca.SX.sym("u", 6), ca.SX.sym("q", 4), ca.SX.sym("p", 3), ca.SX.sym("dt")
+    d = s[6:12]
+
+    def nu_dot(nu: Any, uu: Any, dd: Any) -> Any:
+        x = ca.vertcat(p, q, nu)
+        return model.xdot(x, uu, dd)[7:13]
+
+    nu_next = rk4_step(nu_dot, s[0:6], u, d, dt, None)
+    s_next = ca.vertcat(nu_next, d)
+    fn = ca.Function("ekf_step", [s, u, q, p, dt], [s_next, ca.densify(ca.jacobian(s_next, s))],
+                     ["s", "u", "q", "p", "dt"], ["s_next", "A"])
+    _STEP_CACHE[model] = fn
+    return fn
+
+
+class DisturbanceEKF:
+    """EKF on ``[v, ω, F_d, τ_d]`` for any :class:`~spaceval.models.ControlAffineModel` (M_sp or M_uw).
+
+    Usage: ``update(t, z, u, q)`` predicts from the previous update time to ``t`` [s] with the wrench ``u``
+    that was applied over that interval, then corrects with ``z``; ``predict(dt, u, q)`` advances without a
+    measurement. The first ``update`` only corrects (it starts the clock).
+    """
+
+    def __init__(self, model: ControlAffineModel, settings: EKFSettings | None = None) -> None:
+        self.model = model
+        self.settings = settings or EKFSettings()
+        self._step = CompiledFunction(discrete_step_function(model))
+        M = model.mass_matrix
+        self._mass = float(np.mean(np.diag(M)[0:3]))
+        self._J = np.diag(M)[3:6].copy()
+        st = self.settings
+        fd_scale = st.fd_scale if st.fd_scale is not None else (
+            np.sqrt(15.0) if isinstance(model, UnderwaterModel) else 1.0)
+        self._fd_scale = float(fd_scale)
+        self.R = np.diag(np.r_[np.full(3, st.meas_v * st.dt), np.full(3, st.meas_w * st.dt)] ** 2)
+        self.reset()
+
+    # --- noise -------------------------------------------------------------------------------------
+
+    def process_noise(self, dt: float) -> np.ndarray:
+        """Q (12×12) of one step of length ``dt`` [s] (see the module docstring)."""
+        st = self.settings
+        std = np.r_[np.full(3, st.sigma_force / self._mass * dt), st.sigma_torque / self._J * dt,
+                    np.full(3, st.sigma_Fd * self._fd_scale * dt), np.full(3, st.sigma_taud * dt)]
+        return np.diag(std**2)
+
+    # --- state ----------------------------------------------------------------------------------------
+
+    def reset(self, x0: np.ndarray | None = None, P0: np.ndarray | None = None) -> None:
+        """Restart with state ``x0`` (12; default zero) and covariance ``P0`` (default P0·I)."""
+        self.x = np.zeros(NS) if x0 is None else np.asarray(x0, dtype=float).reshape(NS).copy()
+        self.P = self.settings.P0 * np.eye(NS) if P0 is None else np.asarray(P0, dtype=float).copy()
+        self.t: float | None = None
+        self.n_updates = 0
+
+    def estimate(self, nis: float = float("nan")) -> Estimate:
+        """The current estimate (copies)."""
+        return Estimate(t=float("nan") if self.t is None else self.t, x=self.x.copy(), P=self.P.copy(),
+                        d_hat=self.x[6:12].copy(), d_cov=self.P[6:12, 6:12].copy(), nis=nis)
+
+    def predict(self, dt: float, u: np.ndarray, q: np.ndarray, p: np.ndarray | None = None) -> Estimate:
+        """Advance ``dt`` [s] with body wrench ``u`` (6) [N, N·m] at attitude ``q`` (4) (position ``p`` [m, W])."""
+        if dt < 0:
+            raise ValueError("dt must be non-negative")
+        if dt > 0:
+            pp = np.zeros(3) if p is None else p
+            s_next, A = self._step(self.x, u, q, pp, float(dt))
+            self.x = s_next
+            self.P = A @ self.P @ A.T + self.process_noise(dt)
+            if self.t is not None:
+                self.t += dt
+        return self.estimate()
+
+    def update(self, t: float, z: np.ndarray, u: np.ndarray, q: np.ndarray, p: np.ndarray | None = None) -> Estimate:
+        """Predict to time ``t`` [s] with the applied wrench ``u`` (6), then correct with ``z = [v_B, ω_B]`` (6).
+
+        ``q`` is the measured attitude (4) ``[qw, qx, qy, qz]``; ``p`` the measured position [m] (only orbital
+        models use it). Returns the posterior :class:`Estimate` with the measurement's NIS.
+        """
+        z = np.asarray(z, dtype=float).reshape(NZ)
+        q = np.asarray(q, dtype=float).reshape(4)
+        u = np.asarray(u, dtype=float).reshape(6)
+        if self.t is not None and t > self.t:
+            self.predict(t - self.t, u, q, p)
+        self.t = float(t)
+        innov = z - self.x[0:6]
+        S = self.P[0:6, 0:6] + self.R
+        PHt = self.P[:, 0:6]
+        L = np.linalg.cholesky(S)
+        Sinv_innov = np.linalg.solve(L.T, np.linalg.solve(L, innov))
+        nis = float(innov @ Sinv_innov)
+        K = np.linalg.solve(L.T, np.linalg.solve(L, PHt.T)).T  # P Hᵀ S⁻¹
+        self.x = self.x + K @ innov
+        IKH = np.eye(NS)
+        IKH[:, 0:6] -= K
+        self.P = IKH @ self.P @ IKH.T + K @ self.R @ K.T  # Joseph form
+        self.P = 0.5 * (self.P + self.P.T)
+        self.n_updates += 1
+        if not np.all(np.isfinite(self.x)):
+            log.warning("EKF state became non-finite at t=%.3f s; resetting", t)
+            self.reset()
+            self.t = float(t)
+        return self.estimate(nis)
+
+
+@dataclass(frozen=True)
+class DualEstimate:
+    """The two estimates of an underwater run: ``space`` (the space-equivalent disturbance, fed to the NMPC)
+    and ``underwater`` (the disturbance on M_uw, compared against α·D_uw)."""
+
+    space: Estimate
+    underwater: Estimate
+
+
+class DualEKF:
+    """Two filters on the same measurements (paper §VI-D): the space-model filter driven by the spacecraft
+    wrench ``u_sp`` and the underwater-model filter driven by the applied wrench ``u_uw``."""
+
+    def __init__(self, space_model: ControlAffineModel, underwater_model: ControlAffineModel,
+                 space_settings: EKFSettings | None = None, underwater_settings: EKFSettings | None = None) -> None:
+        self.space = DisturbanceEKF(space_model, space_settings)
+        self.underwater = DisturbanceEKF(underwater_model, underwater_settings)
+
+    def reset(self) -> None:
+        """Restart both filters."""
+        self.space.reset()
+        self.underwater.reset()
+
+    def update(self, t: float, z: np.ndarray, u_space: np.ndarray, u_applied: np.ndarray, q: np.ndarray,
+               p: np.ndarray | None = None) -> DualEstimate:
+        """Update both filters at ``t`` [s] with ``z = [v_B, ω_B]``; ``u_space`` (6) is the spacecraft wrench
+        before feedback equivalence, ``u_applied`` (6) the wrench applied to the underwater robot."""
+        return DualEstimate(self.space.update(t, z, u_space, q, p), self.underwater.update(t, z, u_applied, q, p))
+
+    def predict(self, dt: float, u_space: np.ndarray, u_applied: np.ndarray, q: np.ndarray,
+                p: np.ndarray | None = None) -> DualEstimate:
+        """Advance both filters by ``dt`` [s] without a measurement."""
+        return DualEstimate(self.space.predict(dt, u_space, q, p), self.underwater.predict(dt, u_applied, q, p))
+
+
+__all__ = ["DisturbanceEKF", "DualEKF", "DualEstimate", "EKFSettings", "Estimate", "discrete_step_function"]

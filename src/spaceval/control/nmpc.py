@@ -1,0 +1,594 @@
+"""Nonlinear MPC of the space robot (paper eq. mpc_sp) and the feedback-equivalent underwater MPC (eq. mpc_uw).
+
+Both controllers solve, every control step, the OCP
+
+    min  Σ_{k<N} ½‖e_k(x_k, u_k)‖²_W + ½‖e_N(x_N)‖²_P + Σ_k (c₁ s_k + ½ c₂ s_k²)
+    s.t. x_{k+1} = RK4(M_sp; x_k, u_k, d̂) (d̂ constant over the horizon),  x_0 = measured state,
+         u_k ∈ U_sp (space: box or polytope H u ≤ b)            or
+         u_{sp→uw}(x_k, u_k) ∈ U_uw (underwater, eq. fbl; nonlinear in x_k, linear in u_k),
+         p_min − s_k ≤ p_k ≤ p_max + s_k, s_k ≥ 0 (soft workspace, optional; stages 0..N−1)
+
+with residual ``e_k = √Q ⊙ [p − p_ref, ε_q, v − v_ref, ω − ω_ref] ⊕ √R ⊙ (u − u_ref)``. The attitude error is
+sign-invariant, ``ε_q = sign(q_refᵀ q) · vec(q_ref⁻¹ ⊗ q)`` (≈ half the rotation vector), and the input
+reference is offset-free: ``u_ref(x) = −K(x) d̂ = −F(η) d̂``, the body wrench that cancels the estimated
+disturbance (paper §VI-A).
+
+Solution method: Gauss–Newton SQP in the real-time-iteration scheme (one QP per control step, Diehl et al.).
+A single CasADi function (all stages mapped, generated C code compiled once and cached, see
+:mod:`spaceval.control.codegen`) returns the whole QP (Hessian, gradient, constraint Jacobian and bounds) in
+the OCP-structured ordering ``[x0 z0 x1 z1 … x_N]`` (z = [u, slack]) with gaps ``F(x_k, z_k) − x_{k+1}``
+directly followed by the stage's path constraints, which is what CasADi's ``hpipm`` plugin (Riccati-based
+interior point) detects as an OCP; ``osqp``, ``qrqp``, ``piqp``, ``daqp`` … also accept it. The current state
+is embedded by fixing Δx₀. ``mode='sqp'`` iterates the same QPs until ``‖Δw‖∞ < sqp_tol`` (the converged
+solution the benchmark compares RTI against).
+
+Robustness: a QP that fails (status, exception or non-finite step) or an SQP that does not converge falls
+back to the shifted previous solution (its first input), is counted (``n_fallback``) and logged; with no
+previous solution the input is the clipped ``u_ref``. The returned input is always finite and inside U.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from spaceval.control.codegen import compile_function
+from spaceval.control.feedback_equivalence import FeedbackEquivalence
+from spaceval.control.reference import Reference
+from spaceval.models.backend import CompiledFunction
+from spaceval.models.control_affine import ControlAffineModel
+from spaceval.models.hydrodynamics import UnderwaterModel
+from spaceval.models.integrators import casadi_rk4_step
+from spaceval.models.quaternion import quat_conjugate, quat_multiply
+from spaceval.models.rigid_body import SpaceRobotModel
+from spaceval.platforms.loader import Platform
+
+log = logging.getLogger(__name__)
+
+NX, NU = 13, 6
+
+#: default stage weights on [p (3) m, ε_q (3), v (3) m/s, ω (3) rad/s]
+DEFAULT_Q: tuple[float, ...] = (50.0, 50.0, 50.0, 40.0, 40.0, 40.0, 10.0, 10.0, 10.0, 5.0, 5.0, 5.0)
+#: default input weights on [F (3) N, τ (3) N·m]
+DEFAULT_R: tuple[float, ...] = (1.0, 1.0, 1.0, 20.0, 20.0, 20.0)
+
+
+@dataclass
+class NMPCSettings:
+    """Settings of :class:`SpaceNMPC` / :class:`UnderwaterNMPC` (units in the comments).
+
+    ``Q`` (12) weights ``[p, ε_q, v, ω]``, ``R`` (6) weights ``u − u_ref``, ``P`` (12) the terminal state
+    (default ``P_scale · Q``). ``solver`` names a CasADi conic plugin (``hpipm`` default; ``osqp``, ``qrqp``,
+    ``piqp``, ``daqp``, ``proxqp`` also work). ``compiled`` builds (once, cached) C code of the QP assembly;
+    False uses the CasADi VM (for tests). ``mode`` is ``'rti'`` (one QP per step) or ``'sqp'`` (iterate to
+    ``‖Δw‖∞ < sqp_tol``). ``workspace`` = ``(lower (3), upper (3))`` [m, world] soft position bounds (±inf
+    allowed) penalised with ``slack_l1 · s + ½ slack_l2 · s²``.
+    """
+
+    N: int = 30
+    dt: float = 0.1  # stage length [s] (also the intended control period)
+    Q: Sequence[float] = DEFAULT_Q
+    R: Sequence[float] = DEFAULT_R
+    P: Sequence[float] | None = None
+    P_scale: float = 5.0
+    solver: str = "hpipm"
+    compiled: bool = True
+    mode: str = "rti"
+    substeps: int = 1  # RK4 steps per stage in the prediction
+    qp_max_iter: int = 100
+    qp_tol: float = 1e-5  # hpipm residual tolerances (res_g/b/d/m_max), osqp eps_abs/rel
+    sqp_max_iter: int = 50
+    sqp_tol: float = 1e-6  # ‖Δw‖∞ convergence threshold of mode 'sqp' (and of the cold start)
+    init_iterations: int = 20  # SQP iterations of the first (cold) solve after reset()
+    workspace: tuple[Sequence[float], Sequence[float]] | None = None
+    slack_l1: float = 100.0  # [cost per m]
+    slack_l2: float = 1000.0  # [cost per m²]
+    regularization: float = 1e-8  # added to the Hessian diagonal
+    solver_options: dict[str, Any] = field(default_factory=dict)  # merged into the plugin's options
+
+    def validate(self) -> None:
+        if self.N < 1 or self.dt <= 0:
+            raise ValueError("N must be ≥ 1 and dt > 0")
+        if len(self.Q) != 12 or len(self.R) != 6 or (self.P is not None and len(self.P) != 12):
+            raise ValueError("Q and P need 12 weights, R needs 6")
+        if self.mode not in ("rti", "sqp"):
+            raise ValueError(f"mode must be 'rti' or 'sqp', not {self.mode!r}")
+        if min(self.R) <= 0 or min(self.Q) < 0:
+            raise ValueError("R must be positive and Q non-negative")
+
+    @property
+    def terminal_weights(self) -> np.ndarray:
+        return np.asarray(self.P if self.P is not None else self.P_scale * np.asarray(self.Q), dtype=float)
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    """Result of one control step.
+
+    ``u``: the applied body wrench (6) [N, N·m]; ``u_space``: the spacecraft wrench before feedback equivalence
+    (equals ``u`` for the space NMPC); ``status``: ``'ok'`` (RTI), ``'converged'`` (SQP) or the failure reason;
+    ``solve_time_s`` wall time of the step [s]; ``iterations`` QPs solved; ``fallback`` True if the input came
+    from the previous solution or ``u_ref``; ``x_pred`` (N+1, 13) and ``u_pred`` (N, 6) the predicted plan.
+    """
+
+    u: np.ndarray
+    u_space: np.ndarray
+    status: str
+    solve_time_s: float
+    iterations: int
+    fallback: bool
+    x_pred: np.ndarray | None = None
+    u_pred: np.ndarray | None = None
+
+
+class QPFailure(RuntimeError):
+    """A QP solve without a usable step (carries the solver's status)."""
+
+
+# --- the OCP as one CasADi function -------------------------------------------------------------------------
+
+
+def _quat_error(q: Any, q_ref: Any) -> Any:
+    """Sign-invariant attitude error: ``sign(q_refᵀ q) · vec(q_ref⁻¹ ⊗ q)`` (3) (CasADi)."""
+    dq = quat_multiply(quat_conjugate(q_ref), q)
+    sgn = ca.if_else(dq[0] >= 0, 1.0, -1.0)
+    return sgn * dq[1:4]
+
+
+class _OCP:
+    """Builds the QP-assembly function of the GN-RTI scheme for one model and constraint layout."""
+
+    def __init__(self, model: ControlAffineModel, settings: NMPCSettings, fe: FeedbackEquivalence | None,
+                 input_polytope: tuple[np.ndarray, np.ndarray] | None, uw_polytope_H: np.ndarray | None,
+                 name: str) -> None:
+        st = settings
+        self.N, self.nx, self.nu = st.N, NX, NU
+        ws = st.workspace
+        self.ws_dims: list[int] = []
+        if ws is not None:
+            lo, hi = np.asarray(ws[0], dtype=float), np.asarray(ws[1], dtype=float)
+            self.ws_dims = [j for j in range(3) if np.isfinite(lo[j]) or np.isfinite(hi[j])]
+        self.ns = 1 if self.ws_dims else 0
+        self.nz = self.nu + self.ns
+        self.nxz = self.nx + self.nz
+        self.nv = self.N * self.nxz + self.nx
+        N, nx, nz, nxz = self.N, self.nx, self.nz, self.nxz
+
+        F = casadi_rk4_step(model, st.dt, st.substeps, sym=ca.SX, name="F")
+        self.F = F
+        x, z, d, r = ca.SX.sym("x", nx), ca.SX.sym("z", nz), ca.SX.sym("d", 6), ca.SX.sym("r", nx)
+        wq, wr, wp = ca.SX.sym("wq", 12), ca.SX.sym("wr", 6), ca.SX.sym("wp", 12)
+        l1, l2 = ca.SX.sym("l1"), ca.SX.sym("l2")
+        u = z[0:6]
+        xn = F(x, u, d)
+        e_x = ca.vertcat(x[0:3] - r[0:3], _quat_error(x[3:7], r[3:7]), x[7:13] - r[7:13])
+        e_u = u + ca.mtimes(model.K(x), d)  # u − u_ref, u_ref = −K(x) d̂
+        e = ca.vertcat(ca.sqrt(wq) * e_x, ca.sqrt(wr) * e_u)
+        xz = ca.vertcat(x, z)
+        J = ca.jacobian(e, xz)
+        reg = st.regularization
+        Hs = ca.mtimes(J.T, J) + reg * ca.SX.eye(nxz)
+        gs = ca.mtimes(J.T, e)
+        if self.ns:
+            s = z[6]
+            sel = ca.DM.zeros(nxz)
+            sel[nx + 6] = 1.0
+            Hs = Hs + l2 * ca.mtimes(sel, sel.T)
+            gs = gs + sel * (l1 + l2 * s)
+        # path constraints h(x, z) ∈ [lh, uh]
+        h_rows: list[Any] = []
+        if input_polytope is not None and fe is None:
+            h_rows.append(ca.mtimes(ca.DM(np.asarray(input_polytope[0], dtype=float)), u))
+        if fe is not None:
+            u_uw = fe(x, u)
+            h_rows.append(u_uw if uw_polytope_H is None else ca.mtimes(ca.DM(uw_polytope_H), u_uw))
+        for j in self.ws_dims:
+            h_rows.append(ca.vertcat(x[j] - z[6], x[j] + z[6]))
+        h = ca.vertcat(*h_rows) if h_rows else ca.SX(0, 1)
+        self.nh = int(h.shape[0])
+        Ch = ca.jacobian(h, xz) if self.nh else ca.SX(0, nxz)
+        A_k = ca.jacobian(xn, x)
+        B_k = ca.jacobian(xn, z)
+        stage = ca.Function("stage", [x, z, d, r, wq, wr, l1, l2], [xn, A_k, B_k, Hs, gs, h, Ch])
+        e_N = ca.sqrt(wp) * e_x
+        JN = ca.jacobian(e_N, x)
+        term = ca.Function("terminal", [x, r, wp],
+                           [ca.mtimes(JN.T, JN) + reg * ca.SX.eye(nx), ca.mtimes(JN.T, e_N)])
+
+        # parameter vector p = [Q, R, P, l1, l2, lbz (nz), ubz (nz), lh (nh), uh (nh)]
+        self.np_ = 12 + 6 + 12 + 2 + 2 * nz + 2 * self.nh
+        W = ca.MX.sym("w", self.nv)
+        X0 = ca.MX.sym("x0", nx)
+        Dm = ca.MX.sym("d", 6)
+        Rf = ca.MX.sym("ref", nx, N + 1)
+        Pm = ca.MX.sym("p", self.np_)
+        o = 0
+        Qm, o = Pm[o:o + 12], o + 12
+        Rm, o = Pm[o:o + 6], o + 6
+        PPm, o = Pm[o:o + 12], o + 12
+        L1, L2, o = Pm[o], Pm[o + 1], o + 2
+        lbz, o = Pm[o:o + nz], o + nz
+        ubz, o = Pm[o:o + nz], o + nz
+        lh, o = Pm[o:o + self.nh], o + self.nh
+        uh = Pm[o:o + self.nh]
+
+        stages = ca.reshape(W[0:N * nxz], nxz, N)
+        Xs = ca.horzcat(X0, stages[0:nx, 1:N]) if N > 1 else X0
+        Zs = stages[nx:nxz, :]
+        XN = W[N * nxz:]
+        mapped = stage.map(N, "serial")
+        xn_all, A_all, B_all, H_all, g_all, h_all, C_all = mapped(
+            Xs, Zs, ca.repmat(Dm, 1, N), Rf[:, 0:N], ca.repmat(Qm, 1, N), ca.repmat(Rm, 1, N), L1, L2)
+        HN, gN = term(XN, Rf[:, N], PPm)
+        Xnext = ca.horzcat(stages[0:nx, 1:N], XN) if N > 1 else XN
+        gaps = xn_all - Xnext  # F(x_k, z_k) − x_{k+1}, (nx × N)
+
+        negI = ca.MX(-ca.DM.eye(nx))
+        blocks_H, rows_A, lba, uba = [], [], [], []
+        for k in range(N):
+            blocks_H.append(H_all[:, k * nxz:(k + 1) * nxz])
+            off = k * nxz
+            gap_row = ca.horzcat(A_all[:, k * nx:(k + 1) * nx], B_all[:, k * nz:(k + 1) * nz], negI)
+            rows_A.append(ca.horzcat(ca.MX(nx, off), gap_row, ca.MX(nx, self.nv - off - nxz - nx)))
+            lba.append(-gaps[:, k])
+            uba.append(-gaps[:, k])
+            if self.nh:
+                C_k = C_all[:, k * nxz:(k + 1) * nxz]
+                rows_A.append(ca.horzcat(ca.MX(self.nh, off), C_k, ca.MX(self.nh, self.nv - off - nxz)))
+                lba.append(lh - h_all[:, k])
+                uba.append(uh - h_all[:, k])
+        blocks_H.append(HN)
+        Hqp = ca.diagcat(*blocks_H)
+        Aqp = ca.vertcat(*rows_A)
+        gqp = ca.vertcat(ca.reshape(g_all, N * nxz, 1), gN)
+        inf_x = ca.DM.inf(nx)
+        lbx_parts, ubx_parts = [ca.MX(ca.DM.zeros(nx))], [ca.MX(ca.DM.zeros(nx))]
+        for k in range(N):
+            if k > 0:
+                lbx_parts.append(ca.MX(-inf_x))
+                ubx_parts.append(ca.MX(inf_x))
+            lbx_parts.append(lbz - Zs[:, k])
+            ubx_parts.append(ubz - Zs[:, k])
+        lbx_parts.append(ca.MX(-inf_x))
+        ubx_parts.append(ca.MX(inf_x))
+        self.qp_fn = ca.Function(
+            f"{name}_qp", [W, X0, Dm, Rf, Pm],
+            [Hqp, gqp, Aqp, ca.vertcat(*lba), ca.vertcat(*uba), ca.vertcat(*lbx_parts), ca.vertcat(*ubx_parts)],
+            ["w", "x0", "d", "ref", "p"], ["h", "g", "a", "lba", "uba", "lbx", "ubx"])
+        self.H_sparsity = self.qp_fn.sparsity_out(0)
+        self.A_sparsity = self.qp_fn.sparsity_out(2)
+
+
+def _solver_options(settings: NMPCSettings) -> dict[str, Any]:
+    name, tol, it = settings.solver, settings.qp_tol, settings.qp_max_iter
+    opts: dict[str, Any] = {"error_on_fail": False}
+    if name == "hpipm":
+        opts["hpipm"] = {"iter_max": it, "res_g_max": tol, "res_b_max": tol, "res_d_max": tol,
+                         "res_m_max": tol, "mode": "speed_abs"}
+    elif name == "osqp":
+        opts["osqp"] = {"verbose": False, "eps_abs": tol, "eps_rel": tol, "max_iter": 50 * it, "polish": True}
+        opts["warm_start_primal"] = True
+    elif name == "qrqp":
+        opts["print_iter"] = False
+        opts["print_header"] = False
+        opts["max_iter"] = it
+    for key, val in settings.solver_options.items():
+        if isinstance(val, dict) and isinstance(opts.get(key), dict):
+            opts[key] = {**opts[key], **val}
+        else:
+            opts[key] = val
+    return opts
+
+
+# --- controllers --------------------------------------------------------------------------------------------
+
+
+class _NMPCBase:
+    """Shared RTI/SQP machinery; see the module docstring. Subclasses fix the constraints and the output map."""
+
+    def __init__(self, model: ControlAffineModel, settings: NMPCSettings, fe: FeedbackEquivalence | None,
+                 lbu: np.ndarray, ubu: np.ndarray, input_polytope: tuple[np.ndarray, np.ndarray] | None,
+                 lh_extra: np.ndarray, uh_extra: np.ndarray, uw_polytope_H: np.ndarray | None, name: str) -> None:
+        settings.validate()
+        self.settings = settings
+        self.model = model
+        t_build = time.perf_counter()
+        self.ocp = _OCP(model, settings, fe, input_polytope, uw_polytope_H, name)
+        ocp = self.ocp
+        self._qp_data = compile_function(ocp.qp_fn, settings.compiled)
+        qp = {"h": ocp.H_sparsity, "a": ocp.A_sparsity}
+        self._qp = ca.conic(f"{name}_conic", settings.solver, qp, _solver_options(settings))
+        self._F = CompiledFunction(ocp.F)
+        xs = ca.SX.sym("x", NX)
+        self._K = CompiledFunction(ca.Function("K", [xs], [ca.densify(model.K(xs))]))
+        self.build_time_s = time.perf_counter() - t_build
+        self.lbu, self.ubu = np.asarray(lbu, dtype=float), np.asarray(ubu, dtype=float)
+        # parameter vector
+        st = settings
+        lbz = np.r_[self.lbu, np.zeros(ocp.ns)]
+        ubz = np.r_[self.ubu, np.full(ocp.ns, np.inf)]
+        lh, uh = [np.asarray(lh_extra, dtype=float)], [np.asarray(uh_extra, dtype=float)]
+        if ocp.ws_dims:
+            lo, hi = np.asarray(st.workspace[0], dtype=float), np.asarray(st.workspace[1], dtype=float)
+            for j in ocp.ws_dims:
+                lh.append(np.array([-np.inf, lo[j]]))
+                uh.append(np.array([hi[j], np.inf]))
+        lh_v, uh_v = np.concatenate(lh), np.concatenate(uh)
+        if lh_v.size != ocp.nh:
+            raise AssertionError("path-constraint bound layout mismatch")
+        self._params = np.concatenate([np.asarray(st.Q, dtype=float), np.asarray(st.R, dtype=float),
+                                       st.terminal_weights, [st.slack_l1, st.slack_l2], lbz, ubz, lh_v, uh_v])
+        self._reference: Reference | None = None
+        self.reset()
+
+    # --- public API ------------------------------------------------------------------------------------
+
+    def reset(self) -> None:
+        """Forget the warm start and the counters (the reference is kept)."""
+        self._w: np.ndarray | None = None
+        self._t_prev: float | None = None
+        self._have_solution = False
+        self.n_steps = 0
+        self.n_fallback = 0
+        self.n_qp = 0
+        self.last_status = "reset"
+
+    def set_reference(self, reference: Reference) -> None:
+        """Track ``reference`` (a :class:`~spaceval.control.reference.Reference`; time in s from its start)."""
+        self._reference = reference
+
+    @property
+    def horizon(self) -> int:
+        return self.settings.N
+
+    # --- internals ------------------------------------------------------------------------------------
+
+    def _views(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        ocp = self.ocp
+        st = w[: ocp.N * ocp.nxz].reshape(ocp.N, ocp.nxz)
+        return st[:, : ocp.nx], st[:, ocp.nx:], w[ocp.N * ocp.nxz:]
+
+    def _u_ref(self, x: np.ndarray, d: np.ndarray) -> np.ndarray:
+        return -(self._K(x) @ d)
+
+    def _initial_guess(self, x: np.ndarray, ref: np.ndarray, d: np.ndarray) -> np.ndarray:
+        w = np.zeros(self.ocp.nv)
+        X, Z, XN = self._views(w)
+        r = ref.copy()
+        flip = r[:, 3:7] @ x[3:7] < 0
+        r[flip, 3:7] *= -1.0
+        X[:] = r[: self.ocp.N]
+        X[0] = x
+        XN[:] = r[self.ocp.N]
+        Z[:, :6] = self._clip_space(self._u_ref(x, d))
+        return w
+
+    def _clip_space(self, u: np.ndarray) -> np.ndarray:
+        lo = np.where(np.isfinite(self.lbu), self.lbu, -1e12)
+        hi = np.where(np.isfinite(self.ubu), self.ubu, 1e12)
+        return np.clip(u, lo, hi)
+
+    def _shift(self, w: np.ndarray, k: int, d: np.ndarray) -> np.ndarray:
+        if k <= 0:
+            return w
+        N = self.ocp.N
+        X, Z, XN = self._views(w)
+        Xall = np.vstack([X, XN[None]])
+        k = min(k, N)
+        Xs = np.vstack([Xall[k:], np.repeat(Xall[-1:], k, axis=0)])
+        Zs = np.vstack([Z[k:], np.repeat(Z[-1:], k, axis=0)])
+        for j in range(N + 1 - k, N + 1):  # propagate the tail with the last input
+            Xs[j] = self._F(Xs[j - 1], Zs[j - 1, :6], d)
+        out = np.empty_like(w)
+        Xo, Zo, XNo = self._views(out)
+        Xo[:] = Xs[:N]
+        Zo[:] = Zs
+        XNo[:] = Xs[N]
+        return out
+
+    def _solve_qp(self, data: tuple) -> tuple[np.ndarray, str]:
+        """Solve one QP; returns (Δw, status) or raises :class:`QPFailure` with the solver's status."""
+        H, g, A, lba, uba, lbx, ubx = data
+        sol = self._qp(h=H, g=g, a=A, lba=lba, uba=uba, lbx=lbx, ubx=ubx)
+        stats = self._qp.stats()
+        status = str(stats.get("return_status", stats.get("unified_return_status", "?")))
+        if not stats.get("success", False):
+            raise QPFailure(f"qp_failed:{status}")
+        dw = np.asarray(sol["x"]).ravel()
+        return dw, status
+
+    def _iterate(self, w: np.ndarray, x: np.ndarray, d: np.ndarray, ref_T: np.ndarray,
+                 max_iter: int, tol: float | None) -> tuple[np.ndarray, int, str, bool]:
+        """Up to ``max_iter`` GN-SQP iterations; ``tol=None`` means exactly one (RTI). Returns
+        (w, iterations, status, ok)."""
+        it = 0
+        for it in range(1, max_iter + 1):
+            data = self._qp_data(w, x, d, ref_T, self._params)
+            self.n_qp += 1
+            try:
+                dw, _ = self._solve_qp(data)
+            except QPFailure as exc:
+                return w, it, str(exc), False
+            except RuntimeError as exc:  # solver plugin errors
+                return w, it, f"qp_error:{str(exc).splitlines()[-1][:120]}", False
+            if dw.shape != w.shape or not np.all(np.isfinite(dw)):
+                return w, it, "qp_nan", False
+            w = w + dw
+            X, _, XN = self._views(w)
+            X[0] = x
+            for q in (X[:, 3:7], XN[None, 3:7]):
+                q /= np.linalg.norm(q, axis=1, keepdims=True)
+            if tol is None:
+                return w, it, "ok", True
+            if float(np.max(np.abs(dw))) < tol:
+                return w, it, "converged", True
+        return w, it, "sqp_max_iter", False
+
+    def _solve(self, t: float, x: np.ndarray, d_hat: np.ndarray) -> tuple[np.ndarray, str, int, bool, np.ndarray]:
+        """The OCP solve with warm start / fallback; returns (u_space, status, iterations, fallback, w)."""
+        if self._reference is None:
+            raise RuntimeError("set_reference() must be called before step()")
+        st = self.settings
+        x = np.asarray(x, dtype=float).reshape(NX).copy()
+        x[3:7] /= np.linalg.norm(x[3:7])
+        d = np.asarray(d_hat, dtype=float).reshape(6)
+        if not np.all(np.isfinite(d)):
+            log.warning("non-finite disturbance estimate at t=%.3f s: using zero", t)
+            d = np.zeros(6)
+        ref = self._reference.sample(t, st.N, st.dt)
+        cold = self._w is None
+        if cold:
+            w0 = self._initial_guess(x, ref, d)
+        else:
+            k = int(round((t - self._t_prev) / st.dt)) if self._t_prev is not None else 0
+            w0 = self._shift(self._w, k, d)
+        X0, _, _ = self._views(w0)
+        if float(X0[0, 3:7] @ x[3:7]) < 0:  # same attitude, other sign: match the warm start
+            x[3:7] *= -1.0
+        w_start = w0.copy()
+        self._views(w0)[0][0] = x
+        ref_T = np.ascontiguousarray(ref.T)
+        if cold:
+            w, its, status, ok = self._iterate(w0, x, d, ref_T, max(st.init_iterations, 1), st.sqp_tol)
+            if status == "sqp_max_iter":  # a cold start needs not be converged; its last QP succeeded
+                status, ok = "ok", True
+            if st.mode == "sqp" and ok:
+                status = "converged" if status == "converged" else status
+        elif st.mode == "rti":
+            w, its, status, ok = self._iterate(w0, x, d, ref_T, 1, None)
+        else:
+            w, its, status, ok = self._iterate(w0, x, d, ref_T, st.sqp_max_iter, st.sqp_tol)
+        self._t_prev = t
+        self.n_steps += 1
+        self.last_status = status
+        if ok:
+            self._w = w
+            self._have_solution = True
+            u = self._views(w)[1][0, :6].copy()
+            return u, status, its, False, w
+        self.n_fallback += 1
+        if self._have_solution:
+            log.warning("NMPC solve failed at t=%.3f s (%s): using the shifted previous solution (%d fallbacks)",
+                        t, status, self.n_fallback)
+            self._w = w_start
+            self._views(self._w)[0][0] = x
+            u = self._views(w_start)[1][0, :6].copy()
+        else:
+            log.warning("NMPC solve failed at t=%.3f s (%s) with no previous solution: using the clipped u_ref "
+                        "(%d fallbacks)", t, status, self.n_fallback)
+            self._w = None
+            u = self._clip_space(self._u_ref(x, d))
+        if not np.all(np.isfinite(u)):
+            u = self._clip_space(self._u_ref(x, d))
+        return u, status, its, True, w_start
+
+    def _prediction(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        X, Z, XN = self._views(w)
+        return np.vstack([X, XN[None]]), Z[:, :6].copy()
+
+
+class SpaceNMPC(_NMPCBase):
+    """The space robot's NMPC (eq. mpc_sp) on M_sp with the input set U_sp.
+
+    Parameters
+    ----------
+    platform:
+        The space platform (rigid body, orbit, U box). ``model`` overrides the default
+        ``SpaceRobotModel(platform.rigid_body, platform.orbit)``.
+    settings:
+        :class:`NMPCSettings`.
+    input_polytope:
+        ``(H (k×6), b (k,))``: use ``{u : H u ≤ b}`` [N, N·m] as U_sp instead of the platform's box (the box is
+        still applied as simple bounds unless ``U`` is given too).
+    U:
+        ``(lower (6), upper (6))`` box overriding ``platform.U`` (e.g. a tightened set).
+    """
+
+    def __init__(self, platform: Platform, settings: NMPCSettings | None = None,
+                 model: ControlAffineModel | None = None,
+                 input_polytope: tuple[np.ndarray, np.ndarray] | None = None,
+                 U: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+        self.platform = platform
+        model = model or SpaceRobotModel(platform.rigid_body, platform.orbit)
+        lo, hi = U if U is not None else platform.U
+        lh = np.full(0 if input_polytope is None else len(input_polytope[1]), -np.inf)
+        uh = np.zeros(0) if input_polytope is None else np.asarray(input_polytope[1], dtype=float)
+        self.input_polytope = input_polytope
+        super().__init__(model, settings or NMPCSettings(), None, np.asarray(lo, dtype=float),
+                         np.asarray(hi, dtype=float), input_polytope, lh, uh, None, "nmpc_sp")
+
+    def step(self, t: float, x: np.ndarray, d_hat: np.ndarray) -> ControlOutput:
+        """One control step at time ``t`` [s] (reference time) from the measured state ``x`` (13) with the
+        disturbance estimate ``d_hat`` (6) = [F_d (N, world), τ_d (N·m, body)]."""
+        t0 = time.perf_counter()
+        u, status, its, fb, w = self._solve(t, x, d_hat)
+        u = self._clip_space(u)
+        Xp, Up = self._prediction(w)
+        return ControlOutput(u=u, u_space=u.copy(), status=status, solve_time_s=time.perf_counter() - t0,
+                             iterations=its, fallback=fb, x_pred=Xp, u_pred=Up)
+
+
+class UnderwaterNMPC(_NMPCBase):
+    """The feedback-equivalent underwater NMPC (eq. mpc_uw): M_sp prediction, ``u_{sp→uw}(x_k, u_k) ∈ U_uw`` at
+    every stage, applied input ``u_uw = u_{sp→uw}(x_0, u_0)`` (clipped to U_uw).
+
+    Parameters
+    ----------
+    space_platform, underwater_platform:
+        The emulated spacecraft (its rigid body / orbit give M_sp) and the underwater vehicle (rigid body and
+        hydrodynamics give M_uw; its U box is U_uw unless ``U_uw`` is given).
+    settings:
+        :class:`NMPCSettings`.
+    space_model, underwater_model:
+        Override the models built from the platforms.
+    U_uw:
+        ``(lower (6), upper (6))`` [N, N·m] box of applied underwater wrenches (e.g. a tightened set).
+    limit_space_input:
+        Also keep the spacecraft wrench ``u`` inside the space platform's U (not in the paper; default off).
+    """
+
+    def __init__(self, space_platform: Platform, underwater_platform: Platform, settings: NMPCSettings | None = None,
+                 space_model: ControlAffineModel | None = None, underwater_model: ControlAffineModel | None = None,
+                 U_uw: tuple[np.ndarray, np.ndarray] | None = None, limit_space_input: bool = False) -> None:
+        self.space_platform = space_platform
+        self.underwater_platform = underwater_platform
+        space_model = space_model or SpaceRobotModel(space_platform.rigid_body, space_platform.orbit)
+        if underwater_model is None:
+            if underwater_platform.hydro is None:
+                raise ValueError(f"platform {underwater_platform.name!r} has no hydrodynamics")
+            underwater_model = UnderwaterModel(underwater_platform.rigid_body, underwater_platform.hydro)
+        self.underwater_model = underwater_model
+        self.fe = FeedbackEquivalence(space_model, underwater_model)
+        self._fe = self.fe.compiled()
+        lo_uw, hi_uw = U_uw if U_uw is not None else underwater_platform.U
+        self.U_uw = (np.asarray(lo_uw, dtype=float), np.asarray(hi_uw, dtype=float))
+        if limit_space_input:
+            lbu, ubu = (np.asarray(a, dtype=float) for a in space_platform.U)
+        else:
+            lbu, ubu = np.full(6, -np.inf), np.full(6, np.inf)
+        super().__init__(space_model, settings or NMPCSettings(), self.fe, lbu, ubu, None,
+                         self.U_uw[0], self.U_uw[1], None, "nmpc_uw")
+
+    def step(self, t: float, x: np.ndarray, d_hat: np.ndarray) -> ControlOutput:
+        """One control step at time ``t`` [s] from the measured underwater state ``x`` (13) with the
+        space-equivalent disturbance estimate ``d_hat`` (6) (space-model EKF of the :class:`DualEKF`)."""
+        t0 = time.perf_counter()
+        u_sp, status, its, fb, w = self._solve(t, x, d_hat)
+        xm = np.asarray(x, dtype=float).reshape(NX).copy()
+        xm[3:7] /= np.linalg.norm(xm[3:7])
+        u_uw = np.asarray(self._fe(xm, u_sp), dtype=float)
+        if not np.all(np.isfinite(u_uw)):
+            u_uw = np.zeros(6)
+        u_uw = np.clip(u_uw, self.U_uw[0], self.U_uw[1])
+        Xp, Up = self._prediction(w)
+        return ControlOutput(u=u_uw, u_space=u_sp, status=status, solve_time_s=time.perf_counter() - t0,
+                             iterations=its, fallback=fb, x_pred=Xp, u_pred=Up)
+
+
+__all__ = ["DEFAULT_Q", "DEFAULT_R", "ControlOutput", "NMPCSettings", "QPFailure", "SpaceNMPC", "UnderwaterNMPC"]

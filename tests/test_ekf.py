@@ -1,0 +1,128 @@
+"""EKF (paper §VI-A): constant-disturbance estimation, innovation consistency, dual filter."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.stats import chi2
+
+from spaceval.control.ekf import DisturbanceEKF, DualEKF, EKFSettings, discrete_step_function
+from spaceval.control.feedback_equivalence import FeedbackEquivalence
+from spaceval.models import SpaceRobotModel, UnderwaterModel
+from spaceval.models.backend import CompiledFunction
+from spaceval.models.integrators import compiled_rk4_step
+from spaceval.models.quaternion import quat_from_euler
+from spaceval.platforms import load_platform
+
+DT = 0.02
+
+
+@pytest.fixture(scope="module")
+def space_model() -> SpaceRobotModel:
+    p = load_platform("atmos")
+    return SpaceRobotModel(p.rigid_body, p.orbit)
+
+
+@pytest.fixture(scope="module")
+def uw_model() -> UnderwaterModel:
+    p = load_platform("bluerov2_heavy")
+    return UnderwaterModel(p.rigid_body, p.hydro)
+
+
+def _x0() -> np.ndarray:
+    x = np.zeros(13)
+    x[3:7] = quat_from_euler(np.array([0.0, 0.0, 0.7]))
+    return x
+
+
+def test_step_function_is_cached_and_jacobian_matches(space_model):
+    fn = discrete_step_function(space_model)
+    assert discrete_step_function(space_model) is fn
+    s = np.r_[0.1, -0.05, 0.0, 0.02, 0.01, -0.03, 0.2, 0.1, 0.0, 0.0, 0.0, 0.005]
+    q = _x0()[3:7]
+    args = (np.ones(6) * 0.1, q, np.zeros(3), DT)
+    s1, A = (np.asarray(v) for v in fn(s, *args))
+    eps = 1e-6
+    for j in range(12):
+        e = np.zeros(12)
+        e[j] = eps
+        col = (np.asarray(fn(s + e, *args)[0]).ravel() - s1.ravel()) / eps
+        assert np.allclose(col, A[:, j], atol=1e-5)
+
+
+def test_constant_disturbance_estimated_within_5_percent_in_5_s(space_model):
+    rng = np.random.default_rng(1)
+    d_true = np.array([0.4, -0.3, 0.2, 0.008, -0.006, 0.01])  # inside the space D box
+    ekf = DisturbanceEKF(space_model)
+    plant = compiled_rk4_step(space_model, DT)
+    x = _x0()
+    std_z = np.sqrt(np.diag(ekf.R))
+    u_prev = np.zeros(6)
+    for k in range(int(5.0 / DT) + 1):
+        t = k * DT
+        z = x[7:13] + std_z * rng.standard_normal(6)
+        est = ekf.update(t, z, u_prev, x[3:7])
+        u = np.array([0.3 * np.sin(t), 0.2 * np.cos(0.5 * t), 0.0, 0.0, 0.0, 0.02 * np.sin(t)])  # excitation
+        x = plant(x, u, d_true)
+        u_prev = u
+    err = np.abs(est.d_hat - d_true)
+    assert np.all(err[:3] <= 0.05 * np.abs(d_true[:3]))
+    assert np.all(err[3:] <= 0.05 * np.abs(d_true[3:]))
+    assert est.d_cov.shape == (6, 6) and np.all(np.linalg.eigvalsh(est.d_cov) > 0)
+
+
+@pytest.mark.parametrize("which", ["space", "underwater"])
+def test_normalised_innovations_are_consistent(which, space_model, uw_model):
+    """Simulate exactly the filter's stochastic model; the average NIS must lie in its 95 % χ² interval."""
+    model = space_model if which == "space" else uw_model
+    rng = np.random.default_rng(7)
+    ekf = DisturbanceEKF(model)
+    step = CompiledFunction(discrete_step_function(model))
+    Q = ekf.process_noise(DT)
+    std_q, std_r = np.sqrt(np.diag(Q)), np.sqrt(np.diag(ekf.R))
+    q = _x0()[3:7]
+    s = np.r_[np.zeros(6), 0.3, -0.2, 0.1, 0.005, 0.0, -0.004]
+    ekf.reset(x0=s + np.sqrt(ekf.settings.P0) * rng.standard_normal(12) * 0.0)
+    nis, n_skip, n = [], 50, 600
+    for k in range(n):
+        t = k * DT
+        u = np.array([0.5 * np.sin(0.3 * t), 0.0, 0.0, 0.0, 0.0, 0.01])
+        z = s[0:6] + std_r * rng.standard_normal(6)
+        est = ekf.update(t, z, u, q)
+        if k >= n_skip:
+            nis.append(est.nis)
+        s = step(s, u, q, np.zeros(3), DT)[0] + std_q * rng.standard_normal(12)
+    m = len(nis)
+    lo, hi = chi2.ppf(0.025, 6 * m) / m, chi2.ppf(0.975, 6 * m) / m
+    assert lo <= float(np.mean(nis)) <= hi
+
+
+def test_underwater_scale_and_settings(space_model, uw_model):
+    e_sp, e_uw = DisturbanceEKF(space_model), DisturbanceEKF(uw_model)
+    r = np.sqrt(np.diag(e_uw.process_noise(0.1))[6] / np.diag(e_sp.process_noise(0.1))[6])
+    assert r == pytest.approx(np.sqrt(15.0))
+    e = DisturbanceEKF(space_model, EKFSettings(fd_scale=2.0, meas_v=1.0))
+    assert np.sqrt(e.R[0, 0]) == pytest.approx(1.0 * e.settings.dt)
+
+
+def test_dual_ekf_estimates_both_disturbances(space_model, uw_model):
+    """The underwater filter (driven by u_uw) recovers d; the space filter (driven by u_sp) the space-equivalent
+    disturbance: under feedback equivalence M_sp ν̇ = φ_sp + u_sp + M_sp M_uw⁻¹ F(η) d."""
+    fe = FeedbackEquivalence(space_model, uw_model).compiled()
+    plant = compiled_rk4_step(uw_model, DT)
+    dual = DualEKF(space_model, uw_model)
+    d_true = np.array([0.3, -0.4, 0.2, 0.0, 0.0, 0.0])
+    x = _x0()
+    u_sp_prev, u_uw_prev = np.zeros(6), np.zeros(6)
+    for k in range(int(6.0 / DT)):
+        t = k * DT
+        est = dual.update(t, x[7:13], u_sp_prev, u_uw_prev, x[3:7])
+        u_sp = np.array([0.05 * np.sin(t), 0.0, 0.0, 0.0, 0.0, 0.0])
+        u_uw = fe(x, u_sp)
+        x = plant(x, u_uw, d_true)
+        u_sp_prev, u_uw_prev = u_sp, u_uw
+    assert np.allclose(est.underwater.d_hat, d_true, atol=0.05 * np.abs(d_true).max())
+    F = space_model.K(x)
+    wrench_sp = space_model.mass_matrix @ np.linalg.solve(uw_model.mass_matrix, F @ d_true)
+    d_sp_expected = np.linalg.solve(F, wrench_sp)
+    assert np.allclose(est.space.d_hat[:3], d_sp_expected[:3], atol=0.1 * np.abs(d_sp_expected[:3]).max())

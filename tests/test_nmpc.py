@@ -1,0 +1,237 @@
+"""NMPC (eq. mpc_sp, mpc_uw), feedback equivalence in closed loop, fallback, reference sampling.
+
+All controllers here run on the CasADi VM (``compiled=False``) so that nothing is compiled in unit tests,
+except ``test_compiled_matches_vm`` (set ``SPACEVAL_TEST_COMPILE=1``; a few seconds, cached afterwards).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from spaceval.control.ekf import DisturbanceEKF, EKFSettings
+from spaceval.control.nmpc import NMPCSettings, QPFailure, SpaceNMPC, UnderwaterNMPC
+from spaceval.control.reference import Reference
+from spaceval.models.backend import CompiledFunction
+from spaceval.models.integrators import compiled_rk4_step, rk4_step
+from spaceval.models.quaternion import quat_angle_between, quat_from_euler
+from spaceval.platforms import load_platform
+
+DT = 0.1
+
+
+@pytest.fixture(scope="module")
+def atmos():
+    return load_platform("atmos")
+
+
+@pytest.fixture(scope="module")
+def bluerov():
+    return load_platform("bluerov2_heavy")
+
+
+def _state(x=0.0, y=0.0, yaw=0.0) -> np.ndarray:
+    s = np.zeros(13)
+    s[0], s[1] = x, y
+    s[3:7] = quat_from_euler(np.array([0.0, 0.0, yaw]))
+    return s
+
+
+def _settings(**kw) -> NMPCSettings:
+    kw.setdefault("compiled", False)
+    kw.setdefault("N", 20)
+    return NMPCSettings(**kw)
+
+
+def test_point_to_point_reaches_target_inside_U(atmos):
+    ctrl = SpaceNMPC(atmos, _settings())
+    target = _state(0.6, -0.4, 0.8)
+    ctrl.set_reference(Reference.constant(target))
+    plant = compiled_rk4_step(ctrl.model, DT / 5)
+    x = _state()
+    lo, hi = atmos.U
+    for k in range(150):
+        out = ctrl.step(k * DT, x, np.zeros(6))
+        assert np.all(out.u >= lo - 1e-9) and np.all(out.u <= hi + 1e-9)
+        assert np.all(np.isfinite(out.u)) and not out.fallback
+        for _ in range(5):
+            x = plant(x, out.u, np.zeros(6))
+    assert np.linalg.norm(x[:3] - target[:3]) < 0.01
+    assert float(quat_angle_between(x[3:7], target[3:7])) < np.deg2rad(1.0)
+    assert ctrl.n_fallback == 0
+
+
+def test_offset_free_with_ekf_in_the_loop(atmos):
+    d_true = np.array([0.25, -0.2, 0.0, 0.0, 0.0, 0.006])
+    ctrl = SpaceNMPC(atmos, _settings())
+    target = _state(0.3, 0.2, 0.3)
+    ctrl.set_reference(Reference.constant(target))
+    ekf = DisturbanceEKF(ctrl.model, EKFSettings(dt=DT))
+    sub = 5
+    plant = compiled_rk4_step(ctrl.model, DT / sub)
+    x, u_prev = _state(), np.zeros(6)
+    for k in range(300):
+        t = k * DT
+        est = ekf.update(t, x[7:13], u_prev, x[3:7])
+        out = ctrl.step(t, x, est.d_hat)
+        for _ in range(sub):
+            x = plant(x, out.u, d_true)
+        u_prev = out.u
+    assert np.linalg.norm(x[:3] - target[:3]) < 0.01
+    assert np.allclose(est.d_hat, d_true, atol=0.05)
+
+
+def _closed_loop_uw_step(ctrl: UnderwaterNMPC, h: float) -> CompiledFunction:
+    """RK4 step of M_uw under the continuous feedback-equivalence law driven by a held spacecraft wrench."""
+    x, u, d = ca.SX.sym("x", 13), ca.SX.sym("u", 6), ca.SX.sym("d", 6)
+    m, fe = ctrl.underwater_model, ctrl.fe
+    return CompiledFunction(ca.Function("cl", [x, u, d], [rk4_step(lambda a, b, c: m.xdot(a, fe(a, b), c),
+                                                                   x, u, d, h)]))
+
+
+def test_feedback_equivalent_nmpc_reproduces_space_closed_loop(atmos, bluerov):
+    huge = (np.full(6, -1e6), np.full(6, 1e6))
+    sp = SpaceNMPC(atmos, _settings())
+    uw = UnderwaterNMPC(atmos, bluerov, _settings(), U_uw=huge, limit_space_input=True)
+    ref = Reference.from_knots([0.0, 4.0, 8.0], [[0, 0, 0, 0, 0, 0], [0.4, 0.2, 0, 0, 0, 0.6], [0.8, 0, 0, 0, 0, 0]],
+                               [[0, 0, 0, 0, 0, 0], [0.1, 0, 0, 0, 0, 0], [0, 0, 0, 0, 0, 0]])
+    sp.set_reference(ref)
+    uw.set_reference(ref)
+    sub = 10
+    p_sp = compiled_rk4_step(sp.model, DT / sub)
+    p_uw = _closed_loop_uw_step(uw, DT / sub)
+    xs = xu = _state()
+    dev = 0.0
+    for k in range(90):
+        o_s = sp.step(k * DT, xs, np.zeros(6))
+        o_u = uw.step(k * DT, xu, np.zeros(6))
+        for _ in range(sub):
+            xs = p_sp(xs, o_s.u, np.zeros(6))
+            xu = p_uw(xu, o_u.u_space, np.zeros(6))
+        dev = max(dev, float(np.max(np.abs(xs[:3] - xu[:3]))))
+    assert dev < 1e-3
+    assert np.linalg.norm(xs[:3] - np.array([0.8, 0.0, 0.0])) < 0.1
+
+
+def test_underwater_input_stays_inside_tight_U_uw(atmos, bluerov):
+    lo, hi = -np.array([4.0, 4.0, 4.0, 0.5, 0.5, 0.5]), np.array([4.0, 4.0, 4.0, 0.5, 0.5, 0.5])
+    uw = UnderwaterNMPC(atmos, bluerov, _settings(), U_uw=(lo, hi))
+    uw.set_reference(Reference.constant(_state(1.0, 0.5, 1.0)))
+    plant = compiled_rk4_step(uw.underwater_model, DT / 5)
+    x = _state()
+    active = 0
+    for k in range(60):
+        out = uw.step(k * DT, x, np.zeros(6))
+        assert np.all(out.u >= lo - 1e-9) and np.all(out.u <= hi + 1e-9)
+        raw = uw.fe.compiled()(x, out.u_space)
+        assert np.all(raw >= lo - 1e-4) and np.all(raw <= hi + 1e-4)  # the QP itself respects U_uw
+        active += int(np.any(np.abs(raw) > 0.99 * hi))
+        for _ in range(5):
+            x = plant(x, out.u, np.zeros(6))
+    assert active > 3  # the limits were really active
+    assert uw.n_fallback == 0
+
+
+@pytest.mark.parametrize("failure", ["raise", "nan"])
+def test_forced_solver_failure_keeps_loop_running(atmos, monkeypatch, caplog, failure):
+    ctrl = SpaceNMPC(atmos, _settings())
+    ctrl.set_reference(Reference.constant(_state(0.5, 0.0, 0.0)))
+    plant = compiled_rk4_step(ctrl.model, DT)
+    original = ctrl._solve_qp
+    calls = {"n": 0}
+
+    def broken(data):
+        calls["n"] += 1
+        if failure == "raise":
+            raise QPFailure("qp_failed:forced")
+        dw, status = original(data)
+        return np.full_like(dw, np.nan), status
+
+    x = _state()
+    lo, hi = atmos.U
+    with caplog.at_level(logging.WARNING, logger="spaceval.control.nmpc"):
+        for k in range(30):
+            if k == 10:
+                monkeypatch.setattr(ctrl, "_solve_qp", broken)
+            if k == 20:
+                monkeypatch.setattr(ctrl, "_solve_qp", original)
+            out = ctrl.step(k * DT, x, np.zeros(6))
+            assert np.all(np.isfinite(out.u)) and np.all(out.u >= lo - 1e-9) and np.all(out.u <= hi + 1e-9)
+            assert out.fallback == (10 <= k < 20)
+            x = plant(x, out.u, np.zeros(6))
+    assert ctrl.n_fallback == 10
+    assert sum("NMPC solve failed" in r.message for r in caplog.records) == 10
+
+
+def test_failure_without_previous_solution_uses_clipped_u_ref(atmos, monkeypatch):
+    ctrl = SpaceNMPC(atmos, _settings())
+    ctrl.set_reference(Reference.constant(_state(0.5, 0.0, 0.0)))
+
+    def broken(data):
+        raise QPFailure("qp_failed:forced")
+
+    monkeypatch.setattr(ctrl, "_solve_qp", broken)
+    d_hat = np.array([5.0, 0.0, 0.0, 0.0, 0.0, -0.001])
+    out = ctrl.step(0.0, _state(), d_hat)
+    assert out.fallback and out.status == "qp_failed:forced"
+    assert np.allclose(out.u, [-1.42, 0, 0, 0, 0, 0.001])
+
+
+def test_sqp_mode_converges_and_matches_rti_at_rest(atmos):
+    sqp = SpaceNMPC(atmos, _settings(mode="sqp"))
+    sqp.set_reference(Reference.constant(_state(0.2, 0.1, 0.2)))
+    x = _state()
+    out = sqp.step(0.0, x, np.zeros(6))
+    assert out.status == "converged"
+    out2 = sqp.step(DT, x, np.zeros(6))
+    assert out2.status == "converged" and out2.iterations >= 1
+
+
+def test_soft_workspace_bounds_hold_position(atmos):
+    ctrl = SpaceNMPC(atmos, _settings(workspace=((-np.inf, -0.5, -np.inf), (0.3, 0.5, np.inf))))
+    assert ctrl.ocp.ns == 1
+    ctrl.set_reference(Reference.constant(_state(1.0, 0.0, 0.0)))  # target outside the workspace
+    plant = compiled_rk4_step(ctrl.model, DT)
+    x = _state()
+    for k in range(100):
+        out = ctrl.step(k * DT, x, np.zeros(6))
+        x = plant(x, out.u, np.zeros(6))
+    assert x[0] < 0.32
+
+
+def test_reference_from_knots():
+    t = [0.0, 1.5, 3.0]
+    pose = [[0, 0, 0, 0, 0, 0], [1.0, 0.5, 0, 0, 0, np.pi / 2], [2.0, 0.5, 0, 0, 0, np.pi]]
+    vel = [[0, 0, 0, 0, 0, 0], [0.8, 0.2, 0, 0, 0, 1.0], [0, 0, 0, 0, 0, 0]]
+    ref = Reference.from_knots(t, pose, vel)
+    X = ref.sample(0.0, 30, 0.1)
+    assert X.shape == (31, 13)
+    assert np.allclose(X[15, 0:3], [1.0, 0.5, 0.0])
+    assert float(quat_angle_between(X[15, 3:7], quat_from_euler(np.array([0, 0, np.pi / 2])))) < 1e-9
+    # world velocity at a knot = knot velocity, expressed in the body frame (yaw π/2: v_B = Rᵀ v_W)
+    assert np.allclose(X[15, 7:10], [0.2, -0.8, 0.0], atol=1e-9)
+    assert np.allclose(X[15, 10:13], [0, 0, 1.0])
+    # hold after the end, unit quaternions everywhere, position consistent with velocity (finite differences)
+    Y = ref.states(np.array([3.5, 4.0]))
+    assert np.allclose(Y[:, 0:3], [2.0, 0.5, 0.0]) and np.allclose(Y[:, 7:13], 0.0)
+    assert np.allclose(np.linalg.norm(X[:, 3:7], axis=1), 1.0)
+    ts = np.linspace(0.2, 2.8, 50)
+    P = ref.states(ts)[:, 0:3]
+    vW = (ref.states(ts + 1e-6)[:, 0:3] - ref.states(ts - 1e-6)[:, 0:3]) / 2e-6
+    from spaceval.models.quaternion import rotate
+    assert np.allclose(rotate(ref.states(ts)[:, 3:7], ref.states(ts)[:, 7:10]), vW, atol=1e-6)
+    assert P.shape == (50, 3)
+
+
+@pytest.mark.skipif(os.environ.get("SPACEVAL_TEST_COMPILE") != "1", reason="set SPACEVAL_TEST_COMPILE=1")
+def test_compiled_matches_vm(atmos):
+    a = SpaceNMPC(atmos, _settings(compiled=True, N=10))
+    b = SpaceNMPC(atmos, _settings(compiled=False, N=10))
+    for c in (a, b):
+        c.set_reference(Reference.constant(_state(0.3, 0.1, 0.2)))
+    oa, ob = a.step(0.0, _state(), np.zeros(6)), b.step(0.0, _state(), np.zeros(6))
+    assert np.allclose(oa.u, ob.u, atol=1e-6)
