@@ -1,0 +1,83 @@
+"""Truth-plant and closed-loop speed as multiples of real time; run-log writing time.
+
+* plant alone: ``Plant.step`` at the simulation rate (100 Hz) with the default disturbance
+  configuration (``disturbance_plant_config``, S = 1, α = 1.31: field / current + tether, mismatch,
+  thruster lag and gains, mocap noise), one call per simulation step (what the runner does when it logs
+  at the simulation rate) and one call per controller period;
+* closed loop: :func:`spaceval.sim.run` for 75 s with the PD test double (tests/sim_doubles.py) and two
+  EKF-shaped doubles — the runner + plant overhead that the real NMPC/EKF add to;
+* logs: NPZ and MCAP writing of that 75 s run.
+Goal (brief): plant alone ≥ 200× real time; the whole validate job ≥ 20×.
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(ROOT))
+from tests.sim_doubles import LowPassEstimator, PDController  # noqa: E402
+
+from common import report  # noqa: E402
+from spaceval.models.quaternion import quat_from_euler  # noqa: E402
+from spaceval.report.log_io import write_mcap, write_npz  # noqa: E402
+from spaceval.sim import disturbance_plant_config, make_plant, run  # noqa: E402
+
+
+def pose(x, y, z, yaw):
+    return np.concatenate([[x, y, z], quat_from_euler(np.array([0.0, 0.0, yaw])), np.zeros(6)])
+
+
+def plant_rtf(plant, x0, u, sim_seconds: float, chunk: float) -> float:
+    plant.reset(x0, 0)
+    n = int(round(sim_seconds / chunk))
+    t0 = time.perf_counter()
+    for _ in range(n):
+        plant.step(u, chunk)
+    return sim_seconds / (time.perf_counter() - t0)
+
+
+def main() -> None:
+    rows = []
+    cases = {
+        "atmos_floor": ("atmos", pose(1.5, 0.0, 0.0, 0.0), np.array([0.3, -0.2, 0, 0, 0, 0.02])),
+        "bluerov_water": ("bluerov2_heavy", pose(1.0, 0.0, -0.5, 0.0), np.array([5.0, 2.0, -3.0, 0.2, 0.1, 0.5])),
+    }
+    logs = {}
+    for name, (platform, x0, u) in cases.items():
+        plant = make_plant(disturbance_plant_config(platform, alpha=1.31, scale=1.0, seed=0))
+        plant_rtf(plant, x0, u, 1.0, 0.01)  # warm-up
+        rows.append((f"{name}: plant alone, step per sim tick", f"{plant_rtf(plant, x0, u, 30.0, 0.01):8.0f}× real time"))
+        rows.append((f"{name}: plant alone, step per 50 ms", f"{plant_rtf(plant, x0, u, 30.0, 0.05):8.0f}× real time"))
+        planar = name == "atmos_floor"
+        target = pose(2.0, 0.2, 0.0, 0.3) if planar else pose(1.3, 0.2, -0.5, 0.3)
+        gains = {} if planar else {"kp": 20.0, "kd": 30.0, "kp_att": 5.0, "kd_att": 5.0}
+        ctrl = PDController(target, planar=planar, **gains)
+        ests = {"space": LowPassEstimator(), "underwater": LowPassEstimator(0.2)}
+        log = run(plant, ctrl, ests, duration=75.0, x0=x0, seed=1)
+        logs[name] = log
+        sp = log.meta["time_split_s"]
+        rows.append((f"{name}: closed loop 75 s (PD + 2 EKF doubles)",
+                     f"{log.meta['realtime_factor']:8.0f}× real time "
+                     f"(plant {sp['plant']:.2f} s, ctrl {sp['controller']:.2f} s, est {sp['estimators']:.2f} s, "
+                     f"runner {sp['runner']:.2f} s)"))
+    with tempfile.TemporaryDirectory() as tmp:
+        log = logs["bluerov_water"]
+        t0 = time.perf_counter()
+        write_npz(log, Path(tmp) / "run.npz")
+        rows.append(("NPZ write, 75 s run", f"{time.perf_counter() - t0:8.3f} s"))
+        t0 = time.perf_counter()
+        p = write_mcap(log, Path(tmp) / "run.mcap")
+        rows.append(("MCAP write, 75 s run (zstd)",
+                     f"{time.perf_counter() - t0:8.3f} s, {p.stat().st_size / 1e6:.1f} MB"))
+    report("sim: truth plants and closed loop (100 Hz sim, 20 Hz control, 50 Hz estimators)", rows)
+
+
+if __name__ == "__main__":
+    main()

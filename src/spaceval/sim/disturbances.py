@@ -1,0 +1,254 @@
+"""External disturbance models of the truth plants: floor force field, water current, tether.
+
+All are deterministic functions of (time, state) once built from a seeded ``numpy.random.Generator``,
+evaluated on Python floats in the plants' hot loop (a few µs each).
+
+Floor field (ATMOS)
+-------------------
+An air-bearing floor is never perfectly level: a slope ``∇h`` of the (virtual) height map ``h(p)``
+pushes the floating robot with ``F = −m g ∇h``. We model ``F(p) = −∇h(p)`` directly as a force [N] with
+``h(p) = Σ_k s_k exp(−|p − c_k|² / (2ℓ²))`` (Gaussian bumps of width ℓ, random centres over the floor
+and random signs ``s_k = ±1``, optionally a constant tilt), scaled so that the peak ``max_p |F(p)|``
+over the floor equals the configured value. The field is curl-free (a gradient), smooth (C^∞, its
+gradient is smooth and bounded: ``|∂F/∂p| ≲ peak/ℓ``), horizontal, in the world frame, and
+zero-mean-ish (random signs). The peak is found on a 2 cm grid and refined by a local maximisation.
+
+Water current (BlueROV2)
+------------------------
+``v_c(t) = v̄ + Σ_k a_k e_k sin(2π t/T_k + φ_k)`` [m/s, world]: a constant current plus a few slow
+sinusoids (periods of tens of seconds, horizontal directions, random phases). Smooth, so its
+acceleration ``a_c = v̇_c`` is exact and enters the relative-velocity model (added-mass term); the
+amplitudes sum to ``variation·|v̄|`` so ``|v_c| ≤ (1 + variation)|v̄|``. Sinusoids rather than an
+Ornstein–Uhlenbeck process: the realisation is independent of the step size and differentiable.
+
+Tether (BlueROV2)
+-----------------
+A lumped model of the neutrally buoyant tether between an anchor ``p_a`` (world) and the attachment
+point ``r_t`` on the vehicle (body), with paid-out length ``L = |p_t − p_a|`` (taut-line approximation):
+
+* drag: the tether's velocity grows roughly linearly from 0 at the anchor to the vehicle's velocity
+  relative to the water ``v_rel = ṗ_t − v_c``; quadratic drag integrated along the tether and lumped at
+  the vehicle gives ``F_drag = −c_t L |v_rel| v_rel`` with ``c_t = ½ ρ C_d d_t / 3`` [N·s²/m³];
+* pull: the paid-out tether beyond a slack length pulls toward the anchor,
+  ``F_pull = −k (L − L_slack)₊ (p_t − p_a)/L`` (weight of the hanging tether / the handler's hold).
+
+The force acts at ``r_t``, so its torque ``r_t × R(q)ᵀ F`` is included (body frame).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.optimize import minimize
+
+from spaceval.models.params import HydroParams
+from spaceval.sim.config import CurrentConfig, FloorFieldConfig, TetherConfig
+
+
+class FloorField:
+    """Seeded smooth horizontal force field over the floor [N, world]; see the module docstring."""
+
+    def __init__(self, config: FloorFieldConfig, rng: np.random.Generator) -> None:
+        self.config = config
+        (x0, x1), (y0, y1) = config.extent_m
+        n = config.n_bumps
+        ell = config.length_scale_m
+        margin = 0.5 * ell
+        cx = rng.uniform(x0 - margin, x1 + margin, n)
+        cy = rng.uniform(y0 - margin, y1 + margin, n)
+        signs = rng.choice([-1.0, 1.0], n)
+        weights = signs * rng.uniform(0.5, 1.0, n)
+        tilt_dir = rng.uniform(0.0, 2.0 * math.pi)
+        self._c = [(float(a), float(b)) for a, b in zip(cx, cy, strict=True)]
+        self._inv_l2 = 1.0 / (ell * ell)
+        self._w = [float(w) for w in weights]  # scaled below
+        self._tilt = (0.0, 0.0)
+        self.scale = 1.0
+        if config.peak_force_n <= 0.0:
+            self._w = []
+            self.peak = 0.0
+            return
+        # unit-scaled field: bump gradient magnitudes are O(1/ℓ); set the tilt relative to that
+        self._w = [w * ell for w in self._w]  # so each bump contributes O(1) force
+        raw_peak = self._grid_peak(self._evaluate_raw)
+        if config.tilt_fraction > 0.0:
+            t = config.tilt_fraction * raw_peak
+            self._tilt = (t * math.cos(tilt_dir), t * math.sin(tilt_dir))
+        raw_peak = self._refined_peak()
+        self.scale = config.peak_force_n / raw_peak
+        self._w = [w * self.scale for w in self._w]
+        self._tilt = (self._tilt[0] * self.scale, self._tilt[1] * self.scale)
+        self.peak = config.peak_force_n
+
+    def _evaluate_raw(self, X: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        Fx = np.full_like(X, self._tilt[0])
+        Fy = np.full_like(Y, self._tilt[1])
+        for (cx, cy), w in zip(self._c, self._w, strict=True):
+            dx, dy = X - cx, Y - cy
+            e = w * self._inv_l2 * np.exp(-0.5 * (dx * dx + dy * dy) * self._inv_l2)
+            Fx += e * dx  # −∇ of w·exp(−r²/2ℓ²) = w (p − c)/ℓ² exp(...)
+            Fy += e * dy
+        return Fx, Fy
+
+    def _grid(self, step: float) -> tuple[np.ndarray, np.ndarray]:
+        (x0, x1), (y0, y1) = self.config.extent_m
+        xs = np.linspace(x0, x1, max(2, int(round((x1 - x0) / step)) + 1))
+        ys = np.linspace(y0, y1, max(2, int(round((y1 - y0) / step)) + 1))
+        return np.meshgrid(xs, ys, indexing="ij")
+
+    def _grid_peak(self, fn, step: float = 0.02) -> float:
+        X, Y = self._grid(step)
+        Fx, Fy = fn(X, Y)
+        return float(np.sqrt(Fx * Fx + Fy * Fy).max())
+
+    def _refined_peak(self) -> float:
+        """max |F| over the extent: 2 cm grid, then a bounded local maximisation from the best cells."""
+        X, Y = self._grid(0.02)
+        Fx, Fy = self._evaluate_raw(X, Y)
+        mag = np.sqrt(Fx * Fx + Fy * Fy).ravel()
+        best = float(mag.max())
+        (x0, x1), (y0, y1) = self.config.extent_m
+        for idx in np.argsort(mag)[-3:]:
+            p0 = np.array([X.ravel()[idx], Y.ravel()[idx]])
+
+            def neg(p: np.ndarray) -> float:
+                fx, fy = self._evaluate_raw(np.array([p[0]]), np.array([p[1]]))
+                return -float(math.hypot(fx[0], fy[0]))
+
+            res = minimize(neg, p0, method="L-BFGS-B", bounds=[(x0, x1), (y0, y1)])
+            best = max(best, -float(res.fun))
+        return best
+
+    def force(self, x: float, y: float) -> tuple[float, float]:
+        """Field force (F_x, F_y) [N, world] at the floor position (x, y) [m, world]."""
+        fx, fy = self._tilt
+        il2 = self._inv_l2
+        for (cx, cy), w in zip(self._c, self._w, strict=True):
+            dx, dy = x - cx, y - cy
+            e = w * il2 * math.exp(-0.5 * (dx * dx + dy * dy) * il2)
+            fx += e * dx
+            fy += e * dy
+        return fx, fy
+
+    def force_grid(self, X: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Vectorised :meth:`force` on arrays of positions [m] -> (F_x, F_y) [N]."""
+        return self._evaluate_raw(np.asarray(X, float), np.asarray(Y, float))
+
+    def gradient(self, x: float, y: float) -> np.ndarray:
+        """Jacobian ∂F/∂p (2×2) [N/m] at (x, y): symmetric (the field is a gradient)."""
+        J = np.zeros((2, 2))
+        il2 = self._inv_l2
+        for (cx, cy), w in zip(self._c, self._w, strict=True):
+            d = np.array([x - cx, y - cy])
+            e = w * il2 * math.exp(-0.5 * float(d @ d) * il2)
+            J += e * (np.eye(2) - il2 * np.outer(d, d))
+        return J
+
+
+class SlowCurrent:
+    """Seeded slowly varying world-frame current ``v_c(t)`` [m/s] and its acceleration [m/s²]."""
+
+    def __init__(self, config: CurrentConfig, rng: np.random.Generator) -> None:
+        self.config = config
+        self.mean = tuple(float(c) for c in config.velocity_w)
+        speed = math.sqrt(sum(c * c for c in self.mean))
+        n = config.n_modes
+        lo, hi = config.periods_s
+        periods = np.exp(rng.uniform(math.log(lo), math.log(hi), n))
+        phases = rng.uniform(0.0, 2.0 * math.pi, n)
+        headings = rng.uniform(0.0, 2.0 * math.pi, n)
+        shares = rng.uniform(0.5, 1.0, n)
+        shares = shares / shares.sum()
+        total = config.variation * speed
+        self._modes = [
+            (2.0 * math.pi / float(T), float(ph), total * float(a) * math.cos(float(h)),
+             total * float(a) * math.sin(float(h)))
+            for T, ph, h, a in zip(periods, phases, headings, shares, strict=True)
+        ] if total > 0.0 else []
+        self.max_speed = speed + total
+        self.is_zero = speed == 0.0
+
+    def velocity(self, t: float) -> tuple[float, float, float]:
+        """v_c(t) [m/s, world]."""
+        vx, vy, vz = self.mean
+        for w, ph, ax, ay in self._modes:
+            s = math.sin(w * t + ph)
+            vx += ax * s
+            vy += ay * s
+        return vx, vy, vz
+
+    def acceleration(self, t: float) -> tuple[float, float, float]:
+        """dv_c/dt [m/s², world]."""
+        axx = ayy = 0.0
+        for w, ph, ax, ay in self._modes:
+            c = w * math.cos(w * t + ph)
+            axx += ax * c
+            ayy += ay * c
+        return axx, ayy, 0.0
+
+
+class Tether:
+    """Lumped tether force and torque (module docstring); zero when disabled."""
+
+    def __init__(self, config: TetherConfig) -> None:
+        self.config = config
+        self.enabled = config.enabled
+        self._pa = tuple(float(c) for c in config.anchor_w)
+        self._rt = tuple(float(c) for c in config.attach_b)
+
+    def wrench(self, p: list[float], R: list[list[float]], v_B: list[float], w_B: list[float],
+               vc: tuple[float, float, float]) -> tuple[list[float], list[float]]:
+        """(F_W [N, world], τ_B [N·m, body]) on the vehicle at position ``p`` [m, W], rotation rows ``R``,
+        body velocities ``v_B`` [m/s], ``w_B`` [rad/s], in the current ``vc`` [m/s, W]."""
+        if not self.enabled:
+            return [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
+        rt = self._rt
+        c = self.config
+        # attachment point velocity in the body, then world: v + ω × r_t
+        vt = [v_B[0] + w_B[1] * rt[2] - w_B[2] * rt[1],
+              v_B[1] + w_B[2] * rt[0] - w_B[0] * rt[2],
+              v_B[2] + w_B[0] * rt[1] - w_B[1] * rt[0]]
+        pt = [p[i] + R[i][0] * rt[0] + R[i][1] * rt[1] + R[i][2] * rt[2] for i in range(3)]
+        vw = [R[i][0] * vt[0] + R[i][1] * vt[1] + R[i][2] * vt[2] - vc[i] for i in range(3)]
+        d = [pt[i] - self._pa[i] for i in range(3)]
+        L = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+        speed = math.sqrt(vw[0] * vw[0] + vw[1] * vw[1] + vw[2] * vw[2])
+        k = c.drag_coeff * L * speed
+        F = [-k * vw[i] for i in range(3)]
+        excess = L - c.slack_m
+        if excess > 0.0 and L > 0.0:
+            g = c.pull_n_per_m * excess / L
+            F = [F[i] - g * d[i] for i in range(3)]
+        FB = [R[0][j] * F[0] + R[1][j] * F[1] + R[2][j] * F[2] for j in range(3)]
+        tau = [rt[1] * FB[2] - rt[2] * FB[1], rt[2] * FB[0] - rt[0] * FB[2], rt[0] * FB[1] - rt[1] * FB[0]]
+        return F, tau
+
+
+def steady_current_drag(hydro: HydroParams, current_B: np.ndarray) -> np.ndarray:
+    """Damping force [N, body] that a current ``current_B`` [m/s, body] exerts on the vehicle at rest.
+
+    With ν = 0, ν_r = −[v_c,B; 0] and the drag on the vehicle is ``−D(ν_r)ν_r = D(v_c,B) v_c,B``
+    (diagonal linear plus quadratic damping), i.e. it pushes along the current.
+    """
+    v = np.asarray(current_B, float)
+    return (hydro.linear_damping[:3] + hydro.quadratic_damping[:3] * np.abs(v)) * v
+
+
+def current_speed_for_drag(hydro: HydroParams, target_n: float, direction_B: np.ndarray) -> float:
+    """Current speed s [m/s] whose steady drag along the unit ``direction_B`` (body) equals ``target_n`` [N].
+
+    Solves ``s Σ D_L,i e_i² + s² Σ D_NL,i |e_i| e_i² = target`` (the damping balance of a vehicle at rest)
+    for its positive root.
+    """
+    e = np.asarray(direction_B, float)
+    e = e / np.linalg.norm(e)
+    a = float(np.sum(hydro.quadratic_damping[:3] * np.abs(e) * e * e))
+    b = float(np.sum(hydro.linear_damping[:3] * e * e))
+    if target_n <= 0.0:
+        return 0.0
+    if a <= 0.0:
+        if b <= 0.0:
+            raise ValueError("the vehicle has no damping along this direction")
+        return target_n / b
+    return (-b + math.sqrt(b * b + 4.0 * a * target_n)) / (2.0 * a)

@@ -1,0 +1,341 @@
+"""Closed-loop runner: plant + controller + estimators at their own rates -> :class:`RunLog`.
+
+Time is counted in simulation ticks (``RunRates.sim_hz``, which must equal the plant's rate); every rate
+divides the simulation rate, so each event falls on a tick. At a tick ``k`` (time ``t = k·dt``), in order:
+
+1. **log** (every ``log`` ticks): true state, measurement, and the actuator / disturbance signals at ``t``
+   (``u_cmd`` is the wrench held over the interval ending at ``t``);
+2. **estimators** (every ``estimator`` ticks): each gets ``update(t, z = ν̃, u, q̃)`` with the latest
+   measurement and the wrench *held over the interval ending at t* — ``u_space`` (the spacecraft
+   wrench before feedback equivalence) for the estimators named in ``estimator_inputs`` as
+   ``"u_space"`` (default: the one called ``"space"``), the applied ``u`` for the others;
+3. **controller** (every ``control`` ticks, ``t < duration``): ``step(t, x̃, d̂)`` with the measured
+   13-state and ``d̂`` of the ``feed`` estimator (zeros without estimators); its ``u`` is then held
+   (zero-order hold) and its ``u_space``, solver statistics and — if available — the reference logged;
+4. the plant advances to the next event tick with the held ``u``.
+
+Underwater runs: ``estimators = {"space": space_ekf, "underwater": uw_ekf}``, ``feed="space"`` (the NMPC
+uses the space-equivalent disturbance), ``verdict_estimator="underwater"`` (recorded in the metadata
+for the verdict). A DualEKF object is passed as its two filters.
+
+The runner has no randomness or global state of its own: the plant's ``reset(x0, seed)`` draws
+everything, so one seed reproduces a run exactly. Plain data in (configs, arrays), plain data out.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from spaceval.errors import SpacevalError
+from spaceval.sim.config import RunRates
+from spaceval.sim.plant import Plant, steps_in
+
+ProgressFn = Callable[[float, float], None]
+
+
+@dataclass
+class Stream:
+    """Samples of one group of signals at one rate: times ``t`` (n,) [s] and ``data[name]`` (n, …)."""
+
+    t: np.ndarray
+    data: dict[str, np.ndarray]
+    rate_hz: float
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        return self.data[key]
+
+    def __contains__(self, key: str) -> bool:
+        return key in self.data
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
+
+
+@dataclass
+class RunLog:
+    """Everything a run produced. ``streams``:
+
+    * ``"plant"`` (log rate): ``x_true`` (13), ``x_meas`` (13), ``t_meas`` (time of the measurement sample),
+      ``u_cmd`` (6, held command), ``achieved`` (6), ``applied`` (6), ``thruster_commands`` (m),
+      ``thruster_forces`` (m), ``saturated`` (bool), ``d_true`` (6, external, d-convention),
+      ``d_equivalent`` (6, the nominal-model EKF's target, see :class:`~spaceval.sim.plant.StepInfo`);
+    * ``"control"`` (controller rate): ``x_meas`` (13), ``d_hat`` (6, fed to the controller), ``u`` (6,
+      applied body wrench), ``u_space`` (6), ``status`` (str), ``solve_time_s``, ``iterations``,
+      ``fallback`` (bool), and ``reference`` (r) when the controller exposes one;
+    * ``"estimate/<name>"`` (estimator rate): ``d_hat`` (6), ``d_cov_diag`` (6), ``nis``, ``x`` (EKF state),
+      ``P_diag``, ``u_in`` (6, the wrench the filter was driven with).
+
+    ``meta``: seed, rates, duration, plant configuration, estimator roles, wall time and the speed as a
+    multiple of real time (``realtime_factor``), with the time split between plant, controller and
+    estimators.
+    """
+
+    meta: dict[str, Any]
+    streams: dict[str, Stream] = field(default_factory=dict)
+
+    @property
+    def plant(self) -> Stream:
+        return self.streams["plant"]
+
+    @property
+    def control(self) -> Stream:
+        return self.streams["control"]
+
+    @property
+    def estimates(self) -> dict[str, Stream]:
+        """``{name: Stream}`` of every estimator."""
+        return {k.split("/", 1)[1]: s for k, s in self.streams.items() if k.startswith("estimate/")}
+
+
+class _Recorder:
+    """Preallocated arrays for one stream; widths of lazily known signals fixed by their first sample."""
+
+    def __init__(self, n: int, rate_hz: float) -> None:
+        self.n, self.rate = n, rate_hz
+        self.i = 0
+        self.t = np.empty(n)
+        self.arrays: dict[str, np.ndarray] = {}
+        self.lists: dict[str, list] = {}
+
+    def put(self, key: str, value: Any) -> None:
+        a = self.arrays.get(key)
+        if a is None:
+            v = np.asarray(value, dtype=float)
+            a = np.full((self.n, *v.shape), np.nan)
+            self.arrays[key] = a
+        elif np.shape(value) != a.shape[1:]:
+            raise SpacevalError(f"signal '{key}' changed shape from {a.shape[1:]} to {np.shape(value)}")
+        a[self.i] = value
+
+    def put_obj(self, key: str, value: Any) -> None:
+        self.lists.setdefault(key, []).append(value)
+
+    def stream(self) -> Stream:
+        m = self.i
+        data = {k: a[:m] for k, a in self.arrays.items()}
+        for k, lst in self.lists.items():
+            data[k] = np.array(lst[:m]) if lst else np.array([])
+        return Stream(t=self.t[:m], data=data, rate_hz=self.rate)
+
+
+def _reference_sampler(controller: Any, reference: Callable[[float], Any] | None) -> Callable[[float], Any] | None:
+    if reference is not None:
+        return reference
+    fn = getattr(controller, "reference_at", None)
+    if callable(fn):
+        return fn
+    ref = getattr(controller, "reference", None)
+    sample = getattr(ref, "sample", None)
+    if callable(sample):
+        return sample
+    return None
+
+
+def _as_vector(value: Any) -> np.ndarray:
+    v = getattr(value, "x", value)
+    return np.asarray(v, dtype=float).ravel()
+
+
+def run(
+    plant: Plant,
+    controller: Any,
+    estimators: Mapping[str, Any] | None = None,
+    duration: float = 10.0,
+    rates: RunRates | None = None,
+    x0: np.ndarray | None = None,
+    seed: int = 0,
+    progress: ProgressFn | None = None,
+    *,
+    feed: str | None = None,
+    estimator_inputs: Mapping[str, str] | None = None,
+    verdict_estimator: str | None = None,
+    reference: Callable[[float], Any] | None = None,
+    progress_every_s: float = 1.0,
+    meta: Mapping[str, Any] | None = None,
+) -> RunLog:
+    """Run ``controller`` in closed loop on ``plant`` for ``duration`` [s]; see the module docstring.
+
+    Parameters
+    ----------
+    plant:
+        A :class:`~spaceval.sim.plant.Plant` (reset here with ``x0`` and ``seed``).
+    controller:
+        ``step(t, x (13,), d_hat (6,)) -> ControlOutput`` (fields ``u``, ``u_space``, ``status``,
+        ``solve_time_s``, ``iterations``, ``fallback``); ``reset()`` is called if present.
+    estimators:
+        ``{name: EKF}`` with ``update(t, z (6,), u (6,), q (4,)) -> Estimate`` (fields ``x``, ``P``, ``d_hat``,
+        ``d_cov``, ``nis``); ``reset()`` is called if present.
+    rates:
+        :class:`~spaceval.sim.config.RunRates`; ``sim_hz`` must match the plant.
+    x0:
+        Initial true state (13,); default: at the origin, level, at rest.
+    seed:
+        Seed of every random stream of the run (recorded in ``meta``).
+    progress:
+        Called as ``progress(t, duration)`` every ``progress_every_s`` of simulated time and at the end.
+    feed:
+        The estimator whose ``d_hat`` the controller gets (default ``"space"`` if present, else the first).
+    estimator_inputs:
+        ``{name: "u" | "u_space"}`` (default: ``"space"`` -> ``"u_space"``, others ``"u"``).
+    verdict_estimator:
+        Recorded in ``meta`` (default: ``"underwater"`` if present, else ``feed``).
+    reference:
+        ``t -> reference`` to log (default: the controller's ``reference_at(t)`` or ``reference.sample(t)``).
+    """
+    rates = rates or RunRates()
+    estimators = dict(estimators or {})
+    if abs(1.0 / plant.dt - rates.sim_hz) > 1e-6 * rates.sim_hz:
+        raise SpacevalError(f"rates.sim_hz = {rates.sim_hz:g} Hz does not match the plant's rate "
+                            f"{1.0 / plant.dt:g} Hz")
+    dt = plant.dt
+    N = steps_in(duration, dt)
+    if N < 1:
+        raise SpacevalError("duration must be at least one simulation step")
+    ticks = rates.ticks
+    kc, ke, kl = ticks["control"], ticks["estimator"], ticks["log"]
+    if feed is None:
+        feed = "space" if "space" in estimators else next(iter(estimators), None)
+    elif feed not in estimators:
+        raise SpacevalError(f"feed estimator '{feed}' is not among the estimators ({', '.join(estimators)})")
+    inputs = {name: ("u_space" if name == "space" else "u") for name in estimators}
+    for name, which in (estimator_inputs or {}).items():
+        if name not in estimators:
+            raise SpacevalError(f"estimator_inputs names an unknown estimator '{name}'")
+        if which not in ("u", "u_space"):
+            raise SpacevalError(f"estimator input for '{name}' must be 'u' or 'u_space', got '{which}'")
+        inputs[name] = which
+    if verdict_estimator is None:
+        verdict_estimator = "underwater" if "underwater" in estimators else feed
+    if x0 is None:
+        x0 = np.zeros(13)
+        x0[3] = 1.0
+    x0 = np.asarray(x0, dtype=float).reshape(13)
+    sample_ref = _reference_sampler(controller, reference)
+
+    # --- reset --------------------------------------------------------------------------------------
+    wall0 = time.perf_counter()
+    plant.reset(x0, seed)
+    for obj in (controller, *estimators.values()):
+        reset = getattr(obj, "reset", None)
+        if callable(reset):
+            reset()
+    m = plant.n_thrusters
+    rec_p = _Recorder(N // kl + 1, rates.sim_hz / kl)
+    rec_c = _Recorder((N - 1) // kc + 1, rates.sim_hz / kc)
+    rec_e = {name: _Recorder(N // ke + 1, rates.sim_hz / ke) for name in estimators}
+    u = np.zeros(6)
+    u_space = np.zeros(6)
+    d_hat = np.zeros(6)
+    t_plant = t_ctrl = t_est = 0.0
+    next_progress = progress_every_s
+    k = 0
+    while True:
+        t = k * dt
+        do_log, do_est, do_ctrl = k % kl == 0, k % ke == 0, (k % kc == 0 and k < N)
+        if do_log or do_est or do_ctrl:
+            meas = plant.measure()
+        if do_log:
+            info = plant.info
+            r = rec_p
+            r.t[r.i] = t
+            r.put("x_true", plant.state)
+            r.put("x_meas", meas.x)
+            r.put("t_meas", meas.t)
+            r.put("u_cmd", info.commanded)
+            r.put("achieved", info.achieved)
+            r.put("applied", info.applied)
+            r.put("thruster_commands", info.thruster_commands)
+            r.put("thruster_forces", info.thruster_forces)
+            r.put("saturated", float(info.saturated))
+            r.put("d_true", info.disturbance)
+            r.put("d_equivalent", info.disturbance_equivalent)
+            r.i += 1
+        if do_est:
+            c0 = time.perf_counter()
+            for name, est in estimators.items():
+                u_in = u_space if inputs[name] == "u_space" else u
+                e = est.update(t, meas.nu, u_in, meas.q)
+                r = rec_e[name]
+                r.t[r.i] = t
+                r.put("d_hat", e.d_hat)
+                r.put("d_cov_diag", np.diag(np.asarray(e.d_cov, dtype=float)))
+                nis = getattr(e, "nis", None)
+                r.put("nis", math.nan if nis is None else float(nis))
+                r.put("x", e.x)
+                r.put("P_diag", np.diag(np.asarray(e.P, dtype=float)))
+                r.put("u_in", u_in)
+                r.i += 1
+                if name == feed:
+                    d_hat = np.asarray(e.d_hat, dtype=float).reshape(6).copy()
+            t_est += time.perf_counter() - c0
+        if do_ctrl:
+            x_meas = meas.x
+            c0 = time.perf_counter()
+            out = controller.step(t, x_meas, d_hat)
+            t_ctrl += time.perf_counter() - c0
+            u = np.asarray(out.u, dtype=float).reshape(6).copy()
+            us = getattr(out, "u_space", None)
+            u_space = u.copy() if us is None else np.asarray(us, dtype=float).reshape(6).copy()
+            r = rec_c
+            r.t[r.i] = t
+            r.put("x_meas", x_meas)
+            r.put("d_hat", d_hat)
+            r.put("u", u)
+            r.put("u_space", u_space)
+            r.put("solve_time_s", float(getattr(out, "solve_time_s", math.nan)))
+            r.put("iterations", float(getattr(out, "iterations", -1)))
+            r.put("fallback", float(bool(getattr(out, "fallback", False))))
+            r.put_obj("status", str(getattr(out, "status", "")))
+            if sample_ref is not None:
+                r.put("reference", _as_vector(sample_ref(t)))
+            r.i += 1
+        if k >= N:
+            break
+        nxt = min(N, (k // kl + 1) * kl, (k // ke + 1) * ke, (k // kc + 1) * kc)
+        c0 = time.perf_counter()
+        plant.step(u, (nxt - k) * dt)
+        t_plant += time.perf_counter() - c0
+        k = nxt
+        if progress is not None and k * dt >= next_progress - 1e-9:
+            progress(k * dt, duration)
+            next_progress += progress_every_s
+    if progress is not None:
+        progress(N * dt, duration)
+    wall = time.perf_counter() - wall0
+
+    streams = {"plant": rec_p.stream(), "control": rec_c.stream()}
+    for name, r in rec_e.items():
+        streams[f"estimate/{name}"] = r.stream()
+    streams["plant"].data["saturated"] = streams["plant"].data["saturated"].astype(bool)
+    streams["control"].data["fallback"] = streams["control"].data["fallback"].astype(bool)
+    streams["control"].data["iterations"] = streams["control"].data["iterations"].astype(np.int64)
+    cfg = getattr(plant, "config", None)
+    info_meta: dict[str, Any] = {
+        "seed": int(seed),
+        "duration_s": N * dt,
+        "rates": {"sim_hz": rates.sim_hz, "control_hz": rates.control_hz, "estimator_hz": rates.estimator_hz,
+                  "log_hz": rates.sim_hz / kl},
+        "plant": getattr(plant, "name", type(plant).__name__),
+        "plant_config": cfg.as_dict() if hasattr(cfg, "as_dict") else None,
+        "platform": getattr(getattr(plant, "platform", None), "name", None),
+        "n_thrusters": m,
+        "x0": x0.tolist(),
+        "controller": type(controller).__name__,
+        "estimators": {name: type(e).__name__ for name, e in estimators.items()},
+        "feed_estimator": feed,
+        "verdict_estimator": verdict_estimator,
+        "estimator_inputs": inputs,
+        "wall_time_s": wall,
+        "realtime_factor": (N * dt) / wall if wall > 0 else math.inf,
+        "time_split_s": {"plant": t_plant, "controller": t_ctrl, "estimators": t_est,
+                         "runner": max(0.0, wall - t_plant - t_ctrl - t_est)},
+        "plant_realtime_factor": (N * dt) / t_plant if t_plant > 0 else math.inf,
+    }
+    info_meta.update(meta or {})
+    return RunLog(meta=info_meta, streams=streams)
