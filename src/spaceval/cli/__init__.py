@@ -20,6 +20,7 @@ COMMAND_MODULES = [
     "spaceval.cli.spec_cmd",
     "spaceval.cli.plan_cmd",
     "spaceval.cli.map_cmd",
+    "spaceval.cli.validate_cmd",
     "spaceval.cli.platform_cmd",
     "spaceval.cli.envelope_cmd",
     "spaceval.cli.bench_cmd",

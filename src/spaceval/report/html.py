@@ -55,9 +55,11 @@ def write_report(summary: dict[str, Any], figures: dict[str, str], out_dir: str 
                 "the underwater run is <b>not</b> evidence of space operation: "
                 + html.escape(uw.get("reason", "")))
              + "</p>",
+             "<p>Space run: not run.</p>" if sp is None else
              f"<p>Space run (reference platform): φ_sp {'satisfied' if sp['satisfied'] else 'violated'}, "
              f"disturbances {'inside' if sp['disturbance_within_bounds'] else 'outside'} α*·D_sp "
              f"(verdict <span class='{sp['verdict']}'>{sp['verdict']}</span>).</p>"]
+    sp = sp or {}
     rows = [
         ("α*", paper.get("alpha"), summary["alpha"]),
         ("ρ of the plan", paper.get("rho"), summary["rho"]),
@@ -65,11 +67,11 @@ def write_report(summary: dict[str, Any], figures: dict[str, str], out_dir: str 
         ("t_f underwater [s]", paper.get("t_f_underwater"), summary.get("t_f_underwater")),
         ("speed-up", paper.get("speedup"), summary.get("speedup")),
         ("δ underwater", paper.get("delta_underwater"), uw["delta"]),
-        ("δ space", paper.get("delta_space"), sp["delta"]),
+        ("δ space", paper.get("delta_space"), sp.get("delta")),
         ("ρ executed underwater (plant rate)", None, uw["robustness"]),
-        ("ρ executed space (plant rate)", None, sp["robustness"]),
+        ("ρ executed space (plant rate)", None, sp.get("robustness")),
         ("disturbances inside α*·D underwater", True, uw["disturbance_within_bounds"]),
-        ("disturbances inside α*·D space", True, sp["disturbance_within_bounds"]),
+        ("disturbances inside α*·D space", True, sp.get("disturbance_within_bounds")),
     ]
     parts.append("<h2>Paper versus this run</h2>")
     parts.append(_table(rows, ("quantity", "paper", "this run")))
@@ -77,6 +79,8 @@ def write_report(summary: dict[str, Any], figures: dict[str, str], out_dir: str 
                  "every platform is a simulated plant that differs from the controllers' models. See "
                  "docs/planner.md for why α*, the durations and δ differ.</p>")
     for name, run in (("underwater", uw), ("space", sp)):
+        if not run:
+            continue
         parts.append(f"<h2>{name.capitalize()} run</h2>")
         per_axis = run.get("disturbance", {})
         drows = [(a, per_axis.get("fraction_inside", {}).get(a), per_axis.get("peak_ratio", {}).get(a))

@@ -143,3 +143,20 @@ class MocapSensor:
             t, p, q = self._raw
             self._latest = Measurement(t, np.array(p), np.array(q), np.array(self._nu))
         return self._latest
+
+
+def twist_noise_std(config: SensorConfig) -> tuple[float, float]:
+    """Approximate std of the derived twist's noise: ``(σ_v [m/s], σ_ω [rad/s])`` per axis.
+
+    ``√2 σ / (n h)`` for the window difference, times ``√(β / (2 − β))`` for the first-order low-pass of
+    (approximately) uncorrelated samples. What an estimator designer would put in the measurement noise of
+    a filter that consumes these velocities. Zero for a disabled (perfect) sensor.
+    """
+    if not config.enabled:
+        return 0.0, 0.0
+    h = 1.0 / config.rate_hz
+    n = max(1, round(config.velocity_window_s / h))
+    beta = 1.0 - math.exp(-h / config.lowpass_tau_s) if config.lowpass_tau_s > 0 else 1.0
+    lp = math.sqrt(beta / (2.0 - beta))
+    return (math.sqrt(2) * config.position_std_m / (n * h) * lp,
+            math.sqrt(2) * config.attitude_std_rad / (n * h) * lp)

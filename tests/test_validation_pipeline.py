@@ -1,0 +1,96 @@
+"""The validation job end to end on the planar mission: the verdict follows the disturbances."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from spaceval.cli import main
+from spaceval.mission import load_mission
+from spaceval.report.log_io import read_mcap, read_npz
+from spaceval.validation.pipeline import ValidateOptions, prepare, validate
+
+from .conftest import ROOT
+
+PLANAR = ROOT / "missions" / "planar.yaml"
+
+
+@pytest.fixture(scope="module")
+def prepared():
+    return prepare(load_mission(PLANAR), ValidateOptions(nonlinear_certificate=False))
+
+
+def _run(prepared, tmp_path: Path, **kw):
+    opts = ValidateOptions(nonlinear_certificate=False, figures=False, logs=False, **kw)
+    return validate(PLANAR, tmp_path, opts, prepared=prepared)
+
+
+def test_strong_current_fails_with_exceedance_time(prepared, tmp_path: Path) -> None:
+    s = _run(prepared, tmp_path, disturbance_scale=1.5, space_run=False)
+    uw = s["underwater"]
+    assert uw["verdict"] == "FAIL"
+    assert uw["disturbance_within_bounds"] is False
+    assert uw["first_exceedance_s"] is not None and uw["first_exceedance_s"] >= 0
+    assert "left α*·D" in uw["reason"]
+    assert max(uw["disturbance"]["peak_ratio"].values()) > 1.0
+
+
+def test_moderate_disturbances_pass_on_both_platforms(prepared, tmp_path: Path) -> None:
+    s = _run(prepared, tmp_path, disturbance_scale=0.5)
+    for name in ("underwater", "space"):
+        r = s[name]
+        assert r["verdict"] == "PASS", (name, r["reason"])
+        assert r["satisfied"] and r["robustness"] > 0 and r["disturbance_within_bounds"]
+        assert r["delta"] < s["rho"]
+        assert r["solver"]["fallbacks"] == 0
+    assert set(s) >= {"alpha", "rho", "underwater", "space"}
+    for key in ("delta", "robustness", "satisfied", "disturbance_within_bounds", "first_exceedance_s", "verdict",
+                "plant"):
+        assert key in s["underwater"] and key in s["space"]
+
+
+def test_nominal_plant_tracks_closely_and_estimates_no_disturbance(prepared, tmp_path: Path) -> None:
+    s = _run(prepared, tmp_path, nominal_plants=True)
+    for name in ("underwater", "space"):
+        r = s[name]
+        # no mismatch, no disturbance, no noise: only the NMPC's tracking error of the knot plan remains
+        assert r["delta"] < 0.06, (name, r["delta"])
+        assert max(r["disturbance"]["peak_ratio"].values()) < 0.05
+        assert r["verdict"] == "PASS"
+
+
+def test_a_seed_reproduces_a_run_exactly(prepared, tmp_path: Path) -> None:
+    a = _run(prepared, tmp_path / "a", seed=7, space_run=False)
+    b = _run(prepared, tmp_path / "b", seed=7, space_run=False)
+    c = _run(prepared, tmp_path / "c", seed=8, space_run=False)
+    for key in ("delta", "robustness", "robustness_knots"):
+        assert a["underwater"][key] == b["underwater"][key]
+    assert a["underwater"]["disturbance"] == b["underwater"]["disturbance"]
+    assert a["underwater"]["delta"] != c["underwater"]["delta"]
+
+
+def test_report_and_logs(prepared, tmp_path: Path) -> None:
+    opts = ValidateOptions(nonlinear_certificate=False, disturbance_scale=0.5)
+    s = validate(PLANAR, tmp_path, opts, prepared=prepared)
+    for f in ("index.html", "validation.json", "underwater.png", "space.png", "underwater.mcap", "space.mcap",
+              "underwater.npz", "plan.csv", "mapping.json"):
+        assert (tmp_path / f).exists(), f
+    html = (tmp_path / "index.html").read_text()
+    assert s["underwater"]["verdict"] in html and "Paper versus this run" in html
+    log = read_npz(tmp_path / "underwater.npz")
+    assert log.plant.t[0] == pytest.approx(0.0) and log.plant.t[-1] >= s["t_f_underwater"] - 0.011
+    mc = read_mcap(tmp_path / "underwater.mcap")
+    assert mc  # channels with messages
+    on_disk = json.loads((tmp_path / "validation.json").read_text())
+    assert on_disk["underwater"]["verdict"] == s["underwater"]["verdict"]
+    assert np.isfinite(on_disk["alpha"])
+
+
+def test_cli_validate_bad_input(capsys, tmp_path: Path) -> None:
+    assert main(["validate", str(PLANAR), "-o", str(tmp_path), "--disturbance-scale", "-1"]) == 2
+    assert "disturbance-scale" in capsys.readouterr().err
+    assert main(["validate", str(tmp_path / "none.yaml"), "-o", str(tmp_path)]) == 2
+    assert "file not found" in capsys.readouterr().err
