@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# `make demo`: the most complete job that exists end to end. Usage: scripts/demo.sh VENV_BIN OUT_DIR
+# `make demo`: the main job end to end. Usage: scripts/demo.sh VENV_BIN OUT_DIR
 set -euo pipefail
 BIN=${1:-.venv/bin}
 OUT=${2:-out}
@@ -7,11 +7,11 @@ mkdir -p "$OUT"
 echo "== 1. the planar mission (paper eq. 16) and its full specification"
 "$BIN/spaceval" spec check missions/planar.yaml
 echo
-echo "== 2. robustness of an example trajectory (examples/planar_waypoints.csv) against it"
-"$BIN/spaceval" spec robustness missions/planar.yaml --trajectory examples/planar_waypoints.csv
-"$BIN/spaceval" spec robustness missions/planar.yaml --trajectory examples/planar_waypoints.csv --json > "$OUT/robustness.json"
+echo "== 2. validation: plan (eq. 14), map (eq. 15), underwater and space runs, verdict, report"
+"$BIN/spaceval" validate missions/planar.yaml -o "$OUT/planar" --seed 0 --disturbance-scale 0.5
 echo
-echo "== 3. the 3-D inspection mission (paper eq. 17)"
-"$BIN/spaceval" spec check missions/inspection3d.yaml
+echo "== 3. the same with a current 1.5x beyond what the plan can reject: the verdict must change"
+"$BIN/spaceval" validate missions/planar.yaml -o "$OUT/planar_strong_current" --seed 0 --disturbance-scale 1.5 \
+    --no-space-run
 echo
-echo "outputs in $OUT/"
+echo "report: $OUT/planar/index.html (and $OUT/planar_strong_current/index.html)"

@@ -126,3 +126,21 @@ def test_dual_ekf_estimates_both_disturbances(space_model, uw_model):
     wrench_sp = space_model.mass_matrix @ np.linalg.solve(uw_model.mass_matrix, F @ d_true)
     d_sp_expected = np.linalg.solve(F, wrench_sp)
     assert np.allclose(est.space.d_hat[:3], d_sp_expected[:3], atol=0.1 * np.abs(d_sp_expected[:3]).max())
+
+
+def test_compiled_update_equals_the_numpy_reference() -> None:
+    """The one-call CasADi update and the written-out NumPy update give the same filter (1e-12)."""
+    from spaceval.models.factory import nominal_model
+
+    model = nominal_model(load_platform("bluerov2_heavy"))
+    fast, ref = DisturbanceEKF(model), DisturbanceEKF(model)
+    rng = np.random.default_rng(1)
+    q = rng.normal(size=4)
+    q /= np.linalg.norm(q)
+    for k in range(100):
+        z, u = 0.1 * rng.normal(size=6), rng.normal(size=6)
+        a = fast.update(0.02 * k + 0.001 * rng.random(), z, u, q)
+        b = ref.update_reference(a.t, z, u, q)
+        assert np.abs(a.x - b.x).max() < 1e-12 * max(1.0, np.abs(b.x).max())
+        assert np.abs(a.P - b.P).max() < 1e-12 * max(1.0, np.abs(b.P).max())
+        assert a.nis == pytest.approx(b.nis, rel=1e-9)

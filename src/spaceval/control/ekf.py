@@ -29,6 +29,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from spaceval.control.codegen import compile_function
 from spaceval.models.backend import CompiledFunction
 from spaceval.models.control_affine import ControlAffineModel
 from spaceval.models.hydrodynamics import UnderwaterModel
@@ -57,6 +58,7 @@ class EKFSettings:
     fd_scale: float | None = None  # multiplier on sigma_Fd (None: √15 underwater, 1 in space)
     meas_v: float = 0.01  # measurement std of v: meas_v · dt [m/s]
     meas_w: float = 0.05  # measurement std of ω: meas_w · dt [rad/s]
+    compiled: bool = False  # compile the update's generated C code (cached, see control/codegen.py)
 
 
 @dataclass(frozen=True)
@@ -96,6 +98,41 @@ def discrete_step_function(model: ControlAffineModel) -> ca.Function:
     return fn
 
 
+_UPDATE_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def update_function(model: ControlAffineModel) -> ca.Function:
+    """``ca.Function`` ``ekf_update`` (s, P, u, q, p, dt, z, qvar (12), rvar (6)) -> (s⁺, P⁺, nis): one
+    predict-and-correct step of :class:`DisturbanceEKF` (Joseph form) as a single compiled expression.
+
+    ``qvar`` and ``rvar`` are the diagonals of the process and measurement noise covariances. With ``dt = 0``
+    the prediction is the identity (the filter's first update). Cached per model.
+    """
+    fn = _UPDATE_CACHE.get(model)
+    if fn is not None:
+        return fn
+    step = discrete_step_function(model)
+    s, u, q, p, dt = ca.SX.sym("s", NS), ca.SX.sym("u", 6), ca.SX.sym("q", 4), ca.SX.sym("p", 3), ca.SX.sym("dt")
+    P = ca.SX.sym("P", NS, NS)
+    z, qv, rv = ca.SX.sym("z", NZ), ca.SX.sym("qvar", NS), ca.SX.sym("rvar", NZ)
+    s_pred, A = step(s, u, q, p, dt)
+    P_pred = ca.mtimes([A, P, A.T]) + ca.diag(qv)
+    innov = z - s_pred[0:NZ]
+    S = P_pred[0:NZ, 0:NZ] + ca.diag(rv)
+    Sinv_PHt_T = ca.solve(S, P_pred[0:NZ, :])  # S⁻¹ H P (S symmetric), 6 × 12
+    K = Sinv_PHt_T.T
+    nis = ca.dot(innov, ca.solve(S, innov))
+    s_new = s_pred + ca.mtimes(K, innov)
+    IKH = ca.SX.eye(NS)
+    IKH[:, 0:NZ] = IKH[:, 0:NZ] - K
+    P_new = ca.mtimes([IKH, P_pred, IKH.T]) + ca.mtimes([K, ca.diag(rv), K.T])
+    P_new = 0.5 * (P_new + P_new.T)
+    fn = ca.Function("ekf_update", [s, P, u, q, p, dt, z, qv, rv], [s_new, P_new, nis],
+                     ["s", "P", "u", "q", "p", "dt", "z", "qvar", "rvar"], ["s_next", "P_next", "nis"])
+    _UPDATE_CACHE[model] = fn
+    return fn
+
+
 class DisturbanceEKF:
     """EKF on ``[v, ω, F_d, τ_d]`` for any :class:`~spaceval.models.ControlAffineModel` (M_sp or M_uw).
 
@@ -108,6 +145,8 @@ class DisturbanceEKF:
         self.model = model
         self.settings = settings or EKFSettings()
         self._step = CompiledFunction(discrete_step_function(model))
+        self._update = CompiledFunction(compile_function(update_function(model), self.settings.compiled))
+        self._qvar_cache: dict[float, np.ndarray] = {}
         M = model.mass_matrix
         self._mass = float(np.mean(np.diag(M)[0:3]))
         self._J = np.diag(M)[3:6].copy()
@@ -116,6 +155,7 @@ class DisturbanceEKF:
             np.sqrt(15.0) if isinstance(model, UnderwaterModel) else 1.0)
         self._fd_scale = float(fd_scale)
         self.R = np.diag(np.r_[np.full(3, st.meas_v * st.dt), np.full(3, st.meas_w * st.dt)] ** 2)
+        self._rvar = np.ascontiguousarray(np.diag(self.R))
         self.reset()
 
     # --- noise -------------------------------------------------------------------------------------
@@ -156,6 +196,32 @@ class DisturbanceEKF:
 
     def update(self, t: float, z: np.ndarray, u: np.ndarray, q: np.ndarray, p: np.ndarray | None = None) -> Estimate:
         """Predict to time ``t`` [s] with the applied wrench ``u`` (6), then correct with ``z = [v_B, ω_B]`` (6).
+
+        ``q`` is the measured attitude (4) ``[qw, qx, qy, qz]``; ``p`` the measured position [m] (only orbital
+        models use it). Returns the posterior :class:`Estimate` with the measurement's NIS. One call of a
+        compiled CasADi function (:func:`update_function`); :meth:`update_reference` is the same in NumPy.
+        """
+        dt = 0.0 if self.t is None or not t > self.t else float(t - self.t)
+        qvar = self._qvar_cache.get(dt)
+        if qvar is None:
+            qvar = np.ascontiguousarray(np.diag(self.process_noise(dt))) if dt > 0 else np.zeros(NS)
+            if len(self._qvar_cache) < 64:
+                self._qvar_cache[dt] = qvar
+        pp = np.zeros(3) if p is None else p
+        x, P, nis = self._update(self.x, self.P, u, q, pp, dt, z, qvar, self._rvar)
+        self.t = float(t)
+        self.x, self.P = x, P.reshape(NS, NS)
+        nis = float(np.asarray(nis).reshape(-1)[0])
+        self.n_updates += 1
+        if not (np.all(np.isfinite(self.x)) and np.isfinite(nis)):
+            log.warning("EKF state became non-finite at t=%.3f s; resetting", t)
+            self.reset()
+            self.t = float(t)
+        return self.estimate(nis)
+
+    def update_reference(self, t: float, z: np.ndarray, u: np.ndarray, q: np.ndarray,
+                         p: np.ndarray | None = None) -> Estimate:
+        """:meth:`update` written out in NumPy (the reference the compiled update is tested against).
 
         ``q`` is the measured attitude (4) ``[qw, qx, qy, qz]``; ``p`` the measured position [m] (only orbital
         models use it). Returns the posterior :class:`Estimate` with the measurement's NIS.

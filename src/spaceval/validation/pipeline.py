@@ -149,7 +149,7 @@ def run_underwater(mission: Mission, mapping: Mapping, alpha: float, opts: Valid
     ref = with_preroll(underwater_reference(mapping), opts.preroll_s)
     ctrl.set_reference(ref)
     cfg = _plant_config(uw, alpha, opts, opts.seed)
-    es = ekf_settings(cfg)
+    es = ekf_settings(cfg, opts.compiled)
     dual = DualEKF(nominal_model(sp), nominal_model(uw), es, es)
     plant = make_plant(cfg, uw)
     log = run(plant, ctrl, {"space": dual.space, "underwater": dual.underwater}, duration=_duration(ref, opts),
@@ -166,7 +166,7 @@ def run_space(mission: Mission, plan_res: PlanResult, alpha: float, opts: Valida
     ref = with_preroll(Reference.from_plan(plan_res), opts.preroll_s)
     ctrl.set_reference(ref)
     cfg = _plant_config(sp, alpha, opts, opts.seed + 1)
-    ekf = DisturbanceEKF(nominal_model(sp), ekf_settings(cfg))
+    ekf = DisturbanceEKF(nominal_model(sp), ekf_settings(cfg, opts.compiled))
     plant = make_plant(cfg, sp)
     log = run(plant, ctrl, {"space": ekf}, duration=_duration(ref, opts), rates=opts.rates, x0=_x0(ref),
               seed=opts.seed + 1, feed="space", verdict_estimator="space",
@@ -175,7 +175,7 @@ def run_space(mission: Mission, plan_res: PlanResult, alpha: float, opts: Valida
     return drop_preroll(log, opts.preroll_s), ref
 
 
-def ekf_settings(cfg: PlantConfig) -> EKFSettings:
+def ekf_settings(cfg: PlantConfig, compiled: bool = False) -> EKFSettings:
     """EKF settings of parameters.md §5 with the measurement noise matched to the plant's sensor.
 
     The paper's values (σ_v = 0.01·dt, σ_ω = 0.05·dt) describe mocap-grade velocities; the simulated
@@ -184,7 +184,8 @@ def ekf_settings(cfg: PlantConfig) -> EKFSettings:
     """
     base = EKFSettings()
     sv, sw = twist_noise_std(cfg.sensor)
-    return dataclasses.replace(base, meas_v=max(base.meas_v, sv / base.dt), meas_w=max(base.meas_w, sw / base.dt))
+    return dataclasses.replace(base, meas_v=max(base.meas_v, sv / base.dt), meas_w=max(base.meas_w, sw / base.dt),
+                               compiled=compiled)
 
 
 def _settings(mission: Mission, opts: ValidateOptions) -> NMPCSettings:
