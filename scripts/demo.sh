@@ -14,4 +14,4 @@ echo "== 3. the same with a current 1.5x beyond what the plan can reject: the ve
 "$BIN/spaceval" validate missions/planar.yaml -o "$OUT/planar_strong_current" --seed 0 --disturbance-scale 1.5 \
     --no-space-run
 echo
-echo "report: $OUT/planar/index.html (and $OUT/planar_strong_current/index.html)"
+echo "report: $OUT/planar/index.html (and $OUT/planar_strong_current/index.html); verdicts in summary.json"

@@ -75,8 +75,8 @@ def test_a_seed_reproduces_a_run_exactly(prepared, tmp_path: Path) -> None:
 def test_report_and_logs(prepared, tmp_path: Path) -> None:
     opts = ValidateOptions(nonlinear_certificate=False, disturbance_scale=0.5)
     s = validate(PLANAR, tmp_path, opts, prepared=prepared)
-    for f in ("index.html", "validation.json", "underwater.png", "space.png", "underwater.mcap", "space.mcap",
-              "underwater.npz", "plan.csv", "mapping.json"):
+    for f in ("index.html", "summary.json", "underwater.png", "space.png", "underwater.mcap", "space.mcap",
+              "underwater.npz", "plan/plan.csv", "plan/summary.json", "plan/mapping.json", "plan/plan.png"):
         assert (tmp_path / f).exists(), f
     html = (tmp_path / "index.html").read_text()
     assert s["underwater"]["verdict"] in html and "Paper versus this run" in html
@@ -84,7 +84,7 @@ def test_report_and_logs(prepared, tmp_path: Path) -> None:
     assert log.plant.t[0] == pytest.approx(0.0) and log.plant.t[-1] >= s["t_f_underwater"] - 0.011
     mc = read_mcap(tmp_path / "underwater.mcap")
     assert mc  # channels with messages
-    on_disk = json.loads((tmp_path / "validation.json").read_text())
+    on_disk = json.loads((tmp_path / "summary.json").read_text())
     assert on_disk["underwater"]["verdict"] == s["underwater"]["verdict"]
     assert np.isfinite(on_disk["alpha"])
 

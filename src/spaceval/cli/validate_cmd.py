@@ -15,7 +15,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "fly the underwater plant with the feedback-equivalent NMPC and the dual EKF "
                                    "and the space plant with the space NMPC, and decide whether the underwater "
                                    "run is evidence of space operation. Writes DIR/index.html, "
-                                   "validation.json, figures, MCAP and NPZ logs.")
+                                   "summary.json, figures, MCAP and NPZ logs.")
     p.add_argument("mission", metavar="MISSION", help="mission YAML file")
     p.add_argument("-o", "--out", required=True, metavar="DIR", help="output directory (created)")
     p.add_argument("--seed", type=int, default=0, help="seed of every random stream (default 0)")
@@ -24,7 +24,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-compile", action="store_true", help="do not compile the NMPC (slower, no C compiler)")
     p.add_argument("--no-space-run", action="store_true", help="skip the space (reference platform) run")
     p.add_argument("--quiet", action="store_true", help="no progress output")
-    p.add_argument("--json", action="store_true", help="print validation.json")
+    p.add_argument("--json", action="store_true", help="print summary.json")
     p.set_defaults(func=cmd_validate)
 
 

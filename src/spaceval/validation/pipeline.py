@@ -3,10 +3,10 @@
 Each stage is a function of plain data; :func:`validate` chains them and writes every stage's output into one
 run directory:
 
-    plan.csv, plan.npz, summary.json (the plan's), plan.png      (spaceval plan)
-    underwater_plan.csv/.npz, mapping.json                        (spaceval map)
+    plan/plan.csv, plan.npz, summary.json, plan.png               (as `spaceval plan` writes them)
+    plan/underwater_plan.csv/.npz, mapping.json                   (as `spaceval map` writes them)
     underwater.mcap/.npz, space.mcap/.npz                         (closed-loop runs)
-    underwater.png, space.png, index.html, validation.json        (report)
+    underwater.png, space.png, index.html, summary.json           (report; summary.json is the verdict's)
 
 The verdict (§VI–VII): the underwater run is evidence of space operation iff it satisfies φ_uw (robustness at
 the plant rate ≥ 0) and the underwater-model EKF's disturbance estimate stays inside α*·D_uw. The space run is
@@ -332,7 +332,7 @@ def prepare(mission: Mission, opts: ValidateOptions, say: Callable[[str], None] 
 def validate(mission_path: str | Path, out_dir: str | Path, opts: ValidateOptions | None = None,
              progress: Progress | None = None, say: Callable[[str], None] | None = None,
              prepared: Prepared | None = None) -> dict[str, Any]:
-    """Run the whole validation job; returns the summary written to ``out_dir/validation.json``.
+    """Run the whole validation job; returns the summary written to ``out_dir/summary.json``.
 
     ``prepared`` reuses the offline stages of an earlier call (same mission) — campaigns of many runs
     plan and map once.
@@ -352,8 +352,9 @@ def validate(mission_path: str | Path, out_dir: str | Path, opts: ValidateOption
         raise SpacevalError(f"cannot create the output directory ({exc})", where=str(out)) from None
     prepared = prepared or prepare(mission, opts, say)
     res, cert, mp = prepared.plan, prepared.certification, prepared.mapping
-    write_plan(res, out, mission, cert.as_dict(), figure=opts.figures)
-    write_mapping(mp, out)
+    plan_dir = out / "plan"
+    write_plan(res, plan_dir, mission, cert.as_dict(), figure=opts.figures)
+    write_mapping(mp, plan_dir)
     alpha = res.alpha
     ms = mp.summary()
     say(f"          Δt {res.dt:g} → {ms['dt_underwater']:.4g} s, t_f {ms['t_f_space']:g} → "
@@ -381,10 +382,12 @@ def validate(mission_path: str | Path, out_dir: str | Path, opts: ValidateOption
                                          "space", sp)
         runs["space"] = (log_sp, sp_metrics, sp_dev, res.t, sp, "space")
 
-    files = ["plan.csv", "plan.npz", "summary.json", "underwater_plan.csv", "underwater_plan.npz", "mapping.json"]
+    files = [f"plan/{f}" for f in ("plan.csv", "plan.npz", "summary.json", "underwater_plan.csv",
+                                   "underwater_plan.npz", "mapping.json")]
     figures: dict[str, str] = {}
     if opts.figures:
-        files.append("plan.png")
+        files.append("plan/plan.png")
+        figures["Space plan (eq. 14) with its regions"] = "plan/plan.png"
     for name, (log, met, dev, t_plan, plat, est) in runs.items():
         if opts.logs:
             write_npz(log, out / f"{name}.npz")
@@ -406,10 +409,10 @@ def validate(mission_path: str | Path, out_dir: str | Path, opts: ValidateOption
         "preroll_s": opts.preroll_s,
         "plan_certified": cert.certified, "mapping_certified": ms["certified"],
         "underwater": uw_metrics, "space": runs["space"][1] if "space" in runs else None,
-        "wall_time_s": None, "files": [*files, "validation.json"] + (["index.html"] if opts.figures else []),
+        "wall_time_s": None, "files": [*files, "summary.json"] + (["index.html"] if opts.figures else []),
     }
     summary["wall_time_s"] = time.perf_counter() - t0
     if opts.figures:
         write_report(summary, figures, out)
-    (out / "validation.json").write_text(to_json(summary) + "\n", encoding="utf-8")
+    (out / "summary.json").write_text(to_json(summary) + "\n", encoding="utf-8")
     return summary
