@@ -203,6 +203,53 @@ def test_soft_workspace_bounds_hold_position(atmos):
     assert x[0] < 0.32
 
 
+def test_buffered_path_matches_plain_calls(atmos, bluerov):
+    """The fused QP function behind a FunctionBuffer gives the same steps and statuses as plain calls."""
+    target = _state(0.8, -0.5, 1.0)  # far: the input bounds are active for a while
+    for make in (lambda st: SpaceNMPC(atmos, st),
+                 lambda st: UnderwaterNMPC(atmos, bluerov, st, U_uw=(-np.full(6, 3.0), np.full(6, 3.0)))):
+        fast, plain = make(_settings(N=10)), make(_settings(N=10, buffered=False))
+        assert fast._rti is not None and plain._rti is None
+        for c in (fast, plain):
+            c.set_reference(Reference.constant(target))
+        x = _state()
+        plant = compiled_rk4_step(fast.model, DT)
+        for k in range(15):
+            of, op = fast.step(k * DT, x, np.zeros(6)), plain.step(k * DT, x, np.zeros(6))
+            assert of.status == op.status and of.fallback == op.fallback
+            assert np.allclose(of.u, op.u, atol=1e-9, rtol=0)
+            assert np.allclose(of.x_pred, op.x_pred, atol=1e-9, rtol=0)
+            x = plant(x, of.u_space, np.zeros(6))
+        assert fast._rti is not None  # never fell back to plain calls
+
+
+def test_buffered_path_reports_qp_failure(atmos):
+    """A QP the solver does not finish (iteration limit) is reported through the buffered path as well."""
+    outs = []
+    for buffered in (True, False):
+        ctrl = SpaceNMPC(atmos, _settings(N=10, qp_max_iter=1, buffered=buffered))
+        ctrl.set_reference(Reference.constant(_state(0.5, 0.0, 0.0)))
+        outs.append(ctrl.step(0.0, _state(), np.zeros(6)))
+        assert ctrl.n_fallback == 1
+        assert (ctrl._rti is not None) == buffered  # the status came from the buffer's solver memory
+    assert outs[0].fallback and outs[0].status.startswith("qp_failed:")
+    assert outs[0].status == outs[1].status and np.allclose(outs[0].u, outs[1].u)
+
+
+def test_reference_window_matches_sample(atmos):
+    ref = Reference.from_knots([0.0, 1.5, 3.0], [[0, 0, 0, 0, 0, 0], [1.0, 0.5, 0, 0, 0, np.pi / 2],
+                                                 [2.0, 0.5, 0, 0, 0, np.pi]],
+                               [[0, 0, 0, 0, 0, 0], [0.8, 0.2, 0, 0, 0, 1.0], [0, 0, 0, 0, 0, 0]])
+    ctrl = SpaceNMPC(atmos, _settings(N=10, reference_block=7))
+    ctrl.set_reference(ref)
+    win = ctrl._ref_window
+    for t in [0.0, 0.1, 0.2, 0.5, 0.8, 0.85, 0.95, 0.9, 2.0, 1.0, 3.5]:  # on and off the grid, past the block, back
+        assert np.allclose(win.sample(t), ref.sample(t, 10, DT), atol=1e-12, rtol=0)
+    win.sample(0.0)
+    win.sample(0.05)  # off the grid: sampled directly, the window (anchored at 0) is kept
+    assert win._t0 == 0.0
+
+
 def test_reference_from_knots():
     t = [0.0, 1.5, 3.0]
     pose = [[0, 0, 0, 0, 0, 0], [1.0, 0.5, 0, 0, 0, np.pi / 2], [2.0, 0.5, 0, 0, 0, np.pi]]

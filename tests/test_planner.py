@@ -122,3 +122,15 @@ def test_cli_errors(tmp_path, capsys):
     if solver_available("scip") is not None:
         assert main(["plan", str(PLANAR), "-o", str(tmp_path), "--solver", "scip", "--quiet"]) == 2
         assert "not installed" in capsys.readouterr().err
+
+
+@pytest.mark.skipif(solver_available("scip") is not None, reason="pyscipopt not installed (extra 'scip')")
+def test_scip_solves_the_same_model_to_the_same_optimum(small):
+    """The same MILP handed to SCIP: equal ρ*, α* and fuel (all proven optimal), certified."""
+    m, r_highs = small
+    r_scip = plan(m, solver="scip")
+    assert r_scip.solver == "scip" and r_scip.status == "optimal"
+    assert r_scip.rho == pytest.approx(r_highs.rho, abs=1e-6)
+    assert r_scip.alpha == pytest.approx(r_highs.alpha, abs=1e-5)
+    assert r_scip.fuel == pytest.approx(r_highs.fuel, rel=0.02)  # the fuel stage stops at a 1 % gap
+    assert certify(r_scip, m, nonlinear=False).certified

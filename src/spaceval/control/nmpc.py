@@ -18,8 +18,9 @@ A single CasADi function (all stages mapped, generated C code compiled once and 
 :mod:`spaceval.control.codegen`) returns the whole QP (Hessian, gradient, constraint Jacobian and bounds) in
 the OCP-structured ordering ``[x0 z0 x1 z1 … x_N]`` (z = [u, slack]) with gaps ``F(x_k, z_k) − x_{k+1}``
 directly followed by the stage's path constraints, which is what CasADi's ``hpipm`` plugin (Riccati-based
-interior point) detects as an OCP; ``osqp``, ``qrqp``, ``piqp``, ``daqp`` … also accept it. The current state
-is embedded by fixing Δx₀. ``mode='sqp'`` iterates the same QPs until ``‖Δw‖∞ < sqp_tol`` (the converged
+interior point) detects as an OCP; ``osqp``, ``qrqp``, ``piqp``, ``daqp`` … also accept it. QP assembly and
+QP solve are called as one CasADi function through a ``FunctionBuffer`` (:class:`_BufferedRTI`), so no sparse
+matrix crosses the Python boundary. The current state is embedded by fixing Δx₀. ``mode='sqp'`` iterates the same QPs until ``‖Δw‖∞ < sqp_tol`` (the converged
 solution the benchmark compares RTI against).
 
 Robustness: a QP that fails (status, exception or non-finite step) or an SQP that does not converge falls
@@ -30,6 +31,7 @@ previous solution the input is the clipped ``u_ref``. The returned input is alwa
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -68,7 +70,10 @@ class NMPCSettings:
     ``piqp``, ``daqp``, ``proxqp`` also work). ``compiled`` builds (once, cached) C code of the QP assembly;
     False uses the CasADi VM (for tests). ``mode`` is ``'rti'`` (one QP per step) or ``'sqp'`` (iterate to
     ``‖Δw‖∞ < sqp_tol``). ``workspace`` = ``(lower (3), upper (3))`` [m, world] soft position bounds (±inf
-    allowed) penalised with ``slack_l1 · s + ½ slack_l2 · s²``.
+    allowed) penalised with ``slack_l1 · s + ½ slack_l2 · s²``. ``buffered`` evaluates QP assembly and QP
+    solve as one CasADi function through a ``FunctionBuffer`` (False: two plain Python calls with ``DM``
+    conversions, ≈ 0.3 ms slower, same results). ``reference_block`` reference stages are sampled ahead and
+    reused while the steps stay on the stage grid (0: sample every step).
     """
 
     N: int = 30
@@ -90,6 +95,8 @@ class NMPCSettings:
     slack_l1: float = 100.0  # [cost per m]
     slack_l2: float = 1000.0  # [cost per m²]
     regularization: float = 1e-8  # added to the Hessian diagonal
+    buffered: bool = True  # QP assembly + solve as one CasADi function behind a FunctionBuffer (fast path)
+    reference_block: int = 300  # reference stages sampled ahead and reused along the stage grid (0: per step)
     solver_options: dict[str, Any] = field(default_factory=dict)  # merged into the plugin's options
 
     def validate(self) -> None:
@@ -286,6 +293,82 @@ def _solver_options(settings: NMPCSettings) -> dict[str, Any]:
     return opts
 
 
+class _BufferedRTI:
+    """The QP assembly and the QP solve of one SQP iteration as one CasADi function behind a ``FunctionBuffer``.
+
+    ``fn(w, x0, d, ref, p) -> (Δw, λ_a)`` calls the (compiled) QP-assembly function and the conic solver inside
+    one MX graph, so no sparse ``DM`` is ever built or converted in Python: the arguments are copied into
+    preallocated NumPy arrays that CasADi reads directly (the Python-side cost of a QP drops from ≈ 0.3 ms to
+    a few µs; the solver itself is unchanged). The conic's initial-guess inputs are passed explicitly as zeros
+    and ``λ_a`` is requested: the hpipm plugin dereferences both unconditionally and crashes when an MX call
+    leaves them empty. The solver's status is read from the conic's memory that the buffer checked out
+    (``conic.stats(mem)``); :meth:`__call__` raises :class:`LookupError` if that memory does not exist (the
+    caller then uses the plain path). Not re-entrant (one buffer per controller).
+    """
+
+    def __init__(self, qp_data: ca.Function, conic: ca.Function, ocp: _OCP, name: str) -> None:
+        nv, na = ocp.nv, int(ocp.A_sparsity.size1())
+        W, X0, Dm = ca.MX.sym("w", nv), ca.MX.sym("x0", ocp.nx), ca.MX.sym("d", 6)
+        Rf, Pm = ca.MX.sym("ref", ocp.nx, ocp.N + 1), ca.MX.sym("p", ocp.np_)
+        H, g, A, lba, uba, lbx, ubx = qp_data(W, X0, Dm, Rf, Pm)
+        sol = conic(h=H, g=g, a=A, lba=lba, uba=uba, lbx=lbx, ubx=ubx, x0=ca.MX(ca.DM.zeros(nv)),
+                    lam_x0=ca.MX(ca.DM.zeros(nv)), lam_a0=ca.MX(ca.DM.zeros(na)))
+        self.function = ca.Function(f"{name}_rti", [W, X0, Dm, Rf, Pm], [sol["x"], sol["lam_a"]])
+        self.conic = conic
+        mem = conic.checkout()  # the index the buffer's call node will check out next
+        conic.release(mem)
+        self.mem = mem
+        self._ins = [np.zeros(nv), np.zeros(ocp.nx), np.zeros(6), np.zeros(ocp.nx * (ocp.N + 1)),
+                     np.zeros(ocp.np_)]
+        self._dw, self._lam_a = np.zeros(nv), np.zeros(na)
+        buf, self._trigger = self.function.buffer()
+        for i, a in enumerate(self._ins):
+            buf.set_arg(i, memoryview(a))
+        buf.set_res(0, memoryview(self._dw))
+        buf.set_res(1, memoryview(self._lam_a))
+        self._buf = buf
+
+    def __call__(self, w: np.ndarray, x0: np.ndarray, d: np.ndarray, ref: np.ndarray,
+                 params: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
+        """Δw and the solver's stats for the QP at ``w`` (``ref``: (N+1, 13) stage references)."""
+        a_w, a_x, a_d, a_r, a_p = self._ins
+        a_w[:] = w
+        a_x[:] = x0
+        a_d[:] = d
+        a_r[:] = ref.ravel()  # (N+1, 13) row-major = (13, N+1) column-major, as CasADi stores it
+        a_p[:] = params
+        self._trigger()
+        try:
+            stats = self.conic.stats(self.mem)
+        except RuntimeError as exc:
+            raise LookupError(f"no stats in memory {self.mem} of {self.conic.name()}") from exc
+        return self._dw.copy(), stats
+
+
+class _ReferenceWindow:
+    """Samples of a reference on the stage grid, computed ``block`` stages ahead and reused while the controller
+    steps along the same grid (``t = t_anchor + m·dt`` to 1e-9 s): one ``Reference.sample`` call (≈ 0.15 ms,
+    almost independent of its length) per ``block`` control steps instead of one per step. Times off that grid
+    are sampled directly (the window is kept). The rows equal ``reference.sample(t, N, dt)`` up to rounding of
+    the sample times (≈ 1e-15 s). The reference must not be mutated in place (call ``set_reference`` again)."""
+
+    def __init__(self, reference: Reference, N: int, dt: float, block: int) -> None:
+        self.reference, self.N, self.dt, self.block = reference, N, dt, max(int(block), 0)
+        self._t0: float | None = None
+        self._rows = np.zeros((0, NX))
+
+    def sample(self, t: float) -> np.ndarray:
+        if self._t0 is not None:
+            m = int(round((t - self._t0) / self.dt))
+            if abs(t - (self._t0 + m * self.dt)) > 1e-9:  # off the grid (control period ≠ dt): no caching
+                return np.asarray(self.reference.sample(t, self.N, self.dt), dtype=float)
+            if 0 <= m and m + self.N < self._rows.shape[0]:
+                return self._rows[m:m + self.N + 1]
+        self._t0 = float(t)
+        self._rows = np.asarray(self.reference.sample(t, self.N + self.block, self.dt), dtype=float)
+        return self._rows[: self.N + 1]
+
+
 # --- controllers --------------------------------------------------------------------------------------------
 
 
@@ -304,6 +387,12 @@ class _NMPCBase:
         self._qp_data = compile_function(ocp.qp_fn, settings.compiled)
         qp = {"h": ocp.H_sparsity, "a": ocp.A_sparsity}
         self._qp = ca.conic(f"{name}_conic", settings.solver, qp, _solver_options(settings))
+        self._rti: _BufferedRTI | None = None
+        if settings.buffered and hasattr(ca.Function, "buffer"):
+            try:
+                self._rti = _BufferedRTI(self._qp_data, self._qp, ocp, name)
+            except RuntimeError as exc:  # CasADi refused the MX graph: keep the plain (slower) path
+                log.warning("buffered QP path unavailable for %s (%s): using plain calls", name, exc)
         self._F = CompiledFunction(ocp.F)
         xs = ca.SX.sym("x", NX)
         self._K = CompiledFunction(ca.Function("K", [xs], [ca.densify(model.K(xs))]))
@@ -325,6 +414,8 @@ class _NMPCBase:
         self._params = np.concatenate([np.asarray(st.Q, dtype=float), np.asarray(st.R, dtype=float),
                                        st.terminal_weights, [st.slack_l1, st.slack_l2], lbz, ubz, lh_v, uh_v])
         self._reference: Reference | None = None
+        self._ref_window: _ReferenceWindow | None = None
+        self._nxz = ocp.nxz
         self.reset()
 
     # --- public API ------------------------------------------------------------------------------------
@@ -342,6 +433,8 @@ class _NMPCBase:
     def set_reference(self, reference: Reference) -> None:
         """Track ``reference`` (a :class:`~spaceval.control.reference.Reference`; time in s from its start)."""
         self._reference = reference
+        self._ref_window = _ReferenceWindow(reference, self.settings.N, self.settings.dt,
+                                            self.settings.reference_block)
 
     @property
     def horizon(self) -> int:
@@ -375,44 +468,55 @@ class _NMPCBase:
         return np.clip(u, lo, hi)
 
     def _shift(self, w: np.ndarray, k: int, d: np.ndarray) -> np.ndarray:
+        """``w`` shifted by ``k`` stages (a new array); the tail is propagated with the last input."""
         if k <= 0:
-            return w
-        N = self.ocp.N
-        X, Z, XN = self._views(w)
-        Xall = np.vstack([X, XN[None]])
+            return w.copy()
+        ocp = self.ocp
+        N, nx, nxz = ocp.N, ocp.nx, ocp.nxz
         k = min(k, N)
-        Xs = np.vstack([Xall[k:], np.repeat(Xall[-1:], k, axis=0)])
-        Zs = np.vstack([Z[k:], np.repeat(Z[-1:], k, axis=0)])
-        for j in range(N + 1 - k, N + 1):  # propagate the tail with the last input
-            Xs[j] = self._F(Xs[j - 1], Zs[j - 1, :6], d)
         out = np.empty_like(w)
-        Xo, Zo, XNo = self._views(out)
-        Xo[:] = Xs[:N]
-        Zo[:] = Zs
-        XNo[:] = Xs[N]
+        keep = (N - k) * nxz
+        out[:keep] = w[k * nxz:N * nxz]
+        z_last = w[(N - 1) * nxz + nx:N * nxz]
+        x = w[N * nxz:]  # the old terminal state starts the tail
+        for j in range(N - k, N):
+            o = j * nxz
+            out[o:o + nx] = x
+            out[o + nx:o + nxz] = z_last
+            x = self._F(x, z_last[:6], d)
+        out[N * nxz:] = x
         return out
 
     def _solve_qp(self, data: tuple) -> tuple[np.ndarray, str]:
-        """Solve one QP; returns (Δw, status) or raises :class:`QPFailure` with the solver's status."""
-        H, g, A, lba, uba, lbx, ubx = data
-        sol = self._qp(h=H, g=g, a=A, lba=lba, uba=uba, lbx=lbx, ubx=ubx)
-        stats = self._qp.stats()
+        """Build and solve the QP at ``data = (w, x0, d̂, ref (N+1, 13))``; returns (Δw, status) or raises
+        :class:`QPFailure` with the solver's status."""
+        w, x, d, ref = data
+        sol = None
+        if self._rti is not None:
+            try:
+                dw, stats = self._rti(w, x, d, ref, self._params)
+            except LookupError as exc:  # the buffer's solver memory is not where we expected it
+                log.warning("%s: using plain QP calls", exc)
+                self._rti = None
+        if self._rti is None:
+            H, g, A, lba, uba, lbx, ubx = self._qp_data(w, x, d, np.ascontiguousarray(ref.T), self._params)
+            sol = self._qp(h=H, g=g, a=A, lba=lba, uba=uba, lbx=lbx, ubx=ubx)
+            stats = self._qp.stats()
+            dw = np.asarray(sol["x"]).ravel()
         status = str(stats.get("return_status", stats.get("unified_return_status", "?")))
         if not stats.get("success", False):
             raise QPFailure(f"qp_failed:{status}")
-        dw = np.asarray(sol["x"]).ravel()
         return dw, status
 
-    def _iterate(self, w: np.ndarray, x: np.ndarray, d: np.ndarray, ref_T: np.ndarray,
+    def _iterate(self, w: np.ndarray, x: np.ndarray, d: np.ndarray, ref: np.ndarray,
                  max_iter: int, tol: float | None) -> tuple[np.ndarray, int, str, bool]:
         """Up to ``max_iter`` GN-SQP iterations; ``tol=None`` means exactly one (RTI). Returns
         (w, iterations, status, ok)."""
         it = 0
         for it in range(1, max_iter + 1):
-            data = self._qp_data(w, x, d, ref_T, self._params)
             self.n_qp += 1
             try:
-                dw, _ = self._solve_qp(data)
+                dw, _ = self._solve_qp((w, x, d, ref))
             except QPFailure as exc:
                 return w, it, str(exc), False
             except RuntimeError as exc:  # solver plugin errors
@@ -422,8 +526,9 @@ class _NMPCBase:
             w = w + dw
             X, _, XN = self._views(w)
             X[0] = x
-            for q in (X[:, 3:7], XN[None, 3:7]):
-                q /= np.linalg.norm(q, axis=1, keepdims=True)
+            Xq = X[:, 3:7]
+            Xq /= np.sqrt(np.einsum("ij,ij->i", Xq, Xq))[:, None]
+            XN[3:7] /= math.sqrt(float(XN[3:7] @ XN[3:7]))
             if tol is None:
                 return w, it, "ok", True
             if float(np.max(np.abs(dw))) < tol:
@@ -435,13 +540,13 @@ class _NMPCBase:
         if self._reference is None:
             raise RuntimeError("set_reference() must be called before step()")
         st = self.settings
-        x = np.asarray(x, dtype=float).reshape(NX).copy()
-        x[3:7] /= np.linalg.norm(x[3:7])
+        x = np.array(x, dtype=float).reshape(NX)
+        x[3:7] /= math.sqrt(float(x[3:7] @ x[3:7]))
         d = np.asarray(d_hat, dtype=float).reshape(6)
         if not np.all(np.isfinite(d)):
             log.warning("non-finite disturbance estimate at t=%.3f s: using zero", t)
             d = np.zeros(6)
-        ref = self._reference.sample(t, st.N, st.dt)
+        ref = self._ref_window.sample(t) if self._ref_window is not None else self._reference.sample(t, st.N, st.dt)
         cold = self._w is None
         if cold:
             w0 = self._initial_guess(x, ref, d)
@@ -452,18 +557,17 @@ class _NMPCBase:
         if float(X0[0, 3:7] @ x[3:7]) < 0:  # same attitude, other sign: match the warm start
             x[3:7] *= -1.0
         w_start = w0.copy()
-        self._views(w0)[0][0] = x
-        ref_T = np.ascontiguousarray(ref.T)
+        w0[:NX] = x
         if cold:
-            w, its, status, ok = self._iterate(w0, x, d, ref_T, max(st.init_iterations, 1), st.sqp_tol)
+            w, its, status, ok = self._iterate(w0, x, d, ref, max(st.init_iterations, 1), st.sqp_tol)
             if status == "sqp_max_iter":  # a cold start needs not be converged; its last QP succeeded
                 status, ok = "ok", True
             if st.mode == "sqp" and ok:
                 status = "converged" if status == "converged" else status
         elif st.mode == "rti":
-            w, its, status, ok = self._iterate(w0, x, d, ref_T, 1, None)
+            w, its, status, ok = self._iterate(w0, x, d, ref, 1, None)
         else:
-            w, its, status, ok = self._iterate(w0, x, d, ref_T, st.sqp_max_iter, st.sqp_tol)
+            w, its, status, ok = self._iterate(w0, x, d, ref, st.sqp_max_iter, st.sqp_tol)
         self._t_prev = t
         self.n_steps += 1
         self.last_status = status
