@@ -134,3 +134,11 @@ def test_scip_solves_the_same_model_to_the_same_optimum(small):
     assert r_scip.alpha == pytest.approx(r_highs.alpha, abs=1e-5)
     assert r_scip.fuel == pytest.approx(r_highs.fuel, rel=0.02)  # the fuel stage stops at a 1 % gap
     assert certify(r_scip, m, nonlinear=False).certified
+
+
+def test_lexicographic_plan_is_reproducible(small):
+    """The same mission planned twice gives the same plan (the fuel stage stops by nodes, not by time)."""
+    m, r1 = small
+    r2 = plan(m)
+    assert np.array_equal(r1.X, r2.X) and np.array_equal(r1.U, r2.U)
+    assert [s.name for s in r2.stages] == ["max rho", "max alpha", "min fuel (choices fixed)", "min fuel"]

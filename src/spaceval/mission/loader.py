@@ -51,7 +51,7 @@ _TOP_FIELDS = {"name", "description", "dimensions", "horizon", "dt", "regions", 
 _REGION_FIELDS = {"center", "widths", "dims", "label", "color"}
 _PLANNER_FIELDS = {"c1", "c2", "input_weights", "mode", "input_set", "envelope_shape", "rate_limit",
                    "time_limit", "mip_gap", "solver", "rest_at_start", "rest_at_end", "threads", "alpha_cap",
-                   "fuel_mip_gap", "fuel_time_limit"}
+                   "fuel_mip_gap", "fuel_node_limit", "fuel_time_limit"}
 
 
 @dataclass(frozen=True)
@@ -75,10 +75,12 @@ class PlannerOptions:
     # platform can reject at every attitude the mission can reach (so that the time scaling of eq. 15 is
     # never empty; see docs/mapping.md)
     alpha_cap: float | str | None = None
-    # lexicographic mode: the last stage (min fuel at ρ*, α*) stops at this relative gap or time [s];
-    # ρ* and α* are proven optimal before it starts
+    # lexicographic mode: the last stage (min fuel at ρ*, α*) stops at this relative gap or node count — a
+    # node limit, unlike a time limit, gives the same plan on every machine — with the time [s] as a safety
+    # net; ρ* and α* are proven optimal before it starts
     fuel_mip_gap: float = 0.01
-    fuel_time_limit: float = 30.0
+    fuel_node_limit: int = 2000
+    fuel_time_limit: float = 60.0
 
 
 @dataclass(frozen=True)
@@ -241,6 +243,13 @@ def _region_ref(top: Fields, key: str, regions: dict[str, Region]) -> str | None
     return name
 
 
+def _whole(p: Fields, key: str, default: int) -> int:
+    v = p.raw(key, default)
+    if not isinstance(v, int) or isinstance(v, bool) or v < 0:
+        raise p.error(key, "expected a whole number >= 0")
+    return v
+
+
 def _planner(top: Fields) -> PlannerOptions:
     if not top.has("planner"):
         return PlannerOptions()
@@ -262,9 +271,7 @@ def _planner(top: Fields) -> PlannerOptions:
     weights = tuple(p.vector("input_weights", 6, list(d.input_weights)))
     if any(w < 0 for w in weights):
         raise p.error("input_weights", "weights must be non-negative")
-    threads = p.raw("threads", d.threads)
-    if not isinstance(threads, int) or isinstance(threads, bool) or threads < 0:
-        raise p.error("threads", "expected a whole number >= 0")
+    threads = _whole(p, "threads", d.threads)
     cap = p.raw("alpha_cap", None)
     if cap is not None and cap != "underwater":
         cap = p.number("alpha_cap", positive=True)
@@ -272,6 +279,7 @@ def _planner(top: Fields) -> PlannerOptions:
         alpha_cap=cap,
         fuel_mip_gap=p.number("fuel_mip_gap", d.fuel_mip_gap, nonneg=True),
         fuel_time_limit=p.number("fuel_time_limit", d.fuel_time_limit, positive=True),
+        fuel_node_limit=_whole(p, "fuel_node_limit", d.fuel_node_limit),
         c1=p.number("c1", d.c1, positive=True), c2=p.number("c2", d.c2, nonneg=True), input_weights=weights,
         mode=mode, input_set=input_set, envelope_shape=shape,
         rate_limit=p.number("rate_limit", d.rate_limit, positive=True),

@@ -474,7 +474,8 @@ def build_problem(mission: Mission, options: PlannerOptions, platform: Platform 
 
 
 def _run(prob: PlanProblem, name: str, objective: dict[int, float], stages: list[StageInfo], verbose: bool,
-         initial: np.ndarray | None, deadline: float, mip_gap: float | None = None) -> SolveResult:
+         initial: np.ndarray | None, deadline: float, mip_gap: float | None = None,
+         node_limit: int | None = None) -> SolveResult:
     o = prob.options
     prob.milp.set_objective(objective)
     remaining = max(deadline - time.perf_counter(), 1.0)
@@ -483,7 +484,7 @@ def _run(prob: PlanProblem, name: str, objective: dict[int, float], stages: list
         print(f"[plan] stage '{name}': {prob.milp.n_cols} columns ({prob.milp.n_integer} integer), "
               f"{prob.milp.n_rows} rows, solver {o.solver}", flush=True)
     res = solve(prob.milp, o.solver, time_limit=remaining, mip_gap=gap, threads=o.threads,
-                verbose=verbose, initial=initial)
+                verbose=verbose, initial=initial, node_limit=node_limit)
     stages.append(StageInfo(name, res.status, res.status_text, res.objective, res.mip_gap, res.nodes,
                             res.wall_time))
     return res
@@ -516,14 +517,39 @@ def plan(mission: Mission, platform: Platform | None = None, verbose: bool = Fal
         x2 = r2.x if r2.has_solution else r1.x
         alpha_star = float(x2[prob.alpha])
         prob.milp.add_row({prob.alpha: 1.0}, lo=alpha_star - ALPHA_TOL)
-        # the fuel stage is the last tie-break: ρ* and α* are already proven; it stops at its own gap or time
+        # the fuel stage is the last tie-break: ρ* and α* are already proven; it stops at its own gap or node
+        # limit (reproducible on any machine), the time limit being only a safety net
         fuel_deadline = min(deadline, time.perf_counter() + opts.fuel_time_limit)
-        r3 = _run(prob, "min fuel", prob.fuel_objective(), stages, verbose, x2, fuel_deadline, opts.fuel_mip_gap)
-        x = r3.x if r3.has_solution else x2
+        # first the best fuel with the discrete choices of the α stage kept (an LP: fast, exact for that
+        # choice), then branch-and-bound from it; the better of the two is kept
+        x_lp = _fuel_with_choices_fixed(prob, x2, stages, verbose, fuel_deadline)
+        start = x_lp if x_lp is not None else x2
+        r3 = _run(prob, "min fuel", prob.fuel_objective(), stages, verbose, start, fuel_deadline, opts.fuel_mip_gap,
+                  opts.fuel_node_limit)
+        fuel_of = prob.fuel_objective()
+        candidates = [c for c in (r3.x if r3.has_solution else None, x_lp, x2) if c is not None]
+        x = min(candidates, key=lambda c: sum(v * float(c[j]) for j, v in fuel_of.items()))
         rho_milp = rho_star
         final = r1 if r1.status != "optimal" else r2
     wall = time.perf_counter() - t_start
     return _result(prob, x, rho_milp, stages, final, wall, diagnose, verbose)
+
+
+def _fuel_with_choices_fixed(prob: PlanProblem, x: np.ndarray, stages: list[StageInfo], verbose: bool,
+                             deadline: float) -> np.ndarray | None:
+    """Min fuel with every integer variable fixed at its value in ``x`` (ρ*, α* rows already in the model)."""
+    m = prob.milp
+    ints = [j for j, flag in enumerate(m.integer) if flag]
+    saved = [(m.lb[j], m.ub[j]) for j in ints]
+    for j in ints:
+        v = float(np.round(x[j]))
+        m.lb[j] = m.ub[j] = v
+    try:
+        r = _run(prob, "min fuel (choices fixed)", prob.fuel_objective(), stages, verbose, x, deadline)
+    finally:
+        for j, (lo, hi) in zip(ints, saved, strict=True):
+            m.lb[j], m.ub[j] = lo, hi
+    return r.x if r.has_solution else None
 
 
 def _require(res: SolveResult, prob: PlanProblem, diagnose: bool) -> None:
@@ -568,7 +594,7 @@ def _result(prob: PlanProblem, x: np.ndarray, rho_milp: float, stages: list[Stag
         mission=mission.name, t=prob.t.copy(), state_names=tuple(lin.state_names),
         input_names=tuple(WRENCH_NAMES[a] for a in prob.axes), X=X, U=U, alpha=alpha, alpha_milp=alpha_milp,
         rho=math.nan, rho_milp=rho_milp, fuel=fuel, objective=math.nan, status=final.status,
-        mip_gap=max((s.mip_gap for s in stages if math.isfinite(s.mip_gap) and s.name != "min fuel"),
+        mip_gap=max((s.mip_gap for s in stages if math.isfinite(s.mip_gap) and not s.name.startswith("min fuel")),
                     default=math.nan),
         nodes=sum(s.nodes for s in stages), solve_time_s=wall, solver=opts.solver, mode=opts.mode,
         input_set=opts.input_set, envelope_shape=opts.envelope_shape, A=lin.A.copy(), B=lin.B.copy(),

@@ -141,10 +141,13 @@ def solve(
     threads: int = 0,
     verbose: bool = False,
     initial: np.ndarray | None = None,
+    node_limit: int | None = None,
 ) -> SolveResult:
     """Solve ``model`` with ``solver``; ``time_limit`` [s] wall clock, ``mip_gap`` relative.
 
-    ``initial`` is a full primal point used as a MIP start where the backend supports it. Raises
+    ``initial`` is a full primal point used as a MIP start where the backend supports it. ``node_limit``
+    bounds the branch-and-bound nodes: unlike a time limit it stops every run at the same point, so a stage
+    that stops early still gives a reproducible result. Raises
     :class:`SolverError` if the solver is unavailable; a solver that stops without an incumbent is
     reported through ``status`` (the planner turns it into a diagnosis).
     """
@@ -152,10 +155,10 @@ def solve(
     if why is not None:
         raise SolverError(f"solver {solver}: {why}")
     if solver == "highs":
-        return _solve_highs(model, time_limit, mip_gap, threads, verbose, initial)
+        return _solve_highs(model, time_limit, mip_gap, threads, verbose, initial, node_limit)
     if solver == "scip":
-        return _solve_scip(model, time_limit, mip_gap, threads, verbose, initial)
-    return _solve_gurobi(model, time_limit, mip_gap, threads, verbose, initial)
+        return _solve_scip(model, time_limit, mip_gap, threads, verbose, initial, node_limit)
+    return _solve_gurobi(model, time_limit, mip_gap, threads, verbose, initial, node_limit)
 
 
 # --- HiGHS -------------------------------------------------------------------------------------------------
@@ -180,7 +183,7 @@ def _silenced_stdout(active: bool) -> Iterator[None]:
 
 
 def _solve_highs(model: MilpModel, time_limit: float, mip_gap: float, threads: int, verbose: bool,
-                 initial: np.ndarray | None) -> SolveResult:
+                 initial: np.ndarray | None, node_limit: int | None = None) -> SolveResult:
     import highspy
 
     with _silenced_stdout(not verbose):
@@ -189,6 +192,8 @@ def _solve_highs(model: MilpModel, time_limit: float, mip_gap: float, threads: i
     h.setOptionValue("log_to_console", bool(verbose))
     h.setOptionValue("time_limit", float(time_limit))
     h.setOptionValue("mip_rel_gap", float(mip_gap))
+    if node_limit is not None:
+        h.setOptionValue("mip_max_nodes", int(node_limit))
     h.setOptionValue("mip_abs_gap", 1e-9)
     h.setOptionValue("primal_feasibility_tolerance", 1e-9)
     h.setOptionValue("random_seed", 0)
@@ -233,8 +238,8 @@ def _solve_highs(model: MilpModel, time_limit: float, mip_gap: float, threads: i
         MS.kUnbounded: "unbounded",
         MS.kUnboundedOrInfeasible: "infeasible",
         MS.kInterrupt: "interrupted",
-        MS.kSolutionLimit: "time_limit",
-        MS.kIterationLimit: "time_limit",
+        MS.kSolutionLimit: "node_limit",  # HiGHS reports mip_max_nodes as a solution limit
+        MS.kIterationLimit: "iteration_limit",
     }.get(ms, "error")
     x = None
     if int(info.primal_solution_status) == 2:  # kSolutionStatusFeasible
@@ -254,7 +259,7 @@ def _solve_highs(model: MilpModel, time_limit: float, mip_gap: float, threads: i
 
 
 def _solve_scip(model: MilpModel, time_limit: float, mip_gap: float, threads: int, verbose: bool,
-                initial: np.ndarray | None) -> SolveResult:
+                initial: np.ndarray | None, node_limit: int | None = None) -> SolveResult:
     import pyscipopt
 
     m = pyscipopt.Model()
@@ -262,6 +267,8 @@ def _solve_scip(model: MilpModel, time_limit: float, mip_gap: float, threads: in
         m.hideOutput()
     m.setParam("limits/time", float(time_limit))
     m.setParam("limits/gap", float(mip_gap))
+    if node_limit is not None:
+        m.setParam("limits/nodes", int(node_limit))
     m.setParam("limits/absgap", 1e-9)
     xs = []
     for j in range(model.n_cols):
@@ -289,7 +296,8 @@ def _solve_scip(model: MilpModel, time_limit: float, mip_gap: float, threads: in
     m.optimize()
     wall = time.perf_counter() - t0
     st = m.getStatus()
-    status = {"optimal": "optimal", "timelimit": "time_limit", "gaplimit": "optimal", "infeasible": "infeasible",
+    status = {"optimal": "optimal", "timelimit": "time_limit", "gaplimit": "optimal", "nodelimit": "node_limit",
+              "totalnodelimit": "node_limit", "infeasible": "infeasible",
               "unbounded": "unbounded", "inforunbd": "infeasible", "userinterrupt": "interrupted"}.get(st, "error")
     x = None
     if m.getNSols() > 0:
@@ -304,7 +312,7 @@ def _solve_scip(model: MilpModel, time_limit: float, mip_gap: float, threads: in
 
 
 def _solve_gurobi(model: MilpModel, time_limit: float, mip_gap: float, threads: int, verbose: bool,
-                  initial: np.ndarray | None) -> SolveResult:
+                  initial: np.ndarray | None, node_limit: int | None = None) -> SolveResult:
     import gurobipy as gp
     import scipy.sparse as sp
 
@@ -314,6 +322,8 @@ def _solve_gurobi(model: MilpModel, time_limit: float, mip_gap: float, threads: 
     m = gp.Model(env=env)
     m.Params.TimeLimit = float(time_limit)
     m.Params.MIPGap = float(mip_gap)
+    if node_limit is not None:
+        m.Params.NodeLimit = float(node_limit)
     if threads > 0:
         m.Params.Threads = int(threads)
     vtype = np.array([gp.GRB.INTEGER if i else gp.GRB.CONTINUOUS for i in model.integer])
@@ -337,7 +347,7 @@ def _solve_gurobi(model: MilpModel, time_limit: float, mip_gap: float, threads: 
         raise SolverError(f"gurobi: {exc}") from None
     wall = time.perf_counter() - t0
     G = gp.GRB
-    status = {G.OPTIMAL: "optimal", G.TIME_LIMIT: "time_limit", G.INFEASIBLE: "infeasible",
+    status = {G.OPTIMAL: "optimal", G.TIME_LIMIT: "time_limit", G.NODE_LIMIT: "node_limit", G.INFEASIBLE: "infeasible",
               G.INF_OR_UNBD: "infeasible", G.UNBOUNDED: "unbounded", G.INTERRUPTED: "interrupted"}.get(m.Status,
                                                                                                      "error")
     xv = np.array(x.X) if m.SolCount > 0 else None
