@@ -62,3 +62,17 @@ def test_disturbance_check_reports_first_exceedance() -> None:
     assert bad.peak_ratio["ty"] == pytest.approx(0.2 / 0.15)
     assert verdict(True, bad) == "FAIL"
     assert disturbance_check(t, d, bound, alpha=2.0).within_bounds
+
+
+def test_euler_branch_near_recovers_the_plan_branch() -> None:
+    """Pitch beyond ±π/2 comes back from the quaternion in the other branch; the plan's branch is restored."""
+    from spaceval.models.quaternion import quat_from_euler, quat_to_euler
+    from spaceval.validation.metrics import euler_branch_near
+
+    rng = np.random.default_rng(0)
+    rpy = np.column_stack([rng.uniform(-3, 3, 200), rng.uniform(-2.5, 2.5, 200), rng.uniform(-6, 6, 200)])
+    rpy = rpy[np.abs(np.abs(rpy[:, 1]) - np.pi / 2) > 0.2]  # away from gimbal lock
+    back = np.asarray(quat_to_euler(quat_from_euler(rpy)))
+    assert np.abs(back[:, 1]).max() <= np.pi / 2 + 1e-12
+    near = euler_branch_near(back, rpy + rng.normal(0, 0.05, rpy.shape))
+    np.testing.assert_allclose(near, rpy, atol=1e-9)

@@ -33,6 +33,24 @@ def _wrap(a: np.ndarray) -> np.ndarray:
     return np.mod(a + np.pi, 2 * np.pi) - np.pi
 
 
+def euler_branch_near(rpy: np.ndarray, rpy_ref: np.ndarray) -> np.ndarray:
+    """The ZYX Euler angles of the same attitudes as ``rpy`` (n, 3), in the branch nearest ``rpy_ref``.
+
+    ``(r, p, y)`` and ``(r + π, π − p, y + π)`` are the same rotation; :func:`quat_to_euler` returns pitch in
+    [−π/2, π/2], but a plan may put pitch beyond ±π/2 (the 3-D mission's top view is at pitch π/2). Comparing an
+    executed attitude with the plan's Euler angles in the wrong branch would read a flip of π in roll and yaw.
+    Each row is returned in the branch whose wrapped L∞ distance to the reference row is smaller, with every
+    angle moved to within π of the reference (so differences and region margins are taken on the circle).
+    """
+    rpy = np.asarray(rpy, float)
+    ref = np.asarray(rpy_ref, float)
+    alt = np.column_stack([rpy[:, 0] + np.pi, np.pi - rpy[:, 1], rpy[:, 2] + np.pi])
+    d1 = np.abs(_wrap(rpy - ref)).max(axis=1)
+    d2 = np.abs(_wrap(alt - ref)).max(axis=1)
+    best = np.where((d2 < d1)[:, None], alt, rpy)
+    return ref + _wrap(best - ref)
+
+
 def interpolate_plan(t_plan: np.ndarray, values: np.ndarray, t: np.ndarray, angle: bool) -> np.ndarray:
     """Plan values at times ``t`` (linear; angles unwrapped first so interpolation takes the short way).
 

@@ -51,7 +51,13 @@ from spaceval.sim.runner import RunLog, run
 from spaceval.sim.sensors import twist_noise_std
 from spaceval.spec import Signal, robustness, scale_intervals
 from spaceval.spec.formula import POSE_DIMS, Formula, regions_used
-from spaceval.validation.metrics import deviation, disturbance_check, verdict
+from spaceval.validation.metrics import (
+    deviation,
+    disturbance_check,
+    euler_branch_near,
+    interpolate_plan,
+    verdict,
+)
 
 Progress = Callable[[str, float, float], None]
 
@@ -195,15 +201,21 @@ def _settings(mission: Mission, opts: ValidateOptions) -> NMPCSettings:
 # --- metrics ------------------------------------------------------------------------------------------------
 
 
-def executed_signal(log: RunLog, extra_times: np.ndarray | None = None) -> Signal:
+def executed_signal(log: RunLog, extra_times: np.ndarray | None = None, plan_t: np.ndarray | None = None,
+                    plan_pose: np.ndarray | None = None) -> Signal:
     """The true pose at the log rate as a :class:`Signal` (angles ZYX from the quaternion).
 
     ``extra_times`` (e.g. the scaled knot times of φ_uw, which need not fall on the log grid) are added
-    with linearly interpolated values, so that point intervals such as ``F[t_f,t_f]`` see a sample.
+    with linearly interpolated values, so that point intervals such as ``F[t_f,t_f]`` see a sample. With the
+    plan (``plan_t``, ``plan_pose``) the Euler angles are expressed in the plan's branch
+    (:func:`~spaceval.validation.metrics.euler_branch_near`).
     """
     s = log.plant
     x = s["x_true"]
     rpy = np.asarray(quat_to_euler(x[:, 3:7]))
+    if plan_t is not None and plan_pose is not None:
+        ref = np.column_stack([interpolate_plan(plan_t, plan_pose[:, 3 + i], s.t, True) for i in range(3)])
+        rpy = euler_branch_near(rpy, ref)
     cols = {"x": x[:, 0], "y": x[:, 1], "z": x[:, 2], "roll": rpy[:, 0], "pitch": rpy[:, 1], "yaw": rpy[:, 2]}
     t = s.t
     if extra_times is not None and len(extra_times):
@@ -224,7 +236,7 @@ def executed_signal(log: RunLog, extra_times: np.ndarray | None = None) -> Signa
 
 def run_metrics(mission: Mission, phi: Formula, log: RunLog, plan_t: np.ndarray, plan_pose: np.ndarray,
                 alpha: float, d_bar: np.ndarray, estimator: str, plant: Platform) -> dict[str, Any]:
-    sig = executed_signal(log, plan_t)
+    sig = executed_signal(log, plan_t, plan_t, plan_pose)
     dims = sorted({d for r in regions_used(phi) for d in mission.regions[r].dims}, key=POSE_DIMS.index)
     plan_cols = {d: plan_pose[:, i] for i, d in enumerate(POSE_DIMS)}
     dev = deviation(sig.t, sig.values, plan_t, plan_cols, dims)
@@ -265,7 +277,7 @@ def _solver_stats(log: RunLog) -> dict[str, Any]:
 
 def _panel(title: str, log: RunLog, plan_t, plan_pose, plat: Platform, alpha: float, estimator: str,
            dev, rho: float, axes_used) -> PanelData:
-    sig = executed_signal(log, plan_t)
+    sig = executed_signal(log, plan_t, plan_t, plan_pose)
     c = log.control
     q = c["x_meas"][:, 3:7]
     H, _ = box_to_hrep(*plat.U)
