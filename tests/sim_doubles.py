@@ -1,35 +1,17 @@
 """Test doubles for the closed-loop runner: a PD controller and a simple disturbance "EKF".
 
-They implement the interfaces of ``spaceval.control`` (``ControlOutput``, ``Estimate``) so the runner can
-be tested before, and independently of, the real NMPC and EKF.
+They return the real ``spaceval.control`` output types (``ControlOutput``, ``Estimate``), so the runner is
+tested independently of the NMPC and EKF algorithms but against their interfaces.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from spaceval.control.ekf import Estimate
+from spaceval.control.nmpc import ControlOutput
+
 from spaceval.models.quaternion import quat_conjugate, quat_log, quat_multiply, quat_to_rotmat, rotate_inverse
-
-
-@dataclass(frozen=True)
-class ControlOutput:
-    u: np.ndarray
-    u_space: np.ndarray
-    status: str
-    solve_time_s: float
-    iterations: int
-    fallback: bool
-
-
-@dataclass(frozen=True)
-class Estimate:
-    x: np.ndarray
-    P: np.ndarray
-    d_hat: np.ndarray
-    d_cov: np.ndarray
-    nis: float
 
 
 class ConstantReference:
@@ -95,5 +77,5 @@ class LowPassEstimator:
         self.n += 1
         self.last_u = np.asarray(u, float).copy()
         self.d = self.d + self.beta * (-self.gain * np.asarray(z, float) + 0.01 * self.last_u - self.d)
-        return Estimate(x=np.concatenate([z, self.d]), P=np.eye(12) * 0.1, d_hat=self.d.copy(),
+        return Estimate(t=float(t), x=np.concatenate([z, self.d]), P=np.eye(12) * 0.1, d_hat=self.d.copy(),
                         d_cov=np.eye(6) * 0.01, nis=float(z @ z))
