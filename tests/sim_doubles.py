@@ -10,7 +10,6 @@ import numpy as np
 
 from spaceval.control.ekf import Estimate
 from spaceval.control.nmpc import ControlOutput
-
 from spaceval.models.quaternion import quat_conjugate, quat_log, quat_multiply, quat_to_rotmat, rotate_inverse
 
 
