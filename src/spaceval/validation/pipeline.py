@@ -161,7 +161,7 @@ def run_underwater(mission: Mission, mapping: Mapping, alpha: float, opts: Valid
     log = run(plant, ctrl, {"space": dual.space, "underwater": dual.underwater}, duration=_duration(ref, opts),
               rates=opts.rates, x0=_x0(ref), seed=opts.seed, feed="space", verdict_estimator="underwater",
               reference=lambda t: ref.states(np.array([t]))[0],
-              progress=None if progress is None else (lambda t, T: progress("underwater", t, T)))
+              progress=None if progress is None else _mission_clock(progress, "underwater", opts.preroll_s))
     return drop_preroll(log, opts.preroll_s), ref
 
 
@@ -177,7 +177,7 @@ def run_space(mission: Mission, plan_res: PlanResult, alpha: float, opts: Valida
     log = run(plant, ctrl, {"space": ekf}, duration=_duration(ref, opts), rates=opts.rates, x0=_x0(ref),
               seed=opts.seed + 1, feed="space", verdict_estimator="space",
               reference=lambda t: ref.states(np.array([t]))[0],
-              progress=None if progress is None else (lambda t, T: progress("space", t, T)))
+              progress=None if progress is None else _mission_clock(progress, "space", opts.preroll_s))
     return drop_preroll(log, opts.preroll_s), ref
 
 
@@ -306,9 +306,24 @@ def _face(H: np.ndarray, j: int) -> int:
 # --- the job ---------------------------------------------------------------------------------------------------
 
 
+def _mission_clock(progress: Progress, stage: str, preroll: float) -> Callable[[float, float], None]:
+    """The runner's progress callback in mission time (the pre-roll shown as negative time)."""
+    return lambda t, total: progress(stage, t - preroll, total - preroll)
+
+
+_last_progress: dict[str, float] = {}
+
+
 def stderr_progress(stage: str, t: float, total: float) -> None:
+    """A progress bar on stderr (a line every 25 % when stderr is not a terminal)."""
+    frac = 0.0 if total <= 0 else min(1.0, max(0.0, t) / total)
+    if not sys.stderr.isatty():
+        last = _last_progress.get(stage, -1.0)
+        if t >= 0 and (frac >= 1.0 or frac - last >= 0.25):
+            _last_progress[stage] = frac if frac < 1.0 else -1.0
+            print(f"[{stage:>10}] {t:6.1f}/{total:.1f} s simulated", file=sys.stderr, flush=True)
+        return
     width = 30
-    frac = 0.0 if total <= 0 else min(1.0, t / total)
     bar = "#" * int(width * frac) + "." * (width - int(width * frac))
     end = "\n" if frac >= 1.0 else ""
     print(f"\r[{stage:>10}] [{bar}] {t:6.1f}/{total:.1f} s", end=end, file=sys.stderr, flush=True)
@@ -369,8 +384,6 @@ def validate(mission_path: str | Path, out_dir: str | Path, opts: ValidateOption
     write_mapping(mp, plan_dir)
     alpha = res.alpha
     ms = mp.summary()
-    say(f"          Δt {res.dt:g} → {ms['dt_underwater']:.4g} s, t_f {ms['t_f_space']:g} → "
-        f"{ms['t_f_underwater']:.4g} s (speed-up {ms['speedup']:.3f}×)")
 
     sp = load_platform(mission.space_platform)
     uw = load_platform(mp.platform)
