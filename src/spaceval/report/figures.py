@@ -83,13 +83,13 @@ def platform_figure(p: PanelData, mission: Mission, path: str | Path) -> Path:
     for i, n in enumerate("xyz"):
         axc.plot(p.t, p.pos[:, i], f"C{i}", label=n)
         axc.plot(p.plan_t, p.plan_pos[:, i], f"C{i}:", lw=1)
-    axc.set_title(f"(c) position; δ = {np.max(p.delta):.3f} vs ρ = {p.rho:.3f}")
+    axc.set_title(f"(c) position; δ = {np.max(p.delta):.3f} vs ρ = {p.rho:.3f}", fontsize=9)
     axc.set_ylabel("[m]")
     axc.legend(fontsize=7, ncol=3)
     axc2 = fig.add_subplot(gs[0, 3])
     axc2.plot(p.t, p.delta, "C3")
     axc2.axhline(p.rho, color="k", ls=":", label="ρ of the plan")
-    axc2.set_title("deviation δ(t) (L∞ over the formula's dims)")
+    axc2.set_title("δ(t): L∞ deviation from the plan")
     axc2.legend(fontsize=7)
     # (d) wrench
     for col, (sl, name, unit) in enumerate(((slice(0, 3), "force", "N"), (slice(3, 6), "torque", "N·m"))):
@@ -103,7 +103,7 @@ def platform_figure(p: PanelData, mission: Mission, path: str | Path) -> Path:
             ax.axhline(-p.u_bar[j], color=c, ls=":", lw=0.8)
             ax.plot(p.t_cmd, p.u_tight[:, j], color=c, ls="--", lw=0.6)
             ax.plot(p.t_cmd, -p.u_tight[:, j], color=c, ls="--", lw=0.6)
-        ax.set_title(f"(d) commanded {name}: U dotted, U ⊖ α*KD dashed")
+        ax.set_title(f"(d) commanded {name} (U dotted, U⊖α*KD dashed)", fontsize=9)
         ax.set_ylabel(f"[{unit}]")
         ax.legend(fontsize=7, ncol=3)
     # (e) attitude
@@ -123,7 +123,7 @@ def platform_figure(p: PanelData, mission: Mission, path: str | Path) -> Path:
             ax.plot(p.t_est, p.d_hat[:, j], c, lw=1, label=AXES[j])
             ax.axhline(p.d_bound[j], color=c, ls=":", lw=0.8)
             ax.axhline(-p.d_bound[j], color=c, ls=":", lw=0.8)
-        ax.set_title(f"(f) estimated {name} disturbance, ±α*D dotted")
+        ax.set_title(f"(f) estimated {name} disturbance (±α*D dotted)", fontsize=9)
         ax.set_ylabel(f"[{unit}]")
         ax.set_xlabel("t [s]")
         ax.legend(fontsize=7, ncol=3)
