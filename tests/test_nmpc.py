@@ -240,14 +240,118 @@ def test_reference_window_matches_sample(atmos):
     ref = Reference.from_knots([0.0, 1.5, 3.0], [[0, 0, 0, 0, 0, 0], [1.0, 0.5, 0, 0, 0, np.pi / 2],
                                                  [2.0, 0.5, 0, 0, 0, np.pi]],
                                [[0, 0, 0, 0, 0, 0], [0.8, 0.2, 0, 0, 0, 1.0], [0, 0, 0, 0, 0, 0]])
+    ref = ref.with_inputs([0.0, 0.5, 1.0, 2.0], np.arange(24.0).reshape(4, 6), "linear")
     ctrl = SpaceNMPC(atmos, _settings(N=10, reference_block=7))
     ctrl.set_reference(ref)
     win = ctrl._ref_window
     for t in [0.0, 0.1, 0.2, 0.5, 0.8, 0.85, 0.95, 0.9, 2.0, 1.0, 3.5]:  # on and off the grid, past the block, back
-        assert np.allclose(win.sample(t), ref.sample(t, 10, DT), atol=1e-12, rtol=0)
-    win.sample(0.0)
-    win.sample(0.05)  # off the grid: sampled directly, the window (anchored at 0) is kept
-    assert win._t0 == 0.0
+        rows = win.sample(t)
+        assert rows.shape == (11, 19)
+        assert np.allclose(rows[:, :13], ref.sample(t, 10, DT), atol=1e-12, rtol=0)
+        assert np.allclose(rows[:, 13:], ref.stage_inputs(t, 11, DT), atol=1e-9, rtol=0)
+    # 20 Hz control on 0.1 s stages: two interleaved grids, both cached
+    win = type(win)(ref, 10, DT, 7)
+    for k in range(8):
+        win.sample(0.05 * k)
+    assert win._t0 == 0.0 and len(win._grids) == 2
+
+
+def test_reference_inputs_and_stage_averages():
+    ref = Reference.constant(_state(0.1, 0.2, 0.3))
+    assert not ref.has_inputs and np.array_equal(ref.stage_inputs(0.0, 3, DT), np.zeros((3, 6)))
+    ti, u = np.array([0.0, 0.3, 1.0]), np.array([[1.0] * 6, [3.0] * 6, [-1.0] * 6])
+    fine = np.linspace(-0.2, 1.4, 160001)
+    for hold in ("zoh", "linear"):
+        r = ref.with_inputs(ti, u, hold)
+        vals = r.input_values(fine)[:, 0]
+        if hold == "zoh":
+            assert r.input_values([0.29, 0.3, 5.0])[:, 0].tolist() == [1.0, 3.0, -1.0]
+        else:
+            assert np.allclose(r.input_values([-1.0, 0.15, 0.65, 5.0])[:, 0], [1.0, 2.0, 1.0, -1.0])
+        avg = r.stage_inputs(-0.2, 16, DT)[:, 0]  # exact averages over the stages, ends held
+        ref_avg = vals[:-1].reshape(16, -1).mean(axis=1)
+        assert np.allclose(avg, ref_avg, atol=1e-3)
+    assert np.allclose(ref.states([0.0, 7.0]), r.states([0.0, 7.0]))  # states unchanged by inputs
+
+
+def _euler_plan(h: float = 1.5):
+    """Knots of a forward-Euler plan (x, y, yaw double integrators) with acceleration pulses; at rest at both
+    ends. Returns (t, pose6, vel6)."""
+    acc = np.zeros((10, 6))
+    acc[0, :2], acc[1, 5] = [0.012, -0.008], 0.08
+    acc[4, 0], acc[5, 5], acc[6, 1] = 0.01, -0.08, 0.008
+    acc[8, :2] = [-0.022, 0.0]
+    pose, vel = np.zeros((11, 6)), np.zeros((11, 6))
+    for k in range(10):
+        pose[k + 1] = pose[k] + h * vel[k]
+        vel[k + 1] = vel[k] + h * acc[k]
+    vel[-1] = 0.0
+    return h * np.arange(11), pose, vel
+
+
+def _polyline_error(t_knots, pose, X, t):
+    """max over t of |p − knot polyline| and |yaw − linear yaw| (what the validation's δ measures)."""
+    from spaceval.models.quaternion import quat_to_euler
+
+    e = [np.abs(X[:, j] - np.interp(t, t_knots, pose[:, j])).max() for j in range(2)]
+    yaw = np.unwrap(np.asarray(quat_to_euler(X[:, 3:7]))[:, 2])
+    e.append(np.abs(yaw - np.interp(t, t_knots, pose[:, 5])).max())
+    return max(e)
+
+
+def test_blend_reference_is_consistent_and_close_to_the_knot_polyline(atmos):
+    from spaceval.models.quaternion import quat_multiply, rotate
+
+    t, pose, vel = _euler_plan()
+    ref = Reference.from_knots(t, pose, vel, interpolation="blend", corner_tol=0.002)
+    ts = np.linspace(-1.0, t[-1] + 1.0, 4001)
+    X, e = ref.states(ts), 1e-6
+    Xp, Xm = ref.states(ts + e), ref.states(ts - e)
+    assert np.allclose((Xp[:, :3] - Xm[:, :3]) / (2 * e), rotate(X[:, 3:7], X[:, 7:10]), atol=1e-6)
+    qk = 0.5 * quat_multiply(X[:, 3:7], np.hstack([np.zeros((ts.size, 1)), X[:, 10:13]]))
+    assert np.allclose((Xp[:, 3:7] - Xm[:, 3:7]) / (2 * e), qk, atol=1e-6)
+    assert np.abs(np.diff(X[:, 7:], axis=0)).max() < 0.01  # C¹: no velocity jumps
+    # ≤ corner_tol, except the yaw corners (Δω = 0.12 rad/s) where min_blend bounds the window: 0.15 s·0.12/8
+    assert _polyline_error(t, pose, X, ts) < 0.15 * 0.12 / 8 + 1e-6
+    assert np.allclose(ref.states([-1.0, t[-1] + 1.0])[:, 7:], 0.0)
+    # the model's wrench along the reference drives the model along it (open loop, 10 ms holds)
+    ctrl = SpaceNMPC(atmos, _settings(N=5))
+    r = ref.with_model_feedforward(ctrl.model)
+    plant = compiled_rk4_step(ctrl.model, 0.01)
+    x = ref.states([-0.5])[0]
+    for k in range(1000):
+        x = plant(x, r.stage_inputs(-0.5 + 0.01 * k, 1, 0.01)[0], np.zeros(6))
+    xr = ref.states([9.5])[0]
+    assert np.abs(x[:3] - xr[:3]).max() < 2e-4 and float(quat_angle_between(x[3:7], xr[3:7])) < 2e-4
+
+
+@pytest.mark.parametrize("kind", ["space", "underwater"])
+def test_feedforward_tracks_a_plan_much_closer(atmos, bluerov, kind):
+    """Nominal plant, no disturbance: the feed-forward NMPC on the consistent reference stays on the knot
+    polyline; without feed-forward (Hermite reference, u_ref = −K d̂) it lags by centimetres (radians: cm)."""
+    t, pose, vel = _euler_plan()
+    ts = np.arange(0.0, t[-1] + 2.0, 0.05)
+    errs = {}
+    for ff in (False, True):
+        st = _settings(control_period=0.05 if ff else None)
+        ctrl = SpaceNMPC(atmos, st) if kind == "space" else UnderwaterNMPC(atmos, bluerov, st)
+        if ff:
+            ref = Reference.from_knots(t, pose, vel, interpolation="blend", corner_tol=0.002)
+            ref = ref.with_model_feedforward(ctrl.model)
+        else:
+            ref = Reference.from_knots(t, pose, vel)
+        ctrl.set_reference(ref)
+        plant = (compiled_rk4_step(ctrl.model, 0.01) if kind == "space" else _closed_loop_uw_step(ctrl, 0.01))
+        x, X = ref.states([0.0])[0], []
+        for tk in ts:
+            X.append(x)
+            out = ctrl.step(float(tk), x, np.zeros(6))
+            assert not out.fallback
+            for _ in range(5):
+                x = plant(x, out.u if kind == "space" else out.u_space, np.zeros(6))
+        errs[ff] = _polyline_error(t, pose, np.array(X), ts)
+    assert errs[True] < 0.005, errs
+    assert errs[True] < 0.25 * errs[False], errs
 
 
 def test_reference_from_knots():

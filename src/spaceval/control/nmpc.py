@@ -10,8 +10,10 @@ Both controllers solve, every control step, the OCP
 
 with residual ``e_k = √Q ⊙ [p − p_ref, ε_q, v − v_ref, ω − ω_ref] ⊕ √R ⊙ (u − u_ref)``. The attitude error is
 sign-invariant, ``ε_q = sign(q_refᵀ q) · vec(q_ref⁻¹ ⊗ q)`` (≈ half the rotation vector), and the input
-reference is offset-free: ``u_ref(x) = −K(x) d̂ = −F(η) d̂``, the body wrench that cancels the estimated
-disturbance (paper §VI-A).
+reference is offset-free with an optional feed-forward: ``u_ref,k(x) = u_ff,k − K(x) d̂ = u_ff,k − F(η) d̂``,
+``−K d̂`` the body wrench that cancels the estimated disturbance (paper §VI-A) and ``u_ff,k`` the reference's
+input averaged over stage k (:meth:`Reference.stage_inputs`; zero for a reference without inputs). Each stage's
+reference parameter is ``[x_ref (13), u_ff (6)]``.
 
 Solution method: Gauss–Newton SQP in the real-time-iteration scheme (one QP per control step, Diehl et al.).
 A single CasADi function (all stages mapped, generated C code compiled once and cached, see
@@ -54,9 +56,10 @@ from spaceval.platforms.loader import Platform
 log = logging.getLogger(__name__)
 
 NX, NU = 13, 6
+NR = NX + NU  # rows of a stage reference: x_ref (13) and the feed-forward u_ff (6)
 
 #: default stage weights on [p (3) m, ε_q (3), v (3) m/s, ω (3) rad/s]
-DEFAULT_Q: tuple[float, ...] = (50.0, 50.0, 50.0, 40.0, 40.0, 40.0, 10.0, 10.0, 10.0, 5.0, 5.0, 5.0)
+DEFAULT_Q: tuple[float, ...] = (200.0, 200.0, 200.0, 40.0, 40.0, 40.0, 10.0, 10.0, 10.0, 5.0, 5.0, 5.0)
 #: default input weights on [F (3) N, τ (3) N·m]
 DEFAULT_R: tuple[float, ...] = (1.0, 1.0, 1.0, 20.0, 20.0, 20.0)
 
@@ -92,11 +95,14 @@ class NMPCSettings:
     sqp_tol: float = 1e-6  # ‖Δw‖∞ convergence threshold of mode 'sqp' (and of the cold start)
     init_iterations: int = 20  # SQP iterations of the first (cold) solve after reset()
     workspace: tuple[Sequence[float], Sequence[float]] | None = None
-    slack_l1: float = 100.0  # [cost per m]
-    slack_l2: float = 1000.0  # [cost per m²]
+    slack_l1: float = 400.0  # [cost per m]
+    slack_l2: float = 4000.0  # [cost per m²]
     regularization: float = 1e-8  # added to the Hessian diagonal
     buffered: bool = True  # QP assembly + solve as one CasADi function behind a FunctionBuffer (fast path)
     reference_block: int = 300  # reference stages sampled ahead and reused along the stage grid (0: per step)
+    # [s] how long the first input is applied (the control period) if shorter than dt: the first stage's
+    # feed-forward is the reference input averaged over it (None: over dt)
+    control_period: float | None = None
     solver_options: dict[str, Any] = field(default_factory=dict)  # merged into the plugin's options
 
     def validate(self) -> None:
@@ -169,13 +175,13 @@ class _OCP:
 
         F = casadi_rk4_step(model, st.dt, st.substeps, sym=ca.SX, name="F")
         self.F = F
-        x, z, d, r = ca.SX.sym("x", nx), ca.SX.sym("z", nz), ca.SX.sym("d", 6), ca.SX.sym("r", nx)
+        x, z, d, r = ca.SX.sym("x", nx), ca.SX.sym("z", nz), ca.SX.sym("d", 6), ca.SX.sym("r", NR)
         wq, wr, wp = ca.SX.sym("wq", 12), ca.SX.sym("wr", 6), ca.SX.sym("wp", 12)
         l1, l2 = ca.SX.sym("l1"), ca.SX.sym("l2")
         u = z[0:6]
         xn = F(x, u, d)
         e_x = ca.vertcat(x[0:3] - r[0:3], _quat_error(x[3:7], r[3:7]), x[7:13] - r[7:13])
-        e_u = u + ca.mtimes(model.K(x), d)  # u − u_ref, u_ref = −K(x) d̂
+        e_u = u - r[nx:NR] + ca.mtimes(model.K(x), d)  # u − u_ref, u_ref = u_ff − K(x) d̂
         e = ca.vertcat(ca.sqrt(wq) * e_x, ca.sqrt(wr) * e_u)
         xz = ca.vertcat(x, z)
         J = ca.jacobian(e, xz)
@@ -205,7 +211,8 @@ class _OCP:
         stage = ca.Function("stage", [x, z, d, r, wq, wr, l1, l2], [xn, A_k, B_k, Hs, gs, h, Ch])
         e_N = ca.sqrt(wp) * e_x
         JN = ca.jacobian(e_N, x)
-        term = ca.Function("terminal", [x, r, wp],
+        rN = r[0:nx]
+        term = ca.Function("terminal", [x, rN, wp],
                            [ca.mtimes(JN.T, JN) + reg * ca.SX.eye(nx), ca.mtimes(JN.T, e_N)])
 
         # parameter vector p = [Q, R, P, l1, l2, lbz (nz), ubz (nz), lh (nh), uh (nh)]
@@ -213,7 +220,7 @@ class _OCP:
         W = ca.MX.sym("w", self.nv)
         X0 = ca.MX.sym("x0", nx)
         Dm = ca.MX.sym("d", 6)
-        Rf = ca.MX.sym("ref", nx, N + 1)
+        Rf = ca.MX.sym("ref", NR, N + 1)
         Pm = ca.MX.sym("p", self.np_)
         o = 0
         Qm, o = Pm[o:o + 12], o + 12
@@ -232,7 +239,7 @@ class _OCP:
         mapped = stage.map(N, "serial")
         xn_all, A_all, B_all, H_all, g_all, h_all, C_all = mapped(
             Xs, Zs, ca.repmat(Dm, 1, N), Rf[:, 0:N], ca.repmat(Qm, 1, N), ca.repmat(Rm, 1, N), L1, L2)
-        HN, gN = term(XN, Rf[:, N], PPm)
+        HN, gN = term(XN, Rf[0:nx, N], PPm)
         Xnext = ca.horzcat(stages[0:nx, 1:N], XN) if N > 1 else XN
         gaps = xn_all - Xnext  # F(x_k, z_k) − x_{k+1}, (nx × N)
 
@@ -309,7 +316,7 @@ class _BufferedRTI:
     def __init__(self, qp_data: ca.Function, conic: ca.Function, ocp: _OCP, name: str) -> None:
         nv, na = ocp.nv, int(ocp.A_sparsity.size1())
         W, X0, Dm = ca.MX.sym("w", nv), ca.MX.sym("x0", ocp.nx), ca.MX.sym("d", 6)
-        Rf, Pm = ca.MX.sym("ref", ocp.nx, ocp.N + 1), ca.MX.sym("p", ocp.np_)
+        Rf, Pm = ca.MX.sym("ref", NR, ocp.N + 1), ca.MX.sym("p", ocp.np_)
         H, g, A, lba, uba, lbx, ubx = qp_data(W, X0, Dm, Rf, Pm)
         sol = conic(h=H, g=g, a=A, lba=lba, uba=uba, lbx=lbx, ubx=ubx, x0=ca.MX(ca.DM.zeros(nv)),
                     lam_x0=ca.MX(ca.DM.zeros(nv)), lam_a0=ca.MX(ca.DM.zeros(na)))
@@ -318,7 +325,7 @@ class _BufferedRTI:
         mem = conic.checkout()  # the index the buffer's call node will check out next
         conic.release(mem)
         self.mem = mem
-        self._ins = [np.zeros(nv), np.zeros(ocp.nx), np.zeros(6), np.zeros(ocp.nx * (ocp.N + 1)),
+        self._ins = [np.zeros(nv), np.zeros(ocp.nx), np.zeros(6), np.zeros(NR * (ocp.N + 1)),
                      np.zeros(ocp.np_)]
         self._dw, self._lam_a = np.zeros(nv), np.zeros(na)
         buf, self._trigger = self.function.buffer()
@@ -330,12 +337,12 @@ class _BufferedRTI:
 
     def __call__(self, w: np.ndarray, x0: np.ndarray, d: np.ndarray, ref: np.ndarray,
                  params: np.ndarray) -> tuple[np.ndarray, dict[str, Any]]:
-        """Δw and the solver's stats for the QP at ``w`` (``ref``: (N+1, 13) stage references)."""
+        """Δw and the solver's stats for the QP at ``w`` (``ref``: (N+1, 19) stage references [x_ref, u_ff])."""
         a_w, a_x, a_d, a_r, a_p = self._ins
         a_w[:] = w
         a_x[:] = x0
         a_d[:] = d
-        a_r[:] = ref.ravel()  # (N+1, 13) row-major = (13, N+1) column-major, as CasADi stores it
+        a_r[:] = ref.ravel()  # (N+1, 19) row-major = (19, N+1) column-major, as CasADi stores it
         a_p[:] = params
         self._trigger()
         try:
@@ -346,27 +353,48 @@ class _BufferedRTI:
 
 
 class _ReferenceWindow:
-    """Samples of a reference on the stage grid, computed ``block`` stages ahead and reused while the controller
-    steps along the same grid (``t = t_anchor + m·dt`` to 1e-9 s): one ``Reference.sample`` call (≈ 0.15 ms,
-    almost independent of its length) per ``block`` control steps instead of one per step. Times off that grid
-    are sampled directly (the window is kept). The rows equal ``reference.sample(t, N, dt)`` up to rounding of
-    the sample times (≈ 1e-15 s). The reference must not be mutated in place (call ``set_reference`` again)."""
+    """Stage references ``[x_ref, u_ff]`` (rows of 19: :meth:`Reference.sample` and
+    :meth:`Reference.stage_inputs`) on the stage grid, computed ``block`` stages ahead and reused while the
+    controller steps along the same grid (``t = t_anchor + m·dt`` to 1e-9 s): one sampling (≈ 0.15 ms, almost
+    independent of its length) per ``block`` stages instead of one per step. Up to ``phases`` grids with
+    different anchors are kept, so a control period that is a fraction of ``dt`` (20 Hz control on 0.1 s stages:
+    two interleaved grids) is cached as well; ``block = 0`` samples every call. The rows equal
+    ``reference.sample(t, N, dt)`` (and the stage inputs) up to rounding of the sample times (≈ 1e-15 s). The
+    reference must not be mutated in place (call ``set_reference`` again)."""
+
+    phases = 4
 
     def __init__(self, reference: Reference, N: int, dt: float, block: int) -> None:
         self.reference, self.N, self.dt, self.block = reference, N, dt, max(int(block), 0)
-        self._t0: float | None = None
-        self._rows = np.zeros((0, NX))
+        self._grids: list[tuple[float, np.ndarray]] = []  # (anchor, rows), most recently created first
+
+    @property
+    def _t0(self) -> float | None:
+        """Anchor of the oldest grid (the first sampled time)."""
+        return self._grids[-1][0] if self._grids else None
+
+    def rows(self, t: float, n: int) -> np.ndarray:
+        """``n`` stage rows (n, 19) from ``t`` on (stage inputs of the last row included)."""
+        ref = self.reference
+        out = np.empty((n, NR))
+        out[:, :NX] = ref.sample(t, n - 1, self.dt)
+        out[:, NX:] = ref.stage_inputs(t, n, self.dt)
+        return out
 
     def sample(self, t: float) -> np.ndarray:
-        if self._t0 is not None:
-            m = int(round((t - self._t0) / self.dt))
-            if abs(t - (self._t0 + m * self.dt)) > 1e-9:  # off the grid (control period ≠ dt): no caching
-                return np.asarray(self.reference.sample(t, self.N, self.dt), dtype=float)
-            if 0 <= m and m + self.N < self._rows.shape[0]:
-                return self._rows[m:m + self.N + 1]
-        self._t0 = float(t)
-        self._rows = np.asarray(self.reference.sample(t, self.N + self.block, self.dt), dtype=float)
-        return self._rows[: self.N + 1]
+        if self.block == 0:
+            return self.rows(t, self.N + 1)
+        for i, (t0, rows) in enumerate(self._grids):
+            m = int(round((t - t0) / self.dt))
+            if abs(t - (t0 + m * self.dt)) <= 1e-9:
+                if 0 <= m and m + self.N < rows.shape[0]:
+                    return rows[m:m + self.N + 1]
+                del self._grids[i]  # the same grid, out of its block: re-anchor it at t
+                break
+        rows = self.rows(float(t), self.N + 1 + self.block)
+        self._grids.insert(0, (float(t), rows))
+        del self._grids[self.phases:]
+        return rows[: self.N + 1]
 
 
 # --- controllers --------------------------------------------------------------------------------------------
@@ -431,7 +459,9 @@ class _NMPCBase:
         self.last_status = "reset"
 
     def set_reference(self, reference: Reference) -> None:
-        """Track ``reference`` (a :class:`~spaceval.control.reference.Reference`; time in s from its start)."""
+        """Track ``reference`` (a :class:`~spaceval.control.reference.Reference`; time in s from its start). If it
+        carries inputs (:meth:`Reference.with_model_feedforward` with this controller's ``model``), their stage
+        averages are the feed-forward ``u_ff`` of ``u_ref = u_ff − K(x) d̂``; otherwise ``u_ff = 0``."""
         self._reference = reference
         self._ref_window = _ReferenceWindow(reference, self.settings.N, self.settings.dt,
                                             self.settings.reference_block)
@@ -447,8 +477,9 @@ class _NMPCBase:
         st = w[: ocp.N * ocp.nxz].reshape(ocp.N, ocp.nxz)
         return st[:, : ocp.nx], st[:, ocp.nx:], w[ocp.N * ocp.nxz:]
 
-    def _u_ref(self, x: np.ndarray, d: np.ndarray) -> np.ndarray:
-        return -(self._K(x) @ d)
+    def _u_ref(self, x: np.ndarray, d: np.ndarray, u_ff: np.ndarray) -> np.ndarray:
+        """``u_ref = u_ff − K(x) d̂`` (``u_ff`` (6) or (n, 6) stage feed-forwards)."""
+        return u_ff - self._K(x) @ d
 
     def _initial_guess(self, x: np.ndarray, ref: np.ndarray, d: np.ndarray) -> np.ndarray:
         w = np.zeros(self.ocp.nv)
@@ -456,10 +487,10 @@ class _NMPCBase:
         r = ref.copy()
         flip = r[:, 3:7] @ x[3:7] < 0
         r[flip, 3:7] *= -1.0
-        X[:] = r[: self.ocp.N]
+        X[:] = r[: self.ocp.N, :NX]
         X[0] = x
-        XN[:] = r[self.ocp.N]
-        Z[:, :6] = self._clip_space(self._u_ref(x, d))
+        XN[:] = r[self.ocp.N, :NX]
+        Z[:, :6] = self._clip_space(self._u_ref(x, d, r[: self.ocp.N, NX:]))
         return w
 
     def _clip_space(self, u: np.ndarray) -> np.ndarray:
@@ -488,7 +519,7 @@ class _NMPCBase:
         return out
 
     def _solve_qp(self, data: tuple) -> tuple[np.ndarray, str]:
-        """Build and solve the QP at ``data = (w, x0, d̂, ref (N+1, 13))``; returns (Δw, status) or raises
+        """Build and solve the QP at ``data = (w, x0, d̂, ref (N+1, 19))``; returns (Δw, status) or raises
         :class:`QPFailure` with the solver's status."""
         w, x, d, ref = data
         sol = None
@@ -546,7 +577,12 @@ class _NMPCBase:
         if not np.all(np.isfinite(d)):
             log.warning("non-finite disturbance estimate at t=%.3f s: using zero", t)
             d = np.zeros(6)
-        ref = self._ref_window.sample(t) if self._ref_window is not None else self._reference.sample(t, st.N, st.dt)
+        ref = self._ref_window.sample(t)  # (N+1, 19): x_ref and u_ff per stage
+        tc = st.control_period
+        if tc is not None and tc < st.dt and self._reference.has_inputs:
+            # the first input is held for tc only: feed forward the reference's input over that time
+            ref = ref.copy()
+            ref[0, NX:] = self._reference.stage_inputs(t, 1, tc)[0]
         cold = self._w is None
         if cold:
             w0 = self._initial_guess(x, ref, d)
@@ -587,9 +623,9 @@ class _NMPCBase:
             log.warning("NMPC solve failed at t=%.3f s (%s) with no previous solution: using the clipped u_ref "
                         "(%d fallbacks)", t, status, self.n_fallback)
             self._w = None
-            u = self._clip_space(self._u_ref(x, d))
+            u = self._clip_space(self._u_ref(x, d, ref[0, NX:]))
         if not np.all(np.isfinite(u)):
-            u = self._clip_space(self._u_ref(x, d))
+            u = self._clip_space(self._u_ref(x, d, ref[0, NX:]))
         return u, status, its, True, w_start
 
     def _prediction(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

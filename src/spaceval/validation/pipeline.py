@@ -83,25 +83,44 @@ class ValidateOptions:
     logs: bool = True  # MCAP + NPZ per run
     space_run: bool = True
     nominal_plants: bool = False  # plants identical to the models, no disturbance, no noise (tests)
+    # NMPC input feed-forward: dynamically consistent references (knot polyline with blended corners) carrying
+    # the M_sp wrench that follows them, u_ref = u_ff − K(x) d̂; False: Hermite references, u_ref = −K(x) d̂
+    feedforward: bool = True
+    feedforward_corner_tol: float = 0.004  # [m, rad] corner rounding of the references (Reference 'blend')
 
 
 # --- stages -----------------------------------------------------------------------------------------------
 
 
-def underwater_reference(mapping: Mapping) -> Reference:
-    """The underwater plan (knots at Δt*) as an NMPC reference: poses, world velocities, body rates."""
+def underwater_reference(mapping: Mapping, **kwargs: Any) -> Reference:
+    """The underwater plan (knots at Δt*) as an NMPC reference: poses, world velocities, body rates.
+    ``kwargs``: the interpolation settings of :class:`Reference`."""
     s = mapping.scaling.states
     v_W = np.asarray(rotate(s[:, 3:7], s[:, 7:10]))
-    return Reference(mapping.scaling.t, s[:, 0:3], v_W, s[:, 3:7], s[:, 10:13])
+    return Reference(mapping.scaling.t, s[:, 0:3], v_W, s[:, 3:7], s[:, 10:13], **kwargs)
 
 
 def with_preroll(ref: Reference, preroll: float) -> Reference:
-    """``ref`` delayed by ``preroll`` [s], holding its first pose at rest before it starts."""
+    """``ref`` delayed by ``preroll`` [s], holding its first pose at rest before it starts (inputs dropped)."""
     if preroll <= 0:
         return ref
-    return Reference(np.concatenate([[0.0], ref.t + preroll]), np.vstack([ref.pos[:1], ref.pos]),
-                     np.vstack([np.zeros((1, 3)), ref.vel_W]), np.vstack([ref.quat[:1], ref.quat]),
-                     np.vstack([np.zeros((1, 3)), ref.omega_B]))
+    return ref.with_knots(np.concatenate([[0.0], ref.t + preroll]), np.vstack([ref.pos[:1], ref.pos]),
+                          np.vstack([np.zeros((1, 3)), ref.vel_W]), np.vstack([ref.quat[:1], ref.quat]),
+                          np.vstack([np.zeros((1, 3)), ref.omega_B]))
+
+
+def _interpolation(opts: ValidateOptions) -> dict[str, Any]:
+    return {"interpolation": "blend", "corner_tol": opts.feedforward_corner_tol} if opts.feedforward else {}
+
+
+def nmpc_reference(ref: Reference, ctrl: SpaceNMPC | UnderwaterNMPC, opts: ValidateOptions) -> Reference:
+    """``ref`` with the pre-roll and, with ``opts.feedforward``, the wrench of the NMPC's prediction model (M_sp,
+    also for the underwater NMPC) that follows it; set as the controller's reference."""
+    ref = with_preroll(ref, opts.preroll_s)
+    if opts.feedforward:
+        ref = ref.with_model_feedforward(ctrl.model)
+    ctrl.set_reference(ref)
+    return ref
 
 
 def drop_preroll(log: RunLog, preroll: float) -> RunLog:
@@ -152,8 +171,7 @@ def run_underwater(mission: Mission, mapping: Mapping, alpha: float, opts: Valid
     uw = load_platform(mapping.platform)
     settings = _settings(mission, opts)
     ctrl = UnderwaterNMPC(sp, uw, settings)
-    ref = with_preroll(underwater_reference(mapping), opts.preroll_s)
-    ctrl.set_reference(ref)
+    ref = nmpc_reference(underwater_reference(mapping, **_interpolation(opts)), ctrl, opts)
     cfg = _plant_config(uw, alpha, opts, opts.seed)
     es = ekf_settings(cfg, opts.compiled)
     dual = DualEKF(nominal_model(sp), nominal_model(uw), es, es)
@@ -169,8 +187,7 @@ def run_space(mission: Mission, plan_res: PlanResult, alpha: float, opts: Valida
               progress: Progress | None = None) -> tuple[RunLog, Reference]:
     sp = load_platform(mission.space_platform)
     ctrl = SpaceNMPC(sp, _settings(mission, opts))
-    ref = with_preroll(Reference.from_plan(plan_res), opts.preroll_s)
-    ctrl.set_reference(ref)
+    ref = nmpc_reference(Reference.from_plan(plan_res, **_interpolation(opts)), ctrl, opts)
     cfg = _plant_config(sp, alpha, opts, opts.seed + 1)
     ekf = DisturbanceEKF(nominal_model(sp), ekf_settings(cfg, opts.compiled))
     plant = make_plant(cfg, sp)
@@ -195,7 +212,8 @@ def ekf_settings(cfg: PlantConfig, compiled: bool = False) -> EKFSettings:
 
 
 def _settings(mission: Mission, opts: ValidateOptions) -> NMPCSettings:
-    return dataclasses.replace(opts.nmpc, compiled=opts.compiled, workspace=_workspace(mission))
+    return dataclasses.replace(opts.nmpc, compiled=opts.compiled, workspace=_workspace(mission),
+                               control_period=1.0 / opts.rates.control_hz)
 
 
 # --- metrics ------------------------------------------------------------------------------------------------
