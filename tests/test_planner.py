@@ -142,3 +142,11 @@ def test_lexicographic_plan_is_reproducible(small):
     r2 = plan(m)
     assert np.array_equal(r1.X, r2.X) and np.array_equal(r1.U, r2.U)
     assert [s.name for s in r2.stages] == ["max rho", "max alpha", "min fuel (choices fixed)", "min fuel"]
+
+
+def test_planar_plan_satisfies_the_mission_between_knots(planar):
+    """With sound_between_knots (default) the straight-line plan keeps ρ* on a 10 ms grid, not only at knots."""
+    m, r = planar
+    rep = certify(r, m, nonlinear=False)
+    chk = rep.check("between knots")
+    assert chk.passed and chk.value >= r.rho - 1e-9  # lexicographic stages keep ρ* − 1e-7: compare to r.rho

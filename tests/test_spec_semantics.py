@@ -143,3 +143,35 @@ def test_dense_signal_equals_brute_force() -> None:
             if t[j] >= t[k] + 0.5 - 1e-9:
                 best = max(best, min(y[j] - 0.5, x[k : j + 1].min()))
         assert r[k] == best
+
+
+def test_widen_for_knots_widens_always_windows_outward_with_polarity() -> None:
+    from spaceval.spec.formula import widen_for_knots
+
+    f = parse("G[50,55] in(C) & F[20,25] in(A) & !F[1,2] in(B) & (in(A) -> G[0.5,1] in(B))")
+    w = widen_for_knots(f, 1.5)
+    assert str(w) == ("G[49.5,55.5] in(C) & F[20,25] in(A) & !F[0,3] in(B) & (in(A) -> G[0,1.5] in(B))")
+    # windows already on the grid do not move, and the result never looks before t
+    assert str(widen_for_knots(parse("G[3,6] in(A)"), 1.5)) == "G[3,6] in(A)"
+    assert str(widen_for_knots(parse("G[75,75] in(A)"), 1.5)) == "G[75,75] in(A)"
+
+
+def test_widened_plan_holds_between_knots_for_convex_predicates() -> None:
+    """Knots satisfying the widened G keep the straight segments between them inside a box region."""
+    from spaceval.spec.formula import widen_for_knots
+
+    A = Region("A", ("x",), (1.0,), (1.0,))
+    knots = np.arange(0.0, 10.01, 1.5)
+    # a knot trajectory that is in A exactly on the widened window's knots [3, 7.5] and far outside elsewhere
+    x = np.where((knots >= 3 - 1e-9) & (knots <= 7.5 + 1e-9), 1.0, 5.0)
+    phi = parse("G[4,7] in(A)")
+    dense_t = np.union1d(np.arange(0, 10.01, 0.01), knots)
+    dense = Signal(dense_t, {"x": np.interp(dense_t, knots, x)})
+    rho_knots_widened = robustness(widen_for_knots(phi, 1.5), Signal(knots, {"x": x}), {"A": A})[0]
+    rho_dense = robustness(phi, dense, {"A": A})[0]
+    assert rho_knots_widened == pytest.approx(0.5)
+    assert rho_dense >= rho_knots_widened - 1e-12
+    # without widening the knots in [4, 7] (4.5, 6) are not enough: the segment from 3 to 4.5 is outside at 4 s
+    x_narrow = np.where((knots >= 4 - 1e-9) & (knots <= 7 + 1e-9), 1.0, 5.0)
+    assert robustness(phi, Signal(knots, {"x": x_narrow}), {"A": A})[0] == pytest.approx(0.5)
+    assert robustness(phi, Signal(dense_t, {"x": np.interp(dense_t, knots, x_narrow)}), {"A": A})[0] < 0

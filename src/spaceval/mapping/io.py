@@ -74,7 +74,8 @@ def map_plan(mission: Mission, pose: np.ndarray, velocity: np.ndarray, dt: float
     scaling = time_scale(dt, P, Q, model, H, b, platform.D_bar, alpha, end_twist=end)
     phi_uw = scale_intervals(mission.spec, scaling.scale)
     sig = Signal(scaling.t, {d: pose[:, i] for i, d in enumerate(POSE_DIMS)})
-    rho_uw = float(robustness(phi_uw, sig, mission.regions)[0])
+    # ρ* is the planner's (widened-window) specification's; the same formula, scaled, on the underwater knots
+    rho_uw = float(robustness(scale_intervals(mission.planning_spec(), scaling.scale), sig, mission.regions)[0])
     return Mapping(scaling, to_text(phi_uw), rho_space, rho_uw,
                    dynamics_residual(model, scaling.states, scaling.inputs, scaling.dt_underwater), platform.name)
 

@@ -42,6 +42,7 @@ from spaceval.spec.formula import (
     Region,
     horizon,
     regions_used,
+    widen_for_knots,
 )
 from spaceval.spec.parser import parse
 from spaceval.yamlio import Fields, YamlDoc, load_yaml, parse_yaml
@@ -51,7 +52,7 @@ _TOP_FIELDS = {"name", "description", "dimensions", "horizon", "dt", "regions", 
 _REGION_FIELDS = {"center", "widths", "dims", "label", "color"}
 _PLANNER_FIELDS = {"c1", "c2", "input_weights", "mode", "input_set", "envelope_shape", "rate_limit",
                    "time_limit", "mip_gap", "solver", "rest_at_start", "rest_at_end", "threads", "alpha_cap",
-                   "fuel_mip_gap", "fuel_node_limit", "fuel_time_limit"}
+                   "fuel_mip_gap", "fuel_node_limit", "fuel_time_limit", "sound_between_knots"}
 
 
 @dataclass(frozen=True)
@@ -80,6 +81,9 @@ class PlannerOptions:
     # net; ρ* and α* are proven optimal before it starts
     fuel_mip_gap: float = 0.01
     fuel_node_limit: int = 2000
+    # plan for widen_for_knots(spec): G windows widened to whole knot steps, so that the straight-line plan
+    # between knots satisfies the mission's specification with the same ρ (convex predicates)
+    sound_between_knots: bool = True
     fuel_time_limit: float = 60.0
 
 
@@ -109,6 +113,12 @@ class Mission:
     @property
     def n_knots(self) -> int:
         return int(round(self.horizon / self.dt)) + 1
+
+    def planning_spec(self, options: PlannerOptions | None = None) -> Formula:
+        """The specification the knot planner satisfies: :attr:`spec`, with ``G`` windows widened to whole knot
+        steps when ``sound_between_knots`` (see :func:`~spaceval.spec.formula.widen_for_knots`)."""
+        o = options or self.planner
+        return widen_for_knots(self.spec, self.dt) if o.sound_between_knots else self.spec
 
     @property
     def spec(self) -> Formula:
@@ -280,6 +290,7 @@ def _planner(top: Fields) -> PlannerOptions:
         fuel_mip_gap=p.number("fuel_mip_gap", d.fuel_mip_gap, nonneg=True),
         fuel_time_limit=p.number("fuel_time_limit", d.fuel_time_limit, positive=True),
         fuel_node_limit=_whole(p, "fuel_node_limit", d.fuel_node_limit),
+        sound_between_knots=p.boolean("sound_between_knots", d.sound_between_knots),
         c1=p.number("c1", d.c1, positive=True), c2=p.number("c2", d.c2, nonneg=True), input_weights=weights,
         mode=mode, input_set=input_set, envelope_shape=shape,
         rate_limit=p.number("rate_limit", d.rate_limit, positive=True),

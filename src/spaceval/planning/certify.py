@@ -18,6 +18,7 @@ Checks (each reported with its numbers in a :class:`CheckResult`; ``certified`` 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -33,8 +34,9 @@ from spaceval.models.quaternion import euler_rates_to_body, quat_from_euler, qua
 from spaceval.models.rigid_body import SpaceRobotModel
 from spaceval.planning.planner import PlanResult, input_set, resolve_options
 from spaceval.platforms.loader import Platform, load_platform
-from spaceval.spec.formula import regions_used
+from spaceval.spec.formula import Formula, regions_used
 from spaceval.spec.robustness import Evaluator, Signal
+from spaceval.validation.metrics import euler_branch_near
 
 RHO_TOL = 1e-6
 ALPHA_TOL = 1e-6
@@ -82,8 +84,10 @@ def certify(plan: PlanResult, mission: Mission, platform: Platform | None = None
     """Run the checks of the module docstring on ``plan`` for ``mission``."""
     platform = platform or load_platform(mission.space_platform)
     opts = resolve_options(mission, input_set=plan.input_set, envelope_shape=plan.envelope_shape)
-    checks = [_check_rho(plan, mission), _check_inputs(plan, platform, opts, mission.planar),
-              _check_dynamics(plan, platform, mission)]
+    sound = bool(plan.options.get("sound_between_knots", opts.sound_between_knots))
+    spec = mission.planning_spec(dataclasses.replace(opts, sound_between_knots=sound))
+    checks = [_check_rho(plan, mission, spec), _check_between_knots(plan, mission),
+              _check_inputs(plan, platform, opts, mission.planar), _check_dynamics(plan, platform, mission)]
     if nonlinear:
         checks.append(_check_nonlinear(plan, mission, platform, opts, substeps, verbose))
     return CertificationReport(checks)
@@ -92,13 +96,29 @@ def certify(plan: PlanResult, mission: Mission, platform: Platform | None = None
 # --- 1. robustness -----------------------------------------------------------------------------------------
 
 
-def _check_rho(plan: PlanResult, mission: Mission) -> CheckResult:
-    rho = float(Evaluator(plan.signal(), mission.regions).rho(mission.spec)[0])
+def _check_rho(plan: PlanResult, mission: Mission, spec: Formula) -> CheckResult:
+    rho = float(Evaluator(plan.signal(), mission.regions).rho(spec)[0])
     err = max(abs(rho - plan.rho_milp), abs(rho - plan.rho))
     ok = bool(err <= RHO_TOL)
     return CheckResult("robustness", ok, err, RHO_TOL,
                        f"recomputed ρ = {rho:.9g}, MILP ρ = {plan.rho_milp:.9g}, reported ρ = {plan.rho:.9g}",
                        {"rho_recomputed": rho, "rho_milp": plan.rho_milp, "rho_reported": plan.rho})
+
+
+def _check_between_knots(plan: PlanResult, mission: Mission, step: float = 0.01) -> CheckResult:
+    """The mission's specification on the plan interpolated linearly between knots, sampled every ``step`` [s]
+    (with the knots): it must be satisfied. With ``sound_between_knots`` and convex predicates its robustness
+    is ρ*; non-convex ones (obstacle avoidance) may lose margin on a segment, which this check reports."""
+    from spaceval.spec.formula import ANGLE_DIMS, POSE_DIMS
+
+    t = np.union1d(np.arange(0.0, plan.t[-1] + 1e-9, step), plan.t)
+    pose = plan.pose()
+    cols = {d: np.interp(t, plan.t, np.unwrap(pose[:, i]) if d in ANGLE_DIMS else pose[:, i])
+            for i, d in enumerate(POSE_DIMS)}
+    rho = float(Evaluator(Signal(t, cols), mission.regions).rho(mission.spec)[0])
+    return CheckResult("between knots", bool(rho >= 0), rho, 0.0,
+                       f"ρ of the mission's specification on the straight-line plan sampled every {step:g} s = "
+                       f"{rho:.6g} (knots: {plan.rho:.6g})", {"rho_dense": rho, "step_s": step})
 
 
 # --- 2. inputs ---------------------------------------------------------------------------------------------
@@ -237,10 +257,10 @@ def _check_nonlinear(plan: PlanResult, mission: Mission, platform: Platform, opt
         Xs, Us, ok_solver = np.array(opti.debug.value(Xv)).T, np.array(opti.debug.value(Uv)), False
         stat = str(exc).splitlines()[-1][:120]
     q = Xs[:, 3:7] / np.linalg.norm(Xs[:, 3:7], axis=1, keepdims=True)
-    rpy = quat_to_euler(q)
+    pose = plan.pose()
+    rpy = euler_branch_near(np.asarray(quat_to_euler(q)), pose[:, 3:6])  # the plan's branch (pitch may pass π/2)
     sig_vals = {"x": Xs[:, 0], "y": Xs[:, 1], "z": Xs[:, 2], "roll": rpy[:, 0], "pitch": rpy[:, 1],
                 "yaw": rpy[:, 2]}
-    pose = plan.pose()
     used = sorted({d for r in regions_used(mission.spec) for d in mission.regions[r].dims})
     devs = {}
     for i, d in enumerate(("x", "y", "z", "roll", "pitch", "yaw")):
@@ -248,16 +268,21 @@ def _check_nonlinear(plan: PlanResult, mission: Mission, platform: Platform, opt
         if i >= 3:
             diff = _wrap(diff)
         devs[d] = float(np.max(np.abs(diff)))
-    delta = max([devs[d] for d in used] or [0.0])
+    # pose deviation: L∞ over the positions the specification uses, and the geodesic attitude angle (Euler
+    # differences are meaningless near pitch ±π/2, where roll and yaw are not separately defined)
     qang = float(np.max(2 * np.arccos(np.clip(np.abs(np.sum(q * ref[:, 3:7], axis=1)), 0, 1))))
+    pos_used = [d for d in used if d in ("x", "y", "z")]
+    delta = max([devs[d] for d in pos_used] + ([qang] if len(pos_used) < len(used) else []) or [0.0])
     sig = Signal(plan.t.copy(), {**sig_vals, **{d: np.zeros(plan.t.size) for d in
                                                 ("vx", "vy", "vz", "wx", "wy", "wz")}})
     rho_nl = float(Evaluator(sig, mission.regions).rho(mission.spec)[0])
     feas = float(_input_violation(Xs, Us, axes, H6, b, D6, alpha, world_force))
     ok = bool(ok_solver and delta <= plan.rho and feas <= 1e-6)
     return CheckResult("nonlinear", ok, delta, plan.rho,
-                       f"IPOPT {stat}: max pose deviation δ = {delta:.3g} (dims {','.join(used)}) vs ρ* = "
-                       f"{plan.rho:.3g}; ρ on nonlinear knots = {rho_nl:.3g}",
+                       f"IPOPT {stat}: max pose deviation δ = {delta:.3g} (positions {','.join(pos_used)} [m], "
+                       f"attitude angle {qang:.3g} rad) vs ρ* = {plan.rho:.3g}; ρ on nonlinear knots = {rho_nl:.3g}"
+                       + (" (Euler angles near pitch ±π/2: roll and yaw are ill-conditioned there, so this ρ is "
+                          "indicative only)" if float(np.min(np.abs(np.cos(pose[:, 4])))) < 0.1 else ""),
                        {"solver_status": stat, "max_deviation": delta, "deviation_per_dim": devs,
                         "max_attitude_angle": qang, "rho_nonlinear_knots": rho_nl, "input_violation": feas,
                         "substeps": substeps, "input_frame": "world (rotated U_spL)" if world_force else "body"})

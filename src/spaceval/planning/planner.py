@@ -344,7 +344,7 @@ def build_problem(mission: Mission, options: PlannerOptions, platform: Platform 
     D_bar = platform.D_bar[list(axes)]
     s = tightening_coefficients(H, np.eye(len(axes)), D_bar)
     umax = _box_of(H, b)
-    spec = mission.spec
+    spec = mission.planning_spec(options)
     used = _used_dims(mission, spec)
     N = mission.n_knots - 1
     t = np.arange(N + 1) * mission.dt

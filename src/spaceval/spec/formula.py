@@ -182,6 +182,48 @@ def scale_intervals(phi: Formula, s: float) -> Formula:
     return phi
 
 
+def widen_for_knots(phi: Formula, dt: float) -> Formula:
+    """The formula a knot planner should satisfy so that the straight-line plan *between* knots satisfies
+    ``phi`` too (for convex predicates).
+
+    A planner only sees the knots ``t_k = k·dt``. ``G[a,b]`` at a knot covers the knots inside ``[t+a, t+b]``,
+    but the straight segment from the last knot before ``t+a`` to the first knot inside is not covered, and
+    a dense evaluation of the plan sees it. Widening every ``G`` interval outward to whole knot steps
+    (``a ↓ dt``, ``b ↑ dt``) makes the predicate hold at both ends of every segment that meets the window; a
+    box region or a half-space is convex, and its margin ``min_i (b_i − H_i s)`` is concave, so on the
+    segment the margin is at least the smaller end value. The same holds for ``F`` under negation (it is a
+    ``G`` of the negated argument). ``F`` needs no change (a knot inside the window is a sample), nor do
+    points already on the grid. ``U`` is left as it is. Non-convex predicates (``¬in(R)``, obstacle
+    avoidance) can still be cut between knots: the planner's certification reports the dense robustness.
+    """
+    if not dt > 0:
+        raise ValueError("dt must be positive")
+
+    def out(iv: Interval) -> Interval:
+        lo = math.floor(iv.lo / dt + 1e-9) * dt
+        hi = math.ceil(iv.hi / dt - 1e-9) * dt
+        return Interval(max(0.0, lo), max(hi, max(0.0, lo)))
+
+    def walk(f: Formula, neg: bool) -> Formula:
+        if isinstance(f, Always):
+            return Always(f.interval if neg else out(f.interval), walk(f.arg, neg))
+        if isinstance(f, Eventually):
+            return Eventually(out(f.interval) if neg else f.interval, walk(f.arg, neg))
+        if isinstance(f, Until):
+            return Until(walk(f.lhs, neg), f.interval, walk(f.rhs, neg))
+        if isinstance(f, Not):
+            return Not(walk(f.arg, not neg))
+        if isinstance(f, And):
+            return And(tuple(walk(a, neg) for a in f.args))
+        if isinstance(f, Or):
+            return Or(tuple(walk(a, neg) for a in f.args))
+        if isinstance(f, Implies):
+            return Implies(walk(f.lhs, not neg), walk(f.rhs, neg))
+        return f
+
+    return walk(phi, False)
+
+
 def regions_used(phi: Formula) -> list[str]:
     """Region names in order of first appearance."""
     out: list[str] = []
