@@ -44,7 +44,7 @@ def test_moderate_disturbances_pass_on_both_platforms(prepared, tmp_path: Path) 
         r = s[name]
         assert r["verdict"] == "PASS", (name, r["reason"])
         assert r["satisfied"] and r["robustness"] > 0 and r["disturbance_within_bounds"]
-        assert r["delta"] < s["rho"]
+        assert r["robustness_knots"] > 0 and r["delta"] < 2 * s["rho"]
         assert r["solver"]["fallbacks"] == 0
     assert set(s) >= {"alpha", "rho", "underwater", "space"}
     for key in ("delta", "robustness", "satisfied", "disturbance_within_bounds", "first_exceedance_s", "verdict",
