@@ -213,7 +213,7 @@ def _check_nonlinear(plan: PlanResult, mission: Mission, platform: Platform, opt
         opti.subject_to(Xv[:, k + 1] == x)
         # u_k ∈ U ⊖ α K(q_k) D with slacks S ≥ |(H_F R(q)^T)_j| ... written as |(R(q) h_F)_j|
         q = Xv[3:7, k]
-        R = _rot_ca(q)
+        R = quat_to_rotmat(q)
         for r in range(nrow):
             tight = float(np.abs(H6[r, 3:]) @ D6[3:])
             expr = ca.mtimes(ca.DM(H6[r][None, :]), u6)
@@ -286,15 +286,6 @@ def _check_nonlinear(plan: PlanResult, mission: Mission, platform: Platform, opt
                        {"solver_status": stat, "max_deviation": delta, "deviation_per_dim": devs,
                         "max_attitude_angle": qang, "rho_nonlinear_knots": rho_nl, "input_violation": feas,
                         "substeps": substeps, "input_frame": "world (rotated U_spL)" if world_force else "body"})
-
-
-def _rot_ca(q: Any) -> Any:
-    w, x, y, z = q[0], q[1], q[2], q[3]
-    return ca.vertcat(
-        ca.horzcat(1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
-        ca.horzcat(2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
-        ca.horzcat(2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)),
-    )
 
 
 def _input_violation(Xs: np.ndarray, Us: np.ndarray, axes: tuple[int, ...], H6: np.ndarray, b: np.ndarray,
