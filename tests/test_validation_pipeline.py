@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from spaceval.cli import main
+from spaceval.errors import SpacevalError
 from spaceval.mission import load_mission
 from spaceval.report.log_io import read_mcap, read_npz
 from spaceval.validation.pipeline import ValidateOptions, prepare, validate
@@ -94,3 +95,17 @@ def test_cli_validate_bad_input(capsys, tmp_path: Path) -> None:
     assert "disturbance-scale" in capsys.readouterr().err
     assert main(["validate", str(tmp_path / "none.yaml"), "-o", str(tmp_path)]) == 2
     assert "file not found" in capsys.readouterr().err
+
+
+def test_controllers_see_the_filtered_velocity_by_default(prepared, tmp_path: Path) -> None:
+    """With the EKF's twist (default) the space NMPC's commands chatter far less than on differentiated poses."""
+    chatter = {}
+    for cv in ("estimate", "measured"):
+        opts = ValidateOptions(nonlinear_certificate=False, figures=False, logs=True, controller_velocity=cv)
+        validate(PLANAR, tmp_path / cv, opts, prepared=prepared)
+        u = read_npz(tmp_path / cv / "space.npz").control["u"]
+        chatter[cv] = float(np.abs(np.diff(u[:, :2], axis=0)).mean())
+    assert chatter["estimate"] < 0.5 * chatter["measured"]
+    with pytest.raises(SpacevalError, match="controller_velocity"):
+        validate(PLANAR, tmp_path / "bad", ValidateOptions(controller_velocity="psychic", figures=False,
+                                                           logs=False), prepared=prepared)

@@ -62,6 +62,37 @@ from spaceval.validation.metrics import (
 Progress = Callable[[str, float, float], None]
 
 
+class EstimatedVelocity:
+    """A controller that sees the measured pose with an EKF's velocity estimate instead of the measured twist.
+
+    The runner updates the estimators before the controller at each tick, so the estimate is current.
+    """
+
+    def __init__(self, controller: Any, ekf: Any) -> None:
+        self.controller = controller
+        self.ekf = ekf
+
+    def step(self, t: float, x: np.ndarray, d_hat: np.ndarray) -> Any:
+        xs = np.array(x, dtype=float)
+        if getattr(self.ekf, "n_updates", 0) > 0:
+            xs[7:13] = self.ekf.x[0:6]
+        return self.controller.step(t, xs, d_hat)
+
+    def reset(self) -> None:
+        self.controller.reset()
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.controller, name)
+
+
+def _with_velocity(ctrl: Any, ekf: Any, opts: ValidateOptions) -> Any:
+    if opts.controller_velocity == "estimate":
+        return EstimatedVelocity(ctrl, ekf)
+    if opts.controller_velocity == "measured":
+        return ctrl
+    raise SpacevalError(f"controller_velocity must be 'estimate' or 'measured', not {opts.controller_velocity!r}")
+
+
 @dataclass
 class ValidateOptions:
     """Options of :func:`validate`.
@@ -75,6 +106,9 @@ class ValidateOptions:
     # the robot holds its start pose this long before the mission starts (as on hardware), so the EKFs have
     # converged at t = 0; metrics and checks cover the mission [0, t_f] only
     preroll_s: float = 5.0
+    # what the controllers take as the robot's velocity: "estimate" (the EKF's filtered twist, as a flight
+    # stack's state estimator would give) or "measured" (the sensor's differentiated poses)
+    controller_velocity: str = "estimate"
     rates: RunRates = field(default_factory=RunRates)
     nmpc: NMPCSettings = field(default_factory=NMPCSettings)
     compiled: bool = True  # compile the NMPC's generated code (cached); False: CasADi VM
@@ -176,7 +210,8 @@ def run_underwater(mission: Mission, mapping: Mapping, alpha: float, opts: Valid
     es = ekf_settings(cfg, opts.compiled)
     dual = DualEKF(nominal_model(sp), nominal_model(uw), es, es)
     plant = make_plant(cfg, uw)
-    log = run(plant, ctrl, {"space": dual.space, "underwater": dual.underwater}, duration=_duration(ref, opts),
+    log = run(plant, _with_velocity(ctrl, dual.underwater, opts), {"space": dual.space, "underwater": dual.underwater},
+              duration=_duration(ref, opts),
               rates=opts.rates, x0=_x0(ref), seed=opts.seed, feed="space", verdict_estimator="underwater",
               reference=lambda t: ref.states(np.array([t]))[0],
               progress=None if progress is None else _mission_clock(progress, "underwater", opts.preroll_s))
@@ -191,7 +226,8 @@ def run_space(mission: Mission, plan_res: PlanResult, alpha: float, opts: Valida
     cfg = _plant_config(sp, alpha, opts, opts.seed + 1)
     ekf = DisturbanceEKF(nominal_model(sp), ekf_settings(cfg, opts.compiled))
     plant = make_plant(cfg, sp)
-    log = run(plant, ctrl, {"space": ekf}, duration=_duration(ref, opts), rates=opts.rates, x0=_x0(ref),
+    log = run(plant, _with_velocity(ctrl, ekf, opts), {"space": ekf}, duration=_duration(ref, opts),
+              rates=opts.rates, x0=_x0(ref),
               seed=opts.seed + 1, feed="space", verdict_estimator="space",
               reference=lambda t: ref.states(np.array([t]))[0],
               progress=None if progress is None else _mission_clock(progress, "space", opts.preroll_s))
