@@ -109,3 +109,11 @@ def test_controllers_see_the_filtered_velocity_by_default(prepared, tmp_path: Pa
     with pytest.raises(SpacevalError, match="controller_velocity"):
         validate(PLANAR, tmp_path / "bad", ValidateOptions(controller_velocity="psychic", figures=False,
                                                            logs=False), prepared=prepared)
+
+
+def test_a_space_platform_without_a_plant_is_refused_before_any_work(capsys, tmp_path: Path) -> None:
+    m3 = ROOT / "missions" / "inspection3d.yaml"
+    assert main(["validate", str(m3), "-o", str(tmp_path), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "cubesat" in err and "--no-space-run" in err
+    assert not (tmp_path / "plan").exists()

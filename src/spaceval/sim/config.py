@@ -437,13 +437,19 @@ BLUEROV_MISMATCH = MismatchConfig(mass_scale=1.02, added_mass_scale=0.9, linear_
 BLUEROV_THRUSTERS = ThrusterConfig(lag_tau_s=0.05, gain_std=0.02)
 
 
+def plant_kind(platform: Any) -> str:
+    """The truth plant that simulates ``platform``; raises :class:`SpacevalError` if there is none."""
+    return _kind_of(platform)
+
+
 def _kind_of(platform: Any) -> str:
     if platform.hydro is not None:
         return "bluerov_water"
     if platform.planar:
         return "atmos_floor"
-    raise SpacevalError(f"no truth plant here for platform '{platform.name}' (a 3-D space platform: use the "
-                        "Basilisk backend)")
+    raise SpacevalError(f"no truth plant for platform '{platform.name}' yet: a 3-D space platform needs the "
+                        "Basilisk CubeSat plant, which is not implemented (run the underwater side alone with "
+                        "--no-space-run)")
 
 
 def box_extent_along(d_bar: Any, direction: Any) -> float:

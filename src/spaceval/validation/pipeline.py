@@ -46,7 +46,7 @@ from spaceval.report.figures import PanelData, platform_figure
 from spaceval.report.html import write_report
 from spaceval.report.log_io import write_mcap, write_npz
 from spaceval.sim import make_plant
-from spaceval.sim.config import PlantConfig, RunRates, disturbance_plant_config
+from spaceval.sim.config import PlantConfig, RunRates, disturbance_plant_config, plant_kind
 from spaceval.sim.runner import RunLog, run
 from spaceval.sim.sensors import twist_noise_std
 from spaceval.spec import Signal, robustness, scale_intervals
@@ -426,6 +426,10 @@ def validate(mission_path: str | Path, out_dir: str | Path, opts: ValidateOption
     say = say or (lambda s: None)
     t0 = time.perf_counter()
     mission = prepared.mission if prepared is not None else load_mission(mission_path)
+    # fail before any work if a platform has no truth plant
+    plant_kind(load_platform(mission.underwater_platform))
+    if opts.space_run:
+        plant_kind(load_platform(mission.space_platform))
     out = Path(out_dir)
     try:
         out.mkdir(parents=True, exist_ok=True)
