@@ -1,7 +1,8 @@
 """Wall time of the robust STL MILP (paper eq. 14) to proven optimality, planar and 3-D missions.
 
-Usage: ``python benchmarks/bench_planner.py [--runs N] [--modes lexicographic,weighted]
-[--input-sets envelope,box] [--missions planar,inspection3d] [--time-limit S]``
+Usage: ``python benchmarks/bench_planner.py [--runs N] [--modes mission|lexicographic,weighted]
+[--input-sets envelope,box] [--missions planar,inspection3d] [--time-limit S]`` (defaults: each mission's own
+mode, the envelope input set, 3 runs).
 
 Prints one row per (mission, input set, mode, solver): median wall time over N runs [s], the ratio to the
 goal (planar ≤ 5 s, 3-D ≤ 60 s on a 2-core machine) and to HiGHS, α*, ρ, status, MIP gap and node count.
@@ -26,8 +27,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--missions", default="planar,inspection3d")
-    ap.add_argument("--modes", default="lexicographic,weighted")
-    ap.add_argument("--input-sets", default="envelope,box")
+    ap.add_argument("--modes", default="mission",
+                    help="comma list of weighted, lexicographic or mission (the mission file's own mode); the "
+                         "3-D weighted solve takes minutes")
+    ap.add_argument("--input-sets", default="envelope")
     ap.add_argument("--time-limit", type=float, default=300.0)
     args = ap.parse_args()
     solvers = [s for s in ("highs", "scip", "gurobi") if solver_available(s) is None]
@@ -40,6 +43,7 @@ def main() -> None:
         m = load_mission(ROOT / "missions" / f"{name}.yaml")
         for iset in args.input_sets.split(","):
             for mode in args.modes.split(","):
+                mode = m.planner.mode if mode == "mission" else mode
                 base = None
                 for solver in solvers:
                     times, r = [], None
