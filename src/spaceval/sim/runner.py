@@ -124,8 +124,11 @@ class _Recorder:
         return Stream(t=self.t[:m], data=data, rate_hz=self.rate)
 
 
-def _reference_sampler(controller: Any, reference: Callable[[float], Any] | None) -> Callable[[float], Any] | None:
-    if reference is not None:
+def _reference_sampler(controller: Any, reference: Callable[[float], Any] | bool | None
+                       ) -> Callable[[float], Any] | None:
+    if reference is False:
+        return None
+    if reference is not None and reference is not True:
         return reference
     fn = getattr(controller, "reference_at", None)
     if callable(fn):
@@ -155,7 +158,7 @@ def run(
     feed: str | None = None,
     estimator_inputs: Mapping[str, str] | None = None,
     verdict_estimator: str | None = None,
-    reference: Callable[[float], Any] | None = None,
+    reference: Callable[[float], Any] | bool | None = None,
     progress_every_s: float = 1.0,
     meta: Mapping[str, Any] | None = None,
 ) -> RunLog:
@@ -186,7 +189,8 @@ def run(
     verdict_estimator:
         Recorded in ``meta`` (default: ``"underwater"`` if present, else ``feed``).
     reference:
-        ``t -> reference`` to log (default: the controller's ``reference_at(t)`` or ``reference.sample(t)``).
+        ``t -> reference`` to log (default: the controller's ``reference_at(t)`` or ``reference.sample(t)``);
+        ``False``: log none (e.g. when the caller adds it afterwards, vectorised).
     """
     rates = rates or RunRates()
     estimators = dict(estimators or {})

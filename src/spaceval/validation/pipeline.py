@@ -157,6 +157,12 @@ def nmpc_reference(ref: Reference, ctrl: SpaceNMPC | UnderwaterNMPC, opts: Valid
     return ref
 
 
+def _log_reference(log: RunLog, ref: Reference) -> None:
+    """Add the reference at the controller's times to the log (one vectorised evaluation after the run,
+    instead of one per control step)."""
+    log.control.data["reference"] = ref.states(log.control.t)
+
+
 def drop_preroll(log: RunLog, preroll: float) -> RunLog:
     """The log from the mission start on, with times counted from it."""
     if preroll <= 0:
@@ -213,8 +219,9 @@ def run_underwater(mission: Mission, mapping: Mapping, alpha: float, opts: Valid
     log = run(plant, _with_velocity(ctrl, dual.underwater, opts), {"space": dual.space, "underwater": dual.underwater},
               duration=_duration(ref, opts),
               rates=opts.rates, x0=_x0(ref), seed=opts.seed, feed="space", verdict_estimator="underwater",
-              reference=lambda t: ref.states(np.array([t]))[0],
+              reference=False,
               progress=None if progress is None else _mission_clock(progress, "underwater", opts.preroll_s))
+    _log_reference(log, ref)
     return drop_preroll(log, opts.preroll_s), ref
 
 
@@ -228,9 +235,9 @@ def run_space(mission: Mission, plan_res: PlanResult, alpha: float, opts: Valida
     plant = make_plant(cfg, sp)
     log = run(plant, _with_velocity(ctrl, ekf, opts), {"space": ekf}, duration=_duration(ref, opts),
               rates=opts.rates, x0=_x0(ref),
-              seed=opts.seed + 1, feed="space", verdict_estimator="space",
-              reference=lambda t: ref.states(np.array([t]))[0],
+              seed=opts.seed + 1, feed="space", verdict_estimator="space", reference=False,
               progress=None if progress is None else _mission_clock(progress, "space", opts.preroll_s))
+    _log_reference(log, ref)
     return drop_preroll(log, opts.preroll_s), ref
 
 
