@@ -35,7 +35,7 @@ from spaceval.models.rigid_body import SpaceRobotModel
 from spaceval.planning.planner import PlanResult, input_set, resolve_options
 from spaceval.platforms.loader import Platform, load_platform
 from spaceval.spec.formula import Formula, regions_used
-from spaceval.spec.robustness import Evaluator, Signal
+from spaceval.spec.robustness import Evaluator, Signal, wrap_angle
 from spaceval.validation.metrics import euler_branch_near
 
 RHO_TOL = 1e-6
@@ -172,8 +172,6 @@ def plan_to_nonlinear_states(plan: PlanResult) -> np.ndarray:
     return out
 
 
-def _wrap(a: np.ndarray) -> np.ndarray:
-    return np.mod(a + np.pi, 2 * np.pi) - np.pi
 
 
 def _check_nonlinear(plan: PlanResult, mission: Mission, platform: Platform, opts: PlannerOptions,
@@ -266,7 +264,7 @@ def _check_nonlinear(plan: PlanResult, mission: Mission, platform: Platform, opt
     for i, d in enumerate(("x", "y", "z", "roll", "pitch", "yaw")):
         diff = sig_vals[d] - pose[:, i]
         if i >= 3:
-            diff = _wrap(diff)
+            diff = wrap_angle(diff)
         devs[d] = float(np.max(np.abs(diff)))
     # pose deviation: L∞ over the positions the specification uses, and the geodesic attitude angle (Euler
     # differences are meaningless near pitch ±π/2, where roll and yaw are not separately defined)

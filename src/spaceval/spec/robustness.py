@@ -171,8 +171,8 @@ def _until(r1: np.ndarray, r2: np.ndarray, t: np.ndarray, iv: Interval) -> np.nd
 # --- evaluation ---------------------------------------------------------------------------------------
 
 
-def _wrap_angle(a: np.ndarray) -> np.ndarray:
-    """Angle in (-π, π]."""
+def wrap_angle(a: np.ndarray) -> np.ndarray:
+    """Angle(s) [rad] mapped to (-π, π]."""
     w = np.mod(a + np.pi, 2 * np.pi) - np.pi
     return np.where(w == -np.pi, np.pi, w)
 
@@ -187,7 +187,7 @@ def region_margins(region: Region, signal: Signal) -> np.ndarray:
     for d, c, w, wrap in zip(region.dims, region.center, region.widths, region.wrap, strict=True):
         s = signal[d]
         if wrap:
-            delta = _wrap_angle(s - c)
+            delta = wrap_angle(s - c)
             rows.append(w / 2 - delta)
             rows.append(w / 2 + delta)
         else:

@@ -25,12 +25,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from spaceval.spec.formula import ANGLE_DIMS
+from spaceval.spec.robustness import wrap_angle
 
 AXES = ("Fx", "Fy", "Fz", "tx", "ty", "tz")
 
 
-def _wrap(a: np.ndarray) -> np.ndarray:
-    return np.mod(a + np.pi, 2 * np.pi) - np.pi
 
 
 def euler_branch_near(rpy: np.ndarray, rpy_ref: np.ndarray) -> np.ndarray:
@@ -45,10 +44,10 @@ def euler_branch_near(rpy: np.ndarray, rpy_ref: np.ndarray) -> np.ndarray:
     rpy = np.asarray(rpy, float)
     ref = np.asarray(rpy_ref, float)
     alt = np.column_stack([rpy[:, 0] + np.pi, np.pi - rpy[:, 1], rpy[:, 2] + np.pi])
-    d1 = np.abs(_wrap(rpy - ref)).max(axis=1)
-    d2 = np.abs(_wrap(alt - ref)).max(axis=1)
+    d1 = np.abs(wrap_angle(rpy - ref)).max(axis=1)
+    d2 = np.abs(wrap_angle(alt - ref)).max(axis=1)
     best = np.where((d2 < d1)[:, None], alt, rpy)
-    return ref + _wrap(best - ref)
+    return ref + wrap_angle(best - ref)
 
 
 def interpolate_plan(t_plan: np.ndarray, values: np.ndarray, t: np.ndarray, angle: bool) -> np.ndarray:
@@ -87,7 +86,7 @@ def deviation(
         ref = interpolate_plan(np.asarray(t_plan), np.asarray(plan[d]), np.asarray(t), d in ANGLE_DIMS)
         diff = np.asarray(executed[d]) - ref
         if d in ANGLE_DIMS:
-            diff = _wrap(diff)
+            diff = wrap_angle(diff)
         rows.append(np.abs(diff))
     dev = np.vstack(rows)
     series = dev.max(axis=0)
