@@ -20,7 +20,7 @@ from spaceval.cli.output import to_json
 from spaceval.errors import SpacevalError
 from spaceval.mission.loader import Mission
 from spaceval.planning.planner import WRENCH_NAMES, PlanResult, StageInfo
-from spaceval.spec.formula import POSE_DIMS, VELOCITY_DIMS, regions_used
+from spaceval.spec.formula import POSE_DIMS, VELOCITY_DIMS
 from spaceval.trajectory import write_trajectory
 
 CSV_COLUMNS = (*POSE_DIMS, *VELOCITY_DIMS, *WRENCH_NAMES)
@@ -104,29 +104,15 @@ def plot_plan(plan: PlanResult, mission: Mission, path: str | Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.patches import Rectangle
+
+    from spaceval.report.figures import draw_regions
 
     planes = [("x", "y")] if mission.planar else [("x", "y"), ("x", "z")]
     fig, axs = plt.subplots(1, len(planes), figsize=(7 * len(planes), 4.2), squeeze=False)
     pose = plan.pose()
     idx = {d: i for i, d in enumerate(POSE_DIMS)}
-    used = regions_used(mission.spec)
     for ax, (a, b) in zip(axs[0], planes, strict=True):
-        for name in used:
-            r = mission.regions[name]
-            if a not in r.dims:
-                continue
-            ia = r.dims.index(a)
-            lo_a, w_a = r.lower[ia], r.widths[ia]
-            if b in r.dims:
-                ib = r.dims.index(b)
-                lo_b, w_b = r.lower[ib], r.widths[ib]
-            else:
-                lo_b, w_b = mission.workspace.get(b, (-1.0, 1.0))[0], float(np.ptp(mission.workspace.get(b, (-1, 1))))
-            obst = name in mission.obstacles
-            ax.add_patch(Rectangle((lo_a, lo_b), w_a, w_b, facecolor=r.color or "lightgray", alpha=0.35,
-                                   edgecolor="k", hatch="//" if obst else None, lw=0.8))
-            ax.annotate(r.label or name, (lo_a + w_a / 2, lo_b + w_b / 2), ha="center", va="center", fontsize=9)
+        draw_regions(ax, mission, a, b)
         ax.plot(pose[:, idx[a]], pose[:, idx[b]], "-", color="k", lw=1.2)
         ax.plot(pose[:, idx[a]], pose[:, idx[b]], ".", color="tab:orange", ms=4)
         if (a, b) == ("x", "y"):

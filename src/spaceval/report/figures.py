@@ -16,6 +16,7 @@ import numpy as np  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
 from spaceval.mission import Mission  # noqa: E402
+from spaceval.spec.formula import regions_used  # noqa: E402
 
 AXES = ("Fx", "Fy", "Fz", "τx", "τy", "τz")
 
@@ -44,17 +45,28 @@ class PanelData:
     notes: list[str] = field(default_factory=list)
 
 
-def _regions(ax, mission: Mission, i: int, j: int) -> None:
-    names = ("x", "y", "z")
-    di, dj = names[i], names[j]
-    for r in mission.regions.values():
-        if di not in r.dims or dj not in r.dims:
+def draw_regions(ax, mission: Mission, a: str, b: str, names: list[str] | None = None) -> None:
+    """Draw the mission's regions (default: those the specification uses) in the ``a``–``b`` plane.
+
+    Rectangles in the region's colour, obstacles hatched; a region that does not constrain ``b`` spans the
+    workspace along it.
+    """
+    for name in names if names is not None else regions_used(mission.spec):
+        r = mission.regions[name]
+        if a not in r.dims:
             continue
-        a, b = r.dims.index(di), r.dims.index(dj)
-        color = r.color or "tab:gray"
-        ax.add_patch(Rectangle((r.lower[a], r.lower[b]), r.widths[a], r.widths[b], facecolor=color, alpha=0.25,
-                               edgecolor=color, lw=1.0))
-        ax.annotate(r.label or r.name, (r.center[a], r.center[b]), ha="center", va="center", fontsize=7)
+        ia = r.dims.index(a)
+        lo_a, w_a = r.lower[ia], r.widths[ia]
+        if b in r.dims:
+            ib = r.dims.index(b)
+            lo_b, w_b = r.lower[ib], r.widths[ib]
+        else:
+            span = mission.workspace.get(b, (-1.0, 1.0))
+            lo_b, w_b = span[0], float(span[1] - span[0])
+        obst = name in mission.obstacles
+        ax.add_patch(Rectangle((lo_a, lo_b), w_a, w_b, facecolor=r.color or "lightgray", alpha=0.35,
+                               edgecolor="k", hatch="//" if obst else None, lw=0.8))
+        ax.annotate(r.label or name, (lo_a + w_a / 2, lo_b + w_b / 2), ha="center", va="center", fontsize=8)
 
 
 def platform_figure(p: PanelData, mission: Mission, path: str | Path) -> Path:
@@ -63,7 +75,7 @@ def platform_figure(p: PanelData, mission: Mission, path: str | Path) -> Path:
     gs = fig.add_gridspec(3, 4)
     # (b) trajectory
     axb = fig.add_subplot(gs[:2, :2])
-    _regions(axb, mission, 0, 1)
+    draw_regions(axb, mission, "x", "y")
     axb.plot(p.plan_pos[:, 0], p.plan_pos[:, 1], "k:", lw=1.2, label="plan")
     axb.plot(p.pos[:, 0], p.pos[:, 1], "C0", lw=1.5, label="executed")
     step = max(1, len(p.t) // 40)
