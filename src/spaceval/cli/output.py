@@ -2,37 +2,9 @@
 
 from __future__ import annotations
 
-import json
-import math
 from typing import Any
 
-import numpy as np
-
-
-def _plain(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): _plain(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_plain(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _plain(obj.tolist())
-    if isinstance(obj, (np.floating, float)):
-        v = float(obj)
-        if math.isnan(v):
-            return None
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return v
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (np.bool_,)):
-        return bool(obj)
-    return obj
-
-
-def to_json(obj: Any) -> str:
-    """JSON text of ``obj`` with NumPy values made plain and infinities as strings."""
-    return json.dumps(_plain(obj), indent=2, allow_nan=False)
+from spaceval.jsonio import to_json
 
 
 def print_json(obj: Any) -> None:

@@ -14,7 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from spaceval.cli.output import to_json
+from spaceval.jsonio import to_json
+from spaceval.conventions import WRENCH_AXES
 from spaceval.errors import SpacevalError
 from spaceval.geometry import box_to_hrep
 from spaceval.mapping.time_scaling import TimeScaling, dynamics_residual, time_scale
@@ -27,7 +28,7 @@ from spaceval.spec.formula import POSE_DIMS
 from spaceval.trajectory import write_trajectory
 
 BODY_VEL = ("vx", "vy", "vz", "wx", "wy", "wz")
-WRENCH = ("Fx", "Fy", "Fz", "tx", "ty", "tz")
+WRENCH = WRENCH_AXES
 
 
 @dataclass

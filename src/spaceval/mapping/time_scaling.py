@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from spaceval.conventions import WRENCH_AXES
 from spaceval.errors import SpacevalError
 from spaceval.geometry.tightening import alpha_max, tightening_coefficients
 from spaceval.models.control_affine import ControlAffineModel
@@ -44,7 +45,7 @@ from spaceval.models.quaternion import (
     rotate_inverse,
 )
 
-AXES = ("Fx", "Fy", "Fz", "tx", "ty", "tz")
+AXES = WRENCH_AXES
 
 
 @dataclass(frozen=True)

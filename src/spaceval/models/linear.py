@@ -15,13 +15,14 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from spaceval.conventions import WRENCH_AXES
 from spaceval.models.backend import is_symbolic
 from spaceval.models.params import RigidBodyParams
 
 STATE_NAMES_3D = ("x", "y", "z", "roll", "pitch", "yaw", "vx", "vy", "vz", "wx", "wy", "wz")
-INPUT_NAMES_3D = ("Fx", "Fy", "Fz", "tx", "ty", "tz")
+INPUT_NAMES_3D = WRENCH_AXES
 STATE_NAMES_PLANAR = ("x", "y", "yaw", "vx", "vy", "wz")
-INPUT_NAMES_PLANAR = ("Fx", "Fy", "tz")
+INPUT_NAMES_PLANAR = tuple(WRENCH_AXES[i] for i in (0, 1, 5))
 
 
 class LinearPlanningModel:

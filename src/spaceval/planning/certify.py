@@ -35,8 +35,8 @@ from spaceval.models.rigid_body import SpaceRobotModel
 from spaceval.planning.planner import PlanResult, input_set, resolve_options
 from spaceval.platforms.loader import Platform, load_platform
 from spaceval.spec.formula import Formula, regions_used
-from spaceval.spec.robustness import Evaluator, Signal, wrap_angle
-from spaceval.validation.metrics import euler_branch_near
+from spaceval.conventions import euler_branch_near, wrap_angle
+from spaceval.spec.robustness import Evaluator, Signal
 
 RHO_TOL = 1e-6
 ALPHA_TOL = 1e-6

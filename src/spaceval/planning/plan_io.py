@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from spaceval.cli.output import to_json
+from spaceval.jsonio import to_json
 from spaceval.errors import SpacevalError
 from spaceval.mission.loader import Mission
 from spaceval.planning.planner import WRENCH_NAMES, PlanResult, StageInfo

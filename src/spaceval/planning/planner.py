@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import linprog
 
+from spaceval.conventions import WRENCH_AXES
 from spaceval.errors import SolverError, SpacevalError
 from spaceval.geometry import (
     alpha_max,
@@ -63,7 +64,7 @@ from spaceval.spec.formula import (
 )
 from spaceval.spec.robustness import Evaluator, Signal, critical
 
-WRENCH_NAMES = ("Fx", "Fy", "Fz", "tx", "ty", "tz")
+WRENCH_NAMES = WRENCH_AXES
 RHO_TOL = 1e-7  # [m or rad] slack on ρ* when fixing it in later lexicographic stages
 ALPHA_TOL = 1e-7  # slack on α* in the fuel stage
 POSITION_DIMS = ("x", "y", "z")

@@ -31,11 +31,12 @@ from pathlib import Path
 
 import numpy as np
 
+from spaceval.conventions import WRENCH_AXES
 from spaceval.errors import SpacevalError
 from spaceval.models.params import STANDARD_GRAVITY, HydroParams, OrbitParams, RigidBodyParams
 from spaceval.yamlio import Fields, YamlDoc, load_yaml, to_number
 
-WRENCH_LABELS: tuple[str, ...] = ("Fx", "Fy", "Fz", "tau_x", "tau_y", "tau_z")
+WRENCH_LABELS: tuple[str, ...] = WRENCH_AXES
 KINDS = ("space", "underwater")
 UNIT_TOL = 1e-6  # allowed | ||direction|| − 1 |
 

@@ -44,37 +44,15 @@ import numpy as np
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
+from spaceval.jsonio import to_json
 from spaceval.sim.runner import RunLog, Stream
 
 # --- NPZ ---------------------------------------------------------------------------------------------
 
 
-def _json_default(o: Any) -> Any:
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    if isinstance(o, np.bool_):
-        return bool(o)
-    if isinstance(o, tuple):
-        return list(o)
-    return str(o)
-
-
-def _finite(o: Any) -> Any:
-    """Replace NaN/inf by None (JSON has no NaN)."""
-    if isinstance(o, float):
-        return o if math.isfinite(o) else None
-    if isinstance(o, dict):
-        return {k: _finite(v) for k, v in o.items()}
-    if isinstance(o, list):
-        return [_finite(v) for v in o]
-    return o
-
-
 def meta_json(meta: dict[str, Any]) -> str:
-    """The run metadata as JSON text (NaN/inf as null)."""
-    return json.dumps(_finite(json.loads(json.dumps(meta, default=_json_default))))
+    """The run metadata as JSON text (:mod:`spaceval.jsonio`: NaN as null, ±∞ as "inf"/"-inf")."""
+    return to_json(meta, indent=None)
 
 
 def write_npz(log: RunLog, path: str | Path, compress: bool = False) -> Path:

@@ -1,9 +1,13 @@
 """Truth plants (simulated reality, deliberately different from the controllers' models) and the
 closed-loop runner.
 
-* :mod:`~spaceval.sim.config` – :class:`PlantConfig` (+ parts), :class:`RunRates`, YAML loading,
-  :func:`disturbance_plant_config` (sizes the disturbances from S·α·D̄)
-* :mod:`~spaceval.sim.plant` – the :class:`Plant` protocol, :class:`StepInfo`, shared actuator chain
+* :mod:`~spaceval.sim.config` – :class:`PlantConfig` (+ parts), :class:`RunRates`, each validated in
+  ``__post_init__``; one YAML parser driven by the dataclass fields
+* :mod:`~spaceval.sim.sizing` – the disturbance builders (external disturbance from S·α·D̄)
+* :mod:`~spaceval.sim.registry` – which plant simulates which platform: :func:`make_plant`,
+  :func:`disturbance_plant_config`, YAML ``plant:`` sections
+* :mod:`~spaceval.sim.plant` – the :class:`Plant`, :class:`Controller` and :class:`Estimator` protocols,
+  :class:`StepInfo`, shared actuator chain
 * :mod:`~spaceval.sim.atmos_floor` – ATMOS on its air-bearing floor
 * :mod:`~spaceval.sim.bluerov_water` – BlueROV2 Heavy in water
 * :mod:`~spaceval.sim.disturbances` – floor field, slow current, tether
@@ -13,7 +17,6 @@ closed-loop runner.
 
 from __future__ import annotations
 
-from spaceval.platforms.loader import Platform
 from spaceval.sim.atmos_floor import AtmosFloorPlant
 from spaceval.sim.bluerov_water import BlueRovWaterPlant
 from spaceval.sim.config import (
@@ -25,33 +28,36 @@ from spaceval.sim.config import (
     SensorConfig,
     TetherConfig,
     ThrusterConfig,
-    disturbance_plant_config,
-    load_plant_config,
-    plant_config_from_fields,
+    config_from_fields,
     run_rates_from_fields,
 )
-from spaceval.sim.plant import BasePlant, Plant, StepInfo
+from spaceval.sim.plant import BasePlant, Controller, Estimator, Plant, StepInfo
+from spaceval.sim.registry import (
+    PLANTS,
+    PlantEntry,
+    disturbance_plant_config,
+    load_plant_config,
+    make_plant,
+    plant_config_from_fields,
+    plant_kind,
+)
 from spaceval.sim.runner import RunLog, Stream, run
 from spaceval.sim.sensors import Measurement
 
-
-def make_plant(config: PlantConfig, platform: Platform | None = None) -> BasePlant:
-    """Build the truth plant a :class:`PlantConfig` describes (``platform`` overrides loading its file)."""
-    if config.kind == "atmos_floor":
-        return AtmosFloorPlant(config, platform)
-    return BlueRovWaterPlant(config, platform)
-
-
 __all__ = [
+    "PLANTS",
     "AtmosFloorPlant",
     "BasePlant",
     "BlueRovWaterPlant",
+    "Controller",
     "CurrentConfig",
+    "Estimator",
     "FloorFieldConfig",
     "Measurement",
     "MismatchConfig",
     "Plant",
     "PlantConfig",
+    "PlantEntry",
     "RunLog",
     "RunRates",
     "SensorConfig",
@@ -59,10 +65,12 @@ __all__ = [
     "StepInfo",
     "TetherConfig",
     "ThrusterConfig",
+    "config_from_fields",
     "disturbance_plant_config",
     "load_plant_config",
     "make_plant",
     "plant_config_from_fields",
+    "plant_kind",
     "run",
     "run_rates_from_fields",
 ]

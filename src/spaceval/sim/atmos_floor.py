@@ -41,10 +41,11 @@ class AtmosFloorPlant(BasePlant):
     """ATMOS on the floor; ``config.kind == "atmos_floor"`` (see the module docstring)."""
 
     name = "atmos_floor"
+    default_platform = "atmos"
 
     def __init__(self, config: PlantConfig, platform: Platform | None = None) -> None:
-        if config.kind != "atmos_floor":
-            config = replace(config, kind="atmos_floor")
+        if config.kind != "atmos_floor" or not config.platform:
+            config = replace(config, kind="atmos_floor", platform=config.platform or self.default_platform)
         platform = platform if platform is not None else load_platform(config.platform)
         mm = config.mismatch
         cg = np.asarray(mm.cg_offset_m, float)

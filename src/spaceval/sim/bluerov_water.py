@@ -124,10 +124,11 @@ class BlueRovWaterPlant(BasePlant):
     """BlueROV2 Heavy in water; ``config.kind == "bluerov_water"`` (see the module docstring)."""
 
     name = "bluerov_water"
+    default_platform = "bluerov2_heavy"
 
     def __init__(self, config: PlantConfig, platform: Platform | None = None) -> None:
-        if config.kind != "bluerov_water":
-            config = replace(config, kind="bluerov_water")
+        if config.kind != "bluerov_water" or not config.platform:
+            config = replace(config, kind="bluerov_water", platform=config.platform or self.default_platform)
         platform = platform if platform is not None else load_platform(config.platform)
         if platform.hydro is None:
             raise ValueError(f"platform {platform.name!r} has no hydrodynamic parameters")

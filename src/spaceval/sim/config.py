@@ -17,7 +17,14 @@ Everything random derives from one integer seed through :class:`numpy.random.See
 So a fixed ``environment_seed`` keeps one floor / one current for a set of noise realisations, and
 leaving it unset makes each run seed a new environment as well.
 
-YAML (every field optional except ``kind``; units as in the dataclasses)::
+Validation: every dataclass checks its own fields in ``__post_init__`` (raising :class:`SpacevalError` whose
+``where`` names the field), so a configuration built in Python and one read from YAML pass the same checks.
+:func:`config_from_fields` reads any of these dataclasses from a YAML mapping, driven by the dataclass's fields
+and their types; errors then name file, line and field. The disturbance sizing (``disturbance:`` below) and the
+plant registry live in :mod:`spaceval.sim.sizing` and :mod:`spaceval.sim.registry`.
+
+YAML (every field optional except ``kind``; units as in the dataclasses; a section overrides only the fields
+it names, of the defaults or of the sized configuration when ``disturbance:`` is given)::
 
     plant:
       kind: bluerov_water            # or atmos_floor
@@ -37,18 +44,40 @@ YAML (every field optional except ``kind``; units as in the dataclasses)::
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import types
+import typing
 from dataclasses import asdict, dataclass, field, replace
-from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from spaceval.errors import SpacevalError
-from spaceval.yamlio import Fields, load_yaml
-
-PLANT_KINDS = ("atmos_floor", "bluerov_water")
-DEFAULT_PLATFORM = {"atmos_floor": "atmos", "bluerov_water": "bluerov2_heavy"}
+from spaceval.yamlio import Fields, to_number
 
 Vec3 = tuple[float, float, float]
+C = TypeVar("C")
+
+
+def _require(ok: bool, name: str, message: str) -> None:
+    if not ok:
+        raise SpacevalError(message, where=name)
+
+
+def _positive(obj: Any, *names: str) -> None:
+    for n in names:
+        v = getattr(obj, n)
+        _require(v > 0, n, f"must be positive, got {v:g}")
+
+
+def _nonneg(obj: Any, *names: str) -> None:
+    for n in names:
+        v = getattr(obj, n)
+        _require(v >= 0, n, f"must be non-negative, got {v:g}")
+
+
+def _finite_vector(obj: Any, name: str, n: int) -> None:
+    v = getattr(obj, name)
+    _require(len(v) == n and all(math.isfinite(float(x)) for x in v), name, f"expected {n} finite numbers, got {v}")
 
 
 @dataclass(frozen=True)
@@ -70,6 +99,12 @@ class MismatchConfig:
     cg_offset_m: Vec3 = (0.0, 0.0, 0.0)
     cb_offset_m: Vec3 = (0.0, 0.0, 0.0)
 
+    def __post_init__(self) -> None:
+        _positive(self, "mass_scale", "inertia_scale", "added_mass_scale", "linear_damping_scale",
+                  "quadratic_damping_scale", "buoyancy_scale")
+        _finite_vector(self, "cg_offset_m", 3)
+        _finite_vector(self, "cb_offset_m", 3)
+
     @property
     def is_nominal(self) -> bool:
         """True if the plant parameters equal the nominal ones exactly."""
@@ -87,6 +122,9 @@ class ThrusterConfig:
 
     lag_tau_s: float = 0.0
     gain_std: float = 0.0
+
+    def __post_init__(self) -> None:
+        _nonneg(self, "lag_tau_s", "gain_std")
 
 
 @dataclass(frozen=True)
@@ -107,6 +145,10 @@ class SensorConfig:
     velocity_window_s: float = 0.04
     lowpass_tau_s: float = 0.05
 
+    def __post_init__(self) -> None:
+        _positive(self, "rate_hz")
+        _nonneg(self, "position_std_m", "attitude_std_rad", "velocity_window_s", "lowpass_tau_s")
+
 
 @dataclass(frozen=True)
 class FloorFieldConfig:
@@ -125,6 +167,14 @@ class FloorFieldConfig:
     extent_m: tuple[tuple[float, float], tuple[float, float]] = ((0.0, 5.0), (-1.0, 1.0))
     tilt_fraction: float = 0.0
 
+    def __post_init__(self) -> None:
+        _nonneg(self, "peak_force_n", "tilt_fraction")
+        _positive(self, "length_scale_m")
+        _require(self.n_bumps >= 1, "n_bumps", f"must be at least 1, got {self.n_bumps}")
+        ext = self.extent_m
+        _require(len(ext) == 2 and all(len(e) == 2 and e[0] < e[1] for e in ext), "extent_m",
+                 f"expected [[x_min, x_max], [y_min, y_max]] with min < max, got {ext}")
+
 
 @dataclass(frozen=True)
 class CurrentConfig:
@@ -139,6 +189,13 @@ class CurrentConfig:
     variation: float = 0.0
     n_modes: int = 3
     periods_s: tuple[float, float] = (30.0, 120.0)
+
+    def __post_init__(self) -> None:
+        _finite_vector(self, "velocity_w", 3)
+        _nonneg(self, "variation")
+        _require(self.n_modes >= 1, "n_modes", f"must be at least 1, got {self.n_modes}")
+        lo, hi = self.periods_s
+        _require(0 < lo <= hi, "periods_s", f"expected [low, high] with 0 < low <= high, got [{lo:g}, {hi:g}]")
 
 
 @dataclass(frozen=True)
@@ -159,10 +216,20 @@ class TetherConfig:
     pull_n_per_m: float = 0.3
     slack_m: float = 3.0
 
+    def __post_init__(self) -> None:
+        _finite_vector(self, "anchor_w", 3)
+        _finite_vector(self, "attach_b", 3)
+        _nonneg(self, "drag_coeff", "pull_n_per_m", "slack_m")
+
 
 @dataclass(frozen=True)
 class PlantConfig:
-    """Everything a plant needs; build it with :func:`make_plant`. Plain data, picklable."""
+    """Everything a plant needs; build it with :func:`~spaceval.sim.registry.make_plant`. Plain data, picklable.
+
+    ``kind`` names the truth plant (a key of :data:`spaceval.sim.registry.PLANTS`' entries, e.g.
+    ``atmos_floor``); ``platform`` the platform file (shipped name or path; empty: the kind's default,
+    filled in by the registry).
+    """
 
     kind: str
     platform: str = ""
@@ -178,17 +245,13 @@ class PlantConfig:
     notes: tuple[tuple[str, Any], ...] = ()  # provenance, e.g. (("disturbance_scale", 1.0), ("alpha", 1.31))
 
     def __post_init__(self) -> None:
-        if self.kind not in PLANT_KINDS:
-            raise SpacevalError(f"unknown plant kind '{self.kind}' (expected one of: {', '.join(PLANT_KINDS)})")
-        if not self.platform:
-            object.__setattr__(self, "platform", DEFAULT_PLATFORM[self.kind])
-        if not self.sim_rate_hz >= 100.0:
-            raise SpacevalError(f"sim_rate_hz must be at least 100 Hz, got {self.sim_rate_hz:g}")
-        if self.sensor.enabled and not _is_multiple(self.sim_rate_hz, self.sensor.rate_hz):
-            raise SpacevalError(
-                f"sensor rate {self.sensor.rate_hz:g} Hz must divide the simulation rate {self.sim_rate_hz:g} Hz")
-        if self.thrusters.lag_tau_s < 0 or self.thrusters.gain_std < 0:
-            raise SpacevalError("thruster lag_tau_s and gain_std must be non-negative")
+        _require(isinstance(self.kind, str) and bool(self.kind.strip()), "kind",
+                 f"expected the name of a plant kind, got {self.kind!r}")
+        _require(self.sim_rate_hz >= 100.0, "sim_rate_hz", f"must be at least 100 Hz, got {self.sim_rate_hz:g}")
+        _require(isinstance(self.seed, int) and not isinstance(self.seed, bool), "seed",
+                 f"expected an integer, got {self.seed!r}")
+        _require(not self.sensor.enabled or _is_multiple(self.sim_rate_hz, self.sensor.rate_hz), "sensor",
+                 f"sensor rate {self.sensor.rate_hz:g} Hz must divide the simulation rate {self.sim_rate_hz:g} Hz")
 
     @property
     def dt(self) -> float:
@@ -220,18 +283,15 @@ class RunRates:
     log_hz: float | None = None
 
     def __post_init__(self) -> None:
-        if not self.sim_hz >= 100.0:
-            raise SpacevalError(f"simulation rate must be at least 100 Hz, got {self.sim_hz:g}")
+        _require(self.sim_hz >= 100.0, "sim_hz", f"simulation rate must be at least 100 Hz, got {self.sim_hz:g}")
         for name in ("control_hz", "estimator_hz", "log_hz"):
             r = getattr(self, name)
             if r is None:
                 continue
-            if not r > 0:
-                raise SpacevalError(f"rate {name} must be positive, got {r:g}")
-            if not _is_multiple(self.sim_hz, r):
-                raise SpacevalError(
-                    f"rate {name} = {r:g} Hz must divide the simulation rate {self.sim_hz:g} Hz "
-                    f"(sim_hz / {name} = {self.sim_hz / r:g} is not an integer)")
+            _require(r > 0, name, f"rate {name} must be positive, got {r:g}")
+            _require(_is_multiple(self.sim_hz, r), name,
+                     f"rate {name} = {r:g} Hz must divide the simulation rate {self.sim_hz:g} Hz "
+                     f"(sim_hz / {name} = {self.sim_hz / r:g} is not an integer)")
 
     def divisor(self, rate: float | None) -> int:
         """Simulation ticks per period of ``rate`` (``None``: 1)."""
@@ -251,293 +311,78 @@ def _is_multiple(big: float, small: float) -> bool:
     return abs(ratio - round(ratio)) <= 1e-9 * max(1.0, ratio) and round(ratio) >= 1
 
 
-# --- YAML ------------------------------------------------------------------------------------------
+# --- YAML: one parser for every configuration dataclass, driven by its fields --------------------------------
+
+#: Fields that are not read from YAML (provenance, set by the builders).
+_NOT_FROM_YAML = {"notes"}
 
 
-def _vec3(f: Fields, key: str, default: Vec3) -> Vec3:
-    v = f.vector(key, 3, list(default))
-    return (float(v[0]), float(v[1]), float(v[2]))
-
-
-def _pair(f: Fields, key: str, default: tuple[float, float]) -> tuple[float, float]:
-    v = f.vector(key, 2, list(default))
-    if v[0] > v[1]:
-        raise f.error(key, f"expected [low, high] with low <= high, got {v}")
-    return (float(v[0]), float(v[1]))
-
-
-def _int(f: Fields, key: str, default: int | None, minimum: int | None = None) -> int | None:
-    raw = f.raw(key, default)
-    if raw is default:
-        return default
-    if isinstance(raw, bool) or not isinstance(raw, int):
-        raise f.error(key, f"expected an integer, got {raw!r}")
-    if minimum is not None and raw < minimum:
-        raise f.error(key, f"must be at least {minimum}, got {raw}")
-    return int(raw)
-
-
-def _mismatch(f: Fields) -> MismatchConfig:
-    d = MismatchConfig()
-    f.reject_unknown(set(d.__dataclass_fields__))
-    kw: dict[str, Any] = {}
-    for k in ("mass_scale", "inertia_scale", "added_mass_scale", "linear_damping_scale",
-              "quadratic_damping_scale", "buoyancy_scale"):
-        kw[k] = f.number(k, getattr(d, k), positive=True)
-    kw["cg_offset_m"] = _vec3(f, "cg_offset_m", d.cg_offset_m)
-    kw["cb_offset_m"] = _vec3(f, "cb_offset_m", d.cb_offset_m)
-    return MismatchConfig(**kw)
-
-
-def _thrusters(f: Fields) -> ThrusterConfig:
-    d = ThrusterConfig()
-    f.reject_unknown(set(d.__dataclass_fields__))
-    return ThrusterConfig(lag_tau_s=f.number("lag_tau_s", d.lag_tau_s, nonneg=True),
-                          gain_std=f.number("gain_std", d.gain_std, nonneg=True))
-
-
-def _sensor(f: Fields) -> SensorConfig:
-    d = SensorConfig()
-    f.reject_unknown(set(d.__dataclass_fields__))
-    return SensorConfig(
-        enabled=f.boolean("enabled", d.enabled),
-        rate_hz=f.number("rate_hz", d.rate_hz, positive=True),
-        position_std_m=f.number("position_std_m", d.position_std_m, nonneg=True),
-        attitude_std_rad=f.number("attitude_std_rad", d.attitude_std_rad, nonneg=True),
-        velocity_window_s=f.number("velocity_window_s", d.velocity_window_s, nonneg=True),
-        lowpass_tau_s=f.number("lowpass_tau_s", d.lowpass_tau_s, nonneg=True),
-    )
-
-
-def _floor(f: Fields) -> FloorFieldConfig:
-    d = FloorFieldConfig()
-    f.reject_unknown(set(d.__dataclass_fields__))
-    ext = d.extent_m
-    if f.has("extent_m"):
-        raw = f.raw("extent_m")
-        if not (isinstance(raw, list) and len(raw) == 2):
-            raise f.error("extent_m", "expected [[x_min, x_max], [y_min, y_max]]")
-        ext = (_pair_list(f, raw, 0), _pair_list(f, raw, 1))
-    return FloorFieldConfig(
-        peak_force_n=f.number("peak_force_n", d.peak_force_n, nonneg=True),
-        n_bumps=_int(f, "n_bumps", d.n_bumps, minimum=1),
-        length_scale_m=f.number("length_scale_m", d.length_scale_m, positive=True),
-        extent_m=ext,
-        tilt_fraction=f.number("tilt_fraction", d.tilt_fraction, nonneg=True),
-    )
-
-
-def _pair_list(f: Fields, raw: list, i: int) -> tuple[float, float]:
-    item = raw[i]
-    if not (isinstance(item, list) and len(item) == 2):
-        raise f.error(("extent_m", i), "expected [low, high]")
-    try:
-        lo, hi = float(item[0]), float(item[1])
-    except (TypeError, ValueError):
-        raise f.error(("extent_m", i), "expected two numbers") from None
-    if lo >= hi:
-        raise f.error(("extent_m", i), f"expected low < high, got [{lo:g}, {hi:g}]")
-    return (lo, hi)
-
-
-def _current(f: Fields) -> CurrentConfig:
-    d = CurrentConfig()
-    f.reject_unknown(set(d.__dataclass_fields__))
-    return CurrentConfig(
-        velocity_w=_vec3(f, "velocity_w", d.velocity_w),
-        variation=f.number("variation", d.variation, nonneg=True),
-        n_modes=_int(f, "n_modes", d.n_modes, minimum=1),
-        periods_s=_pair(f, "periods_s", d.periods_s),
-    )
-
-
-def _tether(f: Fields) -> TetherConfig:
-    d = TetherConfig()
-    f.reject_unknown(set(d.__dataclass_fields__))
-    return TetherConfig(
-        enabled=f.boolean("enabled", True),
-        anchor_w=_vec3(f, "anchor_w", d.anchor_w),
-        attach_b=_vec3(f, "attach_b", d.attach_b),
-        drag_coeff=f.number("drag_coeff", d.drag_coeff, nonneg=True),
-        pull_n_per_m=f.number("pull_n_per_m", d.pull_n_per_m, nonneg=True),
-        slack_m=f.number("slack_m", d.slack_m, nonneg=True),
-    )
-
-
-def plant_config_from_fields(f: Fields) -> PlantConfig:
-    """Validate a ``plant:`` mapping (see the module docstring); errors name file, line and field.
-
-    With ``disturbance: {scale: S, alpha: α}`` the floor peak / current speed are sized by
-    :func:`disturbance_plant_config` and the explicit sections override the rest.
+def config_from_fields(cls: type[C], f: Fields, base: C | None = None, skip: set[str] | frozenset = frozenset()
+                       ) -> C:
+    """Read the dataclass ``cls`` from the YAML mapping ``f``: every field is optional, typed by its annotation
+    (numbers, integers, booleans, strings, fixed-length lists, optional values, nested configuration sections);
+    fields not given keep the value of ``base`` (default: the dataclass defaults). The dataclass's own checks
+    (``__post_init__``) then run; every error names file, line and field. ``skip``: fields read by the caller.
     """
-    f.reject_unknown({"kind", "platform", "sim_rate_hz", "seed", "environment_seed", "disturbance",
-                      "mismatch", "thrusters", "sensor", "floor", "current", "tether"})
-    kind = f.string("kind")
-    if kind not in PLANT_KINDS:
-        raise f.error("kind", f"unknown plant kind '{kind}' (expected one of: {', '.join(PLANT_KINDS)})")
-    platform = f.string("platform", DEFAULT_PLATFORM[kind])
-    seed = _int(f, "seed", 0)
-    env_seed = _int(f, "environment_seed", None)
-    rate = f.number("sim_rate_hz", 100.0, positive=True)
-    if rate < 100.0:
-        raise f.error("sim_rate_hz", f"must be at least 100 Hz, got {rate:g}")
-    if f.has("disturbance"):
-        ds = f.sub("disturbance")
-        ds.reject_unknown({"scale", "alpha"})
-        try:
-            base = disturbance_plant_config(platform, alpha=ds.number("alpha", positive=True),
-                                            scale=ds.number("scale", 1.0, nonneg=True), seed=seed, kind=kind)
-        except SpacevalError as exc:
-            raise f.error("disturbance", exc.message) from None
-    else:
-        base = PlantConfig(kind=kind, platform=platform)
-    kw: dict[str, Any] = {"sim_rate_hz": rate, "seed": seed, "environment_seed": env_seed}
-    parsers = {"mismatch": _mismatch, "thrusters": _thrusters, "sensor": _sensor, "floor": _floor,
-               "current": _current, "tether": _tether}
-    for key, parse in parsers.items():
-        if f.has(key):
-            kw[key] = parse(f.sub(key))
+    hints = typing.get_type_hints(cls)
+    names = {fl.name for fl in dataclasses.fields(cls)} - _NOT_FROM_YAML
+    f.reject_unknown(names)
+    kw: dict[str, Any] = {}
+    for name in sorted(names - set(skip)):
+        if name in f.node:
+            sub_base = getattr(base, name) if base is not None else None
+            kw[name] = _value(f, name, hints[name], sub_base)
     try:
-        return replace(base, **kw)
+        return replace(base, **kw) if base is not None else cls(**kw)
     except SpacevalError as exc:
-        raise f.error((), exc.message) from None
+        key = exc.where if exc.where in f.node else ()
+        raise f.error(key, exc.message) from None
+
+
+def _value(f: Fields, key: str | int, tp: Any, base: Any = None, raw: Any = None, path: tuple = ()) -> Any:
+    """One value of type ``tp`` at ``key`` of ``f`` (``raw``/``path``: an element inside a list)."""
+    where = (key, *path)
+    if raw is None and not path:
+        raw = f.node.get(key)
+    origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if origin in (typing.Union, types.UnionType):
+        if raw is None:
+            if type(None) in args:
+                return None
+            raise f.error(where, "missing value")
+        tp = next(a for a in args if a is not type(None))
+        origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if raw is None:
+        raise f.error(where, "missing value (write the field out or leave it away)")
+    if dataclasses.is_dataclass(tp):
+        if path or not isinstance(raw, dict):
+            raise f.error(where, "expected a mapping")
+        return config_from_fields(tp, f.sub(str(key)), base)
+    if tp is bool:
+        if not isinstance(raw, bool):
+            raise f.error(where, f"expected true or false, got {raw!r}")
+        return raw
+    if tp is int:
+        if isinstance(raw, bool) or not isinstance(raw, int):
+            raise f.error(where, f"expected an integer, got {raw!r}")
+        return int(raw)
+    if tp is float:
+        try:
+            return to_number(raw)
+        except ValueError as exc:
+            raise f.error(where, str(exc)) from None
+    if tp is str:
+        if not isinstance(raw, str) or not raw.strip():
+            raise f.error(where, f"expected a non-empty string, got {raw!r}")
+        return raw
+    if origin is tuple:
+        if not isinstance(raw, list) or len(raw) != len(args):
+            raise f.error(where, f"expected a list of {len(args)} values, got {raw!r}")
+        return tuple(_value(f, key, a, None, r, (*path, i)) for i, (a, r) in enumerate(zip(args, raw, strict=True)))
+    raise f.error(where, f"cannot be set from YAML ({tp})")  # pragma: no cover - a new field type
 
 
 def run_rates_from_fields(f: Fields) -> RunRates:
     """Validate a ``rates:`` mapping into :class:`RunRates`."""
-    f.reject_unknown({"sim_hz", "control_hz", "estimator_hz", "log_hz"})
-    d = RunRates()
-    log = f.number("log_hz", None, positive=True) if f.has("log_hz") else None
-    try:
-        return RunRates(sim_hz=f.number("sim_hz", d.sim_hz, positive=True),
-                        control_hz=f.number("control_hz", d.control_hz, positive=True),
-                        estimator_hz=f.number("estimator_hz", d.estimator_hz, positive=True), log_hz=log)
-    except SpacevalError as exc:
-        raise f.error((), exc.message) from None
+    return config_from_fields(RunRates, f)
 
-
-def load_plant_config(path: str | Path, key: str | None = "plant") -> PlantConfig:
-    """Read a plant configuration from a YAML file (under ``key``; ``None``: the whole document)."""
-    doc = load_yaml(path)
-    f = Fields(doc)
-    return plant_config_from_fields(f.sub(key) if key else f)
-
-
-
-# --- builders: disturbance magnitudes from S·α·D̄ ----------------------------------------------------
-
-#: Default plant/model mismatch of the ATMOS plant: full tanks (17.8 kg vs the planner's 16.8 kg),
-#: inertia +5 %; valves with a 10 ms lag and 3 % thrust spread.
-ATMOS_MISMATCH = MismatchConfig(mass_scale=17.8 / 16.8, inertia_scale=1.05)
-ATMOS_THRUSTERS = ThrusterConfig(lag_tau_s=0.01, gain_std=0.03)
-#: Default mismatch of the BlueROV2 plant (brief / paper §VII: CB/CG mismatch drives τ_y): CB 5 mm
-#: forward, damping ×1.2, added mass ×0.9, mass +2 %; T200 spin-up lag 50 ms, 2 % thrust spread.
-BLUEROV_MISMATCH = MismatchConfig(mass_scale=1.02, added_mass_scale=0.9, linear_damping_scale=1.2,
-                                  quadratic_damping_scale=1.2, cb_offset_m=(0.005, 0.0, 0.0))
-BLUEROV_THRUSTERS = ThrusterConfig(lag_tau_s=0.05, gain_std=0.02)
-
-
-def plant_kind(platform: Any) -> str:
-    """The truth plant that simulates ``platform``; raises :class:`SpacevalError` if there is none."""
-    return _kind_of(platform)
-
-
-def _kind_of(platform: Any) -> str:
-    if platform.hydro is not None:
-        return "bluerov_water"
-    if platform.planar:
-        return "atmos_floor"
-    raise SpacevalError(f"no truth plant for platform '{platform.name}' yet: a 3-D space platform needs the "
-                        "Basilisk CubeSat plant, which is not implemented (run the underwater side alone with "
-                        "--no-space-run)")
-
-
-def box_extent_along(d_bar: Any, direction: Any) -> float:
-    """Largest s with ``s·e`` inside the box ``[−D̄, D̄]`` (e a unit vector; D̄ per axis) [same unit as D̄]."""
-    import numpy as np
-
-    e = np.asarray(direction, float)
-    e = e / np.linalg.norm(e)
-    b = np.asarray(d_bar, float)
-    nz = np.abs(e) > 1e-12
-    return float(np.min(b[nz] / np.abs(e[nz])))
-
-
-def disturbance_plant_config(
-    platform: Any,
-    alpha: float,
-    d_bar: Any = None,
-    scale: float = 1.0,
-    seed: int = 0,
-    kind: str | None = None,
-    *,
-    current_direction_w: Vec3 = (1.0, 0.0, 0.0),
-    heading_rad: float = 0.0,
-    variation: float = 0.1,
-    mismatch: MismatchConfig | None = None,
-    thrusters: ThrusterConfig | None = None,
-    sensor: SensorConfig | None = None,
-    tether: TetherConfig | None = None,
-    sim_rate_hz: float = 100.0,
-    environment_seed: int | None = None,
-) -> PlantConfig:
-    """A plant configuration whose *external* disturbance peaks at ``S·α·D̄`` (``S = scale``).
-
-    * ATMOS (planar space platform): the floor field's peak force ``max |F|`` over the floor equals
-      ``S·α·min(D̄_Fx, D̄_Fy)`` [N] (a horizontal vector of that length fits the box in every direction).
-    * BlueROV2 (underwater platform): a current along ``current_direction_w`` (horizontal, world) whose
-      *peak* speed ``s*`` gives, on the plant's (mismatched) damping, a steady drag on the vehicle at rest
-      with heading ``heading_rad`` equal to ``S·α·D̄_along`` along the current, with ``D̄_along`` the extent
-      of the force box along that direction (``D̄_Fx`` for a current along x). The damping balance is solved
-      for ``s*`` (:func:`~spaceval.sim.disturbances.current_speed_for_drag`); the mean current is
-      ``s*/(1 + variation)`` and the slow variation stays within ``s*``.
-
-    Model mismatch, actuator errors, tether and sensor noise come *on top* (defaults: :data:`ATMOS_MISMATCH`
-    … :data:`BLUEROV_THRUSTERS`; the tether is on by default for the BlueROV): the EKFs see all of it,
-    which is what a real validation run faces. ``d_bar`` defaults to the platform's D̄ (6,).
-    """
-    import numpy as np
-
-    from spaceval.platforms.loader import Platform, load_platform
-
-    p = platform if isinstance(platform, Platform) else load_platform(platform)
-    pname = platform if isinstance(platform, str) else (p.file or p.name)
-    kind = kind or _kind_of(p)
-    if kind not in PLANT_KINDS:
-        raise SpacevalError(f"unknown plant kind '{kind}'")
-    if not alpha > 0 or scale < 0:
-        raise SpacevalError(f"need alpha > 0 and scale >= 0, got alpha={alpha:g}, scale={scale:g}")
-    D = np.asarray(p.D_bar if d_bar is None else d_bar, float).reshape(6)
-    notes: list[tuple[str, Any]] = [("disturbance_scale", float(scale)), ("alpha", float(alpha)),
-                                    ("d_bar", tuple(float(v) for v in D))]
-    common = {"kind": kind, "platform": str(pname), "sim_rate_hz": sim_rate_hz, "seed": int(seed),
-              "environment_seed": environment_seed}
-    if kind == "atmos_floor":
-        peak = scale * alpha * float(min(D[0], D[1]))
-        notes.append(("floor_peak_force_n", peak))
-        return PlantConfig(
-            **common, mismatch=mismatch or ATMOS_MISMATCH, thrusters=thrusters or ATMOS_THRUSTERS,
-            sensor=sensor or SensorConfig(), floor=FloorFieldConfig(peak_force_n=peak),
-            tether=tether or TetherConfig(enabled=False), notes=tuple(notes))
-    from spaceval.sim.bluerov_water import true_params
-    from spaceval.sim.disturbances import current_speed_for_drag
-
-    if p.hydro is None:
-        raise SpacevalError(f"platform '{p.name}' has no hydrodynamic block (not an underwater platform)")
-    mm = mismatch or BLUEROV_MISMATCH
-    _, hydro = true_params(p.rigid_body, p.hydro, mm)
-    e_w = np.asarray(current_direction_w, float)
-    if abs(e_w[2]) > 1e-12 or np.linalg.norm(e_w) == 0:
-        raise SpacevalError("current_direction_w must be a non-zero horizontal vector")
-    e_w = e_w / np.linalg.norm(e_w)
-    target = scale * alpha * box_extent_along(D[:3], e_w)
-    c, s = np.cos(heading_rad), np.sin(heading_rad)
-    e_b = np.array([c * e_w[0] + s * e_w[1], -s * e_w[0] + c * e_w[1], 0.0])  # R_z(ψ)ᵀ e_W
-    s_peak = current_speed_for_drag(hydro, target, e_b)
-    mean = s_peak / (1.0 + variation)
-    notes += [("current_target_drag_n", target), ("current_peak_speed_mps", s_peak),
-              ("current_mean_speed_mps", mean), ("current_heading_rad", float(heading_rad))]
-    cur = CurrentConfig(velocity_w=tuple(float(v) for v in mean * e_w), variation=float(variation))
-    return PlantConfig(
-        **common, mismatch=mm, thrusters=thrusters or BLUEROV_THRUSTERS, sensor=sensor or SensorConfig(),
-        current=cur, tether=tether or TetherConfig(enabled=True), notes=tuple(notes))

@@ -91,6 +91,52 @@ class Plant(Protocol):
     def measure(self) -> Measurement: ...
 
 
+class ControlStep(Protocol):
+    """What a controller returns per step: the applied body wrench ``u`` (6,) [N, N·m]; optionally
+    ``u_space`` (6,), ``status``, ``solve_time_s``, ``iterations``, ``fallback`` (the runner logs them and fills
+    missing ones with ``u``, ``""``, NaN, −1, False). :class:`~spaceval.control.nmpc.ControlOutput` is one."""
+
+    u: np.ndarray
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """What the closed-loop runner needs from a controller (the NMPCs implement it).
+
+    ``step(t, x, d_hat)``: the measured 13-state ``x`` and the fed disturbance estimate ``d_hat`` (6,) at time
+    ``t`` [s] -> a :class:`ControlStep`; ``reset()``: forget everything from a previous run.
+    """
+
+    def step(self, t: float, x: np.ndarray, d_hat: np.ndarray) -> ControlStep: ...
+
+    def reset(self) -> None: ...
+
+
+class EstimateStep(Protocol):
+    """What an estimator returns per update: filter state ``x``, covariance ``P``, the disturbance estimate
+    ``d_hat`` (6,) with covariance ``d_cov`` (6×6) and ``nis`` (NaN after a pure prediction).
+    :class:`~spaceval.control.ekf.Estimate` is one."""
+
+    x: np.ndarray
+    P: np.ndarray
+    d_hat: np.ndarray
+    d_cov: np.ndarray
+    nis: float
+
+
+@runtime_checkable
+class Estimator(Protocol):
+    """What the closed-loop runner needs from a disturbance estimator (the EKFs implement it).
+
+    ``update(t, z, u, q)``: the measured twist ``z`` (6,), the wrench ``u`` (6,) held over the interval ending
+    at ``t`` and the measured attitude ``q`` (4,) -> an :class:`EstimateStep`; ``reset()``: back to the prior.
+    """
+
+    def update(self, t: float, z: np.ndarray, u: np.ndarray, q: np.ndarray) -> EstimateStep: ...
+
+    def reset(self) -> None: ...
+
+
 def steps_in(duration: float, dt: float) -> int:
     """Number of whole steps of ``dt`` in ``duration`` [s]; :class:`SpacevalError` if not a whole number."""
     n = duration / dt

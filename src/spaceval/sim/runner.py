@@ -34,7 +34,7 @@ import numpy as np
 
 from spaceval.errors import SpacevalError
 from spaceval.sim.config import RunRates
-from spaceval.sim.plant import Plant, steps_in
+from spaceval.sim.plant import Controller, Estimator, Plant, steps_in
 
 ProgressFn = Callable[[float, float], None]
 
@@ -147,8 +147,8 @@ def _as_vector(value: Any) -> np.ndarray:
 
 def run(
     plant: Plant,
-    controller: Any,
-    estimators: Mapping[str, Any] | None = None,
+    controller: Controller,
+    estimators: Mapping[str, Estimator] | None = None,
     duration: float = 10.0,
     rates: RunRates | None = None,
     x0: np.ndarray | None = None,
@@ -169,11 +169,12 @@ def run(
     plant:
         A :class:`~spaceval.sim.plant.Plant` (reset here with ``x0`` and ``seed``).
     controller:
-        ``step(t, x (13,), d_hat (6,)) -> ControlOutput`` (fields ``u``, ``u_space``, ``status``,
-        ``solve_time_s``, ``iterations``, ``fallback``); ``reset()`` is called if present.
+        A :class:`~spaceval.sim.plant.Controller`: ``step(t, x (13,), d_hat (6,))`` returning the wrench ``u``
+        (and ``u_space``, ``status``, ``solve_time_s``, ``iterations``, ``fallback`` if it has them);
+        ``reset()`` is called first.
     estimators:
-        ``{name: EKF}`` with ``update(t, z (6,), u (6,), q (4,)) -> Estimate`` (fields ``x``, ``P``, ``d_hat``,
-        ``d_cov``, ``nis``); ``reset()`` is called if present.
+        ``{name: Estimator}`` (:class:`~spaceval.sim.plant.Estimator`): ``update(t, z (6,), u (6,), q (4,))``
+        returning ``x``, ``P``, ``d_hat``, ``d_cov``, ``nis``; ``reset()`` is called first.
     rates:
         :class:`~spaceval.sim.config.RunRates`; ``sim_hz`` must match the plant.
     x0:
@@ -220,15 +221,20 @@ def run(
         x0 = np.zeros(13)
         x0[3] = 1.0
     x0 = np.asarray(x0, dtype=float).reshape(13)
+    for name, obj in (("controller", controller), *((f"estimator '{n}'", e) for n, e in estimators.items())):
+        proto = Controller if name == "controller" else Estimator
+        if not isinstance(obj, proto):
+            raise SpacevalError(f"the {name} ({type(obj).__name__}) does not implement the {proto.__name__} "
+                                f"protocol (spaceval.sim.plant): it needs "
+                                f"{'step()' if proto is Controller else 'update()'} and reset()")
     sample_ref = _reference_sampler(controller, reference)
 
     # --- reset --------------------------------------------------------------------------------------
     wall0 = time.perf_counter()
     plant.reset(x0, seed)
-    for obj in (controller, *estimators.values()):
-        reset = getattr(obj, "reset", None)
-        if callable(reset):
-            reset()
+    controller.reset()
+    for est in estimators.values():
+        est.reset()
     m = plant.n_thrusters
     rec_p = _Recorder(N // kl + 1, rates.sim_hz / kl)
     rec_c = _Recorder((N - 1) // kc + 1, rates.sim_hz / kc)

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from spaceval.conventions import wrap_angle  # noqa: F401  (re-exported: spec.robustness.wrap_angle)
 from spaceval.errors import SpacevalError
 from spaceval.spec.formula import (
     Always,
@@ -169,12 +170,6 @@ def _until(r1: np.ndarray, r2: np.ndarray, t: np.ndarray, iv: Interval) -> np.nd
 
 
 # --- evaluation ---------------------------------------------------------------------------------------
-
-
-def wrap_angle(a: np.ndarray) -> np.ndarray:
-    """Angle(s) [rad] mapped to (-π, π]."""
-    w = np.mod(a + np.pi, 2 * np.pi) - np.pi
-    return np.where(w == -np.pi, np.pi, w)
 
 
 def region_margins(region: Region, signal: Signal) -> np.ndarray:

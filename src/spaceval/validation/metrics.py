@@ -24,30 +24,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from spaceval.conventions import WRENCH_AXES as AXES
+from spaceval.conventions import euler_branch_near, wrap_angle  # noqa: F401  (re-exported)
 from spaceval.spec.formula import ANGLE_DIMS
-from spaceval.spec.robustness import wrap_angle
-
-AXES = ("Fx", "Fy", "Fz", "tx", "ty", "tz")
-
-
-
-
-def euler_branch_near(rpy: np.ndarray, rpy_ref: np.ndarray) -> np.ndarray:
-    """The ZYX Euler angles of the same attitudes as ``rpy`` (n, 3), in the branch nearest ``rpy_ref``.
-
-    ``(r, p, y)`` and ``(r + π, π − p, y + π)`` are the same rotation; :func:`quat_to_euler` returns pitch in
-    [−π/2, π/2], but a plan may put pitch beyond ±π/2 (the 3-D mission's top view is at pitch π/2). Comparing an
-    executed attitude with the plan's Euler angles in the wrong branch would read a flip of π in roll and yaw.
-    Each row is returned in the branch whose wrapped L∞ distance to the reference row is smaller, with every
-    angle moved to within π of the reference (so differences and region margins are taken on the circle).
-    """
-    rpy = np.asarray(rpy, float)
-    ref = np.asarray(rpy_ref, float)
-    alt = np.column_stack([rpy[:, 0] + np.pi, np.pi - rpy[:, 1], rpy[:, 2] + np.pi])
-    d1 = np.abs(wrap_angle(rpy - ref)).max(axis=1)
-    d2 = np.abs(wrap_angle(alt - ref)).max(axis=1)
-    best = np.where((d2 < d1)[:, None], alt, rpy)
-    return ref + wrap_angle(best - ref)
 
 
 def interpolate_plan(t_plan: np.ndarray, values: np.ndarray, t: np.ndarray, angle: bool) -> np.ndarray:
