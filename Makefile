@@ -1,6 +1,7 @@
 # Two commands set up everything on a fresh machine:
 #   make demo   creates .venv (if missing), installs spaceval with its test extras, runs the main job
-#   make test   creates .venv (if missing), installs spaceval with its test extras, runs the tests
+#   make test   creates .venv (if missing), installs spaceval with its test extras, runs ruff, the layers
+#               contract (import-linter) and the tests
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
@@ -19,6 +20,7 @@ $(STAMP): $(BIN)/python pyproject.toml
 
 test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/lint-imports
 	$(BIN)/python -m pytest -q
 
 demo: $(STAMP)
@@ -29,6 +31,7 @@ bench: $(STAMP)
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/lint-imports
 
 clean:
 	rm -rf $(VENV) $(OUT) build src/*.egg-info

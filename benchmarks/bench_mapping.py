@@ -19,8 +19,8 @@ def main() -> None:
     for name in ("planar", "inspection3d"):
         m = load_mission(ROOT / "missions" / f"{name}.yaml")
         r = plan(m)
-        t = median_time(lambda m=m, r=r: map_plan(m, r.pose(), r.velocity(), r.dt, r.alpha, r.rho), repeat=7)
-        mp = map_plan(m, r.pose(), r.velocity(), r.dt, r.alpha, r.rho)
+        t = median_time(lambda m=m, r=r: map_plan(m, r), repeat=7)
+        mp = map_plan(m, r)
         rows.append((name, f"{t * 1e3:.1f} ms median (goal <= 2 s); Δt {r.dt:g} -> {mp.scaling.dt_underwater:.4g} s, "
                            f"α {r.alpha:.4g}, certified {mp.summary()['certified']}"))
     report("time scaling (eq. 15)", rows)

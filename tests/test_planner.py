@@ -13,6 +13,7 @@ from spaceval.cli import main
 from spaceval.mission import load_mission, parse_mission
 from spaceval.planning import certify, plan, read_plan, write_plan
 from spaceval.planning.solvers import solver_available
+from spaceval.report.writer import save_plan_figure
 
 ROOT = Path(__file__).resolve().parents[1]
 PLANAR = ROOT / "missions" / "planar.yaml"
@@ -91,7 +92,7 @@ def test_nonlinear_check_small(small):
 def test_plan_files_roundtrip(small, tmp_path):
     m, r = small
     rep = certify(r, m, nonlinear=False)
-    paths = write_plan(r, tmp_path, m, rep.as_dict())
+    paths = write_plan(r, tmp_path, m, rep.as_dict(), figure=lambda p: save_plan_figure(r, m, p))
     assert {p.name for p in paths.values()} >= {"plan.csv", "plan.npz", "summary.json", "plan.png"}
     header = paths["csv"].read_text().splitlines()[0].split(",")
     assert header == ["t", "x", "y", "z", "roll", "pitch", "yaw", "vx", "vy", "vz", "wx", "wy", "wz",

@@ -12,7 +12,8 @@ from spaceval.cli import main
 from spaceval.errors import SpacevalError
 from spaceval.mission import load_mission
 from spaceval.report.log_io import read_mcap, read_npz
-from spaceval.validation.pipeline import ValidateOptions, prepare, validate
+from spaceval.report.writer import validate
+from spaceval.validation.pipeline import ValidateOptions, prepare
 
 from .conftest import ROOT
 
@@ -107,8 +108,7 @@ def test_controllers_see_the_filtered_velocity_by_default(prepared, tmp_path: Pa
         chatter[cv] = float(np.abs(np.diff(u[:, :2], axis=0)).mean())
     assert chatter["estimate"] < 0.5 * chatter["measured"]
     with pytest.raises(SpacevalError, match="controller_velocity"):
-        validate(PLANAR, tmp_path / "bad", ValidateOptions(controller_velocity="psychic", figures=False,
-                                                           logs=False), prepared=prepared)
+        ValidateOptions(controller_velocity="psychic")
 
 
 def test_a_space_platform_without_a_plant_is_refused_before_any_work(capsys, tmp_path: Path) -> None:

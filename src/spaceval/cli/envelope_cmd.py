@@ -52,10 +52,13 @@ def _run(args: argparse.Namespace) -> int:
     envs = compute_envelopes(p, shape=args.shape, omega_max=args.omega_max)
     plot = None
     if args.plot:
-        from spaceval.geometry.plot import plot_envelopes
+        from matplotlib.figure import Figure
+
+        from spaceval.geometry.plot import draw_envelopes
 
         try:
-            plot = str(plot_envelopes(envs, args.plot))
+            draw_envelopes(envs, Figure(figsize=(11, 5))).savefig(args.plot, dpi=120)
+            plot = str(args.plot)
         except (OSError, ValueError) as exc:
             raise SpacevalError(f"cannot write the figure ({exc})", where=args.plot) from None
     d = envelope_summary(envs, plot)

@@ -49,7 +49,7 @@ def cmd_map(args: argparse.Namespace) -> int:
         raise SpacevalError("not a directory", where=str(d))
     mission = load_mission(mission_of(d, args.mission))
     plan = read_plan(d)
-    m = map_plan(mission, plan.pose(), plan.velocity(), plan.dt, plan.alpha, plan.rho, args.platform)
+    m = map_plan(mission, plan, args.platform)
     write_mapping(m, d)
     s = m.summary()
     if args.json:

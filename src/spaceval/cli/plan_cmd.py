@@ -11,6 +11,7 @@ from spaceval.planning.certify import certify
 from spaceval.planning.plan_io import write_plan
 from spaceval.planning.planner import plan
 from spaceval.planning.solvers import SOLVERS
+from spaceval.report.writer import save_plan_figure
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -22,7 +23,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("-o", "--out", required=True, metavar="DIR", help="output directory (created)")
     p.add_argument("--solver", choices=SOLVERS, help="MILP solver (default: the mission's, else highs)")
     p.add_argument("--time-limit", type=float, metavar="S", help="total MILP wall-time limit [s]")
-    p.add_argument("--mode", choices=("weighted", "lexicographic"), help="objective: eq. 14 weights or staged")
+    p.add_argument("--mode", choices=("weighted", "lexicographic"), help="objective: staged (max ρ, then α, then fuel; the default) or eq. 14 weights")
     p.add_argument("--input-set", choices=("envelope", "box"), help="U_spL: inscribed envelope polytope or box U")
     p.add_argument("--no-nonlinear", action="store_true", help="skip the nonlinear (IPOPT) tracking check")
     p.add_argument("--quiet", action="store_true", help="no solver log")
@@ -38,7 +39,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
                mode=args.mode, input_set=args.input_set)
     rep = certify(res, m, nonlinear=not args.no_nonlinear)
     cert = rep.as_dict()
-    paths = write_plan(res, args.out, m, cert)
+    paths = write_plan(res, args.out, m, cert, figure=lambda p: save_plan_figure(res, m, p))
     summary = res.summary()
     summary.update({"certified": rep.certified, "certification": cert, "out": str(paths["summary"].parent)})
     if args.json:

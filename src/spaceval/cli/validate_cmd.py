@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import argparse
 
-from spaceval.cli.output import print_json, print_rows
+from spaceval.cli.output import TqdmProgress, configure_logging, print_json, print_rows
 from spaceval.errors import SpacevalError
-from spaceval.validation.pipeline import ValidateOptions, stderr_progress, validate
+from spaceval.mission import load_mission
+from spaceval.report.writer import write_outputs
+from spaceval.validation.pipeline import ValidateOptions, check_plants, run_validation
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -23,6 +25,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="the plants' external disturbances peak at S·α*·D (default 0.5)")
     p.add_argument("--no-compile", action="store_true", help="do not compile the NMPC (slower, no C compiler)")
     p.add_argument("--no-space-run", action="store_true", help="skip the space (reference platform) run")
+    p.add_argument("--mode", choices=("lexicographic", "weighted"),
+                   help="planner objective (default: the mission's, lexicographic unless it says otherwise)")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.add_argument("--json", action="store_true", help="print summary.json")
     p.set_defaults(func=cmd_validate)
@@ -32,10 +36,14 @@ def cmd_validate(args: argparse.Namespace) -> int:
     if args.disturbance_scale < 0:
         raise SpacevalError(f"--disturbance-scale must be ≥ 0, got {args.disturbance_scale:g}")
     opts = ValidateOptions(seed=args.seed, disturbance_scale=args.disturbance_scale, compiled=not args.no_compile,
-                           space_run=not args.no_space_run)
+                           space_run=not args.no_space_run, planner_mode=args.mode)
     quiet = args.quiet or args.json
-    s = validate(args.mission, args.out, opts, progress=None if quiet else stderr_progress,
-                 say=None if quiet else print)
+    configure_logging(verbose=not quiet)
+    mission = load_mission(args.mission)
+    check_plants(mission, opts.space_run)
+    with TqdmProgress(enabled=not quiet) as progress:
+        result = run_validation(mission, opts, progress=progress)
+    s = write_outputs(result, args.out)
     if args.json:
         print_json(s)
         return 0

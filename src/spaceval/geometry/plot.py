@@ -7,13 +7,16 @@ planar (2-D) force envelopes as filled polygons with the circle; 1-D torque enve
 from __future__ import annotations
 
 import itertools
-from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.spatial import ConvexHull
 
 from spaceval.geometry.envelope import Envelope, Envelopes
 from spaceval.geometry.zonotope import merge_generators
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 
 def zonotope_vertices(env: Envelope, max_generators: int = 16) -> np.ndarray:
@@ -81,14 +84,13 @@ def _plot1d(ax, env: Envelope) -> None:  # noqa: ANN001
     ax.legend(fontsize=7)
 
 
-def plot_envelopes(envs: Envelopes, path: str | Path) -> Path:
-    """Save a figure (format from the suffix: .png, .pdf, .svg) of the force and torque envelopes."""
-    import matplotlib
+def draw_envelopes(envs: Envelopes, fig: Figure | None = None) -> Figure:
+    """The force and torque envelopes side by side, drawn into ``fig`` (None: a new pyplot figure); returns it.
+    Nothing here picks a backend or saves (``spaceval envelope --plot`` does)."""
+    if fig is None:
+        import matplotlib.pyplot as plt
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig = plt.figure(figsize=(11, 5))
+        fig = plt.figure(figsize=(11, 5))
     for i, env in enumerate((envs.force, envs.torque)):
         d = env.zonotope.dim
         ax = fig.add_subplot(1, 2, i + 1, projection="3d" if d == 3 else None)
@@ -96,7 +98,4 @@ def plot_envelopes(envs: Envelopes, path: str | Path) -> Path:
         unit = "N" if env.kind == "force" else "N·m"
         ax.set_title(f"{envs.platform}: {env.kind} zonotope, r = {env.radius:.4g} {unit}, {env.shape}")
     fig.tight_layout()
-    p = Path(path)
-    fig.savefig(p, dpi=120)
-    plt.close(fig)
-    return p
+    return fig

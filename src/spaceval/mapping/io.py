@@ -10,19 +10,19 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
-from spaceval.jsonio import to_json
 from spaceval.conventions import WRENCH_AXES
 from spaceval.errors import SpacevalError
 from spaceval.geometry import box_to_hrep
+from spaceval.jsonio import to_json
 from spaceval.mapping.time_scaling import TimeScaling, dynamics_residual, time_scale
 from spaceval.mission import Mission
 from spaceval.models.factory import nominal_model
 from spaceval.models.quaternion import euler_rates_to_body, quat_from_euler, quat_to_euler, rotate_inverse
-from spaceval.platforms import load_platform
+from spaceval.platforms import Platform, load_platform
 from spaceval.spec import Signal, robustness, scale_intervals, to_text
 from spaceval.spec.formula import POSE_DIMS
 from spaceval.trajectory import write_trajectory
@@ -39,6 +39,8 @@ class Mapping:
     rho_underwater: float
     dynamics_residual: float
     platform: str
+    #: the space plan's knot poses (k, 6: x y z roll pitch yaw), which the underwater run is compared with
+    plan_pose: np.ndarray | None = None
 
     def summary(self) -> dict[str, Any]:
         s = self.scaling
@@ -58,11 +60,30 @@ class Mapping:
         }
 
 
-def map_plan(mission: Mission, pose: np.ndarray, velocity: np.ndarray, dt: float, alpha: float,
-             rho_space: float, platform_name: str | None = None) -> Mapping:
+class PlanLike(Protocol):
+    """What the mapping needs of a space plan (a :class:`~spaceval.planning.planner.PlanResult` has it)."""
+
+    dt: float
+    alpha: float
+    rho: float
+
+    def pose(self) -> np.ndarray: ...
+
+    def velocity(self) -> np.ndarray: ...
+
+
+def map_plan(mission: Mission, plan: PlanLike, platform: Platform | str | None = None) -> Mapping:
+    """Eq. (15): the space ``plan`` re-timed for the underwater robot at equal α* (``platform``: the robot, an
+    object or a name; default the mission's underwater platform)."""
+    return map_knots(mission, plan.pose(), plan.velocity(), plan.dt, plan.alpha, plan.rho, platform)
+
+
+def map_knots(mission: Mission, pose: np.ndarray, velocity: np.ndarray, dt: float, alpha: float,
+              rho_space: float, platform: Platform | str | None = None) -> Mapping:
     """Eq. (15) for a space plan given by its knot poses (n, 6: x y z roll pitch yaw) and velocities
     (n, 6: world velocity, Euler rates), knot spacing ``dt`` and robustness degree ``alpha``."""
-    platform = load_platform(platform_name or mission.underwater_platform)
+    if not isinstance(platform, Platform):
+        platform = load_platform(platform or mission.underwater_platform)
     if platform.kind != "underwater":
         raise SpacevalError(f"platform '{platform.name}' is not an underwater platform")
     model = nominal_model(platform)
@@ -78,7 +99,8 @@ def map_plan(mission: Mission, pose: np.ndarray, velocity: np.ndarray, dt: float
     # ρ* is the planner's (widened-window) specification's; the same formula, scaled, on the underwater knots
     rho_uw = float(robustness(scale_intervals(mission.planning_spec(), scaling.scale), sig, mission.regions)[0])
     return Mapping(scaling, to_text(phi_uw), rho_space, rho_uw,
-                   dynamics_residual(model, scaling.states, scaling.inputs, scaling.dt_underwater), platform.name)
+                   dynamics_residual(model, scaling.states, scaling.inputs, scaling.dt_underwater), platform.name,
+                   np.asarray(pose, float))
 
 
 def write_mapping(m: Mapping, out_dir: str | Path) -> dict[str, Path]:

@@ -26,6 +26,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from spaceval.conventions import euler_branch_near, wrap_angle
 from spaceval.geometry import alpha_max
 from spaceval.mission.loader import Mission, PlannerOptions
 from spaceval.models.integrators import rk4_step
@@ -35,7 +36,6 @@ from spaceval.models.rigid_body import SpaceRobotModel
 from spaceval.planning.planner import PlanResult, input_set, resolve_options
 from spaceval.platforms.loader import Platform, load_platform
 from spaceval.spec.formula import Formula, regions_used
-from spaceval.conventions import euler_branch_near, wrap_angle
 from spaceval.spec.robustness import Evaluator, Signal
 
 RHO_TOL = 1e-6

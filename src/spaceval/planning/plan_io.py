@@ -1,6 +1,8 @@
 """Plan files: ``plan.csv`` (one row per knot), ``plan.npz`` (arrays + model + options), ``summary.json``,
 and the figure ``plan.png``.
 
+The figure is drawn by :mod:`spaceval.report` (the caller passes it to :func:`write_plan`).
+
 ``plan.csv`` columns: ``t`` [s]; pose ``x y z`` [m] and ``roll pitch yaw`` [rad]; velocities ``vx vy vz``
 (world frame, m/s) and ``wx wy wz`` (Euler-angle rates of roll, pitch, yaw, rad/s — the linear model's
 θ̇, not body rates); inputs ``Fx Fy Fz`` (world-frame force, N) and ``tx ty tz`` (torque on the Euler axes,
@@ -11,13 +13,14 @@ unused velocity/input columns with 0.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from spaceval.jsonio import to_json
 from spaceval.errors import SpacevalError
+from spaceval.jsonio import number, to_json
 from spaceval.mission.loader import Mission
 from spaceval.planning.planner import WRENCH_NAMES, PlanResult, StageInfo
 from spaceval.spec.formula import POSE_DIMS, VELOCITY_DIMS
@@ -30,8 +33,12 @@ _META_KEYS = ("mission", "alpha", "alpha_milp", "rho", "rho_milp", "fuel", "obje
 
 
 def write_plan(plan: PlanResult, out_dir: str | Path, mission: Mission | None = None,
-               certification: dict[str, Any] | None = None, figure: bool = True) -> dict[str, Path]:
-    """Write the plan files into ``out_dir`` (created); returns their paths by kind."""
+               certification: dict[str, Any] | None = None,
+               figure: Callable[[Path], Any] | None = None) -> dict[str, Path]:
+    """Write the plan files into ``out_dir`` (created); returns their paths by kind.
+
+    ``figure(path)`` saves the plan figure to ``path`` (``plan.png``; e.g.
+    :func:`spaceval.report.writer.save_plan_figure`); None: no figure."""
     d = Path(out_dir)
     try:
         d.mkdir(parents=True, exist_ok=True)
@@ -56,9 +63,9 @@ def write_plan(plan: PlanResult, out_dir: str | Path, mission: Mission | None = 
     summary["files"] = {k: p.name for k, p in paths.items()}
     if mission is not None:
         summary["mission_file"] = str(Path(mission.file).resolve())
-    if figure and mission is not None:
+    if figure is not None:
         paths["figure"] = d / "plan.png"
-        plot_plan(plan, mission, paths["figure"])
+        figure(paths["figure"])
         summary["files"]["figure"] = "plan.png"
     paths["summary"].write_text(to_json(summary) + "\n", encoding="utf-8")
     return paths
@@ -75,8 +82,7 @@ def read_plan(path: str | Path) -> PlanResult:
         meta = json.loads(str(z["meta"]))
         arr = {k: z[k] for k in z.files}
 
-    def num(v: Any) -> float:
-        return float("nan") if v is None else float(v)  # to_json writes ±inf as the strings "inf"/"-inf"
+    num = number  # to_json writes NaN as null and ±inf as the strings "inf"/"-inf"
 
     stages = [StageInfo(**s) for s in meta.get("stages", [])]
     return PlanResult(
@@ -92,42 +98,3 @@ def read_plan(path: str | Path) -> PlanResult:
         critical=meta["critical"], fixed_angles=tuple(meta.get("fixed_angles", ())), diagnosis=meta["diagnosis"],
         platform=meta.get("platform", ""),
     )
-
-
-def plot_plan(plan: PlanResult, mission: Mission, path: str | Path) -> None:
-    """Figure of the plan with its regions (like the paper's Fig. 3b): x–y plane, plus x–z for 3-D missions.
-
-    Regions are rectangles in their colour (obstacles hatched), the plan a line through its knots with
-    heading arrows (yaw).
-    """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from spaceval.report.figures import draw_regions
-
-    planes = [("x", "y")] if mission.planar else [("x", "y"), ("x", "z")]
-    fig, axs = plt.subplots(1, len(planes), figsize=(7 * len(planes), 4.2), squeeze=False)
-    pose = plan.pose()
-    idx = {d: i for i, d in enumerate(POSE_DIMS)}
-    for ax, (a, b) in zip(axs[0], planes, strict=True):
-        draw_regions(ax, mission, a, b)
-        ax.plot(pose[:, idx[a]], pose[:, idx[b]], "-", color="k", lw=1.2)
-        ax.plot(pose[:, idx[a]], pose[:, idx[b]], ".", color="tab:orange", ms=4)
-        if (a, b) == ("x", "y"):
-            yaw = pose[:, idx["yaw"]]
-            ax.quiver(pose[:, 0], pose[:, 1], np.cos(yaw), np.sin(yaw), angles="xy", scale=30, width=0.003,
-                      color="tab:purple")
-        if a in mission.workspace:
-            ax.set_xlim(*mission.workspace[a])
-        if b in mission.workspace:
-            ax.set_ylim(*mission.workspace[b])
-        ax.set_aspect("equal")
-        ax.set_xlabel(f"{a} [m]")
-        ax.set_ylabel(f"{b} [m]")
-        ax.grid(alpha=0.3)
-    fig.suptitle(f"{plan.mission}: α* = {plan.alpha:.3f}, ρ = {plan.rho:.3f} ({plan.input_set} U, {plan.mode})")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)

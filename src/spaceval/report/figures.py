@@ -1,24 +1,42 @@
-"""The paper's panels for one platform's run (Fig. 2–5): (b) planned and executed trajectory with the
-regions, (c) position with δ, (d) commanded force and torque with limits, (e) attitude, (f) estimated
-disturbances with ±α*·D.
+"""Figures: the paper's panels for one platform's run (Fig. 2–5) and the plan with its regions (Fig. 3b).
+
+Run panels: (b) planned and executed trajectory with the regions, (c) position with δ, (d) commanded force and
+torque with limits, (e) attitude, (f) estimated disturbances with ±α*·D.
+
+Every drawing function takes the Matplotlib ``ax`` (or ``fig``) to draw into — ``None`` makes a new figure
+with :mod:`matplotlib.pyplot`, so it shows inline in a notebook — and returns the figure. Nothing here picks a
+backend or saves: :func:`spaceval.report.writer.write_outputs` (and the CLI) do.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
-import matplotlib
+import numpy as np
+from matplotlib.patches import Rectangle
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.patches import Rectangle  # noqa: E402
+from spaceval.conventions import wrench_label
+from spaceval.geometry.polytope import box_to_hrep
+from spaceval.geometry.tightening import tightening_coefficients
+from spaceval.mission import Mission
+from spaceval.models.quaternion import quat_to_rotmat
+from spaceval.spec.formula import POSE_DIMS, regions_used
+from spaceval.validation.judge import executed_signal
 
-from spaceval.mission import Mission  # noqa: E402
-from spaceval.spec.formula import regions_used  # noqa: E402
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
-AXES = ("Fx", "Fy", "Fz", "τx", "τy", "τz")
+    from spaceval.planning.planner import PlanResult
+    from spaceval.validation.pipeline import RunResult
+
+AXES = tuple(wrench_label(i) for i in range(6))
+
+
+def _new_figure(**kw: Any) -> Figure:
+    import matplotlib.pyplot as plt
+
+    return plt.figure(**kw)
 
 
 @dataclass
@@ -69,9 +87,10 @@ def draw_regions(ax, mission: Mission, a: str, b: str, names: list[str] | None =
         ax.annotate(r.label or name, (lo_a + w_a / 2, lo_b + w_b / 2), ha="center", va="center", fontsize=8)
 
 
-def platform_figure(p: PanelData, mission: Mission, path: str | Path) -> Path:
-    """Write the five-panel figure for one run; returns its path."""
-    fig = plt.figure(figsize=(15, 8.5), constrained_layout=True)
+def draw_run(p: PanelData, mission: Mission, fig: Figure | None = None) -> Figure:
+    """The five-panel figure of one run (module docstring) drawn into ``fig`` (None: a new one); returns it."""
+    if fig is None:
+        fig = _new_figure(figsize=(15, 8.5), layout="constrained")
     gs = fig.add_gridspec(3, 4)
     # (b) trajectory
     axb = fig.add_subplot(gs[:2, :2])
@@ -140,7 +159,82 @@ def platform_figure(p: PanelData, mission: Mission, path: str | Path) -> Path:
         ax.set_xlabel("t [s]")
         ax.legend(fontsize=7, ncol=3)
     fig.suptitle(p.title)
-    out = Path(path)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return fig
+
+
+def run_panel(run: RunResult, plan_rho: float, title: str | None = None) -> PanelData:
+    """The data of :func:`draw_run` for one run of a validation (``plan_rho``: the plan's ρ, drawn against δ)."""
+    sc, log, v = run.scenario, run.log, run.verdict
+    plat, alpha = sc.platform, sc.alpha
+    sig = executed_signal(log, sc.plan_t, sc.plan_t, sc.plan_pose)
+    c = log.control
+    q = c["x_meas"][:, 3:7]
+    H, _ = box_to_hrep(*plat.U)
+    K = np.zeros((q.shape[0], 6, 6))
+    for k, qq in enumerate(q):
+        K[k, :3, :3] = np.asarray(quat_to_rotmat(qq)).T
+        K[k, 3:, 3:] = np.eye(3)
+    s = tightening_coefficients(H, K, plat.D_bar)  # (m, 12): faces +e_j, -e_j alternate per box_to_hrep
+    u_bar = plat.U_bar
+    tight = np.column_stack([u_bar[j] - alpha * s[:, _face(H, j)] for j in range(6)])
+    est = log.streams[f"estimate/{sc.estimator}"]
+    axes_used = plat.wrench_axes if sc.role == "space" else (0, 1, 2, 3, 4, 5)
+    if title is None:
+        title = (f"{sc.role}: {plat.name} — verdict {v.verdict}, δ = {v.delta:.3f}, ρ(plan) = {plan_rho:.3f}, "
+                 f"α* = {alpha:.3f}")
+    return PanelData(
+        title=title, t=sig.t, pos=np.column_stack([sig["x"], sig["y"], sig["z"]]),
+        rpy=np.column_stack([sig["roll"], sig["pitch"], sig["yaw"]]), plan_t=sc.plan_t,
+        plan_pos=sc.plan_pose[:, :3], plan_rpy=sc.plan_pose[:, 3:6], t_cmd=c.t, wrench=c["u"], u_bar=u_bar,
+        u_tight=tight, t_est=est.t, d_hat=est["d_hat"], d_bound=alpha * plat.D_bar, delta=v.deviation.series,
+        rho=plan_rho, axes_used=tuple(axes_used))
+
+
+def plot_run(run: RunResult, plan_rho: float, fig: Figure | None = None, title: str | None = None) -> Figure:
+    """:func:`draw_run` of one run of a validation (a :class:`~spaceval.validation.pipeline.RunResult`)."""
+    return draw_run(run_panel(run, plan_rho, title), run.scenario.mission, fig)
+
+
+def _face(H: np.ndarray, j: int) -> int:
+    """Index of the face ``+e_j`` of a box H-representation."""
+    e = np.zeros(H.shape[1])
+    e[j] = 1.0
+    return int(np.argmax(H @ e))
+
+
+def draw_plan(plan: PlanResult, mission: Mission, ax: Any = None) -> Figure:
+    """The plan with its regions (like the paper's Fig. 3b): x–y plane, plus x–z for 3-D missions.
+
+    Regions are rectangles in their colour (obstacles hatched), the plan a line through its knots with
+    heading arrows (yaw). ``ax``: one axes, or one per plane (None: a new figure with one per plane); with
+    fewer axes than planes the first planes are drawn.
+    """
+    planes = [("x", "y")] if mission.planar else [("x", "y"), ("x", "z")]
+    if ax is None:
+        fig = _new_figure(figsize=(7 * len(planes), 4.2))
+        axs = [fig.add_subplot(1, len(planes), i + 1) for i in range(len(planes))]
+    else:
+        axs = list(np.ravel(ax)) if isinstance(ax, (list, tuple, np.ndarray)) else [ax]
+        fig = axs[0].figure
+    pose = plan.pose()
+    idx = {d: i for i, d in enumerate(POSE_DIMS)}
+    for a_, (a, b) in zip(axs, planes, strict=False):
+        draw_regions(a_, mission, a, b)
+        a_.plot(pose[:, idx[a]], pose[:, idx[b]], "-", color="k", lw=1.2)
+        a_.plot(pose[:, idx[a]], pose[:, idx[b]], ".", color="tab:orange", ms=4)
+        if (a, b) == ("x", "y"):
+            yaw = pose[:, idx["yaw"]]
+            a_.quiver(pose[:, 0], pose[:, 1], np.cos(yaw), np.sin(yaw), angles="xy", scale=30, width=0.003,
+                      color="tab:purple")
+        if a in mission.workspace:
+            a_.set_xlim(*mission.workspace[a])
+        if b in mission.workspace:
+            a_.set_ylim(*mission.workspace[b])
+        a_.set_aspect("equal")
+        a_.set_xlabel(f"{a} [m]")
+        a_.set_ylabel(f"{b} [m]")
+        a_.grid(alpha=0.3)
+    fig.suptitle(f"{plan.mission}: α* = {plan.alpha:.3f}, ρ = {plan.rho:.3f} ({plan.input_set} U, {plan.mode})")
+    if ax is None:
+        fig.tight_layout()
+    return fig

@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from spaceval.conventions import STATE_NAMES, WRENCH_AXES
 from spaceval.errors import SpacevalError
 from spaceval.sim.config import RunRates
 from spaceval.sim.plant import Controller, Estimator, Plant, steps_in
@@ -78,6 +79,9 @@ class RunLog:
 
     meta: dict[str, Any]
     streams: dict[str, Stream] = field(default_factory=dict)
+    #: the reference the controller tracked (a :class:`~spaceval.control.reference.Reference`), when the caller
+    #: keeps it (:func:`spaceval.validation.fly` does); not written to log files
+    reference: Any = None
 
     @property
     def plant(self) -> Stream:
@@ -86,6 +90,31 @@ class RunLog:
     @property
     def control(self) -> Stream:
         return self.streams["control"]
+
+    def to_pandas(self, stream: str = "plant") -> Any:
+        """One stream as a :class:`pandas.DataFrame` indexed by time ``t`` [s]; vector signals become one column
+        per component, named after the state (``x_true.qw``), the wrench axis (``d_hat.Fx``) or the index
+        (``thruster_forces.3``). pandas is optional: it is imported here, and a missing pandas is a
+        :class:`SpacevalError`."""
+        try:
+            import pandas as pd
+        except ImportError:
+            raise SpacevalError("RunLog.to_pandas() needs pandas (pip install 'spaceval[pandas]')") from None
+        if stream not in self.streams:
+            raise SpacevalError(f"no stream '{stream}' in this log (streams: {', '.join(self.streams)})")
+        st = self.streams[stream]
+        cols: dict[str, Any] = {}
+        for key, arr in st.data.items():
+            a = np.asarray(arr)
+            if a.ndim == 1:
+                cols[key] = a
+                continue
+            flat = a.reshape(a.shape[0], -1)
+            names = (STATE_NAMES if flat.shape[1] == len(STATE_NAMES) else
+                     WRENCH_AXES if flat.shape[1] == len(WRENCH_AXES) else range(flat.shape[1]))
+            for j, n in enumerate(names):
+                cols[f"{key}.{n}"] = flat[:, j]
+        return pd.DataFrame(cols, index=pd.Index(np.asarray(st.t), name="t"))
 
     @property
     def estimates(self) -> dict[str, Stream]:

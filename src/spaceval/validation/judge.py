@@ -1,0 +1,169 @@
+"""The verdict of one run (paper §VI–VII) as a value: :func:`judge` -> :class:`Verdict`.
+
+A run is evidence of space operation iff it satisfies its formula (robustness of the executed pose at the
+plant rate ≥ 0) and its verdict estimator's disturbance estimate stays inside α*·D of the platform flown
+(:mod:`spaceval.validation.metrics`). :meth:`Verdict.as_dict` gives the run's entry of ``summary.json``.
+Judging reads only the log and the scenario, so a recorded log (read back with
+:func:`spaceval.report.log_io.read_npz`) is judged the same way as a fresh one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from spaceval.conventions import euler_branch_near
+from spaceval.models.quaternion import quat_to_euler
+from spaceval.sim.runner import RunLog
+from spaceval.spec import Signal, robustness
+from spaceval.spec.formula import POSE_DIMS, regions_used
+from spaceval.validation.metrics import (
+    Deviation,
+    DisturbanceCheck,
+    deviation,
+    disturbance_check,
+    interpolate_plan,
+)
+from spaceval.validation.metrics import verdict as verdict_of
+from spaceval.validation.scenario import Scenario
+
+
+def executed_signal(log: RunLog, extra_times: np.ndarray | None = None, plan_t: np.ndarray | None = None,
+                    plan_pose: np.ndarray | None = None) -> Signal:
+    """The true pose at the log rate as a :class:`Signal` (angles ZYX from the quaternion).
+
+    ``extra_times`` (e.g. the scaled knot times of φ_uw, which need not fall on the log grid) are added
+    with linearly interpolated values, so that point intervals such as ``F[t_f,t_f]`` see a sample. With the
+    plan (``plan_t``, ``plan_pose``) the Euler angles are expressed in the plan's branch
+    (:func:`~spaceval.conventions.euler_branch_near`).
+    """
+    s = log.plant
+    x = s["x_true"]
+    rpy = np.asarray(quat_to_euler(x[:, 3:7]))
+    if plan_t is not None and plan_pose is not None:
+        ref = np.column_stack([interpolate_plan(plan_t, plan_pose[:, 3 + i], s.t, True) for i in range(3)])
+        rpy = euler_branch_near(rpy, ref)
+    cols = {"x": x[:, 0], "y": x[:, 1], "z": x[:, 2], "roll": rpy[:, 0], "pitch": rpy[:, 1], "yaw": rpy[:, 2]}
+    t = s.t
+    if extra_times is not None and len(extra_times):
+        tol = 1e-9 * max(1.0, float(t[-1]))
+        j = np.clip(np.searchsorted(t, extra_times), 1, t.size - 1)
+        near = np.minimum(np.abs(t[j] - extra_times), np.abs(t[j - 1] - extra_times)) <= tol
+        new_t = np.asarray(extra_times, float)[~near & (extra_times >= t[0]) & (extra_times <= t[-1])]
+        if new_t.size:
+            tt = np.concatenate([t, new_t])
+            order = np.argsort(tt, kind="stable")
+            merged = {}
+            for d, v in cols.items():
+                vv = np.unwrap(v) if d in ("roll", "pitch", "yaw") else v
+                merged[d] = np.concatenate([v, np.interp(new_t, t, vv)])[order]
+            return Signal(tt[order], merged)
+    return Signal(t, cols)
+
+
+@dataclass(frozen=True)
+class SolverStats:
+    """The controller's solves over a run: count, median and 99th percentile time [ms], fallbacks."""
+
+    steps: int
+    median_ms: float | None
+    p99_ms: float | None
+    fallbacks: int
+
+    @classmethod
+    def of(cls, log: RunLog) -> SolverStats:
+        c = log.control
+        st = np.asarray(c["solve_time_s"], float)
+        return cls(int(st.size), float(np.median(st) * 1e3) if st.size else None,
+                   float(np.percentile(st, 99) * 1e3) if st.size else None, int(np.count_nonzero(c["fallback"])))
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"steps": self.steps, "median_ms": self.median_ms, "p99_ms": self.p99_ms, "fallbacks": self.fallbacks}
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """The judgement of one run.
+
+    ``deviation``: δ (L∞ distance of the executed pose from the plan, over the dimensions φ's predicates use);
+    ``robustness``: ρ of the executed pose at the plant rate (``robustness_knots``: at the plan's knots);
+    ``disturbance``: the verdict estimator's d̂ against α*·D; ``space_equivalent``: underwater runs only, the
+    space-model EKF's d̂ (what the NMPC fed forward) against α*·D_sp, for information; ``verdict``: ``PASS`` iff
+    φ is satisfied and d̂ stayed inside; ``reason``: why not. The rest describes the run (plant, seed, speed,
+    solver).
+    """
+
+    deviation: Deviation
+    robustness: float
+    robustness_knots: float
+    satisfied: bool
+    disturbance: DisturbanceCheck
+    verdict: str
+    reason: str
+    plant: str
+    plant_config: Any
+    seed: Any
+    realtime_factor: Any
+    wall_time_s: Any
+    solver: SolverStats
+    space_equivalent: DisturbanceCheck | None = None
+
+    @property
+    def delta(self) -> float:
+        """δ, the maximal spatial deviation from the plan."""
+        return self.deviation.delta
+
+    @property
+    def passed(self) -> bool:
+        return self.verdict == "PASS"
+
+    def as_dict(self) -> dict[str, Any]:
+        """The run's entry of ``summary.json`` (the keys and order the report and tools read)."""
+        d = self.disturbance
+        out = {
+            "delta": self.deviation.delta, "delta_detail": self.deviation.as_dict(), "robustness": self.robustness,
+            "robustness_knots": self.robustness_knots, "satisfied": self.satisfied,
+            "disturbance_within_bounds": d.within_bounds, "first_exceedance_s": d.first_exceedance_s,
+            "first_exceedance_axis": d.first_exceedance_axis, "disturbance": d.as_dict(), "verdict": self.verdict,
+            "plant": self.plant, "plant_config": self.plant_config, "seed": self.seed,
+            "realtime_factor": self.realtime_factor, "wall_time_s": self.wall_time_s,
+            "solver": self.solver.as_dict(), "reason": self.reason,
+        }
+        if self.space_equivalent is not None:
+            out["space_equivalent_disturbance"] = self.space_equivalent.as_dict()
+        return out
+
+
+def judge(scenario: Scenario, log: RunLog) -> Verdict:
+    """Judge the run ``log`` of ``scenario`` (see the module docstring)."""
+    sc = scenario
+    mission, phi, plan_t, plan_pose = sc.mission, sc.formula, sc.plan_t, sc.plan_pose
+    sig = executed_signal(log, plan_t, plan_t, plan_pose)
+    dims = sorted({d for r in regions_used(phi) for d in mission.regions[r].dims}, key=POSE_DIMS.index)
+    plan_cols = {d: plan_pose[:, i] for i, d in enumerate(POSE_DIMS)}
+    dev = deviation(sig.t, sig.values, plan_t, plan_cols, dims)
+    rho_dense = float(robustness(phi, sig, mission.regions)[0])
+    # at the knots: the executed pose at the knot times (nearest log sample; the log is at ≥ 50 Hz)
+    idx = np.clip(np.searchsorted(sig.t, plan_t - 1e-9), 0, sig.t.size - 1)
+    knots = Signal(plan_t, {d: v[idx] for d, v in sig.values.items()})
+    rho_knots = float(robustness(phi, knots, mission.regions)[0])
+    est = log.streams[f"estimate/{sc.estimator}"]
+    dchk = disturbance_check(est.t, est["d_hat"], sc.platform.D_bar, sc.alpha)
+    sat = rho_dense >= 0
+    reasons = []
+    if not sat:
+        reasons.append(f"φ violated (ρ = {rho_dense:.3g})")
+    if not dchk.within_bounds:
+        reasons.append(f"estimated disturbance left α*·D at t = {dchk.first_exceedance_s:.2f} s "
+                       f"on {dchk.first_exceedance_axis}")
+    space_eq = None
+    if sc.role == "underwater" and "estimate/space" in log.streams:
+        e = log.streams["estimate/space"]
+        space_eq = disturbance_check(e.t, e["d_hat"], sc.space_platform.D_bar, sc.alpha)
+    return Verdict(deviation=dev, robustness=rho_dense, robustness_knots=rho_knots, satisfied=sat,
+                   disturbance=dchk, verdict=verdict_of(sat, dchk), reason="; ".join(reasons),
+                   plant=sc.platform.name, plant_config=log.meta.get("plant"), seed=log.meta.get("seed"),
+                   realtime_factor=log.meta.get("realtime_factor"), wall_time_s=log.meta.get("wall_time_s"),
+                   solver=SolverStats.of(log), space_equivalent=space_eq)

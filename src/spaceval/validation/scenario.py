@@ -1,0 +1,353 @@
+"""One closed-loop run as a value: :class:`Scenario`, built by :func:`underwater_scenario` / :func:`space_scenario`,
+flown by :func:`fly`.
+
+A scenario holds everything a run needs and nothing it must look up: the platform objects (not names), the
+plant configuration, the plan it tracks (as knots), the controller and estimator settings, the rates, the
+pre-roll and the seed, and what the run is judged against (the formula, the plan's knots, α*). It is frozen:
+change one thing with :func:`dataclasses.replace`, e.g. the same underwater run with the current along y::
+
+    sc = underwater_scenario(mission, mapping, alpha, disturbance_scale=0.5)
+    cur = dataclasses.replace(sc.plant.current, velocity_w=(0.0, sc.plant.current.velocity_w[0], 0.0))
+    sc_y = dataclasses.replace(sc, plant=dataclasses.replace(sc.plant, current=cur))
+    log = fly(sc_y)
+
+:func:`fly` builds the plant from the registry (:mod:`spaceval.sim.registry`, keyed by the platform), the
+NMPC (the space NMPC, or underwater the feedback-equivalent one predicting with the space model), the EKFs
+(underwater: the dual EKF, space-model filter fed to the NMPC, underwater-model filter for the verdict), runs
+them in closed loop (:func:`spaceval.sim.runner.run`) and returns the :class:`~spaceval.sim.runner.RunLog` of
+the mission (pre-roll dropped, the reference logged at the controller's times and kept in ``log.reference``).
+No file is read or written.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from spaceval.control.ekf import DisturbanceEKF, DualEKF, EKFSettings
+from spaceval.control.nmpc import NMPCSettings, SpaceNMPC, UnderwaterNMPC
+from spaceval.control.reference import Reference
+from spaceval.errors import SpacevalError
+from spaceval.mapping.io import Mapping
+from spaceval.mission import Mission
+from spaceval.models.factory import nominal_model
+from spaceval.models.quaternion import quat_from_euler, rotate
+from spaceval.platforms.loader import Platform
+from spaceval.sim.config import (
+    MismatchConfig,
+    PlantConfig,
+    RunRates,
+    SensorConfig,
+    TetherConfig,
+    ThrusterConfig,
+)
+from spaceval.sim.registry import disturbance_plant_config, make_plant, plant_entry
+from spaceval.sim.runner import RunLog, run
+from spaceval.sim.sensors import twist_noise_std
+from spaceval.spec import scale_intervals
+from spaceval.spec.formula import Formula
+
+logger = logging.getLogger(__name__)
+
+#: ``progress(stage, t, total)``: mission time ``t`` of ``total`` [s] simulated in run ``stage`` (negative
+#: during the pre-roll).
+Progress = Callable[[str, float, float], None]
+
+ROLES = ("underwater", "space")
+CONTROLLER_VELOCITIES = ("estimate", "measured")
+
+
+@dataclass(frozen=True)
+class Knots:
+    """The plan a run tracks, as reference knots: times (n,) [s], positions (n, 3) [m, W], world velocities
+    (n, 3) [m/s], attitudes (n, 4) ``[qw, qx, qy, qz]`` and body rates (n, 3) [rad/s]."""
+
+    t: np.ndarray
+    pos: np.ndarray
+    vel_W: np.ndarray
+    quat: np.ndarray
+    omega_B: np.ndarray
+
+    @classmethod
+    def from_mapping(cls, mapping: Mapping) -> Knots:
+        """The underwater plan (knots at Δt*) of a mapping."""
+        s = mapping.scaling.states
+        v_W = np.asarray(rotate(s[:, 3:7], s[:, 7:10]))
+        return cls(mapping.scaling.t, s[:, 0:3], v_W, s[:, 3:7], s[:, 10:13])
+
+    @classmethod
+    def from_plan(cls, plan: Any) -> Knots:
+        """The space plan's knots (``t``, ``pose()``, ``velocity()``: Euler angles and rates)."""
+        from spaceval.models.quaternion import euler_rates_to_body
+
+        pose6 = np.atleast_2d(np.asarray(plan.pose(), dtype=float))
+        vel6 = np.atleast_2d(np.asarray(plan.velocity(), dtype=float))
+        q = quat_from_euler(pose6[:, 3:6])
+        w = euler_rates_to_body(pose6[:, 3:6], vel6[:, 3:6])
+        return cls(np.asarray(plan.t, dtype=float), pose6[:, 0:3], vel6[:, 0:3], q, np.atleast_2d(w))
+
+    def reference(self, **kwargs: Any) -> Reference:
+        """These knots as a :class:`Reference` (``kwargs``: its interpolation settings)."""
+        return Reference(self.t, self.pos, self.vel_W, self.quat, self.omega_B, **kwargs)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One closed-loop run, complete (see the module docstring). Build it with :func:`underwater_scenario` or
+    :func:`space_scenario`; change it with :func:`dataclasses.replace`; fly it with :func:`fly`.
+
+    * ``role``: ``"underwater"`` (feedback-equivalent NMPC, dual EKF, judged by the underwater-model EKF) or
+      ``"space"`` (space NMPC and EKF);
+    * ``platform``: the robot flown (its plant simulates it); ``space_platform``: the spacecraft whose model the
+      NMPC predicts with (the same object for a space run);
+    * ``plant``: the truth plant's configuration (disturbances, mismatch, noise; :mod:`spaceval.sim.config`);
+    * ``knots``: the plan tracked, in mission time; ``formula``: the φ the run is judged against (φ_uw: the
+      mission's φ with its intervals scaled by Δt*/Δt); ``plan_t``, ``plan_pose`` (k, 6): the plan's knot
+      times and poses (x y z roll pitch yaw) that δ and ρ at the knots compare with; ``alpha``: α*;
+    * ``nmpc``, ``ekf``: controller and estimator settings; ``controller_velocity``: ``"estimate"`` (the EKF's
+      filtered twist) or ``"measured"``; ``feedforward``: dynamically consistent references with the M_sp
+      wrench fed forward (``corner_tol`` [m, rad]: their corner rounding);
+    * ``rates``, ``preroll_s`` (the robot holds its start pose this long before the mission), ``seed``.
+    """
+
+    role: str
+    mission: Mission
+    platform: Platform
+    space_platform: Platform
+    plant: PlantConfig
+    knots: Knots
+    formula: Formula
+    plan_t: np.ndarray
+    plan_pose: np.ndarray
+    alpha: float
+    nmpc: NMPCSettings = field(default_factory=NMPCSettings)
+    ekf: EKFSettings = field(default_factory=EKFSettings)
+    controller_velocity: str = "estimate"
+    feedforward: bool = True
+    corner_tol: float = 0.004
+    rates: RunRates = field(default_factory=RunRates)
+    preroll_s: float = 5.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.role not in ROLES:
+            raise SpacevalError(f"a scenario's role is 'underwater' or 'space', not {self.role!r}", where="role")
+        if self.controller_velocity not in CONTROLLER_VELOCITIES:
+            raise SpacevalError(f"controller_velocity must be 'estimate' or 'measured', not "
+                                f"{self.controller_velocity!r}", where="controller_velocity")
+        if not self.preroll_s >= 0:
+            raise SpacevalError(f"the pre-roll must be ≥ 0 s, got {self.preroll_s:g}", where="preroll_s")
+        if not self.alpha > 0:
+            raise SpacevalError(f"α* must be positive, got {self.alpha:g}", where="alpha")
+        if not self.corner_tol > 0:
+            raise SpacevalError(f"corner_tol must be positive, got {self.corner_tol:g}", where="corner_tol")
+        if abs(self.plant.sim_rate_hz - self.rates.sim_hz) > 1e-9 * self.rates.sim_hz:
+            raise SpacevalError(f"the plant's rate {self.plant.sim_rate_hz:g} Hz differs from rates.sim_hz = "
+                                f"{self.rates.sim_hz:g} Hz", where="plant")
+
+    @property
+    def estimator(self) -> str:
+        """The estimator whose d̂ the verdict checks (``"underwater"`` or ``"space"``: the run's role)."""
+        return self.role
+
+    @property
+    def duration_s(self) -> float:
+        """The plan's duration rounded up to whole simulation steps [s]."""
+        n = math.ceil(float(self.knots.t[-1]) * self.rates.sim_hz - 1e-9)
+        return n / self.rates.sim_hz
+
+
+# --- factories ---------------------------------------------------------------------------------------------
+
+
+def ekf_settings(plant: PlantConfig, compiled: bool = False) -> EKFSettings:
+    """EKF settings of parameters.md §5 with the measurement noise matched to the plant's sensor.
+
+    The paper's values (σ_v = 0.01·dt, σ_ω = 0.05·dt) describe mocap-grade velocities; the simulated
+    sensor differentiates noisy poses, so the filter is told the derived-velocity noise it really gets
+    (:func:`~spaceval.sim.sensors.twist_noise_std`), floored at the paper's values.
+    """
+    base = EKFSettings()
+    sv, sw = twist_noise_std(plant.sensor)
+    return dataclasses.replace(base, meas_v=max(base.meas_v, sv / base.dt), meas_w=max(base.meas_w, sw / base.dt),
+                               compiled=compiled)
+
+
+def nominal_plant_config(platform: Platform, alpha: float, seed: int = 0, sim_rate_hz: float = 100.0
+                         ) -> PlantConfig:
+    """A plant identical to the controllers' model: no disturbance, mismatch, actuator error or noise (tests)."""
+    return disturbance_plant_config(platform, alpha, scale=0.0, seed=seed, mismatch=MismatchConfig(),
+                                    thrusters=ThrusterConfig(), sensor=SensorConfig(enabled=False),
+                                    tether=TetherConfig(enabled=False), sim_rate_hz=sim_rate_hz)
+
+
+def _workspace(mission: Mission) -> tuple[list[float], list[float]]:
+    lo = [mission.workspace.get(d, (-math.inf, math.inf))[0] for d in ("x", "y", "z")]
+    hi = [mission.workspace.get(d, (-math.inf, math.inf))[1] for d in ("x", "y", "z")]
+    return lo, hi
+
+
+def _common(mission: Mission, platform: Platform, alpha: float, disturbance_scale: float, seed: int,
+            rates: RunRates, nmpc: NMPCSettings | None, compiled: bool, nominal: bool,
+            plant_options: dict[str, Any]) -> dict[str, Any]:
+    if disturbance_scale < 0:
+        raise SpacevalError(f"the disturbance scale must be ≥ 0, got {disturbance_scale:g}")
+    plant_entry(platform)  # a clear error now if no truth plant simulates this platform
+    if nominal:
+        plant = nominal_plant_config(platform, alpha, seed, rates.sim_hz)
+    else:
+        plant = disturbance_plant_config(platform, alpha, scale=disturbance_scale, seed=seed,
+                                         sim_rate_hz=rates.sim_hz, **plant_options)
+    settings = dataclasses.replace(nmpc or NMPCSettings(), compiled=compiled, workspace=_workspace(mission),
+                                   control_period=1.0 / rates.control_hz)
+    return {"plant": plant, "nmpc": settings, "ekf": ekf_settings(plant, compiled), "rates": rates}
+
+
+def underwater_scenario(mission: Mission, mapping: Mapping, alpha: float, disturbance_scale: float = 0.5, *,
+                        seed: int = 0, underwater_platform: Platform | None = None,
+                        space_platform: Platform | None = None, rates: RunRates | None = None,
+                        nmpc: NMPCSettings | None = None, compiled: bool = True, preroll_s: float = 5.0,
+                        controller_velocity: str = "estimate", feedforward: bool = True,
+                        corner_tol: float = 0.004, nominal_plant: bool = False,
+                        plan_pose: np.ndarray | None = None, **plant_options: Any) -> Scenario:
+    """The underwater run of a validation: the robot of ``mapping`` flies the mapped plan (eq. 15) with the
+    feedback-equivalent NMPC and the dual EKF, its plant's external disturbance peaking at
+    ``disturbance_scale``·α*·D_uw (:func:`~spaceval.sim.registry.disturbance_plant_config`; ``plant_options``
+    go there, e.g. ``current_direction_w=(0, 1, 0)``, ``tether=TetherConfig()``), judged against φ_uw.
+
+    ``plan_pose`` (k, 6): the space plan's knot poses (what δ compares with; default: those the mapping
+    recorded). ``nominal_plant``: a plant identical to the models (no disturbance or noise).
+    Platforms default to the mission's (loaded once here).
+    """
+    from spaceval.platforms import load_platform
+
+    uw = underwater_platform or load_platform(mapping.platform)
+    sp = space_platform or load_platform(mission.space_platform)
+    rates = rates or RunRates()
+    common = _common(mission, uw, alpha, disturbance_scale, seed, rates, nmpc, compiled, nominal_plant,
+                     plant_options)
+    if plan_pose is None:
+        plan_pose = mapping.plan_pose
+    return Scenario(role="underwater", mission=mission, platform=uw, space_platform=sp,
+                    knots=Knots.from_mapping(mapping), formula=scale_intervals(mission.spec, mapping.scaling.scale),
+                    plan_t=mapping.scaling.t, plan_pose=np.asarray(plan_pose, float), alpha=float(alpha),
+                    controller_velocity=controller_velocity, feedforward=feedforward, corner_tol=corner_tol,
+                    preroll_s=preroll_s, seed=seed, **common)
+
+
+def space_scenario(mission: Mission, plan: Any, alpha: float | None = None, disturbance_scale: float = 0.5, *,
+                   seed: int = 1, space_platform: Platform | None = None, rates: RunRates | None = None,
+                   nmpc: NMPCSettings | None = None, compiled: bool = True, preroll_s: float = 5.0,
+                   controller_velocity: str = "estimate", feedforward: bool = True, corner_tol: float = 0.004,
+                   nominal_plant: bool = False, **plant_options: Any) -> Scenario:
+    """The space run: the mission's space platform flies ``plan`` (a :class:`~spaceval.planning.planner.PlanResult`)
+    with the space NMPC and its EKF, on a plant whose external disturbance peaks at ``disturbance_scale``·α*·D_sp,
+    judged against φ. ``alpha`` defaults to the plan's α*. (The validation job seeds it with its seed + 1.)"""
+    from spaceval.platforms import load_platform
+
+    sp = space_platform or load_platform(mission.space_platform)
+    alpha = plan.alpha if alpha is None else alpha
+    rates = rates or RunRates()
+    common = _common(mission, sp, alpha, disturbance_scale, seed, rates, nmpc, compiled, nominal_plant,
+                     plant_options)
+    return Scenario(role="space", mission=mission, platform=sp, space_platform=sp, knots=Knots.from_plan(plan),
+                    formula=mission.spec, plan_t=np.asarray(plan.t, float), plan_pose=np.asarray(plan.pose(), float),
+                    alpha=float(alpha), controller_velocity=controller_velocity, feedforward=feedforward,
+                    corner_tol=corner_tol, preroll_s=preroll_s, seed=seed, **common)
+
+
+# --- flying ----------------------------------------------------------------------------------------------------
+
+
+class EstimatedVelocity:
+    """A controller that sees the measured pose with an EKF's velocity estimate instead of the measured twist.
+
+    The runner updates the estimators before the controller at each tick, so the estimate is current.
+    """
+
+    def __init__(self, controller: Any, ekf: Any) -> None:
+        self.controller = controller
+        self.ekf = ekf
+
+    def step(self, t: float, x: np.ndarray, d_hat: np.ndarray) -> Any:
+        xs = np.array(x, dtype=float)
+        if getattr(self.ekf, "n_updates", 0) > 0:
+            xs[7:13] = self.ekf.x[0:6]
+        return self.controller.step(t, xs, d_hat)
+
+    def reset(self) -> None:
+        self.controller.reset()
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.controller, name)
+
+
+def with_preroll(ref: Reference, preroll: float) -> Reference:
+    """``ref`` delayed by ``preroll`` [s], holding its first pose at rest before it starts (inputs dropped)."""
+    if preroll <= 0:
+        return ref
+    return ref.with_knots(np.concatenate([[0.0], ref.t + preroll]), np.vstack([ref.pos[:1], ref.pos]),
+                          np.vstack([np.zeros((1, 3)), ref.vel_W]), np.vstack([ref.quat[:1], ref.quat]),
+                          np.vstack([np.zeros((1, 3)), ref.omega_B]))
+
+
+def drop_preroll(log: RunLog, preroll: float) -> RunLog:
+    """The log from the mission start on, with times counted from it."""
+    if preroll <= 0:
+        return log
+    streams = {}
+    for name, st in log.streams.items():
+        keep = st.t >= preroll - 1e-9
+        streams[name] = type(st)(st.t[keep] - preroll, {k: v[keep] for k, v in st.data.items()}, st.rate_hz)
+    meta = dict(log.meta)
+    meta["preroll_s"] = preroll
+    return RunLog(meta, streams, reference=log.reference)
+
+
+def _x0(reference: Reference) -> np.ndarray:
+    x = reference.states(np.array([0.0]))[0].copy()
+    x[7:] = 0.0
+    return x
+
+
+def fly(scenario: Scenario, progress: Progress | None = None) -> RunLog:
+    """Fly ``scenario`` in closed loop (see the module docstring); ``progress(role, t, total)`` in mission time.
+
+    The returned log covers the mission ``[0, t_f]`` (the pre-roll dropped, ``meta["preroll_s"]`` records it);
+    ``log.reference`` is the reference the controller tracked, in the run's time (pre-roll included).
+    """
+    sc = scenario
+    interp = {"interpolation": "blend", "corner_tol": sc.corner_tol} if sc.feedforward else {}
+    if sc.role == "underwater":
+        ctrl = UnderwaterNMPC(sc.space_platform, sc.platform, sc.nmpc)
+    else:
+        ctrl = SpaceNMPC(sc.platform, sc.nmpc)
+    ref = with_preroll(sc.knots.reference(**interp), sc.preroll_s)
+    if sc.feedforward:
+        ref = ref.with_model_feedforward(ctrl.model)
+    ctrl.set_reference(ref)
+    if sc.role == "underwater":
+        dual = DualEKF(nominal_model(sc.space_platform), nominal_model(sc.platform), sc.ekf, sc.ekf)
+        estimators = {"space": dual.space, "underwater": dual.underwater}
+    else:
+        estimators = {"space": DisturbanceEKF(nominal_model(sc.platform), sc.ekf)}
+    controller = EstimatedVelocity(ctrl, estimators[sc.role]) if sc.controller_velocity == "estimate" else ctrl
+    plant = make_plant(sc.plant, sc.platform)
+    duration = math.ceil(ref.t_end * sc.rates.sim_hz - 1e-9) / sc.rates.sim_hz
+    clock = None
+    if progress is not None:
+        def clock(t: float, total: float) -> None:
+            progress(sc.role, t - sc.preroll_s, total - sc.preroll_s)
+    logger.debug("fly %s: %s plant, %s, %.1f s (pre-roll %.1f s)", sc.role, sc.plant.kind, type(ctrl).__name__,
+              duration, sc.preroll_s)
+    rlog = run(plant, controller, estimators, duration=duration, rates=sc.rates, x0=_x0(ref), seed=sc.seed,
+               feed="space", verdict_estimator=sc.role, reference=False, progress=clock)
+    rlog.control.data["reference"] = ref.states(rlog.control.t)
+    rlog.reference = ref
+    return drop_preroll(rlog, sc.preroll_s)
