@@ -62,7 +62,10 @@ def test_map_spec_robustness_agrees_on_the_underwater_csv(planned: Path, capsys,
     p.write_text(yaml.safe_dump(m))
     assert main(["spec", "robustness", str(p), "--trajectory", str(planned / "underwater_plan.csv"), "--json"]) == 0
     res = json.loads(capsys.readouterr().out)
-    assert res["rho"] == pytest.approx(data["rho_underwater"], abs=1e-9)
+    # the mapping's ρ is the planner's specification's (G windows widened to whole knot steps), never above
+    # φ_uw's on the same knots; the lexicographic plan keeps ρ* − 1e-7, so the two may differ by that much
+    assert res["rho"] >= data["rho_underwater"] - 1e-9
+    assert res["rho"] == pytest.approx(data["rho_underwater"], abs=2e-7)
 
 
 def test_map_bad_input(tmp_path: Path, capsys) -> None:

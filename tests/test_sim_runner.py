@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import pickle
 
 import numpy as np
@@ -163,3 +164,52 @@ plant:
     with pytest.raises(SpacevalError, match="sensor rate"):
         PlantConfig(kind="atmos_floor", sim_rate_hz=100, sensor=__import__("spaceval.sim", fromlist=["x"])
                     .SensorConfig(rate_hz=30))
+
+
+def test_one_validation_path_per_configuration():
+    """The same check fires whether a configuration is built in Python or read from YAML (where the error names
+    file, line and field), and a YAML section changes only the fields it names."""
+    from spaceval.sim import MismatchConfig, TetherConfig
+
+    with pytest.raises(SpacevalError, match="mass_scale: must be positive"):
+        MismatchConfig(mass_scale=0.0)
+    bad = parse_yaml("plant:\n  kind: bluerov_water\n  mismatch:\n    mass_scale: -1\n", file="m.yaml")
+    with pytest.raises(SpacevalError, match=r"m.yaml:4.*mass_scale.*must be positive"):
+        plant_config_from_fields(Fields(bad).sub("plant"))
+    bad = parse_yaml("plant:\n  kind: atmos_floor\n  floor: {n_bumps: 1.5}\n", file="f.yaml")
+    with pytest.raises(SpacevalError, match=r"f.yaml:3.*n_bumps.*integer"):
+        plant_config_from_fields(Fields(bad).sub("plant"))
+    bad = parse_yaml("plant:\n  kind: atmos_floor\n  floor: {extent_m: [[0, 5], [1, -1]]}\n", file="e.yaml")
+    with pytest.raises(SpacevalError, match=r"e.yaml:3.*extent_m"):
+        plant_config_from_fields(Fields(bad).sub("plant"))
+    # a tether section without `enabled` keeps the dataclass default (off), as TetherConfig() does
+    doc = parse_yaml("plant:\n  kind: bluerov_water\n  tether: {slack_m: 2.0}\n")
+    cfg = plant_config_from_fields(Fields(doc).sub("plant"))
+    assert cfg.tether == TetherConfig(slack_m=2.0) and not cfg.tether.enabled
+    # with a sized disturbance, a section overrides only its fields of the sized configuration
+    doc = parse_yaml("plant:\n  kind: bluerov_water\n  disturbance: {scale: 1.0, alpha: 1.2}\n"
+                     "  mismatch: {mass_scale: 1.05}\n  tether: {slack_m: 2.0}\n")
+    cfg = plant_config_from_fields(Fields(doc).sub("plant"))
+    sized = disturbance_plant_config("bluerov2_heavy", alpha=1.2, scale=1.0)
+    assert cfg.mismatch == dataclasses.replace(sized.mismatch, mass_scale=1.05)
+    assert cfg.tether == dataclasses.replace(sized.tether, slack_m=2.0) and cfg.tether.enabled
+    assert cfg.current == sized.current
+    with pytest.raises(SpacevalError, match="unknown plant kind 'sub'"):
+        make_plant(PlantConfig(kind="sub"))
+
+
+def test_plant_registry_is_keyed_by_platform():
+    from spaceval.platforms import load_platform
+    from spaceval.sim import PLANTS, plant_kind
+
+    assert plant_kind(load_platform("atmos")) == PLANTS["atmos"].kind == "atmos_floor"
+    assert plant_kind(load_platform("bluerov2_heavy")) == "bluerov_water"
+    with pytest.raises(SpacevalError, match="no truth plant for platform 'cubesat'"):
+        plant_kind(load_platform("cubesat"))
+
+
+def test_runner_refuses_objects_that_are_not_controllers(atmos_plant):
+    with pytest.raises(SpacevalError, match="Controller protocol"):
+        run(atmos_plant, object(), {}, duration=0.1)
+    with pytest.raises(SpacevalError, match="Estimator protocol"):
+        run(atmos_plant, PDController(pose(0, 0, 0), planar=True), {"space": object()}, duration=0.1)

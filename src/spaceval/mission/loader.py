@@ -62,7 +62,9 @@ class PlannerOptions:
     c1: float = 1e4  # weight of ρ (c1 ≫ α, c1 ≫ c2)
     c2: float = 0.1  # weight of the fuel term J(u)
     input_weights: tuple[float, ...] = (1.0, 1.0, 1.0, 10.0, 10.0, 10.0)  # w_j in J = Σ_k Σ_j w_j |u_kj|
-    mode: str = "weighted"  # 'weighted' (eq. 14) or 'lexicographic' (max ρ, then α, then min fuel)
+    # 'lexicographic' (default: max ρ, then max α at that ρ — the α* of eq. 13 —, then min fuel at both) or
+    # 'weighted' (the single objective of eq. 14, which trades α for fuel)
+    mode: str = "lexicographic"
     input_set: str = "envelope"  # 'envelope' (inscribed polytope of the thruster envelope) or 'box'
     envelope_shape: str = "cube"  # inscribed shape when input_set = envelope
     rate_limit: float = math.pi / 8  # |angular rate| bound [rad/s]

@@ -22,13 +22,14 @@ from spaceval.geometry.tightening import tightening_coefficients
 from spaceval.mission import Mission
 from spaceval.models.quaternion import quat_to_rotmat
 from spaceval.spec.formula import POSE_DIMS, regions_used
-from spaceval.validation.judge import executed_signal
+from spaceval.sim.runner import RunLog
+from spaceval.validation.judge import Verdict, executed_signal, judge
+from spaceval.validation.scenario import Scenario
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
     from spaceval.planning.planner import PlanResult
-    from spaceval.validation.pipeline import RunResult
 
 AXES = tuple(wrench_label(i) for i in range(6))
 
@@ -162,9 +163,11 @@ def draw_run(p: PanelData, mission: Mission, fig: Figure | None = None) -> Figur
     return fig
 
 
-def run_panel(run: RunResult, plan_rho: float, title: str | None = None) -> PanelData:
-    """The data of :func:`draw_run` for one run of a validation (``plan_rho``: the plan's ρ, drawn against δ)."""
-    sc, log, v = run.scenario, run.log, run.verdict
+def run_panel(scenario: Scenario, log: RunLog, verdict: Verdict | None = None, title: str | None = None
+              ) -> PanelData:
+    """The data of :func:`draw_run` for the run ``log`` of ``scenario`` (``verdict``: default judged here)."""
+    sc, v = scenario, verdict if verdict is not None else judge(scenario, log)
+    plan_rho = sc.plan_rho if sc.plan_rho is not None else float("nan")
     plat, alpha = sc.platform, sc.alpha
     sig = executed_signal(log, sc.plan_t, sc.plan_t, sc.plan_pose)
     c = log.control
@@ -190,9 +193,10 @@ def run_panel(run: RunResult, plan_rho: float, title: str | None = None) -> Pane
         rho=plan_rho, axes_used=tuple(axes_used))
 
 
-def plot_run(run: RunResult, plan_rho: float, fig: Figure | None = None, title: str | None = None) -> Figure:
-    """:func:`draw_run` of one run of a validation (a :class:`~spaceval.validation.pipeline.RunResult`)."""
-    return draw_run(run_panel(run, plan_rho, title), run.scenario.mission, fig)
+def plot_run(scenario: Scenario, log: RunLog, verdict: Verdict | None = None, fig: Figure | None = None,
+             title: str | None = None) -> Figure:
+    """The five-panel figure (:func:`draw_run`) of the run ``log`` of ``scenario``; returns the figure."""
+    return draw_run(run_panel(scenario, log, verdict, title), scenario.mission, fig)
 
 
 def _face(H: np.ndarray, j: int) -> int:

@@ -49,10 +49,10 @@ def save_plan_figure(plan: PlanResult, mission: Mission, path: str | Path) -> Pa
     return Path(path)
 
 
-def save_run_figure(run: RunResult, plan_rho: float, path: str | Path) -> Path:
+def save_run_figure(run: RunResult, path: str | Path) -> Path:
     """Save the five-panel figure of one run (:func:`~spaceval.report.figures.draw_run`) to ``path``."""
     fig = Figure(figsize=(15, 8.5), layout="constrained")
-    draw_run(run_panel(run, plan_rho), run.scenario.mission, fig)
+    draw_run(run_panel(run.scenario, run.log, run.verdict), run.scenario.mission, fig)
     fig.savefig(path, dpi=110)
     return Path(path)
 
@@ -82,7 +82,7 @@ def write_outputs(result: ValidationResult, out_dir: str | Path) -> dict[str, An
             write_mcap(run.log, out / f"{name}.mcap")
             files += [f"{name}.npz", f"{name}.mcap"]
         if opts.figures:
-            p = save_run_figure(run, res.rho, out / f"{name}.png")
+            p = save_run_figure(run, out / f"{name}.png")
             figures[f"{name.capitalize()} run ({run.scenario.platform.name})"] = p.name
             files.append(p.name)
     summary = result.summary()

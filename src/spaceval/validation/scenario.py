@@ -110,6 +110,7 @@ class Scenario:
     * ``knots``: the plan tracked, in mission time; ``formula``: the φ the run is judged against (φ_uw: the
       mission's φ with its intervals scaled by Δt*/Δt); ``plan_t``, ``plan_pose`` (k, 6): the plan's knot
       times and poses (x y z roll pitch yaw) that δ and ρ at the knots compare with; ``alpha``: α*;
+      ``plan_rho``: the plan's ρ* (for figures: δ against ρ*);
     * ``nmpc``, ``ekf``: controller and estimator settings; ``controller_velocity``: ``"estimate"`` (the EKF's
       filtered twist) or ``"measured"``; ``feedforward``: dynamically consistent references with the M_sp
       wrench fed forward (``corner_tol`` [m, rad]: their corner rounding);
@@ -126,6 +127,7 @@ class Scenario:
     plan_t: np.ndarray
     plan_pose: np.ndarray
     alpha: float
+    plan_rho: float | None = None
     nmpc: NMPCSettings = field(default_factory=NMPCSettings)
     ekf: EKFSettings = field(default_factory=EKFSettings)
     controller_velocity: str = "estimate"
@@ -237,6 +239,7 @@ def underwater_scenario(mission: Mission, mapping: Mapping, alpha: float, distur
     return Scenario(role="underwater", mission=mission, platform=uw, space_platform=sp,
                     knots=Knots.from_mapping(mapping), formula=scale_intervals(mission.spec, mapping.scaling.scale),
                     plan_t=mapping.scaling.t, plan_pose=np.asarray(plan_pose, float), alpha=float(alpha),
+                    plan_rho=float(mapping.rho_space),
                     controller_velocity=controller_velocity, feedforward=feedforward, corner_tol=corner_tol,
                     preroll_s=preroll_s, seed=seed, **common)
 
@@ -258,7 +261,7 @@ def space_scenario(mission: Mission, plan: Any, alpha: float | None = None, dist
                      plant_options)
     return Scenario(role="space", mission=mission, platform=sp, space_platform=sp, knots=Knots.from_plan(plan),
                     formula=mission.spec, plan_t=np.asarray(plan.t, float), plan_pose=np.asarray(plan.pose(), float),
-                    alpha=float(alpha), controller_velocity=controller_velocity, feedforward=feedforward,
+                    alpha=float(alpha), plan_rho=float(plan.rho), controller_velocity=controller_velocity, feedforward=feedforward,
                     corner_tol=corner_tol, preroll_s=preroll_s, seed=seed, **common)
 
 
