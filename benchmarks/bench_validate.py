@@ -12,7 +12,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import report  # noqa: E402
-from spaceval.validation.pipeline import ValidateOptions, validate  # noqa: E402
+from spaceval.report.writer import validate  # noqa: E402
+from spaceval.validation.pipeline import ValidateOptions  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 

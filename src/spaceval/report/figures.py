@@ -21,8 +21,8 @@ from spaceval.geometry.polytope import box_to_hrep
 from spaceval.geometry.tightening import tightening_coefficients
 from spaceval.mission import Mission
 from spaceval.models.quaternion import quat_to_rotmat
-from spaceval.spec.formula import POSE_DIMS, regions_used
 from spaceval.sim.runner import RunLog
+from spaceval.spec.formula import POSE_DIMS, regions_used
 from spaceval.validation.judge import Verdict, executed_signal, judge
 from spaceval.validation.scenario import Scenario
 
