@@ -12,8 +12,9 @@ from spaceval.cli import main
 from spaceval.errors import SpacevalError
 from spaceval.mission import load_mission
 from spaceval.report.log_io import read_mcap, read_npz
-from spaceval.report.writer import validate
-from spaceval.validation.pipeline import ValidateOptions, prepare
+from spaceval.report.writer import validate, write_outputs
+from spaceval.validation.judge import judge
+from spaceval.validation.pipeline import ValidateOptions, prepare, run_validation
 
 from .conftest import ROOT
 
@@ -76,10 +77,12 @@ def test_a_seed_reproduces_a_run_exactly(prepared, tmp_path: Path) -> None:
 
 def test_report_and_logs(prepared, tmp_path: Path) -> None:
     opts = ValidateOptions(nonlinear_certificate=False, disturbance_scale=0.5)
-    s = validate(PLANAR, tmp_path, opts, prepared=prepared)
+    result = run_validation(prepared.mission, opts, prepared=prepared)
+    s = write_outputs(result, tmp_path)
     for f in ("index.html", "summary.json", "underwater.png", "space.png", "underwater.mcap", "space.mcap",
               "underwater.npz", "plan/plan.csv", "plan/summary.json", "plan/mapping.json", "plan/plan.png"):
         assert (tmp_path / f).exists(), f
+    assert sorted(s["files"]) == sorted(str(p.relative_to(tmp_path)) for p in tmp_path.rglob("*") if p.is_file())
     html = (tmp_path / "index.html").read_text()
     assert s["underwater"]["verdict"] in html and "Paper versus this run" in html
     log = read_npz(tmp_path / "underwater.npz")
@@ -89,6 +92,14 @@ def test_report_and_logs(prepared, tmp_path: Path) -> None:
     on_disk = json.loads((tmp_path / "summary.json").read_text())
     assert on_disk["underwater"]["verdict"] == s["underwater"]["verdict"]
     assert np.isfinite(on_disk["alpha"])
+    # a recorded log is judged exactly like the fresh one (judge reads only the log and the scenario)
+    for role in ("underwater", "space"):
+        run = result.runs[role]
+        again = judge(run.scenario, read_npz(tmp_path / f"{role}.npz"))
+        fresh = run.verdict.as_dict()
+        for key in ("delta", "robustness", "robustness_knots", "satisfied", "verdict", "disturbance", "reason"):
+            assert again.as_dict()[key] == fresh[key], (role, key)
+        assert on_disk[role]["delta"] == fresh["delta"]
 
 
 def test_cli_validate_bad_input(capsys, tmp_path: Path) -> None:
