@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from spaceval.cli.output import print_json, print_rows
+from spaceval.cli.output import configure_logging, print_json, print_rows
 from spaceval.errors import SpacevalError
 from spaceval.mission import load_mission
 from spaceval.planning.certify import certify
@@ -32,6 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
+    configure_logging(verbose=not (args.quiet or args.json))
     m = load_mission(args.mission)
     if args.time_limit is not None and not args.time_limit > 0:
         raise SpacevalError(f"--time-limit must be positive, got {args.time_limit:g}")

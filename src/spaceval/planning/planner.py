@@ -31,6 +31,7 @@ trajectory by 2π changes no constraint and no robustness value.
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 import time
 from dataclasses import dataclass, field
@@ -63,6 +64,8 @@ from spaceval.spec.formula import (
     regions_used,
 )
 from spaceval.spec.robustness import Evaluator, Signal, critical
+
+logger = logging.getLogger(__name__)
 
 WRENCH_NAMES = WRENCH_AXES
 RHO_TOL = 1e-7  # [m or rad] slack on ρ* when fixing it in later lexicographic stages
@@ -482,8 +485,8 @@ def _run(prob: PlanProblem, name: str, objective: dict[int, float], stages: list
     remaining = max(deadline - time.perf_counter(), 1.0)
     gap = o.mip_gap if mip_gap is None else mip_gap
     if verbose:
-        print(f"[plan] stage '{name}': {prob.milp.n_cols} columns ({prob.milp.n_integer} integer), "
-              f"{prob.milp.n_rows} rows, solver {o.solver}", flush=True)
+        logger.info("[plan] stage '%s': %d columns (%d integer), %d rows, solver %s", name, prob.milp.n_cols,
+                    prob.milp.n_integer, prob.milp.n_rows, o.solver)
     res = solve(prob.milp, o.solver, time_limit=remaining, mip_gap=gap, threads=o.threads,
                 verbose=verbose, initial=initial, node_limit=node_limit)
     stages.append(StageInfo(name, res.status, res.status_text, res.objective, res.mip_gap, res.nodes,
