@@ -36,7 +36,7 @@ def test_importing_the_library_switches_no_backend_and_stays_off_pyplot() -> Non
 
 
 def test_scenarios_are_values_that_check_themselves() -> None:
-    from spaceval import load_mission, map_plan, plan, underwater_scenario
+    from spaceval import map_plan, plan, underwater_scenario
     from spaceval.mission import parse_mission
 
     from .conftest import ROOT
