@@ -33,7 +33,7 @@ it names, of the defaults or of the sized configuration when ``disturbance:`` is
       seed: 7
       environment_seed: 3
       disturbance: {scale: 1.0, alpha: 1.31}    # sizes field / current from S·α·D̄ (see builders)
-      mismatch: {mass_scale: 1.02, cb_offset: [0.005, 0, 0], linear_damping_scale: 1.2, ...}
+      mismatch: {mass_scale: 1.02, cb_offset_m: [0.005, 0, 0], linear_damping_scale: 1.2, ...}
       thrusters: {lag_tau_s: 0.05, gain_std: 0.02}
       sensor: {position_std_m: 0.001, attitude_std_rad: 0.0035, ...}
       floor: {peak_force_n: 0.84, n_bumps: 8, length_scale_m: 0.6}

@@ -37,8 +37,8 @@ from spaceval.errors import SpacevalError
 from spaceval.mapping.io import Mapping
 from spaceval.mission import Mission
 from spaceval.models.factory import nominal_model
-from spaceval.models.quaternion import quat_from_euler, rotate
-from spaceval.platforms.loader import Platform
+from spaceval.models.quaternion import euler_rates_to_body, quat_from_euler, rotate
+from spaceval.platforms.loader import Platform, load_platform
 from spaceval.sim.config import (
     MismatchConfig,
     PlantConfig,
@@ -84,8 +84,6 @@ class Knots:
     @classmethod
     def from_plan(cls, plan: Any) -> Knots:
         """The space plan's knots (``t``, ``pose()``, ``velocity()``: Euler angles and rates)."""
-        from spaceval.models.quaternion import euler_rates_to_body
-
         pose6 = np.atleast_2d(np.asarray(plan.pose(), dtype=float))
         vel6 = np.atleast_2d(np.asarray(plan.velocity(), dtype=float))
         q = quat_from_euler(pose6[:, 3:6])
@@ -227,8 +225,6 @@ def underwater_scenario(mission: Mission, mapping: Mapping, alpha: float, distur
     recorded). ``nominal_plant``: a plant identical to the models (no disturbance or noise).
     Platforms default to the mission's (loaded once here).
     """
-    from spaceval.platforms import load_platform
-
     uw = underwater_platform or load_platform(mapping.platform)
     sp = space_platform or load_platform(mission.space_platform)
     rates = rates or RunRates()
@@ -252,8 +248,6 @@ def space_scenario(mission: Mission, plan: Any, alpha: float | None = None, dist
     """The space run: the mission's space platform flies ``plan`` (a :class:`~spaceval.planning.planner.PlanResult`)
     with the space NMPC and its EKF, on a plant whose external disturbance peaks at ``disturbance_scale``·α*·D_sp,
     judged against φ. ``alpha`` defaults to the plan's α*. (The validation job seeds it with its seed + 1.)"""
-    from spaceval.platforms import load_platform
-
     sp = space_platform or load_platform(mission.space_platform)
     alpha = plan.alpha if alpha is None else alpha
     rates = rates or RunRates()
