@@ -5,9 +5,11 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import pickle
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 import spaceval
@@ -54,6 +56,8 @@ def test_scenarios_are_values_that_check_themselves() -> None:
     with pytest.raises(dataclasses.FrozenInstanceError):
         sc.seed = 3  # type: ignore[misc]
     assert dataclasses.replace(sc, seed=3).seed == 3 and sc.seed == 0
+    back = pickle.loads(pickle.dumps(sc))  # campaigns ship scenarios to workers
+    assert back.plant == sc.plant and np.array_equal(back.knots.quat, sc.knots.quat) and back.formula == sc.formula
     with pytest.raises(SpacevalError, match="controller_velocity"):
         dataclasses.replace(sc, controller_velocity="psychic")
     with pytest.raises(SpacevalError, match="pre-roll"):

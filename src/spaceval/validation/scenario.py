@@ -63,7 +63,7 @@ ROLES = ("underwater", "space")
 CONTROLLER_VELOCITIES = ("estimate", "measured")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Knots:
     """The plan a run tracks, as reference knots: times (n,) [s], positions (n, 3) [m, W], world velocities
     (n, 3) [m/s], attitudes (n, 4) ``[qw, qx, qy, qz]`` and body rates (n, 3) [rad/s]."""
@@ -95,7 +95,7 @@ class Knots:
         return Reference(self.t, self.pos, self.vel_W, self.quat, self.omega_B, **kwargs)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Scenario:
     """One closed-loop run, complete (see the module docstring). Build it with :func:`underwater_scenario` or
     :func:`space_scenario`; change it with :func:`dataclasses.replace`; fly it with :func:`fly`.
@@ -113,6 +113,8 @@ class Scenario:
       filtered twist) or ``"measured"``; ``feedforward``: dynamically consistent references with the M_sp
       wrench fed forward (``corner_tol`` [m, rad]: their corner rounding);
     * ``rates``, ``preroll_s`` (the robot holds its start pose this long before the mission), ``seed``.
+
+    Scenarios pickle (for campaigns that ship them to workers) and compare by identity (they hold arrays).
     """
 
     role: str
