@@ -1,9 +1,16 @@
-"""Trajectories as CSV files: a ``t`` column [s] and one column per state dimension (DESIGN.md names)."""
+"""Trajectories as CSV files: a ``t`` column [s] and one column per state dimension (docs/stl.md names).
+
+A trajectory read from a file is a recording: its :class:`Signal` is ``interpolate=True`` (continuous in time,
+docs/stl.md "Recorded signals"), its times are relative to the file's first stamp, subtracted exactly in
+decimal (so a log stamped in Unix-epoch seconds gives the same signal as the same log starting at 0), and
+the first stamp is the signal's ``origin``.
+"""
 
 from __future__ import annotations
 
 import csv
 import math
+from decimal import Decimal, InvalidOperation
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
@@ -13,8 +20,8 @@ from spaceval.errors import SpacevalError
 from spaceval.spec.robustness import Signal
 
 
-def read_trajectory(path: str | Path, required: Iterable[str] = ()) -> Signal:
-    """Read a trajectory CSV into a :class:`Signal`.
+def read_trajectory(path: str | Path, required: Iterable[str] = (), interpolate: bool = True) -> Signal:
+    """Read a trajectory CSV into a :class:`Signal` (a recording: ``interpolate``, times from the first stamp).
 
     Errors (each a :class:`SpacevalError` naming the file and line): missing file, no ``t`` column,
     a required column missing, a value that is not a number, NaN or infinite values, time not
@@ -42,6 +49,8 @@ def read_trajectory(path: str | Path, required: Iterable[str] = ()) -> Signal:
             if r not in header:
                 raise SpacevalError(f"missing column '{r}' (columns: {', '.join(header)})", where=f"{p}:1")
         rows: list[list[float]] = []
+        it = header.index("t")
+        first: Decimal | None = None
         for lineno, row in enumerate(reader, start=2):
             if not row or all(not c.strip() for c in row):
                 continue
@@ -58,16 +67,23 @@ def read_trajectory(path: str | Path, required: Iterable[str] = ()) -> Signal:
                     raise SpacevalError(f"column '{name}' is {cell.strip()} (NaN or infinite)",
                                         where=f"{p}:{lineno}")
                 vals.append(v)
-            if rows and vals[header.index("t")] <= rows[-1][header.index("t")]:
+            try:
+                stamp = Decimal(row[it].strip())
+            except InvalidOperation:  # pragma: no cover - float() accepted it
+                raise SpacevalError(f"column 't': '{row[it].strip()}' is not a number", where=f"{p}:{lineno}") from None
+            if first is None:
+                first = stamp
+            vals[it] = float(stamp - first)  # exact in decimal, one rounding
+            if rows and vals[it] <= rows[-1][it]:
                 raise SpacevalError(
-                    f"time is not increasing: t = {vals[header.index('t')]:g} after {rows[-1][header.index('t')]:g}",
+                    f"time is not increasing: t = {row[it].strip()} after {float(first) + rows[-1][it]:.15g}",
                     where=f"{p}:{lineno}")
             rows.append(vals)
     if not rows:
         raise SpacevalError("trajectory has no samples", where=str(p))
     data = np.array(rows)
     cols = {h: data[:, i] for i, h in enumerate(header) if h != "t"}
-    return Signal(data[:, header.index("t")], cols)
+    return Signal(data[:, it], cols, interpolate=interpolate, origin=first if first is not None else Decimal(0))
 
 
 def write_trajectory(path: str | Path, t: np.ndarray, columns: dict[str, np.ndarray],

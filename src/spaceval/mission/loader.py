@@ -171,7 +171,8 @@ def _build(doc: YamlDoc) -> Mission:
     regions = _regions(top, dims)
     formula_text = top.string("formula")
     where = top.doc.where(("formula",))
-    formula = parse(formula_text, dims=STATE_DIMS, source=where)
+    wrapped = ANGLE_DIMS if top.boolean("wrap_angles", default=True) else ()
+    formula = parse(formula_text, dims=STATE_DIMS, source=where, regions=regions, wrapped=wrapped)
     for r in regions_used(formula):
         if r not in regions:
             raise top.error("formula", f"unknown region '{r}' in in({r}) (defined: {', '.join(regions) or 'none'})")

@@ -4,7 +4,7 @@ Nodes are frozen dataclasses, so two formulas compare equal exactly when their t
 formula can be hashed and used as a dictionary key. Time bounds are in seconds and intervals are
 closed: ``F[a,b]`` looks at every sample time in ``[t + a, t + b]``.
 
-Dimension names (see ``../shared/DESIGN.md``): pose ``x y z roll pitch yaw`` and velocities
+Dimension names (docs/stl.md): pose ``x y z roll pitch yaw`` and velocities
 ``vx vy vz wx wy wz``.
 """
 
@@ -75,6 +75,10 @@ class Linear(Formula):
 
     coefs: tuple[tuple[str, float], ...]
     bound: float
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.bound) and all(math.isfinite(c) for _, c in self.coefs)):
+            raise ValueError("comparison coefficients and bound must be finite")
 
     @staticmethod
     def make(coefs: dict[str, float], bound: float) -> Linear:

@@ -24,12 +24,20 @@ A chain ``a & b & c`` is one n-ary node; ``a & (b & c)`` keeps its parentheses a
 so that printing and parsing are exact inverses.
 
 Unary operators bind tightest: ``F[0,1] in(A) & in(B)`` is ``(F[0,1] in(A)) & in(B)``.
+
+Input hygiene: numbers must be finite (``1e999`` is refused at its column, so is a coefficient or bound that
+overflows when the two sides are combined); nesting (parentheses, prefix operators, ``->`` chains) is
+limited to :data:`MAX_NESTING` levels, with an error at the column where the limit is passed instead of
+a ``RecursionError``; with ``regions`` an unknown region is reported at its column; with ``wrapped`` a
+comparison on a dimension compared on the circle (the angles, when a mission wraps them) is refused at its
+column: a half-plane ``yaw >= 1`` has no meaning on the circle, a region over ``yaw`` has.
 """
 
 from __future__ import annotations
 
 import math
 import re
+from collections.abc import Collection
 from dataclasses import dataclass
 
 from spaceval.errors import SpacevalError
@@ -109,14 +117,21 @@ def tokenize(text: str, source: str | None = None) -> list[Token]:
 
 _KEYWORDS = {"F", "G", "U", "in", "true", "false"}
 
+#: deepest nesting of parentheses, prefix operators and '->' chains a formula may have
+MAX_NESTING = 100
+
 
 class _Parser:
-    def __init__(self, text: str, dims: tuple[str, ...], source: str | None) -> None:
+    def __init__(self, text: str, dims: tuple[str, ...], source: str | None,
+                 regions: Collection[str] | None = None, wrapped: Collection[str] = ()) -> None:
         self.text = text
         self.dims = dims
         self.source = source
+        self.regions = regions
+        self.wrapped = frozenset(wrapped)
         self.toks = tokenize(text, source)
         self.i = 0
+        self.depth = 0
 
     # -- helpers
     @property
@@ -143,6 +158,18 @@ class _Parser:
     def at_name(self, *names: str) -> bool:
         return self.tok.kind == "name" and self.tok.text in names
 
+    def nest(self, tok: Token) -> None:
+        self.depth += 1
+        if self.depth > MAX_NESTING:
+            raise STLSyntaxError(f"formula nested too deeply (more than {MAX_NESTING} levels of parentheses, "
+                                 f"prefix operators or '->')", tok.col, self.source)
+
+    def finite(self, tok: Token) -> float:
+        v = float(tok.text)
+        if not math.isfinite(v):
+            raise STLSyntaxError(f"number '{tok.text}' is not finite", tok.col, self.source)
+        return v
+
     # -- grammar
     def parse(self) -> Formula:
         if self.tok.kind == "end":
@@ -157,8 +184,10 @@ class _Parser:
     def implies(self) -> Formula:
         lhs = self.or_()
         if self.at_op("->"):
-            self.advance()
-            return Implies(lhs, self.implies())
+            self.nest(self.advance())
+            rhs = self.implies()
+            self.depth -= 1
+            return Implies(lhs, rhs)
         return lhs
 
     def or_(self) -> Formula:
@@ -188,13 +217,17 @@ class _Parser:
 
     def unary(self) -> Formula:
         if self.at_op("!"):
-            self.advance()
-            return Not(self.unary())
-        if self.at_name("F", "G"):
-            op = self.advance().text
-            iv = self.interval(op)
+            self.nest(self.advance())
             arg = self.unary()
-            return Eventually(iv, arg) if op == "F" else Always(iv, arg)
+            self.depth -= 1
+            return Not(arg)
+        if self.at_name("F", "G"):
+            tok = self.advance()
+            self.nest(tok)
+            iv = self.interval(tok.text)
+            arg = self.unary()
+            self.depth -= 1
+            return Eventually(iv, arg) if tok.text == "F" else Always(iv, arg)
         return self.atom()
 
     def interval(self, op: str) -> Interval:
@@ -216,21 +249,20 @@ class _Parser:
             neg = True
         if self.tok.kind != "num":
             raise self.fail(expected)
-        v = float(self.advance().text)
-        if not math.isfinite(v):
-            raise self.fail("a finite number")
+        v = self.finite(self.advance())
         return -v if neg else v
 
     def atom(self) -> Formula:
         t = self.tok
         if self.at_op("("):
-            self.advance()
+            self.nest(self.advance())
             if self.tok.kind == "end":
                 raise STLSyntaxError("unbalanced parentheses: '(' is never closed", t.col, self.source)
             phi = self.implies()
             if self.tok.kind == "end":
                 raise STLSyntaxError("unbalanced parentheses: '(' is never closed", t.col, self.source)
             self.expect_op(")", "')' or an operator ('&', '|', '->', 'U')")
+            self.depth -= 1
             return phi
         if self.at_name("true"):
             self.advance()
@@ -243,7 +275,11 @@ class _Parser:
             self.expect_op("(", "'(' after 'in'")
             if self.tok.kind != "name":
                 raise self.fail("a region name inside in(...)")
-            name = self.advance().text
+            ntok = self.advance()
+            name = ntok.text
+            if self.regions is not None and name not in self.regions:
+                raise STLSyntaxError(f"unknown region '{name}' in in({name}) "
+                                     f"(defined: {', '.join(self.regions) or 'none'})", ntok.col, self.source)
             self.expect_op(")", "')' closing in(...)")
             return InRegion(name)
         if t.kind in ("num", "name") or self.at_op("-"):
@@ -254,6 +290,7 @@ class _Parser:
                         "'!', 'F[a,b]', 'G[a,b]' or '('")
 
     def linear(self) -> Formula:
+        first = self.tok
         lhs_c, lhs_k = self.expr()
         if not self.at_op(">=", ">", "<=", "<"):
             raise self.fail("a comparison operator ('>=', '>', '<=', '<')")
@@ -269,6 +306,15 @@ class _Parser:
         if all(v == 0.0 for v in coefs.values()):
             col = self.toks[self.i - 1].col
             raise STLSyntaxError("comparison does not involve any state dimension", col, self.source)
+        if not (math.isfinite(const) and all(math.isfinite(v) for v in coefs.values())):
+            raise STLSyntaxError("comparison overflows: its combined coefficients or bound are not finite",
+                                 first.col, self.source)
+        angles = sorted(k for k, v in coefs.items() if v != 0.0 and k in self.wrapped)
+        if angles:
+            raise STLSyntaxError(
+                f"comparison on the angle '{angles[0]}': angles are compared on the circle, and a comparison "
+                f"has no meaning there; use a region over {angles[0]} (wrapped like the other regions) or set "
+                f"wrap_angles: false", first.col, self.source)
         return Linear.make(coefs, const)
 
     def expr(self) -> tuple[dict[str, float], float]:
@@ -293,7 +339,7 @@ class _Parser:
 
     def term(self) -> tuple[str | None, float]:
         if self.tok.kind == "num":
-            value = float(self.advance().text)
+            value = self.finite(self.advance())
             if self.at_op("*"):
                 self.advance()
                 return self.dim_name(), value
@@ -316,12 +362,15 @@ class _Parser:
         return t.text
 
 
-def parse(text: str, dims: tuple[str, ...] = STATE_DIMS, source: str | None = None) -> Formula:
+def parse(text: str, dims: tuple[str, ...] = STATE_DIMS, source: str | None = None,
+          regions: Collection[str] | None = None, wrapped: Collection[str] = ()) -> Formula:
     """Parse STL text into a formula tree.
 
     ``dims`` are the dimension names allowed in linear predicates; ``source`` prefixes error
-    locations (e.g. ``planar.yaml:8: field formula``). Raises :class:`STLSyntaxError` with the column.
+    locations (e.g. ``planar.yaml:8: field formula``); ``regions`` (optional) the region names that
+    ``in(...)`` may use; ``wrapped`` the dimensions compared on the circle, on which comparisons are refused.
+    Raises :class:`STLSyntaxError` with the column.
     """
     if not isinstance(text, str):
         raise STLSyntaxError("formula must be text", 1, source)
-    return _Parser(text, tuple(dims), source).parse()
+    return _Parser(text, tuple(dims), source, regions, wrapped).parse()

@@ -1,33 +1,49 @@
-"""Spatial robustness (paper eq. 2) and Boolean satisfaction on sampled signals, vectorised.
+"""Spatial robustness (paper eq. 2) and three-valued satisfaction on sampled signals, vectorised.
 
-Time is discrete: a signal is sampled at increasing times ``t_0 < t_1 < ...`` (the planner's knots
-or a plant's dense samples, uniform or not), and a temporal operator with interval ``[a, b]`` at
-sample ``k`` ranges over the samples ``j`` with ``t_k + a <= t_j <= t_k + b`` (a tolerance of
-1e-9 relative absorbs rounding in the knot times). Windows that run past the end of the signal are
-truncated; an empty window gives ``-inf`` for F and Until and ``+inf`` for G (the conventions of
-rtamt's discrete-time offline monitor, the test oracle).
+A signal is sampled at increasing times ``t_0 < t_1 < ...`` (the planner's knots or a recording,
+uniform or not). All window arithmetic is done on the times relative to the first sample,
+``τ_k = t_k − t_0``, so a recording stamped in Unix-epoch seconds (~1.7·10⁹) gives the same answers as
+the same recording starting at 0. A sample ``j`` is inside the window ``t_k + [a, b]`` when
+``τ_k + a − g ≤ τ_j ≤ τ_k + b + g`` with a guard ``g`` of 4 ulp of ``τ_end + b`` (≈ 6·10⁻¹⁴ s on a
+75 s mission): enough for knot times ``k·Δt`` against interval bounds written in decimal, far below any
+sampling period. Windows that run past the end of the signal are truncated.
 
-Every operator computes the whole robustness time series in one pass, with no Python loop per
-sample:
+Two semantics, chosen by :attr:`Signal.interpolate` (docs/stl.md, "Recorded signals"):
 
-* F and G: range-max/min queries on a sparse table (O(n log n) build, O(1) per query, any window
-  lengths, so non-uniform sampling works too).
-* Until: ``max_{τ∈t+[a,b]} min(ρ2(τ), min_{s∈[t,τ]} ρ1(s))`` (the paper's closed ``[t, τ]``) is split
-  as ``min(min_{s∈[t, t+a)} ρ1(s), V(t+a, t+b))`` where ``V(i, j) = (c_i ∘ … ∘ c_j)(−∞)`` with
-  ``c_k(x) = min(ρ1_k, max(ρ2_k, x))``. These clamp maps are closed under composition
-  (``(A1,B1)∘(A2,B2) = (min(A1, max(B1, A2)), max(B1, B2))``), so windowed compositions come from
-  a doubling table in O(n log w). Only min and max are used: results are exact, not approximate.
+* **samples** (default; the planner's knots): eq. (2) in discrete time, an operator ranges over the samples
+  in its window; an empty window gives ``−inf`` for F and U and ``+inf`` for G (rtamt's convention).
+* **interpolated** (recorded trajectories, which are continuous in time): the trajectory is the
+  piecewise-linear interpolation of the samples (angles the short way), and a window ``t + [a, b]``
+  ranges over the samples inside it *and its two ends* ``t + a``, ``t + b`` (as far as the signal
+  reaches). A point window ``F[t_f, t_f]`` is the interpolated value at ``t_f``; a window is empty only
+  when it starts after the last sample. On a grid whose windows end on samples (knots, or uniform
+  sampling with intervals that are multiples of the period) both semantics agree exactly.
+
+Every operator computes its values at all the times it is asked for in one pass, with no Python loop per
+sample. Each sub-formula is evaluated on a sorted set of times (its *grid*): the samples, plus, in
+interpolated mode, the window ends its parents need.
+
+* F and G: range-max/min queries on a sparse table over the samples (O(n log n) build, O(1) per query,
+  any window lengths), combined with the two window ends.
+* Until: ``max_{τ} min(ρ2(τ), min_{s∈[t,τ]} ρ1(s))`` (the paper's closed ``[t, τ]``) is split as
+  ``min(min_{s∈[t, t+a)} ρ1(s), V)`` where ``V`` composes the clamp maps
+  ``c_k(x) = min(ρ1_k, max(ρ2_k, x))`` of the window's points right to left, starting from ``−∞``. The
+  maps are closed under composition (``(A1,B1)∘(A2,B2) = (min(A1, max(B1, A2)), max(B1, B2))``), so
+  windowed compositions over the samples come from a doubling table in O(n log w). Only min and max are
+  used: results are exact, not approximate.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from decimal import Decimal, InvalidOperation
 
 import numpy as np
 
 from spaceval.errors import SpacevalError
 from spaceval.spec.formula import (
+    ANGLE_DIMS,
     Always,
     And,
     Eventually,
@@ -47,13 +63,25 @@ from spaceval.spec.printer import num, to_text
 
 INF = np.inf
 
+#: interpolated evaluation refuses formulas whose grids would exceed this many points per sample
+MAX_GRID_FACTOR = 64
+
 
 @dataclass
 class Signal:
-    """A sampled signal: strictly increasing times ``t`` [s] and one array per named dimension."""
+    """A sampled signal: strictly increasing times ``t`` [s] and one array per named dimension.
+
+    ``interpolate``: the signal is a recording of a trajectory that is continuous in time (see the module
+    docstring); False (default) keeps the discrete-time semantics of the planner's knots.
+    ``origin``: the clock time of ``t = 0`` (exact, a :class:`~decimal.Decimal`); the times reported to a
+    user are ``origin + t``. :func:`spaceval.trajectory.read_trajectory` stores times relative to the first
+    stamp of the file (subtracted exactly in decimal) and the first stamp as the origin.
+    """
 
     t: np.ndarray
     values: dict[str, np.ndarray]
+    interpolate: bool = False
+    origin: Decimal = Decimal(0)
 
     def __post_init__(self) -> None:
         self.t = np.asarray(self.t, dtype=float)
@@ -71,6 +99,9 @@ class Signal:
                 raise SpacevalError(f"signal '{k}' has {a.size} samples, time has {self.t.size}")
             vals[k] = a
         self.values = vals
+        self.origin = Decimal(self.origin)
+        #: times relative to the first sample (exact for epoch stamps: Sterbenz)
+        self.tau = self.t - self.t[0]
 
     def __len__(self) -> int:
         return int(self.t.size)
@@ -83,16 +114,58 @@ class Signal:
                 f"the signal has no dimension '{name}' (it has: {', '.join(self.values) or 'none'})"
             ) from None
 
+    def clock(self, offset: float) -> float:
+        """The clock time (``origin + t``) of a time ``offset`` seconds after the first sample."""
+        if self.origin == 0:
+            return float(self.t[0] + offset)
+        return float(self.origin + Decimal(float(self.t[0])) + Decimal(float(offset)))
+
+    def offset_of(self, clock_time: float | str | Decimal) -> float:
+        """Seconds after the first sample of a clock time (given as text it is converted exactly)."""
+        try:
+            c = Decimal(clock_time) if isinstance(clock_time, str) else Decimal(clock_time)
+        except (InvalidOperation, ValueError):
+            raise SpacevalError(f"'{clock_time}' is not a time in seconds") from None
+        if not c.is_finite():
+            raise SpacevalError(f"time {clock_time} is not finite")
+        return float(c - self.origin - Decimal(float(self.t[0])))
+
 
 # --- window machinery ---------------------------------------------------------------------------------
 
 
-def window_bounds(t: np.ndarray, iv: Interval) -> tuple[np.ndarray, np.ndarray]:
-    """Index bounds ``lo, hi`` (inclusive) of the samples in ``t_k + [a, b]`` for every k; empty if lo > hi."""
-    tol = 1e-9 * max(1.0, float(np.abs(t).max()))
-    lo = np.searchsorted(t, t + iv.lo - tol, side="left")
-    hi = np.searchsorted(t, t + iv.hi + tol, side="right") - 1
+def _guard(tau_end: float, iv: Interval) -> float:
+    return 4.0 * float(np.spacing(abs(tau_end) + iv.hi))
+
+
+def _sample_window(tau: np.ndarray, p: np.ndarray, iv: Interval) -> tuple[np.ndarray, np.ndarray]:
+    """Index bounds (inclusive) of the samples ``tau`` inside ``p + [a, b]`` for every query time ``p``."""
+    g = _guard(float(tau[-1]), iv)
+    lo = np.searchsorted(tau, p + iv.lo - g, side="left")
+    hi = np.searchsorted(tau, p + iv.hi + g, side="right") - 1
     return lo, hi
+
+
+def window_bounds(t: np.ndarray, iv: Interval) -> tuple[np.ndarray, np.ndarray]:
+    """Index bounds ``lo, hi`` (inclusive) of the samples in ``t_k + [a, b]`` for every k; empty if lo > hi.
+
+    Decided on the times relative to ``t[0]`` with a guard of a few ulp (module docstring): the same
+    windows for a signal and the same signal shifted in time.
+    """
+    t = np.asarray(t, dtype=float)
+    tau = t - t[0]
+    return _sample_window(tau, tau, iv)
+
+
+def _snap(tau: np.ndarray, p: np.ndarray, iv: Interval) -> np.ndarray:
+    """Window ends ``p`` replaced by the sample time they fall on (within the guard)."""
+    g = _guard(float(tau[-1]), iv)
+    j = np.clip(np.searchsorted(tau, p), 1, tau.size - 1) if tau.size > 1 else np.zeros(p.shape, np.int64)
+    out = p.copy()
+    for jj in (j - 1, j):
+        near = np.abs(tau[jj] - p) <= g
+        out[near] = tau[jj][near]
+    return out
 
 
 class _SparseTable:
@@ -124,18 +197,9 @@ class _SparseTable:
         return out
 
 
-def _windowed(x: np.ndarray, t: np.ndarray, iv: Interval, op: np.ufunc, identity: float) -> np.ndarray:
-    lo, hi = window_bounds(t, iv)
-    return _SparseTable(x, op, identity).query(lo, hi)
-
-
-def _until(r1: np.ndarray, r2: np.ndarray, t: np.ndarray, iv: Interval) -> np.ndarray:
-    n = t.size
-    lo, hi = window_bounds(t, iv)
-    idx = np.arange(n)
-    # min of r1 over [t, t+a): samples idx .. lo-1
-    pre = _SparseTable(r1, np.minimum, INF).query(idx, np.minimum(lo, n) - 1)
-    # doubling table of clamp compositions (A, B) over blocks of length 2^k starting at i
+def _clamp_compose(r1: np.ndarray, r2: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The clamp composition ``(A, B)`` of the samples ``lo..hi`` for every query (identity if empty)."""
+    n = r1.size
     As, Bs = [r1.copy()], [r2.copy()]
     k = 1
     while (1 << k) <= n:
@@ -150,8 +214,8 @@ def _until(r1: np.ndarray, r2: np.ndarray, t: np.ndarray, iv: Interval) -> np.nd
         As.append(nA)
         Bs.append(nB)
         k += 1
-    accA = np.full(n, INF)  # identity clamp
-    accB = np.full(n, -INF)
+    accA = np.full(lo.shape, INF)  # identity clamp
+    accB = np.full(lo.shape, -INF)
     length = np.where(lo <= hi, hi - lo + 1, 0)
     pos = lo.copy()
     for k in range(len(As) - 1, -1, -1):
@@ -164,8 +228,7 @@ def _until(r1: np.ndarray, r2: np.ndarray, t: np.ndarray, iv: Interval) -> np.nd
         accA[take] = np.minimum(A1, np.maximum(B1, A2))
         accB[take] = np.maximum(B1, B2)
         pos[take] = p + (1 << k)
-    V = np.where(length > 0, np.minimum(accA, accB), -INF)
-    return np.minimum(pre, V)
+    return accA, accB
 
 
 # --- evaluation ---------------------------------------------------------------------------------------
@@ -196,20 +259,60 @@ def region_margins(region: Region, signal: Signal) -> np.ndarray:
     return np.vstack(rows)
 
 
+_TEMPORAL = (Eventually, Always, Until)
+_BOOLEAN = (Not, And, Or, Implies)
+
+
+def _nodes_top_down(root: Formula) -> list[Formula]:
+    """The distinct sub-formulas of ``root``, every node after all of its parents (iterative)."""
+    parents: dict[Formula, int] = {root: 0}
+    stack = [root]
+    seen = {root}
+    while stack:
+        f = stack.pop()
+        for c in f.children():
+            parents[c] = parents.get(c, 0) + 1
+            if c not in seen:
+                seen.add(c)
+                stack.append(c)
+    order: list[Formula] = []
+    ready = [root]
+    while ready:
+        f = ready.pop()
+        order.append(f)
+        for c in f.children():
+            parents[c] -= 1
+            if parents[c] == 0:
+                ready.append(c)
+    return order
+
+
 @dataclass
 class Evaluator:
-    """Robustness time series of every sub-formula of a formula on one signal (memoised)."""
+    """Robustness of every sub-formula of a formula on one signal (memoised).
+
+    :meth:`rho` gives the series at the samples, :meth:`value` the value at any time of the signal's span
+    (interpolated signals) or at a sample (sampled signals).
+    """
 
     signal: Signal
     regions: Mapping[str, Region] = field(default_factory=dict)
-    cache: dict[Formula, np.ndarray] = field(default_factory=dict)
+    cache: dict[Formula, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
 
+    # --- public
     def rho(self, f: Formula) -> np.ndarray:
-        got = self.cache.get(f)
-        if got is None:
-            got = self._eval(f)
-            self.cache[f] = got
-        return got
+        """ρ_f at every sample (array of the signal's length)."""
+        self._ensure(f, None)
+        grid, vals = self.cache[f]
+        if grid is self.signal.tau:
+            return vals
+        return vals[np.searchsorted(grid, self.signal.tau)]
+
+    def value(self, f: Formula, offset: float) -> float:
+        """ρ_f at ``offset`` seconds after the first sample."""
+        p = self._point(offset)
+        self._ensure(f, np.array([p]))
+        return float(self._at(f, p))
 
     def region(self, name: str) -> Region:
         try:
@@ -219,7 +322,177 @@ class Evaluator:
                 f"unknown region '{name}' (defined: {', '.join(self.regions) or 'none'})"
             ) from None
 
+    # --- times
+    def _point(self, offset: float) -> float:
+        tau = self.signal.tau
+        if not np.isfinite(offset):
+            raise SpacevalError(f"evaluation time {offset} is not finite")
+        g = 4.0 * float(np.spacing(abs(float(tau[-1])) + abs(offset)))
+        j = int(np.clip(np.searchsorted(tau, offset), 0, tau.size - 1))
+        for jj in (j - 1, j):
+            if 0 <= jj < tau.size and abs(tau[jj] - offset) <= g:
+                return float(tau[jj])
+        span = f"[{self.signal.clock(0.0):.15g}, {self.signal.clock(float(tau[-1])):.15g}] s"
+        if offset < 0 or offset > tau[-1]:
+            raise SpacevalError(f"evaluation time t = {self.signal.clock(offset):.15g} s is outside the signal "
+                                f"{span}")
+        if not self.signal.interpolate:
+            lo, hi = self.signal.clock(float(tau[max(j - 1, 0)])), self.signal.clock(float(tau[j]))
+            raise SpacevalError(f"no sample at t = {self.signal.clock(offset):.15g} s (nearest: {lo:.15g} and "
+                                f"{hi:.15g} s): a sampled signal is evaluated at its samples only")
+        return float(offset)
+
+    def _at(self, f: Formula, p: float) -> float:
+        grid, vals = self.cache[f]
+        i = int(np.searchsorted(grid, p))
+        if i >= grid.size or grid[i] != p:  # pragma: no cover - a bookkeeping error, not a user error
+            raise AssertionError(f"no value of {to_text(f)} at {p!r}")
+        return float(vals[i])
+
+    def _take(self, f: Formula, points: np.ndarray) -> np.ndarray:
+        grid, vals = self.cache[f]
+        if grid is points:
+            return vals
+        return vals[np.searchsorted(grid, points)]
+
+    # --- grids
+    def _ends(self, grid: np.ndarray, iv: Interval) -> tuple[np.ndarray, np.ndarray]:
+        """The window ends ``grid + a`` and ``grid + b`` (snapped to samples; NaN where past the end)."""
+        tau = self.signal.tau
+        ends = []
+        for c in (iv.lo, iv.hi):
+            e = _snap(tau, grid + c, iv)
+            e[e > tau[-1]] = np.nan
+            ends.append(e)
+        return ends[0], ends[1]
+
+    def _grids(self, root: Formula, extra: np.ndarray | None) -> dict[Formula, np.ndarray]:
+        tau = self.signal.tau
+        order = _nodes_top_down(root)
+        if not self.signal.interpolate:
+            return {f: tau for f in order}
+        need: dict[Formula, list[np.ndarray]] = {root: [tau] if extra is None else [tau, extra]}
+        for f in order:
+            cached = self.cache.get(f)
+            if cached is not None:
+                need.setdefault(f, []).append(cached[0])
+        grids: dict[Formula, np.ndarray] = {}
+        limit = MAX_GRID_FACTOR * tau.size + 1000
+        for f in order:
+            parts = need.get(f, [tau])
+            g = parts[0] if len(parts) == 1 else np.unique(np.concatenate(parts))
+            if g.size == tau.size:
+                g = tau
+            if g.size > limit:
+                raise SpacevalError(
+                    f"interpolated evaluation of {to_text(f)[:60]} needs {g.size} time points for {tau.size} "
+                    f"samples (nested windows multiply the window ends): nest fewer temporal operators")
+            grids[f] = g
+            if isinstance(f, _TEMPORAL):
+                ea, eb = self._ends(g, f.interval)
+                add = [tau, ea[~np.isnan(ea)], eb[~np.isnan(eb)]]
+                if isinstance(f, Until):
+                    add.append(g)
+                for c in f.children():
+                    need.setdefault(c, []).extend(add)
+            else:
+                for c in f.children():
+                    need.setdefault(c, []).append(g)
+        return grids
+
+    def _ensure(self, root: Formula, extra: np.ndarray | None) -> None:
+        cached = self.cache.get(root)
+        if cached is not None:
+            if extra is None or np.all(np.isin(extra, cached[0])):
+                return
+        grids = self._grids(root, extra)
+        for f in reversed(list(grids)):  # children before parents
+            g = grids[f]
+            c = self.cache.get(f)
+            if c is not None and c[0].size == g.size:
+                continue
+            self.cache[f] = (g, self._node(f, g))
+
+    # --- operators
+    def _node(self, f: Formula, g: np.ndarray) -> np.ndarray:
+        if isinstance(f, Not):
+            return -self._take(f.arg, g)
+        if isinstance(f, And):
+            return np.minimum.reduce([self._take(a, g) for a in f.args])
+        if isinstance(f, Or):
+            return np.maximum.reduce([self._take(a, g) for a in f.args])
+        if isinstance(f, Implies):
+            return np.maximum(-self._take(f.lhs, g), self._take(f.rhs, g))
+        if isinstance(f, (Eventually, Always)):
+            return self._f_or_g(f, g)
+        if isinstance(f, Until):
+            return self._until(f, g)
+        if g is self.signal.tau:
+            return self._eval(f)
+        dims = (tuple(k for k, _ in f.coefs) if isinstance(f, Linear)
+                else self.region(f.region).dims if isinstance(f, InRegion) else None)
+        return Evaluator(self._view(g, dims), self.regions)._eval(f)
+
+    def _view(self, g: np.ndarray, dims: tuple[str, ...] | None = None) -> Signal:
+        """The interpolated signal at the times ``g`` (relative to the first sample; all columns, or ``dims``),
+        angles interpolated the short way."""
+        s = self.signal
+        tau = s.tau
+        j = np.clip(np.searchsorted(tau, g, side="right") - 1, 0, max(tau.size - 2, 0))
+        cols = {}
+        for d in s.values if dims is None else dims:
+            v = s[d]
+            if tau.size == 1:
+                cols[d] = np.full(g.size, v[0])
+                continue
+            step = np.diff(v)
+            if d in ANGLE_DIMS:
+                step = wrap_angle(step)
+            frac = (g - tau[j]) / (tau[j + 1] - tau[j])
+            val = v[j] + frac * step[j]
+            exact = g == tau[np.minimum(j + 1, tau.size - 1)]
+            val[exact] = v[np.minimum(j + 1, tau.size - 1)][exact]
+            val[g == tau[j]] = v[j][g == tau[j]]
+            cols[d] = val
+        return Signal(g, cols)
+
+    def _f_or_g(self, f: Eventually | Always, g: np.ndarray) -> np.ndarray:
+        tau = self.signal.tau
+        op, ident = (np.maximum, -INF) if isinstance(f, Eventually) else (np.minimum, INF)
+        x = self._take(f.arg, tau)
+        lo, hi = _sample_window(tau, g, f.interval)
+        out = _SparseTable(x, op, ident).query(lo, hi)
+        if self.signal.interpolate:
+            for e in self._ends(g, f.interval):
+                ok = ~np.isnan(e)
+                out[ok] = op(out[ok], self._take(f.arg, e[ok]))
+        return out
+
+    def _until(self, f: Until, g: np.ndarray) -> np.ndarray:
+        tau = self.signal.tau
+        n = tau.size
+        r1s, r2s = self._take(f.lhs, tau), self._take(f.rhs, tau)
+        lo, hi = _sample_window(tau, g, f.interval)
+        start = _sample_window(tau, g, Interval(0.0, 0.0))[0]  # first sample at or after t
+        # min of ρ1 over [t, t+a): samples start .. lo-1, and t itself
+        pre = _SparseTable(r1s, np.minimum, INF).query(start, np.minimum(lo, n) - 1)
+        A, B = _clamp_compose(r1s, r2s, lo, hi)
+        if not self.signal.interpolate:
+            V = np.where(lo <= hi, np.minimum(A, B), -INF)
+            return np.minimum(pre, V)
+        pre = np.minimum(pre, self._take(f.lhs, g))
+        ea, eb = self._ends(g, f.interval)
+        V = np.full(g.size, -INF)
+        okb = ~np.isnan(eb)
+        V[okb] = np.minimum(self._take(f.lhs, eb[okb]), self._take(f.rhs, eb[okb]))  # c_{t+b}(−∞)
+        V = np.minimum(A, np.maximum(B, V))  # the samples' clamp
+        oka = ~np.isnan(ea)
+        V[oka] = np.minimum(self._take(f.lhs, ea[oka]), np.maximum(self._take(f.rhs, ea[oka]), V[oka]))
+        V[~oka] = -INF
+        return np.minimum(pre, V)
+
     def _eval(self, f: Formula) -> np.ndarray:
+        """A predicate's robustness at every sample of ``self.signal``."""
         t = self.signal.t
         if isinstance(f, TrueF):
             return np.full(t.size, INF)
@@ -229,23 +502,11 @@ class Evaluator:
             acc = np.full(t.size, -f.bound)
             for name, c in f.coefs:
                 acc = acc + c * self.signal[name]
+            if not np.all(np.isfinite(acc)):
+                raise SpacevalError(f"the comparison {to_text(f)} overflows (not finite) on this signal")
             return acc
         if isinstance(f, InRegion):
             return region_margins(self.region(f.region), self.signal).min(axis=0)
-        if isinstance(f, Not):
-            return -self.rho(f.arg)
-        if isinstance(f, And):
-            return np.minimum.reduce([self.rho(a) for a in f.args])
-        if isinstance(f, Or):
-            return np.maximum.reduce([self.rho(a) for a in f.args])
-        if isinstance(f, Implies):
-            return np.maximum(-self.rho(f.lhs), self.rho(f.rhs))
-        if isinstance(f, Eventually):
-            return _windowed(self.rho(f.arg), t, f.interval, np.maximum, -INF)
-        if isinstance(f, Always):
-            return _windowed(self.rho(f.arg), t, f.interval, np.minimum, INF)
-        if isinstance(f, Until):
-            return _until(self.rho(f.lhs), self.rho(f.rhs), t, f.interval)
         raise TypeError(f"not a formula node: {f!r}")
 
 
@@ -256,9 +517,26 @@ def robustness(
     return Evaluator(signal, regions or {}).rho(phi)
 
 
+# --- three-valued satisfaction ----------------------------------------------------------------------------
+
+SATISFIED, VIOLATED, BOUNDARY = "satisfied", "violated", "boundary"
+
+
+def satisfaction(rho: float) -> str:
+    """``'satisfied'`` iff ρ > 0, ``'violated'`` iff ρ < 0, ``'boundary'`` at ρ = 0 (undecided).
+
+    ρ > 0 implies satisfaction and ρ < 0 violation (paper, §II); at ρ = 0 the signal is on the boundary of
+    the predicate and neither φ nor ¬φ is claimed (ρ_¬φ = −ρ_φ = 0 too).
+    """
+    r = float(rho)
+    if np.isnan(r):
+        raise SpacevalError("robustness is NaN")
+    return SATISFIED if r > 0 else VIOLATED if r < 0 else BOUNDARY
+
+
 def satisfied(phi: Formula, signal: Signal, regions: Mapping[str, Region] | None = None, k: int = 0) -> bool:
-    """Boolean satisfaction at sample ``k``: ρ ≥ 0 (the predicate convention μ(x) ≥ 0 ⇒ ⊤)."""
-    return bool(robustness(phi, signal, regions)[k] >= 0)
+    """True iff φ is satisfied at sample ``k`` with ρ > 0 (:func:`satisfaction`; false at the boundary)."""
+    return satisfaction(robustness(phi, signal, regions)[k]) == SATISFIED
 
 
 # --- the deciding sub-formula -----------------------------------------------------------------------------
@@ -266,69 +544,101 @@ def satisfied(phi: Formula, signal: Signal, regions: Mapping[str, Region] | None
 
 @dataclass
 class Critical:
-    """Where the value of ρ comes from: the predicate (leaf), the sample and, for regions, the face."""
+    """Where the value of ρ comes from: the predicate (leaf), the time and, for regions, the face.
+
+    ``value`` is the leaf's own robustness at ``time``; ρ_φ = −value when ``negated`` (an odd number of
+    negations, implication premises included, on the path), else ρ_φ = value.
+    """
 
     formula: str
     time: float
     value: float
     face: str | None
     path: list[str]
+    negated: bool = False
+    offset: float = 0.0  # seconds after the first sample
 
     def as_dict(self) -> dict:
         return {"formula": self.formula, "time": self.time, "value": self.value, "face": self.face,
-                "path": self.path}
+                "path": self.path, "negated": self.negated, "offset": self.offset}
 
     def describe(self) -> str:
         face = f", face {self.face}" if self.face else ""
-        return f"{self.formula} at t = {num(round(self.time, 9))} s (value {self.value:.6g}{face})"
+        neg = ", under negation" if self.negated else ""
+        return f"{self.formula} at t = {self.time:.15g} s (value {self.value:.6g}{face}{neg})"
 
 
-def critical(phi: Formula, ev: Evaluator, k: int = 0) -> Critical:
-    """Follow the min/max choices from ``phi`` at sample ``k`` down to the predicate that sets ρ."""
-    t = ev.signal.t
+def critical(phi: Formula, ev: Evaluator, k: int = 0, offset: float | None = None) -> Critical:
+    """Follow the min/max choices from ``phi`` at sample ``k`` (or at ``offset`` s after the first sample)
+    down to the sub-formula whose value is ρ: a predicate, or a temporal operator with an empty window.
+
+    The returned leaf attains ρ exactly (``±value``, ±∞ included), ties going to the first candidate.
+    """
+    sig = ev.signal
+    tau = sig.tau
+    if offset is None:
+        p = float(tau[k])
+        ev.rho(phi)
+    else:
+        p = ev._point(offset)
+        ev._ensure(phi, np.array([p]))
     path: list[str] = []
+    neg = False
     f = phi
+
+    def done(f: Formula, face: str | None = None) -> Critical:
+        return Critical(to_text(f), sig.clock(p), ev._at(f, p), face, path, neg, p)
+
     while True:
         path.append(to_text(f))
         if isinstance(f, Not):
-            f = f.arg
+            f, neg = f.arg, not neg
             continue
         if isinstance(f, (And, Or)):
-            vals = np.array([ev.rho(a)[k] for a in f.args])
+            vals = np.array([ev._at(a, p) for a in f.args])
             f = f.args[int(np.argmin(vals) if isinstance(f, And) else np.argmax(vals))]
             continue
         if isinstance(f, Implies):
-            f = f.lhs if -ev.rho(f.lhs)[k] >= ev.rho(f.rhs)[k] else f.rhs
+            if -ev._at(f.lhs, p) >= ev._at(f.rhs, p):
+                f, neg = f.lhs, not neg
+            else:
+                f = f.rhs
             continue
-        if isinstance(f, (Eventually, Always)):
-            lo, hi = window_bounds(t, f.interval)
-            l, h = int(lo[k]), int(hi[k])
-            if l > h:
-                return Critical(to_text(f), float(t[k]), float(ev.rho(f)[k]), "empty time window", path)
-            w = ev.rho(f.arg)[l : h + 1]
-            k = l + int(np.argmax(w) if isinstance(f, Eventually) else np.argmin(w))
-            f = f.arg
-            continue
-        if isinstance(f, Until):
-            lo, hi = window_bounds(t, f.interval)
-            l, h = int(lo[k]), int(hi[k])
-            if l > h:
-                return Critical(to_text(f), float(t[k]), float(ev.rho(f)[k]), "empty time window", path)
-            r1, r2 = ev.rho(f.lhs), ev.rho(f.rhs)
-            best, arg = -INF, (f.rhs, l)
-            for tau in range(l, h + 1):  # a single window at a single time: a scalar scan is fine
-                s = k + int(np.argmin(r1[k : tau + 1]))
-                cand = (f.rhs, tau) if r2[tau] <= r1[s] else (f.lhs, s)
-                v = min(r2[tau], r1[s])
-                if v > best:
-                    best, arg = v, cand
-            f, k = arg
+        if isinstance(f, _TEMPORAL):
+            iv = f.interval
+            lo, hi = (int(v[0]) for v in _sample_window(tau, np.array([p]), iv))
+            pts = [float(x) for x in tau[lo : hi + 1]]
+            if sig.interpolate:
+                ea, eb = (float(e[0]) for e in ev._ends(np.array([p]), iv))
+                pts = ([] if np.isnan(ea) else [ea]) + pts + ([] if np.isnan(eb) else [eb])
+            if not pts:
+                return Critical(to_text(f), sig.clock(p), ev._at(f, p), "empty time window", path, neg, p)
+            if isinstance(f, (Eventually, Always)):
+                w = np.array([ev._at(f.arg, q) for q in pts])
+                p = pts[int(np.argmax(w) if isinstance(f, Eventually) else np.argmin(w))]
+                f = f.arg
+                continue
+            # Until: the points of [t, t+b] in order, the candidates τ those of the window
+            start = int(_sample_window(tau, np.array([p]), Interval(0.0, 0.0))[0][0])
+            before = [float(x) for x in tau[start:lo]]
+            if sig.interpolate:
+                before = [p, *before]
+            seq = before + pts
+            r1 = np.array([ev._at(f.lhs, q) for q in seq])
+            r2 = np.array([ev._at(f.rhs, q) for q in pts])
+            pref = np.minimum.accumulate(r1)[len(before):]
+            v = np.minimum(r2, pref)
+            i = int(np.argmax(v))
+            if r2[i] <= pref[i]:
+                f, p = f.rhs, pts[i]
+            else:
+                f, p = f.lhs, seq[int(np.argmin(r1[: len(before) + i + 1]))]
             continue
         face = None
         if isinstance(f, InRegion):
             region = ev.region(f.region)
-            margins = region_margins(region, ev.signal)[:, k]
+            margins = region_margins(region, ev._view(np.array([p]), region.dims))[:, 0]
             i = int(np.argmin(margins))
             d = region.dims[i // 2]
             face = f"{d} <= {region.upper[i // 2]:.6g}" if i % 2 == 0 else f"{d} >= {region.lower[i // 2]:.6g}"
-        return Critical(to_text(f), float(t[k]), float(ev.rho(f)[k]), face, path)
+        return done(f, face)
