@@ -6,9 +6,10 @@ import argparse
 
 from spaceval.cli.output import print_json
 from spaceval.mission import Mission, load_mission
-from spaceval.spec.formula import Formula, horizon, regions_used
+from spaceval.errors import SpacevalError
+from spaceval.spec.formula import Formula, dims_used, horizon, regions_used
 from spaceval.spec.printer import num, to_text
-from spaceval.spec.robustness import Evaluator, critical
+from spaceval.spec.robustness import BOUNDARY, SATISFIED, Evaluator, assess
 from spaceval.trajectory import read_trajectory
 
 
@@ -26,15 +27,25 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.set_defaults(func=cmd_check)
 
     r = ssub.add_parser("robustness", help="robustness ρ of a trajectory CSV against the mission's specification",
-                        description="Evaluate the spatial robustness ρ (paper eq. 2) at t = 0 of a trajectory "
-                                    "against the mission's full specification, with the sub-formula that "
-                                    "decides the value.")
+                        description="Evaluate the spatial robustness ρ (paper eq. 2) of a trajectory against "
+                                    "the mission's full specification at its first sample (or at --at T), with "
+                                    "the sub-formula that decides the value. The trajectory is a recording: "
+                                    "linear between samples, and every window also sees its two ends, so "
+                                    "point intervals such as F[t_f,t_f] work on uneven logs (docs/stl.md). "
+                                    "ρ > 0: satisfied, ρ < 0: violated, ρ = 0: boundary (undecided).")
     r.add_argument("mission", metavar="MISSION", help="mission YAML file")
     r.add_argument("--trajectory", "-t", required=True, metavar="FILE.csv",
                    help="CSV with a 't' column [s] and one column per state dimension")
     r.add_argument("--task-only", action="store_true",
                    help="evaluate the task formula alone, without the initial/final/obstacle terms")
-    r.add_argument("--json", action="store_true", help="print JSON (keys: rho, satisfied, critical)")
+    r.add_argument("--at", metavar="T", default=None,
+                   help="evaluation time on the trajectory's clock (its 't' column, e.g. Unix-epoch seconds) "
+                        "[s]; default: the first sample")
+    r.add_argument("--sampled", action="store_true",
+                   help="discrete-time semantics on the samples only (as on plan knots) instead of the "
+                        "recording's interpolated semantics")
+    r.add_argument("--json", action="store_true",
+                   help="print JSON (keys: rho, satisfaction, satisfied, at, semantics, critical, ...)")
     r.set_defaults(func=cmd_robustness)
 
 
@@ -82,34 +93,43 @@ def cmd_check(args: argparse.Namespace) -> int:
     return 0
 
 
-def evaluate(m: Mission, phi: Formula, path: str) -> dict:
-    dims = sorted({d for r in regions_used(phi) for d in m.regions[r].dims})
-    sig = read_trajectory(path, required=dims)
-    ev = Evaluator(sig, m.regions)
-    rho = float(ev.rho(phi)[0])
-    crit = critical(phi, ev, 0)
-    return {"rho": rho, "satisfied": rho >= 0, "critical": crit.as_dict(), "formula": to_text(phi),
-            "samples": len(sig), "duration": float(sig.t[-1] - sig.t[0]),
-            "_critical": crit, "_signal": sig}
+def evaluate(m: Mission, phi: Formula, path: str, at: str | None = None, sampled: bool = False) -> dict:
+    dims = sorted({d for r in regions_used(phi) for d in m.regions[r].dims} | set(dims_used(phi)))
+    sig = read_trajectory(path, required=dims, interpolate=not sampled)
+    offset = None
+    if at is not None:
+        try:
+            offset = Evaluator(sig).point(sig.offset_of(at.strip()))
+        except SpacevalError as exc:
+            raise SpacevalError(exc.message, where=f"--at {at}") from None
+    a = assess(phi, sig, m.regions, offset)
+    return {**a.as_dict(), "formula": to_text(phi), "samples": len(sig), "duration": float(sig.tau[-1]),
+            "_critical": a.critical, "_signal": sig, "_offset": a.offset}
 
 
 def cmd_robustness(args: argparse.Namespace) -> int:
     m = load_mission(args.mission)
     phi = m.formula if args.task_only else m.spec
-    res = evaluate(m, phi, args.trajectory)
+    res = evaluate(m, phi, args.trajectory, args.at, args.sampled)
     crit = res.pop("_critical")
     sig = res.pop("_signal")
+    offset = res.pop("_offset")
     hrz = horizon(phi)
-    if sig.t[-1] - sig.t[0] < hrz - 1e-9:
-        res["warning"] = (f"the trajectory covers {sig.t[-1] - sig.t[0]:g} s, less than the formula's "
-                          f"horizon {hrz:g} s: windows past its end are truncated")
+    covered = float(sig.tau[-1]) - offset
+    if covered < hrz * (1 - 1e-12):
+        res["warning"] = (f"the trajectory covers {covered:g} s after the evaluation time, less than the "
+                          f"formula's horizon {hrz:g} s: windows past its end are truncated")
     if args.json:
         print_json(res)
         return 0
-    verdict = "satisfied" if res["satisfied"] else "VIOLATED"
+    verdict = {SATISFIED: "satisfied", BOUNDARY: "BOUNDARY: rho = 0, undecided"}.get(res["satisfaction"],
+                                                                                   "VIOLATED")
     print(f"rho        {res['rho']:.6g}   ({verdict})")
+    first = "the first sample" if offset == 0 else f"{offset:.15g} s after the first sample"
+    print(f"at         t = {res['at']:.15g} s ({first})")
     print(f"decided by {crit.describe()}")
-    print(f"trajectory {args.trajectory}: {res['samples']} samples over {res['duration']:g} s")
+    how = "interpolated between samples" if res["semantics"] == "interpolated" else "at the samples only"
+    print(f"trajectory {args.trajectory}: {res['samples']} samples over {res['duration']:g} s, {how}")
     if "warning" in res:
         print(f"warning    {res['warning']}")
     return 0

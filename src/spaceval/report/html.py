@@ -56,7 +56,7 @@ def write_report(summary: dict[str, Any], figures: dict[str, str], out_dir: str 
                 + html.escape(uw.get("reason", "")))
              + "</p>",
              "<p>Space run: not run.</p>" if sp is None else
-             f"<p>Space run (reference platform): φ_sp {'satisfied' if sp['satisfied'] else 'violated'}, "
+             f"<p>Space run (reference platform): φ_sp {sp.get('satisfaction', 'satisfied' if sp['satisfied'] else 'violated')}, "
              f"disturbances {'inside' if sp['disturbance_within_bounds'] else 'outside'} α*·D_sp "
              f"(verdict <span class='{sp['verdict']}'>{sp['verdict']}</span>).</p>"]
     sp = sp or {}

@@ -310,7 +310,7 @@ class Evaluator:
 
     def value(self, f: Formula, offset: float) -> float:
         """ρ_f at ``offset`` seconds after the first sample."""
-        p = self._point(offset)
+        p = self.point(offset)
         self._ensure(f, np.array([p]))
         return float(self._at(f, p))
 
@@ -323,7 +323,9 @@ class Evaluator:
             ) from None
 
     # --- times
-    def _point(self, offset: float) -> float:
+    def point(self, offset: float) -> float:
+        """The evaluation time ``offset`` (s after the first sample) as used: a sample within a few ulp
+        becomes that sample; elsewhere in the span it is kept (interpolated signals) or refused (sampled)."""
         tau = self.signal.tau
         if not np.isfinite(offset):
             raise SpacevalError(f"evaluation time {offset} is not finite")
@@ -580,7 +582,7 @@ def critical(phi: Formula, ev: Evaluator, k: int = 0, offset: float | None = Non
         p = float(tau[k])
         ev.rho(phi)
     else:
-        p = ev._point(offset)
+        p = ev.point(offset)
         ev._ensure(phi, np.array([p]))
     path: list[str] = []
     neg = False
@@ -642,3 +644,36 @@ def critical(phi: Formula, ev: Evaluator, k: int = 0, offset: float | None = Non
             d = region.dims[i // 2]
             face = f"{d} <= {region.upper[i // 2]:.6g}" if i % 2 == 0 else f"{d} >= {region.lower[i // 2]:.6g}"
         return done(f, face)
+
+
+@dataclass
+class Assessment:
+    """ρ of a formula at one time of a signal, its three-valued satisfaction and the deciding sub-formula."""
+
+    rho: float
+    satisfaction: str  # 'satisfied' | 'violated' | 'boundary' (:func:`satisfaction`)
+    critical: Critical
+    offset: float  # evaluation time, seconds after the first sample
+    time: float  # evaluation time on the signal's clock
+    semantics: str  # 'interpolated' | 'samples'
+
+    @property
+    def satisfied(self) -> bool:
+        return self.satisfaction == SATISFIED
+
+    def as_dict(self) -> dict:
+        return {"rho": self.rho, "satisfaction": self.satisfaction, "satisfied": self.satisfied,
+                "at": self.time, "at_offset": self.offset, "semantics": self.semantics,
+                "critical": self.critical.as_dict()}
+
+
+def assess(phi: Formula, signal: Signal, regions: Mapping[str, Region] | None = None,
+           offset: float | None = None) -> Assessment:
+    """ρ_φ at ``offset`` seconds after the first sample (default: the first sample), with
+    :func:`satisfaction` and :func:`critical`; the one call the validation verdict and ``spec robustness`` use."""
+    ev = Evaluator(signal, regions or {})
+    p = 0.0 if offset is None else ev.point(offset)
+    crit = critical(phi, ev, 0, p)
+    rho = ev.value(phi, p)
+    return Assessment(rho=rho, satisfaction=satisfaction(rho), critical=crit, offset=p, time=signal.clock(p),
+                      semantics="interpolated" if signal.interpolate else "samples")

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from spaceval.spec.formula import ANGLE_DIMS
-from spaceval.spec.robustness import wrap_angle
+from spaceval.spec.robustness import BOUNDARY, SATISFIED, VIOLATED, wrap_angle
 
 AXES = ("Fx", "Fy", "Fz", "tx", "ty", "tz")
 
@@ -146,6 +146,14 @@ def disturbance_check(
     )
 
 
-def verdict(satisfied: bool, disturbances: DisturbanceCheck) -> str:
-    """``PASS`` iff the run satisfied its specification and its estimated disturbances stayed within α·D."""
-    return "PASS" if satisfied and disturbances.within_bounds else "FAIL"
+def verdict(satisfied: bool | str, disturbances: DisturbanceCheck) -> str:
+    """``PASS`` iff the run satisfied its specification (ρ > 0) and its estimated disturbances stayed within
+    α·D; ``UNDECIDED`` when they stayed within α·D but ρ = 0 exactly (``satisfied == 'boundary'``, see
+    :func:`spaceval.spec.robustness.satisfaction`: neither φ nor ¬φ is claimed); ``FAIL`` otherwise.
+    ``satisfied`` is the three-valued satisfaction or a bool (True: satisfied, False: violated)."""
+    status = satisfied if isinstance(satisfied, str) else (SATISFIED if satisfied else VIOLATED)
+    if status not in (SATISFIED, VIOLATED, BOUNDARY):
+        raise ValueError(f"unknown satisfaction {status!r}")
+    if not disturbances.within_bounds or status == VIOLATED:
+        return "FAIL"
+    return "PASS" if status == SATISFIED else "UNDECIDED"

@@ -49,7 +49,7 @@ from spaceval.sim import make_plant
 from spaceval.sim.config import PlantConfig, RunRates, disturbance_plant_config, plant_kind
 from spaceval.sim.runner import RunLog, run
 from spaceval.sim.sensors import twist_noise_std
-from spaceval.spec import Signal, robustness, scale_intervals
+from spaceval.spec import SATISFIED, VIOLATED, Signal, robustness, satisfaction, scale_intervals
 from spaceval.spec.formula import POSE_DIMS, Formula, regions_used
 from spaceval.validation.metrics import (
     deviation,
@@ -269,7 +269,8 @@ def executed_signal(log: RunLog, extra_times: np.ndarray | None = None, plan_t: 
     ``extra_times`` (e.g. the scaled knot times of φ_uw, which need not fall on the log grid) are added
     with linearly interpolated values, so that point intervals such as ``F[t_f,t_f]`` see a sample. With the
     plan (``plan_t``, ``plan_pose``) the Euler angles are expressed in the plan's branch
-    (:func:`~spaceval.validation.metrics.euler_branch_near`).
+    (:func:`~spaceval.validation.metrics.euler_branch_near`). The signal is a recording (``interpolate=True``,
+    docs/stl.md), so a window that falls between log samples sees the interpolated pose at its ends.
     """
     s = log.plant
     x = s["x_true"]
@@ -291,8 +292,8 @@ def executed_signal(log: RunLog, extra_times: np.ndarray | None = None, plan_t: 
             for d, v in cols.items():
                 vv = np.unwrap(v) if d in ("roll", "pitch", "yaw") else v
                 merged[d] = np.concatenate([v, np.interp(new_t, t, vv)])[order]
-            return Signal(tt[order], merged)
-    return Signal(t, cols)
+            return Signal(tt[order], merged, interpolate=True)
+    return Signal(t, cols, interpolate=True)
 
 
 def run_metrics(mission: Mission, phi: Formula, log: RunLog, plan_t: np.ndarray, plan_pose: np.ndarray,
@@ -308,19 +309,21 @@ def run_metrics(mission: Mission, phi: Formula, log: RunLog, plan_t: np.ndarray,
     rho_knots = float(robustness(phi, knots, mission.regions)[0])
     est = log.streams[f"estimate/{estimator}"]
     dchk = disturbance_check(est.t, est["d_hat"], d_bar, alpha)
-    sat = rho_dense >= 0
+    status = satisfaction(rho_dense)  # three-valued: ρ > 0 satisfied, ρ < 0 violated, ρ = 0 boundary
+    sat = status == SATISFIED
     out = {
         "delta": dev.delta, "delta_detail": dev.as_dict(), "robustness": rho_dense, "robustness_knots": rho_knots,
-        "satisfied": sat, "disturbance_within_bounds": dchk.within_bounds,
+        "satisfied": sat, "satisfaction": status, "disturbance_within_bounds": dchk.within_bounds,
         "first_exceedance_s": dchk.first_exceedance_s, "first_exceedance_axis": dchk.first_exceedance_axis,
-        "disturbance": dchk.as_dict(), "verdict": verdict(sat, dchk), "plant": plant.name,
+        "disturbance": dchk.as_dict(), "verdict": verdict(status, dchk), "plant": plant.name,
         "plant_config": log.meta.get("plant"), "seed": log.meta.get("seed"),
         "realtime_factor": log.meta.get("realtime_factor"), "wall_time_s": log.meta.get("wall_time_s"),
         "solver": _solver_stats(log),
     }
     reasons = []
-    if not sat:
-        reasons.append(f"φ violated (ρ = {rho_dense:.3g})")
+    if status != SATISFIED:
+        reasons.append(f"φ violated (ρ = {rho_dense:.3g})" if status == VIOLATED
+                       else "ρ = 0: the run is on the boundary of φ (undecided)")
     if not dchk.within_bounds:
         reasons.append(f"estimated disturbance left α*·D at t = {dchk.first_exceedance_s:.2f} s "
                        f"on {dchk.first_exceedance_axis}")
