@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import csv
 import math
-from decimal import Decimal, InvalidOperation
 from collections.abc import Iterable, Sequence
+from decimal import Decimal, InvalidOperation
 from pathlib import Path
 
 import numpy as np

@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 
 from spaceval.cli.output import print_json
-from spaceval.mission import Mission, load_mission
 from spaceval.errors import SpacevalError
+from spaceval.mission import Mission, load_mission
 from spaceval.spec.formula import Formula, dims_used, horizon, regions_used
 from spaceval.spec.printer import num, to_text
 from spaceval.spec.robustness import BOUNDARY, SATISFIED, Evaluator, assess

@@ -59,7 +59,7 @@ from spaceval.spec.formula import (
     TrueF,
     Until,
 )
-from spaceval.spec.printer import num, to_text
+from spaceval.spec.printer import to_text
 
 INF = np.inf
 
