@@ -121,3 +121,70 @@ def test_parse_errors_name_column_token_and_expectation(text: str, column: int, 
     assert ei.value.column == column, str(ei.value)
     assert fragment in str(ei.value)
     assert f"column {column}" in str(ei.value)
+
+
+# --- input hygiene: finite numbers, nesting, regions and angles at their column ---------------------------------
+
+
+@pytest.mark.parametrize(
+    ("text", "column", "fragment"),
+    [
+        ("1e999*x >= 0", 1, "number '1e999' is not finite"),
+        ("x >= 1e999", 6, "not finite"),
+        ("F[0,1e999] x >= 0", 5, "not finite"),
+        ("1e308*x + 1e308*x >= 0", 1, "comparison overflows"),
+        ("x - 1e308 >= 1e308", 1, "comparison overflows"),
+    ],
+)
+def test_non_finite_numbers_are_refused_at_their_column(text: str, column: int, fragment: str) -> None:
+    with pytest.raises(STLSyntaxError) as ei:
+        parse(text)
+    assert ei.value.column == column and fragment in str(ei.value)
+
+
+def test_linear_nodes_hold_finite_numbers_only_so_printing_parses_back() -> None:
+    with pytest.raises(ValueError):
+        Linear.make({"x": float("inf")}, 0.0)
+    with pytest.raises(ValueError):
+        Linear.make({"x": 1.0}, float("nan"))
+    f = parse("1e300*x - 2.5e-300*y >= -1e308")
+    assert parse(to_text(f)) == f
+
+
+def test_unknown_region_and_angle_comparisons_are_reported_at_their_column() -> None:
+    with pytest.raises(STLSyntaxError, match="unknown region 'Q' in in\\(Q\\) \\(defined: A, B\\)") as ei:
+        parse("in(A) & F[0,1] in(Q)", regions={"A": 1, "B": 2})
+    assert ei.value.column == 19
+    assert parse("in(A)", regions=["A"]) == InRegion("A")
+    for text, col in (("in(A) & yaw >= 1", 9), ("x + 2*pitch <= 0.5", 1)):
+        with pytest.raises(STLSyntaxError, match="comparison on the angle") as ei:
+            parse(text, wrapped={"roll", "pitch", "yaw"})
+        assert ei.value.column == col
+    assert parse("yaw >= 1") == Linear.make({"yaw": 1.0}, 1.0)  # not wrapped: an ordinary comparison
+    assert parse("x + 0*yaw >= 1", wrapped={"yaw"}) == Linear.make({"x": 1.0}, 1.0)
+
+
+def _nested(kind: str, k: int) -> str:
+    return {"paren": "(" * k + "x >= 0" + ")" * k, "not": "!" * k + "x >= 0", "F": "F[0,1] " * k + "x >= 0",
+            "implies": " -> ".join(["x >= 0"] * (k + 1)), "mixed": "(!G[0,1] " * k + "x >= 0" + ")" * k}[kind]
+
+
+@pytest.mark.parametrize("kind", ["paren", "not", "F", "implies", "mixed"])
+def test_nesting_limit_is_a_clear_error_never_a_recursion_error(kind: str) -> None:
+    import numpy as np
+
+    from spaceval.spec import Signal, critical, horizon, robustness
+    from spaceval.spec.parser import MAX_NESTING
+    from spaceval.spec.robustness import Evaluator
+
+    levels = MAX_NESTING // 2 if kind == "mixed" else MAX_NESTING  # '!' and 'G' are two levels of the tree
+    f = parse(_nested(kind, levels))  # at the limit: parses, prints back, evaluates, explains
+    assert parse(to_text(f)) == f
+    sig = Signal(np.arange(4.0), {"x": np.array([1.0, -1.0, 2.0, 0.5])}, interpolate=True)
+    r = robustness(f, sig)
+    c = critical(f, Evaluator(sig), 0)
+    assert (-c.value if c.negated else c.value) == r[0]
+    assert horizon(f) >= 0
+    for k in (levels + 1, 10**5):
+        with pytest.raises(STLSyntaxError, match=f"nested too deeply \\(more than {MAX_NESTING} levels of"):
+            parse(_nested(kind, k))

@@ -27,8 +27,8 @@ Unary operators bind tightest: ``F[0,1] in(A) & in(B)`` is ``(F[0,1] in(A)) & in
 
 Input hygiene: numbers must be finite (``1e999`` is refused at its column, so is a coefficient or bound that
 overflows when the two sides are combined); nesting (parentheses, prefix operators, ``->`` chains) is
-limited to :data:`MAX_NESTING` levels, with an error at the column where the limit is passed instead of
-a ``RecursionError``; with ``regions`` an unknown region is reported at its column; with ``wrapped`` a
+limited to :data:`MAX_NESTING` levels (tree depth, parentheses and prefix operators on a path, each), with an
+error at the column where the limit is passed instead of a ``RecursionError``; with ``regions`` an unknown region is reported at its column; with ``wrapped`` a
 comparison on a dimension compared on the circle (the angles, when a mission wraps them) is refused at its
 column: a half-plane ``yaw >= 1`` has no meaning on the circle, a region over ``yaw`` has.
 """
@@ -117,8 +117,10 @@ def tokenize(text: str, source: str | None = None) -> list[Token]:
 
 _KEYWORDS = {"F", "G", "U", "in", "true", "false"}
 
-#: deepest nesting of parentheses, prefix operators and '->' chains a formula may have
-MAX_NESTING = 100
+#: the deepest formula tree, and the most parentheses and the most prefix/'->' operators on one path, that a
+#: formula may have (so that the recursive parser, printer and evaluators stay far from Python's recursion
+#: limit; a printed tree of this depth parses back)
+MAX_NESTING = 64
 
 
 class _Parser:
@@ -131,7 +133,9 @@ class _Parser:
         self.wrapped = frozenset(wrapped)
         self.toks = tokenize(text, source)
         self.i = 0
-        self.depth = 0
+        self.nesting = {"parens": 0, "ops": 0}
+        self.depths: dict[int, int] = {}
+        self.keep: list[Formula] = []
 
     # -- helpers
     @property
@@ -158,11 +162,27 @@ class _Parser:
     def at_name(self, *names: str) -> bool:
         return self.tok.kind == "name" and self.tok.text in names
 
-    def nest(self, tok: Token) -> None:
-        self.depth += 1
-        if self.depth > MAX_NESTING:
-            raise STLSyntaxError(f"formula nested too deeply (more than {MAX_NESTING} levels of parentheses, "
-                                 f"prefix operators or '->')", tok.col, self.source)
+    def nest(self, tok: Token, delta: int = 1) -> None:
+        """Enter (``delta = 1``) or leave (-1) a parenthesis or a prefix/'->' operator; refuses a path with
+        more than :data:`MAX_NESTING` of either before the recursion gets deep."""
+        which = "parens" if tok.text == "(" else "ops"
+        n = self.nesting[which] + delta
+        self.nesting[which] = n
+        if n > MAX_NESTING:
+            what = "parentheses" if which == "parens" else "operators ('!', 'F', 'G', '->')"
+            raise STLSyntaxError(f"formula nested too deeply (more than {MAX_NESTING} levels of {what})",
+                                 tok.col, self.source)
+
+    def node(self, f: Formula, tok: Token) -> Formula:
+        """``f`` after checking that the tree has at most :data:`MAX_NESTING` levels of operators above its
+        predicates."""
+        d = 1 + max((self.depths.get(id(c), 0) for c in f.children()), default=0)
+        if d > MAX_NESTING:
+            raise STLSyntaxError(f"formula nested too deeply (more than {MAX_NESTING} levels of operators)",
+                                 tok.col, self.source)
+        self.depths[id(f)] = d
+        self.keep.append(f)  # ids stay valid while parsing
+        return f
 
     def finite(self, tok: Token) -> float:
         v = float(tok.text)
@@ -184,50 +204,54 @@ class _Parser:
     def implies(self) -> Formula:
         lhs = self.or_()
         if self.at_op("->"):
-            self.nest(self.advance())
+            tok = self.advance()
+            self.nest(tok)
             rhs = self.implies()
-            self.depth -= 1
-            return Implies(lhs, rhs)
+            self.nest(tok, -1)
+            return self.node(Implies(lhs, rhs), tok)
         return lhs
 
     def or_(self) -> Formula:
+        first = self.tok
         args = [self.and_()]
         while self.at_op("|"):
             self.advance()
             args.append(self.and_())
-        return args[0] if len(args) == 1 else Or(tuple(args))
+        return args[0] if len(args) == 1 else self.node(Or(tuple(args)), first)
 
     def and_(self) -> Formula:
+        first = self.tok
         args = [self.until()]
         while self.at_op("&"):
             self.advance()
             args.append(self.until())
-        return args[0] if len(args) == 1 else And(tuple(args))
+        return args[0] if len(args) == 1 else self.node(And(tuple(args)), first)
 
     def until(self) -> Formula:
         lhs = self.unary()
         if self.at_name("U"):
-            self.advance()
+            tok = self.advance()
             iv = self.interval("U")
             rhs = self.unary()
             if self.at_name("U"):
                 raise STLSyntaxError("'U' is not associative: add parentheses", self.tok.col, self.source)
-            return Until(lhs, iv, rhs)
+            return self.node(Until(lhs, iv, rhs), tok)
         return lhs
 
     def unary(self) -> Formula:
         if self.at_op("!"):
-            self.nest(self.advance())
+            tok = self.advance()
+            self.nest(tok)
             arg = self.unary()
-            self.depth -= 1
-            return Not(arg)
+            self.nest(tok, -1)
+            return self.node(Not(arg), tok)
         if self.at_name("F", "G"):
             tok = self.advance()
             self.nest(tok)
             iv = self.interval(tok.text)
             arg = self.unary()
-            self.depth -= 1
-            return Eventually(iv, arg) if tok.text == "F" else Always(iv, arg)
+            self.nest(tok, -1)
+            return self.node(Eventually(iv, arg) if tok.text == "F" else Always(iv, arg), tok)
         return self.atom()
 
     def interval(self, op: str) -> Interval:
@@ -255,14 +279,15 @@ class _Parser:
     def atom(self) -> Formula:
         t = self.tok
         if self.at_op("("):
-            self.nest(self.advance())
+            self.nest(t)
+            self.advance()
             if self.tok.kind == "end":
                 raise STLSyntaxError("unbalanced parentheses: '(' is never closed", t.col, self.source)
             phi = self.implies()
             if self.tok.kind == "end":
                 raise STLSyntaxError("unbalanced parentheses: '(' is never closed", t.col, self.source)
             self.expect_op(")", "')' or an operator ('&', '|', '->', 'U')")
-            self.depth -= 1
+            self.nest(t, -1)
             return phi
         if self.at_name("true"):
             self.advance()
