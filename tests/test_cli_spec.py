@@ -190,3 +190,106 @@ def test_help_on_every_subcommand(capsys) -> None:
             main(argv)
         assert ei.value.code == 0
         assert "usage" in capsys.readouterr().out
+
+
+# --- formulas: hygiene at the column; recordings: clock origin, --at, point windows, the boundary -----------
+
+
+@pytest.mark.parametrize(
+    ("edit", "fragments"),
+    [
+        (lambda s: s.replace("F[20,25] in(A)", "F[20,25] in(Q)"), ["unknown region 'Q'", "column 13"]),
+        (lambda s: s.replace("F[20,25] in(A)", "F[20,25] yaw >= 1"), ["comparison on the angle 'yaw'", "column 10"]),
+        (lambda s: s.replace("F[20,25] in(A)", "F[20,25] 1e999*x >= 0"), ["'1e999' is not finite"]),
+        (lambda s: s.replace("formula: F[20,25] in(A)", "formula: F[20,25] " + "!" * 64 + "in(A)"),
+         ["nested too deeply"]),
+        (lambda s: s.replace("formula: F[20,25] in(A)", "formula: " + "(" * 1000 + "in(A)" + ")" * 1000),
+         ["nested too deeply"]),
+    ],
+)
+def test_formula_hygiene_in_a_mission(capsys, tmp_path: Path, edit, fragments) -> None:
+    code, out, err = run(capsys, "spec", "check", _bad_mission(tmp_path, edit(MISSION_OK)))
+    assert code == 2 and out == "" and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1 and "field formula" in err
+    for frag in fragments:
+        assert frag in err, err
+
+
+def test_angle_comparison_is_accepted_when_angles_are_not_wrapped(capsys, tmp_path: Path) -> None:
+    text = MISSION_OK.replace("F[20,25] in(A)", "F[20,25] yaw >= 1") + "wrap_angles: false\n"
+    code, out, err = run(capsys, "spec", "check", _bad_mission(tmp_path, text), "--json")
+    assert code == 0, err
+    assert "F[20,25] (yaw >= 1)" in json.loads(out)["task"]
+
+
+def _write_csv(path: Path, stamps: list[str], cols: dict[str, np.ndarray]) -> Path:
+    rows = [",".join([s, *(repr(float(v[i])) for v in cols.values())]) for i, s in enumerate(stamps)]
+    path.write_text("t," + ",".join(cols) + "\n" + "\n".join(rows) + "\n")
+    return path
+
+
+def _uneven_planar(tmp_path: Path, sec0: int, name: str) -> Path:
+    """The hand-made planar trajectory on an uneven ~120 Hz clock with no sample at 75 s, stamped from sec0."""
+    rng = np.random.default_rng(7)
+    ns = np.concatenate([[0], np.cumsum(rng.integers(6_000_000, 11_000_000, 9000))])
+    ns = ns[ns <= 75_500_000_000]
+    ns = ns[np.abs(ns - 75_000_000_000) > 1_000_000]  # nothing within 1 ms of t_f
+    t = ns * 1e-9
+    wp = np.array([(0, 1.5, 0.0, 0.0), (10, 2.0, 0.5, -math.pi / 2), (20, 2.25, -0.5, -math.pi / 2),
+                   (25, 2.25, -0.5, -math.pi / 2), (50, 3.0, 0.5, math.pi / 2), (55, 3.0, 0.5, math.pi / 2),
+                   (75, 4.0, 0.0, 0.0), (76, 4.0, 0.0, 0.0)])
+    cols = {n: np.interp(t, wp[:, 0], wp[:, i + 1]) for i, n in enumerate(["x", "y", "yaw"])}
+    stamps = [f"{sec0 + n // 10**9}.{n % 10**9:09d}" for n in ns.tolist()]
+    return _write_csv(tmp_path / name, stamps, cols)
+
+
+def test_recording_at_epoch_scale_equals_the_zero_based_one(capsys, tmp_path: Path) -> None:
+    results = []
+    for sec0, name in ((0, "zero.csv"), (1_700_000_000, "epoch.csv")):
+        traj = _uneven_planar(tmp_path, sec0, name)
+        code, out, err = run(capsys, "spec", "robustness", str(PLANAR), "-t", str(traj), "--json")
+        assert code == 0, err
+        results.append(json.loads(out))
+    a, b = results
+    assert a["rho"] == b["rho"] and a["satisfaction"] == b["satisfaction"] == "satisfied"
+    assert a["rho"] == pytest.approx(0.25, abs=1e-3)  # F[75,75] in(Xf) is interpolated between samples
+    assert a["critical"]["offset"] == b["critical"]["offset"] and a["critical"]["formula"] == b["critical"]["formula"]
+    assert a["at"] == 0.0 and b["at"] == 1_700_000_000.0 and a["semantics"] == "interpolated"
+    # the sample semantics see no sample at 75 s: F[75,75] is empty
+    code, out, _ = run(capsys, "spec", "robustness", str(PLANAR), "-t", str(tmp_path / "epoch.csv"), "--json",
+                       "--sampled")
+    data = json.loads(out)
+    assert data["rho"] == "-inf" and data["critical"]["face"] == "empty time window"
+
+
+def test_at_sets_and_states_the_evaluation_time(capsys, tmp_path: Path) -> None:
+    traj = _write_csv(tmp_path / "t.csv", ["1700000000", "1700000001", "1700000002.5"],
+                      {"x": np.array([1.5, 1.75, 2.0]), "y": np.zeros(3), "yaw": np.zeros(3)})
+    code, out, err = run(capsys, "spec", "robustness", str(PLANAR), "-t", str(traj), "--json", "--at",
+                         "1700000000.5")
+    assert code == 0, err
+    data = json.loads(out)
+    assert data["at"] == 1700000000.5 and data["at_offset"] == 0.5
+    code, out, _ = run(capsys, "spec", "robustness", str(PLANAR), "-t", str(traj))
+    assert "at         t = 1700000000 s (the first sample)" in out
+    for at, frag in (("1800000000", "outside the signal"), ("soon", "is not a time"), ("nan", "not finite")):
+        code, out, err = run(capsys, "spec", "robustness", str(PLANAR), "-t", str(traj), "--at", at)
+        assert code == 2 and out == "" and f"--at {at}" in err and frag in err, err
+    code, _, err = run(capsys, "spec", "robustness", str(PLANAR), "-t", str(traj), "--at", "1700000000.5",
+                       "--sampled")
+    assert code == 2 and "no sample at" in err
+
+
+def test_boundary_is_neither_satisfied_nor_violated(capsys, tmp_path: Path) -> None:
+    # x = 1.75 is exactly on X0's face x <= 1.75: rho = 0 for in(X0)
+    traj = _write_csv(tmp_path / "b.csv", ["0", "1"], {"x": np.array([1.75, 1.75]), "y": np.zeros(2),
+                                                       "yaw": np.zeros(2)})
+    text = MISSION_OK.replace("formula: F[20,25] in(A) & F[0,37] in(B) & (G[50,55] in(C1) | G[50,55] in(C2))",
+                              "formula: in(X0)")
+    mission = _bad_mission(tmp_path, text)
+    code, out, err = run(capsys, "spec", "robustness", mission, "-t", str(traj), "--task-only", "--json")
+    assert code == 0, err
+    data = json.loads(out)
+    assert data["rho"] == 0.0 and data["satisfaction"] == "boundary" and data["satisfied"] is False
+    code, out, _ = run(capsys, "spec", "robustness", mission, "-t", str(traj), "--task-only")
+    assert "BOUNDARY" in out

@@ -113,6 +113,8 @@ def test_random_formulas_agree_with_rtamt(f: Formula, n: int, seed: int) -> None
     both_inf = np.isinf(ours) & np.isinf(theirs) & (np.sign(ours) == np.sign(theirs))
     close = np.isclose(ours, theirs, rtol=0, atol=1e-9)
     assert np.all(both_inf | close), (to_text(f), ours, theirs)
+    # every window ends on a sample here, so the interpolated semantics of recordings must agree exactly
+    assert np.array_equal(robustness(f, Signal(t, sig, interpolate=True)), ours)
 
 
 def test_until_differs_from_rtamt_left_open_definition() -> None:
