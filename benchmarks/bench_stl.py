@@ -2,7 +2,8 @@
 
 Prints the median time of spaceval's vectorised robustness series and of rtamt's discrete-time offline
 monitor on the same signal, and their ratio (goal: spaceval ≥ 20× faster). The two results are checked
-to agree before anything is printed.
+to agree before anything is printed. Also the median of the recorded-signal (interpolated) semantics on the
+same signal, whose window ends fall between samples here, against the sample semantics.
 """
 
 from __future__ import annotations
@@ -75,8 +76,10 @@ def main() -> None:
     signal = Signal(t, sig)
     ours = robustness(phi, signal, m.regions)
     t_ours = median_time(lambda: robustness(phi, Signal(t, sig), m.regions), repeat=args.repeat)
+    t_rec = median_time(lambda: robustness(phi, Signal(t, sig, interpolate=True), m.regions), repeat=args.repeat)
     rows = [("signal", f"{n} samples, period {period * 1e3:.3f} ms"), ("formula", str(phi)),
-            ("spaceval median", f"{t_ours * 1e3:.2f} ms")]
+            ("spaceval median", f"{t_ours * 1e3:.2f} ms"),
+            ("spaceval recording (interpolated)", f"{t_rec * 1e3:.2f} ms  ({t_rec / t_ours:.1f}x the sample semantics)")]
     try:
         import rtamt
     except ImportError:
