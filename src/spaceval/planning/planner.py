@@ -167,7 +167,8 @@ class PlanResult:
 
     @property
     def satisfied(self) -> bool:
-        return self.rho >= 0
+        """ρ > 0 (three-valued satisfaction: ρ = 0 is the boundary, not satisfied; docs/stl.md)."""
+        return self.rho > 0
 
     def column(self, name: str) -> np.ndarray:
         """A state or input column by name (zeros for dimensions the model does not carry)."""
