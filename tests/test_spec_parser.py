@@ -185,6 +185,6 @@ def test_nesting_limit_is_a_clear_error_never_a_recursion_error(kind: str) -> No
     c = critical(f, Evaluator(sig), 0)
     assert (-c.value if c.negated else c.value) == r[0]
     assert horizon(f) >= 0
-    for k in (levels + 1, 10**5):
+    for k in (levels + 1, 5000):  # far past the recursion limit (1000 frames)
         with pytest.raises(STLSyntaxError, match=f"nested too deeply \\(more than {MAX_NESTING} levels of"):
             parse(_nested(kind, k))
