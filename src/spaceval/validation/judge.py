@@ -17,7 +17,7 @@ import numpy as np
 from spaceval.conventions import euler_branch_near
 from spaceval.models.quaternion import quat_to_euler
 from spaceval.sim.runner import RunLog
-from spaceval.spec import Signal, robustness
+from spaceval.spec import SATISFIED, VIOLATED, Signal, robustness, satisfaction
 from spaceval.spec.formula import POSE_DIMS, regions_used
 from spaceval.validation.metrics import (
     Deviation,
@@ -37,7 +37,8 @@ def executed_signal(log: RunLog, extra_times: np.ndarray | None = None, plan_t: 
     ``extra_times`` (e.g. the scaled knot times of φ_uw, which need not fall on the log grid) are added
     with linearly interpolated values, so that point intervals such as ``F[t_f,t_f]`` see a sample. With the
     plan (``plan_t``, ``plan_pose``) the Euler angles are expressed in the plan's branch
-    (:func:`~spaceval.conventions.euler_branch_near`).
+    (:func:`~spaceval.conventions.euler_branch_near`). The signal is a recording (``interpolate=True``,
+    docs/stl.md), so a window that falls between log samples sees the interpolated pose at its ends.
     """
     s = log.plant
     x = s["x_true"]
@@ -59,8 +60,8 @@ def executed_signal(log: RunLog, extra_times: np.ndarray | None = None, plan_t: 
             for d, v in cols.items():
                 vv = np.unwrap(v) if d in ("roll", "pitch", "yaw") else v
                 merged[d] = np.concatenate([v, np.interp(new_t, t, vv)])[order]
-            return Signal(tt[order], merged)
-    return Signal(t, cols)
+            return Signal(tt[order], merged, interpolate=True)
+    return Signal(t, cols, interpolate=True)
 
 
 @dataclass(frozen=True)
@@ -89,9 +90,11 @@ class Verdict:
 
     ``deviation``: δ (L∞ distance of the executed pose from the plan, over the dimensions φ's predicates use);
     ``robustness``: ρ of the executed pose at the plant rate (``robustness_knots``: at the plan's knots);
+    ``satisfaction``: three-valued (``satisfied`` ρ > 0, ``violated`` ρ < 0, ``boundary`` ρ = 0; docs/stl.md),
+    ``satisfied`` its first value;
     ``disturbance``: the verdict estimator's d̂ against α*·D; ``space_equivalent``: underwater runs only, the
     space-model EKF's d̂ (what the NMPC fed forward) against α*·D_sp, for information; ``verdict``: ``PASS`` iff
-    φ is satisfied and d̂ stayed inside; ``reason``: why not. The rest describes the run (plant, seed, speed,
+    φ is satisfied and d̂ stayed inside, ``UNDECIDED`` at ρ = 0 with d̂ inside, else ``FAIL``; ``reason``: why not. The rest describes the run (plant, seed, speed,
     solver).
     """
 
@@ -99,6 +102,7 @@ class Verdict:
     robustness: float
     robustness_knots: float
     satisfied: bool
+    satisfaction: str
     disturbance: DisturbanceCheck
     verdict: str
     reason: str
@@ -125,6 +129,7 @@ class Verdict:
         out = {
             "delta": self.deviation.delta, "delta_detail": self.deviation.as_dict(), "robustness": self.robustness,
             "robustness_knots": self.robustness_knots, "satisfied": self.satisfied,
+            "satisfaction": self.satisfaction,
             "disturbance_within_bounds": d.within_bounds, "first_exceedance_s": d.first_exceedance_s,
             "first_exceedance_axis": d.first_exceedance_axis, "disturbance": d.as_dict(), "verdict": self.verdict,
             "plant": self.plant, "plant_config": self.plant_config, "seed": self.seed,
@@ -151,10 +156,12 @@ def judge(scenario: Scenario, log: RunLog) -> Verdict:
     rho_knots = float(robustness(phi, knots, mission.regions)[0])
     est = log.streams[f"estimate/{sc.estimator}"]
     dchk = disturbance_check(est.t, est["d_hat"], sc.platform.D_bar, sc.alpha)
-    sat = rho_dense >= 0
+    status = satisfaction(rho_dense)  # three-valued: ρ > 0 satisfied, ρ < 0 violated, ρ = 0 boundary
+    sat = status == SATISFIED
     reasons = []
-    if not sat:
-        reasons.append(f"φ violated (ρ = {rho_dense:.3g})")
+    if status != SATISFIED:
+        reasons.append(f"φ violated (ρ = {rho_dense:.3g})" if status == VIOLATED
+                       else "ρ = 0: the run is on the boundary of φ (undecided)")
     if not dchk.within_bounds:
         reasons.append(f"estimated disturbance left α*·D at t = {dchk.first_exceedance_s:.2f} s "
                        f"on {dchk.first_exceedance_axis}")
@@ -163,7 +170,7 @@ def judge(scenario: Scenario, log: RunLog) -> Verdict:
         e = log.streams["estimate/space"]
         space_eq = disturbance_check(e.t, e["d_hat"], sc.space_platform.D_bar, sc.alpha)
     return Verdict(deviation=dev, robustness=rho_dense, robustness_knots=rho_knots, satisfied=sat,
-                   disturbance=dchk, verdict=verdict_of(sat, dchk), reason="; ".join(reasons),
+                   satisfaction=status, disturbance=dchk, verdict=verdict_of(status, dchk), reason="; ".join(reasons),
                    plant=sc.platform.name, plant_config=log.meta.get("plant"), seed=log.meta.get("seed"),
                    realtime_factor=log.meta.get("realtime_factor"), wall_time_s=log.meta.get("wall_time_s"),
                    solver=SolverStats.of(log), space_equivalent=space_eq)
