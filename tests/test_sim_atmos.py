@@ -135,7 +135,7 @@ def test_disturbance_config_sets_field_peak_from_s_alpha_dbar():
     assert np.linalg.norm(d[:2]) <= 0.5 * 1.31 * 0.64 * (1 + 1e-9) and np.all(d[2:] == 0.0)
     assert not cfg.mismatch.is_nominal  # realistic default mismatch
     with pytest.raises(SpacevalError):
-        disturbance_plant_config("cubesat", alpha=1.0)
+        disturbance_plant_config("atmos", alpha=0.0)
 
 
 def test_equivalent_disturbance_includes_mismatch_and_field():

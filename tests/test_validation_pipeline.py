@@ -112,8 +112,17 @@ def test_controllers_see_the_filtered_velocity_by_default(prepared, tmp_path: Pa
 
 
 def test_a_space_platform_without_a_plant_is_refused_before_any_work(capsys, tmp_path: Path) -> None:
-    m3 = ROOT / "missions" / "inspection3d.yaml"
-    assert main(["validate", str(m3), "-o", str(tmp_path), "--quiet"]) == 2
+    """A 3-D space platform without an orbit block has no truth plant (the Basilisk plant needs the orbit)."""
+    plat = (ROOT / "src" / "spaceval" / "platforms" / "data" / "cubesat.yaml").read_text()
+    lines = plat.splitlines()
+    i = lines.index("orbit:")
+    (tmp_path / "noorbit.yaml").write_text("\n".join(lines[:i] + lines[i + 2:]) + "\n")
+    mission = (ROOT / "missions" / "inspection3d.yaml").read_text()
+    mission = mission.replace("space: cubesat", f"space: {tmp_path / 'noorbit.yaml'}")
+    assert f"space: {tmp_path / 'noorbit.yaml'}" in mission
+    (tmp_path / "m3.yaml").write_text(mission)
+    out = tmp_path / "out"
+    assert main(["validate", str(tmp_path / "m3.yaml"), "-o", str(out), "--quiet"]) == 2
     err = capsys.readouterr().err
-    assert "cubesat" in err and "--no-space-run" in err
-    assert not (tmp_path / "plan").exists()
+    assert "orbit block" in err and "--no-space-run" in err
+    assert not (out / "plan").exists()

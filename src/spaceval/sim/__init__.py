@@ -6,6 +6,7 @@ closed-loop runner.
 * :mod:`~spaceval.sim.plant` – the :class:`Plant` protocol, :class:`StepInfo`, shared actuator chain
 * :mod:`~spaceval.sim.atmos_floor` – ATMOS on its air-bearing floor
 * :mod:`~spaceval.sim.bluerov_water` – BlueROV2 Heavy in water
+* :mod:`~spaceval.sim.cubesat_basilisk` – the CubeSat in orbit, in Basilisk (Hill frame of a chief)
 * :mod:`~spaceval.sim.disturbances` – floor field, slow current, tether
 * :mod:`~spaceval.sim.sensors` – motion-capture-like measurements
 * :mod:`~spaceval.sim.runner` – :func:`run` -> :class:`RunLog`
@@ -36,7 +37,13 @@ from spaceval.sim.sensors import Measurement
 
 
 def make_plant(config: PlantConfig, platform: Platform | None = None) -> BasePlant:
-    """Build the truth plant a :class:`PlantConfig` describes (``platform`` overrides loading its file)."""
+    """Build the truth plant a :class:`PlantConfig` (or a
+    :class:`~spaceval.sim.cubesat_basilisk.BasiliskPlantConfig`) describes (``platform`` overrides loading its
+    file)."""
+    if config.kind == "cubesat_basilisk":
+        from spaceval.sim.cubesat_basilisk import make_basilisk_plant
+
+        return make_basilisk_plant(config, platform)
     if config.kind == "atmos_floor":
         return AtmosFloorPlant(config, platform)
     return BlueRovWaterPlant(config, platform)

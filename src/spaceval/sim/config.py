@@ -447,8 +447,10 @@ def _kind_of(platform: Any) -> str:
         return "bluerov_water"
     if platform.planar:
         return "atmos_floor"
-    raise SpacevalError(f"no truth plant for platform '{platform.name}' yet: a 3-D space platform needs the "
-                        "Basilisk CubeSat plant, which is not implemented (run the underwater side alone with "
+    if getattr(platform, "orbit", None) is not None:
+        return "cubesat_basilisk"  # spaceval.sim.cubesat_basilisk (its own config class)
+    raise SpacevalError(f"no truth plant for platform '{platform.name}': a 3-D space platform needs an orbit "
+                        "block for the Basilisk CubeSat plant (or run the underwater side alone with "
                         "--no-space-run)")
 
 
@@ -491,6 +493,10 @@ def disturbance_plant_config(
       of the force box along that direction (``D̄_Fx`` for a current along x). The damping balance is solved
       for ``s*`` (:func:`~spaceval.sim.disturbances.current_speed_for_drag`); the mean current is
       ``s*/(1 + variation)`` and the slow variation stays within ``s*``.
+    * CubeSat (3-D space platform with an orbit): a Basilisk plant whose external force (Hill frame) and torque
+      (body) peak per axis at ``S·α·D̄`` (returns a
+      :class:`~spaceval.sim.cubesat_basilisk.BasiliskPlantConfig`, see
+      :func:`~spaceval.sim.cubesat_basilisk.basilisk_plant_config`).
 
     Model mismatch, actuator errors, tether and sensor noise come *on top* (defaults: :data:`ATMOS_MISMATCH`
     … :data:`BLUEROV_THRUSTERS`; the tether is on by default for the BlueROV): the EKFs see all of it,
@@ -503,6 +509,11 @@ def disturbance_plant_config(
     p = platform if isinstance(platform, Platform) else load_platform(platform)
     pname = platform if isinstance(platform, str) else (p.file or p.name)
     kind = kind or _kind_of(p)
+    if kind == "cubesat_basilisk":
+        from spaceval.sim.cubesat_basilisk import basilisk_plant_config
+
+        return basilisk_plant_config(platform, alpha, d_bar, scale, seed, mismatch=mismatch, thrusters=thrusters,
+                                     sensor=sensor, sim_rate_hz=sim_rate_hz, environment_seed=environment_seed)
     if kind not in PLANT_KINDS:
         raise SpacevalError(f"unknown plant kind '{kind}'")
     if not alpha > 0 or scale < 0:

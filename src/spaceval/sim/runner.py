@@ -6,7 +6,8 @@ divides the simulation rate, so each event falls on a tick. At a tick ``k`` (tim
 1. **log** (every ``log`` ticks): true state, measurement, and the actuator / disturbance signals at ``t``
    (``u_cmd`` is the wrench held over the interval ending at ``t``);
 2. **estimators** (every ``estimator`` ticks): each gets ``update(t, z = ν̃, u, q̃)`` with the latest
-   measurement and the wrench *held over the interval ending at t* — ``u_space`` (the spacecraft
+   measurement (and its position ``p̃`` as ``p=``, if the estimator's ``update`` takes one: the orbital
+   models' CW terms depend on it) and the wrench *held over the interval ending at t* — ``u_space`` (the spacecraft
    wrench before feedback equivalence) for the estimators named in ``estimator_inputs`` as
    ``"u_space"`` (default: the one called ``"space"``), the applied ``u`` for the others;
 3. **controller** (every ``control`` ticks, ``t < duration``): ``step(t, x̃, d̂)`` with the measured
@@ -24,6 +25,7 @@ everything, so one seed reproduces a run exactly. Plain data in (configs, arrays
 
 from __future__ import annotations
 
+import inspect
 import math
 import time
 from collections.abc import Callable, Mapping
@@ -140,6 +142,15 @@ def _reference_sampler(controller: Any, reference: Callable[[float], Any] | bool
     return None
 
 
+def _accepts(fn: Callable[..., Any], name: str) -> bool:
+    """Whether ``fn`` takes a keyword argument ``name``."""
+    try:
+        params = inspect.signature(fn).parameters
+    except (TypeError, ValueError):
+        return False
+    return name in params or any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
+
+
 def _as_vector(value: Any) -> np.ndarray:
     v = getattr(value, "x", value)
     return np.asarray(v, dtype=float).ravel()
@@ -221,6 +232,7 @@ def run(
         x0[3] = 1.0
     x0 = np.asarray(x0, dtype=float).reshape(13)
     sample_ref = _reference_sampler(controller, reference)
+    takes_p = {name: _accepts(est.update, "p") for name, est in estimators.items()}
 
     # --- reset --------------------------------------------------------------------------------------
     wall0 = time.perf_counter()
@@ -264,7 +276,8 @@ def run(
             c0 = time.perf_counter()
             for name, est in estimators.items():
                 u_in = u_space if inputs[name] == "u_space" else u
-                e = est.update(t, meas.nu, u_in, meas.q)
+                e = (est.update(t, meas.nu, u_in, meas.q, p=meas.p) if takes_p[name]
+                     else est.update(t, meas.nu, u_in, meas.q))
                 r = rec_e[name]
                 r.t[r.i] = t
                 r.put("d_hat", e.d_hat)

@@ -214,7 +214,8 @@ def run_underwater(mission: Mission, mapping: Mapping, alpha: float, opts: Valid
     ref = nmpc_reference(underwater_reference(mapping, **_interpolation(opts)), ctrl, opts)
     cfg = _plant_config(uw, alpha, opts, opts.seed)
     es = ekf_settings(cfg, opts.compiled)
-    dual = DualEKF(nominal_model(sp), nominal_model(uw), es, es)
+    # the space-model EKF predicts with the NMPC's M_sp: with the CW terms when the platform has an orbit
+    dual = DualEKF(nominal_model(sp, orbital=True), nominal_model(uw), es, es)
     plant = make_plant(cfg, uw)
     log = run(plant, _with_velocity(ctrl, dual.underwater, opts), {"space": dual.space, "underwater": dual.underwater},
               duration=_duration(ref, opts),
@@ -231,7 +232,7 @@ def run_space(mission: Mission, plan_res: PlanResult, alpha: float, opts: Valida
     ctrl = SpaceNMPC(sp, _settings(mission, opts))
     ref = nmpc_reference(Reference.from_plan(plan_res, **_interpolation(opts)), ctrl, opts)
     cfg = _plant_config(sp, alpha, opts, opts.seed + 1)
-    ekf = DisturbanceEKF(nominal_model(sp), ekf_settings(cfg, opts.compiled))
+    ekf = DisturbanceEKF(nominal_model(sp, orbital=True), ekf_settings(cfg, opts.compiled))
     plant = make_plant(cfg, sp)
     log = run(plant, _with_velocity(ctrl, ekf, opts), {"space": ekf}, duration=_duration(ref, opts),
               rates=opts.rates, x0=_x0(ref),
@@ -313,7 +314,8 @@ def run_metrics(mission: Mission, phi: Formula, log: RunLog, plan_t: np.ndarray,
         "delta": dev.delta, "delta_detail": dev.as_dict(), "robustness": rho_dense, "robustness_knots": rho_knots,
         "satisfied": sat, "disturbance_within_bounds": dchk.within_bounds,
         "first_exceedance_s": dchk.first_exceedance_s, "first_exceedance_axis": dchk.first_exceedance_axis,
-        "disturbance": dchk.as_dict(), "verdict": verdict(sat, dchk), "plant": plant.name,
+        "disturbance": dchk.as_dict(), "verdict": verdict(sat, dchk), "plant": log.meta.get("plant"),
+        "platform": plant.name,
         "plant_config": log.meta.get("plant"), "seed": log.meta.get("seed"),
         "realtime_factor": log.meta.get("realtime_factor"), "wall_time_s": log.meta.get("wall_time_s"),
         "solver": _solver_stats(log),

@@ -1,0 +1,206 @@
+"""The Basilisk CubeSat plant: frames against Basilisk's own conversions, and the open-loop cross-check of
+Basilisk's relative motion against spaceval's Hill-frame model (CW + Hill rotation) over the 90 s mission."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from spaceval.errors import SpacevalError
+from spaceval.models.integrators import compiled_rk4_step
+from spaceval.models.quaternion import quat_angle_between, quat_from_euler, rotate
+from spaceval.models.rigid_body import SpaceRobotModel
+from spaceval.platforms import load_platform
+from spaceval.sim import disturbance_plant_config, make_plant
+from spaceval.sim.config import MismatchConfig, SensorConfig, ThrusterConfig, plant_kind
+from spaceval.sim.cubesat_basilisk import (
+    BasiliskPlantConfig,
+    CubeSatBasiliskPlant,
+    SpaceDisturbance,
+    SpaceDisturbanceConfig,
+    _dcm_to_quat,
+    _mrp_to_dcm,
+    basilisk_plant_config,
+    inertial_state,
+    relative_state,
+)
+
+pytest.importorskip("Basilisk")  # a required dependency: this only makes a broken install read clearly
+
+CUBESAT = load_platform("cubesat")
+IDEAL = {"thrusters": ThrusterConfig(), "sensor": SensorConfig(enabled=False), "mismatch": MismatchConfig()}
+
+
+def _x0() -> np.ndarray:
+    q = quat_from_euler(np.array([0.1, -0.2, 0.3]))
+    return np.concatenate([[2.0, 0.5, -0.3], q, [0.01, -0.005, 0.002], [0.01, -0.02, 0.015]])
+
+
+def _profile(t: float) -> np.ndarray:
+    """A body-wrench command [N, N·m] that turns the CubeSat through large angles and moves it metres."""
+    f = 0.3 * np.sin(2 * np.pi * t / np.array([30.0, 23.0, 37.0]) + np.array([0.0, 1.0, 2.0]))
+    tau = 0.004 * np.sin(2 * np.pi * t / np.array([20.0, 17.0, 26.0]) + np.array([0.5, 1.5, 2.5]))
+    return np.concatenate([f, tau])
+
+
+def test_mrp_and_quaternion_conversions_agree_with_basilisk() -> None:
+    from Basilisk.utilities import RigidBodyKinematics as rbk
+
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        s = rng.uniform(-1, 1, 3) * rng.uniform(0.05, 1.0)
+        C = np.array(_mrp_to_dcm(list(s)))
+        assert np.allclose(C, rbk.MRP2C(s), atol=1e-14)
+        # the quaternion of R = Cᵀ (body → N) has Basilisk's Euler parameters of C
+        q = np.array(_dcm_to_quat(C.T.tolist()))
+        ep = np.asarray(rbk.C2EP(C), float)
+        assert np.allclose(q, ep * np.sign(ep[0]), atol=1e-12)
+
+
+def test_relative_state_agrees_with_rv2hill_and_inverts() -> None:
+    from Basilisk.utilities import RigidBodyKinematics as rbk
+    from Basilisk.utilities import orbitalMotion
+
+    mu, a = CUBESAT.orbit.mu, CUBESAT.orbit.earth_radius + CUBESAT.orbit.altitude
+    # a chief somewhere on an inclined, slightly eccentric orbit: nothing about the frames is axis-aligned
+    oe = orbitalMotion.ClassicElements()
+    oe.a, oe.e, oe.i, oe.Omega, oe.omega, oe.f = a, 0.01, 0.7, 0.4, 1.1, 2.0
+    r_c, v_c = orbitalMotion.elem2rv(mu, oe)
+    x = _x0()
+    r_d, v_d, C_BN, w_BN = inertial_state(r_c, v_c, x)
+    rho, rho_dot = orbitalMotion.rv2hill(np.array(r_c), np.array(v_c), r_d, v_d)
+    assert np.allclose(rho, x[0:3], atol=1e-8)
+    xr = np.array(relative_state(list(r_c), list(v_c), list(r_d), list(v_d), list(rbk.C2MRP(C_BN)), list(w_BN)))
+    assert np.allclose(xr[0:3], x[0:3], atol=1e-8) and np.allclose(xr[7:13], x[7:13], atol=1e-10)
+    assert quat_angle_between(xr[3:7], x[3:7]) < 1e-10
+    # rv2hill's Hill-frame velocity is the world-frame velocity R(q) v_B of the 13-state
+    assert np.allclose(rotate(x[3:7], x[7:10]), rho_dot, atol=1e-10)
+
+
+def _open_loop(plant: CubeSatBasiliskPlant, models: dict[str, SpaceRobotModel], duration: float = 90.0,
+               chunk: float = 0.05) -> dict[str, dict[str, float]]:
+    """Fly the profile open loop on Basilisk and on each of ``models`` (RK4 at the plant step) with the same
+    delivered wrench and disturbance per step; return the largest errors per model."""
+    x0 = _x0()
+    plant.reset(x0, 0)
+    steps = {k: compiled_rk4_step(m, plant.dt) for k, m in models.items()}
+    xs = {k: x0.copy() for k in models}
+    worst = {k: {"position_m": 0.0, "attitude_rad": 0.0, "velocity_mps": 0.0, "rate_radps": 0.0} for k in models}
+    n_chunks = int(round(duration / chunk))
+    per = int(round(chunk / plant.dt))
+    moved = 0.0
+    for i in range(n_chunks):
+        u = _profile(i * chunk)
+        for _ in range(per):
+            d = np.array(plant.disturbance.wrench(plant.t))
+            plant.step(u, plant.dt)
+            for k, step in steps.items():
+                xs[k] = step(xs[k], plant.thrusters.applied, d)
+        xb = plant.state
+        for k, x in xs.items():
+            w = worst[k]
+            w["position_m"] = max(w["position_m"], float(np.abs(xb[0:3] - x[0:3]).max()))
+            w["attitude_rad"] = max(w["attitude_rad"], float(quat_angle_between(xb[3:7], x[3:7])))
+            w["velocity_mps"] = max(w["velocity_mps"], float(np.abs(xb[7:10] - x[7:10]).max()))
+            w["rate_radps"] = max(w["rate_radps"], float(np.abs(xb[10:13] - x[10:13]).max()))
+        moved = max(moved, float(np.abs(xb[0:3] - x0[0:3]).max()))
+    turned = float(quat_angle_between(plant.state[3:7], x0[3:7]))
+    for w in worst.values():
+        w["moved_m"], w["turned_rad"] = moved, turned
+    return worst
+
+
+@pytest.fixture(scope="module")
+def cross_check() -> dict[str, dict[str, float]]:
+    """One Basilisk run with mismatched mass and inertia, a CG offset and the disturbance force (Hill) and
+    torque (body) at S = 1 on top of the thrust profile, against the plant's true Hill-frame model with and
+    without the Hill frame's rotation in the attitude equation."""
+    cfg = basilisk_plant_config(CUBESAT, alpha=1.2, scale=1.0, thrusters=ThrusterConfig(),
+                                sensor=SensorConfig(enabled=False))
+    plant = make_plant(cfg)
+    rb = plant.true_rigid_body
+    out = _open_loop(plant, {"hill": SpaceRobotModel(rb, CUBESAT.orbit),
+                             "no_hill_rotation": SpaceRobotModel(rb, CUBESAT.orbit, hill_rotation=False)})
+    print({k: {kk: f"{vv:.3g}" for kk, vv in v.items()} for k, v in out.items()})
+    return out
+
+
+def test_basilisk_matches_the_hill_frame_model_over_90_s(cross_check) -> None:
+    """Bound: 1 mm and 1e-5 rad (the issue's 1 cm, tightened). Derivation (docs/validation.md): the CW equations
+    drop terms of order n² |ρ|² / a ≈ 2.5e-9 m/s² at the |ρ| ≈ 130 m this run reaches (≈ 1e-5 m over 90 s);
+    both sides integrate with RK4 at 10 ms with the wrench held over each step (Basilisk holds the disturbance force fixed in N, the model
+    in H: with the Hill axes taken at mid-step the difference is second order in n·dt); |r| ≈ 7e6 m carries
+    ~1e-9 m of rounding. A wrench landing one step late would already give F/m·dt·90 s ≈ 1.6 cm."""
+    w = cross_check["hill"]
+    assert w["moved_m"] > 0.5 and w["turned_rad"] > 0.3, w  # the profile exercises the dynamics
+    assert w["position_m"] < 1e-3, w
+    assert w["velocity_mps"] < 1e-4, w
+    assert w["attitude_rad"] < 1e-5, w
+    assert w["rate_radps"] < 1e-6, w
+
+
+def test_the_hill_frame_rotation_matters_in_the_attitude_equation(cross_check) -> None:
+    """Neglecting the Hill frame's rotation (n ≈ 1.06e-3 rad/s) in the attitude equation — as spaceval's model
+    did before — leaves an attitude error far above the cross-check's bound over 90 s."""
+    w = cross_check["no_hill_rotation"]
+    assert w["attitude_rad"] > 100 * max(cross_check["hill"]["attitude_rad"], 1e-6)
+
+
+def test_disturbance_stays_inside_its_peaks_and_reaches_them() -> None:
+    cfg = SpaceDisturbanceConfig(force_peak_n=(0.4, 0.3, 0.2), torque_peak_nm=(0.01, 0.005, 0.0))
+    peaks = np.array([*cfg.force_peak_n, *cfg.torque_peak_nm])
+    d = SpaceDisturbance(cfg, np.random.default_rng(3))
+    W = np.array([d.wrench(t) for t in np.arange(0.0, 600.0, 0.5)])
+    assert np.all(np.abs(W) <= peaks + 1e-12)
+    assert np.all(np.abs(W[:, :5]).max(axis=0) > 0.6 * peaks[:5])
+    assert np.all(W[:, 5] == 0.0)
+    with pytest.raises(SpacevalError):
+        SpaceDisturbanceConfig(force_peak_n=(-1.0, 0.0, 0.0))
+
+
+def test_disturbance_scale_sizes_the_peaks_and_the_registry_picks_basilisk() -> None:
+    assert plant_kind(CUBESAT) == "cubesat_basilisk"
+    cfg = disturbance_plant_config("cubesat", alpha=1.3, scale=0.5, seed=2)
+    assert isinstance(cfg, BasiliskPlantConfig)
+    assert np.allclose(cfg.disturbance.force_peak_n, 0.5 * 1.3 * CUBESAT.D_bar[:3])
+    assert np.allclose(cfg.disturbance.torque_peak_nm, 0.5 * 1.3 * CUBESAT.D_bar[3:])
+    assert cfg.mismatch.mass_scale != 1.0 and cfg.thrusters.gain_std > 0  # mismatch on top, as for the others
+    assert cfg.as_dict()["notes"]["disturbance_scale"] == 0.5
+    with pytest.raises(SpacevalError, match="mass_scale, inertia_scale and cg_offset_m"):
+        BasiliskPlantConfig(mismatch=MismatchConfig(linear_damping_scale=1.2))
+    with pytest.raises(SpacevalError, match="orbit"):
+        basilisk_plant_config("atmos", alpha=1.0)
+
+
+def test_mismatch_reaches_basilisk_and_the_equivalent_disturbance_sees_it() -> None:
+    """A 10 % heavier plant: Basilisk's hub accelerates 1/1.1 as fast, and the EKF's target (the equivalent
+    disturbance of the nominal model) is the missing force, ≈ −0.1/1.1 · F in the world frame."""
+    F = np.array([0.5, 0.0, 0.0, 0.0, 0.0, 0.0])
+    x0 = np.concatenate([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0], np.zeros(6)])  # at the chief: CW terms ≈ 0
+    v = {}
+    for scale in (1.0, 1.1):
+        plant = make_plant(BasiliskPlantConfig(thrusters=ThrusterConfig(), sensor=SensorConfig(enabled=False),
+                                               mismatch=MismatchConfig(mass_scale=scale)))
+        plant.reset(x0, 0)
+        plant.step(F, 1.0)
+        v[scale] = plant.state[7]
+        if scale != 1.0:
+            d_eq = plant.info.disturbance_equivalent
+            assert d_eq[0] == pytest.approx(-F[0] * 0.1 / 1.1, rel=1e-3)
+    assert v[1.0] == pytest.approx(F[0] / CUBESAT.rigid_body.mass * 1.0, rel=1e-5)
+    assert v[1.1] / v[1.0] == pytest.approx(1 / 1.1, rel=1e-5)
+
+
+def test_sensor_and_reset_are_seeded_like_the_other_plants() -> None:
+    cfg = basilisk_plant_config(CUBESAT, alpha=1.2, scale=0.5, seed=0)
+    plant = make_plant(cfg)
+    meas = []
+    for seed in (4, 4, 5):
+        plant.reset(_x0(), seed)
+        plant.step(np.array([0.2, 0, 0, 0, 0.001, 0]), 0.5)
+        meas.append(plant.measure().x)
+    assert np.array_equal(meas[0], meas[1]) and not np.array_equal(meas[0], meas[2])
+    assert np.abs(meas[0][0:3] - plant.state[0:3]).max() < 0.01  # mm-level pose noise, Hill frame
+    assert math.isclose(plant.t, 0.5)
