@@ -204,3 +204,38 @@ def test_sensor_and_reset_are_seeded_like_the_other_plants() -> None:
     assert np.array_equal(meas[0], meas[1]) and not np.array_equal(meas[0], meas[2])
     assert np.abs(meas[0][0:3] - plant.state[0:3]).max() < 0.01  # mm-level pose noise, Hill frame
     assert math.isclose(plant.t, 0.5)
+
+
+def test_closed_loop_ekf_on_basilisk_recovers_the_disturbance() -> None:
+    """Runner + PD double + the pipeline's orbital EKF (M_sp with CW terms, fed the measured position) on the
+    Basilisk plant with a constant disturbance and nothing else, the CubeSat held at an attitude 0.37 rad away
+    from the Hill axes: the estimate converges to the true force (Hill frame) and torque (body). Mixing up the
+    body and Hill frames anywhere would leave ≈ 0.37·|F| ≈ 0.25 N of error."""
+    from spaceval.control.ekf import DisturbanceEKF
+    from spaceval.models.factory import nominal_model
+    from spaceval.sim import run
+    from spaceval.validation.pipeline import ekf_settings
+
+    from .sim_doubles import PDController
+
+    cfg = basilisk_plant_config(CUBESAT, alpha=1.2, scale=0.5, seed=0, mismatch=MismatchConfig(),
+                                thrusters=ThrusterConfig(), bias_fraction=1.0)
+    plant = make_plant(cfg)
+    x0 = _x0()
+    x0[7:] = 0.0
+    ctrl = PDController(x0, kp=4.0, kd=8.0, kp_att=0.5, kd_att=0.6)
+    ekf = DisturbanceEKF(nominal_model(CUBESAT, orbital=True), ekf_settings(cfg))
+    assert ekf.model.mean_motion is not None
+    log = run(plant, ctrl, {"space": ekf}, duration=30.0, x0=x0, seed=1)
+    est = log.streams["estimate/space"]
+    keep = est.t >= 10.0  # after the filter's convergence
+    d_true = np.array([plant.disturbance.wrench(t) for t in est.t[keep]])
+    # the estimate is noisy (differentiated mocap poses): compare 1 s averages (50 samples)
+    e = est["d_hat"][keep] - d_true
+    n = e.shape[0] // 50 * 50
+    err = np.abs(e[:n].reshape(-1, 50, 6).mean(axis=1)).max(axis=0)
+    peaks = 0.5 * 1.2 * CUBESAT.D_bar
+    assert np.allclose(np.abs(d_true), peaks)  # constant, at the peaks
+    assert np.all(err[:3] < 0.05 * peaks[:3]), err
+    assert np.all(err[3:] < 0.2 * peaks[3:]), err
+    assert np.abs(log.plant["x_true"][:, 0:3] - x0[0:3]).max() < 0.1  # the PD holds the pose
