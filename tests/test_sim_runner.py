@@ -163,3 +163,27 @@ plant:
     with pytest.raises(SpacevalError, match="sensor rate"):
         PlantConfig(kind="atmos_floor", sim_rate_hz=100, sensor=__import__("spaceval.sim", fromlist=["x"])
                     .SensorConfig(rate_hz=30))
+
+
+class _PositionRecorder(LowPassEstimator):
+    """An estimator whose ``update`` takes the measured position (as the orbital EKF's does)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.positions: list[np.ndarray] = []
+
+    def update(self, t, z, u, q, p=None):
+        self.positions.append(np.array(p))
+        return super().update(t, z, u, q)
+
+
+def test_estimators_that_take_a_position_get_the_measured_one(atmos_plant):
+    rec, plain = _PositionRecorder(), LowPassEstimator()
+    log = run(atmos_plant, PDController(pose(2.0, 0.2, 0.3), planar=True), {"space": rec, "other": plain},
+              duration=1.0, x0=pose(1.5, 0.0, 0.0), seed=3)
+    P = np.array(rec.positions)
+    assert P.shape == (len(log.streams["estimate/space"]), 3)
+    # the measured (noisy) position at the estimator ticks: the plant log holds it at the same times
+    t_est = log.streams["estimate/space"].t
+    idx = np.searchsorted(log.plant.t, t_est)
+    np.testing.assert_array_equal(P, log.plant["x_meas"][idx, 0:3])
