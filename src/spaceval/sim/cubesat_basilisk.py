@@ -114,12 +114,15 @@ class SpaceDisturbance:
         self.phase = rng.uniform(0.0, 2.0 * math.pi, (6, k))
         self.active = bool(np.any(peaks > 0))
         self._zero = [0.0] * 6
+        self._last: tuple[float, list[float]] = (math.nan, self._zero)
 
     def wrench(self, t: float) -> list[float]:
-        """``[F_H (3), τ_B (3)]`` at time ``t`` [s] — the d-convention of the space models."""
+        """``[F_H (3), τ_B (3)]`` at time ``t`` [s] — the d-convention of the space models (a new list)."""
         if not self.active:
-            return self._zero
-        return (self.bias + np.sum(self.amp * np.sin(self.omega * t + self.phase), axis=1)).tolist()
+            return list(self._zero)
+        if t != self._last[0]:  # the plant asks for the same time up to three times per step
+            self._last = (t, (self.bias + np.sum(self.amp * np.sin(self.omega * t + self.phase), axis=1)).tolist())
+        return list(self._last[1])
 
 
 @dataclass(frozen=True)
