@@ -239,3 +239,23 @@ def test_closed_loop_ekf_on_basilisk_recovers_the_disturbance() -> None:
     assert np.all(err[:3] < 0.05 * peaks[:3]), err
     assert np.all(err[3:] < 0.2 * peaks[3:]), err
     assert np.abs(log.plant["x_true"][:, 0:3] - x0[0:3]).max() < 0.1  # the PD holds the pose
+
+
+def test_yaml_plant_config_for_basilisk() -> None:
+    from spaceval.sim import plant_config_from_fields
+    from spaceval.yamlio import Fields, parse_yaml
+
+    doc = parse_yaml("plant:\n  kind: cubesat_basilisk\n  seed: 3\n  disturbance: {scale: 0.5, alpha: 1.2}\n"
+                     "  mismatch: {mass_scale: 1.05}\n  thrusters: {gain_std: 0.0}\n"
+                     "  space_disturbance: {force_peak_n: [0.1, 0.2, 0.3], bias_fraction: 0.2}\n", "p.yaml")
+    cfg = plant_config_from_fields(Fields(doc).sub("plant"))
+    assert isinstance(cfg, BasiliskPlantConfig) and cfg.seed == 3
+    assert cfg.mismatch.mass_scale == 1.05 and cfg.thrusters.gain_std == 0.0
+    assert cfg.disturbance.force_peak_n == (0.1, 0.2, 0.3) and cfg.disturbance.bias_fraction == 0.2
+    assert cfg.as_dict()["notes"]["disturbance_scale"] == 0.5
+    bad = parse_yaml("plant:\n  kind: cubesat_basilisk\n  floor: {peak_force_n: 1}\n", "bad.yaml")
+    with pytest.raises(SpacevalError, match="floor"):
+        plant_config_from_fields(Fields(bad).sub("plant"))
+    bad = parse_yaml("plant:\n  kind: cubesat_basilisk\n  mismatch: {buoyancy_scale: 1.1}\n", "bad2.yaml")
+    with pytest.raises(SpacevalError, match="bad2.yaml.*mass_scale"):
+        plant_config_from_fields(Fields(bad).sub("plant"))

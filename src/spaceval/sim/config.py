@@ -20,7 +20,8 @@ leaving it unset makes each run seed a new environment as well.
 YAML (every field optional except ``kind``; units as in the dataclasses)::
 
     plant:
-      kind: bluerov_water            # or atmos_floor
+      kind: bluerov_water            # or atmos_floor, or cubesat_basilisk (no floor/current/tether; see
+                                     # spaceval.sim.cubesat_basilisk: space_disturbance, mass/inertia/CG mismatch)
       platform: bluerov2_heavy       # shipped name or path (default per kind)
       sim_rate_hz: 100
       seed: 7
@@ -370,11 +371,14 @@ def plant_config_from_fields(f: Fields) -> PlantConfig:
     With ``disturbance: {scale: S, alpha: α}`` the floor peak / current speed are sized by
     :func:`disturbance_plant_config` and the explicit sections override the rest.
     """
+    if f.raw("kind", None) == "cubesat_basilisk":
+        return _basilisk_config_from_fields(f)
     f.reject_unknown({"kind", "platform", "sim_rate_hz", "seed", "environment_seed", "disturbance",
                       "mismatch", "thrusters", "sensor", "floor", "current", "tether"})
     kind = f.string("kind")
     if kind not in PLANT_KINDS:
-        raise f.error("kind", f"unknown plant kind '{kind}' (expected one of: {', '.join(PLANT_KINDS)})")
+        raise f.error("kind", f"unknown plant kind '{kind}' (expected one of: "
+                              f"{', '.join((*PLANT_KINDS, 'cubesat_basilisk'))})")
     platform = f.string("platform", DEFAULT_PLATFORM[kind])
     seed = _int(f, "seed", 0)
     env_seed = _int(f, "environment_seed", None)
@@ -400,6 +404,50 @@ def plant_config_from_fields(f: Fields) -> PlantConfig:
     try:
         return replace(base, **kw)
     except SpacevalError as exc:
+        raise f.error((), exc.message) from None
+
+
+def _basilisk_config_from_fields(f: Fields) -> Any:
+    """``plant: {kind: cubesat_basilisk, ...}``: the Basilisk CubeSat plant
+    (:class:`~spaceval.sim.cubesat_basilisk.BasiliskPlantConfig`). Same keys as the other plants, except
+    ``floor``/``current``/``tether``; ``space_disturbance: {force_peak_n: [3], torque_peak_nm: [3], n_modes,
+    periods_s: [lo, hi], bias_fraction}`` sets the external disturbance explicitly."""
+    from spaceval.sim.cubesat_basilisk import (
+        BasiliskPlantConfig,
+        SpaceDisturbanceConfig,
+        basilisk_plant_config,
+    )
+
+    f.reject_unknown({"kind", "platform", "sim_rate_hz", "seed", "environment_seed", "disturbance",
+                      "space_disturbance", "mismatch", "thrusters", "sensor"})
+    platform = f.string("platform", "cubesat")
+    seed = _int(f, "seed", 0)
+    kw: dict[str, Any] = {"sim_rate_hz": f.number("sim_rate_hz", 100.0, positive=True), "seed": seed,
+                          "environment_seed": _int(f, "environment_seed", None)}
+    try:
+        if f.has("disturbance"):
+            ds = f.sub("disturbance")
+            ds.reject_unknown({"scale", "alpha"})
+            base = basilisk_plant_config(platform, alpha=ds.number("alpha", positive=True),
+                                         scale=ds.number("scale", 1.0, nonneg=True), seed=seed)
+        else:
+            base = BasiliskPlantConfig(platform=platform)
+        if f.has("space_disturbance"):
+            sd = f.sub("space_disturbance")
+            d = SpaceDisturbanceConfig()
+            sd.reject_unknown(set(d.__dataclass_fields__))
+            kw["disturbance"] = SpaceDisturbanceConfig(
+                force_peak_n=_vec3(sd, "force_peak_n", d.force_peak_n),
+                torque_peak_nm=_vec3(sd, "torque_peak_nm", d.torque_peak_nm),
+                n_modes=_int(sd, "n_modes", d.n_modes, minimum=1), periods_s=_pair(sd, "periods_s", d.periods_s),
+                bias_fraction=sd.number("bias_fraction", d.bias_fraction, nonneg=True))
+        for key, parse in {"mismatch": _mismatch, "thrusters": _thrusters, "sensor": _sensor}.items():
+            if f.has(key):
+                kw[key] = parse(f.sub(key))
+        return replace(base, **kw)
+    except SpacevalError as exc:
+        if exc.where:
+            raise
         raise f.error((), exc.message) from None
 
 
