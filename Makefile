@@ -1,13 +1,14 @@
 # Two commands set up everything on a fresh machine:
 #   make demo   creates .venv (if missing), installs spaceval with its test extras, runs the main job
 #   make test   creates .venv (if missing), installs spaceval with its test extras, runs the tests
+#   make demo-3d  the 3-D inspection mission with the CubeSat in Basilisk (≈ 3 min)
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 OUT ?= out
 
-.PHONY: demo test lint bench clean
+.PHONY: demo demo-3d test lint bench clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -23,6 +24,11 @@ test: $(STAMP)
 
 demo: $(STAMP)
 	bash scripts/demo.sh $(BIN) $(OUT)
+
+# the 3-D inspection mission, both sides (BlueROV2 underwater, CubeSat in Basilisk); ≈ 3 min of CPU on its own,
+# so not part of `make demo`, which stays under 3 minutes
+demo-3d: $(STAMP)
+	$(BIN)/spaceval validate missions/inspection3d.yaml -o $(OUT)/inspection3d --seed 0 --disturbance-scale 0.5
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run_all.py
