@@ -10,6 +10,7 @@ closed-loop runner.
   :class:`StepInfo`, shared actuator chain
 * :mod:`~spaceval.sim.atmos_floor` – ATMOS on its air-bearing floor
 * :mod:`~spaceval.sim.bluerov_water` – BlueROV2 Heavy in water
+* :mod:`~spaceval.sim.cubesat_basilisk` – the CubeSat in orbit, in Basilisk (Hill frame of a chief)
 * :mod:`~spaceval.sim.disturbances` – floor field, slow current, tether
 * :mod:`~spaceval.sim.sensors` – motion-capture-like measurements
 * :mod:`~spaceval.sim.runner` – :func:`run` -> :class:`RunLog`
