@@ -208,7 +208,7 @@ def test_buffered_path_matches_plain_calls(atmos, bluerov):
     target = _state(0.8, -0.5, 1.0)  # far: the input bounds are active for a while
     for make in (lambda st: SpaceNMPC(atmos, st),
                  lambda st: UnderwaterNMPC(atmos, bluerov, st, U_uw=(-np.full(6, 3.0), np.full(6, 3.0)))):
-        fast, plain = make(_settings(N=10)), make(_settings(N=10, buffered=False))
+        fast, plain = make(_settings(N=10, solver="hpipm")), make(_settings(N=10, solver="hpipm", buffered=False))
         assert fast._rti is not None and plain._rti is None
         for c in (fast, plain):
             c.set_reference(Reference.constant(target))
@@ -227,7 +227,7 @@ def test_buffered_path_reports_qp_failure(atmos):
     """A QP the solver does not finish (iteration limit) is reported through the buffered path as well."""
     outs = []
     for buffered in (True, False):
-        ctrl = SpaceNMPC(atmos, _settings(N=10, qp_max_iter=1, buffered=buffered))
+        ctrl = SpaceNMPC(atmos, _settings(N=10, qp_max_iter=1, buffered=buffered, solver="hpipm"))
         ctrl.set_reference(Reference.constant(_state(0.5, 0.0, 0.0)))
         outs.append(ctrl.step(0.0, _state(), np.zeros(6)))
         assert ctrl.n_fallback == 1

@@ -44,6 +44,7 @@ import numpy as np
 
 from spaceval.control.codegen import compile_function
 from spaceval.control.feedback_equivalence import FeedbackEquivalence
+from spaceval.control.hpipm_ocp import STATUS_NAMES, HpipmOcpQP, HpipmUnavailable
 from spaceval.control.reference import Reference
 from spaceval.models.backend import CompiledFunction
 from spaceval.models.control_affine import ControlAffineModel
@@ -85,7 +86,7 @@ class NMPCSettings:
     R: Sequence[float] = DEFAULT_R
     P: Sequence[float] | None = None
     P_scale: float = 5.0
-    solver: str = "hpipm"
+    solver: str = "hpipm_ocp"
     compiled: bool = True
     mode: str = "rti"
     substeps: int = 1  # RK4 steps per stage in the prediction
@@ -209,11 +210,19 @@ class _OCP:
         A_k = ca.jacobian(xn, x)
         B_k = ca.jacobian(xn, z)
         stage = ca.Function("stage", [x, z, d, r, wq, wr, l1, l2], [xn, A_k, B_k, Hs, gs, h, Ch])
+        dn = ca.densify
+        # the same stage in HPIPM's blocks: Q = H_xx, S = H_zx, R = H_zz, q = g_x, r = g_z, C = ∂h/∂x, D = ∂h/∂z
+        self.stage_blocks = ca.Function(
+            "stage_blocks", [x, z, d, r, wq, wr, l1, l2],
+            [xn, dn(A_k), dn(B_k), dn(Hs[0:nx, 0:nx]), dn(Hs[nx:nxz, 0:nx]), dn(Hs[nx:nxz, nx:nxz]),
+             dn(gs[0:nx]), dn(gs[nx:nxz]), dn(h), dn(Ch[:, 0:nx]), dn(Ch[:, nx:nxz])])
         e_N = ca.sqrt(wp) * e_x
         JN = ca.jacobian(e_N, x)
         rN = r[0:nx]
         term = ca.Function("terminal", [x, rN, wp],
                            [ca.mtimes(JN.T, JN) + reg * ca.SX.eye(nx), ca.mtimes(JN.T, e_N)])
+        self.terminal = term
+        self.name = name
 
         # parameter vector p = [Q, R, P, l1, l2, lbz (nz), ubz (nz), lh (nh), uh (nh)]
         self.np_ = 12 + 6 + 12 + 2 + 2 * nz + 2 * self.nh
@@ -278,9 +287,52 @@ class _OCP:
         self.H_sparsity = self.qp_fn.sparsity_out(0)
         self.A_sparsity = self.qp_fn.sparsity_out(2)
 
+    def _split_params(self, Pm: Any) -> tuple[Any, ...]:
+        nz, nh, o = self.nz, self.nh, 0
+        Qm, o = Pm[o:o + 12], o + 12
+        Rm, o = Pm[o:o + 6], o + 6
+        PPm, o = Pm[o:o + 12], o + 12
+        L1, L2, o = Pm[o], Pm[o + 1], o + 2
+        lbz, o = Pm[o:o + nz], o + nz
+        ubz, o = Pm[o:o + nz], o + nz
+        lh, o = Pm[o:o + nh], o + nh
+        return Qm, Rm, PPm, L1, L2, lbz, ubz, lh, Pm[o:o + nh]
+
+    def structured_fn(self, idxbu: Sequence[int]) -> ca.Function:
+        """The QP of one GN-SQP iteration in HPIPM's stage blocks with the initial state eliminated (Δx₀ = 0):
+        ``(w, x0, d, ref, p) -> (A, B, b, Q, S, R, q, r, lbu, ubu, C, D, lg, ug)``, each the horizontal
+        concatenation of the column-major stage blocks that :class:`~spaceval.control.hpipm_ocp.HpipmOcpQP`
+        stores (stage 0 has no state: no A₀, Q₀, S₀, q₀, C₀; the terminal stage only Q_N, q_N). ``idxbu``: the
+        entries of z with a box (only those are bounded)."""
+        N, nx, nz, nxz = self.N, self.nx, self.nz, self.nxz
+        W, X0, Dm = ca.MX.sym("w", self.nv), ca.MX.sym("x0", nx), ca.MX.sym("d", 6)
+        Rf, Pm = ca.MX.sym("ref", NR, N + 1), ca.MX.sym("p", self.np_)
+        Qm, Rm, PPm, L1, L2, lbz, ubz, lh, uh = self._split_params(Pm)
+        stages = ca.reshape(W[0:N * nxz], nxz, N)
+        Xs = ca.horzcat(X0, stages[0:nx, 1:N]) if N > 1 else X0
+        Zs = stages[nx:nxz, :]
+        XN = W[N * nxz:]
+        xn, A, B, Q, S, R, q, r, h, C, D = self.stage_blocks.map(N, "serial")(
+            Xs, Zs, ca.repmat(Dm, 1, N), Rf[:, 0:N], ca.repmat(Qm, 1, N), ca.repmat(Rm, 1, N), L1, L2)
+        HN, gN = self.terminal(XN, Rf[0:nx, N], PPm)
+        Xnext = ca.horzcat(stages[0:nx, 1:N], XN) if N > 1 else XN
+        idx = [int(j) for j in idxbu]
+        if idx:
+            lbu = ca.repmat(lbz[idx], 1, N) - Zs[idx, :]
+            ubu = ca.repmat(ubz[idx], 1, N) - Zs[idx, :]
+        else:
+            lbu = ubu = ca.MX(0, N)
+        outs = [A[:, nx:], B, xn - Xnext, ca.horzcat(Q[:, nx:], HN), S[:, nx:], R,
+                ca.horzcat(q[:, 1:], gN), r, lbu, ubu, C[:, nx:], D,
+                ca.repmat(lh, 1, N) - h, ca.repmat(uh, 1, N) - h]
+        return ca.Function(f"{self.name}_ocpqp", [W, X0, Dm, Rf, Pm], [ca.densify(o) for o in outs],
+                           ["w", "x0", "d", "ref", "p"],
+                           ["A", "B", "b", "Q", "S", "R", "q", "r", "lbu", "ubu", "C", "D", "lg", "ug"])
+
 
 def _solver_options(settings: NMPCSettings) -> dict[str, Any]:
     name, tol, it = settings.solver, settings.qp_tol, settings.qp_max_iter
+    name = "hpipm" if name == "hpipm_ocp" else name
     opts: dict[str, Any] = {"error_on_fail": False}
     if name == "hpipm":
         opts["hpipm"] = {"iter_max": it, "res_g_max": tol, "res_b_max": tol, "res_d_max": tol,
@@ -352,6 +404,54 @@ class _BufferedRTI:
         return self._dw.copy(), stats
 
 
+class _StructuredRTI:
+    """The QP of one SQP iteration assembled by a compiled CasADi function straight into HPIPM's stage blocks
+    and solved by HPIPM's own OCP-QP interface (:class:`~spaceval.control.hpipm_ocp.HpipmOcpQP`, memory kept
+    between calls). The initial state is not a QP variable (``nx₀ = 0``), only inputs with a finite bound are
+    boxed, one-sided bounds are masked. ``fn(w, x0, d, ref) -> (Δw, status, iterations)`` with Δw in the
+    controller's layout ``[x0 z0 … x_N]`` (Δx₀ = 0); the assembly writes its outputs in place through a
+    ``FunctionBuffer`` and HPIPM writes Δw in place, so a step copies only the inputs."""
+
+    def __init__(self, ocp: _OCP, settings: NMPCSettings, params: np.ndarray, lbz: np.ndarray, ubz: np.ndarray,
+                 lh: np.ndarray, uh: np.ndarray) -> None:
+        N, nx, nz, nh = ocp.N, ocp.nx, ocp.nz, ocp.nh
+        idx = [j for j in range(nz) if np.isfinite(lbz[j]) or np.isfinite(ubz[j])]
+        opts = dict(settings.solver_options.get("hpipm", {}))
+        self.qp = HpipmOcpQP([0] + [nx] * N, [nz] * N + [0], [len(idx)] * N + [0], [nh] * N + [0],
+                             [idx] * N + [[]], mode=str(opts.pop("mode", "speed_abs")),
+                             iter_max=settings.qp_max_iter, tol=settings.qp_tol, mu0=opts.pop("mu0", None))
+        if opts:
+            raise ValueError(f"unsupported hpipm_ocp options: {', '.join(opts)} (mode, mu0)")
+        for k in range(N):
+            for field, bound in (("lbu", lbz[idx]), ("ubu", ubz[idx]), ("lg", lh), ("ug", uh)):
+                if not np.all(np.isfinite(bound)):
+                    self.qp.set_masks(field, k, np.isfinite(bound).astype(float))
+        self.function = compile_function(ocp.structured_fn(idx), settings.compiled)
+        self._params = np.where(np.isfinite(params), params, 0.0)  # masked bounds: any finite value
+        self.dw = np.zeros(ocp.nv)
+        nxz = ocp.nxz
+        self.qp.bind_primal(self.dw, [k * nxz + nx for k in range(N)] + [N * nxz],
+                            [0] + [k * nxz for k in range(1, N + 1)])
+        self._ins = [np.zeros(ocp.nv), np.zeros(nx), np.zeros(6), np.zeros(NR * (N + 1)), self._params]
+        buf, self._trigger = self.function.buffer()
+        for i, a in enumerate(self._ins):
+            buf.set_arg(i, memoryview(a))
+        for i, name in enumerate(self.function.name_out()):
+            buf.set_res(i, memoryview(self.qp.fields[name]))
+        self._buf = buf
+
+    def __call__(self, w: np.ndarray, x0: np.ndarray, d: np.ndarray, ref: np.ndarray
+                 ) -> tuple[np.ndarray, int, int]:
+        a_w, a_x, a_d, a_r, _ = self._ins
+        a_w[:] = w
+        a_x[:] = x0
+        a_d[:] = d
+        a_r[:] = ref.ravel()  # (N+1, 19) row-major = (19, N+1) column-major
+        self._trigger()
+        status, iters = self.qp.solve()
+        return self.dw.copy(), status, iters
+
+
 class _ReferenceWindow:
     """Stage references ``[x_ref, u_ff]`` (rows of 19: :meth:`Reference.sample` and
     :meth:`Reference.stage_inputs`) on the stage grid, computed ``block`` stages ahead and reused while the
@@ -412,19 +512,9 @@ class _NMPCBase:
         t_build = time.perf_counter()
         self.ocp = _OCP(model, settings, fe, input_polytope, uw_polytope_H, name)
         ocp = self.ocp
-        self._qp_data = compile_function(ocp.qp_fn, settings.compiled)
-        qp = {"h": ocp.H_sparsity, "a": ocp.A_sparsity}
-        self._qp = ca.conic(f"{name}_conic", settings.solver, qp, _solver_options(settings))
-        self._rti: _BufferedRTI | None = None
-        if settings.buffered and hasattr(ca.Function, "buffer"):
-            try:
-                self._rti = _BufferedRTI(self._qp_data, self._qp, ocp, name)
-            except RuntimeError as exc:  # CasADi refused the MX graph: keep the plain (slower) path
-                log.warning("buffered QP path unavailable for %s (%s): using plain calls", name, exc)
         self._F = CompiledFunction(ocp.F)
         xs = ca.SX.sym("x", NX)
         self._K = CompiledFunction(ca.Function("K", [xs], [ca.densify(model.K(xs))]))
-        self.build_time_s = time.perf_counter() - t_build
         self.lbu, self.ubu = np.asarray(lbu, dtype=float), np.asarray(ubu, dtype=float)
         # parameter vector
         st = settings
@@ -441,6 +531,27 @@ class _NMPCBase:
             raise AssertionError("path-constraint bound layout mismatch")
         self._params = np.concatenate([np.asarray(st.Q, dtype=float), np.asarray(st.R, dtype=float),
                                        st.terminal_weights, [st.slack_l1, st.slack_l2], lbz, ubz, lh_v, uh_v])
+        # the QP solver: HPIPM's OCP interface (default), else a CasADi conic plugin (also the fallback)
+        self._struct: _StructuredRTI | None = None
+        self._rti: _BufferedRTI | None = None
+        self._qp_data: Any = None
+        self._qp: Any = None
+        if st.solver == "hpipm_ocp":
+            try:
+                self._struct = _StructuredRTI(ocp, st, self._params, lbz, ubz, lh_v, uh_v)
+            except HpipmUnavailable as exc:
+                log.warning("%s: HPIPM's OCP-QP interface unavailable (%s): using CasADi's hpipm plugin", name, exc)
+        if self._struct is None:
+            self._qp_data = compile_function(ocp.qp_fn, settings.compiled)
+            qp = {"h": ocp.H_sparsity, "a": ocp.A_sparsity}
+            self._qp = ca.conic(f"{name}_conic", self.conic_plugin, qp, _solver_options(settings))
+            if settings.buffered and hasattr(ca.Function, "buffer"):
+                try:
+                    self._rti = _BufferedRTI(self._qp_data, self._qp, ocp, name)
+                except RuntimeError as exc:  # CasADi refused the MX graph: keep the plain (slower) path
+                    log.warning("buffered QP path unavailable for %s (%s): using plain calls", name, exc)
+        self.last_qp_iterations = 0
+        self.build_time_s = time.perf_counter() - t_build
         self._reference: Reference | None = None
         self._ref_window: _ReferenceWindow | None = None
         self._nxz = ocp.nxz
@@ -469,6 +580,16 @@ class _NMPCBase:
     @property
     def horizon(self) -> int:
         return self.settings.N
+
+    @property
+    def conic_plugin(self) -> str:
+        """The CasADi conic plugin of the plain path (``hpipm`` for ``solver='hpipm_ocp'``, its fallback)."""
+        return "hpipm" if self.settings.solver == "hpipm_ocp" else self.settings.solver
+
+    @property
+    def qp_interface(self) -> str:
+        """``'hpipm_ocp'`` (HPIPM's own OCP interface) or ``'casadi:<plugin>'`` (the conic plugin in use)."""
+        return "hpipm_ocp" if self._struct is not None else f"casadi:{self.conic_plugin}"
 
     # --- internals ------------------------------------------------------------------------------------
 
@@ -522,6 +643,11 @@ class _NMPCBase:
         """Build and solve the QP at ``data = (w, x0, d̂, ref (N+1, 19))``; returns (Δw, status) or raises
         :class:`QPFailure` with the solver's status."""
         w, x, d, ref = data
+        if self._struct is not None:
+            dw, code, self.last_qp_iterations = self._struct(w, x, d, ref)
+            if code != 0:
+                raise QPFailure(f"qp_failed:{STATUS_NAMES.get(code, code)}")
+            return dw, "SUCCESS"
         sol = None
         if self._rti is not None:
             try:
