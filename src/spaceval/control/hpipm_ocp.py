@@ -174,8 +174,8 @@ class HpipmOcpQP:
                           np_, np_, np_, ptrs["idxbu"], ptrs["lbu"], ptrs["ubu"], ptrs["C"], ptrs["D"],
                           ptrs["lg"], ptrs["ug"], np_, np_, np_, np_, 0, 0, np_, np_)  # idxs, idxs_rev: NULL
         # (this HPIPM copies idxs_rev[k][0 : nb+ng] whenever the outer pointer is not NULL)
-        self._set_args = tuple(ctypes.c_void_p(a.ctypes.data if isinstance(a, np.ndarray) else (a or None))
-                               for a in self._set_args) + (ctypes.cast(self._qp, ctypes.c_void_p),)
+        self._set_args = (*(ctypes.c_void_p(a.ctypes.data if isinstance(a, np.ndarray) else (a or None))
+                            for a in self._set_args), ctypes.cast(self._qp, ctypes.c_void_p))
         self._keep.append(ptrs)
 
         # solution: primal into a caller-bound array (bind_primal), multipliers into own buffers

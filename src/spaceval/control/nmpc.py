@@ -304,7 +304,7 @@ class _OCP:
         concatenation of the column-major stage blocks that :class:`~spaceval.control.hpipm_ocp.HpipmOcpQP`
         stores (stage 0 has no state: no A₀, Q₀, S₀, q₀, C₀; the terminal stage only Q_N, q_N). ``idxbu``: the
         entries of z with a box (only those are bounded)."""
-        N, nx, nz, nxz = self.N, self.nx, self.nz, self.nxz
+        N, nx, nxz = self.N, self.nx, self.nxz
         W, X0, Dm = ca.MX.sym("w", self.nv), ca.MX.sym("x0", nx), ca.MX.sym("d", 6)
         Rf, Pm = ca.MX.sym("ref", NR, N + 1), ca.MX.sym("p", self.np_)
         Qm, Rm, PPm, L1, L2, lbz, ubz, lh, uh = self._split_params(Pm)
@@ -423,9 +423,9 @@ class _StructuredRTI:
         if opts:
             raise ValueError(f"unsupported hpipm_ocp options: {', '.join(opts)} (mode, mu0)")
         for k in range(N):
-            for field, bound in (("lbu", lbz[idx]), ("ubu", ubz[idx]), ("lg", lh), ("ug", uh)):
+            for fname, bound in (("lbu", lbz[idx]), ("ubu", ubz[idx]), ("lg", lh), ("ug", uh)):
                 if not np.all(np.isfinite(bound)):
-                    self.qp.set_masks(field, k, np.isfinite(bound).astype(float))
+                    self.qp.set_masks(fname, k, np.isfinite(bound).astype(float))
         self.function = compile_function(ocp.structured_fn(idx), settings.compiled)
         self._params = np.where(np.isfinite(params), params, 0.0)  # masked bounds: any finite value
         self.dw = np.zeros(ocp.nv)
