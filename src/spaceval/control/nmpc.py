@@ -155,6 +155,17 @@ def _quat_error(q: Any, q_ref: Any) -> Any:
     return sgn * dq[1:4]
 
 
+def state_error(x: Any, r: Any) -> Any:
+    """Tracking error ``[p − p_ref, ε_q, v − v_ref, ω − ω_ref]`` (12) of a state against a stage reference
+    ``r = [x_ref (13), u_ff (6)]`` (CasADi; the residual of the OCP before weighting)."""
+    return ca.vertcat(x[0:3] - r[0:3], _quat_error(x[3:7], r[3:7]), x[7:13] - r[7:13])
+
+
+def input_error(model: ControlAffineModel, x: Any, u: Any, d: Any, r: Any) -> Any:
+    """``u − u_ref`` with the offset-free ``u_ref = u_ff − K(x) d̂`` (6) (CasADi)."""
+    return u - r[NX:NR] + ca.mtimes(model.K(x), d)
+
+
 class _OCP:
     """Builds the QP-assembly function of the GN-RTI scheme for one model and constraint layout."""
 
@@ -181,8 +192,8 @@ class _OCP:
         l1, l2 = ca.SX.sym("l1"), ca.SX.sym("l2")
         u = z[0:6]
         xn = F(x, u, d)
-        e_x = ca.vertcat(x[0:3] - r[0:3], _quat_error(x[3:7], r[3:7]), x[7:13] - r[7:13])
-        e_u = u - r[nx:NR] + ca.mtimes(model.K(x), d)  # u − u_ref, u_ref = u_ff − K(x) d̂
+        e_x = state_error(x, r)
+        e_u = input_error(model, x, u, d, r)  # u − u_ref, u_ref = u_ff − K(x) d̂
         e = ca.vertcat(ca.sqrt(wq) * e_x, ca.sqrt(wr) * e_u)
         xz = ca.vertcat(x, z)
         J = ca.jacobian(e, xz)
@@ -661,6 +672,7 @@ class _NMPCBase:
             stats = self._qp.stats()
             dw = np.asarray(sol["x"]).ravel()
         status = str(stats.get("return_status", stats.get("unified_return_status", "?")))
+        self.last_qp_iterations = int(stats.get("iter_count", -1))
         if not stats.get("success", False):
             raise QPFailure(f"qp_failed:{status}")
         return dw, status
@@ -857,4 +869,5 @@ class UnderwaterNMPC(_NMPCBase):
                              iterations=its, fallback=fb, x_pred=Xp, u_pred=Up)
 
 
-__all__ = ["DEFAULT_Q", "DEFAULT_R", "ControlOutput", "NMPCSettings", "QPFailure", "SpaceNMPC", "UnderwaterNMPC"]
+__all__ = ["DEFAULT_Q", "DEFAULT_R", "ControlOutput", "NMPCSettings", "QPFailure", "SpaceNMPC", "UnderwaterNMPC",
+           "input_error", "state_error"]
