@@ -6,8 +6,14 @@
   at the simulation rate) and one call per controller period;
 * closed loop: :func:`spaceval.sim.run` for 75 s with the PD test double (tests/sim_doubles.py) and two
   EKF-shaped doubles — the runner + plant overhead that the real NMPC/EKF add to;
-* logs: NPZ and MCAP writing of that 75 s run.
-Goal (brief): plant alone ≥ 200× real time; the whole validate job ≥ 20×.
+* logs: NPZ and MCAP writing of that 75 s run;
+* the real closed loops of the validation job on the planar mission (``missions/planar.yaml``: plan, map, then
+  ``validation.pipeline.run_space`` / ``run_underwater``: 100 Hz plant with disturbances, 20 Hz NMPC, 50 Hz EKF /
+  dual EKF, full logging at 100 Hz, 5 s pre-roll), second run of each (the first compiles / loads code), with
+  the runner's time split and, with ``--profile``, the functions that take the time (cProfile on CPU time).
+Goals: plant alone ≥ 200× real time; the closed loops ≥ 50× (issue #14).
+
+    python benchmarks/bench_sim.py [--profile] [--no-mission]
 """
 
 from __future__ import annotations
@@ -77,6 +83,48 @@ def main() -> None:
         rows.append(("MCAP write, 75 s run (zstd)",
                      f"{time.perf_counter() - t0:8.3f} s, {p.stat().st_size / 1e6:.1f} MB"))
     report("sim: truth plants and closed loop (100 Hz sim, 20 Hz control, 50 Hz estimators)", rows)
+    if "--no-mission" not in sys.argv:
+        mission_loops("--profile" in sys.argv)
+
+
+def mission_loops(profile: bool) -> None:
+    """The validation job's two closed loops on the planar mission (see the module docstring)."""
+    import cProfile
+    import io
+    import pstats
+
+    from spaceval.mission.loader import load_mission
+    from spaceval.validation.pipeline import ValidateOptions, prepare, run_space, run_underwater
+
+    opts = ValidateOptions(seed=0)
+    m = load_mission(ROOT / "missions" / "planar.yaml")
+    p = prepare(m, opts)
+    rows = []
+    loops = {"space (ATMOS floor, NMPC + EKF)": lambda: run_space(m, p.plan, p.plan.alpha, opts),
+             "underwater (BlueROV2, FE-NMPC + dual EKF)": lambda: run_underwater(m, p.mapping, p.plan.alpha, opts)}
+    profiles = {}
+    for name, fn in loops.items():
+        fn()  # compiles or loads the generated code
+        prof = cProfile.Profile(time.thread_time) if profile else None
+        if prof:
+            prof.enable()
+        log, _ = fn()
+        if prof:
+            prof.disable()
+            profiles[name] = prof
+        sp = log.meta["time_split_s"]
+        sim = log.meta["duration_s"] + opts.preroll_s
+        ctrl = log.control["solve_time_s"]
+        rows.append((name, f"{log.meta['realtime_factor']:6.1f}× real time (goal ≥ 50×), {sim:.0f} s in "
+                           f"{log.meta['wall_time_s']:.2f} s: plant {sp['plant']:.2f}, controller {sp['controller']:.2f} "
+                           f"(NMPC step median {1e3 * float(np.median(ctrl)):.3f} ms), estimators "
+                           f"{sp['estimators']:.2f}, runner + logging {sp['runner']:.2f} s"))
+    report("closed loops of the validation job, planar mission (seed 0)", rows)
+    for name, prof in profiles.items():
+        buf = io.StringIO()
+        pstats.Stats(prof, stream=buf).sort_stats("tottime").print_stats(15)
+        print(f"\n-- profile (CPU time, own time per function), {name}")
+        print("\n".join(line for line in buf.getvalue().splitlines()[4:] if line.strip()))
 
 
 if __name__ == "__main__":

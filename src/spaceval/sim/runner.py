@@ -109,8 +109,10 @@ class _Recorder:
             v = np.asarray(value, dtype=float)
             a = np.full((self.n, *v.shape), np.nan)
             self.arrays[key] = a
-        elif np.shape(value) != a.shape[1:]:
-            raise SpacevalError(f"signal '{key}' changed shape from {a.shape[1:]} to {np.shape(value)}")
+        else:
+            shape = getattr(value, "shape", None)  # arrays: an attribute read (np.shape costs ≈ 1 µs a call)
+            if (np.shape(value) if shape is None else shape) != a.shape[1:]:
+                raise SpacevalError(f"signal '{key}' changed shape from {a.shape[1:]} to {np.shape(value)}")
         a[self.i] = value
 
     def put_obj(self, key: str, value: Any) -> None:
