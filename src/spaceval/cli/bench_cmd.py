@@ -77,13 +77,16 @@ def _closed_loop(ctrl: Any, plant: Any, ref: Reference, x0: np.ndarray, t_end: f
     return {"times": np.array(times), "errors": np.array(errs), "fallbacks": ctrl.n_fallback}
 
 
-def run_nmpc_benchmark(compiled: bool = True, solver: str = "hpipm", duration: float | None = None,
+def run_nmpc_benchmark(compiled: bool = True, solver: str = "hpipm_ocp", duration: float | None = None,
                        reference: str = "auto", N: int = 30, dt: float = 0.1, substeps: int = 2,
-                       converged: bool = True, **overrides: Any) -> dict[str, Any]:
+                       converged: bool = True, fallback_solver: str | None = "hpipm",
+                       **overrides: Any) -> dict[str, Any]:
     """Run the benchmark; returns the JSON-able result (times in ms, errors in m).
 
     ``duration`` [s] defaults to the reference's length; ``converged=False`` skips the SQP reference runs
-    (the ratios are then NaN); ``overrides`` are further :class:`NMPCSettings` fields.
+    (the ratios are then NaN); ``fallback_solver`` (default the CasADi ``hpipm`` plugin, the fallback of
+    ``hpipm_ocp``) is run in the same loop after each RTI run and reported as ``{kind}_fallback_*`` with the
+    ratio ``{kind}_speedup_vs_fallback``; ``overrides`` are further :class:`NMPCSettings` fields.
     """
     space, uw = load_platform("atmos"), load_platform("bluerov2_heavy")
     ref, ref_desc = planar_reference(reference)
@@ -92,9 +95,15 @@ def run_nmpc_benchmark(compiled: bool = True, solver: str = "hpipm", duration: f
     result: dict[str, Any] = {"reference": ref_desc, "duration_s": t_end, "N": N, "dt": dt, "solver": solver,
                               "compiled": compiled}
     runs: dict[str, dict[str, Any]] = {}
+    variants = [("rti", solver)]
+    if fallback_solver and fallback_solver != solver:
+        variants.append(("fallback", fallback_solver))
+    if converged:
+        variants.append(("sqp", solver))
     for kind in ("space", "underwater"):
-        for mode in ("rti", "sqp") if converged else ("rti",):
-            st = NMPCSettings(N=N, dt=dt, solver=solver, compiled=compiled, mode=mode, **overrides)
+        for tag, slv in variants:
+            mode = "sqp" if tag == "sqp" else "rti"
+            st = NMPCSettings(N=N, dt=dt, solver=slv, compiled=compiled, mode=mode, **overrides)
             t_build = time.perf_counter()
             if kind == "space":
                 ctrl: Any = SpaceNMPC(space, st)
@@ -106,7 +115,7 @@ def run_nmpc_benchmark(compiled: bool = True, solver: str = "hpipm", duration: f
             ctrl.set_reference(ref)
             r = _closed_loop(ctrl, plant, ref, x0, t_end, dt, substeps)
             r["build_s"] = build
-            runs[f"{kind}_{mode}"] = r
+            runs[f"{kind}_{tag}"] = r
     for kind in ("space", "underwater"):
         r = runs[f"{kind}_rti"]
         ms = r["times"] * 1e3
@@ -116,6 +125,11 @@ def run_nmpc_benchmark(compiled: bool = True, solver: str = "hpipm", duration: f
         result[f"{kind}_rms_error_m"] = float(np.sqrt(np.mean(r["errors"] ** 2)))
         result[f"{kind}_fallbacks"] = int(r["fallbacks"])
         result[f"{kind}_build_s"] = float(r["build_s"])
+        if f"{kind}_fallback" in runs:
+            fb = runs[f"{kind}_fallback"]["times"] * 1e3
+            result[f"{kind}_fallback_median_ms"] = float(np.median(fb))
+            result[f"{kind}_fallback_p99_ms"] = float(np.percentile(fb, 99))
+            result[f"{kind}_speedup_vs_fallback"] = float(np.median(fb) / np.median(ms))
         if converged:
             c = runs[f"{kind}_sqp"]
             rms_c = float(np.sqrt(np.mean(c["errors"] ** 2)))
@@ -134,7 +148,8 @@ def _cmd(args: argparse.Namespace) -> int:
     if args.target != "nmpc":
         raise SpacevalError(f"unknown benchmark {args.target!r} (available: nmpc)")
     res = run_nmpc_benchmark(compiled=not args.no_compile, solver=args.solver, duration=args.duration,
-                             reference=args.reference, converged=not args.no_converged)
+                             reference=args.reference, converged=not args.no_converged,
+                             fallback_solver=args.fallback_solver or None)
     if args.json:
         print(json.dumps(res, indent=2))
     else:
@@ -145,6 +160,10 @@ def _cmd(args: argparse.Namespace) -> int:
                   f"max {res[f'{kind}_max_ms']:.3f} ms, RMS error {res[f'{kind}_rms_error_m']:.4f} m, "
                   f"ratio to converged {res[f'{kind}_tracking_error_ratio']:.4f}, "
                   f"fallbacks {res[f'{kind}_fallbacks']}")
+            if f"{kind}_fallback_median_ms" in res:
+                print(f"{'':>10}  fallback solver {args.fallback_solver}: median "
+                      f"{res[f'{kind}_fallback_median_ms']:.3f} ms, p99 {res[f'{kind}_fallback_p99_ms']:.3f} ms "
+                      f"({res[f'{kind}_speedup_vs_fallback']:.2f}× slower)")
     return 0
 
 
@@ -153,7 +172,10 @@ def register(sub: Any) -> None:
     p = sub.add_parser("bench", help="benchmarks (nmpc: closed-loop NMPC timing and tracking)")
     p.add_argument("target", choices=["nmpc"], help="what to benchmark")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
-    p.add_argument("--solver", default="hpipm", help="CasADi QP plugin (hpipm, osqp, ...)")
+    p.add_argument("--solver", default="hpipm_ocp",
+                   help="hpipm_ocp (HPIPM's OCP interface) or a CasADi QP plugin (hpipm, osqp, ...)")
+    p.add_argument("--fallback-solver", default="hpipm",
+                   help="also run this solver in the same loop and report it ('' to skip)")
     p.add_argument("--no-compile", action="store_true", help="use the CasADi VM instead of compiled code")
     p.add_argument("--duration", type=float, default=None, help="simulated time [s] (default: the reference's)")
     p.add_argument("--reference", choices=["auto", "plan", "builtin"], default="auto",
