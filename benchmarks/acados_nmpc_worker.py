@@ -21,6 +21,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -54,6 +55,22 @@ def _acados():
     from acados.acados_template import AcadosModel, AcadosOcp, AcadosOcpSolver
 
     return AcadosModel, AcadosOcp, AcadosOcpSolver
+
+
+CYTHON = os.environ.get("SPACEVAL_ACADOS_CYTHON", "1") != "0"
+
+
+def _cython_layout() -> None:
+    """The generated Makefile looks for the .pyx under ``<install>/interfaces/acados_template`` and calls
+    ``cython`` from PATH; the wheel keeps the template next to ``install``: link it, put this venv's bin first."""
+    import acados
+
+    pkg = Path(acados.__file__).parent
+    link = pkg / "install" / "interfaces" / "acados_template" / "acados_template"
+    if not link.exists():
+        link.parent.mkdir(parents=True, exist_ok=True)
+        link.symlink_to(pkg / "acados_template", target_is_directory=True)
+    os.environ["PATH"] = os.path.dirname(sys.executable) + os.pathsep + os.environ.get("PATH", "")
 
 
 def build_solver(kind: str, sc: dict, cache: Path):
@@ -112,15 +129,29 @@ def build_solver(kind: str, sc: dict, cache: Path):
     out = cache / f"{kind}_{key}"
     ocp.code_export_directory = str(out / "c_generated_code")
     json_file = str(out / "ocp.json")
-    built = (out / "done").is_file()
     out.mkdir(parents=True, exist_ok=True)
     cwd = os.getcwd()
     os.chdir(out)  # acados writes its build products relative to the working directory
     try:
-        solver = AcadosOcpSolver(ocp, json_file=json_file, build=not built, generate=not built, verbose=False)
+        solver = None
+        if CYTHON:  # acados' Cython wrapper: far cheaper set/get calls than its ctypes one
+            try:
+                _cython_layout()
+                if not (out / "done_cython").is_file():
+                    AcadosOcpSolver.generate(ocp, json_file=json_file)
+                    AcadosOcpSolver.build(ocp.code_export_directory, with_cython=True, verbose=False)
+                if str(out) not in sys.path:
+                    sys.path.insert(0, str(out))
+                solver = AcadosOcpSolver.create_cython_solver(json_file)
+                (out / "done_cython").write_text("ok")
+            except (ImportError, OSError, RuntimeError, subprocess.CalledProcessError) as exc:
+                print(f"acados Cython wrapper unavailable ({exc}): using the ctypes one", file=sys.stderr)
+        if solver is None:
+            built = (out / "done").is_file()
+            solver = AcadosOcpSolver(ocp, json_file=json_file, build=not built, generate=not built, verbose=False)
+            (out / "done").write_text("ok")
     finally:
         os.chdir(cwd)
-    (out / "done").write_text("ok")
     plant = casadi_rk4_step(model if kind == "space" else fe.underwater, st.dt / st.substeps,
                             sym=ca.SX, name="plant")
     u_uw = None if kind == "space" else ca.Function("fe", [x, u], [h])
