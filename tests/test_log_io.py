@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 
@@ -65,7 +63,9 @@ def test_mcap_round_trip(log, tmp_path):
     assert out["metadata"]["spaceval.run"]["seed"] == 5
 
 
-def test_mcap_writing_is_fast_for_a_75_s_run(tmp_path):
+def test_mcap_of_a_whole_75_s_run_holds_every_message(tmp_path):
+    """A full-size log (75 s at the pipeline's rates) is written completely. Its speed is measured in
+    benchmarks/bench_validate.py, not here: a timed unit test fails on a loaded machine."""
     n, nc, ne = 7501, 1500, 3751
     rng = np.random.default_rng(0)
 
@@ -81,9 +81,6 @@ def test_mcap_writing_is_fast_for_a_75_s_run(tmp_path):
     ctrl.data.update(status=np.array(["ok"] * nc), iterations=np.ones(nc, np.int64), fallback=np.zeros(nc, bool))
     est = stream(ne, 50.0, {"d_hat": (6,), "d_cov_diag": (6,), "nis": ()})
     big = RunLog(meta={"seed": 0}, streams={"plant": plant, "control": ctrl, "estimate/space": est})
-    t0 = time.perf_counter()
     write_mcap(big, tmp_path / "big.mcap")
-    elapsed = time.perf_counter() - t0
-    assert elapsed < 8.0, f"MCAP write took {elapsed:.2f} s"
     counts = {k: len(v) for k, v in read_mcap(tmp_path / "big.mcap")["messages"].items()}
     assert counts["/state"] == n and counts["/solver"] == nc and counts["/estimate/space"] == ne
