@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import argparse
 
-from spaceval.cli.output import print_json, print_rows
+from spaceval.cli.output import configure_logging, print_json, print_rows
 from spaceval.errors import SpacevalError
 from spaceval.mission import load_mission
 from spaceval.planning.certify import certify
 from spaceval.planning.plan_io import write_plan
 from spaceval.planning.planner import plan
 from spaceval.planning.solvers import SOLVERS
+from spaceval.report.writer import save_plan_figure
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -22,7 +23,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("-o", "--out", required=True, metavar="DIR", help="output directory (created)")
     p.add_argument("--solver", choices=SOLVERS, help="MILP solver (default: the mission's, else highs)")
     p.add_argument("--time-limit", type=float, metavar="S", help="total MILP wall-time limit [s]")
-    p.add_argument("--mode", choices=("weighted", "lexicographic"), help="objective: eq. 14 weights or staged")
+    p.add_argument("--mode", choices=("weighted", "lexicographic"), help="objective: staged (max ρ, then α, then fuel; the default) or eq. 14 weights")
     p.add_argument("--input-set", choices=("envelope", "box"), help="U_spL: inscribed envelope polytope or box U")
     p.add_argument("--no-nonlinear", action="store_true", help="skip the nonlinear (IPOPT) tracking check")
     p.add_argument("--quiet", action="store_true", help="no solver log")
@@ -31,6 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
+    configure_logging(verbose=not (args.quiet or args.json))
     m = load_mission(args.mission)
     if args.time_limit is not None and not args.time_limit > 0:
         raise SpacevalError(f"--time-limit must be positive, got {args.time_limit:g}")
@@ -38,7 +40,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
                mode=args.mode, input_set=args.input_set)
     rep = certify(res, m, nonlinear=not args.no_nonlinear)
     cert = rep.as_dict()
-    paths = write_plan(res, args.out, m, cert)
+    paths = write_plan(res, args.out, m, cert, figure=lambda p: save_plan_figure(res, m, p))
     summary = res.summary()
     summary.update({"certified": rep.certified, "certification": cert, "out": str(paths["summary"].parent)})
     if args.json:

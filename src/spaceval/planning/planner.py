@@ -31,6 +31,7 @@ trajectory by 2π changes no constraint and no robustness value.
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 import time
 from dataclasses import dataclass, field
@@ -39,6 +40,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import linprog
 
+from spaceval.conventions import WRENCH_AXES
 from spaceval.errors import SolverError, SpacevalError
 from spaceval.geometry import (
     alpha_max,
@@ -63,7 +65,9 @@ from spaceval.spec.formula import (
 )
 from spaceval.spec.robustness import Evaluator, Signal, critical
 
-WRENCH_NAMES = ("Fx", "Fy", "Fz", "tx", "ty", "tz")
+logger = logging.getLogger(__name__)
+
+WRENCH_NAMES = WRENCH_AXES
 RHO_TOL = 1e-7  # [m or rad] slack on ρ* when fixing it in later lexicographic stages
 ALPHA_TOL = 1e-7  # slack on α* in the fuel stage
 POSITION_DIMS = ("x", "y", "z")
@@ -482,8 +486,8 @@ def _run(prob: PlanProblem, name: str, objective: dict[int, float], stages: list
     remaining = max(deadline - time.perf_counter(), 1.0)
     gap = o.mip_gap if mip_gap is None else mip_gap
     if verbose:
-        print(f"[plan] stage '{name}': {prob.milp.n_cols} columns ({prob.milp.n_integer} integer), "
-              f"{prob.milp.n_rows} rows, solver {o.solver}", flush=True)
+        logger.info("[plan] stage '%s': %d columns (%d integer), %d rows, solver %s", name, prob.milp.n_cols,
+                    prob.milp.n_integer, prob.milp.n_rows, o.solver)
     res = solve(prob.milp, o.solver, time_limit=remaining, mip_gap=gap, threads=o.threads,
                 verbose=verbose, initial=initial, node_limit=node_limit)
     stages.append(StageInfo(name, res.status, res.status_text, res.objective, res.mip_gap, res.nodes,
