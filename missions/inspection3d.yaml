@@ -3,30 +3,46 @@
 #   φ_sp = ⋀_{k∈{x,y,z}} F[t_k, t̄_k](η ∈ A_k ∨ η ∈ Ā_k) ∧ G[0,90](η ∉ Obj),  η(0), η(90) ∈ X0.
 # The obstacle term G[0,90] ¬in(Obj) is generated from `obstacles`; `spaceval spec check` prints the full
 # specification, which is eq. 17 with the initial and final conditions.
-# Choices recorded here (the paper's Table I is ambiguous):
-#  - regions constrain (x, y, z, pitch, yaw) with full widths [0.5, 0.5, 0.5, π/8, π/8] (parameters.md §3;
-#    Table I lists four widths for five dimensions);
-#  - the camera is the body +x axis and every view region points it at the target at (4, 0, 0):
-#    Ā_y at y = +0.75 looks along -y, so its yaw is -π/2 (Table I prints +π/2, which looks away);
-#    Ā_z at z = +0.75 looks down: in our z-up FLU frame (DESIGN.md) nose-down is pitch = +π/2 (Table I prints
-#    -π/2 in the authors' z-down convention). Only the one z view of Table I is used.
-#  - yaw is compared on the circle (wrap_angles), so Ā_x's yaw π also accepts -π.
+# Translation of the paper's Table I (each row: centre [x, y, z, θ, ψ], widths, interval [s]).
+# The camera is the body +x axis and looks at the target, a 0.5 m cube at (4, 0, 0) (authors' code). Table I
+# states each view's attitude as a box on pitch θ and yaw ψ of full width π/8; here it is a pointing cone on
+# SO(3) (spaceval.spec.attitude): the camera axis within θ_c of the view direction. θ_c = π/16 is the cone
+# inscribed in the paper's box at the view attitude (a box of half-widths π/16 in pitch and yaw contains the
+# cone of half-angle π/16 around its centre direction, to second order in the angles), so the best robustness
+# the attitude allows is π/16 =
+# 0.196 rad, the paper's ρ = 0.19. Unlike a (pitch, yaw) box it is defined at every attitude, in particular at
+# the top view, where yaw is undefined.
+#  A_x   [3, 0, 0, 0, 0]        at x = 3, camera along +x  (dir [1, 0, 0]):  sees the target's −x face, [20, 25]
+#  Ā_x   [5, 0, 0, 0, π]        at x = 5, camera along −x  (dir [−1, 0, 0]): sees the +x face,          [20, 25]
+#  A_y   [4, −0.75, 0, 0, π/2]  at y = −0.75, camera along +y (dir [0, 1, 0]): sees the −y face,       [40, 45]
+#  Ā_y   [4, 0.75, 0, 0, π/2]   at y = +0.75, camera along −y (dir [0, −1, 0]): sees the +y face; Table I
+#                               prints yaw +π/2, which from y = +0.75 looks away from the target,     [40, 45]
+#  Ā_z   [4, 0, 0.75, 0, −π/2, 0] (six numbers for five dimensions: read as roll 0, pitch −π/2, yaw 0)
+#                               at z = +0.75, camera along −z (dir [0, 0, −1]): sees the +z face. Pitch −π/2
+#                               is nose-down in the authors' z-down convention (+π/2 in our z-up ZYX, DESIGN.md),
+#                               exactly the Euler singularity, where a yaw box is undefined.              [65, 70]
+#  (Table I's A_z row is commented out in the paper: only the one z view is used.)
+# Widths: Table I lists four widths for five dimensions; positions take 0.5 m in x, y and z
+# (parameters.md §3), the two angle widths become the cone.
+# X0 (start and end, centre (2, 0, 0) from the authors' code): the same position box, camera along +x
+# (Table I's pitch = yaw = 0 box, roll free as in the paper; the planner holds roll at 0 since nothing uses
+# it). A parking attitude that fixes roll too would be `attitude: {q: [1, 0, 0, 0], angle: pi/16}` (the
+# geodesic angle to the identity), at the price of a planned roll.
 name: inspection3d
-description: Observe the target's x, y and z axes, each from one of two sides within its time window, never
+description: Observe the target's x, y and z faces, each from one of two sides within its time window, never
   entering the target's box, and return to X0.
 dimensions: [x, y, z, roll, pitch, yaw]
 horizon: 90          # t_f [s] (paper)
 dt: 1.5              # knot spacing [s], as in the planar mission (61 knots)
 regions:
-  Ax:  {dims: [x, y, z, pitch, yaw], center: [3, 0, 0, 0, 0],        widths: [0.5, 0.5, 0.5, pi/8, pi/8], color: tab:red}
-  Axb: {dims: [x, y, z, pitch, yaw], center: [5, 0, 0, 0, pi],       widths: [0.5, 0.5, 0.5, pi/8, pi/8], color: tab:red}
-  Ay:  {dims: [x, y, z, pitch, yaw], center: [4, -0.75, 0, 0, pi/2], widths: [0.5, 0.5, 0.5, pi/8, pi/8], color: tab:blue}
-  Ayb: {dims: [x, y, z, pitch, yaw], center: [4, 0.75, 0, 0, -pi/2], widths: [0.5, 0.5, 0.5, pi/8, pi/8], color: tab:blue}
-  Azb: {dims: [x, y, z, pitch, yaw], center: [4, 0, 0.75, pi/2, 0],  widths: [0.5, 0.5, 0.5, pi/8, pi/8], color: tab:purple}
+  Ax:  {dims: [x, y, z], center: [3, 0, 0],     widths: [0.5, 0.5, 0.5], point: {axis: [1, 0, 0], dir: [1, 0, 0], angle: pi/16},  color: tab:red}
+  Axb: {dims: [x, y, z], center: [5, 0, 0],     widths: [0.5, 0.5, 0.5], point: {axis: [1, 0, 0], dir: [-1, 0, 0], angle: pi/16}, color: tab:red}
+  Ay:  {dims: [x, y, z], center: [4, -0.75, 0], widths: [0.5, 0.5, 0.5], point: {axis: [1, 0, 0], dir: [0, 1, 0], angle: pi/16},  color: tab:blue}
+  Ayb: {dims: [x, y, z], center: [4, 0.75, 0],  widths: [0.5, 0.5, 0.5], point: {axis: [1, 0, 0], dir: [0, -1, 0], angle: pi/16}, color: tab:blue}
+  Azb: {dims: [x, y, z], center: [4, 0, 0.75],  widths: [0.5, 0.5, 0.5], point: {axis: [1, 0, 0], dir: [0, 0, -1], angle: pi/16}, color: tab:purple}
   # the target: a 0.5 m cube at (4, 0, 0) (authors' code)
   Obj: {dims: [x, y, z], center: [4, 0, 0], widths: [0.5, 0.5, 0.5], color: dimgray}
-  # start and end region: centre (2, 0, 0) (authors' code), same widths as the view regions
-  X0:  {dims: [x, y, z, pitch, yaw], center: [2, 0, 0, 0, 0],        widths: [0.5, 0.5, 0.5, pi/8, pi/8], color: tab:green}
+  X0:  {dims: [x, y, z], center: [2, 0, 0], widths: [0.5, 0.5, 0.5], point: {axis: [1, 0, 0], dir: [1, 0, 0], angle: pi/16}, color: tab:green}
 formula: F[20,25] (in(Ax) | in(Axb)) & F[40,45] (in(Ay) | in(Ayb)) & F[65,70] in(Azb)
 initial: X0
 final: X0
@@ -48,6 +64,9 @@ planner:
   c1: 1.0e4
   c2: 0.1
   input_weights: [1, 1, 1, 10, 10, 10]
+  # the fuel term alone does not bound the rotation (a constant-rate turn costs torque only to start and stop):
+  # add Σ_k Δt ‖θ̇_k‖₁ [rad] to it, which bounds ∫‖ω‖dt (docs/planner.md)
+  rotation_weight: 1.0
   rate_limit: pi/8
   input_set: envelope
   envelope_shape: cube

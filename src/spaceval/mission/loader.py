@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from spaceval.errors import SpacevalError
+from spaceval.spec.attitude import AttitudeNear, Pointing
 from spaceval.spec.formula import (
     ANGLE_DIMS,
     POSE_DIMS,
@@ -49,10 +50,14 @@ from spaceval.yamlio import Fields, YamlDoc, load_yaml, parse_yaml
 
 _TOP_FIELDS = {"name", "description", "dimensions", "horizon", "dt", "regions", "formula", "initial", "final",
                "workspace", "obstacles", "platforms", "planner", "boundary", "wrap_angles"}
-_REGION_FIELDS = {"center", "widths", "dims", "label", "color"}
+_REGION_FIELDS = {"center", "widths", "dims", "label", "color", "point", "attitude"}
+# an Euler-angle box on roll or yaw must keep |pitch| ≤ π/2 − this [rad]: at pitch ±π/2 (the ZYX singularity)
+# roll and yaw are not separately defined, and near it a small rotation moves them by ~1/cos(pitch) as much
+EULER_PITCH_MARGIN = 0.1
 _PLANNER_FIELDS = {"c1", "c2", "input_weights", "mode", "input_set", "envelope_shape", "rate_limit",
                    "time_limit", "mip_gap", "solver", "rest_at_start", "rest_at_end", "threads", "alpha_cap",
-                   "fuel_mip_gap", "fuel_node_limit", "fuel_time_limit", "sound_between_knots"}
+                   "fuel_mip_gap", "fuel_node_limit", "fuel_time_limit", "sound_between_knots",
+                   "rotation_weight"}
 
 
 @dataclass(frozen=True)
@@ -85,6 +90,9 @@ class PlannerOptions:
     # between knots satisfies the mission's specification with the same ρ (convex predicates)
     sound_between_knots: bool = True
     fuel_time_limit: float = 60.0
+    # weight of the rotation term Σ_k Δt ‖θ̇_k‖₁ [rad] added to the fuel term J (bounds the plan's total rotation,
+    # which J alone does not: a constant-rate turn costs torque only to start and stop); 0: none
+    rotation_weight: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -221,27 +229,83 @@ def _regions(top: Fields, dims: tuple[str, ...]) -> dict[str, Region]:
             raise regs.error(rname, f"region name '{rname}' must be a name (letters, digits, _)")
         r = regs.sub(rname)
         r.reject_unknown(_REGION_FIELDS)
-        rdims = tuple(r.string_list("dims", default=list(dims)))
-        if not rdims:
+        attitude = _attitude_conditions(r)
+        rdims = tuple(r.string_list("dims", default=[] if attitude and not r.has("center") else list(dims)))
+        if not rdims and not attitude:
             raise r.error("dims", "a region constrains at least one dimension")
         if len(set(rdims)) != len(rdims):
             raise r.error("dims", "dimensions are repeated")
         for i, d in enumerate(rdims):
             if d not in dims:
                 raise r.error(("dims", i), f"unknown dimension '{d}' (the mission's dimensions: {', '.join(dims)})")
-        center = r.vector("center", len(rdims))
-        widths = r.vector("widths", len(rdims))
+        center = r.vector("center", len(rdims)) if rdims or r.has("center") else []
+        widths = r.vector("widths", len(rdims)) if rdims or r.has("widths") else []
         for i, w in enumerate(widths):
             if not w > 0:
                 raise r.error(("widths", i), f"region width must be positive, got {w:g}")
         out[rname] = Region(
             name=rname, dims=rdims, center=tuple(center), widths=tuple(widths),
             label=str(r.raw("label", "")), color=str(r.raw("color", "")),
-            wrap=tuple(wrap_default and d in ANGLE_DIMS for d in rdims),
+            # pitch ∈ [−π/2, π/2] is not a circular coordinate (roll and yaw are)
+            wrap=tuple(wrap_default and d in ANGLE_DIMS and d != "pitch" for d in rdims),
+            attitude=attitude,
         )
+        _check_euler_box(r, out[rname], dims)
     if not out:
         raise top.error("regions", "at least one region is needed")
     return out
+
+
+def _attitude_conditions(r: Fields) -> tuple:
+    """The region's ``point:`` and ``attitude:`` conditions as predicates of :mod:`spaceval.spec.attitude`."""
+    out = []
+    if r.has("point"):
+        p = r.sub("point")
+        p.reject_unknown({"axis", "dir", "at", "angle"})
+        if p.has("dir") == p.has("at"):
+            raise p.error((), "a pointing condition needs exactly one of dir (a world direction) or at (a world "
+                          "point)")
+        at = p.has("at")
+        axis = p.vector("axis", 3, [1.0, 0.0, 0.0])
+        target = p.vector("at" if at else "dir", 3)
+        angle = p.number("angle", positive=True)
+        try:
+            out.append(Pointing.make(axis, target, angle, at))
+        except SpacevalError as exc:
+            raise p.error("angle" if "angle" in exc.message else ("axis" if "axis" in exc.message else
+                          ("at" if at else "dir")), exc.message) from None
+    if r.has("attitude"):
+        a = r.sub("attitude")
+        a.reject_unknown({"q", "angle"})
+        q = a.vector("q", 4)
+        angle = a.number("angle", positive=True)
+        try:
+            out.append(AttitudeNear.make(q, angle))
+        except SpacevalError as exc:
+            raise a.error("angle" if "angle" in exc.message else "q", exc.message) from None
+    return tuple(out)
+
+
+def _check_euler_box(r: Fields, region: Region, dims: tuple[str, ...]) -> None:
+    """Refuse an Euler-angle box where the mission could put it at its singularity (see
+    :data:`EULER_PITCH_MARGIN`): in a mission that moves pitch, a box on roll or yaw must bound pitch away from
+    ±π/2; a planar (yaw-only) mission never leaves pitch = 0."""
+    if "pitch" not in dims:
+        return
+    bad = [d for d in ("roll", "yaw") if d in region.dims]
+    if not bad:
+        return
+    lim = math.pi / 2 - EULER_PITCH_MARGIN
+    hint = ("roll and yaw are not defined at pitch ±π/2 (the ZYX Euler singularity); bound pitch to "
+            f"|pitch| ≤ π/2 − {EULER_PITCH_MARGIN:g}, or state the attitude on SO(3) instead: "
+            "point: {axis: [1, 0, 0], dir: [dx, dy, dz], angle: θ} or attitude: {q: [qw, qx, qy, qz], angle: θ}")
+    if "pitch" not in region.dims:
+        raise r.error("dims", f"region '{region.name}' boxes {', '.join(bad)} without bounding pitch: {hint}")
+    i = region.dims.index("pitch")
+    lo, hi = region.lower[i], region.upper[i]
+    if lo < -lim or hi > lim:
+        raise r.error("center", f"region '{region.name}' boxes {', '.join(bad)} at pitch ∈ [{lo:.4g}, {hi:.4g}] "
+                      f"rad, which reaches the singularity band |pitch| > {lim:.4g}: {hint}")
 
 
 def _region_ref(top: Fields, key: str, regions: dict[str, Region]) -> str | None:
@@ -291,6 +355,7 @@ def _planner(top: Fields) -> PlannerOptions:
         fuel_time_limit=p.number("fuel_time_limit", d.fuel_time_limit, positive=True),
         fuel_node_limit=_whole(p, "fuel_node_limit", d.fuel_node_limit),
         sound_between_knots=p.boolean("sound_between_knots", d.sound_between_knots),
+        rotation_weight=p.number("rotation_weight", d.rotation_weight, nonneg=True),
         c1=p.number("c1", d.c1, positive=True), c2=p.number("c2", d.c2, nonneg=True), input_weights=weights,
         mode=mode, input_set=input_set, envelope_shape=shape,
         rate_limit=p.number("rate_limit", d.rate_limit, positive=True),

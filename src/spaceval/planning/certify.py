@@ -2,8 +2,10 @@
 
 Checks (each reported with its numbers in a :class:`CheckResult`; ``certified`` = all pass):
 
-1. ``robustness`` — ρ of the plan's knot trajectory recomputed by :mod:`spaceval.spec.robustness` equals
-   the MILP's ρ and the reported ρ (tolerance 1e-6);
+1. ``robustness`` — ρ of the plan's knot trajectory recomputed by :mod:`spaceval.spec.robustness` (attitude
+   predicates on the plan's quaternions) equals the reported ρ, and the MILP's ρ equals it — or, when the
+   specification has attitude predicates, whose MILP encoding is a linear inner approximation
+   (:mod:`spaceval.planning.attitude`), does not exceed it (tolerance 1e-6);
 2. ``inputs`` — every input lies in ``U ⊖ α* K D`` (K = I for M_spL): ``alpha_max(u_k) ≥ α* − 1e-6``
    (:func:`spaceval.geometry.alpha_max`, the set rebuilt from the platform, not taken from the plan);
 3. ``dynamics`` — the inputs rolled out through a freshly built M_spL reproduce the states (1e-6);
@@ -32,8 +34,9 @@ from spaceval.models.integrators import rk4_step
 from spaceval.models.linear import LinearPlanningModel
 from spaceval.models.quaternion import euler_rates_to_body, quat_from_euler, quat_to_euler, quat_to_rotmat
 from spaceval.models.rigid_body import SpaceRobotModel
-from spaceval.planning.planner import PlanResult, input_set, resolve_options
+from spaceval.planning.planner import PlanResult, attitude_predicates, input_set, resolve_options
 from spaceval.platforms.loader import Platform, load_platform
+from spaceval.spec.attitude import QUAT_DIMS
 from spaceval.spec.formula import Formula, regions_used
 from spaceval.spec.robustness import Evaluator, Signal, wrap_angle
 from spaceval.validation.metrics import euler_branch_near
@@ -88,6 +91,8 @@ def certify(plan: PlanResult, mission: Mission, platform: Platform | None = None
     spec = mission.planning_spec(dataclasses.replace(opts, sound_between_knots=sound))
     checks = [_check_rho(plan, mission, spec), _check_between_knots(plan, mission),
               _check_inputs(plan, platform, opts, mission.planar), _check_dynamics(plan, platform, mission)]
+    if not mission.planar or attitude_predicates(mission, spec):
+        checks.append(_check_rotation(plan, mission))
     if nonlinear:
         checks.append(_check_nonlinear(plan, mission, platform, opts, substeps, verbose))
     return CertificationReport(checks)
@@ -98,11 +103,17 @@ def certify(plan: PlanResult, mission: Mission, platform: Platform | None = None
 
 def _check_rho(plan: PlanResult, mission: Mission, spec: Formula) -> CheckResult:
     rho = float(Evaluator(plan.signal(), mission.regions).rho(spec)[0])
-    err = max(abs(rho - plan.rho_milp), abs(rho - plan.rho))
+    lower = bool(attitude_predicates(mission, spec))
+    # with attitude predicates the MILP's ρ is a lower bound of the true ρ; otherwise the encoding is exact
+    milp_err = max(plan.rho_milp - rho, 0.0) if lower else abs(rho - plan.rho_milp)
+    err = max(milp_err, abs(rho - plan.rho))
     ok = bool(err <= RHO_TOL)
+    rel = "≤" if lower else "="
     return CheckResult("robustness", ok, err, RHO_TOL,
-                       f"recomputed ρ = {rho:.9g}, MILP ρ = {plan.rho_milp:.9g}, reported ρ = {plan.rho:.9g}",
-                       {"rho_recomputed": rho, "rho_milp": plan.rho_milp, "rho_reported": plan.rho})
+                       f"recomputed ρ = {rho:.9g}, MILP ρ = {plan.rho_milp:.9g} (must be {rel} ρ), reported ρ = "
+                       f"{plan.rho:.9g}",
+                       {"rho_recomputed": rho, "rho_milp": plan.rho_milp, "rho_reported": plan.rho,
+                        "milp_is_lower_bound": lower})
 
 
 def _check_between_knots(plan: PlanResult, mission: Mission, step: float = 0.01) -> CheckResult:
@@ -119,6 +130,19 @@ def _check_between_knots(plan: PlanResult, mission: Mission, step: float = 0.01)
     return CheckResult("between knots", bool(rho >= 0), rho, 0.0,
                        f"ρ of the mission's specification on the straight-line plan sampled every {step:g} s = "
                        f"{rho:.6g} (knots: {plan.rho:.6g})", {"rho_dense": rho, "step_s": step})
+
+
+def _check_rotation(plan: PlanResult, mission: Mission) -> CheckResult:
+    """The plan turns no more than the geodesic path through its own view attitudes needs, by the margin of
+    :mod:`spaceval.planning.attitude` (``ROTATION_FACTOR``, ``ROTATION_SLACK``): a needless turn is a defect."""
+    from spaceval.planning.attitude import ROTATION_FACTOR, ROTATION_SLACK, plan_rotation
+
+    st = plan_rotation(plan, mission)
+    limit = ROTATION_FACTOR * st.shortest_rad + ROTATION_SLACK
+    return CheckResult("rotation", st.within_bound, st.total_rad, limit,
+                       f"total rotation ∫‖ω‖dt = {st.total_rad:.4g} rad (largest rate {st.max_rate_rad_s:.3g} rad/s) "
+                       f"vs the geodesic through its views {st.shortest_rad:.4g} rad (limit {limit:.4g} rad; any "
+                       f"plan with these views turns ≥ {st.cone_lower_bound_rad:.4g} rad)", st.as_dict())
 
 
 # --- 2. inputs ---------------------------------------------------------------------------------------------
@@ -259,7 +283,8 @@ def _check_nonlinear(plan: PlanResult, mission: Mission, platform: Platform, opt
     rpy = euler_branch_near(np.asarray(quat_to_euler(q)), pose[:, 3:6])  # the plan's branch (pitch may pass π/2)
     sig_vals = {"x": Xs[:, 0], "y": Xs[:, 1], "z": Xs[:, 2], "roll": rpy[:, 0], "pitch": rpy[:, 1],
                 "yaw": rpy[:, 2]}
-    used = sorted({d for r in regions_used(mission.spec) for d in mission.regions[r].dims})
+    used = sorted({d for r in regions_used(mission.spec) for d in mission.regions[r].dims}
+                  | ({"attitude"} if attitude_predicates(mission, mission.spec) else set()))
     devs = {}
     for i, d in enumerate(("x", "y", "z", "roll", "pitch", "yaw")):
         diff = sig_vals[d] - pose[:, i]
@@ -272,7 +297,8 @@ def _check_nonlinear(plan: PlanResult, mission: Mission, platform: Platform, opt
     pos_used = [d for d in used if d in ("x", "y", "z")]
     delta = max([devs[d] for d in pos_used] + ([qang] if len(pos_used) < len(used) else []) or [0.0])
     sig = Signal(plan.t.copy(), {**sig_vals, **{d: np.zeros(plan.t.size) for d in
-                                                ("vx", "vy", "vz", "wx", "wy", "wz")}})
+                                                ("vx", "vy", "vz", "wx", "wy", "wz")},
+                                 **{d: q[:, i] for i, d in enumerate(QUAT_DIMS)}})
     rho_nl = float(Evaluator(sig, mission.regions).rho(mission.spec)[0])
     feas = float(_input_violation(Xs, Us, axes, H6, b, D6, alpha, world_force))
     ok = bool(ok_solver and delta <= plan.rho and feas <= 1e-6)
@@ -280,7 +306,8 @@ def _check_nonlinear(plan: PlanResult, mission: Mission, platform: Platform, opt
                        f"IPOPT {stat}: max pose deviation δ = {delta:.3g} (positions {','.join(pos_used)} [m], "
                        f"attitude angle {qang:.3g} rad) vs ρ* = {plan.rho:.3g}; ρ on nonlinear knots = {rho_nl:.3g}"
                        + (" (Euler angles near pitch ±π/2: roll and yaw are ill-conditioned there, so this ρ is "
-                          "indicative only)" if float(np.min(np.abs(np.cos(pose[:, 4])))) < 0.1 else ""),
+                          "indicative only)" if float(np.min(np.abs(np.cos(pose[:, 4])))) < 0.1
+                          and any(d in used for d in ("roll", "yaw")) else ""),
                        {"solver_status": stat, "max_deviation": delta, "deviation_per_dim": devs,
                         "max_attitude_angle": qang, "rho_nonlinear_knots": rho_nl, "input_violation": feas,
                         "substeps": substeps, "input_frame": "world (rotated U_spL)" if world_force else "body"})

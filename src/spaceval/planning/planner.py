@@ -49,9 +49,11 @@ from spaceval.geometry import (
 )
 from spaceval.mission.loader import Mission, PlannerOptions
 from spaceval.models.linear import LinearPlanningModel
+from spaceval.planning.attitude import dims_of as attitude_dims
 from spaceval.planning.solvers import MilpModel, SolveResult, solve
 from spaceval.planning.stl_milp import Aff, EncodingStats, StlEncoder
 from spaceval.platforms.loader import Platform, load_platform
+from spaceval.spec.attitude import ATTITUDE_NODES
 from spaceval.spec.formula import (
     ANGLE_DIMS,
     POSE_DIMS,
@@ -110,16 +112,22 @@ class PlanProblem:
     fixed_angles: tuple[str, ...]
     stats: EncodingStats
     spec: Formula
+    rate_abs: dict[int, float] = field(default_factory=dict)  # column of |θ̇_k,i| -> weight rotation_weight·Δt
 
     def objective_weighted(self) -> dict[int, float]:
         o = self.options
         obj = {self.alpha: -1.0, self.rho: -o.c1}
         for (_, j), c in self.A_abs.items():
             obj[c] = obj.get(c, 0.0) + o.c2 * self.fuel_weights[j]
+        for c, w in self.rate_abs.items():
+            obj[c] = obj.get(c, 0.0) + o.c2 * w
         return obj
 
     def fuel_objective(self) -> dict[int, float]:
-        return {c: self.fuel_weights[j] for (_, j), c in self.A_abs.items()}
+        """J(u) (+ the rotation term ``rotation_weight · Σ_k Δt ‖θ̇_k‖₁`` if the mission asks for it)."""
+        obj = {c: self.fuel_weights[j] for (_, j), c in self.A_abs.items()}
+        obj.update(self.rate_abs)
+        return obj
 
 
 @dataclass
@@ -202,7 +210,7 @@ class PlanResult:
             "input_set": self.input_set, "envelope_shape": self.envelope_shape, "dt": self.dt,
             "knots": int(self.t.size), "platform": self.platform, "diagnosis": self.diagnosis,
             "critical": self.critical, "stages": [s.as_dict() for s in self.stages], "encoding": self.encoding,
-            "fixed_angles": list(self.fixed_angles),
+            "fixed_angles": list(self.fixed_angles), "rotation": self.extra.get("rotation"),
         }
 
 
@@ -296,10 +304,28 @@ def _box_of(H: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
+def attitude_predicates(mission: Mission, spec: Formula) -> list[Formula]:
+    """The attitude predicates (spec.attitude) of ``spec``: in its formula and in the regions it uses."""
+    out: list[Formula] = []
+
+    def walk(f: Formula) -> None:
+        if isinstance(f, ATTITUDE_NODES) and f not in out:
+            out.append(f)
+        for c in f.children():
+            walk(c)
+
+    walk(spec)
+    for r in regions_used(spec):
+        out.extend(a for a in mission.regions[r].attitude if a not in out)
+    return out
+
+
 def _used_dims(mission: Mission, spec: Formula) -> set[str]:
     used = set(dims_used(spec))
     for r in regions_used(spec):
         used.update(mission.regions[r].dims)
+    for a in attitude_predicates(mission, spec):
+        used.update(attitude_dims(a))
     return used
 
 
@@ -355,6 +381,7 @@ def build_problem(mission: Mission, options: PlannerOptions, platform: Platform 
     m = MilpModel()
 
     fixed_angles = tuple(d for d in names[:k_half] if d in ANGLE_DIMS and d not in used)
+    att_preds = attitude_predicates(mission, spec)
     rest_start = options.rest_at_start and "rest" not in relax
     rest_end = options.rest_at_end and "rest" not in relax
     rate = options.rate_limit if "rate" not in relax else math.inf
@@ -367,6 +394,10 @@ def build_problem(mission: Mission, options: PlannerOptions, platform: Platform 
                     lo, hi = mission.workspace[d] if "workspace" not in relax else (-1e4, 1e4)
                 elif d in fixed_angles:
                     lo = hi = 0.0
+                elif d == "pitch":
+                    # every attitude has ZYX angles with pitch in [−π/2, π/2]; pitch is not circular
+                    # (spaceval.planning.attitude)
+                    lo, hi = -math.pi / 2, math.pi / 2
                 else:
                     c0 = 0.0
                     if mission.initial and d in mission.regions[mission.initial].dims:
@@ -375,6 +406,10 @@ def build_problem(mission: Mission, options: PlannerOptions, platform: Platform 
                     if not _wrap_only(mission, spec, d):
                         c0 = 0.0
                     reach = rate * t[k] if math.isfinite(rate) else 1e4
+                    if att_preds:
+                        # attitude predicates: a circular angle winds at most 1.5 turns' range (a plan that
+                        # needs more has turned needlessly: spaceval.planning.attitude, rotation check)
+                        reach = min(reach, math.pi / 2)
                     lo, hi = c0 - math.pi - reach, c0 + math.pi + reach
             else:  # velocity / rate
                 j = i - k_half
@@ -440,6 +475,19 @@ def build_problem(mission: Mission, options: PlannerOptions, platform: Platform 
                 A_abs[(k, j)] = c
                 m.add_row({c: 1.0, int(Ucols[k, j]): -1.0}, lo=0.0)
                 m.add_row({c: 1.0, int(Ucols[k, j]): 1.0}, lo=0.0)
+    # rotation term: |θ̇_k,i| auxiliaries of the planned angles. ∫‖ω_B‖ dt ≤ Σ_k Δt ‖θ̇_k‖₁ (each column of the
+    # Euler-rate map E has unit norm), so this bounds the plan's total rotation; fuel alone does not (turning at
+    # a constant rate costs torque only to start and stop)
+    rate_abs: dict[int, float] = {}
+    if options.rotation_weight > 0:
+        for k in range(N):
+            for i, d in enumerate(names[:k_half]):
+                if d in ANGLE_DIMS and d not in fixed_angles:
+                    col = int(X[k, k_half + i])
+                    c = m.add_var(0.0, max(abs(m.lb[col]), abs(m.ub[col])), name=f"abs_w{d}{k}")
+                    m.add_row({c: 1.0, col: -1.0}, lo=0.0)
+                    m.add_row({c: 1.0, col: 1.0}, lo=0.0)
+                    rate_abs[c] = options.rotation_weight * mission.dt
     # rest at start / end
     for k, on in ((0, rest_start), (N, rest_end)):
         if on:
@@ -467,7 +515,7 @@ def build_problem(mission: Mission, options: PlannerOptions, platform: Platform 
             row[j] = row.get(j, 0.0) - v
         m.add_row(row, hi=term.const)
     return PlanProblem(mission, options, platform, lin, m, X, Ucols, A_abs, alpha, rho, term, t, H, b, s, D_bar,
-                       axes, fuel_w, fixed_angles, enc.stats, spec)
+                       axes, fuel_w, fixed_angles, enc.stats, spec, rate_abs)
 
 
 # --- solving ------------------------------------------------------------------------------------------------
@@ -608,6 +656,10 @@ def _result(prob: PlanProblem, x: np.ndarray, rho_milp: float, stages: list[Stag
     res.rho = float(ev.rho(prob.spec)[0])
     res.critical = critical(prob.spec, ev, 0).as_dict()
     res.objective = -res.alpha - opts.c1 * res.rho + opts.c2 * fuel
+    if not mission.planar or attitude_predicates(mission, prob.spec):
+        from spaceval.planning.attitude import plan_rotation
+
+        res.extra["rotation"] = plan_rotation(res, mission).as_dict()
     if res.rho < 0 or res.rho == 0:
         res.diagnosis = _diagnose_rho(prob, res, diagnose)
     return res

@@ -40,6 +40,7 @@ import numpy as np
 
 from spaceval.errors import SpacevalError
 from spaceval.planning.solvers import MilpModel
+from spaceval.spec.attitude import ATTITUDE_NODES
 from spaceval.spec.formula import (
     Always,
     And,
@@ -265,7 +266,15 @@ class StlEncoder:
                 s = self.dim_term(d, k)
                 out.append(s.neg().shift(c + w / 2))  # upper − s
                 out.append(s.shift(-(c - w / 2)))  # s − lower
+        for a in region.attitude:
+            out.extend(self._attitude_terms(a, k))
         return out
+
+    def _attitude_terms(self, f: Formula, k: int) -> list[Aff]:
+        """Affine lower bounds of an attitude predicate (their min; :mod:`spaceval.planning.attitude`)."""
+        from spaceval.planning.attitude import lower_bound_terms
+
+        return lower_bound_terms(f, k, self.dim_term, self._delta, lambda c: Aff({}, c, c, c))
 
     def _linear(self, f: Linear, k: int) -> Aff:
         coefs: dict[int, float] = {}
@@ -300,8 +309,16 @@ class StlEncoder:
             region = self.regions.get(f.region)
             if region is None:
                 raise SpacevalError(f"unknown region '{f.region}' (defined: {', '.join(self.regions)})")
+            if neg and region.attitude:
+                raise SpacevalError(f"¬in({f.region}): the planner cannot encode an attitude condition under "
+                                    "negation (its inner approximation is a lower bound only)")
             faces = self._faces(region, k)
             return self._max([e.neg() for e in faces]) if neg else self._min(faces)
+        if isinstance(f, ATTITUDE_NODES):
+            if neg:
+                raise SpacevalError(f"¬{f}: the planner cannot encode an attitude predicate under negation "
+                                    "(its inner approximation is a lower bound only)")
+            return self._min(self._attitude_terms(f, k))
         if isinstance(f, Not):
             return self.encode(f.arg, k, not neg)
         if isinstance(f, And):

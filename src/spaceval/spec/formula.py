@@ -284,6 +284,9 @@ class Region:
     label: str = ""
     color: str = ""
     wrap: tuple[bool, ...] = field(default=())
+    # attitude conditions on SO(3) (spec.attitude: Pointing, AttitudeNear) that hold together with the box:
+    # in(region) is the min of the box's face margins and these predicates' robustness
+    attitude: tuple[Formula, ...] = field(default=())
 
     def __post_init__(self) -> None:
         if not (len(self.dims) == len(self.center) == len(self.widths)):

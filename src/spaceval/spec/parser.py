@@ -11,7 +11,10 @@ Grammar, lowest precedence first (binary operators of equal precedence group as 
     and      := until ( '&' until )*              one n-ary node per chain
     until    := unary ( 'U' interval unary )?     not associative: write parentheses
     unary    := '!' unary | 'F' interval unary | 'G' interval unary | atom
-    atom     := 'true' | 'false' | 'in' '(' NAME ')' | linear | '(' formula ')'
+    atom     := 'true' | 'false' | 'in' '(' NAME ')' | attitude | linear | '(' formula ')'
+    attitude := 'point' '(' vec3 ',' ('dir' | 'at') vec3 ',' NUMBER ')'   body axis in a cone [rad]
+              | 'near' '(' '[' NUMBER ',' NUMBER ',' NUMBER ',' NUMBER ']' ',' NUMBER ')'   geodesic [rad]
+    vec3     := '[' NUMBER ',' NUMBER ',' NUMBER ']'
     linear   := expr ('>=' | '>' | '<=' | '<') expr      (both sides linear in the dimensions)
     expr     := term (('+' | '-') term)*
     term     := ['-'] NUMBER ['*'] NAME | ['-'] NAME | ['-'] NUMBER
@@ -33,6 +36,7 @@ import re
 from dataclasses import dataclass
 
 from spaceval.errors import SpacevalError
+from spaceval.spec.attitude import AttitudeNear, Pointing
 from spaceval.spec.formula import (
     STATE_DIMS,
     Always,
@@ -107,7 +111,7 @@ def tokenize(text: str, source: str | None = None) -> list[Token]:
     return tokens
 
 
-_KEYWORDS = {"F", "G", "U", "in", "true", "false"}
+_KEYWORDS = {"F", "G", "U", "in", "true", "false", "point", "near"}
 
 
 class _Parser:
@@ -246,12 +250,48 @@ class _Parser:
             name = self.advance().text
             self.expect_op(")", "')' closing in(...)")
             return InRegion(name)
+        if self.at_name("point", "near"):
+            return self.attitude()
         if t.kind in ("num", "name") or self.at_op("-"):
             if t.kind == "name" and t.text in ("U",):
                 raise self.fail("a formula")
             return self.linear()
         raise self.fail("a formula: 'true', 'false', 'in(REGION)', a comparison such as 'x >= 1', "
                         "'!', 'F[a,b]', 'G[a,b]' or '('")
+
+    def vec(self, n: int, what: str) -> tuple[float, ...]:
+        self.expect_op("[", f"'[' opening {what}")
+        out = [self.number(f"a number in {what}")]
+        for _ in range(n - 1):
+            self.expect_op(",", f"',' in {what} ({n} numbers)")
+            out.append(self.number(f"a number in {what}"))
+        self.expect_op("]", f"']' closing {what} ({n} numbers)")
+        return tuple(out)
+
+    def attitude(self) -> Formula:
+        start = self.advance()
+        self.expect_op("(", f"'(' after '{start.text}'")
+        try:
+            if start.text == "point":
+                axis = self.vec(3, "the body axis [bx, by, bz]")
+                self.expect_op(",", "',' after the body axis")
+                if not self.at_name("dir", "at"):
+                    raise self.fail("'dir' (a world direction) or 'at' (a world point)")
+                at = self.advance().text == "at"
+                target = self.vec(3, "the world point [x, y, z]" if at else "the world direction [dx, dy, dz]")
+                self.expect_op(",", "',' before the cone's half-angle")
+                angle = self.number("the cone's half-angle [rad]")
+                self.expect_op(")", "')' closing point(...)")
+                return Pointing.make(axis, target, angle, at)
+            q = self.vec(4, "the quaternion [qw, qx, qy, qz]")
+            self.expect_op(",", "',' before the angle")
+            angle = self.number("the largest geodesic angle [rad]")
+            self.expect_op(")", "')' closing near(...)")
+            return AttitudeNear.make(q, angle)
+        except SpacevalError as exc:
+            if isinstance(exc, STLSyntaxError):
+                raise
+            raise STLSyntaxError(exc.message, start.col, self.source) from None
 
     def linear(self) -> Formula:
         lhs_c, lhs_k = self.expr()

@@ -6,6 +6,7 @@ back to the same float (``repr``), integral values without a trailing ``.0``.
 
 from __future__ import annotations
 
+from spaceval.spec.attitude import AttitudeNear, Pointing
 from spaceval.spec.formula import (
     Always,
     And,
@@ -81,6 +82,12 @@ def to_text(f: Formula) -> str:
         return f"in({f.region})"
     if isinstance(f, Linear):
         return _linear(f)
+    if isinstance(f, Pointing):
+        vec = ", ".join
+        return (f"point([{vec(num(v) for v in f.axis)}], {'at' if f.at_point else 'dir'} "
+                f"[{vec(num(v) for v in f.target)}], {num(f.angle)})")
+    if isinstance(f, AttitudeNear):
+        return f"near([{', '.join(num(v) for v in f.q)}], {num(f.angle)})"
     if isinstance(f, Not):
         return "!" + _wrap_unary_arg(f.arg)
     if isinstance(f, Eventually):

@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from spaceval.errors import SpacevalError
+from spaceval.spec.attitude import ATTITUDE_NODES, attitude_rho
 from spaceval.spec.formula import (
     Always,
     And,
@@ -193,6 +194,7 @@ def region_margins(region: Region, signal: Signal) -> np.ndarray:
         else:
             rows.append((c + w / 2) - s)
             rows.append(s - (c - w / 2))
+    rows.extend(attitude_rho(a, signal) for a in region.attitude)
     return np.vstack(rows)
 
 
@@ -232,6 +234,8 @@ class Evaluator:
             return acc
         if isinstance(f, InRegion):
             return region_margins(self.region(f.region), self.signal).min(axis=0)
+        if isinstance(f, ATTITUDE_NODES):
+            return attitude_rho(f, self.signal)
         if isinstance(f, Not):
             return -self.rho(f.arg)
         if isinstance(f, And):
@@ -329,6 +333,10 @@ def critical(phi: Formula, ev: Evaluator, k: int = 0) -> Critical:
             region = ev.region(f.region)
             margins = region_margins(region, ev.signal)[:, k]
             i = int(np.argmin(margins))
-            d = region.dims[i // 2]
-            face = f"{d} <= {region.upper[i // 2]:.6g}" if i % 2 == 0 else f"{d} >= {region.lower[i // 2]:.6g}"
+            if i >= 2 * len(region.dims):
+                face = to_text(region.attitude[i - 2 * len(region.dims)])
+            else:
+                d = region.dims[i // 2]
+                face = (f"{d} <= {region.upper[i // 2]:.6g}" if i % 2 == 0
+                        else f"{d} >= {region.lower[i // 2]:.6g}")
         return Critical(to_text(f), float(t[k]), float(ev.rho(f)[k]), face, path)

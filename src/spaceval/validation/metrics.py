@@ -11,6 +11,12 @@ deviation; min and max preserve that bound, so on a common time grid
 satisfies φ. (The paper's figures show the same comparison, δ ≤ ρ.) Linear predicates with general
 coefficients scale the bound by ``‖a‖₁``; :func:`deviation` reports the per-dimension maxima too.
 
+Attitude predicates on SO(3) (:mod:`spaceval.spec.attitude`: pointing cones along world directions,
+attitude neighbourhoods) are 1-Lipschitz in the geodesic angle between two attitudes. For them the pseudo-
+dimension ``attitude`` measures that angle between the executed quaternion and the plan's (the plan's Euler
+angles interpolated linearly between knots, as the planner's model moves, then mapped to SO(3)), so
+``δ_φ = max(position L∞ deviation, attitude angle) < ρ`` still implies satisfaction.
+
 Disturbance check
 -----------------
 Per axis j, the estimate ``d̂_j(t)`` is inside ``α·D`` when ``|d̂_j(t)| ≤ α·D̄_j``; reported with the
@@ -24,6 +30,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from spaceval.models.quaternion import quat_from_euler
+from spaceval.spec.attitude import QUAT_DIMS, geodesic_angle
 from spaceval.spec.formula import ANGLE_DIMS
 from spaceval.spec.robustness import wrap_angle
 
@@ -83,6 +91,13 @@ def deviation(
         raise ValueError("deviation needs at least one dimension")
     rows = []
     for d in dims:
+        if d == "attitude":
+            rpy = np.column_stack([interpolate_plan(np.asarray(t_plan), np.asarray(plan[a]), np.asarray(t), True)
+                                   for a in ("roll", "pitch", "yaw")])
+            q_ref = np.asarray(quat_from_euler(rpy), float).reshape(-1, 4)
+            q = np.column_stack([np.asarray(executed[c], float) for c in QUAT_DIMS])
+            rows.append(geodesic_angle(q / np.linalg.norm(q, axis=1, keepdims=True), q_ref))
+            continue
         ref = interpolate_plan(np.asarray(t_plan), np.asarray(plan[d]), np.asarray(t), d in ANGLE_DIMS)
         diff = np.asarray(executed[d]) - ref
         if d in ANGLE_DIMS:

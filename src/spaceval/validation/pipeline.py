@@ -39,7 +39,7 @@ from spaceval.models.factory import nominal_model
 from spaceval.models.quaternion import quat_to_euler, quat_to_rotmat, rotate
 from spaceval.planning.certify import certify
 from spaceval.planning.plan_io import write_plan
-from spaceval.planning.planner import PlanResult, plan
+from spaceval.planning.planner import PlanResult, attitude_predicates, plan
 from spaceval.platforms import load_platform
 from spaceval.platforms.loader import Platform
 from spaceval.report.figures import PanelData, platform_figure
@@ -50,6 +50,7 @@ from spaceval.sim.config import PlantConfig, RunRates, disturbance_plant_config,
 from spaceval.sim.runner import RunLog, run
 from spaceval.sim.sensors import twist_noise_std
 from spaceval.spec import Signal, robustness, scale_intervals
+from spaceval.spec.attitude import QUAT_DIMS
 from spaceval.spec.formula import POSE_DIMS, Formula, regions_used
 from spaceval.validation.metrics import (
     deviation,
@@ -278,6 +279,11 @@ def executed_signal(log: RunLog, extra_times: np.ndarray | None = None, plan_t: 
         ref = np.column_stack([interpolate_plan(plan_t, plan_pose[:, 3 + i], s.t, True) for i in range(3)])
         rpy = euler_branch_near(rpy, ref)
     cols = {"x": x[:, 0], "y": x[:, 1], "z": x[:, 2], "roll": rpy[:, 0], "pitch": rpy[:, 1], "yaw": rpy[:, 2]}
+    # the attitude itself (for predicates on SO(3)), sign-continuous so that it interpolates the short way
+    q = np.asarray(x[:, 3:7], float).copy()
+    flip = np.cumprod(np.where(np.sum(q[1:] * q[:-1], axis=1) < 0, -1.0, 1.0))
+    q[1:] *= flip[:, None]
+    cols.update({d: q[:, i] for i, d in enumerate(QUAT_DIMS)})
     t = s.t
     if extra_times is not None and len(extra_times):
         tol = 1e-9 * max(1.0, float(t[-1]))
@@ -290,7 +296,7 @@ def executed_signal(log: RunLog, extra_times: np.ndarray | None = None, plan_t: 
             merged = {}
             for d, v in cols.items():
                 vv = np.unwrap(v) if d in ("roll", "pitch", "yaw") else v
-                merged[d] = np.concatenate([v, np.interp(new_t, t, vv)])[order]
+                merged[d] = np.concatenate([v, np.interp(new_t, t, vv)])[order]  # q: normalised when used
             return Signal(tt[order], merged)
     return Signal(t, cols)
 
@@ -299,6 +305,8 @@ def run_metrics(mission: Mission, phi: Formula, log: RunLog, plan_t: np.ndarray,
                 alpha: float, d_bar: np.ndarray, estimator: str, plant: Platform) -> dict[str, Any]:
     sig = executed_signal(log, plan_t, plan_t, plan_pose)
     dims = sorted({d for r in regions_used(phi) for d in mission.regions[r].dims}, key=POSE_DIMS.index)
+    if attitude_predicates(mission, phi):
+        dims.append("attitude")
     plan_cols = {d: plan_pose[:, i] for i, d in enumerate(POSE_DIMS)}
     dev = deviation(sig.t, sig.values, plan_t, plan_cols, dims)
     rho_dense = float(robustness(phi, sig, mission.regions)[0])
