@@ -365,6 +365,29 @@ def _panel(title: str, log: RunLog, plan_t, plan_pose, plat: Platform, alpha: fl
         d_hat=est["d_hat"], d_bound=alpha * plat.D_bar, delta=dev.series, rho=rho, axes_used=axes_used)
 
 
+def _figures3d(mission: Mission, res: PlanResult, runs: dict, mp: Mapping, out: Path,
+               files: list[str]) -> dict[str, str]:
+    """The 3-D trajectory and attitude figures (spaceval.report.figures3d) of the plan and of each run."""
+    from spaceval.report.figures3d import attitude_figure, trajectory_figure
+
+    figs = {}
+    pose = res.pose()
+    trajectory_figure(mission, res.t, pose, out / "plan" / "plan3d.png", title=f"{mission.name}: space plan")
+    figs["Space plan in 3-D with the camera axis"] = "plan/plan3d.png"
+    for name, (log, met, _dev, t_plan, plat, _est) in runs.items():
+        x = log.plant["x_true"]
+        scale = mp.scaling.scale if name == "underwater" else 1.0
+        head = f"{name}: {plat.name} — verdict {met['verdict']}, δ = {met['delta']:.3f}, ρ(plan) = {res.rho:.3f}"
+        trajectory_figure(mission, t_plan, pose, out / f"{name}3d.png", log.plant.t, x[:, 0:3], x[:, 3:7],
+                          title=head)
+        attitude_figure(mission, t_plan, pose, out / f"{name}_attitude.png", log.plant.t, x[:, 3:7], scale,
+                        title=head)
+        figs[f"{name.capitalize()} run in 3-D"] = f"{name}3d.png"
+        figs[f"{name.capitalize()} run: attitude and pointing per view window"] = f"{name}_attitude.png"
+    files.extend(["plan/plan3d.png"] + [f"{n}{s}" for n in runs for s in ("3d.png", "_attitude.png")])
+    return figs
+
+
 def _face(H: np.ndarray, j: int) -> int:
     """Index of the face ``+e_j`` of a box H-representation."""
     e = np.zeros(H.shape[1])
@@ -500,12 +523,16 @@ def validate(mission_path: str | Path, out_dir: str | Path, opts: ValidateOption
             figures[f"{name.capitalize()} run ({plat.name})"] = p.name
             files.append(p.name)
 
+    if opts.figures and (not mission.planar or attitude_predicates(mission, mission.spec)):
+        figures.update(_figures3d(mission, res, runs, mp, out, files))
+
     summary: dict[str, Any] = {
         "mission": mission.name, "mission_file": str(Path(mission.file).resolve()), "alpha": alpha,
         "rho": res.rho, "t_f_space": ms["t_f_space"], "t_f_underwater": ms["t_f_underwater"],
         "speedup": ms["speedup"], "disturbance_scale": opts.disturbance_scale, "seed": opts.seed,
         "preroll_s": opts.preroll_s,
         "plan_certified": cert.certified, "mapping_certified": ms["certified"],
+        "plan_rotation": res.extra.get("rotation"),
         "underwater": uw_metrics, "space": runs["space"][1] if "space" in runs else None,
         "wall_time_s": None, "files": [*files, "summary.json"] + (["index.html"] if opts.figures else []),
     }
