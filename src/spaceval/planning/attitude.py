@@ -203,8 +203,15 @@ def rotation_stats(t: np.ndarray, rpy: np.ndarray, waypoint_knots: list[tuple[in
     """Rotation of a plan (knot times ``t``, Euler angles ``rpy`` (n, 3)) against the geodesic through its
     ``waypoint_knots`` ((knot, label), in time order)."""
     tt, _, w = dense_attitudes(t, rpy)
-    speed = np.linalg.norm(w, axis=1)
-    total = float(np.sum(0.5 * (speed[1:] + speed[:-1]) * np.diff(tt)))
+    # midpoint rule on every sub-interval, with the rate of the segment it lies in (exact for pure turns)
+    rpy = np.asarray(rpy, float)
+    rates = np.diff(rpy, axis=0) / np.diff(t)[:, None]
+    tm = 0.5 * (tt[1:] + tt[:-1])
+    seg = np.minimum(np.searchsorted(t, tm, side="right") - 1, t.size - 2)
+    ang = np.column_stack([np.interp(tm, t, rpy[:, i]) for i in range(3)])
+    wm = np.linalg.norm(np.asarray(euler_rates_to_body(ang, rates[seg])), axis=1)
+    total = float(np.sum(wm * np.diff(tt)))
+    speed = np.concatenate([np.linalg.norm(w, axis=1), wm])
     q = np.asarray(quat_from_euler(np.asarray(rpy, float)))
     ks = [k for k, _ in waypoint_knots]
     shortest = float(sum(geodesic_angle(q[a][None], q[b])[0] for a, b in zip(ks[:-1], ks[1:], strict=True)))
