@@ -67,8 +67,10 @@ planner:
   # the fuel term alone does not bound the rotation (a constant-rate turn costs torque only to start and stop):
   # add Σ_k Δt ‖θ̇_k‖₁ [rad] to it, which bounds ∫‖ω‖dt (docs/planner.md)
   rotation_weight: 1.0
-  # the fuel stage (after ρ* and α* are proven) stops at this node count: reproducible, and ~10 s here
-  fuel_node_limit: 300
+  # the fuel stage (after ρ* and α* are proven): only the fixed-choice stage (views chosen by the α stage, the
+  # angles' 2π representatives free), which is fast and reproducible; the branch-and-bound over the choices
+  # needs minutes here and, stopped by its time limit, gives a machine-dependent plan
+  fuel_node_limit: 0
   rate_limit: pi/8
   input_set: envelope
   envelope_shape: cube

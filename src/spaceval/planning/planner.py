@@ -572,10 +572,12 @@ def plan(mission: Mission, platform: Platform | None = None, verbose: bool = Fal
         # choice), then branch-and-bound from it; the better of the two is kept
         x_lp = _fuel_with_choices_fixed(prob, x2, stages, verbose, fuel_deadline)
         start = x_lp if x_lp is not None else x2
-        r3 = _run(prob, "min fuel", prob.fuel_objective(), stages, verbose, start, fuel_deadline, opts.fuel_mip_gap,
-                  opts.fuel_node_limit)
+        r3 = None
+        if opts.fuel_node_limit > 0:  # 0: the fixed-choice stage only
+            r3 = _run(prob, "min fuel", prob.fuel_objective(), stages, verbose, start, fuel_deadline,
+                      opts.fuel_mip_gap, opts.fuel_node_limit)
         fuel_of = prob.fuel_objective()
-        candidates = [c for c in (r3.x if r3.has_solution else None, x_lp, x2) if c is not None]
+        candidates = [c for c in (r3.x if r3 is not None and r3.has_solution else None, x_lp, x2) if c is not None]
         x = min(candidates, key=lambda c: sum(v * float(c[j]) for j, v in fuel_of.items()))
         rho_milp = rho_star
         final = r1 if r1.status != "optimal" else r2
@@ -587,7 +589,9 @@ def _fuel_with_choices_fixed(prob: PlanProblem, x: np.ndarray, stages: list[Stag
                              deadline: float) -> np.ndarray | None:
     """Min fuel with every integer variable fixed at its value in ``x`` (ρ*, α* rows already in the model)."""
     m = prob.milp
-    ints = [j for j, flag in enumerate(m.integer) if flag]
+    # the disjunctions' choices are fixed; the integers that pick an angle's 2π representative (n_*) stay free
+    # (a small MILP): fixing them at the α stage's values would keep any needless turn that stage took
+    ints = [j for j, flag in enumerate(m.integer) if flag and not m.names[j].startswith("n_")]
     saved = [(m.lb[j], m.ub[j]) for j in ints]
     for j in ints:
         v = float(np.round(x[j]))
