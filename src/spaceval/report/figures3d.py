@@ -49,7 +49,8 @@ def view_windows(mission: Mission, scale: float = 1.0) -> list[ViewWindow]:
             regs = tuple(r for r in regions_used(p.arg) if _pointing(mission, r))
             if regs:
                 op = "F" if isinstance(p, Eventually) else "G"
-                out.append(ViewWindow(f"{op}[{p.interval.lo:g},{p.interval.hi:g}] {' | '.join(regs)}",
+                out.append(ViewWindow(f"{op}[{p.interval.lo * scale:.4g},{p.interval.hi * scale:.4g}] "
+                                      f"{' | '.join(regs)}",
                                       p.interval.lo * scale, p.interval.hi * scale, regs))
     for role, name, t in (("start", mission.initial, 0.0), ("end", mission.final, mission.horizon * scale)):
         if name and _pointing(mission, name):
@@ -200,7 +201,7 @@ def attitude_figure(mission: Mission, plan_t: np.ndarray, plan_pose: np.ndarray,
             ax.axhline(np.degrees(theta), color=f"C{i}", ls="--", lw=0.8)
         pad = max(2.0, 0.15 * (w.t1 - w.t0) + 2.0)
         ax.axvspan(w.t0, max(w.t1, w.t0 + 0.05), color="0.85", zorder=0)
-        ax.set_xlim(w.t0 - pad * scale, w.t1 + pad * scale)
+        ax.set_xlim(w.t0 - pad, w.t1 + pad)
         ax.set_ylim(0, 60)
         ax.set_title(f"{w.label}\n∠(camera, view direction), θ dashed", fontsize=8)
         ax.set_xlabel("t [s]")
