@@ -266,3 +266,23 @@ def test_regions_combine_a_position_box_with_a_pointing_condition() -> None:
     sig = quat_signal(q, np.array([[0.1, 0, 0], [0.0, 0, 0], [0.45, 0, 0]]))
     r = robustness(InRegion("V"), sig, {"V": reg})
     assert r == pytest.approx([min(0.4, 0.2), min(0.5, -0.2), min(0.05, 0.3)])
+
+
+def test_the_3d_inspection_plan_aims_exactly_and_turns_no_more_than_its_geodesic_needs() -> None:
+    # the one 3-D solve of the suite (~12 s): the plan of missions/inspection3d.yaml
+    from pathlib import Path
+
+    from spaceval.mission import load_mission
+    from spaceval.planning.attitude import ROTATION_FACTOR, ROTATION_SLACK
+    from spaceval.planning.planner import plan
+
+    m = load_mission(Path(__file__).resolve().parents[1] / "missions" / "inspection3d.yaml")
+    res = plan(m)
+    assert res.rho == pytest.approx(np.pi / 16, abs=1e-6)  # the cones' half-angle: every view aimed exactly
+    assert res.rho_milp <= res.rho + 1e-6
+    rot = res.extra["rotation"]
+    assert rot["total_rotation_rad"] <= ROTATION_FACTOR * rot["shortest_path_rad"] + ROTATION_SLACK
+    assert rot["total_rotation_rad"] >= rot["cone_lower_bound_rad"]
+    assert rot["total_rotation_rad"] < rot["shortest_path_rad"] + np.pi  # not even half a needless turn
+    assert np.all(np.abs(res.pose()[:, 4]) <= np.pi / 2 + 1e-9)  # pitch never passes the vertical
+    assert {w["label"] for w in rot["waypoints"]} >= {"Azb", "X0"}
