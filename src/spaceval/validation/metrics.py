@@ -15,7 +15,9 @@ Attitude predicates on SO(3) (:mod:`spaceval.spec.attitude`: pointing cones alon
 attitude neighbourhoods) are 1-Lipschitz in the geodesic angle between two attitudes. For them the pseudo-
 dimension ``attitude`` measures that angle between the executed quaternion and the plan's (the plan's Euler
 angles interpolated linearly between knots, as the planner's model moves, then mapped to SO(3)), so
-``δ_φ = max(position L∞ deviation, attitude angle) < ρ`` still implies satisfaction.
+``δ_φ = max(position L∞ deviation, attitude angle) < ρ`` still implies satisfaction. (A cone around the direction
+to a world point, ``point(b, at p, θ)``, also turns with the position, by up to π/(2r) rad per metre at distance r:
+for it the implication needs δ scaled by that factor; the 3-D mission uses world directions.)
 
 Disturbance check
 -----------------
