@@ -43,7 +43,8 @@ def _region_rows(m: Mission) -> list[dict]:
     rows = []
     for r in m.regions.values():
         rows.append({"name": r.name, "dims": list(r.dims), "center": list(r.center), "widths": list(r.widths),
-                     "label": r.label, "color": r.color, "used": r.name in used})
+                     "label": r.label, "color": r.color, "used": r.name in used,
+                     "attitude": [to_text(a) for a in r.attitude]})
     return rows
 
 
@@ -78,7 +79,8 @@ def cmd_check(args: argparse.Namespace) -> int:
         c = ", ".join(f"{v:.4g}" for v in row["center"])
         w = ", ".join(f"{v:.4g}" for v in row["widths"])
         flag = "" if row["used"] else "   (not used by the specification)"
-        print(f"  {row['name']:<6} [{dims}]  center ({c})  widths ({w}){flag}")
+        att = "".join(f"  and {a}" for a in row["attitude"])
+        print(f"  {row['name']:<6} [{dims}]  center ({c})  widths ({w}){att}{flag}")
     return 0
 
 
