@@ -71,6 +71,9 @@ planner:
   # angles' 2π representatives free), which is fast and reproducible; the branch-and-bound over the choices
   # needs minutes here and, stopped by its time limit, gives a machine-dependent plan
   fuel_node_limit: 0
+  # ρ* and α* must be proven (12 s on an idle machine; a time limit that cuts the α stage short gives a smaller,
+  # machine-dependent α): a generous safety net for loaded machines
+  time_limit: 900
   rate_limit: pi/8
   input_set: envelope
   envelope_shape: cube
