@@ -28,6 +28,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from spaceval.conventions import euler_branch_near, wrap_angle
 from spaceval.geometry import alpha_max
 from spaceval.mission.loader import Mission, PlannerOptions
 from spaceval.models.integrators import rk4_step
@@ -38,8 +39,7 @@ from spaceval.planning.planner import PlanResult, attitude_predicates, input_set
 from spaceval.platforms.loader import Platform, load_platform
 from spaceval.spec.attitude import QUAT_DIMS
 from spaceval.spec.formula import Formula, regions_used
-from spaceval.spec.robustness import Evaluator, Signal, wrap_angle
-from spaceval.validation.metrics import euler_branch_near
+from spaceval.spec.robustness import Evaluator, Signal
 
 RHO_TOL = 1e-6
 ALPHA_TOL = 1e-6

@@ -41,6 +41,7 @@ from decimal import Decimal, InvalidOperation
 
 import numpy as np
 
+from spaceval.conventions import wrap_angle  # noqa: F401  (re-exported: spec.robustness.wrap_angle)
 from spaceval.errors import SpacevalError
 from spaceval.spec.attitude import ATTITUDE_NODES, attitude_rho
 from spaceval.spec.formula import (
@@ -233,12 +234,6 @@ def _clamp_compose(r1: np.ndarray, r2: np.ndarray, lo: np.ndarray, hi: np.ndarra
 
 
 # --- evaluation ---------------------------------------------------------------------------------------
-
-
-def wrap_angle(a: np.ndarray) -> np.ndarray:
-    """Angle(s) [rad] mapped to (-π, π]."""
-    w = np.mod(a + np.pi, 2 * np.pi) - np.pi
-    return np.where(w == -np.pi, np.pi, w)
 
 
 def region_view_dims(region: Region) -> tuple[str, ...] | None:
