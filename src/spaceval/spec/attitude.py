@@ -116,11 +116,12 @@ def signal_quaternions(signal: Any) -> np.ndarray:
         if np.any(~(n > 0)):
             raise SpacevalError("the signal's quaternion columns contain a zero or NaN quaternion")
         return q / n
-    from spaceval.models.quaternion import quat_from_euler
-
     n = len(signal.t)
-    rpy = np.column_stack([vals[d] if d in vals else np.zeros(n) for d in ("roll", "pitch", "yaw")])
-    return np.asarray(quat_from_euler(rpy), dtype=float).reshape(n, 4)
+    r, p, y = (0.5 * np.asarray(vals[d], float) if d in vals else np.zeros(n) for d in ("roll", "pitch", "yaw"))
+    # ZYX (DESIGN.md; the same formula as models.quaternion.quat_from_euler, which spec may not import)
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    return np.column_stack([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+                            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy])
 
 
 def rotate_vectors(q: np.ndarray, b: np.ndarray) -> np.ndarray:
