@@ -27,7 +27,8 @@ YAML (every field optional except ``kind``; units as in the dataclasses; a secti
 it names, of the defaults or of the sized configuration when ``disturbance:`` is given)::
 
     plant:
-      kind: bluerov_water            # or atmos_floor
+      kind: bluerov_water            # or atmos_floor, or cubesat_basilisk (no floor/current/tether; see
+                                     # spaceval.sim.cubesat_basilisk: space_disturbance, mass/inertia/CG mismatch)
       platform: bluerov2_heavy       # shipped name or path (default per kind)
       sim_rate_hz: 100
       seed: 7

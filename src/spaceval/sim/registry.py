@@ -7,7 +7,8 @@ implementing :class:`~spaceval.sim.plant.Plant`), and the disturbance builder of
 style that sizes its external disturbance from ``S·α·D̄``. A new plant plugs in with one entry::
 
     # src/spaceval/sim/registry.py
-    PLANTS["cubesat"] = PlantEntry("basilisk_cubesat", BasiliskCubeSatPlant, cubesat_plant_config)
+    PLANTS["cubesat"] = PlantEntry("cubesat_basilisk", make_basilisk_plant, basilisk_sized_config,
+                                   config=BasiliskPlantConfig)
 
 after which :func:`plant_kind`, :func:`make_plant`, :func:`disturbance_plant_config`, the YAML ``plant:``
 sections, :func:`spaceval.validation.scenario.underwater_scenario` / ``space_scenario`` and ``spaceval
@@ -37,6 +38,7 @@ from spaceval.sim.config import (
     Vec3,
     config_from_fields,
 )
+from spaceval.sim.cubesat_basilisk import BasiliskPlantConfig, basilisk_sized_config, make_basilisk_plant
 from spaceval.sim.plant import Plant
 from spaceval.sim.sizing import current_plant_config, floor_plant_config
 from spaceval.yamlio import Fields, load_yaml
@@ -51,6 +53,8 @@ class PlantEntry:
     size: Callable[..., PlantConfig]
     # for platform files not named in PLANTS: does this plant simulate ``platform``?
     accepts: Callable[[Platform], bool] | None = None
+    # the configuration dataclass of this plant kind (YAML ``plant:`` sections are read into it)
+    config: type = PlantConfig
 
 
 #: Platform name -> the truth plant that simulates it.
@@ -59,6 +63,10 @@ PLANTS: dict[str, PlantEntry] = {
                         accepts=lambda p: p.hydro is None and p.planar),
     "bluerov2_heavy": PlantEntry("bluerov_water", BlueRovWaterPlant, current_plant_config,
                                  accepts=lambda p: p.hydro is not None),
+    # the CubeSat in orbit: Basilisk (imported when the first plant is built)
+    "cubesat": PlantEntry("cubesat_basilisk", make_basilisk_plant, basilisk_sized_config,
+                          accepts=lambda p: p.hydro is None and not p.planar and p.orbit is not None,
+                          config=BasiliskPlantConfig),
 }
 
 
@@ -84,12 +92,12 @@ def default_platform(kind: str) -> str:
 def plant_entry(platform: Platform) -> PlantEntry:
     """The registry entry of ``platform``; :class:`SpacevalError` (one line) if no plant simulates it."""
     e = PLANTS.get(platform.name)
-    if e is not None:
+    if e is not None and (e.accepts is None or e.accepts(platform)):
         return e
     for e in PLANTS.values():
         if e.accepts is not None and e.accepts(platform):
             return e
-    hint = (" a 3-D space platform needs the Basilisk CubeSat plant, which is not implemented (run the underwater "
+    hint = (" a 3-D space platform needs an orbit block for the Basilisk CubeSat plant (or run the underwater "
             "side alone with --no-space-run)" if platform.kind == "space" else "")
     raise SpacevalError(f"no truth plant for platform '{platform.name}' yet:{hint or ' register one in PLANTS'}")
 
@@ -153,7 +161,8 @@ def plant_config_from_fields(f: Fields) -> PlantConfig:
     if kind not in plant_kinds():
         raise f.error("kind", f"unknown plant kind '{kind}' (expected one of: {', '.join(plant_kinds())})")
     platform = f.string("platform", default_platform(kind))
-    base = PlantConfig(kind=kind, platform=platform)
+    entry = entry_for_kind(kind)
+    base = entry.config(kind=kind, platform=platform)
     if f.has("disturbance"):
         ds = f.sub("disturbance")
         ds.reject_unknown({"scale", "alpha"})
@@ -165,7 +174,7 @@ def plant_config_from_fields(f: Fields) -> PlantConfig:
             raise f.error("disturbance", exc.message) from None
     sub = Fields(f.doc, f.path)
     sub.node = {k: v for k, v in f.node.items() if k != "disturbance"}
-    return config_from_fields(PlantConfig, sub, replace(base, kind=kind, platform=platform))
+    return config_from_fields(entry.config, sub, replace(base, kind=kind, platform=platform))
 
 
 def _seed(f: Fields) -> int:

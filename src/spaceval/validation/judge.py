@@ -114,6 +114,7 @@ class Verdict:
     verdict: str
     reason: str
     plant: str
+    platform: str
     plant_config: Any
     seed: Any
     realtime_factor: Any
@@ -139,7 +140,7 @@ class Verdict:
             "satisfaction": self.satisfaction,
             "disturbance_within_bounds": d.within_bounds, "first_exceedance_s": d.first_exceedance_s,
             "first_exceedance_axis": d.first_exceedance_axis, "disturbance": d.as_dict(), "verdict": self.verdict,
-            "plant": self.plant, "plant_config": self.plant_config, "seed": self.seed,
+            "plant": self.plant, "platform": self.platform, "plant_config": self.plant_config, "seed": self.seed,
             "realtime_factor": self.realtime_factor, "wall_time_s": self.wall_time_s,
             "solver": self.solver.as_dict(), "reason": self.reason,
         }
@@ -180,6 +181,7 @@ def judge(scenario: Scenario, log: RunLog) -> Verdict:
         space_eq = disturbance_check(e.t, e["d_hat"], sc.space_platform.D_bar, sc.alpha)
     return Verdict(deviation=dev, robustness=rho_dense, robustness_knots=rho_knots, satisfied=sat,
                    satisfaction=status, disturbance=dchk, verdict=verdict_of(status, dchk), reason="; ".join(reasons),
-                   plant=sc.platform.name, plant_config=log.meta.get("plant"), seed=log.meta.get("seed"),
+                   plant=log.meta.get("plant"), platform=sc.platform.name,
+                   plant_config=log.meta.get("plant_config"), seed=log.meta.get("seed"),
                    realtime_factor=log.meta.get("realtime_factor"), wall_time_s=log.meta.get("wall_time_s"),
                    solver=SolverStats.of(log), space_equivalent=space_eq)

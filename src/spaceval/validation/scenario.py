@@ -332,10 +332,11 @@ def fly(scenario: Scenario, progress: Progress | None = None) -> RunLog:
         ref = ref.with_model_feedforward(ctrl.model)
     ctrl.set_reference(ref)
     if sc.role == "underwater":
-        dual = DualEKF(nominal_model(sc.space_platform), nominal_model(sc.platform), sc.ekf, sc.ekf)
+        # the space-model EKF predicts with the NMPC's M_sp: with the CW terms when the platform has an orbit
+        dual = DualEKF(nominal_model(sc.space_platform, orbital=True), nominal_model(sc.platform), sc.ekf, sc.ekf)
         estimators = {"space": dual.space, "underwater": dual.underwater}
     else:
-        estimators = {"space": DisturbanceEKF(nominal_model(sc.platform), sc.ekf)}
+        estimators = {"space": DisturbanceEKF(nominal_model(sc.platform, orbital=True), sc.ekf)}
     controller = EstimatedVelocity(ctrl, estimators[sc.role]) if sc.controller_velocity == "estimate" else ctrl
     plant = make_plant(sc.plant, sc.platform)
     duration = math.ceil(ref.t_end * sc.rates.sim_hz - 1e-9) / sc.rates.sim_hz
