@@ -25,7 +25,7 @@ from spaceval.jsonio import to_json
 from spaceval.mapping.io import write_mapping
 from spaceval.mission import Mission, load_mission
 from spaceval.planning.plan_io import write_plan
-from spaceval.planning.planner import PlanResult
+from spaceval.planning.planner import PlanResult, attitude_predicates
 from spaceval.report.figures import draw_plan, draw_run, run_panel
 from spaceval.report.html import write_report
 from spaceval.report.log_io import write_mcap, write_npz
@@ -57,6 +57,33 @@ def save_run_figure(run: RunResult, path: str | Path) -> Path:
     return Path(path)
 
 
+def _figures3d(result: ValidationResult, out: Path, files: list[str]) -> dict[str, str]:
+    """The 3-D trajectory and attitude figures (spaceval.report.figures3d) of the plan and of each run."""
+    from spaceval.report.figures3d import attitude_figure, trajectory_figure
+
+    mission, res = result.mission, result.plan
+    figs = {}
+    pose = res.pose()
+    trajectory_figure(mission, res.t, pose, out / "plan" / "plan3d.png", title=f"{mission.name}: space plan")
+    figs["Space plan in 3-D with the camera axis"] = "plan/plan3d.png"
+    files.append("plan/plan3d.png")
+    for name, run in result.runs.items():
+        x = run.log.plant["x_true"]
+        t_plan = run.scenario.plan_t
+        scale = result.mapping.scaling.scale if name == "underwater" else 1.0
+        v = run.verdict.as_dict()
+        head = (f"{name}: {run.scenario.platform.name} — verdict {v['verdict']}, δ = {v['delta']:.3f}, "
+                f"ρ(plan) = {res.rho:.3f}")
+        trajectory_figure(mission, t_plan, pose, out / f"{name}3d.png", run.log.plant.t, x[:, 0:3], x[:, 3:7],
+                          title=head)
+        attitude_figure(mission, t_plan, pose, out / f"{name}_attitude.png", run.log.plant.t, x[:, 3:7], scale,
+                        title=head)
+        figs[f"{name.capitalize()} run in 3-D"] = f"{name}3d.png"
+        figs[f"{name.capitalize()} run: attitude and pointing per view window"] = f"{name}_attitude.png"
+        files += [f"{name}3d.png", f"{name}_attitude.png"]
+    return figs
+
+
 def write_outputs(result: ValidationResult, out_dir: str | Path) -> dict[str, Any]:
     """Write ``result`` into ``out_dir`` (created if missing; see the module docstring); returns the summary
     written to ``summary.json`` (``result.summary()`` with the list of files)."""
@@ -85,6 +112,8 @@ def write_outputs(result: ValidationResult, out_dir: str | Path) -> dict[str, An
             p = save_run_figure(run, out / f"{name}.png")
             figures[f"{name.capitalize()} run ({run.scenario.platform.name})"] = p.name
             files.append(p.name)
+    if opts.figures and (not mission.planar or attitude_predicates(mission, mission.spec)):
+        figures.update(_figures3d(result, out, files))
     summary = result.summary()
     summary["files"] = [*files, "summary.json"] + (["index.html"] if opts.figures else [])
     if opts.figures:

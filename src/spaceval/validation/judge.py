@@ -16,8 +16,10 @@ import numpy as np
 
 from spaceval.conventions import euler_branch_near
 from spaceval.models.quaternion import quat_to_euler
+from spaceval.planning.planner import attitude_predicates
 from spaceval.sim.runner import RunLog
 from spaceval.spec import SATISFIED, VIOLATED, Signal, robustness, satisfaction
+from spaceval.spec.attitude import QUAT_DIMS
 from spaceval.spec.formula import POSE_DIMS, regions_used
 from spaceval.validation.metrics import (
     Deviation,
@@ -47,6 +49,11 @@ def executed_signal(log: RunLog, extra_times: np.ndarray | None = None, plan_t: 
         ref = np.column_stack([interpolate_plan(plan_t, plan_pose[:, 3 + i], s.t, True) for i in range(3)])
         rpy = euler_branch_near(rpy, ref)
     cols = {"x": x[:, 0], "y": x[:, 1], "z": x[:, 2], "roll": rpy[:, 0], "pitch": rpy[:, 1], "yaw": rpy[:, 2]}
+    # the attitude itself (for predicates on SO(3)), sign-continuous so that it interpolates the short way
+    q = np.asarray(x[:, 3:7], float).copy()
+    flip = np.cumprod(np.where(np.sum(q[1:] * q[:-1], axis=1) < 0, -1.0, 1.0))
+    q[1:] *= flip[:, None]
+    cols.update({d: q[:, i] for i, d in enumerate(QUAT_DIMS)})
     t = s.t
     if extra_times is not None and len(extra_times):
         tol = 1e-9 * max(1.0, float(t[-1]))
@@ -148,6 +155,8 @@ def judge(scenario: Scenario, log: RunLog) -> Verdict:
     mission, phi, plan_t, plan_pose = sc.mission, sc.formula, sc.plan_t, sc.plan_pose
     sig = executed_signal(log, plan_t, plan_t, plan_pose)
     dims = sorted({d for r in regions_used(phi) for d in mission.regions[r].dims}, key=POSE_DIMS.index)
+    if attitude_predicates(mission, phi):
+        dims.append("attitude")  # the geodesic angle to the plan's attitude (validation.metrics)
     plan_cols = {d: plan_pose[:, i] for i, d in enumerate(POSE_DIMS)}
     dev = deviation(sig.t, sig.values, plan_t, plan_cols, dims)
     rho_dense = float(robustness(phi, sig, mission.regions)[0])

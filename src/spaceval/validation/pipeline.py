@@ -172,7 +172,8 @@ class ValidationResult:
             "alpha": self.plan.alpha, "rho": self.plan.rho, "t_f_space": ms["t_f_space"],
             "t_f_underwater": ms["t_f_underwater"], "speedup": ms["speedup"], "disturbance_scale": o.disturbance_scale,
             "seed": o.seed, "preroll_s": o.preroll_s, "plan_certified": self.certification.certified,
-            "mapping_certified": ms["certified"], "underwater": self.underwater.verdict.as_dict(),
+            "mapping_certified": ms["certified"], "plan_rotation": self.plan.extra.get("rotation"),
+            "underwater": self.underwater.verdict.as_dict(),
             "space": self.space.verdict.as_dict() if self.space is not None else None,
             "wall_time_s": self.wall_time_s,
         }
