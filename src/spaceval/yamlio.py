@@ -21,6 +21,14 @@ from spaceval.errors import SpacevalError
 
 Key = str | int
 
+#: limits on what a data file may be: missions and platforms are a few kilobytes; these bound the memory
+#: and time a hostile file can take (a "billion laughs" alias bomb, deep nesting, huge numbers)
+MAX_BYTES = 1_000_000
+MAX_DEPTH = 64  # nesting of mappings and sequences
+MAX_ALIASES = 100  # *alias references in one file
+MAX_NODES = 200_000  # nodes after expanding aliases
+MAX_NUMBER_TEXT = 200  # characters of a number written as an expression ("pi/2")
+
 
 @dataclass
 class YamlDoc:
@@ -55,32 +63,91 @@ def dotted(path: Sequence[Key]) -> str:
     return out
 
 
-def _construct(node: yaml.Node, path: tuple[Key, ...], lines: dict, loader: yaml.SafeLoader, file: str) -> Any:
-    lines[path] = node.start_mark.line + 1
-    if isinstance(node, yaml.MappingNode):
-        out: dict[str, Any] = {}
-        for knode, vnode in node.value:
-            key = loader.construct_object(knode, deep=True)
-            if not isinstance(key, (str, int, float, bool)):
-                raise SpacevalError("mapping keys must be plain scalars", where=f"{file}:{knode.start_mark.line + 1}")
-            key = str(key)
-            if key in out:
-                raise SpacevalError(f"duplicate key '{key}'", where=f"{file}:{knode.start_mark.line + 1}")
-            out[key] = _construct(vnode, (*path, key), lines, loader, file)
-            lines[(*path, key)] = knode.start_mark.line + 1
-        return out
-    if isinstance(node, yaml.SequenceNode):
-        return [_construct(v, (*path, i), lines, loader, file) for i, v in enumerate(node.value)]
-    return loader.construct_object(node, deep=True)
+class _Builder:
+    """Plain data from a composed YAML node graph, with the line of every node, bounded in size and free of
+    cycles (an alias may point back into its own node)."""
+
+    def __init__(self, loader: yaml.SafeLoader, file: str) -> None:
+        self.loader, self.file = loader, file
+        self.lines: dict[tuple[Key, ...], int] = {}
+        self.count = 0
+        self.active: set[int] = set()
+
+    def where(self, node: yaml.Node) -> str:
+        return f"{self.file}:{node.start_mark.line + 1}"
+
+    def scalar(self, node: yaml.Node) -> Any:
+        try:
+            return self.loader.construct_object(node, deep=True)
+        except (ValueError, OverflowError) as exc:  # e.g. an integer of 5000 digits
+            raise SpacevalError(f"invalid value ({exc})", where=self.where(node)) from None
+
+    def build(self, node: yaml.Node, path: tuple[Key, ...]) -> Any:
+        self.count += 1
+        if self.count > MAX_NODES:
+            raise SpacevalError(f"the file expands to more than {MAX_NODES} values (through aliases?)",
+                                where=self.where(node))
+        self.lines[path] = node.start_mark.line + 1
+        if not isinstance(node, (yaml.MappingNode, yaml.SequenceNode)):
+            return self.scalar(node)
+        if id(node) in self.active:
+            raise SpacevalError("an alias refers to a node that contains it (a recursive structure)",
+                                where=self.where(node))
+        self.active.add(id(node))
+        try:
+            if isinstance(node, yaml.SequenceNode):
+                return [self.build(v, (*path, i)) for i, v in enumerate(node.value)]
+            out: dict[str, Any] = {}
+            for knode, vnode in node.value:
+                if not isinstance(knode, yaml.ScalarNode):
+                    raise SpacevalError("mapping keys must be plain scalars", where=self.where(knode))
+                key = self.scalar(knode)
+                if not isinstance(key, (str, int, float, bool)):
+                    raise SpacevalError("mapping keys must be plain scalars", where=self.where(knode))
+                key = str(key)
+                if key in out:
+                    raise SpacevalError(f"duplicate key '{key}'", where=self.where(knode))
+                out[key] = self.build(vnode, (*path, key))
+                self.lines[(*path, key)] = knode.start_mark.line + 1
+            return out
+        finally:
+            self.active.discard(id(node))
+
+
+def _prescan(text: str, file: str) -> None:
+    """Bound nesting depth and aliases from the event stream (the parser is iterative; PyYAML's composer,
+    which runs next, recurses once per nesting level)."""
+    depth = aliases = 0
+    for ev in yaml.parse(text, Loader=yaml.SafeLoader):
+        if isinstance(ev, (yaml.MappingStartEvent, yaml.SequenceStartEvent)):
+            depth += 1
+            if depth > MAX_DEPTH:
+                raise SpacevalError(f"nested more than {MAX_DEPTH} levels deep",
+                                    where=f"{file}:{ev.start_mark.line + 1}")
+        elif isinstance(ev, (yaml.MappingEndEvent, yaml.SequenceEndEvent)):
+            depth -= 1
+        elif isinstance(ev, yaml.AliasEvent):
+            aliases += 1
+            if aliases > MAX_ALIASES:
+                raise SpacevalError(f"more than {MAX_ALIASES} aliases (*name)", where=f"{file}:{ev.start_mark.line + 1}")
 
 
 def parse_yaml(text: str, file: str = "<string>") -> YamlDoc:
-    """Parse YAML text; a syntax error becomes a :class:`SpacevalError` naming its line and column."""
+    """Parse YAML text; a syntax error becomes a :class:`SpacevalError` naming its line and column.
+
+    Bounded: at most :data:`MAX_DEPTH` levels of nesting, :data:`MAX_ALIASES` aliases and :data:`MAX_NODES`
+    values after expanding them; no recursive structures; numbers that Python cannot represent are errors."""
+    if text.startswith("\ufeff"):
+        text = text[1:]
     loader = yaml.SafeLoader(text)
     try:
+        _prescan(text, file)
         root = loader.get_single_node()
-        lines: dict[tuple[Key, ...], int] = {}
-        data = None if root is None else _construct(root, (), lines, loader, file)
+        builder = _Builder(loader, file)
+        data = None if root is None else builder.build(root, ())
+        lines = builder.lines
+    except RecursionError:
+        raise SpacevalError("the file is nested too deeply", where=file) from None
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         where = f"{file}:{mark.line + 1}:{mark.column + 1}" if mark else file
@@ -95,16 +162,35 @@ def parse_yaml(text: str, file: str = "<string>") -> YamlDoc:
     return YamlDoc(file=file, data=data, lines=lines)
 
 
-def load_yaml(path: str | Path) -> YamlDoc:
-    """Read and parse a YAML file; a missing or unreadable file is a :class:`SpacevalError`."""
+def read_text(path: str | Path, max_bytes: int | None = MAX_BYTES, what: str = "file") -> str:
+    """The text of a UTF-8 file (a byte-order mark is dropped), as a :class:`SpacevalError` if missing,
+    unreadable, larger than ``max_bytes`` or not UTF-8 (naming the line of the first bad byte)."""
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        if p.is_dir():
+            raise SpacevalError(f"is a directory, not a {what}", where=str(p))
+        size = p.stat().st_size
+        if max_bytes is not None and size > max_bytes:
+            raise SpacevalError(f"{what} is {size} bytes, larger than the limit of {max_bytes} bytes", where=str(p))
+        raw = p.read_bytes()
     except FileNotFoundError:
-        raise SpacevalError("file not found", where=str(p)) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SpacevalError(f"cannot read file ({exc.__class__.__name__}: {exc})", where=str(p)) from None
-    return parse_yaml(text, file=str(p))
+        raise SpacevalError(f"{what} not found", where=str(p)) from None
+    except OSError as exc:
+        raise SpacevalError(f"cannot read {what} ({exc.strerror or exc})", where=str(p)) from None
+    if max_bytes is not None and len(raw) > max_bytes:
+        raise SpacevalError(f"{what} is larger than the limit of {max_bytes} bytes", where=str(p))
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        raise SpacevalError(f"not UTF-8 text: byte 0x{raw[exc.start]:02x} cannot be decoded (save the {what} "
+                            "as UTF-8)", where=f"{p}:{line}") from None
+
+
+def load_yaml(path: str | Path) -> YamlDoc:
+    """Read and parse a YAML file; a missing, unreadable, oversized or non-UTF-8 file is a
+    :class:`SpacevalError`."""
+    return parse_yaml(read_text(path), file=str(path))
 
 
 # --- numbers -------------------------------------------------------------------------------------------
@@ -134,12 +220,18 @@ def to_number(value: Any) -> float:
     if isinstance(value, bool):
         raise ValueError("a boolean is not a number")
     if isinstance(value, (int, float)):
-        v = float(value)
+        try:
+            v = float(value)
+        except OverflowError:
+            raise ValueError("the number is too large") from None
     elif isinstance(value, str):
+        if len(value) > MAX_NUMBER_TEXT:
+            raise ValueError(f"a number written as text may have at most {MAX_NUMBER_TEXT} characters")
         try:
             v = _eval_num(ast.parse(value.strip(), mode="eval").body)
-        except (SyntaxError, ValueError, ZeroDivisionError):
-            raise ValueError(f"'{value}' is not a number (numbers, pi and + - * / are allowed)") from None
+        except (SyntaxError, ValueError, ZeroDivisionError, OverflowError, RecursionError, MemoryError):
+            shown = value if len(value) <= 40 else value[:37] + "..."
+            raise ValueError(f"'{shown}' is not a number (numbers, pi and + - * / are allowed)") from None
     else:
         raise ValueError(f"expected a number, got {type(value).__name__}")
     if not math.isfinite(v):
@@ -172,15 +264,25 @@ class Fields:
     def has(self, key: str) -> bool:
         return key in self.node and self.node[key] is not None
 
+    def missing(self, key: str) -> SpacevalError:
+        """A required field absent: at the line of its mapping (top level: the file alone), not of the
+        nearest other node. A key present with no value is reported at its own line."""
+        path = (*self.path, key)
+        line = self.doc.lines.get(path) if key in self.node else (
+            self.doc.lines.get(self.path) if self.path else None)
+        loc = f"{self.doc.file}:{line}" if line is not None else self.doc.file
+        what = "required field has no value" if key in self.node else "missing required field"
+        return SpacevalError(what, where=f"{loc}: field {dotted(path)}")
+
     def sub(self, key: str) -> Fields:
-        if key not in self.node:
-            raise self.error(key, "missing required field")
+        if key not in self.node or self.node[key] is None:
+            raise self.missing(key)
         return Fields(self.doc, (*self.path, key))
 
     def raw(self, key: str, default: Any = _MISSING) -> Any:
         if key not in self.node or self.node[key] is None:
             if default is _MISSING:
-                raise self.error(key, "missing required field")
+                raise self.missing(key)
             return default
         return self.node[key]
 
@@ -192,7 +294,8 @@ class Fields:
             raise self.error(key, f"expected a non-empty string, got {_kind(v)}")
         return v
 
-    def number(self, key: str, default: Any = _MISSING, *, positive: bool = False, nonneg: bool = False) -> float:
+    def number(self, key: str, default: Any = _MISSING, *, positive: bool = False, nonneg: bool = False,
+               maximum: float | None = None) -> float:
         v = self.raw(key, default)
         if v is default and default is not _MISSING:
             return v
@@ -204,6 +307,8 @@ class Fields:
             raise self.error(key, f"must be positive, got {x:g}")
         if nonneg and x < 0:
             raise self.error(key, f"must be non-negative, got {x:g}")
+        if maximum is not None and x > maximum:
+            raise self.error(key, f"must be at most {maximum:g}, got {x:g}")
         return x
 
     def boolean(self, key: str, default: Any = _MISSING) -> bool:

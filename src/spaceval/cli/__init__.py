@@ -9,8 +9,11 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import signal
 import sys
+import threading
 import warnings
+from typing import NoReturn
 
 from spaceval import __version__
 from spaceval.errors import SpacevalError
@@ -28,7 +31,18 @@ COMMAND_MODULES = [
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse exits with 2 on usage errors already; keep its one-line message format."""
+    """argparse exits with 2 on usage errors; print them as one line (with a pointer to ``--help``)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"spaceval: error: {self.prog}: {message} (see `{self.prog} --help`)\n")
+
+
+class Terminated(BaseException):
+    """SIGTERM, turned into an exception so that outputs are cleaned up as for Ctrl-C."""
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    raise Terminated()
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -52,6 +66,10 @@ def main(argv: list[str] | None = None) -> int:
     """
     parser = build_parser()
     args = parser.parse_args(argv)
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    else:  # pragma: no cover - main() called from a worker thread
+        previous = None
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
@@ -60,15 +78,33 @@ def main(argv: list[str] | None = None) -> int:
             code = 2
             _flush_warnings(caught)
             print(f"spaceval: error: {exc}", file=sys.stderr)
+            _print_notes(exc)
             return code
-        except KeyboardInterrupt:
+        except KeyboardInterrupt as exc:
             print("spaceval: interrupted", file=sys.stderr)
+            _print_notes(exc)
             return 130
+        except Terminated as exc:
+            print("spaceval: terminated", file=sys.stderr)
+            _print_notes(exc)
+            return 143
+        except MemoryError as exc:
+            print("spaceval: error: out of memory (the problem is too large for this machine)", file=sys.stderr)
+            _print_notes(exc)
+            return 2
         except BrokenPipeError:  # output piped into e.g. `head`: stop quietly
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
             return 0
+        finally:
+            if previous is not None:
+                signal.signal(signal.SIGTERM, previous)
     _flush_warnings(caught)
     return code
+
+
+def _print_notes(exc: BaseException) -> None:
+    for note in getattr(exc, "__notes__", ()):
+        print(f"spaceval: note: {note}", file=sys.stderr)
 
 
 def _flush_warnings(caught: list[warnings.WarningMessage]) -> None:

@@ -6,6 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
+from spaceval.atomic import output_dir
 from spaceval.cli.output import print_json, print_rows
 from spaceval.errors import SpacevalError
 from spaceval.mapping.io import map_plan, write_mapping
@@ -30,14 +31,20 @@ def mission_of(plan_dir: Path, override: str | None) -> str:
         return override
     summary = plan_dir / "summary.json"
     try:
-        data = json.loads(summary.read_text(encoding="utf-8"))
+        data = json.loads(summary.read_text(encoding="utf-8-sig"))
     except FileNotFoundError:
         raise SpacevalError("no summary.json: is this a directory written by `spaceval plan`?",
                             where=str(plan_dir)) from None
     except json.JSONDecodeError as exc:
         raise SpacevalError(f"summary.json is not valid JSON ({exc.msg}, line {exc.lineno})",
                             where=str(summary)) from None
-    f = data.get("mission_file")
+    except UnicodeDecodeError as exc:
+        raise SpacevalError(f"summary.json is not UTF-8 text (byte {exc.start})", where=str(summary)) from None
+    except OSError as exc:
+        raise SpacevalError(f"cannot read summary.json ({exc.strerror})", where=str(summary)) from None
+    f = data.get("mission_file") if isinstance(data, dict) else None
+    if f is not None and not isinstance(f, str):
+        raise SpacevalError("field mission_file: expected a file name", where=str(summary))
     if not f:
         raise SpacevalError("the plan does not record its mission file: pass --mission", where=str(summary))
     return str(f)
@@ -47,10 +54,12 @@ def cmd_map(args: argparse.Namespace) -> int:
     d = Path(args.plan_dir)
     if not d.is_dir():
         raise SpacevalError("not a directory", where=str(d))
-    mission = load_mission(mission_of(d, args.mission))
-    plan = read_plan(d)
-    m = map_plan(mission, plan.pose(), plan.velocity(), plan.dt, plan.alpha, plan.rho, args.platform)
-    write_mapping(m, d)
+    # under the directory's lock: read the plan, then add the mapping files to a copy and swap it in
+    with output_dir(d, command="map", keep_existing=True) as stage:
+        mission = load_mission(mission_of(d, args.mission))
+        plan = read_plan(d)
+        m = map_plan(mission, plan.pose(), plan.velocity(), plan.dt, plan.alpha, plan.rho, args.platform)
+        write_mapping(m, stage)
     s = m.summary()
     if args.json:
         print_json(s)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from spaceval.atomic import output_dir
+from spaceval.cli.args import real
 from spaceval.cli.output import print_json, print_rows
 from spaceval.errors import SpacevalError
 from spaceval.mission import load_mission
@@ -21,26 +23,27 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("mission", metavar="MISSION", help="mission YAML file")
     p.add_argument("-o", "--out", required=True, metavar="DIR", help="output directory (created)")
     p.add_argument("--solver", choices=SOLVERS, help="MILP solver (default: the mission's, else highs)")
-    p.add_argument("--time-limit", type=float, metavar="S", help="total MILP wall-time limit [s]")
+    p.add_argument("--time-limit", type=real(0.0, 1e6, lo_open=True), metavar="S",
+                   help="total MILP wall-time limit [s]")
     p.add_argument("--mode", choices=("weighted", "lexicographic"), help="objective: eq. 14 weights or staged")
     p.add_argument("--input-set", choices=("envelope", "box"), help="U_spL: inscribed envelope polytope or box U")
     p.add_argument("--no-nonlinear", action="store_true", help="skip the nonlinear (IPOPT) tracking check")
-    p.add_argument("--quiet", action="store_true", help="no solver log")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress lines (the solver's log always goes to DIR/solver.log)")
     p.add_argument("--json", action="store_true", help="print summary.json instead of the table")
     p.set_defaults(func=cmd_plan)
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
     m = load_mission(args.mission)
-    if args.time_limit is not None and not args.time_limit > 0:
-        raise SpacevalError(f"--time-limit must be positive, got {args.time_limit:g}")
-    res = plan(m, verbose=not (args.quiet or args.json), solver=args.solver, time_limit=args.time_limit,
-               mode=args.mode, input_set=args.input_set)
-    rep = certify(res, m, nonlinear=not args.no_nonlinear)
-    cert = rep.as_dict()
-    paths = write_plan(res, args.out, m, cert)
+    with output_dir(args.out, command="plan") as stage:
+        res = plan(m, verbose=not (args.quiet or args.json), solver=args.solver, time_limit=args.time_limit,
+                   mode=args.mode, input_set=args.input_set, log_file=stage / "solver.log")
+        rep = certify(res, m, nonlinear=not args.no_nonlinear)
+        cert = rep.as_dict()
+        write_plan(res, stage, m, cert)
     summary = res.summary()
-    summary.update({"certified": rep.certified, "certification": cert, "out": str(paths["summary"].parent)})
+    summary.update({"certified": rep.certified, "certification": cert, "out": str(args.out)})
     if args.json:
         print_json(summary)
     else:
@@ -52,7 +55,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
                 ("solve time", f"{res.solve_time_s:.2f} s"),
                 ("certified", "yes" if rep.certified else "NO")]
         rows += [(f"  {c.name}", ("pass  " if c.passed else "FAIL  ") + c.detail) for c in rep.checks]
-        rows.append(("output", str(paths["summary"].parent)))
+        rows.append(("output", str(args.out)))
         print_rows(rows)
     if res.diagnosis and res.rho < 0:
         raise SpacevalError(f"mission '{m.name}': {res.diagnosis} (plan written to {args.out})")

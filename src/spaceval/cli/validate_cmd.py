@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import argparse
 
+from spaceval.atomic import output_dir
+from spaceval.cli.args import DISTURBANCE_SCALE_MAX, real, seed
 from spaceval.cli.output import print_json, print_rows
-from spaceval.errors import SpacevalError
 from spaceval.validation.pipeline import ValidateOptions, stderr_progress, validate
 
 
@@ -18,24 +19,27 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "summary.json, figures, MCAP and NPZ logs.")
     p.add_argument("mission", metavar="MISSION", help="mission YAML file")
     p.add_argument("-o", "--out", required=True, metavar="DIR", help="output directory (created)")
-    p.add_argument("--seed", type=int, default=0, help="seed of every random stream (default 0)")
-    p.add_argument("--disturbance-scale", type=float, default=0.5, metavar="S",
-                   help="the plants' external disturbances peak at S·α*·D (default 0.5)")
+    p.add_argument("--seed", type=seed, default=0, help="seed of every random stream, 0 to 2^32 − 1 (default 0)")
+    p.add_argument("--disturbance-scale", type=real(0.0, DISTURBANCE_SCALE_MAX), default=0.5, metavar="S",
+                   help=f"the plants' external disturbances peak at S·α*·D, 0 ≤ S ≤ {DISTURBANCE_SCALE_MAX:g} "
+                        "(default 0.5)")
     p.add_argument("--no-compile", action="store_true", help="do not compile the NMPC (slower, no C compiler)")
     p.add_argument("--no-space-run", action="store_true", help="skip the space (reference platform) run")
-    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress output (the MILP solver's log always goes to DIR/solver.log)")
     p.add_argument("--json", action="store_true", help="print summary.json")
     p.set_defaults(func=cmd_validate)
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
-    if args.disturbance_scale < 0:
-        raise SpacevalError(f"--disturbance-scale must be ≥ 0, got {args.disturbance_scale:g}")
-    opts = ValidateOptions(seed=args.seed, disturbance_scale=args.disturbance_scale, compiled=not args.no_compile,
-                           space_run=not args.no_space_run)
     quiet = args.quiet or args.json
-    s = validate(args.mission, args.out, opts, progress=None if quiet else stderr_progress,
-                 say=None if quiet else print)
+    # the whole job writes into a staging directory that replaces DIR only when it is complete
+    with output_dir(args.out, command="validate") as stage:
+        opts = ValidateOptions(seed=args.seed, disturbance_scale=args.disturbance_scale,
+                               compiled=not args.no_compile, space_run=not args.no_space_run,
+                               solver_log=str(stage / "solver.log"))
+        s = validate(args.mission, stage, opts, progress=None if quiet else stderr_progress,
+                     say=None if quiet else print)
     if args.json:
         print_json(s)
         return 0

@@ -48,7 +48,13 @@ from spaceval.spec.parser import parse
 from spaceval.yamlio import Fields, YamlDoc, load_yaml, parse_yaml
 
 _TOP_FIELDS = {"name", "description", "dimensions", "horizon", "dt", "regions", "formula", "initial", "final",
-               "workspace", "obstacles", "platforms", "planner", "boundary", "wrap_angles"}
+               "workspace", "obstacles", "platforms", "planner", "wrap_angles"}
+#: the planner's MILP grows by about this much memory per knot before the solver's own copies (measured with
+#: tracemalloc on both shipped missions: 10–20 kB per knot)
+BYTES_PER_KNOT = 20e3
+MAX_KNOTS = 5000  # ≈ 100 MB of model, several times that in the solver; the missions have 51 and 61 knots
+MAX_HORIZON = 3600.0  # [s]: the runs simulate the whole horizon at the plant rate
+MAX_WHOLE = 2**31 - 1  # integer options go to the solvers as C ints
 _REGION_FIELDS = {"center", "widths", "dims", "label", "color"}
 _PLANNER_FIELDS = {"c1", "c2", "input_weights", "mode", "input_set", "envelope_shape", "rate_limit",
                    "time_limit", "mip_gap", "solver", "rest_at_start", "rest_at_end", "threads", "alpha_cap",
@@ -163,8 +169,16 @@ def _build(doc: YamlDoc) -> Mission:
     if not {"x", "y"} <= set(dims):
         raise top.error("dimensions", "a mission plans at least over x and y")
     t_f = top.number("horizon", positive=True)
+    if t_f > MAX_HORIZON:
+        raise top.error("horizon", f"horizon {t_f:g} s is longer than the supported {MAX_HORIZON:g} s (the runs "
+                                   "simulate the whole horizon)")
     dt = top.number("dt", positive=True)
     steps = t_f / dt
+    if not math.isfinite(steps) or steps + 1 > MAX_KNOTS:
+        gb = (steps + 1) * BYTES_PER_KNOT / 1e9 if math.isfinite(steps) else math.inf
+        raise top.error("dt", f"horizon {t_f:g} s / dt {dt:g} s gives {steps + 1:.0f} knots, more than the "
+                              f"planner's limit of {MAX_KNOTS}: its MILP alone would need about {gb:.3g} GB "
+                              f"({BYTES_PER_KNOT / 1e3:.0f} kB per knot); choose a larger dt")
     if abs(steps - round(steps)) > 1e-9 * max(1.0, steps):
         raise top.error("dt", f"horizon {t_f:g} s is not a whole number of knot steps of {dt:g} s")
 
@@ -200,8 +214,8 @@ def _build(doc: YamlDoc) -> Mission:
 
     plat = top.sub("platforms")
     plat.reject_unknown({"space", "underwater"})
-    space = plat.string("space")
-    underwater = plat.string("underwater")
+    space = _platform(plat, "space", planar="z" not in dims)
+    underwater = _platform(plat, "underwater", planar="z" not in dims)
 
     planner = _planner(top)
     return Mission(
@@ -210,6 +224,34 @@ def _build(doc: YamlDoc) -> Mission:
         space_platform=space, underwater_platform=underwater, planner=planner,
         description=str(top.raw("description", "")),
     )
+
+
+def _platform(plat: Fields, role: str, planar: bool) -> str:
+    """The platform name of ``role`` (space or underwater), checked now: it must load, be of that kind, and a
+    3-D mission needs a 3-D space platform (plan and validate would fail on it later)."""
+    from spaceval.platforms.loader import load_platform
+
+    name = plat.string(role)
+    try:
+        p = load_platform(name)
+    except SpacevalError as exc:
+        raise plat.error(role, exc.message if exc.where is None else f"invalid platform file: {exc}") from None
+    if p.kind != role:
+        raise plat.error(role, f"platform '{name}' is a {p.kind} platform, not a {role} one")
+    if role == "space" and p.planar and not planar:
+        raise plat.error(role, f"platform '{name}' is planar but the mission plans in 3-D (dimensions include z)")
+    return name
+
+
+def _color(r: Fields, key: str) -> str:
+    c = r.raw(key, "")
+    if c == "":
+        return ""
+    from matplotlib.colors import is_color_like
+
+    if not isinstance(c, str) or not is_color_like(c):
+        raise r.error(key, f"not a colour Matplotlib knows: {c!r} (e.g. tab:red, lightgray, '#1f77b4')")
+    return c
 
 
 def _regions(top: Fields, dims: tuple[str, ...]) -> dict[str, Region]:
@@ -236,7 +278,7 @@ def _regions(top: Fields, dims: tuple[str, ...]) -> dict[str, Region]:
                 raise r.error(("widths", i), f"region width must be positive, got {w:g}")
         out[rname] = Region(
             name=rname, dims=rdims, center=tuple(center), widths=tuple(widths),
-            label=str(r.raw("label", "")), color=str(r.raw("color", "")),
+            label=str(r.raw("label", "")), color=_color(r, "color"),
             wrap=tuple(wrap_default and d in ANGLE_DIMS for d in rdims),
         )
     if not out:
@@ -255,8 +297,8 @@ def _region_ref(top: Fields, key: str, regions: dict[str, Region]) -> str | None
 
 def _whole(p: Fields, key: str, default: int) -> int:
     v = p.raw(key, default)
-    if not isinstance(v, int) or isinstance(v, bool) or v < 0:
-        raise p.error(key, "expected a whole number >= 0")
+    if not isinstance(v, int) or isinstance(v, bool) or not 0 <= v <= MAX_WHOLE:
+        raise p.error(key, f"expected a whole number in [0, {MAX_WHOLE}]")
     return v
 
 
@@ -287,15 +329,15 @@ def _planner(top: Fields) -> PlannerOptions:
         cap = p.number("alpha_cap", positive=True)
     return PlannerOptions(
         alpha_cap=cap,
-        fuel_mip_gap=p.number("fuel_mip_gap", d.fuel_mip_gap, nonneg=True),
-        fuel_time_limit=p.number("fuel_time_limit", d.fuel_time_limit, positive=True),
+        fuel_mip_gap=p.number("fuel_mip_gap", d.fuel_mip_gap, nonneg=True, maximum=1.0),
+        fuel_time_limit=p.number("fuel_time_limit", d.fuel_time_limit, positive=True, maximum=1e6),
         fuel_node_limit=_whole(p, "fuel_node_limit", d.fuel_node_limit),
         sound_between_knots=p.boolean("sound_between_knots", d.sound_between_knots),
-        c1=p.number("c1", d.c1, positive=True), c2=p.number("c2", d.c2, nonneg=True), input_weights=weights,
+        c1=p.number("c1", d.c1, positive=True, maximum=1e8), c2=p.number("c2", d.c2, nonneg=True, maximum=1e8), input_weights=weights,
         mode=mode, input_set=input_set, envelope_shape=shape,
         rate_limit=p.number("rate_limit", d.rate_limit, positive=True),
-        time_limit=p.number("time_limit", d.time_limit, positive=True),
-        mip_gap=p.number("mip_gap", d.mip_gap, nonneg=True), solver=solver,
+        time_limit=p.number("time_limit", d.time_limit, positive=True, maximum=1e6),
+        mip_gap=p.number("mip_gap", d.mip_gap, nonneg=True, maximum=1.0), solver=solver,
         rest_at_start=p.boolean("rest_at_start", d.rest_at_start), rest_at_end=p.boolean("rest_at_end", d.rest_at_end),
         threads=threads,
     )

@@ -11,6 +11,8 @@ unused velocity/input columns with 0.
 from __future__ import annotations
 
 import json
+import math
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -65,15 +67,52 @@ def write_plan(plan: PlanResult, out_dir: str | Path, mission: Mission | None = 
 
 
 def read_plan(path: str | Path) -> PlanResult:
-    """Read ``plan.npz`` (or a directory holding it) back into a :class:`PlanResult`."""
+    """Read ``plan.npz`` (or a directory holding it) back into a :class:`PlanResult`.
+
+    A damaged file (truncated, not an NPZ, missing arrays or metadata, arrays of the wrong shape, values that
+    are not finite) is a :class:`SpacevalError` naming the file and what is wrong."""
     p = Path(path)
     if p.is_dir():
         p = p / "plan.npz"
     if not p.exists():
         raise SpacevalError("plan file not found", where=str(p))
+    try:
+        res = _read_plan(p)
+        _check_plan(res, p)
+    except SpacevalError:
+        raise
+    except KeyError as exc:
+        raise SpacevalError(f"damaged plan file: {exc.args[0]!r} is missing", where=str(p)) from None
+    except (OSError, EOFError, ValueError, TypeError, zipfile.BadZipFile) as exc:
+        raise SpacevalError(f"damaged plan file ({exc.__class__.__name__}: {exc})", where=str(p)) from None
+    return res
+
+
+def _check_plan(res: PlanResult, p: Path) -> None:
+    n = res.t.size
+    checks = [
+        (res.t.ndim == 1 and n >= 2, "t must hold at least two knots"),
+        (res.X.ndim == 2 and res.X.shape[0] == n and res.X.shape[1] == len(res.state_names),
+         f"X must be {n} × {len(res.state_names)}"),
+        (res.U.ndim == 2 and res.U.shape[0] == n and res.U.shape[1] == len(res.input_names),
+         f"U must be {n} × {len(res.input_names)}"),
+        (all(np.all(np.isfinite(a)) for a in (res.t, res.X, res.U)), "t, X and U must be finite"),
+        (n < 2 or bool(np.all(np.diff(res.t) > 0)), "t must be increasing"),
+        (math.isfinite(res.dt) and res.dt > 0, "dt must be positive"),
+        (math.isfinite(res.alpha) and res.alpha >= 0, "alpha must be a number ≥ 0"),
+        (not math.isnan(res.rho), "rho must be a number"),
+    ]
+    for ok, what in checks:
+        if not ok:
+            raise SpacevalError(f"damaged plan file: {what}", where=str(p))
+
+
+def _read_plan(p: Path) -> PlanResult:
     with np.load(p, allow_pickle=False) as z:
         meta = json.loads(str(z["meta"]))
         arr = {k: z[k] for k in z.files}
+    if not isinstance(meta, dict):
+        raise ValueError("the metadata is not a mapping")
 
     def num(v: Any) -> float:
         return float("nan") if v is None else float(v)  # to_json writes ±inf as the strings "inf"/"-inf"

@@ -110,6 +110,7 @@ class PlanProblem:
     fixed_angles: tuple[str, ...]
     stats: EncodingStats
     spec: Formula
+    log_file: str | None = None  # the solver's log is appended here (None: terminal if verbose)
 
     def objective_weighted(self) -> dict[int, float]:
         o = self.options
@@ -484,24 +485,29 @@ def _run(prob: PlanProblem, name: str, objective: dict[int, float], stages: list
         print(f"[plan] stage '{name}': {prob.milp.n_cols} columns ({prob.milp.n_integer} integer), "
               f"{prob.milp.n_rows} rows, solver {o.solver}", flush=True)
     res = solve(prob.milp, o.solver, time_limit=remaining, mip_gap=gap, threads=o.threads,
-                verbose=verbose, initial=initial, node_limit=node_limit)
+                verbose=verbose, initial=initial, node_limit=node_limit, log_file=prob.log_file)
     stages.append(StageInfo(name, res.status, res.status_text, res.objective, res.mip_gap, res.nodes,
                             res.wall_time))
     return res
 
 
 def plan(mission: Mission, platform: Platform | None = None, verbose: bool = False, diagnose: bool = True,
-         **overrides: Any) -> PlanResult:
+         log_file: str | None = None, **overrides: Any) -> PlanResult:
     """Solve eq. (14) for ``mission`` (options from the mission file, ``overrides`` e.g. ``mode=``,
     ``input_set=``, ``solver=``, ``time_limit=`` [s]). Raises :class:`SolverError` if no plan is found
     (with a diagnosis of which part of the mission fails); a plan with ρ < 0 is returned with
-    ``diagnosis`` set."""
+    ``diagnosis`` set. The diagnosis calls the mission unsatisfiable only when the solver proved it (optimal
+    status, or a proven bound ρ < 0); a solve stopped by its time limit is reported with its status, gap and
+    incumbent instead. ``log_file``: the solver's log is appended there instead of the terminal. Ctrl-C
+    raises :class:`~spaceval.planning.solvers.SolverInterrupted` within a fraction of a second."""
     opts = resolve_options(mission, **overrides)
     check_geometry(mission)
     t_start = time.perf_counter()
     prob = build_problem(mission, opts, platform)
+    prob.log_file = None if log_file is None else str(log_file)
     deadline = t_start + opts.time_limit
     stages: list[StageInfo] = []
+    max_rho: SolveResult | None = None  # the max-ρ stage (lexicographic), whose status proves or not
     if opts.mode == "weighted":
         res = _run(prob, "weighted", prob.objective_weighted(), stages, verbose, None, deadline)
         _require(res, prob, diagnose)
@@ -531,8 +537,9 @@ def plan(mission: Mission, platform: Platform | None = None, verbose: bool = Fal
         x = min(candidates, key=lambda c: sum(v * float(c[j]) for j, v in fuel_of.items()))
         rho_milp = rho_star
         final = r1 if r1.status != "optimal" else r2
+        max_rho = r1
     wall = time.perf_counter() - t_start
-    return _result(prob, x, rho_milp, stages, final, wall, diagnose, verbose)
+    return _result(prob, x, rho_milp, stages, final, wall, diagnose, verbose, max_rho)
 
 
 def _fuel_with_choices_fixed(prob: PlanProblem, x: np.ndarray, stages: list[StageInfo], verbose: bool,
@@ -572,14 +579,15 @@ def diagnose_infeasible(prob: PlanProblem) -> str:
                         ("workspace", "the workspace bounds")):
         relaxed = build_problem(mission, opts, prob.platform, relax=frozenset({group}))
         relaxed.milp.set_objective({})
-        r = solve(relaxed.milp, opts.solver, time_limit=min(opts.time_limit, 30.0), mip_gap=1.0)
+        r = solve(relaxed.milp, opts.solver, time_limit=min(opts.time_limit, 30.0), mip_gap=1.0,
+                  log_file=prob.log_file)
         if r.has_solution:
             return f"infeasible because of {text} (feasible without it)"
     return "infeasible even without rate limits, rest conditions and workspace bounds"
 
 
 def _result(prob: PlanProblem, x: np.ndarray, rho_milp: float, stages: list[StageInfo], final: SolveResult,
-            wall: float, diagnose: bool, verbose: bool) -> PlanResult:
+            wall: float, diagnose: bool, verbose: bool, max_rho: SolveResult | None = None) -> PlanResult:
     mission, opts, lin = prob.mission, prob.options, prob.linear
     N = mission.n_knots - 1
     U = np.zeros((N + 1, lin.nu))
@@ -609,27 +617,48 @@ def _result(prob: PlanProblem, x: np.ndarray, rho_milp: float, stages: list[Stag
     res.critical = critical(prob.spec, ev, 0).as_dict()
     res.objective = -res.alpha - opts.c1 * res.rho + opts.c2 * fuel
     if res.rho < 0 or res.rho == 0:
-        res.diagnosis = _diagnose_rho(prob, res, diagnose)
+        res.diagnosis = _diagnose_rho(prob, res, diagnose, max_rho)
     return res
 
 
-def _diagnose_rho(prob: PlanProblem, res: PlanResult, diagnose: bool) -> str:
+def _max_rho_bound(r: SolveResult) -> float:
+    """The upper bound on ρ that a ``min −ρ`` solve proved (+inf if none)."""
+    return -r.bound if math.isfinite(r.bound) else math.inf
+
+
+def _diagnose_rho(prob: PlanProblem, res: PlanResult, diagnose: bool, max_rho: SolveResult | None = None) -> str:
+    """Why ρ ≤ 0. "Unsatisfiable" only with a proof: a max-ρ solve that ended optimal, or whose proven bound
+    on ρ is itself < 0; otherwise the solver's status, gap, incumbent and bound are reported."""
     crit = res.critical
     where = f"critical: {crit['formula']} at t = {crit['time']:g} s" + (f", face {crit['face']}"
                                                                        if crit.get("face") else "")
     best = res.rho_milp
-    if diagnose and prob.options.mode == "weighted":  # confirm with a pure max-ρ solve at α = 0
+    proof = max_rho
+    if proof is None and diagnose and prob.options.mode == "weighted":  # confirm with a pure max-ρ solve at α = 0
         a_ub = prob.milp.ub[prob.alpha]
         prob.milp.ub[prob.alpha] = 0.0
         prob.milp.set_objective({prob.rho: -1.0})
-        r = solve(prob.milp, prob.options.solver, time_limit=prob.options.time_limit, mip_gap=prob.options.mip_gap)
-        prob.milp.ub[prob.alpha] = a_ub
-        if r.has_solution:
-            best = max(best, float(r.x[prob.rho]))
-    if best < 0:
-        return (f"unsatisfiable even with α = 0: max ρ = {best:.6g} < 0 with these dynamics and limits "
-                f"({where})")
-    return f"ρ > 0 impossible: max ρ = {best:.6g} ({where})"
+        try:
+            proof = solve(prob.milp, prob.options.solver, time_limit=prob.options.time_limit,
+                          mip_gap=prob.options.mip_gap, log_file=prob.log_file)
+        finally:
+            prob.milp.ub[prob.alpha] = a_ub
+        if proof.has_solution:
+            best = max(best, float(proof.x[prob.rho]))
+    ub = _max_rho_bound(proof) if proof is not None else math.inf
+    proven = proof is not None and (proof.status == "optimal" or ub < 0)
+    if proven:
+        ub = min(ub, best) if proof.status == "optimal" else ub
+        if best < 0 or ub < 0:
+            return (f"unsatisfiable even with α = 0: max ρ = {best:.6g} < 0 with these dynamics and limits, "
+                    f"proven by {proof.solver} (status {proof.status}, ρ ≤ {ub:.6g}) ({where})")
+        return f"ρ > 0 impossible: max ρ = {best:.6g}, proven by {proof.solver} (status {proof.status}) ({where})"
+    status = proof.status if proof is not None else res.status
+    gap = proof.mip_gap if proof is not None else res.mip_gap
+    bound = f"; the solver proved only ρ ≤ {ub:.6g}" if math.isfinite(ub) else ""
+    return (f"no plan with ρ > 0 found, but none is ruled out: the MILP stopped with status {status} "
+            f"(gap {gap:.3g}) and its best plan has ρ = {best:.6g}{bound}; give the solver more time "
+            f"(--time-limit or the mission's planner.time_limit) ({where})")
 
 
 __all__ = [

@@ -15,6 +15,7 @@ import sys
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -101,6 +102,10 @@ class MilpModel:
         return v
 
 
+class SolverInterrupted(KeyboardInterrupt):
+    """Ctrl-C during a MILP solve: the solver was stopped; the note says where it stood (status, gap, incumbent)."""
+
+
 @dataclass
 class SolveResult:
     """What a backend returned: ``status`` is one of ``optimal``, ``time_limit``, ``infeasible``,
@@ -142,6 +147,7 @@ def solve(
     verbose: bool = False,
     initial: np.ndarray | None = None,
     node_limit: int | None = None,
+    log_file: str | os.PathLike | None = None,
 ) -> SolveResult:
     """Solve ``model`` with ``solver``; ``time_limit`` [s] wall clock, ``mip_gap`` relative.
 
@@ -150,15 +156,36 @@ def solve(
     that stops early still gives a reproducible result. Raises
     :class:`SolverError` if the solver is unavailable; a solver that stops without an incumbent is
     reported through ``status`` (the planner turns it into a diagnosis).
+
+    ``log_file``: the solver's own log is appended to this file (and never printed); without it the log goes
+    to the terminal if ``verbose``. Ctrl-C stops the solver within a fraction of a second (HiGHS runs in a
+    worker thread and is cancelled through its interrupt callback; SCIP and Gurobi catch SIGINT themselves)
+    and raises :class:`SolverInterrupted` whose note gives the status, gap and incumbent at that moment.
     """
     why = solver_available(solver)
     if why is not None:
         raise SolverError(f"solver {solver}: {why}")
+    if not (math.isfinite(time_limit) and time_limit > 0):
+        raise SolverError(f"solver {solver}: the time limit must be a positive number of seconds, got {time_limit}")
     if solver == "highs":
-        return _solve_highs(model, time_limit, mip_gap, threads, verbose, initial, node_limit)
-    if solver == "scip":
-        return _solve_scip(model, time_limit, mip_gap, threads, verbose, initial, node_limit)
-    return _solve_gurobi(model, time_limit, mip_gap, threads, verbose, initial, node_limit)
+        res = _solve_highs(model, time_limit, mip_gap, threads, verbose, initial, node_limit, log_file)
+    elif solver == "scip":
+        res = _solve_scip(model, time_limit, mip_gap, threads, verbose, initial, node_limit, log_file)
+    else:
+        res = _solve_gurobi(model, time_limit, mip_gap, threads, verbose, initial, node_limit, log_file)
+    if res.status == "interrupted":
+        exc = SolverInterrupted()
+        exc.add_note(describe_stop(res))
+        raise exc
+    return res
+
+
+def describe_stop(res: SolveResult) -> str:
+    """One line on where a solve stood when it stopped: status, gap, incumbent objective and bound."""
+    inc = f"incumbent objective {res.objective:.6g}" if res.has_solution else "no incumbent"
+    gap = f"gap {res.mip_gap:.3g}" if math.isfinite(res.mip_gap) else "gap unknown"
+    return (f"the MILP solver ({res.solver}) stopped after {res.wall_time:.1f} s with status {res.status} "
+            f"({res.status_text}): {gap}, {inc}, bound {res.bound:.6g}")
 
 
 # --- HiGHS -------------------------------------------------------------------------------------------------
@@ -183,13 +210,41 @@ def _silenced_stdout(active: bool) -> Iterator[None]:
 
 
 def _solve_highs(model: MilpModel, time_limit: float, mip_gap: float, threads: int, verbose: bool,
-                 initial: np.ndarray | None, node_limit: int | None = None) -> SolveResult:
+                 initial: np.ndarray | None, node_limit: int | None = None,
+                 log_file: str | os.PathLike | None = None) -> SolveResult:
     import highspy
 
-    with _silenced_stdout(not verbose):
+    with _silenced_stdout(not verbose or log_file is not None):
         h = highspy.Highs()
-    h.setOptionValue("output_flag", bool(verbose))
-    h.setOptionValue("log_to_console", bool(verbose))
+    log = open(log_file, "a", encoding="utf-8") if log_file is not None else None
+    try:
+        return _run_highs(h, highspy, model, time_limit, mip_gap, threads, verbose, initial, node_limit, log)
+    finally:
+        if log is not None:
+            log.close()
+
+
+def _wait_highs(h: Any) -> bool:
+    """Wait for the worker thread's solve; True if it was interrupted by Ctrl-C (then cancelled)."""
+    try:
+        while not h.wait(0.05)[0]:
+            pass
+        return False
+    except KeyboardInterrupt:
+        h.cancelSolve()  # the interrupt callbacks stop simplex, IPM and branch-and-bound at their next check
+        end = time.monotonic() + 5.0
+        while not h.wait(0.05)[0]:
+            if time.monotonic() > end:  # pragma: no cover - HiGHS did not react: give up on it
+                raise
+        return True
+
+
+def _run_highs(h: Any, highspy: Any, model: MilpModel, time_limit: float, mip_gap: float, threads: int,
+               verbose: bool, initial: np.ndarray | None, node_limit: int | None, log: Any) -> SolveResult:
+    if log is not None:
+        h.cbLogging += lambda e: log.write(e.message)
+    h.setOptionValue("output_flag", bool(verbose or log is not None))
+    h.setOptionValue("log_to_console", bool(verbose and log is None))
     h.setOptionValue("time_limit", float(time_limit))
     h.setOptionValue("mip_rel_gap", float(mip_gap))
     if node_limit is not None:
@@ -224,8 +279,10 @@ def _solve_highs(model: MilpModel, time_limit: float, mip_gap: float, threads: i
         sol.col_value = [float(v) for v in initial]
         sol.value_valid = True
         h.setSolution(sol)
+    h.HandleUserInterrupt = True
     t0 = time.perf_counter()
-    h.run()
+    h.startSolve()
+    interrupted = _wait_highs(h)
     wall = time.perf_counter() - t0
     ms = h.getModelStatus()
     text = h.modelStatusToString(ms)
@@ -251,6 +308,8 @@ def _solve_highs(model: MilpModel, time_limit: float, mip_gap: float, threads: i
     obj = float(info.objective_function_value) if x is not None else math.nan
     if status == "optimal" and x is None:
         status = "error"
+    if interrupted:
+        status = "interrupted"
     return SolveResult("highs", status, text, x, obj, bound, gap if math.isfinite(gap) else math.inf, max(nodes, 0),
                        wall)
 
@@ -259,12 +318,15 @@ def _solve_highs(model: MilpModel, time_limit: float, mip_gap: float, threads: i
 
 
 def _solve_scip(model: MilpModel, time_limit: float, mip_gap: float, threads: int, verbose: bool,
-                initial: np.ndarray | None, node_limit: int | None = None) -> SolveResult:
+                initial: np.ndarray | None, node_limit: int | None = None,
+                log_file: str | os.PathLike | None = None) -> SolveResult:
     import pyscipopt
 
     m = pyscipopt.Model()
-    if not verbose:
+    if not verbose or log_file is not None:
         m.hideOutput()
+    if log_file is not None:
+        m.setLogfile(str(log_file))
     m.setParam("limits/time", float(time_limit))
     m.setParam("limits/gap", float(mip_gap))
     if node_limit is not None:
@@ -312,12 +374,16 @@ def _solve_scip(model: MilpModel, time_limit: float, mip_gap: float, threads: in
 
 
 def _solve_gurobi(model: MilpModel, time_limit: float, mip_gap: float, threads: int, verbose: bool,
-                  initial: np.ndarray | None, node_limit: int | None = None) -> SolveResult:
+                  initial: np.ndarray | None, node_limit: int | None = None,
+                  log_file: str | os.PathLike | None = None) -> SolveResult:
     import gurobipy as gp
     import scipy.sparse as sp
 
     env = gp.Env(empty=True)
-    env.setParam("OutputFlag", 1 if verbose else 0)
+    env.setParam("OutputFlag", 1 if (verbose or log_file is not None) else 0)
+    if log_file is not None:
+        env.setParam("LogToConsole", 0)
+        env.setParam("LogFile", str(log_file))
     env.start()
     m = gp.Model(env=env)
     m.Params.TimeLimit = float(time_limit)

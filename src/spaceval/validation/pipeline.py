@@ -19,6 +19,7 @@ import dataclasses
 import math
 import sys
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -121,6 +122,7 @@ class ValidateOptions:
     # the M_sp wrench that follows them, u_ref = u_ff − K(x) d̂; False: Hermite references, u_ref = −K(x) d̂
     feedforward: bool = True
     feedforward_corner_tol: float = 0.004  # [m, rad] corner rounding of the references (Reference 'blend')
+    solver_log: str | None = None  # the MILP solver's log is appended to this file (None: not logged)
 
 
 # --- stages -----------------------------------------------------------------------------------------------
@@ -163,14 +165,20 @@ def _log_reference(log: RunLog, ref: Reference) -> None:
     log.control.data["reference"] = ref.states(log.control.t)
 
 
+#: signals of a log that are themselves times [s] (shifted with the stream's clock)
+TIME_SIGNALS = ("t_meas",)
+
+
 def drop_preroll(log: RunLog, preroll: float) -> RunLog:
-    """The log from the mission start on, with times counted from it."""
+    """The log from the mission start on, with every time counted from it: the streams' ``t`` and the
+    signals that are times (:data:`TIME_SIGNALS`, e.g. the plant's ``t_meas``) — one clock per log."""
     if preroll <= 0:
         return log
     streams = {}
     for name, st in log.streams.items():
         keep = st.t >= preroll - 1e-9
-        streams[name] = type(st)(st.t[keep] - preroll, {k: v[keep] for k, v in st.data.items()}, st.rate_hz)
+        data = {k: (v[keep] - preroll if k in TIME_SIGNALS else v[keep]) for k, v in st.data.items()}
+        streams[name] = type(st)(st.t[keep] - preroll, data, st.rate_hz)
     meta = dict(log.meta)
     meta["preroll_s"] = preroll
     return RunLog(meta, streams)
@@ -404,10 +412,13 @@ def prepare(mission: Mission, opts: ValidateOptions, say: Callable[[str], None] 
     """Plan (eq. 14), certify, and map (eq. 15); raises if the mission has no satisfying plan."""
     say = say or (lambda s: None)
     say(f"plan      {mission.name}: robust MILP (eq. 14)")
-    res = plan(mission)
+    res = plan(mission, log_file=opts.solver_log)
     cert = certify(res, mission, nonlinear=opts.nonlinear_certificate)
     if res.rho < 0:
         raise SpacevalError(f"mission '{mission.name}' has no satisfying plan: {res.diagnosis}")
+    if res.status != "optimal":
+        warnings.warn(f"mission '{mission.name}': the plan is not proven optimal (MILP status {res.status}, gap "
+                      f"{res.mip_gap:.3g}): α* and ρ are those of the best plan found", stacklevel=2)
     say(f"          α* = {res.alpha:.4g}, ρ = {res.rho:.4g}, certified: {'yes' if cert.certified else 'NO'}")
     say("map       time scaling for the underwater robot (eq. 15)")
     mp = map_plan(mission, res.pose(), res.velocity(), res.dt, res.alpha, res.rho)
@@ -426,8 +437,10 @@ def validate(mission_path: str | Path, out_dir: str | Path, opts: ValidateOption
     plan and map once.
     """
     opts = opts or ValidateOptions()
-    if opts.disturbance_scale < 0:
-        raise SpacevalError(f"the disturbance scale must be ≥ 0, got {opts.disturbance_scale:g}")
+    if not (math.isfinite(opts.disturbance_scale) and opts.disturbance_scale >= 0):
+        raise SpacevalError(f"the disturbance scale must be a finite number ≥ 0, got {opts.disturbance_scale:g}")
+    if not (isinstance(opts.seed, int) and opts.seed >= 0):
+        raise SpacevalError(f"the seed must be a whole number ≥ 0, got {opts.seed!r}")
     if opts.preroll_s < 0:
         raise SpacevalError(f"the pre-roll must be ≥ 0 s, got {opts.preroll_s:g}")
     say = say or (lambda s: None)
