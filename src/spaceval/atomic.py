@@ -57,9 +57,13 @@ _RENAME_EXCHANGE = 2
 # --- single files ----------------------------------------------------------------------------------------
 
 
-def _os_error(exc: OSError, fallback: str | Path) -> SpacevalError:
-    what = exc.strerror or exc.__class__.__name__
-    return SpacevalError(f"cannot write ({what})", where=str(exc.filename or fallback))
+def _os_error(exc: OSError, target: str | Path, tmp: str | Path | None = None) -> SpacevalError:
+    """A one-line error for an OSError while writing, naming the final path (not the temporary one)."""
+    what = exc.strerror or str(exc) or exc.__class__.__name__
+    name = str(exc.filename) if exc.filename else str(target)
+    if tmp is not None and name.startswith(str(tmp)):
+        name = str(target) + name[len(str(tmp)):]
+    return SpacevalError(f"cannot write ({what})", where=name)
 
 
 @contextlib.contextmanager
@@ -80,7 +84,7 @@ def atomic_file(path: str | Path) -> Iterator[Path]:
         os.replace(tmp, target)
     except OSError as exc:
         _unlink(tmp)
-        raise _os_error(exc, target) from None
+        raise _os_error(exc, target, tmp) from None
     except BaseException:
         _unlink(tmp)
         raise
@@ -242,7 +246,7 @@ def output_dir(target: str | Path, command: str = "", keep_existing: bool = Fals
                 stage.mkdir()
         except OSError as exc:
             shutil.rmtree(stage, ignore_errors=True)
-            raise _os_error(exc, target) from None
+            raise _os_error(exc, target, stage) from None
         kept = (f"{target}: left unchanged (the previous complete result is kept)" if existed
                 else f"{target}: nothing written")
         state = {"committed": False}
@@ -256,7 +260,7 @@ def output_dir(target: str | Path, command: str = "", keep_existing: bool = Fals
             shutil.rmtree(stage, ignore_errors=True)
             if state["committed"]:
                 raise
-            err = _os_error(exc, target)
+            err = _os_error(exc, target, stage)
             err.add_note(kept)
             raise err from None
         except BaseException as exc:

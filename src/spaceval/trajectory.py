@@ -3,36 +3,39 @@
 from __future__ import annotations
 
 import csv
+import io
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from spaceval.errors import SpacevalError
 from spaceval.spec.robustness import Signal
+from spaceval.yamlio import read_text
+
+MAX_TRAJECTORY_BYTES = 200_000_000  # a 1 kHz log of 13 columns for an hour is ~ 60 MB
 
 
 def read_trajectory(path: str | Path, required: Iterable[str] = ()) -> Signal:
     """Read a trajectory CSV into a :class:`Signal`.
 
-    Errors (each a :class:`SpacevalError` naming the file and line): missing file, no ``t`` column,
+    The file is UTF-8 (a byte-order mark is dropped). Errors (each a :class:`SpacevalError` naming the file
+    and line): missing file, not UTF-8, no ``t`` column,
     a required column missing, a value that is not a number, NaN or infinite values, time not
     strictly increasing.
     """
     p = Path(path)
-    try:
-        fh = p.open(newline="", encoding="utf-8")
-    except FileNotFoundError:
-        raise SpacevalError("trajectory file not found", where=str(p)) from None
-    except OSError as exc:
-        raise SpacevalError(f"cannot read trajectory ({exc})", where=str(p)) from None
-    with fh:
+    text = read_text(p, max_bytes=MAX_TRAJECTORY_BYTES, what="trajectory file")
+    with io.StringIO(text, newline="") as fh:
         reader = csv.reader(fh)
         try:
             header = next(reader)
         except StopIteration:
             raise SpacevalError("trajectory file is empty", where=str(p)) from None
+        except csv.Error as exc:
+            raise SpacevalError(f"not a CSV file ({exc})", where=f"{p}:1") from None
         header = [h.strip() for h in header]
         if "t" not in header:
             raise SpacevalError(f"no 't' column (columns: {', '.join(header)})", where=f"{p}:1")
@@ -42,7 +45,8 @@ def read_trajectory(path: str | Path, required: Iterable[str] = ()) -> Signal:
             if r not in header:
                 raise SpacevalError(f"missing column '{r}' (columns: {', '.join(header)})", where=f"{p}:1")
         rows: list[list[float]] = []
-        for lineno, row in enumerate(reader, start=2):
+        for row in _rows(reader, p):
+            lineno = reader.line_num
             if not row or all(not c.strip() for c in row):
                 continue
             if len(row) != len(header):
@@ -68,6 +72,17 @@ def read_trajectory(path: str | Path, required: Iterable[str] = ()) -> Signal:
     data = np.array(rows)
     cols = {h: data[:, i] for i, h in enumerate(header) if h != "t"}
     return Signal(data[:, header.index("t")], cols)
+
+
+def _rows(reader: Any, p: Path) -> Iterator[list[str]]:
+    while True:
+        try:
+            row = next(reader)
+        except StopIteration:
+            return
+        except csv.Error as exc:
+            raise SpacevalError(f"not a valid CSV row ({exc})", where=f"{p}:{reader.line_num}") from None
+        yield row
 
 
 def write_trajectory(path: str | Path, t: np.ndarray, columns: dict[str, np.ndarray],

@@ -63,6 +63,9 @@ def dotted(path: Sequence[Key]) -> str:
     return out
 
 
+_PLAIN_TAGS = ("tag:yaml.org,2002:map", "tag:yaml.org,2002:seq")
+
+
 class _Builder:
     """Plain data from a composed YAML node graph, with the line of every node, bounded in size and free of
     cycles (an alias may point back into its own node)."""
@@ -80,7 +83,7 @@ class _Builder:
         try:
             return self.loader.construct_object(node, deep=True)
         except (ValueError, OverflowError) as exc:  # e.g. an integer of 5000 digits
-            raise SpacevalError(f"invalid value ({exc})", where=self.where(node)) from None
+            raise SpacevalError(f"invalid value ({str(exc).split(';')[0]})", where=self.where(node)) from None
 
     def build(self, node: yaml.Node, path: tuple[Key, ...]) -> Any:
         self.count += 1
@@ -90,6 +93,8 @@ class _Builder:
         self.lines[path] = node.start_mark.line + 1
         if not isinstance(node, (yaml.MappingNode, yaml.SequenceNode)):
             return self.scalar(node)
+        if node.tag not in _PLAIN_TAGS:
+            raise SpacevalError(f"unsupported YAML tag {node.tag}", where=self.where(node))
         if id(node) in self.active:
             raise SpacevalError("an alias refers to a node that contains it (a recursive structure)",
                                 where=self.where(node))

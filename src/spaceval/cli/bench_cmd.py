@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from spaceval.cli.args import real
 from spaceval.control.nmpc import NMPCSettings, SpaceNMPC, UnderwaterNMPC
 from spaceval.control.reference import Reference
 from spaceval.errors import SpacevalError
@@ -153,9 +154,11 @@ def register(sub: Any) -> None:
     p = sub.add_parser("bench", help="benchmarks (nmpc: closed-loop NMPC timing and tracking)")
     p.add_argument("target", choices=["nmpc"], help="what to benchmark")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
-    p.add_argument("--solver", default="hpipm", help="CasADi QP plugin (hpipm, osqp, ...)")
+    p.add_argument("--solver", default="hpipm", choices=("hpipm", "osqp", "qrqp"),
+                   help="CasADi QP plugin the NMPC is configured for (default hpipm)")
     p.add_argument("--no-compile", action="store_true", help="use the CasADi VM instead of compiled code")
-    p.add_argument("--duration", type=float, default=None, help="simulated time [s] (default: the reference's)")
+    p.add_argument("--duration", type=real(0.0, 3600.0, lo_open=True), default=None,
+                   help="simulated time [s], at most 3600 (default: the reference's)")
     p.add_argument("--reference", choices=["auto", "plan", "builtin"], default="auto",
                    help="plan the planar mission, or use the built-in reference")
     p.add_argument("--no-converged", action="store_true", help="skip the converged (SQP) reference runs")

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from spaceval.atomic import atomic_file
+from spaceval.cli.args import real
 from spaceval.cli.output import print_json, print_rows
 from spaceval.errors import SpacevalError
 from spaceval.geometry import SHAPES, Envelope, Envelopes, compute_envelopes
@@ -47,16 +49,23 @@ def envelope_summary(envs: Envelopes, plot: str | None = None) -> dict[str, Any]
 
 def _run(args: argparse.Namespace) -> int:
     p = load_platform(args.name)
-    if args.omega_max is not None and args.omega_max < 0:
-        raise SpacevalError(f"--omega-max must be non-negative, got {args.omega_max:g}")
     envs = compute_envelopes(p, shape=args.shape, omega_max=args.omega_max)
     plot = None
     if args.plot:
         from spaceval.geometry.plot import plot_envelopes
 
+        for e in (envs.force, envs.torque):
+            rank = e.hrep.rank
+            if rank < e.zonotope.dim:
+                raise SpacevalError(
+                    f"cannot plot: the {e.kind} envelope of '{envs.platform}' is degenerate (the thrusters span "
+                    f"{rank} of its {e.zonotope.dim} axes {', '.join(e.labels)}; inscribed radius "
+                    f"{e.radius:g})", where=p.file or args.name)
         try:
-            plot = str(plot_envelopes(envs, args.plot))
-        except (OSError, ValueError) as exc:
+            with atomic_file(args.plot) as tmp:  # the figure appears complete or not at all
+                plot_envelopes(envs, tmp)
+            plot = str(args.plot)
+        except ValueError as exc:  # e.g. an unknown image format
             raise SpacevalError(f"cannot write the figure ({exc})", where=args.plot) from None
     d = envelope_summary(envs, plot)
     if args.json:
@@ -87,7 +96,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("envelope", help="force/torque envelopes: zonotope, inscribed ball and shape")
     p.add_argument("name", help="platform name or path to a platform YAML file")
     p.add_argument("--shape", choices=SHAPES, default="cube", help="inscribed polytope (default: cube)")
-    p.add_argument("--omega-max", type=float, default=None, metavar="RAD_S",
+    p.add_argument("--omega-max", type=real(0.0, 1e3), default=None, metavar="RAD_S",
                    help="shrink the torque radius by max |ω×Jω| over |ω| <= RAD_S")
     p.add_argument("--plot", metavar="FILE", help="save a figure (.png, .pdf, .svg)")
     p.add_argument("--json", action="store_true", help="machine-readable output")

@@ -176,7 +176,7 @@ def _build(doc: YamlDoc) -> Mission:
     steps = t_f / dt
     if not math.isfinite(steps) or steps + 1 > MAX_KNOTS:
         gb = (steps + 1) * BYTES_PER_KNOT / 1e9 if math.isfinite(steps) else math.inf
-        raise top.error("dt", f"horizon {t_f:g} s / dt {dt:g} s gives {steps + 1:.0f} knots, more than the "
+        raise top.error("dt", f"horizon {t_f:g} s / dt {dt:g} s gives {steps + 1:.4g} knots, more than the "
                               f"planner's limit of {MAX_KNOTS}: its MILP alone would need about {gb:.3g} GB "
                               f"({BYTES_PER_KNOT / 1e3:.0f} kB per knot); choose a larger dt")
     if abs(steps - round(steps)) > 1e-9 * max(1.0, steps):
@@ -237,7 +237,8 @@ def _platform(plat: Fields, role: str, planar: bool) -> str:
     except SpacevalError as exc:
         raise plat.error(role, exc.message if exc.where is None else f"invalid platform file: {exc}") from None
     if p.kind != role:
-        raise plat.error(role, f"platform '{name}' is a {p.kind} platform, not a {role} one")
+        raise plat.error(role, f"platform '{name}' is {'an' if p.kind == 'underwater' else 'a'} {p.kind} platform, not "
+                              f"{'an' if role == 'underwater' else 'a'} {role} one")
     if role == "space" and p.planar and not planar:
         raise plat.error(role, f"platform '{name}' is planar but the mission plans in 3-D (dimensions include z)")
     return name
