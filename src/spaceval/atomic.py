@@ -120,10 +120,14 @@ class DirLock:
     def acquire(self) -> DirLock:
         try:
             self.target.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise SpacevalError(f"cannot create the output directory ({exc.strerror})",
+                                where=str(self.target)) from None
+        try:
             fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
         except OSError as exc:
-            raise SpacevalError(f"cannot create the output directory's lock file ({exc.strerror})",
-                                where=str(self.path)) from None
+            raise SpacevalError(f"cannot create the output directory's lock file ({exc.strerror}): is "
+                                f"{self.target.parent} writable?", where=str(self.path)) from None
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:

@@ -252,6 +252,8 @@ def _check_nonlinear(plan: PlanResult, mission: Mission, platform: Platform, opt
         Xs, Us, ok_solver = np.array(sol.value(Xv)).T, np.array(sol.value(Uv)), True
         stat = sol.stats().get("return_status", "")
     except RuntimeError as exc:
+        if "nterrupt" in str(exc) or "User_Requested_Stop" in str(exc):  # Ctrl-C inside IPOPT: not a failed check
+            raise KeyboardInterrupt from exc
         Xs, Us, ok_solver = np.array(opti.debug.value(Xv)).T, np.array(opti.debug.value(Uv)), False
         stat = str(exc).splitlines()[-1][:120]
     q = Xs[:, 3:7] / np.linalg.norm(Xs[:, 3:7], axis=1, keepdims=True)
