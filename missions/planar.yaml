@@ -1,7 +1,7 @@
 # Planar inspection mission (paper eq. 16, Table I): ATMOS free-flyer in space, BlueROV2 Heavy underwater.
 #   φ_sp = F[20,25] A ∧ F[0,37] B ∧ (G[50,55] C1 ∨ G[50,55] C2),  η(0) ∈ X0,  η(75) ∈ Xf.
-# Sources: the paper (regions, intervals, horizon) and ../shared/reference/parameters.md §3 for what the
-# paper leaves out (X0, Xf, workspace, knot spacing, rate limit), which comes from the authors' code.
+# Sources: the paper (regions, intervals, horizon) and, for what the paper leaves out (X0, Xf, workspace,
+# knot spacing, rate limit), the paper's authors' public code for the same experiments (docs/conventions.md).
 name: planar
 description: Visit the red region A in [20,25] s and the blue region B before 37 s, then inspect one of the
   white regions C1 or C2 for the whole of [50,55] s; start in X0 and end in Xf at rest.

@@ -1,6 +1,6 @@
 """spaceval: validate space-robot planners and controllers on an underwater robot.
 
-The pipeline (see ``docs/`` and ``../shared/DESIGN.md``)::
+The pipeline (see ``docs/``; conventions in ``docs/conventions.md``)::
 
     mission file -> spec -> models + platforms -> envelopes -> plan -> map
                  -> control -> sim -> validation -> report

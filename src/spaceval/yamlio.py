@@ -10,6 +10,7 @@ from __future__ import annotations
 import ast
 import math
 import operator
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,7 +27,7 @@ Key = str | int
 MAX_BYTES = 1_000_000
 MAX_DEPTH = 64  # nesting of mappings and sequences
 MAX_ALIASES = 100  # *alias references in one file
-MAX_NODES = 200_000  # nodes after expanding aliases
+MAX_NODES = 50_000  # nodes after expanding aliases (the shipped files have < 1000)
 MAX_NUMBER_TEXT = 200  # characters of a number written as an expression ("pi/2")
 
 
@@ -119,9 +120,24 @@ class _Builder:
             self.active.discard(id(node))
 
 
+_FLOW = re.compile(r"'[^'\n]*'|\"(?:[^\"\\\n]|\\.)*\"|#[^\n]*|[\[\]{}]")
+
+
 def _prescan(text: str, file: str) -> None:
     """Bound nesting depth and aliases from the event stream (the parser is iterative; PyYAML's composer,
     which runs next, recurses once per nesting level)."""
+    # flow brackets first, with a regular expression: PyYAML's scanner is quadratic in the number of open
+    # flow collections (seconds for a thousand '[')
+    depth = 0
+    for m in _FLOW.finditer(text):
+        c = m.group()
+        if c in "[{":
+            depth += 1
+            if depth > MAX_DEPTH:
+                raise SpacevalError(f"nested more than {MAX_DEPTH} levels deep",
+                                    where=f"{file}:{text.count(chr(10), 0, m.start()) + 1}")
+        elif c in "]}":
+            depth = max(depth - 1, 0)
     depth = aliases = 0
     for ev in yaml.parse(text, Loader=yaml.SafeLoader):
         if isinstance(ev, (yaml.MappingStartEvent, yaml.SequenceStartEvent)):

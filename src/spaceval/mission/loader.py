@@ -176,7 +176,8 @@ def _build(doc: YamlDoc) -> Mission:
     steps = t_f / dt
     if not math.isfinite(steps) or steps + 1 > MAX_KNOTS:
         gb = (steps + 1) * BYTES_PER_KNOT / 1e9 if math.isfinite(steps) else math.inf
-        raise top.error("dt", f"horizon {t_f:g} s / dt {dt:g} s gives {steps + 1:.4g} knots, more than the "
+        knots = f"{steps + 1:.0f}" if steps < 1e12 else f"{steps + 1:.3g}"
+        raise top.error("dt", f"horizon {t_f:g} s / dt {dt:g} s gives {knots} knots, more than the "
                               f"planner's limit of {MAX_KNOTS}: its MILP alone would need about {gb:.3g} GB "
                               f"({BYTES_PER_KNOT / 1e3:.0f} kB per knot); choose a larger dt")
     if abs(steps - round(steps)) > 1e-9 * max(1.0, steps):

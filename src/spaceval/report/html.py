@@ -6,7 +6,7 @@ import html
 from pathlib import Path
 from typing import Any
 
-# The paper's headline numbers (../shared/reference/parameters.md §1), keyed by mission name.
+# The paper's headline numbers (its Sec. VII results), keyed by mission name.
 PAPER = {
     "planar": {"alpha": 1.31, "t_f_space": 75.0, "t_f_underwater": 65.5, "speedup": 1.15, "rho": 0.25,
                "delta_underwater": 0.11, "delta_space": 0.10},

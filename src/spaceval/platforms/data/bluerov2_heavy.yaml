@@ -1,8 +1,9 @@
 # BlueROV2 Heavy (Blue Robotics), the underwater validation platform.
 # Sources:
-#   [P]  the paper, Sec. VII-A (boxes U and D; U reduced to avoid cavitation)
+#   [P]  the paper: Verhagen et al., "Validation of Space Robotics in Underwater Environments via Disturbance
+#        Robustness Equivalency", Sec. VII-A (boxes U and D; U reduced to avoid cavitation)
 #   [vB] von Benzon, M. et al. (2022), "An open-source benchmark simulator: control of a BlueROV2
-#        underwater robot", J. Mar. Sci. Eng. 10(12):1898, Table A1 (via parameters.md Sec. 4)
+#        underwater robot", J. Mar. Sci. Eng. 10(12):1898, Table A1
 # Fossen's coefficients are given in NED/FRD in [vB]; diagonal mass/damping coefficients are the same in
 # FLU; positions and directions below are converted to FLU: (x, y, z)_FLU = (x, −y, −z)_FRD.
 name: bluerov2_heavy

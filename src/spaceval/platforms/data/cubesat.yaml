@@ -1,9 +1,11 @@
 # CubeSat simulated in Basilisk, the space platform of the 3-D inspection mission.
 # The paper: "parameterised to match the space robot's inertia and actuator configuration"; we therefore
 # take ATMOS's mass and planner inertia, and the authors' 3-D envelope thruster layout.
-# Sources (see /work/shared/reference/parameters.md):
-#   [P]  the paper, Sec. VII-A (boxes U and D)
-#   [R4] parameters.md Sec. 4 (CubeSat: 700 km orbit; 24-thruster envelope layout; ATMOS mass and inertia)
+# Sources (cited by title; see docs/conventions.md):
+#   [P]  the paper: Verhagen et al., "Validation of Space Robotics in Underwater Environments via Disturbance
+#        Robustness Equivalency", Sec. VII-A (boxes U and D)
+#   [A]  the paper's authors' public code for the same experiments (700 km orbit; 24-thruster envelope
+#        layout; ATMOS mass and inertia)
 name: cubesat
 kind: space
 planar: false
@@ -12,15 +14,15 @@ description: >-
   thrusters, three per corner of a 0.30 m cube, each pushing outward along ±x, ±y or ±z.
 sources:
   - "[P] Validation of space robotics underwater (paper), Sec. VII-A: U and D boxes; CubeSat parameterised to match the space robot"
-  - "[R4] shared/reference/parameters.md Sec. 4: 24-thruster envelope layout (0.5375 N each), 700 km orbit, ATMOS mass and inertia"
+  - "[A] the paper's authors' public code: 24-thruster envelope layout (0.5375 N each), 700 km orbit, ATMOS mass and inertia"
 rigid_body:
-  mass: 16.8                          # kg, = ATMOS (empty), "parameterised to match the space robot" [P, R4]
-  inertia: [0.1454, 0.1366, 0.1594]   # kg·m², = ATMOS planner inertia [P, R4]
+  mass: 16.8                          # kg, = ATMOS (empty), "parameterised to match the space robot" [P, A]
+  inertia: [0.1454, 0.1366, 0.1594]   # kg·m², = ATMOS planner inertia [P, A]
 orbit:
-  altitude: 700000.0                  # m, circular equatorial orbit [R4]
+  altitude: 700000.0                  # m, circular equatorial orbit [A]
 # Thrusters: FLU, positions in m (corners (±0.15, ±0.15, ±0.15) of a 0.30 m cube), unit thrust (force)
-# directions pointing outward from the corner along x, y and z; 0.5375 N each, one-directional [R4].
-# Force zonotope: |Fx|, |Fy|, |Fz| <= 4·0.5375 = 2.15 N -> inscribed radius 2.15 N [R4].
+# directions pointing outward from the corner along x, y and z; 0.5375 N each, one-directional [A].
+# Force zonotope: |Fx|, |Fy|, |Fz| <= 4·0.5375 = 2.15 N -> inscribed radius 2.15 N [A].
 thrusters:
   - {name: PPPx, position: [0.15, 0.15, 0.15], direction: [1.0, 0.0, 0.0], min: 0.0, max: 0.5375}
   - {name: PPPy, position: [0.15, 0.15, 0.15], direction: [0.0, 1.0, 0.0], min: 0.0, max: 0.5375}

@@ -1,0 +1,310 @@
+"""Hostile input, one test per family: each is refused where it enters with one line naming file, line and
+field (exit code 2), never a traceback, a hang or a silent wrong result."""
+
+from __future__ import annotations
+
+import json
+import math
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from spaceval.cli import main
+from spaceval.errors import SpacevalError
+from spaceval.mission import load_mission, parse_mission
+from spaceval.planning.plan_io import read_plan, write_plan
+from spaceval.planning.planner import plan
+from spaceval.sim.runner import RunLog, Stream
+from spaceval.validation.pipeline import drop_preroll
+from spaceval.yamlio import MAX_NODES, parse_yaml
+
+from .conftest import ROOT
+
+PLANAR = ROOT / "missions" / "planar.yaml"
+BASE = PLANAR.read_text(encoding="utf-8")
+
+
+def _fails(capsys, argv: list[str]) -> str:
+    """Run the CLI expecting exit code 2; returns its stderr, checked to be one error line (+ notes)."""
+    try:
+        code = main(argv)
+    except SystemExit as exc:  # argparse usage errors
+        code = exc.code
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert "Traceback" not in err
+    lines = [ln for ln in err.splitlines() if not ln.startswith(("spaceval: note:", "spaceval: warning:"))]
+    assert len(lines) == 1 and lines[0].startswith("spaceval: error: "), err
+    return lines[0]
+
+
+# --- command-line numbers --------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("argv, option", [
+    (["validate", str(PLANAR), "-o", "X", "--disturbance-scale", "nan"], "--disturbance-scale"),
+    (["validate", str(PLANAR), "-o", "X", "--disturbance-scale", "inf"], "--disturbance-scale"),
+    (["validate", str(PLANAR), "-o", "X", "--disturbance-scale", "1e6"], "--disturbance-scale"),
+    (["validate", str(PLANAR), "-o", "X", "--disturbance-scale", "-0.1"], "--disturbance-scale"),
+    (["validate", str(PLANAR), "-o", "X", "--seed", "-1"], "--seed"),
+    (["validate", str(PLANAR), "-o", "X", "--seed", "1.5"], "--seed"),
+    (["validate", str(PLANAR), "-o", "X", "--seed", "9" * 40], "--seed"),
+    (["plan", str(PLANAR), "-o", "X", "--time-limit", "0"], "--time-limit"),
+    (["plan", str(PLANAR), "-o", "X", "--time-limit", "nan"], "--time-limit"),
+    (["envelope", "atmos", "--omega-max", "-1"], "--omega-max"),
+    (["envelope", "atmos", "--omega-max", "inf"], "--omega-max"),
+    (["bench", "nmpc", "--duration", "nan"], "--duration"),
+    (["bench", "nmpc", "--duration", "-1"], "--duration"),
+    (["bench", "nmpc", "--solver", "bogus"], "--solver"),
+])
+def test_cli_numbers_are_checked_before_any_work(capsys, tmp_path: Path, monkeypatch, argv, option) -> None:
+    monkeypatch.chdir(tmp_path)
+    line = _fails(capsys, argv)
+    assert f"argument {option}" in line
+    assert not (tmp_path / "X").exists()
+
+
+# --- YAML: size, aliases, recursion, depth, numbers ------------------------------------------------------
+
+
+def _laughs(levels: int = 9) -> str:
+    out = 'a: &a ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]\n'
+    for i in range(levels):
+        p, q = chr(97 + i), chr(98 + i)
+        out += f"{q}: &{q} [{', '.join([f'*{p}'] * 9)}]\n"
+    return out
+
+
+@pytest.mark.parametrize("text, fragment, line", [
+    (_laughs(), f"more than {MAX_NODES} values", 1),
+    ("a: &a [*a]\n", "recursive", 1),
+    ("x: 1\na: " + "[" * 5000 + "]" * 5000 + "\n", "nested more than 64 levels", 2),
+    ("n: " + "9" * 5000 + "\n", "invalid value", 1),
+    ("n: !!python/object/apply:os.system [echo]\n", "unsupported YAML tag", 1),
+    ("? [a, b]\n: 1\n", "mapping keys must be plain scalars", 1),
+])
+def test_yaml_bombs_are_refused_quickly(text: str, fragment: str, line: int | None) -> None:
+    with pytest.raises(SpacevalError) as info:
+        parse_yaml(text, file="bomb.yaml")
+    msg = str(info.value)
+    assert msg.startswith("bomb.yaml")
+    assert fragment in msg
+    if line is not None:
+        assert msg.startswith(f"bomb.yaml:{line}")
+
+
+def test_yaml_aliases_are_limited() -> None:
+    text = "a: &a 1\nrefs: [" + ", ".join(["*a"] * 101) + "]\n"
+    with pytest.raises(SpacevalError, match="more than 100 aliases"):
+        parse_yaml(text, file="m.yaml")
+    assert parse_yaml("a: &a 1\nb: *a\n").data == {"a": 1, "b": 1}  # a few aliases are fine
+
+
+@pytest.mark.parametrize("horizon, fragment", [
+    ("9" * 400, "too large"),
+    ('"' + "-" * 10_000 + '1"', "at most 200 characters"),
+    ('"1e200*1e200"', "finite"),
+])
+def test_numbers_that_do_not_fit(horizon: str, fragment: str) -> None:
+    with pytest.raises(SpacevalError, match=fragment) as info:
+        parse_mission(BASE.replace("horizon: 75 ", f"horizon: {horizon} "), file="m.yaml")
+    assert str(info.value).startswith("m.yaml:9: field horizon")
+    text = BASE.replace("  envelope_shape: cube", "  envelope_shape: cube\n  threads: " + "9" * 30)
+    with pytest.raises(SpacevalError, match=r"field planner.threads: expected a whole number in \[0, 2147483647\]"):
+        parse_mission(text, file="m.yaml")
+
+
+def test_oversized_files_are_refused(tmp_path: Path) -> None:
+    p = tmp_path / "big.yaml"
+    p.write_text(BASE + "#" + "x" * 2_000_000 + "\n", encoding="utf-8")
+    with pytest.raises(SpacevalError, match="larger than the limit"):
+        load_mission(p)
+
+
+def test_horizon_times_knots_is_limited_with_a_memory_estimate() -> None:
+    with pytest.raises(SpacevalError) as info:
+        parse_mission(BASE.replace("dt: 1.5 ", "dt: 0.0001 "), file="m.yaml")
+    msg = str(info.value)
+    assert msg.startswith("m.yaml:10: field dt") and "750001 knots" in msg and "15 GB" in msg
+    with pytest.raises(SpacevalError, match="7.5e\\+301 knots"):
+        parse_mission(BASE.replace("dt: 1.5 ", "dt: 1e-300 "), file="m.yaml")
+    with pytest.raises(SpacevalError, match="field horizon: horizon 1e\\+06 s is longer"):
+        parse_mission(BASE.replace("horizon: 75 ", "horizon: 1000000 "), file="m.yaml")
+
+
+# --- encodings ----------------------------------------------------------------------------------------------
+
+
+def test_encodings(tmp_path: Path, capsys) -> None:
+    bom = tmp_path / "bom.yaml"
+    bom.write_bytes(b"\xef\xbb\xbf" + BASE.encode())
+    assert load_mission(bom).spec == load_mission(PLANAR).spec
+    latin = tmp_path / "latin1.yaml"
+    latin.write_bytes(BASE.encode().replace(b"Visit", b"Visit caf\xe9"))
+    with pytest.raises(SpacevalError, match=r"latin1.yaml:6: not UTF-8 text: byte 0xe9"):
+        load_mission(latin)
+    rows = "t,x,y,yaw\n" + "".join(f"{t},{1.5 + 0.03 * t},0,0\n" for t in range(0, 76, 3))
+    (tmp_path / "plain.csv").write_text(rows)
+    (tmp_path / "bom.csv").write_bytes(b"\xef\xbb\xbf" + rows.encode())
+    (tmp_path / "bad.csv").write_bytes(rows.encode().replace(b"\n3,", b"\n\xff,", 1))
+    rho = []
+    for name in ("plain", "bom"):
+        assert main(["spec", "robustness", str(PLANAR), "-t", str(tmp_path / f"{name}.csv"), "--json"]) == 0
+        rho.append(json.loads(capsys.readouterr().out)["rho"])
+    assert rho[0] == rho[1] and math.isfinite(rho[0])
+    line = _fails(capsys, ["spec", "robustness", str(PLANAR), "-t", str(tmp_path / "bad.csv")])
+    assert "bad.csv:3: not UTF-8 text" in line
+
+
+# --- spec check catches what plan/validate would reject later ----------------------------------------------
+
+
+@pytest.mark.parametrize("edit, fragment", [
+    (("space: atmos", "space: atmoss"), "27: field platforms.space: unknown platform 'atmoss'"),
+    (("space: atmos", "space: bluerov2_heavy"), "field platforms.space: platform 'bluerov2_heavy' is an underwater"),
+    (("underwater: bluerov2_heavy", "underwater: missing.yaml"), "field platforms.underwater: "
+                                                                   "invalid platform file: missing.yaml"),
+    (("color: tab:red", "color: notacolour"), "14: field regions.A.color: not a colour"),
+    (("name: planar\n", "name: planar\nboundary: {x: [0, 5]}\n"), "6: field boundary: unknown field"),
+])
+def test_spec_check_rejects_what_plan_would(tmp_path: Path, capsys, edit, fragment) -> None:
+    p = tmp_path / "m.yaml"
+    assert edit[0] in BASE
+    p.write_text(BASE.replace(edit[0], edit[1], 1), encoding="utf-8")
+    line = _fails(capsys, ["spec", "check", str(p)])
+    assert f"{p}:" in line and fragment in line
+
+
+def test_a_3d_mission_needs_a_3d_space_platform(capsys, tmp_path: Path) -> None:
+    text = (ROOT / "missions" / "inspection3d.yaml").read_text(encoding="utf-8").replace("space: cubesat",
+                                                                                         "space: atmos")
+    p = tmp_path / "m.yaml"
+    p.write_text(text, encoding="utf-8")
+    assert "planar but the mission plans in 3-D" in _fails(capsys, ["spec", "check", str(p)])
+
+
+def test_missing_required_field_points_at_its_mapping(tmp_path: Path) -> None:
+    with pytest.raises(SpacevalError) as info:
+        parse_mission(BASE.replace("name: planar\n", ""), file="m.yaml")
+    assert str(info.value) == "m.yaml: field name: missing required field"  # top level: no line to point at
+    with pytest.raises(SpacevalError) as info:
+        parse_mission(BASE.replace("widths: [0.5, 0.5, pi/4], label: B", "label: B"), file="m.yaml")
+    line_b = next(i for i, s in enumerate(BASE.splitlines(), 1) if s.startswith("  B:"))
+    assert str(info.value) == f"m.yaml:{line_b}: field regions.B.widths: missing required field"
+
+
+# --- envelope --plot, plan directories, output locations -----------------------------------------------------
+
+
+def test_envelope_plot_of_a_degenerate_layout(tmp_path: Path, capsys) -> None:
+    import yaml
+
+    d = yaml.safe_load((ROOT / "src/spaceval/platforms/data/atmos.yaml").read_text(encoding="utf-8"))
+    for t in d["thrusters"]:
+        t["direction"], t["position"] = [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]
+    p = tmp_path / "degenerate.yaml"
+    p.write_text(yaml.safe_dump(d), encoding="utf-8")
+    line = _fails(capsys, ["envelope", str(p), "--plot", str(tmp_path / "fig.png")])
+    assert "degenerate" in line and "span 1 of its 2 axes" in line
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["degenerate.yaml"]
+
+
+LINE = """
+name: line
+dimensions: [x, y, yaw]
+horizon: 10
+dt: 1.0
+regions:
+  X0: {dims: [x], center: [0.0], widths: [0.5]}
+  Xf: {dims: [x], center: [1.0], widths: [0.5]}
+formula: G[0,10] in(X0) | F[5,10] in(Xf)
+initial: X0
+final: Xf
+workspace: {x: [-2, 3], y: [-1, 1]}
+platforms: {space: atmos, underwater: bluerov2_heavy}
+planner: {input_set: box, mode: lexicographic}
+"""
+
+
+def _damage(d: Path, how: str) -> None:
+    npz = d / "plan.npz"
+    if how == "no summary":
+        (d / "summary.json").unlink()
+    elif how == "garbage summary":
+        (d / "summary.json").write_bytes(b"\x00{not json")
+    elif how == "truncated npz":
+        npz.write_bytes(npz.read_bytes()[:1000])
+    elif how == "not an npz":
+        npz.write_text("hello")
+    else:
+        with np.load(npz, allow_pickle=False) as z:
+            arr = {k: z[k] for k in z.files}
+        if how == "missing array":
+            del arr["X"]
+        elif how == "wrong shape":
+            arr["X"] = arr["X"][:-3]
+        elif how == "nan":
+            arr["U"] = arr["U"] * np.nan
+        np.savez(npz, **arr)
+
+
+@pytest.mark.parametrize("how", ["no summary", "garbage summary", "truncated npz", "not an npz", "missing array",
+                                 "wrong shape", "nan"])
+def test_map_on_damaged_plan_directories(tmp_path: Path, capsys, how: str) -> None:
+    mfile = tmp_path / "line.yaml"
+    mfile.write_text(LINE, encoding="utf-8")
+    m = load_mission(mfile)
+    d = tmp_path / "plan"
+    d.mkdir()
+    write_plan(plan(m), d, m, figure=False)
+    assert read_plan(d).t.size == 11
+    _damage(d, how)
+    before = {p.name: p.read_bytes() for p in d.iterdir()}
+    line = _fails(capsys, ["map", str(d)])
+    assert str(d) in line and ("damaged plan file" in line or "summary.json" in line)
+    assert {p.name: p.read_bytes() for p in d.iterdir()} == before
+
+
+def test_read_only_output_location(capsys) -> None:
+    line = _fails(capsys, ["plan", str(PLANAR), "-o", "/proc/spaceval/out", "--quiet"])
+    assert "cannot create the output directory" in line
+
+
+# --- solver status ------------------------------------------------------------------------------------------
+
+
+def test_a_time_limited_milp_is_not_called_unsatisfiable() -> None:
+    """The 3-D mission's MILP stopped after 0.5 s has a plan with ρ < 0 but has proven nothing: the
+    diagnosis gives status and gap and does not claim the mission is unsatisfiable (with time it reaches ρ > 0)."""
+    m = load_mission(ROOT / "missions" / "inspection3d.yaml")
+    r = plan(m, time_limit=0.5, diagnose=True)
+    assert r.status == "time_limit"
+    if r.rho >= 0:  # a fast machine: nothing to diagnose
+        return
+    assert "unsatisfiable" not in r.diagnosis
+    assert "none is ruled out" in r.diagnosis and "status time_limit" in r.diagnosis and "gap" in r.diagnosis
+
+
+# --- one clock per log --------------------------------------------------------------------------------------
+
+
+def test_every_time_in_a_log_is_mission_time() -> None:
+    t = np.arange(0.0, 10.0, 0.01)
+    plant = Stream(t, {"t_meas": t - 0.005, "x_true": np.zeros((t.size, 13))}, 100.0)
+    ctrl = Stream(t[::5], {"u": np.zeros((t[::5].size, 6))}, 20.0)
+    log = drop_preroll(RunLog({"seed": 0}, {"plant": plant, "control": ctrl}), 5.0)
+    p = log.streams["plant"]
+    assert p.t[0] == pytest.approx(0.0, abs=1e-9) and log.streams["control"].t[0] == pytest.approx(0.0, abs=1e-9)
+    assert np.allclose(p.t - p["t_meas"], 0.005)  # the measurement's own time on the same clock
+    assert log.meta["preroll_s"] == 5.0
+
+
+def test_npz_zip_reader_is_not_fooled(tmp_path: Path) -> None:
+    """A zip that is not an NPZ of a plan (e.g. another program's archive) is a damaged plan, not a crash."""
+    p = tmp_path / "plan.npz"
+    with zipfile.ZipFile(p, "w") as z:
+        z.writestr("readme.txt", "hello")
+    with pytest.raises(SpacevalError, match="damaged plan file"):
+        read_plan(p)
