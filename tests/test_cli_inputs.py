@@ -168,6 +168,7 @@ def test_encodings(tmp_path: Path, capsys) -> None:
                                                                    "invalid platform file: missing.yaml"),
     (("color: tab:red", "color: notacolour"), "14: field regions.A.color: not a colour"),
     (("name: planar\n", "name: planar\nboundary: {x: [0, 5]}\n"), "6: field boundary: unknown field"),
+    (("workspace: {x: [0, 5], y: [-1, 1]}", "workspace: {x: [0, 5]}"), "the workspace must bound every position"),
 ])
 def test_spec_check_rejects_what_plan_would(tmp_path: Path, capsys, edit, fragment) -> None:
     p = tmp_path / "m.yaml"

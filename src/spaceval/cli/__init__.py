@@ -65,7 +65,12 @@ def main(argv: list[str] | None = None) -> int:
     ``spaceval: warning: ...`` lines on stderr.
     """
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # a usage error is returned (2) like every other error; --help/--version exit
+        if exc.code in (0, None):
+            raise
+        return 2
     if threading.current_thread() is threading.main_thread():
         previous = signal.signal(signal.SIGTERM, _on_sigterm)
     else:  # pragma: no cover - main() called from a worker thread

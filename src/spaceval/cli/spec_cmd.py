@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from spaceval.cli.output import print_json
+from spaceval.errors import SpacevalError
 from spaceval.mission import Mission, load_mission
 from spaceval.spec.formula import Formula, horizon, regions_used
 from spaceval.spec.printer import num, to_text
@@ -48,7 +49,13 @@ def _region_rows(m: Mission) -> list[dict]:
 
 
 def cmd_check(args: argparse.Namespace) -> int:
-    m = load_mission(args.mission)
+    m = load_mission(args.mission)  # fields, platforms (name, kind), colours, sizes
+    from spaceval.planning.planner import check_geometry
+
+    try:  # what `plan` would refuse before solving: workspace bounds, start/end regions inside it
+        check_geometry(m)
+    except SpacevalError as exc:
+        raise SpacevalError(exc.message, where=exc.where or m.file) from None
     spec = m.spec
     out = {
         "mission": m.name,
