@@ -7,6 +7,7 @@ run directory:
     plan/underwater_plan.csv/.npz, mapping.json                   (as `spaceval map` writes them)
     underwater.mcap/.npz, space.mcap/.npz                         (closed-loop runs)
     underwater.png, space.png, index.html, summary.json           (report; summary.json is the verdict's)
+    solver.log                                                    (the MILP solver's log, with ``solver_log``)
 
 The verdict (§VI–VII): the underwater run is evidence of space operation iff it satisfies φ_uw (robustness at
 the plant rate ≥ 0) and the underwater-model EKF's disturbance estimate stays inside α*·D_uw. The space run is
