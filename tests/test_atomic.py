@@ -194,3 +194,12 @@ def test_two_concurrent_plan_writers_and_quiet(tmp_path: Path) -> None:
 
     assert read_plan(d).rho == pytest.approx(json.loads((d / "summary.json").read_text())["rho"])
     assert _siblings(d) == [".plan.lock"]
+
+
+def test_a_symlinked_output_directory_keeps_its_link(tmp_path: Path) -> None:
+    real = tmp_path / "real"
+    _write_result(real, "one")
+    link = tmp_path / "link"
+    link.symlink_to(real)
+    _write_result(link, "two")
+    assert link.is_symlink() and json.loads((real / "summary.json").read_text()) == {"run": "two"}

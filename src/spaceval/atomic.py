@@ -217,7 +217,7 @@ def _recover(target: Path) -> None:
 
 
 def _check_target(target: Path, keep_existing: bool) -> None:
-    if target.is_symlink() or (target.exists() and not target.is_dir()):
+    if target.exists() and not target.is_dir():
         raise SpacevalError("exists and is not a directory (give a directory path)", where=str(target))
     if not target.exists() or keep_existing:
         return
@@ -233,6 +233,8 @@ def output_dir(target: str | Path, command: str = "", keep_existing: bool = Fals
     """Lock ``target``, yield a fresh staging directory and put it in place of ``target`` atomically when
     the block ends normally (see the module docstring). ``keep_existing``: start from a copy of ``target``."""
     target = Path(target)
+    if target.is_symlink():  # replace the directory the link points to, keep the link
+        target = Path(os.path.realpath(target))
     if not target.name or target.name in (".", ".."):
         target = Path(os.path.abspath(target))
     with DirLock(target, command):
