@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 import zipfile
 from pathlib import Path
 
@@ -251,16 +252,24 @@ def _damage(d: Path, how: str) -> None:
         np.savez(npz, **arr)
 
 
-@pytest.mark.parametrize("how", ["no summary", "garbage summary", "truncated npz", "not an npz", "missing array",
-                                 "wrong shape", "nan"])
-def test_map_on_damaged_plan_directories(tmp_path: Path, capsys, how: str) -> None:
-    mfile = tmp_path / "line.yaml"
+@pytest.fixture(scope="module")
+def line_plan(tmp_path_factory) -> Path:
+    base = tmp_path_factory.mktemp("line")
+    mfile = base / "line.yaml"
     mfile.write_text(LINE, encoding="utf-8")
     m = load_mission(mfile)
-    d = tmp_path / "plan"
+    d = base / "plan"
     d.mkdir()
     write_plan(plan(m), d, m, figure=False)
     assert read_plan(d).t.size == 11
+    return d
+
+
+@pytest.mark.parametrize("how", ["no summary", "garbage summary", "truncated npz", "not an npz", "missing array",
+                                 "wrong shape", "nan"])
+def test_map_on_damaged_plan_directories(line_plan: Path, tmp_path: Path, capsys, how: str) -> None:
+    d = tmp_path / "plan"
+    shutil.copytree(line_plan, d)
     _damage(d, how)
     before = {p.name: p.read_bytes() for p in d.iterdir()}
     line = _fails(capsys, ["map", str(d)])
