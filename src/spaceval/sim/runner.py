@@ -145,6 +145,19 @@ def _as_vector(value: Any) -> np.ndarray:
     return np.asarray(v, dtype=float).ravel()
 
 
+#: a state beyond this magnitude (m, m/s, rad/s) is a simulation that has diverged, not a robot in a pool
+DIVERGED = 1e6
+
+
+def _check_finite(x: np.ndarray, t: float) -> None:
+    """Stop a run whose plant state is no longer finite or has left any plausible range (e.g. disturbances far
+    beyond what the thrusters can counter), instead of simulating garbage for minutes."""
+    x = np.asarray(x, dtype=float)
+    if not np.all(np.isfinite(x)) or float(np.max(np.abs(x))) > DIVERGED:
+        raise SpacevalError(f"the simulation diverged at t = {t:.2f} s (plant state not finite or beyond "
+                            f"{DIVERGED:g}): the disturbances are more than the robot can counter")
+
+
 def run(
     plant: Plant,
     controller: Any,
@@ -245,6 +258,7 @@ def run(
         if do_log or do_est or do_ctrl:
             meas = plant.measure()
         if do_log:
+            _check_finite(plant.state, t)
             info = plant.info
             r = rec_p
             r.t[r.i] = t
