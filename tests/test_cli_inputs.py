@@ -318,3 +318,21 @@ def test_npz_zip_reader_is_not_fooled(tmp_path: Path) -> None:
         z.writestr("readme.txt", "hello")
     with pytest.raises(SpacevalError, match="damaged plan file"):
         read_plan(p)
+
+
+def test_a_diverging_simulation_stops_at_once() -> None:
+    """A plant state past any plausible range (here: started 2000 km away, as a run blown away by
+    disturbances far beyond the thrusters ends up) stops the run with an error at that time instead of
+    simulating garbage for minutes; non-finite commands are refused by the runner already."""
+    from spaceval.models.quaternion import quat_from_euler
+    from spaceval.sim import disturbance_plant_config, make_plant, run
+    from tests.sim_doubles import LowPassEstimator, PDController
+
+    plant = make_plant(disturbance_plant_config("atmos", alpha=1.31, scale=1.0, seed=0))
+    x0 = np.concatenate([[2e6, 0.0, 0.0], quat_from_euler(np.zeros(3)), np.zeros(6)])
+    with pytest.raises(SpacevalError, match=r"the simulation diverged at t = 0\.00 s"):
+        run(plant, PDController(x0, planar=True), {"space": LowPassEstimator()}, duration=60.0, x0=x0, seed=0)
+    ctrl = PDController(x0, planar=True, bias=np.full(6, np.nan))
+    with pytest.raises(SpacevalError, match="not finite"):
+        run(plant, ctrl, {"space": LowPassEstimator()}, duration=60.0, x0=x0 * 0 + np.r_[[1.5, 0, 0, 1], [0] * 9],
+            seed=0)

@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import os
+import sys
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -46,3 +50,24 @@ def print_rows(rows: list[tuple[str, str]]) -> None:
     w = max(len(k) for k, _ in rows)
     for k, v in rows:
         print(f"{k:<{w}}  {v}")
+
+
+@contextlib.contextmanager
+def stderr_to(path: str | os.PathLike | None) -> Iterator[None]:
+    """Send everything written to the process's stderr (fd 2: Python warnings and logging, and C-level
+    messages of the solvers, e.g. CasADi's dumps of a failed QP) to ``path`` (appended) while the block runs;
+    ``None``: do nothing. Used by ``--quiet``: errors are printed by the CLI after the block, on the terminal."""
+    if path is None:
+        yield
+        return
+    sys.stderr.flush()
+    saved = os.dup(2)
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
+    try:
+        os.dup2(fd, 2)
+        yield
+    finally:
+        sys.stderr.flush()
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(fd)

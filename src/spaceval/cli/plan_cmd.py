@@ -6,7 +6,7 @@ import argparse
 
 from spaceval.atomic import output_dir
 from spaceval.cli.args import real
-from spaceval.cli.output import print_json, print_rows
+from spaceval.cli.output import print_json, print_rows, stderr_to
 from spaceval.errors import SpacevalError
 from spaceval.mission import load_mission
 from spaceval.planning.certify import certify
@@ -36,7 +36,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def cmd_plan(args: argparse.Namespace) -> int:
     m = load_mission(args.mission)
-    with output_dir(args.out, command="plan") as stage:
+    quiet = args.quiet or args.json
+    with output_dir(args.out, command="plan") as stage, stderr_to(stage / "solver.log" if quiet else None):
         res = plan(m, verbose=not (args.quiet or args.json), solver=args.solver, time_limit=args.time_limit,
                    mode=args.mode, input_set=args.input_set, log_file=stage / "solver.log")
         rep = certify(res, m, nonlinear=not args.no_nonlinear)

@@ -6,7 +6,7 @@ import argparse
 
 from spaceval.atomic import output_dir
 from spaceval.cli.args import DISTURBANCE_SCALE_MAX, real, seed
-from spaceval.cli.output import print_json, print_rows
+from spaceval.cli.output import print_json, print_rows, stderr_to
 from spaceval.validation.pipeline import ValidateOptions, stderr_progress, validate
 
 
@@ -34,7 +34,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def cmd_validate(args: argparse.Namespace) -> int:
     quiet = args.quiet or args.json
     # the whole job writes into a staging directory that replaces DIR only when it is complete
-    with output_dir(args.out, command="validate") as stage:
+    with output_dir(args.out, command="validate") as stage, stderr_to(stage / "solver.log" if quiet else None):
         opts = ValidateOptions(seed=args.seed, disturbance_scale=args.disturbance_scale,
                                compiled=not args.no_compile, space_run=not args.no_space_run,
                                solver_log=str(stage / "solver.log"))

@@ -279,6 +279,10 @@ def run(
             for name, est in estimators.items():
                 u_in = u_space if inputs[name] == "u_space" else u
                 e = est.update(t, meas.nu, u_in, meas.q)
+                if not (np.all(np.isfinite(e.d_hat)) and np.all(np.isfinite(getattr(e, "x", 0.0)))):
+                    raise SpacevalError(f"the estimator '{name}' diverged at t = {t:.2f} s (its estimate is "
+                                        "not finite): the disturbances are more than the robot can "
+                                        "counter")
                 r = rec_e[name]
                 r.t[r.i] = t
                 r.put("d_hat", e.d_hat)
