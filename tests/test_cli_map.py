@@ -78,6 +78,6 @@ def test_map_bad_input(tmp_path: Path, capsys) -> None:
 def test_underwater_alpha_cap_is_what_the_bluerov_can_hold_at_any_attitude() -> None:
     m3 = load_mission(ROOT / "missions" / "inspection3d.yaml")
     cap = alpha_cap_value(m3, m3.planner)
-    # Fx face: (21 N − |W − B|) / (√3 · 10 N); W − B = 13.5·9.82 − 1000·9.82·0.0134 (parameters.md §4)
+    # Fx face: (21 N − |W − B|) / (√3 · 10 N); W − B = 13.5·9.82 − 1000·9.82·0.0134 (von Benzon et al. 2022)
     w_minus_b = 13.5 * 9.82 - 1000 * 9.82 * 0.0134
     assert cap == pytest.approx((21 - abs(w_minus_b)) / (10 * np.sqrt(3)), rel=1e-6)

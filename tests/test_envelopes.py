@@ -51,7 +51,7 @@ def test_radii_equal_bruteforce(name: str) -> None:
 def test_paper_radii() -> None:
     atm = compute_envelopes(load_platform("atmos"))
     assert atm.force.radius == pytest.approx(1.433, abs=1e-3)
-    # the inscribed square ±1.0135 N per axis (parameters.md §4)
+    # the inscribed square ±1.0135 N per axis (the authors' envelope layout)
     assert np.max(atm.force.inscribed.b / np.linalg.norm(atm.force.inscribed.H, axis=1)) == pytest.approx(1.0135, abs=1e-4)
     cs = compute_envelopes(load_platform("cubesat"))
     assert cs.force.radius == pytest.approx(2.15, abs=1e-9)
