@@ -52,7 +52,9 @@ def _run(args: argparse.Namespace) -> int:
     envs = compute_envelopes(p, shape=args.shape, omega_max=args.omega_max)
     plot = None
     if args.plot:
-        from spaceval.geometry.plot import plot_envelopes
+        from matplotlib.figure import Figure
+
+        from spaceval.geometry.plot import draw_envelopes
 
         for e in (envs.force, envs.torque):
             rank = e.hrep.rank
@@ -63,7 +65,7 @@ def _run(args: argparse.Namespace) -> int:
                     f"{e.radius:g})", where=p.file or args.name)
         try:
             with atomic_file(args.plot) as tmp:  # the figure appears complete or not at all
-                plot_envelopes(envs, tmp)
+                draw_envelopes(envs, Figure(figsize=(11, 5))).savefig(tmp, dpi=120)
             plot = str(args.plot)
         except ValueError as exc:  # e.g. an unknown image format
             raise SpacevalError(f"cannot write the figure ({exc})", where=args.plot) from None

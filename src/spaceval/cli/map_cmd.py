@@ -58,7 +58,7 @@ def cmd_map(args: argparse.Namespace) -> int:
     with output_dir(d, command="map", keep_existing=True) as stage:
         mission = load_mission(mission_of(d, args.mission))
         plan = read_plan(d)
-        m = map_plan(mission, plan.pose(), plan.velocity(), plan.dt, plan.alpha, plan.rho, args.platform)
+        m = map_plan(mission, plan, args.platform)
         write_mapping(m, stage)
     s = m.summary()
     if args.json:

@@ -6,13 +6,14 @@ import argparse
 
 from spaceval.atomic import output_dir
 from spaceval.cli.args import real
-from spaceval.cli.output import print_json, print_rows, stderr_to
+from spaceval.cli.output import configure_logging, print_json, print_rows, stderr_to
 from spaceval.errors import SpacevalError
 from spaceval.mission import load_mission
 from spaceval.planning.certify import certify
 from spaceval.planning.plan_io import write_plan
 from spaceval.planning.planner import plan
 from spaceval.planning.solvers import SOLVERS
+from spaceval.report.writer import save_plan_figure
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -25,7 +26,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--solver", choices=SOLVERS, help="MILP solver (default: the mission's, else highs)")
     p.add_argument("--time-limit", type=real(0.0, 1e6, lo_open=True), metavar="S",
                    help="total MILP wall-time limit [s]")
-    p.add_argument("--mode", choices=("weighted", "lexicographic"), help="objective: eq. 14 weights or staged")
+    p.add_argument("--mode", choices=("weighted", "lexicographic"), help="objective: staged (max ρ, then α, then fuel; the default) or eq. 14 weights")
     p.add_argument("--input-set", choices=("envelope", "box"), help="U_spL: inscribed envelope polytope or box U")
     p.add_argument("--no-nonlinear", action="store_true", help="skip the nonlinear (IPOPT) tracking check")
     p.add_argument("--quiet", action="store_true",
@@ -35,14 +36,15 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
+    configure_logging(verbose=not (args.quiet or args.json))
     m = load_mission(args.mission)
     quiet = args.quiet or args.json
     with output_dir(args.out, command="plan") as stage, stderr_to(stage / "solver.log" if quiet else None):
-        res = plan(m, verbose=not (args.quiet or args.json), solver=args.solver, time_limit=args.time_limit,
-                   mode=args.mode, input_set=args.input_set, log_file=stage / "solver.log")
+        res = plan(m, verbose=not quiet, solver=args.solver, time_limit=args.time_limit, mode=args.mode,
+                   input_set=args.input_set, log_file=stage / "solver.log")
         rep = certify(res, m, nonlinear=not args.no_nonlinear)
         cert = rep.as_dict()
-        write_plan(res, stage, m, cert)
+        write_plan(res, stage, m, cert, figure=lambda p: save_plan_figure(res, m, p))
     summary = res.summary()
     summary.update({"certified": rep.certified, "certification": cert, "out": str(args.out)})
     if args.json:

@@ -6,8 +6,10 @@ import argparse
 
 from spaceval.atomic import output_dir
 from spaceval.cli.args import DISTURBANCE_SCALE_MAX, real, seed
-from spaceval.cli.output import print_json, print_rows, stderr_to
-from spaceval.validation.pipeline import ValidateOptions, stderr_progress, validate
+from spaceval.cli.output import TqdmProgress, configure_logging, print_json, print_rows, stderr_to
+from spaceval.mission import load_mission
+from spaceval.report.writer import write_outputs
+from spaceval.validation.pipeline import ValidateOptions, check_plants, run_validation
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -25,6 +27,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "(default 0.5)")
     p.add_argument("--no-compile", action="store_true", help="do not compile the NMPC (slower, no C compiler)")
     p.add_argument("--no-space-run", action="store_true", help="skip the space (reference platform) run")
+    p.add_argument("--mode", choices=("lexicographic", "weighted"),
+                   help="planner objective (default: the mission's, lexicographic unless it says otherwise)")
     p.add_argument("--quiet", action="store_true",
                    help="no progress output (the MILP solver's log always goes to DIR/solver.log)")
     p.add_argument("--json", action="store_true", help="print summary.json")
@@ -33,13 +37,17 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def cmd_validate(args: argparse.Namespace) -> int:
     quiet = args.quiet or args.json
-    # the whole job writes into a staging directory that replaces DIR only when it is complete
+    configure_logging(verbose=not quiet)
+    mission = load_mission(args.mission)
+    # the whole job runs under DIR's lock and writes into a staging directory that replaces DIR when complete
     with output_dir(args.out, command="validate") as stage, stderr_to(stage / "solver.log" if quiet else None):
         opts = ValidateOptions(seed=args.seed, disturbance_scale=args.disturbance_scale,
                                compiled=not args.no_compile, space_run=not args.no_space_run,
-                               solver_log=str(stage / "solver.log"))
-        s = validate(args.mission, stage, opts, progress=None if quiet else stderr_progress,
-                     say=None if quiet else print)
+                               planner_mode=args.mode, solver_log=str(stage / "solver.log"))
+        check_plants(mission, opts.space_run)
+        with TqdmProgress(enabled=not quiet) as progress:
+            result = run_validation(mission, opts, progress=progress)
+        s = write_outputs(result, stage)
     if args.json:
         print_json(s)
         return 0
