@@ -18,7 +18,7 @@ from spaceval.mission import load_mission, parse_mission
 from spaceval.planning.plan_io import read_plan, write_plan
 from spaceval.planning.planner import plan
 from spaceval.sim.runner import RunLog, Stream
-from spaceval.validation.pipeline import drop_preroll
+from spaceval.validation.scenario import drop_preroll
 from spaceval.yamlio import MAX_NODES, parse_yaml
 
 from .conftest import ROOT
@@ -260,7 +260,7 @@ def line_plan(tmp_path_factory) -> Path:
     m = load_mission(mfile)
     d = base / "plan"
     d.mkdir()
-    write_plan(plan(m), d, m, figure=False)
+    write_plan(plan(m), d, m)
     assert read_plan(d).t.size == 11
     return d
 
