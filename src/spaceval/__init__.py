@@ -1,6 +1,6 @@
 """spaceval: validate space-robot planners and controllers on an underwater robot.
 
-The pipeline (see ``docs/``; ``docs/api.md`` for this API)::
+The pipeline (see ``docs/``; ``docs/api.md`` for this API, ``docs/conventions.md`` for units and frames)::
 
     mission file -> spec -> models + platforms -> envelopes -> plan -> map
                  -> control -> sim -> validation -> report

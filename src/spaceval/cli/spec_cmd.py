@@ -60,7 +60,13 @@ def _region_rows(m: Mission) -> list[dict]:
 
 
 def cmd_check(args: argparse.Namespace) -> int:
-    m = load_mission(args.mission)
+    m = load_mission(args.mission)  # fields, platforms (name, kind), colours, sizes
+    from spaceval.planning.planner import check_geometry
+
+    try:  # what `plan` would refuse before solving: workspace bounds, start/end regions inside it
+        check_geometry(m)
+    except SpacevalError as exc:
+        raise SpacevalError(exc.message, where=exc.where or m.file) from None
     spec = m.spec
     out = {
         "mission": m.name,

@@ -187,6 +187,19 @@ def _as_vector(value: Any) -> np.ndarray:
     return np.asarray(v, dtype=float).ravel()
 
 
+#: a state beyond this magnitude (m, m/s, rad/s) is a simulation that has diverged, not a robot in a pool
+DIVERGED = 1e6
+
+
+def _check_finite(x: np.ndarray, t: float) -> None:
+    """Stop a run whose plant state is no longer finite or has left any plausible range (e.g. disturbances far
+    beyond what the thrusters can counter), instead of simulating garbage for minutes."""
+    x = np.asarray(x, dtype=float)
+    if not np.all(np.isfinite(x)) or float(np.max(np.abs(x))) > DIVERGED:
+        raise SpacevalError(f"the simulation diverged at t = {t:.2f} s (plant state not finite or beyond "
+                            f"{DIVERGED:g}): the disturbances are more than the robot can counter")
+
+
 def run(
     plant: Plant,
     controller: Controller,
@@ -294,6 +307,7 @@ def run(
         if do_log or do_est or do_ctrl:
             meas = plant.measure()
         if do_log:
+            _check_finite(plant.state, t)
             info = plant.info
             r = rec_p
             r.t[r.i] = t
@@ -315,6 +329,10 @@ def run(
                 u_in = u_space if inputs[name] == "u_space" else u
                 e = (est.update(t, meas.nu, u_in, meas.q, p=meas.p) if takes_p[name]
                      else est.update(t, meas.nu, u_in, meas.q))
+                if not (np.all(np.isfinite(e.d_hat)) and np.all(np.isfinite(getattr(e, "x", 0.0)))):
+                    raise SpacevalError(f"the estimator '{name}' diverged at t = {t:.2f} s (its estimate is "
+                                        "not finite): the disturbances are more than the robot can "
+                                        "counter")
                 r = rec_e[name]
                 r.t[r.i] = t
                 r.put("d_hat", e.d_hat)

@@ -19,7 +19,9 @@ reported separately, with the same two checks against φ_sp and α*·D_sp.
 from __future__ import annotations
 
 import logging
+import math
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -78,11 +80,14 @@ class ValidateOptions:
     feedforward_corner_tol: float = 0.004  # [m, rad] corner rounding of the references (Reference 'blend')
     # planner objective (None: the mission's, whose default is lexicographic; docs/planner.md)
     planner_mode: str | None = None
+    solver_log: str | None = None  # the MILP solver's log is appended to this file (None: not logged)
 
     def __post_init__(self) -> None:
-        if not self.disturbance_scale >= 0:
-            raise SpacevalError(f"the disturbance scale must be ≥ 0, got {self.disturbance_scale:g}",
+        if not (math.isfinite(self.disturbance_scale) and self.disturbance_scale >= 0):
+            raise SpacevalError(f"the disturbance scale must be a finite number ≥ 0, got {self.disturbance_scale:g}",
                                 where="disturbance_scale")
+        if not (isinstance(self.seed, int) and self.seed >= 0):
+            raise SpacevalError(f"the seed must be a whole number ≥ 0, got {self.seed!r}", where="seed")
         if not self.preroll_s >= 0:
             raise SpacevalError(f"the pre-roll must be ≥ 0 s, got {self.preroll_s:g}", where="preroll_s")
         if self.controller_velocity not in CONTROLLER_VELOCITIES:
@@ -116,10 +121,13 @@ def prepare(mission: Mission, opts: ValidateOptions | None = None) -> Prepared:
     """Plan (eq. 14), certify, and map (eq. 15); raises if the mission has no satisfying plan."""
     opts = opts or ValidateOptions()
     logger.info("plan      %s: robust MILP (eq. 14)", mission.name)
-    res = plan(mission, mode=opts.planner_mode)
+    res = plan(mission, mode=opts.planner_mode, log_file=opts.solver_log)
     cert = certify(res, mission, nonlinear=opts.nonlinear_certificate)
     if res.rho < 0:
         raise SpacevalError(f"mission '{mission.name}' has no satisfying plan: {res.diagnosis}")
+    if res.status != "optimal":
+        warnings.warn(f"mission '{mission.name}': the plan is not proven optimal (MILP status {res.status}, gap "
+                      f"{res.mip_gap:.3g}): α* and ρ are those of the best plan found", stacklevel=2)
     logger.info("          α* = %.4g, ρ = %.4g, certified: %s", res.alpha, res.rho,
                 "yes" if cert.certified else "NO")
     logger.info("map       time scaling for the underwater robot (eq. 15)")

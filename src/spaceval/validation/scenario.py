@@ -296,14 +296,20 @@ def with_preroll(ref: Reference, preroll: float) -> Reference:
                           np.vstack([np.zeros((1, 3)), ref.omega_B]))
 
 
+#: signals of a log that are themselves times [s] (shifted with the stream's clock)
+TIME_SIGNALS = ("t_meas",)
+
+
 def drop_preroll(log: RunLog, preroll: float) -> RunLog:
-    """The log from the mission start on, with times counted from it."""
+    """The log from the mission start on, with every time counted from it: the streams' ``t`` and the
+    signals that are times (:data:`TIME_SIGNALS`, e.g. the plant's ``t_meas``) — one clock per log."""
     if preroll <= 0:
         return log
     streams = {}
     for name, st in log.streams.items():
         keep = st.t >= preroll - 1e-9
-        streams[name] = type(st)(st.t[keep] - preroll, {k: v[keep] for k, v in st.data.items()}, st.rate_hz)
+        data = {k: (v[keep] - preroll if k in TIME_SIGNALS else v[keep]) for k, v in st.data.items()}
+        streams[name] = type(st)(st.t[keep] - preroll, data, st.rate_hz)
     meta = dict(log.meta)
     meta["preroll_s"] = preroll
     return RunLog(meta, streams, reference=log.reference)
