@@ -1,0 +1,178 @@
+"""A recorded run as one plain CSV file (for stacks that do not record ROS 2 bags).
+
+Columns (header row required; names exact; any order; extra columns are ignored):
+
+============  =================================================================================  ==========
+group         columns                                                                            required
+============  =================================================================================  ==========
+time          ``t`` — seconds on the recorder's clock (any origin; decimal text, read exactly to ns)  yes
+pose          ``x y z`` [m, W] ``qw qx qy qz`` (body → world) — the executed pose (mocap)             yes
+measurement   ``meas_x meas_y meas_z meas_qw meas_qx meas_qy meas_qz`` — the pose the EKF sees          no
+twist         ``vx vy vz`` [m/s] ``wx wy wz`` [rad/s], body frame — on measurement rows (or pose rows    no
+              without a measurement group); without it the twist is derived from the poses
+wrench        ``Fx Fy Fz`` [N] ``tx ty tz`` [N·m], body frame — the applied wrench                    yes
+space wrench  ``Fx_space … tz_space`` — the spacecraft wrench before feedback equivalence                no
+============  =================================================================================  ==========
+
+Each row is one time; a group's cells on a row are either all filled (a sample of that group at ``t``) or
+all empty (no sample), so signals at different rates share one file (e.g. pose rows at 120 Hz, wrench cells
+filled on every sixth). Frames are ENU/FLU unless declared otherwise on the command line; the CSV has no
+receive times, so clock offsets between groups must be declared (``--clock-offset wrench=0.03``).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from decimal import Decimal, InvalidOperation
+from pathlib import Path
+
+import numpy as np
+
+from spaceval.errors import SpacevalError
+from spaceval.recordings.series import Recording, Series
+
+GROUPS = {
+    "pose": ("x", "y", "z", "qw", "qx", "qy", "qz"),
+    "measurement": ("meas_x", "meas_y", "meas_z", "meas_qw", "meas_qx", "meas_qy", "meas_qz"),
+    "twist": ("vx", "vy", "vz", "wx", "wy", "wz"),
+    "wrench": ("Fx", "Fy", "Fz", "tx", "ty", "tz"),
+    "space_wrench": ("Fx_space", "Fy_space", "Fz_space", "tx_space", "ty_space", "tz_space"),
+}
+REQUIRED = ("pose", "wrench")
+
+
+def _ns(cell: str, where: str) -> int:
+    try:
+        d = Decimal(cell.strip())
+    except InvalidOperation:
+        raise SpacevalError(f"column 't': '{cell.strip()}' is not a number", where=where) from None
+    if not d.is_finite():
+        raise SpacevalError(f"column 't' is {cell.strip()}", where=where)
+    return int((d * 1_000_000_000).to_integral_value())
+
+
+def read_csv(path: str | Path, world: str = "enu", body: str = "flu") -> Recording:
+    """Read a CSV log (module docstring). Errors name the file and line."""
+    p = Path(path)
+    try:
+        fh = p.open(newline="", encoding="utf-8")
+    except FileNotFoundError:
+        raise SpacevalError("recording not found", where=str(p)) from None
+    except OSError as exc:
+        raise SpacevalError(f"cannot read the recording ({exc})", where=str(p)) from None
+    with fh:
+        reader = csv.reader(fh)
+        try:
+            header = [h.strip() for h in next(reader)]
+        except StopIteration:
+            raise SpacevalError("the CSV file is empty", where=str(p)) from None
+        except (csv.Error, UnicodeDecodeError) as exc:
+            raise SpacevalError(f"not a CSV file ({exc})", where=f"{p}:1") from None
+        if "t" not in header:
+            raise SpacevalError(f"no 't' column (columns: {', '.join(header)})", where=f"{p}:1")
+        col = {h: i for i, h in enumerate(header)}
+        groups = {}
+        for g, names in GROUPS.items():
+            have = [n in col for n in names]
+            if all(have):
+                groups[g] = [col[n] for n in names]
+            elif any(have):
+                missing = [n for n, h in zip(names, have, strict=True) if not h]
+                raise SpacevalError(f"the {g} columns are incomplete: missing {', '.join(missing)}", where=f"{p}:1")
+        for g in REQUIRED:
+            if g not in groups:
+                raise SpacevalError(f"missing the {g} columns {' '.join(GROUPS[g])}", where=f"{p}:1")
+        rows: dict[str, tuple[list[int], list[list[float]]]] = {g: ([], []) for g in groups}
+        it = 1
+        try:
+            for it, row in enumerate(reader, start=2):
+                if not row or all(not c.strip() for c in row):
+                    continue
+                where = f"{p}:{it}"
+                if len(row) != len(header):
+                    raise SpacevalError(f"expected {len(header)} values, got {len(row)}", where=where)
+                t = _ns(row[col["t"]], where)
+                for g, idx in groups.items():
+                    cells = [row[i].strip() for i in idx]
+                    filled = [c != "" for c in cells]
+                    if not any(filled):
+                        continue
+                    if not all(filled):
+                        empty = [GROUPS[g][k] for k, f in enumerate(filled) if not f]
+                        raise SpacevalError(f"the {g} group is partly filled (empty: {', '.join(empty)})",
+                                            where=where)
+                    try:
+                        vals = [float(c) for c in cells]
+                    except ValueError:
+                        bad = next(c for c in cells if not _isnum(c))
+                        raise SpacevalError(f"{g}: '{bad}' is not a number", where=where) from None
+                    rows[g][0].append(t)
+                    rows[g][1].append(vals)
+        except csv.Error as exc:
+            raise SpacevalError(f"not a CSV file ({exc})", where=f"{p}:{it}") from None
+    series: dict[str, Series] = {}
+    meas_role = "measurement" if "measurement" in groups and rows["measurement"][0] else "pose"
+    tw_t, tw_v = rows.get("twist", ([], []))
+    for g in ("pose", "measurement", "wrench", "space_wrench"):
+        if g not in groups:
+            continue
+        t, v = rows[g]
+        if not t:
+            if g in REQUIRED:
+                raise SpacevalError(f"no {g} samples (every {g} cell is empty)", where=str(p))
+            continue
+        series[g] = Series(g, f"{p}:{g}", np.asarray(t, np.int64), np.asarray(v, float), world=world, body=body)
+    if tw_t:
+        owner = series[meas_role]
+        if tw_t != owner.t_ns.tolist():
+            raise SpacevalError(f"the twist columns must be filled on exactly the {meas_role} rows", where=str(p))
+        m = series.get("measurement") or Series("measurement", f"{p}:pose", owner.t_ns, owner.values, world=world,
+                                                body=body)
+        series["measurement"] = Series("measurement", m.source, m.t_ns, m.values, np.asarray(tw_v, float),
+                                       world=world, body=body)
+    return Recording(str(p), "csv", series)
+
+
+def _isnum(c: str) -> bool:
+    try:
+        float(c)
+    except ValueError:
+        return False
+    return True
+
+
+def _t_text(ns: int) -> str:
+    sign = "-" if ns < 0 else ""
+    a = abs(int(ns))
+    return f"{sign}{a // 1_000_000_000}.{a % 1_000_000_000:09d}"
+
+
+def write_csv(rec: Recording, path: str | Path) -> Path:
+    """Write ``rec`` as a CSV log (module docstring); times exactly to the nanosecond."""
+    p = Path(path)
+    groups = [g for g in ("pose", "measurement", "wrench", "space_wrench") if g in rec.series]
+    meas = rec.series.get("measurement")
+    with_twist = meas is not None and meas.twist is not None
+    header = ["t"] + [c for g in groups for c in GROUPS[g]] + (list(GROUPS["twist"]) if with_twist else [])
+    table: dict[int, dict[str, list[float]]] = {}
+    for g in groups:
+        s = rec.series[g]
+        for i, ns in enumerate(s.t_ns.tolist()):
+            row = table.setdefault(ns, {})
+            if g in row:
+                raise SpacevalError(f"two {g} samples at stamp {ns / 1e9:.9f} s cannot share a CSV row")
+            row[g] = s.values[i].tolist()
+            if g == "measurement" and with_twist:
+                row["twist"] = s.twist[i].tolist()
+    with p.open("w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        for ns in sorted(table):
+            row = table[ns]
+            out = [_t_text(ns)]
+            for g in [*groups, *(["twist"] if with_twist else [])]:
+                vals = row.get(g)
+                out += [repr(float(v)) if math.isfinite(v) else str(v) for v in vals] if vals else [""] * len(GROUPS[g])
+            w.writerow(out)
+    return p

@@ -1,0 +1,442 @@
+"""Recorded signals of a pool test as plain arrays, and their conditioning for the offline verdict.
+
+A :class:`Recording` holds one :class:`Series` per *role*:
+
+* ``pose`` (required): the executed pose ``[p_W (3) m, q_WB (4)]`` that δ and ρ are computed on (mocap);
+* ``measurement`` (optional, default: the pose): the pose the EKF sees, with the body twist
+  ``[v_B (3) m/s, ω_B (3) rad/s]`` when the recording has one (``nav_msgs/Odometry``); without a twist it is
+  derived from the poses (:func:`twist_from_poses`);
+* ``wrench`` (required): the applied body wrench ``[F_B (3) N, τ_B (3) N·m]`` (what the underwater EKF is
+  driven with);
+* ``space_wrench`` (optional): the spacecraft wrench before feedback equivalence (the space-equivalent EKF's
+  input); without it, it is recovered from the applied wrench by inverting eq. 19.
+
+Times are integer nanoseconds (``t_ns``: the message's own stamp; ``recv_ns``: when the recorder received it,
+bags only). :func:`condition` turns a recording into mission-time arrays in seconds, handling — or refusing
+with a message naming the file, topic and time — every kind of mess a real recording has; what it did is
+listed in :attr:`Conditioned.notes` and its gaps in :attr:`Conditioned.gaps`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from spaceval.errors import SpacevalError
+from spaceval.models.quaternion import quat_multiply, rotate_inverse
+
+ROLES = ("pose", "measurement", "wrench", "space_wrench")
+WIDTH = {"pose": 7, "measurement": 7, "wrench": 6, "space_wrench": 6}
+
+# --- frames ------------------------------------------------------------------------------------------------
+# World NED (x north, y east, z down) -> ENU (x east, y north, z up), and body FRD -> FLU (REP-103, as MAVROS
+# converts): p_ENU = R_EN p_NED, v_FLU = R_BF v_FRD, R_WB(ENU/FLU) = R_EN R_WB(NED/FRD) R_BF.
+R_EN = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+R_BF = np.diag([1.0, -1.0, -1.0])
+_Q_EN = np.array([0.0, math.sqrt(0.5), math.sqrt(0.5), 0.0])  # rotation by π about (1, 1, 0)/√2
+_Q_BF = np.array([0.0, 1.0, 0.0, 0.0])  # rotation by π about x
+WORLD_FRAMES = ("enu", "ned")
+BODY_FRAMES = ("flu", "frd")
+
+
+def pose_to_enu(pose: np.ndarray) -> np.ndarray:
+    """Poses ``[p, q]`` (n, 7) given in NED/FRD, as ENU/FLU (the project's W and B); an involution."""
+    pose = np.asarray(pose, float)
+    p = pose[:, 0:3] @ R_EN.T
+    q = np.asarray(quat_multiply(quat_multiply(_Q_EN, pose[:, 3:7]), _Q_BF))
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    q = np.where(q[:, :1] < 0, -q, q)
+    return np.column_stack([p, q])
+
+
+def body_to_flu(v: np.ndarray) -> np.ndarray:
+    """Body vectors stacked as (n, 3k) in FRD, as FLU (y and z negated in every triple)."""
+    v = np.array(v, float)
+    for k in range(v.shape[1] // 3):
+        v[:, 3 * k + 1: 3 * k + 3] *= -1.0
+    return v
+
+
+# --- data ------------------------------------------------------------------------------------------------
+
+
+@dataclass
+class Series:
+    """Samples of one role: ``t_ns`` (n,) int64 stamps, ``values`` (n, k), optional ``twist`` (n, 6) (the
+    measurement role only) and ``recv_ns`` (n,) receive times. ``source`` names it in messages
+    (``file:topic``); ``world``/``body`` the frames it was recorded in; ``stamped`` whether ``t_ns`` is the
+    message's own stamp (False: the receive time)."""
+
+    role: str
+    source: str
+    t_ns: np.ndarray
+    values: np.ndarray
+    twist: np.ndarray | None = None
+    recv_ns: np.ndarray | None = None
+    world: str = "enu"
+    body: str = "flu"
+    stamped: bool = True
+
+    def __post_init__(self) -> None:
+        self.t_ns = np.asarray(self.t_ns, np.int64).reshape(-1)
+        self.values = np.asarray(self.values, float).reshape(self.t_ns.size, -1)
+        if self.twist is not None:
+            self.twist = np.asarray(self.twist, float).reshape(self.t_ns.size, 6)
+        if self.recv_ns is not None:
+            self.recv_ns = np.asarray(self.recv_ns, np.int64).reshape(self.t_ns.size)
+
+    def __len__(self) -> int:
+        return int(self.t_ns.size)
+
+    def take(self, keep: np.ndarray) -> Series:
+        """The samples selected by ``keep`` (boolean mask or indices)."""
+        return Series(self.role, self.source, self.t_ns[keep], self.values[keep],
+                      None if self.twist is None else self.twist[keep],
+                      None if self.recv_ns is None else self.recv_ns[keep], self.world, self.body, self.stamped)
+
+
+@dataclass
+class Recording:
+    """A recorded run: ``file`` it came from, ``format`` (``mcap``, ``sqlite3``, ``csv``), one :class:`Series`
+    per role, and the mission start if the recording marks one (``start_ns``, on the clock of
+    ``start_source``, and that source's receive time ``start_recv_ns``)."""
+
+    file: str
+    format: str
+    series: dict[str, Series]
+    start_ns: int | None = None
+    start_source: str | None = None
+    start_recv_ns: int | None = None
+    start_stamped: bool = True
+
+    def __getitem__(self, role: str) -> Series:
+        return self.series[role]
+
+
+@dataclass
+class ConditionOptions:
+    """How :func:`condition` treats a recording.
+
+    ``start_s``: mission start [s] after the first pose sample (None: the recording's start marker, else the
+    first pose sample). ``clock_offsets``: ``{role: seconds}`` added to that role's stamps to put them on the
+    pose clock (declared offsets override the automatic alignment). ``align_clocks``: estimate each topic's
+    clock offset against the pose topic from the bag's receive times and correct it when it exceeds
+    ``align_tolerance_s``. ``gap_factor``: an interval longer than this many nominal periods is a gap.
+    """
+
+    start_s: float | None = None
+    clock_offsets: dict[str, float] = field(default_factory=dict)
+    align_clocks: bool = True
+    align_tolerance_s: float = 0.005
+    gap_factor: float = 1.5
+    max_quat_norm_error: float = 1e-3
+
+
+@dataclass(frozen=True)
+class Gap:
+    role: str
+    source: str
+    start_s: float  # mission time of the last sample before the gap [s]
+    end_s: float  # mission time of the first sample after it [s]
+
+    @property
+    def length_s(self) -> float:
+        return self.end_s - self.start_s
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"role": self.role, "source": self.source, "start_s": self.start_s, "end_s": self.end_s,
+                "length_s": self.length_s}
+
+
+@dataclass
+class Conditioned:
+    """A recording on one clock, in seconds of mission time (0 = mission start), ENU/FLU, sorted.
+
+    ``t[role]`` (n,) and ``values[role]`` (n, k); ``twist`` (n, 6) for the measurement when recorded
+    (None: derive it); ``period_s[role]`` the median sampling interval; ``offsets_s[role]`` the clock
+    correction applied; ``gaps`` every interval longer than ``gap_factor`` periods inside the mission window;
+    ``longest_s[role]`` the longest interval between samples there; ``notes`` what was done, in words.
+    """
+
+    file: str
+    format: str
+    t: dict[str, np.ndarray]
+    values: dict[str, np.ndarray]
+    twist: np.ndarray | None
+    sources: dict[str, str]
+    period_s: dict[str, float]
+    offsets_s: dict[str, float]
+    start_epoch_s: float
+    gaps: list[Gap]
+    longest_s: dict[str, float]
+    notes: list[str]
+
+    def report(self) -> dict[str, Any]:
+        """The summary's ``recording`` section: sources, rates, clock corrections, gaps and notes."""
+        by_role: dict[str, Any] = {}
+        for role in self.t:
+            g = [x for x in self.gaps if x.role == role]
+            by_role[role] = {"source": self.sources[role], "samples": int(self.t[role].size),
+                             "period_s": self.period_s[role], "clock_offset_s": self.offsets_s.get(role, 0.0),
+                             "gaps": len(g), "gap_time_s": float(sum(x.length_s for x in g)),
+                             "longest_interval_s": self.longest_s.get(role)}
+        longest = sorted(self.gaps, key=lambda x: -x.length_s)[:100]
+        return {"file": self.file, "format": self.format, "mission_start_epoch_s": self.start_epoch_s,
+                "topics": by_role, "gaps": [x.as_dict() for x in sorted(longest, key=lambda x: x.start_s)],
+                "gaps_total": len(self.gaps), "notes": list(self.notes)}
+
+
+# --- conditioning ------------------------------------------------------------------------------------------
+
+
+def _where(s: Series, t_ns: int | None = None) -> str:
+    return s.source if t_ns is None else f"{s.source} at stamp {t_ns / 1e9:.9f} s"
+
+
+def _clean(s: Series, opts: ConditionOptions, notes: list[str]) -> Series:
+    """Non-finite samples dropped, quaternions checked and normalised, sorted, exact duplicates dropped."""
+    if len(s) == 0:
+        raise SpacevalError(f"no messages on the {s.role} topic", where=s.source)
+    if s.values.shape[1] != WIDTH[s.role]:
+        raise SpacevalError(f"{s.role} samples have {s.values.shape[1]} values, expected {WIDTH[s.role]}",
+                            where=s.source)
+    ok = np.isfinite(s.values).all(axis=1)
+    if s.twist is not None:
+        ok &= np.isfinite(s.twist).all(axis=1)
+    if not ok.all():
+        notes.append(f"{s.source}: dropped {int((~ok).sum())} samples with NaN or infinite values")
+        s = s.take(ok)
+        if len(s) == 0:
+            raise SpacevalError(f"every {s.role} sample is NaN or infinite", where=s.source)
+    if s.role in ("pose", "measurement"):
+        n = np.linalg.norm(s.values[:, 3:7], axis=1)
+        bad = np.abs(n - 1.0) > opts.max_quat_norm_error
+        if bad.any():
+            k = int(np.argmax(bad))
+            raise SpacevalError(f"orientation is not a unit quaternion (norm {n[k]:.6g})",
+                                where=_where(s, int(s.t_ns[k])))
+        v = s.values.copy()
+        v[:, 3:7] /= n[:, None]
+        v[:, 3:7] = np.where(v[:, 3:4] < 0, -v[:, 3:7], v[:, 3:7])
+        s = Series(s.role, s.source, s.t_ns, v, s.twist, s.recv_ns, s.world, s.body, s.stamped)
+    back = np.diff(s.t_ns) < 0
+    if back.any():
+        k = int(np.argmax(back)) + 1
+        notes.append(f"{s.source}: {int(back.sum())} stamps out of order (first at stamp {s.t_ns[k] / 1e9:.9f} s);"
+                     " samples sorted by stamp")
+        s = s.take(np.argsort(s.t_ns, kind="stable"))
+    same = np.diff(s.t_ns) == 0
+    if same.any():
+        a, b = s.values[:-1][same], s.values[1:][same]
+        differ = ~np.all(a == b, axis=1)
+        if s.twist is not None:
+            differ |= ~np.all(s.twist[:-1][same] == s.twist[1:][same], axis=1)
+        if differ.any():
+            k = int(np.flatnonzero(same)[np.argmax(differ)])
+            raise SpacevalError("two messages with the same stamp carry different values",
+                                where=_where(s, int(s.t_ns[k])))
+        notes.append(f"{s.source}: dropped {int(same.sum())} duplicated messages")
+        s = s.take(np.r_[True, ~same])
+    return s
+
+
+def _to_project_frames(s: Series) -> Series:
+    v, tw = s.values, s.twist
+    if s.role in ("pose", "measurement"):
+        if s.world not in WORLD_FRAMES:
+            raise SpacevalError(f"unknown world frame '{s.world}' (expected enu or ned)", where=s.source)
+        if s.world == "ned":
+            v = pose_to_enu(v)
+            if tw is not None:
+                tw = body_to_flu(tw)
+    else:
+        if s.body not in BODY_FRAMES:
+            raise SpacevalError(f"unknown body frame '{s.body}' (expected flu or frd)", where=s.source)
+        if s.body == "frd":
+            v = body_to_flu(v)
+    return Series(s.role, s.source, s.t_ns, v, tw, s.recv_ns, "enu", "flu", s.stamped)
+
+
+def _recv_offset(s: Series) -> float | None:
+    """Median (receive time − stamp) [ns] of a stamped series with receive times."""
+    if s.recv_ns is None or not s.stamped:
+        return None
+    return float(np.median((s.recv_ns - s.t_ns).astype(float)))
+
+
+def _period(t: np.ndarray) -> float:
+    d = np.diff(t)
+    return float(np.median(d)) if d.size else math.nan
+
+
+def condition(rec: Recording, t_f: float, opts: ConditionOptions | None = None) -> Conditioned:
+    """The recording on the pose clock, in mission time, ENU/FLU, sorted, with its gaps (module docstring).
+
+    ``t_f`` is the mission's duration [s] (the underwater plan's last knot). Refused (``SpacevalError`` naming
+    file, topic and time): missing roles, empty topics, non-unit quaternions, one stamp with two different
+    values, a recording that does not cover the mission ``[0, t_f]`` on the pose or measurement topic, no
+    wrench in the mission window.
+    """
+    opts = opts or ConditionOptions()
+    notes: list[str] = []
+    for role in ("pose", "wrench"):
+        if role not in rec.series:
+            raise SpacevalError(f"the recording has no {role} signal", where=rec.file)
+    series = {r: _to_project_frames(_clean(s, opts, notes)) for r, s in rec.series.items()}
+    for r, s in series.items():
+        if rec.series[r].world == "ned" and r in ("pose", "measurement"):
+            notes.append(f"{s.source}: converted from NED/FRD to ENU/FLU")
+        if rec.series[r].body == "frd" and r in ("wrench", "space_wrench"):
+            notes.append(f"{s.source}: converted from FRD to FLU")
+
+    # clocks: every stamp onto the pose topic's clock
+    pose_off = _recv_offset(series["pose"])
+    offsets: dict[str, float] = {"pose": 0.0}
+    for r, s in series.items():
+        if r == "pose":
+            continue
+        if r in opts.clock_offsets:
+            offsets[r] = float(opts.clock_offsets[r])
+            notes.append(f"{s.source}: declared clock offset {offsets[r] * 1e3:+.3f} ms applied")
+            continue
+        offsets[r] = 0.0
+        if not opts.align_clocks or pose_off is None or s.recv_ns is None:
+            continue
+        own = _recv_offset(s) if s.stamped else 0.0
+        d = (own - pose_off) / 1e9  # this topic's stamps + d = pose-clock stamps
+        if abs(d) > opts.align_tolerance_s:
+            offsets[r] = d
+            notes.append(f"{s.source}: stamps are {d * 1e3:+.1f} ms off the pose topic's clock (median receive-time "
+                         f"difference); corrected")
+        else:
+            notes.append(f"{s.source}: clock within {opts.align_tolerance_s * 1e3:g} ms of the pose topic "
+                         f"({d * 1e3:+.2f} ms); not corrected")
+    for r in opts.clock_offsets:
+        if r not in series and r != "pose":
+            raise SpacevalError(f"clock offset declared for '{r}', which the recording does not have "
+                                f"(roles: {', '.join(series)})")
+    if "pose" in opts.clock_offsets and opts.clock_offsets["pose"] != 0.0:
+        raise SpacevalError("the pose topic is the reference clock: declare offsets of the other topics")
+    t_abs = {r: s.t_ns + int(round(offsets[r] * 1e9)) for r, s in series.items()}
+
+    # mission start
+    first = int(t_abs["pose"][0])
+    if opts.start_s is not None:
+        start = first + int(round(opts.start_s * 1e9))
+        notes.append(f"mission start: {opts.start_s:g} s after the first pose sample (--start)")
+    elif rec.start_ns is not None:
+        if rec.start_stamped:
+            start = int(rec.start_ns)
+            if opts.align_clocks and pose_off is not None and rec.start_recv_ns is not None:
+                d = (rec.start_recv_ns - rec.start_ns - pose_off) / 1e9
+                if abs(d) > opts.align_tolerance_s:
+                    start += int(round(d * 1e9))
+        else:
+            start = int(rec.start_ns) - (int(round(pose_off)) if pose_off is not None else 0)
+        notes.append(f"mission start: the first message on {rec.start_source}, "
+                     f"{(start - first) / 1e9:.3f} s after the first pose sample")
+    else:
+        start = first
+        notes.append("mission start: the first pose sample (no --start or --start-topic given)")
+
+    t = {r: (v - start) / 1e9 for r, v in t_abs.items()}
+    values = {r: s.values for r, s in series.items()}
+    twist = series["measurement"].twist if "measurement" in series else None
+    sources = {r: s.source for r, s in series.items()}
+    period = {r: _period(t[r]) for r in t}
+
+    # coverage of the mission window on the pose and measurement clocks
+    for r in ("pose", "measurement"):
+        if r not in t:
+            continue
+        tol = 1.5 * period[r] if math.isfinite(period[r]) else 0.0
+        src = sources[r]
+        if t[r][0] > tol:
+            raise SpacevalError(f"the first {r} sample is at mission time {t[r][0]:.3f} s: the recording starts "
+                                f"after the mission start", where=src)
+        if t[r][-1] < t_f - tol:
+            raise SpacevalError(f"the last {r} sample is at mission time {t[r][-1]:.3f} s, before the mission "
+                                f"ends at t_f = {t_f:.3f} s", where=src)
+    tw = t["wrench"]
+    if not np.any((tw >= 0) & (tw <= t_f)):
+        raise SpacevalError(f"no wrench message inside the mission window [0, {t_f:.3f}] s (messages from "
+                            f"{tw[0]:.3f} to {tw[-1]:.3f} s mission time)", where=sources["wrench"])
+
+    gaps: list[Gap] = []
+    longest: dict[str, float] = {}
+    for r in t:
+        tt = t[r]
+        inside = (tt >= -period[r]) & (tt <= t_f + period[r]) if math.isfinite(period[r]) else np.ones(tt.size, bool)
+        i0, i1 = np.flatnonzero(inside)[[0, -1]] if inside.any() else (0, 0)
+        # the window with one sample either side, so a gap across 0 or t_f counts
+        lo, hi = max(0, i0 - 1), min(tt.size - 1, i1 + 1)
+        w = tt[lo:hi + 1]
+        d = np.diff(w)
+        if r == "wrench":
+            # commands are held: the last one before t_f covers the rest of the mission
+            d = np.r_[d, max(0.0, t_f - w[-1])] if w[-1] < t_f else d
+        longest[r] = float(d.max()) if d.size else math.nan
+        if not math.isfinite(period[r]):
+            continue
+        big = np.flatnonzero(d > opts.gap_factor * period[r])
+        for k in big:
+            a = float(w[k])
+            b = float(w[k + 1]) if k + 1 < w.size else t_f
+            gaps.append(Gap(r, sources[r], a, b))
+    for r in t:
+        g = [x for x in gaps if x.role == r]
+        if g:
+            m = max(g, key=lambda x: x.length_s)
+            notes.append(f"{sources[r]}: {len(g)} gaps (intervals > {opts.gap_factor:g} × the "
+                         f"{period[r] * 1e3:.1f} ms period), {sum(x.length_s for x in g):.3f} s in all, the longest "
+                         f"{m.length_s:.3f} s from t = {m.start_s:.3f} s")
+    return Conditioned(rec.file, rec.format, t, values, twist, sources, period, offsets, start / 1e9, gaps,
+                       longest, notes)
+
+
+# --- derived twist -----------------------------------------------------------------------------------------
+
+
+def twist_from_poses(t: np.ndarray, pose: np.ndarray, window_s: float = 0.04, lowpass_tau_s: float = 0.05
+                     ) -> np.ndarray:
+    """Body twist ``[v_B, ω_B]`` (n, 6) from poses ``[p, q]`` (n, 7) at times ``t`` (n,) [s].
+
+    The differentiation of :mod:`spaceval.sim.sensors` (the mocap pipeline the simulated runs use), written
+    for uneven stamps: at sample k, the window starts at the latest sample j with ``t_k − t_j ≥ window_s``
+    (less half a median period; the first sample while the window fills), ``v_W = (p_k − p_j)/(t_k − t_j)``
+    rotated into the body with the attitude of the window's middle sample, ``ω_B = 2 vec(q_j* ⊗ q_k)/(t_k −
+    t_j)``; then a first-order low-pass with ``β_k = 1 − exp(−(t_k − t_{k−1})/τ)``. Starts at rest. On even
+    stamps this is exactly the simulated sensor's twist.
+    """
+    t = np.asarray(t, float)
+    pose = np.asarray(pose, float)
+    n = t.size
+    out = np.zeros((n, 6))
+    if n < 2:
+        return out
+    h = float(np.median(np.diff(t)))
+    j = np.searchsorted(t, t - window_s + 0.5 * h, side="right") - 1
+    j = np.minimum(np.maximum(j, 0), np.arange(n) - 1)
+    j[0] = 0
+    k = np.arange(n)
+    m = k - j
+    mid = j + m // 2 + (m % 2)
+    mid = np.where(m > 1, mid, k)
+    dt = t - t[j]
+    dt[0] = 1.0
+    p, q = pose[:, 0:3], pose[:, 3:7]
+    vW = (p - p[j]) / dt[:, None]
+    vB = np.asarray(rotate_inverse(q[mid], vW))
+    qj = q[j] * np.array([1.0, -1.0, -1.0, -1.0])
+    dq = np.asarray(quat_multiply(qj, q))
+    sgn = np.where(dq[:, 0] >= 0, 2.0, -2.0) / dt
+    raw = np.column_stack([vB, sgn[:, None] * dq[:, 1:4]])
+    beta = np.ones(n) if lowpass_tau_s <= 0 else 1.0 - np.exp(-np.r_[0.0, np.diff(t)] / lowpass_tau_s)
+    nu = np.zeros(6)
+    for i in range(1, n):
+        nu = nu + beta[i] * (raw[i] - nu)
+        out[i] = nu
+    return out

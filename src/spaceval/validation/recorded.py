@@ -1,0 +1,379 @@
+"""The verdict of a recorded pool test (``spaceval judge``): the same checks as a simulated run, offline.
+
+Input: a :class:`~spaceval.recordings.series.Recording` (ROS 2 bag or CSV, see :mod:`spaceval.recordings`)
+and the plan directory that ``spaceval plan``/``map`` or ``validate`` wrote. The recording is conditioned
+(:func:`~spaceval.recordings.series.condition`: one clock, mission time, ENU/FLU, sorted, gaps found), then
+
+1. the dual EKF (:class:`~spaceval.control.ekf.DualEKF`, the same settings as a simulated run) is replayed on
+   the recorded measurements at their own stamps, from the first measurement on (so it has converged when the
+   mission starts, as the pre-roll does in simulation). At a measurement at ``t`` both filters are driven with
+   the last wrench commanded *before* ``t`` (the closed-loop runner's rule, so a log of a simulated run
+   reproduces the in-process estimates); the space-equivalent filter with the recorded spacecraft wrench, or,
+   without one, the applied wrench mapped back through eq. 19 (``u_sp = T⁻¹(u_uw − c(x))``,
+   ``c(x) = u_{sp→uw}(x, 0)``) at the measured state;
+2. δ, the executed robustness of φ_uw and the disturbance check are computed by the simulated run's own
+   functions (:func:`~spaceval.validation.pipeline.run_metrics`) on the recorded pose over the mission window
+   ``[0, t_f]`` (the first sample at or after ``t_f`` included, a sample at 0 interpolated if none falls there);
+3. the gaps decide whether the verdict can be trusted (below).
+
+Gaps and "inconclusive"
+-----------------------
+Between two pose samples ``g`` seconds apart the pose is not seen. With the platform's acceleration bound
+``ā`` the trajectory can leave the straight line between the two samples by at most ``ā g²/8`` (the
+interpolation error of a function with ``|ẍ| ≤ ā``), and with its speed bound ``v̄`` by at most ``v̄ g/2``;
+``e(g) = min(v̄ g/2, ā g²/8)``. The bounds come from the platform: for each axis ``j`` the wrench that can act is
+the input box plus the admissible disturbance, ``W_j = Ū_j + α*·D̄_j`` (the largest recorded command if that
+is larger); ``v̄_j`` is the speed at which the platform's damping balances ``W_j`` (infinite without damping),
+and ``ā_j = (W_j + damping_j(v̄_j)) / M_jj`` with ``M`` the mass matrix including added mass. Positions use the
+norm over the force axes, roll/pitch/yaw the torque axes x/y/z (near-level attitudes). An excursion of ``e``
+changes the robustness of φ by at most ``e`` (unit-row predicates, see :mod:`spaceval.validation.metrics`), so
+the observed ``ρ_exec ≥ 0`` proves satisfaction only if ``e(g) < ρ_exec`` for the longest pose interval ``g`` in
+the window. Otherwise a violation could hide in the gap and a PASS becomes ``INCONCLUSIVE`` (a FAIL stays a
+FAIL: what was seen already violates). The report lists every gap (interval longer than 1.5 nominal periods) of
+every topic with its length, the longest interval, ``e`` and the longest admissible gap ``g*`` with
+``e(g*) = ρ_exec``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from spaceval.control.ekf import DualEKF
+from spaceval.control.feedback_equivalence import FeedbackEquivalence
+from spaceval.errors import SpacevalError
+from spaceval.mission import Mission, load_mission
+from spaceval.models.factory import nominal_model
+from spaceval.platforms import load_platform
+from spaceval.platforms.loader import Platform
+from spaceval.recordings.series import Conditioned, ConditionOptions, Recording, condition, twist_from_poses
+from spaceval.sim.config import disturbance_plant_config
+from spaceval.sim.runner import RunLog, Stream
+from spaceval.spec import scale_intervals
+from spaceval.spec.formula import POSE_DIMS, regions_used
+from spaceval.validation.metrics import disturbance_check
+
+ANGLE_AXIS = {"roll": 3, "pitch": 4, "yaw": 5}
+
+
+# --- the plan directory ------------------------------------------------------------------------------------
+
+
+@dataclass
+class PlanDir:
+    """What judging needs from a plan directory: the mission, the space plan, the underwater plan."""
+
+    path: Path
+    mission: Mission
+    plan: Any  # PlanResult
+    t: np.ndarray  # underwater knot times [s]
+    states: np.ndarray  # underwater knot states (13)
+    inputs: np.ndarray  # underwater feed-forward wrench per knot (6), zero on the last
+    mapping: dict[str, Any]  # mapping.json
+    plan_summary: dict[str, Any]  # summary.json of the plan
+
+    @property
+    def t_f(self) -> float:
+        return float(self.t[-1])
+
+
+def _json(path: Path) -> dict[str, Any]:
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise SpacevalError("not found", where=str(path)) from None
+    except json.JSONDecodeError as exc:
+        raise SpacevalError(f"not valid JSON ({exc.msg}, line {exc.lineno})", where=str(path)) from None
+
+
+def load_plan_dir(path: str | Path, mission_file: str | None = None) -> PlanDir:
+    """Read a directory written by ``spaceval plan`` + ``spaceval map`` (or ``validate``: its ``plan/``)."""
+    from spaceval.planning.plan_io import read_plan
+
+    d = Path(path)
+    if not d.is_dir():
+        raise SpacevalError("plan directory not found", where=str(d))
+    if not (d / "plan.npz").exists() and (d / "plan" / "plan.npz").exists():
+        d = d / "plan"
+    for f in ("plan.npz", "summary.json"):
+        if not (d / f).exists():
+            raise SpacevalError(f"no {f}: is this a directory written by `spaceval plan`?", where=str(d))
+    for f in ("underwater_plan.npz", "mapping.json"):
+        if not (d / f).exists():
+            raise SpacevalError(f"no {f}: run `spaceval map {d}` first", where=str(d))
+    summary = _json(d / "summary.json")
+    mfile = mission_file or summary.get("mission_file")
+    if not mfile:
+        raise SpacevalError("the plan does not record its mission file: pass --mission", where=str(d / "summary.json"))
+    mission = load_mission(mfile)
+    plan = read_plan(d)
+    if plan.mission != mission.name:
+        raise SpacevalError(f"the plan is for mission '{plan.mission}', the mission file is '{mission.name}'",
+                            where=str(mfile))
+    with np.load(d / "underwater_plan.npz", allow_pickle=False) as z:
+        t, states, inputs = z["t"], z["states"], z["inputs"]
+    return PlanDir(d, mission, plan, t, states, inputs, _json(d / "mapping.json"), summary)
+
+
+# --- options -------------------------------------------------------------------------------------------------
+
+
+@dataclass
+class JudgeOptions:
+    """Options of :func:`judge_recording`. ``platform``: the tested robot (default: the one the plan was mapped
+    for); ``velocity_window_s``/``lowpass_tau_s``: the twist derivation when the recording has no twist."""
+
+    condition: ConditionOptions = field(default_factory=ConditionOptions)
+    platform: str | None = None
+    velocity_window_s: float = 0.04
+    lowpass_tau_s: float = 0.05
+    compiled: bool = False
+    figures: bool = True
+
+
+# --- motion bounds -------------------------------------------------------------------------------------------
+
+
+def motion_bounds(plat: Platform, alpha: float, u_peak: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Per wrench axis the speed bound ``v̄`` [m/s, rad/s] and acceleration bound ``ā`` [m/s², rad/s²] of the
+    module docstring; ``u_peak`` (6) the largest recorded |command| per axis."""
+    W = plat.U_bar + alpha * plat.D_bar
+    if u_peak is not None:
+        W = np.maximum(W, np.asarray(u_peak, float))
+    M = np.diag(nominal_model(plat).mass_matrix)
+    v = np.full(6, math.inf)
+    damp = np.zeros(6)
+    if plat.hydro is not None:
+        lin, quad = np.asarray(plat.hydro.linear_damping, float), np.asarray(plat.hydro.quadratic_damping, float)
+        for j in range(6):
+            if quad[j] > 0:
+                v[j] = (-lin[j] + math.sqrt(lin[j] ** 2 + 4 * quad[j] * W[j])) / (2 * quad[j])
+            elif lin[j] > 0:
+                v[j] = W[j] / lin[j]
+            if math.isfinite(v[j]):
+                damp[j] = lin[j] * v[j] + quad[j] * v[j] ** 2
+    return v, (W + damp) / M
+
+
+def dim_bounds(plat: Platform, alpha: float, dims: list[str], u_peak: np.ndarray | None = None
+               ) -> dict[str, tuple[float, float]]:
+    """``{dim: (v̄, ā)}`` for the pose dimensions ``dims`` (positions: norm over the force axes)."""
+    v, a = motion_bounds(plat, alpha, u_peak)
+    fa = list(plat.force_axes)
+    out = {}
+    for d in dims:
+        if d in ANGLE_AXIS:
+            j = ANGLE_AXIS[d]
+            out[d] = (float(v[j]), float(a[j]))
+        else:
+            out[d] = (float(np.sqrt(np.sum(v[fa] ** 2))), float(np.sqrt(np.sum(a[fa] ** 2))))
+    return out
+
+
+def excursion(g: float, v_bar: float, a_bar: float) -> float:
+    """``e(g) = min(v̄ g/2, ā g²/8)``: how far the pose can leave the chord over an unobserved ``g`` [s]."""
+    return min(v_bar * g / 2.0, a_bar * g * g / 8.0)
+
+
+def admissible_gap(margin: float, v_bar: float, a_bar: float) -> float:
+    """The longest ``g`` with ``e(g) ≤ margin`` (0 for a non-positive margin)."""
+    if not margin > 0:
+        return 0.0
+    g_a = math.sqrt(8.0 * margin / a_bar) if a_bar > 0 else math.inf
+    g_v = 2.0 * margin / v_bar if v_bar > 0 else math.inf
+    return max(g_a, g_v)
+
+
+# --- the judge ------------------------------------------------------------------------------------------------
+
+
+def _held(t_cmd: np.ndarray, u_cmd: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """The last command strictly before each of ``t`` (zero before the first)."""
+    k = np.searchsorted(t_cmd, t, side="left") - 1
+    out = np.zeros((t.size, u_cmd.shape[1]))
+    ok = k >= 0
+    out[ok] = u_cmd[k[ok]]
+    return out
+
+
+def _nlerp(q0: np.ndarray, q1: np.ndarray, s: float) -> np.ndarray:
+    if float(np.dot(q0, q1)) < 0:
+        q1 = -q1
+    q = (1 - s) * q0 + s * q1
+    return q / np.linalg.norm(q)
+
+
+def mission_window(t: np.ndarray, x: np.ndarray, t_f: float) -> tuple[np.ndarray, np.ndarray]:
+    """Samples ``x`` (n, 7+) at ``t`` over ``[0, first sample ≥ t_f]``, with a sample at exactly 0 (interpolated
+    between its neighbours if the recording has none there)."""
+    i_end = int(np.searchsorted(t, t_f - 1e-9, side="left"))
+    i_end = min(i_end, t.size - 1)
+    i0 = int(np.searchsorted(t, -1e-9, side="left"))
+    tt, xx = t[i0:i_end + 1], x[i0:i_end + 1]
+    if tt.size and abs(tt[0]) > 1e-9 and i0 > 0:
+        a, b = t[i0 - 1], t[i0]
+        s = (0.0 - a) / (b - a)
+        x0 = (1 - s) * x[i0 - 1] + s * x[i0]
+        x0[3:7] = _nlerp(x[i0 - 1, 3:7], x[i0, 3:7], s)
+        tt, xx = np.r_[0.0, tt], np.vstack([x0, xx])
+    return tt, xx
+
+
+def replay_ekf(c: Conditioned, space: Platform, tested: Platform, alpha: float, opts: JudgeOptions
+               ) -> dict[str, Stream]:
+    """The dual EKF on the recorded measurements: ``{"estimate/space": …, "estimate/underwater": …}``."""
+    from spaceval.validation.pipeline import ekf_settings
+
+    role = "measurement" if "measurement" in c.t else "pose"
+    t = c.t[role]
+    pose = c.values[role]
+    tw = c.twist if role == "measurement" and c.twist is not None else None
+    if tw is None:
+        tw = twist_from_poses(t, pose, opts.velocity_window_s, opts.lowpass_tau_s)
+    u = _held(c.t["wrench"], c.values["wrench"], t)
+    x = np.column_stack([pose, tw])
+    if "space_wrench" in c.t:
+        us = _held(c.t["space_wrench"], c.values["space_wrench"], t)
+    else:
+        fe = FeedbackEquivalence(nominal_model(space), nominal_model(tested))
+        c0 = np.asarray(fe(x, np.zeros((t.size, 6))))
+        us = np.linalg.solve(fe.T, (u - c0).T).T
+    es = ekf_settings(disturbance_plant_config(tested, alpha, scale=0.0, seed=0), opts.compiled)
+    dual = DualEKF(nominal_model(space), nominal_model(tested), es, es)
+    out = {}
+    rec = {name: {"d_hat": [], "d_cov_diag": [], "nis": [], "x": [], "P_diag": []} for name in ("space", "underwater")}
+    for i in range(t.size):
+        e = dual.update(float(t[i]), tw[i], us[i], u[i], pose[i, 3:7], pose[i, 0:3])
+        for name, est in (("space", e.space), ("underwater", e.underwater)):
+            r = rec[name]
+            r["d_hat"].append(est.d_hat)
+            r["d_cov_diag"].append(np.diag(est.d_cov))
+            r["nis"].append(est.nis)
+            r["x"].append(est.x)
+            r["P_diag"].append(np.diag(est.P))
+    rate = 1.0 / c.period_s[role] if c.period_s[role] > 0 else math.nan
+    for name, r in rec.items():
+        data = {k: np.asarray(v, float) for k, v in r.items()}
+        data["u_in"] = us if name == "space" else u
+        out[f"estimate/{name}"] = Stream(t.copy(), data, rate)
+    return out
+
+
+def recorded_log(c: Conditioned, estimates: dict[str, Stream], t_f: float, meta: dict[str, Any]) -> RunLog:
+    """A :class:`RunLog` of the mission window built from the recording (plant = the recorded pose, control =
+    the recorded commands, estimates = the replayed EKF), for the simulated run's metric and figure code."""
+    tp, xp = mission_window(c.t["pose"], c.values["pose"], t_f)
+    t_end = float(tp[-1])
+    x13 = np.column_stack([xp, np.zeros((tp.size, 6))])
+    plant = Stream(tp, {"x_true": x13, "x_meas": x13, "t_meas": tp.copy()}, 1.0 / c.period_s["pose"])
+    tc, uc = c.t["wrench"], c.values["wrench"]
+    keep = (tc >= -1e-9) & (tc <= t_end + 1e-9)
+    tc, uc = tc[keep], uc[keep]
+    k = np.clip(np.searchsorted(c.t["pose"], tc, side="right") - 1, 0, c.t["pose"].size - 1)
+    xc = np.column_stack([c.values["pose"][k], np.zeros((tc.size, 6))])
+    us = _held(c.t["space_wrench"], c.values["space_wrench"], tc + 1e-12) if "space_wrench" in c.t else uc
+    control = Stream(tc, {"x_meas": xc, "u": uc, "u_space": us, "solve_time_s": np.full(tc.size, math.nan),
+                          "fallback": np.zeros(tc.size, bool), "iterations": np.full(tc.size, -1, np.int64),
+                          "status": np.array([""] * tc.size)}, 1.0 / c.period_s["wrench"])
+    streams = {"plant": plant, "control": control}
+    for name, s in estimates.items():
+        m = (s.t >= -1e-9) & (s.t <= t_end + 1e-9)
+        streams[name] = Stream(s.t[m], {k: v[m] for k, v in s.data.items()}, s.rate_hz)
+    return RunLog(meta, streams)
+
+
+def judge_recording(rec: Recording, plan_dir: str | Path | PlanDir, out_dir: str | Path | None = None,
+                    opts: JudgeOptions | None = None, mission_file: str | None = None) -> dict[str, Any]:
+    """Judge ``rec`` against the plan; returns the summary (``validate``'s keys, plus ``recording``) and, with
+    ``out_dir``, writes ``summary.json``, ``underwater.png``, ``index.html`` there (atomically)."""
+    from spaceval.validation.pipeline import run_metrics
+
+    t0 = time.perf_counter()
+    opts = opts or JudgeOptions()
+    pd = plan_dir if isinstance(plan_dir, PlanDir) else load_plan_dir(plan_dir, mission_file)
+    mission, plan = pd.mission, pd.plan
+    sp = load_platform(mission.space_platform)
+    tested = load_platform(opts.platform or pd.mapping.get("platform") or mission.underwater_platform)
+    alpha, rho_plan = float(plan.alpha), float(plan.rho)
+    scale = float(pd.mapping["time_scale"])
+    phi_uw = scale_intervals(mission.spec, scale)
+    c = condition(rec, pd.t_f, opts.condition)
+    est = replay_ekf(c, sp, tested, alpha, opts)
+    meta = {"plant": f"recording {Path(rec.file).name}", "seed": None, "realtime_factor": None,
+            "wall_time_s": None, "platform": tested.name}
+    log = recorded_log(c, est, pd.t_f, meta)
+    plan_pose = plan.pose()
+    metrics, dev = run_metrics(mission, phi_uw, log, pd.t, plan_pose, alpha, tested.D_bar, "underwater", tested)
+    e_sp = log.streams["estimate/space"]
+    metrics["space_equivalent_disturbance"] = disturbance_check(e_sp.t, e_sp["d_hat"], sp.D_bar, alpha).as_dict()
+    metrics["solver"] = None
+    metrics["plant"] = tested.name
+    metrics["plant_config"] = None
+
+    # gaps: can the verdict be trusted?
+    dims = sorted({d for r in regions_used(phi_uw) for d in mission.regions[r].dims}, key=POSE_DIMS.index)
+    u_peak = np.abs(c.values["wrench"]).max(axis=0)
+    bounds = dim_bounds(tested, alpha, dims, u_peak)
+    g = c.longest_s["pose"]
+    exc = {d: excursion(g, *bounds[d]) for d in dims}
+    worst = max(exc, key=exc.get)
+    rho_exec = float(metrics["robustness"])
+    g_star = min(admissible_gap(rho_exec, *bounds[d]) for d in dims)
+    conclusive = exc[worst] < rho_exec
+    gap_info = {"longest_pose_interval_s": g, "hidden_excursion": exc, "hidden_excursion_max": exc[worst],
+                "hidden_excursion_dim": worst, "admissible_gap_s": g_star,
+                "motion_bounds": {d: {"v_bar": bounds[d][0], "a_bar": bounds[d][1]} for d in dims},
+                "conclusive": bool(conclusive or metrics["verdict"] == "FAIL")}
+    metrics["gaps"] = gap_info
+    if metrics["verdict"] == "PASS" and not conclusive:
+        metrics["verdict"] = "INCONCLUSIVE"
+        metrics["reason"] = (f"the pose was not seen for {g:.3f} s (longest interval between samples); in that time "
+                             f"the robot can leave the observed path by up to {exc[worst]:.3g} "
+                             f"{'rad' if worst in ANGLE_AXIS else 'm'} ({worst}), which is not below the executed "
+                             f"robustness ρ = {rho_exec:.3g}: a violation could hide in the gap (gaps up to "
+                             f"{g_star:.3f} s are admissible)")
+    metrics["recording"] = c.report()
+
+    ms = pd.mapping
+    summary: dict[str, Any] = {
+        "mission": mission.name, "mission_file": str(Path(mission.file).resolve()), "alpha": alpha,
+        "rho": rho_plan, "t_f_space": ms.get("t_f_space"), "t_f_underwater": ms.get("t_f_underwater"),
+        "speedup": ms.get("speedup"), "disturbance_scale": None, "seed": None, "preroll_s": None,
+        "plan_certified": pd.plan_summary.get("certified"), "mapping_certified": ms.get("certified"),
+        "underwater": metrics, "space": None, "recording": metrics["recording"], "wall_time_s": None,
+        "files": ["summary.json"] + (["underwater.png", "index.html"] if opts.figures else []),
+        "judged": {"recording": rec.file, "format": rec.format, "plan_dir": str(pd.path), "platform": tested.name},
+    }
+    summary["wall_time_s"] = time.perf_counter() - t0
+    if out_dir is not None:
+        write_judgement(summary, log, pd, tested, dev, Path(out_dir), opts.figures)
+    return summary
+
+
+def write_judgement(summary: dict[str, Any], log: RunLog, pd: PlanDir, plat: Platform, dev: Any, out: Path,
+                    figures: bool) -> None:
+    """Write ``summary.json`` (+ figure and ``index.html``) into ``out``: built in a temporary sibling directory
+    and renamed into place, so ``out`` never holds a half-written report."""
+    from spaceval.cli.output import to_json
+    from spaceval.recordings.atomic_dir import replace_dir
+    from spaceval.report.figures import platform_figure
+    from spaceval.report.html import write_report
+    from spaceval.validation.pipeline import _panel
+
+    with replace_dir(out) as tmp:
+        figs = {}
+        if figures:
+            uw = summary["underwater"]
+            title = (f"recorded run: {plat.name} — verdict {uw['verdict']}, δ = {uw['delta']:.3f}, ρ(plan) = "
+                     f"{summary['rho']:.3f}, α* = {summary['alpha']:.3f}")
+            p = platform_figure(_panel(title, log, pd.t, pd.plan.pose(), plat, summary["alpha"], "underwater", dev,
+                                       summary["rho"], (0, 1, 2, 3, 4, 5)), pd.mission, tmp / "underwater.png")
+            figs[f"Recorded run ({plat.name})"] = p.name
+            write_report(summary, figs, tmp)
+        (tmp / "summary.json").write_text(to_json(summary) + "\n", encoding="utf-8")
