@@ -21,6 +21,8 @@ COMMAND_MODULES = [
     "spaceval.cli.plan_cmd",
     "spaceval.cli.map_cmd",
     "spaceval.cli.validate_cmd",
+    "spaceval.cli.judge_cmd",
+    "spaceval.cli.export_cmd",
     "spaceval.cli.platform_cmd",
     "spaceval.cli.envelope_cmd",
     "spaceval.cli.bench_cmd",

@@ -11,6 +11,16 @@ from pathlib import Path
 from spaceval.errors import SpacevalError
 
 
+def check_replaceable(out: str | Path) -> None:
+    """Refuse (before any work) an ``out`` that :func:`replace_dir` would not replace."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise SpacevalError("exists and is not a directory", where=str(out))
+    if out.is_dir() and any(out.iterdir()) and not (out / "summary.json").exists():
+        raise SpacevalError("exists, is not empty and is not a spaceval output (no summary.json): not replaced",
+                            where=str(out))
+
+
 @contextlib.contextmanager
 def replace_dir(out: str | Path) -> Iterator[Path]:
     """Yield a fresh temporary directory next to ``out``; on success it replaces ``out`` (renamed into place),
@@ -23,11 +33,7 @@ def replace_dir(out: str | Path) -> Iterator[Path]:
         parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise SpacevalError(f"cannot create the output directory ({exc})", where=str(out)) from None
-    if out.exists() and not out.is_dir():
-        raise SpacevalError("exists and is not a directory", where=str(out))
-    if out.is_dir() and any(out.iterdir()) and not (out / "summary.json").exists():
-        raise SpacevalError("exists, is not empty and is not a spaceval output (no summary.json): not replaced",
-                            where=str(out))
+    check_replaceable(out)
     lock = parent / f".{out.name}.lock"
     try:
         fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)

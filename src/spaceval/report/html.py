@@ -18,6 +18,7 @@ _CSS = """
 body{font-family:system-ui,sans-serif;max-width:1200px;margin:2em auto;color:#222}
 h1{font-size:1.5em} table{border-collapse:collapse;margin:1em 0} td,th{border:1px solid #ccc;padding:4px 10px}
 th{background:#f4f4f4;text-align:left} .PASS{color:#0a0;font-weight:bold} .FAIL{color:#c00;font-weight:bold}
+.INCONCLUSIVE{color:#c70;font-weight:bold}
 img{max-width:100%;border:1px solid #ddd;margin:0.5em 0} code{background:#f4f4f4;padding:1px 4px}
 .note{color:#555;font-size:0.9em}
 """
@@ -92,6 +93,9 @@ def write_report(summary: dict[str, Any], figures: dict[str, str], out_dir: str 
                              ("first exceedance [s]", run["first_exceedance_s"]),
                              ("plant", run.get("plant_description", run.get("plant")))], ("", "")))
         parts.append(_table(drows, ("axis", "fraction of time inside α*·D", "peak |d̂| / (α*·D̄)")))
+    rec = summary.get("recording")
+    if rec:
+        parts.append(_recording_section(rec, uw.get("gaps") or {}))
     for caption, fname in figures.items():
         parts.append(f"<h3>{html.escape(caption)}</h3><img src='{html.escape(fname)}' alt='{html.escape(caption)}'>")
     parts.append("<h2>Files</h2><ul>" + "".join(f"<li><code>{html.escape(f)}</code></li>"
@@ -100,3 +104,28 @@ def write_report(summary: dict[str, Any], figures: dict[str, str], out_dir: str 
     p = Path(out_dir) / "index.html"
     p.write_text("\n".join(parts), encoding="utf-8")
     return p
+
+
+def _recording_section(rec: dict[str, Any], gaps: dict[str, Any]) -> str:
+    """The recorded run's inputs: topics with rates and clock corrections, gaps, what was done to the data."""
+    out = [f"<h2>Recording</h2><p><code>{html.escape(str(rec.get('file')))}</code> ({html.escape(str(rec.get('format')))})"
+           "</p>"]
+    rows = [(role, t.get("source"), t.get("samples"), t.get("period_s"), t.get("clock_offset_s"), t.get("gaps"),
+             t.get("gap_time_s"), t.get("longest_interval_s")) for role, t in rec.get("topics", {}).items()]
+    out.append(_table(rows, ("signal", "source", "samples", "period [s]", "clock correction [s]", "gaps",
+                             "gap time [s]", "longest interval [s]")))
+    if gaps:
+        out.append(f"<p>Longest pose interval {_fmt(gaps.get('longest_pose_interval_s'))} s: the robot could leave "
+                   f"the observed path by up to {_fmt(gaps.get('hidden_excursion_max'))} "
+                   f"({html.escape(str(gaps.get('hidden_excursion_dim')))}); gaps up to "
+                   f"{_fmt(gaps.get('admissible_gap_s'))} s cannot hide a violation of this run's margin "
+                   "(docs/judge.md).</p>")
+    listed = rec.get("gaps", [])
+    if listed:
+        out.append(f"<p>{rec.get('gaps_total')} gaps (the {len(listed)} longest listed):</p>")
+        out.append(_table([(g["role"], g["start_s"], g["end_s"], g["length_s"]) for g in listed],
+                          ("signal", "from [s]", "to [s]", "length [s]")))
+    notes = rec.get("notes", [])
+    if notes:
+        out.append("<ul>" + "".join(f"<li>{html.escape(n)}</li>" for n in notes) + "</ul>")
+    return "\n".join(out)

@@ -296,6 +296,10 @@ def judge_recording(rec: Recording, plan_dir: str | Path | PlanDir, out_dir: str
 
     t0 = time.perf_counter()
     opts = opts or JudgeOptions()
+    if out_dir is not None:
+        from spaceval.recordings.atomic_dir import check_replaceable
+
+        check_replaceable(out_dir)
     pd = plan_dir if isinstance(plan_dir, PlanDir) else load_plan_dir(plan_dir, mission_file)
     mission, plan = pd.mission, pd.plan
     sp = load_platform(mission.space_platform)

@@ -1,0 +1,29 @@
+"""``spaceval export DIR --format ros2-bag|csv -o OUT``: the underwater plan for the robot's own stack."""
+
+from __future__ import annotations
+
+import argparse
+
+from spaceval.recordings.export import FORMATS, export_plan
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("export", help="write the underwater plan as a ROS 2 bag or CSV for the robot",
+                       description="Write the underwater plan of DIR (poses, body twists, feed-forward wrench, "
+                                   "knot times) as a ROS 2 bag (nav_msgs/Path on /plan/path, "
+                                   "trajectory_msgs/MultiDOFJointTrajectory on /plan/trajectory, WrenchStamped on "
+                                   "/plan/wrench) or as CSV. See docs/judge.md.")
+    p.add_argument("plan_dir", metavar="DIR", help="directory written by `spaceval map` (or `spaceval validate`)")
+    p.add_argument("--format", choices=FORMATS, default="ros2-bag", help="ros2-bag (default) or csv")
+    p.add_argument("-o", "--out", required=True, metavar="OUT", help="bag directory or CSV file to create")
+    p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap", help="bag storage (default mcap)")
+    p.add_argument("--frame", choices=("enu", "ned"), default="enu",
+                   help="enu: ENU world / FLU body (default); ned: NED world / FRD body")
+    p.add_argument("--t0", type=float, default=0.0, metavar="SECONDS", help="stamp of the first knot (default 0)")
+    p.set_defaults(func=cmd_export)
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    out = export_plan(args.plan_dir, args.out, args.format, args.storage, args.frame, args.t0)
+    print(f"wrote {out}")
+    return 0

@@ -1,0 +1,119 @@
+"""``spaceval judge RUN_LOG --plan DIR -o OUT``: the verdict of a recorded pool test (docs/judge.md)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from spaceval.cli.output import print_json, print_rows
+from spaceval.errors import SpacevalError
+
+ROLES = ("measurement", "wrench", "space_wrench")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("judge", help="the verdict of a recorded run (ROS 2 bag or CSV) against a plan",
+                       description="Read a recorded pool test (a ROS 2 bag directory, .mcap or .db3 file, or a "
+                                   "CSV log), replay the dual EKF on its measurements, and write the same "
+                                   "summary.json, figure and index.html as `spaceval validate` does for a "
+                                   "simulated run. Gaps in the recording that could hide a violation make the "
+                                   "verdict INCONCLUSIVE. See docs/judge.md.")
+    p.add_argument("run_log", metavar="RUN_LOG", help="bag directory, .mcap, .db3 or .csv file")
+    p.add_argument("--plan", required=True, metavar="DIR",
+                   help="directory written by `spaceval plan` + `spaceval map` (or by `spaceval validate`)")
+    p.add_argument("-o", "--out", required=True, metavar="OUT", help="output directory (replaced atomically)")
+    p.add_argument("--mission", metavar="MISSION", help="mission file (default: the one the plan records)")
+    p.add_argument("--platform", metavar="NAME", help="the tested robot (default: the plan's underwater platform)")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--start", type=float, metavar="T",
+                   help="mission start, seconds after the first pose sample (default: the first pose sample)")
+    g.add_argument("--start-topic", metavar="TOPIC", help="topic whose first message marks the mission start")
+    p.add_argument("--pose-topic", default="/mocap/pose", metavar="TOPIC",
+                   help="executed pose: PoseStamped, Odometry, PoseWithCovarianceStamped or TransformStamped "
+                        "(default /mocap/pose)")
+    p.add_argument("--measurement-topic", metavar="TOPIC",
+                   help="what the EKF sees (default: the pose topic); an Odometry topic's twist is used as is")
+    p.add_argument("--wrench-topic", default="/cmd/wrench", metavar="TOPIC",
+                   help="applied body wrench, WrenchStamped (default /cmd/wrench)")
+    p.add_argument("--thruster-topic", metavar="TOPIC",
+                   help="thruster forces [N] (Float64MultiArray) instead of a wrench: u = G f of the platform")
+    p.add_argument("--space-wrench-topic", metavar="TOPIC",
+                   help="spacecraft wrench before feedback equivalence (default: recovered from the applied wrench)")
+    p.add_argument("--world-frame", choices=("enu", "ned"), default="enu",
+                   help="frame of the pose topics: enu (with FLU body, default) or ned (with FRD body)")
+    p.add_argument("--body-frame", choices=("flu", "frd"), default="flu", help="frame of the wrench topics")
+    p.add_argument("--clock-offset", action="append", default=[], metavar="ROLE=SECONDS",
+                   help="add SECONDS to the stamps of ROLE (measurement, wrench, space_wrench) to put them on the "
+                        "pose clock; repeatable; overrides the automatic alignment")
+    p.add_argument("--no-align-clocks", action="store_true",
+                   help="do not estimate clock offsets between topics from the bag's receive times")
+    p.add_argument("--no-figures", action="store_true", help="summary.json only")
+    p.add_argument("--json", action="store_true", help="print summary.json")
+    p.set_defaults(func=cmd_judge)
+
+
+def _offsets(items: list[str]) -> dict[str, float]:
+    out = {}
+    for it in items:
+        role, sep, val = it.partition("=")
+        role = role.strip().replace("-", "_")
+        if not sep or role not in ROLES:
+            raise SpacevalError(f"--clock-offset '{it}': expected ROLE=SECONDS with ROLE one of {', '.join(ROLES)}")
+        try:
+            out[role] = float(val)
+        except ValueError:
+            raise SpacevalError(f"--clock-offset '{it}': '{val}' is not a number") from None
+    return out
+
+
+def read_recording(args: argparse.Namespace):
+    """The recording named by ``args.run_log`` (bag or CSV) with the topics and frames of ``args``."""
+    from spaceval.platforms import load_platform
+    from spaceval.recordings.bag import BagTopics, read_bag
+    from spaceval.recordings.csvlog import read_csv
+
+    path = Path(args.run_log)
+    if path.suffix.lower() == ".csv":
+        return read_csv(path, world=args.world_frame, body=args.body_frame)
+    G = None
+    if args.thruster_topic:
+        from spaceval.validation.recorded import load_plan_dir
+
+        pd = load_plan_dir(args.plan, args.mission)
+        G = load_platform(args.platform or pd.mapping.get("platform")).G
+    topics = BagTopics(pose=args.pose_topic, measurement=args.measurement_topic, wrench=args.wrench_topic,
+                       thrusters=args.thruster_topic, space_wrench=args.space_wrench_topic, start=args.start_topic,
+                       world=args.world_frame, body=args.body_frame)
+    return read_bag(path, topics, G)
+
+
+def cmd_judge(args: argparse.Namespace) -> int:
+    from spaceval.recordings.series import ConditionOptions
+    from spaceval.validation.recorded import JudgeOptions, judge_recording
+
+    if args.start_topic and Path(args.run_log).suffix.lower() == ".csv":
+        raise SpacevalError("--start-topic needs a bag; give --start T for a CSV log")
+    rec = read_recording(args)
+    copts = ConditionOptions(start_s=args.start, clock_offsets=_offsets(args.clock_offset),
+                             align_clocks=not args.no_align_clocks)
+    opts = JudgeOptions(condition=copts, platform=args.platform, figures=not args.no_figures)
+    s = judge_recording(rec, args.plan, args.out, opts, args.mission)
+    if args.json:
+        print_json(s)
+        return 0
+    uw = s["underwater"]
+    rec_s = s["recording"]
+    rows = [("", ""), ("VERDICT", f"{uw['verdict']}  (recorded run as evidence of space operation)")]
+    if uw["reason"]:
+        rows.append(("  why", uw["reason"]))
+    rows += [
+        ("alpha*", f"{s['alpha']:.4g}"), ("rho (plan)", f"{s['rho']:.4g}"),
+        ("recorded", f"δ = {uw['delta']:.3f}, ρ executed = {uw['robustness']:.3f}, disturbances inside α*·D: "
+                     f"{'yes' if uw['disturbance_within_bounds'] else 'no'}"),
+        ("gaps", f"{rec_s['gaps_total']} (longest pose interval {uw['gaps']['longest_pose_interval_s']:.3f} s, "
+                 f"admissible {uw['gaps']['admissible_gap_s']:.3f} s)"),
+    ]
+    rows += [("  note", n) for n in rec_s["notes"]]
+    rows.append(("report", f"{args.out}/{'index.html' if not args.no_figures else 'summary.json'}"))
+    print_rows(rows)
+    return 0

@@ -1,0 +1,431 @@
+"""Judging recorded runs (``spaceval judge``) and exporting plans (``spaceval export``).
+
+The oracle is a simulated validate run of a short mission: written out as a ROS 2 bag (both storages, through
+rosbags' writer) and as CSV, then judged offline — the verdict, δ and executed ρ must equal the in-process
+ones, and the replayed dual EKF's estimates the in-process filter's. Messy variants of the same recording
+(dropped samples, a gap, a clock offset, a NED-declared pose topic, out-of-order stamps) and corrupted bags
+must give the behaviour docs/judge.md documents.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import spaceval.validation.pipeline as pipeline
+from spaceval.cli import main
+from spaceval.errors import SpacevalError
+from spaceval.recordings.bag import BagTopics, read_bag, write_bag
+from spaceval.recordings.csvlog import read_csv, write_csv
+from spaceval.recordings.series import (
+    ConditionOptions,
+    Recording,
+    Series,
+    body_to_flu,
+    condition,
+    pose_to_enu,
+)
+from spaceval.recordings.simulated import recording_from_runlog
+from spaceval.validation.pipeline import ValidateOptions, validate
+from spaceval.validation.recorded import (
+    JudgeOptions,
+    admissible_gap,
+    excursion,
+    judge_recording,
+    load_plan_dir,
+    replay_ekf,
+)
+
+from .conftest import ROOT
+
+MISSION = ROOT / "tests" / "data" / "judge_small.yaml"
+PREROLL = 2.0
+TOPICS = BagTopics(measurement="/odom", space_wrench="/cmd/wrench_space", start="/mission/start")
+
+
+@pytest.fixture(scope="module")
+def sim(tmp_path_factory):
+    """One simulated run (with its pre-roll, so the recording starts before the mission) and its plan dir."""
+    out = tmp_path_factory.mktemp("sim")
+    full = []
+    orig = pipeline.drop_preroll
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(pipeline, "drop_preroll", lambda log, p: (full.append(log), orig(log, p))[1])
+        opts = ValidateOptions(nonlinear_certificate=False, figures=False, logs=False, space_run=False,
+                               compiled=False, preroll_s=PREROLL)
+        summary = validate(MISSION, out, opts)
+    log = full[0]
+    rec = recording_from_runlog(log, mission_start_s=PREROLL)
+    return {"summary": summary, "log": log, "rec": rec, "plan": out, "pd": load_plan_dir(out), "tmp": out}
+
+
+def _judge(rec: Recording, sim, **cond) -> dict:
+    cond.setdefault("start_s", PREROLL if rec.start_ns is None else None)
+    return judge_recording(rec, sim["pd"], None, JudgeOptions(figures=False, condition=ConditionOptions(**cond)))
+
+
+def _assert_same_run(j: dict, s: dict, tol: float = 1e-9) -> None:
+    a, b = s["underwater"], j["underwater"]
+    assert b["verdict"] == a["verdict"]
+    for k in ("delta", "robustness", "robustness_knots"):
+        assert abs(b[k] - a[k]) <= tol, (k, a[k], b[k])
+    for ax, v in a["disturbance"]["peak_ratio"].items():
+        assert abs(b["disturbance"]["peak_ratio"][ax] - v) <= tol, ax
+    assert b["disturbance"]["fraction_inside"] == a["disturbance"]["fraction_inside"]
+
+
+def _replayed(rec: Recording, sim, **cond) -> dict:
+    cond.setdefault("start_s", PREROLL if rec.start_ns is None else None)
+    c = condition(rec, sim["pd"].t_f, ConditionOptions(**cond))
+    from spaceval.platforms import load_platform
+
+    m = sim["pd"].mission
+    est = replay_ekf(c, load_platform(m.space_platform), load_platform(m.underwater_platform), sim["pd"].plan.alpha,
+                     JudgeOptions())
+    return est
+
+
+def _in_process(sim, name: str) -> tuple[np.ndarray, np.ndarray]:
+    e = sim["log"].streams[f"estimate/{name}"]
+    return e.t - PREROLL, e["d_hat"]
+
+
+def _with(rec: Recording, role: str, s: Series) -> Recording:
+    series = dict(rec.series)
+    series[role] = s
+    return Recording(rec.file, rec.format, series, rec.start_ns, rec.start_source, rec.start_recv_ns,
+                     rec.start_stamped)
+
+
+# --- the oracle: a simulated run, recorded and judged ---------------------------------------------------------
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_a_bag_of_a_simulated_run_gives_its_verdict_and_estimates(sim, tmp_path: Path, storage: str) -> None:
+    bag = write_bag(sim["rec"], tmp_path / "run", storage, TOPICS)
+    rec = read_bag(bag, TOPICS)
+    assert rec.format == storage and rec.start_ns == sim["rec"].start_ns
+    j = _judge(rec, sim)
+    _assert_same_run(j, sim["summary"])
+    # the replayed dual EKF is the in-process one: same d̂ at the same times, both filters
+    est = _replayed(rec, sim)
+    for name in ("underwater", "space"):
+        t, d = _in_process(sim, name)
+        e = est[f"estimate/{name}"]
+        assert np.max(np.abs(e.t - t)) < 1e-9
+        assert np.max(np.abs(e["d_hat"] - d)) < 1e-9, name
+    assert j["underwater"]["gaps"]["conclusive"] and j["recording"]["gaps_total"] == 0
+
+
+def test_cli_judges_a_bag_and_a_csv_log_into_the_validate_report(sim, tmp_path: Path, capsys) -> None:
+    bag = write_bag(sim["rec"], tmp_path / "run.bag", "mcap", TOPICS)
+    out = tmp_path / "judged"
+    assert main(["judge", str(bag / "run.bag.mcap"), "--plan", str(sim["plan"]), "-o", str(out),
+                 "--start-topic", "/mission/start", "--measurement-topic", "/odom",
+                 "--space-wrench-topic", "/cmd/wrench_space"]) == 0
+    assert "VERDICT" in capsys.readouterr().out
+    for f in ("summary.json", "index.html", "underwater.png"):
+        assert (out / f).exists(), f
+    s = json.loads((out / "summary.json").read_text())
+    assert set(sim["summary"]) <= set(s)
+    assert set(sim["summary"]["underwater"]) <= set(s["underwater"])
+    _assert_same_run(s, sim["summary"])
+    html = (out / "index.html").read_text()
+    assert "Recording" in html and s["underwater"]["verdict"] in html
+    # the same run as a CSV log
+    csv = write_csv(sim["rec"], tmp_path / "run.csv")
+    assert main(["judge", str(csv), "--plan", str(sim["plan"]), "-o", str(out), "--start", str(PREROLL),
+                 "--no-figures", "--json"]) == 0
+    s2 = json.loads(capsys.readouterr().out)
+    _assert_same_run(s2, sim["summary"])
+    assert not (out / "index.html").exists()  # the output directory was replaced as a whole
+
+
+def test_csv_log_round_trip_is_exact(sim, tmp_path: Path) -> None:
+    rec = read_csv(write_csv(sim["rec"], tmp_path / "r.csv"))
+    for role, s in sim["rec"].series.items():
+        assert np.array_equal(rec[role].t_ns, s.t_ns) and np.array_equal(rec[role].values, s.values), role
+    assert np.array_equal(rec["measurement"].twist, sim["rec"]["measurement"].twist)
+
+
+# --- messy recordings ------------------------------------------------------------------------------------------
+
+
+def test_five_percent_dropped_pose_samples_are_reported_and_keep_the_verdict(sim) -> None:
+    rec = sim["rec"]
+    rng = np.random.default_rng(3)
+    pose = rec["pose"]
+    drop = rng.random(len(pose)) < 0.05
+    drop[[0, -1]] = False
+    j = _judge(_with(rec, "pose", pose.take(~drop)), sim)
+    assert j["underwater"]["verdict"] == sim["summary"]["underwater"]["verdict"] == "PASS"
+    # the oracle for the gaps: maximal runs of dropped samples inside the mission window
+    t = (pose.t_ns - rec.start_ns) / 1e9
+    t_f = sim["pd"].t_f
+    kept = np.flatnonzero(~drop)
+    lo = kept[np.searchsorted(t[kept], 0.0, side="right") - 1]
+    hi = kept[np.searchsorted(t[kept], t_f, side="left")]
+    runs, longest, k = 0, 0, lo
+    while k < hi:
+        if drop[k]:
+            n = 0
+            while drop[k]:
+                n, k = n + 1, k + 1
+            runs, longest = runs + 1, max(longest, n)
+        k += 1
+    topic = j["recording"]["topics"]["pose"]
+    assert topic["gaps"] == runs > 0
+    assert j["underwater"]["gaps"]["longest_pose_interval_s"] == pytest.approx((longest + 1) * 0.01, abs=1e-9)
+    # fewer samples of the same trajectory: δ can only shrink, ρ only grow (up to the knots' interpolation)
+    assert j["underwater"]["delta"] <= sim["summary"]["underwater"]["delta"] + 1e-3
+    assert abs(j["underwater"]["robustness"] - sim["summary"]["underwater"]["robustness"]) < 1e-3
+
+
+def test_a_gap_that_could_hide_a_violation_makes_the_verdict_inconclusive(sim) -> None:
+    rec = sim["rec"]
+
+    def gapped(a: float, b: float) -> Recording:
+        out = rec
+        for role in ("pose", "measurement"):
+            s = rec[role]
+            t = (s.t_ns - rec.start_ns) / 1e9
+            out = _with(out, role, s.take(~((t > a + 1e-6) & (t < b - 1e-6))))
+        return out
+
+    j = _judge(gapped(3.0, 3.2), sim)
+    uw = j["underwater"]
+    assert uw["verdict"] == "INCONCLUSIVE" and "could hide" in uw["reason"]
+    g = uw["gaps"]
+    assert g["longest_pose_interval_s"] == pytest.approx(0.2, abs=1e-9)
+    assert [x["length_s"] for x in j["recording"]["gaps"] if x["role"] == "pose"] == pytest.approx([0.2])
+    # the rule, recomputed from the reported bounds: e(g) = min(v̄ g/2, ā g²/8) ≥ ρ_exec, g* below the gap
+    e = max(excursion(0.2, b["v_bar"], b["a_bar"]) for b in g["motion_bounds"].values())
+    assert e == pytest.approx(g["hidden_excursion_max"]) and e >= uw["robustness"]
+    assert g["admissible_gap_s"] < 0.2
+    # a gap shorter than the admissible one keeps the PASS
+    short = 0.8 * g["admissible_gap_s"]
+    j2 = _judge(gapped(3.0, 3.0 + short), sim)
+    assert j2["underwater"]["verdict"] == "PASS" and j2["underwater"]["gaps"]["conclusive"]
+
+
+def test_admissible_gap_inverts_the_excursion_bound() -> None:
+    for v, a, m in ((0.7, 5.0, 0.2), (3.9, 76.0, 0.187), (math.inf, 2.0, 0.1), (0.1, 100.0, 0.05)):
+        g = admissible_gap(m, v, a)
+        assert excursion(g, v, a) == pytest.approx(m)
+        assert excursion(1.01 * g, v, a) > m
+    assert admissible_gap(-0.1, 1.0, 1.0) == 0.0
+
+
+def test_a_30_ms_clock_offset_is_found_from_receive_times_and_corrected(sim, tmp_path: Path) -> None:
+    rec = sim["rec"]
+    w = rec["wrench"]
+    late = Series("wrench", w.source, w.t_ns - 30_000_000, w.values, recv_ns=w.t_ns)  # its clock runs 30 ms behind
+    bag = read_bag(write_bag(_with(rec, "wrench", late), tmp_path / "b", "mcap", TOPICS), TOPICS)
+    j = _judge(bag, sim)
+    assert j["recording"]["topics"]["wrench"]["clock_offset_s"] == pytest.approx(0.030, abs=1e-9)
+    _assert_same_run(j, sim["summary"])
+    # without the alignment the 30 ms shift reaches the estimates (and the report says nothing was corrected)
+    j0 = _judge(bag, sim, align_clocks=False)
+    assert j0["recording"]["topics"]["wrench"]["clock_offset_s"] == 0.0
+    assert j0["underwater"]["disturbance"]["peak_ratio"] != j["underwater"]["disturbance"]["peak_ratio"]
+    # a CSV has no receive times: the offset is declared
+    csv = read_csv(write_csv(_with(rec, "wrench", late), tmp_path / "late.csv"))
+    _assert_same_run(_judge(csv, sim, start_s=PREROLL, clock_offsets={"wrench": 0.030}), sim["summary"])
+
+
+def test_a_ned_declared_pose_topic_is_converted(sim, tmp_path: Path) -> None:
+    rec = sim["rec"]
+    ned = rec
+    for role in ("pose", "measurement"):
+        s = rec[role]
+        tw = None if s.twist is None else body_to_flu(s.twist)
+        ned = _with(ned, role, Series(role, s.source, s.t_ns, pose_to_enu(s.values), tw))
+    bag = write_bag(ned, tmp_path / "ned", "sqlite3", TOPICS, frame="map_ned")
+    with pytest.raises(SpacevalError, match="says NED"):
+        read_bag(bag, TOPICS)
+    topics = BagTopics(**{**TOPICS.__dict__, "world": "ned"})
+    j = _judge(read_bag(bag, topics), sim)
+    _assert_same_run(j, sim["summary"], tol=1e-9)
+    assert any("NED" in n for n in j["recording"]["notes"])
+
+
+def test_ned_frd_conversion_is_the_rep103_one() -> None:
+    # facing north, level, in NED/FRD (identity) is yaw +π/2 in ENU/FLU; a point 1 m north, 2 m down
+    p = pose_to_enu(np.array([[1.0, 0.0, 2.0, 1.0, 0.0, 0.0, 0.0]]))
+    assert np.allclose(p[0, :3], [0.0, 1.0, -2.0])
+    assert np.allclose(p[0, 3:], [math.cos(math.pi / 4), 0, 0, math.sin(math.pi / 4)])
+    rng = np.random.default_rng(0)
+    q = rng.normal(size=(20, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    q[q[:, 0] < 0] *= -1
+    x = np.column_stack([rng.normal(size=(20, 3)), q])
+    assert np.allclose(pose_to_enu(pose_to_enu(x)), x)  # an involution
+
+
+def test_out_of_order_stamps_and_duplicates_are_sorted_and_reported(sim) -> None:
+    rec = sim["rec"]
+    p = rec["pose"]
+    order = np.arange(len(p))
+    order[100:110] = order[100:110][::-1]
+    shuffled = Series("pose", p.source, np.r_[p.t_ns[order], p.t_ns[:5]], np.vstack([p.values[order], p.values[:5]]))
+    j = _judge(_with(rec, "pose", shuffled), sim)
+    _assert_same_run(j, sim["summary"])
+    notes = " ".join(j["recording"]["notes"])
+    assert "out of order" in notes and "dropped 5 duplicated" in notes
+    bad = p.values[:5].copy()
+    bad[:, 0] += 0.1
+    clash = Series("pose", p.source, np.r_[p.t_ns, p.t_ns[:5]], np.vstack([p.values, bad]))
+    with pytest.raises(SpacevalError, match="same stamp carry different values"):
+        _judge(_with(rec, "pose", clash), sim)
+
+
+def test_a_pose_only_recording_derives_the_twist_like_the_simulated_sensor(sim) -> None:
+    """Without a twist the EKF's velocities come from the poses, with the simulated sensor's differentiation."""
+    from spaceval.recordings.series import twist_from_poses
+    from spaceval.sim.config import SensorConfig
+    from spaceval.sim.sensors import MocapSensor
+
+    x = sim["log"].plant["x_true"]
+    t = sim["log"].plant.t
+    sensor = MocapSensor(SensorConfig(position_std_m=0.0, attitude_std_rad=0.0), planar=False)
+    sensor.reset(0.0, np.r_[x[0, :7], np.zeros(6)], np.random.default_rng(0))
+    ref = [np.zeros(6)]
+    for k in range(1, t.size):
+        sensor.update(t[k], x[k])
+        ref.append(sensor.latest().nu)
+    assert np.max(np.abs(twist_from_poses(t, x[:, :7]) - np.array(ref))) < 1e-9
+    rec = sim["rec"]
+    pose_only = Recording(rec.file, rec.format, {"pose": rec["pose"], "wrench": rec["wrench"]}, rec.start_ns,
+                          rec.start_source, rec.start_recv_ns)
+    j = _judge(pose_only, sim)
+    uw, ref_uw = j["underwater"], sim["summary"]["underwater"]
+    assert uw["delta"] == pytest.approx(ref_uw["delta"], abs=1e-12)
+    # the estimate differs (noise-free poses, the space wrench recovered through eq. 19) but agrees closely
+    for ax, v in ref_uw["disturbance"]["peak_ratio"].items():
+        assert abs(uw["disturbance"]["peak_ratio"][ax] - v) < 0.15, ax
+
+
+def test_a_recording_that_ends_before_the_mission_does_is_refused(sim) -> None:
+    rec = sim["rec"]
+    p = rec["pose"]
+    t = (p.t_ns - rec.start_ns) / 1e9
+    with pytest.raises(SpacevalError, match="before the mission ends") as exc:
+        _judge(_with(rec, "pose", p.take(t < 3.0)), sim)
+    assert "pose" in str(exc.value)
+    q = p.values.copy()
+    q[50, 3:7] *= 1.5
+    with pytest.raises(SpacevalError, match="not a unit quaternion") as exc:
+        _judge(_with(rec, "pose", Series("pose", "x.bag:/mocap/pose", p.t_ns, q)), sim)
+    assert "x.bag:/mocap/pose at stamp" in str(exc.value)
+
+
+# --- corrupted bags ----------------------------------------------------------------------------------------------
+
+
+def test_corrupted_and_wrong_bags_give_clear_errors(sim, tmp_path: Path, capsys) -> None:
+    bag = write_bag(sim["rec"], tmp_path / "ok", "mcap", TOPICS)
+    f = bag / "ok.mcap"
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(f.read_bytes()[: f.stat().st_size // 2])
+    db = write_bag(sim["rec"], tmp_path / "db", "sqlite3", TOPICS) / "db.db3"
+    junk = tmp_path / "junk.db3"
+    junk.write_bytes(b"SQLite format 3\x00" + bytes(range(256)) * 20)
+    trunc = tmp_path / "trunc.db3"
+    trunc.write_bytes(db.read_bytes()[:4096])
+    plan = str(sim["plan"])
+    cases = [
+        (str(cut), [], "cut.mcap"),
+        (str(junk), [], "junk.db3"),
+        (str(trunc), [], "trunc.db3"),
+        (str(tmp_path / "missing.mcap"), [], "not found"),
+        (str(f), ["--pose-topic", "/nope"], "no topic /nope"),
+        (str(f), ["--pose-topic", "/cmd/wrench"], "must be one of"),
+        (str(f), ["--wrench-topic", "/odom"], "must be one of"),
+        (str(f), ["--clock-offset", "wrench:3"], "ROLE=SECONDS"),
+    ]
+    for path, extra, msg in cases:
+        code = main(["judge", path, "--plan", plan, "-o", str(tmp_path / "o"), "--no-figures", *extra])
+        err = capsys.readouterr().err
+        assert code == 2, (path, extra, err)
+        assert err.startswith("spaceval: error:") and msg in err and "Traceback" not in err, (msg, err)
+        assert len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_bad_csv_log_names_file_and_line(tmp_path: Path) -> None:
+    p = tmp_path / "bad.csv"
+    p.write_text("t,x,y,z,qw,qx,qy,qz,Fx,Fy,Fz,tx,ty,tz\n0.0,0,0,0,1,0,0,0,,,,,,\n0.1,0,0,0,1,0,0,0,1,2,,,,\n")
+    with pytest.raises(SpacevalError, match=r"bad\.csv:3.*partly filled"):
+        read_csv(p)
+    p.write_text("t,x,y,z,qw,qx,qy,qz\n0,0,0,0,1,0,0,0\n")
+    with pytest.raises(SpacevalError, match="wrench columns"):
+        read_csv(p)
+
+
+# --- export ---------------------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_export_writes_the_underwater_plan_as_a_bag(sim, tmp_path: Path, storage: str) -> None:
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    out = tmp_path / "plan_bag"
+    assert main(["export", str(sim["plan"]), "--format", "ros2-bag", "--storage", storage, "-o", str(out),
+                 "--t0", "100"]) == 0
+    with np.load(sim["pd"].path / "underwater_plan.npz") as z:
+        t, states, inputs = z["t"], z["states"], z["inputs"]
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    msgs: dict[str, list] = {}
+    with Reader(out) as r:
+        for c, _, raw in r.messages():
+            msgs.setdefault(c.topic, []).append(ts.deserialize_cdr(raw, c.msgtype))
+    (path,) = msgs["/plan/path"]
+    pos = np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z] for p in path.poses])
+    quat = np.array([[p.pose.orientation.w, p.pose.orientation.x, p.pose.orientation.y, p.pose.orientation.z]
+                     for p in path.poses])
+    stamps = np.array([p.header.stamp.sec + p.header.stamp.nanosec * 1e-9 for p in path.poses])
+    assert np.array_equal(pos, states[:, 0:3]) and np.array_equal(quat, states[:, 3:7])
+    assert np.allclose(stamps, 100 + t, atol=1e-9)
+    (traj,) = msgs["/plan/trajectory"]
+    tfs = np.array([p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in traj.points])
+    assert np.allclose(tfs, t - t[0], atol=1e-9)
+    vel = np.array([[v.linear.x, v.linear.y, v.linear.z, v.angular.x, v.angular.y, v.angular.z]
+                    for p in traj.points for v in p.velocities])
+    assert np.array_equal(vel, states[:, 7:13])
+    wr = np.array([[m.wrench.force.x, m.wrench.force.y, m.wrench.force.z, m.wrench.torque.x, m.wrench.torque.y,
+                    m.wrench.torque.z] for m in msgs["/plan/wrench"]])
+    assert np.array_equal(wr, inputs)
+    assert main(["export", str(sim["plan"]), "-o", str(out)]) == 2  # never overwritten
+
+
+def test_export_csv_in_ned_converts_back(sim, tmp_path: Path) -> None:
+    from spaceval.trajectory import read_trajectory
+
+    out = tmp_path / "plan_ned.csv"
+    assert main(["export", str(sim["plan"]), "--format", "csv", "--frame", "ned", "-o", str(out)]) == 0
+    s = read_trajectory(out)
+    with np.load(sim["pd"].path / "underwater_plan.npz") as z:
+        states = z["states"]
+    pose = np.column_stack([s[c] for c in ("x", "y", "z", "qw", "qx", "qy", "qz")])
+    assert np.allclose(pose_to_enu(pose), states[:, 0:7], atol=1e-12)
+    tw = np.column_stack([s[c] for c in ("vx", "vy", "vz", "wx", "wy", "wz")])
+    assert np.allclose(body_to_flu(tw), states[:, 7:13], atol=1e-12)
+
+
+def test_shutil_is_not_left_with_temp_dirs(sim, tmp_path: Path) -> None:
+    out = tmp_path / "j"
+    judge_recording(sim["rec"], sim["pd"], out, JudgeOptions(figures=False,
+                                                              condition=ConditionOptions(start_s=PREROLL)))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["j"]
+    (tmp_path / "other").mkdir()
+    (tmp_path / "other" / "keep.txt").write_text("x")
+    with pytest.raises(SpacevalError, match="not a spaceval output"):
+        judge_recording(sim["rec"], sim["pd"], tmp_path / "other", JudgeOptions(figures=False))
+    assert (tmp_path / "other" / "keep.txt").exists()
+    shutil.rmtree(out)
