@@ -429,3 +429,42 @@ def test_shutil_is_not_left_with_temp_dirs(sim, tmp_path: Path) -> None:
         judge_recording(sim["rec"], sim["pd"], tmp_path / "other", JudgeOptions(figures=False))
     assert (tmp_path / "other" / "keep.txt").exists()
     shutil.rmtree(out)
+
+
+def test_thruster_commands_through_the_allocation_give_the_same_verdict(sim, tmp_path: Path) -> None:
+    """Thruster forces (Float64MultiArray, no header: the receive time is the stamp) mapped by u = G f."""
+    from spaceval.platforms import load_platform
+    from spaceval.recordings.bag import MessageFactory, write_messages
+
+    rec = sim["rec"]
+    G = load_platform("bluerov2_heavy").G
+    f = MessageFactory()
+    T = f.T
+    layout = T["std_msgs/msg/MultiArrayLayout"](dim=[], data_offset=0)
+    w = rec["wrench"]
+    forces = np.linalg.lstsq(G, w.values.T, rcond=None)[0].T  # G has full row rank: G f = u exactly (to rounding)
+    msgs = [("/thrusters", "std_msgs/msg/Float64MultiArray", int(ns),
+             T["std_msgs/msg/Float64MultiArray"](layout=layout, data=np.ascontiguousarray(fi, float)))
+            for ns, fi in zip(w.t_ns, forces, strict=True)]
+    for role, topic in (("pose", "/mocap/pose"), ("measurement", "/odom"), ("space_wrench", "/cmd/wrench_space")):
+        s = rec[role]
+        for i in range(len(s)):
+            ns = int(s.t_ns[i])
+            if role == "pose":
+                m, typ = f.pose_stamped(ns, "map", s.values[i]), "geometry_msgs/msg/PoseStamped"
+            elif role == "measurement":
+                m, typ = f.odometry(ns, "map", "base_link", s.values[i], s.twist[i]), "nav_msgs/msg/Odometry"
+            else:
+                m, typ = f.wrench_stamped(ns, "base_link", s.values[i]), "geometry_msgs/msg/WrenchStamped"
+            msgs.append((topic, typ, ns, m))
+    msgs.sort(key=lambda m: m[2])
+    bag = write_messages(tmp_path / "thr", "mcap", msgs, f)
+    topics = BagTopics(measurement="/odom", wrench=None, thrusters="/thrusters", space_wrench="/cmd/wrench_space")
+    rec2 = read_bag(bag, topics, G)
+    assert rec2["wrench"].stamped is False
+    assert np.max(np.abs(rec2["wrench"].values - w.values)) < 1e-9
+    j = _judge(Recording(rec2.file, rec2.format, rec2.series, rec.start_ns, "start", rec.start_ns), sim)
+    _assert_same_run(j, sim["summary"], tol=1e-6)
+    with pytest.raises(SpacevalError, match="2 thruster values"):
+        bad = [("/thrusters", "std_msgs/msg/Float64MultiArray", 1, T["std_msgs/msg/Float64MultiArray"](layout=layout, data=np.zeros(2))), *msgs]
+        read_bag(write_messages(tmp_path / "thr2", "mcap", bad, f), topics, G)
