@@ -468,3 +468,26 @@ def test_thruster_commands_through_the_allocation_give_the_same_verdict(sim, tmp
     with pytest.raises(SpacevalError, match="2 thruster values"):
         bad = [("/thrusters", "std_msgs/msg/Float64MultiArray", 1, T["std_msgs/msg/Float64MultiArray"](layout=layout, data=np.zeros(2))), *msgs]
         read_bag(write_messages(tmp_path / "thr2", "mcap", bad, f), topics, G)
+
+
+def test_uneven_120_hz_mocap_with_20_hz_commands(sim) -> None:
+    """The pose resampled onto jittered 120 Hz stamps (no twist: derived), commands at 20 Hz: judged, PASS."""
+    rec = sim["rec"]
+    p = rec["pose"]
+    t = (p.t_ns - p.t_ns[0]) / 1e9
+    rng = np.random.default_rng(5)
+    tt = np.arange(0.0, t[-1], 1 / 120) + rng.uniform(-1e-3, 1e-3, size=int(np.ceil(t[-1] * 120)))
+    tt = np.r_[np.clip(np.sort(tt), 0.0, t[-1]), t[-1]]
+    pos = np.column_stack([np.interp(tt, t, p.values[:, i]) for i in range(3)])
+    q = np.column_stack([np.interp(tt, t, p.values[:, 3 + i]) for i in range(4)])
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    ns = p.t_ns[0] + np.round(tt * 1e9).astype(np.int64)
+    pose = Series("pose", "mocap:120Hz", ns, np.column_stack([pos, q]))
+    j = _judge(Recording("r", "memory", {"pose": pose, "wrench": rec["wrench"]}, rec.start_ns, "s",
+                         rec.start_ns), sim)
+    uw, ref = j["underwater"], sim["summary"]["underwater"]
+    assert uw["verdict"] == "PASS"
+    assert j["recording"]["topics"]["pose"]["period_s"] == pytest.approx(1 / 120, rel=0.05)
+    assert j["recording"]["topics"]["wrench"]["period_s"] == pytest.approx(1 / 20, rel=1e-6)
+    assert abs(uw["delta"] - ref["delta"]) < 2e-3 and abs(uw["robustness"] - ref["robustness"]) < 2e-3
+    assert max(uw["disturbance"]["peak_ratio"].values()) < 1.0

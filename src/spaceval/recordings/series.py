@@ -352,10 +352,12 @@ def condition(rec: Recording, t_f: float, opts: ConditionOptions | None = None) 
     for r in ("pose", "measurement"):
         if r not in t:
             continue
-        tol = 1.5 * period[r] if math.isfinite(period[r]) else 0.0
+        # the pose must be seen at 0 and at t_f (the formula's first and last instants); the EKF's
+        # measurements may start or end within 1.5 periods of them
+        tol = 1.5 * period[r] if r == "measurement" and math.isfinite(period[r]) else 1e-9
         src = sources[r]
         if t[r][0] > tol:
-            raise SpacevalError(f"the first {r} sample is at mission time {t[r][0]:.3f} s: the recording starts "
+            raise SpacevalError(f"the first {r} sample is at mission time {t[r][0]:.4f} s: the recording starts "
                                 f"after the mission start", where=src)
         if t[r][-1] < t_f - tol:
             raise SpacevalError(f"the last {r} sample is at mission time {t[r][-1]:.3f} s, before the mission "
