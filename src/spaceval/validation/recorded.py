@@ -29,7 +29,7 @@ norm over the force axes, roll/pitch/yaw the torque axes x/y/z (near-level attit
 changes the robustness of φ by at most ``e`` (unit-row predicates, see :mod:`spaceval.validation.metrics`), so
 the observed ``ρ_exec ≥ 0`` proves satisfaction only if ``e(g) < ρ_exec`` for the longest pose interval ``g`` in
 the window. Otherwise a violation could hide in the gap and a PASS becomes ``INCONCLUSIVE`` (a FAIL stays a
-FAIL: what was seen already violates). A time window of φ without any pose sample (ρ = −∞) is INCONCLUSIVE too. The report lists every gap (interval longer than 1.5 nominal periods) of
+FAIL: what was seen already violates). A time window of φ without any pose sample (ρ = −∞) is INCONCLUSIVE too, unless d̂ left α*·D. The report lists every gap (interval longer than 1.5 nominal periods) of
 every topic with its length, the longest interval, ``e`` and the longest admissible gap ``g*`` with
 ``e(g*) = ρ_exec``.
 """
@@ -335,7 +335,7 @@ def judge_recording(rec: Recording, plan_dir: str | Path | PlanDir, out_dir: str
                 "motion_bounds": {d: {"v_bar": bounds[d][0], "a_bar": bounds[d][1]} for d in dims},
                 "conclusive": bool(conclusive or metrics["verdict"] == "FAIL")}
     metrics["gaps"] = gap_info
-    if not math.isfinite(rho_exec):
+    if not math.isfinite(rho_exec) and metrics["disturbance_within_bounds"]:
         # a time window of φ holds no pose sample: nothing was observed there, so nothing is decided
         gap_info["conclusive"] = False
         metrics["verdict"] = "INCONCLUSIVE"
