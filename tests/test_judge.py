@@ -56,12 +56,13 @@ def sim(tmp_path_factory):
     orig = pipeline.drop_preroll
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(pipeline, "drop_preroll", lambda log, p: (full.append(log), orig(log, p))[1])
-        opts = ValidateOptions(nonlinear_certificate=False, figures=False, logs=False, space_run=False,
+        opts = ValidateOptions(nonlinear_certificate=False, figures=False, logs=False, space_run=True,
                                compiled=False, preroll_s=PREROLL)
         summary = validate(MISSION, out, opts)
     log = full[0]
     rec = recording_from_runlog(log, mission_start_s=PREROLL)
-    return {"summary": summary, "log": log, "rec": rec, "plan": out, "pd": load_plan_dir(out), "tmp": out}
+    return {"summary": summary, "log": log, "rec": rec, "plan": out, "pd": load_plan_dir(out), "tmp": out,
+            "space_log": full[1]}
 
 
 def _judge(rec: Recording, sim, **cond) -> dict:
@@ -491,3 +492,21 @@ def test_uneven_120_hz_mocap_with_20_hz_commands(sim) -> None:
     assert j["recording"]["topics"]["wrench"]["period_s"] == pytest.approx(1 / 20, rel=1e-6)
     assert abs(uw["delta"] - ref["delta"]) < 2e-3 and abs(uw["robustness"] - ref["robustness"]) < 2e-3
     assert max(uw["disturbance"]["peak_ratio"].values()) < 1.0
+
+
+def test_the_space_platform_on_its_floor_is_judged_against_the_space_plan(sim, tmp_path: Path) -> None:
+    """ATMOS flying the space plan (φ_sp, α*·D_sp, one space-model EKF): the simulated space run's verdict."""
+    rec = recording_from_runlog(sim["space_log"], mission_start_s=PREROLL)
+    bag = write_bag(rec, tmp_path / "atmos", "mcap", TOPICS)
+    out = tmp_path / "judged"
+    assert main(["judge", str(bag), "--plan", str(sim["plan"]), "-o", str(out), "--platform", "atmos",
+                 "--start-topic", "/mission/start", "--measurement-topic", "/odom"]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["underwater"] is None and s["judged"]["run"] == "space"
+    a, b = sim["summary"]["space"], s["space"]
+    assert b["verdict"] == a["verdict"]
+    for k in ("delta", "robustness", "robustness_knots"):
+        assert abs(b[k] - a[k]) <= 1e-9, k
+    for ax, v in a["disturbance"]["peak_ratio"].items():
+        assert abs(b["disturbance"]["peak_ratio"][ax] - v) <= 1e-9, ax
+    assert (out / "space.png").exists() and "space platform" in (out / "index.html").read_text()

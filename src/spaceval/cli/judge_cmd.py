@@ -80,7 +80,7 @@ def read_recording(args: argparse.Namespace):
         from spaceval.validation.recorded import load_plan_dir
 
         pd = load_plan_dir(args.plan, args.mission)
-        G = load_platform(args.platform or pd.mapping.get("platform")).G
+        G = load_platform(args.platform or (pd.mapping or {}).get("platform") or pd.mission.underwater_platform).G
     topics = BagTopics(pose=args.pose_topic, measurement=args.measurement_topic, wrench=args.wrench_topic,
                        thrusters=args.thruster_topic, space_wrench=args.space_wrench_topic, start=args.start_topic,
                        world=args.world_frame, body=args.body_frame)
@@ -101,9 +101,11 @@ def cmd_judge(args: argparse.Namespace) -> int:
     if args.json:
         print_json(s)
         return 0
-    uw = s["underwater"]
+    run = s["judged"]["run"]
+    uw = s[run]
     rec_s = s["recording"]
-    rows = [("", ""), ("VERDICT", f"{uw['verdict']}  (recorded run as evidence of space operation)")]
+    what = "recorded run as evidence of space operation" if run == "underwater" else "space platform, φ_sp"
+    rows = [("", ""), ("VERDICT", f"{uw['verdict']}  ({what})")]
     if uw["reason"]:
         rows.append(("  why", uw["reason"]))
     rows += [

@@ -45,6 +45,8 @@ def _table(rows: list[tuple[Any, ...]], header: tuple[str, ...]) -> str:
 def write_report(summary: dict[str, Any], figures: dict[str, str], out_dir: str | Path) -> Path:
     """Write ``index.html`` into ``out_dir``; ``figures`` maps a caption to a file name in ``out_dir``."""
     uw, sp = summary["underwater"], summary["space"]
+    if uw is None:  # a recorded run of the space platform alone (spaceval judge)
+        return _write_space_only(summary, figures, out_dir)
     paper = PAPER.get(summary.get("mission", ""), {})
     verdict = uw["verdict"]
     parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>spaceval — {html.escape(summary['mission'])}"
@@ -129,3 +131,26 @@ def _recording_section(rec: dict[str, Any], gaps: dict[str, Any]) -> str:
     if notes:
         out.append("<ul>" + "".join(f"<li>{html.escape(n)}</li>" for n in notes) + "</ul>")
     return "\n".join(out)
+
+
+def _write_space_only(summary: dict[str, Any], figures: dict[str, str], out_dir: str | Path) -> Path:
+    sp = summary["space"]
+    verdict = sp["verdict"]
+    parts = [f"<!doctype html><html><head><meta charset='utf-8'><title>spaceval — {html.escape(summary['mission'])}"
+             f"</title><style>{_CSS}</style></head><body>",
+             f"<h1>Recorded run of <code>{html.escape(summary['mission'])}</code> on the space platform</h1>",
+             f"<p>Verdict: <span class='{verdict}'>{verdict}</span>"
+             + (" — φ_sp satisfied with estimated disturbances inside α*·D_sp." if verdict == "PASS" else
+                " — " + html.escape(sp.get("reason", ""))) + "</p>",
+             _table([("α*", summary["alpha"]), ("ρ of the plan", summary["rho"]), ("δ", sp["delta"]),
+                     ("ρ executed (samples)", sp["robustness"]), ("ρ executed (knots)", sp.get("robustness_knots")),
+                     ("φ satisfied", sp["satisfied"]), ("disturbances inside α*·D", sp["disturbance_within_bounds"]),
+                     ("first exceedance [s]", sp["first_exceedance_s"])], ("", ""))]
+    if summary.get("recording"):
+        parts.append(_recording_section(summary["recording"], sp.get("gaps") or {}))
+    for caption, fname in figures.items():
+        parts.append(f"<h3>{html.escape(caption)}</h3><img src='{html.escape(fname)}' alt='{html.escape(caption)}'>")
+    parts.append("</body></html>")
+    p = Path(out_dir) / "index.html"
+    p.write_text("\n".join(parts), encoding="utf-8")
+    return p

@@ -72,15 +72,22 @@ class PlanDir:
     path: Path
     mission: Mission
     plan: Any  # PlanResult
-    t: np.ndarray  # underwater knot times [s]
-    states: np.ndarray  # underwater knot states (13)
-    inputs: np.ndarray  # underwater feed-forward wrench per knot (6), zero on the last
-    mapping: dict[str, Any]  # mapping.json
+    t: np.ndarray | None  # underwater knot times [s] (None: the plan was not mapped)
+    states: np.ndarray | None  # underwater knot states (13)
+    inputs: np.ndarray | None  # underwater feed-forward wrench per knot (6), zero on the last
+    mapping: dict[str, Any] | None  # mapping.json
     plan_summary: dict[str, Any]  # summary.json of the plan
 
     @property
     def t_f(self) -> float:
-        return float(self.t[-1])
+        """The underwater plan's duration [s]."""
+        return float(self.require_mapping().t[-1])
+
+    def require_mapping(self) -> PlanDir:
+        if self.mapping is None:
+            raise SpacevalError(f"no underwater_plan.npz / mapping.json: run `spaceval map {self.path}` first",
+                                where=str(self.path))
+        return self
 
 
 def _json(path: Path) -> dict[str, Any]:
@@ -104,9 +111,6 @@ def load_plan_dir(path: str | Path, mission_file: str | None = None) -> PlanDir:
     for f in ("plan.npz", "summary.json"):
         if not (d / f).exists():
             raise SpacevalError(f"no {f}: is this a directory written by `spaceval plan`?", where=str(d))
-    for f in ("underwater_plan.npz", "mapping.json"):
-        if not (d / f).exists():
-            raise SpacevalError(f"no {f}: run `spaceval map {d}` first", where=str(d))
     summary = _json(d / "summary.json")
     mfile = mission_file or summary.get("mission_file")
     if not mfile:
@@ -116,6 +120,9 @@ def load_plan_dir(path: str | Path, mission_file: str | None = None) -> PlanDir:
     if plan.mission != mission.name:
         raise SpacevalError(f"the plan is for mission '{plan.mission}', the mission file is '{mission.name}'",
                             where=str(mfile))
+    if not ((d / "underwater_plan.npz").exists() and (d / "mapping.json").exists()):
+        # a space plan only: enough to judge the space platform (ATMOS on its floor)
+        return PlanDir(d, mission, plan, None, None, None, None, summary)
     with np.load(d / "underwater_plan.npz", allow_pickle=False) as z:
         t, states, inputs = z["t"], z["states"], z["inputs"]
     return PlanDir(d, mission, plan, t, states, inputs, _json(d / "mapping.json"), summary)
@@ -240,6 +247,8 @@ def replay_ekf(c: Conditioned, space: Platform, tested: Platform, alpha: float, 
     x = np.column_stack([pose, tw])
     if "space_wrench" in c.t:
         us = _held(c.t["space_wrench"], c.values["space_wrench"], t)
+    elif tested.name == space.name:
+        us = u  # the space platform itself: its applied wrench is the spacecraft wrench
     else:
         fe = FeedbackEquivalence(nominal_model(space), nominal_model(tested))
         c0 = np.asarray(fe(x, np.zeros((t.size, 6))))
@@ -303,25 +312,35 @@ def judge_recording(rec: Recording, plan_dir: str | Path | PlanDir, out_dir: str
     pd = plan_dir if isinstance(plan_dir, PlanDir) else load_plan_dir(plan_dir, mission_file)
     mission, plan = pd.mission, pd.plan
     sp = load_platform(mission.space_platform)
-    tested = load_platform(opts.platform or pd.mapping.get("platform") or mission.underwater_platform)
+    default = pd.mapping.get("platform") if pd.mapping else mission.underwater_platform
+    tested = load_platform(opts.platform or default)
     alpha, rho_plan = float(plan.alpha), float(plan.rho)
-    scale = float(pd.mapping["time_scale"])
-    phi_uw = scale_intervals(mission.spec, scale)
-    c = condition(rec, pd.t_f, opts.condition)
+    # the space platform (ATMOS on its floor) flies the space plan against φ_sp and α*·D_sp; any other the
+    # underwater plan against φ_uw and α*·D_uw
+    run = "space" if tested.name == sp.name else "underwater"
+    if run == "space":
+        phi, plan_t, t_f, d_bar = mission.spec, np.asarray(plan.t, float), float(plan.t[-1]), sp.D_bar
+    else:
+        pd.require_mapping()
+        phi = scale_intervals(mission.spec, float(pd.mapping["time_scale"]))
+        plan_t, t_f, d_bar = pd.t, pd.t_f, tested.D_bar
+    c = condition(rec, t_f, opts.condition)
     est = replay_ekf(c, sp, tested, alpha, opts)
     meta = {"plant": f"recording {Path(rec.file).name}", "seed": None, "realtime_factor": None,
             "wall_time_s": None, "platform": tested.name}
-    log = recorded_log(c, est, pd.t_f, meta)
+    log = recorded_log(c, est, t_f, meta)
     plan_pose = plan.pose()
-    metrics, dev = run_metrics(mission, phi_uw, log, pd.t, plan_pose, alpha, tested.D_bar, "underwater", tested)
-    e_sp = log.streams["estimate/space"]
-    metrics["space_equivalent_disturbance"] = disturbance_check(e_sp.t, e_sp["d_hat"], sp.D_bar, alpha).as_dict()
+    metrics, dev = run_metrics(mission, phi, log, plan_t, plan_pose, alpha, d_bar, run, tested)
+    if run == "underwater":
+        e_sp = log.streams["estimate/space"]
+        metrics["space_equivalent_disturbance"] = disturbance_check(e_sp.t, e_sp["d_hat"], sp.D_bar,
+                                                                    alpha).as_dict()
     metrics["solver"] = None
     metrics["plant"] = tested.name
     metrics["plant_config"] = None
 
     # gaps: can the verdict be trusted?
-    dims = sorted({d for r in regions_used(phi_uw) for d in mission.regions[r].dims}, key=POSE_DIMS.index)
+    dims = sorted({d for r in regions_used(phi) for d in mission.regions[r].dims}, key=POSE_DIMS.index)
     u_peak = np.abs(c.values["wrench"]).max(axis=0)
     bounds = dim_bounds(tested, alpha, dims, u_peak)
     g = c.longest_s["pose"]
@@ -339,7 +358,7 @@ def judge_recording(rec: Recording, plan_dir: str | Path | PlanDir, out_dir: str
         # a time window of φ holds no pose sample: nothing was observed there, so nothing is decided
         gap_info["conclusive"] = False
         metrics["verdict"] = "INCONCLUSIVE"
-        metrics["reason"] = "a time window of φ_uw holds no pose sample (ρ = -inf): the recording does not show it"
+        metrics["reason"] = "a time window of φ holds no pose sample (ρ = -inf): the recording does not show it"
     elif metrics["verdict"] == "PASS" and not conclusive:
         metrics["verdict"] = "INCONCLUSIVE"
         metrics["reason"] = (f"the pose was not seen for {g:.3f} s (longest interval between samples); in that time "
@@ -349,26 +368,29 @@ def judge_recording(rec: Recording, plan_dir: str | Path | PlanDir, out_dir: str
                              f"{g_star:.3f} s are admissible)")
     metrics["recording"] = c.report()
 
-    ms = pd.mapping
+    ms = pd.mapping or {}
+    figure = f"{run}.png"
     summary: dict[str, Any] = {
         "mission": mission.name, "mission_file": str(Path(mission.file).resolve()), "alpha": alpha,
-        "rho": rho_plan, "t_f_space": ms.get("t_f_space"), "t_f_underwater": ms.get("t_f_underwater"),
+        "rho": rho_plan, "t_f_space": ms.get("t_f_space", float(plan.t[-1])), "t_f_underwater": ms.get("t_f_underwater"),
         "speedup": ms.get("speedup"), "disturbance_scale": None, "seed": None, "preroll_s": None,
         "plan_certified": pd.plan_summary.get("certified"), "mapping_certified": ms.get("certified"),
-        "underwater": metrics, "space": None, "recording": metrics["recording"], "wall_time_s": None,
-        "files": ["summary.json"] + (["underwater.png", "index.html"] if opts.figures else []),
-        "judged": {"recording": rec.file, "format": rec.format, "plan_dir": str(pd.path), "platform": tested.name},
+        "underwater": metrics if run == "underwater" else None, "space": metrics if run == "space" else None,
+        "recording": metrics["recording"], "wall_time_s": None,
+        "files": ["summary.json"] + ([figure, "index.html"] if opts.figures else []),
+        "judged": {"recording": rec.file, "format": rec.format, "plan_dir": str(pd.path), "platform": tested.name,
+                   "run": run},
     }
     summary["wall_time_s"] = time.perf_counter() - t0
     if out_dir is not None:
-        write_judgement(summary, log, pd, tested, dev, Path(out_dir), opts.figures)
+        write_judgement(summary, log, pd, tested, dev, Path(out_dir), opts.figures, run, plan_t)
     return summary
 
 
 def write_judgement(summary: dict[str, Any], log: RunLog, pd: PlanDir, plat: Platform, dev: Any, out: Path,
-                    figures: bool) -> None:
-    """Write ``summary.json`` (+ figure and ``index.html``) into ``out``: built in a temporary sibling directory
-    and renamed into place, so ``out`` never holds a half-written report."""
+                    figures: bool, run: str = "underwater", plan_t: np.ndarray | None = None) -> None:
+    """Write ``summary.json`` (+ the run's figure and ``index.html``) into ``out``: built in a temporary sibling
+    directory and renamed into place, so ``out`` never holds a half-written report."""
     from spaceval.cli.output import to_json
     from spaceval.recordings.atomic_dir import replace_dir
     from spaceval.report.figures import platform_figure
@@ -378,11 +400,13 @@ def write_judgement(summary: dict[str, Any], log: RunLog, pd: PlanDir, plat: Pla
     with replace_dir(out) as tmp:
         figs = {}
         if figures:
-            uw = summary["underwater"]
-            title = (f"recorded run: {plat.name} — verdict {uw['verdict']}, δ = {uw['delta']:.3f}, ρ(plan) = "
+            m = summary[run]
+            title = (f"recorded run: {plat.name} — verdict {m['verdict']}, δ = {m['delta']:.3f}, ρ(plan) = "
                      f"{summary['rho']:.3f}, α* = {summary['alpha']:.3f}")
-            p = platform_figure(_panel(title, log, pd.t, pd.plan.pose(), plat, summary["alpha"], "underwater", dev,
-                                       summary["rho"], (0, 1, 2, 3, 4, 5)), pd.mission, tmp / "underwater.png")
+            axes = plat.wrench_axes if run == "space" else (0, 1, 2, 3, 4, 5)
+            t_plan = pd.t if plan_t is None else plan_t
+            p = platform_figure(_panel(title, log, t_plan, pd.plan.pose(), plat, summary["alpha"], run, dev,
+                                       summary["rho"], axes), pd.mission, tmp / f"{run}.png")
             figs[f"Recorded run ({plat.name})"] = p.name
             write_report(summary, figs, tmp)
         (tmp / "summary.json").write_text(to_json(summary) + "\n", encoding="utf-8")
