@@ -510,3 +510,23 @@ def test_the_space_platform_on_its_floor_is_judged_against_the_space_plan(sim, t
     for ax, v in a["disturbance"]["peak_ratio"].items():
         assert abs(b["disturbance"]["peak_ratio"][ax] - v) <= 1e-9, ax
     assert (out / "space.png").exists() and "space platform" in (out / "index.html").read_text()
+
+
+def test_a_message_that_does_not_decode_is_named_by_topic_and_time(tmp_path: Path) -> None:
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    from spaceval.recordings.bag import MessageFactory
+
+    f = MessageFactory()
+    p = tmp_path / "bad"
+    with Writer(p, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        c = w.add_connection("/mocap/pose", "geometry_msgs/msg/PoseStamped", typestore=f.ts)
+        cw = w.add_connection("/cmd/wrench", "geometry_msgs/msg/WrenchStamped", typestore=f.ts)
+        w.write(c, 1_000_000_000, f.ts.serialize_cdr(f.pose_stamped(1_000_000_000, "map", [0, 0, 0, 1, 0, 0, 0]),
+                                                     "geometry_msgs/msg/PoseStamped"))
+        w.write(c, 2_500_000_000, bytes(f.ts.serialize_cdr(f.pose_stamped(2, "map", [0, 0, 0, 1, 0, 0, 0]),
+                                                           "geometry_msgs/msg/PoseStamped"))[:20])
+        w.write(cw, 3_000_000_000, f.ts.serialize_cdr(f.wrench_stamped(3, "b", [0] * 6),
+                                                      "geometry_msgs/msg/WrenchStamped"))
+    with pytest.raises(SpacevalError, match=r"bad:/mocap/pose: message at receive time 2\.500000000 s does not decode"):
+        read_bag(p)
