@@ -8,7 +8,8 @@ and the plan directory that ``spaceval plan``/``map`` or ``validate`` wrote. The
    the recorded measurements at their own stamps, from the first measurement on (so it has converged when the
    mission starts, as the pre-roll does in simulation). At a measurement at ``t`` both filters are driven with
    the last wrench commanded *before* ``t`` (the closed-loop runner's rule, so a log of a simulated run
-   reproduces the in-process estimates); the space-equivalent filter with the recorded spacecraft wrench, or,
+   reproduces the in-process estimates; across a measurement gap holding two or more command changes the
+   filters predict through each command's stretch); the space-equivalent filter with the recorded spacecraft wrench, or,
    without one, the applied wrench mapped back through eq. 19 (``u_sp = T⁻¹(u_uw − c(x))``,
    ``c(x) = u_{sp→uw}(x, 0)``) at the measured state;
 2. δ, the executed robustness of φ_uw and the disturbance check are computed by the simulated run's own
@@ -249,15 +250,33 @@ def replay_ekf(c: Conditioned, space: Platform, tested: Platform, alpha: float, 
         us = _held(c.t["space_wrench"], c.values["space_wrench"], t)
     elif tested.name == space.name:
         us = u  # the space platform itself: its applied wrench is the spacecraft wrench
-    else:
-        fe = FeedbackEquivalence(nominal_model(space), nominal_model(tested))
+    fe = FeedbackEquivalence(nominal_model(space), nominal_model(tested))
+    if "space_wrench" not in c.t and tested.name != space.name:
         c0 = np.asarray(fe(x, np.zeros((t.size, 6))))
         us = np.linalg.solve(fe.T, (u - c0).T).T
     es = ekf_settings(disturbance_plant_config(tested, alpha, scale=0.0, seed=0), opts.compiled)
     dual = DualEKF(nominal_model(space), nominal_model(tested), es, es)
     out = {}
     rec = {name: {"d_hat": [], "d_cov_diag": [], "nis": [], "x": [], "P_diag": []} for name in ("space", "underwater")}
+    tc, uc = c.t["wrench"], c.values["wrench"]
+
+    def space_of(u_seg: np.ndarray, tt: float, x_prev: np.ndarray) -> np.ndarray:
+        if "space_wrench" in c.t:
+            return _held(c.t["space_wrench"], c.values["space_wrench"], np.array([tt]))[0]
+        if tested.name == space.name:
+            return u_seg
+        return np.linalg.solve(fe.T, u_seg - np.asarray(fe(x_prev, np.zeros(6))).reshape(6))
+
     for i in range(t.size):
+        if i > 0:
+            # an interval holding two or more command changes (a measurement gap): predict through each
+            # command's own stretch, so the filter sees the wrench that acted there
+            a, b = np.searchsorted(tc, [t[i - 1], t[i]], side="left")
+            if b - a >= 2:
+                for k in range(a + 1, b):
+                    dt = float(tc[k] - max(tc[k - 1], t[i - 1])) if k > a + 1 else float(tc[k] - t[i - 1])
+                    u_k = uc[k - 1]
+                    dual.predict(dt, space_of(u_k, float(tc[k]), x[i - 1]), u_k, pose[i, 3:7], pose[i, 0:3])
         e = dual.update(float(t[i]), tw[i], us[i], u[i], pose[i, 3:7], pose[i, 0:3])
         for name, est in (("space", e.space), ("underwater", e.underwater)):
             r = rec[name]
