@@ -16,6 +16,7 @@ from spaceval.recordings.csvlog import read_csv, write_csv  # noqa: E402
 from spaceval.recordings.series import ConditionOptions  # noqa: E402
 from spaceval.recordings.simulated import recording_from_runlog  # noqa: E402
 from spaceval.report.log_io import read_npz  # noqa: E402
+from spaceval.report.recorded import judge_to_dir  # noqa: E402
 from spaceval.validation.pipeline import ValidateOptions, validate  # noqa: E402
 from spaceval.validation.recorded import JudgeOptions, judge_recording, load_plan_dir  # noqa: E402
 
@@ -42,12 +43,12 @@ def main() -> None:
         t_mcap = median_time(lambda: read_bag(d / "mcap", TOPICS), args.repeat)
         t_sql = median_time(lambda: read_bag(d / "sqlite3", TOPICS), args.repeat)
         t_csv = median_time(lambda: read_csv(d / "run.csv"), args.repeat)
-        t_judge = median_time(lambda: judge_recording(rec, pd, None, jo), args.repeat)
+        t_judge = median_time(lambda: judge_recording(rec, pd, jo), args.repeat)
         k = [0]
 
         def with_report() -> None:
             k[0] += 1
-            judge_recording(rec, pd, d / f"out{k[0]}", JudgeOptions(condition=ConditionOptions(start_s=0.0)))
+            judge_to_dir(rec, pd, d / f"out{k[0]}", JudgeOptions(condition=ConditionOptions(start_s=0.0)))
 
         t_fig = median_time(with_report, args.repeat)
     report("spaceval judge (planar underwater run)", [

@@ -31,6 +31,7 @@ from spaceval.recordings.series import (
     pose_to_enu,
 )
 from spaceval.recordings.simulated import recording_from_runlog
+from spaceval.report.recorded import judge_to_dir
 from spaceval.validation.pipeline import ValidateOptions, validate
 from spaceval.validation.recorded import (
     JudgeOptions,
@@ -67,7 +68,7 @@ def sim(tmp_path_factory):
 
 def _judge(rec: Recording, sim, **cond) -> dict:
     cond.setdefault("start_s", PREROLL if rec.start_ns is None else None)
-    return judge_recording(rec, sim["pd"], None, JudgeOptions(figures=False, condition=ConditionOptions(**cond)))
+    return judge_recording(rec, sim["pd"], JudgeOptions(figures=False, condition=ConditionOptions(**cond))).summary
 
 
 def _assert_same_run(j: dict, s: dict, tol: float = 1e-9) -> None:
@@ -421,13 +422,13 @@ def test_export_csv_in_ned_converts_back(sim, tmp_path: Path) -> None:
 
 def test_shutil_is_not_left_with_temp_dirs(sim, tmp_path: Path) -> None:
     out = tmp_path / "j"
-    judge_recording(sim["rec"], sim["pd"], out, JudgeOptions(figures=False,
+    judge_to_dir(sim["rec"], sim["pd"], out, JudgeOptions(figures=False,
                                                               condition=ConditionOptions(start_s=PREROLL)))
     assert sorted(p.name for p in tmp_path.iterdir()) == ["j"]
     (tmp_path / "other").mkdir()
     (tmp_path / "other" / "keep.txt").write_text("x")
     with pytest.raises(SpacevalError, match="not a spaceval output"):
-        judge_recording(sim["rec"], sim["pd"], tmp_path / "other", JudgeOptions(figures=False))
+        judge_to_dir(sim["rec"], sim["pd"], tmp_path / "other", JudgeOptions(figures=False))
     assert (tmp_path / "other" / "keep.txt").exists()
     shutil.rmtree(out)
 

@@ -89,7 +89,8 @@ def read_recording(args: argparse.Namespace):
 
 def cmd_judge(args: argparse.Namespace) -> int:
     from spaceval.recordings.series import ConditionOptions
-    from spaceval.validation.recorded import JudgeOptions, judge_recording
+    from spaceval.report.recorded import judge_to_dir
+    from spaceval.validation.recorded import JudgeOptions
 
     if args.start_topic and Path(args.run_log).suffix.lower() == ".csv":
         raise SpacevalError("--start-topic needs a bag; give --start T for a CSV log")
@@ -97,7 +98,7 @@ def cmd_judge(args: argparse.Namespace) -> int:
     copts = ConditionOptions(start_s=args.start, clock_offsets=_offsets(args.clock_offset),
                              align_clocks=not args.no_align_clocks)
     opts = JudgeOptions(condition=copts, platform=args.platform, figures=not args.no_figures)
-    s = judge_recording(rec, args.plan, args.out, opts, args.mission)
+    s = judge_to_dir(rec, args.plan, args.out, opts, args.mission)
     if args.json:
         print_json(s)
         return 0

@@ -316,18 +316,30 @@ def recorded_log(c: Conditioned, estimates: dict[str, Stream], t_f: float, meta:
     return RunLog(meta, streams)
 
 
-def judge_recording(rec: Recording, plan_dir: str | Path | PlanDir, out_dir: str | Path | None = None,
-                    opts: JudgeOptions | None = None, mission_file: str | None = None) -> dict[str, Any]:
-    """Judge ``rec`` against the plan; returns the summary (``validate``'s keys, plus ``recording``) and, with
-    ``out_dir``, writes ``summary.json``, ``underwater.png``, ``index.html`` there (atomically)."""
+@dataclass
+class Judgement:
+    """A judged recording: ``summary`` (``summary.json``: validate's keys, plus ``recording`` and ``judged``) and
+    what the report draws (the recording as a :class:`RunLog` of the mission window, the plan, the platform,
+    the deviation series, which run ``role`` — underwater or space — and the plan's knot times)."""
+
+    summary: dict[str, Any]
+    log: RunLog
+    plan: PlanDir
+    platform: Platform
+    deviation: Any
+    role: str
+    plan_t: np.ndarray
+    figures: bool = True
+
+
+def judge_recording(rec: Recording, plan_dir: str | Path | PlanDir, opts: JudgeOptions | None = None,
+                    mission_file: str | None = None) -> Judgement:
+    """Judge ``rec`` against the plan in ``plan_dir`` (module docstring); no files are written
+    (:func:`spaceval.report.recorded.write_judgement` writes them)."""
     from spaceval.validation.pipeline import run_metrics
 
     t0 = time.perf_counter()
     opts = opts or JudgeOptions()
-    if out_dir is not None:
-        from spaceval.recordings.atomic_dir import check_replaceable
-
-        check_replaceable(out_dir)
     pd = plan_dir if isinstance(plan_dir, PlanDir) else load_plan_dir(plan_dir, mission_file)
     mission, plan = pd.mission, pd.plan
     sp = load_platform(mission.space_platform)
@@ -401,31 +413,4 @@ def judge_recording(rec: Recording, plan_dir: str | Path | PlanDir, out_dir: str
                    "run": run},
     }
     summary["wall_time_s"] = time.perf_counter() - t0
-    if out_dir is not None:
-        write_judgement(summary, log, pd, tested, dev, Path(out_dir), opts.figures, run, plan_t)
-    return summary
-
-
-def write_judgement(summary: dict[str, Any], log: RunLog, pd: PlanDir, plat: Platform, dev: Any, out: Path,
-                    figures: bool, run: str = "underwater", plan_t: np.ndarray | None = None) -> None:
-    """Write ``summary.json`` (+ the run's figure and ``index.html``) into ``out``: built in a temporary sibling
-    directory and renamed into place, so ``out`` never holds a half-written report."""
-    from spaceval.cli.output import to_json
-    from spaceval.recordings.atomic_dir import replace_dir
-    from spaceval.report.figures import platform_figure
-    from spaceval.report.html import write_report
-    from spaceval.validation.pipeline import _panel
-
-    with replace_dir(out) as tmp:
-        figs = {}
-        if figures:
-            m = summary[run]
-            title = (f"recorded run: {plat.name} — verdict {m['verdict']}, δ = {m['delta']:.3f}, ρ(plan) = "
-                     f"{summary['rho']:.3f}, α* = {summary['alpha']:.3f}")
-            axes = plat.wrench_axes if run == "space" else (0, 1, 2, 3, 4, 5)
-            t_plan = pd.t if plan_t is None else plan_t
-            p = platform_figure(_panel(title, log, t_plan, pd.plan.pose(), plat, summary["alpha"], run, dev,
-                                       summary["rho"], axes), pd.mission, tmp / f"{run}.png")
-            figs[f"Recorded run ({plat.name})"] = p.name
-            write_report(summary, figs, tmp)
-        (tmp / "summary.json").write_text(to_json(summary) + "\n", encoding="utf-8")
+    return Judgement(summary, log, pd, tested, dev, run, plan_t, opts.figures)

@@ -1,0 +1,39 @@
+"""The report of a judged recording (``spaceval judge``): ``summary.json``, the run's figure, ``index.html``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from spaceval.cli.output import to_json
+from spaceval.recordings.atomic_dir import check_replaceable, replace_dir
+from spaceval.recordings.series import Recording
+from spaceval.report.figures import platform_figure
+from spaceval.report.html import write_report
+from spaceval.validation.pipeline import _panel
+from spaceval.validation.recorded import Judgement, JudgeOptions, PlanDir, judge_recording
+
+
+def write_judgement(j: Judgement, out: str | Path) -> dict[str, Any]:
+    """Write ``j`` into ``out``: built in a temporary sibling directory and renamed into place, so ``out`` never
+    holds a half-written report; returns the summary written."""
+    s = j.summary
+    with replace_dir(out) as tmp:
+        if j.figures:
+            m = s[j.role]
+            title = (f"recorded run: {j.platform.name} — verdict {m['verdict']}, δ = {m['delta']:.3f}, ρ(plan) = "
+                     f"{s['rho']:.3f}, α* = {s['alpha']:.3f}")
+            axes = j.platform.wrench_axes if j.role == "space" else (0, 1, 2, 3, 4, 5)
+            p = platform_figure(_panel(title, j.log, j.plan_t, j.plan.plan.pose(), j.platform, s["alpha"], j.role,
+                                       j.deviation, s["rho"], axes), j.plan.mission, tmp / f"{j.role}.png")
+            write_report(s, {f"Recorded run ({j.platform.name})": p.name}, tmp)
+        (tmp / "summary.json").write_text(to_json(s) + "\n", encoding="utf-8")
+    return s
+
+
+def judge_to_dir(rec: Recording, plan_dir: str | Path | PlanDir, out: str | Path, opts: JudgeOptions | None = None,
+                 mission_file: str | None = None) -> dict[str, Any]:
+    """:func:`~spaceval.validation.recorded.judge_recording` and :func:`write_judgement` (``out`` is checked
+    before any work)."""
+    check_replaceable(out)
+    return write_judgement(judge_recording(rec, plan_dir, opts, mission_file), out)
