@@ -1,6 +1,7 @@
 # Two commands set up everything on a fresh machine:
 #   make demo   creates .venv (if missing), installs spaceval with its test extras, runs the main job
-#   make test   creates .venv (if missing), installs spaceval with its test extras, runs the tests
+#   make test   creates .venv (if missing), installs spaceval with its test extras, runs ruff, the layers
+#               contract (import-linter) and the tests
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
@@ -18,7 +19,8 @@ $(STAMP): $(BIN)/python pyproject.toml
 	touch $(STAMP)
 
 test: $(STAMP)
-	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/ruff check src tests benchmarks examples
+	$(BIN)/lint-imports
 	$(BIN)/python -m pytest -q
 
 demo: $(STAMP)
@@ -28,7 +30,8 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/run_all.py
 
 lint: $(STAMP)
-	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/ruff check src tests benchmarks examples
+	$(BIN)/lint-imports
 
 clean:
 	rm -rf $(VENV) $(OUT) build src/*.egg-info

@@ -17,7 +17,8 @@ from spaceval.recordings.series import ConditionOptions  # noqa: E402
 from spaceval.recordings.simulated import recording_from_runlog  # noqa: E402
 from spaceval.report.log_io import read_npz  # noqa: E402
 from spaceval.report.recorded import judge_to_dir  # noqa: E402
-from spaceval.validation.pipeline import ValidateOptions, validate  # noqa: E402
+from spaceval.report.writer import validate  # noqa: E402
+from spaceval.validation.pipeline import ValidateOptions  # noqa: E402
 from spaceval.validation.recorded import JudgeOptions, judge_recording, load_plan_dir  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import spaceval.validation.pipeline as pipeline
+import spaceval.validation.scenario as scenario_mod
 from spaceval.cli import main
 from spaceval.errors import SpacevalError
 from spaceval.recordings.bag import BagTopics, read_bag, write_bag
@@ -32,7 +32,8 @@ from spaceval.recordings.series import (
 )
 from spaceval.recordings.simulated import recording_from_runlog
 from spaceval.report.recorded import judge_to_dir
-from spaceval.validation.pipeline import ValidateOptions, validate
+from spaceval.report.writer import validate
+from spaceval.validation.pipeline import ValidateOptions
 from spaceval.validation.recorded import (
     JudgeOptions,
     admissible_gap,
@@ -54,9 +55,9 @@ def sim(tmp_path_factory):
     """One simulated run (with its pre-roll, so the recording starts before the mission) and its plan dir."""
     out = tmp_path_factory.mktemp("sim")
     full = []
-    orig = pipeline.drop_preroll
+    orig = scenario_mod.drop_preroll
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(pipeline, "drop_preroll", lambda log, p: (full.append(log), orig(log, p))[1])
+        mp.setattr(scenario_mod, "drop_preroll", lambda log, p: (full.append(log), orig(log, p))[1])
         opts = ValidateOptions(nonlinear_certificate=False, figures=False, logs=False, space_run=True,
                                compiled=False, preroll_s=PREROLL)
         summary = validate(MISSION, out, opts)

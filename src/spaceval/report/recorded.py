@@ -5,12 +5,13 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from spaceval.cli.output import to_json
+from matplotlib.figure import Figure
+
+from spaceval.jsonio import to_json
 from spaceval.recordings.atomic_dir import check_replaceable, replace_dir
 from spaceval.recordings.series import Recording
-from spaceval.report.figures import platform_figure
+from spaceval.report.figures import draw_run, run_panel
 from spaceval.report.html import write_report
-from spaceval.validation.pipeline import _panel
 from spaceval.validation.recorded import Judgement, JudgeOptions, PlanDir, judge_recording
 
 
@@ -23,9 +24,10 @@ def write_judgement(j: Judgement, out: str | Path) -> dict[str, Any]:
             m = s[j.role]
             title = (f"recorded run: {j.platform.name} — verdict {m['verdict']}, δ = {m['delta']:.3f}, ρ(plan) = "
                      f"{s['rho']:.3f}, α* = {s['alpha']:.3f}")
-            axes = j.platform.wrench_axes if j.role == "space" else (0, 1, 2, 3, 4, 5)
-            p = platform_figure(_panel(title, j.log, j.plan_t, j.plan.plan.pose(), j.platform, s["alpha"], j.role,
-                                       j.deviation, s["rho"], axes), j.plan.mission, tmp / f"{j.role}.png")
+            fig = Figure(figsize=(15, 8.5), layout="constrained")
+            draw_run(run_panel(j.scenario, j.log, j.verdict, title), j.plan.mission, fig)
+            p = tmp / f"{j.role}.png"
+            fig.savefig(p, dpi=110)
             write_report(s, {f"Recorded run ({j.platform.name})": p.name}, tmp)
         (tmp / "summary.json").write_text(to_json(s) + "\n", encoding="utf-8")
     return s

@@ -54,11 +54,10 @@ from spaceval.models.factory import nominal_model
 from spaceval.platforms import load_platform
 from spaceval.platforms.loader import Platform
 from spaceval.recordings.series import Conditioned, ConditionOptions, Recording, condition, twist_from_poses
-from spaceval.sim.config import disturbance_plant_config
+from spaceval.sim.registry import disturbance_plant_config
 from spaceval.sim.runner import RunLog, Stream
 from spaceval.spec import scale_intervals
 from spaceval.spec.formula import POSE_DIMS, regions_used
-from spaceval.validation.metrics import disturbance_check
 
 ANGLE_AXIS = {"roll": 3, "pitch": 4, "yaw": 5}
 
@@ -236,7 +235,7 @@ def mission_window(t: np.ndarray, x: np.ndarray, t_f: float) -> tuple[np.ndarray
 def replay_ekf(c: Conditioned, space: Platform, tested: Platform, alpha: float, opts: JudgeOptions
                ) -> dict[str, Stream]:
     """The dual EKF on the recorded measurements: ``{"estimate/space": …, "estimate/underwater": …}``."""
-    from spaceval.validation.pipeline import ekf_settings
+    from spaceval.validation.scenario import ekf_settings
 
     role = "measurement" if "measurement" in c.t else "pose"
     t = c.t[role]
@@ -330,13 +329,17 @@ class Judgement:
     role: str
     plan_t: np.ndarray
     figures: bool = True
+    scenario: Any = None  # the Scenario judged (spaceval.validation.scenario)
+    verdict: Any = None  # its Verdict (before the gap rule; summary[role]["verdict"] is final)
 
 
 def judge_recording(rec: Recording, plan_dir: str | Path | PlanDir, opts: JudgeOptions | None = None,
                     mission_file: str | None = None) -> Judgement:
     """Judge ``rec`` against the plan in ``plan_dir`` (module docstring); no files are written
     (:func:`spaceval.report.recorded.write_judgement` writes them)."""
-    from spaceval.validation.pipeline import run_metrics
+    from spaceval.models.quaternion import rotate
+    from spaceval.validation.judge import judge
+    from spaceval.validation.scenario import Knots, Scenario, ekf_settings
 
     t0 = time.perf_counter()
     opts = opts or JudgeOptions()
@@ -350,22 +353,28 @@ def judge_recording(rec: Recording, plan_dir: str | Path | PlanDir, opts: JudgeO
     # underwater plan against φ_uw and α*·D_uw
     run = "space" if tested.name == sp.name else "underwater"
     if run == "space":
-        phi, plan_t, t_f, d_bar = mission.spec, np.asarray(plan.t, float), float(plan.t[-1]), sp.D_bar
+        phi, plan_t, t_f = mission.spec, np.asarray(plan.t, float), float(plan.t[-1])
     else:
         pd.require_mapping()
         phi = scale_intervals(mission.spec, float(pd.mapping["time_scale"]))
-        plan_t, t_f, d_bar = pd.t, pd.t_f, tested.D_bar
+        plan_t, t_f = pd.t, pd.t_f
     c = condition(rec, t_f, opts.condition)
     est = replay_ekf(c, sp, tested, alpha, opts)
     meta = {"plant": f"recording {Path(rec.file).name}", "seed": None, "realtime_factor": None,
             "wall_time_s": None, "platform": tested.name}
     log = recorded_log(c, est, t_f, meta)
     plan_pose = plan.pose()
-    metrics, dev = run_metrics(mission, phi, log, plan_t, plan_pose, alpha, d_bar, run, tested)
-    if run == "underwater":
-        e_sp = log.streams["estimate/space"]
-        metrics["space_equivalent_disturbance"] = disturbance_check(e_sp.t, e_sp["d_hat"], sp.D_bar,
-                                                                    alpha).as_dict()
+    if run == "space":
+        knots = Knots.from_plan(plan)
+    else:
+        st = pd.states
+        knots = Knots(pd.t, st[:, 0:3], np.asarray(rotate(st[:, 3:7], st[:, 7:10])), st[:, 3:7], st[:, 10:13])
+    cfg = disturbance_plant_config(tested, alpha, scale=0.0, seed=0)
+    scenario = Scenario(role=run, mission=mission, platform=tested, space_platform=sp, plant=cfg, knots=knots,
+                        formula=phi, plan_t=plan_t, plan_pose=plan_pose, alpha=alpha, plan_rho=rho_plan,
+                        ekf=ekf_settings(cfg, opts.compiled), preroll_s=0.0)
+    verdict = judge(scenario, log)
+    metrics, dev = verdict.as_dict(), verdict.deviation
     metrics["solver"] = None
     metrics["plant"] = tested.name
     metrics["plant_config"] = None
@@ -413,4 +422,4 @@ def judge_recording(rec: Recording, plan_dir: str | Path | PlanDir, opts: JudgeO
                    "run": run},
     }
     summary["wall_time_s"] = time.perf_counter() - t0
-    return Judgement(summary, log, pd, tested, dev, run, plan_t, opts.figures)
+    return Judgement(summary, log, pd, tested, dev, run, plan_t, opts.figures, scenario, verdict)
