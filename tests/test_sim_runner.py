@@ -204,8 +204,7 @@ def test_plant_registry_is_keyed_by_platform():
 
     assert plant_kind(load_platform("atmos")) == PLANTS["atmos"].kind == "atmos_floor"
     assert plant_kind(load_platform("bluerov2_heavy")) == "bluerov_water"
-    with pytest.raises(SpacevalError, match="no truth plant for platform 'cubesat'"):
-        plant_kind(load_platform("cubesat"))
+    assert plant_kind(load_platform("cubesat")) == PLANTS["cubesat"].kind == "cubesat_basilisk"
 
 
 def test_runner_refuses_objects_that_are_not_controllers(atmos_plant):
@@ -213,3 +212,25 @@ def test_runner_refuses_objects_that_are_not_controllers(atmos_plant):
         run(atmos_plant, object(), {}, duration=0.1)
     with pytest.raises(SpacevalError, match="Estimator protocol"):
         run(atmos_plant, PDController(pose(0, 0, 0), planar=True), {"space": object()}, duration=0.1)
+class _PositionRecorder(LowPassEstimator):
+    """An estimator whose ``update`` takes the measured position (as the orbital EKF's does)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.positions: list[np.ndarray] = []
+
+    def update(self, t, z, u, q, p=None):
+        self.positions.append(np.array(p))
+        return super().update(t, z, u, q)
+
+
+def test_estimators_that_take_a_position_get_the_measured_one(atmos_plant):
+    rec, plain = _PositionRecorder(), LowPassEstimator()
+    log = run(atmos_plant, PDController(pose(2.0, 0.2, 0.3), planar=True), {"space": rec, "other": plain},
+              duration=1.0, x0=pose(1.5, 0.0, 0.0), seed=3)
+    P = np.array(rec.positions)
+    assert P.shape == (len(log.streams["estimate/space"]), 3)
+    # the measured (noisy) position at the estimator ticks: the plant log holds it at the same times
+    t_est = log.streams["estimate/space"].t
+    idx = np.searchsorted(log.plant.t, t_est)
+    np.testing.assert_array_equal(P, log.plant["x_meas"][idx, 0:3])

@@ -43,6 +43,7 @@ import numpy as np
 
 from spaceval.conventions import wrap_angle  # noqa: F401  (re-exported: spec.robustness.wrap_angle)
 from spaceval.errors import SpacevalError
+from spaceval.spec.attitude import ATTITUDE_NODES, attitude_rho
 from spaceval.spec.formula import (
     ANGLE_DIMS,
     Always,
@@ -235,6 +236,12 @@ def _clamp_compose(r1: np.ndarray, r2: np.ndarray, lo: np.ndarray, hi: np.ndarra
 # --- evaluation ---------------------------------------------------------------------------------------
 
 
+def region_view_dims(region: Region) -> tuple[str, ...] | None:
+    """The signal columns a region's robustness reads: its box dimensions, or every column (None) when it has
+    attitude conditions (the attitude and, for cones toward a point, the position)."""
+    return None if region.attitude else region.dims
+
+
 def region_margins(region: Region, signal: Signal) -> np.ndarray:
     """Face margins ``b_i - H_i s`` as an array (2·ndims, n): rows ``upper - s_d`` and ``s_d - lower``.
 
@@ -251,6 +258,7 @@ def region_margins(region: Region, signal: Signal) -> np.ndarray:
         else:
             rows.append((c + w / 2) - s)
             rows.append(s - (c - w / 2))
+    rows.extend(attitude_rho(a, signal) for a in region.attitude)
     return np.vstack(rows)
 
 
@@ -427,7 +435,7 @@ class Evaluator:
         if g is self.signal.tau:
             return self._eval(f)
         dims = (tuple(k for k, _ in f.coefs) if isinstance(f, Linear)
-                else self.region(f.region).dims if isinstance(f, InRegion) else None)
+                else region_view_dims(self.region(f.region)) if isinstance(f, InRegion) else None)
         return Evaluator(self._view(g, dims), self.regions)._eval(f)
 
     def _view(self, g: np.ndarray, dims: tuple[str, ...] | None = None) -> Signal:
@@ -504,6 +512,8 @@ class Evaluator:
             return acc
         if isinstance(f, InRegion):
             return region_margins(self.region(f.region), self.signal).min(axis=0)
+        if isinstance(f, ATTITUDE_NODES):
+            return attitude_rho(f, self.signal)
         raise TypeError(f"not a formula node: {f!r}")
 
 
@@ -634,10 +644,14 @@ def critical(phi: Formula, ev: Evaluator, k: int = 0, offset: float | None = Non
         face = None
         if isinstance(f, InRegion):
             region = ev.region(f.region)
-            margins = region_margins(region, ev._view(np.array([p]), region.dims))[:, 0]
+            margins = region_margins(region, ev._view(np.array([p]), region_view_dims(region)))[:, 0]
             i = int(np.argmin(margins))
-            d = region.dims[i // 2]
-            face = f"{d} <= {region.upper[i // 2]:.6g}" if i % 2 == 0 else f"{d} >= {region.lower[i // 2]:.6g}"
+            if i >= 2 * len(region.dims):
+                face = to_text(region.attitude[i - 2 * len(region.dims)])
+            else:
+                d = region.dims[i // 2]
+                face = (f"{d} <= {region.upper[i // 2]:.6g}" if i % 2 == 0
+                        else f"{d} >= {region.lower[i // 2]:.6g}")
         return done(f, face)
 
 
