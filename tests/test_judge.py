@@ -425,7 +425,7 @@ def test_shutil_is_not_left_with_temp_dirs(sim, tmp_path: Path) -> None:
     out = tmp_path / "j"
     judge_to_dir(sim["rec"], sim["pd"], out, JudgeOptions(figures=False,
                                                               condition=ConditionOptions(start_s=PREROLL)))
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["j"]
+    assert sorted(p.name for p in tmp_path.iterdir() if not p.name.endswith(".lock")) == ["j"]
     (tmp_path / "other").mkdir()
     (tmp_path / "other" / "keep.txt").write_text("x")
     with pytest.raises(SpacevalError, match="not a spaceval output"):

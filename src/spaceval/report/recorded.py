@@ -7,8 +7,9 @@ from typing import Any
 
 from matplotlib.figure import Figure
 
+from spaceval.atomic import output_dir
 from spaceval.jsonio import to_json
-from spaceval.recordings.atomic_dir import check_replaceable, replace_dir
+from spaceval.recordings.atomic_dir import check_replaceable
 from spaceval.recordings.series import Recording
 from spaceval.report.figures import draw_run, run_panel
 from spaceval.report.html import write_report
@@ -19,7 +20,7 @@ def write_judgement(j: Judgement, out: str | Path) -> dict[str, Any]:
     """Write ``j`` into ``out``: built in a temporary sibling directory and renamed into place, so ``out`` never
     holds a half-written report; returns the summary written."""
     s = j.summary
-    with replace_dir(out) as tmp:
+    with output_dir(out, command="judge") as tmp:
         if j.figures:
             m = s[j.role]
             title = (f"recorded run: {j.platform.name} — verdict {m['verdict']}, δ = {m['delta']:.3f}, ρ(plan) = "
