@@ -19,11 +19,11 @@
 #                               prints yaw +π/2, which from y = +0.75 looks away from the target,     [40, 45]
 #  Ā_z   [4, 0, 0.75, 0, −π/2, 0] (six numbers for five dimensions: read as roll 0, pitch −π/2, yaw 0)
 #                               at z = +0.75, camera along −z (dir [0, 0, −1]): sees the +z face. Pitch −π/2
-#                               is nose-down in the authors' z-down convention (+π/2 in our z-up ZYX, DESIGN.md),
+#                               is nose-down in the authors' z-down convention (+π/2 in our z-up ZYX, docs/conventions.md),
 #                               exactly the Euler singularity, where a yaw box is undefined.              [65, 70]
 #  (Table I's A_z row is commented out in the paper: only the one z view is used.)
 # Widths: Table I lists four widths for five dimensions; positions take 0.5 m in x, y and z
-# (parameters.md §3), the two angle widths become the cone.
+# (the authors' code), the two angle widths become the cone.
 # X0 (start and end, centre (2, 0, 0) from the authors' code): the same position box, camera along +x
 # (Table I's pitch = yaw = 0 box, roll free as in the paper; the planner holds roll at 0 since nothing uses
 # it). A parking attitude that fixes roll too would be `attitude: {q: [1, 0, 0, 0], angle: pi/16}` (the

@@ -1,4 +1,4 @@
-"""M_uw invariants (BlueROV2 Heavy, parameters.md §4): passivity, righting, terminal velocity, current."""
+"""M_uw invariants (BlueROV2 Heavy, von Benzon et al. 2022): passivity, righting, terminal velocity, current."""
 
 from __future__ import annotations
 

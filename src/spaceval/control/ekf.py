@@ -7,7 +7,7 @@ taken from the measured pose and held over a prediction step; the disturbances a
 discrete step is one RK4 step of the model's own ``xdot`` and its Jacobian comes from CasADi
 (one ``ca.Function`` (s, u, q, p, dt) -> (s⁺, ∂s⁺/∂s), built once per model object).
 
-Noise (defaults from parameters.md §5, read as standard deviations *per step* of length dt):
+Noise (defaults: the settings of the authors' experiments, docs/control.md; read as standard deviations *per step* of length dt):
 
 * process, velocity: ``σ_v = σ_F / m · dt`` with ``σ_F = 0.6`` N (a force noise acting over the step);
 * process, rate: ``σ_ω,i = σ_τ / J_ii · dt`` with ``σ_τ = 0.12`` N·m (J from the model's mass matrix);

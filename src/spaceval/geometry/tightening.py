@@ -7,7 +7,7 @@ For ``U = {u : H u ≤ b}`` and the zero-centred box ``D = [−D̄, D̄]``, the 
 because the support function of the box image ``K D`` in direction ``h`` is ``Σ_j |(Kᵀh)_j| D̄_j``. (The
 paper prints ``K^{-T}``; the support function of ``K D`` needs ``Kᵀ``, as used here.) The coefficients
 ``s = |H K| D̄`` are linear in the constraint data, so b̌ is linear in α (MILP-friendly), and work for a
-state-dependent ``K(x)`` such as the space model's ``K(q) = blkdiag(R(q)ᵀ, I₃)`` (DESIGN.md), numerically
+state-dependent ``K(x)`` such as the space model's ``K(q) = blkdiag(R(q)ᵀ, I₃)`` (docs/conventions.md), numerically
 (NumPy) and symbolically (CasADi ``SX``/``MX``/``DM`` for K, α or b).
 
 ``alpha_max(u, …)`` is the largest α with ``u ∈ U ⊖ α K D``: ``min_i (b_i − h_iᵀ u) / s_i`` over the rows

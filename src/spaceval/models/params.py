@@ -1,4 +1,4 @@
-"""Physical parameters the models consume: plain, immutable, SI, in the FLU body frame (DESIGN.md).
+"""Physical parameters the models consume: plain, immutable, SI, in the FLU body frame (docs/conventions.md).
 
 Platform data files (``spaceval/platforms/data/*.yaml``) are loaded into these; models never read
 files themselves. Fossen's (NED/FRD) coefficients are converted once, when the file is loaded:

@@ -3,7 +3,7 @@
 Euler-angle boxes (``pitch ∈ [a, b]``, ``yaw ∈ [c, d]``) are coordinates of SO(3), not functions on it: at
 pitch ±π/2 (the ZYX singularity) roll and yaw are not separately defined, and a box margin read from an
 attitude there jumps. The predicates here are functions of the attitude itself (the quaternion ``q`` of
-DESIGN.md, body → world), so their robustness is continuous everywhere, with no singular attitude:
+docs/conventions.md, body → world), so their robustness is continuous everywhere, with no singular attitude:
 
 * ``point(b, dir d, θ)`` — the body axis ``b`` (e.g. the camera, +x) lies in the cone of half-angle θ around
   the world direction ``d``: robustness ``θ − ∠(R(q) b, d)`` [rad];
@@ -118,7 +118,7 @@ def signal_quaternions(signal: Any) -> np.ndarray:
         return q / n
     n = len(signal.t)
     r, p, y = (0.5 * np.asarray(vals[d], float) if d in vals else np.zeros(n) for d in ("roll", "pitch", "yaw"))
-    # ZYX (DESIGN.md; the same formula as models.quaternion.quat_from_euler, which spec may not import)
+    # ZYX (docs/conventions.md; the same formula as models.quaternion.quat_from_euler, which spec may not import)
     cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
     return np.column_stack([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
                             cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy])

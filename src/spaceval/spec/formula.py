@@ -273,7 +273,7 @@ def intervals(phi: Formula) -> list[Interval]:
 
 @dataclass(frozen=True)
 class Region:
-    """An axis-aligned box over named dimensions: centre and **full** widths (DESIGN.md).
+    """An axis-aligned box over named dimensions: centre and **full** widths (docs/conventions.md).
 
     As an H-polytope ``H s <= b`` it has two faces per dimension; the robustness of ``in(region)`` is
     ``min_i (b_i - H_i s)`` = ``min_d (w_d/2 - |s_d - c_d|)``. On angle dimensions with ``wrap`` the

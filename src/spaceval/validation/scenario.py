@@ -169,7 +169,7 @@ class Scenario:
 
 
 def ekf_settings(plant: PlantConfig, compiled: bool = False) -> EKFSettings:
-    """EKF settings of parameters.md §5 with the measurement noise matched to the plant's sensor.
+    """EKF settings of the authors' experiments (docs/control.md) with the measurement noise matched to the plant's sensor.
 
     The paper's values (σ_v = 0.01·dt, σ_ω = 0.05·dt) describe mocap-grade velocities; the simulated
     sensor differentiates noisy poses, so the filter is told the derived-velocity noise it really gets
