@@ -223,8 +223,29 @@ class TetherConfig:
         _nonneg(self, "drag_coeff", "pull_n_per_m", "slack_m")
 
 
+class PlantConfigBase:
+    """What every plant configuration dataclass shares (:class:`PlantConfig`, and the Basilisk plant's
+    :class:`~spaceval.sim.cubesat_basilisk.BasiliskPlantConfig`): its step, a reseeded copy, a JSON-friendly dict.
+    Subclasses are frozen dataclasses with ``sim_rate_hz``, ``seed``, ``environment_seed`` and ``notes``."""
+
+    @property
+    def dt(self) -> float:
+        """Simulation step [s]."""
+        return 1.0 / self.sim_rate_hz  # type: ignore[attr-defined]
+
+    def with_seed(self: C, seed: int, environment_seed: int | None = None) -> C:
+        """A copy with another run seed (and optionally environment seed)."""
+        return replace(self, seed=int(seed), environment_seed=environment_seed)  # type: ignore[type-var]
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-friendly nested dict (for run metadata)."""
+        d = asdict(self)  # type: ignore[call-overload]
+        d["notes"] = dict(self.notes)  # type: ignore[attr-defined]
+        return d
+
+
 @dataclass(frozen=True)
-class PlantConfig:
+class PlantConfig(PlantConfigBase):
     """Everything a plant needs; build it with :func:`~spaceval.sim.registry.make_plant`. Plain data, picklable.
 
     ``kind`` names the truth plant (a key of :data:`spaceval.sim.registry.PLANTS`' entries, e.g.
@@ -254,20 +275,6 @@ class PlantConfig:
         _require(not self.sensor.enabled or _is_multiple(self.sim_rate_hz, self.sensor.rate_hz), "sensor",
                  f"sensor rate {self.sensor.rate_hz:g} Hz must divide the simulation rate {self.sim_rate_hz:g} Hz")
 
-    @property
-    def dt(self) -> float:
-        """Simulation step [s]."""
-        return 1.0 / self.sim_rate_hz
-
-    def with_seed(self, seed: int, environment_seed: int | None = None) -> PlantConfig:
-        """A copy with another run seed (and optionally environment seed)."""
-        return replace(self, seed=int(seed), environment_seed=environment_seed)
-
-    def as_dict(self) -> dict[str, Any]:
-        """JSON-friendly nested dict (for run metadata)."""
-        d = asdict(self)
-        d["notes"] = dict(self.notes)
-        return d
 
 
 @dataclass(frozen=True)

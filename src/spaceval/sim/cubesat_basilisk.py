@@ -52,7 +52,7 @@ Basilisk's integration to well below a millimetre over 90 s.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -62,7 +62,7 @@ from spaceval.models.params import RigidBodyParams
 from spaceval.models.quaternion import rotmat_c
 from spaceval.models.rigid_body import SpaceRobotModel
 from spaceval.platforms.loader import Platform, load_platform
-from spaceval.sim.config import MismatchConfig, SensorConfig, ThrusterConfig, Vec3
+from spaceval.sim.config import MismatchConfig, PlantConfigBase, SensorConfig, ThrusterConfig, Vec3
 from spaceval.sim.plant import BasePlant
 from spaceval.sim.sensors import Measurement
 
@@ -126,7 +126,7 @@ class SpaceDisturbance:
 
 
 @dataclass(frozen=True)
-class BasiliskPlantConfig:
+class BasiliskPlantConfig(PlantConfigBase):
     """Everything the Basilisk CubeSat plant needs; build it with :func:`make_basilisk_plant`. Plain data.
 
     The field names it shares with :class:`~spaceval.sim.config.PlantConfig` mean the same (rates, seeds,
@@ -164,20 +164,6 @@ class BasiliskPlantConfig:
             raise SpacevalError("the Basilisk plant takes mass_scale, inertia_scale and cg_offset_m mismatch only "
                                 "(no added mass, damping or buoyancy in orbit)")
 
-    @property
-    def dt(self) -> float:
-        """Simulation step [s]."""
-        return 1.0 / self.sim_rate_hz
-
-    def with_seed(self, seed: int, environment_seed: int | None = None) -> BasiliskPlantConfig:
-        """A copy with another run seed (and optionally environment seed)."""
-        return replace(self, seed=int(seed), environment_seed=environment_seed)
-
-    def as_dict(self) -> dict[str, Any]:
-        """JSON-friendly nested dict (for run metadata)."""
-        d = asdict(self)
-        d["notes"] = dict(self.notes)
-        return d
 
 
 def basilisk_plant_config(platform: Platform | str, alpha: float, d_bar: Any = None, scale: float = 1.0,
