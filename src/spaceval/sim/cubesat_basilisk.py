@@ -62,7 +62,15 @@ from spaceval.models.params import RigidBodyParams
 from spaceval.models.quaternion import rotmat_c
 from spaceval.models.rigid_body import SpaceRobotModel
 from spaceval.platforms.loader import Platform, load_platform
-from spaceval.sim.config import MismatchConfig, PlantConfigBase, SensorConfig, ThrusterConfig, Vec3
+from spaceval.sim.config import (
+    MismatchConfig,
+    PlantConfigBase,
+    SensorConfig,
+    ThrusterConfig,
+    Vec3,
+    _is_multiple,
+    _require,
+)
 from spaceval.sim.plant import BasePlant
 from spaceval.sim.sensors import Measurement
 
@@ -149,12 +157,10 @@ class BasiliskPlantConfig(PlantConfigBase):
     def __post_init__(self) -> None:
         if self.kind != KIND:
             raise SpacevalError(f"a BasiliskPlantConfig has kind '{KIND}', not '{self.kind}'")
-        if not self.sim_rate_hz >= 100.0:
-            raise SpacevalError(f"sim_rate_hz must be at least 100 Hz, got {self.sim_rate_hz:g}")
-        ratio = self.sim_rate_hz / self.sensor.rate_hz if self.sensor.rate_hz > 0 else math.nan
-        if self.sensor.enabled and not (abs(ratio - round(ratio)) <= 1e-9 * ratio and round(ratio) >= 1):
-            raise SpacevalError(
-                f"sensor rate {self.sensor.rate_hz:g} Hz must divide the simulation rate {self.sim_rate_hz:g} Hz")
+        # the checks every plant configuration shares (sim/config.py)
+        _require(self.sim_rate_hz >= 100.0, "sim_rate_hz", f"must be at least 100 Hz, got {self.sim_rate_hz:g}")
+        _require(not self.sensor.enabled or _is_multiple(self.sim_rate_hz, self.sensor.rate_hz), "sensor",
+                 f"sensor rate {self.sensor.rate_hz:g} Hz must divide the simulation rate {self.sim_rate_hz:g} Hz")
         if self.thrusters.lag_tau_s < 0 or self.thrusters.gain_std < 0:
             raise SpacevalError("thruster lag_tau_s and gain_std must be non-negative")
         mm = self.mismatch
