@@ -7,9 +7,10 @@
 * closed loop: :func:`spaceval.sim.run` for 75 s with the PD test double (tests/sim_doubles.py) and two
   EKF-shaped doubles — the runner + plant overhead that the real NMPC/EKF add to;
 * logs: NPZ and MCAP writing of that 75 s run;
-* the real closed loops of the validation job on the planar mission (``missions/planar.yaml``: plan, map, then
-  ``validation.pipeline.run_space`` / ``run_underwater``: 100 Hz plant with disturbances, 20 Hz NMPC, 50 Hz EKF /
-  dual EKF, full logging at 100 Hz, 5 s pre-roll), second run of each (the first compiles / loads code), with
+* the real closed loops of the validation job on the planar mission (``missions/planar.yaml``: ``prepare``
+  (plan, certify, map), then ``space_scenario`` / ``underwater_scenario`` and ``fly``: 100 Hz plant with
+  disturbances, 20 Hz NMPC, 50 Hz EKF / dual EKF, full logging at 100 Hz, 5 s pre-roll), second run of each (the
+  first compiles / loads code), with
   the runner's time split and, with ``--profile``, the functions that take the time (cProfile on CPU time).
 Goals: plant alone ≥ 200× real time; the closed loops ≥ 50× (issue #14).
 
@@ -94,35 +95,43 @@ def mission_loops(profile: bool) -> None:
     import pstats
 
     from spaceval.mission.loader import load_mission
-    from spaceval.validation.pipeline import ValidateOptions, prepare, run_space, run_underwater
+    from spaceval.validation.pipeline import ValidateOptions, prepare
+    from spaceval.validation.scenario import fly, space_scenario, underwater_scenario
 
     opts = ValidateOptions(seed=0)
     m = load_mission(ROOT / "missions" / "planar.yaml")
     p = prepare(m, opts)
+    kw = opts.scenario_settings()
+    a = p.plan.alpha
+    scenarios = {
+        "space (ATMOS floor, NMPC + EKF)":
+            space_scenario(m, p.plan, a, opts.disturbance_scale, seed=opts.seed + 1, **kw),
+        "underwater (BlueROV2, FE-NMPC + dual EKF)":
+            underwater_scenario(m, p.mapping, a, opts.disturbance_scale, seed=opts.seed,
+                                plan_pose=p.plan.pose(), **kw),
+    }
     rows = []
-    loops = {"space (ATMOS floor, NMPC + EKF)": lambda: run_space(m, p.plan, p.plan.alpha, opts),
-             "underwater (BlueROV2, FE-NMPC + dual EKF)": lambda: run_underwater(m, p.mapping, p.plan.alpha, opts)}
     profiles = {}
-    for name, fn in loops.items():
-        fn()  # compiles or loads the generated code
+    for name, sc in scenarios.items():
+        fly(sc)  # compiles or loads the generated code
         prof = cProfile.Profile(time.thread_time) if profile else None
         if prof:
             prof.enable()
-        log, _ = fn()
+        log = fly(sc)
         if prof:
             prof.disable()
             profiles[name] = prof
         sp = log.meta["time_split_s"]
-        sim = log.meta["duration_s"] + opts.preroll_s
+        sim = log.meta["duration_s"]  # the whole run, pre-roll included
         ctrl = log.control["solve_time_s"]
         rows.append((name, f"{log.meta['realtime_factor']:6.1f}× real time (goal ≥ 50×), {sim:.0f} s in "
                            f"{log.meta['wall_time_s']:.2f} s: plant {sp['plant']:.2f}, controller {sp['controller']:.2f} "
                            f"(NMPC step median {1e3 * float(np.median(ctrl)):.3f} ms), estimators "
                            f"{sp['estimators']:.2f}, runner + logging {sp['runner']:.2f} s"))
-    report("closed loops of the validation job, planar mission (seed 0)", rows)
+    report("closed loops of the validation job, planar mission (seed 0, S = 0.5)", rows)
     for name, prof in profiles.items():
         buf = io.StringIO()
-        pstats.Stats(prof, stream=buf).sort_stats("tottime").print_stats(15)
+        pstats.Stats(prof, stream=buf).sort_stats("tottime").print_stats(20)
         print(f"\n-- profile (CPU time, own time per function), {name}")
         print("\n".join(line for line in buf.getvalue().splitlines()[4:] if line.strip()))
 

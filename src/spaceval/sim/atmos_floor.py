@@ -17,19 +17,28 @@ a CG offset (mismatch) moves their true lever arms ``(r_i − r_cg) × e_i``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
+import casadi as ca
 import numpy as np
 
-from spaceval.models.integrators import compiled_rk4_step
+from spaceval.models.integrators import casadi_rk4_step, compiled_rk4_step
 from spaceval.models.params import RigidBodyParams
 from spaceval.models.rigid_body import SpaceRobotModel
 from spaceval.platforms.loader import Platform, load_platform
 from spaceval.sim.config import PlantConfig
-from spaceval.sim.disturbances import FloorField
-from spaceval.sim.plant import BasePlant
+from spaceval.sim.disturbances import FloorField, floor_force_params
+from spaceval.sim.plant import BasePlant, block_columns, block_rows, equivalent_disturbance_c, params_key
 
 _IN_PLANE_NU_DOT = np.array([1.0, 1.0, 0.0, 0.0, 0.0, 1.0])
+
+
+def _project_c(x: ca.SX) -> ca.SX:
+    """:meth:`AtmosFloorPlant._project` in CasADi."""
+    qw, qz = x[3], x[6]
+    n = ca.sqrt(qw * qw + qz * qz)
+    return ca.vertcat(x[0], x[1], 0.0, qw / n, 0.0, 0.0, qz / n, x[7], x[8], 0.0, 0.0, 0.0, x[12])
 
 
 def true_rigid_body(nominal: RigidBodyParams, mass_scale: float, inertia_scale: float) -> RigidBodyParams:
@@ -63,12 +72,45 @@ class AtmosFloorPlant(BasePlant):
     def _build_environment(self, rng: np.random.Generator) -> None:
         self.field = FloorField(self.config.floor, rng)
         self._has_field = self.field.peak > 0.0
+        self._field_params = self.field.params
+
+    def _simulate(self, x: np.ndarray, wrenches: np.ndarray, k0: int, u_cmd: np.ndarray, signals: bool
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The steps of a block in one compiled call (:meth:`_tick_function` unrolled); the same arithmetic as
+        :meth:`_sim_step`, :meth:`_external_disturbance` and :meth:`_true_xdot` tick by tick."""
+        n = wrenches.shape[0]
+        X, D, DEQ = self._block_function(n)(x, block_columns(wrenches), u_cmd, block_columns(np.empty((n, 0))),
+                                            self._field_params)
+        return block_rows(X, n), block_rows(D, n), block_rows(DEQ, n)
+
+    def _block_key(self) -> tuple:
+        return params_key(self.model.rigid_body, self.nominal.rigid_body, self.config.floor.n_bumps)
+
+    def _tick_function(self) -> ca.Function:
+        """``atmos_tick`` (x, w, u_cmd, e (0), field) -> (x⁺, D, D_eq): the field at the step start, one RK4 step
+        of the true model, the planar projection; then at the new state the field and the equivalent
+        disturbance with the wrench just applied. ``field``: :attr:`FloorField.params`."""
+        nb = self.config.floor.n_bumps
+        x, w, u, e = ca.SX.sym("x", 13), ca.SX.sym("w", 6), ca.SX.sym("u_cmd", 6), ca.SX.sym("e", 0)
+        P = ca.SX.sym("field", 3 + 3 * nb)
+
+        def field(xx: ca.SX) -> ca.SX:
+            fx, fy = floor_force_params(xx[0], xx[1], P, nb, ca.exp)
+            return ca.vertcat(fx, fy, 0.0, 0.0, 0.0, 0.0)
+
+        step = casadi_rk4_step(self.model, self.dt)
+        xn = _project_c(step(x, w, field(x)))
+        d = field(xn)
+        nd = self.model.xdot(xn, w, d)[7:13]
+        nu_dot = ca.vertcat(nd[0], nd[1], 0.0, 0.0, 0.0, nd[5])  # the air bearings react the rest
+        deq = equivalent_disturbance_c(self.nominal, xn, nu_dot, u, planar=True)
+        return ca.Function("atmos_tick", [x, w, u, e, P], [xn, d, deq])
 
     def _project(self, x: np.ndarray) -> np.ndarray:
         x[2] = 0.0
         x[4] = x[5] = 0.0
         qw, qz = x[3], x[6]
-        n = (qw * qw + qz * qz) ** 0.5
+        n = math.sqrt(qw * qw + qz * qz)
         x[3], x[6] = qw / n, qz / n
         x[9] = x[10] = x[11] = 0.0
         return x

@@ -45,8 +45,8 @@ from spaceval.models.params import HydroParams, RigidBodyParams
 from spaceval.models.quaternion import rotmat_c
 from spaceval.platforms.loader import Platform, load_platform
 from spaceval.sim.config import MismatchConfig, PlantConfig
-from spaceval.sim.disturbances import SlowCurrent, Tether
-from spaceval.sim.plant import BasePlant
+from spaceval.sim.disturbances import SlowCurrent, Tether, tether_wrench
+from spaceval.sim.plant import BasePlant, block_columns, block_rows, equivalent_disturbance_c, params_key
 
 
 def true_params(rigid_body: RigidBodyParams, hydro: HydroParams,
@@ -143,6 +143,53 @@ class BlueRovWaterPlant(BasePlant):
 
     def _build_environment(self, rng: np.random.Generator) -> None:
         self.current = SlowCurrent(self.config.current, rng)
+
+    def _simulate(self, x: np.ndarray, wrenches: np.ndarray, k0: int, u_cmd: np.ndarray, signals: bool
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The steps of a block in one compiled call (:meth:`_build_block`) with the current sampled at the
+        steps' middles and ends; the same arithmetic as :meth:`_sim_step`, :meth:`_external_disturbance` and
+        :meth:`_true_xdot` tick by tick."""
+        n, dt = wrenches.shape[0], self.dt
+        k = k0 + np.arange(n)
+        t_mid, t_end = k * dt + 0.5 * dt, (k + 1) * dt
+        cur = self.current
+        env = np.hstack([cur.velocity_many(t_mid), cur.acceleration_many(t_mid), cur.velocity_many(t_end),
+                         cur.acceleration_many(t_end)])
+        X, D, DEQ = self._block_function(n)(x, block_columns(wrenches), u_cmd, block_columns(env), np.empty(0))
+        return block_rows(X, n), block_rows(D, n), block_rows(DEQ, n)
+
+    def _block_key(self) -> tuple:
+        return params_key(self.model.rigid_body, self.model.hydro, self.nominal.rigid_body, self.nominal.hydro,
+                          self.config.tether)
+
+    def _tick_function(self) -> ca.Function:
+        """``water_tick`` (x, w, u_cmd, e (12), p (0)) -> (x⁺, D, D_eq): the tether at the step start, one RK4
+        step in the current (``e[0:6]``: v_c, a_c at mid-step), then at the new state the external and the
+        equivalent disturbance (``e[6:12]``: v_c, a_c at the step end)."""
+        x, w, u, e, p = ca.SX.sym("x", 13), ca.SX.sym("w", 6), ca.SX.sym("u_cmd", 6), ca.SX.sym("e", 12), ca.SX.sym("p", 0)
+        model, tc = self.model, self.config.tether
+        vcm, acm, vce, ace = e[0:3], e[3:6], e[6:9], e[9:12]
+
+        def tether(xx: ca.SX, vc: ca.SX) -> ca.SX:
+            if not tc.enabled:
+                return ca.SX.zeros(6)
+            xs = ca.vertsplit(xx)
+            F, tau = tether_wrench(tc, xs[0:3], rotmat_c(xs[3:7]), xs[7:10], xs[10:13], ca.vertsplit(vc), ca.sqrt,
+                                   lambda excess, L: ca.if_else(excess > 0.0, tc.pull_n_per_m * excess / L, 0.0))
+            return ca.vertcat(*F, *tau)
+
+        def xdot(xx: ca.SX, uu: ca.SX, dd: ca.SX) -> ca.SX:
+            return water_xdot(model, xx, uu, dd, vcm, acm)
+
+        xn = renormalize_quaternion(rk4_step(xdot, x, w, tether(x, vcm), self.dt, None))
+        te = tether(xn, vce)
+        dphi = ca.vertsplit(current_wrench(model, xn, vce, ace))
+        R = rotmat_c(ca.vertsplit(xn[3:7]))
+        d_ext = ca.vertcat(*[R[i][0] * dphi[0] + R[i][1] * dphi[1] + R[i][2] * dphi[2] for i in range(3)],
+                           *dphi[3:6]) + te
+        nu_dot = water_xdot(model, xn, w, te, vce, ace)[7:13]
+        deq = equivalent_disturbance_c(self.nominal, xn, nu_dot, u, planar=False)
+        return ca.Function("water_tick", [x, w, u, e, p], [xn, d_ext, deq])
 
     def _tether_d(self, x: np.ndarray, vc: tuple[float, float, float]) -> list[float]:
         if not self.tether.enabled:

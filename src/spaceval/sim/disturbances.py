@@ -38,6 +38,8 @@ The force acts at ``r_t``, so its torque ``r_t × R(q)ᵀ F`` is included (body 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 from scipy.optimize import minimize
@@ -122,14 +124,15 @@ class FloorField:
 
     def force(self, x: float, y: float) -> tuple[float, float]:
         """Field force (F_x, F_y) [N, world] at the floor position (x, y) [m, world]."""
-        fx, fy = self._tilt
-        il2 = self._inv_l2
-        for (cx, cy), w in zip(self._c, self._w, strict=True):
-            dx, dy = x - cx, y - cy
-            e = w * il2 * math.exp(-0.5 * (dx * dx + dy * dy) * il2)
-            fx += e * dx
-            fy += e * dy
-        return fx, fy
+        return floor_force(x, y, self._inv_l2, self._tilt, self._c, self._w, math.exp)
+
+    @property
+    def params(self) -> np.ndarray:
+        """The realisation as numbers, ``[1/ℓ², tilt_x, tilt_y, c_x (n), c_y (n), w (n)]`` (n bumps; w = 0 for
+        a disabled field): what :func:`floor_force_params` reads."""
+        n = len(self._c)
+        w = self._w if self._w else [0.0] * n
+        return np.array([self._inv_l2, *self._tilt, *(c[0] for c in self._c), *(c[1] for c in self._c), *w])
 
     def force_grid(self, X: np.ndarray, Y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Vectorised :meth:`force` on arrays of positions [m] -> (F_x, F_y) [N]."""
@@ -144,6 +147,27 @@ class FloorField:
             e = w * il2 * math.exp(-0.5 * float(d @ d) * il2)
             J += e * (np.eye(2) - il2 * np.outer(d, d))
         return J
+
+
+def floor_force(x: Any, y: Any, inv_l2: Any, tilt: Sequence[Any], centres: Sequence[Sequence[Any]],
+                weights: Sequence[Any], exp: Callable[[Any], Any]) -> tuple[Any, Any]:
+    """The floor field's force (F_x, F_y) [N, world] at (x, y) [m, world]: ``tilt + Σ_k w_k/ℓ² e^{−r_k²/2ℓ²}
+    (p − c_k)``, written once for floats (``exp=math.exp``) and CasADi symbols (``exp=ca.exp``)."""
+    fx, fy = tilt
+    for (cx, cy), w in zip(centres, weights, strict=True):
+        dx, dy = x - cx, y - cy
+        e = w * inv_l2 * exp(-0.5 * (dx * dx + dy * dy) * inv_l2)
+        fx += e * dx  # −∇ of w·exp(−r²/2ℓ²) = w (p − c)/ℓ² exp(...)
+        fy += e * dy
+    return fx, fy
+
+
+def floor_force_params(x: Any, y: Any, params: Any, n_bumps: int, exp: Callable[[Any], Any]) -> tuple[Any, Any]:
+    """:func:`floor_force` with the realisation given as :attr:`FloorField.params` (e.g. a CasADi symbol)."""
+    nb = n_bumps
+    return floor_force(x, y, params[0], (params[1], params[2]),
+                       [(params[3 + i], params[3 + nb + i]) for i in range(nb)],
+                       [params[3 + 2 * nb + i] for i in range(nb)], exp)
 
 
 class SlowCurrent:
@@ -178,6 +202,28 @@ class SlowCurrent:
             vy += ay * s
         return vx, vy, vz
 
+    def velocity_many(self, t: np.ndarray) -> np.ndarray:
+        """:meth:`velocity` at the times ``t`` (n,) [s] -> (n, 3) [m/s, world]."""
+        t = np.asarray(t, dtype=float)
+        v = np.empty((t.shape[0], 3))
+        vx, vy, vz = (np.full(t.shape, c) for c in self.mean)
+        for w, ph, ax, ay in self._modes:
+            s = np.sin(w * t + ph)
+            vx += ax * s
+            vy += ay * s
+        v[:, 0], v[:, 1], v[:, 2] = vx, vy, vz
+        return v
+
+    def acceleration_many(self, t: np.ndarray) -> np.ndarray:
+        """:meth:`acceleration` at the times ``t`` (n,) [s] -> (n, 3) [m/s², world]."""
+        t = np.asarray(t, dtype=float)
+        a = np.zeros((t.shape[0], 3))
+        for w, ph, ax, ay in self._modes:
+            c = w * np.cos(w * t + ph)
+            a[:, 0] += ax * c
+            a[:, 1] += ay * c
+        return a
+
     def acceleration(self, t: float) -> tuple[float, float, float]:
         """dv_c/dt [m/s², world]."""
         axx = ayy = 0.0
@@ -194,8 +240,6 @@ class Tether:
     def __init__(self, config: TetherConfig) -> None:
         self.config = config
         self.enabled = config.enabled
-        self._pa = tuple(float(c) for c in config.anchor_w)
-        self._rt = tuple(float(c) for c in config.attach_b)
 
     def wrench(self, p: list[float], R: list[list[float]], v_B: list[float], w_B: list[float],
                vc: tuple[float, float, float]) -> tuple[list[float], list[float]]:
@@ -203,26 +247,38 @@ class Tether:
         body velocities ``v_B`` [m/s], ``w_B`` [rad/s], in the current ``vc`` [m/s, W]."""
         if not self.enabled:
             return [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
-        rt = self._rt
-        c = self.config
-        # attachment point velocity in the body, then world: v + ω × r_t
-        vt = [v_B[0] + w_B[1] * rt[2] - w_B[2] * rt[1],
-              v_B[1] + w_B[2] * rt[0] - w_B[0] * rt[2],
-              v_B[2] + w_B[0] * rt[1] - w_B[1] * rt[0]]
-        pt = [p[i] + R[i][0] * rt[0] + R[i][1] * rt[1] + R[i][2] * rt[2] for i in range(3)]
-        vw = [R[i][0] * vt[0] + R[i][1] * vt[1] + R[i][2] * vt[2] - vc[i] for i in range(3)]
-        d = [pt[i] - self._pa[i] for i in range(3)]
-        L = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
-        speed = math.sqrt(vw[0] * vw[0] + vw[1] * vw[1] + vw[2] * vw[2])
-        k = c.drag_coeff * L * speed
-        F = [-k * vw[i] for i in range(3)]
-        excess = L - c.slack_m
-        if excess > 0.0 and L > 0.0:
-            g = c.pull_n_per_m * excess / L
-            F = [F[i] - g * d[i] for i in range(3)]
-        FB = [R[0][j] * F[0] + R[1][j] * F[1] + R[2][j] * F[2] for j in range(3)]
-        tau = [rt[1] * FB[2] - rt[2] * FB[1], rt[2] * FB[0] - rt[0] * FB[2], rt[0] * FB[1] - rt[1] * FB[0]]
-        return F, tau
+        pull = self.config.pull_n_per_m
+
+        def gain(excess: float, L: float) -> float:
+            return pull * excess / L if excess > 0.0 and L > 0.0 else 0.0
+
+        return tether_wrench(self.config, p, R, v_B, w_B, vc, math.sqrt, gain)
+
+
+def tether_wrench(c: TetherConfig, p: Sequence[Any], R: Sequence[Sequence[Any]], v_B: Sequence[Any],
+                  w_B: Sequence[Any], vc: Sequence[Any], sqrt: Callable[[Any], Any],
+                  gain: Callable[[Any, Any], Any]) -> tuple[list[Any], list[Any]]:
+    """The tether's (F_W, τ_B) (see :class:`Tether`), written once for floats and CasADi symbols: ``sqrt`` and
+    ``gain(excess, L)`` (the pull per metre of distance, ``pull·excess/L`` when the tether is taut, else 0) are
+    the backend's."""
+    rt = tuple(float(v) for v in c.attach_b)
+    pa = tuple(float(v) for v in c.anchor_w)
+    # attachment point velocity in the body, then world: v + ω × r_t
+    vt = [v_B[0] + w_B[1] * rt[2] - w_B[2] * rt[1],
+          v_B[1] + w_B[2] * rt[0] - w_B[0] * rt[2],
+          v_B[2] + w_B[0] * rt[1] - w_B[1] * rt[0]]
+    pt = [p[i] + R[i][0] * rt[0] + R[i][1] * rt[1] + R[i][2] * rt[2] for i in range(3)]
+    vw = [R[i][0] * vt[0] + R[i][1] * vt[1] + R[i][2] * vt[2] - vc[i] for i in range(3)]
+    d = [pt[i] - pa[i] for i in range(3)]
+    L = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+    speed = sqrt(vw[0] * vw[0] + vw[1] * vw[1] + vw[2] * vw[2])
+    k = c.drag_coeff * L * speed
+    F = [-k * vw[i] for i in range(3)]
+    g = gain(L - c.slack_m, L)
+    F = [F[i] - g * d[i] for i in range(3)]
+    FB = [R[0][j] * F[0] + R[1][j] * F[1] + R[2][j] * F[2] for j in range(3)]
+    tau = [rt[1] * FB[2] - rt[2] * FB[1], rt[2] * FB[0] - rt[0] * FB[2], rt[0] * FB[1] - rt[1] * FB[0]]
+    return F, tau
 
 
 def steady_current_drag(hydro: HydroParams, current_B: np.ndarray) -> np.ndarray:

@@ -20,15 +20,18 @@ saturate), the forces pass a first-order lag and per-thruster gain errors, and t
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
+import casadi as ca
 import numpy as np
 
 from spaceval.control.allocation import AllocationResult, ThrusterAllocator
 from spaceval.errors import SpacevalError
+from spaceval.models.backend import CompiledFunction
 from spaceval.models.quaternion import rotmat_c
 from spaceval.platforms.loader import Platform
 from spaceval.sim.config import PlantConfig, ThrusterConfig
@@ -63,6 +66,31 @@ class StepInfo:
     saturated: bool
     disturbance: np.ndarray
     disturbance_equivalent: np.ndarray
+
+
+@dataclass(frozen=True)
+class StepBlock:
+    """The plant's signals at each of ``n`` consecutive simulation ticks, from one :meth:`BasePlant.advance` call
+    (row ``j``: the tick after the ``j+1``-th step). Same meaning and units as :class:`StepInfo`; ``x`` (n, 13) is
+    the true state, ``x_meas`` (n, 13) and ``t_meas`` (n,) the latest measurement at each tick (sample-and-hold).
+    The held command's signals ``commanded``, ``achieved`` (6,), ``thruster_commands`` (m,) and ``saturated``
+    are one value for the whole block."""
+
+    t: np.ndarray
+    x: np.ndarray
+    x_meas: np.ndarray
+    t_meas: np.ndarray
+    applied: np.ndarray
+    thruster_forces: np.ndarray
+    disturbance: np.ndarray
+    disturbance_equivalent: np.ndarray
+    commanded: np.ndarray
+    achieved: np.ndarray
+    thruster_commands: np.ndarray
+    saturated: bool
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
 
 
 @runtime_checkable
@@ -146,6 +174,45 @@ def steps_in(duration: float, dt: float) -> int:
     return k
 
 
+def equivalent_disturbance_c(nominal: Any, x: ca.SX, nu_dot: ca.SX, u_cmd: ca.SX, planar: bool) -> ca.SX:
+    """:attr:`StepInfo.disturbance_equivalent` as a CasADi expression: ``F(η)⁻¹ (M_nom ν̇ − φ_nom(x) − u_cmd)``
+    for the true ``ν̇`` (6) at the state ``x`` (13) (what :meth:`BasePlant._equivalent_disturbance` computes)."""
+    wr = ca.vertsplit(ca.mtimes(ca.DM(nominal.mass_matrix), nu_dot) - nominal.drift_wrench(x) - u_cmd)
+    R = rotmat_c(ca.vertsplit(x[3:7]))
+    d = [R[i][0] * wr[0] + R[i][1] * wr[1] + R[i][2] * wr[2] for i in range(3)] + wr[3:6]
+    if planar:
+        d[2] = d[3] = d[4] = 0.0
+    return ca.vertcat(*d)
+
+
+_BLOCK_CACHE: dict[tuple[Any, ...], ca.Function] = {}
+
+
+def params_key(*values: Any) -> tuple[Any, ...]:
+    """A hashable key of parameter values: dataclasses by their fields, arrays by shape and bytes."""
+    out: list[Any] = []
+    for v in values:
+        if dataclasses.is_dataclass(v) and not isinstance(v, type):
+            out.append((type(v).__name__, params_key(*(getattr(v, f.name) for f in dataclasses.fields(v)))))
+        elif isinstance(v, np.ndarray):
+            out.append((v.shape, np.ascontiguousarray(v, dtype=float).tobytes()))
+        elif isinstance(v, (list, tuple)):
+            out.append(params_key(*v))
+        else:
+            out.append(v)
+    return tuple(out)
+
+
+def block_columns(a: np.ndarray) -> np.ndarray:
+    """Rows (n, k) of per-step inputs as a block function's (k × n) argument."""
+    return a.T if a.shape[0] > 1 else a[0]
+
+
+def block_rows(a: np.ndarray, n: int) -> np.ndarray:
+    """A block function's (w × n) output as n rows (n, w)."""
+    return a.T if a.ndim == 2 else a.reshape(n, -1)
+
+
 class ThrusterStage:
     """Allocation (nominal G, limits), per-thruster gains, first-order lag, true lever arms."""
 
@@ -203,6 +270,14 @@ class ThrusterStage:
             self.applied = self._wrench(self.mu)
         return self.applied
 
+    def advance_many(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """``n`` steps of :meth:`advance`: the delivered forces (n, m) [N] and body wrenches (n, 6) after each."""
+        mus, ws = np.empty((n, self.m)), np.empty((n, 6))
+        for j in range(n):
+            ws[j] = self.advance()
+            mus[j] = self.mu
+        return mus, ws
+
     def _wrench(self, mu: np.ndarray) -> np.ndarray:
         if (self.ideal_geometry and self.gains is None and self.result is not None
                 and mu is self.mu_cmd and self.alpha >= 1.0):
@@ -238,6 +313,7 @@ class BasePlant(ABC):
         self._k = 0
         self._info: StepInfo | None = None
         self.seed: int | None = None
+        self._block_fns: dict[int, CompiledFunction] = {}
 
     # --- interface ---------------------------------------------------------------------------------
     @property
@@ -283,20 +359,80 @@ class BasePlant(ABC):
 
     def step(self, u_cmd: np.ndarray, duration: float) -> None:
         """Hold the body wrench ``u_cmd`` (6,) [N, N·m] for ``duration`` [s] (whole simulation steps)."""
-        n = steps_in(duration, self.dt)
+        self._advance(u_cmd, steps_in(duration, self.dt), signals=False)
+
+    def advance(self, u_cmd: np.ndarray, n: int) -> StepBlock:
+        """Hold the body wrench ``u_cmd`` (6,) [N, N·m] for ``n`` simulation steps; the signals at every tick.
+
+        The same simulation as ``step(u_cmd, n·dt)``; what the closed-loop runner calls once per controller
+        period instead of one ``step`` and one ``info`` per tick."""
+        block = self._advance(u_cmd, int(n), signals=True)
+        assert block is not None
+        return block
+
+    def _advance(self, u_cmd: np.ndarray, n: int, signals: bool) -> StepBlock | None:
         u = np.asarray(u_cmd, dtype=float).reshape(6)
         if not math.isfinite(float(u.sum())):
             raise SpacevalError(f"commanded wrench is not finite at t = {self.t:.3f} s: {u}")
         thr = self.thrusters
         thr.command(u)
-        every = self._sensor_every
-        for _ in range(n):
-            w = thr.advance()
-            self._x = self._sim_step(self._x, w, self._k * self.dt)
-            self._k += 1
-            if self._k % every == 0:
-                self.sensor.update(self._k * self.dt, self._x)
         self._info = None
+        if n <= 0:
+            return None if not signals else self._empty_block()
+        k0 = self._k
+        mus, ws = thr.advance_many(n)
+        X, D, DEQ = self._simulate(self._x, ws, k0, thr.commanded, signals)
+        self._k = k0 + n
+        self._x = X[-1].copy()
+        ticks = k0 + 1 + np.arange(n)
+        t = ticks * self.dt
+        every = self._sensor_every
+        sel = np.flatnonzero(ticks % every == 0) if every > 1 else np.arange(n)
+        prev = self.sensor.latest()
+        if sel.size:
+            xm, tm = self.sensor.update_many(t[sel], X[sel])
+        if not signals:
+            return None
+        if every == 1:
+            x_meas, t_meas = xm, tm
+        else:  # sample-and-hold: the latest sample at or before each tick
+            idx = np.searchsorted(sel, np.arange(n), side="right")  # 0: none yet in this block
+            rows = np.vstack([prev.x[None, :], xm]) if sel.size else prev.x[None, :]
+            times = np.concatenate([[prev.t], tm]) if sel.size else np.array([prev.t])
+            x_meas, t_meas = rows[idx], times[idx]
+        self._info = StepInfo(t=float(t[-1]), commanded=thr.commanded.copy(), achieved=np.array(thr.achieved),
+                              applied=ws[-1].copy(), thruster_commands=np.array(thr.mu_cmd),
+                              thruster_forces=mus[-1].copy(), saturated=thr.saturated, disturbance=D[-1].copy(),
+                              disturbance_equivalent=DEQ[-1].copy())
+        return StepBlock(t=t, x=X, x_meas=x_meas, t_meas=t_meas, applied=ws, thruster_forces=mus, disturbance=D,
+                         disturbance_equivalent=DEQ, commanded=thr.commanded.copy(), achieved=np.array(thr.achieved),
+                         thruster_commands=np.array(thr.mu_cmd), saturated=thr.saturated)
+
+    def _empty_block(self) -> StepBlock:
+        thr, m = self.thrusters, self.thrusters.m
+        e6, e13 = np.empty((0, 6)), np.empty((0, 13))
+        return StepBlock(t=np.empty(0), x=e13, x_meas=e13, t_meas=np.empty(0), applied=e6,
+                         thruster_forces=np.empty((0, m)), disturbance=e6, disturbance_equivalent=e6,
+                         commanded=thr.commanded.copy(), achieved=np.array(thr.achieved),
+                         thruster_commands=np.array(thr.mu_cmd), saturated=thr.saturated)
+
+    def _simulate(self, x: np.ndarray, wrenches: np.ndarray, k0: int, u_cmd: np.ndarray, signals: bool
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Steps from tick ``k0`` with the delivered body wrenches ``wrenches`` (n, 6), one per step -> the states
+        (n, 13) after each step and, if ``signals``, the external and the equivalent disturbance (n, 6) there
+        (else zeros). This generic version steps :meth:`_sim_step` one tick at a time (keeping ``self._k``
+        current for plants that read it); the CasADi plants override it with one compiled call per block."""
+        n, dt = wrenches.shape[0], self.dt
+        X, D, DEQ = np.empty((n, 13)), np.zeros((n, 6)), np.zeros((n, 6))
+        for j in range(n):
+            x = self._sim_step(x, wrenches[j], (k0 + j) * dt)
+            self._k = k0 + j + 1
+            X[j] = x
+            if signals:
+                t = self._k * dt
+                D[j] = self._external_disturbance(x, t)
+                DEQ[j] = self._equivalent_disturbance(x, self._true_xdot(x, wrenches[j], t), u_cmd)
+        return X, D, DEQ
 
     def measure(self) -> Measurement:
         """Latest noisy measurement (sample-and-hold between sensor samples)."""
@@ -318,6 +454,48 @@ class BasePlant(ABC):
         return self._info
 
     # --- helpers -------------------------------------------------------------------------------------
+    def _block_function(self, n: int) -> CompiledFunction:
+        """The ``n``-step function of :meth:`_build_block` behind a buffer. Built once per process for the same
+        physics (:meth:`_block_key`) and ``n``: a campaign that builds a plant per run pays it once."""
+        fn = self._block_fns.get(n)
+        if fn is None:
+            key = (type(self).__name__, self.dt, n, *self._block_key())
+            f = _BLOCK_CACHE.get(key)
+            if f is None:
+                f = self._build_block(n)
+                if len(_BLOCK_CACHE) >= 64:
+                    _BLOCK_CACHE.pop(next(iter(_BLOCK_CACHE)))
+                _BLOCK_CACHE[key] = f
+            fn = self._block_fns[n] = CompiledFunction(f)
+        return fn
+
+    def _build_block(self, n: int) -> ca.Function:
+        """``n`` steps of :meth:`_tick_function` unrolled into one function (x (13), w (6×n), u_cmd (6), e (k×n),
+        p) -> (X (13×n), D (6×n), D_eq (6×n)) (inlined by CasADi; evaluated by its virtual machine)."""
+        tick = self._tick_function()
+        x0, W, u = ca.SX.sym("x", 13), ca.SX.sym("w", 6, n), ca.SX.sym("u_cmd", 6)
+        E, P = ca.SX.sym("e", tick.size1_in(3), n), ca.SX.sym("p", tick.size1_in(4))
+        xs, ds, deqs = [], [], []
+        xk = x0
+        for j in range(n):
+            xk, d, deq = tick(xk, W[:, j], u, E[:, j], P)
+            xs.append(xk)
+            ds.append(d)
+            deqs.append(deq)
+        return ca.Function(f"{self.name}_block_{n}", [x0, W, u, E, P],
+                           [ca.horzcat(*xs), ca.horzcat(*ds), ca.horzcat(*deqs)])
+
+    def _tick_function(self) -> ca.Function:
+        """For plants whose whole step is CasADi: one simulation step (x (13), w (6), u_cmd (6), e (k), p) ->
+        (x⁺, D (6), D_eq (6)): the state after the step with the delivered wrench ``w``, and the external and the
+        equivalent disturbance there (:class:`StepInfo`); ``e``: the environment's inputs of this step, ``p``:
+        the realisation's constants."""
+        raise NotImplementedError
+
+    def _block_key(self) -> tuple[Any, ...]:
+        """Everything besides the step and ``n`` that :meth:`_build_block`'s function depends on (hashable)."""
+        raise NotImplementedError
+
     def _equivalent_disturbance(self, x: np.ndarray, xdot: np.ndarray, u_cmd: np.ndarray) -> np.ndarray:
         nom = self.nominal
         wrench = nom.mass_matrix @ xdot[7:13] - self._nominal_drift(x) - u_cmd

@@ -37,7 +37,7 @@ import numpy as np
 from spaceval.conventions import STATE_NAMES, WRENCH_AXES
 from spaceval.errors import SpacevalError
 from spaceval.sim.config import RunRates
-from spaceval.sim.plant import Controller, Estimator, Plant, steps_in
+from spaceval.sim.plant import Controller, Estimator, Plant, StepBlock, steps_in
 
 ProgressFn = Callable[[float, float], None]
 
@@ -125,36 +125,90 @@ class RunLog:
 
 
 class _Recorder:
-    """Preallocated arrays for one stream; widths of lazily known signals fixed by their first sample."""
+    """One stream's samples: per signal a list of rows (or of blocks of rows), stacked once at the end."""
 
-    def __init__(self, n: int, rate_hz: float) -> None:
-        self.n, self.rate = n, rate_hz
-        self.i = 0
-        self.t = np.empty(n)
-        self.arrays: dict[str, np.ndarray] = {}
-        self.lists: dict[str, list] = {}
+    def __init__(self, rate_hz: float, keys: tuple[str, ...], objects: tuple[str, ...] = ()) -> None:
+        self.rate, self.keys, self.objects = rate_hz, keys, objects
+        self._t: list[Any] = []
+        self._cols: list[list[Any]] = [[] for _ in keys]
+        self._blocks = False
 
-    def put(self, key: str, value: Any) -> None:
-        a = self.arrays.get(key)
-        if a is None:
-            v = np.asarray(value, dtype=float)
-            a = np.full((self.n, *v.shape), np.nan)
-            self.arrays[key] = a
-        else:
-            shape = getattr(value, "shape", None)  # arrays: an attribute read (np.shape costs ≈ 1 µs a call)
-            if (np.shape(value) if shape is None else shape) != a.shape[1:]:
-                raise SpacevalError(f"signal '{key}' changed shape from {a.shape[1:]} to {np.shape(value)}")
-        a[self.i] = value
+    def row(self, t: float, *values: Any) -> None:
+        """One sample at ``t``: one value per key, in the order of ``keys``."""
+        self._t.append(t)
+        for col, v in zip(self._cols, values, strict=True):
+            col.append(v)
 
-    def put_obj(self, key: str, value: Any) -> None:
-        self.lists.setdefault(key, []).append(value)
+    def rows(self, t: np.ndarray, *values: np.ndarray) -> None:
+        """A block of samples at the times ``t`` (r,): one array (r, …) per key."""
+        self._blocks = True
+        self._t.append(t)
+        for col, v in zip(self._cols, values, strict=True):
+            col.append(v)
 
     def stream(self) -> Stream:
-        m = self.i
-        data = {k: a[:m] for k, a in self.arrays.items()}
-        for k, lst in self.lists.items():
-            data[k] = np.array(lst[:m]) if lst else np.array([])
-        return Stream(t=self.t[:m], data=data, rate_hz=self.rate)
+        join = np.concatenate if self._blocks else np.array
+        data: dict[str, np.ndarray] = {}
+        for key, col in zip(self.keys, self._cols, strict=True):
+            if key in self.objects:
+                data[key] = np.array(col) if col else np.array([])
+                continue
+            try:
+                data[key] = join(col).astype(float, copy=False) if col else np.empty(0)
+            except ValueError:
+                shapes = sorted({np.shape(v)[1:] if self._blocks else np.shape(v) for v in col})
+                raise SpacevalError(f"signal '{key}' changed shape during the run ({', '.join(map(str, shapes))})"
+                                    ) from None
+        t = join(self._t).astype(float, copy=False) if self._t else np.empty(0)
+        return Stream(t=t, data=data, rate_hz=self.rate)
+
+
+PLANT_KEYS = ("x_true", "x_meas", "t_meas", "u_cmd", "achieved", "applied", "thruster_commands", "thruster_forces",
+              "saturated", "d_true", "d_equivalent")
+ESTIMATE_KEYS = ("d_hat", "d_cov_diag", "nis", "x", "P_diag", "u_in")
+CONTROL_KEYS = ("x_meas", "d_hat", "u", "u_space", "solve_time_s", "iterations", "fallback", "status")
+
+
+def _stepwise_block(plant: Plant, u: np.ndarray, n: int) -> StepBlock:
+    """:meth:`BasePlant.advance` for a plant that implements only the :class:`Plant` protocol: one ``step`` and
+    one ``info`` per tick."""
+    rows = []
+    for _ in range(n):
+        plant.step(u, plant.dt)
+        meas, info = plant.measure(), plant.info
+        rows.append((plant.t, plant.state, meas.x, meas.t, info))
+    infos = [r[4] for r in rows]
+    last = infos[-1]
+    return StepBlock(t=np.array([r[0] for r in rows]), x=np.array([r[1] for r in rows]),
+                     x_meas=np.array([r[2] for r in rows]), t_meas=np.array([r[3] for r in rows]),
+                     applied=np.array([i.applied for i in infos]),
+                     thruster_forces=np.array([i.thruster_forces for i in infos]),
+                     disturbance=np.array([i.disturbance for i in infos]),
+                     disturbance_equivalent=np.array([i.disturbance_equivalent for i in infos]),
+                     commanded=np.asarray(last.commanded), achieved=np.asarray(last.achieved),
+                     thruster_commands=np.asarray(last.thruster_commands), saturated=bool(last.saturated))
+
+
+def _initial_block(plant: Plant) -> StepBlock:
+    """The plant's signals at t = 0 (after ``reset``), as a block of one tick."""
+    meas, info, x = plant.measure(), plant.info, plant.state
+    return StepBlock(t=np.array([plant.t]), x=x[None, :], x_meas=meas.x[None, :], t_meas=np.array([meas.t]),
+                     applied=np.asarray(info.applied, float)[None, :],
+                     thruster_forces=np.asarray(info.thruster_forces, float)[None, :],
+                     disturbance=np.asarray(info.disturbance, float)[None, :],
+                     disturbance_equivalent=np.asarray(info.disturbance_equivalent, float)[None, :],
+                     commanded=np.asarray(info.commanded), achieved=np.asarray(info.achieved),
+                     thruster_commands=np.asarray(info.thruster_commands), saturated=bool(info.saturated))
+
+
+def _log_block(rec: _Recorder, blk: StepBlock, sel: np.ndarray) -> None:
+    r = sel.size
+    if r == 0:
+        return
+    rec.rows(blk.t[sel], blk.x[sel], blk.x_meas[sel], blk.t_meas[sel], np.broadcast_to(blk.commanded, (r, 6)),
+             np.broadcast_to(blk.achieved, (r, 6)), blk.applied[sel],
+             np.broadcast_to(blk.thruster_commands, (r, blk.thruster_commands.shape[0])), blk.thruster_forces[sel],
+             np.full(r, float(blk.saturated)), blk.disturbance[sel], blk.disturbance_equivalent[sel])
 
 
 def _reference_sampler(controller: Any, reference: Callable[[float], Any] | bool | None
@@ -191,13 +245,16 @@ def _as_vector(value: Any) -> np.ndarray:
 DIVERGED = 1e6
 
 
-def _check_finite(x: np.ndarray, t: float) -> None:
+def _check_finite(X: np.ndarray, t: np.ndarray) -> None:
     """Stop a run whose plant state is no longer finite or has left any plausible range (e.g. disturbances far
-    beyond what the thrusters can counter), instead of simulating garbage for minutes."""
-    x = np.asarray(x, dtype=float)
-    if not np.all(np.isfinite(x)) or float(np.max(np.abs(x))) > DIVERGED:
-        raise SpacevalError(f"the simulation diverged at t = {t:.2f} s (plant state not finite or beyond "
-                            f"{DIVERGED:g}): the disturbances are more than the robot can counter")
+    beyond what the thrusters can counter), instead of simulating garbage for minutes. ``X`` (n, 13) states at
+    the times ``t`` (n,) [s]."""
+    if math.isfinite(float(X.sum())) and float(np.abs(X).max()) <= DIVERGED:
+        return
+    bad = ~np.isfinite(X).all(axis=1) | (np.abs(np.nan_to_num(X, nan=np.inf)).max(axis=1) > DIVERGED)
+    tb = float(t[int(np.argmax(bad))])
+    raise SpacevalError(f"the simulation diverged at t = {tb:.2f} s (plant state not finite or beyond "
+                        f"{DIVERGED:g}): the disturbances are more than the robot can counter")
 
 
 def run(
@@ -292,91 +349,69 @@ def run(
     for est in estimators.values():
         est.reset()
     m = plant.n_thrusters
-    rec_p = _Recorder(N // kl + 1, rates.sim_hz / kl)
-    rec_c = _Recorder((N - 1) // kc + 1, rates.sim_hz / kc)
-    rec_e = {name: _Recorder(N // ke + 1, rates.sim_hz / ke) for name in estimators}
+    rec_p = _Recorder(rates.sim_hz / kl, PLANT_KEYS)
+    rec_c = _Recorder(rates.sim_hz / kc, (*CONTROL_KEYS, *(("reference",) if sample_ref is not None else ())),
+                      objects=("status",))
+    rec_e = {name: _Recorder(rates.sim_hz / ke, ESTIMATE_KEYS) for name in estimators}
+    advance = getattr(plant, "advance", None)
     u = np.zeros(6)
     u_space = np.zeros(6)
     d_hat = np.zeros(6)
     t_plant = t_ctrl = t_est = 0.0
     next_progress = progress_every_s
+    # The plant advances one controller period at a time (a block of ticks); within it the command is held, so
+    # the logged ticks and the estimator updates of the period are processed after it, in tick order, before
+    # the controller's next step: the same order of events as ticking one by one (see the module docstring).
+    blk = _initial_block(plant)
     k = 0
     while True:
-        t = k * dt
-        do_log, do_est, do_ctrl = k % kl == 0, k % ke == 0, (k % kc == 0 and k < N)
-        if do_log or do_est or do_ctrl:
-            meas = plant.measure()
-        if do_log:
-            _check_finite(plant.state, t)
-            info = plant.info
-            r = rec_p
-            r.t[r.i] = t
-            r.put("x_true", plant.state)
-            r.put("x_meas", meas.x)
-            r.put("t_meas", meas.t)
-            r.put("u_cmd", info.commanded)
-            r.put("achieved", info.achieved)
-            r.put("applied", info.applied)
-            r.put("thruster_commands", info.thruster_commands)
-            r.put("thruster_forces", info.thruster_forces)
-            r.put("saturated", float(info.saturated))
-            r.put("d_true", info.disturbance)
-            r.put("d_equivalent", info.disturbance_equivalent)
-            r.i += 1
-        if do_est:
+        ticks = np.arange(k - len(blk) + 1, k + 1)
+        _check_finite(blk.x, blk.t)
+        _log_block(rec_p, blk, np.flatnonzero(ticks % kl == 0))
+        if estimators:
             c0 = time.perf_counter()
-            for name, est in estimators.items():
-                u_in = u_space if inputs[name] == "u_space" else u
-                e = (est.update(t, meas.nu, u_in, meas.q, p=meas.p) if takes_p[name]
-                     else est.update(t, meas.nu, u_in, meas.q))
-                if not (np.all(np.isfinite(e.d_hat)) and np.all(np.isfinite(getattr(e, "x", 0.0)))):
-                    raise SpacevalError(f"the estimator '{name}' diverged at t = {t:.2f} s (its estimate is "
-                                        "not finite): the disturbances are more than the robot can "
-                                        "counter")
-                r = rec_e[name]
-                r.t[r.i] = t
-                r.put("d_hat", e.d_hat)
-                r.put("d_cov_diag", np.diag(np.asarray(e.d_cov, dtype=float)))
-                nis = getattr(e, "nis", None)
-                r.put("nis", math.nan if nis is None else float(nis))
-                r.put("x", e.x)
-                r.put("P_diag", np.diag(np.asarray(e.P, dtype=float)))
-                r.put("u_in", u_in)
-                r.i += 1
-                if name == feed:
-                    d_hat = np.asarray(e.d_hat, dtype=float).reshape(6).copy()
+            for j in np.flatnonzero(ticks % ke == 0):
+                t, xm = float(blk.t[j]), blk.x_meas[j]
+                for name, est in estimators.items():
+                    u_in = u_space if inputs[name] == "u_space" else u
+                    e = (est.update(t, xm[7:13], u_in, xm[3:7], p=xm[0:3]) if takes_p[name]
+                         else est.update(t, xm[7:13], u_in, xm[3:7]))
+                    if not math.isfinite(float(np.sum(e.d_hat)) + float(np.sum(getattr(e, "x", 0.0)))):
+                        raise SpacevalError(f"the estimator '{name}' diverged at t = {t:.2f} s (its estimate is "
+                                            "not finite): the disturbances are more than the robot can "
+                                            "counter")
+                    nis = getattr(e, "nis", None)
+                    rec_e[name].row(t, e.d_hat, np.diag(np.asarray(e.d_cov, dtype=float)),
+                                    math.nan if nis is None else float(nis), e.x,
+                                    np.diag(np.asarray(e.P, dtype=float)), u_in)
+                    if name == feed:
+                        d_hat = np.asarray(e.d_hat, dtype=float).reshape(6).copy()
             t_est += time.perf_counter() - c0
-        if do_ctrl:
-            x_meas = meas.x
+        if k < N and k % kc == 0:
+            t = k * dt
+            x_meas = blk.x_meas[-1].copy()
             c0 = time.perf_counter()
             out = controller.step(t, x_meas, d_hat)
             t_ctrl += time.perf_counter() - c0
             u = np.asarray(out.u, dtype=float).reshape(6).copy()
             us = getattr(out, "u_space", None)
             u_space = u.copy() if us is None else np.asarray(us, dtype=float).reshape(6).copy()
-            r = rec_c
-            r.t[r.i] = t
-            r.put("x_meas", x_meas)
-            r.put("d_hat", d_hat)
-            r.put("u", u)
-            r.put("u_space", u_space)
-            r.put("solve_time_s", float(getattr(out, "solve_time_s", math.nan)))
-            r.put("iterations", float(getattr(out, "iterations", -1)))
-            r.put("fallback", float(bool(getattr(out, "fallback", False))))
-            r.put_obj("status", str(getattr(out, "status", "")))
+            row = [x_meas, d_hat, u, u_space, float(getattr(out, "solve_time_s", math.nan)),
+                   float(getattr(out, "iterations", -1)), float(bool(getattr(out, "fallback", False))),
+                   str(getattr(out, "status", ""))]
             if sample_ref is not None:
-                r.put("reference", _as_vector(sample_ref(t)))
-            r.i += 1
+                row.append(_as_vector(sample_ref(t)))
+            rec_c.row(t, *row)
         if k >= N:
             break
-        nxt = min(N, (k // kl + 1) * kl, (k // ke + 1) * ke, (k // kc + 1) * kc)
+        nxt = min(N, (k // kc + 1) * kc)
         c0 = time.perf_counter()
-        plant.step(u, (nxt - k) * dt)
+        blk = advance(u, nxt - k) if advance is not None else _stepwise_block(plant, u, nxt - k)
         t_plant += time.perf_counter() - c0
         k = nxt
         if progress is not None and k * dt >= next_progress - 1e-9:
             progress(k * dt, duration)
-            next_progress += progress_every_s
+            next_progress = (math.floor(k * dt / progress_every_s + 1e-9) + 1) * progress_every_s
     if progress is not None:
         progress(N * dt, duration)
     wall = time.perf_counter() - wall0

@@ -22,7 +22,6 @@ the number of samples, never on how a run is chopped into ``Plant.step`` calls.
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -63,16 +62,30 @@ class NoiseStream:
         self._i = 0
 
     def next(self) -> list[float]:
-        if self._i >= self._buf.shape[0]:
-            self._buf = self._rng.standard_normal((self._block, self._k))
-            self._i = 0
-        row = self._buf[self._i]
-        self._i += 1
-        return row.tolist()
+        return self.take(1)[0].tolist()
+
+    def take(self, n: int) -> np.ndarray:
+        """The next ``n`` samples (n, k); the same numbers however the draws are chopped."""
+        if self._i + n <= self._buf.shape[0]:
+            rows = self._buf[self._i:self._i + n]
+            self._i += n
+            return rows
+        parts = []
+        while n > 0:
+            if self._i >= self._buf.shape[0]:
+                self._buf = self._rng.standard_normal((self._block, self._k))
+                self._i = 0
+            take = min(n, self._buf.shape[0] - self._i)
+            parts.append(self._buf[self._i:self._i + take])
+            self._i += take
+            n -= take
+        return np.vstack(parts)
 
 
 class MocapSensor:
-    """Pose sensor with derived twist (module docstring). ``update`` on sensor ticks, ``latest`` any time."""
+    """Pose sensor with derived twist (module docstring). ``update`` / ``update_many`` on sensor ticks,
+    ``latest`` any time. The samples of a block are processed together (NumPy over the block's rows, the same
+    arithmetic per sample); only the low-pass runs sample by sample."""
 
     def __init__(self, config: SensorConfig, planar: bool) -> None:
         self.config = config
@@ -82,66 +95,89 @@ class MocapSensor:
         tau = config.lowpass_tau_s
         self.beta = 1.0 if tau <= 0.0 else 1.0 - math.exp(-self.h / tau)
         self._latest: Measurement | None = None
-        self._raw: tuple[float, list[float], list[float]] | None = None
+        self._last: tuple[float, np.ndarray] | None = None  # time and measured 13-state of the latest sample
 
     def reset(self, t: float, x: np.ndarray, rng: np.random.Generator) -> None:
         """Start at time ``t`` [s] from the true state ``x`` (13,), noise from ``rng``."""
         self._noise = NoiseStream(rng, 6)
-        self._hist: deque[tuple[list[float], list[float]]] = deque(maxlen=self.window + 1)
-        self._nu = [float(c) for c in x[7:13]]
-        self.update(t, x, first=True)
+        self._hist = np.empty((0, 7))  # the last ``window`` noisy poses [p, q] before the next sample
+        self._nu = np.array(x[7:13], dtype=float)
+        self._update(np.array([t], dtype=float), np.asarray(x, dtype=float).reshape(1, 13), first=True)
 
-    def update(self, t: float, x: np.ndarray, first: bool = False) -> None:
+    def update(self, t: float, x: np.ndarray) -> None:
         """Take a sample of the true state ``x`` (13,) at time ``t`` [s]."""
+        self._update(np.array([t], dtype=float), np.asarray(x, dtype=float).reshape(1, 13))
+
+    def update_many(self, t: np.ndarray, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Samples of the true states ``X`` (k, 13) at the times ``t`` (k,) [s], in order -> the measured
+        13-states (k, 13) and their times (k,)."""
+        return self._update(np.asarray(t, dtype=float), np.asarray(X, dtype=float))
+
+    def _update(self, t: np.ndarray, X: np.ndarray, first: bool = False) -> tuple[np.ndarray, np.ndarray]:
         c = self.config
-        xs = x.tolist()
-        if not c.enabled:
-            self._latest = Measurement(t, x[0:3].copy(), x[3:7].copy(), x[7:13].copy())
-            return
-        n = self._noise.next()
-        sp, sa = c.position_std_m, c.attitude_std_rad
-        if self.planar:
-            p = [xs[0] + sp * n[0], xs[1] + sp * n[1], xs[2]]
-            dth = [0.0, 0.0, sa * n[5]]
-        else:
-            p = [xs[0] + sp * n[0], xs[1] + sp * n[1], xs[2] + sp * n[2]]
-            dth = [sa * n[3], sa * n[4], sa * n[5]]
-        ang = math.sqrt(dth[0] ** 2 + dth[1] ** 2 + dth[2] ** 2)
-        if ang > 0.0:
-            s = math.sin(0.5 * ang) / ang
-            q = qmul_c(xs[3:7], [math.cos(0.5 * ang), s * dth[0], s * dth[1], s * dth[2]])
-        else:
-            q = xs[3:7]
-        nq = math.sqrt(sum(v * v for v in q))
-        q = [v / nq for v in q]
-        if q[0] < 0.0:
-            q = [-v for v in q]
-        hist = self._hist
-        hist.append((p, q))
-        m = len(hist) - 1
-        if not first and m >= 1:
-            p0, q0 = hist[0]
-            dt = m * self.h
-            vW = [(p[i] - p0[i]) / dt for i in range(3)]
-            R = rotmat_c(hist[m // 2 + (m % 2)][1] if m > 1 else q)
-            vB = [R[0][j] * vW[0] + R[1][j] * vW[1] + R[2][j] * vW[2] for j in range(3)]
-            dq = qmul_c([q0[0], -q0[1], -q0[2], -q0[3]], q)
-            sgn = 2.0 / dt if dq[0] >= 0.0 else -2.0 / dt
-            raw = [*vB, sgn * dq[1], sgn * dq[2], sgn * dq[3]]
-            if self.planar:
-                raw[2] = raw[3] = raw[4] = 0.0
-            b = self.beta
-            self._nu = [a + b * (r - a) for a, r in zip(self._nu, raw, strict=True)]
+        k = X.shape[0]
         self._latest = None
-        self._raw = (t, p, q)
+        if not c.enabled:
+            self._last = (float(t[-1]), X[-1].copy())
+            return X.copy(), t.copy()
+        N = self._noise.take(k)
+        sp, sa = c.position_std_m, c.attitude_std_rad
+        P = X[:, 0:3] + sp * N[:, 0:3]
+        dth = sa * N[:, 3:6]
+        if self.planar:
+            P[:, 2] = X[:, 2]
+            dth[:, 0:2] = 0.0
+        ang = np.sqrt(dth[:, 0] ** 2 + dth[:, 1] ** 2 + dth[:, 2] ** 2)
+        half = 0.5 * ang
+        s = np.divide(np.sin(half), ang, out=np.zeros(k), where=ang > 0.0)
+        dq = [np.where(ang > 0.0, np.cos(half), 1.0), s * dth[:, 0], s * dth[:, 1], s * dth[:, 2]]
+        q = np.array(qmul_c([X[:, 3], X[:, 4], X[:, 5], X[:, 6]], dq)).T
+        q /= np.sqrt(q[:, 0] * q[:, 0] + q[:, 1] * q[:, 1] + q[:, 2] * q[:, 2] + q[:, 3] * q[:, 3])[:, None]
+        q[q[:, 0] < 0.0] *= -1.0
+        poses = np.hstack([P, q])
+        H = np.vstack([self._hist, poses])  # the history, then this block's samples
+        h0 = self._hist.shape[0]
+        w = self.window
+        self._hist = H[-w:]
+        out = np.empty((k, 13))
+        out[:, 0:7] = poses
+        j = np.arange(k)
+        m = np.minimum(w, h0 + j)  # samples in each sample's window (fewer while it fills after a reset)
+        if first:
+            m[:] = 0
+        nu = self._nu
+        ok = np.flatnonzero(m >= 1)
+        if ok.size:
+            mm, cur = m[ok], h0 + ok
+            old, mid = H[cur - mm], H[cur - mm + (mm + 1) // 2]  # the window's first and middle samples
+            dt = mm * self.h
+            vW = (H[cur, 0:3] - old[:, 0:3]) / dt[:, None]
+            R = rotmat_c([mid[:, 3], mid[:, 4], mid[:, 5], mid[:, 6]])
+            vB = [R[0][i] * vW[:, 0] + R[1][i] * vW[:, 1] + R[2][i] * vW[:, 2] for i in range(3)]
+            qc = H[cur, 3:7]
+            dq = qmul_c([old[:, 3], -old[:, 4], -old[:, 5], -old[:, 6]], [qc[:, 0], qc[:, 1], qc[:, 2], qc[:, 3]])
+            sgn = np.where(dq[0] >= 0.0, 2.0, -2.0) / dt
+            raw = np.array([*vB, sgn * dq[1], sgn * dq[2], sgn * dq[3]]).T
+            if self.planar:
+                raw[:, 2:5] = 0.0
+        b = self.beta
+        r = 0
+        for i in range(k):
+            if r < ok.size and ok[r] == i:
+                nu = nu + b * (raw[r] - nu)
+                r += 1
+            out[i, 7:13] = nu
+        self._nu = nu
+        self._last = (float(t[-1]), out[-1])
+        return out, t.copy()
 
     def latest(self) -> Measurement:
         """The most recent measurement (sample-and-hold between sensor ticks)."""
         if self._latest is None:
-            if self._raw is None:
+            if self._last is None:
                 raise RuntimeError("sensor not reset")
-            t, p, q = self._raw
-            self._latest = Measurement(t, np.array(p), np.array(q), np.array(self._nu))
+            t, x = self._last
+            self._latest = Measurement(t, x[0:3].copy(), x[3:7].copy(), x[7:13].copy())
         return self._latest
 
 
