@@ -29,7 +29,7 @@ from spaceval.models.rigid_body import SpaceRobotModel
 from spaceval.platforms.loader import Platform, load_platform
 from spaceval.sim.config import PlantConfig
 from spaceval.sim.disturbances import FloorField, floor_force_params
-from spaceval.sim.plant import BasePlant, block_columns, block_rows, equivalent_disturbance_c, params_key
+from spaceval.sim.plant import BasePlant, equivalent_disturbance_c, params_key
 
 _IN_PLANE_NU_DOT = np.array([1.0, 1.0, 0.0, 0.0, 0.0, 1.0])
 
@@ -50,6 +50,7 @@ class AtmosFloorPlant(BasePlant):
     """ATMOS on the floor; ``config.kind == "atmos_floor"`` (see the module docstring)."""
 
     name = "atmos_floor"
+    compiled_step = True
     default_platform = "atmos"
 
     def __init__(self, config: PlantConfig, platform: Platform | None = None) -> None:
@@ -74,14 +75,8 @@ class AtmosFloorPlant(BasePlant):
         self._has_field = self.field.peak > 0.0
         self._field_params = self.field.params
 
-    def _simulate(self, x: np.ndarray, wrenches: np.ndarray, k0: int, u_cmd: np.ndarray, signals: bool
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The steps of a block in one compiled call (:meth:`_tick_function` unrolled); the same arithmetic as
-        :meth:`_sim_step`, :meth:`_external_disturbance` and :meth:`_true_xdot` tick by tick."""
-        n = wrenches.shape[0]
-        X, D, DEQ = self._block_function(n)(x, block_columns(wrenches), u_cmd, block_columns(np.empty((n, 0))),
-                                            self._field_params)
-        return block_rows(X, n), block_rows(D, n), block_rows(DEQ, n)
+    def _block_inputs(self, k0: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+        return np.empty((n, 0)), self._field_params
 
     def _block_key(self) -> tuple:
         return params_key(self.model.rigid_body, self.nominal.rigid_body, self.config.floor.n_bumps)

@@ -45,8 +45,15 @@ from spaceval.models.params import HydroParams, RigidBodyParams
 from spaceval.models.quaternion import rotmat_c
 from spaceval.platforms.loader import Platform, load_platform
 from spaceval.sim.config import MismatchConfig, PlantConfig
-from spaceval.sim.disturbances import SlowCurrent, Tether, tether_wrench
-from spaceval.sim.plant import BasePlant, block_columns, block_rows, equivalent_disturbance_c, params_key
+from spaceval.sim.disturbances import (
+    SlowCurrent,
+    Tether,
+    current_acceleration,
+    current_modes,
+    current_velocity,
+    tether_wrench,
+)
+from spaceval.sim.plant import BasePlant, equivalent_disturbance_c, params_key
 
 
 def true_params(rigid_body: RigidBodyParams, hydro: HydroParams,
@@ -124,6 +131,7 @@ class BlueRovWaterPlant(BasePlant):
     """BlueROV2 Heavy in water; ``config.kind == "bluerov_water"`` (see the module docstring)."""
 
     name = "bluerov_water"
+    compiled_step = True
     default_platform = "bluerov2_heavy"
 
     def __init__(self, config: PlantConfig, platform: Platform | None = None) -> None:
@@ -143,32 +151,33 @@ class BlueRovWaterPlant(BasePlant):
 
     def _build_environment(self, rng: np.random.Generator) -> None:
         self.current = SlowCurrent(self.config.current, rng)
+        self._current_params = self.current.params
 
-    def _simulate(self, x: np.ndarray, wrenches: np.ndarray, k0: int, u_cmd: np.ndarray, signals: bool
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The steps of a block in one compiled call (:meth:`_build_block`) with the current sampled at the
-        steps' middles and ends; the same arithmetic as :meth:`_sim_step`, :meth:`_external_disturbance` and
-        :meth:`_true_xdot` tick by tick."""
-        n, dt = wrenches.shape[0], self.dt
+    def _block_inputs(self, k0: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """The steps' middle and end times [s] and the current's realisation (see :meth:`_tick_function`)."""
+        dt = self.dt
         k = k0 + np.arange(n)
-        t_mid, t_end = k * dt + 0.5 * dt, (k + 1) * dt
-        cur = self.current
-        env = np.hstack([cur.velocity_many(t_mid), cur.acceleration_many(t_mid), cur.velocity_many(t_end),
-                         cur.acceleration_many(t_end)])
-        X, D, DEQ = self._block_function(n)(x, block_columns(wrenches), u_cmd, block_columns(env), np.empty(0))
-        return block_rows(X, n), block_rows(D, n), block_rows(DEQ, n)
+        return np.column_stack([k * dt + 0.5 * dt, (k + 1) * dt]), self._current_params
 
     def _block_key(self) -> tuple:
         return params_key(self.model.rigid_body, self.model.hydro, self.nominal.rigid_body, self.nominal.hydro,
-                          self.config.tether)
+                          self.config.tether, self.config.current.n_modes)
 
     def _tick_function(self) -> ca.Function:
-        """``water_tick`` (x, w, u_cmd, e (12), p (0)) -> (x⁺, D, D_eq): the tether at the step start, one RK4
-        step in the current (``e[0:6]``: v_c, a_c at mid-step), then at the new state the external and the
-        equivalent disturbance (``e[6:12]``: v_c, a_c at the step end)."""
-        x, w, u, e, p = ca.SX.sym("x", 13), ca.SX.sym("w", 6), ca.SX.sym("u_cmd", 6), ca.SX.sym("e", 12), ca.SX.sym("p", 0)
+        """``water_tick`` (x, w, u_cmd, e (2), current) -> (x⁺, D, D_eq): the tether at the step start, one RK4
+        step in the current at mid-step (``e[0]``: that time [s]), then at the new state (``e[1]``: the step's
+        end) the external and the equivalent disturbance. ``current``: :attr:`SlowCurrent.params`."""
+        nm = self.config.current.n_modes
+        x, w, u, e = ca.SX.sym("x", 13), ca.SX.sym("w", 6), ca.SX.sym("u_cmd", 6), ca.SX.sym("e", 2)
+        p = ca.SX.sym("current", 3 + 4 * nm)
         model, tc = self.model, self.config.tether
-        vcm, acm, vce, ace = e[0:3], e[3:6], e[6:9], e[9:12]
+        mean, modes = current_modes(p, nm)
+
+        def current(t: ca.SX) -> tuple[ca.SX, ca.SX]:
+            return (ca.vertcat(*current_velocity(t, mean, modes, ca.sin)),
+                    ca.vertcat(*current_acceleration(t, modes, ca.cos)))
+
+        (vcm, acm), (vce, ace) = current(e[0]), current(e[1])
 
         def tether(xx: ca.SX, vc: ca.SX) -> ca.SX:
             if not tc.enabled:

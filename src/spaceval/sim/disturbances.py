@@ -195,43 +195,46 @@ class SlowCurrent:
 
     def velocity(self, t: float) -> tuple[float, float, float]:
         """v_c(t) [m/s, world]."""
-        vx, vy, vz = self.mean
-        for w, ph, ax, ay in self._modes:
-            s = math.sin(w * t + ph)
-            vx += ax * s
-            vy += ay * s
-        return vx, vy, vz
-
-    def velocity_many(self, t: np.ndarray) -> np.ndarray:
-        """:meth:`velocity` at the times ``t`` (n,) [s] -> (n, 3) [m/s, world]."""
-        t = np.asarray(t, dtype=float)
-        v = np.empty((t.shape[0], 3))
-        vx, vy, vz = (np.full(t.shape, c) for c in self.mean)
-        for w, ph, ax, ay in self._modes:
-            s = np.sin(w * t + ph)
-            vx += ax * s
-            vy += ay * s
-        v[:, 0], v[:, 1], v[:, 2] = vx, vy, vz
-        return v
-
-    def acceleration_many(self, t: np.ndarray) -> np.ndarray:
-        """:meth:`acceleration` at the times ``t`` (n,) [s] -> (n, 3) [m/s², world]."""
-        t = np.asarray(t, dtype=float)
-        a = np.zeros((t.shape[0], 3))
-        for w, ph, ax, ay in self._modes:
-            c = w * np.cos(w * t + ph)
-            a[:, 0] += ax * c
-            a[:, 1] += ay * c
-        return a
+        return current_velocity(t, self.mean, self._modes, math.sin)
 
     def acceleration(self, t: float) -> tuple[float, float, float]:
         """dv_c/dt [m/s², world]."""
-        axx = ayy = 0.0
-        for w, ph, ax, ay in self._modes:
-            c = w * math.cos(w * t + ph)
-            axx += ax * c
-            ayy += ay * c
-        return axx, ayy, 0.0
+        return current_acceleration(t, self._modes, math.cos)
+
+    @property
+    def params(self) -> np.ndarray:
+        """The realisation as numbers, ``[v̄ (3), then per mode ω, φ, a_x, a_y]`` (``config.n_modes`` modes; zero
+        amplitudes without variation): what :func:`current_modes` reads."""
+        modes = self._modes or [(0.0, 0.0, 0.0, 0.0)] * self.config.n_modes
+        return np.array([*self.mean, *(v for m in modes for v in m)])
+
+
+def current_modes(params: Any, n_modes: int) -> tuple[tuple[Any, Any, Any], list[tuple[Any, Any, Any, Any]]]:
+    """(v̄, modes) from :attr:`SlowCurrent.params` (numbers or a CasADi symbol)."""
+    return ((params[0], params[1], params[2]),
+            [tuple(params[3 + 4 * k + i] for i in range(4)) for k in range(n_modes)])  # type: ignore[misc]
+
+
+def current_velocity(t: Any, mean: Sequence[Any], modes: Sequence[Sequence[Any]], sin: Callable[[Any], Any]
+                     ) -> tuple[Any, Any, Any]:
+    """``v_c(t) = v̄ + Σ_k a_k sin(ω_k t + φ_k)`` [m/s, world], written once for floats (``sin=math.sin``) and
+    CasADi symbols (``sin=ca.sin``)."""
+    vx, vy, vz = mean
+    for w, ph, ax, ay in modes:
+        s = sin(w * t + ph)
+        vx += ax * s
+        vy += ay * s
+    return vx, vy, vz
+
+
+def current_acceleration(t: Any, modes: Sequence[Sequence[Any]], cos: Callable[[Any], Any]) -> tuple[Any, Any, Any]:
+    """``a_c(t) = dv_c/dt`` [m/s², world] (see :func:`current_velocity`)."""
+    axx = ayy = 0.0
+    for w, ph, ax, ay in modes:
+        c = w * cos(w * t + ph)
+        axx += ax * c
+        ayy += ay * c
+    return axx, ayy, 0.0
 
 
 class Tether:

@@ -298,6 +298,8 @@ class BasePlant(ABC):
     """
 
     name = "plant"
+    #: whether the subclass's whole step is CasADi (:meth:`_tick_function`, :meth:`_block_inputs`)
+    compiled_step = False
 
     def __init__(self, config: PlantConfig, platform: Platform, G_true: np.ndarray, planar: bool) -> None:
         self.config = config
@@ -314,6 +316,8 @@ class BasePlant(ABC):
         self._info: StepInfo | None = None
         self.seed: int | None = None
         self._block_fns: dict[int, CompiledFunction] = {}
+        # a compiled step samples the sensor itself when the sensor samples at every tick
+        self._inline_sensor = self.compiled_step and config.sensor.enabled and self._sensor_every == 1
 
     # --- interface ---------------------------------------------------------------------------------
     @property
@@ -381,15 +385,17 @@ class BasePlant(ABC):
             return None if not signals else self._empty_block()
         k0 = self._k
         mus, ws = thr.advance_many(n)
-        X, D, DEQ = self._simulate(self._x, ws, k0, thr.commanded, signals)
+        prev = self.sensor.latest()
+        X, D, DEQ, Z = self._simulate(self._x, ws, k0, thr.commanded, signals)
         self._k = k0 + n
         self._x = X[-1].copy()
         ticks = k0 + 1 + np.arange(n)
         t = ticks * self.dt
         every = self._sensor_every
         sel = np.flatnonzero(ticks % every == 0) if every > 1 else np.arange(n)
-        prev = self.sensor.latest()
-        if sel.size:
+        if Z is not None:  # the compiled step took the samples
+            xm, tm = Z, t
+        elif sel.size:
             xm, tm = self.sensor.update_many(t[sel], X[sel])
         if not signals:
             return None
@@ -417,12 +423,29 @@ class BasePlant(ABC):
                          thruster_commands=np.array(thr.mu_cmd), saturated=thr.saturated)
 
     def _simulate(self, x: np.ndarray, wrenches: np.ndarray, k0: int, u_cmd: np.ndarray, signals: bool
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
         """Steps from tick ``k0`` with the delivered body wrenches ``wrenches`` (n, 6), one per step -> the states
-        (n, 13) after each step and, if ``signals``, the external and the equivalent disturbance (n, 6) there
-        (else zeros). This generic version steps :meth:`_sim_step` one tick at a time (keeping ``self._k``
-        current for plants that read it); the CasADi plants override it with one compiled call per block."""
+        (n, 13) after each step, the external and the equivalent disturbance (n, 6) there (zeros if not
+        ``signals`` on the generic path) and, if the step took the sensor's samples itself, the measurements
+        (n, 13) (else ``None``: the caller samples).
+
+        Plants whose step is CasADi (``compiled_step``) run the whole block in one call of the unrolled
+        :meth:`_tick_function` (with the sensor inlined when it samples every tick); the others step
+        :meth:`_sim_step` one tick at a time (keeping ``self._k`` current for plants that read it)."""
         n, dt = wrenches.shape[0], self.dt
+        if self.compiled_step:
+            E, P = self._block_inputs(k0, n)
+            inline = self._inline_sensor
+            args = [x, block_columns(wrenches), u_cmd, block_columns(E), P]
+            if inline:
+                args += [self.sensor.memory, block_columns(self.sensor.noise.take(n))]
+            out = self._block_function(n)(*args)
+            X, D, DEQ = (block_rows(o, n) for o in out[:3])
+            if not inline:
+                return X, D, DEQ, None
+            Z = block_rows(out[3], n)
+            self.sensor.set_memory(out[4], (k0 + n) * dt, Z[-1])
+            return X, D, DEQ, Z
         X, D, DEQ = np.empty((n, 13)), np.zeros((n, 6)), np.zeros((n, 6))
         for j in range(n):
             x = self._sim_step(x, wrenches[j], (k0 + j) * dt)
@@ -432,7 +455,7 @@ class BasePlant(ABC):
                 t = self._k * dt
                 D[j] = self._external_disturbance(x, t)
                 DEQ[j] = self._equivalent_disturbance(x, self._true_xdot(x, wrenches[j], t), u_cmd)
-        return X, D, DEQ
+        return X, D, DEQ, None
 
     def measure(self) -> Measurement:
         """Latest noisy measurement (sample-and-hold between sensor samples)."""
@@ -456,10 +479,11 @@ class BasePlant(ABC):
     # --- helpers -------------------------------------------------------------------------------------
     def _block_function(self, n: int) -> CompiledFunction:
         """The ``n``-step function of :meth:`_build_block` behind a buffer. Built once per process for the same
-        physics (:meth:`_block_key`) and ``n``: a campaign that builds a plant per run pays it once."""
+        physics (:meth:`_block_key`, the sensor) and ``n``: a campaign that builds a plant per run pays it once."""
         fn = self._block_fns.get(n)
         if fn is None:
-            key = (type(self).__name__, self.dt, n, *self._block_key())
+            sensor = (self.config.sensor, self.planar) if self._inline_sensor else None
+            key = (type(self).__name__, self.dt, n, sensor, *self._block_key())
             f = _BLOCK_CACHE.get(key)
             if f is None:
                 f = self._build_block(n)
@@ -471,19 +495,36 @@ class BasePlant(ABC):
 
     def _build_block(self, n: int) -> ca.Function:
         """``n`` steps of :meth:`_tick_function` unrolled into one function (x (13), w (6×n), u_cmd (6), e (k×n),
-        p) -> (X (13×n), D (6×n), D_eq (6×n)) (inlined by CasADi; evaluated by its virtual machine)."""
+        p) -> (X (13×n), D (6×n), D_eq (6×n)) (inlined by CasADi; evaluated by its virtual machine). With the
+        sensor inlined, also (sensor memory s, standard normal draws (6×n)) -> (…, Z (13×n), s⁺): a sample of
+        :func:`~spaceval.sim.sensors.sensor_function` after each step."""
         tick = self._tick_function()
         x0, W, u = ca.SX.sym("x", 13), ca.SX.sym("w", 6, n), ca.SX.sym("u_cmd", 6)
         E, P = ca.SX.sym("e", tick.size1_in(3), n), ca.SX.sym("p", tick.size1_in(4))
-        xs, ds, deqs = [], [], []
+        ins = [x0, W, u, E, P]
+        sample = self.sensor.function if self._inline_sensor else None
+        if sample is not None:
+            S, NZ = ca.SX.sym("s", sample.size1_in(0)), ca.SX.sym("noise", 6, n)
+            ins += [S, NZ]
+        xs, ds, deqs, zs = [], [], [], []
         xk = x0
         for j in range(n):
             xk, d, deq = tick(xk, W[:, j], u, E[:, j], P)
             xs.append(xk)
             ds.append(d)
             deqs.append(deq)
-        return ca.Function(f"{self.name}_block_{n}", [x0, W, u, E, P],
-                           [ca.horzcat(*xs), ca.horzcat(*ds), ca.horzcat(*deqs)])
+            if sample is not None:
+                S, z = sample(S, xk, NZ[:, j])
+                zs.append(z)
+        outs = [ca.horzcat(*xs), ca.horzcat(*ds), ca.horzcat(*deqs)]
+        if sample is not None:
+            outs += [ca.horzcat(*zs), S]
+        return ca.Function(f"{self.name}_block_{n}", ins, outs)
+
+    def _block_inputs(self, k0: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """For :meth:`_tick_function`: the environment's inputs of the steps from tick ``k0`` (n, k) and the
+        realisation's constants ``p``."""
+        raise NotImplementedError
 
     def _tick_function(self) -> ca.Function:
         """For plants whose whole step is CasADi: one simulation step (x (13), w (6), u_cmd (6), e (k), p) ->

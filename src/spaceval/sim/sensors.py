@@ -24,8 +24,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 
+from spaceval.models.backend import CompiledFunction
 from spaceval.models.quaternion import qmul_c, rotmat_c
 from spaceval.sim.config import SensorConfig
 
@@ -82,94 +84,128 @@ class NoiseStream:
         return np.vstack(parts)
 
 
+_SENSOR_CACHE: dict[tuple, ca.Function] = {}
+
+
+def sensor_function(config: SensorConfig, planar: bool) -> ca.Function:
+    """``mocap_sample`` (s, x (13), n (6)) -> (s⁺, z (13)): one sample of the true state ``x`` with the standard
+    normal draws ``n`` -> the measured 13-state ``z = [p̃, q̃, ν̃]`` (module docstring).
+
+    The sensor's memory ``s`` (7w + 7) is the last ``w`` noisy poses ``[p̃, q̃]`` (oldest first; w = the velocity
+    window in samples), the filtered twist ν̃ (6) and the number of poses held (≤ w; fewer after a reset: the
+    window then uses the samples there are, none at the first sample). Plain CasADi (SX), so that a plant can
+    inline it into its compiled step. Cached per configuration.
+    """
+    key = (config, planar)
+    fn = _SENSOR_CACHE.get(key)
+    if fn is not None:
+        return fn
+    h = 1.0 / config.rate_hz
+    w = sensor_window(config)
+    tau = config.lowpass_tau_s
+    beta = 1.0 if tau <= 0.0 else 1.0 - math.exp(-h / tau)
+    sp, sa = config.position_std_m, config.attitude_std_rad
+    S, x, nz = ca.SX.sym("s", 7 * w + 7), ca.SX.sym("x", 13), ca.SX.sym("n", 6)
+    H = [ca.vertsplit(S[7 * i:7 * i + 7]) for i in range(w)]
+    nu = ca.vertsplit(S[7 * w:7 * w + 6])
+    count = S[7 * w + 6]
+    xs, n = ca.vertsplit(x), ca.vertsplit(nz)
+    if planar:
+        p = [xs[0] + sp * n[0], xs[1] + sp * n[1], xs[2]]
+        dth = [0.0, 0.0, sa * n[5]]
+    else:
+        p = [xs[0] + sp * n[0], xs[1] + sp * n[1], xs[2] + sp * n[2]]
+        dth = [sa * n[3], sa * n[4], sa * n[5]]
+    ang = ca.sqrt(dth[0] ** 2 + dth[1] ** 2 + dth[2] ** 2)
+    s_ = ca.sin(0.5 * ang) / ca.if_else(ang > 0.0, ang, 1.0)  # ang = 0: the unit quaternion, q̃ = q exactly
+    q = qmul_c(xs[3:7], [ca.cos(0.5 * ang), s_ * dth[0], s_ * dth[1], s_ * dth[2]])
+    nq = ca.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    q = [v / nq for v in q]
+    flip = q[0] < 0.0
+    q = [ca.if_else(flip, -v, v) for v in q]
+    raw = None
+    for m in range(w, 0, -1):  # the twist over a window of m samples; the one of m = min(count, w) is kept
+        p0, q0 = H[w - m][0:3], H[w - m][3:7]
+        mid = (m + 1) // 2  # the window's middle sample (the current one for m = 1)
+        qm = H[w - m + mid][3:7] if mid < m else q
+        dt = m * h
+        vW = [(p[i] - p0[i]) / dt for i in range(3)]
+        R = rotmat_c(qm)
+        vB = [R[0][j] * vW[0] + R[1][j] * vW[1] + R[2][j] * vW[2] for j in range(3)]
+        dq = qmul_c([q0[0], -q0[1], -q0[2], -q0[3]], q)
+        sgn = ca.if_else(dq[0] >= 0.0, 2.0 / dt, -2.0 / dt)
+        r = [*vB, sgn * dq[1], sgn * dq[2], sgn * dq[3]]
+        if planar:
+            r[2] = r[3] = r[4] = 0.0
+        r = ca.vertcat(*r)
+        raw = r if raw is None else ca.if_else(count == m, r, raw)
+    nu_v = ca.vertcat(*nu)
+    nu_new = ca.if_else(count >= 1, nu_v + beta * (raw - nu_v), nu_v)
+    pose = ca.vertcat(*p, *q)
+    hist = [ca.vertcat(*H[i]) for i in range(1, w)] + [pose]
+    S_new = ca.vertcat(*hist, nu_new, ca.fmin(count + 1, w))
+    fn = ca.Function("mocap_sample", [S, x, nz], [S_new, ca.vertcat(pose, nu_new)], ["s", "x", "n"], ["s_next", "z"])
+    _SENSOR_CACHE[key] = fn
+    return fn
+
+
+def sensor_window(config: SensorConfig) -> int:
+    """Samples in the velocity window of the sensor (≥ 1)."""
+    h = 1.0 / config.rate_hz
+    return max(1, int(round(config.velocity_window_s / h))) if config.velocity_window_s > 0 else 1
+
+
 class MocapSensor:
     """Pose sensor with derived twist (module docstring). ``update`` / ``update_many`` on sensor ticks,
-    ``latest`` any time. The samples of a block are processed together (NumPy over the block's rows, the same
-    arithmetic per sample); only the low-pass runs sample by sample."""
+    ``latest`` any time. One sample is one call of :func:`sensor_function` (which a plant may also inline into
+    its compiled step, then handing the sensor its new memory through :meth:`set_memory`)."""
 
     def __init__(self, config: SensorConfig, planar: bool) -> None:
         self.config = config
         self.planar = planar
         self.h = 1.0 / config.rate_hz
-        self.window = max(1, int(round(config.velocity_window_s / self.h))) if config.velocity_window_s > 0 else 1
+        self.window = sensor_window(config)
         tau = config.lowpass_tau_s
         self.beta = 1.0 if tau <= 0.0 else 1.0 - math.exp(-self.h / tau)
+        self.function = sensor_function(config, planar) if config.enabled else None
+        self._sample = CompiledFunction(self.function) if self.function is not None else None
         self._latest: Measurement | None = None
         self._last: tuple[float, np.ndarray] | None = None  # time and measured 13-state of the latest sample
 
     def reset(self, t: float, x: np.ndarray, rng: np.random.Generator) -> None:
         """Start at time ``t`` [s] from the true state ``x`` (13,), noise from ``rng``."""
-        self._noise = NoiseStream(rng, 6)
-        self._hist = np.empty((0, 7))  # the last ``window`` noisy poses [p, q] before the next sample
-        self._nu = np.array(x[7:13], dtype=float)
-        self._update(np.array([t], dtype=float), np.asarray(x, dtype=float).reshape(1, 13), first=True)
+        self.noise = NoiseStream(rng, 6)
+        x = np.asarray(x, dtype=float).reshape(13)
+        self.memory = np.zeros(7 * self.window + 7)
+        self.memory[7 * self.window:7 * self.window + 6] = x[7:13]  # converged at the true twist
+        self.update(t, x)
 
     def update(self, t: float, x: np.ndarray) -> None:
         """Take a sample of the true state ``x`` (13,) at time ``t`` [s]."""
-        self._update(np.array([t], dtype=float), np.asarray(x, dtype=float).reshape(1, 13))
+        self.update_many(np.array([t], dtype=float), np.asarray(x, dtype=float).reshape(1, 13))
 
     def update_many(self, t: np.ndarray, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Samples of the true states ``X`` (k, 13) at the times ``t`` (k,) [s], in order -> the measured
         13-states (k, 13) and their times (k,)."""
-        return self._update(np.asarray(t, dtype=float), np.asarray(X, dtype=float))
-
-    def _update(self, t: np.ndarray, X: np.ndarray, first: bool = False) -> tuple[np.ndarray, np.ndarray]:
-        c = self.config
-        k = X.shape[0]
+        t = np.asarray(t, dtype=float)
+        X = np.asarray(X, dtype=float)
+        if self._sample is None:
+            out = X.copy()
+        else:
+            N = self.noise.take(X.shape[0])
+            out = np.empty_like(X)
+            for i in range(X.shape[0]):
+                self.memory, out[i] = self._sample(self.memory, X[i], N[i])
         self._latest = None
-        if not c.enabled:
-            self._last = (float(t[-1]), X[-1].copy())
-            return X.copy(), t.copy()
-        N = self._noise.take(k)
-        sp, sa = c.position_std_m, c.attitude_std_rad
-        P = X[:, 0:3] + sp * N[:, 0:3]
-        dth = sa * N[:, 3:6]
-        if self.planar:
-            P[:, 2] = X[:, 2]
-            dth[:, 0:2] = 0.0
-        ang = np.sqrt(dth[:, 0] ** 2 + dth[:, 1] ** 2 + dth[:, 2] ** 2)
-        half = 0.5 * ang
-        s = np.divide(np.sin(half), ang, out=np.zeros(k), where=ang > 0.0)
-        dq = [np.where(ang > 0.0, np.cos(half), 1.0), s * dth[:, 0], s * dth[:, 1], s * dth[:, 2]]
-        q = np.array(qmul_c([X[:, 3], X[:, 4], X[:, 5], X[:, 6]], dq)).T
-        q /= np.sqrt(q[:, 0] * q[:, 0] + q[:, 1] * q[:, 1] + q[:, 2] * q[:, 2] + q[:, 3] * q[:, 3])[:, None]
-        q[q[:, 0] < 0.0] *= -1.0
-        poses = np.hstack([P, q])
-        H = np.vstack([self._hist, poses])  # the history, then this block's samples
-        h0 = self._hist.shape[0]
-        w = self.window
-        self._hist = H[-w:]
-        out = np.empty((k, 13))
-        out[:, 0:7] = poses
-        j = np.arange(k)
-        m = np.minimum(w, h0 + j)  # samples in each sample's window (fewer while it fills after a reset)
-        if first:
-            m[:] = 0
-        nu = self._nu
-        ok = np.flatnonzero(m >= 1)
-        if ok.size:
-            mm, cur = m[ok], h0 + ok
-            old, mid = H[cur - mm], H[cur - mm + (mm + 1) // 2]  # the window's first and middle samples
-            dt = mm * self.h
-            vW = (H[cur, 0:3] - old[:, 0:3]) / dt[:, None]
-            R = rotmat_c([mid[:, 3], mid[:, 4], mid[:, 5], mid[:, 6]])
-            vB = [R[0][i] * vW[:, 0] + R[1][i] * vW[:, 1] + R[2][i] * vW[:, 2] for i in range(3)]
-            qc = H[cur, 3:7]
-            dq = qmul_c([old[:, 3], -old[:, 4], -old[:, 5], -old[:, 6]], [qc[:, 0], qc[:, 1], qc[:, 2], qc[:, 3]])
-            sgn = np.where(dq[0] >= 0.0, 2.0, -2.0) / dt
-            raw = np.array([*vB, sgn * dq[1], sgn * dq[2], sgn * dq[3]]).T
-            if self.planar:
-                raw[:, 2:5] = 0.0
-        b = self.beta
-        r = 0
-        for i in range(k):
-            if r < ok.size and ok[r] == i:
-                nu = nu + b * (raw[r] - nu)
-                r += 1
-            out[i, 7:13] = nu
-        self._nu = nu
         self._last = (float(t[-1]), out[-1])
         return out, t.copy()
+
+    def set_memory(self, memory: np.ndarray, t: float, z: np.ndarray) -> None:
+        """After samples taken elsewhere (a plant's compiled step): the new memory and the latest sample ``z``
+        (13,) at time ``t`` [s]."""
+        self.memory = memory
+        self._latest = None
+        self._last = (float(t), z)
 
     def latest(self) -> Measurement:
         """The most recent measurement (sample-and-hold between sensor ticks)."""
