@@ -133,6 +133,56 @@ def update_function(model: ControlAffineModel) -> ca.Function:
     return fn
 
 
+_COMPILED_CACHE: dict[tuple[Any, ...], ca.Function] = {}
+
+
+def _model_key(model: ControlAffineModel) -> tuple[Any, ...] | None:
+    """A key of the model's parameters (its public attributes), or None if one of them is not plain data."""
+    from spaceval.sim.plant import params_key  # noqa: PLC0415 (sim imports control: a late import, data only)
+
+    key = (type(model).__name__, params_key(*(v for k, v in sorted(vars(model).items()) if not k.startswith("_"))))
+    try:
+        hash(key)
+    except TypeError:
+        return None
+    return key
+
+
+def compiled_update(model: ControlAffineModel, compiled: bool) -> ca.Function:
+    """:func:`update_function` of ``model``, compiled (:func:`~spaceval.control.codegen.compile_function`) if
+    ``compiled``; kept per process for models with the same parameters (a campaign builds its filters per run)."""
+    key = _model_key(model)
+    full = None if key is None else (key, compiled)
+    fn = _COMPILED_CACHE.get(full) if full is not None else None
+    if fn is None:
+        fn = compile_function(update_function(model), compiled)
+        if full is not None:
+            if len(_COMPILED_CACHE) >= 32:
+                _COMPILED_CACHE.pop(next(iter(_COMPILED_CACHE)))
+            _COMPILED_CACHE[full] = fn
+    return fn
+
+
+@dataclass(frozen=True)
+class EstimateBlock:
+    """The estimates of :meth:`DisturbanceEKF.update_many`, one row per update: times ``t`` (k,) [s], states
+    ``x`` (k, 12), the covariances' diagonals ``P_diag`` (k, 12) and ``nis`` (k,); ``d_hat`` and ``d_cov_diag``
+    are their disturbance parts."""
+
+    t: np.ndarray
+    x: np.ndarray
+    P_diag: np.ndarray
+    nis: np.ndarray
+
+    @property
+    def d_hat(self) -> np.ndarray:
+        return self.x[:, 6:12]
+
+    @property
+    def d_cov_diag(self) -> np.ndarray:
+        return self.P_diag[:, 6:12]
+
+
 class DisturbanceEKF:
     """EKF on ``[v, ω, F_d, τ_d]`` for any :class:`~spaceval.models.ControlAffineModel` (M_sp or M_uw).
 
@@ -145,7 +195,9 @@ class DisturbanceEKF:
         self.model = model
         self.settings = settings or EKFSettings()
         self._step = CompiledFunction(discrete_step_function(model))
-        self._update = CompiledFunction(compile_function(update_function(model), self.settings.compiled))
+        self._update_fn = compiled_update(model, self.settings.compiled)
+        self._update = CompiledFunction(self._update_fn)
+        self._many: dict[int, CompiledFunction] = {}
         self._qvar_cache: dict[float, np.ndarray] = {}
         M = model.mass_matrix
         self._mass = float(np.mean(np.diag(M)[0:3]))
@@ -202,11 +254,7 @@ class DisturbanceEKF:
         compiled CasADi function (:func:`update_function`); :meth:`update_reference` is the same in NumPy.
         """
         dt = 0.0 if self.t is None or not t > self.t else float(t - self.t)
-        qvar = self._qvar_cache.get(dt)
-        if qvar is None:
-            qvar = np.ascontiguousarray(np.diag(self.process_noise(dt))) if dt > 0 else np.zeros(NS)
-            if len(self._qvar_cache) < 64:
-                self._qvar_cache[dt] = qvar
+        qvar = self._qvar(dt)
         pp = np.zeros(3) if p is None else p
         x, P, nis = self._update(self.x, self.P, u, q, pp, dt, z, qvar, self._rvar)
         self.t = float(t)
@@ -218,6 +266,53 @@ class DisturbanceEKF:
             self.reset()
             self.t = float(t)
         return self.estimate(nis)
+
+    def update_many(self, t: np.ndarray, Z: np.ndarray, u: np.ndarray, Q: np.ndarray, p: np.ndarray | None = None
+                    ) -> EstimateBlock:
+        """:meth:`update` at each of the times ``t`` (k,) [s] in turn, with the measurements ``Z`` (k, 6), the
+        attitudes ``Q`` (k, 4) and positions ``p`` (k, 3) and one wrench ``u`` (6) held throughout -> the
+        estimates after each update. One call of the compiled update mapped over the k updates (CasADi
+        ``mapaccum``): the same numbers as k calls of :meth:`update`."""
+        t = np.asarray(t, dtype=float)
+        k = t.shape[0]
+        if k <= 1:
+            rows = [self.update(float(t[i]), Z[i], u, Q[i], None if p is None else p[i]) for i in range(k)]
+            return EstimateBlock(t.copy(), np.array([r.x for r in rows]).reshape(k, NS),
+                                 np.array([np.diag(r.P) for r in rows]).reshape(k, NS), np.array([r.nis for r in rows]))
+        dts = np.empty(k)
+        prev = self.t
+        for i in range(k):
+            dts[i] = 0.0 if prev is None or not t[i] > prev else float(t[i] - prev)
+            prev = float(t[i])
+        qv = np.empty((NS, k))
+        for i in range(k):
+            qv[:, i] = self._qvar(float(dts[i]))
+        fn = self._many.get(k)
+        if fn is None:
+            fn = self._many[k] = CompiledFunction(self._update_fn.mapaccum(f"ekf_update_{k}", k, [0, 1], [0, 1]))
+        pp = np.zeros((k, 3)) if p is None else np.asarray(p, dtype=float)
+        S, P_all, nis = fn(self.x, self.P, np.repeat(np.asarray(u, float).reshape(6, 1), k, axis=1),
+                           np.asarray(Q, float).T, pp.T, dts, np.asarray(Z, float).T, qv,
+                           np.repeat(self._rvar.reshape(NZ, 1), k, axis=1))
+        S = S.T  # (12, k) -> one row per update
+        P3 = P_all.reshape(NS, k, NS).transpose(1, 0, 2)  # (12, 12k): the k covariances side by side
+        nis = np.asarray(nis, dtype=float).reshape(k)
+        if not (np.all(np.isfinite(S)) and np.all(np.isfinite(nis))):  # one by one, with update()'s reset
+            rows = [self.update(float(t[i]), Z[i], u, Q[i], None if p is None else p[i]) for i in range(k)]
+            return EstimateBlock(t.copy(), np.array([r.x for r in rows]), np.array([np.diag(r.P) for r in rows]),
+                                 np.array([r.nis for r in rows]))
+        self.t = float(t[-1])
+        self.x, self.P = S[-1].copy(), P3[-1].copy()
+        self.n_updates += k
+        return EstimateBlock(t.copy(), S, np.diagonal(P3, axis1=1, axis2=2).copy(), nis)
+
+    def _qvar(self, dt: float) -> np.ndarray:
+        qvar = self._qvar_cache.get(dt)
+        if qvar is None:
+            qvar = np.ascontiguousarray(np.diag(self.process_noise(dt))) if dt > 0 else np.zeros(NS)
+            if len(self._qvar_cache) < 64:
+                self._qvar_cache[dt] = qvar
+        return qvar
 
     def update_reference(self, t: float, z: np.ndarray, u: np.ndarray, q: np.ndarray,
                          p: np.ndarray | None = None) -> Estimate:
@@ -287,4 +382,5 @@ class DualEKF:
         return DualEstimate(self.space.predict(dt, u_space, q, p), self.underwater.predict(dt, u_applied, q, p))
 
 
-__all__ = ["DisturbanceEKF", "DualEKF", "DualEstimate", "EKFSettings", "Estimate", "discrete_step_function"]
+__all__ = ["DisturbanceEKF", "DualEKF", "DualEstimate", "EKFSettings", "Estimate", "EstimateBlock",
+           "discrete_step_function"]

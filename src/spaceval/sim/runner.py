@@ -257,6 +257,16 @@ def _check_finite(X: np.ndarray, t: np.ndarray) -> None:
                         f"{DIVERGED:g}): the disturbances are more than the robot can counter")
 
 
+def _check_estimate(name: str, values: np.ndarray, t: np.ndarray) -> None:
+    """Stop a run whose estimator ``name`` diverged (``values``: its estimates at the times ``t``)."""
+    if math.isfinite(float(np.sum(values))):
+        return
+    v = np.asarray(values).reshape(len(t), -1)
+    tb = float(t[int(np.argmax(~np.isfinite(v).all(axis=1)))])
+    raise SpacevalError(f"the estimator '{name}' diverged at t = {tb:.2f} s (its estimate is not finite): the "
+                        "disturbances are more than the robot can counter")
+
+
 def run(
     plant: Plant,
     controller: Controller,
@@ -341,6 +351,7 @@ def run(
                                 f"{'step()' if proto is Controller else 'update()'} and reset()")
     sample_ref = _reference_sampler(controller, reference)
     takes_p = {name: _accepts(est.update, "p") for name, est in estimators.items()}
+    batch = {name: getattr(est, "update_many", None) for name, est in estimators.items()}
 
     # --- reset --------------------------------------------------------------------------------------
     wall0 = time.perf_counter()
@@ -368,24 +379,34 @@ def run(
         ticks = np.arange(k - len(blk) + 1, k + 1)
         _check_finite(blk.x, blk.t)
         _log_block(rec_p, blk, np.flatnonzero(ticks % kl == 0))
-        if estimators:
+        js = np.flatnonzero(ticks % ke == 0) if estimators else ()
+        if len(js):
             c0 = time.perf_counter()
-            for j in np.flatnonzero(ticks % ke == 0):
-                t, xm = float(blk.t[j]), blk.x_meas[j]
-                for name, est in estimators.items():
-                    u_in = u_space if inputs[name] == "u_space" else u
-                    e = (est.update(t, xm[7:13], u_in, xm[3:7], p=xm[0:3]) if takes_p[name]
-                         else est.update(t, xm[7:13], u_in, xm[3:7]))
-                    if not math.isfinite(float(np.sum(e.d_hat)) + float(np.sum(getattr(e, "x", 0.0)))):
-                        raise SpacevalError(f"the estimator '{name}' diverged at t = {t:.2f} s (its estimate is "
-                                            "not finite): the disturbances are more than the robot can "
-                                            "counter")
-                    nis = getattr(e, "nis", None)
-                    rec_e[name].row(t, e.d_hat, np.diag(np.asarray(e.d_cov, dtype=float)),
-                                    math.nan if nis is None else float(nis), e.x,
-                                    np.diag(np.asarray(e.P, dtype=float)), u_in)
-                    if name == feed:
-                        d_hat = np.asarray(e.d_hat, dtype=float).reshape(6).copy()
+            for name, est in estimators.items():
+                u_in = u_space if inputs[name] == "u_space" else u
+                many = batch[name]
+                if many is not None:  # the block's updates in one call (DisturbanceEKF.update_many)
+                    xm = blk.x_meas[js]
+                    eb = many(blk.t[js], xm[:, 7:13], u_in, xm[:, 3:7], p=xm[:, 0:3])
+                    _check_estimate(name, eb.x, eb.t)
+                    r = eb.t.shape[0]
+                    rec_e[name].rows(eb.t, eb.d_hat, eb.d_cov_diag, eb.nis, eb.x, eb.P_diag,
+                                     np.broadcast_to(u_in, (r, 6)))
+                    last = eb.d_hat[-1]
+                else:
+                    for j in js:
+                        t, xm = float(blk.t[j]), blk.x_meas[j]
+                        e = (est.update(t, xm[7:13], u_in, xm[3:7], p=xm[0:3]) if takes_p[name]
+                             else est.update(t, xm[7:13], u_in, xm[3:7]))
+                        _check_estimate(name, np.concatenate([np.ravel(e.d_hat), np.ravel(getattr(e, "x", 0.0))]),
+                                        np.array([t]))
+                        nis = getattr(e, "nis", None)
+                        rec_e[name].row(t, e.d_hat, np.diag(np.asarray(e.d_cov, dtype=float)),
+                                        math.nan if nis is None else float(nis), e.x,
+                                        np.diag(np.asarray(e.P, dtype=float)), u_in)
+                        last = e.d_hat
+                if name == feed:
+                    d_hat = np.asarray(last, dtype=float).reshape(6).copy()
             t_est += time.perf_counter() - c0
         if k < N and k % kc == 0:
             t = k * dt
