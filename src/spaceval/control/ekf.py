@@ -22,6 +22,7 @@ Noise (defaults: the settings of the authors' experiments, docs/control.md; read
 from __future__ import annotations
 
 import logging
+import math
 import weakref
 from dataclasses import dataclass
 from typing import Any
@@ -163,6 +164,44 @@ def compiled_update(model: ControlAffineModel, compiled: bool) -> ca.Function:
     return fn
 
 
+class _MappedUpdate:
+    """The compiled update mapped over ``k`` updates (CasADi ``mapaccum`` on (s, P)), called through a buffer whose
+    argument arrays are filled in place: a CasADi (rows × k) matrix is stored column by column, i.e. as a
+    C-ordered NumPy (k, rows) array, so the per-update rows go in without reshaping."""
+
+    def __init__(self, update: ca.Function, k: int, rvar: np.ndarray) -> None:
+        self.function = update.mapaccum(f"ekf_update_{k}", k, [0, 1], [0, 1])
+        self.qvar: dict[bytes, np.ndarray] = {}
+        self.s, self.P = np.zeros(NS), np.zeros((NS, NS))
+        self.u, self.q, self.p = np.zeros((k, 6)), np.zeros((k, 4)), np.zeros((k, 3))
+        self.dt, self.z, self.qv = np.zeros(k), np.zeros((k, NZ)), np.zeros((k, NS))
+        self.rv = np.tile(rvar, (k, 1))
+        self.S_out, self.P_out, self.nis_out = np.zeros((k, NS)), np.zeros((k, NS, NS)), np.zeros(k)
+        buf, self._trigger = self.function.buffer()
+        for i, a in enumerate((self.s, self.P, self.u, self.q, self.p, self.dt, self.z, self.qv, self.rv)):
+            buf.set_arg(i, memoryview(a.reshape(-1)))
+        for i, a in enumerate((self.S_out, self.P_out, self.nis_out)):
+            buf.set_res(i, memoryview(a.reshape(-1)))
+        self._buf = buf
+
+    def __call__(self, s: np.ndarray, P: np.ndarray, u: np.ndarray, Q: np.ndarray, p: np.ndarray | None,
+                 dt: np.ndarray, Z: np.ndarray, qv: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """-> states (k, 12), covariances (k, 12, 12) *transposed* (CasADi's column order), NIS (k,); copies."""
+        self.s[:] = s
+        self.P[:] = P.T
+        self.u[:] = u
+        self.q[:] = Q
+        if p is None:
+            self.p.fill(0.0)
+        else:
+            self.p[:] = p
+        self.dt[:] = dt
+        self.z[:] = Z
+        self.qv[:] = qv
+        self._trigger()
+        return self.S_out.copy(), self.P_out.copy(), self.nis_out.copy()
+
+
 @dataclass(frozen=True)
 class EstimateBlock:
     """The estimates of :meth:`DisturbanceEKF.update_many`, one row per update: times ``t`` (k,) [s], states
@@ -284,25 +323,22 @@ class DisturbanceEKF:
         for i in range(k):
             dts[i] = 0.0 if prev is None or not t[i] > prev else float(t[i] - prev)
             prev = float(t[i])
-        qv = np.empty((NS, k))
-        for i in range(k):
-            qv[:, i] = self._qvar(float(dts[i]))
-        fn = self._many.get(k)
-        if fn is None:
-            fn = self._many[k] = CompiledFunction(self._update_fn.mapaccum(f"ekf_update_{k}", k, [0, 1], [0, 1]))
-        pp = np.zeros((k, 3)) if p is None else np.asarray(p, dtype=float)
-        S, P_all, nis = fn(self.x, self.P, np.repeat(np.asarray(u, float).reshape(6, 1), k, axis=1),
-                           np.asarray(Q, float).T, pp.T, dts, np.asarray(Z, float).T, qv,
-                           np.repeat(self._rvar.reshape(NZ, 1), k, axis=1))
-        S = S.T  # (12, k) -> one row per update
-        P3 = P_all.reshape(NS, k, NS).transpose(1, 0, 2)  # (12, 12k): the k covariances side by side
-        nis = np.asarray(nis, dtype=float).reshape(k)
-        if not (np.all(np.isfinite(S)) and np.all(np.isfinite(nis))):  # one by one, with update()'s reset
+        mapped = self._many.get(k)
+        if mapped is None:
+            mapped = self._many[k] = _MappedUpdate(self._update_fn, k, self._rvar)
+        qkey = dts.tobytes()
+        qv = mapped.qvar.get(qkey)
+        if qv is None:
+            qv = np.array([self._qvar(float(dt)) for dt in dts])
+            if len(mapped.qvar) < 16:
+                mapped.qvar[qkey] = qv
+        S, P3, nis = mapped(self.x, self.P, u, Q, p, dts, Z, qv)
+        if not math.isfinite(float(S.sum() + nis.sum())):  # one by one, with update()'s reset
             rows = [self.update(float(t[i]), Z[i], u, Q[i], None if p is None else p[i]) for i in range(k)]
             return EstimateBlock(t.copy(), np.array([r.x for r in rows]), np.array([np.diag(r.P) for r in rows]),
                                  np.array([r.nis for r in rows]))
         self.t = float(t[-1])
-        self.x, self.P = S[-1].copy(), P3[-1].copy()
+        self.x, self.P = S[-1].copy(), P3[-1].T.copy()
         self.n_updates += k
         return EstimateBlock(t.copy(), S, np.diagonal(P3, axis1=1, axis2=2).copy(), nis)
 

@@ -125,12 +125,16 @@ class RunLog:
 
 
 class _Recorder:
-    """One stream's samples: per signal a list of rows (or of blocks of rows), stacked once at the end."""
+    """One stream's samples: per signal a list of rows (or of blocks of rows), stacked once at the end. A signal
+    named in ``held`` takes one row per block (the value held over it), repeated when stacked."""
 
-    def __init__(self, rate_hz: float, keys: tuple[str, ...], objects: tuple[str, ...] = ()) -> None:
+    def __init__(self, rate_hz: float, keys: tuple[str, ...], objects: tuple[str, ...] = (),
+                 held: tuple[str, ...] = ()) -> None:
         self.rate, self.keys, self.objects = rate_hz, keys, objects
+        self._held = [k in held for k in keys]
         self._t: list[Any] = []
         self._cols: list[list[Any]] = [[] for _ in keys]
+        self._counts: list[int] = []
         self._blocks = False
 
     def row(self, t: float, *values: Any) -> None:
@@ -139,24 +143,30 @@ class _Recorder:
         for col, v in zip(self._cols, values, strict=True):
             col.append(v)
 
-    def rows(self, t: np.ndarray, *values: np.ndarray) -> None:
-        """A block of samples at the times ``t`` (r,): one array (r, …) per key."""
+    def rows(self, t: np.ndarray, *values: Any) -> None:
+        """A block of samples at the times ``t`` (r,): one array (r, …) per key (one row for a held key)."""
         self._blocks = True
         self._t.append(t)
+        self._counts.append(t.shape[0])
         for col, v in zip(self._cols, values, strict=True):
             col.append(v)
 
     def stream(self) -> Stream:
         join = np.concatenate if self._blocks else np.array
         data: dict[str, np.ndarray] = {}
-        for key, col in zip(self.keys, self._cols, strict=True):
+        for key, col, held in zip(self.keys, self._cols, self._held, strict=True):
             if key in self.objects:
                 data[key] = np.array(col) if col else np.array([])
                 continue
             try:
-                data[key] = join(col).astype(float, copy=False) if col else np.empty(0)
+                if not col:
+                    data[key] = np.empty(0)
+                elif held and self._blocks:
+                    data[key] = np.repeat(np.array(col, dtype=float), self._counts, axis=0)
+                else:
+                    data[key] = join(col).astype(float, copy=False)
             except ValueError:
-                shapes = sorted({np.shape(v)[1:] if self._blocks else np.shape(v) for v in col})
+                shapes = sorted({np.shape(v)[1:] if self._blocks and not held else np.shape(v) for v in col})
                 raise SpacevalError(f"signal '{key}' changed shape during the run ({', '.join(map(str, shapes))})"
                                     ) from None
         t = join(self._t).astype(float, copy=False) if self._t else np.empty(0)
@@ -202,13 +212,11 @@ def _initial_block(plant: Plant) -> StepBlock:
 
 
 def _log_block(rec: _Recorder, blk: StepBlock, sel: np.ndarray) -> None:
-    r = sel.size
-    if r == 0:
+    if sel.size == 0:
         return
-    rec.rows(blk.t[sel], blk.x[sel], blk.x_meas[sel], blk.t_meas[sel], np.broadcast_to(blk.commanded, (r, 6)),
-             np.broadcast_to(blk.achieved, (r, 6)), blk.applied[sel],
-             np.broadcast_to(blk.thruster_commands, (r, blk.thruster_commands.shape[0])), blk.thruster_forces[sel],
-             np.full(r, float(blk.saturated)), blk.disturbance[sel], blk.disturbance_equivalent[sel])
+    rec.rows(blk.t[sel], blk.x[sel], blk.x_meas[sel], blk.t_meas[sel], blk.commanded, blk.achieved, blk.applied[sel],
+             blk.thruster_commands, blk.thruster_forces[sel], float(blk.saturated), blk.disturbance[sel],
+             blk.disturbance_equivalent[sel])
 
 
 def _reference_sampler(controller: Any, reference: Callable[[float], Any] | bool | None
@@ -360,10 +368,11 @@ def run(
     for est in estimators.values():
         est.reset()
     m = plant.n_thrusters
-    rec_p = _Recorder(rates.sim_hz / kl, PLANT_KEYS)
+    rec_p = _Recorder(rates.sim_hz / kl, PLANT_KEYS, held=("u_cmd", "achieved", "thruster_commands", "saturated"))
     rec_c = _Recorder(rates.sim_hz / kc, (*CONTROL_KEYS, *(("reference",) if sample_ref is not None else ())),
                       objects=("status",))
-    rec_e = {name: _Recorder(rates.sim_hz / ke, ESTIMATE_KEYS) for name in estimators}
+    rec_e = {name: _Recorder(rates.sim_hz / ke, ESTIMATE_KEYS, held=("u_in",) if batch[name] is not None else ())
+             for name in estimators}
     advance = getattr(plant, "advance", None)
     u = np.zeros(6)
     u_space = np.zeros(6)
@@ -389,9 +398,7 @@ def run(
                     xm = blk.x_meas[js]
                     eb = many(blk.t[js], xm[:, 7:13], u_in, xm[:, 3:7], p=xm[:, 0:3])
                     _check_estimate(name, eb.x, eb.t)
-                    r = eb.t.shape[0]
-                    rec_e[name].rows(eb.t, eb.d_hat, eb.d_cov_diag, eb.nis, eb.x, eb.P_diag,
-                                     np.broadcast_to(u_in, (r, 6)))
+                    rec_e[name].rows(eb.t, eb.d_hat, eb.d_cov_diag, eb.nis, eb.x, eb.P_diag, u_in)
                     last = eb.d_hat[-1]
                 else:
                     for j in js:
