@@ -314,6 +314,7 @@ class BasePlant(ABC):
         self._x[3] = 1.0
         self._k = 0
         self._info: StepInfo | None = None
+        self._last_block: StepBlock | None = None
         self.seed: int | None = None
         self._block_fns: dict[int, CompiledFunction] = {}
         # a compiled step samples the sensor itself when the sensor samples at every tick
@@ -359,6 +360,7 @@ class BasePlant(ABC):
         self.thrusters.advance()
         self.sensor.reset(0.0, self._x, sensor_rng)
         self._info = None
+        self._last_block = None
         return self.sensor.latest()
 
     def step(self, u_cmd: np.ndarray, duration: float) -> None:
@@ -381,17 +383,18 @@ class BasePlant(ABC):
         thr = self.thrusters
         thr.command(u)
         self._info = None
+        self._last_block = None
         if n <= 0:
             return None if not signals else self._empty_block()
         k0 = self._k
         mus, ws = thr.advance_many(n)
-        prev = self.sensor.latest()
+        every = self._sensor_every
+        prev = self.sensor.latest() if every > 1 else None
         X, D, DEQ, Z = self._simulate(self._x, ws, k0, thr.commanded, signals)
         self._k = k0 + n
         self._x = X[-1].copy()
         ticks = k0 + 1 + np.arange(n)
         t = ticks * self.dt
-        every = self._sensor_every
         sel = np.flatnonzero(ticks % every == 0) if every > 1 else np.arange(n)
         if Z is not None:  # the compiled step took the samples
             xm, tm = Z, t
@@ -402,17 +405,16 @@ class BasePlant(ABC):
         if every == 1:
             x_meas, t_meas = xm, tm
         else:  # sample-and-hold: the latest sample at or before each tick
+            assert prev is not None
             idx = np.searchsorted(sel, np.arange(n), side="right")  # 0: none yet in this block
             rows = np.vstack([prev.x[None, :], xm]) if sel.size else prev.x[None, :]
             times = np.concatenate([[prev.t], tm]) if sel.size else np.array([prev.t])
             x_meas, t_meas = rows[idx], times[idx]
-        self._info = StepInfo(t=float(t[-1]), commanded=thr.commanded.copy(), achieved=np.array(thr.achieved),
-                              applied=ws[-1].copy(), thruster_commands=np.array(thr.mu_cmd),
-                              thruster_forces=mus[-1].copy(), saturated=thr.saturated, disturbance=D[-1].copy(),
-                              disturbance_equivalent=DEQ[-1].copy())
-        return StepBlock(t=t, x=X, x_meas=x_meas, t_meas=t_meas, applied=ws, thruster_forces=mus, disturbance=D,
-                         disturbance_equivalent=DEQ, commanded=thr.commanded.copy(), achieved=np.array(thr.achieved),
-                         thruster_commands=np.array(thr.mu_cmd), saturated=thr.saturated)
+        block = StepBlock(t=t, x=X, x_meas=x_meas, t_meas=t_meas, applied=ws, thruster_forces=mus, disturbance=D,
+                          disturbance_equivalent=DEQ, commanded=thr.commanded.copy(), achieved=np.array(thr.achieved),
+                          thruster_commands=np.array(thr.mu_cmd), saturated=thr.saturated)
+        self._last_block = block  # Plant.info reads its last tick
+        return block
 
     def _empty_block(self) -> StepBlock:
         thr, m = self.thrusters, self.thrusters.m
@@ -464,6 +466,13 @@ class BasePlant(ABC):
     @property
     def info(self) -> StepInfo:
         """Actuator and disturbance signals at the current time (computed on demand, cached)."""
+        b = self._last_block
+        if self._info is None and b is not None:
+            self._info = StepInfo(t=float(b.t[-1]), commanded=b.commanded.copy(), achieved=b.achieved.copy(),
+                                  applied=b.applied[-1].copy(), thruster_commands=b.thruster_commands.copy(),
+                                  thruster_forces=b.thruster_forces[-1].copy(), saturated=b.saturated,
+                                  disturbance=b.disturbance[-1].copy(),
+                                  disturbance_equivalent=b.disturbance_equivalent[-1].copy())
         if self._info is None:
             thr = self.thrusters
             x, t = self._x, self.t

@@ -211,8 +211,8 @@ def _initial_block(plant: Plant) -> StepBlock:
                      thruster_commands=np.asarray(info.thruster_commands), saturated=bool(info.saturated))
 
 
-def _log_block(rec: _Recorder, blk: StepBlock, sel: np.ndarray) -> None:
-    if sel.size == 0:
+def _log_block(rec: _Recorder, blk: StepBlock, sel: np.ndarray | slice) -> None:
+    if isinstance(sel, np.ndarray) and sel.size == 0:
         return
     rec.rows(blk.t[sel], blk.x[sel], blk.x_meas[sel], blk.t_meas[sel], blk.commanded, blk.achieved, blk.applied[sel],
              blk.thruster_commands, blk.thruster_forces[sel], float(blk.saturated), blk.disturbance[sel],
@@ -387,7 +387,7 @@ def run(
     while True:
         ticks = np.arange(k - len(blk) + 1, k + 1)
         _check_finite(blk.x, blk.t)
-        _log_block(rec_p, blk, np.flatnonzero(ticks % kl == 0))
+        _log_block(rec_p, blk, slice(None) if kl == 1 else np.flatnonzero(ticks % kl == 0))
         js = np.flatnonzero(ticks % ke == 0) if estimators else ()
         if len(js):
             c0 = time.perf_counter()
