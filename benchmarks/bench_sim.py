@@ -5,14 +5,17 @@
   thruster lag and gains, mocap noise), one call per simulation step (what the runner does when it logs
   at the simulation rate) and one call per controller period;
 * closed loop: :func:`spaceval.sim.run` for 75 s with the PD test double (tests/sim_doubles.py) and two
-  EKF-shaped doubles — the runner + plant overhead that the real NMPC/EKF add to;
+  EKF-shaped doubles — the runner + plant overhead that the real NMPC/EKF add to — and again with the real
+  (compiled) EKFs of the validation job's loop: everything of that loop but the NMPC;
 * logs: NPZ and MCAP writing of that 75 s run;
 * the real closed loops of the validation job on the planar mission (``missions/planar.yaml``: ``prepare``
   (plan, certify, map), then ``space_scenario`` / ``underwater_scenario`` and ``fly``: 100 Hz plant with
   disturbances, 20 Hz NMPC, 50 Hz EKF / dual EKF, full logging at 100 Hz, 5 s pre-roll), second run of each (the
   first compiles / loads code), with
   the runner's time split and, with ``--profile``, the functions that take the time (cProfile on CPU time).
-Goals: plant alone ≥ 200× real time; the closed loops ≥ 50× (issue #14).
+Goals: plant alone ≥ 200× real time; the closed loops ≥ 50× (issue #14). Besides the wall-clock real-time factor
+(what the runner records), each closed loop prints it on the process's CPU time: on a machine shared with other
+jobs the wall clock also counts the time the process waited for a core.
 
     python benchmarks/bench_sim.py [--profile] [--no-mission]
 """
@@ -32,7 +35,10 @@ sys.path.insert(0, str(ROOT))
 from tests.sim_doubles import LowPassEstimator, PDController  # noqa: E402
 
 from common import report  # noqa: E402
+from spaceval.control.ekf import DisturbanceEKF, EKFSettings  # noqa: E402
+from spaceval.models.factory import nominal_model  # noqa: E402
 from spaceval.models.quaternion import quat_from_euler  # noqa: E402
+from spaceval.platforms.loader import load_platform  # noqa: E402
 from spaceval.report.log_io import write_mcap, write_npz  # noqa: E402
 from spaceval.sim import disturbance_plant_config, make_plant, run  # noqa: E402
 
@@ -67,11 +73,29 @@ def main() -> None:
         gains = {} if planar else {"kp": 20.0, "kd": 30.0, "kp_att": 5.0, "kd_att": 5.0}
         ctrl = PDController(target, planar=planar, **gains)
         ests = {"space": LowPassEstimator(), "underwater": LowPassEstimator(0.2)}
+        c0 = time.process_time()
         log = run(plant, ctrl, ests, duration=75.0, x0=x0, seed=1)
+        cpu = time.process_time() - c0
         logs[name] = log
         sp = log.meta["time_split_s"]
         rows.append((f"{name}: closed loop 75 s (PD + 2 EKF doubles)",
-                     f"{log.meta['realtime_factor']:8.0f}× real time "
+                     f"{log.meta['realtime_factor']:8.0f}× real time ({75.0 / cpu:.0f}× on CPU time) "
+                     f"(plant {sp['plant']:.2f} s, ctrl {sp['controller']:.2f} s, est {sp['estimators']:.2f} s, "
+                     f"runner {sp['runner']:.2f} s)"))
+        # the same loop with the real filters of the validation job's loop (compiled EKFs: the space-model one on
+        # ATMOS, the dual EKF underwater): all of it but the NMPC
+        space_ekf = DisturbanceEKF(nominal_model(load_platform("atmos"), orbital=True), EKFSettings(compiled=True))
+        ests = {"space": space_ekf}
+        if not planar:
+            ests["underwater"] = DisturbanceEKF(nominal_model(load_platform(platform)), EKFSettings(compiled=True))
+        ctrl = PDController(target, planar=planar, **gains)
+        run(plant, ctrl, ests, duration=1.0, x0=x0, seed=1)
+        c0 = time.process_time()
+        log = run(plant, ctrl, ests, duration=75.0, x0=x0, seed=1)
+        cpu = time.process_time() - c0
+        sp = log.meta["time_split_s"]
+        rows.append((f"{name}: closed loop 75 s (PD double + the real EKF{'' if planar else 's'})",
+                     f"{log.meta['realtime_factor']:8.0f}× real time ({75.0 / cpu:.0f}× on CPU time) "
                      f"(plant {sp['plant']:.2f} s, ctrl {sp['controller']:.2f} s, est {sp['estimators']:.2f} s, "
                      f"runner {sp['runner']:.2f} s)"))
     with tempfile.TemporaryDirectory() as tmp:
@@ -114,17 +138,20 @@ def mission_loops(profile: bool) -> None:
     profiles = {}
     for name, sc in scenarios.items():
         fly(sc)  # compiles or loads the generated code
-        prof = cProfile.Profile(time.thread_time) if profile else None
-        if prof:
-            prof.enable()
+        c0 = time.process_time()
         log = fly(sc)
-        if prof:
-            prof.disable()
-            profiles[name] = prof
+        cpu = time.process_time() - c0
         sp = log.meta["time_split_s"]
         sim = log.meta["duration_s"]  # the whole run, pre-roll included
         ctrl = log.control["solve_time_s"]
-        rows.append((name, f"{log.meta['realtime_factor']:6.1f}× real time (goal ≥ 50×), {sim:.0f} s in "
+        if profile:  # a third run under the profiler (it slows Python-heavy code down)
+            prof = cProfile.Profile(time.thread_time)
+            prof.enable()
+            fly(sc)
+            prof.disable()
+            profiles[name] = prof
+        rows.append((name, f"{log.meta['realtime_factor']:6.1f}× real time (goal ≥ 50×; {sim / cpu:.1f}× on CPU "
+                           f"time), {sim:.0f} s in "
                            f"{log.meta['wall_time_s']:.2f} s: plant {sp['plant']:.2f}, controller {sp['controller']:.2f} "
                            f"(NMPC step median {1e3 * float(np.median(ctrl)):.3f} ms), estimators "
                            f"{sp['estimators']:.2f}, runner + logging {sp['runner']:.2f} s"))

@@ -109,9 +109,24 @@ def water_xdot(model: UnderwaterModel, x: ca.SX, u: ca.SX, d: ca.SX, vc_W: ca.SX
     return model.xdot(xr, u + c, d) + ca.vertcat(vc_W, ca.SX.zeros(10))
 
 
+_WATER_CACHE: dict[tuple, dict[str, ca.Function]] = {}
+
+
 def water_functions(model: UnderwaterModel, dt: float) -> dict[str, CompiledFunction]:
     """Compiled ``step`` (x, u, d, v_c, a_c) -> x⁺ (RK4, dt [s]), ``xdot`` (same args) -> ẋ and
-    ``current`` (x, v_c, a_c) -> Δφ for a model built without current."""
+    ``current`` (x, v_c, a_c) -> Δφ for a model built without current. The CasADi functions are kept per process
+    for the same parameters (a campaign builds a plant per run); each call gets its own buffers."""
+    key = (params_key(model.rigid_body, model.hydro), dt)
+    fns = _WATER_CACHE.get(key)
+    if fns is None:
+        fns = _water_functions(model, dt)
+        if len(_WATER_CACHE) >= 32:
+            _WATER_CACHE.pop(next(iter(_WATER_CACHE)))
+        _WATER_CACHE[key] = fns
+    return {k: CompiledFunction(f) for k, f in fns.items()}
+
+
+def _water_functions(model: UnderwaterModel, dt: float) -> dict[str, ca.Function]:
     x, u, d = ca.SX.sym("x", 13), ca.SX.sym("u", 6), ca.SX.sym("d", 6)
     vc, ac = ca.SX.sym("vc", 3), ca.SX.sym("ac", 3)
 
@@ -124,7 +139,7 @@ def water_functions(model: UnderwaterModel, dt: float) -> dict[str, CompiledFunc
         "xdot": ca.Function("water_xdot", [x, u, d, vc, ac], [xdot(x, u, d)]),
         "current": ca.Function("water_current", [x, vc, ac], [current_wrench(model, x, vc, ac)]),
     }
-    return {k: CompiledFunction(f) for k, f in fns.items()}
+    return fns
 
 
 class BlueRovWaterPlant(BasePlant):
