@@ -188,3 +188,22 @@ def test_runner_blocks_equal_ticking_one_by_one():
             else:
                 np.testing.assert_array_equal(arr, b.streams[name].data[key], err_msg=f"{name}/{key}")
     assert len(a.plant) == 201 and len(a.control) == 40
+
+
+def test_slower_sensor_is_sampled_and_held_within_blocks():
+    import dataclasses
+
+    cfg = disturbance_plant_config("atmos", alpha=1.31, scale=1.0, seed=0)
+    cfg = dataclasses.replace(cfg, sensor=dataclasses.replace(cfg.sensor, rate_hz=50.0))
+    fast, slow = make_plant(cfg), make_plant(cfg)
+    assert not fast._inline_sensor
+    fast.reset(_x0(1.5, 0.0, 0.0), 2)
+    slow.reset(_x0(1.5, 0.0, 0.0), 2)
+    u = np.array([0.3, -0.2, 0.0, 0.0, 0.0, 0.02])
+    for _ in range(6):  # blocks of 5 ticks start on even and odd ticks in turn
+        blk = fast.advance(u, 5)
+        for j in range(5):
+            slow.step(u, slow.dt)
+            m = slow.measure()
+            assert blk.t_meas[j] == pytest.approx(m.t) and m.t == pytest.approx(0.02 * math.floor(slow.t / 0.02 + 1e-9))
+            np.testing.assert_allclose(blk.x_meas[j], m.x, rtol=0, atol=1e-12)
