@@ -35,6 +35,7 @@ from spaceval.models.backend import CompiledFunction
 from spaceval.models.control_affine import ControlAffineModel
 from spaceval.models.hydrodynamics import UnderwaterModel
 from spaceval.models.integrators import rk4_step
+from spaceval.models.params import params_key
 
 log = logging.getLogger(__name__)
 
@@ -139,8 +140,6 @@ _COMPILED_CACHE: dict[tuple[Any, ...], ca.Function] = {}
 
 def _model_key(model: ControlAffineModel) -> tuple[Any, ...] | None:
     """A key of the model's parameters (its public attributes), or None if one of them is not plain data."""
-    from spaceval.sim.plant import params_key  # noqa: PLC0415 (sim imports control: a late import, data only)
-
     key = (type(model).__name__, params_key(*(v for k, v in sorted(vars(model).items()) if not k.startswith("_"))))
     try:
         hash(key)

@@ -8,7 +8,9 @@ thruster positions are given in FLU in the data files (z up).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -80,3 +82,18 @@ class OrbitParams:
         """n = sqrt(μ / a³) [rad/s]."""
         a = self.earth_radius + self.altitude
         return float(np.sqrt(self.mu / a**3))
+
+
+def params_key(*values: Any) -> tuple[Any, ...]:
+    """A hashable key of parameter values: dataclasses by their fields, arrays by shape and bytes."""
+    out: list[Any] = []
+    for v in values:
+        if dataclasses.is_dataclass(v) and not isinstance(v, type):
+            out.append((type(v).__name__, params_key(*(getattr(v, f.name) for f in dataclasses.fields(v)))))
+        elif isinstance(v, np.ndarray):
+            out.append((v.shape, np.ascontiguousarray(v, dtype=float).tobytes()))
+        elif isinstance(v, (list, tuple)):
+            out.append(params_key(*v))
+        else:
+            out.append(v)
+    return tuple(out)

@@ -24,12 +24,12 @@ import casadi as ca
 import numpy as np
 
 from spaceval.models.integrators import casadi_rk4_step, compiled_rk4_step
-from spaceval.models.params import RigidBodyParams
+from spaceval.models.params import RigidBodyParams, params_key
 from spaceval.models.rigid_body import SpaceRobotModel
 from spaceval.platforms.loader import Platform, load_platform
 from spaceval.sim.config import PlantConfig
 from spaceval.sim.disturbances import FloorField, floor_force_params
-from spaceval.sim.plant import BasePlant, equivalent_disturbance_c, params_key
+from spaceval.sim.plant import BasePlant, equivalent_disturbance_c
 
 _IN_PLANE_NU_DOT = np.array([1.0, 1.0, 0.0, 0.0, 0.0, 1.0])
 

@@ -41,7 +41,7 @@ import numpy as np
 from spaceval.models.backend import CompiledFunction, ConstMatrix
 from spaceval.models.hydrodynamics import UnderwaterModel, coriolis_c
 from spaceval.models.integrators import renormalize_quaternion, rk4_step
-from spaceval.models.params import HydroParams, RigidBodyParams
+from spaceval.models.params import HydroParams, RigidBodyParams, params_key
 from spaceval.models.quaternion import rotmat_c
 from spaceval.platforms.loader import Platform, load_platform
 from spaceval.sim.config import MismatchConfig, PlantConfig
@@ -53,7 +53,7 @@ from spaceval.sim.disturbances import (
     current_velocity,
     tether_wrench,
 )
-from spaceval.sim.plant import BasePlant, equivalent_disturbance_c, params_key
+from spaceval.sim.plant import BasePlant, equivalent_disturbance_c
 
 
 def true_params(rigid_body: RigidBodyParams, hydro: HydroParams,

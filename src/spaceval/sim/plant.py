@@ -20,7 +20,6 @@ saturate), the forces pass a first-order lag and per-thruster gain errors, and t
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
@@ -186,21 +185,6 @@ def equivalent_disturbance_c(nominal: Any, x: ca.SX, nu_dot: ca.SX, u_cmd: ca.SX
 
 
 _BLOCK_CACHE: dict[tuple[Any, ...], ca.Function] = {}
-
-
-def params_key(*values: Any) -> tuple[Any, ...]:
-    """A hashable key of parameter values: dataclasses by their fields, arrays by shape and bytes."""
-    out: list[Any] = []
-    for v in values:
-        if dataclasses.is_dataclass(v) and not isinstance(v, type):
-            out.append((type(v).__name__, params_key(*(getattr(v, f.name) for f in dataclasses.fields(v)))))
-        elif isinstance(v, np.ndarray):
-            out.append((v.shape, np.ascontiguousarray(v, dtype=float).tobytes()))
-        elif isinstance(v, (list, tuple)):
-            out.append(params_key(*v))
-        else:
-            out.append(v)
-    return tuple(out)
 
 
 def block_columns(a: np.ndarray) -> np.ndarray:
