@@ -1,7 +1,8 @@
 """External disturbance models of the truth plants: floor force field, water current, tether.
 
-All are deterministic functions of (time, state) once built from a seeded ``numpy.random.Generator``,
-evaluated on Python floats in the plants' hot loop (a few µs each).
+All are deterministic functions of (time, state) once built from a seeded ``numpy.random.Generator``. Each
+formula is written once for Python floats and CasADi symbols (:func:`floor_force`, :func:`current_velocity`,
+:func:`tether_wrench`): the plants' compiled step uses the symbolic form, their per-tick Python path the other.
 
 Floor field (ATMOS)
 -------------------

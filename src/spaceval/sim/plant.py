@@ -9,7 +9,9 @@ backend (e.g. a Basilisk CubeSat) implement:
 * ``step(u_cmd, duration)``: hold the commanded body wrench ``u_cmd`` = [F_B (N), τ_B (N·m)] for
   ``duration`` [s], a whole number of simulation steps (else :class:`SpacevalError`);
 * ``measure() -> Measurement``: the latest noisy measurement (pose + derived twist);
-* ``state``: the true 13-state; ``t``: time [s]; ``info``: :class:`StepInfo` at the current time.
+* ``state``: the true 13-state; ``t``: time [s]; ``info``: :class:`StepInfo` at the current time;
+* optional, and what the runner uses when it is there: ``advance(u_cmd, n) -> StepBlock``, ``n`` steps with
+  the signals at every tick (:class:`BasePlant` has it; the CasADi plants run a block in one compiled call).
 
 Actuator chain (per simulation step): the commanded wrench is allocated to thruster forces by the
 platform's :class:`~spaceval.control.allocation.ThrusterAllocator` with the *nominal* allocation matrix

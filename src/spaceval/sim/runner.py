@@ -13,7 +13,9 @@ divides the simulation rate, so each event falls on a tick. At a tick ``k`` (tim
 3. **controller** (every ``control`` ticks, ``t < duration``): ``step(t, x̃, d̂)`` with the measured
    13-state and ``d̂`` of the ``feed`` estimator (zeros without estimators); its ``u`` is then held
    (zero-order hold) and its ``u_space``, solver statistics and — if available — the reference logged;
-4. the plant advances to the next event tick with the held ``u``.
+4. the plant advances with the held ``u`` — in practice one controller period per call (``plant.advance``),
+   after which the period's log ticks and estimator updates are processed in tick order (the estimators do
+   not act on the plant, so the order of events is the same as ticking one by one).
 
 Underwater runs: ``estimators = {"space": space_ekf, "underwater": uw_ekf}``, ``feed="space"`` (the NMPC
 uses the space-equivalent disturbance), ``verdict_estimator="underwater"`` (recorded in the metadata
