@@ -19,6 +19,7 @@ import pytest
 
 import spaceval.validation.scenario as scenario_mod
 from spaceval.cli import main
+from spaceval.cli.output import verdict_rows
 from spaceval.errors import SpacevalError
 from spaceval.recordings.bag import BagTopics, read_bag, write_bag
 from spaceval.recordings.csvlog import read_csv, write_csv
@@ -125,13 +126,26 @@ def test_a_bag_of_a_simulated_run_gives_its_verdict_and_estimates(sim, tmp_path:
     assert j["underwater"]["gaps"]["conclusive"] and j["recording"]["gaps_total"] == 0
 
 
+def _printed(text: str, label: str) -> str:
+    """The value of the row ``label`` of a table printed by :func:`spaceval.cli.output.print_rows`."""
+    return next(ln[len(label):].strip() for ln in text.splitlines() if ln.startswith(label + " "))
+
+
 def test_cli_judges_a_bag_and_a_csv_log_into_the_validate_report(sim, tmp_path: Path, capsys) -> None:
     bag = write_bag(sim["rec"], tmp_path / "run.bag", "mcap", TOPICS)
     out = tmp_path / "judged"
     assert main(["judge", str(bag / "run.bag.mcap"), "--plan", str(sim["plan"]), "-o", str(out),
                  "--start-topic", "/mission/start", "--measurement-topic", "/odom",
                  "--space-wrench-topic", "/cmd/wrench_space"]) == 0
-    assert "VERDICT" in capsys.readouterr().out
+    text = capsys.readouterr().out
+    # the verdict table has validate's format and, for this recording of a simulated run, validate's numbers
+    ref = dict(verdict_rows(sim["summary"], "sim"))
+    assert ref["space"].endswith(f"(verdict {sim['summary']['space']['verdict']})") and "wall time" in ref
+    for label in ("alpha*", "rho (plan)", "underwater"):
+        assert _printed(text, label) == ref[label], label
+    assert _printed(text, "VERDICT").split()[0] == ref["VERDICT"].split()[0] == sim["summary"]["underwater"]["verdict"]
+    assert _printed(text, "gaps").startswith("0 (longest pose interval")
+    assert _printed(text, "report") == f"{out}/index.html"
     for f in ("summary.json", "index.html", "underwater.png"):
         assert (out / f).exists(), f
     s = json.loads((out / "summary.json").read_text())

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from spaceval.cli.output import print_json, print_rows
+from spaceval.cli.output import print_json, print_verdict
 from spaceval.errors import SpacevalError
 
 ROLES = ("measurement", "wrench", "space_wrench")
@@ -102,21 +102,5 @@ def cmd_judge(args: argparse.Namespace) -> int:
     if args.json:
         print_json(s)
         return 0
-    run = s["judged"]["run"]
-    uw = s[run]
-    rec_s = s["recording"]
-    what = "recorded run as evidence of space operation" if run == "underwater" else "space platform, φ_sp"
-    rows = [("", ""), ("VERDICT", f"{uw['verdict']}  ({what})")]
-    if uw["reason"]:
-        rows.append(("  why", uw["reason"]))
-    rows += [
-        ("alpha*", f"{s['alpha']:.4g}"), ("rho (plan)", f"{s['rho']:.4g}"),
-        ("recorded", f"δ = {uw['delta']:.3f}, ρ executed = {uw['robustness']:.3f}, disturbances inside α*·D: "
-                     f"{'yes' if uw['disturbance_within_bounds'] else 'no'}"),
-        ("gaps", f"{rec_s['gaps_total']} (longest pose interval {uw['gaps']['longest_pose_interval_s']:.3f} s, "
-                 f"admissible {uw['gaps']['admissible_gap_s']:.3f} s)"),
-    ]
-    rows += [("  note", n) for n in rec_s["notes"]]
-    rows.append(("report", f"{args.out}/{'index.html' if not args.no_figures else 'summary.json'}"))
-    print_rows(rows)
+    print_verdict(s, args.out)
     return 0

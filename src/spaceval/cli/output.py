@@ -27,6 +27,50 @@ def print_rows(rows: list[tuple[str, str]]) -> None:
         print(f"{k:<{w}}  {v}")
 
 
+_RUNS = {"underwater": ("underwater run as evidence of space operation", "D_uw"),
+         "space": ("space platform, φ_sp", "D_sp")}
+
+
+def verdict_rows(s: dict[str, Any], out: str) -> list[tuple[str, str]]:
+    """The verdict table of a ``summary.json`` written by ``validate`` or ``judge`` into ``out``: the verdict of
+    the run the command decides on (``validate``: the underwater run; ``judge``: the recorded run, underwater or
+    the space platform), α*, ρ, a line per run flown, the recording's gaps and notes (``judge``), the wall time
+    and the report's path."""
+    judged = s.get("judged")
+    main = judged["run"] if judged else "underwater"
+    what, _ = _RUNS[main]
+    m = s[main]
+    rows = [("", ""), ("VERDICT", f"{m['verdict']}  ({'recorded ' if judged else ''}{what})")]
+    if m["reason"]:
+        rows.append(("  why", m["reason"]))
+    rows += [("alpha*", f"{s['alpha']:.4g}"), ("rho (plan)", f"{s['rho']:.4g}")]
+    for role, (_, dset) in _RUNS.items():
+        r = s.get(role)
+        if r is None:
+            continue
+        line = (f"δ = {r['delta']:.3f}, ρ executed = {r['robustness']:.3f}, disturbances inside α*·{dset}: "
+                f"{'yes' if r['disturbance_within_bounds'] else 'no'}")
+        if role != main:
+            line += f" (verdict {r['verdict']})"
+        rows.append((role, line))
+    rec = s.get("recording")
+    if rec is not None:
+        g = m["gaps"]
+        rows.append(("gaps", f"{rec['gaps_total']} (longest pose interval {g['longest_pose_interval_s']:.3f} s, "
+                             f"admissible {g['admissible_gap_s']:.3f} s)"))
+        rows += [("  note", n) for n in rec["notes"]]
+    if s.get("wall_time_s") is not None:
+        rows.append(("wall time", f"{s['wall_time_s']:.1f} s"))
+    report = "index.html" if "index.html" in s.get("files", ["index.html"]) else "summary.json"
+    rows.append(("report", f"{out}/{report}"))
+    return rows
+
+
+def print_verdict(s: dict[str, Any], out: str) -> None:
+    """Print :func:`verdict_rows` (the human summary of ``validate`` and ``judge``)."""
+    print_rows(verdict_rows(s, out))
+
+
 @contextlib.contextmanager
 def stderr_to(path: str | os.PathLike | None) -> Iterator[None]:
     """Send everything written to the process's stderr (fd 2: Python warnings and logging, and C-level

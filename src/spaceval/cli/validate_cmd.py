@@ -6,7 +6,7 @@ import argparse
 
 from spaceval.atomic import output_dir
 from spaceval.cli.args import DISTURBANCE_SCALE_MAX, real, seed
-from spaceval.cli.output import TqdmProgress, configure_logging, print_json, print_rows, stderr_to
+from spaceval.cli.output import TqdmProgress, configure_logging, print_json, print_verdict, stderr_to
 from spaceval.mission import load_mission
 from spaceval.report.writer import write_outputs
 from spaceval.validation.pipeline import ValidateOptions, check_plants, run_validation
@@ -51,19 +51,5 @@ def cmd_validate(args: argparse.Namespace) -> int:
     if args.json:
         print_json(s)
         return 0
-    uw, sp = s["underwater"], s["space"]
-    rows = [("", ""), ("VERDICT", f"{uw['verdict']}  (underwater run as evidence of space operation)")]
-    if uw["reason"]:
-        rows.append(("  why", uw["reason"]))
-    rows += [
-        ("alpha*", f"{s['alpha']:.4g}"), ("rho (plan)", f"{s['rho']:.4g}"),
-        ("underwater", f"δ = {uw['delta']:.3f}, ρ executed = {uw['robustness']:.3f}, disturbances inside α*·D_uw: "
-                       f"{'yes' if uw['disturbance_within_bounds'] else 'no'}"),
-    ]
-    if sp is not None:
-        rows.append(("space", f"δ = {sp['delta']:.3f}, ρ executed = {sp['robustness']:.3f}, disturbances inside "
-                              f"α*·D_sp: {'yes' if sp['disturbance_within_bounds'] else 'no'} "
-                              f"(verdict {sp['verdict']})"))
-    rows += [("wall time", f"{s['wall_time_s']:.1f} s"), ("report", f"{args.out}/index.html")]
-    print_rows(rows)
+    print_verdict(s, args.out)
     return 0
