@@ -49,6 +49,8 @@ from .conftest import ROOT
 MISSION = ROOT / "tests" / "data" / "judge_small.yaml"
 PREROLL = 2.0
 TOPICS = BagTopics(measurement="/odom", space_wrench="/cmd/wrench_space", start="/mission/start")
+TOPIC_ARGS = ["--start-topic", "/mission/start", "--measurement-topic", "/odom", "--space-wrench-topic",
+              "/cmd/wrench_space"]
 
 
 @pytest.fixture(scope="module")
@@ -372,6 +374,23 @@ def test_corrupted_and_wrong_bags_give_clear_errors(sim, tmp_path: Path, capsys)
         assert err.startswith("spaceval: error:") and msg in err and "Traceback" not in err, (msg, err)
         assert len(err.strip().splitlines()) == 1
     assert not (tmp_path / "o").exists()
+    # the output directory: one mechanism (spaceval.atomic.output_dir) for the check, the lock and the write
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "keep.txt").write_text("x")
+    for out, msg in ((foreign, "exists, is not empty and was not written by spaceval"),
+                     (cut, "exists and is not a directory")):
+        code = main(["judge", str(f), "--plan", plan, "-o", str(out), "--no-figures", *TOPIC_ARGS])
+        err = capsys.readouterr().err
+        assert code == 2 and err.startswith(f"spaceval: error: {out}: {msg}") and "Traceback" not in err, err
+    assert (foreign / "keep.txt").read_text() == "x"
+    # bad input found while judging: the error names the file, the note says the output was not written
+    code = main(["judge", str(f), "--plan", str(tmp_path / "noplan"), "-o", str(tmp_path / "o"), "--no-figures",
+                 *TOPIC_ARGS])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and err[0] == f"spaceval: error: {tmp_path / 'noplan'}: plan directory not found", err
+    assert err[1:] == [f"spaceval: note: {tmp_path / 'o'}: nothing written"]
+    assert not (tmp_path / "o").exists()
 
 
 def test_a_bad_csv_log_names_file_and_line(tmp_path: Path) -> None:
@@ -435,16 +454,25 @@ def test_export_csv_in_ned_converts_back(sim, tmp_path: Path) -> None:
     assert np.allclose(body_to_flu(tw), states[:, 7:13], atol=1e-12)
 
 
-def test_shutil_is_not_left_with_temp_dirs(sim, tmp_path: Path) -> None:
+def test_shutil_is_not_left_with_temp_dirs(sim, tmp_path: Path, monkeypatch) -> None:
+    import spaceval.report.recorded as recorded_mod
+
     out = tmp_path / "j"
     judge_to_dir(sim["rec"], sim["pd"], out, JudgeOptions(figures=False,
                                                               condition=ConditionOptions(start_s=PREROLL)))
     assert sorted(p.name for p in tmp_path.iterdir() if not p.name.endswith(".lock")) == ["j"]
+    # an output that may not be replaced is refused before any work (the judge is never called)
+    calls = []
+    monkeypatch.setattr(recorded_mod, "judge_recording", lambda *a, **k: calls.append(a))
     (tmp_path / "other").mkdir()
     (tmp_path / "other" / "keep.txt").write_text("x")
-    with pytest.raises(SpacevalError, match="not a spaceval output"):
+    with pytest.raises(SpacevalError, match="other: exists, is not empty and was not written by spaceval"):
         judge_to_dir(sim["rec"], sim["pd"], tmp_path / "other", JudgeOptions(figures=False))
     assert (tmp_path / "other" / "keep.txt").exists()
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(SpacevalError, match="file: exists and is not a directory"):
+        judge_to_dir(sim["rec"], sim["pd"], tmp_path / "file", JudgeOptions(figures=False))
+    assert calls == []
     shutil.rmtree(out)
 
 
