@@ -13,7 +13,8 @@ Two semantics, chosen by :attr:`Signal.interpolate` (docs/stl.md, "Recorded sign
 * **samples** (default; the planner's knots): eq. (2) in discrete time, an operator ranges over the samples
   in its window; an empty window gives ``−inf`` for F and U and ``+inf`` for G (rtamt's convention).
 * **interpolated** (recorded trajectories, which are continuous in time): the trajectory is the
-  piecewise-linear interpolation of the samples (angles the short way), and a window ``t + [a, b]``
+  piecewise-linear interpolation of the samples (Euler angles the short way; the attitude ``qw..qz`` by slerp,
+  the geodesic of SO(3) between two samples), and a window ``t + [a, b]``
   ranges over the samples inside it *and its two ends* ``t + a``, ``t + b`` (as far as the signal
   reaches). A point window ``F[t_f, t_f]`` is the interpolated value at ``t_f``; a window is empty only
   when it starts after the last sample. On a grid whose windows end on samples (knots, or uniform
@@ -41,9 +42,9 @@ from decimal import Decimal, InvalidOperation
 
 import numpy as np
 
-from spaceval.conventions import wrap_angle  # noqa: F401  (re-exported: spec.robustness.wrap_angle)
+from spaceval.conventions import quat_interp, wrap_angle  # wrap_angle: also spec.robustness.wrap_angle
 from spaceval.errors import SpacevalError
-from spaceval.spec.attitude import ATTITUDE_NODES, attitude_rho
+from spaceval.spec.attitude import ATTITUDE_NODES, QUAT_DIMS, attitude_rho
 from spaceval.spec.formula import (
     ANGLE_DIMS,
     Always,
@@ -439,13 +440,20 @@ class Evaluator:
         return Evaluator(self._view(g, dims), self.regions)._eval(f)
 
     def _view(self, g: np.ndarray, dims: tuple[str, ...] | None = None) -> Signal:
-        """The interpolated signal at the times ``g`` (relative to the first sample; all columns, or ``dims``),
-        angles interpolated the short way."""
+        """The interpolated signal at the times ``g`` (relative to the first sample; all columns, or ``dims``):
+        Euler angles linearly the short way, other columns linearly, the attitude ``qw..qz`` by slerp
+        (:func:`~spaceval.conventions.quat_interp`: the geodesic between the two samples, whatever their signs)."""
         s = self.signal
         tau = s.tau
         j = np.clip(np.searchsorted(tau, g, side="right") - 1, 0, max(tau.size - 2, 0))
+        wanted = tuple(s.values) if dims is None else dims
         cols = {}
-        for d in s.values if dims is None else dims:
+        if all(d in s.values for d in QUAT_DIMS) and any(d in QUAT_DIMS for d in wanted):
+            q = quat_interp(tau, np.column_stack([s[d] for d in QUAT_DIMS]), g)
+            cols.update({d: q[:, i] for i, d in enumerate(QUAT_DIMS) if d in wanted})
+        for d in wanted:
+            if d in cols:
+                continue
             v = s[d]
             if tau.size == 1:
                 cols[d] = np.full(g.size, v[0])

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from spaceval.conventions import euler_branch_near
+from spaceval.conventions import euler_branch_near, quat_interp
 from spaceval.models.quaternion import quat_to_euler
 from spaceval.planning.planner import attitude_predicates
 from spaceval.sim.runner import RunLog
@@ -37,7 +37,7 @@ def executed_signal(log: RunLog, extra_times: np.ndarray | None = None, plan_t: 
     """The true pose at the log rate as a :class:`Signal` (angles ZYX from the quaternion).
 
     ``extra_times`` (e.g. the scaled knot times of φ_uw, which need not fall on the log grid) are added
-    with linearly interpolated values, so that point intervals such as ``F[t_f,t_f]`` see a sample. With the
+    with interpolated values (linear; the attitude by slerp), so that point intervals such as ``F[t_f,t_f]`` see a sample. With the
     plan (``plan_t``, ``plan_pose``) the Euler angles are expressed in the plan's branch
     (:func:`~spaceval.conventions.euler_branch_near`). The signal is a recording (``interpolate=True``,
     docs/stl.md), so a window that falls between log samples sees the interpolated pose at its ends.
@@ -64,9 +64,13 @@ def executed_signal(log: RunLog, extra_times: np.ndarray | None = None, plan_t: 
             tt = np.concatenate([t, new_t])
             order = np.argsort(tt, kind="stable")
             merged = {}
+            q_new = quat_interp(t, q, new_t)  # the attitude by slerp, as the interpolated semantics reads it
             for d, v in cols.items():
-                vv = np.unwrap(v) if d in ("roll", "pitch", "yaw") else v
-                merged[d] = np.concatenate([v, np.interp(new_t, t, vv)])[order]
+                if d in QUAT_DIMS:
+                    extra = q_new[:, QUAT_DIMS.index(d)]
+                else:
+                    extra = np.interp(new_t, t, np.unwrap(v) if d in ("roll", "pitch", "yaw") else v)
+                merged[d] = np.concatenate([v, extra])[order]
             return Signal(tt[order], merged, interpolate=True)
     return Signal(t, cols, interpolate=True)
 

@@ -48,6 +48,7 @@ import numpy as np
 
 from spaceval.control.ekf import DualEKF
 from spaceval.control.feedback_equivalence import FeedbackEquivalence
+from spaceval.conventions import quat_slerp
 from spaceval.errors import SpacevalError
 from spaceval.mission import Mission, load_mission
 from spaceval.models.factory import nominal_model
@@ -209,16 +210,9 @@ def _held(t_cmd: np.ndarray, u_cmd: np.ndarray, t: np.ndarray) -> np.ndarray:
     return out
 
 
-def _nlerp(q0: np.ndarray, q1: np.ndarray, s: float) -> np.ndarray:
-    if float(np.dot(q0, q1)) < 0:
-        q1 = -q1
-    q = (1 - s) * q0 + s * q1
-    return q / np.linalg.norm(q)
-
-
 def mission_window(t: np.ndarray, x: np.ndarray, t_f: float) -> tuple[np.ndarray, np.ndarray]:
     """Samples ``x`` (n, 7+) at ``t`` over ``[0, first sample ≥ t_f]``, with a sample at exactly 0 (interpolated
-    between its neighbours if the recording has none there)."""
+    between its neighbours if the recording has none there: linearly, the attitude by slerp)."""
     i_end = int(np.searchsorted(t, t_f - 1e-9, side="left"))
     i_end = min(i_end, t.size - 1)
     i0 = int(np.searchsorted(t, -1e-9, side="left"))
@@ -227,7 +221,7 @@ def mission_window(t: np.ndarray, x: np.ndarray, t_f: float) -> tuple[np.ndarray
         a, b = t[i0 - 1], t[i0]
         s = (0.0 - a) / (b - a)
         x0 = (1 - s) * x[i0 - 1] + s * x[i0]
-        x0[3:7] = _nlerp(x[i0 - 1, 3:7], x[i0, 3:7], s)
+        x0[3:7] = quat_slerp(x[i0 - 1, 3:7], x[i0, 3:7], s)[0]
         tt, xx = np.r_[0.0, tt], np.vstack([x0, xx])
     return tt, xx
 
