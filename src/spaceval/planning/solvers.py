@@ -251,6 +251,7 @@ def _run_highs(h: Any, highspy: Any, model: MilpModel, time_limit: float, mip_ga
         h.setOptionValue("mip_max_nodes", int(node_limit))
     h.setOptionValue("mip_abs_gap", 1e-9)
     h.setOptionValue("primal_feasibility_tolerance", 1e-9)
+    h.setOptionValue("mip_feasibility_tolerance", 1e-9)
     h.setOptionValue("random_seed", 0)
     if threads > 0:
         h.setOptionValue("threads", int(threads))
