@@ -28,6 +28,10 @@ platforms: {space: atmos, underwater: bluerov2_heavy}
 planner:
   c1: 1.0e4                          # weight of ρ; authors' planner: min -α - 1e4·ρ + 0.1·Σ w|u|
   c2: 0.1
+  # J alone prefers one monotone turn 0 → −2π (a constant-rate turn costs torque only to start and stop) over
+  # the shorter right-left-right turns through A/B and C: ∫|ψ̇|dt 6.0 rad vs 5.43 rad; this term (Σ Δt|ψ̇|,
+  # docs/planner.md "Rotation") makes the plan take the short way. It acts in the fuel stage only: ρ, α* unchanged
+  rotation_weight: 1.0
   input_weights: [1, 1, 1, 10, 10, 10]
   rate_limit: pi/8                   # |yaw rate| ≤ π/8 rad/s (authors' code)
   input_set: envelope                # U_spL = inscribed polytope of the thruster envelope (paper §V-B)

@@ -14,6 +14,7 @@ from spaceval.mission import load_mission, parse_mission
 from spaceval.planning import certify, plan, read_plan, write_plan
 from spaceval.planning.solvers import solver_available
 from spaceval.report.writer import save_plan_figure
+from spaceval.spec.formula import POSE_DIMS as POSE
 
 ROOT = Path(__file__).resolve().parents[1]
 PLANAR = ROOT / "missions" / "planar.yaml"
@@ -151,3 +152,52 @@ def test_planar_plan_satisfies_the_mission_between_knots(planar):
     rep = certify(r, m, nonlinear=False)
     chk = rep.check("between knots")
     assert chk.passed and chk.value >= r.rho - 1e-9  # lexicographic stages keep ρ* − 1e-7: compare to r.rho
+
+
+def _shortest_turn(intervals: list[list[tuple[float, float]]], lo: float = -4 * np.pi, hi: float = 4 * np.pi,
+                   step: float = 1e-4) -> float:
+    """The least total |Δψ| of a yaw path that visits, in order, one of the angle intervals of each entry (each
+    interval taken with every 2π shift): dynamic programming on a grid (a distance transform per visit)."""
+    y = np.arange(lo, hi + step / 2, step)
+    cost = np.zeros_like(y)
+    for options in intervals:
+        inside = np.zeros(y.size, bool)
+        for a, b in options:
+            for k in range(-3, 4):
+                inside |= (y >= a + 2 * np.pi * k - 1e-12) & (y <= b + 2 * np.pi * k + 1e-12)
+        # cost of reaching ψ: min over ψ' of cost(ψ') + |ψ − ψ'| (from below and from above), then only inside
+        below = np.minimum.accumulate(cost - y) + y
+        above = np.minimum.accumulate((cost + y)[::-1])[::-1] - y
+        cost = np.where(inside, np.minimum(below, above), np.inf)
+    return float(cost.min())
+
+
+def test_planar_plan_turns_no_more_than_its_regions_need(planar):
+    """The plan's total yaw rotation ∫|ψ̇|dt is at most the shortest turn through its regions + 0.1 rad.
+
+    The regions' yaw intervals shrunk by the plan's ρ (the plan keeps margin ρ in every region it uses), visited in
+    the plan's order (X0, A and B in either order, the C region it inspects, Xf), each on the circle: a lower
+    bound on the turning of any plan with this robustness and this choice. Without the mission's
+    `rotation_weight` the fuel stage took one monotone turn 0 → −2π (6.0 rad) where 5.43 rad suffice."""
+    m, r = planar
+    pose = r.pose()
+    total = float(np.sum(np.abs(np.diff(pose[:, 5]))))  # yaw is linear between knots: exact
+
+    def yaw_interval(name: str) -> tuple[float, float]:
+        reg = m.regions[name]
+        i = reg.dims.index("yaw")
+        half = reg.widths[i] / 2 - (r.rho - 1e-6)
+        return (reg.center[i] - half, reg.center[i] + half)
+
+    def holds(name: str, t0: float, t1: float) -> bool:
+        reg = m.regions[name]
+        k = (r.t >= t0 - 1e-9) & (r.t <= t1 + 1e-9)
+        return all(np.all(np.abs(pose[k, POSE.index(d)] - c) <= w / 2 + 1e-9)
+                   for d, c, w in zip(reg.dims, reg.center, reg.widths, strict=True) if d != "yaw")
+
+    c = [name for name in ("C1", "C2") if holds(name, 50.0, 55.0)]
+    assert c, "the plan inspects neither C1 nor C2 over [50, 55] s"
+    bound = min(_shortest_turn([[yaw_interval(v)] for v in ("X0", *order, c[0], "Xf")])
+                for order in (("A", "B"), ("B", "A")))
+    print(f"\nplanar yaw: total rotation {total:.4f} rad, shortest through the regions {bound:.4f} rad")
+    assert bound - 1e-3 <= total <= bound + 0.1
