@@ -19,6 +19,7 @@ import pytest
 
 import spaceval.validation.scenario as scenario_mod
 from spaceval.cli import main
+from spaceval.cli.output import verdict_rows
 from spaceval.errors import SpacevalError
 from spaceval.recordings.bag import BagTopics, read_bag, write_bag
 from spaceval.recordings.csvlog import read_csv, write_csv
@@ -48,6 +49,8 @@ from .conftest import ROOT
 MISSION = ROOT / "tests" / "data" / "judge_small.yaml"
 PREROLL = 2.0
 TOPICS = BagTopics(measurement="/odom", space_wrench="/cmd/wrench_space", start="/mission/start")
+TOPIC_ARGS = ["--start-topic", "/mission/start", "--measurement-topic", "/odom", "--space-wrench-topic",
+              "/cmd/wrench_space"]
 
 
 @pytest.fixture(scope="module")
@@ -125,13 +128,26 @@ def test_a_bag_of_a_simulated_run_gives_its_verdict_and_estimates(sim, tmp_path:
     assert j["underwater"]["gaps"]["conclusive"] and j["recording"]["gaps_total"] == 0
 
 
+def _printed(text: str, label: str) -> str:
+    """The value of the row ``label`` of a table printed by :func:`spaceval.cli.output.print_rows`."""
+    return next(ln[len(label):].strip() for ln in text.splitlines() if ln.startswith(label + " "))
+
+
 def test_cli_judges_a_bag_and_a_csv_log_into_the_validate_report(sim, tmp_path: Path, capsys) -> None:
     bag = write_bag(sim["rec"], tmp_path / "run.bag", "mcap", TOPICS)
     out = tmp_path / "judged"
     assert main(["judge", str(bag / "run.bag.mcap"), "--plan", str(sim["plan"]), "-o", str(out),
                  "--start-topic", "/mission/start", "--measurement-topic", "/odom",
                  "--space-wrench-topic", "/cmd/wrench_space"]) == 0
-    assert "VERDICT" in capsys.readouterr().out
+    text = capsys.readouterr().out
+    # the verdict table has validate's format and, for this recording of a simulated run, validate's numbers
+    ref = dict(verdict_rows(sim["summary"], "sim"))
+    assert ref["space"].endswith(f"(verdict {sim['summary']['space']['verdict']})") and "wall time" in ref
+    for label in ("alpha*", "rho (plan)", "underwater"):
+        assert _printed(text, label) == ref[label], label
+    assert _printed(text, "VERDICT").split()[0] == ref["VERDICT"].split()[0] == sim["summary"]["underwater"]["verdict"]
+    assert _printed(text, "gaps").startswith("0 (longest pose interval")
+    assert _printed(text, "report") == f"{out}/index.html"
     for f in ("summary.json", "index.html", "underwater.png"):
         assert (out / f).exists(), f
     s = json.loads((out / "summary.json").read_text())
@@ -358,6 +374,23 @@ def test_corrupted_and_wrong_bags_give_clear_errors(sim, tmp_path: Path, capsys)
         assert err.startswith("spaceval: error:") and msg in err and "Traceback" not in err, (msg, err)
         assert len(err.strip().splitlines()) == 1
     assert not (tmp_path / "o").exists()
+    # the output directory: one mechanism (spaceval.atomic.output_dir) for the check, the lock and the write
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "keep.txt").write_text("x")
+    for out, msg in ((foreign, "exists, is not empty and was not written by spaceval"),
+                     (cut, "exists and is not a directory")):
+        code = main(["judge", str(f), "--plan", plan, "-o", str(out), "--no-figures", *TOPIC_ARGS])
+        err = capsys.readouterr().err
+        assert code == 2 and err.startswith(f"spaceval: error: {out}: {msg}") and "Traceback" not in err, err
+    assert (foreign / "keep.txt").read_text() == "x"
+    # bad input found while judging: the error names the file, the note says the output was not written
+    code = main(["judge", str(f), "--plan", str(tmp_path / "noplan"), "-o", str(tmp_path / "o"), "--no-figures",
+                 *TOPIC_ARGS])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and err[0] == f"spaceval: error: {tmp_path / 'noplan'}: plan directory not found", err
+    assert err[1:] == [f"spaceval: note: {tmp_path / 'o'}: nothing written"]
+    assert not (tmp_path / "o").exists()
 
 
 def test_a_bad_csv_log_names_file_and_line(tmp_path: Path) -> None:
@@ -421,16 +454,25 @@ def test_export_csv_in_ned_converts_back(sim, tmp_path: Path) -> None:
     assert np.allclose(body_to_flu(tw), states[:, 7:13], atol=1e-12)
 
 
-def test_shutil_is_not_left_with_temp_dirs(sim, tmp_path: Path) -> None:
+def test_shutil_is_not_left_with_temp_dirs(sim, tmp_path: Path, monkeypatch) -> None:
+    import spaceval.report.recorded as recorded_mod
+
     out = tmp_path / "j"
     judge_to_dir(sim["rec"], sim["pd"], out, JudgeOptions(figures=False,
                                                               condition=ConditionOptions(start_s=PREROLL)))
     assert sorted(p.name for p in tmp_path.iterdir() if not p.name.endswith(".lock")) == ["j"]
+    # an output that may not be replaced is refused before any work (the judge is never called)
+    calls = []
+    monkeypatch.setattr(recorded_mod, "judge_recording", lambda *a, **k: calls.append(a))
     (tmp_path / "other").mkdir()
     (tmp_path / "other" / "keep.txt").write_text("x")
-    with pytest.raises(SpacevalError, match="not a spaceval output"):
+    with pytest.raises(SpacevalError, match="other: exists, is not empty and was not written by spaceval"):
         judge_to_dir(sim["rec"], sim["pd"], tmp_path / "other", JudgeOptions(figures=False))
     assert (tmp_path / "other" / "keep.txt").exists()
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(SpacevalError, match="file: exists and is not a directory"):
+        judge_to_dir(sim["rec"], sim["pd"], tmp_path / "file", JudgeOptions(figures=False))
+    assert calls == []
     shutil.rmtree(out)
 
 
