@@ -336,3 +336,38 @@ def test_a_diverging_simulation_stops_at_once() -> None:
     with pytest.raises(SpacevalError, match="not finite"):
         run(plant, ctrl, {"space": LowPassEstimator()}, duration=60.0, x0=x0 * 0 + np.r_[[1.5, 0, 0, 1], [0] * 9],
             seed=0)
+
+
+# --- per-run controller weights (mission `controllers` block) ---------------------------------------------
+
+
+@pytest.mark.parametrize("block, fragment", [
+    ("controllers: {pool: {R: [1, 1, 1, 1, 1, 1]}}", "controllers.pool: unknown field"),
+    ("controllers: {underwater: {N: 10}}", "controllers.underwater.N: unknown field"),
+    ("controllers: {underwater: {R: [1, 1, 1]}}", "expected 6 numbers"),
+    ("controllers: {underwater: {R: [1, 1, 1, 0, 1, 1]}}", "must be positive"),
+    ("controllers: {space: {Q: [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, -1]}}", "finite and non-negative"),
+    ("controllers: {space: {P_scale: 0}}", "must be positive"),
+])
+def test_controller_weights_are_checked_at_their_line(block: str, fragment: str) -> None:
+    text = BASE.rstrip("\n") + "\n" + block + "\n"
+    line = text.count("\n")  # the block is the file's last line
+    with pytest.raises(SpacevalError, match=fragment) as exc:
+        parse_mission(text, file="m.yaml")
+    assert f"m.yaml:{line}" in str(exc.value)
+
+
+def test_controller_weights_reach_only_their_run() -> None:
+    import dataclasses
+
+    from spaceval.control.nmpc import NMPCSettings
+    from spaceval.validation.scenario import nmpc_settings
+
+    m = parse_mission(BASE.rstrip("\n") + "\ncontrollers: {underwater: {R: [0.05, 0.05, 0.05, 0.5, 0.5, 0.5]}}\n",
+                      file="m.yaml")
+    uw, sp = nmpc_settings(m, "underwater"), nmpc_settings(m, "space")
+    assert tuple(uw.R) == (0.05, 0.05, 0.05, 0.5, 0.5, 0.5) and tuple(uw.Q) == tuple(NMPCSettings().Q)
+    assert dataclasses.asdict(sp) == dataclasses.asdict(NMPCSettings())  # the space run keeps the defaults
+    given = NMPCSettings(N=10)
+    assert nmpc_settings(m, "underwater", given) is given  # explicit settings are used as they are
+    assert parse_mission(BASE, file="m.yaml").controllers == {}

@@ -15,6 +15,8 @@ Format (see ``missions/planar.yaml`` for a commented example)::
     obstacles: [Obj]                 # regions avoided at every time: G[0,t_f] ¬in(Obj)
     platforms: {space: atmos, underwater: bluerov2_heavy}
     planner: {...}                   # see PlannerOptions
+    controllers:                     # optional NMPC weights per run (NMPCSettings fields Q, R, P, P_scale)
+      underwater: {Q: [...12], R: [...6]}
 
 The full specification that the planner satisfies and that ρ is reported for is
 ``in(X0) ∧ φ ∧ F[t_f,t_f] in(Xf) ∧ G[0,t_f] ¬in(O) ...`` (:attr:`Mission.spec`).
@@ -49,7 +51,10 @@ from spaceval.spec.parser import parse
 from spaceval.yamlio import Fields, YamlDoc, load_yaml, parse_yaml
 
 _TOP_FIELDS = {"name", "description", "dimensions", "horizon", "dt", "regions", "formula", "initial", "final",
-               "workspace", "obstacles", "platforms", "planner", "wrap_angles"}
+               "workspace", "obstacles", "platforms", "planner", "wrap_angles", "controllers"}
+#: runs whose NMPC a mission may configure, and the NMPCSettings fields it may set (the weights)
+CONTROLLER_ROLES = ("underwater", "space")
+_CONTROLLER_FIELDS = {"Q": 12, "R": 6, "P": 12, "P_scale": None}
 #: the planner's MILP grows by about this much memory per knot before the solver's own copies (measured with
 #: tracemalloc on both shipped missions: 10–20 kB per knot)
 BYTES_PER_KNOT = 20e3
@@ -121,6 +126,9 @@ class Mission:
     underwater_platform: str
     planner: PlannerOptions = field(default_factory=PlannerOptions)
     description: str = ""
+    #: NMPC weights per run role (``"underwater"``, ``"space"``): NMPCSettings field -> value (tuple or
+    #: float); a run whose role is absent uses the defaults (docs/control.md)
+    controllers: dict[str, dict[str, object]] = field(default_factory=dict)
 
     @property
     def planar(self) -> bool:
@@ -230,12 +238,43 @@ def _build(doc: YamlDoc) -> Mission:
     underwater = _platform(plat, "underwater", planar="z" not in dims)
 
     planner = _planner(top)
+    controllers = _controllers(top)
     return Mission(
         name=name, file=doc.file, dims=dims, horizon=t_f, dt=dt, regions=regions, formula_text=formula_text,
         formula=formula, initial=initial, final=final, workspace=workspace, obstacles=obstacles,
         space_platform=space, underwater_platform=underwater, planner=planner,
-        description=str(top.raw("description", "")),
+        description=str(top.raw("description", "")), controllers=controllers,
     )
+
+
+def _controllers(top: Fields) -> dict[str, dict[str, object]]:
+    """The optional ``controllers`` block: per run role, NMPC weights (Q (12) ≥ 0, R (6) > 0, P (12) ≥ 0,
+    P_scale > 0), checked here so that a bad value is an error at its line, not inside a run."""
+    if not top.has("controllers"):
+        return {}
+    c = top.sub("controllers")
+    c.reject_unknown(set(CONTROLLER_ROLES))
+    out: dict[str, dict[str, object]] = {}
+    for role in CONTROLLER_ROLES:
+        if not c.has(role):
+            continue
+        r = c.sub(role)
+        r.reject_unknown(set(_CONTROLLER_FIELDS))
+        vals: dict[str, object] = {}
+        for key, n in _CONTROLLER_FIELDS.items():
+            if not r.has(key):
+                continue
+            if n is None:
+                vals[key] = r.number(key, positive=True, maximum=1e6)
+                continue
+            v = r.vector(key, n)
+            if key == "R" and any(not x > 0 for x in v):
+                raise r.error(key, "input weights R must be positive")
+            if any(x < 0 or not math.isfinite(x) for x in v):
+                raise r.error(key, f"weights {key} must be finite and non-negative")
+            vals[key] = tuple(v)
+        out[role] = vals
+    return out
 
 
 def _platform(plat: Fields, role: str, planar: bool) -> str:

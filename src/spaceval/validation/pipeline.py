@@ -67,7 +67,8 @@ class ValidateOptions:
     # stack's state estimator would give) or "measured" (the sensor's differentiated poses)
     controller_velocity: str = "estimate"
     rates: RunRates = field(default_factory=RunRates)
-    nmpc: NMPCSettings = field(default_factory=NMPCSettings)
+    # NMPC settings of both runs; None: the defaults with the weights of the mission's ``controllers`` block
+    nmpc: NMPCSettings | None = None
     compiled: bool = True  # compile the NMPC's generated code (cached); False: CasADi VM
     nonlinear_certificate: bool = True
     figures: bool = True  # for the writer: figures and index.html

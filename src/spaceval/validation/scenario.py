@@ -195,9 +195,17 @@ def _workspace(mission: Mission) -> tuple[list[float], list[float]]:
     return lo, hi
 
 
+def nmpc_settings(mission: Mission, role: str, nmpc: NMPCSettings | None = None) -> NMPCSettings:
+    """The NMPC settings of a run: ``nmpc`` as given, or (None) the defaults with the weights the mission sets for
+    this run's ``role`` (its ``controllers`` block; the paper tunes Q, R, P per controller, §VII-A)."""
+    if nmpc is not None:
+        return nmpc
+    return dataclasses.replace(NMPCSettings(), **mission.controllers.get(role, {}))
+
+
 def _common(mission: Mission, platform: Platform, alpha: float, disturbance_scale: float, seed: int,
             rates: RunRates, nmpc: NMPCSettings | None, compiled: bool, nominal: bool,
-            plant_options: dict[str, Any]) -> dict[str, Any]:
+            plant_options: dict[str, Any], role: str) -> dict[str, Any]:
     if disturbance_scale < 0:
         raise SpacevalError(f"the disturbance scale must be ≥ 0, got {disturbance_scale:g}")
     plant_entry(platform)  # a clear error now if no truth plant simulates this platform
@@ -206,7 +214,8 @@ def _common(mission: Mission, platform: Platform, alpha: float, disturbance_scal
     else:
         plant = disturbance_plant_config(platform, alpha, scale=disturbance_scale, seed=seed,
                                          sim_rate_hz=rates.sim_hz, **plant_options)
-    settings = dataclasses.replace(nmpc or NMPCSettings(), compiled=compiled, workspace=_workspace(mission),
+    settings = dataclasses.replace(nmpc_settings(mission, role, nmpc), compiled=compiled,
+                                   workspace=_workspace(mission),
                                    control_period=1.0 / rates.control_hz)
     return {"plant": plant, "nmpc": settings, "ekf": ekf_settings(plant, compiled), "rates": rates}
 
@@ -231,7 +240,7 @@ def underwater_scenario(mission: Mission, mapping: Mapping, alpha: float, distur
     sp = space_platform or load_platform(mission.space_platform)
     rates = rates or RunRates()
     common = _common(mission, uw, alpha, disturbance_scale, seed, rates, nmpc, compiled, nominal_plant,
-                     plant_options)
+                     plant_options, "underwater")
     if plan_pose is None:
         plan_pose = mapping.plan_pose
     return Scenario(role="underwater", mission=mission, platform=uw, space_platform=sp,
@@ -254,7 +263,7 @@ def space_scenario(mission: Mission, plan: Any, alpha: float | None = None, dist
     alpha = plan.alpha if alpha is None else alpha
     rates = rates or RunRates()
     common = _common(mission, sp, alpha, disturbance_scale, seed, rates, nmpc, compiled, nominal_plant,
-                     plant_options)
+                     plant_options, "space")
     return Scenario(role="space", mission=mission, platform=sp, space_platform=sp, knots=Knots.from_plan(plan),
                     formula=mission.spec, plan_t=np.asarray(plan.t, float), plan_pose=np.asarray(plan.pose(), float),
                     alpha=float(alpha), plan_rho=float(plan.rho), controller_velocity=controller_velocity, feedforward=feedforward,
