@@ -47,8 +47,11 @@ formula: F[20,25] (in(Ax) | in(Axb)) & F[40,45] (in(Ay) | in(Ayb)) & F[65,70] in
 initial: X0
 final: X0
 obstacles: [Obj]
-# not given by the paper: a box that holds every region with 1 m to spare
-workspace: {x: [0, 6.5], y: [-2, 2], z: [-2, 2]}
+# Not given by the paper (it names the pool, the KTH Marinarium, but not its size). x and y: a box that holds
+# every region with 1 m to spare. z (up, from the target's centre) is the pool's depth, an ASSUMPTION: water
+# 3 m deep with the target at mid-depth, and the BlueROV2 Heavy (≈ 0.25 m tall, Blue Robotics) kept 0.25 m
+# from the surface and the floor: z ∈ [−1.25, 1.25]. The view Ā_z (z = 0.75 ± 0.25) fits with 0.25 m to spare.
+workspace: {x: [0, 6.5], y: [-2, 2], z: [-1.25, 1.25]}
 platforms: {space: cubesat, underwater: bluerov2_heavy}
 planner:
   # Lexicographic: max ρ, then max α at that ρ, then min fuel — the order that c1 ≫ α, c1 ≫ c2 of eq. 14 asks
@@ -67,13 +70,27 @@ planner:
   # the fuel term alone does not bound the rotation (a constant-rate turn costs torque only to start and stop):
   # add Σ_k Δt ‖θ̇_k‖₁ [rad] to it, which bounds ∫‖ω‖dt (docs/planner.md)
   rotation_weight: 1.0
-  # the fuel stage (after ρ* and α* are proven): only the fixed-choice stage (views chosen by the α stage, the
-  # angles' 2π representatives free), which is fast and reproducible; the branch-and-bound over the choices
-  # needs minutes here and, stopped by its time limit, gives a machine-dependent plan
-  fuel_node_limit: 0
+  # the fuel stage (after ρ* and α* are proven): with α at its cap the α stage is a mere feasibility problem,
+  # and its choices of which face of the target to pass (and when) are arbitrary. Keeping them (fuel_node_limit
+  # 0) gave a plan that dived to z = −1.66 m and climbed to +1.77 m between the views, 8.2 rad of rotation and
+  # the fastest heave of the plan, all needless. The branch-and-bound over the choices, stopped at a node
+  # limit (the same plan on every machine, unlike a time limit), finds a plan that stays within z ∈ [−0.45, 0.70],
+  # turns 5.1 rad and needs a fifth of the fuel (docs/planner.md); it costs minutes of planning
+  fuel_node_limit: 2000
+  fuel_time_limit: 900   # only a safety net: the node limit ends the stage
   # ρ* and α* must be proven (12 s on an idle machine; a time limit that cuts the α stage short gives a smaller,
   # machine-dependent α): a generous safety net for loaded machines
   time_limit: 900
   rate_limit: pi/8
   input_set: envelope
   envelope_shape: cube
+# The underwater NMPC's weights (the paper tunes Q, R, P separately for mpc_sp and mpc_uw, §VII-A): the input
+# weights R 20× (forces) and 40× (torques) below the defaults, Q and P as they are. Underwater the EKF's
+# space-equivalent disturbance estimate lags the current's drag, which changes with the robot's velocity and
+# attitude (up to ±4 N within seconds at S = 0.5); the position error is then ≈ (estimate error)/K_p, and with
+# the defaults (K_p ≈ √(Q_p/R_F) = 14 N/m on the 16.8 kg CubeSat model) it reached 0.22 m > ρ. With these
+# weights K_p ≈ 63 N/m: δ 0.22 → 0.05 m on the same run (docs/validation.md). The space run keeps the defaults
+# (its disturbance is 0.64 N).
+controllers:
+  underwater:
+    R: [0.05, 0.05, 0.05, 0.5, 0.5, 0.5]

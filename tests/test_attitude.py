@@ -269,7 +269,9 @@ def test_regions_combine_a_position_box_with_a_pointing_condition() -> None:
 
 
 def test_the_3d_inspection_plan_aims_exactly_and_turns_no_more_than_its_geodesic_needs() -> None:
-    # the one 3-D solve of the suite (~12 s): the plan of missions/inspection3d.yaml
+    # the one 3-D solve of the suite (~12 s): the plan of missions/inspection3d.yaml up to its fuel stage's
+    # branch-and-bound, which the mission runs (fuel_node_limit: 2000) and which takes minutes; the fixed-choice
+    # fuel stage (fuel_node_limit=0) gives the same ρ* and α* and a plan that must meet the same bounds
     from pathlib import Path
 
     from spaceval.mission import load_mission
@@ -277,7 +279,7 @@ def test_the_3d_inspection_plan_aims_exactly_and_turns_no_more_than_its_geodesic
     from spaceval.planning.planner import plan
 
     m = load_mission(Path(__file__).resolve().parents[1] / "missions" / "inspection3d.yaml")
-    res = plan(m)
+    res = plan(m, fuel_node_limit=0)
     assert res.rho == pytest.approx(np.pi / 16, abs=1e-6)  # the cones' half-angle: every view aimed exactly
     assert res.rho_milp <= res.rho + 1e-6
     rot = res.extra["rotation"]
