@@ -88,9 +88,9 @@ planner:
 # weights R 20× (forces) and 40× (torques) below the defaults, Q and P as they are. Underwater the EKF's
 # space-equivalent disturbance estimate lags the current's drag, which changes with the robot's velocity and
 # attitude (up to ±4 N within seconds at S = 0.5); the position error is then ≈ (estimate error)/K_p, and with
-# the defaults (K_p ≈ √(Q_p/R_F) = 14 N/m on the 16.8 kg CubeSat model) it reached 0.22 m > ρ. With these
-# weights K_p ≈ 63 N/m: δ 0.22 → 0.05 m on the same run (docs/validation.md). The space run keeps the defaults
-# (its disturbance is 0.64 N).
+# the defaults (K_p ≈ √(Q_p/R_F) = 14 N/m on the 16.8 kg CubeSat model) it reached 0.22–0.25 m > ρ. With these
+# weights K_p ≈ 63 N/m: δ 0.245 → 0.101 at S = 0.5 on this mission's plan (docs/validation.md). The space run
+# keeps the defaults (its disturbance is 0.64 N).
 controllers:
   underwater:
     R: [0.05, 0.05, 0.05, 0.5, 0.5, 0.5]
