@@ -45,8 +45,15 @@ from spaceval.models.params import HydroParams, RigidBodyParams
 from spaceval.models.quaternion import rotmat_c
 from spaceval.platforms.loader import Platform, load_platform
 from spaceval.sim.config import MismatchConfig, PlantConfig
-from spaceval.sim.disturbances import SlowCurrent, Tether
-from spaceval.sim.plant import BasePlant
+from spaceval.sim.disturbances import (
+    SlowCurrent,
+    Tether,
+    current_acceleration,
+    current_modes,
+    current_velocity,
+    tether_wrench,
+)
+from spaceval.sim.plant import BasePlant, equivalent_disturbance_c, params_key
 
 
 def true_params(rigid_body: RigidBodyParams, hydro: HydroParams,
@@ -124,6 +131,7 @@ class BlueRovWaterPlant(BasePlant):
     """BlueROV2 Heavy in water; ``config.kind == "bluerov_water"`` (see the module docstring)."""
 
     name = "bluerov_water"
+    compiled_step = True
     default_platform = "bluerov2_heavy"
 
     def __init__(self, config: PlantConfig, platform: Platform | None = None) -> None:
@@ -143,6 +151,54 @@ class BlueRovWaterPlant(BasePlant):
 
     def _build_environment(self, rng: np.random.Generator) -> None:
         self.current = SlowCurrent(self.config.current, rng)
+        self._current_params = self.current.params
+
+    def _block_inputs(self, k0: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """The steps' middle and end times [s] and the current's realisation (see :meth:`_tick_function`)."""
+        dt = self.dt
+        k = k0 + np.arange(n)
+        return np.column_stack([k * dt + 0.5 * dt, (k + 1) * dt]), self._current_params
+
+    def _block_key(self) -> tuple:
+        return params_key(self.model.rigid_body, self.model.hydro, self.nominal.rigid_body, self.nominal.hydro,
+                          self.config.tether, self.config.current.n_modes)
+
+    def _tick_function(self) -> ca.Function:
+        """``water_tick`` (x, w, u_cmd, e (2), current) -> (x⁺, D, D_eq): the tether at the step start, one RK4
+        step in the current at mid-step (``e[0]``: that time [s]), then at the new state (``e[1]``: the step's
+        end) the external and the equivalent disturbance. ``current``: :attr:`SlowCurrent.params`."""
+        nm = self.config.current.n_modes
+        x, w, u, e = ca.SX.sym("x", 13), ca.SX.sym("w", 6), ca.SX.sym("u_cmd", 6), ca.SX.sym("e", 2)
+        p = ca.SX.sym("current", 3 + 4 * nm)
+        model, tc = self.model, self.config.tether
+        mean, modes = current_modes(p, nm)
+
+        def current(t: ca.SX) -> tuple[ca.SX, ca.SX]:
+            return (ca.vertcat(*current_velocity(t, mean, modes, ca.sin)),
+                    ca.vertcat(*current_acceleration(t, modes, ca.cos)))
+
+        (vcm, acm), (vce, ace) = current(e[0]), current(e[1])
+
+        def tether(xx: ca.SX, vc: ca.SX) -> ca.SX:
+            if not tc.enabled:
+                return ca.SX.zeros(6)
+            xs = ca.vertsplit(xx)
+            F, tau = tether_wrench(tc, xs[0:3], rotmat_c(xs[3:7]), xs[7:10], xs[10:13], ca.vertsplit(vc), ca.sqrt,
+                                   lambda excess, L: ca.if_else(excess > 0.0, tc.pull_n_per_m * excess / L, 0.0))
+            return ca.vertcat(*F, *tau)
+
+        def xdot(xx: ca.SX, uu: ca.SX, dd: ca.SX) -> ca.SX:
+            return water_xdot(model, xx, uu, dd, vcm, acm)
+
+        xn = renormalize_quaternion(rk4_step(xdot, x, w, tether(x, vcm), self.dt, None))
+        te = tether(xn, vce)
+        dphi = ca.vertsplit(current_wrench(model, xn, vce, ace))
+        R = rotmat_c(ca.vertsplit(xn[3:7]))
+        d_ext = ca.vertcat(*[R[i][0] * dphi[0] + R[i][1] * dphi[1] + R[i][2] * dphi[2] for i in range(3)],
+                           *dphi[3:6]) + te
+        nu_dot = water_xdot(model, xn, w, te, vce, ace)[7:13]
+        deq = equivalent_disturbance_c(self.nominal, xn, nu_dot, u, planar=False)
+        return ca.Function("water_tick", [x, w, u, e, p], [xn, d_ext, deq])
 
     def _tether_d(self, x: np.ndarray, vc: tuple[float, float, float]) -> list[float]:
         if not self.tether.enabled:
