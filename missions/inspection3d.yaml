@@ -68,8 +68,10 @@ planner:
   c2: 0.1
   input_weights: [1, 1, 1, 10, 10, 10]
   # the fuel term alone does not bound the rotation (a constant-rate turn costs torque only to start and stop):
-  # add Σ_k Δt ‖θ̇_k‖₁ [rad] to it, which bounds ∫‖ω‖dt (docs/planner.md)
-  rotation_weight: 1.0
+  # add Σ_k Δt ‖θ̇_k‖₁ [rad] to it, which bounds ∫‖ω‖dt (docs/planner.md). 3, not 1: with weight 1 the fuel
+  # branch-and-bound's incumbent (after HiGHS's feasibility tolerance became 1e-9) turned 10.4 rad against a
+  # 6.8 rad geodesic and failed the rotation check; with 3 it turns 5.08 rad and is certified
+  rotation_weight: 3.0
   # the fuel stage (after ρ* and α* are proven): with α at its cap the α stage is a mere feasibility problem,
   # and its choices of which face of the target to pass (and when) are arbitrary. Keeping them (fuel_node_limit
   # 0) gave a plan that dived to z = −1.66 m and climbed to +1.77 m between the views, 8.2 rad of rotation and
