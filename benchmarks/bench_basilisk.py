@@ -1,16 +1,27 @@
 """The Basilisk CubeSat plant's cost per control step against spaceval's own (CasADi/NumPy) plants, as ratios
-measured in one run, and the wall time of the whole 3-D validation (`spaceval validate missions/inspection3d.yaml`).
+measured in one run, and the whole 3-D validation (`spaceval validate missions/inspection3d.yaml`): its wall time
+and the space closed loop's speed as a multiple of real time, with where the time goes.
 
-Per control step (50 ms = 5 simulation ticks at 100 Hz) each plant is driven the way the closed-loop runner
-drives it when it logs at the simulation rate: one ``Plant.step`` per tick and its ``info`` read each tick; the
-command changes every control step (a new allocation). Default disturbance configurations (S = 1, α = 1.2).
-The 3-D validate runs once (``--no-validate`` skips it): its wall time and the closed loops' speed as
-multiples of real time. Goal (issue): the Basilisk run of the 90 s mission at ≥ 20× real time.
+1. Plants, per control step (50 ms = 5 simulation ticks at 100 Hz), driven the way the closed-loop runner drives
+   them when it logs at the simulation rate: one ``Plant.step`` per tick and its ``info`` read each tick; the
+   command changes every control step (a new allocation). Default disturbance configurations (S = 1, α = 1.2).
+   Besides the plant as it is, the same plant stepped through Basilisk's documented Python path (per tick:
+   payload objects set and written, ``ConfigureStopTime`` + ``ExecuteSimulation`` — which hands the step to
+   Basilisk's worker thread —, the states read with ``.read()`` into payload objects and converted in Python);
+   both give the same states (checked here).
+2. The 3-D validate once (``--no-validate`` skips it): wall and CPU time of the whole job, the space closed loop's
+   real-time factor and the runner's wall-time split (plant, controller, estimators, runner).
+3. The space closed loop flown again from the same plan, the runner's clock switched to this thread's CPU time:
+   the split in CPU seconds, which other jobs on a shared machine do not inflate (Basilisk now runs on this
+   thread, so the plant's share includes it).
+
+Goal (issue): the Basilisk run of the 90 s mission at ≥ 20× real time. All times [ms] are medians.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import tempfile
@@ -23,73 +34,156 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import report  # noqa: E402
 from spaceval.models.quaternion import quat_from_euler  # noqa: E402
 from spaceval.sim import disturbance_plant_config, make_plant  # noqa: E402
+from spaceval.sim.cubesat_basilisk import (  # noqa: E402
+    CubeSatBasiliskPlant,
+    hill_force_inertial,
+    relative_state,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+class BasiliskApiStepped(CubeSatBasiliskPlant):
+    """The plant stepped through Basilisk's documented Python path, for comparison (module docstring, 1.)."""
+
+    def _sim_step(self, x: np.ndarray, wrench_B: np.ndarray, t: float) -> np.ndarray:
+        b = self._bsk
+        pf, pn, pt = b["payloads"]
+        mf, mn, mt = b["msgs"]
+        d = self.disturbance.wrench(t)
+        pf.forceRequestBody = wrench_B[0:3].tolist()
+        mf.write(pf)
+        cs = b["chief"].scStateOutMsg.read()
+        if self.disturbance.active:
+            pn.forceRequestInertial = hill_force_inertial(list(cs.r_BN_N), list(cs.v_BN_N), d[0:3], 0.5 * self.dt)
+            mn.write(pn)
+            pt.torqueRequestBody = (wrench_B[3:6] + d[3:6]).tolist()
+        else:
+            pt.torqueRequestBody = wrench_B[3:6].tolist()
+        mt.write(pt)
+        b["sim"].ConfigureStopTime((self._k + 1) * b["dt_ns"])
+        b["sim"].ExecuteSimulation()
+        cs, ds = b["chief"].scStateOutMsg.read(), b["deputy"].scStateOutMsg.read()
+        xn = np.array(relative_state(list(cs.r_BN_N), list(cs.v_BN_N), list(ds.r_BN_N), list(ds.v_BN_N),
+                                     list(ds.sigma_BN), list(ds.omega_BN_B)))
+        if float(xn[3:7] @ x[3:7]) < 0.0:
+            xn[3:7] = -xn[3:7]
+        return xn
 
 
 def pose(x, y, z, rpy):
     return np.concatenate([[x, y, z], quat_from_euler(np.asarray(rpy, float)), np.zeros(6)])
 
 
-def per_control_step(plant, x0, u_scale, sim_seconds: float, repeat: int) -> float:
-    """Median wall time [s] of one control step (5 ticks, ``info`` each tick)."""
+def per_control_step(plant, x0, u_scale, sim_seconds: float, repeat: int) -> tuple[float, float, np.ndarray]:
+    """Median wall and CPU (process) time [s] of one control step (5 ticks, ``info`` each tick); final state."""
     rng = np.random.default_rng(0)
     n = int(round(sim_seconds / 0.05))
     U = rng.uniform(-1, 1, (n, 6)) * u_scale
-    times = []
+    wall, cpu = [], []
     for _ in range(repeat):
         plant.reset(x0, 0)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for k in range(n):
             for _ in range(5):
                 plant.step(U[k], 0.01)
                 plant.info  # noqa: B018 - the runner reads it at every logged tick
-        times.append((time.perf_counter() - t0) / n)
-    return statistics.median(times)
+        wall.append((time.perf_counter() - t0) / n)
+        cpu.append((time.process_time() - c0) / n)
+    return statistics.median(wall), statistics.median(cpu), plant.state
+
+
+def plants(args: argparse.Namespace) -> None:
+    cubesat = ("cubesat", pose(2.0, 0.0, 0.0, [0.1, 0.2, 0.3]), np.array([0.5, 0.5, 0.5, .05, .05, .05]))
+    cases = {
+        "basilisk (cubesat)": (CubeSatBasiliskPlant, *cubesat),
+        "basilisk, Basilisk's Python API": (BasiliskApiStepped, *cubesat),
+        "atmos_floor": (None, "atmos", pose(1.5, 0.0, 0.0, [0, 0, 0.2]), np.array([0.5, 0.5, 0, 0, 0, 0.05])),
+        "bluerov_water": (None, "bluerov2_heavy", pose(1.0, 0.0, -0.5, [0, 0, 0.2]), np.array([5, 5, 5, .5, .5, .5])),
+    }
+    t_wall, t_cpu, final = {}, {}, {}
+    for name, (cls, platform, x0, us) in cases.items():
+        cfg = disturbance_plant_config(platform, alpha=1.2, scale=1.0, seed=0)
+        plant = make_plant(cfg) if cls is None else cls(cfg)
+        per_control_step(plant, x0, us, 1.0, 1)  # warm-up (compiled functions, caches)
+        t_wall[name], t_cpu[name], final[name] = per_control_step(plant, x0, us, args.seconds, args.repeat)
+    same = float(np.abs(final["basilisk (cubesat)"] - final["basilisk, Basilisk's Python API"]).max())
+    b, api = t_cpu["basilisk (cubesat)"], t_cpu["basilisk, Basilisk's Python API"]
+    rows = [(f"{k}: per control step", f"CPU {t_cpu[k] * 1e3:6.3f} ms ({0.05 / t_cpu[k]:5.0f}x real time), "
+                                       f"wall {t_wall[k] * 1e3:6.3f} ms") for k in cases]
+    rows += [("ratio basilisk / atmos_floor (CPU)", f"{b / t_cpu['atmos_floor']:.2f}"),
+             ("ratio basilisk / bluerov_water (CPU)", f"{b / t_cpu['bluerov_water']:.2f}"),
+             ("ratio Basilisk's Python API / basilisk (CPU)", f"{api / b:.2f}"),
+             ("the two Basilisk paths' final states differ by", f"{same:.1e} (must be ~0)")]
+    report(f"plants: time per 50 ms control step (median of {args.repeat} x {args.seconds:g} s simulated; "
+           f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)", rows)
+    if same > 1e-9:
+        raise SystemExit("the plant and Basilisk's API path disagree: the comparison is void")
+
+
+def split_row(split: dict[str, float], total: float) -> str:
+    return ", ".join(f"{k} {v:.2f} s ({100 * v / total:.0f} %)" for k, v in split.items())
+
+
+def validate3d() -> None:
+    from spaceval.mission import load_mission
+    from spaceval.report.writer import write_outputs
+    from spaceval.sim import runner
+    from spaceval.validation.pipeline import ValidateOptions, run_validation
+    from spaceval.validation.scenario import fly
+
+    load0 = os.getloadavg()[0]
+    with tempfile.TemporaryDirectory() as d:
+        t0, c0 = time.perf_counter(), time.process_time()
+        mission = load_mission(ROOT / "missions" / "inspection3d.yaml")
+        res = run_validation(mission, ValidateOptions(seed=0))
+        write_outputs(res, d)
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    sp, uw = res.space, res.underwater
+    m = sp.log.meta
+    rt = m["realtime_factor"]
+    report(f"spaceval validate missions/inspection3d.yaml (one run, seed 0; load average {load0:.1f} -> "
+           f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)", [
+        ("whole validate", f"wall {wall:.1f} s, CPU {cpu:.1f} s"),
+        ("space closed loop (basilisk)", f"{rt:.1f}x real time (goal >= 20x: {'met' if rt >= 20 else 'NOT met'}), "
+                                         f"{m['wall_time_s']:.1f} s wall for {m['duration_s']:.0f} s"),
+        ("  its wall-time split", split_row(m["time_split_s"], m["wall_time_s"])),
+        ("underwater closed loop", f"{uw.log.meta['realtime_factor']:.1f}x real time, "
+                                   f"{uw.log.meta['wall_time_s']:.1f} s wall"),
+        ("space NMPC solve", f"median {1e3 * float(np.nanmedian(sp.log.control['solve_time_s'])):.2f} ms"),
+        ("verdicts", f"underwater {uw.verdict.verdict}, space {sp.verdict.verdict}"),
+    ])
+
+    # the space closed loop again, on this thread's CPU clock (the runner times its parts with perf_counter)
+    clock = getattr(runner, "time", None)
+    if clock is None or not hasattr(clock, "perf_counter"):
+        print("  (the runner no longer times with time.perf_counter: no CPU split)")
+        return
+    runner.time = type("CpuClock", (), {"perf_counter": staticmethod(time.thread_time)})
+    try:
+        log = fly(sp.scenario)
+    finally:
+        runner.time = clock
+    m = log.meta
+    report("the space closed loop again, timed on CPU (thread) time", [
+        ("real-time factor on CPU time", f"{m['realtime_factor']:.1f}x ({m['wall_time_s']:.2f} s CPU for "
+                                         f"{m['duration_s']:.0f} s)"),
+        ("CPU split", split_row(m["time_split_s"], m["wall_time_s"])),
+        ("plant alone", f"{m['plant_realtime_factor']:.1f}x real time"),
+    ])
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__)
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seconds", type=float, default=20.0, help="simulated seconds per plant measurement")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--no-validate", action="store_true", help="skip the whole 3-D validate")
+    ap.add_argument("--no-plants", action="store_true", help="skip the plant comparison")
     args = ap.parse_args()
-    cases = {
-        "basilisk (cubesat)": ("cubesat", pose(2.0, 0.0, 0.0, [0.1, 0.2, 0.3]), np.array([0.5, 0.5, 0.5, .05, .05, .05])),
-        "atmos_floor": ("atmos", pose(1.5, 0.0, 0.0, [0, 0, 0.2]), np.array([0.5, 0.5, 0, 0, 0, 0.05])),
-        "bluerov_water": ("bluerov2_heavy", pose(1.0, 0.0, -0.5, [0, 0, 0.2]), np.array([5, 5, 5, .5, .5, .5])),
-    }
-    t_step = {}
-    for name, (platform, x0, us) in cases.items():
-        plant = make_plant(disturbance_plant_config(platform, alpha=1.2, scale=1.0, seed=0))
-        per_control_step(plant, x0, us, 1.0, 1)  # warm-up (Basilisk import, compiled functions)
-        t_step[name] = per_control_step(plant, x0, us, args.seconds, args.repeat)
-    b = t_step["basilisk (cubesat)"]
-    rows = [(f"{k}: per control step", f"{v * 1e3:7.3f} ms  ({0.05 / v:6.0f}x real time, plant alone)")
-            for k, v in t_step.items()]
-    rows += [("ratio basilisk / atmos_floor", f"{b / t_step['atmos_floor']:.2f}"),
-             ("ratio basilisk / bluerov_water", f"{b / t_step['bluerov_water']:.2f}")]
-    report(f"plants: time per 50 ms control step (median of {args.repeat} x {args.seconds:g} s simulated)", rows)
-
-    if args.no_validate:
-        return
-    from spaceval.report.writer import validate
-    from spaceval.validation.pipeline import ValidateOptions
-
-    with tempfile.TemporaryDirectory() as d:
-        t0 = time.perf_counter()
-        s = validate(ROOT / "missions" / "inspection3d.yaml", d, ValidateOptions(seed=0))
-        wall = time.perf_counter() - t0
-    sp, uw = s["space"], s["underwater"]
-    rt = sp["realtime_factor"]
-    report("spaceval validate missions/inspection3d.yaml (one run, seed 0)", [
-        ("wall time", f"{wall:.1f} s"),
-        ("space closed loop (basilisk)", f"{rt:.1f}x real time (goal >= 20x: {'met' if rt >= 20 else 'NOT met'}), "
-                                         f"{sp['wall_time_s']:.1f} s wall"),
-        ("underwater closed loop", f"{uw['realtime_factor']:.1f}x real time, {uw['wall_time_s']:.1f} s wall"),
-        ("space NMPC solve", f"median {sp['solver']['median_ms']:.2f} ms"),
-        ("verdicts", f"underwater {uw['verdict']}, space {sp['verdict']}"),
-    ])
+    if not args.no_plants:
+        plants(args)
+    if not args.no_validate:
+        validate3d()
 
 
 if __name__ == "__main__":

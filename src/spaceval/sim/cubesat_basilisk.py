@@ -3,9 +3,10 @@
 Basilisk (``bsk``, the AVS Lab's astrodynamics framework) integrates both spacecraft in the Earth-centred
 inertial frame N under **point-mass** Earth gravity (no SPICE kernels, gravity harmonics or atmosphere
 tables: nothing is downloaded), each a ``spacecraft.Spacecraft`` hub on its own RK4 integrator at the plant
-rate (100 Hz). spaceval reads the states after every step and expresses the deputy relative to the chief's
-Hill frame H, which is the world frame W of the space models (x radial, y along-track, z orbit normal; see
-:mod:`spaceval.models.orbital`)::
+rate (100 Hz) — the chief, which only carries the Hill frame, as Basilisk's translational point mass
+(``pointMassTranslationalOnly``). spaceval reads the states after every step and expresses the deputy relative
+to the chief's Hill frame H, which is the world frame W of the space models (x radial, y along-track, z orbit
+normal; see :mod:`spaceval.models.orbital`)::
 
     HN = [î_r; î_θ; î_h]  (rows: r_c/|r_c|, î_h × î_r, h/|h|),   ω_HN = h / |r_c|²   (Keplerian chief),
     p_W = HN (r_d − r_c),   ṗ_W = HN (v_d − v_c − ω_HN × (r_d − r_c)),
@@ -16,6 +17,20 @@ the same relations as Basilisk's ``orbitalMotion.rv2hill`` (tested against it). 
 orbit is the one the controllers' CW model assumes); the deputy from the Hill-frame 13-state given to
 :meth:`reset`. The relative pose and twist then go through the same motion-capture-like sensor as the other
 plants (:class:`~spaceval.sim.sensors.MocapSensor`: noise, rate, differentiated twist).
+
+Stepping from Python — one Basilisk step per 10 ms tick (the sensor samples every tick), at little more than
+Basilisk's own cost:
+
+* the step is ``SimModel.SingleStepProcesses`` on the calling thread — one pass of the task, what
+  ``ConfigureStopTime`` + ``ExecuteSimulation`` (``StepUntilStop``) repeat, without handing the step to
+  Basilisk's worker thread and waiting for it (a round trip that costs as much as the step on a busy machine);
+* states and commands go through NumPy arrays laid over the messages' payloads in Basilisk's memory
+  (:func:`payload_view`; the layouts are checked against Basilisk's API when the plant is built), instead of
+  payload objects created by every ``.read()`` and set field by field for every ``.write()``;
+* the frame conversion above is one compiled CasADi function of the two raw payloads (written once on scalar
+  components, also evaluated on floats for the tests against Basilisk's own conversions).
+
+The states are those of Basilisk's documented path to the last bit (benchmarks/bench_basilisk.py steps both).
 
 Actuation — why Basilisk's ``extForceTorque`` and not its ``thrusterDynamicEffector``
 -----------------------------------------------------------------------------------
@@ -51,13 +66,17 @@ Basilisk's integration to well below a millimetre over 90 s.
 
 from __future__ import annotations
 
+import ctypes
 import math
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
 from spaceval.errors import SpacevalError
+from spaceval.models.backend import CASADI, FLOAT, Backend, CompiledFunction, cross, matvec, sub
 from spaceval.models.params import RigidBodyParams
 from spaceval.models.quaternion import rotmat_c
 from spaceval.models.rigid_body import SpaceRobotModel
@@ -214,13 +233,15 @@ def basilisk_sized_config(platform: Platform, D: np.ndarray, scale: float, alpha
     return replace(cfg, platform=common["platform"])
 
 # --- frames -------------------------------------------------------------------------------------------------
+# Written once on scalar components (spaceval.models.backend): evaluated on floats (tests, set-up) and compiled
+# into one CasADi function that the plant evaluates after every Basilisk step.
 
 
-def _mrp_to_dcm(s: list[float]) -> list[list[float]]:
+def _mrp_to_dcm(s: list[Any]) -> list[list[Any]]:
     """C_BN (3×3 rows) of the MRP σ_BN (Schaub & Junkins): ``I + (8[σ×]² − 4(1 − σ²)[σ×]) / (1 + σ²)²``."""
     s1, s2, s3 = s
     ss = s1 * s1 + s2 * s2 + s3 * s3
-    d = 1.0 / (1.0 + ss) ** 2
+    d = 1.0 / ((1.0 + ss) * (1.0 + ss))
     a = 1.0 - ss
     return [
         [(4 * (s1 * s1 - s2 * s2 - s3 * s3) + a * a) * d, 8 * (s1 * s2 + s3 * a / 2) * d, 8 * (s1 * s3 - s2 * a / 2) * d],
@@ -229,74 +250,106 @@ def _mrp_to_dcm(s: list[float]) -> list[list[float]]:
     ]
 
 
-def _dcm_to_quat(R: list[list[float]]) -> list[float]:
-    """Unit quaternion [qw, qx, qy, qz] (qw ≥ 0) whose rotation matrix (``rotmat_c``) is ``R`` (Shepperd)."""
+def _shepperd(R: list[list[Any]], i: int, be: Backend) -> list[Any]:
+    """Shepperd's quaternion of ``R`` from its ``i``-th candidate (0: trace, 1–3: diagonal entry), not normalised.
+    Symbolic: the square root's argument is kept positive, since every candidate is evaluated."""
     tr = R[0][0] + R[1][1] + R[2][2]
-    cands = (tr, R[0][0], R[1][1], R[2][2])
-    i = max(range(4), key=cands.__getitem__)
+    arg = (1.0 + tr, 1.0 + 2 * R[0][0] - tr, 1.0 + 2 * R[1][1] - tr, 1.0 + 2 * R[2][2] - tr)[i]
+    c = 0.5 * be.sqrt(ca.fmax(arg, 1e-12) if be is CASADI else arg)
+    f = 0.25 / c
     if i == 0:
-        w = 0.5 * math.sqrt(1.0 + tr)
-        f = 0.25 / w
-        q = [w, (R[2][1] - R[1][2]) * f, (R[0][2] - R[2][0]) * f, (R[1][0] - R[0][1]) * f]
-    elif i == 1:
-        x = 0.5 * math.sqrt(1.0 + 2 * R[0][0] - tr)
-        f = 0.25 / x
-        q = [(R[2][1] - R[1][2]) * f, x, (R[0][1] + R[1][0]) * f, (R[0][2] + R[2][0]) * f]
-    elif i == 2:
-        y = 0.5 * math.sqrt(1.0 + 2 * R[1][1] - tr)
-        f = 0.25 / y
-        q = [(R[0][2] - R[2][0]) * f, (R[0][1] + R[1][0]) * f, y, (R[1][2] + R[2][1]) * f]
+        return [c, (R[2][1] - R[1][2]) * f, (R[0][2] - R[2][0]) * f, (R[1][0] - R[0][1]) * f]
+    if i == 1:
+        return [(R[2][1] - R[1][2]) * f, c, (R[0][1] + R[1][0]) * f, (R[0][2] + R[2][0]) * f]
+    if i == 2:
+        return [(R[0][2] - R[2][0]) * f, (R[0][1] + R[1][0]) * f, c, (R[1][2] + R[2][1]) * f]
+    return [(R[1][0] - R[0][1]) * f, (R[0][2] + R[2][0]) * f, (R[1][2] + R[2][1]) * f, c]
+
+
+def _dcm_to_quat(R: list[list[Any]], be: Backend = FLOAT) -> list[Any]:
+    """Unit quaternion [qw, qx, qy, qz] (qw ≥ 0) whose rotation matrix (``rotmat_c``) is ``R`` (Shepperd: from the
+    largest of the trace and the diagonal entries)."""
+    cands = (R[0][0] + R[1][1] + R[2][2], R[0][0], R[1][1], R[2][2])
+    if be is CASADI:  # every candidate, then the first largest one (as ``max`` picks it)
+        q, best = _shepperd(R, 0, be), cands[0]
+        for i in (1, 2, 3):
+            take = cands[i] > best
+            q = [ca.if_else(take, a, b) for a, b in zip(_shepperd(R, i, be), q, strict=True)]
+            best = ca.if_else(take, cands[i], best)
+        n = be.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+        s = ca.if_else(q[0] >= 0, 1.0 / n, -1.0 / n)
     else:
-        z = 0.5 * math.sqrt(1.0 + 2 * R[2][2] - tr)
-        f = 0.25 / z
-        q = [(R[1][0] - R[0][1]) * f, (R[0][2] + R[2][0]) * f, (R[1][2] + R[2][1]) * f, z]
-    n = math.sqrt(sum(c * c for c in q))
-    s = 1.0 / n if q[0] >= 0 else -1.0 / n
+        q = _shepperd(R, max(range(4), key=cands.__getitem__), be)
+        n = math.sqrt(sum(c * c for c in q))
+        s = 1.0 / n if q[0] >= 0 else -1.0 / n
     return [c * s for c in q]
 
 
-def _cross(a: list[float], b: list[float]) -> list[float]:
-    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-
-
-def _mv(M: list[list[float]], v: list[float]) -> list[float]:
-    return [M[i][0] * v[0] + M[i][1] * v[1] + M[i][2] * v[2] for i in range(3)]
-
-
-def _mtv(M: list[list[float]], v: list[float]) -> list[float]:
+def _mtv(M: list[list[Any]], v: list[Any]) -> list[Any]:
     return [M[0][j] * v[0] + M[1][j] * v[1] + M[2][j] * v[2] for j in range(3)]
 
 
-def hill_frame(r_c: list[float], v_c: list[float]) -> tuple[list[list[float]], list[float]]:
+def hill_frame(r_c: list[Any], v_c: list[Any], be: Backend = FLOAT) -> tuple[list[list[Any]], list[Any]]:
     """``(HN, ω_HN,N)``: the chief's Hill frame as rows ``[î_r; î_θ; î_h]`` of the DCM from N to H, and its
     angular velocity [rad/s, N] ``h/|r|²`` (exact for a Keplerian chief: no out-of-plane acceleration)."""
-    h = _cross(r_c, v_c)
-    r2 = r_c[0] ** 2 + r_c[1] ** 2 + r_c[2] ** 2
-    rn, hn = math.sqrt(r2), math.sqrt(h[0] ** 2 + h[1] ** 2 + h[2] ** 2)
+    h = cross(r_c, v_c)
+    r2 = r_c[0] * r_c[0] + r_c[1] * r_c[1] + r_c[2] * r_c[2]
+    rn, hn = be.sqrt(r2), be.sqrt(h[0] * h[0] + h[1] * h[1] + h[2] * h[2])
     ir = [c / rn for c in r_c]
     ih = [c / hn for c in h]
-    return [ir, _cross(ih, ir), ih], [c / r2 for c in h]
+    return [ir, cross(ih, ir), ih], [c / r2 for c in h]
 
 
-def relative_state(r_c: list[float], v_c: list[float], r_d: list[float], v_d: list[float],
-                   sigma_BN: list[float], omega_BN_B: list[float]) -> list[float]:
+def relative_state(r_c: list[Any], v_c: list[Any], r_d: list[Any], v_d: list[Any], sigma_BN: list[Any],
+                   omega_BN_B: list[Any], be: Backend = FLOAT) -> list[Any]:
     """The deputy's 13-state ``[p_W, q_WB, v_B, ω_B]`` in the chief's Hill frame (W = H) from the inertial
     states (positions [m], velocities [m/s], MRP σ_BN, body rate ω_BN [rad/s, B]); module docstring."""
-    HN, w_HN = hill_frame(r_c, v_c)
-    dr = [r_d[i] - r_c[i] for i in range(3)]
-    dv = [v_d[i] - v_c[i] for i in range(3)]
-    wxr = _cross(w_HN, dr)
-    p = _mv(HN, dr)
-    pdot = _mv(HN, [dv[i] - wxr[i] for i in range(3)])
+    HN, w_HN = hill_frame(r_c, v_c, be)
+    dr = sub(r_d, r_c)
+    wxr = cross(w_HN, dr)
+    p = matvec(HN, dr)
+    pdot = matvec(HN, [v_d[i] - v_c[i] - wxr[i] for i in range(3)])
     C_BN = _mrp_to_dcm(sigma_BN)
     # R = HN C_BNᵀ: R_ij = Σ_k HN_ik C_BN_jk
     R = [[HN[i][0] * C_BN[j][0] + HN[i][1] * C_BN[j][1] + HN[i][2] * C_BN[j][2] for j in range(3)]
          for i in range(3)]
-    q = _dcm_to_quat(R)
+    q = _dcm_to_quat(R, be)
     v_B = _mtv(R, pdot)
-    wH_B = _mv(C_BN, w_HN)
-    w_B = [omega_BN_B[i] - wH_B[i] for i in range(3)]
-    return p + q + v_B + w_B
+    wH_B = matvec(C_BN, w_HN)
+    return p + q + v_B + [omega_BN_B[i] - wH_B[i] for i in range(3)]
+
+
+def hill_force_inertial(r_c: list[Any], v_c: list[Any], F_H: list[Any], half_dt: Any,
+                        be: Backend = FLOAT) -> list[Any]:
+    """A force given along the Hill axes [N] in the inertial frame N, with the axes taken ``half_dt`` [s] after
+    the chief state ``(r_c, v_c)`` (mid-step: the Hill frame turns by n·dt ≈ 1e-5 rad over a step, so the
+    impulse's direction held in N over the step is right to second order)."""
+    (ir, it, ih), w_HN = hill_frame(r_c, v_c, be)
+    th = half_dt * be.sqrt(w_HN[0] * w_HN[0] + w_HN[1] * w_HN[1] + w_HN[2] * w_HN[2])
+    c, s = be.cos(th), be.sin(th)
+    HN = [[c * ir[i] + s * it[i] for i in range(3)], [c * it[i] - s * ir[i] for i in range(3)], ih]
+    return _mtv(HN, F_H)
+
+
+@lru_cache(maxsize=1)
+def _frame_functions() -> tuple[ca.Function, ca.Function]:
+    """The CasADi functions the plant evaluates per step, on Basilisk's message payloads as they lie in memory:
+
+    * ``to_hill(chief (6), deputy (18), q_prev (4)) -> x (13)``: :func:`relative_state` from the chief's
+      ``[r_BN_N, v_BN_N]`` and the deputy's ``SCStatesMsgPayload`` (18 doubles: r, v, r_CN, v_CN, σ_BN,
+      ω_BN_B), the quaternion's sign continued from ``q_prev``;
+    * ``force_N(chief (6), F_H (3), half_dt) -> F_N (3)``: :func:`hill_force_inertial`.
+    """
+    chief, dep, q_prev = ca.SX.sym("chief", 6), ca.SX.sym("deputy", 18), ca.SX.sym("q_prev", 4)
+    c, d = ca.vertsplit(chief), ca.vertsplit(dep)
+    x = relative_state(c[0:3], c[3:6], d[0:3], d[3:6], d[12:15], d[15:18], CASADI)
+    flip = ca.if_else(x[3] * q_prev[0] + x[4] * q_prev[1] + x[5] * q_prev[2] + x[6] * q_prev[3] < 0, -1.0, 1.0)
+    x = x[0:3] + [flip * v for v in x[3:7]] + x[7:13]
+    to_hill = ca.Function("bsk_to_hill", [chief, dep, q_prev], [ca.densify(ca.vertcat(*x))])
+    F_H, half_dt = ca.SX.sym("F_H", 3), ca.SX.sym("half_dt")
+    F_N = hill_force_inertial(c[0:3], c[3:6], ca.vertsplit(F_H), half_dt, CASADI)
+    force_N = ca.Function("hill_force_N", [chief, F_H, half_dt], [ca.densify(ca.vertcat(*F_N))])
+    return to_hill, force_N
 
 
 def inertial_state(r_c: np.ndarray, v_c: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray,
@@ -311,6 +364,53 @@ def inertial_state(r_c: np.ndarray, v_c: np.ndarray, x: np.ndarray) -> tuple[np.
     v_d = np.asarray(v_c, float) + HN.T @ (R @ x[7:10]) + np.cross(w_HN, dr)
     C_BN = R.T @ HN
     return r_d, v_d, C_BN, x[10:13] + C_BN @ w_HN
+
+
+# --- Basilisk's messages as arrays ---------------------------------------------------------------------------
+
+
+def _basilisk() -> dict[str, Any]:
+    """The Basilisk modules the plant uses (imported on first use: ≈ 1–2 s, Basilisk loads every message type)."""
+    from Basilisk.architecture import messaging
+    from Basilisk.simulation import extForceTorque, spacecraft
+    from Basilisk.utilities import RigidBodyKinematics, SimulationBaseClass, macros, simIncludeGravBody
+
+    return {"messaging": messaging, "extForceTorque": extForceTorque, "spacecraft": spacecraft,
+            "RigidBodyKinematics": RigidBodyKinematics, "SimulationBaseClass": SimulationBaseClass,
+            "macros": macros, "simIncludeGravBody": simIncludeGravBody}
+
+
+def payload_view(msg: Any, n: int) -> np.ndarray:
+    """The first ``n`` doubles of a Basilisk message's payload as a NumPy array over the message's own memory:
+    reading it gives what the message holds now (no payload object, no copy), writing it is what the message's
+    subscribers read at their next update. The message must outlive the array (keep a reference)."""
+    size = int(msg.getPayloadSize())
+    if size < 8 * n:
+        raise SpacevalError(f"a {type(msg).__name__} payload holds {size} bytes, not the {8 * n} expected")
+    return np.ctypeslib.as_array((ctypes.c_double * n).from_address(int(msg.getPayloadAddress())))
+
+
+@lru_cache(maxsize=1)
+def _check_payload_layouts() -> None:
+    """The plant reads and writes payloads as arrays of doubles in the order of their C structs: check that the
+    installed Basilisk lays them out so (a message written through Basilisk's API, read through the array)."""
+    m = _basilisk()["messaging"]
+    fields = ("r_BN_N", "v_BN_N", "r_CN_N", "v_CN_N", "sigma_BN", "omega_BN_B")
+    pl = m.SCStatesMsgPayload()
+    for i, name in enumerate(fields):
+        setattr(pl, name, [3.0 * i + 1.0, 3.0 * i + 2.0, 3.0 * i + 3.0])
+    cases = [(m.SCStatesMsg(), pl, np.arange(1.0, 19.0))]
+    for msg, pay, name in ((m.CmdForceBodyMsg(), m.CmdForceBodyMsgPayload(), "forceRequestBody"),
+                           (m.CmdForceInertialMsg(), m.CmdForceInertialMsgPayload(), "forceRequestInertial"),
+                           (m.CmdTorqueBodyMsg(), m.CmdTorqueBodyMsgPayload(), "torqueRequestBody")):
+        setattr(pay, name, [1.0, 2.0, 3.0])
+        cases.append((msg, pay, np.array([1.0, 2.0, 3.0])))
+    for msg, pay, expect in cases:
+        msg.write(pay)
+        got = payload_view(msg, expect.size)
+        if not np.array_equal(got, expect):
+            raise SpacevalError(f"this Basilisk lays out {type(pay).__name__} differently from what the CubeSat "
+                                f"plant reads ({got.tolist()} instead of {expect.tolist()}): update the plant")
 
 
 # --- the plant ----------------------------------------------------------------------------------------------
@@ -340,24 +440,26 @@ class CubeSatBasiliskPlant(BasePlant):
         self.model = SpaceRobotModel(self.true_rigid_body, platform.orbit)
         self._xdot = self.model.compiled("xdot")
         self._drift_nom = self.nominal.compiled("drift_wrench")
+        to_hill, force_N = _frame_functions()
+        self._to_hill, self._force_N = CompiledFunction(to_hill), CompiledFunction(force_N)
         self.disturbance: SpaceDisturbance | None = None
         self._bsk: dict[str, Any] | None = None
-        self._d = [0.0] * 6
+        # Basilisk is imported here, with the plant, not at the first reset inside a timed closed loop
+        self._modules = _basilisk()
+        _check_payload_layouts()
 
     # --- Basilisk ----------------------------------------------------------------------------------------
     def _build_basilisk(self, x0: np.ndarray) -> None:
-        from Basilisk.architecture import messaging
-        from Basilisk.simulation import extForceTorque, spacecraft
-        from Basilisk.utilities import RigidBodyKinematics, SimulationBaseClass, macros, simIncludeGravBody
-
+        bsk = self._modules
+        messaging, macros, rbk = bsk["messaging"], bsk["macros"], bsk["RigidBodyKinematics"]
         orbit = self.orbit
-        sim = SimulationBaseClass.SimBaseClass()
+        sim = bsk["SimulationBaseClass"].SimBaseClass()
         proc = sim.CreateNewProcess("spaceval")
         dt_ns = int(macros.sec2nano(self.dt))
         if abs(dt_ns * 1e-9 - self.dt) > 1e-15:
             raise SpacevalError(f"the simulation step {self.dt:g} s is not a whole number of nanoseconds")
         proc.addTask(sim.CreateNewTask("dynamics", dt_ns))
-        grav = simIncludeGravBody.gravBodyFactory()
+        grav = bsk["simIncludeGravBody"].gravBodyFactory()
         earth = grav.createEarth()
         earth.isCentralBody = True
         earth.mu = orbit.mu  # the platform's μ, so the orbit is the one the CW model assumes
@@ -365,8 +467,11 @@ class CubeSatBasiliskPlant(BasePlant):
         r_c = np.array([a, 0.0, 0.0])
         v_c = np.array([0.0, math.sqrt(orbit.mu / a), 0.0])
 
+        spacecraft = bsk["spacecraft"]
         chief = spacecraft.Spacecraft()
         chief.ModelTag = "chief"
+        # the chief is the Hill frame's origin, nothing more: Basilisk's translational point-mass dynamics
+        chief.pointMassTranslationalOnly = True
         chief.hub.r_CN_NInit = r_c.reshape(3, 1).tolist()
         chief.hub.v_CN_NInit = v_c.reshape(3, 1).tolist()
         deputy = spacecraft.Spacecraft()
@@ -378,12 +483,12 @@ class CubeSatBasiliskPlant(BasePlant):
         r_d, v_d, C_BN, w_BN = inertial_state(r_c, v_c, x0)
         deputy.hub.r_CN_NInit = r_d.reshape(3, 1).tolist()
         deputy.hub.v_CN_NInit = v_d.reshape(3, 1).tolist()
-        deputy.hub.sigma_BNInit = np.asarray(RigidBodyKinematics.C2MRP(C_BN), float).reshape(3, 1).tolist()
+        deputy.hub.sigma_BNInit = np.asarray(rbk.C2MRP(C_BN), float).reshape(3, 1).tolist()
         deputy.hub.omega_BN_BInit = np.asarray(w_BN, float).reshape(3, 1).tolist()
         grav.addBodiesTo(chief)
         grav.addBodiesTo(deputy)
 
-        ext = extForceTorque.ExtForceTorque()
+        ext = bsk["extForceTorque"].ExtForceTorque()
         ext.ModelTag = "thrusters_and_disturbance"
         deputy.addDynamicEffector(ext)
         f_body, f_inertial, torque = (messaging.CmdForceBodyMsg(), messaging.CmdForceInertialMsg(),
@@ -398,21 +503,25 @@ class CubeSatBasiliskPlant(BasePlant):
         payloads = (messaging.CmdForceBodyMsgPayload(), messaging.CmdForceInertialMsgPayload(),
                     messaging.CmdTorqueBodyMsgPayload())
         for msg, pl in zip((f_body, f_inertial, torque), payloads, strict=True):
-            msg.write(pl)
+            msg.write(pl)  # once through the API (marks them written); then through their arrays
         sim.InitializeSimulation()
+        total = sim.TotalSim
+        # One task step per call, on this thread: SimModel.SingleStepProcesses is what StepUntilStop (and so
+        # ExecuteSimulation) repeats, minus the hand-over to Basilisk's worker thread and back, which costs more
+        # than a step of these two spacecraft on a busy machine. The first call is the task's t = 0 update (the
+        # spacecraft write their initial states, nothing moves); each later one integrates one step dt.
+        total.SingleStepProcesses(-1)
         self._bsk = {"sim": sim, "dt_ns": dt_ns, "chief": chief, "deputy": deputy, "ext": ext, "msgs":
-                     (f_body, f_inertial, torque), "payloads": payloads, "earth": earth, "grav": grav,
-                     "chief_state": chief.scStateOutMsg.addSubscriber(),
-                     "deputy_state": deputy.scStateOutMsg.addSubscriber()}
-        self._read_chief()
-
-    def _read_chief(self) -> None:
-        cs = self._bsk["chief_state"]()
-        self._rc, self._vc = list(cs.r_BN_N), list(cs.v_BN_N)
+                     (f_body, f_inertial, torque), "payloads": payloads, "earth": earth, "grav": grav}
+        self._tick = total.SingleStepProcesses
+        self._chief = payload_view(chief.scStateOutMsg, 18)[0:6]  # r_BN_N, v_BN_N
+        self._deputy = payload_view(deputy.scStateOutMsg, 18)
+        self._f_body, self._f_inertial, self._torque = (payload_view(m, 3) for m in (f_body, f_inertial, torque))
+        self._half_dt = 0.5 * self.dt
 
     def inertial_states(self) -> dict[str, np.ndarray]:
-        """The Basilisk states now: chief and deputy ``r`` [m], ``v`` [m/s] (N), deputy ``sigma_BN`` (MRP) and
-        ``omega_BN_B`` [rad/s] (for tests and logs)."""
+        """The Basilisk states now, read through Basilisk's message API: chief and deputy ``r`` [m], ``v`` [m/s]
+        (N), deputy ``sigma_BN`` (MRP) and ``omega_BN_B`` [rad/s] (for tests and logs)."""
         if self._bsk is None:
             raise SpacevalError("plant not reset")
         cs = self._bsk["chief"].scStateOutMsg.read()
@@ -427,52 +536,24 @@ class CubeSatBasiliskPlant(BasePlant):
         initialised from it), every random stream from ``seed`` (see :meth:`BasePlant.reset`)."""
         meas = super().reset(x0, seed)
         self._build_basilisk(self._x)
-        x = np.array(relative_state(self._rc, self._vc, *self._deputy_state()))
-        self._x = self._continuous(x, self._x)
+        self._x = self._to_hill(self._chief, self._deputy, self._x[3:7])
         return meas
-
-    def _deputy_state(self) -> tuple[list[float], ...]:
-        ds = self._bsk["deputy_state"]()
-        return list(ds.r_BN_N), list(ds.v_BN_N), list(ds.sigma_BN), list(ds.omega_BN_B)
-
-    @staticmethod
-    def _continuous(x: np.ndarray, prev: np.ndarray) -> np.ndarray:
-        if x[3] * prev[3] + x[4] * prev[4] + x[5] * prev[5] + x[6] * prev[6] < 0.0:
-            x[3:7] = -x[3:7]
-        return x
 
     def _build_environment(self, rng: np.random.Generator) -> None:
         self.disturbance = SpaceDisturbance(self.config.space_disturbance, rng)
 
     def _sim_step(self, x: np.ndarray, wrench_B: np.ndarray, t: float) -> np.ndarray:
-        b = self._bsk
-        d = self.disturbance.wrench(t)
-        self._d = d
-        pf, pn, pt = b["payloads"]
-        mf, mn, mt = b["msgs"]
-        w = wrench_B.tolist()
-        pf.forceRequestBody = w[0:3]
-        mf.write(pf)
-        if self.disturbance.active:
-            # the force is held in the Hill frame, which turns by n·dt ≈ 1e-5 rad over a step: take its axes at
-            # mid-step, so that the impulse's direction is right to second order
-            HN, w_HN = hill_frame(self._rc, self._vc)
-            th = 0.5 * self.dt * math.sqrt(w_HN[0] ** 2 + w_HN[1] ** 2 + w_HN[2] ** 2)
-            c, s = math.cos(th), math.sin(th)
-            ir, it, ih = HN
-            HN = [[c * ir[i] + s * it[i] for i in range(3)], [c * it[i] - s * ir[i] for i in range(3)], ih]
-            pn.forceRequestInertial = _mtv(HN, d[0:3])
-            mn.write(pn)
-            pt.torqueRequestBody = [w[3] + d[3], w[4] + d[4], w[5] + d[5]]
+        # the commands go straight into the messages' payloads, the states come straight out of them
+        self._f_body[:] = wrench_B[0:3]
+        dist = self.disturbance
+        if dist.active:
+            d = dist.wrench(t)
+            self._f_inertial[:] = self._force_N(self._chief, d[0:3], self._half_dt)
+            self._torque[:] = wrench_B[3:6] + d[3:6]
         else:
-            pt.torqueRequestBody = w[3:6]
-        mt.write(pt)
-        # one task step: what ``ConfigureStopTime`` + ``ExecuteSimulation`` do without events (none are
-        # defined), minus that method's per-call progress-bar bookkeeping (≈ 0.1 ms, a third of a step)
-        b["sim"].TotalSim.StepUntilStop((self._k + 1) * b["dt_ns"], -1)
-        self._read_chief()
-        xn = np.array(relative_state(self._rc, self._vc, *self._deputy_state()))
-        return self._continuous(xn, x)
+            self._torque[:] = wrench_B[3:6]
+        self._tick(-1)
+        return self._to_hill(self._chief, self._deputy, x[3:7])
 
     def _external_disturbance(self, x: np.ndarray, t: float) -> np.ndarray:
         return np.array(self.disturbance.wrench(t))
@@ -485,5 +566,5 @@ class CubeSatBasiliskPlant(BasePlant):
 
 
 def make_basilisk_plant(config: BasiliskPlantConfig, platform: Platform | None = None) -> CubeSatBasiliskPlant:
-    """Build the Basilisk CubeSat plant (imports Basilisk on first use, ≈ 1 s)."""
+    """Build the Basilisk CubeSat plant (imports Basilisk on first use, ≈ 1–2 s)."""
     return CubeSatBasiliskPlant(config, platform)
