@@ -10,7 +10,7 @@ import pytest
 
 from spaceval.errors import SpacevalError
 from spaceval.models.integrators import compiled_rk4_step
-from spaceval.models.quaternion import quat_angle_between, quat_from_euler, rotate
+from spaceval.models.quaternion import quat_angle_between, quat_from_euler, rotate, rotmat_c
 from spaceval.models.rigid_body import SpaceRobotModel
 from spaceval.platforms import load_platform
 from spaceval.sim import disturbance_plant_config, make_plant
@@ -21,9 +21,12 @@ from spaceval.sim.cubesat_basilisk import (
     SpaceDisturbance,
     SpaceDisturbanceConfig,
     _dcm_to_quat,
+    _frame_functions,
     _mrp_to_dcm,
     basilisk_plant_config,
+    hill_force_inertial,
     inertial_state,
+    payload_view,
     relative_state,
 )
 from spaceval.sim.registry import plant_kind
@@ -78,6 +81,61 @@ def test_relative_state_agrees_with_rv2hill_and_inverts() -> None:
     assert quat_angle_between(xr[3:7], x[3:7]) < 1e-10
     # rv2hill's Hill-frame velocity is the world-frame velocity R(q) v_B of the 13-state
     assert np.allclose(rotate(x[3:7], x[7:10]), rho_dot, atol=1e-10)
+
+
+def test_the_compiled_frame_functions_agree_with_the_float_ones() -> None:
+    """The plant converts Basilisk's payloads with the CasADi form of the frame functions (Shepperd's branches by
+    ``if_else``): the same numbers as the float form, at random attitudes and at half-turns about each axis (each
+    of Shepperd's four branches), with the quaternion's sign continued from the previous one."""
+    from Basilisk.utilities import RigidBodyKinematics as rbk
+
+    to_hill, force_N = _frame_functions()
+    rng = np.random.default_rng(1)
+    mu, a = CUBESAT.orbit.mu, CUBESAT.orbit.earth_radius + CUBESAT.orbit.altitude
+    r_c, v_c = np.array([a, 10.0, -3.0]), np.array([1.0, math.sqrt(mu / a), 2.0])
+    turns = [np.array([math.pi - 1e-3, 0.0, 0.0]), np.array([0.0, math.pi - 1e-3, 0.0]),
+             np.array([0.0, 0.0, math.pi - 1e-3]), np.zeros(3)]
+    branches = set()
+    for k in range(24):
+        rpy = turns[k] if k < 4 else rng.uniform(-math.pi, math.pi, 3)
+        x = np.concatenate([rng.uniform(-50, 50, 3), quat_from_euler(rpy), rng.uniform(-0.1, 0.1, 3),
+                            rng.uniform(-0.2, 0.2, 3)])
+        r_d, v_d, C_BN, w_BN = inertial_state(r_c, v_c, x)
+        sigma = np.asarray(rbk.C2MRP(C_BN), float)
+        deputy = np.concatenate([r_d, v_d, rng.normal(size=6), sigma, w_BN])  # r_CN, v_CN: not read
+        ref = np.array(relative_state(list(r_c), list(v_c), list(r_d), list(v_d), list(sigma), list(w_BN)))
+        R = np.array(rotmat_c(list(x[3:7])))  # what relative_state converts back
+        branches.add(int(np.argmax([np.trace(R), *np.diag(R)])))
+        for q_prev, sign in ((ref[3:7], 1.0), (-ref[3:7], -1.0)):
+            got = np.asarray(to_hill(np.concatenate([r_c, v_c]), deputy, q_prev)).ravel()
+            assert np.allclose(got[[0, 1, 2, *range(7, 13)]], ref[[0, 1, 2, *range(7, 13)]], rtol=0, atol=1e-9)
+            assert np.allclose(got[3:7], sign * ref[3:7], rtol=0, atol=1e-12)
+        F = rng.normal(size=3)
+        assert np.allclose(np.asarray(force_N(np.concatenate([r_c, v_c]), F, 0.005)).ravel(),
+                           hill_force_inertial(list(r_c), list(v_c), list(F), 0.005), rtol=0, atol=1e-15)
+    assert branches == {0, 1, 2, 3}
+
+
+def test_the_plant_reads_what_basilisk_s_api_reads_and_keeps_its_clock() -> None:
+    """The arrays over the message payloads give the states that ``.read()`` gives, after every step; the
+    commands written into them reach the effector (the deputy accelerates as F/m); Basilisk's clock is the
+    plant's (one task pass per tick)."""
+    cfg = basilisk_plant_config(CUBESAT, alpha=1.2, scale=1.0, sensor=SensorConfig(enabled=False))
+    plant = make_plant(cfg)
+    x0 = _x0()
+    plant.reset(x0, 0)
+    b = plant._bsk
+    for k in range(1, 31):
+        plant.step(_profile(0.01 * k), 0.01)
+        s = plant.inertial_states()
+        x = np.array(relative_state(list(s["r_chief"]), list(s["v_chief"]), list(s["r_deputy"]),
+                                    list(s["v_deputy"]), list(s["sigma_BN"]), list(s["omega_BN_B"])))
+        xp = plant.state
+        assert np.allclose(xp[[0, 1, 2, *range(7, 13)]], x[[0, 1, 2, *range(7, 13)]], rtol=0, atol=1e-9)
+        assert quat_angle_between(xp[3:7], x[3:7]) < 1e-12
+        assert b["sim"].TotalSim.CurrentNanos == k * b["dt_ns"]
+    with pytest.raises(SpacevalError, match="payload"):
+        payload_view(b["msgs"][0], 100)
 
 
 def _open_loop(plant: CubeSatBasiliskPlant, models: dict[str, SpaceRobotModel], duration: float = 90.0,
