@@ -3,8 +3,8 @@ measured in one run, and the whole 3-D validation (`spaceval validate missions/i
 and the space closed loop's speed as a multiple of real time, with where the time goes.
 
 1. Plants, per control step (50 ms = 5 simulation ticks at 100 Hz), driven the way the closed-loop runner drives
-   them when it logs at the simulation rate: one ``Plant.step`` per tick and its ``info`` read each tick; the
-   command changes every control step (a new allocation). Default disturbance configurations (S = 1, α = 1.2).
+   them: one ``Plant.advance`` per control period with the signals of every tick (the runner logs at the
+   simulation rate); the command changes every control step (a new allocation). Default disturbance configurations (S = 1, α = 1.2).
    Besides the plant as it is, the same plant stepped through Basilisk's documented Python path (per tick:
    payload objects set and written, ``ConfigureStopTime`` + ``ExecuteSimulation`` — which hands the step to
    Basilisk's worker thread —, the states read with ``.read()`` into payload objects and converted in Python);
@@ -76,7 +76,8 @@ def pose(x, y, z, rpy):
 
 
 def per_control_step(plant, x0, u_scale, sim_seconds: float, repeat: int) -> tuple[float, float, np.ndarray]:
-    """Median wall and CPU (process) time [s] of one control step (5 ticks, ``info`` each tick); final state."""
+    """Median wall and CPU (process) time [s] of one control step (5 ticks with the signals of every tick, as
+    the runner asks for them: one ``advance`` per control period); final state."""
     rng = np.random.default_rng(0)
     n = int(round(sim_seconds / 0.05))
     U = rng.uniform(-1, 1, (n, 6)) * u_scale
@@ -85,9 +86,7 @@ def per_control_step(plant, x0, u_scale, sim_seconds: float, repeat: int) -> tup
         plant.reset(x0, 0)
         t0, c0 = time.perf_counter(), time.process_time()
         for k in range(n):
-            for _ in range(5):
-                plant.step(U[k], 0.01)
-                plant.info  # noqa: B018 - the runner reads it at every logged tick
+            plant.advance(U[k], 5)
         wall.append((time.perf_counter() - t0) / n)
         cpu.append((time.process_time() - c0) / n)
     return statistics.median(wall), statistics.median(cpu), plant.state

@@ -138,6 +138,29 @@ def test_the_plant_reads_what_basilisk_s_api_reads_and_keeps_its_clock() -> None
         payload_view(b["msgs"][0], 100)
 
 
+def test_a_block_of_ticks_gives_what_the_generic_tick_by_tick_path_gives() -> None:
+    """The plant's own block path (Basilisk per tick, the disturbance and the equivalent disturbance of the block at
+    once) against the base class's generic path (every signal tick by tick), from the same start: the same
+    states, measurements and signals."""
+    from spaceval.sim.plant import BasePlant
+
+    cfg = basilisk_plant_config(CUBESAT, alpha=1.2, scale=1.0, seed=0)
+    a, b = make_plant(cfg), make_plant(cfg)
+    b.__class__ = type("TickByTick", (CubeSatBasiliskPlant,), {"_simulate": BasePlant._simulate})
+    a.reset(_x0(), 0)
+    b.reset(_x0(), 0)
+    rng = np.random.default_rng(0)
+    for k in range(24):
+        u = rng.uniform(-1, 1, 6) * np.array([0.5, 0.5, 0.5, 0.05, 0.05, 0.05])
+        n = (5, 2, 3, 1)[k % 4]
+        A, B = a.advance(u, n), b.advance(u, n)
+        for f in ("t", "x", "x_meas", "applied", "disturbance"):
+            assert np.array_equal(getattr(A, f), getattr(B, f)), f
+        assert np.allclose(A.disturbance_equivalent, B.disturbance_equivalent, rtol=0, atol=1e-12)
+        assert np.array_equal(a.state, b.state) and a.t == b.t
+    assert np.abs(A.disturbance).max() > 0  # the disturbance is on
+
+
 def _open_loop(plant: CubeSatBasiliskPlant, models: dict[str, SpaceRobotModel], duration: float = 90.0,
                chunk: float = 0.05) -> dict[str, dict[str, float]]:
     """Fly the profile open loop on Basilisk and on each of ``models`` (RK4 at the plant step) with the same

@@ -90,7 +90,7 @@ from spaceval.sim.config import (
     _is_multiple,
     _require,
 )
-from spaceval.sim.plant import BasePlant
+from spaceval.sim.plant import BasePlant, equivalent_disturbance_c
 from spaceval.sim.sensors import Measurement
 
 KIND = "cubesat_basilisk"
@@ -142,6 +142,13 @@ class SpaceDisturbance:
         self.active = bool(np.any(peaks > 0))
         self._zero = [0.0] * 6
         self._last: tuple[float, list[float]] = (math.nan, self._zero)
+
+    def wrenches(self, t: np.ndarray) -> np.ndarray:
+        """:meth:`wrench` at each of the times ``t`` (n,) [s] -> (n, 6) (the same numbers, in one evaluation)."""
+        t = np.asarray(t, dtype=float)
+        if not self.active:
+            return np.zeros((t.shape[0], 6))
+        return self.bias + np.sum(self.amp * np.sin(self.omega * t[:, None, None] + self.phase), axis=2)
 
     def wrench(self, t: float) -> list[float]:
         """``[F_H (3), τ_B (3)]`` at time ``t`` [s] — the d-convention of the space models (a new list)."""
@@ -444,6 +451,7 @@ class CubeSatBasiliskPlant(BasePlant):
         self._to_hill, self._force_N = CompiledFunction(to_hill), CompiledFunction(force_N)
         self.disturbance: SpaceDisturbance | None = None
         self._bsk: dict[str, Any] | None = None
+        self._deq_fns: dict[int, CompiledFunction] = {}
         # Basilisk is imported here, with the plant, not at the first reset inside a timed closed loop
         self._modules = _basilisk()
         _check_payload_layouts()
@@ -554,6 +562,38 @@ class CubeSatBasiliskPlant(BasePlant):
             self._torque[:] = wrench_B[3:6]
         self._tick(-1)
         return self._to_hill(self._chief, self._deputy, x[3:7])
+
+    def _simulate(self, x: np.ndarray, wrenches: np.ndarray, k0: int, u_cmd: np.ndarray, signals: bool
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """A block of ticks (see :meth:`BasePlant._simulate`): Basilisk one step per tick (:meth:`_sim_step`), then
+        the block's signals at once — the disturbance at every tick in one evaluation, the equivalent disturbance
+        in one call of a CasADi function over the block (the plant's true Hill-frame model, as ``info`` has it)."""
+        n, dt = wrenches.shape[0], self.dt
+        X = np.empty((n, 13))
+        for j in range(n):
+            x = self._sim_step(x, wrenches[j], (k0 + j) * dt)
+            self._k = k0 + j + 1
+            X[j] = x
+        if not signals:
+            return X, np.zeros((n, 6)), np.zeros((n, 6))
+        D = self.disturbance.wrenches((k0 + 1 + np.arange(n)) * dt)
+        # (n, k) rows in C order are the (k × n) arguments in CasADi's column-major order
+        DEQ = self._deq_block(n)(X.ravel(), wrenches.ravel(), D.ravel(), u_cmd)
+        return X, D, DEQ.T.reshape(n, 6)
+
+    def _deq_block(self, n: int) -> CompiledFunction:
+        """``(X (13×n), W (6×n), D (6×n), u_cmd (6)) -> D_eq (6×n)``: the equivalent disturbance
+        (:attr:`StepInfo.disturbance_equivalent`) at each state with the delivered wrench and the disturbance
+        there, the true ν̇ from the plant's true Hill-frame model."""
+        fn = self._deq_fns.get(n)
+        if fn is None:
+            x, w, d, u = ca.SX.sym("x", 13), ca.SX.sym("w", 6), ca.SX.sym("d", 6), ca.SX.sym("u_cmd", 6)
+            xdot = self.model.casadi_function("xdot")(x, w, d)
+            one = ca.Function("deq", [x, w, d, u], [equivalent_disturbance_c(self.nominal, x, xdot[7:13], u, False)])
+            X, W, D = ca.SX.sym("X", 13, n), ca.SX.sym("W", 6, n), ca.SX.sym("D", 6, n)
+            out = one.map(n)(X, W, D, ca.repmat(u, 1, n))
+            fn = self._deq_fns[n] = CompiledFunction(ca.Function(f"deq_{n}", [X, W, D, u], [ca.densify(out)]))
+        return fn
 
     def _external_disturbance(self, x: np.ndarray, t: float) -> np.ndarray:
         return np.array(self.disturbance.wrench(t))
