@@ -7,8 +7,9 @@ and the space closed loop's speed as a multiple of real time, with where the tim
    simulation rate); the command changes every control step (a new allocation). Default disturbance configurations (S = 1, α = 1.2).
    Besides the plant as it is, the same plant stepped through Basilisk's documented Python path (per tick:
    payload objects set and written, ``ConfigureStopTime`` + ``ExecuteSimulation`` — which hands the step to
-   Basilisk's worker thread —, the states read with ``.read()`` into payload objects and converted in Python);
-   both give the same states (checked here).
+   Basilisk's worker thread —, the states read with ``.read()`` into payload objects and converted in Python,
+   the signals of each tick computed at that tick): how the plant ran before; both give the same states
+   (checked here).
 2. The 3-D validate once (``--no-validate`` skips it): wall and CPU time of the whole job, the space closed loop's
    real-time factor and the runner's wall-time split (plant, controller, estimators, runner).
 3. The space closed loop flown again from the same plan, the runner's clock switched to this thread's CPU time:
@@ -39,12 +40,16 @@ from spaceval.sim.cubesat_basilisk import (  # noqa: E402
     hill_force_inertial,
     relative_state,
 )
+from spaceval.sim.plant import BasePlant  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 class BasiliskApiStepped(CubeSatBasiliskPlant):
-    """The plant stepped through Basilisk's documented Python path, for comparison (module docstring, 1.)."""
+    """The plant stepped through Basilisk's documented Python path, for comparison (module docstring, 1.): tick by
+    tick through the base class's generic block (its signals computed per tick too)."""
+
+    _simulate = BasePlant._simulate
 
     def _sim_step(self, x: np.ndarray, wrench_B: np.ndarray, t: float) -> np.ndarray:
         b = self._bsk

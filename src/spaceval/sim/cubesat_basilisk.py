@@ -565,18 +565,35 @@ class CubeSatBasiliskPlant(BasePlant):
 
     def _simulate(self, x: np.ndarray, wrenches: np.ndarray, k0: int, u_cmd: np.ndarray, signals: bool
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """A block of ticks (see :meth:`BasePlant._simulate`): Basilisk one step per tick (:meth:`_sim_step`), then
-        the block's signals at once — the disturbance at every tick in one evaluation, the equivalent disturbance
-        in one call of a CasADi function over the block (the plant's true Hill-frame model, as ``info`` has it)."""
+        """A block of ticks (see :meth:`BasePlant._simulate`): what :meth:`_sim_step` does per tick, with the
+        disturbance of every tick of the block (and the one after it) in one evaluation; then the block's
+        equivalent disturbance in one call of a CasADi function over the block (the plant's true Hill-frame model,
+        as ``info`` has it). The same numbers as stepping tick by tick (tested)."""
         n, dt = wrenches.shape[0], self.dt
         X = np.empty((n, 13))
-        for j in range(n):
-            x = self._sim_step(x, wrenches[j], (k0 + j) * dt)
-            self._k = k0 + j + 1
-            X[j] = x
+        dist = self.disturbance
+        f_body, f_inertial, torque, chief, deputy = self._f_body, self._f_inertial, self._torque, self._chief, self._deputy
+        tick, to_hill, force_N, half_dt = self._tick, self._to_hill, self._force_N, self._half_dt
+        if dist.active:
+            Dall = dist.wrenches((k0 + np.arange(n + 1)) * dt)  # at each step's start, and after the last
+            T = wrenches[:, 3:6] + Dall[:n, 3:6]
+            for j in range(n):
+                f_body[:] = wrenches[j, 0:3]
+                f_inertial[:] = force_N(chief, Dall[j, 0:3], half_dt)
+                torque[:] = T[j]
+                tick(-1)
+                X[j] = x = to_hill(chief, deputy, x[3:7])
+            D = Dall[1:]
+        else:
+            for j in range(n):
+                f_body[:] = wrenches[j, 0:3]
+                torque[:] = wrenches[j, 3:6]
+                tick(-1)
+                X[j] = x = to_hill(chief, deputy, x[3:7])
+            D = np.zeros((n, 6))
+        self._k = k0 + n
         if not signals:
             return X, np.zeros((n, 6)), np.zeros((n, 6))
-        D = self.disturbance.wrenches((k0 + 1 + np.arange(n)) * dt)
         # (n, k) rows in C order are the (k × n) arguments in CasADi's column-major order
         DEQ = self._deq_block(n)(X.ravel(), wrenches.ravel(), D.ravel(), u_cmd)
         return X, D, DEQ.T.reshape(n, 6)
