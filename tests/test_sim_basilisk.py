@@ -107,7 +107,9 @@ def test_the_compiled_frame_functions_agree_with_the_float_ones() -> None:
         R = np.array(rotmat_c(list(x[3:7])))  # what relative_state converts back
         branches.add(int(np.argmax([np.trace(R), *np.diag(R)])))
         for q_prev, sign in ((ref[3:7], 1.0), (-ref[3:7], -1.0)):
-            got = np.asarray(to_hill(np.concatenate([r_c, v_c]), deputy, q_prev)).ravel()
+            F = rng.normal(size=3)
+            got = np.asarray(to_hill(np.concatenate([r_c, v_c]), deputy, q_prev, F, 0.005)).ravel()
+            assert np.array_equal(got[13:16], np.asarray(force_N(np.concatenate([r_c, v_c]), F, 0.005)).ravel())
             assert np.allclose(got[[0, 1, 2, *range(7, 13)]], ref[[0, 1, 2, *range(7, 13)]], rtol=0, atol=1e-9)
             assert np.allclose(got[3:7], sign * ref[3:7], rtol=0, atol=1e-12)
         F = rng.normal(size=3)

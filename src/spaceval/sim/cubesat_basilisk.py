@@ -342,19 +342,20 @@ def hill_force_inertial(r_c: list[Any], v_c: list[Any], F_H: list[Any], half_dt:
 def _frame_functions() -> tuple[ca.Function, ca.Function]:
     """The CasADi functions the plant evaluates per step, on Basilisk's message payloads as they lie in memory:
 
-    * ``to_hill(chief (6), deputy (18), q_prev (4)) -> x (13)``: :func:`relative_state` from the chief's
-      ``[r_BN_N, v_BN_N]`` and the deputy's ``SCStatesMsgPayload`` (18 doubles: r, v, r_CN, v_CN, σ_BN,
-      ω_BN_B), the quaternion's sign continued from ``q_prev``;
-    * ``force_N(chief (6), F_H (3), half_dt) -> F_N (3)``: :func:`hill_force_inertial`.
+    * ``to_hill(chief (6), deputy (18), q_prev (4), F_H (3), half_dt) -> [x (13); F_N (3)]``:
+      :func:`relative_state` from the chief's ``[r_BN_N, v_BN_N]`` and the deputy's ``SCStatesMsgPayload``
+      (18 doubles: r, v, r_CN, v_CN, σ_BN, ω_BN_B), the quaternion's sign continued from ``q_prev``; and
+      ``F_H`` in N for the step that starts from this chief state (:func:`hill_force_inertial`);
+    * ``force_N(chief (6), F_H (3), half_dt) -> F_N (3)``: :func:`hill_force_inertial` alone.
     """
     chief, dep, q_prev = ca.SX.sym("chief", 6), ca.SX.sym("deputy", 18), ca.SX.sym("q_prev", 4)
+    F_H, half_dt = ca.SX.sym("F_H", 3), ca.SX.sym("half_dt")
     c, d = ca.vertsplit(chief), ca.vertsplit(dep)
+    F_N = hill_force_inertial(c[0:3], c[3:6], ca.vertsplit(F_H), half_dt, CASADI)
     x = relative_state(c[0:3], c[3:6], d[0:3], d[3:6], d[12:15], d[15:18], CASADI)
     flip = ca.if_else(x[3] * q_prev[0] + x[4] * q_prev[1] + x[5] * q_prev[2] + x[6] * q_prev[3] < 0, -1.0, 1.0)
     x = x[0:3] + [flip * v for v in x[3:7]] + x[7:13]
-    to_hill = ca.Function("bsk_to_hill", [chief, dep, q_prev], [ca.densify(ca.vertcat(*x))])
-    F_H, half_dt = ca.SX.sym("F_H", 3), ca.SX.sym("half_dt")
-    F_N = hill_force_inertial(c[0:3], c[3:6], ca.vertsplit(F_H), half_dt, CASADI)
+    to_hill = ca.Function("bsk_to_hill", [chief, dep, q_prev, F_H, half_dt], [ca.densify(ca.vertcat(*x, *F_N))])
     force_N = ca.Function("hill_force_N", [chief, F_H, half_dt], [ca.densify(ca.vertcat(*F_N))])
     return to_hill, force_N
 
@@ -526,6 +527,7 @@ class CubeSatBasiliskPlant(BasePlant):
         self._deputy = payload_view(deputy.scStateOutMsg, 18)
         self._f_body, self._f_inertial, self._torque = (payload_view(m, 3) for m in (f_body, f_inertial, torque))
         self._half_dt = 0.5 * self.dt
+        self._zero3 = np.zeros(3)
 
     def inertial_states(self) -> dict[str, np.ndarray]:
         """The Basilisk states now, read through Basilisk's message API: chief and deputy ``r`` [m], ``v`` [m/s]
@@ -544,7 +546,7 @@ class CubeSatBasiliskPlant(BasePlant):
         initialised from it), every random stream from ``seed`` (see :meth:`BasePlant.reset`)."""
         meas = super().reset(x0, seed)
         self._build_basilisk(self._x)
-        self._x = self._to_hill(self._chief, self._deputy, self._x[3:7])
+        self._x = self._to_hill(self._chief, self._deputy, self._x[3:7], self._zero3, 0.0)[:13]
         return meas
 
     def _build_environment(self, rng: np.random.Generator) -> None:
@@ -561,7 +563,7 @@ class CubeSatBasiliskPlant(BasePlant):
         else:
             self._torque[:] = wrench_B[3:6]
         self._tick(-1)
-        return self._to_hill(self._chief, self._deputy, x[3:7])
+        return self._to_hill(self._chief, self._deputy, x[3:7], self._zero3, 0.0)[:13]
 
     def _simulate(self, x: np.ndarray, wrenches: np.ndarray, k0: int, u_cmd: np.ndarray, signals: bool
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -577,19 +579,23 @@ class CubeSatBasiliskPlant(BasePlant):
         if dist.active:
             Dall = dist.wrenches((k0 + np.arange(n + 1)) * dt)  # at each step's start, and after the last
             T = wrenches[:, 3:6] + Dall[:n, 3:6]
+            f_N = force_N(chief, Dall[0, 0:3], half_dt)
             for j in range(n):
                 f_body[:] = wrenches[j, 0:3]
-                f_inertial[:] = force_N(chief, Dall[j, 0:3], half_dt)
+                f_inertial[:] = f_N
                 torque[:] = T[j]
                 tick(-1)
-                X[j] = x = to_hill(chief, deputy, x[3:7])
+                x = to_hill(chief, deputy, x[3:7], Dall[j + 1, 0:3], half_dt)  # x (13), then the next step's F_N
+                X[j], f_N = x[:13], x[13:16]
             D = Dall[1:]
         else:
+            zero = self._zero3
             for j in range(n):
                 f_body[:] = wrenches[j, 0:3]
                 torque[:] = wrenches[j, 3:6]
                 tick(-1)
-                X[j] = x = to_hill(chief, deputy, x[3:7])
+                x = to_hill(chief, deputy, x[3:7], zero, half_dt)
+                X[j] = x[:13]
             D = np.zeros((n, 6))
         self._k = k0 + n
         if not signals:
