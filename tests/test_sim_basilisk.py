@@ -140,13 +140,15 @@ def test_the_plant_reads_what_basilisk_s_api_reads_and_keeps_its_clock() -> None
         payload_view(b["msgs"][0], 100)
 
 
-def test_a_block_of_ticks_gives_what_the_generic_tick_by_tick_path_gives() -> None:
-    """The plant's own block path (Basilisk per tick, the disturbance and the equivalent disturbance of the block at
-    once) against the base class's generic path (every signal tick by tick), from the same start: the same
-    states, measurements and signals."""
+@pytest.mark.parametrize("scale, sensor_hz", [(1.0, 100.0), (0.0, 50.0)])
+def test_a_block_of_ticks_gives_what_the_generic_tick_by_tick_path_gives(scale: float, sensor_hz: float) -> None:
+    """The plant's own block path (Basilisk per tick; the disturbance, the equivalent disturbance and — sensor at
+    every tick — the sensor's samples of the block at once) against the base class's generic path (every signal
+    tick by tick), from the same start: the same states, measurements and signals; with and without the
+    disturbance, the sensor at every tick and at every other."""
     from spaceval.sim.plant import BasePlant
 
-    cfg = basilisk_plant_config(CUBESAT, alpha=1.2, scale=1.0, seed=0)
+    cfg = basilisk_plant_config(CUBESAT, alpha=1.2, scale=scale, seed=0, sensor=SensorConfig(rate_hz=sensor_hz))
     a, b = make_plant(cfg), make_plant(cfg)
     b.__class__ = type("TickByTick", (CubeSatBasiliskPlant,), {"_simulate": BasePlant._simulate})
     a.reset(_x0(), 0)
@@ -160,7 +162,8 @@ def test_a_block_of_ticks_gives_what_the_generic_tick_by_tick_path_gives() -> No
             assert np.array_equal(getattr(A, f), getattr(B, f)), f
         assert np.allclose(A.disturbance_equivalent, B.disturbance_equivalent, rtol=0, atol=1e-12)
         assert np.array_equal(a.state, b.state) and a.t == b.t
-    assert np.abs(A.disturbance).max() > 0  # the disturbance is on
+    assert (np.abs(A.disturbance).max() > 0) == (scale > 0)  # the disturbance is on when asked for
+    assert np.abs(A.x_meas - A.x).max() > 0  # the sensor is noisy
 
 
 def _open_loop(plant: CubeSatBasiliskPlant, models: dict[str, SpaceRobotModel], duration: float = 90.0,

@@ -452,7 +452,9 @@ class CubeSatBasiliskPlant(BasePlant):
         self._to_hill, self._force_N = CompiledFunction(to_hill), CompiledFunction(force_N)
         self.disturbance: SpaceDisturbance | None = None
         self._bsk: dict[str, Any] | None = None
-        self._deq_fns: dict[int, CompiledFunction] = {}
+        self._signal_fns: dict[tuple[int, bool], CompiledFunction] = {}
+        # the block's signals take the sensor's samples too when it samples at every tick
+        self._sample_inline = config.sensor.enabled and self._sensor_every == 1
         # Basilisk is imported here, with the plant, not at the first reset inside a timed closed loop
         self._modules = _basilisk()
         _check_payload_layouts()
@@ -566,11 +568,12 @@ class CubeSatBasiliskPlant(BasePlant):
         return self._to_hill(self._chief, self._deputy, x[3:7], self._zero3, 0.0)[:13]
 
     def _simulate(self, x: np.ndarray, wrenches: np.ndarray, k0: int, u_cmd: np.ndarray, signals: bool
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
         """A block of ticks (see :meth:`BasePlant._simulate`): what :meth:`_sim_step` does per tick, with the
-        disturbance of every tick of the block (and the one after it) in one evaluation; then the block's
-        equivalent disturbance in one call of a CasADi function over the block (the plant's true Hill-frame model,
-        as ``info`` has it). The same numbers as stepping tick by tick (tested)."""
+        disturbance of every tick of the block (and the one after it) in one evaluation; then in one call of a
+        CasADi function over the block the equivalent disturbance (the plant's true Hill-frame model, as ``info``
+        has it) and, when the sensor samples every tick, its samples. The same numbers as stepping tick by tick
+        (tested)."""
         n, dt = wrenches.shape[0], self.dt
         X = np.empty((n, 13))
         dist = self.disturbance
@@ -599,23 +602,41 @@ class CubeSatBasiliskPlant(BasePlant):
             D = np.zeros((n, 6))
         self._k = k0 + n
         if not signals:
-            return X, np.zeros((n, 6)), np.zeros((n, 6))
+            return X, np.zeros((n, 6)), np.zeros((n, 6)), None
+        sensor, inline = self.sensor, self._sample_inline
         # (n, k) rows in C order are the (k × n) arguments in CasADi's column-major order
-        DEQ = self._deq_block(n)(X.ravel(), wrenches.ravel(), D.ravel(), u_cmd)
-        return X, D, DEQ.T.reshape(n, 6)
+        args = [X.ravel(), wrenches.ravel(), D.ravel(), u_cmd]
+        if not inline:
+            DEQ = self._signals_block(n, False)(*args)
+            return X, D, DEQ.T.reshape(n, 6), None
+        DEQ, Z, memory = self._signals_block(n, True)(*args, sensor.memory, sensor.noise.take(n).ravel())
+        Z = Z.T.reshape(n, 13)
+        sensor.set_memory(memory, (k0 + n) * dt, Z[-1])
+        return X, D, DEQ.T.reshape(n, 6), Z
 
-    def _deq_block(self, n: int) -> CompiledFunction:
+    def _signals_block(self, n: int, sample: bool) -> CompiledFunction:
         """``(X (13×n), W (6×n), D (6×n), u_cmd (6)) -> D_eq (6×n)``: the equivalent disturbance
         (:attr:`StepInfo.disturbance_equivalent`) at each state with the delivered wrench and the disturbance
-        there, the true ν̇ from the plant's true Hill-frame model."""
-        fn = self._deq_fns.get(n)
+        there, the true ν̇ from the plant's true Hill-frame model; with ``sample``, also ``(…, s, noise (6×n)) ->
+        (…, Z (13×n), s⁺)``: the sensor's sample of each state in turn (its :func:`sensor_function`)."""
+        fn = self._signal_fns.get((n, sample))
         if fn is None:
             x, w, d, u = ca.SX.sym("x", 13), ca.SX.sym("w", 6), ca.SX.sym("d", 6), ca.SX.sym("u_cmd", 6)
             xdot = self.model.casadi_function("xdot")(x, w, d)
             one = ca.Function("deq", [x, w, d, u], [equivalent_disturbance_c(self.nominal, x, xdot[7:13], u, False)])
             X, W, D = ca.SX.sym("X", 13, n), ca.SX.sym("W", 6, n), ca.SX.sym("D", 6, n)
-            out = one.map(n)(X, W, D, ca.repmat(u, 1, n))
-            fn = self._deq_fns[n] = CompiledFunction(ca.Function(f"deq_{n}", [X, W, D, u], [ca.densify(out)]))
+            ins, outs = [X, W, D, u], [ca.densify(one.map(n)(X, W, D, ca.repmat(u, 1, n)))]
+            if sample:
+                f = self.sensor.function
+                S, NZ = ca.SX.sym("s", f.size1_in(0)), ca.SX.sym("noise", 6, n)
+                ins += [S, NZ]
+                zs = []
+                s = S
+                for j in range(n):
+                    s, z = f(s, X[:, j], NZ[:, j])
+                    zs.append(z)
+                outs += [ca.densify(ca.horzcat(*zs)), ca.densify(s)]
+            fn = self._signal_fns[(n, sample)] = CompiledFunction(ca.Function(f"{self.name}_signals_{n}", ins, outs))
         return fn
 
     def _external_disturbance(self, x: np.ndarray, t: float) -> np.ndarray:
