@@ -345,6 +345,10 @@ def _solver_options(settings: NMPCSettings) -> dict[str, Any]:
     name, tol, it = settings.solver, settings.qp_tol, settings.qp_max_iter
     name = "hpipm" if name == "hpipm_ocp" else name
     opts: dict[str, Any] = {"error_on_fail": False}
+    if settings.buffered:
+        # CasADi's own input check raises inside the buffered MX call, and CasADi then prints every QP matrix to
+        # stderr: leave inconsistent or non-finite data to the solver, whose failure status is reported as usual
+        opts["inputs_check"] = False
     if name == "hpipm":
         opts["hpipm"] = {"iter_max": it, "res_g_max": tol, "res_b_max": tol, "res_d_max": tol,
                          "res_m_max": tol, "mode": "speed_abs"}
@@ -453,6 +457,7 @@ class _StructuredRTI:
 
     def __call__(self, w: np.ndarray, x0: np.ndarray, d: np.ndarray, ref: np.ndarray
                  ) -> tuple[np.ndarray, int, int]:
+        """Δw (HPIPM's output array, valid until the next call: not a copy), HPIPM status and iterations."""
         a_w, a_x, a_d, a_r, _ = self._ins
         a_w[:] = w
         a_x[:] = x0
@@ -460,7 +465,7 @@ class _StructuredRTI:
         a_r[:] = ref.ravel()  # (N+1, 19) row-major = (19, N+1) column-major
         self._trigger()
         status, iters = self.qp.solve()
-        return self.dw.copy(), status, iters
+        return self.dw, status, iters
 
 
 class _ReferenceWindow:
@@ -523,10 +528,12 @@ class _NMPCBase:
         t_build = time.perf_counter()
         self.ocp = _OCP(model, settings, fe, input_polytope, uw_polytope_H, name)
         ocp = self.ocp
-        self._F = CompiledFunction(ocp.F)
+        self._F = CompiledFunction(compile_function(ocp.F, settings.compiled))  # the warm start's tail
         xs = ca.SX.sym("x", NX)
         self._K = CompiledFunction(ca.Function("K", [xs], [ca.densify(model.K(xs))]))
         self.lbu, self.ubu = np.asarray(lbu, dtype=float), np.asarray(ubu, dtype=float)
+        self._clip_lo = np.where(np.isfinite(self.lbu), self.lbu, -1e12)
+        self._clip_hi = np.where(np.isfinite(self.ubu), self.ubu, 1e12)
         # parameter vector
         st = settings
         lbz = np.r_[self.lbu, np.zeros(ocp.ns)]
@@ -609,6 +616,13 @@ class _NMPCBase:
         st = w[: ocp.N * ocp.nxz].reshape(ocp.N, ocp.nxz)
         return st[:, : ocp.nx], st[:, ocp.nx:], w[ocp.N * ocp.nxz:]
 
+    def _stage_states(self, w: np.ndarray, first: int = 0, n: int = NX, rows: int | None = None) -> np.ndarray:
+        """The (rows, n) view of ``w[k·nxz + first : … + n]`` for k = 0..rows−1 (default N + 1: the stage states
+        or a part of them; the terminal state ``x_N`` sits at ``N·nxz``, on the same stride as the stage blocks)."""
+        ocp, b = self.ocp, w.itemsize
+        rows = ocp.N + 1 if rows is None else rows
+        return np.ndarray((rows, n), dtype=w.dtype, buffer=w, offset=first * b, strides=(ocp.nxz * b, b))
+
     def _u_ref(self, x: np.ndarray, d: np.ndarray, u_ff: np.ndarray) -> np.ndarray:
         """``u_ref = u_ff − K(x) d̂`` (``u_ff`` (6) or (n, 6) stage feed-forwards)."""
         return u_ff - self._K(x) @ d
@@ -626,9 +640,7 @@ class _NMPCBase:
         return w
 
     def _clip_space(self, u: np.ndarray) -> np.ndarray:
-        lo = np.where(np.isfinite(self.lbu), self.lbu, -1e12)
-        hi = np.where(np.isfinite(self.ubu), self.ubu, 1e12)
-        return np.clip(u, lo, hi)
+        return np.minimum(np.maximum(u, self._clip_lo), self._clip_hi)
 
     def _shift(self, w: np.ndarray, k: int, d: np.ndarray) -> np.ndarray:
         """``w`` shifted by ``k`` stages (a new array); the tail is propagated with the last input."""
@@ -652,7 +664,8 @@ class _NMPCBase:
 
     def _solve_qp(self, data: tuple) -> tuple[np.ndarray, str]:
         """Build and solve the QP at ``data = (w, x0, d̂, ref (N+1, 19))``; returns (Δw, status) or raises
-        :class:`QPFailure` with the solver's status."""
+        :class:`QPFailure` with the solver's status. Δw may be the solver's own output array (read it before the
+        next call, do not modify it)."""
         w, x, d, ref = data
         if self._struct is not None:
             dw, code, self.last_qp_iterations = self._struct(w, x, d, ref)
@@ -672,6 +685,8 @@ class _NMPCBase:
             stats = self._qp.stats()
             dw = np.asarray(sol["x"]).ravel()
         status = str(stats.get("return_status", stats.get("unified_return_status", "?")))
+        if self.conic_plugin == "hpipm" and status.lstrip("-").isdigit():
+            status = STATUS_NAMES.get(int(status), status)
         self.last_qp_iterations = int(stats.get("iter_count", -1))
         if not stats.get("success", False):
             raise QPFailure(f"qp_failed:{status}")
@@ -679,9 +694,10 @@ class _NMPCBase:
 
     def _iterate(self, w: np.ndarray, x: np.ndarray, d: np.ndarray, ref: np.ndarray,
                  max_iter: int, tol: float | None) -> tuple[np.ndarray, int, str, bool]:
-        """Up to ``max_iter`` GN-SQP iterations; ``tol=None`` means exactly one (RTI). Returns
-        (w, iterations, status, ok)."""
+        """Up to ``max_iter`` GN-SQP iterations on ``w`` (updated in place); ``tol=None`` means exactly one
+        (RTI). Returns (w, iterations, status, ok)."""
         it = 0
+        quats = self._stage_states(w, 3, 4)  # the N+1 quaternions, renormalised after each step
         for it in range(1, max_iter + 1):
             self.n_qp += 1
             try:
@@ -690,29 +706,28 @@ class _NMPCBase:
                 return w, it, str(exc), False
             except RuntimeError as exc:  # solver plugin errors
                 return w, it, f"qp_error:{str(exc).splitlines()[-1][:120]}", False
-            if dw.shape != w.shape or not np.all(np.isfinite(dw)):
+            if dw.shape != w.shape or not np.isfinite(dw).all():
                 return w, it, "qp_nan", False
-            w = w + dw
-            X, _, XN = self._views(w)
-            X[0] = x
-            Xq = X[:, 3:7]
-            Xq /= np.sqrt(np.einsum("ij,ij->i", Xq, Xq))[:, None]
-            XN[3:7] /= math.sqrt(float(XN[3:7] @ XN[3:7]))
+            w += dw
+            w[:NX] = x
+            quats /= np.sqrt(np.einsum("ij,ij->i", quats, quats))[:, None]
             if tol is None:
                 return w, it, "ok", True
-            if float(np.max(np.abs(dw))) < tol:
+            if float(np.abs(dw).max()) < tol:
                 return w, it, "converged", True
         return w, it, "sqp_max_iter", False
 
     def _solve(self, t: float, x: np.ndarray, d_hat: np.ndarray) -> tuple[np.ndarray, str, int, bool, np.ndarray]:
-        """The OCP solve with warm start / fallback; returns (u_space, status, iterations, fallback, w)."""
+        """The OCP solve with warm start / fallback; returns (u_space, status, iterations, fallback, w). The
+        measured state with its quaternion normalised (before any sign flip) is left in ``self._x_meas``."""
         if self._reference is None:
             raise RuntimeError("set_reference() must be called before step()")
         st = self.settings
         x = np.array(x, dtype=float).reshape(NX)
         x[3:7] /= math.sqrt(float(x[3:7] @ x[3:7]))
+        self._x_meas = x
         d = np.asarray(d_hat, dtype=float).reshape(6)
-        if not np.all(np.isfinite(d)):
+        if not np.isfinite(d).all():
             log.warning("non-finite disturbance estimate at t=%.3f s: using zero", t)
             d = np.zeros(6)
         ref = self._ref_window.sample(t)  # (N+1, 19): x_ref and u_ff per stage
@@ -727,12 +742,14 @@ class _NMPCBase:
         else:
             k = int(round((t - self._t_prev) / st.dt)) if self._t_prev is not None else 0
             w0 = self._shift(self._w, k, d)
-        X0, _, _ = self._views(w0)
-        if float(X0[0, 3:7] @ x[3:7]) < 0:  # same attitude, other sign: match the warm start
+        if float(w0[3:7] @ x[3:7]) < 0:  # same attitude, other sign: match the warm start
+            x = x.copy()
             x[3:7] *= -1.0
         w_start = w0.copy()
         w0[:NX] = x
-        if cold:
+        if not np.isfinite(x).all():
+            w, its, status, ok = w0, 0, "state_nonfinite", False
+        elif cold:
             w, its, status, ok = self._iterate(w0, x, d, ref, max(st.init_iterations, 1), st.sqp_tol)
             if status == "sqp_max_iter":  # a cold start needs not be converged; its last QP succeeded
                 status, ok = "ok", True
@@ -745,30 +762,30 @@ class _NMPCBase:
         self._t_prev = t
         self.n_steps += 1
         self.last_status = status
+        nx = self.ocp.nx
         if ok:
             self._w = w
             self._have_solution = True
-            u = self._views(w)[1][0, :6].copy()
-            return u, status, its, False, w
+            return w[nx:nx + 6].copy(), status, its, False, w
         self.n_fallback += 1
         if self._have_solution:
             log.warning("NMPC solve failed at t=%.3f s (%s): using the shifted previous solution (%d fallbacks)",
                         t, status, self.n_fallback)
             self._w = w_start
-            self._views(self._w)[0][0] = x
-            u = self._views(w_start)[1][0, :6].copy()
+            self._w[:NX] = x
+            u = w_start[nx:nx + 6].copy()
         else:
             log.warning("NMPC solve failed at t=%.3f s (%s) with no previous solution: using the clipped u_ref "
                         "(%d fallbacks)", t, status, self.n_fallback)
             self._w = None
             u = self._clip_space(self._u_ref(x, d, ref[0, NX:]))
-        if not np.all(np.isfinite(u)):
-            u = self._clip_space(self._u_ref(x, d, ref[0, NX:]))
+        if not np.isfinite(u).all():  # e.g. a non-finite state in K(x): the feed-forward alone, else zero
+            u = self._clip_space(np.nan_to_num(ref[0, NX:], nan=0.0, posinf=0.0, neginf=0.0))
         return u, status, its, True, w_start
 
     def _prediction(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        X, Z, XN = self._views(w)
-        return np.vstack([X, XN[None]]), Z[:, :6].copy()
+        nx = self.ocp.nx
+        return self._stage_states(w).copy(), self._stage_states(w, nx, 6, self.ocp.N).copy()
 
 
 class SpaceNMPC(_NMPCBase):
@@ -858,12 +875,10 @@ class UnderwaterNMPC(_NMPCBase):
         space-equivalent disturbance estimate ``d_hat`` (6) (space-model EKF of the :class:`DualEKF`)."""
         t0 = time.perf_counter()
         u_sp, status, its, fb, w = self._solve(t, x, d_hat)
-        xm = np.asarray(x, dtype=float).reshape(NX).copy()
-        xm[3:7] /= np.linalg.norm(xm[3:7])
-        u_uw = np.asarray(self._fe(xm, u_sp), dtype=float)
-        if not np.all(np.isfinite(u_uw)):
+        u_uw = self._fe(self._x_meas, u_sp)  # the measured state, quaternion normalised
+        if not np.isfinite(u_uw).all():
             u_uw = np.zeros(6)
-        u_uw = np.clip(u_uw, self.U_uw[0], self.U_uw[1])
+        u_uw = np.minimum(np.maximum(u_uw, self.U_uw[0]), self.U_uw[1])
         Xp, Up = self._prediction(w)
         return ControlOutput(u=u_uw, u_space=u_sp, status=status, solve_time_s=time.perf_counter() - t0,
                              iterations=its, fallback=fb, x_pred=Xp, u_pred=Up)
