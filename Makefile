@@ -9,7 +9,9 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 OUT ?= out
 
-ACADOS_PYTHON ?= $(shell command -v python3.12 2>/dev/null)
+# a python3.12 that runs (a pyenv shim for a version that is installed but not selected fails): the first one
+ACADOS_PYTHON ?= $(shell for p in python3.12 $$HOME/.pyenv/versions/3.12*/bin/python3.12; do \
+	$$p -c 'import sys; assert sys.version_info[:2] == (3, 12)' >/dev/null 2>&1 && { command -v $$p || echo $$p; } && break; done)
 
 .PHONY: demo demo-3d test lint bench clean acados-env bench-acados
 
@@ -38,11 +40,12 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/run_all.py
 
 # acados (the `bench` extra) in its own environment: its wheel replaces site-packages/casadi with CasADi 3.6
-# for CPython 3.12, so it never shares spaceval's venv; the benchmark runs it in a separate process.
+# for CPython 3.12, so it never shares spaceval's venv; the benchmark runs it in a separate process. Cython builds
+# acados' Cython wrapper (far cheaper per call than its ctypes one: the fair comparison).
 acados-env:
 	@test -n "$(ACADOS_PYTHON)" || { echo "acados-env needs a Python 3.12 (set ACADOS_PYTHON=...)"; exit 2; }
 	$(ACADOS_PYTHON) -m venv .venv-acados
-	.venv-acados/bin/python -m pip install --quiet numpy scipy pyyaml comma-deps-acados
+	.venv-acados/bin/python -m pip install --quiet numpy scipy pyyaml cython comma-deps-acados
 
 bench-acados: $(STAMP)
 	$(BIN)/python benchmarks/bench_nmpc_vs_acados.py

@@ -11,7 +11,9 @@ parameter ``[d̂ (6), x_ref (13), u_ff (6)]``.
 
 Protocol (stdin/stdout, one JSON object per line): ``{"cmd": "build", "scenario": path}`` builds (or loads from
 the cache) both solvers and answers ``{"ok": true, "build_s": …}``; ``{"cmd": "run", "kind": "space"|"underwater",
-"out": path}`` runs one closed loop over the scenario's steps and writes per-step wall times of the full step
+"out": path, "mu0": value or null}`` runs one closed loop over the scenario's steps (with ``mu0``: on a second
+solver instance whose HPIPM initial barrier parameter is set to it, ``options_set("qp_mu0", …)``; without: acados'
+default) and writes per-step wall times of the full step
 (parameters, x₀, solve, u₀) and of ``solve()``, acados' own ``time_tot``, QP iterations, inputs and position
 errors to ``out`` (NPZ); ``{"cmd": "quit"}``.
 """
@@ -134,6 +136,7 @@ def build_solver(kind: str, sc: dict, cache: Path):
     os.chdir(out)  # acados writes its build products relative to the working directory
     try:
         solver = None
+        make = None
         if CYTHON:  # acados' Cython wrapper: far cheaper set/get calls than its ctypes one
             try:
                 _cython_layout()
@@ -143,6 +146,7 @@ def build_solver(kind: str, sc: dict, cache: Path):
                 if str(out) not in sys.path:
                     sys.path.insert(0, str(out))
                 solver = AcadosOcpSolver.create_cython_solver(json_file)
+                make = lambda: AcadosOcpSolver.create_cython_solver(json_file)  # noqa: E731 - another instance
                 (out / "done_cython").write_text("ok")
             except (ImportError, OSError, RuntimeError, subprocess.CalledProcessError) as exc:
                 print(f"acados Cython wrapper unavailable ({exc}): using the ctypes one", file=sys.stderr)
@@ -150,12 +154,24 @@ def build_solver(kind: str, sc: dict, cache: Path):
             built = (out / "done").is_file()
             solver = AcadosOcpSolver(ocp, json_file=json_file, build=not built, generate=not built, verbose=False)
             (out / "done").write_text("ok")
+            make = lambda: AcadosOcpSolver(ocp, json_file=json_file, build=False, generate=False,  # noqa: E731
+                                           verbose=False)
     finally:
         os.chdir(cwd)
     plant = casadi_rk4_step(model if kind == "space" else fe.underwater, st.dt / st.substeps,
                             sym=ca.SX, name="plant")
     u_uw = None if kind == "space" else ca.Function("fe", [x, u], [h])
-    return solver, plant, u_uw, st, F
+    def variant(mu0: float):
+        """A second solver of the same OCP with HPIPM's initial barrier parameter ``mu0``."""
+        os.chdir(out)
+        try:
+            other = make()
+        finally:
+            os.chdir(cwd)
+        other.options_set("qp_mu0", float(mu0))
+        return other
+
+    return solver, plant, u_uw, st, F, variant
 
 
 def run_loop(solver, plant, u_uw, st, F_step, refs: np.ndarray, x0: np.ndarray, substeps: int) -> dict:
@@ -226,7 +242,12 @@ def main() -> None:
                 reply = {"ok": True, "build_s": time.perf_counter() - t0}
             elif msg["cmd"] == "run":
                 kind = msg["kind"]
-                solver, plant, u_uw, st, F = solvers[kind]
+                solver, plant, u_uw, st, F, variant = solvers[kind]
+                mu0 = msg.get("mu0")
+                if mu0 is not None:
+                    if (kind, mu0) not in solvers:
+                        solvers[kind, mu0] = variant(mu0)
+                    solver = solvers[kind, mu0]
                 res = run_loop(solver, plant, u_uw, st, F, sc[f"{kind}_refs"], sc[f"{kind}_x0"], int(sc["substeps"]))
                 np.savez(msg["out"], **res)
                 reply = {"ok": True}

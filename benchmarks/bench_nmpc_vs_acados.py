@@ -14,7 +14,8 @@ Without acados the script says so and exits 0.
 Printed: median / p99 per step [ms] of spaceval's step (``ControlOutput.solve_time_s``: the whole controller
 call), acados' full step (setting the N+1 stage parameters and x₀, ``solve()``, reading u₀: what a controller
 built on acados does per step; the warm start is shifted by one stage after the timed section, as spaceval shifts
-inside its step, so acados is timed without it) and acados' bare ``solve()``; their ratios; mean QP iterations; RMS position
+inside its step, so acados is timed without it) and acados' bare ``solve()``; acados again with HPIPM's initial
+barrier parameter set to spaceval's (``qp_mu0`` = ``nmpc.HPIPM_MU0``, a second solver instance); their ratios; mean QP iterations; RMS position
 error. Wall times are what the goal is about; on a
 shared machine the CPU time of the stepping thread (``time.thread_time``) is printed too, as it is less
 disturbed by other processes. The first (cold-start) step is excluded from the timing statistics of every solver.
@@ -40,7 +41,7 @@ sys.path.insert(0, str(ROOT / "src"))
 
 from spaceval.cli.bench_cmd import planar_reference  # noqa: E402
 from spaceval.control.codegen import cache_dir  # noqa: E402
-from spaceval.control.nmpc import NMPCSettings, SpaceNMPC, UnderwaterNMPC, _ReferenceWindow  # noqa: E402
+from spaceval.control.nmpc import HPIPM_MU0, NMPCSettings, SpaceNMPC, UnderwaterNMPC, _ReferenceWindow  # noqa: E402
 from spaceval.models.integrators import compiled_rk4_step  # noqa: E402
 from spaceval.platforms import load_platform  # noqa: E402
 
@@ -148,10 +149,11 @@ def main() -> int:
                     for solver in ("hpipm_ocp", "hpipm"):
                         res = spaceval_loop(ctrls[kind, solver], plants[kind], refs, x0)
                         runs.setdefault((kind, solver), []).append(res)
-                    out = Path(tmp) / f"acados_{kind}_{r}.npz"
-                    worker.call(cmd="run", kind=kind, out=str(out))
-                    with np.load(out) as z:
-                        runs.setdefault((kind, "acados"), []).append({k: z[k] for k in z.files})
+                    for name, mu0 in (("acados", None), ("acados_mu0", HPIPM_MU0)):
+                        out = Path(tmp) / f"{name}_{kind}_{r}.npz"
+                        worker.call(cmd="run", kind=kind, out=str(out), mu0=mu0)
+                        with np.load(out) as z:
+                            runs.setdefault((kind, name), []).append({k: z[k] for k in z.files})
         finally:
             worker.close()
     print(f"reference: {desc}, {t_end:.1f} s ({n} steps), N={N}, dt={DT} s, RK4 x{SUBSTEPS}, {args.rounds} "
@@ -159,22 +161,24 @@ def main() -> int:
     for kind in ("space", "underwater"):
         def cat(solver, key, kind=kind):
             return np.concatenate([r[key][1:] for r in runs[kind, solver]])
-        ms = {s: 1e3 * cat(s, "t_full") for s in ("hpipm_ocp", "hpipm", "acados")}
+        solvers = ("hpipm_ocp", "hpipm", "acados", "acados_mu0")
+        ms = {s: 1e3 * cat(s, "t_full") for s in solvers}
         ms["acados_solve"] = 1e3 * cat("acados", "t_solve")
         med = {k: float(np.median(v)) for k, v in ms.items()}
         p99 = {k: float(np.percentile(v, 99)) for k, v in ms.items()}
-        rms = {s: float(np.sqrt(np.mean(runs[kind, s][0]["err"] ** 2))) for s in ("hpipm_ocp", "hpipm", "acados")}
+        rms = {s: float(np.sqrt(np.mean(runs[kind, s][0]["err"] ** 2))) for s in solvers}
         du = float(np.max(np.abs(runs[kind, "hpipm_ocp"][0]["u"] - runs[kind, "acados"][0]["u"])))
         print(f"\n== {kind}")
         print(f"  {'':28s} {'median':>8s} {'p99':>8s}  {'QP it':>6s}  {'RMS err [m]':>11s}")
         labels = {"hpipm_ocp": "spaceval (hpipm_ocp)", "hpipm": "spaceval (CasADi hpipm plugin)",
-                  "acados": "acados full step", "acados_solve": "acados solve() only"}
-        for k in ("hpipm_ocp", "hpipm", "acados", "acados_solve"):
+                  "acados": "acados full step", "acados_solve": "acados solve() only",
+                  "acados_mu0": f"acados full, qp_mu0={HPIPM_MU0:g}"}
+        for k in ("hpipm_ocp", "hpipm", "acados", "acados_solve", "acados_mu0"):
             src = "acados" if k == "acados_solve" else k
             it = float(np.mean(cat(src, "qp_iter"))) if k != "acados_solve" else float("nan")
             print(f"  {labels[k]:28s} {med[k]:8.3f} {p99[k]:8.3f}  {it:6.2f}  "
                   f"{rms[src] if k != 'acados_solve' else float('nan'):11.6f}")
-        cpu = {s: 1e3 * cat(s, "cpu_full") for s in ("hpipm_ocp", "hpipm", "acados")}
+        cpu = {s: 1e3 * cat(s, "cpu_full") for s in solvers}
         cmed = {k: float(np.median(v)) for k, v in cpu.items()}
         cp99 = {k: float(np.percentile(v, 99)) for k, v in cpu.items()}
         print(f"  CPU time per step (thread_time; robust to other load): spaceval {cmed['hpipm_ocp']:.3f} / "
@@ -185,6 +189,9 @@ def main() -> int:
               f"p99 {p99['hpipm_ocp'] / p99['acados']:.3f}   (goal ≤ 1.0, ≤ 1.2)")
         print(f"  ratio spaceval / acados solve():   median {med['hpipm_ocp'] / med['acados_solve']:.3f}")
         print(f"  ratio CasADi plugin / acados full: median {med['hpipm'] / med['acados']:.3f}")
+        print(f"  same IPM start (acados qp_mu0={HPIPM_MU0:g} as spaceval): ratio median "
+              f"{med['hpipm_ocp'] / med['acados_mu0']:.3f}, p99 {p99['hpipm_ocp'] / p99['acados_mu0']:.3f}; CPU "
+              f"{cmed['hpipm_ocp'] / cmed['acados_mu0']:.3f} / {cp99['hpipm_ocp'] / cp99['acados_mu0']:.3f}")
         print(f"  max |u_spaceval - u_acados| along the two closed loops: {du:.2e}; fallbacks "
               f"{sum(r['fallbacks'] for r in runs[kind, 'hpipm_ocp'])}")
     return 0

@@ -63,6 +63,12 @@ NR = NX + NU  # rows of a stage reference: x_ref (13) and the feed-forward u_ff 
 DEFAULT_Q: tuple[float, ...] = (200.0, 200.0, 200.0, 40.0, 40.0, 40.0, 10.0, 10.0, 10.0, 5.0, 5.0, 5.0)
 #: default input weights on [F (3) N, τ (3) N·m]
 DEFAULT_R: tuple[float, ...] = (1.0, 1.0, 1.0, 20.0, 20.0, 20.0)
+#: initial barrier parameter of HPIPM's interior point in the ``hpipm_ocp`` path (HPIPM's own default in mode
+#: ``speed_abs`` is 10). The RTI QP starts at Δw = 0, the shifted previous solution, usually with every inequality
+#: far from active: from μ₀ = 1e-2 one interior-point iteration meets the 1e-5 tolerances where μ₀ = 10 needs two
+#: (measured on the benchmark's closed-loop QPs; solutions equal to ≤ 1.3e-6); ``solver_options={"hpipm": {"mu0":
+#: …}}`` overrides it
+HPIPM_MU0 = 1e-2
 
 
 @dataclass
@@ -434,7 +440,7 @@ class _StructuredRTI:
         opts = dict(settings.solver_options.get("hpipm", {}))
         self.qp = HpipmOcpQP([0] + [nx] * N, [nz] * N + [0], [len(idx)] * N + [0], [nh] * N + [0],
                              [idx] * N + [[]], mode=str(opts.pop("mode", "speed_abs")),
-                             iter_max=settings.qp_max_iter, tol=settings.qp_tol, mu0=opts.pop("mu0", None))
+                             iter_max=settings.qp_max_iter, tol=settings.qp_tol, mu0=opts.pop("mu0", HPIPM_MU0))
         if opts:
             raise ValueError(f"unsupported hpipm_ocp options: {', '.join(opts)} (mode, mu0)")
         for k in range(N):
