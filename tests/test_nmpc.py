@@ -236,6 +236,29 @@ def test_buffered_path_reports_qp_failure(atmos):
     assert outs[0].status == outs[1].status and np.allclose(outs[0].u, outs[1].u)
 
 
+@pytest.mark.parametrize("solver", ["hpipm", "hpipm_ocp"])
+@pytest.mark.parametrize("case", ["inconsistent_bounds", "nonfinite_state"])
+def test_solver_failure_is_reported_without_dumping_the_qp(atmos, capfd, caplog, solver, case):
+    """An infeasible QP (lower input bound above the upper) or a non-finite measured state: the status comes
+    back through ControlOutput and the log; nothing of the QP is printed (CasADi printed every matrix of the
+    plugin's QP to stderr when its input check raised inside the buffered call)."""
+    U = (np.full(6, 1.0), np.full(6, -1.0)) if case == "inconsistent_bounds" else None
+    ctrl = SpaceNMPC(atmos, _settings(N=10, solver=solver), U=U)
+    ctrl.set_reference(Reference.constant(_state(0.5, 0.0, 0.0)))
+    x = _state()
+    if case == "nonfinite_state":
+        x[0] = np.nan
+    capfd.readouterr()
+    with caplog.at_level(logging.WARNING, logger="spaceval.control.nmpc"):
+        out = ctrl.step(0.0, x, np.zeros(6))
+    captured = capfd.readouterr()
+    expected = "state_nonfinite" if case == "nonfinite_state" else "qp_failed:MIN_STEP"  # HPIPM's status name
+    assert out.fallback and out.status == expected and ctrl.n_fallback == 1
+    assert np.all(np.isfinite(out.u))
+    assert any(expected in r.message for r in caplog.records)
+    assert len(captured.out) + len(captured.err) < 300, captured.err[:300]  # no matrices on the terminal
+
+
 def test_reference_window_matches_sample(atmos):
     ref = Reference.from_knots([0.0, 1.5, 3.0], [[0, 0, 0, 0, 0, 0], [1.0, 0.5, 0, 0, 0, np.pi / 2],
                                                  [2.0, 0.5, 0, 0, 0, np.pi]],

@@ -19,7 +19,8 @@ QP of stage k (HPIPM's convention, dimensions per stage)::
     s.t. x_{k+1} = Aₖxₖ + Bₖuₖ + bₖ,  lbuₖ ≤ uₖ[idxbuₖ] ≤ ubuₖ,  lgₖ ≤ Cₖxₖ + Dₖuₖ ≤ ugₖ.
 
 The IPM options mirror CasADi's plugin: ``d_ocp_qp_ipm_arg_set_default(mode)``, then ``iter_max`` and the
-stationarity / equality / inequality / complementarity tolerances. Status codes are HPIPM's
+stationarity / equality / inequality / complementarity tolerances, and ``mu0`` (the initial barrier parameter)
+if given (the NMPC passes ``nmpc.HPIPM_MU0``). Status codes are HPIPM's
 (:data:`STATUS_NAMES`); 0 is success. Not thread-safe (one object per controller).
 
 If the library or one of its symbols cannot be loaded, :class:`HpipmUnavailable` is raised (the NMPC then uses the
