@@ -30,6 +30,9 @@ Every command that writes a directory (``plan``, ``map``, ``validate``) does so 
 
 :func:`atomic_write` and :func:`atomic_file` do the same for single files (temporary sibling, ``fsync``,
 ``os.replace``).
+
+A long job that must resume after a kill (``spaceval campaign``) cannot stage its whole directory: it uses
+:func:`resumable_dir`, the same lock and safety checks, with every result file written atomically in place.
 """
 
 from __future__ import annotations
@@ -274,6 +277,47 @@ def output_dir(target: str | Path, command: str = "", keep_existing: bool = Fals
             if not state["committed"]:
                 exc.add_note(kept)
             raise
+
+
+@contextlib.contextmanager
+def resumable_dir(target: str | Path, command: str = "", kind_file: str | None = None) -> Iterator[Path]:
+    """Lock ``target`` for the whole block and yield the directory itself (created if missing), for a long job
+    that keeps its results file by file and resumes (``spaceval campaign``; see the module docstring for the
+    lock). Unlike :func:`output_dir` nothing is staged: the job writes each file with :func:`atomic_write` /
+    :func:`atomic_file` as it finishes, so a kill loses no finished file and never leaves a half-written one, and
+    the next run of the same job finds them. The marker says ``"complete": false`` while the block runs and
+    ``true`` when it ends normally; an existing directory is used only if it is empty or spaceval wrote it, and,
+    with ``kind_file``, only if it holds that file (a directory of another command is refused, not mixed into).
+    """
+    target = Path(target)
+    if target.is_symlink():
+        target = Path(os.path.realpath(target))
+    if not target.name or target.name in (".", ".."):
+        target = Path(os.path.abspath(target))
+    with DirLock(target, command):
+        try:
+            _recover(target)
+        except OSError as exc:
+            raise _os_error(exc, target) from None
+        _check_target(target, keep_existing=False)
+        if (kind_file is not None and target.exists() and any(p.name != MARKER for p in target.iterdir())
+                and not (target / kind_file).exists()):
+            raise SpacevalError(f"holds spaceval output of another command (no {kind_file}): refusing to mix "
+                                "into it; choose a new or empty directory", where=str(target))
+        try:
+            target.mkdir(parents=True, exist_ok=True)
+            marker = {"command": command, "complete": False, "resumable": True,
+                      "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+            atomic_write(target / MARKER, json.dumps(marker) + "\n")
+        except OSError as exc:
+            raise _os_error(exc, target) from None
+        try:
+            yield target
+        except BaseException as exc:
+            exc.add_note(f"{target}: the results finished so far are kept; run the same command again to resume")
+            raise
+        marker.update({"complete": True, "written": time.strftime("%Y-%m-%dT%H:%M:%S%z")})
+        atomic_write(target / MARKER, json.dumps(marker) + "\n")
 
 
 def _commit(stage: Path, target: Path, existed: bool, state: dict[str, bool]) -> None:

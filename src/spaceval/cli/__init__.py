@@ -24,6 +24,7 @@ COMMAND_MODULES = [
     "spaceval.cli.plan_cmd",
     "spaceval.cli.map_cmd",
     "spaceval.cli.validate_cmd",
+    "spaceval.cli.campaign_cmd",
     "spaceval.cli.judge_cmd",
     "spaceval.cli.export_cmd",
     "spaceval.cli.platform_cmd",

@@ -112,20 +112,88 @@ class MismatchConfig:
         return self == MismatchConfig()
 
 
+FAULT_KINDS = ("none", "stuck_off", "weakened", "stuck_on")
+
+
+@dataclass(frozen=True)
+class ThrusterFaultConfig:
+    """One thruster fault from plant time ``t_start_s`` [s] on (campaigns inject them; the default is none).
+
+    ``kind``: ``stuck_off`` (thruster ``thruster`` delivers 0 N), ``weakened`` (it delivers ``factor`` times its
+    allocated force), ``stuck_on`` (it delivers ``factor`` times its maximal force whatever is allocated).
+    The allocator does not know: it keeps allocating with the healthy thruster model, as on board before a
+    fault is diagnosed.
+    """
+
+    kind: str = "none"
+    thruster: int = 0
+    t_start_s: float = 0.0
+    factor: float = 0.5
+
+    def __post_init__(self) -> None:
+        _require(self.kind in FAULT_KINDS, "kind", f"must be one of {', '.join(FAULT_KINDS)}, got {self.kind!r}")
+        _require(isinstance(self.thruster, int) and self.thruster >= 0, "thruster",
+                 f"must be a thruster index ≥ 0, got {self.thruster!r}")
+        _nonneg(self, "t_start_s")
+        _require(0.0 <= self.factor <= 1.0, "factor", f"must be in [0, 1], got {self.factor:g}")
+
+
 @dataclass(frozen=True)
 class ThrusterConfig:
     """Actuator imperfections between the allocated and the delivered thruster forces.
 
     ``lag_tau_s``: first-order lag time constant of every thruster [s] (0 = none), discretised exactly
     per simulation step. ``gain_std``: std of a per-thruster multiplicative thrust gain drawn once per
-    environment (``1 + gain_std·N(0, 1)``, clipped to [0.5, 1.5]); 0 = ideal thrusters.
+    environment (``1 + gain_std·N(0, 1)``, clipped to [0.5, 1.5]); 0 = ideal thrusters. ``fault``: an
+    optional thruster fault (:class:`ThrusterFaultConfig`).
     """
 
     lag_tau_s: float = 0.0
     gain_std: float = 0.0
+    fault: ThrusterFaultConfig = field(default_factory=ThrusterFaultConfig)
 
     def __post_init__(self) -> None:
         _nonneg(self, "lag_tau_s", "gain_std")
+
+
+WRENCH_PROFILES = ("none", "constant", "drift", "gusts", "switching")
+
+
+@dataclass(frozen=True)
+class WrenchProfileConfig:
+    """An additional external wrench ``d(t) = amplitude · p(t − start_s)`` in the d-convention (force [N] in the
+    world frame, torque [N·m] in the body frame, applied at the CG), on top of the plant's own environment.
+    Campaigns use it to apply one normalised disturbance to both robots (see
+    :class:`~spaceval.sim.disturbances.WrenchProfile`); the default is none.
+
+    ``p`` is 0 before ``start_s`` [s, plant time] and then, by ``profile``: ``constant`` 1; ``drift`` a ramp
+    ``min(τ / ramp_s, 1)``; ``gusts`` raised-cosine pulses ``sin²(π φ / width_s)`` for ``φ = τ mod period_s <
+    width_s`` (else 0); ``switching`` ±1, starting at +1 and reversing sign at each of ``switch_times_s``
+    [s, plant time; ``inf``: unused]. So ``|d_j(t)| ≤ |amplitude_j|`` always, with equality reached.
+    """
+
+    profile: str = "none"
+    amplitude: tuple[float, float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    start_s: float = 0.0
+    ramp_s: float = 1.0
+    period_s: float = 10.0
+    width_s: float = 2.0
+    switch_times_s: tuple[float, float, float, float] = (math.inf, math.inf, math.inf, math.inf)
+
+    def __post_init__(self) -> None:
+        _require(self.profile in WRENCH_PROFILES, "profile",
+                 f"must be one of {', '.join(WRENCH_PROFILES)}, got {self.profile!r}")
+        _finite_vector(self, "amplitude", 6)
+        _nonneg(self, "start_s")
+        _positive(self, "ramp_s", "period_s", "width_s")
+        _require(self.width_s <= self.period_s, "width_s",
+                 f"a gust ({self.width_s:g} s) must fit its period ({self.period_s:g} s)")
+        _require(len(self.switch_times_s) == 4 and all(v >= 0 for v in self.switch_times_s), "switch_times_s",
+                 f"expected 4 times ≥ 0 (inf: unused), got {self.switch_times_s}")
+
+    @property
+    def active(self) -> bool:
+        return self.profile != "none" and any(a != 0.0 for a in self.amplitude)
 
 
 @dataclass(frozen=True)
@@ -264,6 +332,7 @@ class PlantConfig(PlantConfigBase):
     floor: FloorFieldConfig = field(default_factory=FloorFieldConfig)
     current: CurrentConfig = field(default_factory=CurrentConfig)
     tether: TetherConfig = field(default_factory=TetherConfig)
+    wrench: WrenchProfileConfig = field(default_factory=WrenchProfileConfig)
     notes: tuple[tuple[str, Any], ...] = ()  # provenance, e.g. (("disturbance_scale", 1.0), ("alpha", 1.31))
 
     def __post_init__(self) -> None:

@@ -68,6 +68,7 @@ from spaceval.sim.config import (
     SensorConfig,
     ThrusterConfig,
     Vec3,
+    WrenchProfileConfig,
     _is_multiple,
     _require,
 )
@@ -152,6 +153,7 @@ class BasiliskPlantConfig(PlantConfigBase):
     thrusters: ThrusterConfig = field(default_factory=ThrusterConfig)
     sensor: SensorConfig = field(default_factory=SensorConfig)
     space_disturbance: SpaceDisturbanceConfig = field(default_factory=SpaceDisturbanceConfig)
+    wrench: WrenchProfileConfig = field(default_factory=WrenchProfileConfig)  # as PlantConfig's (campaigns)
     notes: tuple[tuple[str, Any], ...] = ()
 
     def __post_init__(self) -> None:

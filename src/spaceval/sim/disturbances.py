@@ -1,4 +1,5 @@
-"""External disturbance models of the truth plants: floor force field, water current, tether.
+"""External disturbance models of the truth plants: floor force field, water current, tether, and an added
+wrench profile (campaigns).
 
 All are deterministic functions of (time, state) once built from a seeded ``numpy.random.Generator``,
 evaluated on Python floats in the plants' hot loop (a few µs each).
@@ -33,6 +34,13 @@ point ``r_t`` on the vehicle (body), with paid-out length ``L = |p_t − p_a|`` 
   ``F_pull = −k (L − L_slack)₊ (p_t − p_a)/L`` (weight of the hanging tether / the handler's hold).
 
 The force acts at ``r_t``, so its torque ``r_t × R(q)ᵀ F`` is included (body frame).
+
+Wrench profile (any plant)
+--------------------------
+:class:`WrenchProfile`: a wrench ``d(t) = a · p(t)`` added to the plant's own environment (see
+:class:`~spaceval.sim.config.WrenchProfileConfig` for the profiles ``p``: constant, slow drift, gusts,
+switching). A campaign applies the same normalised profile to both robots (``a_j = s·α*·D̄_j·e_j`` with each
+platform's D̄), which the physical environments (a floor field, a current) cannot express.
 """
 
 from __future__ import annotations
@@ -43,7 +51,8 @@ import numpy as np
 from scipy.optimize import minimize
 
 from spaceval.models.params import HydroParams
-from spaceval.sim.config import CurrentConfig, FloorFieldConfig, TetherConfig
+from spaceval.models.quaternion import rotmat_c
+from spaceval.sim.config import CurrentConfig, FloorFieldConfig, TetherConfig, WrenchProfileConfig
 
 
 class FloorField:
@@ -252,3 +261,41 @@ def current_speed_for_drag(hydro: HydroParams, target_n: float, direction_B: np.
             raise ValueError("the vehicle has no damping along this direction")
         return target_n / b
     return (-b + math.sqrt(b * b + 4.0 * a * target_n)) / (2.0 * a)
+
+
+class WrenchProfile:
+    """The added wrench of a :class:`~spaceval.sim.config.WrenchProfileConfig`: :meth:`factor` ``p(t)`` and
+    :meth:`d` ``(6,)`` [F world N, τ body N·m]; ``active`` is False for the default (no added wrench)."""
+
+    def __init__(self, config: WrenchProfileConfig) -> None:
+        self.config = config
+        self.active = config.active
+        self.amplitude = np.asarray(config.amplitude, float)
+        self._switches = sorted(float(v) for v in config.switch_times_s)
+
+    def factor(self, t: float) -> float:
+        """p(t) ∈ [−1, 1] at plant time ``t`` [s]."""
+        c = self.config
+        tau = t - c.start_s
+        if not self.active or tau < 0.0:
+            return 0.0
+        if c.profile == "constant":
+            return 1.0
+        if c.profile == "drift":
+            return min(tau / c.ramp_s, 1.0)
+        if c.profile == "gusts":
+            phase = math.fmod(tau, c.period_s)
+            return math.sin(math.pi * phase / c.width_s) ** 2 if phase < c.width_s else 0.0
+        # switching: +1, reversed at every switch time passed
+        n = sum(1 for ts in self._switches if t >= ts)
+        return -1.0 if n % 2 else 1.0
+
+    def d(self, t: float) -> np.ndarray:
+        """d(t) (6,) in the d-convention."""
+        return self.amplitude * self.factor(t)
+
+    def body_wrench(self, x: np.ndarray, t: float) -> np.ndarray:
+        """d(t) as a body wrench on the state ``x`` (13,): ``[R(q)ᵀ F_W, τ_B]`` (what it adds to the thrusters')."""
+        d = self.d(t)
+        R = np.array(rotmat_c(x[3:7].tolist()))
+        return np.concatenate([R.T @ d[:3], d[3:]])

@@ -32,6 +32,7 @@ from spaceval.errors import SpacevalError
 from spaceval.models.quaternion import rotmat_c
 from spaceval.platforms.loader import Platform
 from spaceval.sim.config import PlantConfig, ThrusterConfig
+from spaceval.sim.disturbances import WrenchProfile
 from spaceval.sim.sensors import Measurement, MocapSensor
 
 
@@ -159,6 +160,11 @@ class ThrusterStage:
         self.alpha = 1.0 if config.lag_tau_s <= 0.0 else 1.0 - math.exp(-dt / config.lag_tau_s)
         self.mask = wrench_mask
         self.ideal_geometry = bool(np.array_equal(self.G_true, platform.G))
+        self.fault = config.fault if config.fault.kind != "none" else None
+        if self.fault is not None and self.fault.thruster >= self.m:
+            raise SpacevalError(f"thruster fault on thruster {self.fault.thruster}, but the platform has "
+                                f"{self.m} thrusters (0 to {self.m - 1})", where="thrusters.fault.thruster")
+        self.fault_active = False
 
     def reset(self, rng: np.random.Generator) -> None:
         """New gain realisation from ``rng``; thrusters off; no command."""
@@ -175,6 +181,7 @@ class ThrusterStage:
         self.achieved = np.zeros(6)
         self.applied = np.zeros(6)
         self.saturated = False
+        self.fault_active = False
 
     def command(self, u_cmd: np.ndarray) -> None:
         """Allocate a new commanded body wrench (skipped when unchanged)."""
@@ -189,8 +196,28 @@ class ThrusterStage:
         self.mu_cmd = np.clip(res.forces, self.lo, self.hi)
         if self.gains is not None:
             self.mu_cmd = self.mu_cmd * self.gains  # gains act on what the thruster produces
+        if self.fault_active:
+            self.mu_cmd = self._faulted(self.mu_cmd)
         self.achieved = res.achieved
         self.saturated = bool(res.saturated)
+
+    # --- a thruster fault (ThrusterFaultConfig), kept apart from the healthy chain above ---------------------
+    def start_fault(self) -> None:
+        """The configured fault starts now: it acts on the forces commanded from here on."""
+        self.fault_active = True
+        self.mu_cmd = self._faulted(self.mu_cmd)
+
+    def _faulted(self, mu_cmd: np.ndarray) -> np.ndarray:
+        f = self.fault
+        mu = np.array(mu_cmd, dtype=float)
+        i = f.thruster
+        if f.kind == "stuck_off":
+            mu[i] = 0.0
+        elif f.kind == "weakened":
+            mu[i] *= f.factor
+        else:  # stuck_on: a fraction of its largest force (of its largest magnitude for a reversible thruster)
+            mu[i] = f.factor * (self.hi[i] if abs(self.hi[i]) >= abs(self.lo[i]) else self.lo[i])
+        return mu
 
     def advance(self) -> np.ndarray:
         """One simulation step of the lag; returns the delivered body wrench (6,)."""
@@ -205,7 +232,7 @@ class ThrusterStage:
 
     def _wrench(self, mu: np.ndarray) -> np.ndarray:
         if (self.ideal_geometry and self.gains is None and self.result is not None
-                and mu is self.mu_cmd and self.alpha >= 1.0):
+                and mu is self.mu_cmd and self.alpha >= 1.0 and not self.fault_active):
             w = self.result.achieved.copy()  # bit-identical to the allocator's G μ
         else:
             w = self.G_true @ mu
@@ -232,6 +259,8 @@ class BasePlant(ABC):
         mask = np.array([1.0, 1.0, 0.0, 0.0, 0.0, 1.0]) if planar else None
         self.thrusters = ThrusterStage(platform, config.thrusters, self.dt, G_true, mask)
         self.sensor = MocapSensor(config.sensor, planar)
+        self.added = WrenchProfile(config.wrench)  # campaigns' added wrench profile (inactive by default)
+        self._mask6 = mask
         self._sensor_every = max(1, int(round(config.sim_rate_hz / config.sensor.rate_hz)))
         self._x = np.zeros(13)
         self._x[3] = 1.0
@@ -290,8 +319,13 @@ class BasePlant(ABC):
         thr = self.thrusters
         thr.command(u)
         every = self._sensor_every
+        fault, added = thr.fault, self.added.active
         for _ in range(n):
+            if fault is not None and not thr.fault_active and self._k * self.dt >= fault.t_start_s - 1e-9:
+                thr.start_fault()
             w = thr.advance()
+            if added:
+                w = w + self._added_body(self._x, self._k * self.dt)
             self._x = self._sim_step(self._x, w, self._k * self.dt)
             self._k += 1
             if self._k % every == 0:
@@ -309,7 +343,11 @@ class BasePlant(ABC):
             thr = self.thrusters
             x, t = self._x, self.t
             d_ext = self._external_disturbance(x, t)
-            xdot = self._true_xdot(x, thr.applied, t)
+            applied = thr.applied
+            if self.added.active:
+                d_ext = d_ext + self.added.d(t) * (1.0 if self._mask6 is None else self._mask6)
+                applied = applied + self._added_body(x, t)
+            xdot = self._true_xdot(x, applied, t)
             d_eq = self._equivalent_disturbance(x, xdot, thr.commanded)
             self._info = StepInfo(t=t, commanded=thr.commanded.copy(), achieved=np.array(thr.achieved),
                                   applied=np.array(thr.applied), thruster_commands=np.array(thr.mu_cmd),
@@ -318,6 +356,11 @@ class BasePlant(ABC):
         return self._info
 
     # --- helpers -------------------------------------------------------------------------------------
+    def _added_body(self, x: np.ndarray, t: float) -> np.ndarray:
+        """The added wrench profile as a body wrench (planar plants: the air bearings react its out-of-plane part)."""
+        w = self.added.body_wrench(x, t)
+        return w if self._mask6 is None else w * self._mask6
+
     def _equivalent_disturbance(self, x: np.ndarray, xdot: np.ndarray, u_cmd: np.ndarray) -> np.ndarray:
         nom = self.nominal
         wrench = nom.mass_matrix @ xdot[7:13] - self._nominal_drift(x) - u_cmd

@@ -1,0 +1,192 @@
+"""A campaign on Dask distributed: :func:`run_campaign`; one run's full report: :func:`rerun`.
+
+:func:`run_campaign` loads the mission, plans, certifies and maps it once (:func:`~spaceval.validation.pipeline.prepare`),
+ships that (:class:`~spaceval.campaign.execute.CampaignContext`, scattered to every worker once) and submits one task
+per run not yet in the directory. By default the tasks run on a :class:`distributed.LocalCluster` of ``workers``
+processes with one thread each; ``scheduler`` (an address such as ``tcp://10.0.0.5:8786``) uses an existing
+cluster instead (workers started with ``dask worker ADDRESS`` on machines where spaceval is installed). The
+client writes each row as its task finishes (:class:`~spaceval.campaign.store.CampaignStore`), so whatever stops
+the campaign (a worker killed — Dask reruns its task elsewhere —, Ctrl-C, ``kill -9`` of the command) loses only
+the runs in flight, and the same command resumes. At the end: ``runs.parquet``, ``summary.json``, the figures,
+the worst runs' full reports (``worst/<i>/``, re-run in this process with :func:`rerun`) and ``index.html``.
+"""
+
+from __future__ import annotations
+
+import logging
+import shlex
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from spaceval.atomic import atomic_write, output_dir
+from spaceval.campaign.execute import CampaignContext, execute_run, scenarios
+from spaceval.campaign.sampling import PROFILES, CampaignOptions, sample_run
+from spaceval.campaign.store import MANIFEST, TABLE, CampaignStore, manifest
+from spaceval.campaign.summary import summarise, worst_runs, write_figures, write_index
+from spaceval.errors import SpacevalError
+from spaceval.jsonio import to_json
+from spaceval.mission import Mission, load_mission
+from spaceval.platforms import load_platform
+from spaceval.report.writer import write_outputs
+from spaceval.validation.judge import judge
+from spaceval.validation.pipeline import (
+    RunResult,
+    ValidateOptions,
+    ValidationResult,
+    check_plants,
+    prepare,
+)
+from spaceval.validation.scenario import fly
+
+logger = logging.getLogger(__name__)
+
+#: ``progress(done, failed, false_evidence, underwater_pass, total)`` after every finished run
+CampaignProgress = Callable[[int, int, int, int, int], None]
+
+
+def context(mission: Mission, options: CampaignOptions) -> CampaignContext:
+    """Plan, certify and map once (the offline stages every run shares)."""
+    check_plants(mission)
+    prepared = prepare(mission, ValidateOptions(preroll_s=options.preroll_s, compiled=options.compiled))
+    return CampaignContext(mission, prepared, load_platform(prepared.mapping.platform),
+                           load_platform(mission.space_platform), options)
+
+
+def cli_command(mission_path: str | Path, options: CampaignOptions, index: int, out: str | Path) -> str:
+    """The ``spaceval campaign … --rerun I -o OUT`` command that re-creates run ``index``'s full report."""
+    d = CampaignOptions()
+    parts = ["spaceval", "campaign", str(mission_path), "--seed", str(options.seed)]
+    if options.max_scale != d.max_scale:
+        parts += ["--max-scale", repr(options.max_scale)]
+    if options.fault_probability != d.fault_probability:
+        parts += ["--fault-probability", repr(options.fault_probability)]
+    if tuple(options.profiles) != PROFILES:
+        parts += ["--profiles", ",".join(options.profiles)]
+    if options.preroll_s != d.preroll_s:
+        parts += ["--preroll", repr(options.preroll_s)]
+    if not options.compiled:
+        parts.append("--no-compile")
+    parts += ["--rerun", str(index), "-o", str(out)]
+    return shlex.join(parts)
+
+
+def rerun(ctx: CampaignContext, index: int, out_dir: str | Path, logs: bool = False) -> dict[str, Any]:
+    """Fly run ``index`` of the campaign again (same sample, same seeds: the same result) and write its full
+    report with :func:`~spaceval.report.writer.write_outputs` into ``out_dir`` (atomically; MCAP/NPZ logs only
+    with ``logs``); also writes ``campaign_run.json`` (the sample). Returns the report's summary."""
+    o = ctx.options
+    sample = sample_run(o, index, ctx.mission, ctx.underwater, ctx.space)
+    uw, sp = scenarios(ctx, sample)
+    t0 = time.perf_counter()
+    runs = {}
+    for role, sc in (("underwater", uw), ("space", sp)):
+        log = fly(sc)
+        runs[role] = RunResult(sc, log, judge(sc, log))
+    vopts = ValidateOptions(seed=sample.seed, disturbance_scale=sample.scale, preroll_s=o.preroll_s,
+                            compiled=o.compiled, controller_velocity=o.controller_velocity, feedforward=o.feedforward,
+                            logs=logs)
+    prep = ctx.prepared
+    result = ValidationResult(ctx.mission, vopts, prep.plan, prep.certification, prep.mapping, runs,
+                              wall_time_s=time.perf_counter() - t0)
+    with output_dir(out_dir, command="campaign --rerun") as stage:
+        summary = write_outputs(result, stage)
+        (stage / "campaign_run.json").write_text(to_json({"index": index, "campaign_options": o.as_dict(),
+                                                          "sample": sample.row()}) + "\n", encoding="utf-8")
+    return summary
+
+
+def _cluster(workers: int, scheduler: str | None, processes: bool) -> tuple[Any, Any]:
+    from distributed import Client, LocalCluster
+
+    if scheduler:
+        try:
+            return None, Client(scheduler, timeout="20s")
+        except OSError as exc:
+            raise SpacevalError(f"cannot reach the Dask scheduler ({exc})", where=scheduler) from None
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=processes, dashboard_address=None,
+                           silence_logs=logging.ERROR)
+    return cluster, Client(cluster)
+
+
+def run_campaign(mission_path: str | Path, out_dir: str | Path, runs: int, options: CampaignOptions | None = None,
+                 *, workers: int = 2, scheduler: str | None = None, worst: int = 3,
+                 progress: CampaignProgress | None = None, retry_failed: bool = False, processes: bool = True,
+                 runner: Callable[..., dict[str, Any]] | None = None) -> dict[str, Any]:
+    """Run (or resume) a campaign of ``runs`` runs into ``out_dir`` (see the module docstring); returns the summary.
+
+    ``worst``: how many of the worst runs get a full report in ``worst/<i>/``; ``retry_failed``: run again the
+    runs whose row records an error; ``processes=False``: a LocalCluster of threads (tests); ``runner``: replaces
+    :func:`~spaceval.campaign.execute.run_sample` (tests)."""
+    options = options or CampaignOptions()
+    if not 1 <= runs <= 10**6:
+        raise SpacevalError(f"the number of runs must be in [1, 10^6], got {runs}", where="runs")
+    if scheduler is None and not 1 <= workers <= 1024:
+        raise SpacevalError(f"the number of workers must be in [1, 1024], got {workers}", where="workers")
+    mission = load_mission(mission_path)
+    from spaceval.atomic import resumable_dir
+
+    with resumable_dir(out_dir, command="campaign", kind_file=MANIFEST) as root:
+        ctx = context(mission, options)
+        store = CampaignStore(root)
+        man = manifest(mission, ctx.prepared, options)
+        resumed = store.open(man)
+        done = store.rows()
+        todo = [i for i in range(runs)
+                if i not in done or (retry_failed and done[i].get("status") != "ok")]
+        logger.info("campaign  %d runs: %d done%s, %d to run", runs, runs - len(todo),
+                    " (resumed)" if resumed else "", len(todo))
+        rows = {i: r for i, r in done.items() if i < runs and i not in todo}
+
+        def report() -> None:
+            if progress is not None:
+                ok = [r for r in rows.values() if r.get("status") == "ok"]
+                passed = [r for r in ok if r["uw_verdict"] == "PASS"]
+                fe = sum(r["sp_satisfaction"] == "violated" for r in passed)
+                progress(len(rows), len(rows) - len(ok), fe, len(passed), runs)
+
+        report()
+        if todo:
+            cluster, client = _cluster(workers, scheduler, processes)
+            try:
+                from distributed import as_completed
+
+                shipped = client.scatter(ctx, broadcast=True)
+                futures = [client.submit(execute_run, shipped, i, runner, key=f"spaceval-run-{man['hash'][:8]}-{i}",
+                                         pure=False) for i in todo]
+                index_of = {f.key: i for f, i in zip(futures, todo, strict=True)}
+                for fut in as_completed(futures):
+                    i = index_of[fut.key]
+                    try:
+                        row = fut.result()
+                    except Exception as exc:  # noqa: BLE001  (the task itself failed, e.g. its workers died)
+                        row = {"index": i, "status": "error", "error": f"{type(exc).__name__}: {exc}",
+                               "traceback": None, "wall_time_s": None}
+                    store.write_row(row)
+                    rows[i] = row
+                    fut.release()
+                    report()
+            finally:
+                client.close()
+                if cluster is not None:
+                    cluster.close()
+        table_rows = [rows[i] for i in sorted(rows)]
+        store.write_table(table_rows)
+        summary = summarise(table_rows, runs, man)
+        figures = write_figures(table_rows, root, ctx.alpha)
+        bad = worst_runs(table_rows, max(worst, 10))
+        commands = {r["index"]: cli_command(mission_path, options, r["index"], Path(out_dir) / "worst" / str(r["index"]))
+                    for r in bad}
+        reports: dict[int, str] = {}
+        for r in [b for b in bad if b.get("status") == "ok"][:worst]:
+            i = r["index"]
+            logger.info("worst     run %d (%s): full report in worst/%d/", i, r["why"], i)
+            rerun(ctx, i, root / "worst" / str(i))
+            reports[i] = f"worst/{i}/index.html"
+        summary["worst_runs"] = [{"index": r["index"], "why": r["why"], "command": commands[r["index"]],
+                                  "report": reports.get(r["index"])} for r in bad]
+        summary["files"] = [TABLE, "summary.json", *figures, "index.html", MANIFEST, "runs/"]
+        write_index(summary, bad, figures, root, commands, reports)
+        atomic_write(root / "summary.json", to_json(summary) + "\n")
+    return summary

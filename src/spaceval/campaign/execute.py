@@ -1,0 +1,121 @@
+"""One campaign run on both robots, as one flat table row: :func:`execute_run`.
+
+The run's scenario is sampled (:func:`~spaceval.campaign.sampling.sample_run`), built with the stage API
+(:func:`~spaceval.validation.scenario.underwater_scenario` and :func:`~spaceval.validation.scenario.space_scenario`
+with the sampled plant options, the added wrench put into each plant configuration with
+:func:`dataclasses.replace`), flown (:func:`~spaceval.validation.scenario.fly`) and judged
+(:func:`~spaceval.validation.judge.judge`). The row holds the sample's parameters and, per robot (prefixes
+``uw_`` and ``sp_``): the verdict, the three-valued satisfaction, executed ρ (dense and at the knots), δ, whether
+d̂ stayed inside α*·D, the first exceedance time and axis, the per-axis peak ratios |d̂_j| / (α* D̄_j), the fault's
+detection (first time d̂ leaves α*·D at or after the fault's start, and the delay), wall time and realtime factor.
+A run that raises gives a row with ``status = "error"``, the error and its traceback: never an exception.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from spaceval.campaign.sampling import CampaignOptions, RunSample, fault_thruster, plant_options, sample_run
+from spaceval.conventions import WRENCH_AXES
+from spaceval.mission import Mission
+from spaceval.platforms.loader import Platform
+from spaceval.validation.judge import Verdict, judge
+from spaceval.validation.metrics import disturbance_check
+from spaceval.validation.pipeline import Prepared
+from spaceval.validation.scenario import Scenario, fly, space_scenario, underwater_scenario
+
+#: columns that measure the machine, not the run (left out when two campaigns' tables are compared)
+TIMING_COLUMNS = ("wall_time_s", "uw_wall_time_s", "sp_wall_time_s", "uw_realtime_factor", "sp_realtime_factor",
+                  "uw_solver_median_ms", "sp_solver_median_ms", "worker")
+
+
+@dataclass(frozen=True)
+class CampaignContext:
+    """What every run needs, computed once and shipped to the workers: the mission, the prepared plan and
+    mapping, both platforms and the campaign's options."""
+
+    mission: Mission
+    prepared: Prepared
+    underwater: Platform
+    space: Platform
+    options: CampaignOptions
+
+    @property
+    def alpha(self) -> float:
+        return float(self.prepared.plan.alpha)
+
+
+def scenarios(ctx: CampaignContext, sample: RunSample) -> tuple[Scenario, Scenario]:
+    """The underwater and space scenarios of ``sample`` (the same normalised disturbance, seeds s and s + 1)."""
+    o, prep = ctx.options, ctx.prepared
+    res, mp = prep.plan, prep.mapping
+    kw = {"compiled": o.compiled, "preroll_s": o.preroll_s, "controller_velocity": o.controller_velocity,
+          "feedforward": o.feedforward}
+    t_uw = float(mp.scaling.t[-1])
+    t_sp = float(res.t[-1])
+    popt, wrench = plant_options(sample, "underwater", ctx.underwater, ctx.alpha, t_uw, o.preroll_s)
+    uw = underwater_scenario(ctx.mission, mp, res.alpha, 0.0, seed=sample.seed, underwater_platform=ctx.underwater,
+                             space_platform=ctx.space, plan_pose=res.pose(), **kw, **popt)
+    uw = dataclasses.replace(uw, plant=dataclasses.replace(uw.plant, wrench=wrench))
+    popt, wrench = plant_options(sample, "space", ctx.space, ctx.alpha, t_sp, o.preroll_s)
+    sp = space_scenario(ctx.mission, res, res.alpha, 0.0, seed=sample.seed + 1, space_platform=ctx.space, **kw,
+                        **popt)
+    sp = dataclasses.replace(sp, plant=dataclasses.replace(sp.plant, wrench=wrench))
+    return uw, sp
+
+
+def _side(prefix: str, sc: Scenario, log: Any, v: Verdict, sample: RunSample, duration_s: float) -> dict[str, Any]:
+    d = v.disturbance
+    out: dict[str, Any] = {
+        "verdict": v.verdict, "satisfaction": v.satisfaction, "robustness": v.robustness,
+        "robustness_knots": v.robustness_knots, "delta": v.delta, "within_bounds": d.within_bounds,
+        "first_exceedance_s": d.first_exceedance_s, "first_exceedance_axis": d.first_exceedance_axis,
+        "peak_ratio_max": max(d.peak_ratio.values()),
+    }
+    out.update({f"peak_ratio_{a}": d.peak_ratio[a] for a in WRENCH_AXES})
+    if sample.fault != "none":
+        onset = sample.fault_onset * duration_s  # mission time (the log's clock)
+        est = log.streams[f"estimate/{sc.estimator}"]
+        after = disturbance_check(est.t, est["d_hat"], sc.platform.D_bar, sc.alpha, t_start=onset)
+        before = disturbance_check(est.t[est.t < onset], est["d_hat"][est.t < onset], sc.platform.D_bar, sc.alpha)
+        out.update({"fault_thruster": fault_thruster(sample, sc.platform), "fault_onset_s": onset,
+                    "fault_flagged": not after.within_bounds, "fault_first_exceedance_s": after.first_exceedance_s,
+                    "fault_delay_s": (after.first_exceedance_s - onset) if not after.within_bounds else None,
+                    "outside_before_fault": not before.within_bounds})
+    out.update({"wall_time_s": v.wall_time_s, "realtime_factor": v.realtime_factor,
+                "solver_median_ms": v.solver.median_ms, "solver_fallbacks": v.solver.fallbacks})
+    return {f"{prefix}_{k}": val for k, val in out.items()}
+
+
+def run_sample(ctx: CampaignContext, sample: RunSample) -> dict[str, Any]:
+    """Fly and judge both robots for ``sample``; the outcome columns of its row (raises on error)."""
+    uw, sp = scenarios(ctx, sample)
+    row: dict[str, Any] = {}
+    log = fly(uw)
+    row.update(_side("uw", uw, log, judge(uw, log), sample, float(ctx.prepared.mapping.scaling.t[-1])))
+    log = fly(sp)
+    row.update(_side("sp", sp, log, judge(sp, log), sample, float(ctx.prepared.plan.t[-1])))
+    return row
+
+
+def execute_run(ctx: CampaignContext, index: int,
+                runner: Callable[[CampaignContext, RunSample], dict[str, Any]] | None = None) -> dict[str, Any]:
+    """Run ``index`` of the campaign -> its row (``status`` ``ok`` or ``error`` with ``error``, ``traceback``).
+
+    ``runner`` replaces :func:`run_sample` (tests inject failures through it)."""
+    t0 = time.perf_counter()
+    row: dict[str, Any] = {"index": int(index)}
+    try:
+        sample = sample_run(ctx.options, index, ctx.mission, ctx.underwater, ctx.space)
+        row.update(sample.row())
+        row.update((runner or run_sample)(ctx, sample))
+        row.update({"status": "ok", "error": None, "traceback": None})
+    except Exception as exc:  # noqa: BLE001  (recorded in the row with its traceback; the campaign goes on)
+        row.update({"status": "error", "error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc()})
+    row["wall_time_s"] = time.perf_counter() - t0
+    return row

@@ -1,0 +1,254 @@
+"""What a campaign samples, run by run: :class:`CampaignOptions` and :func:`sample_run`.
+
+Run ``i`` of a campaign with seed ``S`` draws everything from ``numpy.random.SeedSequence(S, spawn_key=(i,))``
+(the i-th child of the campaign's seed sequence), so its scenario depends on ``(S, i)`` only — not on the number
+of workers or the order in which runs finish. A :class:`RunSample` holds the draw in *normalised* form (one
+disturbance for both robots); :func:`plant_options` turns it into each robot's plant configuration:
+
+* **external disturbance** ``d(t) = s·α*·D̄ ⊙ e · p(t)`` with the scale ``s ~ U[0, max_scale]``, a direction ``e``
+  (a Gaussian direction over the axes the space platform moves in, divided by its largest component, so
+  ``max_j |e_j| = 1`` and the peak of ``|d_j| / (α* D̄_j)`` over the axes is exactly ``s``) and a time profile
+  ``p`` (:class:`~spaceval.sim.config.WrenchProfileConfig`): constant, slow drift (a ramp to the peak), gusts
+  (raised-cosine pulses), or switching (sign reversals at *adversarial* times: the ends of φ's time intervals,
+  when a region must be reached or held). Times are drawn as fractions of the mission and mapped to each robot's
+  clock (the underwater mission is the time-scaled one, eq. 15), so both robots see the same normalised
+  disturbance at the same phase of the mission. Each robot gets its own D̄ (``D̄_uw``, ``D̄_sp``). The plants'
+  physical environments (floor field, water current) are off; the tether, mismatch, thruster errors and
+  sensor noise of the plants stay on;
+* **model mismatch** around each plant's defaults (mass, inertia, added mass, damping, CG/CB offsets);
+* **sensor noise** (position and attitude standard deviations, the same on both robots);
+* **a thruster fault** with probability ``fault_probability``: stuck off, weakened (×0.2–0.7) or stuck on
+  (0.2–0.6 of full thrust) on a random thruster from a random time in [10 %, 70 %] of the mission, on both robots.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from spaceval.conventions import WRENCH_AXES
+from spaceval.errors import SpacevalError
+from spaceval.mission import Mission
+from spaceval.platforms.loader import Platform
+from spaceval.sim.config import (
+    MismatchConfig,
+    SensorConfig,
+    ThrusterConfig,
+    ThrusterFaultConfig,
+    WrenchProfileConfig,
+)
+from spaceval.sim.registry import plant_entry
+from spaceval.sim.sizing import ATMOS_THRUSTERS, BLUEROV_THRUSTERS
+
+PROFILES = ("constant", "drift", "gusts", "switching")
+FAULTS = ("stuck_off", "weakened", "stuck_on")
+#: the axes a planar space platform moves in (Fx, Fy, τz); a 3-D one uses all six
+PLANAR_AXES = (0, 1, 5)
+
+
+@dataclass(frozen=True)
+class CampaignOptions:
+    """What every run of a campaign shares (part of the campaign's manifest: a resume must match it).
+
+    ``max_scale``: disturbance scales ``s ~ U[0, max_scale]`` (×α*·D̄); ``fault_probability``: share of runs
+    with a thruster fault; ``profiles``: the time profiles drawn from (uniformly); ``preroll_s``, ``compiled``,
+    ``controller_velocity``, ``feedforward``: as for ``spaceval validate``.
+    """
+
+    seed: int = 0
+    max_scale: float = 2.0
+    fault_probability: float = 0.3
+    profiles: tuple[str, ...] = PROFILES
+    preroll_s: float = 5.0
+    compiled: bool = True
+    controller_velocity: str = "estimate"
+    feedforward: bool = True
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.seed, int) and 0 <= self.seed < 2**32):
+            raise SpacevalError(f"the seed must be a whole number in [0, 2^32 − 1], got {self.seed!r}", where="seed")
+        if not (math.isfinite(self.max_scale) and 0 <= self.max_scale <= 10):
+            raise SpacevalError(f"max_scale must be in [0, 10], got {self.max_scale:g}", where="max_scale")
+        if not 0 <= self.fault_probability <= 1:
+            raise SpacevalError(f"fault_probability must be in [0, 1], got {self.fault_probability:g}",
+                                where="fault_probability")
+        bad = [p for p in self.profiles if p not in PROFILES]
+        if bad or not self.profiles:
+            raise SpacevalError(f"profiles must be a non-empty selection of {', '.join(PROFILES)}, got "
+                                f"{', '.join(self.profiles) or 'none'}", where="profiles")
+        if not self.preroll_s >= 0:
+            raise SpacevalError(f"the pre-roll must be ≥ 0 s, got {self.preroll_s:g}", where="preroll_s")
+
+    def as_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["profiles"] = list(self.profiles)
+        return d
+
+
+@dataclass(frozen=True)
+class RunSample:
+    """The normalised scenario of one run (see the module docstring). Times are fractions of the mission."""
+
+    index: int
+    seed: int  # the plants' seed (underwater; the space plant gets seed + 1, as in spaceval validate)
+    scale: float
+    direction: tuple[float, ...]  # (6,), max |e_j| = 1 over the active axes, 0 elsewhere
+    profile: str
+    onset: float  # constant and drift start at the mission start; gusts at this fraction
+    ramp: float  # drift: fraction of the mission to reach the peak
+    gust_period: float
+    gust_width: float
+    switches: tuple[float, ...]  # (4,) fractions of the mission (inf: unused)
+    sensor_position_std_m: float
+    sensor_attitude_std_rad: float
+    mismatch_uw: dict[str, Any]
+    mismatch_sp: dict[str, Any]
+    fault: str  # "none" or one of FAULTS
+    fault_onset: float
+    fault_thruster_u: float  # uniform in [0, 1): the thruster index is floor(u·m) on each robot
+    fault_factor: float
+
+    def row(self) -> dict[str, Any]:
+        """The sample as flat table columns."""
+        out: dict[str, Any] = {"index": self.index, "seed": self.seed, "scale": self.scale, "profile": self.profile}
+        for j, a in enumerate(WRENCH_AXES):
+            out[f"dir_{a}"] = self.direction[j]
+        out.update({"onset": self.onset, "ramp": self.ramp, "gust_period": self.gust_period,
+                    "gust_width": self.gust_width,
+                    "switches": ",".join(f"{s:.4f}" for s in self.switches if math.isfinite(s)),
+                    "sensor_position_std_m": self.sensor_position_std_m,
+                    "sensor_attitude_std_rad": self.sensor_attitude_std_rad,
+                    "fault": self.fault, "fault_onset": self.fault_onset if self.fault != "none" else None,
+                    "fault_factor": self.fault_factor if self.fault != "none" else None})
+        for side, mm in (("uw", self.mismatch_uw), ("sp", self.mismatch_sp)):
+            for k, v in mm.items():
+                out[f"mismatch_{side}_{k}"] = list(v) if isinstance(v, tuple) else v
+        return out
+
+
+def interval_ends(phi: Any) -> list[float]:
+    """The end points of every time interval in φ [s] (top-level offsets; the adversarial switching times)."""
+    out: list[float] = []
+    iv = getattr(phi, "interval", None)
+    if iv is not None:
+        out += [float(iv.lo), float(iv.hi)]
+    for name in ("arg", "lhs", "rhs"):
+        sub = getattr(phi, name, None)
+        if sub is not None:
+            out += interval_ends(sub)
+    for sub in getattr(phi, "args", ()) or ():
+        out += interval_ends(sub)
+    return out
+
+
+def _mismatch(kind: str, rng: np.random.Generator) -> dict[str, Any]:
+    """Plant/model mismatch around the plant's defaults (sim/sizing.py), by plant kind."""
+    u = rng.uniform
+    if kind == "bluerov_water":  # defaults: mass +2 %, added mass ×0.9, damping ×1.2, CB 5 mm forward
+        damping = float(u(0.9, 1.4))
+        return {"mass_scale": float(u(0.98, 1.04)), "added_mass_scale": float(u(0.8, 1.1)),
+                "linear_damping_scale": damping, "quadratic_damping_scale": damping,
+                "cb_offset_m": (float(u(-0.01, 0.01)), float(u(-0.003, 0.003)), 0.0)}
+    if kind == "atmos_floor":  # tanks between empty (16.8 kg) and full (17.8 kg); inertia ±; CG offset
+        return {"mass_scale": float(u(1.0, 17.8 / 16.8)), "inertia_scale": float(u(0.95, 1.10)),
+                "cg_offset_m": (float(u(-0.01, 0.01)), float(u(-0.01, 0.01)), 0.0)}
+    # the orbital CubeSat (mass, inertia, CG only)
+    return {"mass_scale": float(u(0.97, 1.03)), "inertia_scale": float(u(0.95, 1.05)),
+            "cg_offset_m": tuple(float(v) for v in u(-0.005, 0.005, 3))}
+
+
+def sample_run(opts: CampaignOptions, index: int, mission: Mission, underwater: Platform,
+               space: Platform) -> RunSample:
+    """The normalised scenario of run ``index`` (see the module docstring); a function of (seed, index) only."""
+    ss = np.random.SeedSequence(opts.seed, spawn_key=(index,))
+    rng = np.random.default_rng(ss)
+    seed = int(ss.generate_state(1, np.uint32)[0]) % (2**32 - 1)  # seed + 1 stays a uint32
+    scale = float(rng.uniform(0.0, opts.max_scale))
+    axes = PLANAR_AXES if space.planar else tuple(range(6))
+    g = rng.standard_normal(len(axes))
+    g = g / np.max(np.abs(g))
+    direction = [0.0] * 6
+    for j, a in enumerate(axes):
+        direction[a] = float(g[j])
+    profile = str(opts.profiles[int(rng.integers(len(opts.profiles)))])
+    onset = float(rng.uniform(0.0, 0.3))
+    ramp = float(rng.uniform(0.3, 1.0))
+    gust_period = float(rng.uniform(0.1, 0.3))
+    gust_width = float(rng.uniform(0.2, 0.6)) * gust_period
+    horizon = float(mission.horizon)
+    ends = sorted({round(e / horizon, 6) for e in interval_ends(mission.spec) if 0 < e < horizon})
+    k = int(rng.integers(1, 5))
+    if ends:
+        picks = rng.choice(len(ends), size=min(k, len(ends)), replace=False)
+        sw = sorted(float(ends[int(p)]) for p in picks)
+    else:
+        sw = sorted(float(v) for v in rng.uniform(0.1, 0.9, k))
+    switches = tuple(sw + [math.inf] * (4 - len(sw)))
+    pos_std = float(rng.uniform(0.5e-3, 3e-3))
+    att_std = float(math.radians(rng.uniform(0.1, 0.6)))
+    mm_uw = _mismatch(plant_entry(underwater).kind, rng)
+    mm_sp = _mismatch(plant_entry(space).kind, rng)
+    has_fault = bool(rng.uniform() < opts.fault_probability)
+    fault = str(FAULTS[int(rng.integers(len(FAULTS)))])
+    fault_onset = float(rng.uniform(0.1, 0.7))
+    fault_u = float(rng.uniform())
+    factor = float(rng.uniform(0.2, 0.7) if fault == "weakened" else rng.uniform(0.2, 0.6))
+    if fault == "stuck_off":
+        factor = 0.0
+    return RunSample(index=index, seed=seed, scale=scale, direction=tuple(direction), profile=profile,
+                     onset=onset, ramp=ramp, gust_period=gust_period, gust_width=gust_width, switches=switches,
+                     sensor_position_std_m=pos_std, sensor_attitude_std_rad=att_std, mismatch_uw=mm_uw,
+                     mismatch_sp=mm_sp, fault=fault if has_fault else "none", fault_onset=fault_onset,
+                     fault_thruster_u=fault_u, fault_factor=factor)
+
+
+def fault_thruster(sample: RunSample, platform: Platform) -> int:
+    """The faulty thruster's index on ``platform``."""
+    m = platform.thrusters.count
+    return min(int(sample.fault_thruster_u * m), m - 1)
+
+
+def plant_options(sample: RunSample, role: str, platform: Platform, alpha: float, duration_s: float,
+                  preroll_s: float) -> tuple[dict[str, Any], WrenchProfileConfig]:
+    """The plant options of one robot (``role`` ``underwater`` or ``space``) for the scenario factories, and the
+    added wrench profile to put into its plant configuration. ``duration_s``: that robot's mission length [s]
+    (the mission clock starts after ``preroll_s``)."""
+    kind = plant_entry(platform).kind
+    mm = sample.mismatch_uw if role == "underwater" else sample.mismatch_sp
+    default_thr = BLUEROV_THRUSTERS if kind == "bluerov_water" else ATMOS_THRUSTERS
+    fault = ThrusterFaultConfig()
+    if sample.fault != "none":
+        fault = ThrusterFaultConfig(kind=sample.fault, thruster=fault_thruster(sample, platform),
+                                    t_start_s=preroll_s + sample.fault_onset * duration_s,
+                                    factor=sample.fault_factor)
+    opts: dict[str, Any] = {
+        "mismatch": MismatchConfig(**mm),
+        "sensor": SensorConfig(position_std_m=sample.sensor_position_std_m,
+                               attitude_std_rad=sample.sensor_attitude_std_rad),
+    }
+    if kind != "cubesat_basilisk":
+        opts["thrusters"] = dataclasses.replace(default_thr, fault=fault)
+    elif sample.fault != "none":
+        opts["thrusters"] = ThrusterConfig(fault=fault)  # pragma: no cover - 3-D campaigns
+    amp = tuple(float(sample.scale * alpha * platform.D_bar[j] * sample.direction[j]) for j in range(6))
+
+    def at(frac: float) -> float:
+        return preroll_s + frac * duration_s if math.isfinite(frac) else math.inf
+
+    if sample.profile == "constant":
+        wrench = WrenchProfileConfig(profile="constant", amplitude=amp, start_s=0.0)
+    elif sample.profile == "drift":
+        wrench = WrenchProfileConfig(profile="drift", amplitude=amp, start_s=preroll_s,
+                                     ramp_s=sample.ramp * duration_s)
+    elif sample.profile == "gusts":
+        wrench = WrenchProfileConfig(profile="gusts", amplitude=amp, start_s=at(sample.onset),
+                                     period_s=sample.gust_period * duration_s,
+                                     width_s=sample.gust_width * duration_s)
+    else:
+        wrench = WrenchProfileConfig(profile="switching", amplitude=amp, start_s=0.0,
+                                     switch_times_s=tuple(at(s) for s in sample.switches))
+    return opts, wrench

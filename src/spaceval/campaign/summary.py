@@ -1,0 +1,208 @@
+"""What a campaign measured: :func:`summarise` (``summary.json``), :func:`write_figures`, :func:`write_index`.
+
+* ``confusion[uw_verdict][sp_satisfaction]``: the underwater verdict (PASS / FAIL / UNDECIDED) against the space
+  run's satisfaction of φ (satisfied / violated / boundary), over the runs that completed;
+* ``false_evidence_rate``: P(space violated | underwater PASS) — how often the underwater verdict vouches for a
+  space run that fails; ``miss_rate``: P(underwater FAIL | space satisfied) — how often it is needlessly
+  pessimistic. Each with its count, the estimate k/n and the exact (Clopper–Pearson) 95 % interval
+  (``scipy.stats.binomtest(k, n).proportion_ci()``); with n = 0 the estimate and interval are ``null``;
+* ``faults``: runs with an injected thruster fault, how many the underwater verdict's estimator flagged (its d̂
+  left α*·D at or after the fault's start), that fraction with its interval, and the detection delays
+  (median, 90th percentile, max, all); the same for the space run's estimator;
+* ``by_scale``: the same rates in bins of the disturbance scale s.
+"""
+
+from __future__ import annotations
+
+import html
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from spaceval.atomic import atomic_file, atomic_write
+
+VERDICTS = ("PASS", "FAIL", "UNDECIDED")
+SATISFACTIONS = ("satisfied", "violated", "boundary")
+
+
+def rate(k: int, n: int, confidence: float = 0.95) -> dict[str, Any]:
+    """k of n with the exact (Clopper–Pearson) interval; ``None`` estimate and interval when n = 0."""
+    if n == 0:
+        return {"k": 0, "n": 0, "estimate": None, "ci95": None, "method": "clopper-pearson"}
+    from scipy.stats import binomtest
+
+    ci = binomtest(int(k), int(n)).proportion_ci(confidence_level=confidence, method="exact")
+    return {"k": int(k), "n": int(n), "estimate": k / n, "ci95": [float(ci.low), float(ci.high)],
+            "method": "clopper-pearson"}
+
+
+def _delays(values: list[float]) -> dict[str, Any]:
+    if not values:
+        return {"median_s": None, "p90_s": None, "max_s": None, "all_s": []}
+    a = np.asarray(values, float)
+    return {"median_s": float(np.median(a)), "p90_s": float(np.percentile(a, 90)), "max_s": float(a.max()),
+            "all_s": [float(v) for v in sorted(values)]}
+
+
+def _faults(ok: list[dict[str, Any]], side: str) -> dict[str, Any]:
+    faulty = [r for r in ok if r.get("fault") not in (None, "none")]
+    flagged = [r for r in faulty if r.get(f"{side}_fault_flagged")]
+    kinds = {}
+    for kind in sorted({r["fault"] for r in faulty}):
+        fk = [r for r in faulty if r["fault"] == kind]
+        kinds[kind] = rate(sum(bool(r.get(f"{side}_fault_flagged")) for r in fk), len(fk))
+    return {"injected": len(faulty), "flagged": len(flagged), "fraction_flagged": rate(len(flagged), len(faulty)),
+            "already_outside_before": sum(bool(r.get(f"{side}_outside_before_fault")) for r in faulty),
+            "by_kind": kinds,
+            "delay": _delays([r[f"{side}_fault_delay_s"] for r in flagged if r.get(f"{side}_fault_delay_s") is not None])}
+
+
+def _rates(ok: list[dict[str, Any]]) -> tuple[dict[str, Any], dict[str, Any]]:
+    passed = [r for r in ok if r["uw_verdict"] == "PASS"]
+    sat = [r for r in ok if r["sp_satisfaction"] == "satisfied"]
+    fe = rate(sum(r["sp_satisfaction"] == "violated" for r in passed), len(passed))
+    miss = rate(sum(r["uw_verdict"] == "FAIL" for r in sat), len(sat))
+    return fe, miss
+
+
+def summarise(rows: list[dict[str, Any]], runs: int, manifest: dict[str, Any], bins: int = 4) -> dict[str, Any]:
+    """``summary.json`` of the rows of runs 0..runs−1 (see the module docstring)."""
+    ok = [r for r in rows if r.get("status") == "ok"]
+    failed = [r for r in rows if r.get("status") != "ok"]
+    confusion = {v: {s: 0 for s in SATISFACTIONS} for v in VERDICTS}
+    for r in ok:
+        confusion[r["uw_verdict"]][r["sp_satisfaction"]] += 1
+    fe, miss = _rates(ok)
+    max_scale = float(manifest["options"]["max_scale"]) or 1.0
+    edges = np.linspace(0.0, max_scale, bins + 1)
+    by_scale = []
+    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+        sel = [r for r in ok if lo <= r["scale"] < hi or (hi == edges[-1] and r["scale"] == hi)]
+        f, m = _rates(sel)
+        by_scale.append({"scale": [float(lo), float(hi)], "runs": len(sel),
+                         "uw_pass": sum(r["uw_verdict"] == "PASS" for r in sel),
+                         "sp_satisfied": sum(r["sp_satisfaction"] == "satisfied" for r in sel),
+                         "false_evidence_rate": f, "miss_rate": m})
+    walls = [r["wall_time_s"] for r in rows if r.get("wall_time_s") is not None]
+    return {
+        "mission": manifest["mission"], "alpha": manifest["alpha"], "rho": manifest["rho"],
+        "seed": manifest["options"]["seed"], "options": manifest["options"], "manifest_hash": manifest["hash"],
+        "runs": int(runs), "completed": len(ok), "failed": len(failed),
+        "failed_runs": [{"index": r["index"], "error": r.get("error")} for r in failed],
+        "confusion": confusion,
+        "space_violated": sum(r["sp_satisfaction"] == "violated" for r in ok),
+        "underwater_pass": sum(r["uw_verdict"] == "PASS" for r in ok),
+        "false_evidence_rate": fe, "miss_rate": miss,
+        "faults": {"underwater": _faults(ok, "uw"), "space": _faults(ok, "sp")},
+        "by_scale": by_scale,
+        "wall_time_per_run_s": {"median": float(np.median(walls)) if walls else None,
+                                "total": float(np.sum(walls)) if walls else 0.0},
+    }
+
+
+def worst_runs(rows: list[dict[str, Any]], k: int) -> list[dict[str, Any]]:
+    """The runs most worth a look, at most ``k``: false evidence first (underwater PASS, space violated; lowest
+    space ρ first), then the underwater PASS runs closest to a space violation, then the misses with the
+    largest space ρ (the most needlessly pessimistic), then errors."""
+    ok = [r for r in rows if r.get("status") == "ok"]
+    fe = sorted([r for r in ok if r["uw_verdict"] == "PASS" and r["sp_satisfaction"] == "violated"],
+                key=lambda r: r["sp_robustness"])
+    near = sorted([r for r in ok if r["uw_verdict"] == "PASS" and r["sp_satisfaction"] != "violated"],
+                  key=lambda r: r["sp_robustness"])
+    miss = sorted([r for r in ok if r["uw_verdict"] == "FAIL" and r["sp_satisfaction"] == "satisfied"],
+                  key=lambda r: -r["sp_robustness"])
+    err = [r for r in rows if r.get("status") != "ok"]
+    out: list[dict[str, Any]] = []
+    for group, why in ((fe, "false evidence"), (miss, "miss"), (near, "closest to false evidence"),
+                       (err, "error")):
+        for r in group:
+            if len(out) >= k:
+                return out
+            out.append({**r, "why": why})
+    return out
+
+
+def write_figures(rows: list[dict[str, Any]], out: Path, alpha: float) -> list[str]:
+    """``verdicts.png`` (underwater verdict and space satisfaction against s) and ``robustness.png`` (executed
+    ρ of both robots against s), written atomically; returns their names."""
+    ok = [r for r in rows if r.get("status") == "ok"]
+    s = np.array([r["scale"] for r in ok], float)
+    names = []
+    fig = Figure(figsize=(9, 4.2), layout="constrained")
+    ax = fig.subplots()
+    colors = {"PASS": "tab:green", "FAIL": "tab:red", "UNDECIDED": "tab:gray"}
+    ylev = {"satisfied": 1.0, "boundary": 0.5, "violated": 0.0}
+    rng = np.random.default_rng(0)  # vertical jitter so that points do not hide each other
+    for v, c in colors.items():
+        sel = [i for i, r in enumerate(ok) if r["uw_verdict"] == v]
+        if sel:
+            y = np.array([ylev[ok[i]["sp_satisfaction"]] for i in sel]) + rng.uniform(-0.12, 0.12, len(sel))
+            ax.scatter(s[sel], y, c=c, s=18, label=f"underwater {v} ({len(sel)})", edgecolors="none")
+    ax.axvline(1.0, color="k", lw=0.8, ls="--")
+    ax.set_yticks([0, 0.5, 1], ["space violated", "boundary", "space satisfied"])
+    ax.set_xlabel("disturbance scale s (peak |d_j| / (α*·D̄_j))")
+    ax.set_title("Underwater verdict against the space run's outcome")
+    ax.legend(loc="center left", fontsize=8)
+    with atomic_file(out / "verdicts.png") as tmp:
+        fig.savefig(tmp, dpi=110)
+    names.append("verdicts.png")
+    fig = Figure(figsize=(9, 4.2), layout="constrained")
+    ax = fig.subplots()
+    for side, c, lab in (("uw", "tab:blue", "underwater (φ_uw)"), ("sp", "tab:orange", "space (φ)")):
+        ax.scatter(s, [r[f"{side}_robustness"] for r in ok], c=c, s=14, label=lab, edgecolors="none")
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.axvline(1.0, color="k", lw=0.8, ls="--")
+    ax.set_xlabel("disturbance scale s")
+    ax.set_ylabel("executed ρ")
+    ax.set_title(f"Executed robustness against the disturbance scale (α* = {alpha:.3g})")
+    ax.legend(fontsize=8)
+    with atomic_file(out / "robustness.png") as tmp:
+        fig.savefig(tmp, dpi=110)
+    names.append("robustness.png")
+    return names
+
+
+def _fmt_rate(r: dict[str, Any]) -> str:
+    if r["estimate"] is None:
+        return "n/a (no run in the condition)"
+    lo, hi = r["ci95"]
+    return f"{r['k']}/{r['n']} = {r['estimate']:.3f} (95 % CI {lo:.3f}–{hi:.3f})"
+
+
+def write_index(summary: dict[str, Any], worst: list[dict[str, Any]], figures: list[str], out: Path,
+                commands: dict[int, str], reports: dict[int, str]) -> Path:
+    """``index.html``: the rates, the confusion matrix, the figures and the worst runs (their re-creating
+    command, and their full report when one was written)."""
+    e = html.escape
+    conf = summary["confusion"]
+    rows = "".join(f"<tr><th>{v}</th>" + "".join(f"<td>{conf[v][s]}</td>" for s in SATISFACTIONS) + "</tr>"
+                   for v in VERDICTS)
+    fu = summary["faults"]["underwater"]
+    items = []
+    for r in worst:
+        i = r["index"]
+        link = f' — <a href="{e(reports[i])}">full report</a>' if i in reports else ""
+        desc = (f"s = {r.get('scale', math.nan):.3f}, {e(str(r.get('profile')))}, fault {e(str(r.get('fault')))}; "
+                f"underwater {e(str(r.get('uw_verdict')))} (ρ = {r.get('uw_robustness', math.nan):.3f}), space "
+                f"{e(str(r.get('sp_satisfaction')))} (ρ = {r.get('sp_robustness', math.nan):.3f})"
+                if r.get("status") == "ok" else e(str(r.get("error"))))
+        items.append(f"<li><b>run {i}</b> ({e(r['why'])}): {desc}{link}<br><code>{e(commands[i])}</code></li>")
+    figs = "".join(f'<p><img src="{e(f)}" style="max-width:100%"></p>' for f in figures)
+    page = f"""<!doctype html><html><head><meta charset="utf-8"><title>campaign {e(summary['mission'])}</title>
+<style>body{{font-family:sans-serif;max-width:1000px;margin:2em auto}}td,th{{border:1px solid #ccc;padding:4px 10px}}
+table{{border-collapse:collapse}}code{{font-size:90%}}</style></head><body>
+<h1>Campaign: {e(summary['mission'])}</h1>
+<p>{summary['completed']} of {summary['runs']} runs completed, {summary['failed']} failed; α* = {summary['alpha']:.4g},
+ρ* = {summary['rho']:.4g}, seed {summary['seed']}.</p>
+<p><b>False evidence</b> (space violated | underwater PASS): {e(_fmt_rate(summary['false_evidence_rate']))}<br>
+<b>Miss rate</b> (underwater FAIL | space satisfied): {e(_fmt_rate(summary['miss_rate']))}<br>
+<b>Faults flagged</b> by the underwater estimator: {e(_fmt_rate(fu['fraction_flagged']))}</p>
+<table><tr><th>underwater \\ space</th>{''.join(f'<th>{s}</th>' for s in SATISFACTIONS)}</tr>{rows}</table>
+{figs}
+<h2>Worst runs</h2><ul>{''.join(items) or '<li>none</li>'}</ul>
+<p>Rows: <code>runs.parquet</code>; numbers: <code>summary.json</code>.</p></body></html>
+"""
+    return atomic_write(out / "index.html", page)

@@ -1,0 +1,135 @@
+"""``spaceval campaign MISSION --runs N -o DIR``: how often is the underwater verdict right? (docs/campaigns.md)"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any
+
+from spaceval.cli.args import real, seed, whole
+from spaceval.cli.output import configure_logging, print_json, print_rows
+from spaceval.errors import SpacevalError
+
+
+def _profiles(text: str) -> tuple[str, ...]:
+    from spaceval.campaign.sampling import PROFILES
+
+    names = tuple(p.strip() for p in text.split(",") if p.strip())
+    bad = [p for p in names if p not in PROFILES]
+    if bad or not names:
+        raise argparse.ArgumentTypeError(f"expected a comma-separated selection of {','.join(PROFILES)}, got '{text}'")
+    return names
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("campaign", help="many sampled runs on both robots (Dask): false-evidence and miss rates",
+                       description="Plan and map the mission once, then fly N sampled scenarios on both robots "
+                                   "(disturbance scale, direction and time profile, model mismatch, sensor noise, "
+                                   "thruster faults) on Dask workers, and measure how often the underwater verdict "
+                                   "is wrong: the false-evidence rate (space violated | underwater PASS) and the "
+                                   "miss rate (underwater FAIL | space satisfied) with 95 % intervals. Each run's "
+                                   "row is kept as it finishes; the same command resumes. Writes DIR/runs.parquet, "
+                                   "summary.json, figures and index.html.")
+    p.add_argument("mission", metavar="MISSION", help="mission YAML file")
+    p.add_argument("-o", "--out", required=True, metavar="DIR", help="campaign directory (created; resumed if it "
+                                                                     "holds the same campaign)")
+    p.add_argument("--runs", type=whole(1, 10**6, "runs"), default=None, metavar="N",
+                   help="number of runs (required unless --rerun)")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=whole(1, 1024, "workers"), default=2, metavar="W",
+                       help="local Dask worker processes, one thread each (default 2)")
+    where.add_argument("--scheduler", metavar="ADDRESS",
+                       help="an existing Dask scheduler, e.g. tcp://10.0.0.5:8786 (workers need spaceval installed)")
+    p.add_argument("--seed", type=seed, default=0, help="campaign seed, 0 to 2^32 − 1 (default 0); run i's scenario "
+                                                       "depends on (seed, i) only")
+    p.add_argument("--max-scale", type=real(0.0, 10.0), default=2.0, metavar="S",
+                   help="disturbance scales are drawn in [0, S]·α*·D (default 2)")
+    p.add_argument("--fault-probability", type=real(0.0, 1.0), default=0.3, metavar="P",
+                   help="share of runs with a thruster fault (default 0.3)")
+    p.add_argument("--profiles", type=_profiles, default=None, metavar="LIST",
+                   help="disturbance time profiles drawn from (default constant,drift,gusts,switching)")
+    p.add_argument("--preroll", type=real(0.0, 60.0), default=5.0, metavar="SECONDS",
+                   help="the robots hold their start pose this long before the mission (default 5)")
+    p.add_argument("--no-compile", action="store_true", help="do not compile the NMPC (slower, no C compiler)")
+    p.add_argument("--worst", type=whole(0, 100, "worst"), default=3, metavar="K",
+                   help="write full reports of the K worst runs into DIR/worst/<i>/ (default 3)")
+    p.add_argument("--retry-failed", action="store_true", help="run again the runs recorded with an error")
+    p.add_argument("--rerun", type=whole(0, 10**6, "rerun"), default=None, metavar="I",
+                   help="re-create run I of the campaign (same options and seed) as a full report in DIR")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.add_argument("--json", action="store_true", help="print summary.json")
+    p.set_defaults(func=cmd_campaign)
+
+
+class Bar:
+    """The campaign's tqdm bar: runs done, failed and the running false-evidence count."""
+
+    def __init__(self, enabled: bool) -> None:
+        self.enabled = enabled
+        self.bar: Any = None
+
+    def __call__(self, done: int, failed: int, false_evidence: int, passed: int, total: int) -> None:
+        if not self.enabled:
+            return
+        if self.bar is None:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, initial=done, desc="campaign", unit="run", file=sys.stderr,
+                            mininterval=0.5, dynamic_ncols=True)
+        self.bar.update(done - self.bar.n)
+        self.bar.set_postfix_str(f"failed {failed}, false evidence {false_evidence}/{passed} PASS", refresh=True)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _rate(r: dict[str, Any]) -> str:
+    if r["estimate"] is None:
+        return "n/a (no run in the condition)"
+    lo, hi = r["ci95"]
+    return f"{r['k']}/{r['n']} = {r['estimate']:.3f}  (95 % CI {lo:.3f}–{hi:.3f}, Clopper–Pearson)"
+
+
+def cmd_campaign(args: argparse.Namespace) -> int:
+    from spaceval.campaign.driver import context, rerun, run_campaign
+    from spaceval.campaign.sampling import PROFILES, CampaignOptions
+    from spaceval.mission import load_mission
+
+    quiet = args.quiet or args.json
+    configure_logging(verbose=not quiet)
+    opts = CampaignOptions(seed=args.seed, max_scale=args.max_scale, fault_probability=args.fault_probability,
+                           profiles=args.profiles or PROFILES, preroll_s=args.preroll, compiled=not args.no_compile)
+    if args.rerun is not None:
+        s = rerun(context(load_mission(args.mission), opts), args.rerun, args.out)
+        if args.json:
+            print_json(s)
+        else:
+            print_rows([("run", str(args.rerun)), ("underwater", s["underwater"]["verdict"]),
+                        ("space", f"{s['space']['satisfaction']} (ρ = {s['space']['robustness']:.3f})"),
+                        ("report", f"{args.out}/index.html")])
+        return 0
+    if args.runs is None:
+        raise SpacevalError("campaign: give the number of runs with --runs N (or --rerun I)")
+    bar = Bar(enabled=not quiet)
+    try:
+        s = run_campaign(args.mission, args.out, args.runs, opts, workers=args.workers, scheduler=args.scheduler,
+                         worst=args.worst, progress=bar, retry_failed=args.retry_failed)
+    finally:
+        bar.close()
+    if args.json:
+        print_json(s)
+        return 0
+    c = s["confusion"]
+    fu = s["faults"]["underwater"]
+    rows = [("runs", f"{s['completed']} completed, {s['failed']} failed of {s['runs']}"),
+            ("confusion", "underwater PASS: space satisfied {} / violated {};  FAIL: satisfied {} / violated {}".format(
+                c["PASS"]["satisfied"], c["PASS"]["violated"], c["FAIL"]["satisfied"], c["FAIL"]["violated"])),
+            ("false evidence", _rate(s["false_evidence_rate"])),
+            ("miss rate", _rate(s["miss_rate"])),
+            ("faults flagged", _rate(fu["fraction_flagged"])),
+            ("report", f"{args.out}/index.html")]
+    print_rows(rows)
+    for w in s["worst_runs"][:5]:
+        print(f"  run {w['index']} ({w['why']}): {w['command']}")
+    return 0
