@@ -1,0 +1,127 @@
+"""`spaceval campaign` end to end on a 7.5 s planar mission: 8 runs on 2 Dask workers through the CLI, the same
+table with 1 worker, resume after a kill -9, a run that raises, a full report of a worst run re-created."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from spaceval.campaign.driver import run_campaign
+from spaceval.campaign.execute import TIMING_COLUMNS, run_sample
+from spaceval.campaign.sampling import CampaignOptions
+from spaceval.campaign.store import read_table
+from spaceval.cli import main
+
+from .conftest import ROOT
+
+SMALL = ROOT / "tests" / "data" / "campaign_small.yaml"
+ARGS = ["--preroll", "1", "--seed", "3"]
+
+
+def _comparable(row: dict) -> dict:
+    return {k: v for k, v in row.items() if k not in TIMING_COLUMNS}
+
+
+@pytest.fixture(scope="module")
+def eight(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("campaign") / "c8"
+    assert main(["campaign", str(SMALL), "--runs", "8", "--workers", "2", "-o", str(out), "--worst", "1",
+                 "--quiet", *ARGS]) == 0
+    return out
+
+
+def test_eight_runs_through_the_cli(eight: Path, capsys) -> None:
+    s = json.loads((eight / "summary.json").read_text())
+    rows = read_table(eight / "runs.parquet")
+    assert [r["index"] for r in rows] == list(range(8))
+    assert s["runs"] == 8 and s["completed"] + s["failed"] == 8 and s["failed"] == 0
+    assert sum(sum(v.values()) for v in s["confusion"].values()) == s["completed"]
+    # the rates are what the rows say
+    passed = [r for r in rows if r["uw_verdict"] == "PASS"]
+    fe = s["false_evidence_rate"]
+    assert (fe["k"], fe["n"]) == (sum(r["sp_satisfaction"] == "violated" for r in passed), len(passed))
+    sat = [r for r in rows if r["sp_satisfaction"] == "satisfied"]
+    assert (s["miss_rate"]["k"], s["miss_rate"]["n"]) == (sum(r["uw_verdict"] == "FAIL" for r in sat), len(sat))
+    for r in rows:  # a verdict is PASS iff φ held and d̂ stayed inside α*·D (the judge's rule, from the row)
+        for side in ("uw", "sp"):
+            assert (r[f"{side}_verdict"] == "PASS") == (r[f"{side}_satisfaction"] == "satisfied"
+                                                        and r[f"{side}_within_bounds"])
+            assert r[f"{side}_within_bounds"] == (r[f"{side}_peak_ratio_max"] <= 1.0 + 1e-9)
+        if r["fault"] != "none" and r["uw_fault_flagged"]:
+            assert r["uw_fault_delay_s"] >= 0
+    for f in ("index.html", "verdicts.png", "robustness.png", "campaign.json", ".spaceval"):
+        assert (eight / f).is_file(), f
+    assert '"complete": true' in (eight / ".spaceval").read_text()
+    # the worst run's full report, re-created from its seed, reproduces its row exactly
+    w = s["worst_runs"][0]
+    assert w["report"] == f"worst/{w['index']}/index.html" and (eight / w["report"]).is_file()
+    assert f"--rerun {w['index']}" in w["command"] and "--seed 3" in w["command"]
+    rep = json.loads((eight / "worst" / str(w["index"]) / "summary.json").read_text())
+    row = rows[w["index"]]
+    assert rep["underwater"]["verdict"] == row["uw_verdict"]
+    assert rep["underwater"]["robustness"] == row["uw_robustness"]
+    assert rep["space"]["robustness"] == row["sp_robustness"]
+    assert "worst/" in (eight / "index.html").read_text()
+
+
+def test_one_worker_gives_the_same_table(eight: Path, tmp_path: Path) -> None:
+    out = tmp_path / "c2"
+    assert main(["campaign", str(SMALL), "--runs", "2", "--workers", "1", "-o", str(out), "--worst", "0",
+                 "--quiet", *ARGS]) == 0
+    one = read_table(out / "runs.parquet")
+    two = read_table(eight / "runs.parquet")[:2]
+    assert [_comparable(r) for r in one] == [_comparable(r) for r in two]
+
+
+def test_resume_after_kill_loses_and_duplicates_nothing(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "ck"
+    cmd = [sys.executable, "-c", "import sys; from spaceval.cli import main; sys.exit(main(sys.argv[1:]))",
+           "campaign", str(SMALL), "--runs", "3", "--workers", "2", "-o", str(out), "--worst", "0", "--quiet", *ARGS]
+    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 300
+    try:
+        while time.monotonic() < deadline and not list((out / "runs").glob("run-*.json")):
+            assert proc.poll() is None, proc.stderr.read().decode()
+            time.sleep(0.2)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)  # the command and its Dask workers
+        proc.wait()
+    before = {p.name: p.read_bytes() for p in (out / "runs").glob("run-*.json")}
+    assert 1 <= len(before) < 3
+    assert not (out / "runs.parquet").exists()
+    assert '"complete": false' in (out / ".spaceval").read_text()
+    # another campaign into the same directory is refused
+    assert main(["campaign", str(SMALL), "--runs", "3", "-o", str(out), "--quiet", "--max-scale", "1", *ARGS]) == 2
+    assert "differs in: options.max_scale" in capsys.readouterr().err
+    # the same command resumes: every run once, the finished ones untouched
+    assert main(["campaign", str(SMALL), "--runs", "3", "--workers", "2", "-o", str(out), "--worst", "0", "--quiet",
+                 *ARGS]) == 0
+    rows = read_table(out / "runs.parquet")
+    assert [r["index"] for r in rows] == [0, 1, 2]
+    after = {p.name: p.read_bytes() for p in (out / "runs").glob("run-*.json")}
+    assert len(after) == 3 and all(after[k] == v for k, v in before.items())
+    assert json.loads((out / "summary.json").read_text())["completed"] == 3
+
+
+def _raise_on_one(ctx, sample):
+    if sample.index == 1:
+        raise ValueError("injected failure in run 1")
+    return run_sample(ctx, sample)
+
+
+def test_a_run_that_raises_is_recorded_with_its_traceback(tmp_path: Path) -> None:
+    s = run_campaign(SMALL, tmp_path / "ce", 2, CampaignOptions(seed=3, preroll_s=1.0), workers=1, worst=0,
+                     processes=False, runner=_raise_on_one)
+    assert (s["completed"], s["failed"]) == (1, 1)
+    assert s["failed_runs"] == [{"index": 1, "error": "ValueError: injected failure in run 1"}]
+    rows = read_table(tmp_path / "ce" / "runs.parquet")
+    bad = rows[1]
+    assert bad["status"] == "error" and "_raise_on_one" in bad["traceback"] and bad["scale"] is not None
+    assert rows[0]["status"] == "ok" and rows[0]["uw_verdict"] in ("PASS", "FAIL", "UNDECIDED")

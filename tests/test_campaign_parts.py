@@ -1,0 +1,231 @@
+"""The parts of a campaign without a cluster: added wrench profiles and thruster faults in the plants, the
+per-run sampling, the rates and their intervals, the campaign directory (lock, manifest, rows, table)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.stats import beta
+
+from spaceval.atomic import resumable_dir
+from spaceval.campaign.sampling import PLANAR_AXES, CampaignOptions, plant_options, sample_run
+from spaceval.campaign.store import CampaignStore, read_table
+from spaceval.campaign.summary import rate, summarise, worst_runs
+from spaceval.errors import SpacevalError
+from spaceval.mission import load_mission
+from spaceval.platforms import load_platform
+from spaceval.sim import PlantConfig, SensorConfig, ThrusterConfig, make_plant
+from spaceval.sim.config import ThrusterFaultConfig, WrenchProfileConfig
+from spaceval.sim.disturbances import WrenchProfile
+
+from .conftest import ROOT
+
+SMALL = ROOT / "tests" / "data" / "campaign_small.yaml"
+
+
+def _atmos(**kw) -> PlantConfig:
+    return PlantConfig(kind="atmos_floor", sensor=SensorConfig(enabled=False), **kw)
+
+
+def _x0() -> np.ndarray:
+    return np.array([1.5, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0, 0, 0, 0, 0, 0], float)
+
+
+# --- the added wrench profile -----------------------------------------------------------------------------
+
+
+def test_wrench_profiles_stay_within_their_amplitude_and_reach_it() -> None:
+    amp = (1.0, -2.0, 0.0, 0.0, 0.0, 0.5)
+    t = np.linspace(0.0, 40.0, 4001)
+    for cfg in (WrenchProfileConfig("constant", amp, start_s=2.0),
+                WrenchProfileConfig("drift", amp, start_s=2.0, ramp_s=10.0),
+                WrenchProfileConfig("gusts", amp, start_s=2.0, period_s=8.0, width_s=3.0),
+                WrenchProfileConfig("switching", amp, switch_times_s=(5.0, 11.0, math.inf, math.inf))):
+        w = WrenchProfile(cfg)
+        p = np.array([w.factor(float(tt)) for tt in t])
+        assert np.all(np.abs(p) <= 1.0 + 1e-15), cfg.profile
+        assert np.isclose(np.max(np.abs(p)), 1.0, atol=1e-3), cfg.profile
+        np.testing.assert_allclose(w.d(20.0), np.asarray(amp) * w.factor(20.0))
+    drift = WrenchProfile(WrenchProfileConfig("drift", amp, start_s=2.0, ramp_s=10.0))
+    assert drift.factor(1.9) == 0.0 and drift.factor(7.0) == pytest.approx(0.5) and drift.factor(30.0) == 1.0
+    gust = WrenchProfile(WrenchProfileConfig("gusts", amp, start_s=2.0, period_s=8.0, width_s=3.0))
+    assert gust.factor(2.0 + 1.5) == pytest.approx(1.0) and gust.factor(2.0 + 5.0) == 0.0
+    sw = WrenchProfile(WrenchProfileConfig("switching", amp, switch_times_s=(5.0, 11.0, math.inf, math.inf)))
+    assert [sw.factor(v) for v in (0.0, 4.99, 5.0, 10.9, 11.0, 100.0)] == [1, 1, -1, -1, 1, 1]
+    assert not WrenchProfile(WrenchProfileConfig()).active
+
+
+def test_bad_wrench_and_fault_settings_name_their_field() -> None:
+    with pytest.raises(SpacevalError) as e:
+        WrenchProfileConfig("hurricane")
+    assert e.value.where == "profile"
+    with pytest.raises(SpacevalError) as e:
+        WrenchProfileConfig("gusts", period_s=1.0, width_s=2.0)
+    assert e.value.where == "width_s"
+    with pytest.raises(SpacevalError) as e:
+        ThrusterFaultConfig("stuck_on", factor=1.5)
+    assert e.value.where == "factor"
+    with pytest.raises(SpacevalError, match="has 8 thrusters"):
+        make_plant(_atmos(thrusters=ThrusterConfig(fault=ThrusterFaultConfig("stuck_off", thruster=8))))
+
+
+def test_a_constant_added_force_accelerates_the_free_flyer_by_f_over_m() -> None:
+    """Newton: with no thrust, a constant world force F gives x(t) = x0 + F t² / (2m) on the true mass."""
+    F = 0.3
+    plant = make_plant(_atmos(wrench=WrenchProfileConfig("constant", (F, 0.0, 0.7, 0.2, 0.2, 0.0))))
+    plant.reset(_x0(), seed=0)
+    plant.step(np.zeros(6), 2.0)
+    m = plant.model.rigid_body.mass
+    x = plant.state
+    assert x[0] - 1.5 == pytest.approx(F * 4.0 / (2 * m), rel=1e-6)
+    assert x[1] == pytest.approx(0.0, abs=1e-12) and x[2] == 0.0  # the bearings react F_z and the tilt torques
+    # the plant reports it as external disturbance (d-convention, out-of-plane part removed)
+    np.testing.assert_allclose(plant.info.disturbance, [F, 0, 0, 0, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(plant.info.disturbance_equivalent, [F, 0, 0, 0, 0, 0], atol=1e-9)
+
+
+@pytest.mark.parametrize("kind", ["stuck_off", "weakened", "stuck_on"])
+def test_thruster_faults_act_from_their_start_on(kind: str) -> None:
+    fault = ThrusterFaultConfig(kind, thruster=2, t_start_s=0.5, factor=0.4)
+    plant = make_plant(_atmos(thrusters=ThrusterConfig(fault=fault)))
+    healthy = make_plant(_atmos())
+    u = np.array([0.4, 0.1, 0.0, 0.0, 0.0, 0.0])  # +x needs thrusters 2 (C2x) and 4 (C3x)
+    for p in (plant, healthy):
+        p.reset(_x0(), seed=0)
+        p.step(u, 0.2)
+    np.testing.assert_array_equal(plant.info.thruster_forces, healthy.info.thruster_forces)  # before the fault
+    assert healthy.info.thruster_forces[2] > 0.05
+    for p in (plant, healthy):
+        p.step(u, 0.5)
+    mu, mu0 = plant.info.thruster_forces, healthy.info.thruster_forces
+    expected = {"stuck_off": 0.0, "weakened": 0.4 * mu0[2], "stuck_on": 0.4 * 0.7167}[kind]
+    assert mu[2] == pytest.approx(expected, abs=1e-12)
+    np.testing.assert_array_equal(np.delete(mu, 2), np.delete(mu0, 2))  # the others are healthy
+    plant.step(np.zeros(6), 0.1)  # a stuck-on thruster fires with no command
+    assert plant.info.thruster_forces[2] == pytest.approx(0.4 * 0.7167 if kind == "stuck_on" else 0.0, abs=1e-12)
+
+
+# --- sampling ----------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def platforms():
+    return load_mission(SMALL), load_platform("bluerov2_heavy"), load_platform("atmos")
+
+
+def test_a_run_depends_on_the_seed_and_its_index_only(platforms) -> None:
+    mission, uw, sp = platforms
+    opts = CampaignOptions(seed=7)
+    forward = [sample_run(opts, i, mission, uw, sp) for i in range(30)]
+    backward = [sample_run(opts, i, mission, uw, sp) for i in reversed(range(30))][::-1]
+    assert [s.row() for s in forward] == [s.row() for s in backward]
+    assert len({s.seed for s in forward}) == 30
+    other = sample_run(CampaignOptions(seed=8), 0, mission, uw, sp)
+    assert other.row() != forward[0].row()
+    for s in forward:
+        assert 0.0 <= s.scale <= 2.0
+        e = np.asarray(s.direction)
+        assert np.max(np.abs(e)) == pytest.approx(1.0)
+        assert np.all(e[[j for j in range(6) if j not in PLANAR_AXES]] == 0.0)
+    assert {s.profile for s in forward} == {"constant", "drift", "gusts", "switching"}
+    assert 0 < sum(s.fault != "none" for s in forward) < 30
+
+
+def test_both_robots_get_the_same_normalised_disturbance(platforms) -> None:
+    mission, uw, sp = platforms
+    s = next(x for x in (sample_run(CampaignOptions(fault_probability=1.0), i, mission, uw, sp) for i in range(40))
+             if x.profile == "switching")
+    alpha = 0.8
+    (o_uw, w_uw), (o_sp, w_sp) = (plant_options(s, "underwater", uw, alpha, 4.0, 1.0),
+                                  plant_options(s, "space", sp, alpha, 7.5, 1.0))
+    np.testing.assert_allclose(np.asarray(w_uw.amplitude) / (alpha * uw.D_bar),
+                               np.asarray(w_sp.amplitude) / (alpha * sp.D_bar))
+    assert np.max(np.abs(np.asarray(w_sp.amplitude) / (alpha * sp.D_bar))) == pytest.approx(s.scale)
+    # the same mission phase on each robot's clock (pre-roll 1 s, missions of 4 s and 7.5 s)
+    for a, b in zip(w_uw.switch_times_s, w_sp.switch_times_s, strict=True):
+        assert (a == b == math.inf) or (a - 1.0) / 4.0 == pytest.approx((b - 1.0) / 7.5)
+    assert o_uw["thrusters"].fault.kind == o_sp["thrusters"].fault.kind == s.fault
+    assert (o_uw["thrusters"].fault.t_start_s - 1.0) / 4.0 == pytest.approx((o_sp["thrusters"].fault.t_start_s - 1.0) / 7.5)
+
+
+# --- rates --------------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(("k", "n"), [(0, 10), (3, 10), (10, 10), (1, 1), (17, 250)])
+def test_clopper_pearson_interval_matches_the_beta_quantiles(k: int, n: int) -> None:
+    r = rate(k, n)
+    lo = 0.0 if k == 0 else beta.ppf(0.025, k, n - k + 1)
+    hi = 1.0 if k == n else beta.ppf(0.975, k + 1, n - k)
+    assert r["estimate"] == pytest.approx(k / n)
+    assert r["ci95"] == pytest.approx([lo, hi], abs=1e-9)
+    assert rate(0, 0)["estimate"] is None and rate(0, 0)["ci95"] is None
+
+
+def _row(i: int, uw: str, sp: str, scale: float, **kw) -> dict:
+    return {"index": i, "status": "ok", "uw_verdict": uw, "sp_satisfaction": sp, "scale": scale, "fault": "none",
+            "sp_robustness": 0.1 if sp == "satisfied" else -0.1, "wall_time_s": 1.0, **kw}
+
+
+def test_summary_counts_against_a_hand_made_table() -> None:
+    rows = [_row(0, "PASS", "satisfied", 0.2), _row(1, "PASS", "violated", 0.9), _row(2, "FAIL", "satisfied", 1.2),
+            _row(3, "FAIL", "violated", 1.9), _row(4, "PASS", "satisfied", 0.5),
+            _row(5, "FAIL", "satisfied", 1.5, fault="stuck_on", uw_fault_flagged=True, uw_fault_delay_s=0.4),
+            _row(6, "PASS", "satisfied", 0.1, fault="weakened", uw_fault_flagged=False),
+            {"index": 7, "status": "error", "error": "ValueError: boom", "wall_time_s": 0.1}]
+    man = {"mission": "m", "alpha": 1.0, "rho": 0.25, "hash": "h", "options": CampaignOptions().as_dict()}
+    s = summarise(rows, 8, man)
+    assert (s["runs"], s["completed"], s["failed"]) == (8, 7, 1)
+    assert s["confusion"]["PASS"] == {"satisfied": 3, "violated": 1, "boundary": 0}
+    assert s["confusion"]["FAIL"] == {"satisfied": 2, "violated": 1, "boundary": 0}
+    assert (s["false_evidence_rate"]["k"], s["false_evidence_rate"]["n"]) == (1, 4)
+    assert (s["miss_rate"]["k"], s["miss_rate"]["n"]) == (2, 5)
+    f = s["faults"]["underwater"]
+    assert (f["injected"], f["flagged"], f["delay"]["all_s"]) == (2, 1, [0.4])
+    assert sum(b["runs"] for b in s["by_scale"]) == 7
+    assert s["failed_runs"] == [{"index": 7, "error": "ValueError: boom"}]
+    worst = worst_runs(rows, 3)
+    assert [(w["index"], w["why"]) for w in worst] == [(1, "false evidence"), (2, "miss"), (5, "miss")]
+
+
+# --- the directory ------------------------------------------------------------------------------------------
+
+
+def test_campaign_directory_lock_manifest_rows_and_table(tmp_path: Path) -> None:
+    out = tmp_path / "c"
+    man = {"mission": "m", "mission_sha256": "a", "plan_sha256": "b", "options": {"seed": 0}, "hash": "x1"}
+    with resumable_dir(out, command="campaign", kind_file="campaign.json") as root:
+        with pytest.raises(SpacevalError, match="another spaceval process"):  # a second writer is refused
+            with resumable_dir(out, command="campaign", kind_file="campaign.json"):
+                pass
+        store = CampaignStore(root)
+        assert store.open(man) is False
+        store.write_row({"index": 1, "status": "ok", "x": 0.5, "v": [1, 2]})
+        store.write_row({"index": 0, "status": "error", "error": "E", "x": math.inf})
+    assert '"complete": true' in (out / ".spaceval").read_text()
+    with resumable_dir(out, command="campaign", kind_file="campaign.json") as root:
+        store = CampaignStore(root)
+        assert store.open(man) is True
+        rows = store.rows()
+        assert sorted(rows) == [0, 1] and rows[0]["x"] == math.inf
+        store.write_table(list(rows.values()))
+        back = read_table(root / "runs.parquet")
+        assert [r["index"] for r in back] == [0, 1] and back[1]["v"] == "[1, 2]" and back[0]["x"] == math.inf
+        with pytest.raises(SpacevalError, match=r"other settings \(differs in: options.seed"):
+            store.open({**man, "options": {"seed": 1}, "hash": "x2"})
+    (tmp_path / "plain").mkdir()
+    (tmp_path / "plain" / "mine.txt").write_text("keep")
+    with pytest.raises(SpacevalError, match="not written by spaceval"):
+        with resumable_dir(tmp_path / "plain", command="campaign", kind_file="campaign.json"):
+            pass
+    other = tmp_path / "validate_out"
+    other.mkdir()
+    (other / ".spaceval").write_text("{}")
+    (other / "summary.json").write_text("{}")
+    with pytest.raises(SpacevalError, match="another command"):
+        with resumable_dir(other, command="campaign", kind_file="campaign.json"):
+            pass
+    assert dataclasses.is_dataclass(CampaignOptions())
