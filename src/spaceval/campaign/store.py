@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import math
 from pathlib import Path
 from typing import Any
@@ -25,6 +26,8 @@ from spaceval import __version__
 from spaceval.atomic import atomic_file, atomic_write
 from spaceval.errors import SpacevalError
 from spaceval.jsonio import to_json
+
+logger = logging.getLogger(__name__)
 
 MANIFEST = "campaign.json"
 RUNS_DIR = "runs"
@@ -48,7 +51,18 @@ def manifest(mission: Any, prepared: Any, options: Any) -> dict[str, Any]:
              "plan_sha256": plan_digest(prepared), "options": options.as_dict()}
     digest = hashlib.sha256(json.dumps(ident, sort_keys=True).encode()).hexdigest()
     return {**ident, "hash": digest, "alpha": float(prepared.plan.alpha), "rho": float(prepared.plan.rho),
-            "mission_file": str(Path(mission.file).resolve()) if mission.file else None, "spaceval": __version__}
+            "mission_file": str(Path(mission.file).resolve()) if mission.file else None, "spaceval": __version__,
+            "code_sha256": code_digest()}
+
+
+def code_digest() -> str:
+    """SHA-256 of spaceval's own source files (informative: a resume with changed code is warned about)."""
+    h = hashlib.sha256()
+    root = Path(__file__).resolve().parents[1]
+    for p in sorted(root.rglob("*.py")):
+        h.update(str(p.relative_to(root)).encode())
+        h.update(p.read_bytes())
+    return h.hexdigest()
 
 
 def _differences(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
@@ -80,6 +94,9 @@ class CampaignStore:
                 raise SpacevalError(f"holds a campaign with other settings (differs in: {diff}); refusing to "
                                     "resume it: repeat its command or choose another directory",
                                     where=str(self.root))
+            if old.get("code_sha256") != man.get("code_sha256"):
+                logger.warning("%s: resuming a campaign whose finished runs were flown by other spaceval code "
+                               "(its source files changed since); the new runs use the current code", self.root)
             return True
         atomic_write(path, to_json(man) + "\n")
         return False
