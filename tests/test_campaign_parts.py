@@ -167,11 +167,11 @@ def test_clopper_pearson_interval_matches_the_beta_quantiles(k: int, n: int) -> 
 
 def _row(i: int, uw: str, sp: str, scale: float, **kw) -> dict:
     return {"index": i, "status": "ok", "uw_verdict": uw, "sp_satisfaction": sp, "scale": scale, "fault": "none",
-            "sp_robustness": 0.1 if sp == "satisfied" else -0.1, "wall_time_s": 1.0, **kw}
+            "sp_robustness": 0.1 if sp == "satisfied" else -0.1, "sp_within_bounds": True, "wall_time_s": 1.0, **kw}
 
 
 def test_summary_counts_against_a_hand_made_table() -> None:
-    rows = [_row(0, "PASS", "satisfied", 0.2), _row(1, "PASS", "violated", 0.9), _row(2, "FAIL", "satisfied", 1.2),
+    rows = [_row(0, "PASS", "satisfied", 0.2), _row(1, "PASS", "violated", 0.9, sp_within_bounds=False), _row(2, "FAIL", "satisfied", 1.2),
             _row(3, "FAIL", "violated", 1.9), _row(4, "PASS", "satisfied", 0.5),
             _row(5, "FAIL", "satisfied", 1.5, fault="stuck_on", uw_fault_flagged=True, uw_fault_delay_s=0.4),
             _row(6, "PASS", "satisfied", 0.1, fault="weakened", uw_fault_flagged=False),
@@ -183,6 +183,8 @@ def test_summary_counts_against_a_hand_made_table() -> None:
     assert s["confusion"]["FAIL"] == {"satisfied": 2, "violated": 1, "boundary": 0}
     assert (s["false_evidence_rate"]["k"], s["false_evidence_rate"]["n"]) == (1, 4)
     assert (s["miss_rate"]["k"], s["miss_rate"]["n"]) == (2, 5)
+    inside = s["within_space_bounds"]  # the claim's premise: the space d̂ inside α*·D_sp (all but run 1)
+    assert inside["runs"] == 6 and (inside["false_evidence_rate"]["k"], inside["false_evidence_rate"]["n"]) == (0, 3)
     f = s["faults"]["underwater"]
     assert (f["injected"], f["flagged"], f["delay"]["all_s"]) == (2, 1, [0.4])
     assert sum(b["runs"] for b in s["by_scale"]) == 7

@@ -149,13 +149,13 @@ def _mismatch(kind: str, rng: np.random.Generator) -> dict[str, Any]:
     """Plant/model mismatch around the plant's defaults (sim/sizing.py), by plant kind."""
     u = rng.uniform
     if kind == "bluerov_water":  # defaults: mass +2 %, added mass ×0.9, damping ×1.2, CB 5 mm forward
-        damping = float(u(0.9, 1.4))
-        return {"mass_scale": float(u(0.98, 1.04)), "added_mass_scale": float(u(0.8, 1.1)),
+        damping = float(u(1.0, 1.3))
+        return {"mass_scale": float(u(0.99, 1.03)), "added_mass_scale": float(u(0.85, 1.0)),
                 "linear_damping_scale": damping, "quadratic_damping_scale": damping,
-                "cb_offset_m": (float(u(-0.01, 0.01)), float(u(-0.003, 0.003)), 0.0)}
-    if kind == "atmos_floor":  # tanks between empty (16.8 kg) and full (17.8 kg); inertia ±; CG offset
-        return {"mass_scale": float(u(1.0, 17.8 / 16.8)), "inertia_scale": float(u(0.95, 1.10)),
-                "cg_offset_m": (float(u(-0.01, 0.01)), float(u(-0.01, 0.01)), 0.0)}
+                "cb_offset_m": (float(u(0.0, 0.008)), float(u(-0.002, 0.002)), 0.0)}
+    if kind == "atmos_floor":  # tanks between empty (16.8 kg) and full (17.8 kg); inertia; CG ±2 mm (D̄_τ = 0.01 N·m)
+        return {"mass_scale": float(u(1.0, 17.8 / 16.8)), "inertia_scale": float(u(0.97, 1.08)),
+                "cg_offset_m": (float(u(-0.002, 0.002)), float(u(-0.002, 0.002)), 0.0)}
     # the orbital CubeSat (mass, inertia, CG only)
     return {"mass_scale": float(u(0.97, 1.03)), "inertia_scale": float(u(0.95, 1.05)),
             "cg_offset_m": tuple(float(v) for v in u(-0.005, 0.005, 3))}

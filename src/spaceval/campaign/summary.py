@@ -9,6 +9,8 @@
 * ``faults``: runs with an injected thruster fault, how many the underwater verdict's estimator flagged (its d̂
   left α*·D at or after the fault's start), that fraction with its interval, and the detection delays
   (median, 90th percentile, max, all); the same for the space run's estimator;
+* ``within_space_bounds``: the same two rates over the runs whose space estimator's d̂ stayed inside α*·D_sp (the
+  premise of the paper's claim about the space mission);
 * ``by_scale``: the same rates in bins of the disturbance scale s.
 """
 
@@ -76,6 +78,8 @@ def summarise(rows: list[dict[str, Any]], runs: int, manifest: dict[str, Any], b
     for r in ok:
         confusion[r["uw_verdict"]][r["sp_satisfaction"]] += 1
     fe, miss = _rates(ok)
+    # the claim's literal premise: the space run's own d̂ stayed inside α*·D_sp
+    fe_in, miss_in = _rates([r for r in ok if r.get("sp_within_bounds")])
     max_scale = float(manifest["options"]["max_scale"]) or 1.0
     edges = np.linspace(0.0, max_scale, bins + 1)
     by_scale = []
@@ -96,6 +100,8 @@ def summarise(rows: list[dict[str, Any]], runs: int, manifest: dict[str, Any], b
         "space_violated": sum(r["sp_satisfaction"] == "violated" for r in ok),
         "underwater_pass": sum(r["uw_verdict"] == "PASS" for r in ok),
         "false_evidence_rate": fe, "miss_rate": miss,
+        "within_space_bounds": {"runs": sum(bool(r.get("sp_within_bounds")) for r in ok),
+                                "false_evidence_rate": fe_in, "miss_rate": miss_in},
         "faults": {"underwater": _faults(ok, "uw"), "space": _faults(ok, "sp")},
         "by_scale": by_scale,
         "wall_time_per_run_s": {"median": float(np.median(walls)) if walls else None,
