@@ -78,6 +78,8 @@ def _side(prefix: str, sc: Scenario, log: Any, v: Verdict, sample: RunSample, du
         "peak_ratio_max": max(d.peak_ratio.values()),
     }
     out.update({f"peak_ratio_{a}": d.peak_ratio[a] for a in WRENCH_AXES})
+    if v.space_equivalent is not None:  # underwater: the space-model EKF's d̂ (what the NMPC fed) against α*·D_sp
+        out["space_equivalent_peak_ratio_max"] = max(v.space_equivalent.peak_ratio.values())
     if sample.fault != "none":
         onset = sample.fault_onset * duration_s  # mission time (the log's clock)
         est = log.streams[f"estimate/{sc.estimator}"]

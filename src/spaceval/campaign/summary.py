@@ -205,6 +205,9 @@ table{{border-collapse:collapse}}code{{font-size:90%}}</style></head><body>
 ρ* = {summary['rho']:.4g}, seed {summary['seed']}.</p>
 <p><b>False evidence</b> (space violated | underwater PASS): {e(_fmt_rate(summary['false_evidence_rate']))}<br>
 <b>Miss rate</b> (underwater FAIL | space satisfied): {e(_fmt_rate(summary['miss_rate']))}<br>
+<b>Within α*·D_sp</b> (the {summary['within_space_bounds']['runs']} runs whose space d̂ stayed inside, the claim's
+premise): false evidence {e(_fmt_rate(summary['within_space_bounds']['false_evidence_rate']))}, miss rate
+{e(_fmt_rate(summary['within_space_bounds']['miss_rate']))}<br>
 <b>Faults flagged</b> by the underwater estimator: {e(_fmt_rate(fu['fraction_flagged']))}</p>
 <table><tr><th>underwater \\ space</th>{''.join(f'<th>{s}</th>' for s in SATISFACTIONS)}</tr>{rows}</table>
 {figs}

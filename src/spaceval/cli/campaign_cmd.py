@@ -127,6 +127,9 @@ def cmd_campaign(args: argparse.Namespace) -> int:
                 c["PASS"]["satisfied"], c["PASS"]["violated"], c["FAIL"]["satisfied"], c["FAIL"]["violated"])),
             ("false evidence", _rate(s["false_evidence_rate"])),
             ("miss rate", _rate(s["miss_rate"])),
+            (f"within α*·D_sp ({s['within_space_bounds']['runs']})",
+             f"false evidence {_rate(s['within_space_bounds']['false_evidence_rate'])}; "
+             f"miss {_rate(s['within_space_bounds']['miss_rate'])}"),
             ("faults flagged", _rate(fu["fraction_flagged"])),
             ("report", f"{args.out}/index.html")]
     print_rows(rows)
