@@ -231,3 +231,34 @@ def test_campaign_directory_lock_manifest_rows_and_table(tmp_path: Path) -> None
         with resumable_dir(other, command="campaign", kind_file="campaign.json"):
             pass
     assert dataclasses.is_dataclass(CampaignOptions())
+
+
+@pytest.mark.parametrize("platform", ["atmos", "bluerov2_heavy"])
+def test_compiled_blocks_with_an_added_wrench_and_a_fault_equal_the_step_by_step_plant(platform: str) -> None:
+    """The plants' compiled controller-period blocks carry the added wrench and the fault exactly as the per-tick
+    Python path does (which the Newton test above checks)."""
+    from spaceval.sim import disturbance_plant_config
+    from spaceval.sim.config import ThrusterConfig as TC
+
+    p = load_platform(platform)
+    amp = tuple(0.4 * p.D_bar[j] * e for j, e in enumerate((1.0, -0.5, 0.3, 0.2, -0.2, 0.7)))
+    wrench = WrenchProfileConfig("switching", amp, switch_times_s=(0.8, 1.7, math.inf, math.inf))
+    fault = ThrusterFaultConfig("stuck_on", thruster=3, t_start_s=1.23, factor=0.3)
+    cfg = disturbance_plant_config(platform, alpha=1.0, scale=0.5, seed=0, thrusters=TC(fault=fault))
+    cfg = dataclasses.replace(cfg, wrench=wrench)
+    fast, slow = make_plant(cfg), make_plant(cfg)
+    slow.compiled_step = False
+    slow._inline_sensor = False
+    x0 = np.concatenate([[1.5, 0.0, 0.0 if p.planar else -0.5], [1.0, 0.0, 0.0, 0.0], np.zeros(6)])
+    fast.reset(x0, 4)
+    slow.reset(x0, 4)
+    rng = np.random.default_rng(2)
+    for _ in range(50):  # 2.5 s in blocks of 5 ticks: two switches and the fault's start inside blocks
+        u = 0.3 * rng.uniform(-1.0, 1.0, 6)
+        a, b = fast.advance(u, 5), slow.advance(u, 5)
+        np.testing.assert_allclose(a.x, b.x, rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(a.thruster_forces, b.thruster_forces)
+        np.testing.assert_allclose(a.disturbance, b.disturbance, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(a.disturbance_equivalent, b.disturbance_equivalent, rtol=0, atol=1e-9)
+    assert fast.thrusters.fault_active
+    assert np.abs(a.disturbance - slow._external_disturbance(slow.state, slow.t)).max() > 0.1 * max(amp)

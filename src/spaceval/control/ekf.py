@@ -22,6 +22,7 @@ Noise (defaults: the settings of the authors' experiments, docs/control.md; read
 from __future__ import annotations
 
 import logging
+import math
 import weakref
 from dataclasses import dataclass
 from typing import Any
@@ -133,6 +134,94 @@ def update_function(model: ControlAffineModel) -> ca.Function:
     return fn
 
 
+_COMPILED_CACHE: dict[tuple[Any, ...], ca.Function] = {}
+
+
+def _model_key(model: ControlAffineModel) -> tuple[Any, ...] | None:
+    """A key of the model's parameters (its public attributes), or None if one of them is not plain data."""
+    from spaceval.sim.plant import params_key  # noqa: PLC0415 (sim imports control: a late import, data only)
+
+    key = (type(model).__name__, params_key(*(v for k, v in sorted(vars(model).items()) if not k.startswith("_"))))
+    try:
+        hash(key)
+    except TypeError:
+        return None
+    return key
+
+
+def compiled_update(model: ControlAffineModel, compiled: bool) -> ca.Function:
+    """:func:`update_function` of ``model``, compiled (:func:`~spaceval.control.codegen.compile_function`) if
+    ``compiled``; kept per process for models with the same parameters (a campaign builds its filters per run)."""
+    key = _model_key(model)
+    full = None if key is None else (key, compiled)
+    fn = _COMPILED_CACHE.get(full) if full is not None else None
+    if fn is None:
+        fn = compile_function(update_function(model), compiled)
+        if full is not None:
+            if len(_COMPILED_CACHE) >= 32:
+                _COMPILED_CACHE.pop(next(iter(_COMPILED_CACHE)))
+            _COMPILED_CACHE[full] = fn
+    return fn
+
+
+class _MappedUpdate:
+    """The compiled update mapped over ``k`` updates (CasADi ``mapaccum`` on (s, P)), called through a buffer whose
+    argument arrays are filled in place: a CasADi (rows × k) matrix is stored column by column, i.e. as a
+    C-ordered NumPy (k, rows) array, so the per-update rows go in without reshaping."""
+
+    def __init__(self, update: ca.Function, k: int, rvar: np.ndarray) -> None:
+        self.function = update.mapaccum(f"ekf_update_{k}", k, [0, 1], [0, 1])
+        self.qvar: dict[bytes, np.ndarray] = {}
+        self.s, self.P = np.zeros(NS), np.zeros((NS, NS))
+        self.u, self.q, self.p = np.zeros((k, 6)), np.zeros((k, 4)), np.zeros((k, 3))
+        self.dt, self.z, self.qv = np.zeros(k), np.zeros((k, NZ)), np.zeros((k, NS))
+        self.rv = np.tile(rvar, (k, 1))
+        self.S_out, self.P_out, self.nis_out = np.zeros((k, NS)), np.zeros((k, NS, NS)), np.zeros(k)
+        buf, self._trigger = self.function.buffer()
+        for i, a in enumerate((self.s, self.P, self.u, self.q, self.p, self.dt, self.z, self.qv, self.rv)):
+            buf.set_arg(i, memoryview(a.reshape(-1)))
+        for i, a in enumerate((self.S_out, self.P_out, self.nis_out)):
+            buf.set_res(i, memoryview(a.reshape(-1)))
+        self._buf = buf
+
+    def __call__(self, s: np.ndarray, P: np.ndarray, u: np.ndarray, Q: np.ndarray, p: np.ndarray | None,
+                 dt: np.ndarray, Z: np.ndarray, qv: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """-> states (k, 12), covariances (k, 12, 12) *transposed* (CasADi's column order), NIS (k,); copies."""
+        self.s[:] = s
+        self.P[:] = P.T
+        self.u[:] = u
+        self.q[:] = Q
+        if p is None:
+            self.p.fill(0.0)
+        else:
+            self.p[:] = p
+        self.dt[:] = dt
+        self.z[:] = Z
+        self.qv[:] = qv
+        self._trigger()
+        return self.S_out.copy(), self.P_out.copy(), self.nis_out.copy()
+
+
+@dataclass(frozen=True)
+class EstimateBlock:
+    """The estimates of :meth:`DisturbanceEKF.update_many`, one row per update: times ``t`` (k,) [s], states
+    ``x`` (k, 12), the covariances' diagonals ``P_diag`` (k, 12) and ``nis`` (k,); ``d_hat`` and ``d_cov_diag``
+    are their disturbance parts."""
+
+    t: np.ndarray
+    x: np.ndarray
+    P_diag: np.ndarray
+    nis: np.ndarray
+
+    @property
+    def d_hat(self) -> np.ndarray:
+        return self.x[:, 6:12]
+
+    @property
+    def d_cov_diag(self) -> np.ndarray:
+        return self.P_diag[:, 6:12]
+
+
 class DisturbanceEKF:
     """EKF on ``[v, ω, F_d, τ_d]`` for any :class:`~spaceval.models.ControlAffineModel` (M_sp or M_uw).
 
@@ -145,7 +234,9 @@ class DisturbanceEKF:
         self.model = model
         self.settings = settings or EKFSettings()
         self._step = CompiledFunction(discrete_step_function(model))
-        self._update = CompiledFunction(compile_function(update_function(model), self.settings.compiled))
+        self._update_fn = compiled_update(model, self.settings.compiled)
+        self._update = CompiledFunction(self._update_fn)
+        self._many: dict[int, CompiledFunction] = {}
         self._qvar_cache: dict[float, np.ndarray] = {}
         M = model.mass_matrix
         self._mass = float(np.mean(np.diag(M)[0:3]))
@@ -202,11 +293,7 @@ class DisturbanceEKF:
         compiled CasADi function (:func:`update_function`); :meth:`update_reference` is the same in NumPy.
         """
         dt = 0.0 if self.t is None or not t > self.t else float(t - self.t)
-        qvar = self._qvar_cache.get(dt)
-        if qvar is None:
-            qvar = np.ascontiguousarray(np.diag(self.process_noise(dt))) if dt > 0 else np.zeros(NS)
-            if len(self._qvar_cache) < 64:
-                self._qvar_cache[dt] = qvar
+        qvar = self._qvar(dt)
         pp = np.zeros(3) if p is None else p
         x, P, nis = self._update(self.x, self.P, u, q, pp, dt, z, qvar, self._rvar)
         self.t = float(t)
@@ -218,6 +305,50 @@ class DisturbanceEKF:
             self.reset()
             self.t = float(t)
         return self.estimate(nis)
+
+    def update_many(self, t: np.ndarray, Z: np.ndarray, u: np.ndarray, Q: np.ndarray, p: np.ndarray | None = None
+                    ) -> EstimateBlock:
+        """:meth:`update` at each of the times ``t`` (k,) [s] in turn, with the measurements ``Z`` (k, 6), the
+        attitudes ``Q`` (k, 4) and positions ``p`` (k, 3) and one wrench ``u`` (6) held throughout -> the
+        estimates after each update. One call of the compiled update mapped over the k updates (CasADi
+        ``mapaccum``): the same numbers as k calls of :meth:`update`."""
+        t = np.asarray(t, dtype=float)
+        k = t.shape[0]
+        if k <= 1:
+            rows = [self.update(float(t[i]), Z[i], u, Q[i], None if p is None else p[i]) for i in range(k)]
+            return EstimateBlock(t.copy(), np.array([r.x for r in rows]).reshape(k, NS),
+                                 np.array([np.diag(r.P) for r in rows]).reshape(k, NS), np.array([r.nis for r in rows]))
+        dts = np.empty(k)
+        prev = self.t
+        for i in range(k):
+            dts[i] = 0.0 if prev is None or not t[i] > prev else float(t[i] - prev)
+            prev = float(t[i])
+        mapped = self._many.get(k)
+        if mapped is None:
+            mapped = self._many[k] = _MappedUpdate(self._update_fn, k, self._rvar)
+        qkey = dts.tobytes()
+        qv = mapped.qvar.get(qkey)
+        if qv is None:
+            qv = np.array([self._qvar(float(dt)) for dt in dts])
+            if len(mapped.qvar) < 16:
+                mapped.qvar[qkey] = qv
+        S, P3, nis = mapped(self.x, self.P, u, Q, p, dts, Z, qv)
+        if not math.isfinite(float(S.sum() + nis.sum())):  # one by one, with update()'s reset
+            rows = [self.update(float(t[i]), Z[i], u, Q[i], None if p is None else p[i]) for i in range(k)]
+            return EstimateBlock(t.copy(), np.array([r.x for r in rows]), np.array([np.diag(r.P) for r in rows]),
+                                 np.array([r.nis for r in rows]))
+        self.t = float(t[-1])
+        self.x, self.P = S[-1].copy(), P3[-1].T.copy()
+        self.n_updates += k
+        return EstimateBlock(t.copy(), S, np.diagonal(P3, axis1=1, axis2=2).copy(), nis)
+
+    def _qvar(self, dt: float) -> np.ndarray:
+        qvar = self._qvar_cache.get(dt)
+        if qvar is None:
+            qvar = np.ascontiguousarray(np.diag(self.process_noise(dt))) if dt > 0 else np.zeros(NS)
+            if len(self._qvar_cache) < 64:
+                self._qvar_cache[dt] = qvar
+        return qvar
 
     def update_reference(self, t: float, z: np.ndarray, u: np.ndarray, q: np.ndarray,
                          p: np.ndarray | None = None) -> Estimate:
@@ -287,4 +418,5 @@ class DualEKF:
         return DualEstimate(self.space.predict(dt, u_space, q, p), self.underwater.predict(dt, u_applied, q, p))
 
 
-__all__ = ["DisturbanceEKF", "DualEKF", "DualEstimate", "EKFSettings", "Estimate", "discrete_step_function"]
+__all__ = ["DisturbanceEKF", "DualEKF", "DualEstimate", "EKFSettings", "Estimate", "EstimateBlock",
+           "discrete_step_function"]
