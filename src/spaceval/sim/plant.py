@@ -9,7 +9,9 @@ backend (e.g. a Basilisk CubeSat) implement:
 * ``step(u_cmd, duration)``: hold the commanded body wrench ``u_cmd`` = [F_B (N), τ_B (N·m)] for
   ``duration`` [s], a whole number of simulation steps (else :class:`SpacevalError`);
 * ``measure() -> Measurement``: the latest noisy measurement (pose + derived twist);
-* ``state``: the true 13-state; ``t``: time [s]; ``info``: :class:`StepInfo` at the current time.
+* ``state``: the true 13-state; ``t``: time [s]; ``info``: :class:`StepInfo` at the current time;
+* optional, and what the runner uses when it is there: ``advance(u_cmd, n) -> StepBlock``, ``n`` steps with
+  the signals at every tick (:class:`BasePlant` has it; the CasADi plants run a block in one compiled call).
 
 Actuator chain (per simulation step): the commanded wrench is allocated to thruster forces by the
 platform's :class:`~spaceval.control.allocation.ThrusterAllocator` with the *nominal* allocation matrix
@@ -20,7 +22,6 @@ saturate), the forces pass a first-order lag and per-thruster gain errors, and t
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
@@ -189,21 +190,6 @@ def equivalent_disturbance_c(nominal: Any, x: ca.SX, nu_dot: ca.SX, u_cmd: ca.SX
 _BLOCK_CACHE: dict[tuple[Any, ...], ca.Function] = {}
 
 
-def params_key(*values: Any) -> tuple[Any, ...]:
-    """A hashable key of parameter values: dataclasses by their fields, arrays by shape and bytes."""
-    out: list[Any] = []
-    for v in values:
-        if dataclasses.is_dataclass(v) and not isinstance(v, type):
-            out.append((type(v).__name__, params_key(*(getattr(v, f.name) for f in dataclasses.fields(v)))))
-        elif isinstance(v, np.ndarray):
-            out.append((v.shape, np.ascontiguousarray(v, dtype=float).tobytes()))
-        elif isinstance(v, (list, tuple)):
-            out.append(params_key(*v))
-        else:
-            out.append(v)
-    return tuple(out)
-
-
 def block_columns(a: np.ndarray) -> np.ndarray:
     """Rows (n, k) of per-step inputs as a block function's (k × n) argument."""
     return a.T if a.shape[0] > 1 else a[0]
@@ -353,6 +339,7 @@ class BasePlant(ABC):
         self._x[3] = 1.0
         self._k = 0
         self._info: StepInfo | None = None
+        self._last_block: StepBlock | None = None
         self.seed: int | None = None
         self._block_fns: dict[int, CompiledFunction] = {}
         # a compiled step samples the sensor itself when the sensor samples at every tick
@@ -398,6 +385,7 @@ class BasePlant(ABC):
         self.thrusters.advance()
         self.sensor.reset(0.0, self._x, sensor_rng)
         self._info = None
+        self._last_block = None
         return self.sensor.latest()
 
     def step(self, u_cmd: np.ndarray, duration: float) -> None:
@@ -420,17 +408,18 @@ class BasePlant(ABC):
         thr = self.thrusters
         thr.command(u)
         self._info = None
+        self._last_block = None
         if n <= 0:
             return None if not signals else self._empty_block()
         k0 = self._k
         mus, ws = thr.advance_many(n, thr.fault_step(k0, n, self.dt))
-        prev = self.sensor.latest()
+        every = self._sensor_every
+        prev = self.sensor.latest() if every > 1 else None
         X, D, DEQ, Z = self._simulate(self._x, ws, k0, thr.commanded, signals)
         self._k = k0 + n
         self._x = X[-1].copy()
         ticks = k0 + 1 + np.arange(n)
         t = ticks * self.dt
-        every = self._sensor_every
         sel = np.flatnonzero(ticks % every == 0) if every > 1 else np.arange(n)
         if Z is not None:  # the compiled step took the samples
             xm, tm = Z, t
@@ -441,17 +430,16 @@ class BasePlant(ABC):
         if every == 1:
             x_meas, t_meas = xm, tm
         else:  # sample-and-hold: the latest sample at or before each tick
+            assert prev is not None
             idx = np.searchsorted(sel, np.arange(n), side="right")  # 0: none yet in this block
             rows = np.vstack([prev.x[None, :], xm]) if sel.size else prev.x[None, :]
             times = np.concatenate([[prev.t], tm]) if sel.size else np.array([prev.t])
             x_meas, t_meas = rows[idx], times[idx]
-        self._info = StepInfo(t=float(t[-1]), commanded=thr.commanded.copy(), achieved=np.array(thr.achieved),
-                              applied=ws[-1].copy(), thruster_commands=np.array(thr.mu_cmd),
-                              thruster_forces=mus[-1].copy(), saturated=thr.saturated, disturbance=D[-1].copy(),
-                              disturbance_equivalent=DEQ[-1].copy())
-        return StepBlock(t=t, x=X, x_meas=x_meas, t_meas=t_meas, applied=ws, thruster_forces=mus, disturbance=D,
-                         disturbance_equivalent=DEQ, commanded=thr.commanded.copy(), achieved=np.array(thr.achieved),
-                         thruster_commands=np.array(thr.mu_cmd), saturated=thr.saturated)
+        block = StepBlock(t=t, x=X, x_meas=x_meas, t_meas=t_meas, applied=ws, thruster_forces=mus, disturbance=D,
+                          disturbance_equivalent=DEQ, commanded=thr.commanded.copy(), achieved=np.array(thr.achieved),
+                          thruster_commands=np.array(thr.mu_cmd), saturated=thr.saturated)
+        self._last_block = block  # Plant.info reads its last tick
+        return block
 
     def _empty_block(self) -> StepBlock:
         thr, m = self.thrusters, self.thrusters.m
@@ -509,6 +497,13 @@ class BasePlant(ABC):
     @property
     def info(self) -> StepInfo:
         """Actuator and disturbance signals at the current time (computed on demand, cached)."""
+        b = self._last_block
+        if self._info is None and b is not None:
+            self._info = StepInfo(t=float(b.t[-1]), commanded=b.commanded.copy(), achieved=b.achieved.copy(),
+                                  applied=b.applied[-1].copy(), thruster_commands=b.thruster_commands.copy(),
+                                  thruster_forces=b.thruster_forces[-1].copy(), saturated=b.saturated,
+                                  disturbance=b.disturbance[-1].copy(),
+                                  disturbance_equivalent=b.disturbance_equivalent[-1].copy())
         if self._info is None:
             thr = self.thrusters
             x, t = self._x, self.t

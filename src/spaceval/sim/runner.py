@@ -13,7 +13,9 @@ divides the simulation rate, so each event falls on a tick. At a tick ``k`` (tim
 3. **controller** (every ``control`` ticks, ``t < duration``): ``step(t, x̃, d̂)`` with the measured
    13-state and ``d̂`` of the ``feed`` estimator (zeros without estimators); its ``u`` is then held
    (zero-order hold) and its ``u_space``, solver statistics and — if available — the reference logged;
-4. the plant advances to the next event tick with the held ``u``.
+4. the plant advances with the held ``u`` — in practice one controller period per call (``plant.advance``),
+   after which the period's log ticks and estimator updates are processed in tick order (the estimators do
+   not act on the plant, so the order of events is the same as ticking one by one).
 
 Underwater runs: ``estimators = {"space": space_ekf, "underwater": uw_ekf}``, ``feed="space"`` (the NMPC
 uses the space-equivalent disturbance), ``verdict_estimator="underwater"`` (recorded in the metadata
@@ -211,8 +213,8 @@ def _initial_block(plant: Plant) -> StepBlock:
                      thruster_commands=np.asarray(info.thruster_commands), saturated=bool(info.saturated))
 
 
-def _log_block(rec: _Recorder, blk: StepBlock, sel: np.ndarray) -> None:
-    if sel.size == 0:
+def _log_block(rec: _Recorder, blk: StepBlock, sel: np.ndarray | slice) -> None:
+    if isinstance(sel, np.ndarray) and sel.size == 0:
         return
     rec.rows(blk.t[sel], blk.x[sel], blk.x_meas[sel], blk.t_meas[sel], blk.commanded, blk.achieved, blk.applied[sel],
              blk.thruster_commands, blk.thruster_forces[sel], float(blk.saturated), blk.disturbance[sel],
@@ -387,7 +389,7 @@ def run(
     while True:
         ticks = np.arange(k - len(blk) + 1, k + 1)
         _check_finite(blk.x, blk.t)
-        _log_block(rec_p, blk, np.flatnonzero(ticks % kl == 0))
+        _log_block(rec_p, blk, slice(None) if kl == 1 else np.flatnonzero(ticks % kl == 0))
         js = np.flatnonzero(ticks % ke == 0) if estimators else ()
         if len(js):
             c0 = time.perf_counter()
