@@ -36,6 +36,7 @@ from spaceval.models.backend import CompiledFunction
 from spaceval.models.quaternion import rotmat_c
 from spaceval.platforms.loader import Platform
 from spaceval.sim.config import PlantConfig, ThrusterConfig
+from spaceval.sim.disturbances import WrenchProfile
 from spaceval.sim.sensors import Measurement, MocapSensor
 
 
@@ -212,6 +213,11 @@ class ThrusterStage:
         self.alpha = 1.0 if config.lag_tau_s <= 0.0 else 1.0 - math.exp(-dt / config.lag_tau_s)
         self.mask = wrench_mask
         self.ideal_geometry = bool(np.array_equal(self.G_true, platform.G))
+        self.fault = config.fault if config.fault.kind != "none" else None
+        if self.fault is not None and self.fault.thruster >= self.m:
+            raise SpacevalError(f"thruster fault on thruster {self.fault.thruster}, but the platform has "
+                                f"{self.m} thrusters (0 to {self.m - 1})", where="thrusters.fault.thruster")
+        self.fault_active = False
 
     def reset(self, rng: np.random.Generator) -> None:
         """New gain realisation from ``rng``; thrusters off; no command."""
@@ -228,6 +234,7 @@ class ThrusterStage:
         self.achieved = np.zeros(6)
         self.applied = np.zeros(6)
         self.saturated = False
+        self.fault_active = False
 
     def command(self, u_cmd: np.ndarray) -> None:
         """Allocate a new commanded body wrench (skipped when unchanged)."""
@@ -242,6 +249,8 @@ class ThrusterStage:
         self.mu_cmd = np.clip(res.forces, self.lo, self.hi)
         if self.gains is not None:
             self.mu_cmd = self.mu_cmd * self.gains  # gains act on what the thruster produces
+        if self.fault_active:
+            self.mu_cmd = self._faulted(self.mu_cmd)
         self.achieved = res.achieved
         self.saturated = bool(res.saturated)
 
@@ -256,17 +265,45 @@ class ThrusterStage:
             self.applied = self._wrench(self.mu)
         return self.applied
 
-    def advance_many(self, n: int) -> tuple[np.ndarray, np.ndarray]:
-        """``n`` steps of :meth:`advance`: the delivered forces (n, m) [N] and body wrenches (n, 6) after each."""
+    def advance_many(self, n: int, fault_at: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """``n`` steps of :meth:`advance`: the delivered forces (n, m) [N] and body wrenches (n, 6) after each.
+        ``fault_at``: the configured fault starts before that step (see :meth:`start_fault`)."""
         mus, ws = np.empty((n, self.m)), np.empty((n, 6))
         for j in range(n):
+            if j == fault_at:
+                self.start_fault()
             ws[j] = self.advance()
             mus[j] = self.mu
         return mus, ws
 
+    # --- a thruster fault (ThrusterFaultConfig), kept apart from the healthy chain above ---------------------
+    def fault_step(self, k0: int, n: int, dt: float) -> int | None:
+        """The step (0..n−1) of the block of ``n`` steps from tick ``k0`` before which the fault starts, if any."""
+        if self.fault is None or self.fault_active:
+            return None
+        k = max(0, math.ceil(self.fault.t_start_s / dt - 1e-9))
+        return k - k0 if k < k0 + n else None
+
+    def start_fault(self) -> None:
+        """The configured fault starts now: it acts on the forces commanded from here on."""
+        self.fault_active = True
+        self.mu_cmd = self._faulted(self.mu_cmd)
+
+    def _faulted(self, mu_cmd: np.ndarray) -> np.ndarray:
+        f = self.fault
+        mu = np.array(mu_cmd, dtype=float)
+        i = f.thruster
+        if f.kind == "stuck_off":
+            mu[i] = 0.0
+        elif f.kind == "weakened":
+            mu[i] *= f.factor
+        else:  # stuck_on: a fraction of its largest force (of its largest magnitude for a reversible thruster)
+            mu[i] = f.factor * (self.hi[i] if abs(self.hi[i]) >= abs(self.lo[i]) else self.lo[i])
+        return mu
+
     def _wrench(self, mu: np.ndarray) -> np.ndarray:
         if (self.ideal_geometry and self.gains is None and self.result is not None
-                and mu is self.mu_cmd and self.alpha >= 1.0):
+                and mu is self.mu_cmd and self.alpha >= 1.0 and not self.fault_active):
             w = self.result.achieved.copy()  # bit-identical to the allocator's G μ
         else:
             w = self.G_true @ mu
@@ -295,6 +332,8 @@ class BasePlant(ABC):
         mask = np.array([1.0, 1.0, 0.0, 0.0, 0.0, 1.0]) if planar else None
         self.thrusters = ThrusterStage(platform, config.thrusters, self.dt, G_true, mask)
         self.sensor = MocapSensor(config.sensor, planar)
+        self.added = WrenchProfile(config.wrench)  # campaigns' added wrench profile (inactive by default)
+        self._mask6 = mask
         self._sensor_every = max(1, int(round(config.sim_rate_hz / config.sensor.rate_hz)))
         self._x = np.zeros(13)
         self._x[3] = 1.0
@@ -373,7 +412,7 @@ class BasePlant(ABC):
         if n <= 0:
             return None if not signals else self._empty_block()
         k0 = self._k
-        mus, ws = thr.advance_many(n)
+        mus, ws = thr.advance_many(n, thr.fault_step(k0, n, self.dt))
         every = self._sensor_every
         prev = self.sensor.latest() if every > 1 else None
         X, D, DEQ, Z = self._simulate(self._x, ws, k0, thr.commanded, signals)
@@ -427,6 +466,8 @@ class BasePlant(ABC):
             args = [x, block_columns(wrenches), u_cmd, block_columns(E), P]
             if inline:
                 args += [self.sensor.memory, block_columns(self.sensor.noise.take(n))]
+            if self.added.active:  # the added wrench at each step's start (d-convention), last: at the end
+                args.append(np.array([self.added.d((k0 + j) * dt) for j in range(n + 1)]).T)  # 6 × (n + 1)
             out = self._block_function(n)(*args)
             X, D, DEQ = (block_rows(o, n) for o in out[:3])
             if not inline:
@@ -435,14 +476,18 @@ class BasePlant(ABC):
             self.sensor.set_memory(out[4], (k0 + n) * dt, Z[-1])
             return X, D, DEQ, Z
         X, D, DEQ = np.empty((n, 13)), np.zeros((n, 6)), np.zeros((n, 6))
+        added = self.added.active
         for j in range(n):
-            x = self._sim_step(x, wrenches[j], (k0 + j) * dt)
+            w = wrenches[j] + self._added_body(x, (k0 + j) * dt) if added else wrenches[j]
+            x = self._sim_step(x, w, (k0 + j) * dt)
             self._k = k0 + j + 1
             X[j] = x
             if signals:
                 t = self._k * dt
                 D[j] = self._external_disturbance(x, t)
-                DEQ[j] = self._equivalent_disturbance(x, self._true_xdot(x, wrenches[j], t), u_cmd)
+                if added:  # the equivalent disturbance with the wrench just applied (as the compiled ticks)
+                    D[j] += self._added_d(t)
+                DEQ[j] = self._equivalent_disturbance(x, self._true_xdot(x, w, t), u_cmd)
         return X, D, DEQ, None
 
     def measure(self) -> Measurement:
@@ -463,7 +508,11 @@ class BasePlant(ABC):
             thr = self.thrusters
             x, t = self._x, self.t
             d_ext = self._external_disturbance(x, t)
-            xdot = self._true_xdot(x, thr.applied, t)
+            applied = thr.applied
+            if self.added.active:
+                d_ext = d_ext + self._added_d(t)
+                applied = applied + self._added_body(x, t)
+            xdot = self._true_xdot(x, applied, t)
             d_eq = self._equivalent_disturbance(x, xdot, thr.commanded)
             self._info = StepInfo(t=t, commanded=thr.commanded.copy(), achieved=np.array(thr.achieved),
                                   applied=np.array(thr.applied), thruster_commands=np.array(thr.mu_cmd),
@@ -472,13 +521,23 @@ class BasePlant(ABC):
         return self._info
 
     # --- helpers -------------------------------------------------------------------------------------
+    def _added_d(self, t: float) -> np.ndarray:
+        """The added wrench profile in the d-convention (planar plants: without its out-of-plane part)."""
+        d = self.added.d(t)
+        return d if self._mask6 is None else d * self._mask6
+
+    def _added_body(self, x: np.ndarray, t: float) -> np.ndarray:
+        """The added wrench profile as a body wrench on ``x`` (planar plants: the bearings react its out-of-plane part)."""
+        w = self.added.body_wrench(x, t)
+        return w if self._mask6 is None else w * self._mask6
+
     def _block_function(self, n: int) -> CompiledFunction:
         """The ``n``-step function of :meth:`_build_block` behind a buffer. Built once per process for the same
         physics (:meth:`_block_key`, the sensor) and ``n``: a campaign that builds a plant per run pays it once."""
         fn = self._block_fns.get(n)
         if fn is None:
             sensor = (self.config.sensor, self.planar) if self._inline_sensor else None
-            key = (type(self).__name__, self.dt, n, sensor, *self._block_key())
+            key = (type(self).__name__, self.dt, n, sensor, self.added.active, *self._block_key())
             f = _BLOCK_CACHE.get(key)
             if f is None:
                 f = self._build_block(n)
@@ -501,10 +560,22 @@ class BasePlant(ABC):
         if sample is not None:
             S, NZ = ca.SX.sym("s", sample.size1_in(0)), ca.SX.sym("noise", 6, n)
             ins += [S, NZ]
+        # the added wrench (d-convention) at each step's start and, in the last column, at the block's end
+        A = ca.SX.sym("added", 6, n + 1) if self.added.active else None
+        if A is not None:
+            ins.append(A)
+        mask = ca.DM(self._mask6 if self._mask6 is not None else np.ones(6))
         xs, ds, deqs, zs = [], [], [], []
         xk = x0
         for j in range(n):
-            xk, d, deq = tick(xk, W[:, j], u, E[:, j], P)
+            wj = W[:, j]
+            if A is not None:  # [R(q)ᵀ F_W; τ_B] at the step start, added to the thrusters' wrench
+                R = rotmat_c(ca.vertsplit(xk[3:7]))
+                FB = [R[0][i] * A[0, j] + R[1][i] * A[1, j] + R[2][i] * A[2, j] for i in range(3)]
+                wj = wj + mask * ca.vertcat(*FB, A[3:6, j])
+            xk, d, deq = tick(xk, wj, u, E[:, j], P)
+            if A is not None:
+                d = d + mask * A[:, j + 1]  # reported at the tick after the step, as the environment's
             xs.append(xk)
             ds.append(d)
             deqs.append(deq)
