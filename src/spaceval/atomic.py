@@ -231,20 +231,31 @@ def _check_target(target: Path, keep_existing: bool) -> None:
         raise SpacevalError("the output directory is not writable", where=str(target))
 
 
-@contextlib.contextmanager
-def output_dir(target: str | Path, command: str = "", keep_existing: bool = False) -> Iterator[Path]:
-    """Lock ``target``, yield a fresh staging directory and put it in place of ``target`` atomically when
-    the block ends normally (see the module docstring). ``keep_existing``: start from a copy of ``target``."""
+def _resolve(target: str | Path) -> Path:
+    """The directory a job writes: a symlink's target (the link is kept), ``.``/``..`` made absolute."""
     target = Path(target)
     if target.is_symlink():  # replace the directory the link points to, keep the link
         target = Path(os.path.realpath(target))
     if not target.name or target.name in (".", ".."):
         target = Path(os.path.abspath(target))
+    return target
+
+
+def _recover_or_raise(target: Path) -> None:
+    """Finish or undo a previous writer's interrupted rename (under the lock); an OS error as a clear error."""
+    try:
+        _recover(target)
+    except OSError as exc:
+        raise _os_error(exc, target) from None
+
+
+@contextlib.contextmanager
+def output_dir(target: str | Path, command: str = "", keep_existing: bool = False) -> Iterator[Path]:
+    """Lock ``target``, yield a fresh staging directory and put it in place of ``target`` atomically when
+    the block ends normally (see the module docstring). ``keep_existing``: start from a copy of ``target``."""
+    target = _resolve(target)
     with DirLock(target, command):
-        try:
-            _recover(target)
-        except OSError as exc:
-            raise _os_error(exc, target) from None
+        _recover_or_raise(target)
         _check_target(target, keep_existing)
         existed = target.exists()
         stage = target.parent / f".{target.name}.stage-{os.getpid()}-{secrets.token_hex(4)}"
@@ -289,16 +300,9 @@ def resumable_dir(target: str | Path, command: str = "", kind_file: str | None =
     ``true`` when it ends normally; an existing directory is used only if it is empty or spaceval wrote it, and,
     with ``kind_file``, only if it holds that file (a directory of another command is refused, not mixed into).
     """
-    target = Path(target)
-    if target.is_symlink():
-        target = Path(os.path.realpath(target))
-    if not target.name or target.name in (".", ".."):
-        target = Path(os.path.abspath(target))
+    target = _resolve(target)
     with DirLock(target, command):
-        try:
-            _recover(target)
-        except OSError as exc:
-            raise _os_error(exc, target) from None
+        _recover_or_raise(target)
         _check_target(target, keep_existing=False)
         if (kind_file is not None and target.exists() and any(p.name != MARKER for p in target.iterdir())
                 and not (target / kind_file).exists()):
