@@ -27,12 +27,19 @@ def _previous_result(d: Path) -> dict[str, bytes]:
     return {str(p.relative_to(d)): p.read_bytes() for p in sorted(d.rglob("*")) if p.is_file()}
 
 
+def _default_sigint() -> None:
+    """In the child: SIGINT back to its default. A job started in the background by a non-interactive shell (how
+    CI runners often start `make test`) inherits SIGINT ignored, and Python then never raises KeyboardInterrupt."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _interrupt_after(args: list[str], marker: str, cwd: Path, delay: float = 1.0,
                      timeout: float = 300.0) -> tuple[int, str, float]:
     """Start the CLI, wait for ``marker`` on its stdout, then ``delay`` s, send SIGINT; returns
     (exit code, stderr, seconds from SIGINT to exit)."""
     p = subprocess.Popen([sys.executable, "-u", "-c", "import sys; from spaceval.cli import main; sys.exit(main())",
-                          *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=cwd)
+                          *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=cwd,
+                         preexec_fn=_default_sigint)
     sel = selectors.DefaultSelector()
     sel.register(p.stdout, selectors.EVENT_READ)
     seen, end = "", time.monotonic() + timeout
