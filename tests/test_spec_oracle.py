@@ -32,6 +32,8 @@ from spaceval.spec import (
     to_text,
 )
 
+from .formula_strategies import formula_trees
+
 rtamt = pytest.importorskip("rtamt")
 logging.getLogger().setLevel(logging.ERROR)
 
@@ -86,19 +88,7 @@ def linear(draw) -> Linear:
 
 
 def formulas() -> st.SearchStrategy[Formula]:
-    return st.recursive(
-        linear(),
-        lambda sub: st.one_of(
-            sub.map(Not),
-            st.lists(sub, min_size=2, max_size=3).map(lambda a: And(tuple(a))),
-            st.lists(sub, min_size=2, max_size=3).map(lambda a: Or(tuple(a))),
-            st.tuples(sub, sub).map(lambda ab: Implies(*ab)),
-            st.tuples(intervals, sub).map(lambda p: Eventually(*p)),
-            st.tuples(intervals, sub).map(lambda p: Always(*p)),
-            st.tuples(sub, intervals, sub).map(lambda p: Until(*p)),
-        ),
-        max_leaves=6,
-    )
+    return formula_trees(linear(), intervals, max_leaves=6)
 
 
 @settings(max_examples=550, deadline=None, suppress_health_check=[HealthCheck.too_slow])

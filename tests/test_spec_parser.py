@@ -7,7 +7,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from spaceval.spec import (
-    Always,
     And,
     Eventually,
     FalseF,
@@ -23,6 +22,8 @@ from spaceval.spec import (
     parse,
     to_text,
 )
+
+from .formula_strategies import formula_trees
 
 
 def test_precedence_and_associativity() -> None:
@@ -73,19 +74,7 @@ atoms = st.one_of(
     names.map(InRegion), st.just(TrueF()), st.just(FalseF()),
     st.builds(_lin, st.dictionaries(dims, nums, min_size=1, max_size=3), nums),
 )
-trees = st.recursive(
-    atoms,
-    lambda s: st.one_of(
-        s.map(Not),
-        st.lists(s, min_size=2, max_size=3).map(lambda a: And(tuple(a))),
-        st.lists(s, min_size=2, max_size=3).map(lambda a: Or(tuple(a))),
-        st.tuples(s, s).map(lambda p: Implies(*p)),
-        st.tuples(ivals, s).map(lambda p: Eventually(*p)),
-        st.tuples(ivals, s).map(lambda p: Always(*p)),
-        st.tuples(s, ivals, s).map(lambda p: Until(*p)),
-    ),
-    max_leaves=8,
-)
+trees = formula_trees(atoms, ivals, max_leaves=8)
 
 
 @settings(max_examples=400, deadline=None)

@@ -48,6 +48,8 @@ from spaceval.spec import (
 )
 from spaceval.trajectory import read_trajectory
 
+from .formula_strategies import formula_trees
+
 EPOCH = 1.7e9
 DIMS = ("x", "y")
 REGIONS = {"A": Region("A", ("x", "y"), (0.5, 0.0), (2.0, 3.0)), "B": Region("B", ("x",), (-1.0,), (1.5,))}
@@ -72,19 +74,7 @@ leaves = st.one_of(linear(), linear(), st.sampled_from([InRegion("A"), InRegion(
 
 def formulas() -> st.SearchStrategy[Formula]:
     iv = st.one_of(intervals, points)
-    return st.recursive(
-        leaves,
-        lambda sub: st.one_of(
-            sub.map(Not),
-            st.lists(sub, min_size=2, max_size=3).map(lambda a: And(tuple(a))),
-            st.lists(sub, min_size=2, max_size=3).map(lambda a: Or(tuple(a))),
-            st.tuples(sub, sub).map(lambda ab: Implies(*ab)),
-            st.tuples(iv, sub).map(lambda p: Eventually(*p)),
-            st.tuples(iv, sub).map(lambda p: Always(*p)),
-            st.tuples(sub, iv, sub).map(lambda p: Until(*p)),
-        ),
-        max_leaves=5,
-    )
+    return formula_trees(leaves, iv, max_leaves=5)
 
 
 @st.composite
