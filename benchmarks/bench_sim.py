@@ -12,7 +12,8 @@
   (plan, certify, map), then ``space_scenario`` / ``underwater_scenario`` and ``fly``: 100 Hz plant with
   disturbances, 20 Hz NMPC, 50 Hz EKF / dual EKF, full logging at 100 Hz, 5 s pre-roll), second run of each (the
   first compiles / loads code), with
-  the runner's time split and, with ``--profile``, the functions that take the time (cProfile on CPU time).
+  the runner's time split, the NMPC's interior-point iterations per QP (median, p99) and, with ``--profile``, the
+  functions that take the time (cProfile on CPU time).
 Goals: plant alone ≥ 200× real time; the closed loops ≥ 50× (issue #14). Besides the wall-clock real-time factor
 (what the runner records), each closed loop prints it on the process's CPU time: on a machine shared with other
 jobs the wall clock also counts the time the process waited for a core.
@@ -118,9 +119,23 @@ def mission_loops(profile: bool) -> None:
     import io
     import pstats
 
+    import spaceval.validation.scenario as scenario_module
     from spaceval.mission.loader import load_mission
     from spaceval.validation.pipeline import ValidateOptions, prepare
     from spaceval.validation.scenario import fly, space_scenario, underwater_scenario
+
+    controllers: list = []  # the NMPC that fly() builds, kept to read its QP iteration counts
+
+    def keep(cls):
+        class Kept(cls):
+            def __init__(self, *args, **kwargs):
+                super().__init__(*args, **kwargs)
+                controllers.append(self)
+        Kept.__name__ = cls.__name__
+        return Kept
+
+    scenario_module.SpaceNMPC = keep(scenario_module.SpaceNMPC)
+    scenario_module.UnderwaterNMPC = keep(scenario_module.UnderwaterNMPC)
 
     opts = ValidateOptions(seed=0)
     m = load_mission(ROOT / "missions" / "planar.yaml")
@@ -144,6 +159,9 @@ def mission_loops(profile: bool) -> None:
         sp = log.meta["time_split_s"]
         sim = log.meta["duration_s"]  # the whole run, pre-roll included
         ctrl = log.control["solve_time_s"]
+        nmpc = controllers[-1]
+        qp_its = (f"QP iterations median {nmpc.qp_iteration_quantile(0.5):.0f}, p99 "
+                  f"{nmpc.qp_iteration_quantile(0.99):.0f} ({nmpc.qp_interface})")
         if profile:  # a third run under the profiler (it slows Python-heavy code down)
             prof = cProfile.Profile(time.thread_time)
             prof.enable()
@@ -153,7 +171,7 @@ def mission_loops(profile: bool) -> None:
         rows.append((name, f"{log.meta['realtime_factor']:6.1f}× real time (goal ≥ 50×; {sim / cpu:.1f}× on CPU "
                            f"time), {sim:.0f} s in "
                            f"{log.meta['wall_time_s']:.2f} s: plant {sp['plant']:.2f}, controller {sp['controller']:.2f} "
-                           f"(NMPC step median {1e3 * float(np.median(ctrl)):.3f} ms), estimators "
+                           f"(NMPC step median {1e3 * float(np.median(ctrl)):.3f} ms, {qp_its}), estimators "
                            f"{sp['estimators']:.2f}, runner + logging {sp['runner']:.2f} s"))
     report("closed loops of the validation job, planar mission (seed 0, S = 0.5)", rows)
     for name, prof in profiles.items():

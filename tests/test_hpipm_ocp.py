@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from spaceval.control.hpipm_ocp import HpipmOcpQP
-from spaceval.control.nmpc import NMPCSettings, SpaceNMPC, UnderwaterNMPC
+from spaceval.control.nmpc import HPIPM_MODE, NMPCSettings, SpaceNMPC, UnderwaterNMPC
 from spaceval.control.reference import Reference
 from spaceval.models.integrators import compiled_rk4_step
 from spaceval.models.quaternion import quat_from_euler
@@ -168,3 +168,138 @@ def test_structured_path_reports_failure_with_hpipm_status(platforms):
     out = ctrl.step(0.0, _state(), np.zeros(6))
     assert out.fallback and out.status == "qp_failed:MAX_ITER" and ctrl.n_fallback == 1
     assert np.all(np.isfinite(out.u))
+
+
+def _kkt_residuals(qp: HpipmOcpQP) -> tuple[float, float, float, float]:
+    """Max-norm KKT residuals of the solution in HPIPM's memory (``sol_ux``, ``sol_lam``) for the QP in
+    ``qp.fields``, computed here in NumPy from the stage blocks: stationarity in every stage's inputs (the dynamics
+    multipliers recovered backwards from stationarity in the states), dynamics, primal infeasibility of the
+    switched-on inequalities, and complementarity λ·slack. Independent of HPIPM's own residuals (its ``speed_abs``
+    mode computes none)."""
+    F, N = qp.fields, qp.N
+    nx, nu, nb, ng = (np.asarray(v, dtype=int) for v in (qp.nx, qp.nu, qp.nbu, qp.ng))
+    nx1 = np.r_[nx[1:], 0]
+
+    def split(arr, sizes):
+        offs = np.r_[0, np.cumsum(sizes)]
+        return [arr[offs[k]:offs[k + 1]] for k in range(len(sizes))]
+
+    sizes = {"A": (nx1 * nx)[:N], "B": (nx1 * nu)[:N], "b": nx1[:N], "Q": nx * nx, "S": nu * nx, "R": nu * nu,
+             "q": nx, "r": nu, "lbu": nb, "ubu": nb, "C": ng * nx, "D": ng * nu, "lg": ng, "ug": ng}
+    blk = {k: split(F[k], s) for k, s in sizes.items()}
+    ux = split(qp.sol_ux, nu + nx)
+    lam, on = split(qp.sol_lam, 2 * nb + 2 * ng), split(qp.constraint_on, 2 * nb + 2 * ng)
+    idx = split(qp.idxbu, nb)
+    r_stat = r_eq = r_ineq = r_comp = 0.0
+    pi_next = None
+    for k in range(N, -1, -1):
+        u, x = ux[k][:nu[k]], ux[k][nu[k]:]
+        mat = lambda key, r, c: blk[key][k].reshape(r, c, order="F")  # noqa: E731,B023
+        Q, S, R = mat("Q", nx[k], nx[k]), mat("S", nu[k], nx[k]), mat("R", nu[k], nu[k])
+        C, D = mat("C", ng[k], nx[k]), mat("D", ng[k], nu[k])
+        l_lb, l_lg = lam[k][:nb[k]], lam[k][nb[k]:nb[k] + ng[k]]
+        l_ub, l_ug = lam[k][nb[k] + ng[k]:2 * nb[k] + ng[k]], lam[k][2 * nb[k] + ng[k]:]
+        g_u = R @ u + S @ x + blk["r"][k] + D.T @ (l_ug - l_lg)
+        g_x = Q @ x + S.T @ u + blk["q"][k] + C.T @ (l_ug - l_lg)
+        np.add.at(g_u, idx[k], l_ub - l_lb)
+        if k < N:
+            A, B = mat("A", nx1[k], nx[k]), mat("B", nx1[k], nu[k])
+            g_u += B.T @ pi_next
+            g_x += A.T @ pi_next
+            r_eq = max(r_eq, np.abs(A @ x + B @ u + blk["b"][k] - ux[k + 1][nu[k + 1]:]).max())
+        r_stat = max(r_stat, np.abs(g_u).max(initial=0.0))
+        pi_next = g_x  # π_{k−1}: stationarity in x_k
+        row = C @ x + D @ u
+        slack = np.r_[u[idx[k]] - blk["lbu"][k], row - blk["lg"][k], blk["ubu"][k] - u[idx[k]], blk["ug"][k] - row]
+        slack, mult = slack[on[k]], lam[k][on[k]]
+        if slack.size:
+            r_ineq = max(r_ineq, np.maximum(-slack, 0.0).max())
+            r_comp = max(r_comp, np.abs(slack * mult).max())
+    return r_stat, r_eq, r_ineq, r_comp
+
+
+def test_solution_views_hold_hpipms_solution(platforms):
+    """The NumPy views of HPIPM's solution memory (used by the hot start) hold what ``d_ocp_qp_sol_get_all``
+    copies out: inputs/states per stage and the multipliers in HPIPM's order [lb, lg, ub, ug]."""
+    atmos, _ = platforms
+    st = NMPCSettings(N=8, compiled=False, workspace=((-np.inf, -0.2, -np.inf), (0.3, 0.2, np.inf)))
+    ctrl = SpaceNMPC(atmos, st)
+    ctrl.set_reference(Reference.constant(_state(1.0, 0.5, 0.8)))
+    ctrl.step(0.0, _state(), np.zeros(6))
+    qp = ctrl._struct.qp
+    nz, nx, nb, ng = int(qp.nu[0]), 13, int(qp.nbu[0]), int(qp.ng[0])
+    dw = ctrl._struct.dw
+    ux = qp.sol_ux
+    assert np.array_equal(ux[:nz], dw[nx:nx + nz])  # stage 0: u only
+    assert np.array_equal(ux[nz:2 * nz + nx], np.r_[dw[nx + nz + nx:2 * (nx + nz)], dw[nx + nz:nx + nz + nx]])
+    lam = qp.sol_lam.reshape(-1)[: st.N * (2 * nb + 2 * ng)].reshape(st.N, 2 * nb + 2 * ng)
+    assert np.array_equal(lam[:, :nb].ravel(), qp.lam_lb)
+    assert np.array_equal(lam[:, nb:nb + ng].ravel(), qp.lam_lg)
+    assert np.array_equal(lam[:, nb + ng:2 * nb + ng].ravel(), qp.lam_ub)
+    assert np.array_equal(lam[:, 2 * nb + ng:].ravel(), qp.lam_ug)
+    assert np.any(qp.lam_lb > 1.0)  # something is active (the slack's s ≥ 0 at least)
+
+
+@pytest.mark.parametrize("case", ["space_saturated_workspace", "underwater_tight"])
+def test_hot_started_qps_are_solved_correctly(platforms, case):
+    """Every closed-loop QP solved from the hot start (previous multipliers and slacks, the default) is re-checked:
+    KKT residuals computed independently in NumPy, and the solution against a tight-tolerance cold solve of the
+    same QP (``robust`` mode, residuals ≤ 1e-10), side by side with the cold start the controller used before
+    (``speed_abs``, μ₀ = 1e-2, same tolerance). Inputs saturate and the slack's bound s ≥ 0 is active throughout
+    (its multiplier is the slack weight), so the cold interior point needs 7–10 iterations; the hot start must
+    need fewer, with answers as close to the exact solution."""
+    atmos, bluerov = platforms
+    st = NMPCSettings(N=10, compiled=False, workspace=((-np.inf, -0.25, -np.inf), (0.4, 0.25, np.inf)))
+    if case == "space_saturated_workspace":
+        ctrl = SpaceNMPC(atmos, st)
+    else:
+        ctrl = UnderwaterNMPC(atmos, bluerov, st, U_uw=(-np.full(6, 4.0), np.full(6, 4.0)))
+    ctrl.set_reference(Reference.constant(_state(0.9, 0.5, 1.0)))
+    plant = compiled_rk4_step(ctrl.model, 0.05)
+    x = _state()
+    hot_its, cold_its, same_its, err_hot, err_cold = [], [], [], [], []
+    for k in range(40):  # 20 Hz on 0.1 s stages: the warm start shifts by 0 or 1 stage
+        out = ctrl.step(0.05 * k, x, np.zeros(6))
+        assert out.status in ("ok", "converged") and not out.fallback
+        qp = ctrl._struct.qp
+        r_stat, r_eq, r_ineq, r_comp = _kkt_residuals(qp)
+        # measured ≤ 3e-4 / 4e-7 / 2e-6 / 1e-3 (the cold start: 1e-3 / 0 / 0 / 1.5e-3); a QP left unsolved
+        # (e.g. zero iterations from a start already below the complementarity tolerance) has r_stat ≈ 1–20
+        assert r_stat < 2e-3 and r_eq < 1e-5 and r_ineq < 1e-5 and r_comp < 5e-3, (k, r_stat, r_eq, r_ineq, r_comp)
+        tight = qp.clone(mode="robust", tol=1e-10, iter_max=200)
+        assert tight.solve()[0] == 0 and max(_kkt_residuals(tight)) < 1e-8
+        cold = qp.clone(mode="speed_abs", tol=st.qp_tol, mu0=1e-2)  # the same QP as the controller solved before
+        status, its = cold.solve()
+        assert status == 0
+        same = qp.clone(mode=HPIPM_MODE, tol=st.qp_tol, mu0=1e-2)  # cold in the controller's mode
+        status, its_same = same.solve()
+        assert status == 0
+        if k > 0:  # step 0 is the cold start
+            hot_its.append(ctrl.last_qp_iterations)
+            cold_its.append(its)
+            same_its.append(its_same)
+        err_hot.append(np.abs(qp.sol_ux - tight.sol_ux).max())
+        err_cold.append(np.abs(cold.sol_ux - tight.sol_ux).max())
+        assert np.abs(qp.sol_ux[:6] - tight.sol_ux[:6]).max() < 1e-2  # the applied input (measured ≤ 5e-3)
+        x = plant(x, out.u_space, np.zeros(6))
+    assert np.sum(qp.constraint_on & (qp.sol_lam > 1e-2)) >= qp.N  # bounds active (what makes a cold start slow)
+    assert max(err_hot) < 0.05 and np.median(err_hot) <= np.median(err_cold), (np.median(err_hot), np.median(err_cold))
+    # measured (medians, hot / cold in the same mode / cold as before): space 4 / 6 / 8, underwater 3 / 6 / 8; on
+    # the planar mission's closed loops 1 / 4 / 7
+    assert np.median(hot_its) < np.median(same_its) and np.median(hot_its) <= 0.6 * np.median(cold_its), \
+        (np.median(hot_its), np.median(same_its), np.median(cold_its))
+
+
+def test_hot_start_needs_a_valid_previous_solution(platforms):
+    atmos, _ = platforms
+    ctrl = SpaceNMPC(atmos, NMPCSettings(N=6, compiled=False))
+    qp = ctrl._struct.qp
+    assert not qp.hot_start(0)  # nothing solved yet
+    ctrl.set_reference(Reference.constant(_state(0.5, 0.0, 0.0)))
+    ctrl.step(0.0, _state(), np.zeros(6))
+    assert qp.solution_valid and qp.hot_start(1) and not qp.hot_start(-1)
+    qp.set_options(iter_max=1)
+    qp.hot_start(0)
+    qp.fields["b"][:] += 1.0  # a QP one iteration cannot solve
+    status, _ = qp.solve()
+    assert status != 0 and not qp.solution_valid and not qp.hot_start(0)

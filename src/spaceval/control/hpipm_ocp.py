@@ -23,6 +23,16 @@ stationarity / equality / inequality / complementarity tolerances, and ``mu0`` (
 if given (the NMPC passes ``nmpc.HPIPM_MU0``). Status codes are HPIPM's
 (:data:`STATUS_NAMES`); 0 is success. Not thread-safe (one object per controller).
 
+**Hot start** (:meth:`HpipmOcpQP.hot_start`): the next solve starts from the previous solution's inequality
+multipliers λ and slacks t (shifted by whole stages, as a receding-horizon warm start is) with the primal step at
+zero, instead of HPIPM's cold initialisation (every slack pushed to ≥ 0.1 from its bound, λ = μ₀/t). Where
+λ·t < ``mu`` the multiplier is raised to ``mu/t``, so the start lies near the central path at μ ≥ ``mu`` and the
+interior point runs at least one iteration (HPIPM's ``speed_abs`` mode only tests the mean complementarity λ·t,
+which at a previous solution is already below the tolerance). HPIPM's own ``warm_start = 3`` ("hot start": keep
+the given point) does the rest; its ``warm_start = 2`` clips λ and t to ≥ 0.1, which is no better than a cold
+start. The multipliers and slacks are read and written in HPIPM's solution memory through NumPy views
+(:attr:`HpipmOcpQP.sol_lam`, :attr:`HpipmOcpQP.sol_t`, HPIPM's stage order ``[lb, lg, ub, ug]``).
+
 If the library or one of its symbols cannot be loaded, :class:`HpipmUnavailable` is raised (the NMPC then uses the
 CasADi plugin).
 """
@@ -81,7 +91,9 @@ def _library() -> ctypes.CDLL:
         "d_ocp_qp_ipm_arg_set_iter_max": (None, [vp, vp]), "d_ocp_qp_ipm_arg_set_tol_stat": (None, [vp, vp]),
         "d_ocp_qp_ipm_arg_set_tol_eq": (None, [vp, vp]), "d_ocp_qp_ipm_arg_set_tol_ineq": (None, [vp, vp]),
         "d_ocp_qp_ipm_arg_set_tol_comp": (None, [vp, vp]), "d_ocp_qp_ipm_arg_set_mu0": (None, [vp, vp]),
-        "d_ocp_qp_ipm_arg_set_warm_start": (None, [vp, vp]),
+        "d_ocp_qp_ipm_arg_set_warm_start": (None, [vp, vp]), "d_ocp_qp_ipm_arg_set_comp_res_exit": (None, [vp, vp]),
+        "d_ocp_qp_ipm_get_max_res_stat": (None, [vp, vp]), "d_ocp_qp_ipm_get_max_res_eq": (None, [vp, vp]),
+        "d_ocp_qp_ipm_get_max_res_ineq": (None, [vp, vp]), "d_ocp_qp_ipm_get_max_res_comp": (None, [vp, vp]),
         "d_ocp_qp_ipm_ws_strsize": (sz, []), "d_ocp_qp_ipm_ws_memsize": (sz, [vp, vp]),
         "d_ocp_qp_ipm_ws_create": (None, [vp, vp, vp, vp]), "d_ocp_qp_ipm_solve": (None, [vp, vp, vp, vp]),
         "d_ocp_qp_ipm_get_status": (None, [vp, vp]), "d_ocp_qp_ipm_get_iter": (None, [vp, vp]),
@@ -120,7 +132,7 @@ class HpipmOcpQP:
 
     def __init__(self, nx: Sequence[int], nu: Sequence[int], nbu: Sequence[int], ng: Sequence[int],
                  idxbu: Sequence[Sequence[int]], mode: str = "speed_abs", iter_max: int = 100,
-                 tol: float = 1e-8, mu0: float | None = None) -> None:
+                 tol: float = 1e-8, mu0: float | None = None, exit_residuals: bool = False) -> None:
         lib = _library()
         self._lib = lib
         N = len(nx) - 1
@@ -129,6 +141,8 @@ class HpipmOcpQP:
         if mode not in MODES:
             raise ValueError(f"unknown HPIPM mode {mode!r} (choose from {', '.join(MODES)})")
         self.N = N
+        self._init_args = ([list(map(int, a)) for a in (nx, nu, nbu, ng)], [list(map(int, i)) for i in idxbu])
+        self._masks: dict[tuple[str, int], np.ndarray] = {}
         i32 = np.int32
         self.nx, self.nu = np.asarray(nx, i32), np.asarray(nu, i32)
         self.nbu, self.ng = np.asarray(nbu, i32), np.asarray(ng, i32)
@@ -202,6 +216,9 @@ class HpipmOcpQP:
         lib.d_ocp_qp_ipm_arg_create(self._dim, self._arg, addr)
         lib.d_ocp_qp_ipm_arg_set_default(MODES[mode], self._arg)
         self.set_options(iter_max=iter_max, tol=tol, mu0=mu0)
+        self.exit_residuals = bool(exit_residuals)
+        if self.exit_residuals:  # residuals (and the equality multipliers) computed on exit in every mode
+            lib.d_ocp_qp_ipm_arg_set_comp_res_exit(ctypes.byref(ctypes.c_int(1)), self._arg)
         self._ws = ctypes.create_string_buffer(lib.d_ocp_qp_ipm_ws_strsize())
         mem, addr = _aligned(lib.d_ocp_qp_ipm_ws_memsize(self._dim, self._arg))
         self._keep.append(mem)
@@ -209,7 +226,43 @@ class HpipmOcpQP:
         self._status, self._iter = ctypes.c_int(-1), ctypes.c_int(0)
         self._p_status, self._p_iter = ctypes.byref(self._status), ctypes.byref(self._iter)
 
+        # hot start: views of HPIPM's solution vectors (each one contiguous block over the stages)
+        nct = 2 * nbk + 2 * ngk
+        self._nc_stage = nct
+        self.sol_ux = self._sol_view(1, int((nxk + nuk).sum()))
+        self.sol_pi = self._sol_view(2, int(nxk[1:].sum()))
+        self.sol_lam = self._sol_view(3, int(nct.sum()))
+        self.sol_t = self._sol_view(4, int(nct.sum()))
+        #: per inequality in HPIPM's order (λ, t): switched on (True) or masked (:meth:`set_masks`)
+        self.constraint_on = np.ones(int(nct.sum()), dtype=bool)
+        self._c_off = np.r_[0, np.cumsum(nct)[:-1]].astype(np.int64)
+        self._pi_off = np.r_[0, np.cumsum(nxk[1:])].astype(np.int64)
+        self._gather: dict[int, tuple[np.ndarray, np.ndarray] | None] = {}
+        # slack of every inequality at Δ = 0 (the primal hot start) = t_perm-gather of [−lbu, −lg, ubu, ug]
+        nbs, ngs = int(nbk.sum()), int(ngk.sum())
+        ob, og = np.r_[0, np.cumsum(nbk)[:-1]], np.r_[0, np.cumsum(ngk)[:-1]]
+        perm = []
+        for k in range(N + 1):
+            perm += [ob[k] + np.arange(nbk[k]), nbs + og[k] + np.arange(ngk[k]),
+                     nbs + ngs + ob[k] + np.arange(nbk[k]), 2 * nbs + ngs + og[k] + np.arange(ngk[k])]
+        self._t_perm = np.concatenate(perm).astype(np.intp)
+        self._t_sign = np.r_[-np.ones(nbs + ngs), np.ones(nbs + ngs)]
+        self._warm = 0  # warm_start value currently in the IPM arguments
+        self._hot_next = False
+        self.solution_valid = False  # the solution memory holds a successful solve (hot start possible)
+
     # --- setup ---------------------------------------------------------------------------------------
+
+    def _sol_view(self, member: int, n: int) -> np.ndarray:
+        """NumPy view of ``d_ocp_qp_sol.<member>[0].pa`` (member 1 ux, 2 pi, 3 lam, 4 t) over ``n`` doubles: HPIPM
+        creates each of them as one contiguous block over all stages (its ``d_ocp_qp_sol_create``)."""
+        base = ctypes.cast(self._sol, ctypes.c_void_p).value
+        vec = ctypes.c_void_p.from_address(base + member * ctypes.sizeof(ctypes.c_void_p)).value
+        # struct blasfeo_dvec {double *mem; double *pa; int m; ...} (panel-major, high-performance build)
+        pa = ctypes.c_void_p.from_address(vec + ctypes.sizeof(ctypes.c_void_p)).value
+        if n == 0:
+            return np.zeros(0)
+        return np.ctypeslib.as_array((ctypes.c_double * n).from_address(pa))
 
     def _stage_arrays(self, sizes: np.ndarray, dtype: type) -> tuple[np.ndarray, np.ndarray]:
         """One flat array holding every stage's block and the array of the blocks' addresses."""
@@ -257,9 +310,13 @@ class HpipmOcpQP:
             raise ValueError(f"{field} mask of stage {stage} needs {n} entries, got {m.size}")
         if n:
             fn(stage, m.ctypes.data, self._qp)
+            nb, ng = int(self.nbu[stage]), int(self.ng[stage])
+            start = int(self._c_off[stage]) + {"lbu": 0, "lg": nb, "ubu": nb + ng, "ug": 2 * nb + ng}[field]
+            self.constraint_on[start:start + n] = m != 0.0
+            self._masks[(field, stage)] = m.copy()
 
-    def set_options(self, iter_max: int | None = None, tol: float | None = None, mu0: float | None = None,
-                    warm_start: int | None = None) -> None:
+    def set_options(self, iter_max: int | None = None, tol: float | None = None, mu0: float | None = None) -> None:
+        """IPM iteration limit, the four residual tolerances and the initial barrier parameter (cold starts)."""
         lib, arg = self._lib, self._arg
         if iter_max is not None:
             lib.d_ocp_qp_ipm_arg_set_iter_max(ctypes.byref(ctypes.c_int(int(iter_max))), arg)
@@ -270,21 +327,110 @@ class HpipmOcpQP:
                 fn(v, arg)
         if mu0 is not None:
             lib.d_ocp_qp_ipm_arg_set_mu0(ctypes.byref(ctypes.c_double(float(mu0))), arg)
-        if warm_start is not None:
-            lib.d_ocp_qp_ipm_arg_set_warm_start(ctypes.byref(ctypes.c_int(int(warm_start))), arg)
+
+    def clone(self, mode: str = "speed_abs", iter_max: int = 100, tol: float = 1e-8,
+              mu0: float | None = None) -> HpipmOcpQP:
+        """A new QP with the same dimensions, boxes and masks, a copy of the stage data and its own options (e.g.
+        a tight-tolerance solve that re-checks this one)."""
+        (nx, nu, nbu, ng), idxbu = self._init_args
+        other = HpipmOcpQP(nx, nu, nbu, ng, idxbu, mode=mode, iter_max=iter_max, tol=tol, mu0=mu0,
+                           exit_residuals=True)
+        for (field, stage), m in self._masks.items():
+            other.set_masks(field, stage, m)
+        for name, arr in self.fields.items():
+            other.fields[name][:] = arr
+        return other
+
+    def _stage_gather(self, shift: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """Index arrays that move stage ``j + shift`` (the last stage with inequalities repeated) to stage j in
+        HPIPM's λ / t and π vectors; None if stages of different sizes would be mixed."""
+        if shift in self._gather:
+            return self._gather[shift]
+        N, nct, nx = self.N, self._nc_stage, self.nx
+        c_src, p_src = [], []
+        for j in range(N + 1):
+            src = min(j + shift, N) if j == N else min(j + shift, N - 1)
+            if nct[src] != nct[j]:
+                self._gather[shift] = None
+                return None
+            c_src.append(self._c_off[src] + np.arange(nct[j]))
+            if j < N:
+                sp = min(j + shift, N - 1)
+                if nx[sp + 1] != nx[j + 1]:
+                    self._gather[shift] = None
+                    return None
+                p_src.append(self._pi_off[sp] + np.arange(nx[j + 1]))
+        out = (np.concatenate(c_src).astype(np.intp), np.concatenate(p_src).astype(np.intp))
+        self._gather[shift] = out
+        return out
+
+    def slacks_at_zero(self) -> np.ndarray:
+        """Each inequality's slack at Δ = 0 for the QP in :attr:`fields`, in HPIPM's order (negative: violated)."""
+        f = self.fields
+        return (np.concatenate((f["lbu"], f["lg"], f["ubu"], f["ug"])) * self._t_sign)[self._t_perm]
+
+    def residuals(self) -> tuple[float, float, float, float]:
+        """HPIPM's max-norm residuals of the last solve (stationarity, equality, inequality, complementarity);
+        needs ``exit_residuals=True`` (else HPIPM's ``speed_abs`` mode leaves them unset)."""
+        out = []
+        for fn in (self._lib.d_ocp_qp_ipm_get_max_res_stat, self._lib.d_ocp_qp_ipm_get_max_res_eq,
+                   self._lib.d_ocp_qp_ipm_get_max_res_ineq, self._lib.d_ocp_qp_ipm_get_max_res_comp):
+            v = ctypes.c_double(np.nan)
+            fn(self._ws, ctypes.byref(v))
+            out.append(v.value)
+        return out[0], out[1], out[2], out[3]
+
+    def hot_start(self, shift: int = 0, mu: float = 1e-3, slacks: str = "current") -> bool:
+        """Start the next :meth:`solve` from the last successful solution (module docstring): multipliers and
+        slacks shifted by ``shift`` stages, λ raised to ``mu/t`` where λ·t < ``mu``, primal step zero. Returns
+        False (and the next solve starts cold) if there is no valid solution or the shift mixes stages of
+        different sizes."""
+        self._hot_next = False
+        if not self.solution_valid or shift < 0:
+            return False
+        lam, t = self.sol_lam, self.sol_t
+        if shift:
+            g = self._stage_gather(int(shift))
+            if g is None:
+                return False
+            lam[:] = lam[g[0]]
+            t[:] = t[g[0]]
+            self.sol_pi[:] = self.sol_pi[g[1]]
+        if slacks == "current":  # the slacks of the new QP at the primal start, where it is feasible
+            t0 = self.slacks_at_zero()
+            on = self.constraint_on
+            t[on] = t0[on]
+        np.maximum(t, 1e-12, out=t)
+        np.maximum(lam, 1e-12, out=lam)
+        low = (lam * t < mu) & self.constraint_on
+        active = low & (lam > t)  # strongly active: keep λ, move the slack off the bound
+        t[active] = mu / lam[active]
+        low &= ~active  # inactive: keep the slack, raise the multiplier
+        lam[low] = mu / t[low]
+        self.sol_ux[:] = 0.0
+        self._hot_next = True
+        return True
 
     # --- solve ---------------------------------------------------------------------------------------
 
     def solve(self) -> tuple[int, int]:
         """Solve the QP held in :attr:`fields`; returns (HPIPM status, iterations). The primal solution is in
-        the bound array (:meth:`bind_primal`) or :attr:`u` / :attr:`x`."""
+        the bound array (:meth:`bind_primal`) or :attr:`u` / :attr:`x`. Starts cold unless :meth:`hot_start`
+        was called since the last solve."""
         lib = self._lib
+        warm = 3 if self._hot_next else 0
+        if warm != self._warm:
+            lib.d_ocp_qp_ipm_arg_set_warm_start(ctypes.byref(ctypes.c_int(warm)), self._arg)
+            self._warm = warm
+        self._hot_next = False
         lib.d_ocp_qp_set_all(*self._set_args)
         lib.d_ocp_qp_ipm_solve(self._set_args[-1], self._get_args[0], self._arg, self._ws)
         lib.d_ocp_qp_ipm_get_status(self._ws, self._p_status)
         lib.d_ocp_qp_ipm_get_iter(self._ws, self._p_iter)
         lib.d_ocp_qp_sol_get_all(*self._get_args)
-        return self._status.value, self._iter.value
+        status = self._status.value
+        self.solution_valid = status == 0
+        return status, self._iter.value
 
 
 __all__ = ["MODES", "STATUS_NAMES", "HpipmOcpQP", "HpipmUnavailable", "library_path"]

@@ -69,6 +69,10 @@ DEFAULT_R: tuple[float, ...] = (1.0, 1.0, 1.0, 20.0, 20.0, 20.0)
 #: (measured on the benchmark's closed-loop QPs; solutions equal to ≤ 1.3e-6); ``solver_options={"hpipm": {"mu0":
 #: …}}`` overrides it
 HPIPM_MU0 = 1e-2
+#: HPIPM mode of the ``hpipm_ocp`` path: ``speed`` exits when all four residuals (stationarity, dynamics,
+#: inequalities, complementarity) are below ``qp_tol``; ``speed_abs`` (the CasADi plugin's mode, used before) tests
+#: only the mean complementarity, which a hot-started iterate can meet before it is feasible
+HPIPM_MODE = "speed"
 
 
 @dataclass
@@ -110,6 +114,11 @@ class NMPCSettings:
     # [s] how long the first input is applied (the control period) if shorter than dt: the first stage's
     # feed-forward is the reference input averaged over it (None: over dt)
     control_period: float | None = None
+    # hpipm_ocp: start each QP from the previous QP's multipliers and slacks (shifted with the warm start) instead
+    # of HPIPM's cold initialisation; λ·t raised to ≥ qp_hot_start_mu (None: 100·qp_tol, i.e. 1e-3 by default; see
+    # spaceval.control.hpipm_ocp)
+    qp_hot_start: bool = True
+    qp_hot_start_mu: float | None = None
     solver_options: dict[str, Any] = field(default_factory=dict)  # merged into the plugin's options
 
     def validate(self) -> None:
@@ -121,6 +130,8 @@ class NMPCSettings:
             raise ValueError(f"mode must be 'rti' or 'sqp', not {self.mode!r}")
         if min(self.R) <= 0 or min(self.Q) < 0:
             raise ValueError("R must be positive and Q non-negative")
+        if self.qp_hot_start_mu is not None and not self.qp_hot_start_mu > 0:
+            raise ValueError("qp_hot_start_mu must be positive (or None)")
 
     @property
     def terminal_weights(self) -> np.ndarray:
@@ -431,7 +442,12 @@ class _StructuredRTI:
     between calls). The initial state is not a QP variable (``nx₀ = 0``), only inputs with a finite bound are
     boxed, one-sided bounds are masked. ``fn(w, x0, d, ref) -> (Δw, status, iterations)`` with Δw in the
     controller's layout ``[x0 z0 … x_N]`` (Δx₀ = 0); the assembly writes its outputs in place through a
-    ``FunctionBuffer`` and HPIPM writes Δw in place, so a step copies only the inputs."""
+    ``FunctionBuffer`` and HPIPM writes Δw in place, so a step copies only the inputs.
+
+    With ``settings.qp_hot_start`` a QP starts from the previous QP's multipliers and slacks
+    (:meth:`HpipmOcpQP.hot_start`): :meth:`warm` (called with the stage shift of the primal warm start) arms it for
+    the next call only (the RTI step's QP; further SQP iterations of the step start cold), :meth:`cold` disarms it
+    (reset, failures: the previous QP's solution is then not the linearisation point's)."""
 
     def __init__(self, ocp: _OCP, settings: NMPCSettings, params: np.ndarray, lbz: np.ndarray, ubz: np.ndarray,
                  lh: np.ndarray, uh: np.ndarray) -> None:
@@ -439,7 +455,7 @@ class _StructuredRTI:
         idx = [j for j in range(nz) if np.isfinite(lbz[j]) or np.isfinite(ubz[j])]
         opts = dict(settings.solver_options.get("hpipm", {}))
         self.qp = HpipmOcpQP([0] + [nx] * N, [nz] * N + [0], [len(idx)] * N + [0], [nh] * N + [0],
-                             [idx] * N + [[]], mode=str(opts.pop("mode", "speed_abs")),
+                             [idx] * N + [[]], mode=str(opts.pop("mode", HPIPM_MODE)),
                              iter_max=settings.qp_max_iter, tol=settings.qp_tol, mu0=opts.pop("mu0", HPIPM_MU0))
         if opts:
             raise ValueError(f"unsupported hpipm_ocp options: {', '.join(opts)} (mode, mu0)")
@@ -460,6 +476,19 @@ class _StructuredRTI:
         for i, name in enumerate(self.function.name_out()):
             buf.set_res(i, memoryview(self.qp.fields[name]))
         self._buf = buf
+        self.hot = bool(settings.qp_hot_start)
+        mu = settings.qp_hot_start_mu
+        # one interior-point iteration then needs a ≈ 100× reduction of λ·t whatever the tolerance (measured: with
+        # a fixed 1e-3 and qp_tol = 1e-8 a converging SQP stalls at ‖Δw‖ ≈ 1e-6)
+        self.hot_mu = float(100.0 * settings.qp_tol if mu is None else mu)
+        self._shift: int | None = None  # stage shift for the next call's hot start (None: cold)
+
+    def warm(self, shift: int) -> None:
+        """The next QP is linearised at the previous solution shifted by ``shift`` stages: hot-start it."""
+        self._shift = int(shift)
+
+    def cold(self) -> None:
+        self._shift = None
 
     def __call__(self, w: np.ndarray, x0: np.ndarray, d: np.ndarray, ref: np.ndarray
                  ) -> tuple[np.ndarray, int, int]:
@@ -470,7 +499,12 @@ class _StructuredRTI:
         a_d[:] = d
         a_r[:] = ref.ravel()  # (N+1, 19) row-major = (19, N+1) column-major
         self._trigger()
+        if self.hot and self._shift is not None:
+            self.qp.hot_start(self._shift, self.hot_mu)
         status, iters = self.qp.solve()
+        # only the step's first QP is hot-started: further SQP iterations of the same step start cold (measured:
+        # hot-started, a converging SQP at qp_tol = 1e-8 creeps at ‖Δw‖ ≈ 1e-6 instead of reaching sqp_tol 1e-7)
+        self._shift = None
         return self.dw, status, iters
 
 
@@ -592,6 +626,12 @@ class _NMPCBase:
         self.n_fallback = 0
         self.n_qp = 0
         self.last_status = "reset"
+        self._hist_top = max(int(self.settings.qp_max_iter), 1)
+        #: QPs solved since reset() by interior-point (or solver) iterations: entry i counts the QPs that took i
+        #: iterations (the last entry: qp_max_iter or more); see qp_iteration_quantile()
+        self.qp_iteration_histogram = np.zeros(self._hist_top + 1, dtype=np.int64)
+        if self._struct is not None:
+            self._struct.cold()
 
     def set_reference(self, reference: Reference) -> None:
         """Track ``reference`` (a :class:`~spaceval.control.reference.Reference`; time in s from its start). If it
@@ -600,6 +640,15 @@ class _NMPCBase:
         self._reference = reference
         self._ref_window = _ReferenceWindow(reference, self.settings.N, self.settings.dt,
                                             self.settings.reference_block)
+
+    def qp_iteration_quantile(self, q: float) -> float:
+        """The ``q`` quantile (0–1) of the QP iteration counts since :meth:`reset` (NaN before any QP): the
+        smallest count with at least a fraction ``q`` of the QPs at or below it."""
+        h = self.qp_iteration_histogram
+        n = int(h.sum())
+        if n == 0:
+            return math.nan
+        return float(np.searchsorted(np.cumsum(h), q * n))
 
     @property
     def horizon(self) -> int:
@@ -674,7 +723,9 @@ class _NMPCBase:
         next call, do not modify it)."""
         w, x, d, ref = data
         if self._struct is not None:
-            dw, code, self.last_qp_iterations = self._struct(w, x, d, ref)
+            dw, code, its = self._struct(w, x, d, ref)
+            self.last_qp_iterations = its
+            self.qp_iteration_histogram[min(its, self._hist_top)] += 1
             if code != 0:
                 raise QPFailure(f"qp_failed:{STATUS_NAMES.get(code, code)}")
             return dw, "SUCCESS"
@@ -693,7 +744,9 @@ class _NMPCBase:
         status = str(stats.get("return_status", stats.get("unified_return_status", "?")))
         if self.conic_plugin == "hpipm" and status.lstrip("-").isdigit():
             status = STATUS_NAMES.get(int(status), status)
-        self.last_qp_iterations = int(stats.get("iter_count", -1))
+        self.last_qp_iterations = its = int(stats.get("iter_count", -1))
+        if its >= 0:
+            self.qp_iteration_histogram[min(its, self._hist_top)] += 1
         if not stats.get("success", False):
             raise QPFailure(f"qp_failed:{status}")
         return dw, status
@@ -745,9 +798,13 @@ class _NMPCBase:
         cold = self._w is None
         if cold:
             w0 = self._initial_guess(x, ref, d)
+            if self._struct is not None:
+                self._struct.cold()
         else:
             k = int(round((t - self._t_prev) / st.dt)) if self._t_prev is not None else 0
             w0 = self._shift(self._w, k, d)
+            if self._struct is not None:
+                self._struct.warm(k)
         if float(w0[3:7] @ x[3:7]) < 0:  # same attitude, other sign: match the warm start
             x = x.copy()
             x[3:7] *= -1.0
@@ -774,6 +831,8 @@ class _NMPCBase:
             self._have_solution = True
             return w[nx:nx + 6].copy(), status, its, False, w
         self.n_fallback += 1
+        if self._struct is not None:
+            self._struct.cold()
         if self._have_solution:
             log.warning("NMPC solve failed at t=%.3f s (%s): using the shifted previous solution (%d fallbacks)",
                         t, status, self.n_fallback)
