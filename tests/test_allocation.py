@@ -94,3 +94,28 @@ def test_fast_enough_for_a_plant_loop() -> None:
         al.allocate(w)
     per_call = (time.perf_counter() - t) / len(W)
     assert per_call < 5e-3  # loose; real numbers in benchmarks/bench_envelope.py
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_compiled_fast_path_equals_the_python_newton_method(name: str) -> None:
+    """The compiled path (alloc_check / alloc_newton, full Newton steps) against the line-searched Python-float
+    method, on a command sequence that varies slowly (warm starts), jumps, and saturates now and then."""
+    p = load_platform(name)
+    fast, slow = ThrusterAllocator.from_platform(p), ThrusterAllocator.from_platform(p, compiled=False)
+    rng = np.random.default_rng(11)
+    lo, hi = p.thrusters.min, p.thrusters.max
+    mu = rng.uniform(lo, hi)
+    methods = set()
+    for i in range(300):
+        mu = np.clip(mu + 0.05 * (hi - lo) * rng.standard_normal(mu.size), lo, hi)
+        w = p.G @ mu
+        if i % 37 == 0:
+            w = w * 3.0  # mostly out of reach
+        if i % 50 == 0:
+            w = p.G @ rng.uniform(lo, hi)  # a jump: a cold warm start
+        a, b = fast.allocate(w), slow.allocate(w)
+        methods.add(a.method)
+        assert a.method == b.method and a.saturated == b.saturated
+        np.testing.assert_allclose(a.forces, b.forces, rtol=0, atol=1e-12 * max(1.0, float(np.abs(hi).max())))
+        np.testing.assert_array_equal(a.achieved, p.G @ a.forces)
+    assert "lp" in methods and ("newton" in methods or name == "bluerov2_heavy")

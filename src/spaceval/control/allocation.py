@@ -13,9 +13,13 @@ Problem, for the allocation matrix G (6×m, wrench [F_B (N); τ_B (N·m)] = G μ
 Speed (plant loops at 20–100 Hz): feasibility is a matrix–vector product with the precomputed exact
 H-representation of the wrench zonotope; the min-norm QP is solved through its dual,
 ``μ(λ) = clip(Gᵀλ, μ_min, μ_max)``, ``G μ(λ) = w``, by a semismooth Newton method with line search
-(finite termination on this piecewise-linear equation; warm-started from the previous call). Typical
-cost: tens of µs for feasible wrenches; the saturated case solves a persistent, warm-started HiGHS LP
-(≈ 0.1 ms; falls back to ``scipy.optimize.linprog``).
+(finite termination on this piecewise-linear equation; warm-started from the previous call, so a slowly
+varying command usually needs one step). The problem is tiny (r ≤ 6 dual variables, m ≤ 24 thrusters), so
+the Newton iterations run on Python floats: a NumPy call costs 2–30 µs here whatever its size, a float
+operation ≈ 0.05 µs. The Newton matrix ``A_F A_Fᵀ`` (F = the thrusters strictly inside their limits) is
+factorised once per free set (Cholesky, cached). Typical cost: 10–30 µs per call for feasible wrenches;
+the saturated case solves a persistent, warm-started HiGHS LP (≈ 0.1 ms; falls back to
+``scipy.optimize.linprog``).
 
 Planar platforms control (Fx, Fy, τz) only: the other components of the requested wrench are ignored
 (reacted by the air bearings) and do not count as saturation; ``achieved`` is still the full G μ.
@@ -23,11 +27,13 @@ Planar platforms control (Fx, Fy, τz) only: the other components of the request
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import casadi as ca
 import numpy as np
 from scipy.optimize import linprog
 
@@ -70,6 +76,7 @@ class ThrusterAllocator:
         axes: Sequence[int] | None = None,
         weights: Sequence[float] | None = None,
         tol: float = 1e-12,
+        compiled: bool = True,
     ) -> None:
         self.G = np.asarray(G, dtype=float)
         self.lo = np.asarray(lower, dtype=float)
@@ -93,15 +100,27 @@ class ThrusterAllocator:
         c = self.Ar @ (0.5 * (self.lo + self.hi))
         hrep = zonotope_hrep(c, self.Ar * (0.5 * (self.hi - self.lo))[None, :])
         self.Hz, self.bz = hrep.H, hrep.b  # zonotope in range coordinates
-        self._lam = np.zeros(r)
+        self._lam = [0.0] * r
         self._highs: object | None = None
         self._highs_tried = False
+        # plain-float copies for the Newton iterations (see the module docstring)
+        self._r = r
+        self._ax = np.array(self.axes, dtype=np.intp)
+        self._all_axes = self.axes == tuple(range(self.G.shape[0]))
+        self._square = r == len(self.axes)  # range(A) is all of the controlled axes: no component off it
+        self._ar_rows = self.Ar.tolist()  # Ar (r × m) by rows
+        self._lo_f, self._hi_f = self.lo.tolist(), self.hi.tolist()
+        self._bz_feas = self.bz + 1e-9 * self.scale  # allocate()'s feasibility bound (tolerance 1e-9)
+        self._chol: dict[int, list[list[float]] | None] = {}  # free-set bit mask -> Cholesky factor of A_F A_Fᵀ + εI
+        self.compiled = compiled  # feasible wrenches through the compiled fast path (fast_function)
+        self._fast: tuple[_Buffered, _Buffered] | None = None
 
     @classmethod
-    def from_platform(cls, platform: Platform, weights: Sequence[float] | None = None) -> ThrusterAllocator:
+    def from_platform(cls, platform: Platform, weights: Sequence[float] | None = None,
+                      compiled: bool = True) -> ThrusterAllocator:
         """Allocator for a :class:`~spaceval.platforms.Platform` (planar: axes Fx, Fy, τz)."""
         t = platform.thrusters
-        return cls(platform.G, t.min, t.max, axes=platform.wrench_axes, weights=weights)
+        return cls(platform.G, t.min, t.max, axes=platform.wrench_axes, weights=weights, compiled=compiled)
 
     # --- feasibility -----------------------------------------------------------------------------
     def _split(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
@@ -119,38 +138,84 @@ class ThrusterAllocator:
         t = tol * self.scale
         return perp <= t and bool(np.all(self.Hz @ y <= self.bz + t))
 
-    # --- min-norm QP via the dual ---------------------------------------------------------------
-    def _dual_obj(self, lam: np.ndarray, y: np.ndarray) -> float:
-        t = self.Ar.T @ lam
-        mu = np.clip(t, self.lo, self.hi)
-        # ψ(t) = max_{μ∈[lo,hi]} tμ − μ²/2 = tμ* − μ*²/2 with μ* = clip(t)
-        return float(np.sum(t * mu - 0.5 * mu * mu) - lam @ y)
+    # --- min-norm QP via the dual (Python floats: see the module docstring) ---------------------
+    def _t_of(self, lam: list[float]) -> list[float]:
+        """t = Arᵀ λ (m)."""
+        rows = self._ar_rows
+        t = [rows[0][i] * lam[0] for i in range(self.m)]
+        for k in range(1, self._r):
+            lk = lam[k]
+            t = [ti + a * lk for ti, a in zip(t, rows[k], strict=True)]
+        return t
 
-    def _min_norm(self, y: np.ndarray, lam0: np.ndarray, max_iter: int = 60) -> tuple[np.ndarray, np.ndarray, int, bool]:
-        Ar, lo, hi = self.Ar, self.lo, self.hi
-        lam = lam0.copy()
+    def _clip(self, t: list[float]) -> list[float]:
+        return [lo if ti < lo else (hi if ti > hi else ti) for ti, lo, hi in zip(t, self._lo_f, self._hi_f, strict=True)]
+
+    def _dual_obj(self, lam: list[float], y: list[float]) -> float:
+        # ψ(t) = max_{μ∈[lo,hi]} tμ − μ²/2 = tμ* − μ*²/2 with μ* = clip(t)
+        t = self._t_of(lam)
+        s = 0.0
+        for ti, mi in zip(t, self._clip(t), strict=True):
+            s += ti * mi - 0.5 * mi * mi
+        return s - sum(lk * yk for lk, yk in zip(lam, y, strict=True))
+
+    def _factor(self, mask: int, free: list[bool]) -> list[list[float]] | None:
+        """The Cholesky factor (lower, by rows) of ``A_F A_Fᵀ + 1e-14 I`` for the free set ``free`` (bit mask
+        ``mask``), or None if it is not numerically positive definite; cached per free set."""
+        if mask in self._chol:
+            return self._chol[mask]
+        r = self._r
+        cols = [[row[i] for i in range(self.m) if free[i]] for row in self._ar_rows]
+        H = [[sum(a * b for a, b in zip(cols[j], cols[k], strict=True)) + (1e-14 if j == k else 0.0)
+              for k in range(r)] for j in range(r)]
+        L: list[list[float]] | None = [[0.0] * r for _ in range(r)]
+        for j in range(r):
+            s = H[j][j] - sum(L[j][k] * L[j][k] for k in range(j))
+            if not s > 1e-300:
+                L = None
+                break
+            L[j][j] = d = math.sqrt(s)
+            for i in range(j + 1, r):
+                L[i][j] = (H[i][j] - sum(L[i][k] * L[j][k] for k in range(j))) / d
+        if len(self._chol) < 4096:
+            self._chol[mask] = L
+        return L
+
+    @staticmethod
+    def _chol_solve(L: list[list[float]], b: list[float]) -> list[float]:
+        r = len(b)
+        z = [0.0] * r
+        for i in range(r):
+            z[i] = (b[i] - sum(L[i][k] * z[k] for k in range(i))) / L[i][i]
+        x = [0.0] * r
+        for i in range(r - 1, -1, -1):
+            x[i] = (z[i] - sum(L[k][i] * x[k] for k in range(i + 1, r))) / L[i][i]
+        return x
+
+    def _min_norm(self, y: list[float], lam0: list[float], max_iter: int = 60
+                  ) -> tuple[list[float], list[float], int, bool]:
+        """μ = clip(Arᵀλ) with Ar μ = y: semismooth Newton on the dual from ``lam0`` -> (μ, λ, iterations, converged)."""
+        lo, hi, rows = self._lo_f, self._hi_f, self._ar_rows
+        lam = list(lam0)
         tol = self.tol * self.scale
-        r = Ar.shape[0]
         f = self._dual_obj(lam, y)
         for it in range(max_iter):
-            t = Ar.T @ lam
-            mu = np.clip(t, lo, hi)
-            res = y - Ar @ mu  # = −∇f
-            if np.linalg.norm(res) <= tol:
+            t = self._t_of(lam)
+            mu = self._clip(t)
+            res = [yk - sum(a * b for a, b in zip(row, mu, strict=True)) for yk, row in zip(y, rows, strict=True)]
+            if math.sqrt(sum(v * v for v in res)) <= tol:
                 return mu, lam, it, True
-            free = (t > lo) & (t < hi)
-            Af = Ar[:, free]
-            Hm = Af @ Af.T
-            try:
-                p = np.linalg.solve(Hm + 1e-14 * np.eye(r), res)
-            except np.linalg.LinAlgError:
-                p = np.linalg.lstsq(Hm + 1e-10 * np.eye(r), res, rcond=None)[0]
-            if not np.all(np.isfinite(p)) or np.linalg.norm(p) > 1e12 * (1 + np.linalg.norm(lam)):
+            free = [lo_i < ti < hi_i for ti, lo_i, hi_i in zip(t, lo, hi, strict=True)]
+            mask = sum(1 << i for i, fr in enumerate(free) if fr)
+            L = self._factor(mask, free)
+            p = self._chol_solve(L, res) if L is not None else None
+            if p is None or not all(math.isfinite(v) for v in p) or (
+                    math.sqrt(sum(v * v for v in p)) > 1e12 * (1 + math.sqrt(sum(v * v for v in lam)))):
                 p = res  # gradient step when the free set is too small
-            g = float(res @ p)
+            g = sum(a * b for a, b in zip(res, p, strict=True))
             step = 1.0
             while True:
-                lam_new = lam + step * p
+                lam_new = [lk + step * pk for lk, pk in zip(lam, p, strict=True)]
                 f_new = self._dual_obj(lam_new, y)
                 if f_new <= f - 1e-4 * step * g or step < 1e-12:
                     break
@@ -158,8 +223,9 @@ class ThrusterAllocator:
             if step < 1e-12:
                 return mu, lam, it, False
             lam, f = lam_new, f_new
-        mu = np.clip(Ar.T @ lam, lo, hi)
-        return mu, lam, max_iter, bool(np.linalg.norm(y - Ar @ mu) <= tol)
+        mu = self._clip(self._t_of(lam))
+        res = [yk - sum(a * b for a, b in zip(row, mu, strict=True)) for yk, row in zip(y, rows, strict=True)]
+        return mu, lam, max_iter, math.sqrt(sum(v * v for v in res)) <= tol
 
     # --- saturation LP ---------------------------------------------------------------------------
     def _build_highs(self) -> object | None:
@@ -215,40 +281,151 @@ class ThrusterAllocator:
 
     # --- public ----------------------------------------------------------------------------------
     def allocate(self, wrench: np.ndarray, warm_start: bool = True) -> AllocationResult:
-        """Forces for the body ``wrench`` (6,) [N, N·m]: exact min-norm if feasible, else saturated."""
+        """Forces for the body ``wrench`` (6,) [N, N·m]: exact min-norm if feasible, else saturated.
+
+        With ``compiled`` (the default) a feasible wrench costs one call of :func:`fast_function`; the
+        Python-float Newton method (:meth:`_min_norm`) takes over when its full steps do not converge."""
         w = np.asarray(wrench, dtype=float).reshape(-1)
         if w.shape != (self.G.shape[0],):
             raise ValueError(f"wrench must have {self.G.shape[0]} components")
-        wa, y, perp = self._split(w)
-        feasible = self._feasible_y(y, perp, 1e-9)
-        method, iters = "pinv", 0
-        mu = None
+        if self.compiled:
+            if self._fast is None:
+                self._fast = tuple(_Buffered(f) for f in fast_functions(self))
+            return self._allocate_fast(w, warm_start)
+        wa = w if self._all_axes else w[self._ax]
+        y = self.Q.T @ wa
+        # off range(A) only by rounding when A has full row rank (then the check cannot fail)
+        feasible = bool((self.Hz @ y <= self._bz_feas).all()) and (
+            self._square or float(np.linalg.norm(wa - self.Q @ y)) <= 1e-9 * self.scale)
+        mu, method, iters = None, "pinv", 0
         if feasible:
             lam0 = self.pinv_dual @ y
             t0 = self.Ar.T @ lam0
-            if np.all(t0 >= self.lo) and np.all(t0 <= self.hi):
-                mu, lam = t0, lam0
+            if all(lo <= v <= hi for v, lo, hi in zip(t0.tolist(), self._lo_f, self._hi_f, strict=True)):
+                mu, self._lam = t0, lam0.tolist()
             else:
-                start = self._lam if warm_start else lam0
-                mu, lam, iters, ok = self._min_norm(y, start)
+                mu, method, iters = self._newton(y.tolist(), self._lam if warm_start else lam0.tolist())
+        return self._finish(w, wa, feasible, mu, method, iters)
+
+    def _allocate_fast(self, w: np.ndarray, warm_start: bool) -> AllocationResult:
+        r, m = self._r, self.m
+        check, newton = self._fast
+        o = check(w)
+        feasible = o[0] <= 0.0 and o[1] <= 1e-9 * self.scale
+        mu, method, iters = None, "pinv", 0
+        if feasible:
+            y, lam0 = o[3:3 + r], o[3 + r:3 + 2 * r]
+            if o[2] <= 0.0:  # the unconstrained min-norm forces are within the limits
+                mu, self._lam = np.array(o[3 + 2 * r:]), lam0
+            else:
                 method = "newton"
-                if not ok:
-                    mu = None
-            if mu is not None:
-                self._lam = lam
+                start = self._lam if warm_start else lam0
+                o = newton(y, start)
+                tol, i = self.tol * self.scale, 0
+                for k in range(FAST_NEWTON_STEPS + 1):
+                    if o[i] <= tol:
+                        mu, self._lam, iters = np.array(o[i + 1 + r:i + 1 + r + m]), o[i + 1:i + 1 + r], k
+                        break
+                    i += 1 + r + m
+                if mu is None:  # full Newton steps did not converge: the line-searched method
+                    mu, method, iters = self._newton(y, start)
+        return self._finish(w, w if self._all_axes else w[self._ax], feasible, mu, method, iters)
+
+    def _newton(self, y: list[float], lam0: list[float]) -> tuple[np.ndarray | None, str, int]:
+        mu_f, lam, iters, ok = self._min_norm(y, lam0)
+        if not ok:
+            return None, "newton", iters
+        self._lam = lam
+        return np.array(mu_f), "newton", iters
+
+    def _finish(self, w: np.ndarray, wa: np.ndarray, feasible: bool, mu: np.ndarray | None, method: str,
+                iters: int) -> AllocationResult:
+        """The saturated case if ``mu`` is None; the result."""
         if mu is None:
             mu_lp = self._saturate_lp(wa)
             y_ach = self.Ar @ mu_lp
             lam0 = self.pinv_dual @ y_ach
-            mu, lam, iters, ok = self._min_norm(y_ach, lam0)
-            method = "lp"
+            mu_f, lam, iters, ok = self._min_norm(y_ach.tolist(), lam0.tolist())
+            mu, method = np.array(mu_f), "lp"
             if not ok:
                 mu, method = mu_lp, "lp-raw"
         achieved = self.G @ mu
         err = np.zeros_like(w)
-        err[list(self.axes)] = achieved[list(self.axes)] - wa
+        err[self._ax] = achieved[self._ax] - wa
         saturated = not feasible and bool(np.linalg.norm(err) > 1e-9 * self.scale)
         return AllocationResult(mu, achieved, w, err, saturated, method, iters)
+
+
+#: full Newton steps unrolled in the compiled fast path (a slowly varying command converges in one)
+FAST_NEWTON_STEPS = 3
+
+_FAST_CACHE: dict[bytes, tuple[ca.Function, ca.Function]] = {}
+
+
+def fast_functions(al: ThrusterAllocator, steps: int = FAST_NEWTON_STEPS) -> tuple[ca.Function, ca.Function]:
+    """What :meth:`ThrusterAllocator.allocate` needs for a feasible wrench as two CasADi expressions (evaluated by
+    the VM through a buffer, a few µs each), each returning one packed column:
+
+    * ``alloc_check`` (w (6)) -> ``[margin, perp, viol, y (r), λ₀ (r), t₀ (m)]``: ``margin = max(H_z y − b_z − tol)``
+      (feasible iff ≤ 0 and ``perp`` ≤ tol), ``λ₀, t₀ = Arᵀλ₀`` the unconstrained min-norm solution and ``viol``
+      its worst bound violation (≤ 0: within the limits, the answer);
+    * ``alloc_newton`` (y (r), λ_warm (r)) -> ``[‖res_k‖, λ_k (r), μ_k (m)]`` for k = 0..steps: the iterates of
+      ``steps`` *full* semismooth Newton steps from ``λ_warm`` (``λ_{k+1} = λ_k + (A_F A_Fᵀ + εI)⁻¹ res_k``, F
+      the free thrusters of λ_k, ``μ_k = clip(Arᵀλ_k)``, ``res_k = y − Ar μ_k``). The caller takes the first
+      iterate with ``‖res_k‖ ≤ tol``: the iterate the line-searched Newton method of
+      :meth:`ThrusterAllocator._min_norm` returns whenever it takes full steps; it falls back to that method
+      otherwise.
+
+    Cached per allocation problem (G, limits, axes)."""
+    key = b"|".join([al.G.tobytes(), al.lo.tobytes(), al.hi.tobytes(), al._ax.tobytes(), str(steps).encode()])
+    fns = _FAST_CACHE.get(key)
+    if fns is not None:
+        return fns
+    r = al._r
+    lo, hi = ca.DM(al.lo), ca.DM(al.hi)
+    ArT, Ar = ca.DM(al.Ar.T), ca.DM(al.Ar)
+    w = ca.SX.sym("w", al.G.shape[0])
+    wa = w[list(al.axes)]
+    y = ca.mtimes(ca.DM(al.Q.T), wa)
+    perp = ca.SX(0.0) if al._square else ca.norm_2(wa - ca.mtimes(ca.DM(al.Q), y))
+    margin = ca.mmax(ca.mtimes(ca.DM(al.Hz), y) - ca.DM(al._bz_feas))
+    lam0 = ca.mtimes(ca.DM(al.pinv_dual), y)
+    t0 = ca.mtimes(ArT, lam0)
+    viol = ca.fmax(ca.mmax(lo - t0), ca.mmax(t0 - hi))
+    check = ca.Function("alloc_check", [w], [ca.vertcat(margin, perp, viol, y, lam0, t0)])
+    ys, lam_warm = ca.SX.sym("y", r), ca.SX.sym("lam", r)
+    eps = 1e-14 * ca.DM.eye(r)
+    lam, outs = lam_warm, []
+    for k in range(steps + 1):
+        t = ca.mtimes(ArT, lam)
+        mu = ca.fmin(ca.fmax(t, lo), hi)
+        res = ys - ca.mtimes(Ar, mu)
+        outs += [ca.norm_2(res), lam, mu]
+        if k < steps:
+            free = (t > lo) * (t < hi)
+            H = ca.mtimes([Ar, ca.diag(free), ArT]) + eps
+            lam = lam + ca.solve(H, res)
+    newton = ca.Function("alloc_newton", [ys, lam_warm], [ca.vertcat(*outs)])
+    return _FAST_CACHE.setdefault(key, (check, newton))
+
+
+class _Buffered:
+    """A one-output CasADi function behind a buffer: ``(*vectors) ->`` its output as a list of floats."""
+
+    def __init__(self, fn: ca.Function) -> None:
+        self._ins = [np.zeros(fn.size1_in(i)) for i in range(fn.n_in())]
+        self._out = np.zeros(fn.size1_out(0))
+        buf, self._trigger = fn.buffer()
+        for i, a in enumerate(self._ins):
+            buf.set_arg(i, memoryview(a))
+        buf.set_res(0, memoryview(self._out))
+        self._buf = buf
+
+    def __call__(self, *args: object) -> list[float]:
+        for a, v in zip(self._ins, args, strict=True):
+            a[:] = v
+        self._trigger()
+        return self._out.tolist()
 
 
 def _quiet_highs(highspy: object) -> object:
