@@ -1,8 +1,8 @@
 """The fast closed-loop path equals the step-by-step one it replaced (fixed seeds, tight tolerances).
 
-* plant blocks: one compiled call per controller period (CasADi, sensor inlined) against the plants' own
-  per-tick Python path (``_sim_step`` / ``_external_disturbance`` / ``_true_xdot`` with the disturbance models on
-  floats, one sensor sample per call);
+* plant blocks: one compiled call per controller period (CasADi: thruster lag and geometry, the ticks, the
+  sensor inlined) against the plants' own per-tick Python path (``ThrusterStage.advance_many``, ``_sim_step`` /
+  ``_external_disturbance`` / ``_true_xdot`` with the disturbance models on floats, one sensor sample per call);
 * the sensor's CasADi sample against the scalar algorithm written out here (the previous implementation);
 * the EKF's ``update_many`` against ``update`` one by one;
 * the runner's block loop against a plant that only implements the ``Plant`` protocol (one step per tick).
@@ -54,13 +54,47 @@ def test_compiled_block_equals_the_step_by_step_plant(platform):
         np.testing.assert_allclose(a.x, b.x, rtol=0, atol=1e-12)
         np.testing.assert_allclose(a.x_meas, b.x_meas, rtol=0, atol=1e-12)
         np.testing.assert_array_equal(a.t_meas, b.t_meas)
-        np.testing.assert_array_equal(a.applied, b.applied)
+        np.testing.assert_array_equal(a.thruster_forces, b.thruster_forces)  # the lag: the same arithmetic
+        np.testing.assert_allclose(a.applied, b.applied, rtol=0, atol=1e-14)  # G μ summed in another order
         np.testing.assert_allclose(a.disturbance, b.disturbance, rtol=0, atol=1e-12)
         np.testing.assert_allclose(a.disturbance_equivalent, b.disturbance_equivalent, rtol=0, atol=1e-9)
     assert np.abs(a.disturbance).max() > 0.01  # the field / current and tether were on
     ia, ib = fast.info, slow.info
     np.testing.assert_allclose(ia.disturbance_equivalent, ib.disturbance_equivalent, atol=1e-9)
     assert ia.t == ib.t == pytest.approx(fast.t)
+
+
+
+@pytest.mark.parametrize("platform", list(CASES))
+@pytest.mark.parametrize("kind", ["stuck_on", "weakened"])
+def test_compiled_block_with_a_fault_and_an_added_wrench_equals_the_step_by_step_plant(platform, kind):
+    """The fault starts inside a block (μ_cmd changes from that step on) and a gust profile is added."""
+    import dataclasses
+
+    from spaceval.sim.config import ThrusterFaultConfig, WrenchProfileConfig
+
+    x, y, z, scale = CASES[platform]
+    cfg = disturbance_plant_config(platform, alpha=1.31, scale=1.0, seed=0)
+    thr = dataclasses.replace(cfg.thrusters, fault=ThrusterFaultConfig(kind=kind, thruster=2, t_start_s=0.93,
+                                                                        factor=0.4))
+    wrench = WrenchProfileConfig(profile="gusts", amplitude=(0.3, -0.2, 0.1, 0.01, 0.02, 0.03), start_s=0.2,
+                                 period_s=1.0, width_s=0.5)
+    cfg = dataclasses.replace(cfg, thrusters=thr, wrench=wrench)
+    fast, slow = make_plant(cfg), _stepwise(make_plant(cfg))
+    fast.reset(_x0(x, y, z), 5)
+    slow.reset(_x0(x, y, z), 5)
+    rng = np.random.default_rng(2)
+    for _ in range(40):  # 2 s
+        u = scale * rng.uniform(-1.0, 1.0, 6)
+        a, b = fast.advance(u, 5), slow.advance(u, 5)
+        np.testing.assert_allclose(a.x, b.x, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(a.x_meas, b.x_meas, rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(a.thruster_forces, b.thruster_forces)
+        np.testing.assert_array_equal(a.thruster_commands, b.thruster_commands)
+        np.testing.assert_allclose(a.applied, b.applied, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(a.disturbance, b.disturbance, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(a.disturbance_equivalent, b.disturbance_equivalent, rtol=0, atol=1e-9)
+    assert fast.thrusters.fault_active and slow.thrusters.fault_active
 
 
 def _scalar_mocap(cfg, planar, X, t, rng):

@@ -32,7 +32,6 @@ import numpy as np
 
 from spaceval.control.allocation import AllocationResult, ThrusterAllocator
 from spaceval.errors import SpacevalError
-from spaceval.models.backend import CompiledFunction
 from spaceval.models.quaternion import rotmat_c
 from spaceval.platforms.loader import Platform
 from spaceval.sim.config import PlantConfig, ThrusterConfig
@@ -190,16 +189,6 @@ def equivalent_disturbance_c(nominal: Any, x: ca.SX, nu_dot: ca.SX, u_cmd: ca.SX
 _BLOCK_CACHE: dict[tuple[Any, ...], ca.Function] = {}
 
 
-def block_columns(a: np.ndarray) -> np.ndarray:
-    """Rows (n, k) of per-step inputs as a block function's (k × n) argument."""
-    return a.T if a.shape[0] > 1 else a[0]
-
-
-def block_rows(a: np.ndarray, n: int) -> np.ndarray:
-    """A block function's (w × n) output as n rows (n, w)."""
-    return a.T if a.ndim == 2 else a.reshape(n, -1)
-
-
 class ThrusterStage:
     """Allocation (nominal G, limits), per-thruster gains, first-order lag, true lever arms."""
 
@@ -312,6 +301,33 @@ class ThrusterStage:
         return w
 
 
+class _BlockBuffer:
+    """A plant block function (:meth:`BasePlant._build_block`) behind a CasADi buffer: its arguments and results
+    as preallocated arrays that the caller fills and reads in place. A CasADi (k × n) matrix is stored column by
+    column, i.e. as a C-ordered NumPy (n, k) array, so per-step rows go in and out without transposing."""
+
+    def __init__(self, fn: ca.Function, n: int) -> None:
+        def arr(shape: tuple[int, int]) -> np.ndarray:
+            rows, cols = shape
+            return np.zeros(rows) if cols == 1 else np.zeros((cols, rows))
+
+        names = fn.name_in()
+        self._ins = [arr(fn.size_in(i)) for i in range(fn.n_in())]
+        by = dict(zip(names, self._ins, strict=True))
+        self.x0, self.mu0, self.mu_cmd, self.G = by["x"], by["mu0"], by["mu_cmd"], by["G"]
+        self.alpha, self.u, self.e, self.p = by["alpha"], by["u_cmd"], by["e"], by["p"]
+        self.s, self.noise, self.added = by.get("s"), by.get("noise"), by.get("added")
+        self.out = np.zeros((n, fn.size1_out(0)))
+        self.s_out = np.zeros(fn.size1_out(1)) if fn.n_out() > 1 else None
+        buf, self.trigger = fn.buffer()
+        for i, a in enumerate(self._ins):
+            buf.set_arg(i, memoryview(a.reshape(-1)))
+        buf.set_res(0, memoryview(self.out.reshape(-1)))
+        if self.s_out is not None:
+            buf.set_res(1, memoryview(self.s_out))
+        self._buf = buf
+
+
 class BasePlant(ABC):
     """Time stepping, actuators, sensor and info shared by the concrete plants.
 
@@ -341,7 +357,7 @@ class BasePlant(ABC):
         self._info: StepInfo | None = None
         self._last_block: StepBlock | None = None
         self.seed: int | None = None
-        self._block_fns: dict[int, CompiledFunction] = {}
+        self._block_fns: dict[int, _BlockBuffer] = {}
         # a compiled step samples the sensor itself when the sensor samples at every tick
         self._inline_sensor = self.compiled_step and config.sensor.enabled and self._sensor_every == 1
 
@@ -412,6 +428,8 @@ class BasePlant(ABC):
         if n <= 0:
             return None if not signals else self._empty_block()
         k0 = self._k
+        if self.compiled_step:
+            return self._advance_compiled(n, k0, signals)
         mus, ws = thr.advance_many(n, thr.fault_step(k0, n, self.dt))
         every = self._sensor_every
         prev = self.sensor.latest() if every > 1 else None
@@ -441,6 +459,63 @@ class BasePlant(ABC):
         self._last_block = block  # Plant.info reads its last tick
         return block
 
+    def _advance_compiled(self, n: int, k0: int, signals: bool) -> StepBlock | None:
+        """:meth:`_advance` of a plant whose step is CasADi: the thruster lag and true geometry, ``n`` ticks of
+        :meth:`_tick_function` and (sampling every tick) the sensor in one call of :meth:`_build_block`'s
+        function, its inputs written into and its outputs read from preallocated arrays (:class:`_BlockBuffer`)."""
+        thr, dt = self.thrusters, self.dt
+        b = self._block_buffer(n)
+        b.x0[:] = self._x
+        b.mu0[:] = thr.mu
+        b.mu_cmd[:] = thr.mu_cmd
+        j = thr.fault_step(k0, n, dt)
+        if j is not None:  # the fault starts before step j of the block
+            thr.start_fault()
+            b.mu_cmd[j:] = thr.mu_cmd
+        b.u[:] = thr.commanded
+        E, P = self._block_inputs(k0, n)
+        if E.shape[1]:
+            b.e[:] = E
+        b.p[:] = P
+        if b.s is not None:
+            b.s[:] = self.sensor.memory
+            b.noise[:] = self.sensor.noise.take(n)
+        if b.added is not None:  # the added wrench at each step's start (d-convention), last: at the end
+            b.added[:] = [self.added.d((k0 + i) * dt) for i in range(n + 1)]
+        b.trigger()
+        out = b.out.copy()
+        m = thr.m
+        X, D, DEQ = out[:, 0:13], out[:, 13:19], out[:, 19:25]
+        mus, ws = out[:, 25:25 + m], out[:, 25 + m:31 + m]
+        thr.mu, thr.applied = mus[-1].copy(), ws[-1].copy()
+        self._k = k0 + n
+        self._x = X[-1].copy()
+        t = (k0 + 1 + np.arange(n)) * dt
+        if b.s is not None:
+            Z = out[:, 31 + m:44 + m]
+            self.sensor.set_memory(b.s_out.copy(), t[-1], Z[-1])
+            x_meas, t_meas = Z, t
+        else:  # a slower sensor: samples on its ticks, held in between
+            every = self._sensor_every
+            prev = self.sensor.latest()
+            ticks = k0 + 1 + np.arange(n)
+            sel = np.flatnonzero(ticks % every == 0)
+            if sel.size:
+                xm, tm = self.sensor.update_many(t[sel], X[sel])
+            if not signals:
+                return None
+            idx = np.searchsorted(sel, np.arange(n), side="right")  # 0: none yet in this block
+            rows = np.vstack([prev.x[None, :], xm]) if sel.size else prev.x[None, :]
+            times = np.concatenate([[prev.t], tm]) if sel.size else np.array([prev.t])
+            x_meas, t_meas = rows[idx], times[idx]
+        if not signals:
+            return None
+        block = StepBlock(t=t, x=X, x_meas=x_meas, t_meas=t_meas, applied=ws, thruster_forces=mus, disturbance=D,
+                          disturbance_equivalent=DEQ, commanded=thr.commanded.copy(), achieved=thr.achieved.copy(),
+                          thruster_commands=thr.mu_cmd.copy(), saturated=thr.saturated)
+        self._last_block = block  # Plant.info reads its last tick
+        return block
+
     def _empty_block(self) -> StepBlock:
         thr, m = self.thrusters, self.thrusters.m
         e6, e13 = np.empty((0, 6)), np.empty((0, 13))
@@ -456,25 +531,10 @@ class BasePlant(ABC):
         ``signals`` on the generic path) and, if the step took the sensor's samples itself, the measurements
         (n, 13) (else ``None``: the caller samples).
 
-        Plants whose step is CasADi (``compiled_step``) run the whole block in one call of the unrolled
-        :meth:`_tick_function` (with the sensor inlined when it samples every tick); the others step
-        :meth:`_sim_step` one tick at a time (keeping ``self._k`` current for plants that read it)."""
+        Steps :meth:`_sim_step` one tick at a time (keeping ``self._k`` current for plants that read it); plants
+        whose step is CasADi (``compiled_step``) run the whole block, thrusters included, in one call instead
+        (:meth:`_advance_compiled`)."""
         n, dt = wrenches.shape[0], self.dt
-        if self.compiled_step:
-            E, P = self._block_inputs(k0, n)
-            inline = self._inline_sensor
-            args = [x, block_columns(wrenches), u_cmd, block_columns(E), P]
-            if inline:
-                args += [self.sensor.memory, block_columns(self.sensor.noise.take(n))]
-            if self.added.active:  # the added wrench at each step's start (d-convention), last: at the end
-                args.append(np.array([self.added.d((k0 + j) * dt) for j in range(n + 1)]).T)  # 6 × (n + 1)
-            out = self._block_function(n)(*args)
-            X, D, DEQ = (block_rows(o, n) for o in out[:3])
-            if not inline:
-                return X, D, DEQ, None
-            Z = block_rows(out[3], n)
-            self.sensor.set_memory(out[4], (k0 + n) * dt, Z[-1])
-            return X, D, DEQ, Z
         X, D, DEQ = np.empty((n, 13)), np.zeros((n, 6)), np.zeros((n, 6))
         added = self.added.active
         for j in range(n):
@@ -531,44 +591,63 @@ class BasePlant(ABC):
         w = self.added.body_wrench(x, t)
         return w if self._mask6 is None else w * self._mask6
 
-    def _block_function(self, n: int) -> CompiledFunction:
-        """The ``n``-step function of :meth:`_build_block` behind a buffer. Built once per process for the same
-        physics (:meth:`_block_key`, the sensor) and ``n``: a campaign that builds a plant per run pays it once."""
-        fn = self._block_fns.get(n)
-        if fn is None:
+    def _block_buffer(self, n: int) -> _BlockBuffer:
+        """The ``n``-step function of :meth:`_build_block` behind a buffer (:class:`_BlockBuffer`). The function is
+        built once per process for the same physics (:meth:`_block_key`, the sensor, the thrusters' count) and
+        ``n``: a campaign that builds a plant per run pays it once. The true thruster geometry and the lag
+        factor are inputs (set here, per plant)."""
+        buf = self._block_fns.get(n)
+        if buf is None:
             sensor = (self.config.sensor, self.planar) if self._inline_sensor else None
-            key = (type(self).__name__, self.dt, n, sensor, self.added.active, *self._block_key())
+            key = (type(self).__name__, self.dt, n, sensor, self.added.active, self.thrusters.m, *self._block_key())
             f = _BLOCK_CACHE.get(key)
             if f is None:
                 f = self._build_block(n)
                 if len(_BLOCK_CACHE) >= 64:
                     _BLOCK_CACHE.pop(next(iter(_BLOCK_CACHE)))
                 _BLOCK_CACHE[key] = f
-            fn = self._block_fns[n] = CompiledFunction(f)
-        return fn
+            buf = self._block_fns[n] = _BlockBuffer(f, n)
+            thr = self.thrusters
+            buf.G[:] = (thr.G_true if thr.mask is None else thr.G_true * thr.mask[:, None]).T
+            buf.alpha[:] = thr.alpha
+        return buf
 
     def _build_block(self, n: int) -> ca.Function:
-        """``n`` steps of :meth:`_tick_function` unrolled into one function (x (13), w (6×n), u_cmd (6), e (k×n),
-        p) -> (X (13×n), D (6×n), D_eq (6×n)) (inlined by CasADi; evaluated by its virtual machine). With the
-        sensor inlined, also (sensor memory s, standard normal draws (6×n)) -> (…, Z (13×n), s⁺): a sample of
-        :func:`~spaceval.sim.sensors.sensor_function` after each step."""
+        """``n`` steps of the thrusters and of :meth:`_tick_function` unrolled into one function (inlined by CasADi;
+        evaluated by its virtual machine)::
+
+            (x (13), μ₀ (m), μ_cmd (m×n), G (6×m), α, u_cmd (6), e (k×n), p[, s, noise (6×n)][, added (6×(n+1))])
+              -> (out (r×n)[, s⁺])
+
+        Per step j: the delivered forces ``μ_j = μ_{j−1} + α (μ_cmd,j − μ_{j−1})`` (``= μ_cmd,j`` for α ≥ 1: no
+        lag; :meth:`ThrusterStage.advance`), the thrusters' wrench ``w_j = G μ_j`` (G: the true geometry, rows of
+        uncontrolled axes zeroed on planar plants), then the tick. Column j of ``out`` is the tick's
+        ``[x (13), D (6), D_eq (6), μ_j (m), w_j (6)]`` and, with the sensor inlined (memory ``s``, standard normal
+        draws), ``z (13)``: a sample of :func:`~spaceval.sim.sensors.sensor_function` after the step."""
         tick = self._tick_function()
-        x0, W, u = ca.SX.sym("x", 13), ca.SX.sym("w", 6, n), ca.SX.sym("u_cmd", 6)
+        m = self.thrusters.m
+        x0, u = ca.SX.sym("x", 13), ca.SX.sym("u_cmd", 6)
+        mu0, MU, G, alpha = ca.SX.sym("mu0", m), ca.SX.sym("mu_cmd", m, n), ca.SX.sym("G", 6, m), ca.SX.sym("alpha")
         E, P = ca.SX.sym("e", tick.size1_in(3), n), ca.SX.sym("p", tick.size1_in(4))
-        ins = [x0, W, u, E, P]
+        ins = [x0, mu0, MU, G, alpha, u, E, P]
+        names = ["x", "mu0", "mu_cmd", "G", "alpha", "u_cmd", "e", "p"]
         sample = self.sensor.function if self._inline_sensor else None
         if sample is not None:
             S, NZ = ca.SX.sym("s", sample.size1_in(0)), ca.SX.sym("noise", 6, n)
             ins += [S, NZ]
+            names += ["s", "noise"]
         # the added wrench (d-convention) at each step's start and, in the last column, at the block's end
         A = ca.SX.sym("added", 6, n + 1) if self.added.active else None
         if A is not None:
             ins.append(A)
+            names.append("added")
         mask = ca.DM(self._mask6 if self._mask6 is not None else np.ones(6))
-        xs, ds, deqs, zs = [], [], [], []
-        xk = x0
+        cols = []
+        xk, mu = x0, mu0
         for j in range(n):
-            wj = W[:, j]
+            mu = ca.if_else(alpha >= 1.0, MU[:, j], mu + alpha * (MU[:, j] - mu))
+            w_thr = ca.mtimes(G, mu)
+            wj = w_thr
             if A is not None:  # [R(q)ᵀ F_W; τ_B] at the step start, added to the thrusters' wrench
                 R = rotmat_c(ca.vertsplit(xk[3:7]))
                 FB = [R[0][i] * A[0, j] + R[1][i] * A[1, j] + R[2][i] * A[2, j] for i in range(3)]
@@ -576,16 +655,15 @@ class BasePlant(ABC):
             xk, d, deq = tick(xk, wj, u, E[:, j], P)
             if A is not None:
                 d = d + mask * A[:, j + 1]  # reported at the tick after the step, as the environment's
-            xs.append(xk)
-            ds.append(d)
-            deqs.append(deq)
+            col = [xk, d, deq, mu, w_thr]
             if sample is not None:
                 S, z = sample(S, xk, NZ[:, j])
-                zs.append(z)
-        outs = [ca.horzcat(*xs), ca.horzcat(*ds), ca.horzcat(*deqs)]
+                col.append(z)
+            cols.append(ca.vertcat(*col))
+        outs = [ca.horzcat(*cols)]
         if sample is not None:
-            outs += [ca.horzcat(*zs), S]
-        return ca.Function(f"{self.name}_block_{n}", ins, outs)
+            outs.append(S)
+        return ca.Function(f"{self.name}_block_{n}", ins, outs, names, ["out", "s_next"][:len(outs)])
 
     def _block_inputs(self, k0: int, n: int) -> tuple[np.ndarray, np.ndarray]:
         """For :meth:`_tick_function`: the environment's inputs of the steps from tick ``k0`` (n, k) and the
