@@ -164,28 +164,34 @@ def compiled_update(model: ControlAffineModel, compiled: bool) -> ca.Function:
 
 
 class _MappedUpdate:
-    """The compiled update mapped over ``k`` updates (CasADi ``mapaccum`` on (s, P)), called through a buffer whose
-    argument arrays are filled in place: a CasADi (rows × k) matrix is stored column by column, i.e. as a
-    C-ordered NumPy (k, rows) array, so the per-update rows go in without reshaping."""
+    """The compiled update mapped over ``k`` updates (CasADi ``mapaccum`` on (s, P)), wrapped so that it returns
+    per update only what the filter reports — ``[s (12), diag P (12), nis]`` as one (25 × k) result — and the last
+    covariance, called through a buffer whose argument and result arrays are filled and read in place: a CasADi
+    (rows × k) matrix is stored column by column, i.e. as a C-ordered NumPy (k, rows) array, so the per-update
+    rows go in and out without reshaping."""
 
     def __init__(self, update: ca.Function, k: int, rvar: np.ndarray) -> None:
-        self.function = update.mapaccum(f"ekf_update_{k}", k, [0, 1], [0, 1])
-        self.qvar: dict[bytes, np.ndarray] = {}
+        mapped = update.mapaccum(f"ekf_update_{k}", k, [0, 1], [0, 1])
+        ins = [ca.MX.sym(mapped.name_in(i), mapped.sparsity_in(i)) for i in range(mapped.n_in())]
+        S, P, nis = mapped(*ins)
+        diag = ca.vertcat(*[P[i, i::NS] for i in range(NS)])  # row i: P_ii of each update (P is 12 × 12k)
+        self.function = ca.Function(f"ekf_updates_{k}", ins, [ca.vertcat(S, diag, nis), P[:, (k - 1) * NS:]])
         self.s, self.P = np.zeros(NS), np.zeros((NS, NS))
         self.u, self.q, self.p = np.zeros((k, 6)), np.zeros((k, 4)), np.zeros((k, 3))
         self.dt, self.z, self.qv = np.zeros(k), np.zeros((k, NZ)), np.zeros((k, NS))
         self.rv = np.tile(rvar, (k, 1))
-        self.S_out, self.P_out, self.nis_out = np.zeros((k, NS)), np.zeros((k, NS, NS)), np.zeros(k)
+        self.out, self.P_out = np.zeros((k, 2 * NS + 1)), np.zeros((NS, NS))
         buf, self._trigger = self.function.buffer()
         for i, a in enumerate((self.s, self.P, self.u, self.q, self.p, self.dt, self.z, self.qv, self.rv)):
             buf.set_arg(i, memoryview(a.reshape(-1)))
-        for i, a in enumerate((self.S_out, self.P_out, self.nis_out)):
+        for i, a in enumerate((self.out, self.P_out)):
             buf.set_res(i, memoryview(a.reshape(-1)))
         self._buf = buf
 
     def __call__(self, s: np.ndarray, P: np.ndarray, u: np.ndarray, Q: np.ndarray, p: np.ndarray | None,
-                 dt: np.ndarray, Z: np.ndarray, qv: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """-> states (k, 12), covariances (k, 12, 12) *transposed* (CasADi's column order), NIS (k,); copies."""
+                 dt: np.ndarray, Z: np.ndarray, qv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """-> ``[s, diag P, nis]`` per update (k, 25) and the last covariance (12, 12) (CasADi's column order, its
+        transpose: the update symmetrises it, so the same numbers); copies."""
         self.s[:] = s
         self.P[:] = P.T
         self.u[:] = u
@@ -198,7 +204,7 @@ class _MappedUpdate:
         self.z[:] = Z
         self.qv[:] = qv
         self._trigger()
-        return self.S_out.copy(), self.P_out.copy(), self.nis_out.copy()
+        return self.out.copy(), self.P_out.copy()
 
 
 @dataclass(frozen=True)
@@ -244,6 +250,9 @@ class DisturbanceEKF:
         fd_scale = st.fd_scale if st.fd_scale is not None else (
             np.sqrt(15.0) if isinstance(model, UnderwaterModel) else 1.0)
         self._fd_scale = float(fd_scale)
+        # the process noise's standard deviations per second of step: σ = _qstd · dt (module docstring)
+        self._qstd = np.r_[np.full(3, st.sigma_force / self._mass), st.sigma_torque / self._J,
+                           np.full(3, st.sigma_Fd * self._fd_scale), np.full(3, st.sigma_taud)]
         self.R = np.diag(np.r_[np.full(3, st.meas_v * st.dt), np.full(3, st.meas_w * st.dt)] ** 2)
         self._rvar = np.ascontiguousarray(np.diag(self.R))
         self.reset()
@@ -252,10 +261,7 @@ class DisturbanceEKF:
 
     def process_noise(self, dt: float) -> np.ndarray:
         """Q (12×12) of one step of length ``dt`` [s] (see the module docstring)."""
-        st = self.settings
-        std = np.r_[np.full(3, st.sigma_force / self._mass * dt), st.sigma_torque / self._J * dt,
-                    np.full(3, st.sigma_Fd * self._fd_scale * dt), np.full(3, st.sigma_taud * dt)]
-        return np.diag(std**2)
+        return np.diag((self._qstd * dt) ** 2)
 
     # --- state ----------------------------------------------------------------------------------------
 
@@ -319,27 +325,22 @@ class DisturbanceEKF:
                                  np.array([np.diag(r.P) for r in rows]).reshape(k, NS), np.array([r.nis for r in rows]))
         dts = np.empty(k)
         prev = self.t
-        for i in range(k):
-            dts[i] = 0.0 if prev is None or not t[i] > prev else float(t[i] - prev)
-            prev = float(t[i])
+        for i, ti in enumerate(t.tolist()):
+            dts[i] = 0.0 if prev is None or not ti > prev else ti - prev
+            prev = ti
         mapped = self._many.get(k)
         if mapped is None:
             mapped = self._many[k] = _MappedUpdate(self._update_fn, k, self._rvar)
-        qkey = dts.tobytes()
-        qv = mapped.qvar.get(qkey)
-        if qv is None:
-            qv = np.array([self._qvar(float(dt)) for dt in dts])
-            if len(mapped.qvar) < 16:
-                mapped.qvar[qkey] = qv
-        S, P3, nis = mapped(self.x, self.P, u, Q, p, dts, Z, qv)
-        if not math.isfinite(float(S.sum() + nis.sum())):  # one by one, with update()'s reset
+        qv = (self._qstd * dts[:, None]) ** 2  # = diag(process_noise(dt)) row by row (the same arithmetic)
+        out, P = mapped(self.x, self.P, u, Q, p, dts, Z, qv)
+        if not math.isfinite(float(out.sum())):  # one by one, with update()'s reset
             rows = [self.update(float(t[i]), Z[i], u, Q[i], None if p is None else p[i]) for i in range(k)]
             return EstimateBlock(t.copy(), np.array([r.x for r in rows]), np.array([np.diag(r.P) for r in rows]),
                                  np.array([r.nis for r in rows]))
         self.t = float(t[-1])
-        self.x, self.P = S[-1].copy(), P3[-1].T.copy()
+        self.x, self.P = out[-1, 0:NS].copy(), P
         self.n_updates += k
-        return EstimateBlock(t.copy(), S, np.diagonal(P3, axis1=1, axis2=2).copy(), nis)
+        return EstimateBlock(t.copy(), out[:, 0:NS], out[:, NS:2 * NS], out[:, 2 * NS])
 
     def _qvar(self, dt: float) -> np.ndarray:
         qvar = self._qvar_cache.get(dt)
