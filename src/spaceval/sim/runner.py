@@ -259,7 +259,7 @@ def _check_finite(X: np.ndarray, t: np.ndarray) -> None:
     """Stop a run whose plant state is no longer finite or has left any plausible range (e.g. disturbances far
     beyond what the thrusters can counter), instead of simulating garbage for minutes. ``X`` (n, 13) states at
     the times ``t`` (n,) [s]."""
-    if math.isfinite(float(X.sum())) and float(np.abs(X).max()) <= DIVERGED:
+    if X.max() <= DIVERGED and X.min() >= -DIVERGED:  # False for a NaN too
         return
     bad = ~np.isfinite(X).all(axis=1) | (np.abs(np.nan_to_num(X, nan=np.inf)).max(axis=1) > DIVERGED)
     tb = float(t[int(np.argmax(bad))])
@@ -269,7 +269,7 @@ def _check_finite(X: np.ndarray, t: np.ndarray) -> None:
 
 def _check_estimate(name: str, values: np.ndarray, t: np.ndarray) -> None:
     """Stop a run whose estimator ``name`` diverged (``values``: its estimates at the times ``t``)."""
-    if math.isfinite(float(np.sum(values))):
+    if math.isfinite(float(np.asarray(values).sum())):
         return
     v = np.asarray(values).reshape(len(t), -1)
     tb = float(t[int(np.argmax(~np.isfinite(v).all(axis=1)))])
@@ -386,11 +386,21 @@ def run(
     # the controller's next step: the same order of events as ticking one by one (see the module docstring).
     blk = _initial_block(plant)
     k = 0
+    # the block's ticks that log / update the estimators, by the block's first tick modulo the rate and its length
+    picks: dict[tuple[int, int, int], np.ndarray] = {}
+
+    def pick(every: int, first: int, n: int) -> np.ndarray:
+        key = (every, first % every, n)
+        sel = picks.get(key)
+        if sel is None:
+            sel = picks[key] = np.flatnonzero(np.arange(first, first + n) % every == 0)
+        return sel
+
     while True:
-        ticks = np.arange(k - len(blk) + 1, k + 1)
+        nb = len(blk)
         _check_finite(blk.x, blk.t)
-        _log_block(rec_p, blk, slice(None) if kl == 1 else np.flatnonzero(ticks % kl == 0))
-        js = np.flatnonzero(ticks % ke == 0) if estimators else ()
+        _log_block(rec_p, blk, slice(None) if kl == 1 else pick(kl, k - nb + 1, nb))
+        js = pick(ke, k - nb + 1, nb) if estimators else ()
         if len(js):
             c0 = time.perf_counter()
             for name, est in estimators.items():
