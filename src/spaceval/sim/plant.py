@@ -663,7 +663,9 @@ class BasePlant(ABC):
         outs = [ca.horzcat(*cols)]
         if sample is not None:
             outs.append(S)
-        return ca.Function(f"{self.name}_block_{n}", ins, outs, names, ["out", "s_next"][:len(outs)])
+        # common subexpressions (e.g. the drift at the new state, shared by the disturbance outputs) evaluated once:
+        # the same numbers, a third fewer VM instructions for the BlueROV
+        return ca.Function(f"{self.name}_block_{n}", ins, outs, names, ["out", "s_next"][:len(outs)], {"cse": True})
 
     def _block_inputs(self, k0: int, n: int) -> tuple[np.ndarray, np.ndarray]:
         """For :meth:`_tick_function`: the environment's inputs of the steps from tick ``k0`` (n, k) and the
