@@ -12,7 +12,11 @@
   (plan, certify, map), then ``space_scenario`` / ``underwater_scenario`` and ``fly``: 100 Hz plant with
   disturbances, 20 Hz NMPC, 50 Hz EKF / dual EKF, full logging at 100 Hz, 5 s pre-roll), second run of each (the
   first compiles / loads code), with
-  the runner's time split and, with ``--profile``, the functions that take the time (cProfile on CPU time).
+  the runner's time split and, with ``--profile``, the functions that take the time (cProfile on CPU time);
+* where the time of those loops goes besides the NMPC, on the process's CPU time with the run's own commands
+  (the controller's logged ``u`` / ``u_space``): the thruster allocation per call, ``plant.advance`` per 50 ms,
+  ``DisturbanceEKF.update_many`` per controller period, and the whole loop with the NMPC replaced by a replay
+  of its commands (plant, estimators, runner and logging: everything but the NMPC).
 Goals: plant alone ≥ 200× real time; the closed loops ≥ 50× (issue #14). Besides the wall-clock real-time factor
 (what the runner records), each closed loop prints it on the process's CPU time: on a machine shared with other
 jobs the wall clock also counts the time the process waited for a core.
@@ -26,6 +30,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -134,7 +139,7 @@ def mission_loops(profile: bool) -> None:
             underwater_scenario(m, p.mapping, a, opts.disturbance_scale, seed=opts.seed,
                                 plan_pose=p.plan.pose(), **kw),
     }
-    rows = []
+    rows, comp = [], []
     profiles = {}
     for name, sc in scenarios.items():
         fly(sc)  # compiles or loads the generated code
@@ -155,12 +160,92 @@ def mission_loops(profile: bool) -> None:
                            f"{log.meta['wall_time_s']:.2f} s: plant {sp['plant']:.2f}, controller {sp['controller']:.2f} "
                            f"(NMPC step median {1e3 * float(np.median(ctrl)):.3f} ms), estimators "
                            f"{sp['estimators']:.2f}, runner + logging {sp['runner']:.2f} s"))
+        comp.extend(components(name.split(" ")[0], sc, log))
     report("closed loops of the validation job, planar mission (seed 0, S = 0.5)", rows)
+    report("the same loops without the NMPC (its logged commands replayed; process CPU time, best of 3)", comp)
     for name, prof in profiles.items():
         buf = io.StringIO()
         pstats.Stats(prof, stream=buf).sort_stats("tottime").print_stats(20)
         print(f"\n-- profile (CPU time, own time per function), {name}")
         print("\n".join(line for line in buf.getvalue().splitlines()[4:] if line.strip()))
+
+
+class _Replay:
+    """A controller that returns the logged commands of a run in order (the NMPC's outputs, replayed)."""
+
+    def __init__(self, u: np.ndarray, u_space: np.ndarray) -> None:
+        self.u, self.u_space, self.i = u, u_space, 0
+
+    def reset(self) -> None:
+        self.i = 0
+
+    def step(self, t: float, x: np.ndarray, d_hat: np.ndarray) -> SimpleNamespace:
+        i, self.i = self.i, self.i + 1
+        return SimpleNamespace(u=self.u[i], u_space=self.u_space[i])
+
+
+def _cpu_best(fn, repeat: int = 3) -> float:
+    best = float("inf")
+    for _ in range(repeat):
+        c0 = time.process_time()
+        fn()
+        best = min(best, time.process_time() - c0)
+    return best
+
+
+def components(role: str, sc, log) -> list[tuple[str, str]]:
+    """Allocator, plant, EKF and the loop without the NMPC on the commands of ``log`` (a run of scenario ``sc``)."""
+    from spaceval.control.allocation import ThrusterAllocator
+    from spaceval.control.ekf import DualEKF
+
+    U, Us = log.control["u"], log.control["u_space"]
+    n = len(U)
+    x0 = log.plant["x_true"][0]
+    rows = []
+    al = ThrusterAllocator.from_platform(sc.platform)
+    cpu = _cpu_best(lambda: [al.allocate(u) for u in U])
+    rows.append((f"{role}: thruster allocation", f"{1e6 * cpu / n:8.1f} µs per call ({n} commands)"))
+    plant = make_plant(sc.plant, sc.platform)
+
+    def advance():
+        plant.reset(x0, sc.seed)
+        for u in U:
+            plant.advance(u, 5)
+
+    cpu = _cpu_best(advance)
+    rows.append((f"{role}: plant.advance(u, 5), 50 ms", f"{1e6 * cpu / n:8.1f} µs per call"))
+    if sc.role == "underwater":
+        dual = DualEKF(nominal_model(sc.space_platform, orbital=True), nominal_model(sc.platform), sc.ekf, sc.ekf)
+        ests = {"space": dual.space, "underwater": dual.underwater}
+    else:
+        ests = {"space": DisturbanceEKF(nominal_model(sc.platform, orbital=True), sc.ekf)}
+    ekf = ests["space"]
+    t, X = log.plant.t, log.plant["x_meas"]
+    blocks = [np.arange(5 * j + 2 - (j % 2), 5 * j + 6, 2) for j in range(len(t) // 5 - 1)]  # 50 Hz in 20 Hz periods
+
+    def updates():
+        ekf.reset()
+        for ks in blocks:
+            xm = X[ks]
+            ekf.update_many(t[ks], xm[:, 7:13], U[0], xm[:, 3:7], p=xm[:, 0:3])
+
+    cpu = _cpu_best(updates)
+    rows.append((f"{role}: EKF update_many (2–3 updates)", f"{1e6 * cpu / len(blocks):8.1f} µs per call"))
+    rates = sc.rates
+    duration = n * 0.05
+    run(plant, _Replay(U, Us), ests, duration=duration, rates=rates, x0=x0, seed=sc.seed, feed="space")
+    out = {}
+
+    def loop():
+        out["log"] = run(plant, _Replay(U, Us), ests, duration=duration, rates=rates, x0=x0, seed=sc.seed,
+                         feed="space")
+
+    cpu = _cpu_best(loop)
+    sp = out["log"].meta["time_split_s"]
+    rows.append((f"{role}: loop without the NMPC, {duration:.0f} s",
+                 f"{duration / cpu:8.0f}× real time on CPU time ({cpu:.2f} s; wall split: plant {sp['plant']:.2f}, "
+                 f"estimators {sp['estimators']:.2f}, runner + logging {sp['runner']:.2f} s)"))
+    return rows
 
 
 if __name__ == "__main__":
