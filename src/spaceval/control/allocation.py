@@ -350,7 +350,7 @@ class ThrusterAllocator:
             if not ok:
                 mu, method = mu_lp, "lp-raw"
         achieved = self.G @ mu
-        err = np.zeros_like(w)
+        err = np.zeros(w.shape[0])
         err[self._ax] = achieved[self._ax] - wa
         saturated = not feasible and bool(np.linalg.norm(err) > 1e-9 * self.scale)
         return AllocationResult(mu, achieved, w, err, saturated, method, iters)

@@ -235,7 +235,7 @@ class ThrusterStage:
         self.commanded = self._u
         res = self.allocator.allocate(u_cmd)
         self.result = res
-        self.mu_cmd = np.clip(res.forces, self.lo, self.hi)
+        self.mu_cmd = np.minimum(np.maximum(res.forces, self.lo), self.hi)  # = np.clip, without its wrapper
         if self.gains is not None:
             self.mu_cmd = self.mu_cmd * self.gains  # gains act on what the thruster produces
         if self.fault_active:
@@ -318,6 +318,7 @@ class _BlockBuffer:
         self.alpha, self.u, self.e, self.p = by["alpha"], by["u_cmd"], by["e"], by["p"]
         self.s, self.noise, self.added = by.get("s"), by.get("noise"), by.get("added")
         self.out = np.zeros((n, fn.size1_out(0)))
+        self.ticks = 1 + np.arange(n)  # the block's ticks after its first one's predecessor
         self.s_out = np.zeros(fn.size1_out(1)) if fn.n_out() > 1 else None
         buf, self.trigger = fn.buffer()
         for i, a in enumerate(self._ins):
@@ -490,7 +491,7 @@ class BasePlant(ABC):
         thr.mu, thr.applied = mus[-1].copy(), ws[-1].copy()
         self._k = k0 + n
         self._x = X[-1].copy()
-        t = (k0 + 1 + np.arange(n)) * dt
+        t = (k0 + b.ticks) * dt
         if b.s is not None:
             Z = out[:, 31 + m:44 + m]
             self.sensor.set_memory(b.s_out.copy(), t[-1], Z[-1])
