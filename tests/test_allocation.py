@@ -119,3 +119,21 @@ def test_compiled_fast_path_equals_the_python_newton_method(name: str) -> None:
         np.testing.assert_allclose(a.forces, b.forces, rtol=0, atol=1e-12 * max(1.0, float(np.abs(hi).max())))
         np.testing.assert_array_equal(a.achieved, p.G @ a.forces)
     assert "lp" in methods and ("newton" in methods or name == "bluerov2_heavy")
+
+
+@pytest.mark.parametrize("name", ["atmos", "cubesat"])
+def test_fast_path_falls_back_to_the_line_searched_method_when_full_steps_do_not_converge(name: str) -> None:
+    """Unrelated feasible wrenches in a row (a poor warm start each time): now and then three full Newton steps
+    are not enough and the Python method takes over; the forces are the same either way."""
+    p = load_platform(name)
+    fast, slow = ThrusterAllocator.from_platform(p), ThrusterAllocator.from_platform(p, compiled=False)
+    calls = []
+    newton = fast._newton
+    fast._newton = lambda y, lam0: calls.append(1) or newton(y, lam0)
+    rng = np.random.default_rng(11)
+    for _ in range(600):
+        w = p.G @ rng.uniform(p.thrusters.min, p.thrusters.max)
+        a, b = fast.allocate(w), slow.allocate(w)
+        assert not a.saturated and a.method == b.method == "newton"
+        np.testing.assert_allclose(a.forces, b.forces, rtol=0, atol=1e-12)
+    assert 0 < len(calls) < 60

@@ -172,7 +172,10 @@ class BlueRovWaterPlant(BasePlant):
         """The steps' middle and end times [s] and the current's realisation (see :meth:`_tick_function`)."""
         dt = self.dt
         k = k0 + np.arange(n)
-        return np.column_stack([k * dt + 0.5 * dt, (k + 1) * dt]), self._current_params
+        E = np.empty((n, 2))
+        E[:, 0] = k * dt + 0.5 * dt
+        E[:, 1] = (k + 1) * dt
+        return E, self._current_params
 
     def _block_key(self) -> tuple:
         return params_key(self.model.rigid_body, self.model.hydro, self.nominal.rigid_body, self.nominal.hydro,
