@@ -58,19 +58,20 @@ class BasiliskApiStepped(CubeSatBasiliskPlant):
         d = self.disturbance.wrench(t)
         pf.forceRequestBody = wrench_B[0:3].tolist()
         mf.write(pf)
-        cs = b["chief"].scStateOutMsg.read()
+        r_c, v_c = self.chief(t)
         if self.disturbance.active:
-            pn.forceRequestInertial = hill_force_inertial(list(cs.r_BN_N), list(cs.v_BN_N), d[0:3], 0.5 * self.dt)
+            pn.forceRequestInertial = hill_force_inertial(r_c, v_c, d[0:3], 0.5 * self.dt)
             mn.write(pn)
             pt.torqueRequestBody = (wrench_B[3:6] + d[3:6]).tolist()
         else:
             pt.torqueRequestBody = wrench_B[3:6].tolist()
         mt.write(pt)
-        b["sim"].ConfigureStopTime((self._k + 1) * b["dt_ns"])
-        b["sim"].ExecuteSimulation()
-        cs, ds = b["chief"].scStateOutMsg.read(), b["deputy"].scStateOutMsg.read()
-        xn = np.array(relative_state(list(cs.r_BN_N), list(cs.v_BN_N), list(ds.r_BN_N), list(ds.v_BN_N),
-                                     list(ds.sigma_BN), list(ds.omega_BN_B)))
+        # what SimulationBaseClass.ExecuteSimulation does for one step: StepUntilStop, on Basilisk's worker thread
+        b["total"].StepUntilStop((self._k + 1) * b["dt_ns"], -1)
+        ds = b["deputy"].scStateOutMsg.read()
+        r_c, v_c = self.chief(t + self.dt)
+        xn = np.array(relative_state(r_c, v_c, list(ds.r_BN_N), list(ds.v_BN_N), list(ds.sigma_BN),
+                                     list(ds.omega_BN_B)))
         if float(xn[3:7] @ x[3:7]) < 0.0:
             xn[3:7] = -xn[3:7]
         return xn

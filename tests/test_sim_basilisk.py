@@ -4,6 +4,7 @@ Basilisk's relative motion against spaceval's Hill-frame model (CW + Hill rotati
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -107,9 +108,7 @@ def test_the_compiled_frame_functions_agree_with_the_float_ones() -> None:
         R = np.array(rotmat_c(list(x[3:7])))  # what relative_state converts back
         branches.add(int(np.argmax([np.trace(R), *np.diag(R)])))
         for q_prev, sign in ((ref[3:7], 1.0), (-ref[3:7], -1.0)):
-            F = rng.normal(size=3)
-            got = np.asarray(to_hill(np.concatenate([r_c, v_c]), deputy, q_prev, F, 0.005)).ravel()
-            assert np.array_equal(got[13:16], np.asarray(force_N(np.concatenate([r_c, v_c]), F, 0.005)).ravel())
+            got = np.asarray(to_hill(np.concatenate([r_c, v_c]), deputy, q_prev)).ravel()
             assert np.allclose(got[[0, 1, 2, *range(7, 13)]], ref[[0, 1, 2, *range(7, 13)]], rtol=0, atol=1e-9)
             assert np.allclose(got[3:7], sign * ref[3:7], rtol=0, atol=1e-12)
         F = rng.normal(size=3)
@@ -135,9 +134,73 @@ def test_the_plant_reads_what_basilisk_s_api_reads_and_keeps_its_clock() -> None
         xp = plant.state
         assert np.allclose(xp[[0, 1, 2, *range(7, 13)]], x[[0, 1, 2, *range(7, 13)]], rtol=0, atol=1e-9)
         assert quat_angle_between(xp[3:7], x[3:7]) < 1e-12
-        assert b["sim"].TotalSim.CurrentNanos == k * b["dt_ns"]
+        assert b["total"].CurrentNanos == k * b["dt_ns"]
     with pytest.raises(SpacevalError, match="payload"):
         payload_view(b["msgs"][0], 100)
+
+
+def test_the_analytic_chief_is_basilisk_s_point_mass_chief() -> None:
+    """The plant takes the chief's orbit as its exact Keplerian solution (a circle at the mean motion) instead of
+    integrating it: Basilisk's own point-mass chief, built and stepped through its documented API
+    (SimulationBaseClass, ExecuteSimulation) from the same start, stays within 1e-6 m and 1e-9 m/s of it over
+    95 s (the relative states inherit that: three orders below the cross-check's bound)."""
+    from Basilisk.simulation import spacecraft
+    from Basilisk.utilities import SimulationBaseClass, macros, simIncludeGravBody
+
+    from spaceval.sim.cubesat_basilisk import chief_state
+
+    o = CUBESAT.orbit
+    a = o.earth_radius + o.altitude
+    sim = SimulationBaseClass.SimBaseClass()
+    proc = sim.CreateNewProcess("p")
+    proc.addTask(sim.CreateNewTask("t", macros.sec2nano(0.01)))
+    grav = simIncludeGravBody.gravBodyFactory()
+    earth = grav.createEarth()
+    earth.isCentralBody = True
+    earth.mu = o.mu
+    chief = spacecraft.Spacecraft()
+    chief.pointMassTranslationalOnly = True
+    r0, v0 = chief_state(0.0, a, o.mean_motion)
+    chief.hub.r_CN_NInit = [[c] for c in r0]
+    chief.hub.v_CN_NInit = [[c] for c in v0]
+    grav.addBodiesTo(chief)
+    sim.AddModelToTask("t", chief)
+    sim.InitializeSimulation()
+    worst_r = worst_v = 0.0
+    for k in range(1, 20):
+        sim.ConfigureStopTime(macros.sec2nano(5.0 * k))
+        sim.ExecuteSimulation()
+        s = chief.scStateOutMsg.read()
+        r, v = chief_state(5.0 * k, a, o.mean_motion)
+        worst_r = max(worst_r, float(np.abs(np.array(s.r_BN_N) - r).max()))
+        worst_v = max(worst_v, float(np.abs(np.array(s.v_BN_N) - v).max()))
+    assert math.isclose(s.r_BN_N[1], a * math.sin(o.mean_motion * 95.0), rel_tol=1e-9)  # it moved 710 km
+    assert worst_r < 1e-6 and worst_v < 1e-9, (worst_r, worst_v)
+
+
+def test_a_campaign_s_added_wrench_acts_on_the_basilisk_plant() -> None:
+    """The campaigns' added wrench profile (``wrench:``) acts on the CubeSat as on the other plants: the block path
+    gives what the generic tick-by-tick path gives, and the deputy accelerates by the added force over its mass."""
+    from spaceval.sim.config import WrenchProfileConfig
+    from spaceval.sim.plant import BasePlant
+
+    amp = (0.2, -0.1, 0.05, 0.0, 0.0, 0.001)
+    cfg = replace(basilisk_plant_config(CUBESAT, alpha=1.2, scale=0.0, **IDEAL),
+                  wrench=WrenchProfileConfig(profile="constant", amplitude=amp))
+    a, b, c = make_plant(cfg), make_plant(cfg), make_plant(replace(cfg, wrench=WrenchProfileConfig()))
+    b.__class__ = type("TickByTick", (CubeSatBasiliskPlant,), {"_simulate": BasePlant._simulate})
+    x0 = np.concatenate([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0], np.zeros(6)])
+    for p in (a, b, c):
+        p.reset(x0, 0)
+    for _ in range(20):
+        A, B = a.advance(np.zeros(6), 5), b.advance(np.zeros(6), 5)
+        c.advance(np.zeros(6), 5)
+        for f in ("x", "x_meas", "applied", "disturbance"):
+            assert np.array_equal(getattr(A, f), getattr(B, f)), f
+    assert np.allclose(A.disturbance[-1], amp)
+    # 1 s of the added force: F/m, up to the CW terms and the few mrad the added torque turns the body axes by
+    dv = a.state[7:10] - c.state[7:10]
+    assert np.allclose(dv, np.array(amp[:3]) / a.true_rigid_body.mass * 1.0, rtol=1e-2, atol=1e-6), dv
 
 
 @pytest.mark.parametrize("scale, sensor_hz", [(1.0, 100.0), (0.0, 50.0)])

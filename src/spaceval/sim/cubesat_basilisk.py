@@ -1,36 +1,43 @@
 """Truth plant: the CubeSat deputy near a chief in a 700 km circular equatorial orbit, simulated in Basilisk.
 
-Basilisk (``bsk``, the AVS Lab's astrodynamics framework) integrates both spacecraft in the Earth-centred
-inertial frame N under **point-mass** Earth gravity (no SPICE kernels, gravity harmonics or atmosphere
-tables: nothing is downloaded), each a ``spacecraft.Spacecraft`` hub on its own RK4 integrator at the plant
-rate (100 Hz) — the chief, which only carries the Hill frame, as Basilisk's translational point mass
-(``pointMassTranslationalOnly``). spaceval reads the states after every step and expresses the deputy relative
-to the chief's Hill frame H, which is the world frame W of the space models (x radial, y along-track, z orbit
-normal; see :mod:`spaceval.models.orbital`)::
+Basilisk (``bsk``, the AVS Lab's astrodynamics framework) integrates the deputy in the Earth-centred inertial
+frame N under **point-mass** Earth gravity (no SPICE kernels, gravity harmonics or atmosphere tables: nothing is
+downloaded), a ``spacecraft.Spacecraft`` hub on Basilisk's RK4 integrator at the plant rate (100 Hz). The chief
+only carries the Hill frame: its motion is the exact Keplerian circle :func:`chief_state`,
+``r_c = a (cos nt, sin nt, 0)`` (a = R_E + altitude, n = √(μ/a³), μ from the platform file, so the orbit is the
+one the controllers' CW model assumes), not a second spacecraft in Basilisk — Basilisk integrating it as a
+translational point mass follows that circle to 1e-6 m over the mission (tested) and cost a third of each step.
+spaceval reads the deputy's state after every step and expresses it relative to the chief's Hill frame H, which
+is the world frame W of the space models (x radial, y along-track, z orbit normal; see
+:mod:`spaceval.models.orbital`)::
 
     HN = [î_r; î_θ; î_h]  (rows: r_c/|r_c|, î_h × î_r, h/|h|),   ω_HN = h / |r_c|²   (Keplerian chief),
     p_W = HN (r_d − r_c),   ṗ_W = HN (v_d − v_c − ω_HN × (r_d − r_c)),
     R(q) = HN C_BNᵀ,   v_B = R(q)ᵀ ṗ_W,   ω_B = ω_BN,B − C_BN ω_HN,
 
-the same relations as Basilisk's ``orbitalMotion.rv2hill`` (tested against it). The chief starts at
-``(a, 0, 0)`` with the circular speed along ``+y`` (a = R_E + altitude, μ from the platform file, so the
-orbit is the one the controllers' CW model assumes); the deputy from the Hill-frame 13-state given to
+the same relations as Basilisk's ``orbitalMotion.rv2hill`` (tested against it). The chief is at ``(a, 0, 0)``
+with the circular speed along ``+y`` at t = 0; the deputy starts from the Hill-frame 13-state given to
 :meth:`reset`. The relative pose and twist then go through the same motion-capture-like sensor as the other
 plants (:class:`~spaceval.sim.sensors.MocapSensor`: noise, rate, differentiated twist).
 
-Stepping from Python — one Basilisk step per 10 ms tick (the sensor samples every tick), at little more than
-Basilisk's own cost:
+Stepping from Python — one Basilisk step per 10 ms tick (the sensor samples and the runner logs every tick, and
+the thrusters' 10 ms lag changes the wrench from tick to tick), at little more than Basilisk's own cost:
 
+* the simulation is Basilisk's core (``SimModel``, one ``SysProcess``, one ``SysModelTask``) built the way
+  ``SimulationBaseClass`` builds it, without that class (whose module imports ``matplotlib.pyplot``: ≈ 1 s);
 * the step is ``SimModel.SingleStepProcesses`` on the calling thread — one pass of the task, what
   ``ConfigureStopTime`` + ``ExecuteSimulation`` (``StepUntilStop``) repeat, without handing the step to
   Basilisk's worker thread and waiting for it (a round trip that costs as much as the step on a busy machine);
 * states and commands go through NumPy arrays laid over the messages' payloads in Basilisk's memory
   (:func:`payload_view`; the layouts are checked against Basilisk's API when the plant is built), instead of
   payload objects created by every ``.read()`` and set field by field for every ``.write()``;
-* the frame conversion above is one compiled CasADi function of the two raw payloads (written once on scalar
-  components, also evaluated on floats for the tests against Basilisk's own conversions).
+* per control period (the runner advances the plant one period at a time) two compiled CasADi calls: before it,
+  every tick's effector commands (the disturbance, its force turned into N); after it, from the deputy's raw
+  payloads of every tick, the Hill-frame states (the frame conversion above, written once on scalar components,
+  also evaluated on floats for the tests against Basilisk's own conversions), the EKF's target and the sensor's
+  samples. Between them Python only copies three commands in and one state payload out per tick.
 
-The states are those of Basilisk's documented path to the last bit (benchmarks/bench_basilisk.py steps both).
+The states are those of Basilisk's documented path (benchmarks/bench_basilisk.py steps both: 1e-11 apart).
 
 Actuation — why Basilisk's ``extForceTorque`` and not its ``thrusterDynamicEffector``
 -----------------------------------------------------------------------------------
@@ -91,7 +98,7 @@ from spaceval.sim.config import (
     _is_multiple,
     _require,
 )
-from spaceval.sim.plant import BasePlant, equivalent_disturbance_c
+from spaceval.sim.plant import BasePlant, block_rows, equivalent_disturbance_c
 from spaceval.sim.sensors import Measurement
 
 KIND = "cubesat_basilisk"
@@ -128,7 +135,11 @@ class SpaceDisturbanceConfig:
 
 
 class SpaceDisturbance:
-    """Seeded smooth force [N, Hill] and torque [N·m, body] of time; see :class:`SpaceDisturbanceConfig`."""
+    """Seeded smooth force [N, Hill] and torque [N·m, body] of time; see :class:`SpaceDisturbanceConfig`.
+
+    The realisation is the matrix :attr:`params` (6 × (1 + 3k): per component its bias, then the k amplitudes,
+    angular frequencies [rad/s] and phases); :func:`disturbance_expr` evaluates it — here, and inside the plant's
+    compiled per-block commands, so both give the same numbers to the last bit."""
 
     def __init__(self, config: SpaceDisturbanceConfig, rng: np.random.Generator) -> None:
         self.config = config
@@ -140,24 +151,38 @@ class SpaceDisturbance:
         self.amp = peaks[:, None] * (1.0 - config.bias_fraction) * split
         self.omega = 2.0 * math.pi / np.exp(rng.uniform(math.log(lo), math.log(hi), (6, k)))
         self.phase = rng.uniform(0.0, 2.0 * math.pi, (6, k))
+        self.params = np.hstack([self.bias[:, None], self.amp, self.omega, self.phase])
+        self.params_flat = self.params.ravel(order="F")  # as the compiled functions take it
         self.active = bool(np.any(peaks > 0))
-        self._zero = [0.0] * 6
-        self._last: tuple[float, list[float]] = (math.nan, self._zero)
-
-    def wrenches(self, t: np.ndarray) -> np.ndarray:
-        """:meth:`wrench` at each of the times ``t`` (n,) [s] -> (n, 6) (the same numbers, in one evaluation)."""
-        t = np.asarray(t, dtype=float)
-        if not self.active:
-            return np.zeros((t.shape[0], 6))
-        return self.bias + np.sum(self.amp * np.sin(self.omega * t[:, None, None] + self.phase), axis=2)
+        self._fn = CompiledFunction(_disturbance_function(k)) if self.active else None
+        self._last: tuple[float, list[float]] = (math.nan, [0.0] * 6)
 
     def wrench(self, t: float) -> list[float]:
         """``[F_H (3), τ_B (3)]`` at time ``t`` [s] — the d-convention of the space models (a new list)."""
-        if not self.active:
-            return list(self._zero)
-        if t != self._last[0]:  # the plant asks for the same time up to three times per step
-            self._last = (t, (self.bias + np.sum(self.amp * np.sin(self.omega * t + self.phase), axis=1)).tolist())
+        if self._fn is None:
+            return [0.0] * 6
+        if t != self._last[0]:  # the generic path asks for the same time up to three times per step
+            self._last = (t, self._fn(t, self.params_flat).tolist())
         return list(self._last[1])
+
+
+def disturbance_expr(t: Any, P: Any, k: int) -> list[Any]:
+    """The six components ``P[i,0] + Σ_m P[i,1+m] sin(P[i,1+k+m] t + P[i,1+2k+m])`` of a
+    :class:`SpaceDisturbance` realisation ``P`` (6 × (1 + 3k), CasADi) at the time ``t``."""
+    out = []
+    for i in range(6):
+        acc = P[i, 0]
+        for m in range(k):
+            acc = acc + P[i, 1 + m] * ca.sin(P[i, 1 + k + m] * t + P[i, 1 + 2 * k + m])
+        out.append(acc)
+    return out
+
+
+@lru_cache(maxsize=8)
+def _disturbance_function(k: int) -> ca.Function:
+    t, p = ca.SX.sym("t"), ca.SX.sym("P", 6 * (1 + 3 * k))
+    expr = disturbance_expr(t, ca.reshape(p, 6, 1 + 3 * k), k)
+    return ca.Function("space_disturbance", [t, p], [ca.densify(ca.vertcat(*expr))])
 
 
 @dataclass(frozen=True)
@@ -340,26 +365,63 @@ def hill_force_inertial(r_c: list[Any], v_c: list[Any], F_H: list[Any], half_dt:
     return _mtv(HN, F_H)
 
 
+def chief_state(t: Any, a: Any, n: Any, be: Backend = FLOAT) -> tuple[list[Any], list[Any]]:
+    """The chief on its circular equatorial orbit of radius ``a`` [m] and mean motion ``n`` [rad/s] at time ``t``
+    [s]: ``r_c = a (cos nt, sin nt, 0)``, ``v_c = a n (−sin nt, cos nt, 0)`` (N; at (a, 0, 0) with the circular
+    speed along +y at t = 0) — the exact Keplerian motion under point-mass gravity."""
+    th = n * t
+    c, s = be.cos(th), be.sin(th)
+    an = a * n
+    return [a * c, a * s, 0.0], [-an * s, an * c, 0.0]
+
+
+def _to_hill_expr(chief: list[Any], dep: list[Any], q_prev: Any) -> list[Any]:
+    """:func:`relative_state` (CasADi) from the chief ``[r, v]`` and the deputy's raw ``SCStatesMsgPayload`` (18
+    doubles: r, v, r_CN, v_CN, σ_BN, ω_BN_B), the quaternion's sign continued from ``q_prev`` (4)."""
+    x = relative_state(chief[0:3], chief[3:6], dep[0:3], dep[3:6], dep[12:15], dep[15:18], CASADI)
+    flip = ca.if_else(x[3] * q_prev[0] + x[4] * q_prev[1] + x[5] * q_prev[2] + x[6] * q_prev[3] < 0, -1.0, 1.0)
+    return x[0:3] + [flip * v for v in x[3:7]] + x[7:13]
+
+
 @lru_cache(maxsize=1)
 def _frame_functions() -> tuple[ca.Function, ca.Function]:
-    """The CasADi functions the plant evaluates per step, on Basilisk's message payloads as they lie in memory:
+    """The frame conversions of the plant's compiled blocks as functions of their own (for the tests against the
+    float forms):
 
-    * ``to_hill(chief (6), deputy (18), q_prev (4), F_H (3), half_dt) -> [x (13); F_N (3)]``:
-      :func:`relative_state` from the chief's ``[r_BN_N, v_BN_N]`` and the deputy's ``SCStatesMsgPayload``
-      (18 doubles: r, v, r_CN, v_CN, σ_BN, ω_BN_B), the quaternion's sign continued from ``q_prev``; and
-      ``F_H`` in N for the step that starts from this chief state (:func:`hill_force_inertial`);
-    * ``force_N(chief (6), F_H (3), half_dt) -> F_N (3)``: :func:`hill_force_inertial` alone.
+    * ``to_hill(chief (6), deputy (18), q_prev (4)) -> x (13)``: :func:`relative_state` from the chief's
+      ``[r, v]`` and the deputy's ``SCStatesMsgPayload``, the quaternion's sign continued from ``q_prev``;
+    * ``force_N(chief (6), F_H (3), half_dt) -> F_N (3)``: :func:`hill_force_inertial`.
     """
     chief, dep, q_prev = ca.SX.sym("chief", 6), ca.SX.sym("deputy", 18), ca.SX.sym("q_prev", 4)
     F_H, half_dt = ca.SX.sym("F_H", 3), ca.SX.sym("half_dt")
-    c, d = ca.vertsplit(chief), ca.vertsplit(dep)
+    c = ca.vertsplit(chief)
+    x = _to_hill_expr(c, ca.vertsplit(dep), ca.vertsplit(q_prev))
     F_N = hill_force_inertial(c[0:3], c[3:6], ca.vertsplit(F_H), half_dt, CASADI)
-    x = relative_state(c[0:3], c[3:6], d[0:3], d[3:6], d[12:15], d[15:18], CASADI)
-    flip = ca.if_else(x[3] * q_prev[0] + x[4] * q_prev[1] + x[5] * q_prev[2] + x[6] * q_prev[3] < 0, -1.0, 1.0)
-    x = x[0:3] + [flip * v for v in x[3:7]] + x[7:13]
-    to_hill = ca.Function("bsk_to_hill", [chief, dep, q_prev, F_H, half_dt], [ca.densify(ca.vertcat(*x, *F_N))])
+    to_hill = ca.Function("bsk_to_hill", [chief, dep, q_prev], [ca.densify(ca.vertcat(*x))])
     force_N = ca.Function("hill_force_N", [chief, F_H, half_dt], [ca.densify(ca.vertcat(*F_N))])
     return to_hill, force_N
+
+
+@lru_cache(maxsize=32)
+def _commands_function(n: int, k: int) -> ca.Function:
+    """The commands of ``n`` steps with the disturbance on: ``(t (n+1), W (6×n), P (6×(1+3k)), orbit [a, n_mean],
+    half_dt) -> (C (9×n), D (6×n))``. ``t``: the steps' start times and the last one's end; ``W``: the delivered body
+    wrench of each step; ``P``: the disturbance realisation (:class:`SpaceDisturbance`). Column ``j`` of ``C`` is
+    what step ``j`` writes into the effector's messages: ``[F_B; F_N; τ_B + τ_d]`` with the disturbance at the
+    step's start (the force along the Hill axes at mid-step, :func:`hill_force_inertial`); ``D[:, j]`` is the
+    disturbance at the step's end (the tick's signal)."""
+    # matrix arguments as flat columns (column-major), the cheapest to pass from NumPy
+    t, w, p = ca.SX.sym("t", n + 1), ca.SX.sym("W", 6 * n), ca.SX.sym("P", 6 * (1 + 3 * k))
+    W, P = ca.reshape(w, 6, n), ca.reshape(p, 6, 1 + 3 * k)
+    orbit, half_dt = ca.SX.sym("orbit", 2), ca.SX.sym("half_dt")
+    ds = [disturbance_expr(t[j], P, k) for j in range(n + 1)]
+    cols = []
+    for j in range(n):
+        r_c, v_c = chief_state(t[j], orbit[0], orbit[1], CASADI)
+        F_N = hill_force_inertial(r_c, v_c, ds[j][0:3], half_dt, CASADI)
+        cols.append(ca.vertcat(W[0:3, j], *F_N, *[W[3 + i, j] + ds[j][3 + i] for i in range(3)]))
+    D = ca.horzcat(*[ca.vertcat(*d) for d in ds[1:]])
+    return ca.Function(f"bsk_commands_{n}", [t, w, p, orbit, half_dt], [ca.densify(ca.horzcat(*cols)), ca.densify(D)])
 
 
 def inertial_state(r_c: np.ndarray, v_c: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray,
@@ -380,14 +442,17 @@ def inertial_state(r_c: np.ndarray, v_c: np.ndarray, x: np.ndarray) -> tuple[np.
 
 
 def _basilisk() -> dict[str, Any]:
-    """The Basilisk modules the plant uses (imported on first use: ≈ 1–2 s, Basilisk loads every message type)."""
-    from Basilisk.architecture import messaging
-    from Basilisk.simulation import extForceTorque, spacecraft
-    from Basilisk.utilities import RigidBodyKinematics, SimulationBaseClass, macros, simIncludeGravBody
+    """The Basilisk modules the plant uses, imported on first use: the simulation core (``sim_model``,
+    ``sys_model_task``), the spacecraft, its gravity and the effector, the messages. ``import Basilisk`` itself loads
+    every message type (≈ 1 s); the plant avoids ``SimulationBaseClass`` (which imports ``matplotlib.pyplot``) and
+    ``simIncludeGravBody`` (SPICE and data-fetching helpers), ≈ 1.7 s more on top."""
+    from Basilisk.architecture import messaging, sim_model, sys_model_task
+    from Basilisk.simulation import extForceTorque, gravityEffector, spacecraft
+    from Basilisk.utilities import RigidBodyKinematics
 
-    return {"messaging": messaging, "extForceTorque": extForceTorque, "spacecraft": spacecraft,
-            "RigidBodyKinematics": RigidBodyKinematics, "SimulationBaseClass": SimulationBaseClass,
-            "macros": macros, "simIncludeGravBody": simIncludeGravBody}
+    return {"messaging": messaging, "sim_model": sim_model, "sys_model_task": sys_model_task,
+            "extForceTorque": extForceTorque, "gravityEffector": gravityEffector, "spacecraft": spacecraft,
+            "RigidBodyKinematics": RigidBodyKinematics}
 
 
 def payload_view(msg: Any, n: int) -> np.ndarray:
@@ -443,6 +508,7 @@ class CubeSatBasiliskPlant(BasePlant):
         G_true = np.vstack([t.directions.T, np.cross(t.positions - cg, t.directions).T])
         super().__init__(config, platform, G_true, planar=False)
         self.orbit = platform.orbit
+        self._orbit = np.array([self.orbit.earth_radius + self.orbit.altitude, self.orbit.mean_motion])
         rb = platform.rigid_body
         self.true_rigid_body = RigidBodyParams(mass=rb.mass * mm.mass_scale, inertia=rb.inertia * mm.inertia_scale)
         # the controllers' model (CW + Hill rotation) and the plant's own Hill-frame model (info only)
@@ -450,56 +516,54 @@ class CubeSatBasiliskPlant(BasePlant):
         self.model = SpaceRobotModel(self.true_rigid_body, platform.orbit)
         self._xdot = self.model.compiled("xdot")
         self._drift_nom = self.nominal.compiled("drift_wrench")
-        to_hill, force_N = _frame_functions()
-        self._to_hill, self._force_N = CompiledFunction(to_hill), CompiledFunction(force_N)
         self.disturbance: SpaceDisturbance | None = None
         self._bsk: dict[str, Any] | None = None
-        self._signal_fns: dict[tuple[int, bool], CompiledFunction] = {}
+        self._fns: dict[tuple[Any, ...], CompiledFunction] = {}
+        self._half_dt = 0.5 * self.dt
         # the block's signals take the sensor's samples too when it samples at every tick
         self._sample_inline = config.sensor.enabled and self._sensor_every == 1
         # Basilisk is imported here, with the plant, not at the first reset inside a timed closed loop
         self._modules = _basilisk()
         _check_payload_layouts()
 
+    def chief(self, t: float) -> tuple[list[float], list[float]]:
+        """The chief's inertial position [m] and velocity [m/s] at plant time ``t`` [s] (:func:`chief_state`)."""
+        return chief_state(t, float(self._orbit[0]), float(self._orbit[1]))
+
     # --- Basilisk ----------------------------------------------------------------------------------------
     def _build_basilisk(self, x0: np.ndarray) -> None:
         bsk = self._modules
-        messaging, macros, rbk = bsk["messaging"], bsk["macros"], bsk["RigidBodyKinematics"]
+        messaging, rbk = bsk["messaging"], bsk["RigidBodyKinematics"]
         orbit = self.orbit
-        sim = bsk["SimulationBaseClass"].SimBaseClass()
-        proc = sim.CreateNewProcess("spaceval")
-        dt_ns = int(macros.sec2nano(self.dt))
+        dt_ns = round(self.dt * 1e9)
         if abs(dt_ns * 1e-9 - self.dt) > 1e-15:
             raise SpacevalError(f"the simulation step {self.dt:g} s is not a whole number of nanoseconds")
-        proc.addTask(sim.CreateNewTask("dynamics", dt_ns))
-        grav = bsk["simIncludeGravBody"].gravBodyFactory()
-        earth = grav.createEarth()
-        earth.isCentralBody = True
+        # Basilisk's simulation core as SimulationBaseClass builds it (one process, one task), without the class
+        total = bsk["sim_model"].SimModel()
+        proc = bsk["sim_model"].SysProcess("spaceval")
+        total.addNewProcess(proc)
+        task = bsk["sys_model_task"].SysModelTask(dt_ns, 0)
+        task.TaskName = "dynamics"
+        proc.addNewTask(task, -1)
+        earth = bsk["gravityEffector"].GravBodyData()  # point mass: no SPICE, no harmonics
+        earth.planetName = "earth"
         earth.mu = orbit.mu  # the platform's μ, so the orbit is the one the CW model assumes
-        a = orbit.earth_radius + orbit.altitude
-        r_c = np.array([a, 0.0, 0.0])
-        v_c = np.array([0.0, math.sqrt(orbit.mu / a), 0.0])
+        earth.radEquator = orbit.earth_radius
+        earth.isCentralBody = True
 
-        spacecraft = bsk["spacecraft"]
-        chief = spacecraft.Spacecraft()
-        chief.ModelTag = "chief"
-        # the chief is the Hill frame's origin, nothing more: Basilisk's translational point-mass dynamics
-        chief.pointMassTranslationalOnly = True
-        chief.hub.r_CN_NInit = r_c.reshape(3, 1).tolist()
-        chief.hub.v_CN_NInit = v_c.reshape(3, 1).tolist()
-        deputy = spacecraft.Spacecraft()
+        deputy = bsk["spacecraft"].Spacecraft()
         deputy.ModelTag = "deputy"
         rb = self.true_rigid_body
         deputy.hub.mHub = float(rb.mass)
         deputy.hub.IHubPntBc_B = np.asarray(rb.inertia, float).tolist()
         deputy.hub.r_BcB_B = [[0.0], [0.0], [0.0]]  # body origin at the CG (the CG offset moves the lever arms)
-        r_d, v_d, C_BN, w_BN = inertial_state(r_c, v_c, x0)
+        r_c, v_c = self.chief(0.0)
+        r_d, v_d, C_BN, w_BN = inertial_state(np.array(r_c), np.array(v_c), x0)
         deputy.hub.r_CN_NInit = r_d.reshape(3, 1).tolist()
         deputy.hub.v_CN_NInit = v_d.reshape(3, 1).tolist()
         deputy.hub.sigma_BNInit = np.asarray(rbk.C2MRP(C_BN), float).reshape(3, 1).tolist()
         deputy.hub.omega_BN_BInit = np.asarray(w_BN, float).reshape(3, 1).tolist()
-        grav.addBodiesTo(chief)
-        grav.addBodiesTo(deputy)
+        deputy.gravField.setGravBodies(bsk["gravityEffector"].GravBodyVector([earth]))
 
         ext = bsk["extForceTorque"].ExtForceTorque()
         ext.ModelTag = "thrusters_and_disturbance"
@@ -509,137 +573,179 @@ class CubeSatBasiliskPlant(BasePlant):
         ext.cmdForceBodyInMsg.subscribeTo(f_body)
         ext.cmdForceInertialInMsg.subscribeTo(f_inertial)
         ext.cmdTorqueInMsg.subscribeTo(torque)
-        # task order: the effector reads its commands before the spacecraft integrate over the step
-        sim.AddModelToTask("dynamics", ext, 300)
-        sim.AddModelToTask("dynamics", deputy, 200)
-        sim.AddModelToTask("dynamics", chief, 100)
+        # task order: the effector reads its commands before the spacecraft integrates over the step
+        task.AddNewObject(ext, 300)
+        task.AddNewObject(deputy, 200)
         payloads = (messaging.CmdForceBodyMsgPayload(), messaging.CmdForceInertialMsgPayload(),
                     messaging.CmdTorqueBodyMsgPayload())
         for msg, pl in zip((f_body, f_inertial, torque), payloads, strict=True):
             msg.write(pl)  # once through the API (marks them written); then through their arrays
-        sim.InitializeSimulation()
-        total = sim.TotalSim
+        # SimulationBaseClass.InitializeSimulation's calls
+        total.assignRemainingProcs()
+        total.ResetSimulation()
+        total.selfInitSimulation()
+        total.resetInitSimulation()
         # One task step per call, on this thread: SimModel.SingleStepProcesses is what StepUntilStop (and so
         # ExecuteSimulation) repeats, minus the hand-over to Basilisk's worker thread and back, which costs more
-        # than a step of these two spacecraft on a busy machine. The first call is the task's t = 0 update (the
-        # spacecraft write their initial states, nothing moves); each later one integrates one step dt.
+        # than a step of the spacecraft on a busy machine. The first call is the task's t = 0 update (the
+        # spacecraft writes its initial state, nothing moves); each later one integrates one step dt.
         total.SingleStepProcesses(-1)
-        self._bsk = {"sim": sim, "dt_ns": dt_ns, "chief": chief, "deputy": deputy, "ext": ext, "msgs":
-                     (f_body, f_inertial, torque), "payloads": payloads, "earth": earth, "grav": grav}
+        self._bsk = {"total": total, "process": proc, "task": task, "dt_ns": dt_ns, "deputy": deputy, "ext": ext,
+                     "msgs": (f_body, f_inertial, torque), "payloads": payloads, "earth": earth}
         self._tick = total.SingleStepProcesses
-        self._chief = payload_view(chief.scStateOutMsg, 18)[0:6]  # r_BN_N, v_BN_N
         self._deputy = payload_view(deputy.scStateOutMsg, 18)
         self._f_body, self._f_inertial, self._torque = (payload_view(m, 3) for m in (f_body, f_inertial, torque))
-        self._half_dt = 0.5 * self.dt
-        self._zero3 = np.zeros(3)
 
     def inertial_states(self) -> dict[str, np.ndarray]:
-        """The Basilisk states now, read through Basilisk's message API: chief and deputy ``r`` [m], ``v`` [m/s]
-        (N), deputy ``sigma_BN`` (MRP) and ``omega_BN_B`` [rad/s] (for tests and logs)."""
+        """The states now: the chief's ``r`` [m], ``v`` [m/s] (N, :meth:`chief`) and the deputy's, read through
+        Basilisk's message API (``r``, ``v``, ``sigma_BN`` (MRP), ``omega_BN_B`` [rad/s]); for tests and logs."""
         if self._bsk is None:
             raise SpacevalError("plant not reset")
-        cs = self._bsk["chief"].scStateOutMsg.read()
+        r_c, v_c = self.chief(self.t)
         ds = self._bsk["deputy"].scStateOutMsg.read()
-        return {"r_chief": np.array(cs.r_BN_N), "v_chief": np.array(cs.v_BN_N), "r_deputy": np.array(ds.r_BN_N),
+        return {"r_chief": np.array(r_c), "v_chief": np.array(v_c), "r_deputy": np.array(ds.r_BN_N),
                 "v_deputy": np.array(ds.v_BN_N), "sigma_BN": np.array(ds.sigma_BN),
                 "omega_BN_B": np.array(ds.omega_BN_B)}
 
     # --- Plant interface ---------------------------------------------------------------------------------
     def reset(self, x0: np.ndarray, seed: int | None = None) -> Measurement:
-        """Restart at t = 0 from the Hill-frame state ``x0`` (13,): a new Basilisk simulation (both spacecraft
+        """Restart at t = 0 from the Hill-frame state ``x0`` (13,): a new Basilisk simulation (the deputy
         initialised from it), every random stream from ``seed`` (see :meth:`BasePlant.reset`)."""
         meas = super().reset(x0, seed)
         self._build_basilisk(self._x)
-        self._x = self._to_hill(self._chief, self._deputy, self._x[3:7], self._zero3, 0.0)[:13]
+        self._x = self._states(1)(np.zeros(1), self._deputy, self._x[3:7], self._orbit)
         return meas
 
     def _build_environment(self, rng: np.random.Generator) -> None:
         self.disturbance = SpaceDisturbance(self.config.space_disturbance, rng)
 
-    def _sim_step(self, x: np.ndarray, wrench_B: np.ndarray, t: float) -> np.ndarray:
-        # the commands go straight into the messages' payloads, the states come straight out of them
-        self._f_body[:] = wrench_B[0:3]
-        dist = self.disturbance
-        if dist.active:
-            d = dist.wrench(t)
-            self._f_inertial[:] = self._force_N(self._chief, d[0:3], self._half_dt)
-            self._torque[:] = wrench_B[3:6] + d[3:6]
+    def _write_and_tick(self, C: np.ndarray | None, wrenches: np.ndarray, n: int) -> np.ndarray:
+        """Steps ``n`` ticks of Basilisk: each writes its commands (``C`` (n, 9) rows ``[F_B, F_N, τ]``, or with
+        no disturbance the wrenches (n, 6) alone) straight into the messages' payloads, takes one task pass and
+        copies the deputy's raw state payload out -> (n, 18)."""
+        f_body, f_inertial, torque, dep, tick = self._f_body, self._f_inertial, self._torque, self._deputy, self._tick
+        DEP = np.empty((n, 18))
+        if C is not None:
+            for j in range(n):
+                c = C[j]
+                f_body[:] = c[0:3]
+                f_inertial[:] = c[3:6]
+                torque[:] = c[6:9]
+                tick(-1)
+                DEP[j] = dep
         else:
-            self._torque[:] = wrench_B[3:6]
-        self._tick(-1)
-        return self._to_hill(self._chief, self._deputy, x[3:7], self._zero3, 0.0)[:13]
+            for j in range(n):
+                w = wrenches[j]
+                f_body[:] = w[0:3]
+                torque[:] = w[3:6]
+                tick(-1)
+                DEP[j] = dep
+        return DEP
+
+    def _commands(self, wrenches: np.ndarray, t: np.ndarray) -> tuple[np.ndarray | None, np.ndarray]:
+        """The effector commands (n, 9) of the steps starting at ``t[:-1]`` and the disturbance (n, 6) at their ends
+        (:func:`_commands_function`); without a disturbance ``(None, zeros)``."""
+        n, dist = wrenches.shape[0], self.disturbance
+        if not dist.active:
+            return None, np.zeros((n, 6))
+        C, D = self._fn(("commands", n), lambda: _commands_function(n, dist.config.n_modes))(
+            t, wrenches.ravel(), dist.params_flat, self._orbit, self._half_dt)
+        return block_rows(C, n), block_rows(D, n)
+
+    def _sim_step(self, x: np.ndarray, wrench_B: np.ndarray, t: float) -> np.ndarray:
+        # the generic tick-by-tick path (BasePlant._simulate, which keeps self._k at this step's index): the same
+        # compiled functions as a block of one tick
+        tt = np.array([self._k, self._k + 1]) * self.dt
+        w = wrench_B.reshape(1, 6)
+        C, _ = self._commands(w, tt)
+        DEP = self._write_and_tick(C, w, 1)
+        return self._states(1)(tt[1:], DEP.ravel(), x[3:7], self._orbit)
 
     def _simulate(self, x: np.ndarray, wrenches: np.ndarray, k0: int, u_cmd: np.ndarray, signals: bool
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
-        """A block of ticks (see :meth:`BasePlant._simulate`): what :meth:`_sim_step` does per tick, with the
-        disturbance of every tick of the block (and the one after it) in one evaluation; then in one call of a
-        CasADi function over the block the equivalent disturbance (the plant's true Hill-frame model, as ``info``
-        has it) and, when the sensor samples every tick, its samples. The same numbers as stepping tick by tick
-        (tested)."""
-        n, dt = wrenches.shape[0], self.dt
-        X = np.empty((n, 13))
-        dist = self.disturbance
-        f_body, f_inertial, torque, chief, deputy = self._f_body, self._f_inertial, self._torque, self._chief, self._deputy
-        tick, to_hill, force_N, half_dt = self._tick, self._to_hill, self._force_N, self._half_dt
-        if dist.active:
-            Dall = dist.wrenches((k0 + np.arange(n + 1)) * dt)  # at each step's start, and after the last
-            T = wrenches[:, 3:6] + Dall[:n, 3:6]
-            f_N = force_N(chief, Dall[0, 0:3], half_dt)
-            for j in range(n):
-                f_body[:] = wrenches[j, 0:3]
-                f_inertial[:] = f_N
-                torque[:] = T[j]
-                tick(-1)
-                x = to_hill(chief, deputy, x[3:7], Dall[j + 1, 0:3], half_dt)  # x (13), then the next step's F_N
-                X[j], f_N = x[:13], x[13:16]
-            D = Dall[1:]
-        else:
-            zero = self._zero3
-            for j in range(n):
-                f_body[:] = wrenches[j, 0:3]
-                torque[:] = wrenches[j, 3:6]
-                tick(-1)
-                x = to_hill(chief, deputy, x[3:7], zero, half_dt)
-                X[j] = x[:13]
-            D = np.zeros((n, 6))
+        """A block of ticks (see :meth:`BasePlant._simulate`): the commands of every tick of the block in one
+        compiled call (:func:`_commands_function`), Basilisk stepped tick by tick with them, then in one compiled
+        call over the block the Hill-frame states, the equivalent disturbance (the plant's true Hill-frame model,
+        as ``info`` has it) and — when the sensor samples every tick — its samples. The same numbers as the generic
+        tick-by-tick path (tested). A campaign's added wrench (``wrench:``) depends on the state at each step's
+        start: that block goes tick by tick through the generic path."""
+        if self.added.active:
+            return BasePlant._simulate(self, x, wrenches, k0, u_cmd, signals)
+        n = wrenches.shape[0]
+        t = (k0 + np.arange(n + 1)) * self.dt
+        C, D = self._commands(wrenches, t)
+        DEP = self._write_and_tick(C, wrenches, n).ravel()
         self._k = k0 + n
+        q0 = x[3:7]
         if not signals:
-            return X, np.zeros((n, 6)), np.zeros((n, 6)), None
-        sensor, inline = self.sensor, self._sample_inline
-        # (n, k) rows in C order are the (k × n) arguments in CasADi's column-major order
-        args = [X.ravel(), wrenches.ravel(), D.ravel(), u_cmd]
-        if not inline:
-            DEQ = self._signals_block(n, False)(*args)
-            return X, D, DEQ.T.reshape(n, 6), None
-        DEQ, Z, memory = self._signals_block(n, True)(*args, sensor.memory, sensor.noise.take(n).ravel())
-        Z = Z.T.reshape(n, 13)
-        sensor.set_memory(memory, (k0 + n) * dt, Z[-1])
-        return X, D, DEQ.T.reshape(n, 6), Z
+            X = self._states(n)(t[1:], DEP, q0, self._orbit)
+            return block_rows(X, n), np.zeros((n, 6)), np.zeros((n, 6)), None
+        args = [t[1:], DEP, q0, self._orbit, wrenches.ravel(), D.ravel(), u_cmd]
+        if not self._sample_inline:
+            X, DEQ = self._signals(n, False)(*args)
+            return block_rows(X, n), D, block_rows(DEQ, n), None
+        sensor = self.sensor
+        X, DEQ, Z, memory = self._signals(n, True)(*args, sensor.memory, sensor.noise.take(n).ravel())
+        Z = block_rows(Z, n)
+        sensor.set_memory(memory, t[-1], Z[-1])
+        return block_rows(X, n), D, block_rows(DEQ, n), Z
 
-    def _signals_block(self, n: int, sample: bool) -> CompiledFunction:
-        """``(X (13×n), W (6×n), D (6×n), u_cmd (6)) -> D_eq (6×n)``: the equivalent disturbance
-        (:attr:`StepInfo.disturbance_equivalent`) at each state with the delivered wrench and the disturbance
-        there, the true ν̇ from the plant's true Hill-frame model; with ``sample``, also ``(…, s, noise (6×n)) ->
-        (…, Z (13×n), s⁺)``: the sensor's sample of each state in turn (its :func:`sensor_function`)."""
-        fn = self._signal_fns.get((n, sample))
+    # --- the compiled block functions ----------------------------------------------------------------------
+    def _fn(self, key: tuple[Any, ...], build: Any) -> CompiledFunction:
+        fn = self._fns.get(key)
         if fn is None:
+            fn = self._fns[key] = CompiledFunction(build())
+        return fn
+
+    def _hill_states(self, t: ca.SX, DEP: ca.SX, q0: ca.SX, orbit: ca.SX, n: int) -> list[ca.SX]:
+        """The 13-states after each of ``n`` ticks (columns) from the deputy's raw payloads and the chief at
+        ``t``, the quaternion's sign continued from ``q0``."""
+        xs, q = [], ca.vertsplit(q0)
+        for j in range(n):
+            r_c, v_c = chief_state(t[j], orbit[0], orbit[1], CASADI)
+            x = _to_hill_expr(r_c + v_c, ca.vertsplit(DEP[:, j]), q)
+            q = x[3:7]
+            xs.append(ca.vertcat(*x))
+        return xs
+
+    def _states(self, n: int) -> CompiledFunction:
+        """``(t (n), DEP (18×n), q0 (4), orbit (2)) -> X (13×n)``: :meth:`_hill_states`."""
+        def build() -> ca.Function:
+            t, dep, q0, orbit = ca.SX.sym("t", n), ca.SX.sym("dep", 18 * n), ca.SX.sym("q0", 4), ca.SX.sym("orbit", 2)
+            X = ca.horzcat(*self._hill_states(t, ca.reshape(dep, 18, n), q0, orbit, n))
+            return ca.Function(f"bsk_states_{n}", [t, dep, q0, orbit], [ca.densify(X)])
+        return self._fn(("states", n), build)
+
+    def _signals(self, n: int, sample: bool) -> CompiledFunction:
+        """``(t, DEP, q0, orbit, W (6×n), D (6×n), u_cmd (6)) -> (X (13×n), D_eq (6×n))``: the states of
+        :meth:`_states` and the equivalent disturbance (:attr:`StepInfo.disturbance_equivalent`) at each with the
+        delivered wrench and the disturbance there, the true ν̇ from the plant's true Hill-frame model; with
+        ``sample``, also ``(…, s, noise (6×n)) -> (…, Z (13×n), s⁺)``: the sensor's sample of each state in turn
+        (its :func:`sensor_function`)."""
+        def build() -> ca.Function:
             x, w, d, u = ca.SX.sym("x", 13), ca.SX.sym("w", 6), ca.SX.sym("d", 6), ca.SX.sym("u_cmd", 6)
             xdot = self.model.casadi_function("xdot")(x, w, d)
             one = ca.Function("deq", [x, w, d, u], [equivalent_disturbance_c(self.nominal, x, xdot[7:13], u, False)])
-            X, W, D = ca.SX.sym("X", 13, n), ca.SX.sym("W", 6, n), ca.SX.sym("D", 6, n)
-            ins, outs = [X, W, D, u], [ca.densify(one.map(n)(X, W, D, ca.repmat(u, 1, n)))]
+            # matrix arguments as flat columns (column-major), the cheapest to pass from NumPy
+            t, dep, q0, orbit = ca.SX.sym("t", n), ca.SX.sym("dep", 18 * n), ca.SX.sym("q0", 4), ca.SX.sym("orbit", 2)
+            w_, d_ = ca.SX.sym("W", 6 * n), ca.SX.sym("D", 6 * n)
+            W, D = ca.reshape(w_, 6, n), ca.reshape(d_, 6, n)
+            xs = self._hill_states(t, ca.reshape(dep, 18, n), q0, orbit, n)
+            X = ca.horzcat(*xs)
+            ins = [t, dep, q0, orbit, w_, d_, u]
+            outs = [ca.densify(X), ca.densify(ca.horzcat(*[one(xs[j], W[:, j], D[:, j], u) for j in range(n)]))]
             if sample:
                 f = self.sensor.function
-                S, NZ = ca.SX.sym("s", f.size1_in(0)), ca.SX.sym("noise", 6, n)
-                ins += [S, NZ]
-                zs = []
-                s = S
+                S, nz = ca.SX.sym("s", f.size1_in(0)), ca.SX.sym("noise", 6 * n)
+                NZ = ca.reshape(nz, 6, n)
+                ins += [S, nz]
+                zs, s = [], S
                 for j in range(n):
-                    s, z = f(s, X[:, j], NZ[:, j])
+                    s, z = f(s, xs[j], NZ[:, j])
                     zs.append(z)
                 outs += [ca.densify(ca.horzcat(*zs)), ca.densify(s)]
-            fn = self._signal_fns[(n, sample)] = CompiledFunction(ca.Function(f"{self.name}_signals_{n}", ins, outs))
-        return fn
+            return ca.Function(f"{self.name}_signals_{n}", ins, outs)
+        return self._fn(("signals", n, sample), build)
 
     def _external_disturbance(self, x: np.ndarray, t: float) -> np.ndarray:
         return np.array(self.disturbance.wrench(t))
@@ -652,5 +758,5 @@ class CubeSatBasiliskPlant(BasePlant):
 
 
 def make_basilisk_plant(config: BasiliskPlantConfig, platform: Platform | None = None) -> CubeSatBasiliskPlant:
-    """Build the Basilisk CubeSat plant (imports Basilisk on first use, ≈ 1–2 s)."""
+    """Build the Basilisk CubeSat plant (imports Basilisk on first use, ≈ 1 s)."""
     return CubeSatBasiliskPlant(config, platform)
