@@ -84,7 +84,7 @@ import numpy as np
 
 from spaceval.errors import SpacevalError
 from spaceval.models.backend import CASADI, FLOAT, Backend, CompiledFunction, cross, matvec, sub
-from spaceval.models.params import RigidBodyParams
+from spaceval.models.params import RigidBodyParams, params_key
 from spaceval.models.quaternion import rotmat_c
 from spaceval.models.rigid_body import SpaceRobotModel
 from spaceval.platforms.loader import Platform, load_platform
@@ -490,6 +490,9 @@ def _check_payload_layouts() -> None:
 
 # --- the plant ----------------------------------------------------------------------------------------------
 
+#: The plants' compiled block functions by (kind, n, …, physics): built once per process (see ``_fn``).
+_FUNCTION_CACHE: dict[tuple[Any, ...], ca.Function] = {}
+
 
 class CubeSatBasiliskPlant(BasePlant):
     """The CubeSat deputy in Basilisk, seen in the chief's Hill frame (see the module docstring)."""
@@ -520,6 +523,7 @@ class CubeSatBasiliskPlant(BasePlant):
         self._bsk: dict[str, Any] | None = None
         self._fns: dict[tuple[Any, ...], CompiledFunction] = {}
         self._half_dt = 0.5 * self.dt
+        self._physics_key = params_key(self.true_rigid_body, self.nominal.rigid_body, self.orbit, config.sensor)
         # the block's signals take the sensor's samples too when it samples at every tick
         self._sample_inline = config.sensor.enabled and self._sensor_every == 1
         # Basilisk is imported here, with the plant, not at the first reset inside a timed closed loop
@@ -692,9 +696,18 @@ class CubeSatBasiliskPlant(BasePlant):
 
     # --- the compiled block functions ----------------------------------------------------------------------
     def _fn(self, key: tuple[Any, ...], build: Any) -> CompiledFunction:
+        """The compiled function ``key`` of this plant, built by ``build()`` once per process for the same physics
+        (true and nominal rigid body, orbit, sensor): a campaign that builds a plant per run pays it once."""
         fn = self._fns.get(key)
         if fn is None:
-            fn = self._fns[key] = CompiledFunction(build())
+            full = (*key, self._physics_key)
+            f = _FUNCTION_CACHE.get(full)
+            if f is None:
+                f = build()
+                if len(_FUNCTION_CACHE) >= 64:
+                    _FUNCTION_CACHE.pop(next(iter(_FUNCTION_CACHE)))
+                _FUNCTION_CACHE[full] = f
+            fn = self._fns[key] = CompiledFunction(f)
         return fn
 
     def _hill_states(self, t: ca.SX, DEP: ca.SX, q0: ca.SX, orbit: ca.SX, n: int) -> list[ca.SX]:
