@@ -291,35 +291,15 @@ class TetherConfig:
         _nonneg(self, "drag_coeff", "pull_n_per_m", "slack_m")
 
 
+@dataclass(frozen=True, kw_only=True)
 class PlantConfigBase:
-    """What every plant configuration dataclass shares (:class:`PlantConfig`, and the Basilisk plant's
-    :class:`~spaceval.sim.cubesat_basilisk.BasiliskPlantConfig`): its step, a reseeded copy, a JSON-friendly dict.
-    Subclasses are frozen dataclasses with ``sim_rate_hz``, ``seed``, ``environment_seed`` and ``notes``."""
-
-    @property
-    def dt(self) -> float:
-        """Simulation step [s]."""
-        return 1.0 / self.sim_rate_hz  # type: ignore[attr-defined]
-
-    def with_seed(self: C, seed: int, environment_seed: int | None = None) -> C:
-        """A copy with another run seed (and optionally environment seed)."""
-        return replace(self, seed=int(seed), environment_seed=environment_seed)  # type: ignore[type-var]
-
-    def as_dict(self) -> dict[str, Any]:
-        """JSON-friendly nested dict (for run metadata)."""
-        d = asdict(self)  # type: ignore[call-overload]
-        d["notes"] = dict(self.notes)  # type: ignore[attr-defined]
-        return d
-
-
-@dataclass(frozen=True)
-class PlantConfig(PlantConfigBase):
-    """Everything a plant needs; build it with :func:`~spaceval.sim.registry.make_plant`. Plain data, picklable.
-
-    ``kind`` names the truth plant (a key of :data:`spaceval.sim.registry.PLANTS`' entries, e.g.
-    ``atmos_floor``); ``platform`` the platform file (shipped name or path; empty: the kind's default,
-    filled in by the registry).
-    """
+    """The fields and checks every plant configuration shares (:class:`PlantConfig` of the CasADi plants and the
+    Basilisk plant's :class:`~spaceval.sim.cubesat_basilisk.BasiliskPlantConfig` add their environments): which
+    plant (``kind``) of which platform file (``platform``: shipped name or path; empty: the kind's default, filled
+    in by the registry), the simulation rate [Hz], the seeds (see "Randomness" above), every way the plant differs
+    from the controllers' model (``mismatch``, ``thrusters``, ``sensor``), the campaigns' added wrench (``wrench``)
+    and provenance (``notes``, not read from YAML). Keyword-only; frozen, plain data, picklable. Its step
+    :attr:`dt`, a reseeded copy and a JSON-friendly dict."""
 
     kind: str
     platform: str = ""
@@ -329,21 +309,48 @@ class PlantConfig(PlantConfigBase):
     mismatch: MismatchConfig = field(default_factory=MismatchConfig)
     thrusters: ThrusterConfig = field(default_factory=ThrusterConfig)
     sensor: SensorConfig = field(default_factory=SensorConfig)
-    floor: FloorFieldConfig = field(default_factory=FloorFieldConfig)
-    current: CurrentConfig = field(default_factory=CurrentConfig)
-    tether: TetherConfig = field(default_factory=TetherConfig)
     wrench: WrenchProfileConfig = field(default_factory=WrenchProfileConfig)
     notes: tuple[tuple[str, Any], ...] = ()  # provenance, e.g. (("disturbance_scale", 1.0), ("alpha", 1.31))
 
     def __post_init__(self) -> None:
         _require(isinstance(self.kind, str) and bool(self.kind.strip()), "kind",
                  f"expected the name of a plant kind, got {self.kind!r}")
+        _require(isinstance(self.platform, str), "platform", f"expected a platform name or path, got {self.platform!r}")
         _require(self.sim_rate_hz >= 100.0, "sim_rate_hz", f"must be at least 100 Hz, got {self.sim_rate_hz:g}")
         _require(isinstance(self.seed, int) and not isinstance(self.seed, bool), "seed",
                  f"expected an integer, got {self.seed!r}")
+        _require(self.environment_seed is None or (isinstance(self.environment_seed, int)
+                                                    and not isinstance(self.environment_seed, bool)),
+                 "environment_seed", f"expected an integer or nothing, got {self.environment_seed!r}")
         _require(not self.sensor.enabled or _is_multiple(self.sim_rate_hz, self.sensor.rate_hz), "sensor",
                  f"sensor rate {self.sensor.rate_hz:g} Hz must divide the simulation rate {self.sim_rate_hz:g} Hz")
 
+    @property
+    def dt(self) -> float:
+        """Simulation step [s]."""
+        return 1.0 / self.sim_rate_hz
+
+    def with_seed(self: C, seed: int, environment_seed: int | None = None) -> C:
+        """A copy with another run seed (and optionally environment seed)."""
+        return replace(self, seed=int(seed), environment_seed=environment_seed)  # type: ignore[type-var]
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-friendly nested dict (for run metadata)."""
+        d = asdict(self)
+        d["notes"] = dict(self.notes)
+        return d
+
+
+@dataclass(frozen=True, kw_only=True)
+class PlantConfig(PlantConfigBase):
+    """Everything one of spaceval's own (CasADi) plants needs; build it with
+    :func:`~spaceval.sim.registry.make_plant`. The shared fields are :class:`PlantConfigBase`'s (``kind`` names the
+    truth plant, a key of :data:`spaceval.sim.registry.PLANTS`' entries, e.g. ``atmos_floor``); the environment:
+    the ATMOS floor field, the BlueROV's water current and tether."""
+
+    floor: FloorFieldConfig = field(default_factory=FloorFieldConfig)
+    current: CurrentConfig = field(default_factory=CurrentConfig)
+    tether: TetherConfig = field(default_factory=TetherConfig)
 
 
 @dataclass(frozen=True)

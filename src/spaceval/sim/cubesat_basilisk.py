@@ -94,8 +94,6 @@ from spaceval.sim.config import (
     SensorConfig,
     ThrusterConfig,
     Vec3,
-    WrenchProfileConfig,
-    _is_multiple,
     _require,
 )
 from spaceval.sim.plant import BasePlant, block_rows, equivalent_disturbance_c
@@ -126,12 +124,14 @@ class SpaceDisturbanceConfig:
     bias_fraction: float = 0.5
 
     def __post_init__(self) -> None:
-        if any(v < 0 for v in (*self.force_peak_n, *self.torque_peak_nm)):
-            raise SpacevalError("disturbance peaks must be non-negative")
-        if not 0.0 <= self.bias_fraction <= 1.0:
-            raise SpacevalError(f"bias_fraction must be in [0, 1], got {self.bias_fraction:g}")
-        if self.n_modes < 1 or not 0 < self.periods_s[0] <= self.periods_s[1]:
-            raise SpacevalError("need n_modes >= 1 and 0 < periods_s[0] <= periods_s[1]")
+        for name in ("force_peak_n", "torque_peak_nm"):
+            v = getattr(self, name)
+            _require(all(math.isfinite(c) and c >= 0 for c in v), name, f"peaks must be finite and ≥ 0, got {v}")
+        _require(0.0 <= self.bias_fraction <= 1.0, "bias_fraction", f"must be in [0, 1], got {self.bias_fraction:g}")
+        _require(isinstance(self.n_modes, int) and self.n_modes >= 1, "n_modes",
+                 f"must be an integer ≥ 1, got {self.n_modes!r}")
+        lo, hi = self.periods_s
+        _require(0 < lo <= hi, "periods_s", f"expected [low, high] with 0 < low <= high, got [{lo:g}, {hi:g}]")
 
 
 class SpaceDisturbance:
@@ -185,44 +185,29 @@ def _disturbance_function(k: int) -> ca.Function:
     return ca.Function("space_disturbance", [t, p], [ca.densify(ca.vertcat(*expr))])
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class BasiliskPlantConfig(PlantConfigBase):
     """Everything the Basilisk CubeSat plant needs; build it with :func:`make_basilisk_plant`. Plain data.
 
-    The field names it shares with :class:`~spaceval.sim.config.PlantConfig` mean the same (rates, seeds,
-    mismatch — ``mass_scale``, ``inertia_scale``, ``cg_offset_m``; the hydrodynamic scales do not apply —,
-    thrusters, sensor); ``space_disturbance`` is the orbital plant's external disturbance (YAML
-    ``space_disturbance:``; ``disturbance: {scale, alpha}`` sizes it from S·α·D̄ as for the other plants).
+    The shared fields are :class:`~spaceval.sim.config.PlantConfigBase`'s (rates, seeds, mismatch — only
+    ``mass_scale``, ``inertia_scale`` and ``cg_offset_m`` apply in orbit —, thrusters, sensor, the campaigns'
+    added wrench), with this plant's kind and platform as defaults; ``space_disturbance`` is the orbital plant's
+    external disturbance (YAML ``space_disturbance:``; ``disturbance: {scale, alpha}`` sizes it from S·α·D̄ as for
+    the other plants).
     """
 
     kind: str = KIND
     platform: str = "cubesat"
-    sim_rate_hz: float = 100.0
-    seed: int = 0
-    environment_seed: int | None = None
-    mismatch: MismatchConfig = field(default_factory=MismatchConfig)
-    thrusters: ThrusterConfig = field(default_factory=ThrusterConfig)
-    sensor: SensorConfig = field(default_factory=SensorConfig)
     space_disturbance: SpaceDisturbanceConfig = field(default_factory=SpaceDisturbanceConfig)
-    wrench: WrenchProfileConfig = field(default_factory=WrenchProfileConfig)  # as PlantConfig's (campaigns)
-    notes: tuple[tuple[str, Any], ...] = ()
 
     def __post_init__(self) -> None:
-        if self.kind != KIND:
-            raise SpacevalError(f"a BasiliskPlantConfig has kind '{KIND}', not '{self.kind}'")
-        # the checks every plant configuration shares (sim/config.py)
-        _require(self.sim_rate_hz >= 100.0, "sim_rate_hz", f"must be at least 100 Hz, got {self.sim_rate_hz:g}")
-        _require(not self.sensor.enabled or _is_multiple(self.sim_rate_hz, self.sensor.rate_hz), "sensor",
-                 f"sensor rate {self.sensor.rate_hz:g} Hz must divide the simulation rate {self.sim_rate_hz:g} Hz")
-        if self.thrusters.lag_tau_s < 0 or self.thrusters.gain_std < 0:
-            raise SpacevalError("thruster lag_tau_s and gain_std must be non-negative")
+        _require(self.kind == KIND, "kind", f"a BasiliskPlantConfig has kind '{KIND}', not '{self.kind}'")
+        super().__post_init__()
         mm = self.mismatch
-        others = replace(MismatchConfig(), mass_scale=mm.mass_scale, inertia_scale=mm.inertia_scale,
-                         cg_offset_m=mm.cg_offset_m)
-        if mm != others:
-            raise SpacevalError("the Basilisk plant takes mass_scale, inertia_scale and cg_offset_m mismatch only "
-                                "(no added mass, damping or buoyancy in orbit)")
-
+        orbital = replace(MismatchConfig(), mass_scale=mm.mass_scale, inertia_scale=mm.inertia_scale,
+                          cg_offset_m=mm.cg_offset_m)
+        _require(mm == orbital, "mismatch", "the Basilisk plant takes mass_scale, inertia_scale and cg_offset_m "
+                                            "mismatch only (no added mass, damping or buoyancy in orbit)")
 
 
 def basilisk_plant_config(platform: Platform | str, alpha: float, d_bar: Any = None, scale: float = 1.0,

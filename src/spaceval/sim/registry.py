@@ -36,6 +36,7 @@ from spaceval.sim.config import (
     TetherConfig,
     ThrusterConfig,
     Vec3,
+    _value,
     config_from_fields,
 )
 from spaceval.sim.cubesat_basilisk import BasiliskPlantConfig, basilisk_sized_config, make_basilisk_plant
@@ -152,7 +153,10 @@ def disturbance_plant_config(
 
 
 def plant_config_from_fields(f: Fields) -> PlantConfig:
-    """Validate a ``plant:`` mapping (see :mod:`spaceval.sim.config`); errors name file, line and field.
+    """Validate a ``plant:`` mapping (see :mod:`spaceval.sim.config`) into the configuration class of its ``kind``
+    (:attr:`PlantEntry.config`): one field-driven parser for every kind (:func:`config_from_fields`), so the
+    fields they share (:class:`~spaceval.sim.config.PlantConfigBase`) are read and checked alike; errors name file,
+    line and field.
 
     With ``disturbance: {scale: S, alpha: α}`` the external disturbance is sized by
     :func:`disturbance_plant_config` and the sections given override the fields they name.
@@ -166,7 +170,7 @@ def plant_config_from_fields(f: Fields) -> PlantConfig:
     if f.has("disturbance"):
         ds = f.sub("disturbance")
         ds.reject_unknown({"scale", "alpha"})
-        seed = _seed(f)
+        seed = _value(f, "seed", int) if f.has("seed") else 0  # the parser's own check of the field
         try:
             base = disturbance_plant_config(platform, alpha=ds.number("alpha", positive=True),
                                             scale=ds.number("scale", 1.0, nonneg=True), seed=seed, kind=kind)
@@ -175,13 +179,6 @@ def plant_config_from_fields(f: Fields) -> PlantConfig:
     sub = Fields(f.doc, f.path)
     sub.node = {k: v for k, v in f.node.items() if k != "disturbance"}
     return config_from_fields(entry.config, sub, replace(base, kind=kind, platform=platform))
-
-
-def _seed(f: Fields) -> int:
-    raw = f.raw("seed", 0)
-    if isinstance(raw, bool) or not isinstance(raw, int):
-        raise f.error("seed", f"expected an integer, got {raw!r}")
-    return int(raw)
 
 
 def load_plant_config(path: str | Path, key: str | None = "plant") -> PlantConfig:
