@@ -6,15 +6,21 @@ and the space closed loop's speed as a multiple of real time, with where the tim
    them: one ``Plant.advance`` per control period with the signals of every tick (the runner logs at the
    simulation rate); the command changes every control step (a new allocation). Default disturbance configurations (S = 1, α = 1.2).
    Besides the plant as it is, the same plant stepped through Basilisk's documented Python path (per tick:
-   payload objects set and written, ``ConfigureStopTime`` + ``ExecuteSimulation`` — which hands the step to
+   payload objects set and written, ``StepUntilStop`` as ``ExecuteSimulation`` calls it — which hands the step to
    Basilisk's worker thread —, the states read with ``.read()`` into payload objects and converted in Python,
-   the signals of each tick computed at that tick): how the plant ran before; both give the same states
-   (checked here).
+   the signals of each tick computed at that tick); both give the same states (checked here).
 2. The 3-D validate once (``--no-validate`` skips it): wall and CPU time of the whole job, the space closed loop's
    real-time factor and the runner's wall-time split (plant, controller, estimators, runner).
 3. The space closed loop flown again from the same plan, the runner's clock switched to this thread's CPU time:
    the split in CPU seconds, which other jobs on a shared machine do not inflate (Basilisk now runs on this
    thread, so the plant's share includes it).
+
+4. The integration step (``--no-step`` skips it): could Basilisk step at the control period (50 ms) instead of
+   the 10 ms tick with the same accuracy? spaceval's Hill-frame model (RK4, the model of the cross-check test)
+   flies the cross-check's thrust profile (a new command every 50 ms) through the CubeSat's 10 ms first-order
+   thruster lag: at 10 ms ticks holding the lag's value at the step's end (what the plants' thruster stage
+   does), at 10 ms and at 50 ms holding the lag's exact mean over the step — against the continuous lag (1 ms
+   steps, mean held). Largest errors over 90 s.
 
 Goal (issue): the Basilisk run of the 90 s mission at ≥ 20× real time. All times [ms] are medians.
 """
@@ -178,15 +184,60 @@ def validate3d() -> None:
     ])
 
 
+def integration_step() -> None:
+    import math
+
+    from spaceval.models.integrators import compiled_rk4_step
+    from spaceval.models.quaternion import quat_angle_between
+    from spaceval.models.rigid_body import SpaceRobotModel
+    from spaceval.platforms import load_platform
+
+    p = load_platform("cubesat")
+    model, tau, period, n_cmd = SpaceRobotModel(p.rigid_body, p.orbit), 0.01, 0.05, 1800
+    x0 = np.concatenate([[2.0, 0.5, -0.3], quat_from_euler(np.array([0.1, -0.2, 0.3])), [0.01, -0.005, 0.002],
+                         [0.01, -0.02, 0.015]])
+
+    def command(t: float) -> np.ndarray:  # the cross-check test's profile (tests/test_sim_basilisk.py)
+        f = 0.3 * np.sin(2 * np.pi * t / np.array([30.0, 23.0, 37.0]) + np.array([0.0, 1.0, 2.0]))
+        tau_ = 0.004 * np.sin(2 * np.pi * t / np.array([20.0, 17.0, 26.0]) + np.array([0.5, 1.5, 2.5]))
+        return np.concatenate([f, tau_])
+
+    def fly(h: float, mean: bool) -> np.ndarray:
+        step, x, w, z = compiled_rk4_step(model, h), x0.copy(), np.zeros(6), np.zeros(6)
+        e, out = math.exp(-h / tau), [x0.copy()]
+        for i in range(n_cmd):
+            u = command(i * period)
+            for _ in range(round(period / h)):
+                w_end = u + (w - u) * e
+                x = step(x, u + (w - u) * tau / h * (1 - e) if mean else w_end, z)
+                w = w_end
+            out.append(x.copy())
+        return np.array(out)
+
+    truth = fly(0.001, True)
+    rows = []
+    for name, h, mean in (("10 ms ticks, end value held (the plant)", 0.01, False),
+                          ("10 ms ticks, exact mean held", 0.01, True), ("50 ms steps, exact mean held", 0.05, True)):
+        X = fly(h, mean)
+        att = max(float(quat_angle_between(a[3:7], b[3:7])) for a, b in zip(X, truth, strict=True))
+        rows.append((name, f"position {np.abs(X[:, :3] - truth[:, :3]).max():.1e} m, velocity "
+                           f"{np.abs(X[:, 7:10] - truth[:, 7:10]).max():.1e} m/s, attitude {att:.1e} rad"))
+    report("integration step: largest errors over 90 s against the continuous thruster lag (1 ms steps); the "
+           "cross-check test's bound is 1e-3 m and 1e-5 rad", rows)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seconds", type=float, default=20.0, help="simulated seconds per plant measurement")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--no-validate", action="store_true", help="skip the whole 3-D validate")
     ap.add_argument("--no-plants", action="store_true", help="skip the plant comparison")
+    ap.add_argument("--no-step", action="store_true", help="skip the integration-step study")
     args = ap.parse_args()
     if not args.no_plants:
         plants(args)
+    if not args.no_step:
+        integration_step()
     if not args.no_validate:
         validate3d()
 
