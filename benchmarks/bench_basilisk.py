@@ -4,7 +4,9 @@ and the space closed loop's speed as a multiple of real time, with where the tim
 
 1. Plants, per control step (50 ms = 5 simulation ticks at 100 Hz), driven the way the closed-loop runner drives
    them: one ``Plant.advance`` per control period with the signals of every tick (the runner logs at the
-   simulation rate); the command changes every control step (a new allocation). Default disturbance configurations (S = 1, α = 1.2).
+   simulation rate); the command changes every control step (a new allocation), and again with the first command
+   held (the allocation runs once: the plant without it). Default disturbance configurations (S = 1, α = 1.2);
+   the repeats interleaved over the plants, so that the shared machine's load changes hit all alike.
    Besides the plant as it is, the same plant stepped through Basilisk's documented Python path (per tick:
    payload objects set and written, ``StepUntilStop`` as ``ExecuteSimulation`` calls it — which hands the step to
    Basilisk's worker thread —, the states read with ``.read()`` into payload objects and converted in Python,
@@ -87,21 +89,18 @@ def pose(x, y, z, rpy):
     return np.concatenate([[x, y, z], quat_from_euler(np.asarray(rpy, float)), np.zeros(6)])
 
 
-def per_control_step(plant, x0, u_scale, sim_seconds: float, repeat: int) -> tuple[float, float, np.ndarray]:
-    """Median wall and CPU (process) time [s] of one control step (5 ticks with the signals of every tick, as
-    the runner asks for them: one ``advance`` per control period); final state."""
+def per_control_step(plant, x0, u_scale, sim_seconds: float, held: bool = False) -> tuple[float, float, np.ndarray]:
+    """Wall and CPU (process) time [s] of one control step (5 ticks with the signals of every tick, as the runner
+    asks for them: one ``advance`` per control period), averaged over ``sim_seconds``; final state. ``held``: the
+    first command held throughout (the allocation runs once: the plant without it)."""
     rng = np.random.default_rng(0)
     n = int(round(sim_seconds / 0.05))
     U = rng.uniform(-1, 1, (n, 6)) * u_scale
-    wall, cpu = [], []
-    for _ in range(repeat):
-        plant.reset(x0, 0)
-        t0, c0 = time.perf_counter(), time.process_time()
-        for k in range(n):
-            plant.advance(U[k], 5)
-        wall.append((time.perf_counter() - t0) / n)
-        cpu.append((time.process_time() - c0) / n)
-    return statistics.median(wall), statistics.median(cpu), plant.state
+    plant.reset(x0, 0)
+    t0, c0 = time.perf_counter(), time.process_time()
+    for k in range(n):
+        plant.advance(U[0] if held else U[k], 5)
+    return (time.perf_counter() - t0) / n, (time.process_time() - c0) / n, plant.state
 
 
 def plants(args: argparse.Namespace) -> None:
@@ -112,22 +111,35 @@ def plants(args: argparse.Namespace) -> None:
         "atmos_floor": (None, "atmos", pose(1.5, 0.0, 0.0, [0, 0, 0.2]), np.array([0.5, 0.5, 0, 0, 0, 0.05])),
         "bluerov_water": (None, "bluerov2_heavy", pose(1.0, 0.0, -0.5, [0, 0, 0.2]), np.array([5, 5, 5, .5, .5, .5])),
     }
-    t_wall, t_cpu, final = {}, {}, {}
+    built = {}
     for name, (cls, platform, x0, us) in cases.items():
         cfg = disturbance_plant_config(platform, alpha=1.2, scale=1.0, seed=0)
-        plant = make_plant(cfg) if cls is None else cls(cfg)
-        per_control_step(plant, x0, us, 1.0, 1)  # warm-up (compiled functions, caches)
-        t_wall[name], t_cpu[name], final[name] = per_control_step(plant, x0, us, args.seconds, args.repeat)
-    same = float(np.abs(final["basilisk (cubesat)"] - final["basilisk, Basilisk's Python API"]).max())
-    b, api = t_cpu["basilisk (cubesat)"], t_cpu["basilisk, Basilisk's Python API"]
-    rows = [(f"{k}: per control step", f"CPU {t_cpu[k] * 1e3:6.3f} ms ({0.05 / t_cpu[k]:5.0f}x real time), "
-                                       f"wall {t_wall[k] * 1e3:6.3f} ms") for k in cases]
-    rows += [("ratio basilisk / atmos_floor (CPU)", f"{b / t_cpu['atmos_floor']:.2f}"),
-             ("ratio basilisk / bluerov_water (CPU)", f"{b / t_cpu['bluerov_water']:.2f}"),
-             ("ratio Basilisk's Python API / basilisk (CPU)", f"{api / b:.2f}"),
+        built[name] = (make_plant(cfg) if cls is None else cls(cfg), x0, us)
+        per_control_step(*built[name], 1.0)  # warm-up (compiled functions, caches)
+    # the repeats interleaved over the plants, so that a change of the machine's load hits all of them alike
+    runs = [(name, held) for name in cases for held in (False, True) if not (held and "API" in name)]
+    wall, cpu, final = {r: [] for r in runs}, {r: [] for r in runs}, {}
+    for _ in range(args.repeat):
+        for name, held in runs:
+            w, c, final[(name, held)] = per_control_step(*built[name], args.seconds, held)
+            wall[(name, held)].append(w)
+            cpu[(name, held)].append(c)
+    t_wall = {r: statistics.median(v) for r, v in wall.items()}
+    t_cpu = {r: statistics.median(v) for r, v in cpu.items()}
+    b, api = ("basilisk (cubesat)", False), ("basilisk, Basilisk's Python API", False)
+    same = float(np.abs(final[b] - final[api]).max())
+    rows = [(f"{k}: per control step" + (", command held" if held else ""),
+             f"CPU {t_cpu[(k, held)] * 1e3:6.3f} ms ({0.05 / t_cpu[(k, held)]:5.0f}x real time), "
+             f"wall {t_wall[(k, held)] * 1e3:6.3f} ms") for k, held in runs]
+    for other in ("atmos_floor", "bluerov_water"):
+        rows += [(f"ratio basilisk / {other} (CPU)", f"{t_cpu[b] / t_cpu[(other, False)]:.2f}; command held: "
+                  f"{t_cpu[(b[0], True)] / t_cpu[(other, True)]:.2f}")]
+    rows += [("basilisk: the allocation's share (new command - held)",
+              f"{(t_cpu[b] - t_cpu[(b[0], True)]) * 1e3:.3f} ms ({100 * (1 - t_cpu[(b[0], True)] / t_cpu[b]):.0f} %)"),
+             ("ratio Basilisk's Python API / basilisk (CPU)", f"{t_cpu[api] / t_cpu[b]:.2f}"),
              ("the two Basilisk paths' final states differ by", f"{same:.1e} (must be ~0)")]
-    report(f"plants: time per 50 ms control step (median of {args.repeat} x {args.seconds:g} s simulated; "
-           f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)", rows)
+    report(f"plants: time per 50 ms control step (median of {args.repeat} interleaved x {args.seconds:g} s "
+           f"simulated; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)", rows)
     if same > 1e-9:
         raise SystemExit("the plant and Basilisk's API path disagree: the comparison is void")
 
@@ -229,7 +241,7 @@ def integration_step() -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seconds", type=float, default=20.0, help="simulated seconds per plant measurement")
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--no-validate", action="store_true", help="skip the whole 3-D validate")
     ap.add_argument("--no-plants", action="store_true", help="skip the plant comparison")
     ap.add_argument("--no-step", action="store_true", help="skip the integration-step study")
