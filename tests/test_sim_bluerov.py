@@ -117,11 +117,15 @@ def test_current_steady_drag_equals_target(direction, heading):
     plant = make_plant(cfg)
     plant.reset(state(rpy=(0.0, 0.0, heading)), seed=2)
     e = np.asarray(direction, float) / np.linalg.norm(direction)
-    D = load_platform("bluerov2_heavy").D_bar[:3]
-    target = S * alpha * np.min(D[np.abs(e) > 0] / np.abs(e[np.abs(e) > 0]))
-    drag = plant.info.disturbance[:3]  # the current's force on the vehicle at rest [N, world]
-    assert float(drag @ e) == pytest.approx(target, rel=0.02)
-    assert dict(cfg.notes)["current_target_drag_n"] == pytest.approx(target)
+    D = load_platform("bluerov2_heavy").D_bar
+    drag = plant.info.disturbance  # what the current adds on the vehicle at rest [N world, N·m body]
+    ratio = np.abs(drag) / D
+    # sized without a plan: on the robot at rest, the largest axis at S·α·D̄, every other axis inside
+    assert ratio.max() == pytest.approx(S * alpha, rel=1e-6)
+    j = int(np.argmax(ratio))
+    assert dict(cfg.notes)["current_target_drag_n"] == pytest.approx(S * alpha * D[j])
+    assert dict(cfg.notes)["current_sized_on"] == "rest"
+    assert float(drag[:3] @ e) > 0.95 * np.linalg.norm(drag[:3])  # the drag pushes along the current
 
 
 def test_current_variation_is_slow_seeded_and_within_peak():

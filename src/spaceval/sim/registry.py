@@ -123,6 +123,7 @@ def disturbance_plant_config(
     current_direction_w: Vec3 = (1.0, 0.0, 0.0),
     heading_rad: float = 0.0,
     variation: float = 0.1,
+    plan_states: Any = None,
     mismatch: MismatchConfig | None = None,
     thrusters: ThrusterConfig | None = None,
     sensor: SensorConfig | None = None,
@@ -133,8 +134,13 @@ def disturbance_plant_config(
     """A plant configuration whose *external* disturbance peaks at ``S·α·D̄`` (``S = scale``), sized by the
     platform's disturbance builder (:mod:`spaceval.sim.sizing`); ``d_bar`` defaults to the platform's D̄ (6,).
 
-    ``current_direction_w``, ``heading_rad`` and ``variation`` shape the BlueROV's current; ``mismatch`` …
-    ``tether`` replace the plant's default imperfections (which the builders document).
+    ``plan_states`` (n, 13) ``[p, q, v_B, ω_B]``: samples of the motion the robot will fly (the underwater
+    plan; :func:`spaceval.validation.scenario.underwater_scenario` passes them): the BlueROV's current is sized so
+    that the disturbance it adds to still water peaks at ``S·α·D̄`` *along that motion* (quadratic drag grows
+    with the speed through the water); None sizes it on the robot at rest (``heading_rad``). The floor field
+    and the CubeSat's disturbance do not depend on the motion and ignore it. ``current_direction_w``,
+    ``heading_rad`` and ``variation`` shape the BlueROV's current; ``mismatch`` … ``tether`` replace the
+    plant's default imperfections (which the builders document).
     """
     p = platform if isinstance(platform, Platform) else load_platform(platform)
     pname = platform if isinstance(platform, str) else (p.file or p.name)
@@ -147,8 +153,8 @@ def disturbance_plant_config(
     common = {"kind": entry.kind, "platform": str(pname), "sim_rate_hz": sim_rate_hz, "seed": int(seed),
               "environment_seed": environment_seed}
     return entry.size(p, D, scale, alpha, common, notes, current_direction_w=current_direction_w,
-                      heading_rad=heading_rad, variation=variation, mismatch=mismatch, thrusters=thrusters,
-                      sensor=sensor, tether=tether)
+                      heading_rad=heading_rad, variation=variation, plan_states=plan_states, mismatch=mismatch,
+                      thrusters=thrusters, sensor=sensor, tether=tether)
 
 
 def plant_config_from_fields(f: Fields) -> PlantConfig:

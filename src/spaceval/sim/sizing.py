@@ -6,11 +6,18 @@ One function per plant kind sizes that kind's external disturbance (the plant re
 * :func:`floor_plant_config` — ATMOS (planar space platform): the floor field's peak force ``max |F|`` over the
   floor equals ``S·α·min(D̄_Fx, D̄_Fy)`` [N] (a horizontal vector of that length fits the box in every direction).
 * :func:`current_plant_config` — BlueROV2 (underwater platform): a current along ``current_direction_w``
-  (horizontal, world) whose *peak* speed ``s*`` gives, on the plant's (mismatched) damping, a steady drag on the
-  vehicle at rest with heading ``heading_rad`` equal to ``S·α·D̄_along`` along the current, with ``D̄_along`` the
-  extent of the force box along that direction (``D̄_Fx`` for a current along x). The damping balance is solved
-  for ``s*`` (:func:`~spaceval.sim.disturbances.current_speed_for_drag`); the mean current is ``s*/(1 +
-  variation)`` and the slow variation stays within ``s*``.
+  (horizontal, world) sized **for the motion the robot will fly**: its peak speed ``s*`` is the smallest speed
+  at which the disturbance the current adds to still water — on the plant's (mismatched) hydrodynamics, at the
+  states of ``plan_states`` (the mapped underwater plan: pose and body twist per sample) — peaks, over the
+  samples and over the six axes of the box, at exactly ``S·α·D̄_j`` on one axis j and within ``S·α·D̄`` on every
+  other (:func:`current_speed_for_peak`). The added disturbance is the plant's own ``Δφ`` (drag, Coriolis and
+  added-mass terms of the velocity relative to the water, :func:`~spaceval.sim.bluerov_water.current_wrench`)
+  in the d-convention (force in the world frame, torque in the body frame, as the EKF estimates it), for a
+  steady current. Because quadratic drag grows with the speed through the water, a robot moving upstream at
+  0.15 m/s meets about three times the extra drag it meets at rest (docs/validation.md). Without
+  ``plan_states`` the same rule is applied to the robot at rest, level, with heading ``heading_rad`` (plant
+  files sized without a plan: YAML ``plant: {disturbance: …}``). The mean current is ``s*/(1 + variation)`` and
+  the slow variation stays within ``s*``.
 
 Model mismatch, actuator errors, tether and sensor noise come *on top* (defaults: :data:`ATMOS_MISMATCH` …
 :data:`BLUEROV_THRUSTERS`; the tether is on by default for the BlueROV): the EKFs see all of it, which is
@@ -26,11 +33,15 @@ from __future__ import annotations
 
 from typing import Any
 
+import casadi as ca
 import numpy as np
+from scipy.optimize import brentq
 
 from spaceval.errors import SpacevalError
+from spaceval.models.hydrodynamics import UnderwaterModel
+from spaceval.models.quaternion import quat_from_euler, rotmat_c
 from spaceval.platforms.loader import Platform
-from spaceval.sim.bluerov_water import true_params
+from spaceval.sim.bluerov_water import current_wrench, true_params
 from spaceval.sim.config import (
     CurrentConfig,
     FloorFieldConfig,
@@ -40,7 +51,6 @@ from spaceval.sim.config import (
     TetherConfig,
     ThrusterConfig,
 )
-from spaceval.sim.disturbances import current_speed_for_drag
 
 #: Default plant/model mismatch of the ATMOS plant: full tanks (17.8 kg vs the planner's 16.8 kg),
 #: inertia +5 %; valves with a 10 ms lag and 3 % thrust spread.
@@ -75,27 +85,106 @@ def floor_plant_config(platform: Platform, D: np.ndarray, scale: float, alpha: f
         tether=tether or TetherConfig(enabled=False), notes=tuple(notes))
 
 
+#: the d-convention's axis names (force world, torque body), for the sizing notes
+AXES = ("Fx", "Fy", "Fz", "tx", "ty", "tz")
+
+
+def rest_states(heading_rad: float = 0.0) -> np.ndarray:
+    """One state (1, 13) of the robot at rest, level, at the origin with heading ``heading_rad`` [rad]."""
+    x = np.zeros((1, 13))
+    x[0, 3:7] = quat_from_euler(np.array([[0.0, 0.0, float(heading_rad)]]))[0]
+    return x
+
+
+def _added_function(model: UnderwaterModel, n: int) -> ca.Function:
+    """(x (13, n), v_c (3, 1)) -> the added disturbance (6, n) of :func:`current_added_disturbance`."""
+    x, vc = ca.SX.sym("x", 13), ca.SX.sym("vc", 3)
+    dphi = ca.vertsplit(current_wrench(model, x, vc, ca.SX.zeros(3)))
+    R = rotmat_c(ca.vertsplit(x[3:7]))
+    d = ca.vertcat(*[R[i][0] * dphi[0] + R[i][1] * dphi[1] + R[i][2] * dphi[2] for i in range(3)], *dphi[3:6])
+    f = ca.Function("current_added", [x, vc], [d])
+    return f.map(n)
+
+
+def current_added_disturbance(model: UnderwaterModel, states: Any, current_w: Any) -> np.ndarray:
+    """What a steady current ``current_w`` [m/s, world] adds to the disturbance on the vehicle ``model`` (built
+    without current) at each state of ``states`` (n, 13) ``[p, q, v_B, ω_B]`` (velocities over ground): (n, 6)
+    in the d-convention, ``[R(q) Δφ_F, Δφ_τ]`` [N world, N·m body], with ``Δφ`` the plant's own current wrench
+    (:func:`~spaceval.sim.bluerov_water.current_wrench`; no current acceleration)."""
+    X = np.atleast_2d(np.asarray(states, float))
+    f = _added_function(model, X.shape[0])
+    return np.asarray(f(X.T, np.asarray(current_w, float).reshape(3, 1))).T
+
+
+def current_speed_for_peak(model: UnderwaterModel, states: Any, direction_w: Any, d_bar: Any,
+                           fraction: float) -> tuple[float, int, int]:
+    """The smallest current speed ``s`` [m/s] along the unit ``direction_w`` (world) at which the disturbance it
+    adds (:func:`current_added_disturbance`) at ``states`` peaks at ``fraction``·D̄ on some axis of the box
+    ``d_bar`` (6,): ``max_{i,j} |d_ij(s)| / D̄_j = fraction`` (axes with D̄_j = 0 are left out).
+
+    Returns ``(s, i, j)``: the speed, and the sample and axis where the peak is reached. The peak ratio is 0 at
+    s = 0 and grows with s (checked in the tests; drag grows with the relative speed): the bracket is doubled
+    from 0.05 m/s until it passes ``fraction``, an 8-interval scan finds the first crossing and Brent's method
+    refines it (to 1e-9 m/s). ≈ 20 evaluations of all samples (≈ 20 ms each for 2000 samples).
+    """
+    e = np.asarray(direction_w, float)
+    e = e / np.linalg.norm(e)
+    D = np.asarray(d_bar, float).reshape(6)
+    axes = np.flatnonzero(D > 0)
+    X = np.atleast_2d(np.asarray(states, float))
+    f = _added_function(model, X.shape[0])
+    XT = ca.DM(X.T)  # converted once (a NumPy argument is converted on every call)
+
+    def ratios(s: float) -> np.ndarray:
+        return np.abs(f(XT, ca.DM(s * e)).full().T[:, axes]) / D[axes]
+
+    def g(s: float) -> float:
+        return float(ratios(s).max()) - fraction
+
+    if fraction <= 0.0:
+        return 0.0, 0, int(axes[0])
+    hi = 0.05
+    while g(hi) < 0.0:
+        hi *= 2.0
+        if hi > 100.0:
+            raise SpacevalError(f"no current below 100 m/s makes a disturbance of {fraction:g}·D̄ on this robot")
+    grid = np.linspace(0.0, hi, 9)
+    k = next(i for i in range(1, grid.size) if g(grid[i]) >= 0.0)
+    s = float(grid[k]) if g(grid[k]) == 0.0 else float(brentq(g, grid[k - 1], grid[k], xtol=1e-9))
+    r = ratios(s)
+    i, jj = np.unravel_index(int(np.argmax(r)), r.shape)
+    return float(s), int(i), int(axes[jj])
+
+
 def current_plant_config(platform: Platform, D: np.ndarray, scale: float, alpha: float, common: dict[str, Any],
                          notes: list[tuple[str, Any]], *, current_direction_w: Any = (1.0, 0.0, 0.0),
-                         heading_rad: float = 0.0, variation: float = 0.1,
+                         heading_rad: float = 0.0, variation: float = 0.1, plan_states: Any = None,
                          mismatch: MismatchConfig | None = None, thrusters: ThrusterConfig | None = None,
                          sensor: SensorConfig | None = None, tether: TetherConfig | None = None) -> PlantConfig:
-    """BlueROV2 in water: a current whose steady drag at rest is ``S·α·D̄_along`` (module docstring)."""
+    """BlueROV2 in water: a current whose added disturbance peaks at ``S·α·D̄`` over ``plan_states`` (n, 13)
+    (None: the robot at rest with heading ``heading_rad``); see the module docstring."""
     if platform.hydro is None:
         raise SpacevalError(f"platform '{platform.name}' has no hydrodynamic block (not an underwater platform)")
     mm = mismatch or BLUEROV_MISMATCH
-    _, hydro = true_params(platform.rigid_body, platform.hydro, mm)
+    rb, hydro = true_params(platform.rigid_body, platform.hydro, mm)
     e_w = np.asarray(current_direction_w, float)
     if abs(e_w[2]) > 1e-12 or np.linalg.norm(e_w) == 0:
         raise SpacevalError("current_direction_w must be a non-zero horizontal vector")
     e_w = e_w / np.linalg.norm(e_w)
-    target = scale * alpha * box_extent_along(D[:3], e_w)
-    c, s = np.cos(heading_rad), np.sin(heading_rad)
-    e_b = np.array([c * e_w[0] + s * e_w[1], -s * e_w[0] + c * e_w[1], 0.0])  # R_z(ψ)ᵀ e_W
-    s_peak = current_speed_for_drag(hydro, target, e_b)
+    if plan_states is None:
+        states, sized_on = rest_states(heading_rad), "rest"
+    else:
+        states, sized_on = np.atleast_2d(np.asarray(plan_states, float)), "plan"
+        if states.ndim != 2 or states.shape[1] != 13 or states.shape[0] == 0 or not np.all(np.isfinite(states)):
+            raise SpacevalError(f"plan_states must be a finite (n, 13) array of states, got shape {states.shape}")
+    fraction = scale * alpha
+    s_peak, i, j = current_speed_for_peak(UnderwaterModel(rb, hydro), states, e_w, D, fraction)
     mean = s_peak / (1.0 + variation)
-    notes += [("current_target_drag_n", target), ("current_peak_speed_mps", s_peak),
+    notes += [("current_sized_on", sized_on), ("current_peak_axis", AXES[j]),
+              ("current_target_drag_n", fraction * float(D[j])), ("current_peak_speed_mps", s_peak),
               ("current_mean_speed_mps", mean), ("current_heading_rad", float(heading_rad))]
+    if sized_on == "plan":
+        notes += [("current_peak_sample", i), ("current_peak_sample_speed_mps", float(np.linalg.norm(states[i, 7:10])))]
     cur = CurrentConfig(velocity_w=tuple(float(v) for v in mean * e_w), variation=float(variation))
     return PlantConfig(
         **common, mismatch=mm, thrusters=thrusters or BLUEROV_THRUSTERS, sensor=sensor or SensorConfig(),

@@ -189,6 +189,23 @@ def nominal_plant_config(platform: Platform, alpha: float, seed: int = 0, sim_ra
                                     tether=TetherConfig(enabled=False), sim_rate_hz=sim_rate_hz)
 
 
+def reference_interpolation(feedforward: bool, corner_tol: float) -> dict[str, Any]:
+    """How the knots become the controller's reference (:meth:`Knots.reference` keywords): blended corners with
+    the feed-forward, Hermite without."""
+    return {"interpolation": "blend", "corner_tol": corner_tol} if feedforward else {}
+
+
+def plan_states(knots: Knots, feedforward: bool = True, corner_tol: float = 0.004,
+                rates: RunRates | None = None) -> np.ndarray:
+    """The states (n, 13) ``[p, q, v_B, ω_B]`` of the reference :func:`fly` builds from ``knots``, sampled at the
+    control rate over the plan (both ends included): what the underwater current is sized on."""
+    rates = rates or RunRates()
+    t_end = float(knots.t[-1])
+    n = max(2, int(math.ceil((t_end - float(knots.t[0])) * rates.control_hz)) + 1)
+    return knots.reference(**reference_interpolation(feedforward, corner_tol)).states(
+        np.linspace(float(knots.t[0]), t_end, n))
+
+
 def _workspace(mission: Mission) -> tuple[list[float], list[float]]:
     lo = [mission.workspace.get(d, (-math.inf, math.inf))[0] for d in ("x", "y", "z")]
     hi = [mission.workspace.get(d, (-math.inf, math.inf))[1] for d in ("x", "y", "z")]
@@ -231,6 +248,8 @@ def underwater_scenario(mission: Mission, mapping: Mapping, alpha: float, distur
     feedback-equivalent NMPC and the dual EKF, its plant's external disturbance peaking at
     ``disturbance_scale``·α*·D_uw (:func:`~spaceval.sim.registry.disturbance_plant_config`; ``plant_options``
     go there, e.g. ``current_direction_w=(0, 1, 0)``, ``tether=TetherConfig()``), judged against φ_uw.
+    The current is sized along the motion the robot is asked to fly: the reference built from the mapped
+    knots, sampled at the control rate (:func:`plan_states`; ``plant_options["plan_states"]`` replaces it).
 
     ``plan_pose`` (k, 6): the space plan's knot poses (what δ compares with; default: those the mapping
     recorded). ``nominal_plant``: a plant identical to the models (no disturbance or noise).
@@ -239,12 +258,15 @@ def underwater_scenario(mission: Mission, mapping: Mapping, alpha: float, distur
     uw = underwater_platform or load_platform(mapping.platform)
     sp = space_platform or load_platform(mission.space_platform)
     rates = rates or RunRates()
+    knots = Knots.from_mapping(mapping)
+    if "plan_states" not in plant_options:  # the current is sized on the motion the robot will fly
+        plant_options = {**plant_options, "plan_states": plan_states(knots, feedforward, corner_tol, rates)}
     common = _common(mission, uw, alpha, disturbance_scale, seed, rates, nmpc, compiled, nominal_plant,
                      plant_options, "underwater")
     if plan_pose is None:
         plan_pose = mapping.plan_pose
     return Scenario(role="underwater", mission=mission, platform=uw, space_platform=sp,
-                    knots=Knots.from_mapping(mapping), formula=scale_intervals(mission.spec, mapping.scaling.scale),
+                    knots=knots, formula=scale_intervals(mission.spec, mapping.scaling.scale),
                     plan_t=mapping.scaling.t, plan_pose=np.asarray(plan_pose, float), alpha=float(alpha),
                     plan_rho=float(mapping.rho_space),
                     controller_velocity=controller_velocity, feedforward=feedforward, corner_tol=corner_tol,
@@ -337,7 +359,7 @@ def fly(scenario: Scenario, progress: Progress | None = None) -> RunLog:
     ``log.reference`` is the reference the controller tracked, in the run's time (pre-roll included).
     """
     sc = scenario
-    interp = {"interpolation": "blend", "corner_tol": sc.corner_tol} if sc.feedforward else {}
+    interp = reference_interpolation(sc.feedforward, sc.corner_tol)
     if sc.role == "underwater":
         ctrl = UnderwaterNMPC(sc.space_platform, sc.platform, sc.nmpc)
     else:
