@@ -137,3 +137,54 @@ def test_a_space_platform_without_a_plant_is_refused_before_any_work(capsys, tmp
     err = capsys.readouterr().err
     assert "orbit block" in err and "--no-space-run" in err
     assert not (out / "plan").exists()
+
+
+def _mission_copy(tmp_path: Path, name: str, old: str | None = None, new: str | None = None) -> Path:
+    text = PLANAR.read_text()
+    if old is not None:
+        assert old in text
+        text = text.replace(old, new)
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(text)
+    return path
+
+
+def test_a_saved_plan_is_reused_certified_and_mapped_again(prepared, tmp_path: Path) -> None:
+    from spaceval.planning.plan_io import write_plan
+
+    write_plan(prepared.plan, tmp_path / "run" / "plan", prepared.mission)  # the layout `validate -o run` writes
+    opts = ValidateOptions(nonlinear_certificate=False)
+    again = prepare(prepared.mission, opts, saved_plan=tmp_path / "run")
+    assert again.plan_source == str(tmp_path / "run" / "plan" / "plan.npz")
+    np.testing.assert_array_equal(again.plan.X, prepared.plan.X)
+    np.testing.assert_array_equal(again.mapping.scaling.t, prepared.mapping.scaling.t)
+    np.testing.assert_array_equal(again.mapping.scaling.states, prepared.mapping.scaling.states)
+    assert again.certification.certified == prepared.certification.certified
+    assert [c.passed for c in again.certification.checks] == [c.passed for c in prepared.certification.checks]
+
+
+def test_a_saved_plan_of_another_mission_is_refused(prepared, capsys, tmp_path: Path) -> None:
+    from spaceval.planning.plan_io import write_plan
+
+    write_plan(prepared.plan, tmp_path / "p", prepared.mission)
+    opts = ValidateOptions(nonlinear_certificate=False)
+    cases = [
+        (_mission_copy(tmp_path, "renamed", "name: planar", "name: planar2"), "is for mission 'planar'"),
+        (_mission_copy(tmp_path, "rot", "rotation_weight: 1.0", "rotation_weight: 2.0"),
+         r"other planner options \(rotation_weight"),
+        (_mission_copy(tmp_path, "moved", "A:  {center: [2.25, -0.5,", "A:  {center: [2.20, -0.5,"),
+         "another version of the mission"),
+    ]
+    for path, match in cases:
+        with pytest.raises(SpacevalError, match=match):
+            prepare(load_mission(path), opts, saved_plan=tmp_path / "p")
+    with pytest.raises(SpacevalError, match=r"other planner options \(mode"):
+        prepare(prepared.mission, ValidateOptions(planner_mode="weighted"), saved_plan=tmp_path / "p")
+    # the command line: a one-line error, exit code 2, nothing written
+    out = tmp_path / "out"
+    assert main(["validate", str(cases[0][0]), "-o", str(out), "--plan", str(tmp_path / "p"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "is for mission 'planar'" in err and "plan.npz" in err and "Traceback" not in err
+    assert main(["validate", str(PLANAR), "-o", str(out), "--plan", str(tmp_path / "none"), "--quiet"]) == 2
+    assert "no plan.npz here" in capsys.readouterr().err
+    assert not out.exists()

@@ -9,7 +9,7 @@ from spaceval.cli.args import DISTURBANCE_SCALE_MAX, real, seed
 from spaceval.cli.output import TqdmProgress, configure_logging, print_json, print_verdict, stderr_to
 from spaceval.mission import load_mission
 from spaceval.report.writer import write_outputs
-from spaceval.validation.pipeline import ValidateOptions, check_plants, run_validation
+from spaceval.validation.pipeline import ValidateOptions, check_plants, prepare, run_validation
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -23,8 +23,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("-o", "--out", required=True, metavar="DIR", help="output directory (created)")
     p.add_argument("--seed", type=seed, default=0, help="seed of every random stream, 0 to 2^32 − 1 (default 0)")
     p.add_argument("--disturbance-scale", type=real(0.0, DISTURBANCE_SCALE_MAX), default=0.5, metavar="S",
-                   help=f"the plants' external disturbances peak at S·α*·D, 0 ≤ S ≤ {DISTURBANCE_SCALE_MAX:g} "
-                        "(default 0.5)")
+                   help="the plants' external disturbances peak at S·α*·D̄ per axis over the mission: the water "
+                        "current's added force and torque on the underwater robot along its planned motion, the "
+                        "floor field's largest force, the CubeSat's force and torque; mismatch, tether and noise "
+                        f"come on top. 0 ≤ S ≤ {DISTURBANCE_SCALE_MAX:g} (default 0.5; docs/validation.md)")
+    p.add_argument("--plan", metavar="DIR",
+                   help="reuse the plan of an earlier `spaceval plan -o DIR` or `spaceval validate -o DIR` of this "
+                        "mission instead of solving the MILP again (checked against the mission, then certified "
+                        "and mapped again)")
     p.add_argument("--no-compile", action="store_true", help="do not compile the NMPC (slower, no C compiler)")
     p.add_argument("--no-space-run", action="store_true", help="skip the space (reference platform) run")
     p.add_argument("--mode", choices=("lexicographic", "weighted"),
@@ -45,8 +51,9 @@ def cmd_validate(args: argparse.Namespace) -> int:
                                compiled=not args.no_compile, space_run=not args.no_space_run,
                                planner_mode=args.mode, solver_log=str(stage / "solver.log"))
         check_plants(mission, opts.space_run)
+        prepared = prepare(mission, opts, saved_plan=args.plan) if args.plan else None
         with TqdmProgress(enabled=not quiet) as progress:
-            result = run_validation(mission, opts, progress=progress)
+            result = run_validation(mission, opts, progress=progress, prepared=prepared)
         s = write_outputs(result, stage)
     if args.json:
         print_json(s)

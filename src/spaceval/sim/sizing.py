@@ -14,7 +14,7 @@ One function per plant kind sizes that kind's external disturbance (the plant re
   added-mass terms of the velocity relative to the water, :func:`~spaceval.sim.bluerov_water.current_wrench`)
   in the d-convention (force in the world frame, torque in the body frame, as the EKF estimates it), for a
   steady current. Because quadratic drag grows with the speed through the water, a robot moving upstream at
-  0.15 m/s meets about three times the extra drag it meets at rest (docs/validation.md). Without
+  0.15 m/s meets ≈ 2.7× the drag of the same current at rest (the 3-D plan, docs/validation.md). Without
   ``plan_states`` the same rule is applied to the robot at rest, level, with heading ``heading_rad`` (plant
   files sized without a plan: YAML ``plant: {disturbance: …}``). The mean current is ``s*/(1 + variation)`` and
   the slow variation stays within ``s*``.

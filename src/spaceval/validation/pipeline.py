@@ -18,6 +18,8 @@ reported separately, with the same two checks against φ_sp and α*·D_sp.
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import logging
 import math
 import time
@@ -29,10 +31,13 @@ from typing import Any
 from spaceval.control.nmpc import NMPCSettings
 from spaceval.control.reference import Reference
 from spaceval.errors import SpacevalError
+from spaceval.jsonio import to_json
 from spaceval.mapping.io import Mapping, map_plan
 from spaceval.mission import Mission
+from spaceval.planning.attitude import plan_rotation
 from spaceval.planning.certify import certify
-from spaceval.planning.planner import PlanResult, plan
+from spaceval.planning.plan_io import read_plan
+from spaceval.planning.planner import RHO_TOL, PlanResult, attitude_predicates, plan, resolve_options
 from spaceval.platforms import load_platform
 from spaceval.sim.config import RunRates
 from spaceval.sim.registry import plant_entry
@@ -110,20 +115,78 @@ class ValidateOptions:
 
 @dataclass
 class Prepared:
-    """The offline stages of a validation: the certified space plan and its underwater mapping."""
+    """The offline stages of a validation: the certified space plan and its underwater mapping.
+    ``plan_source``: the plan file it was read from (None: planned here)."""
 
     mission: Mission
     plan: PlanResult
     certification: Any
     mapping: Mapping
+    plan_source: str | None = None
 
 
-def prepare(mission: Mission, opts: ValidateOptions | None = None) -> Prepared:
-    """Plan (eq. 14), certify, and map (eq. 15); raises if the mission has no satisfying plan."""
+def load_saved_plan(path: str | Path) -> tuple[PlanResult, Path]:
+    """The plan of a directory written by ``spaceval plan`` (``plan.npz``) or ``spaceval validate`` (its
+    ``plan/plan.npz``), or of a ``plan.npz`` file; returns it with the file it came from."""
+    d = Path(path)
+    f = d / "plan.npz" if d.is_dir() else d
+    if d.is_dir() and not f.exists() and (d / "plan" / "plan.npz").exists():
+        f = d / "plan" / "plan.npz"
+    if not f.exists():
+        raise SpacevalError("no plan.npz here: pass a directory written by `spaceval plan` or `spaceval validate`",
+                            where=str(d))
+    return read_plan(f), f
+
+
+def check_plan_matches(res: PlanResult, mission: Mission, planner_mode: str | None = None,
+                       where: str | None = None) -> None:
+    """Raise :class:`SpacevalError` (one line) unless the saved plan ``res`` was made for ``mission`` as it is
+    now: the same mission name, space platform, Δt and t_f, and the same planner options (with the
+    ``planner_mode`` override). The specification and regions are not stored with a plan; :func:`prepare` checks
+    them by recomputing the plan's ρ on the mission's specification."""
+    where = where or "plan"
+    sp = load_platform(mission.space_platform).name
+    if res.mission != mission.name:
+        raise SpacevalError(f"the plan is for mission '{res.mission}', not '{mission.name}'", where=where)
+    for what, theirs, ours in (("space platform", res.platform, sp), ("Δt", res.dt, mission.dt),
+                               ("t_f", res.t_f, mission.horizon)):
+        if theirs != ours:
+            raise SpacevalError(f"the plan's {what} is {theirs}, the mission's {ours}: plan it again", where=where)
+    ours = json.loads(to_json(dataclasses.asdict(resolve_options(mission, mode=planner_mode))))
+    diff = sorted(k for k in set(ours) | set(res.options) if ours.get(k) != res.options.get(k))
+    if diff:
+        k = diff[0]
+        raise SpacevalError(f"the plan was made with other planner options ({', '.join(diff)}; e.g. {k}: plan "
+                            f"{res.options.get(k)!r}, mission {ours.get(k)!r}): plan it again", where=where)
+
+
+def prepare(mission: Mission, opts: ValidateOptions | None = None, saved_plan: str | Path | None = None) -> Prepared:
+    """Plan (eq. 14), certify, and map (eq. 15); raises if the mission has no satisfying plan.
+
+    ``saved_plan``: reuse the plan written by an earlier ``spaceval plan``/``validate`` of this mission (a
+    directory or ``plan.npz``; :func:`load_saved_plan`) instead of solving the MILP again: it is checked against
+    the mission (:func:`check_plan_matches`, and its ρ recomputed on the mission's specification must be the
+    one it records), then certified and mapped as a fresh plan would be."""
     opts = opts or ValidateOptions()
-    logger.info("plan      %s: robust MILP (eq. 14)", mission.name)
-    res = plan(mission, mode=opts.planner_mode, log_file=opts.solver_log)
+    source = None
+    if saved_plan is not None:
+        res, f = load_saved_plan(saved_plan)
+        source = str(f)
+        check_plan_matches(res, mission, opts.planner_mode, where=source)
+        options = resolve_options(mission, mode=opts.planner_mode)
+        if not mission.planar or attitude_predicates(mission, mission.planning_spec(options)):
+            res.extra["rotation"] = plan_rotation(res, mission).as_dict()  # as plan() reports it (not saved)
+        logger.info("plan      %s: reused from %s", mission.name, source)
+    else:
+        logger.info("plan      %s: robust MILP (eq. 14)", mission.name)
+        res = plan(mission, mode=opts.planner_mode, log_file=opts.solver_log)
     cert = certify(res, mission, nonlinear=opts.nonlinear_certificate)
+    if source is not None:
+        rob = next(c for c in cert.checks if c.name == "robustness")
+        if abs(rob.data["rho_recomputed"] - res.rho) > RHO_TOL:
+            raise SpacevalError(f"the plan's ρ on this mission's specification is {rob.data['rho_recomputed']:.6g}, "
+                                f"it records {res.rho:.6g}: it was made for another version of the mission "
+                                "(formula or regions changed); plan it again", where=source)
     if res.rho < 0:
         raise SpacevalError(f"mission '{mission.name}' has no satisfying plan: {res.diagnosis}")
     if res.status != "optimal":
@@ -136,7 +199,7 @@ def prepare(mission: Mission, opts: ValidateOptions | None = None) -> Prepared:
     ms = mp.summary()
     logger.info("          Δt %g → %.4g s, t_f %g → %.4g s (speed-up %.3f×)", res.dt, ms["dt_underwater"],
                 ms["t_f_space"], ms["t_f_underwater"], ms["speedup"])
-    return Prepared(mission, res, cert, mp)
+    return Prepared(mission, res, cert, mp, source)
 
 
 @dataclass(frozen=True)
@@ -163,6 +226,7 @@ class ValidationResult:
     mapping: Mapping
     runs: dict[str, RunResult]
     wall_time_s: float = 0.0
+    plan_source: str | None = None  # the saved plan reused (None: planned in this job)
 
     @property
     def underwater(self) -> RunResult:
@@ -182,6 +246,7 @@ class ValidationResult:
             "t_f_underwater": ms["t_f_underwater"], "speedup": ms["speedup"], "disturbance_scale": o.disturbance_scale,
             "seed": o.seed, "preroll_s": o.preroll_s, "plan_certified": self.certification.certified,
             "mapping_certified": ms["certified"], "plan_rotation": self.plan.extra.get("rotation"),
+            "plan_source": self.plan_source,
             "underwater": self.underwater.verdict.as_dict(),
             "space": self.space.verdict.as_dict() if self.space is not None else None,
             "wall_time_s": self.wall_time_s,
@@ -224,4 +289,4 @@ def run_validation(mission: Mission, options: ValidateOptions | None = None, *, 
         log = fly(sc, progress)
         runs["space"] = RunResult(sc, log, judge(sc, log))
     return ValidationResult(mission, opts, res, prepared.certification, mp, runs,
-                            wall_time_s=time.perf_counter() - t0)
+                            wall_time_s=time.perf_counter() - t0, plan_source=prepared.plan_source)
