@@ -125,12 +125,14 @@ def current_speed_for_peak(model: UnderwaterModel, states: Any, direction_w: Any
     Returns ``(s, i, j)``: the speed, and the sample and axis where the peak is reached. The peak ratio is 0 at
     s = 0 and grows with s (checked in the tests; drag grows with the relative speed): the bracket is doubled
     from 0.05 m/s until it passes ``fraction``, an 8-interval scan finds the first crossing and Brent's method
-    refines it (to 1e-9 m/s). ≈ 20 evaluations of all samples (≈ 20 ms each for 2000 samples).
+    refines it (to 1e-9 m/s): ≈ 20 evaluations of all samples, ≈ 1 s for the 3-D plan's 1892 samples.
     """
     e = np.asarray(direction_w, float)
     e = e / np.linalg.norm(e)
     D = np.asarray(d_bar, float).reshape(6)
     axes = np.flatnonzero(D > 0)
+    if fraction <= 0.0:
+        return 0.0, 0, int(axes[0])
     X = np.atleast_2d(np.asarray(states, float))
     f = _added_function(model, X.shape[0])
     XT = ca.DM(X.T)  # converted once (a NumPy argument is converted on every call)
@@ -141,8 +143,6 @@ def current_speed_for_peak(model: UnderwaterModel, states: Any, direction_w: Any
     def g(s: float) -> float:
         return float(ratios(s).max()) - fraction
 
-    if fraction <= 0.0:
-        return 0.0, 0, int(axes[0])
     hi = 0.05
     while g(hi) < 0.0:
         hi *= 2.0
