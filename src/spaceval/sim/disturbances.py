@@ -53,7 +53,6 @@ from typing import Any
 import numpy as np
 from scipy.optimize import minimize
 
-from spaceval.models.params import HydroParams
 from spaceval.models.quaternion import rotmat_c
 from spaceval.sim.config import CurrentConfig, FloorFieldConfig, TetherConfig, WrenchProfileConfig
 
@@ -292,35 +291,6 @@ def tether_wrench(c: TetherConfig, p: Sequence[Any], R: Sequence[Sequence[Any]],
     FB = [R[0][j] * F[0] + R[1][j] * F[1] + R[2][j] * F[2] for j in range(3)]
     tau = [rt[1] * FB[2] - rt[2] * FB[1], rt[2] * FB[0] - rt[0] * FB[2], rt[0] * FB[1] - rt[1] * FB[0]]
     return F, tau
-
-
-def steady_current_drag(hydro: HydroParams, current_B: np.ndarray) -> np.ndarray:
-    """Damping force [N, body] that a current ``current_B`` [m/s, body] exerts on the vehicle at rest.
-
-    With ν = 0, ν_r = −[v_c,B; 0] and the drag on the vehicle is ``−D(ν_r)ν_r = D(v_c,B) v_c,B``
-    (diagonal linear plus quadratic damping), i.e. it pushes along the current.
-    """
-    v = np.asarray(current_B, float)
-    return (hydro.linear_damping[:3] + hydro.quadratic_damping[:3] * np.abs(v)) * v
-
-
-def current_speed_for_drag(hydro: HydroParams, target_n: float, direction_B: np.ndarray) -> float:
-    """Current speed s [m/s] whose steady drag along the unit ``direction_B`` (body) equals ``target_n`` [N].
-
-    Solves ``s Σ D_L,i e_i² + s² Σ D_NL,i |e_i| e_i² = target`` (the damping balance of a vehicle at rest)
-    for its positive root.
-    """
-    e = np.asarray(direction_B, float)
-    e = e / np.linalg.norm(e)
-    a = float(np.sum(hydro.quadratic_damping[:3] * np.abs(e) * e * e))
-    b = float(np.sum(hydro.linear_damping[:3] * e * e))
-    if target_n <= 0.0:
-        return 0.0
-    if a <= 0.0:
-        if b <= 0.0:
-            raise ValueError("the vehicle has no damping along this direction")
-        return target_n / b
-    return (-b + math.sqrt(b * b + 4.0 * a * target_n)) / (2.0 * a)
 
 
 class WrenchProfile:
