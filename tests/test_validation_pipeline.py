@@ -188,3 +188,29 @@ def test_a_saved_plan_of_another_mission_is_refused(prepared, capsys, tmp_path: 
     assert main(["validate", str(PLANAR), "-o", str(out), "--plan", str(tmp_path / "none"), "--quiet"]) == 2
     assert "no plan.npz here" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_the_underwater_current_is_sized_on_the_mapped_plan(prepared) -> None:
+    """The scenario sizes the current on the reference the robot will fly (the *underwater* plan): along it the
+    current adds S·α*·D̄ at its peak (oracle: the plant's vehicle model built with that constant current)."""
+    from spaceval.models.quaternion import quat_to_rotmat
+    from spaceval.sim import make_plant
+    from spaceval.validation.scenario import plan_states, underwater_scenario
+
+    S = 0.7
+    sc = underwater_scenario(prepared.mission, prepared.mapping, prepared.plan.alpha, S)
+    notes = dict(sc.plant.notes)
+    assert notes["current_sized_on"] == "plan"
+    X = plan_states(sc.knots, sc.feedforward, sc.corner_tol, sc.rates)
+    assert sc.knots.t[-1] == prepared.mapping.scaling.t[-1]  # the underwater plan (80.2 s), not the space one
+    assert X.shape[0] == int(np.ceil(sc.knots.t[-1] * sc.rates.control_hz)) + 1  # all of it, at the control rate
+    plant = make_plant(sc.plant, sc.platform)
+    vc = np.asarray(sc.plant.current.velocity_w) * (1 + sc.plant.current.variation)  # the peak speed
+    wet = plant.model.with_current(vc)
+    peak = np.zeros(6)
+    for x in X:
+        d = np.asarray(wet.drift_wrench(x)).ravel() - np.asarray(plant.model.drift_wrench(x)).ravel()
+        d[:3] = np.asarray(quat_to_rotmat(x[3:7])) @ d[:3]
+        peak = np.maximum(peak, np.abs(d))
+    ratio = peak / sc.platform.D_bar
+    assert ratio.max() == pytest.approx(S * prepared.plan.alpha, rel=1e-6)
