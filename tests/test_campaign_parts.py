@@ -262,3 +262,30 @@ def test_compiled_blocks_with_an_added_wrench_and_a_fault_equal_the_step_by_step
         np.testing.assert_allclose(a.disturbance_equivalent, b.disturbance_equivalent, rtol=0, atol=1e-9)
     assert fast.thrusters.fault_active
     assert np.abs(a.disturbance - slow._external_disturbance(slow.state, slow.t)).max() > 0.1 * max(amp)
+
+
+# --- a worker's controller pool ----------------------------------------------------------------------------
+
+
+def test_a_pooled_controller_flies_the_same_run_as_a_fresh_build() -> None:
+    """A worker reuses its NMPCs (reset between runs): run 1 flown after run 0 with the pooled controllers gives
+    exactly the row of run 1 flown with fresh ones."""
+    from spaceval.campaign.driver import context
+    from spaceval.campaign.execute import TIMING_COLUMNS, run_sample, scenarios
+    from spaceval.validation.scenario import ControllerPool
+
+    ctx = context(load_mission(SMALL), CampaignOptions(seed=3, preroll_s=0.5))
+    s0, s1 = (sample_run(ctx.options, i, ctx.mission, ctx.underwater, ctx.space) for i in (0, 1))
+    pool = ControllerPool()
+    run_sample(ctx, s0, pool)
+    assert (pool.built, pool.reused) == (2, 0)  # one NMPC per robot, back in the pool
+    pooled = run_sample(ctx, s1, pool)
+    assert (pool.built, pool.reused) == (2, 2)
+    fresh = run_sample(ctx, s1, None)
+    assert fresh["uw_verdict"] in ("PASS", "FAIL", "UNDECIDED") and np.isfinite(fresh["sp_robustness"])
+    assert {k: v for k, v in pooled.items() if k not in TIMING_COLUMNS} == \
+        {k: v for k, v in fresh.items() if k not in TIMING_COLUMNS}
+    # a controller in use is out of the pool: two at once for the same key are two objects
+    sc = scenarios(ctx, s0)[1]
+    (k1, c1), (k2, c2) = pool.take(sc), pool.take(sc)
+    assert k1 == k2 and c1 is not c2 and pool.built == 3

@@ -7,8 +7,11 @@ with the sampled plant options, the added wrench put into each plant configurati
 (:func:`~spaceval.validation.judge.judge`). The row holds the sample's parameters and, per robot (prefixes
 ``uw_`` and ``sp_``): the verdict, the three-valued satisfaction, executed ρ (dense and at the knots), δ, whether
 d̂ stayed inside α*·D, the first exceedance time and axis, the per-axis peak ratios |d̂_j| / (α* D̄_j), the fault's
-detection (first time d̂ leaves α*·D at or after the fault's start, and the delay), wall time and realtime factor.
-A run that raises gives a row with ``status = "error"``, the error and its traceback: never an exception.
+detection (first time d̂ leaves α*·D at or after the fault's start, and the delay), wall time and realtime factor,
+and where this thread's CPU time went (``setup_cpu_s``: building the controller, estimators, reference and plant;
+``loop_cpu_s``: the closed loop; ``judge_cpu_s``; the row's ``cpu_time_s``: the whole run). A worker process keeps
+its NMPCs between runs in :data:`WORKER_POOL` (:class:`~spaceval.validation.scenario.ControllerPool`: reset
+between runs, the same rows as fresh builds). A run that raises gives a row with ``status = "error"``, the error and its traceback: never an exception.
 """
 
 from __future__ import annotations
@@ -27,11 +30,16 @@ from spaceval.platforms.loader import Platform
 from spaceval.validation.judge import Verdict, judge
 from spaceval.validation.metrics import disturbance_check
 from spaceval.validation.pipeline import Prepared
-from spaceval.validation.scenario import Scenario, fly, space_scenario, underwater_scenario
+from spaceval.validation.scenario import ControllerPool, Scenario, fly, space_scenario, underwater_scenario
 
+#: the phases of a run whose CPU time a row records, per robot (``uw_setup_cpu_s`` …)
+PHASES = ("setup", "loop", "judge")
 #: columns that measure the machine, not the run (left out when two campaigns' tables are compared)
-TIMING_COLUMNS = ("wall_time_s", "uw_wall_time_s", "sp_wall_time_s", "uw_realtime_factor", "sp_realtime_factor",
-                  "uw_solver_median_ms", "sp_solver_median_ms", "worker")
+TIMING_COLUMNS = ("wall_time_s", "cpu_time_s", "uw_wall_time_s", "sp_wall_time_s", "uw_realtime_factor",
+                  "sp_realtime_factor", "uw_solver_median_ms", "sp_solver_median_ms", "worker",
+                  *(f"{side}_{ph}_cpu_s" for side in ("uw", "sp") for ph in PHASES))
+#: this process's NMPCs, kept between the runs it executes (a Dask worker runs one run at a time per thread)
+WORKER_POOL = ControllerPool()
 
 
 @dataclass(frozen=True)
@@ -69,7 +77,8 @@ def scenarios(ctx: CampaignContext, sample: RunSample) -> tuple[Scenario, Scenar
     return uw, sp
 
 
-def _side(prefix: str, sc: Scenario, log: Any, v: Verdict, sample: RunSample, duration_s: float) -> dict[str, Any]:
+def _side(prefix: str, sc: Scenario, log: Any, v: Verdict, sample: RunSample, duration_s: float,
+          judge_cpu_s: float) -> dict[str, Any]:
     d = v.disturbance
     out: dict[str, Any] = {
         "verdict": v.verdict, "satisfaction": v.satisfaction, "robustness": v.robustness,
@@ -90,18 +99,26 @@ def _side(prefix: str, sc: Scenario, log: Any, v: Verdict, sample: RunSample, du
                     "fault_delay_s": (after.first_exceedance_s - onset) if not after.within_bounds else None,
                     "outside_before_fault": not before.within_bounds})
     out.update({"wall_time_s": v.wall_time_s, "realtime_factor": v.realtime_factor,
-                "solver_median_ms": v.solver.median_ms, "solver_fallbacks": v.solver.fallbacks})
+                "solver_median_ms": v.solver.median_ms, "solver_fallbacks": v.solver.fallbacks,
+                "setup_cpu_s": log.meta.get("setup_cpu_s"), "loop_cpu_s": log.meta.get("loop_cpu_s"),
+                "judge_cpu_s": judge_cpu_s})
     return {f"{prefix}_{k}": val for k, val in out.items()}
 
 
-def run_sample(ctx: CampaignContext, sample: RunSample) -> dict[str, Any]:
-    """Fly and judge both robots for ``sample``; the outcome columns of its row (raises on error)."""
+def _fly_and_judge(prefix: str, sc: Scenario, sample: RunSample, duration_s: float,
+                   pool: ControllerPool | None) -> dict[str, Any]:
+    log = fly(sc, pool=pool)
+    c0 = time.thread_time()
+    v = judge(sc, log)
+    return _side(prefix, sc, log, v, sample, duration_s, time.thread_time() - c0)
+
+
+def run_sample(ctx: CampaignContext, sample: RunSample, pool: ControllerPool | None = WORKER_POOL) -> dict[str, Any]:
+    """Fly and judge both robots for ``sample``; the outcome columns of its row (raises on error). ``pool``:
+    where the NMPCs come from and go back to (default: this process's :data:`WORKER_POOL`; None: fresh builds)."""
     uw, sp = scenarios(ctx, sample)
-    row: dict[str, Any] = {}
-    log = fly(uw)
-    row.update(_side("uw", uw, log, judge(uw, log), sample, float(ctx.prepared.mapping.scaling.t[-1])))
-    log = fly(sp)
-    row.update(_side("sp", sp, log, judge(sp, log), sample, float(ctx.prepared.plan.t[-1])))
+    row = _fly_and_judge("uw", uw, sample, float(ctx.prepared.mapping.scaling.t[-1]), pool)
+    row.update(_fly_and_judge("sp", sp, sample, float(ctx.prepared.plan.t[-1]), pool))
     return row
 
 
@@ -110,7 +127,7 @@ def execute_run(ctx: CampaignContext, index: int,
     """Run ``index`` of the campaign -> its row (``status`` ``ok`` or ``error`` with ``error``, ``traceback``).
 
     ``runner`` replaces :func:`run_sample` (tests inject failures through it)."""
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
     row: dict[str, Any] = {"index": int(index)}
     try:
         sample = sample_run(ctx.options, index, ctx.mission, ctx.underwater, ctx.space)
@@ -120,4 +137,5 @@ def execute_run(ctx: CampaignContext, index: int,
     except Exception as exc:  # noqa: BLE001  (recorded in the row with its traceback; the campaign goes on)
         row.update({"status": "error", "error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc()})
     row["wall_time_s"] = time.perf_counter() - t0
+    row["cpu_time_s"] = time.thread_time() - c0
     return row

@@ -16,14 +16,26 @@ NMPC (the space NMPC, or underwater the feedback-equivalent one predicting with 
 (underwater: the dual EKF, space-model filter fed to the NMPC, underwater-model filter for the verdict), runs
 them in closed loop (:func:`spaceval.sim.runner.run`) and returns the :class:`~spaceval.sim.runner.RunLog` of
 the mission (pre-roll dropped, the reference logged at the controller's times and kept in ``log.reference``).
-No file is read or written.
+No file is read or written. ``log.meta`` records the CPU time [s] of this thread spent building (``setup_cpu_s``:
+controller, estimators, reference, plant) and in the closed loop (``loop_cpu_s``).
+
+Many runs in one process (a campaign's worker) can keep their NMPCs in a :class:`ControllerPool`
+(``fly(sc, pool=pool)``): a run takes an idle controller built for the same robots and settings, and
+:func:`~spaceval.sim.runner.run` resets it (``reset()`` forgets the warm start and the counters;
+``set_reference`` replaces the reference), so the run is the same as with a fresh build (tested) and skips the
+NMPC's construction (its CasADi graphs and the compiled functions' loading, ≈ 0.2 s per robot).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import logging
 import math
+import pickle
+import threading
+import time
+from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -330,18 +342,66 @@ def _x0(reference: Reference) -> np.ndarray:
     return x
 
 
-def fly(scenario: Scenario, progress: Progress | None = None) -> RunLog:
-    """Fly ``scenario`` in closed loop (see the module docstring); ``progress(role, t, total)`` in mission time.
+class ControllerPool:
+    """Idle NMPCs of finished runs, by what they are built from (the role, both platforms, the NMPC settings),
+    for the next run in the same process (see the module docstring). Thread-safe: a controller in use is out of
+    the pool, so two concurrent runs never share one; at most ``max_keys`` kinds are kept (oldest dropped).
+    A run that raises does not return its controller."""
+
+    def __init__(self, max_keys: int = 8) -> None:
+        self.max_keys = max_keys
+        self._idle: OrderedDict[str, list[Any]] = OrderedDict()
+        self._lock = threading.Lock()
+        self.built = 0  # controllers built because none was idle
+        self.reused = 0
+
+    @staticmethod
+    def key(sc: Scenario) -> str:
+        """What the NMPC of ``sc`` is built from, as a digest (equal settings and platforms: equal keys)."""
+        data = pickle.dumps((sc.role, sc.platform, sc.space_platform, sc.nmpc), protocol=pickle.HIGHEST_PROTOCOL)
+        return hashlib.sha256(data).hexdigest()
+
+    def take(self, sc: Scenario) -> tuple[str, Any]:
+        """(key, an idle controller for ``sc`` or a newly built one)."""
+        key = self.key(sc)
+        with self._lock:
+            idle = self._idle.get(key)
+            if idle:
+                self.reused += 1
+                return key, idle.pop()
+            self.built += 1
+        return key, build_controller(sc)
+
+    def give(self, key: str, ctrl: Any) -> None:
+        """Return ``ctrl`` (built for ``key``) after a run that finished."""
+        with self._lock:
+            self._idle.setdefault(key, []).append(ctrl)
+            self._idle.move_to_end(key)
+            while len(self._idle) > self.max_keys:
+                self._idle.popitem(last=False)
+
+
+def build_controller(sc: Scenario) -> Any:
+    """The NMPC a run of ``sc`` flies with (underwater: the feedback-equivalent one predicting with M_sp)."""
+    if sc.role == "underwater":
+        return UnderwaterNMPC(sc.space_platform, sc.platform, sc.nmpc)
+    return SpaceNMPC(sc.platform, sc.nmpc)
+
+
+def fly(scenario: Scenario, progress: Progress | None = None, pool: ControllerPool | None = None) -> RunLog:
+    """Fly ``scenario`` in closed loop (see the module docstring); ``progress(role, t, total)`` in mission time;
+    ``pool``: take the NMPC from it and give it back after the run (:class:`ControllerPool`).
 
     The returned log covers the mission ``[0, t_f]`` (the pre-roll dropped, ``meta["preroll_s"]`` records it);
     ``log.reference`` is the reference the controller tracked, in the run's time (pre-roll included).
     """
     sc = scenario
+    c0 = time.thread_time()
     interp = {"interpolation": "blend", "corner_tol": sc.corner_tol} if sc.feedforward else {}
-    if sc.role == "underwater":
-        ctrl = UnderwaterNMPC(sc.space_platform, sc.platform, sc.nmpc)
+    if pool is not None:
+        key, ctrl = pool.take(sc)
     else:
-        ctrl = SpaceNMPC(sc.platform, sc.nmpc)
+        ctrl = build_controller(sc)
     ref = with_preroll(sc.knots.reference(**interp), sc.preroll_s)
     if sc.feedforward:
         ref = ref.with_model_feedforward(ctrl.model)
@@ -361,8 +421,14 @@ def fly(scenario: Scenario, progress: Progress | None = None) -> RunLog:
             progress(sc.role, t - sc.preroll_s, total - sc.preroll_s)
     logger.debug("fly %s: %s plant, %s, %.1f s (pre-roll %.1f s)", sc.role, sc.plant.kind, type(ctrl).__name__,
               duration, sc.preroll_s)
+    c1 = time.thread_time()
     rlog = run(plant, controller, estimators, duration=duration, rates=sc.rates, x0=_x0(ref), seed=sc.seed,
                feed="space", verdict_estimator=sc.role, reference=False, progress=clock)
+    c2 = time.thread_time()
+    if pool is not None:
+        pool.give(key, ctrl)
     rlog.control.data["reference"] = ref.states(rlog.control.t)
     rlog.reference = ref
+    rlog.meta["setup_cpu_s"] = c1 - c0
+    rlog.meta["loop_cpu_s"] = c2 - c1
     return drop_preroll(rlog, sc.preroll_s)
