@@ -191,6 +191,12 @@ def test_summary_counts_against_a_hand_made_table() -> None:
     assert s["failed_runs"] == [{"index": 7, "error": "ValueError: boom"}]
     worst = worst_runs(rows, 3)
     assert [(w["index"], w["why"]) for w in worst] == [(1, "false evidence"), (2, "miss"), (5, "miss")]
+    # the CPU split: medians over the completed rows that recorded it (rows of older code did not)
+    for i, r in enumerate(rows[:3]):
+        r.update({"cpu_time_s": 10.0 + i, "uw_loop_cpu_s": 3.0 * i, "sp_setup_cpu_s": 0.5})
+    cpu = summarise(rows, 8, man)["cpu_per_run_s"]
+    assert cpu["runs"] == 3 and cpu["total"] == 11.0 and cpu["underwater"]["loop"] == 3.0
+    assert cpu["space"]["setup"] == 0.5 and cpu["space"]["loop"] is None
 
 
 # --- the directory ------------------------------------------------------------------------------------------
@@ -218,6 +224,10 @@ def test_campaign_directory_lock_manifest_rows_and_table(tmp_path: Path) -> None
         assert [r["index"] for r in back] == [0, 1] and back[1]["v"] == "[1, 2]" and back[0]["x"] == math.inf
         with pytest.raises(SpacevalError, match=r"other settings \(differs in: options.seed"):
             store.open({**man, "options": {"seed": 1}, "hash": "x2"})
+        # before planning (no plan hash yet): the same mission and options pass, others are refused
+        store.precheck({"mission": "m", "mission_sha256": "a", "options": {"seed": 0}})
+        with pytest.raises(SpacevalError, match=r"differs in: mission_sha256, options.seed\)"):
+            store.precheck({"mission": "m", "mission_sha256": "c", "options": {"seed": 1}})
     (tmp_path / "plain").mkdir()
     (tmp_path / "plain" / "mine.txt").write_text("keep")
     with pytest.raises(SpacevalError, match="not written by spaceval"):

@@ -23,7 +23,7 @@ from typing import Any
 from spaceval.atomic import atomic_write, output_dir
 from spaceval.campaign.execute import CampaignContext, execute_run, scenarios
 from spaceval.campaign.sampling import PROFILES, CampaignOptions, sample_run
-from spaceval.campaign.store import MANIFEST, TABLE, CampaignStore, manifest
+from spaceval.campaign.store import MANIFEST, TABLE, CampaignStore, identity, manifest
 from spaceval.campaign.summary import summarise, worst_runs, write_figures, write_index
 from spaceval.errors import SpacevalError
 from spaceval.jsonio import to_json
@@ -97,7 +97,10 @@ def rerun(ctx: CampaignContext, index: int, out_dir: str | Path, logs: bool = Fa
     return summary
 
 
-def _cluster(workers: int, scheduler: str | None, processes: bool) -> tuple[Any, Any]:
+def _cluster(workers: int, scheduler: str | None, processes: bool, dashboard: str | None) -> tuple[Any, Any]:
+    """(the LocalCluster or None, a client). The local scheduler's HTTP server listens on a free port and serves
+    no dashboard unless ``dashboard`` (an address such as ``:8787``) asks for one: Dask's default port 8787 is
+    often taken by another cluster, which Dask warns about."""
     from distributed import Client, LocalCluster
 
     if scheduler:
@@ -105,31 +108,44 @@ def _cluster(workers: int, scheduler: str | None, processes: bool) -> tuple[Any,
             return None, Client(scheduler, timeout="20s")
         except OSError as exc:
             raise SpacevalError(f"cannot reach the Dask scheduler ({exc})", where=scheduler) from None
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=processes, dashboard_address=None,
-                           silence_logs=logging.ERROR)
+    extra: dict[str, Any] = {"dashboard_address": dashboard} if dashboard else {
+        "dashboard_address": ":0", "scheduler_kwargs": {"dashboard": False}}
+    try:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=processes,
+                               silence_logs=logging.ERROR, **extra)
+    except OSError as exc:  # e.g. the dashboard's address cannot be bound
+        raise SpacevalError(f"cannot start the local Dask cluster ({exc})", where=dashboard or "workers") from None
+    if dashboard:
+        logger.info("dashboard %s", cluster.dashboard_link)
     return cluster, Client(cluster)
 
 
 def run_campaign(mission_path: str | Path, out_dir: str | Path, runs: int, options: CampaignOptions | None = None,
                  *, workers: int = 2, scheduler: str | None = None, worst: int = 3,
                  progress: CampaignProgress | None = None, retry_failed: bool = False, processes: bool = True,
+                 dashboard: str | None = None,
                  runner: Callable[..., dict[str, Any]] | None = None) -> dict[str, Any]:
     """Run (or resume) a campaign of ``runs`` runs into ``out_dir`` (see the module docstring); returns the summary.
 
     ``worst``: how many of the worst runs get a full report in ``worst/<i>/``; ``retry_failed``: run again the
-    runs whose row records an error; ``processes=False``: a LocalCluster of threads (tests); ``runner``: replaces
+    runs whose row records an error; ``processes=False``: a LocalCluster of threads (tests); ``dashboard``: the
+    address of the LocalCluster's Dask dashboard (e.g. ``:8787``; default none); ``runner``: replaces
     :func:`~spaceval.campaign.execute.run_sample` (tests)."""
     options = options or CampaignOptions()
     if not 1 <= runs <= 10**6:
         raise SpacevalError(f"the number of runs must be in [1, 10^6], got {runs}", where="runs")
     if scheduler is None and not 1 <= workers <= 1024:
         raise SpacevalError(f"the number of workers must be in [1, 1024], got {workers}", where="workers")
+    if scheduler and dashboard:
+        raise SpacevalError("--dashboard applies to the local cluster; an existing scheduler serves its own "
+                            "(dask scheduler --dashboard-address)", where="dashboard")
     mission = load_mission(mission_path)
     from spaceval.atomic import resumable_dir
 
     with resumable_dir(out_dir, command="campaign", kind_file=MANIFEST) as root:
-        ctx = context(mission, options)
         store = CampaignStore(root)
+        store.precheck(identity(mission, options))  # another campaign's directory: refused before planning
+        ctx = context(mission, options)
         man = manifest(mission, ctx.prepared, options)
         resumed = store.open(man)
         done = store.rows()
@@ -148,7 +164,7 @@ def run_campaign(mission_path: str | Path, out_dir: str | Path, runs: int, optio
 
         report()
         if todo:
-            cluster, client = _cluster(workers, scheduler, processes)
+            cluster, client = _cluster(workers, scheduler, processes, dashboard)
             try:
                 from distributed import as_completed
 

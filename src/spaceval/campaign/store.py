@@ -44,11 +44,16 @@ def plan_digest(prepared: Any) -> str:
     return h.hexdigest()
 
 
+def identity(mission: Any, options: Any) -> dict[str, Any]:
+    """The part of the campaign's identity known before planning: the mission (name, file hash) and the options."""
+    text = Path(mission.file).read_bytes() if mission.file and Path(mission.file).is_file() else b""
+    return {"mission": mission.name, "mission_sha256": hashlib.sha256(text).hexdigest(),
+            "options": options.as_dict()}
+
+
 def manifest(mission: Any, prepared: Any, options: Any) -> dict[str, Any]:
     """The campaign's identity (what a resume must match) and, for information, the version that wrote it."""
-    text = Path(mission.file).read_bytes() if mission.file and Path(mission.file).is_file() else b""
-    ident = {"mission": mission.name, "mission_sha256": hashlib.sha256(text).hexdigest(),
-             "plan_sha256": plan_digest(prepared), "options": options.as_dict()}
+    ident = {**identity(mission, options), "plan_sha256": plan_digest(prepared)}
     digest = hashlib.sha256(json.dumps(ident, sort_keys=True).encode()).hexdigest()
     return {**ident, "hash": digest, "alpha": float(prepared.plan.alpha), "rho": float(prepared.plan.rho),
             "mission_file": str(Path(mission.file).resolve()) if mission.file else None, "spaceval": __version__,
@@ -66,7 +71,7 @@ def code_digest() -> str:
 
 
 def _differences(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
-    out = [k for k in ("mission", "mission_sha256", "plan_sha256") if old.get(k) != new.get(k)]
+    out = [k for k in ("mission", "mission_sha256", "plan_sha256") if k in new and old.get(k) != new.get(k)]
     oo, no = old.get("options", {}), new.get("options", {})
     out += [f"options.{k}" for k in sorted(set(oo) | set(no)) if oo.get(k) != no.get(k)]
     return out
@@ -79,21 +84,36 @@ class CampaignStore:
         self.root = Path(root)
         self.runs_dir = self.root / RUNS_DIR
 
+    def _stored(self) -> dict[str, Any] | None:
+        path = self.root / MANIFEST
+        if not path.exists():
+            return None
+        try:
+            return json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise SpacevalError(f"cannot read the campaign manifest ({exc})", where=str(path)) from None
+
+    def _refuse(self, diff: list[str]) -> None:
+        raise SpacevalError(f"holds a campaign with other settings (differs in: {', '.join(diff) or 'hash'}); "
+                            "refusing to resume it: repeat its command or choose another directory",
+                            where=str(self.root))
+
+    def precheck(self, ident: dict[str, Any]) -> None:
+        """Before planning: refuse at once if the stored campaign has another mission or other options
+        (``ident``: :func:`identity`); the plan's hash is checked by :meth:`open`."""
+        old = self._stored()
+        if old is not None and (diff := _differences(old, ident)):
+            self._refuse(diff)
+
     def open(self, man: dict[str, Any]) -> bool:
         """Write the manifest, or check it against the stored one; True if this resumes a campaign.
         :class:`SpacevalError` if the directory holds a campaign with other settings."""
         path = self.root / MANIFEST
         self.runs_dir.mkdir(parents=True, exist_ok=True)
-        if path.exists():
-            try:
-                old = json.loads(path.read_text(encoding="utf-8"))
-            except (OSError, ValueError) as exc:
-                raise SpacevalError(f"cannot read the campaign manifest ({exc})", where=str(path)) from None
+        old = self._stored()
+        if old is not None:
             if old.get("hash") != man["hash"]:
-                diff = ", ".join(_differences(old, man)) or "hash"
-                raise SpacevalError(f"holds a campaign with other settings (differs in: {diff}); refusing to "
-                                    "resume it: repeat its command or choose another directory",
-                                    where=str(self.root))
+                self._refuse(_differences(old, man))
             if old.get("code_sha256") != man.get("code_sha256"):
                 logger.warning("%s: resuming a campaign whose finished runs were flown by other spaceval code "
                                "(its source files changed since); the new runs use the current code", self.root)

@@ -11,7 +11,10 @@
   (median, 90th percentile, max, all); the same for the space run's estimator;
 * ``within_space_bounds``: the same two rates over the runs whose space estimator's d̂ stayed inside α*·D_sp (the
   premise of the paper's claim about the space mission);
-* ``by_scale``: the same rates in bins of the disturbance scale s.
+* ``by_scale``: the same rates in bins of the disturbance scale s;
+* ``cpu_per_run_s``: where a run's CPU time goes (medians over the completed runs that recorded it, of the
+  worker thread's CPU time): per robot building the controller, estimators, reference and plant (``setup``), the
+  closed loop (``loop``), the judge (``judge``), and the whole run (``total``, sampling and the row included).
 """
 
 from __future__ import annotations
@@ -106,7 +109,22 @@ def summarise(rows: list[dict[str, Any]], runs: int, manifest: dict[str, Any], b
         "by_scale": by_scale,
         "wall_time_per_run_s": {"median": float(np.median(walls)) if walls else None,
                                 "total": float(np.sum(walls)) if walls else 0.0},
+        "cpu_per_run_s": cpu_split(ok),
     }
+
+
+def cpu_split(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Medians of the rows' CPU columns (see the module docstring); ``runs``: how many rows recorded them."""
+    have = [r for r in rows if r.get("cpu_time_s") is not None]
+
+    def med(col: str) -> float | None:
+        v = [r[col] for r in have if r.get(col) is not None]
+        return float(np.median(v)) if v else None
+
+    out: dict[str, Any] = {"runs": len(have), "total": med("cpu_time_s")}
+    for side, name in (("uw", "underwater"), ("sp", "space")):
+        out[name] = {ph: med(f"{side}_{ph}_cpu_s") for ph in ("setup", "loop", "judge")}
+    return out
 
 
 def worst_runs(rows: list[dict[str, Any]], k: int) -> list[dict[str, Any]]:

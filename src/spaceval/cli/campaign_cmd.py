@@ -40,6 +40,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                        help="local Dask worker processes, one thread each (default 2)")
     where.add_argument("--scheduler", metavar="ADDRESS",
                        help="an existing Dask scheduler, e.g. tcp://10.0.0.5:8786 (workers need spaceval installed)")
+    p.add_argument("--dashboard", metavar="ADDRESS", default=None,
+                   help="serve the local cluster's Dask dashboard there, e.g. :8787 (default: none)")
     p.add_argument("--seed", type=seed, default=0, help="campaign seed, 0 to 2^32 − 1 (default 0); run i's scenario "
                                                        "depends on (seed, i) only")
     p.add_argument("--max-scale", type=real(0.0, 10.0), default=2.0, metavar="S",
@@ -114,7 +116,8 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     bar = Bar(enabled=not quiet)
     try:
         s = run_campaign(args.mission, args.out, args.runs, opts, workers=args.workers, scheduler=args.scheduler,
-                         worst=args.worst, progress=bar, retry_failed=args.retry_failed)
+                         worst=args.worst, progress=bar, retry_failed=args.retry_failed,
+                         dashboard=args.dashboard)
     finally:
         bar.close()
     if args.json:
