@@ -1,5 +1,9 @@
 """`spaceval campaign` end to end on a 7.5 s planar mission: 8 runs on 2 Dask workers through the CLI, the same
-table with 1 worker, resume after a kill -9, a run that raises, a full report of a worst run re-created."""
+table with 1 worker, resume after a kill -9, a run that raises, a full report of a worst run re-created.
+
+Kept cheap without weakening them: one 8-run campaign is shared (module fixture); the 1-worker campaign and the
+failing run use a LocalCluster of threads in this process (the same tasks, no worker processes to start); the
+killed campaign flies 2 runs on 1 worker process (a run is in flight when the first row appears)."""
 
 from __future__ import annotations
 
@@ -73,8 +77,7 @@ def test_eight_runs_through_the_cli(eight: Path, capsys) -> None:
 
 def test_one_worker_gives_the_same_table(eight: Path, tmp_path: Path) -> None:
     out = tmp_path / "c2"
-    assert main(["campaign", str(SMALL), "--runs", "2", "--workers", "1", "-o", str(out), "--worst", "0",
-                 "--quiet", *ARGS]) == 0
+    run_campaign(SMALL, out, 2, CampaignOptions(seed=3, preroll_s=1.0), workers=1, worst=0, processes=False)
     one = read_table(out / "runs.parquet")
     two = read_table(eight / "runs.parquet")[:2]
     assert [_comparable(r) for r in one] == [_comparable(r) for r in two]
@@ -83,7 +86,7 @@ def test_one_worker_gives_the_same_table(eight: Path, tmp_path: Path) -> None:
 def test_resume_after_kill_loses_and_duplicates_nothing(tmp_path: Path, capsys) -> None:
     out = tmp_path / "ck"
     cmd = [sys.executable, "-c", "import sys; from spaceval.cli import main; sys.exit(main(sys.argv[1:]))",
-           "campaign", str(SMALL), "--runs", "3", "--workers", "2", "-o", str(out), "--worst", "0", "--quiet", *ARGS]
+           "campaign", str(SMALL), "--runs", "2", "--workers", "1", "-o", str(out), "--worst", "0", "--quiet", *ARGS]
     proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     deadline = time.monotonic() + 300
     try:
@@ -94,20 +97,20 @@ def test_resume_after_kill_loses_and_duplicates_nothing(tmp_path: Path, capsys) 
         os.killpg(proc.pid, signal.SIGKILL)  # the command and its Dask workers
         proc.wait()
     before = {p.name: p.read_bytes() for p in (out / "runs").glob("run-*.json")}
-    assert 1 <= len(before) < 3
+    assert len(before) == 1  # run 1 was in flight
     assert not (out / "runs.parquet").exists()
     assert '"complete": false' in (out / ".spaceval").read_text()
-    # another campaign into the same directory is refused
-    assert main(["campaign", str(SMALL), "--runs", "3", "-o", str(out), "--quiet", "--max-scale", "1", *ARGS]) == 2
+    # another campaign into the same directory is refused (before planning)
+    assert main(["campaign", str(SMALL), "--runs", "2", "-o", str(out), "--quiet", "--max-scale", "1", *ARGS]) == 2
     assert "differs in: options.max_scale" in capsys.readouterr().err
-    # the same command resumes: every run once, the finished ones untouched
-    assert main(["campaign", str(SMALL), "--runs", "3", "--workers", "2", "-o", str(out), "--worst", "0", "--quiet",
+    # the same command resumes: every run once, the finished one untouched
+    assert main(["campaign", str(SMALL), "--runs", "2", "--workers", "1", "-o", str(out), "--worst", "0", "--quiet",
                  *ARGS]) == 0
     rows = read_table(out / "runs.parquet")
-    assert [r["index"] for r in rows] == [0, 1, 2]
+    assert [r["index"] for r in rows] == [0, 1]
     after = {p.name: p.read_bytes() for p in (out / "runs").glob("run-*.json")}
-    assert len(after) == 3 and all(after[k] == v for k, v in before.items())
-    assert json.loads((out / "summary.json").read_text())["completed"] == 3
+    assert len(after) == 2 and all(after[k] == v for k, v in before.items())
+    assert json.loads((out / "summary.json").read_text())["completed"] == 2
 
 
 def _raise_on_one(ctx, sample):

@@ -8,20 +8,21 @@ cluster instead (workers started with ``dask worker ADDRESS`` on machines where 
 client writes each row as its task finishes (:class:`~spaceval.campaign.store.CampaignStore`), so whatever stops
 the campaign (a worker killed — Dask reruns its task elsewhere —, Ctrl-C, ``kill -9`` of the command) loses only
 the runs in flight, and the same command resumes. At the end: ``runs.parquet``, ``summary.json``, the figures,
-the worst runs' full reports (``worst/<i>/``, re-run in this process with :func:`rerun`) and ``index.html``.
+the worst runs' full reports (``worst/<i>/``: flown again and drawn on the workers at once,
+:func:`report_files`, written here with :func:`rerun`) and ``index.html``.
 """
 
 from __future__ import annotations
 
 import logging
 import shlex
-import time
+import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from spaceval.atomic import atomic_write, output_dir
-from spaceval.campaign.execute import CampaignContext, execute_run, scenarios
+from spaceval.campaign.execute import WORKER_POOL, CampaignContext, execute_run, fly_pair
 from spaceval.campaign.sampling import PROFILES, CampaignOptions, sample_run
 from spaceval.campaign.store import MANIFEST, TABLE, CampaignStore, identity, manifest
 from spaceval.campaign.summary import summarise, worst_runs, write_figures, write_index
@@ -30,15 +31,7 @@ from spaceval.jsonio import to_json
 from spaceval.mission import Mission, load_mission
 from spaceval.platforms import load_platform
 from spaceval.report.writer import write_outputs
-from spaceval.validation.judge import judge
-from spaceval.validation.pipeline import (
-    RunResult,
-    ValidateOptions,
-    ValidationResult,
-    check_plants,
-    prepare,
-)
-from spaceval.validation.scenario import fly
+from spaceval.validation.pipeline import ValidateOptions, ValidationResult, check_plants, prepare
 
 logger = logging.getLogger(__name__)
 
@@ -72,29 +65,43 @@ def cli_command(mission_path: str | Path, options: CampaignOptions, index: int, 
     return shlex.join(parts)
 
 
-def rerun(ctx: CampaignContext, index: int, out_dir: str | Path, logs: bool = False) -> dict[str, Any]:
-    """Fly run ``index`` of the campaign again (same sample, same seeds: the same result) and write its full
-    report with :func:`~spaceval.report.writer.write_outputs` into ``out_dir`` (atomically; MCAP/NPZ logs only
-    with ``logs``); also writes ``campaign_run.json`` (the sample). Returns the report's summary."""
+def report_files(ctx: CampaignContext, index: int, logs: bool = False, pool: Any = WORKER_POOL) -> dict[str, Any]:
+    """Fly run ``index`` of the campaign again (same sample, same seeds: the same result as its row) and write
+    its full report (:func:`~spaceval.report.writer.write_outputs`, MCAP/NPZ logs only with ``logs``, and
+    ``campaign_run.json``: the sample) into a temporary directory; returns ``{"summary": …, "files": {relative
+    path: bytes}}``. A Dask task: the figures are drawn on the workers, in parallel, and the client only writes
+    the files (the workers need no shared file system)."""
     o = ctx.options
     sample = sample_run(o, index, ctx.mission, ctx.underwater, ctx.space)
-    uw, sp = scenarios(ctx, sample)
-    t0 = time.perf_counter()
-    runs = {}
-    for role, sc in (("underwater", uw), ("space", sp)):
-        log = fly(sc)
-        runs[role] = RunResult(sc, log, judge(sc, log))
+    flown = fly_pair(ctx, index, pool=pool)
+    runs = {role: flown[role] for role in ("underwater", "space")}
     vopts = ValidateOptions(seed=sample.seed, disturbance_scale=sample.scale, preroll_s=o.preroll_s,
                             compiled=o.compiled, controller_velocity=o.controller_velocity, feedforward=o.feedforward,
                             logs=logs)
     prep = ctx.prepared
     result = ValidationResult(ctx.mission, vopts, prep.plan, prep.certification, prep.mapping, runs,
-                              wall_time_s=time.perf_counter() - t0)
-    with output_dir(out_dir, command="campaign --rerun") as stage:
+                              wall_time_s=float(flown["wall_time_s"]))
+    with tempfile.TemporaryDirectory(prefix="spaceval_worst_") as tmp:
+        stage = Path(tmp)
         summary = write_outputs(result, stage)
         (stage / "campaign_run.json").write_text(to_json({"index": index, "campaign_options": o.as_dict(),
                                                           "sample": sample.row()}) + "\n", encoding="utf-8")
-    return summary
+        files = {p.relative_to(stage).as_posix(): p.read_bytes() for p in sorted(stage.rglob("*")) if p.is_file()}
+    return {"summary": summary, "files": files}
+
+
+def rerun(ctx: CampaignContext, index: int, out_dir: str | Path, logs: bool = False,
+          report: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Write run ``index``'s full report into ``out_dir`` (atomically): ``report`` from :func:`report_files` (e.g.
+    made on a worker), else flown and drawn here. Returns the report's summary."""
+    if report is None:
+        report = report_files(ctx, index, logs, pool=None)
+    with output_dir(out_dir, command="campaign --rerun") as stage:
+        for rel, data in report["files"].items():
+            path = stage / rel
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_bytes(data)
+    return report["summary"]
 
 
 def _cluster(workers: int, scheduler: str | None, processes: bool, dashboard: str | None) -> tuple[Any, Any]:
@@ -163,12 +170,14 @@ def run_campaign(mission_path: str | Path, out_dir: str | Path, runs: int, optio
                 progress(len(rows), len(rows) - len(ok), fe, len(passed), runs)
 
         report()
-        if todo:
-            cluster, client = _cluster(workers, scheduler, processes, dashboard)
-            try:
+        cluster = client = None
+        try:
+            if todo or worst:
+                cluster, client = _cluster(workers, scheduler, processes, dashboard)
+                shipped = client.scatter(ctx, broadcast=True)
+            if todo:
                 from distributed import as_completed
 
-                shipped = client.scatter(ctx, broadcast=True)
                 futures = [client.submit(execute_run, shipped, i, runner, key=f"spaceval-run-{man['hash'][:8]}-{i}",
                                          pure=False) for i in todo]
                 index_of = {f.key: i for f, i in zip(futures, todo, strict=True)}
@@ -183,25 +192,45 @@ def run_campaign(mission_path: str | Path, out_dir: str | Path, runs: int, optio
                     rows[i] = row
                     fut.release()
                     report()
-            finally:
+            table_rows = [rows[i] for i in sorted(rows)]
+            store.write_table(table_rows)
+            summary = summarise(table_rows, runs, man)
+            figures = write_figures(table_rows, root, ctx.alpha)
+            bad = worst_runs(table_rows, max(worst, 10))
+            commands = {r["index"]: cli_command(mission_path, options, r["index"],
+                                                Path(out_dir) / "worst" / str(r["index"])) for r in bad}
+            reports: dict[int, str] = {}
+            report_errors: dict[int, str] = {}
+            chosen = [b["index"] for b in bad if b.get("status") == "ok"][:worst]
+            if chosen:  # flown again on the workers at once; the reports are written here as they come back
+                from distributed import as_completed
+
+                why = {r["index"]: r["why"] for r in bad}
+                logger.info("worst     runs %s: full reports in worst/<i>/", ", ".join(map(str, chosen)))
+                futures = [client.submit(report_files, shipped, i, key=f"spaceval-worst-{man['hash'][:8]}-{i}",
+                                         pure=False) for i in chosen]
+                index_of = {f.key: i for f, i in zip(futures, chosen, strict=True)}
+                for fut in as_completed(futures):
+                    i = index_of[fut.key]
+                    try:
+                        made = fut.result()
+                    except Exception as exc:  # noqa: BLE001  (recorded in summary.json; the rows are kept)
+                        report_errors[i] = f"{type(exc).__name__}: {exc}"
+                        logger.warning("worst     run %d: its full report failed (%s)", i, report_errors[i])
+                        continue
+                    logger.info("worst     run %d (%s): worst/%d/", i, why[i], i)
+                    rerun(ctx, i, root / "worst" / str(i), report=made)
+                    fut.release()
+                    reports[i] = f"worst/{i}/index.html"
+        finally:
+            if client is not None:
                 client.close()
-                if cluster is not None:
-                    cluster.close()
-        table_rows = [rows[i] for i in sorted(rows)]
-        store.write_table(table_rows)
-        summary = summarise(table_rows, runs, man)
-        figures = write_figures(table_rows, root, ctx.alpha)
-        bad = worst_runs(table_rows, max(worst, 10))
-        commands = {r["index"]: cli_command(mission_path, options, r["index"], Path(out_dir) / "worst" / str(r["index"]))
-                    for r in bad}
-        reports: dict[int, str] = {}
-        for r in [b for b in bad if b.get("status") == "ok"][:worst]:
-            i = r["index"]
-            logger.info("worst     run %d (%s): full report in worst/%d/", i, r["why"], i)
-            rerun(ctx, i, root / "worst" / str(i))
-            reports[i] = f"worst/{i}/index.html"
+            if cluster is not None:
+                cluster.close()
         summary["worst_runs"] = [{"index": r["index"], "why": r["why"], "command": commands[r["index"]],
-                                  "report": reports.get(r["index"])} for r in bad]
+                                  "report": reports.get(r["index"]),
+                                  **({"report_error": report_errors[r["index"]]} if r["index"] in report_errors
+                                     else {})} for r in bad]
         summary["files"] = [TABLE, "summary.json", *figures, "index.html", MANIFEST, "runs/"]
         write_index(summary, bad, figures, root, commands, reports)
         atomic_write(root / "summary.json", to_json(summary) + "\n")

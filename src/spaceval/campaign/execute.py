@@ -122,6 +122,22 @@ def run_sample(ctx: CampaignContext, sample: RunSample, pool: ControllerPool | N
     return row
 
 
+def fly_pair(ctx: CampaignContext, index: int, pool: ControllerPool | None = WORKER_POOL) -> dict[str, Any]:
+    """Fly run ``index`` again on both robots (same sample, same seeds: the same result as its row) and return
+    ``{"underwater": RunResult, "space": RunResult, "wall_time_s": …}`` with the logs, for a full report (a Dask
+    task: the client writes the report, so the workers need no shared file system)."""
+    from spaceval.validation.pipeline import RunResult
+
+    t0 = time.perf_counter()
+    sample = sample_run(ctx.options, index, ctx.mission, ctx.underwater, ctx.space)
+    out: dict[str, Any] = {}
+    for role, sc in zip(("underwater", "space"), scenarios(ctx, sample), strict=True):
+        log = fly(sc, pool=pool)
+        out[role] = RunResult(sc, log, judge(sc, log))
+    out["wall_time_s"] = time.perf_counter() - t0
+    return out
+
+
 def execute_run(ctx: CampaignContext, index: int,
                 runner: Callable[[CampaignContext, RunSample], dict[str, Any]] | None = None) -> dict[str, Any]:
     """Run ``index`` of the campaign -> its row (``status`` ``ok`` or ``error`` with ``error``, ``traceback``).
