@@ -193,10 +193,13 @@ def test_summary_counts_against_a_hand_made_table() -> None:
     assert [(w["index"], w["why"]) for w in worst] == [(1, "false evidence"), (2, "miss"), (5, "miss")]
     # the CPU split: medians over the completed rows that recorded it (rows of older code did not)
     for i, r in enumerate(rows[:3]):
-        r.update({"cpu_time_s": 10.0 + i, "uw_loop_cpu_s": 3.0 * i, "sp_setup_cpu_s": 0.5})
+        r.update({"cpu_time_s": 10.0 + i, "uw_loop_cpu_s": 3.0 * i, "sp_setup_cpu_s": 0.5 - 0.2 * min(i, 1),
+                  "sp_controller_reused": i > 0})
     cpu = summarise(rows, 8, man)["cpu_per_run_s"]
     assert cpu["runs"] == 3 and cpu["total"] == 11.0 and cpu["underwater"]["loop"] == 3.0
-    assert cpu["space"]["setup"] == 0.5 and cpu["space"]["loop"] is None
+    assert cpu["space"]["setup"] == 0.3 and cpu["space"]["loop"] is None
+    assert cpu["space"]["setup_fresh"] == 0.5 and cpu["space"]["setup_reused"] == 0.3
+    assert cpu["underwater"]["setup_fresh"] is None
 
 
 # --- the directory ------------------------------------------------------------------------------------------
@@ -297,5 +300,6 @@ def test_a_pooled_controller_flies_the_same_run_as_a_fresh_build() -> None:
         {k: v for k, v in fresh.items() if k not in TIMING_COLUMNS}
     # a controller in use is out of the pool: two at once for the same key are two objects
     sc = scenarios(ctx, s0)[1]
-    (k1, c1), (k2, c2) = pool.take(sc), pool.take(sc)
-    assert k1 == k2 and c1 is not c2 and pool.built == 3
+    assert fresh["uw_controller_reused"] is False and pooled["uw_controller_reused"] is True
+    (k1, c1, r1), (k2, c2, r2) = pool.take(sc), pool.take(sc)
+    assert k1 == k2 and c1 is not c2 and (r1, r2) == (True, False) and pool.built == 3

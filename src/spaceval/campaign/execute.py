@@ -34,9 +34,11 @@ from spaceval.validation.scenario import ControllerPool, Scenario, fly, space_sc
 
 #: the phases of a run whose CPU time a row records, per robot (``uw_setup_cpu_s`` …)
 PHASES = ("setup", "loop", "judge")
-#: columns that measure the machine, not the run (left out when two campaigns' tables are compared)
+#: columns that measure the machine or the scheduling, not the run (left out when two campaigns' tables are
+#: compared): times, and whether the worker had an idle NMPC for the run
 TIMING_COLUMNS = ("wall_time_s", "cpu_time_s", "uw_wall_time_s", "sp_wall_time_s", "uw_realtime_factor",
                   "sp_realtime_factor", "uw_solver_median_ms", "sp_solver_median_ms", "worker",
+                  "uw_controller_reused", "sp_controller_reused",
                   *(f"{side}_{ph}_cpu_s" for side in ("uw", "sp") for ph in PHASES))
 #: this process's NMPCs, kept between the runs it executes (a Dask worker runs one run at a time per thread)
 WORKER_POOL = ControllerPool()
@@ -101,7 +103,7 @@ def _side(prefix: str, sc: Scenario, log: Any, v: Verdict, sample: RunSample, du
     out.update({"wall_time_s": v.wall_time_s, "realtime_factor": v.realtime_factor,
                 "solver_median_ms": v.solver.median_ms, "solver_fallbacks": v.solver.fallbacks,
                 "setup_cpu_s": log.meta.get("setup_cpu_s"), "loop_cpu_s": log.meta.get("loop_cpu_s"),
-                "judge_cpu_s": judge_cpu_s})
+                "judge_cpu_s": judge_cpu_s, "controller_reused": log.meta.get("controller_reused")})
     return {f"{prefix}_{k}": val for k, val in out.items()}
 
 

@@ -14,7 +14,9 @@
 * ``by_scale``: the same rates in bins of the disturbance scale s;
 * ``cpu_per_run_s``: where a run's CPU time goes (medians over the completed runs that recorded it, of the
   worker thread's CPU time): per robot building the controller, estimators, reference and plant (``setup``), the
-  closed loop (``loop``), the judge (``judge``), and the whole run (``total``, sampling and the row included).
+  closed loop (``loop``), the judge (``judge``), and the whole run (``total``, sampling and the row included);
+  ``setup_fresh`` / ``setup_reused``: the setup of the runs that built their NMPC / took an idle one from the
+  worker's pool.
 """
 
 from __future__ import annotations
@@ -117,13 +119,15 @@ def cpu_split(rows: list[dict[str, Any]]) -> dict[str, Any]:
     """Medians of the rows' CPU columns (see the module docstring); ``runs``: how many rows recorded them."""
     have = [r for r in rows if r.get("cpu_time_s") is not None]
 
-    def med(col: str) -> float | None:
-        v = [r[col] for r in have if r.get(col) is not None]
+    def med(col: str, sel: list[dict[str, Any]] = have) -> float | None:
+        v = [r[col] for r in sel if r.get(col) is not None]
         return float(np.median(v)) if v else None
 
     out: dict[str, Any] = {"runs": len(have), "total": med("cpu_time_s")}
     for side, name in (("uw", "underwater"), ("sp", "space")):
         out[name] = {ph: med(f"{side}_{ph}_cpu_s") for ph in ("setup", "loop", "judge")}
+        for kind, flag in (("setup_fresh", False), ("setup_reused", True)):  # with a newly built / a pooled NMPC
+            out[name][kind] = med(f"{side}_setup_cpu_s", [r for r in have if r.get(f"{side}_controller_reused") is flag])
     return out
 
 

@@ -17,7 +17,7 @@ NMPC (the space NMPC, or underwater the feedback-equivalent one predicting with 
 them in closed loop (:func:`spaceval.sim.runner.run`) and returns the :class:`~spaceval.sim.runner.RunLog` of
 the mission (pre-roll dropped, the reference logged at the controller's times and kept in ``log.reference``).
 No file is read or written. ``log.meta`` records the CPU time [s] of this thread spent building (``setup_cpu_s``:
-controller, estimators, reference, plant) and in the closed loop (``loop_cpu_s``).
+controller, estimators, reference, plant) and in the closed loop (``loop_cpu_s``), and ``controller_reused``.
 
 Many runs in one process (a campaign's worker) can keep their NMPCs in a :class:`ControllerPool`
 (``fly(sc, pool=pool)``): a run takes an idle controller built for the same robots and settings, and
@@ -361,16 +361,16 @@ class ControllerPool:
         data = pickle.dumps((sc.role, sc.platform, sc.space_platform, sc.nmpc), protocol=pickle.HIGHEST_PROTOCOL)
         return hashlib.sha256(data).hexdigest()
 
-    def take(self, sc: Scenario) -> tuple[str, Any]:
-        """(key, an idle controller for ``sc`` or a newly built one)."""
+    def take(self, sc: Scenario) -> tuple[str, Any, bool]:
+        """(key, an idle controller for ``sc`` or a newly built one, whether it was idle)."""
         key = self.key(sc)
         with self._lock:
             idle = self._idle.get(key)
             if idle:
                 self.reused += 1
-                return key, idle.pop()
+                return key, idle.pop(), True
             self.built += 1
-        return key, build_controller(sc)
+        return key, build_controller(sc), False
 
     def give(self, key: str, ctrl: Any) -> None:
         """Return ``ctrl`` (built for ``key``) after a run that finished."""
@@ -398,8 +398,9 @@ def fly(scenario: Scenario, progress: Progress | None = None, pool: ControllerPo
     sc = scenario
     c0 = time.thread_time()
     interp = {"interpolation": "blend", "corner_tol": sc.corner_tol} if sc.feedforward else {}
+    reused = False
     if pool is not None:
-        key, ctrl = pool.take(sc)
+        key, ctrl, reused = pool.take(sc)
     else:
         ctrl = build_controller(sc)
     ref = with_preroll(sc.knots.reference(**interp), sc.preroll_s)
@@ -431,4 +432,5 @@ def fly(scenario: Scenario, progress: Progress | None = None, pool: ControllerPo
     rlog.reference = ref
     rlog.meta["setup_cpu_s"] = c1 - c0
     rlog.meta["loop_cpu_s"] = c2 - c1
+    rlog.meta["controller_reused"] = reused
     return drop_preroll(rlog, sc.preroll_s)
