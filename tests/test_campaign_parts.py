@@ -150,6 +150,15 @@ def test_both_robots_get_the_same_normalised_disturbance(platforms) -> None:
         assert (a == b == math.inf) or (a - 1.0) / 4.0 == pytest.approx((b - 1.0) / 7.5)
     assert o_uw["thrusters"].fault.kind == o_sp["thrusters"].fault.kind == s.fault
     assert (o_uw["thrusters"].fault.t_start_s - 1.0) / 4.0 == pytest.approx((o_sp["thrusters"].fault.t_start_s - 1.0) / 7.5)
+    # each plant keeps its own thrusters' lag and gain spread, the fault on top (the CubeSat of 3-D campaigns too)
+    from spaceval.sim.cubesat_basilisk import CUBESAT_THRUSTERS
+    from spaceval.sim.sizing import ATMOS_THRUSTERS, BLUEROV_THRUSTERS
+
+    cube = load_platform("cubesat")
+    o_cube, _ = plant_options(s, "space", cube, alpha, 90.0, 1.0)
+    for o, default in ((o_uw, BLUEROV_THRUSTERS), (o_sp, ATMOS_THRUSTERS), (o_cube, CUBESAT_THRUSTERS)):
+        assert dataclasses.replace(o["thrusters"], fault=default.fault) == default
+    assert o_cube["thrusters"].fault.kind == s.fault and o_cube["thrusters"].fault.thruster < cube.thrusters.count
 
 
 # --- rates --------------------------------------------------------------------------------------------------

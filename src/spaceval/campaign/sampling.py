@@ -37,10 +37,10 @@ from spaceval.platforms.loader import Platform
 from spaceval.sim.config import (
     MismatchConfig,
     SensorConfig,
-    ThrusterConfig,
     ThrusterFaultConfig,
     WrenchProfileConfig,
 )
+from spaceval.sim.cubesat_basilisk import CUBESAT_THRUSTERS
 from spaceval.sim.registry import plant_entry
 from spaceval.sim.sizing import ATMOS_THRUSTERS, BLUEROV_THRUSTERS
 
@@ -219,7 +219,7 @@ def plant_options(sample: RunSample, role: str, platform: Platform, alpha: float
     (the mission clock starts after ``preroll_s``)."""
     kind = plant_entry(platform).kind
     mm = sample.mismatch_uw if role == "underwater" else sample.mismatch_sp
-    default_thr = BLUEROV_THRUSTERS if kind == "bluerov_water" else ATMOS_THRUSTERS
+    default_thr = {"bluerov_water": BLUEROV_THRUSTERS, "cubesat_basilisk": CUBESAT_THRUSTERS}.get(kind, ATMOS_THRUSTERS)
     fault = ThrusterFaultConfig()
     if sample.fault != "none":
         fault = ThrusterFaultConfig(kind=sample.fault, thruster=fault_thruster(sample, platform),
@@ -230,10 +230,7 @@ def plant_options(sample: RunSample, role: str, platform: Platform, alpha: float
         "sensor": SensorConfig(position_std_m=sample.sensor_position_std_m,
                                attitude_std_rad=sample.sensor_attitude_std_rad),
     }
-    if kind != "cubesat_basilisk":
-        opts["thrusters"] = dataclasses.replace(default_thr, fault=fault)
-    elif sample.fault != "none":
-        opts["thrusters"] = ThrusterConfig(fault=fault)  # pragma: no cover - 3-D campaigns
+    opts["thrusters"] = dataclasses.replace(default_thr, fault=fault)  # the plant's default lag and gain spread
     amp = tuple(float(sample.scale * alpha * platform.D_bar[j] * sample.direction[j]) for j in range(6))
 
     def at(frac: float) -> float:
