@@ -150,6 +150,15 @@ def test_both_robots_get_the_same_normalised_disturbance(platforms) -> None:
         assert (a == b == math.inf) or (a - 1.0) / 4.0 == pytest.approx((b - 1.0) / 7.5)
     assert o_uw["thrusters"].fault.kind == o_sp["thrusters"].fault.kind == s.fault
     assert (o_uw["thrusters"].fault.t_start_s - 1.0) / 4.0 == pytest.approx((o_sp["thrusters"].fault.t_start_s - 1.0) / 7.5)
+    # each plant keeps its own thrusters' lag and gain spread, the fault on top (the CubeSat of 3-D campaigns too)
+    from spaceval.sim.cubesat_basilisk import CUBESAT_THRUSTERS
+    from spaceval.sim.sizing import ATMOS_THRUSTERS, BLUEROV_THRUSTERS
+
+    cube = load_platform("cubesat")
+    o_cube, _ = plant_options(s, "space", cube, alpha, 90.0, 1.0)
+    for o, default in ((o_uw, BLUEROV_THRUSTERS), (o_sp, ATMOS_THRUSTERS), (o_cube, CUBESAT_THRUSTERS)):
+        assert dataclasses.replace(o["thrusters"], fault=default.fault) == default
+    assert o_cube["thrusters"].fault.kind == s.fault and o_cube["thrusters"].fault.thruster < cube.thrusters.count
 
 
 # --- rates --------------------------------------------------------------------------------------------------
@@ -191,6 +200,15 @@ def test_summary_counts_against_a_hand_made_table() -> None:
     assert s["failed_runs"] == [{"index": 7, "error": "ValueError: boom"}]
     worst = worst_runs(rows, 3)
     assert [(w["index"], w["why"]) for w in worst] == [(1, "false evidence"), (2, "miss"), (5, "miss")]
+    # the CPU split: medians over the completed rows that recorded it (rows of older code did not)
+    for i, r in enumerate(rows[:3]):
+        r.update({"cpu_time_s": 10.0 + i, "uw_loop_cpu_s": 3.0 * i, "sp_setup_cpu_s": 0.5 - 0.2 * min(i, 1),
+                  "sp_controller_reused": i > 0})
+    cpu = summarise(rows, 8, man)["cpu_per_run_s"]
+    assert cpu["runs"] == 3 and cpu["total"] == 11.0 and cpu["underwater"]["loop"] == 3.0
+    assert cpu["space"]["setup"] == 0.3 and cpu["space"]["loop"] is None
+    assert cpu["space"]["setup_fresh"] == 0.5 and cpu["space"]["setup_reused"] == 0.3
+    assert cpu["underwater"]["setup_fresh"] is None
 
 
 # --- the directory ------------------------------------------------------------------------------------------
@@ -218,6 +236,10 @@ def test_campaign_directory_lock_manifest_rows_and_table(tmp_path: Path) -> None
         assert [r["index"] for r in back] == [0, 1] and back[1]["v"] == "[1, 2]" and back[0]["x"] == math.inf
         with pytest.raises(SpacevalError, match=r"other settings \(differs in: options.seed"):
             store.open({**man, "options": {"seed": 1}, "hash": "x2"})
+        # before planning (no plan hash yet): the same mission and options pass, others are refused
+        store.precheck({"mission": "m", "mission_sha256": "a", "options": {"seed": 0}})
+        with pytest.raises(SpacevalError, match=r"differs in: mission_sha256, options.seed\)"):
+            store.precheck({"mission": "m", "mission_sha256": "c", "options": {"seed": 1}})
     (tmp_path / "plain").mkdir()
     (tmp_path / "plain" / "mine.txt").write_text("keep")
     with pytest.raises(SpacevalError, match="not written by spaceval"):
@@ -262,3 +284,31 @@ def test_compiled_blocks_with_an_added_wrench_and_a_fault_equal_the_step_by_step
         np.testing.assert_allclose(a.disturbance_equivalent, b.disturbance_equivalent, rtol=0, atol=1e-9)
     assert fast.thrusters.fault_active
     assert np.abs(a.disturbance - slow._external_disturbance(slow.state, slow.t)).max() > 0.1 * max(amp)
+
+
+# --- a worker's controller pool ----------------------------------------------------------------------------
+
+
+def test_a_pooled_controller_flies_the_same_run_as_a_fresh_build() -> None:
+    """A worker reuses its NMPCs (reset between runs): run 1 flown after run 0 with the pooled controllers gives
+    exactly the row of run 1 flown with fresh ones."""
+    from spaceval.campaign.driver import context
+    from spaceval.campaign.execute import TIMING_COLUMNS, run_sample, scenarios
+    from spaceval.validation.scenario import ControllerPool
+
+    ctx = context(load_mission(SMALL), CampaignOptions(seed=3, preroll_s=0.5))
+    s0, s1 = (sample_run(ctx.options, i, ctx.mission, ctx.underwater, ctx.space) for i in (0, 1))
+    pool = ControllerPool()
+    run_sample(ctx, s0, pool)
+    assert (pool.built, pool.reused) == (2, 0)  # one NMPC per robot, back in the pool
+    pooled = run_sample(ctx, s1, pool)
+    assert (pool.built, pool.reused) == (2, 2)
+    fresh = run_sample(ctx, s1, None)
+    assert fresh["uw_verdict"] in ("PASS", "FAIL", "UNDECIDED") and np.isfinite(fresh["sp_robustness"])
+    assert {k: v for k, v in pooled.items() if k not in TIMING_COLUMNS} == \
+        {k: v for k, v in fresh.items() if k not in TIMING_COLUMNS}
+    # a controller in use is out of the pool: two at once for the same key are two objects
+    sc = scenarios(ctx, s0)[1]
+    assert fresh["uw_controller_reused"] is False and pooled["uw_controller_reused"] is True
+    (k1, c1, r1), (k2, c2, r2) = pool.take(sc), pool.take(sc)
+    assert k1 == k2 and c1 is not c2 and (r1, r2) == (True, False) and pool.built == 3
