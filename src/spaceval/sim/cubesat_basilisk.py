@@ -96,7 +96,7 @@ from spaceval.sim.config import (
     Vec3,
     _require,
 )
-from spaceval.sim.plant import BasePlant, block_rows, equivalent_disturbance_c
+from spaceval.sim.plant import BasePlant, equivalent_disturbance_c
 from spaceval.sim.sensors import Measurement
 
 KIND = "cubesat_basilisk"
@@ -106,6 +106,11 @@ KIND = "cubesat_basilisk"
 #: (the ATMOS values: the CubeSat is "parameterised to match the space robot").
 CUBESAT_MISMATCH = MismatchConfig(mass_scale=1.03, inertia_scale=1.05, cg_offset_m=(0.002, -0.001, 0.001))
 CUBESAT_THRUSTERS = ThrusterConfig(lag_tau_s=0.01, gain_std=0.03)
+
+
+def block_rows(a: np.ndarray, n: int) -> np.ndarray:
+    """A block function's (w × n) output as n rows (n, w)."""
+    return a.T if a.ndim == 2 else a.reshape(n, -1)
 
 
 @dataclass(frozen=True)
