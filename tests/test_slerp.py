@@ -139,3 +139,12 @@ def test_judging_interpolates_the_recorded_attitude_by_slerp() -> None:
     qs = np.column_stack([sig[d] for d in QUAT_DIMS])[at]
     assert np.allclose(np.linalg.norm(qs, axis=1), 1.0, atol=1e-14)
     assert np.allclose(_angle(qs, _about(n, omega * extra)), 0, atol=1e-9)
+    # the Euler columns there are the angles of that attitude (an independent conversion: SciPy's intrinsic ZYX),
+    # not a linear blend of the neighbours' angles
+    from scipy.spatial.transform import Rotation
+
+    ypr = Rotation.from_quat(qs, scalar_first=True).as_euler("ZYX")
+    rpy = np.column_stack([sig[d] for d in ("roll", "pitch", "yaw")])[at]
+    rot_sig = Rotation.from_euler("ZYX", rpy[:, ::-1])
+    rot_ref = Rotation.from_euler("ZYX", ypr)
+    assert np.allclose((rot_sig.inv() * rot_ref).magnitude(), 0.0, atol=1e-9)

@@ -37,7 +37,8 @@ def executed_signal(log: RunLog, extra_times: np.ndarray | None = None, plan_t: 
     """The true pose at the log rate as a :class:`Signal` (angles ZYX from the quaternion).
 
     ``extra_times`` (e.g. the scaled knot times of φ_uw, which need not fall on the log grid) are added
-    with interpolated values (linear; the attitude by slerp), so that point intervals such as ``F[t_f,t_f]`` see a sample. With the
+    with interpolated values (positions linear; the attitude by slerp, its Euler angles those of the slerped
+    attitude), so that point intervals such as ``F[t_f,t_f]`` see a sample. With the
     plan (``plan_t``, ``plan_pose``) the Euler angles are expressed in the plan's branch
     (:func:`~spaceval.conventions.euler_branch_near`). The signal is a recording (``interpolate=True``,
     docs/stl.md), so a window that falls between log samples sees the interpolated pose at its ends.
@@ -65,11 +66,17 @@ def executed_signal(log: RunLog, extra_times: np.ndarray | None = None, plan_t: 
             order = np.argsort(tt, kind="stable")
             merged = {}
             q_new = quat_interp(t, q, new_t)  # the attitude by slerp, as the interpolated semantics reads it
+            # the Euler angles of the slerped attitude (not a linear blend of the neighbours' angles, which is
+            # another attitude), in the branch of the neighbours' angles
+            near_rpy = np.column_stack([np.interp(new_t, t, np.unwrap(cols[d])) for d in ("roll", "pitch", "yaw")])
+            rpy_new = euler_branch_near(np.asarray(quat_to_euler(q_new)), near_rpy)
             for d, v in cols.items():
                 if d in QUAT_DIMS:
                     extra = q_new[:, QUAT_DIMS.index(d)]
+                elif d in ("roll", "pitch", "yaw"):
+                    extra = rpy_new[:, ("roll", "pitch", "yaw").index(d)]
                 else:
-                    extra = np.interp(new_t, t, np.unwrap(v) if d in ("roll", "pitch", "yaw") else v)
+                    extra = np.interp(new_t, t, v)
                 merged[d] = np.concatenate([v, extra])[order]
             return Signal(tt[order], merged, interpolate=True)
     return Signal(t, cols, interpolate=True)
