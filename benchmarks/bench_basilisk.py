@@ -4,17 +4,25 @@ and the space closed loop's speed as a multiple of real time, with where the tim
 
 1. Plants, per control step (50 ms = 5 simulation ticks at 100 Hz), driven the way the closed-loop runner drives
    them: one ``Plant.advance`` per control period with the signals of every tick (the runner logs at the
-   simulation rate); the command changes every control step (a new allocation). Default disturbance configurations (S = 1, α = 1.2).
+   simulation rate); the command changes every control step (a new allocation), and again with the first command
+   held (the allocation runs once: the plant without it). Default disturbance configurations (S = 1, α = 1.2);
+   the repeats interleaved over the plants, so that the shared machine's load changes hit all alike.
    Besides the plant as it is, the same plant stepped through Basilisk's documented Python path (per tick:
-   payload objects set and written, ``ConfigureStopTime`` + ``ExecuteSimulation`` — which hands the step to
+   payload objects set and written, ``StepUntilStop`` as ``ExecuteSimulation`` calls it — which hands the step to
    Basilisk's worker thread —, the states read with ``.read()`` into payload objects and converted in Python,
-   the signals of each tick computed at that tick): how the plant ran before; both give the same states
-   (checked here).
+   the signals of each tick computed at that tick); both give the same states (checked here).
 2. The 3-D validate once (``--no-validate`` skips it): wall and CPU time of the whole job, the space closed loop's
    real-time factor and the runner's wall-time split (plant, controller, estimators, runner).
 3. The space closed loop flown again from the same plan, the runner's clock switched to this thread's CPU time:
    the split in CPU seconds, which other jobs on a shared machine do not inflate (Basilisk now runs on this
    thread, so the plant's share includes it).
+
+4. The integration step (``--no-step`` skips it): could Basilisk step at the control period (50 ms) instead of
+   the 10 ms tick with the same accuracy? spaceval's Hill-frame model (RK4, the model of the cross-check test)
+   flies the cross-check's thrust profile (a new command every 50 ms) through the CubeSat's 10 ms first-order
+   thruster lag: at 10 ms ticks holding the lag's value at the step's end (what the plants' thruster stage
+   does), at 10 ms and at 50 ms holding the lag's exact mean over the step — against the continuous lag (1 ms
+   steps, mean held). Largest errors over 90 s.
 
 Goal (issue): the Basilisk run of the 90 s mission at ≥ 20× real time. All times [ms] are medians.
 """
@@ -58,19 +66,20 @@ class BasiliskApiStepped(CubeSatBasiliskPlant):
         d = self.disturbance.wrench(t)
         pf.forceRequestBody = wrench_B[0:3].tolist()
         mf.write(pf)
-        cs = b["chief"].scStateOutMsg.read()
+        r_c, v_c = self.chief(t)
         if self.disturbance.active:
-            pn.forceRequestInertial = hill_force_inertial(list(cs.r_BN_N), list(cs.v_BN_N), d[0:3], 0.5 * self.dt)
+            pn.forceRequestInertial = hill_force_inertial(r_c, v_c, d[0:3], 0.5 * self.dt)
             mn.write(pn)
             pt.torqueRequestBody = (wrench_B[3:6] + d[3:6]).tolist()
         else:
             pt.torqueRequestBody = wrench_B[3:6].tolist()
         mt.write(pt)
-        b["sim"].ConfigureStopTime((self._k + 1) * b["dt_ns"])
-        b["sim"].ExecuteSimulation()
-        cs, ds = b["chief"].scStateOutMsg.read(), b["deputy"].scStateOutMsg.read()
-        xn = np.array(relative_state(list(cs.r_BN_N), list(cs.v_BN_N), list(ds.r_BN_N), list(ds.v_BN_N),
-                                     list(ds.sigma_BN), list(ds.omega_BN_B)))
+        # what SimulationBaseClass.ExecuteSimulation does for one step: StepUntilStop, on Basilisk's worker thread
+        b["total"].StepUntilStop((self._k + 1) * b["dt_ns"], -1)
+        ds = b["deputy"].scStateOutMsg.read()
+        r_c, v_c = self.chief(t + self.dt)
+        xn = np.array(relative_state(r_c, v_c, list(ds.r_BN_N), list(ds.v_BN_N), list(ds.sigma_BN),
+                                     list(ds.omega_BN_B)))
         if float(xn[3:7] @ x[3:7]) < 0.0:
             xn[3:7] = -xn[3:7]
         return xn
@@ -80,21 +89,18 @@ def pose(x, y, z, rpy):
     return np.concatenate([[x, y, z], quat_from_euler(np.asarray(rpy, float)), np.zeros(6)])
 
 
-def per_control_step(plant, x0, u_scale, sim_seconds: float, repeat: int) -> tuple[float, float, np.ndarray]:
-    """Median wall and CPU (process) time [s] of one control step (5 ticks with the signals of every tick, as
-    the runner asks for them: one ``advance`` per control period); final state."""
+def per_control_step(plant, x0, u_scale, sim_seconds: float, held: bool = False) -> tuple[float, float, np.ndarray]:
+    """Wall and CPU (process) time [s] of one control step (5 ticks with the signals of every tick, as the runner
+    asks for them: one ``advance`` per control period), averaged over ``sim_seconds``; final state. ``held``: the
+    first command held throughout (the allocation runs once: the plant without it)."""
     rng = np.random.default_rng(0)
     n = int(round(sim_seconds / 0.05))
     U = rng.uniform(-1, 1, (n, 6)) * u_scale
-    wall, cpu = [], []
-    for _ in range(repeat):
-        plant.reset(x0, 0)
-        t0, c0 = time.perf_counter(), time.process_time()
-        for k in range(n):
-            plant.advance(U[k], 5)
-        wall.append((time.perf_counter() - t0) / n)
-        cpu.append((time.process_time() - c0) / n)
-    return statistics.median(wall), statistics.median(cpu), plant.state
+    plant.reset(x0, 0)
+    t0, c0 = time.perf_counter(), time.process_time()
+    for k in range(n):
+        plant.advance(U[0] if held else U[k], 5)
+    return (time.perf_counter() - t0) / n, (time.process_time() - c0) / n, plant.state
 
 
 def plants(args: argparse.Namespace) -> None:
@@ -105,22 +111,35 @@ def plants(args: argparse.Namespace) -> None:
         "atmos_floor": (None, "atmos", pose(1.5, 0.0, 0.0, [0, 0, 0.2]), np.array([0.5, 0.5, 0, 0, 0, 0.05])),
         "bluerov_water": (None, "bluerov2_heavy", pose(1.0, 0.0, -0.5, [0, 0, 0.2]), np.array([5, 5, 5, .5, .5, .5])),
     }
-    t_wall, t_cpu, final = {}, {}, {}
+    built = {}
     for name, (cls, platform, x0, us) in cases.items():
         cfg = disturbance_plant_config(platform, alpha=1.2, scale=1.0, seed=0)
-        plant = make_plant(cfg) if cls is None else cls(cfg)
-        per_control_step(plant, x0, us, 1.0, 1)  # warm-up (compiled functions, caches)
-        t_wall[name], t_cpu[name], final[name] = per_control_step(plant, x0, us, args.seconds, args.repeat)
-    same = float(np.abs(final["basilisk (cubesat)"] - final["basilisk, Basilisk's Python API"]).max())
-    b, api = t_cpu["basilisk (cubesat)"], t_cpu["basilisk, Basilisk's Python API"]
-    rows = [(f"{k}: per control step", f"CPU {t_cpu[k] * 1e3:6.3f} ms ({0.05 / t_cpu[k]:5.0f}x real time), "
-                                       f"wall {t_wall[k] * 1e3:6.3f} ms") for k in cases]
-    rows += [("ratio basilisk / atmos_floor (CPU)", f"{b / t_cpu['atmos_floor']:.2f}"),
-             ("ratio basilisk / bluerov_water (CPU)", f"{b / t_cpu['bluerov_water']:.2f}"),
-             ("ratio Basilisk's Python API / basilisk (CPU)", f"{api / b:.2f}"),
+        built[name] = (make_plant(cfg) if cls is None else cls(cfg), x0, us)
+        per_control_step(*built[name], 1.0)  # warm-up (compiled functions, caches)
+    # the repeats interleaved over the plants, so that a change of the machine's load hits all of them alike
+    runs = [(name, held) for name in cases for held in (False, True) if not (held and "API" in name)]
+    wall, cpu, final = {r: [] for r in runs}, {r: [] for r in runs}, {}
+    for _ in range(args.repeat):
+        for name, held in runs:
+            w, c, final[(name, held)] = per_control_step(*built[name], args.seconds, held)
+            wall[(name, held)].append(w)
+            cpu[(name, held)].append(c)
+    t_wall = {r: statistics.median(v) for r, v in wall.items()}
+    t_cpu = {r: statistics.median(v) for r, v in cpu.items()}
+    b, api = ("basilisk (cubesat)", False), ("basilisk, Basilisk's Python API", False)
+    same = float(np.abs(final[b] - final[api]).max())
+    rows = [(f"{k}: per control step" + (", command held" if held else ""),
+             f"CPU {t_cpu[(k, held)] * 1e3:6.3f} ms ({0.05 / t_cpu[(k, held)]:5.0f}x real time), "
+             f"wall {t_wall[(k, held)] * 1e3:6.3f} ms") for k, held in runs]
+    for other in ("atmos_floor", "bluerov_water"):
+        rows += [(f"ratio basilisk / {other} (CPU)", f"{t_cpu[b] / t_cpu[(other, False)]:.2f}; command held: "
+                  f"{t_cpu[(b[0], True)] / t_cpu[(other, True)]:.2f}")]
+    rows += [("basilisk: the allocation's share (new command - held)",
+              f"{(t_cpu[b] - t_cpu[(b[0], True)]) * 1e3:.3f} ms ({100 * (1 - t_cpu[(b[0], True)] / t_cpu[b]):.0f} %)"),
+             ("ratio Basilisk's Python API / basilisk (CPU)", f"{t_cpu[api] / t_cpu[b]:.2f}"),
              ("the two Basilisk paths' final states differ by", f"{same:.1e} (must be ~0)")]
-    report(f"plants: time per 50 ms control step (median of {args.repeat} x {args.seconds:g} s simulated; "
-           f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)", rows)
+    report(f"plants: time per 50 ms control step (median of {args.repeat} interleaved x {args.seconds:g} s "
+           f"simulated; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)", rows)
     if same > 1e-9:
         raise SystemExit("the plant and Basilisk's API path disagree: the comparison is void")
 
@@ -177,15 +196,60 @@ def validate3d() -> None:
     ])
 
 
+def integration_step() -> None:
+    import math
+
+    from spaceval.models.integrators import compiled_rk4_step
+    from spaceval.models.quaternion import quat_angle_between
+    from spaceval.models.rigid_body import SpaceRobotModel
+    from spaceval.platforms import load_platform
+
+    p = load_platform("cubesat")
+    model, tau, period, n_cmd = SpaceRobotModel(p.rigid_body, p.orbit), 0.01, 0.05, 1800
+    x0 = np.concatenate([[2.0, 0.5, -0.3], quat_from_euler(np.array([0.1, -0.2, 0.3])), [0.01, -0.005, 0.002],
+                         [0.01, -0.02, 0.015]])
+
+    def command(t: float) -> np.ndarray:  # the cross-check test's profile (tests/test_sim_basilisk.py)
+        f = 0.3 * np.sin(2 * np.pi * t / np.array([30.0, 23.0, 37.0]) + np.array([0.0, 1.0, 2.0]))
+        tau_ = 0.004 * np.sin(2 * np.pi * t / np.array([20.0, 17.0, 26.0]) + np.array([0.5, 1.5, 2.5]))
+        return np.concatenate([f, tau_])
+
+    def fly(h: float, mean: bool) -> np.ndarray:
+        step, x, w, z = compiled_rk4_step(model, h), x0.copy(), np.zeros(6), np.zeros(6)
+        e, out = math.exp(-h / tau), [x0.copy()]
+        for i in range(n_cmd):
+            u = command(i * period)
+            for _ in range(round(period / h)):
+                w_end = u + (w - u) * e
+                x = step(x, u + (w - u) * tau / h * (1 - e) if mean else w_end, z)
+                w = w_end
+            out.append(x.copy())
+        return np.array(out)
+
+    truth = fly(0.001, True)
+    rows = []
+    for name, h, mean in (("10 ms ticks, end value held (the plant)", 0.01, False),
+                          ("10 ms ticks, exact mean held", 0.01, True), ("50 ms steps, exact mean held", 0.05, True)):
+        X = fly(h, mean)
+        att = max(float(quat_angle_between(a[3:7], b[3:7])) for a, b in zip(X, truth, strict=True))
+        rows.append((name, f"position {np.abs(X[:, :3] - truth[:, :3]).max():.1e} m, velocity "
+                           f"{np.abs(X[:, 7:10] - truth[:, 7:10]).max():.1e} m/s, attitude {att:.1e} rad"))
+    report("integration step: largest errors over 90 s against the continuous thruster lag (1 ms steps); the "
+           "cross-check test's bound is 1e-3 m and 1e-5 rad", rows)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seconds", type=float, default=20.0, help="simulated seconds per plant measurement")
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--no-validate", action="store_true", help="skip the whole 3-D validate")
     ap.add_argument("--no-plants", action="store_true", help="skip the plant comparison")
+    ap.add_argument("--no-step", action="store_true", help="skip the integration-step study")
     args = ap.parse_args()
     if not args.no_plants:
         plants(args)
+    if not args.no_step:
+        integration_step()
     if not args.no_validate:
         validate3d()
 

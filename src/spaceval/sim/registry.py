@@ -36,6 +36,7 @@ from spaceval.sim.config import (
     TetherConfig,
     ThrusterConfig,
     Vec3,
+    _value,
     config_from_fields,
 )
 from spaceval.sim.cubesat_basilisk import BasiliskPlantConfig, basilisk_sized_config, make_basilisk_plant
@@ -123,6 +124,7 @@ def disturbance_plant_config(
     current_direction_w: Vec3 = (1.0, 0.0, 0.0),
     heading_rad: float = 0.0,
     variation: float = 0.1,
+    plan_states: Any = None,
     mismatch: MismatchConfig | None = None,
     thrusters: ThrusterConfig | None = None,
     sensor: SensorConfig | None = None,
@@ -133,8 +135,13 @@ def disturbance_plant_config(
     """A plant configuration whose *external* disturbance peaks at ``S·α·D̄`` (``S = scale``), sized by the
     platform's disturbance builder (:mod:`spaceval.sim.sizing`); ``d_bar`` defaults to the platform's D̄ (6,).
 
-    ``current_direction_w``, ``heading_rad`` and ``variation`` shape the BlueROV's current; ``mismatch`` …
-    ``tether`` replace the plant's default imperfections (which the builders document).
+    ``plan_states`` (n, 13) ``[p, q, v_B, ω_B]``: samples of the motion the robot will fly (the underwater
+    plan; :func:`spaceval.validation.scenario.underwater_scenario` passes them): the BlueROV's current is sized so
+    that the disturbance it adds to still water peaks at ``S·α·D̄`` *along that motion* (quadratic drag grows
+    with the speed through the water); None sizes it on the robot at rest (``heading_rad``). The floor field
+    and the CubeSat's disturbance do not depend on the motion and ignore it. ``current_direction_w``,
+    ``heading_rad`` and ``variation`` shape the BlueROV's current; ``mismatch`` … ``tether`` replace the
+    plant's default imperfections (which the builders document).
     """
     p = platform if isinstance(platform, Platform) else load_platform(platform)
     pname = platform if isinstance(platform, str) else (p.file or p.name)
@@ -147,12 +154,15 @@ def disturbance_plant_config(
     common = {"kind": entry.kind, "platform": str(pname), "sim_rate_hz": sim_rate_hz, "seed": int(seed),
               "environment_seed": environment_seed}
     return entry.size(p, D, scale, alpha, common, notes, current_direction_w=current_direction_w,
-                      heading_rad=heading_rad, variation=variation, mismatch=mismatch, thrusters=thrusters,
-                      sensor=sensor, tether=tether)
+                      heading_rad=heading_rad, variation=variation, plan_states=plan_states, mismatch=mismatch,
+                      thrusters=thrusters, sensor=sensor, tether=tether)
 
 
 def plant_config_from_fields(f: Fields) -> PlantConfig:
-    """Validate a ``plant:`` mapping (see :mod:`spaceval.sim.config`); errors name file, line and field.
+    """Validate a ``plant:`` mapping (see :mod:`spaceval.sim.config`) into the configuration class of its ``kind``
+    (:attr:`PlantEntry.config`): one field-driven parser for every kind (:func:`config_from_fields`), so the
+    fields they share (:class:`~spaceval.sim.config.PlantConfigBase`) are read and checked alike; errors name file,
+    line and field.
 
     With ``disturbance: {scale: S, alpha: α}`` the external disturbance is sized by
     :func:`disturbance_plant_config` and the sections given override the fields they name.
@@ -166,7 +176,7 @@ def plant_config_from_fields(f: Fields) -> PlantConfig:
     if f.has("disturbance"):
         ds = f.sub("disturbance")
         ds.reject_unknown({"scale", "alpha"})
-        seed = _seed(f)
+        seed = _value(f, "seed", int) if f.has("seed") else 0  # the parser's own check of the field
         try:
             base = disturbance_plant_config(platform, alpha=ds.number("alpha", positive=True),
                                             scale=ds.number("scale", 1.0, nonneg=True), seed=seed, kind=kind)
@@ -175,13 +185,6 @@ def plant_config_from_fields(f: Fields) -> PlantConfig:
     sub = Fields(f.doc, f.path)
     sub.node = {k: v for k, v in f.node.items() if k != "disturbance"}
     return config_from_fields(entry.config, sub, replace(base, kind=kind, platform=platform))
-
-
-def _seed(f: Fields) -> int:
-    raw = f.raw("seed", 0)
-    if isinstance(raw, bool) or not isinstance(raw, int):
-        raise f.error("seed", f"expected an integer, got {raw!r}")
-    return int(raw)
 
 
 def load_plant_config(path: str | Path, key: str | None = "plant") -> PlantConfig:
