@@ -96,7 +96,7 @@ from spaceval.sim.config import (
     Vec3,
     _require,
 )
-from spaceval.sim.plant import BasePlant, block_rows, equivalent_disturbance_c
+from spaceval.sim.plant import BasePlant, equivalent_disturbance_c
 from spaceval.sim.sensors import Measurement
 
 KIND = "cubesat_basilisk"
@@ -475,6 +475,11 @@ def _check_payload_layouts() -> None:
 
 # --- the plant ----------------------------------------------------------------------------------------------
 
+
+def _rows(a: np.ndarray, n: int) -> np.ndarray:
+    """A compiled block function's (w × n) result as n rows (n, w) (a one-column result comes back 1-D)."""
+    return a.T if a.ndim == 2 else a.reshape(n, -1)
+
 #: The plants' compiled block functions by (kind, n, …, physics): built once per process (see ``_fn``).
 _FUNCTION_CACHE: dict[tuple[Any, ...], ca.Function] = {}
 
@@ -639,7 +644,7 @@ class CubeSatBasiliskPlant(BasePlant):
             return None, np.zeros((n, 6))
         C, D = self._fn(("commands", n), lambda: _commands_function(n, dist.config.n_modes))(
             t, wrenches.ravel(), dist.params_flat, self._orbit, self._half_dt)
-        return block_rows(C, n), block_rows(D, n)
+        return _rows(C, n), _rows(D, n)
 
     def _sim_step(self, x: np.ndarray, wrench_B: np.ndarray, t: float) -> np.ndarray:
         # the generic tick-by-tick path (BasePlant._simulate, which keeps self._k at this step's index): the same
@@ -668,16 +673,16 @@ class CubeSatBasiliskPlant(BasePlant):
         q0 = x[3:7]
         if not signals:
             X = self._states(n)(t[1:], DEP, q0, self._orbit)
-            return block_rows(X, n), np.zeros((n, 6)), np.zeros((n, 6)), None
+            return _rows(X, n), np.zeros((n, 6)), np.zeros((n, 6)), None
         args = [t[1:], DEP, q0, self._orbit, wrenches.ravel(), D.ravel(), u_cmd]
         if not self._sample_inline:
             X, DEQ = self._signals(n, False)(*args)
-            return block_rows(X, n), D, block_rows(DEQ, n), None
+            return _rows(X, n), D, _rows(DEQ, n), None
         sensor = self.sensor
         X, DEQ, Z, memory = self._signals(n, True)(*args, sensor.memory, sensor.noise.take(n).ravel())
-        Z = block_rows(Z, n)
+        Z = _rows(Z, n)
         sensor.set_memory(memory, t[-1], Z[-1])
-        return block_rows(X, n), D, block_rows(DEQ, n), Z
+        return _rows(X, n), D, _rows(DEQ, n), Z
 
     # --- the compiled block functions ----------------------------------------------------------------------
     def _fn(self, key: tuple[Any, ...], build: Any) -> CompiledFunction:
