@@ -406,7 +406,8 @@ def _commands_function(n: int, k: int) -> ca.Function:
         F_N = hill_force_inertial(r_c, v_c, ds[j][0:3], half_dt, CASADI)
         cols.append(ca.vertcat(W[0:3, j], *F_N, *[W[3 + i, j] + ds[j][3 + i] for i in range(3)]))
     D = ca.horzcat(*[ca.vertcat(*d) for d in ds[1:]])
-    return ca.Function(f"bsk_commands_{n}", [t, w, p, orbit, half_dt], [ca.densify(ca.horzcat(*cols)), ca.densify(D)])
+    return ca.Function(f"bsk_commands_{n}", [t, w, p, orbit, half_dt], [ca.densify(ca.horzcat(*cols)), ca.densify(D)],
+                       {"cse": True})
 
 
 def inertial_state(r_c: np.ndarray, v_c: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray,
@@ -716,7 +717,7 @@ class CubeSatBasiliskPlant(BasePlant):
         def build() -> ca.Function:
             t, dep, q0, orbit = ca.SX.sym("t", n), ca.SX.sym("dep", 18 * n), ca.SX.sym("q0", 4), ca.SX.sym("orbit", 2)
             X = ca.horzcat(*self._hill_states(t, ca.reshape(dep, 18, n), q0, orbit, n))
-            return ca.Function(f"bsk_states_{n}", [t, dep, q0, orbit], [ca.densify(X)])
+            return ca.Function(f"bsk_states_{n}", [t, dep, q0, orbit], [ca.densify(X)], {"cse": True})
         return self._fn(("states", n), build)
 
     def _signals(self, n: int, sample: bool) -> CompiledFunction:
@@ -747,7 +748,7 @@ class CubeSatBasiliskPlant(BasePlant):
                     s, z = f(s, xs[j], NZ[:, j])
                     zs.append(z)
                 outs += [ca.densify(ca.horzcat(*zs)), ca.densify(s)]
-            return ca.Function(f"{self.name}_signals_{n}", ins, outs)
+            return ca.Function(f"{self.name}_signals_{n}", ins, outs, {"cse": True})
         return self._fn(("signals", n, sample), build)
 
     def _external_disturbance(self, x: np.ndarray, t: float) -> np.ndarray:
