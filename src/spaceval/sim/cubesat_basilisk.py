@@ -411,7 +411,8 @@ def _commands_function(n: int, k: int) -> ca.Function:
         F_N = hill_force_inertial(r_c, v_c, ds[j][0:3], half_dt, CASADI)
         cols.append(ca.vertcat(W[0:3, j], *F_N, *[W[3 + i, j] + ds[j][3 + i] for i in range(3)]))
     D = ca.horzcat(*[ca.vertcat(*d) for d in ds[1:]])
-    return ca.Function(f"bsk_commands_{n}", [t, w, p, orbit, half_dt], [ca.densify(ca.horzcat(*cols)), ca.densify(D)])
+    return ca.Function(f"bsk_commands_{n}", [t, w, p, orbit, half_dt], [ca.densify(ca.horzcat(*cols)), ca.densify(D)],
+                       {"cse": True})
 
 
 def inertial_state(r_c: np.ndarray, v_c: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray,
@@ -479,6 +480,11 @@ def _check_payload_layouts() -> None:
 
 
 # --- the plant ----------------------------------------------------------------------------------------------
+
+
+def _rows(a: np.ndarray, n: int) -> np.ndarray:
+    """A compiled block function's (w × n) result as n rows (n, w) (a one-column result comes back 1-D)."""
+    return a.T if a.ndim == 2 else a.reshape(n, -1)
 
 #: The plants' compiled block functions by (kind, n, …, physics): built once per process (see ``_fn``).
 _FUNCTION_CACHE: dict[tuple[Any, ...], ca.Function] = {}
@@ -644,7 +650,7 @@ class CubeSatBasiliskPlant(BasePlant):
             return None, np.zeros((n, 6))
         C, D = self._fn(("commands", n), lambda: _commands_function(n, dist.config.n_modes))(
             t, wrenches.ravel(), dist.params_flat, self._orbit, self._half_dt)
-        return block_rows(C, n), block_rows(D, n)
+        return _rows(C, n), _rows(D, n)
 
     def _sim_step(self, x: np.ndarray, wrench_B: np.ndarray, t: float) -> np.ndarray:
         # the generic tick-by-tick path (BasePlant._simulate, which keeps self._k at this step's index): the same
@@ -673,16 +679,16 @@ class CubeSatBasiliskPlant(BasePlant):
         q0 = x[3:7]
         if not signals:
             X = self._states(n)(t[1:], DEP, q0, self._orbit)
-            return block_rows(X, n), np.zeros((n, 6)), np.zeros((n, 6)), None
+            return _rows(X, n), np.zeros((n, 6)), np.zeros((n, 6)), None
         args = [t[1:], DEP, q0, self._orbit, wrenches.ravel(), D.ravel(), u_cmd]
         if not self._sample_inline:
             X, DEQ = self._signals(n, False)(*args)
-            return block_rows(X, n), D, block_rows(DEQ, n), None
+            return _rows(X, n), D, _rows(DEQ, n), None
         sensor = self.sensor
         X, DEQ, Z, memory = self._signals(n, True)(*args, sensor.memory, sensor.noise.take(n).ravel())
-        Z = block_rows(Z, n)
+        Z = _rows(Z, n)
         sensor.set_memory(memory, t[-1], Z[-1])
-        return block_rows(X, n), D, block_rows(DEQ, n), Z
+        return _rows(X, n), D, _rows(DEQ, n), Z
 
     # --- the compiled block functions ----------------------------------------------------------------------
     def _fn(self, key: tuple[Any, ...], build: Any) -> CompiledFunction:
@@ -716,7 +722,7 @@ class CubeSatBasiliskPlant(BasePlant):
         def build() -> ca.Function:
             t, dep, q0, orbit = ca.SX.sym("t", n), ca.SX.sym("dep", 18 * n), ca.SX.sym("q0", 4), ca.SX.sym("orbit", 2)
             X = ca.horzcat(*self._hill_states(t, ca.reshape(dep, 18, n), q0, orbit, n))
-            return ca.Function(f"bsk_states_{n}", [t, dep, q0, orbit], [ca.densify(X)])
+            return ca.Function(f"bsk_states_{n}", [t, dep, q0, orbit], [ca.densify(X)], {"cse": True})
         return self._fn(("states", n), build)
 
     def _signals(self, n: int, sample: bool) -> CompiledFunction:
@@ -747,7 +753,7 @@ class CubeSatBasiliskPlant(BasePlant):
                     s, z = f(s, xs[j], NZ[:, j])
                     zs.append(z)
                 outs += [ca.densify(ca.horzcat(*zs)), ca.densify(s)]
-            return ca.Function(f"{self.name}_signals_{n}", ins, outs)
+            return ca.Function(f"{self.name}_signals_{n}", ins, outs, {"cse": True})
         return self._fn(("signals", n, sample), build)
 
     def _external_disturbance(self, x: np.ndarray, t: float) -> np.ndarray:
