@@ -7,8 +7,8 @@ a run's CPU time goes (the rows' CPU columns, docs/campaigns.md).
 
 Both campaigns run the same runs (same seed), each into a fresh directory, one after the other (no worst-run
 reports). The elapsed time counts from before the cluster starts to the last run's row (plan, cluster start-up
-and the workers' first builds included: what a user waits for); "start-up" is the time to the first row less that
-row's own wall time. The CPU split is the medians over both campaigns' rows of the worker thread's CPU time:
+and the workers' first builds included: what a user waits for); "outside the runs" is the elapsed time less the
+rows' wall times divided by the workers (planning, start-up, shipping, a worker idle at the end). The CPU split is the medians over both campaigns' rows of the worker thread's CPU time:
 per robot the setup (controller, estimators, reference, plant; with a newly built NMPC and with one reused from
 the worker's pool), the closed loop and the judge.
 """
@@ -33,7 +33,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def measure(mission: Path, runs: int, workers: int, preroll: float) -> tuple[float, float, list[dict]]:
-    """(elapsed [s] from before the cluster starts to the last row, start-up [s], the rows)."""
+    """(elapsed [s] from before the cluster starts to the last row, the time outside the runs [s], the rows)."""
     marks: list[float] = []
 
     def progress(done: int, failed: int, fe: int, passed: int, total: int) -> None:
@@ -43,8 +43,8 @@ def measure(mission: Path, runs: int, workers: int, preroll: float) -> tuple[flo
         run_campaign(mission, Path(d) / "c", runs, CampaignOptions(seed=11, preroll_s=preroll), workers=workers,
                      worst=0, progress=progress)
         rows = [r for r in read_table(Path(d) / "c" / "runs.parquet") if r["status"] == "ok"]
-    first = min(rows, key=lambda r: r["wall_time_s"])  # a lower bound of the first row's own time
-    return marks[-1] - marks[0], marks[1] - marks[0] - first["wall_time_s"], rows
+    elapsed = marks[-1] - marks[0]
+    return elapsed, elapsed - sum(r["wall_time_s"] for r in rows) / workers, rows
 
 
 def _s(v: float | None) -> str:
@@ -62,7 +62,7 @@ def main() -> None:
     rows = []
     for w, (el, start, rs) in res.items():
         name = f"{w} worker{'s' if w > 1 else ''}"
-        rows += [(f"{name}: elapsed", f"{el:.1f} s for {args.runs} runs (start-up {start:.1f} s)"),
+        rows += [(f"{name}: elapsed", f"{el:.1f} s for {args.runs} runs ({start:.1f} s outside the runs)"),
                  (f"{name}: runs/min/worker", f"{rate[w] / w:.2f}"),
                  (f"{name}: run wall / CPU median", f"{statistics.median(r['wall_time_s'] for r in rs):.2f} s / "
                                                     f"{statistics.median(r['cpu_time_s'] for r in rs):.2f} s")]

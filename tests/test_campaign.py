@@ -1,9 +1,10 @@
 """`spaceval campaign` end to end on a 7.5 s planar mission: 8 runs on 2 Dask workers through the CLI, the same
 table with 1 worker, resume after a kill -9, a run that raises, a full report of a worst run re-created.
 
-Kept cheap without weakening them: one 8-run campaign is shared (module fixture); the 1-worker campaign and the
-failing run use a LocalCluster of threads in this process (the same tasks, no worker processes to start); the
-killed campaign flies 2 runs on 1 worker process (a run is in flight when the first row appears)."""
+Kept cheap without weakening them: one 8-run campaign (2 worker processes, through the CLI) is shared; one
+3-run campaign on 1 worker (a LocalCluster of one thread in this process: the same tasks, no worker process to
+start) gives the 1-worker table and, in run 2, the run that raises; the killed campaign flies 2 runs on 1
+worker process (a run is in flight when the first row appears)."""
 
 from __future__ import annotations
 
@@ -75,12 +76,37 @@ def test_eight_runs_through_the_cli(eight: Path, capsys) -> None:
     assert "worst/" in (eight / "index.html").read_text()
 
 
-def test_one_worker_gives_the_same_table(eight: Path, tmp_path: Path) -> None:
-    out = tmp_path / "c2"
-    run_campaign(SMALL, out, 2, CampaignOptions(seed=3, preroll_s=1.0), workers=1, worst=0, processes=False)
-    one = read_table(out / "runs.parquet")
-    two = read_table(eight / "runs.parquet")[:2]
-    assert [_comparable(r) for r in one] == [_comparable(r) for r in two]
+def _raise_on_two(ctx, sample):
+    if sample.index == 2:
+        raise ValueError("injected failure in run 2")
+    return run_sample(ctx, sample)
+
+
+@pytest.fixture(scope="module")
+def one(tmp_path_factory) -> tuple[Path, dict]:
+    """3 runs on 1 worker (a LocalCluster of one thread here), run 2 raising."""
+    out = tmp_path_factory.mktemp("campaign") / "c1"
+    s = run_campaign(SMALL, out, 3, CampaignOptions(seed=3, preroll_s=1.0), workers=1, worst=0, processes=False,
+                     runner=_raise_on_two)
+    return out, s
+
+
+def test_one_worker_gives_the_same_table(eight: Path, one: tuple[Path, dict]) -> None:
+    rows1 = read_table(one[0] / "runs.parquet")[:2]
+    rows2 = read_table(eight / "runs.parquet")[:2]
+    assert [r["status"] for r in rows1] == ["ok", "ok"]
+    assert [_comparable(r) for r in rows1] == [_comparable(r) for r in rows2]
+
+
+def test_a_run_that_raises_is_recorded_with_its_traceback(one: tuple[Path, dict]) -> None:
+    out, s = one
+    assert (s["completed"], s["failed"]) == (2, 1)
+    assert s["failed_runs"] == [{"index": 2, "error": "ValueError: injected failure in run 2"}]
+    rows = read_table(out / "runs.parquet")
+    bad = rows[2]
+    assert bad["status"] == "error" and "_raise_on_two" in bad["traceback"] and bad["scale"] is not None
+    assert rows[0]["status"] == "ok" and rows[0]["uw_verdict"] in ("PASS", "FAIL", "UNDECIDED")
+    assert json.loads((out / "runs" / "run-000002.json").read_text())["error"] == bad["error"]
 
 
 def test_resume_after_kill_loses_and_duplicates_nothing(tmp_path: Path, capsys) -> None:
@@ -111,20 +137,3 @@ def test_resume_after_kill_loses_and_duplicates_nothing(tmp_path: Path, capsys) 
     after = {p.name: p.read_bytes() for p in (out / "runs").glob("run-*.json")}
     assert len(after) == 2 and all(after[k] == v for k, v in before.items())
     assert json.loads((out / "summary.json").read_text())["completed"] == 2
-
-
-def _raise_on_one(ctx, sample):
-    if sample.index == 1:
-        raise ValueError("injected failure in run 1")
-    return run_sample(ctx, sample)
-
-
-def test_a_run_that_raises_is_recorded_with_its_traceback(tmp_path: Path) -> None:
-    s = run_campaign(SMALL, tmp_path / "ce", 2, CampaignOptions(seed=3, preroll_s=1.0), workers=1, worst=0,
-                     processes=False, runner=_raise_on_one)
-    assert (s["completed"], s["failed"]) == (1, 1)
-    assert s["failed_runs"] == [{"index": 1, "error": "ValueError: injected failure in run 1"}]
-    rows = read_table(tmp_path / "ce" / "runs.parquet")
-    bad = rows[1]
-    assert bad["status"] == "error" and "_raise_on_one" in bad["traceback"] and bad["scale"] is not None
-    assert rows[0]["status"] == "ok" and rows[0]["uw_verdict"] in ("PASS", "FAIL", "UNDECIDED")
