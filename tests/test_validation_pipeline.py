@@ -137,3 +137,80 @@ def test_a_space_platform_without_a_plant_is_refused_before_any_work(capsys, tmp
     err = capsys.readouterr().err
     assert "orbit block" in err and "--no-space-run" in err
     assert not (out / "plan").exists()
+
+
+def _mission_copy(tmp_path: Path, name: str, old: str | None = None, new: str | None = None) -> Path:
+    text = PLANAR.read_text()
+    if old is not None:
+        assert old in text
+        text = text.replace(old, new)
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(text)
+    return path
+
+
+def test_a_saved_plan_is_reused_certified_and_mapped_again(prepared, tmp_path: Path) -> None:
+    from spaceval.planning.plan_io import write_plan
+
+    write_plan(prepared.plan, tmp_path / "run" / "plan", prepared.mission)  # the layout `validate -o run` writes
+    opts = ValidateOptions(nonlinear_certificate=False)
+    again = prepare(prepared.mission, opts, saved_plan=tmp_path / "run")
+    assert again.plan_source == str(tmp_path / "run" / "plan" / "plan.npz")
+    np.testing.assert_array_equal(again.plan.X, prepared.plan.X)
+    np.testing.assert_array_equal(again.mapping.scaling.t, prepared.mapping.scaling.t)
+    np.testing.assert_array_equal(again.mapping.scaling.states, prepared.mapping.scaling.states)
+    assert again.certification.certified == prepared.certification.certified
+    assert [c.passed for c in again.certification.checks] == [c.passed for c in prepared.certification.checks]
+
+
+def test_a_saved_plan_of_another_mission_is_refused(prepared, capsys, tmp_path: Path) -> None:
+    from spaceval.planning.plan_io import write_plan
+
+    write_plan(prepared.plan, tmp_path / "p", prepared.mission)
+    opts = ValidateOptions(nonlinear_certificate=False)
+    cases = [
+        (_mission_copy(tmp_path, "renamed", "name: planar", "name: planar2"), "is for mission 'planar'"),
+        (_mission_copy(tmp_path, "rot", "rotation_weight: 1.0", "rotation_weight: 2.0"),
+         r"other planner options \(rotation_weight"),
+        (_mission_copy(tmp_path, "moved", "A:  {center: [2.25, -0.5,", "A:  {center: [2.20, -0.5,"),
+         "another version of the mission"),
+    ]
+    for path, match in cases:
+        with pytest.raises(SpacevalError, match=match):
+            prepare(load_mission(path), opts, saved_plan=tmp_path / "p")
+    with pytest.raises(SpacevalError, match=r"other planner options \(mode"):
+        prepare(prepared.mission, ValidateOptions(planner_mode="weighted"), saved_plan=tmp_path / "p")
+    # the command line: a one-line error, exit code 2, nothing written
+    out = tmp_path / "out"
+    assert main(["validate", str(cases[0][0]), "-o", str(out), "--plan", str(tmp_path / "p"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "is for mission 'planar'" in err and "plan.npz" in err and "Traceback" not in err
+    assert main(["validate", str(PLANAR), "-o", str(out), "--plan", str(tmp_path / "none"), "--quiet"]) == 2
+    assert "no plan.npz here" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_the_underwater_current_is_sized_on_the_mapped_plan(prepared) -> None:
+    """The scenario sizes the current on the reference the robot will fly (the *underwater* plan): along it the
+    current adds S·α*·D̄ at its peak (oracle: the plant's vehicle model built with that constant current)."""
+    from spaceval.models.quaternion import quat_to_rotmat
+    from spaceval.sim import make_plant
+    from spaceval.validation.scenario import plan_states, underwater_scenario
+
+    S = 0.7
+    sc = underwater_scenario(prepared.mission, prepared.mapping, prepared.plan.alpha, S)
+    notes = dict(sc.plant.notes)
+    assert notes["current_sized_on"] == "plan"
+    X = plan_states(sc.knots, sc.feedforward, sc.corner_tol, sc.rates)
+    assert sc.knots.t[-1] == prepared.mapping.scaling.t[-1]  # the underwater plan (80.2 s), not the space one
+    assert X.shape[0] == int(np.ceil(sc.knots.t[-1] * sc.rates.control_hz)) + 1  # all of it, at the control rate
+    plant = make_plant(sc.plant, sc.platform)
+    vc = np.asarray(sc.plant.current.velocity_w) * (1 + sc.plant.current.variation)  # the peak speed
+    wet = plant.model.with_current(vc)
+    peak = np.zeros(6)
+    for x in X:
+        d = np.asarray(wet.drift_wrench(x)).ravel() - np.asarray(plant.model.drift_wrench(x)).ravel()
+        d[:3] = np.asarray(quat_to_rotmat(x[3:7])) @ d[:3]
+        peak = np.maximum(peak, np.abs(d))
+    ratio = peak / sc.platform.D_bar
+    assert ratio.max() == pytest.approx(S * prepared.plan.alpha, rel=1e-6)
