@@ -11,7 +11,8 @@ detection (first time d̂ leaves α*·D at or after the fault's start, and the d
 and where this thread's CPU time went (``setup_cpu_s``: building the controller, estimators, reference and plant;
 ``loop_cpu_s``: the closed loop; ``judge_cpu_s``; the row's ``cpu_time_s``: the whole run). A worker process keeps
 its NMPCs between runs in :data:`WORKER_POOL` (:class:`~spaceval.validation.scenario.ControllerPool`: reset
-between runs, the same rows as fresh builds). A run that raises gives a row with ``status = "error"``, the error and its traceback: never an exception.
+between runs, the same rows as fresh builds). A run that raises gives a row with ``status = "error"``, the error
+and its traceback: never an exception. :func:`fly_pair` flies a run again with its logs (for a full report).
 """
 
 from __future__ import annotations
