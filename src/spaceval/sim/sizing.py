@@ -37,6 +37,7 @@ import casadi as ca
 import numpy as np
 from scipy.optimize import brentq
 
+from spaceval.conventions import WRENCH_AXES
 from spaceval.errors import SpacevalError
 from spaceval.models.hydrodynamics import UnderwaterModel
 from spaceval.models.quaternion import quat_from_euler, rotmat_c
@@ -63,15 +64,6 @@ BLUEROV_MISMATCH = MismatchConfig(mass_scale=1.02, added_mass_scale=0.9, linear_
 BLUEROV_THRUSTERS = ThrusterConfig(lag_tau_s=0.05, gain_std=0.02)
 
 
-def box_extent_along(d_bar: Any, direction: Any) -> float:
-    """Largest s with ``s·e`` inside the box ``[−D̄, D̄]`` (e a unit vector; D̄ per axis) [same unit as D̄]."""
-    e = np.asarray(direction, float)
-    e = e / np.linalg.norm(e)
-    b = np.asarray(d_bar, float)
-    nz = np.abs(e) > 1e-12
-    return float(np.min(b[nz] / np.abs(e[nz])))
-
-
 def floor_plant_config(platform: Platform, D: np.ndarray, scale: float, alpha: float, common: dict[str, Any],
                        notes: list[tuple[str, Any]], *, mismatch: MismatchConfig | None = None,
                        thrusters: ThrusterConfig | None = None, sensor: SensorConfig | None = None,
@@ -83,10 +75,6 @@ def floor_plant_config(platform: Platform, D: np.ndarray, scale: float, alpha: f
         **common, mismatch=mismatch or ATMOS_MISMATCH, thrusters=thrusters or ATMOS_THRUSTERS,
         sensor=sensor or SensorConfig(), floor=FloorFieldConfig(peak_force_n=peak),
         tether=tether or TetherConfig(enabled=False), notes=tuple(notes))
-
-
-#: the d-convention's axis names (force world, torque body), for the sizing notes
-AXES = ("Fx", "Fy", "Fz", "tx", "ty", "tz")
 
 
 def rest_states(heading_rad: float = 0.0) -> np.ndarray:
@@ -180,7 +168,7 @@ def current_plant_config(platform: Platform, D: np.ndarray, scale: float, alpha:
     fraction = scale * alpha
     s_peak, i, j = current_speed_for_peak(UnderwaterModel(rb, hydro), states, e_w, D, fraction)
     mean = s_peak / (1.0 + variation)
-    notes += [("current_sized_on", sized_on), ("current_peak_axis", AXES[j]),
+    notes += [("current_sized_on", sized_on), ("current_peak_axis", WRENCH_AXES[j]),
               ("current_target_drag_n", fraction * float(D[j])), ("current_peak_speed_mps", s_peak),
               ("current_mean_speed_mps", mean), ("current_heading_rad", float(heading_rad))]
     if sized_on == "plan":

@@ -409,7 +409,7 @@ def judge_recording(rec: Recording, plan_dir: str | Path | PlanDir, opts: JudgeO
         "rho": rho_plan, "t_f_space": ms.get("t_f_space", float(plan.t[-1])), "t_f_underwater": ms.get("t_f_underwater"),
         "speedup": ms.get("speedup"), "disturbance_scale": None, "seed": None, "preroll_s": None,
         "plan_certified": pd.plan_summary.get("certified"), "mapping_certified": ms.get("certified"),
-        "plan_rotation": getattr(plan, "extra", {}).get("rotation"),
+        "plan_rotation": getattr(plan, "extra", {}).get("rotation"), "plan_source": str(pd.path / "plan.npz"),
         "underwater": metrics if run == "underwater" else None, "space": metrics if run == "space" else None,
         "recording": metrics["recording"], "wall_time_s": None,
         "files": ["summary.json"] + ([figure, "index.html"] if opts.figures else []),
