@@ -303,3 +303,28 @@ def test_hot_start_needs_a_valid_previous_solution(platforms):
     qp.fields["b"][:] += 1.0  # a QP one iteration cannot solve
     status, _ = qp.solve()
     assert status != 0 and not qp.solution_valid and not qp.hot_start(0)
+
+
+def test_a_failed_hot_start_is_solved_again_cold_then_cools_down(platforms):
+    """A hot-started QP that does not converge within its iteration limit is solved again from a cold start (the
+    step succeeds, no fallback), and the next HPIPM_HOT_COOLDOWN QPs start cold. Hot starts limited to one
+    iteration on the saturated workspace case (they need 3–4) fail each time they are tried."""
+    from spaceval.control.nmpc import HPIPM_HOT_COOLDOWN
+
+    atmos, _ = platforms
+    st = NMPCSettings(N=10, compiled=False, workspace=((-np.inf, -0.25, -np.inf), (0.4, 0.25, np.inf)),
+                      solver_options={"hpipm": {"hot_iter_max": 1}})
+    ctrl = SpaceNMPC(atmos, st)
+    ctrl.set_reference(Reference.constant(_state(0.9, 0.5, 1.0)))
+    plant = compiled_rk4_step(ctrl.model, 0.05)
+    x = _state()
+    steps = 2 * HPIPM_HOT_COOLDOWN + 4
+    for k in range(steps):
+        out = ctrl.step(0.05 * k, x, np.zeros(6))
+        assert out.status in ("ok", "converged") and not out.fallback, (k, out.status)
+        assert max(_kkt_residuals(ctrl._struct.qp)[1:3]) < 1e-5  # the cold re-solve's answer is feasible
+        x = plant(x, out.u_space, np.zeros(6))
+    # hot starts tried at steps 1, 2 + cooldown, 3 + 2·cooldown (step 0 is the cold start): each failed, re-solved
+    assert ctrl._struct.n_hot_failed == 3 and ctrl.n_fallback == 0
+    with pytest.raises(ValueError, match="unsupported hpipm_ocp options"):
+        SpaceNMPC(atmos, NMPCSettings(N=4, compiled=False, solver_options={"hpipm": {"hot_iters": 1}}))

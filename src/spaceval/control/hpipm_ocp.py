@@ -132,14 +132,16 @@ class HpipmOcpQP:
 
     def __init__(self, nx: Sequence[int], nu: Sequence[int], nbu: Sequence[int], ng: Sequence[int],
                  idxbu: Sequence[Sequence[int]], mode: str = "speed_abs", iter_max: int = 100,
-                 tol: float = 1e-8, mu0: float | None = None, exit_residuals: bool = False) -> None:
+                 tol: float = 1e-8, mu0: float | None = None, exit_residuals: bool = False,
+                 cold_mode: str | None = None, hot_iter_max: int | None = None) -> None:
         lib = _library()
         self._lib = lib
         N = len(nx) - 1
         if N < 1 or not (len(nu) == len(nbu) == len(ng) == len(idxbu) == N + 1):
             raise ValueError("nx, nu, nbu, ng and idxbu need N + 1 entries (N ≥ 1)")
-        if mode not in MODES:
-            raise ValueError(f"unknown HPIPM mode {mode!r} (choose from {', '.join(MODES)})")
+        for m in (mode, cold_mode):
+            if m is not None and m not in MODES:
+                raise ValueError(f"unknown HPIPM mode {m!r} (choose from {', '.join(MODES)})")
         self.N = N
         self._init_args = ([list(map(int, a)) for a in (nx, nu, nbu, ng)], [list(map(int, i)) for i in idxbu])
         self._masks: dict[tuple[str, int], np.ndarray] = {}
@@ -209,20 +211,18 @@ class HpipmOcpQP:
         self.x, p_x = self._stage_arrays(nxk, np.float64)
         self._bind(p_u, p_x)
 
-        # IPM arguments and workspace
-        self._arg = ctypes.create_string_buffer(lib.d_ocp_qp_ipm_arg_strsize())
-        mem, addr = _aligned(lib.d_ocp_qp_ipm_arg_memsize(self._dim))
-        self._keep.append(mem)
-        lib.d_ocp_qp_ipm_arg_create(self._dim, self._arg, addr)
-        lib.d_ocp_qp_ipm_arg_set_default(MODES[mode], self._arg)
-        self.set_options(iter_max=iter_max, tol=tol, mu0=mu0)
+        # IPM arguments and workspace: one pair for cold starts (``cold_mode``), one for hot starts (``mode``,
+        # ``warm_start = 3``, at most ``hot_iter_max`` iterations); the same pair when both are alike
         self.exit_residuals = bool(exit_residuals)
-        if self.exit_residuals:  # residuals (and the equality multipliers) computed on exit in every mode
-            lib.d_ocp_qp_ipm_arg_set_comp_res_exit(ctypes.byref(ctypes.c_int(1)), self._arg)
-        self._ws = ctypes.create_string_buffer(lib.d_ocp_qp_ipm_ws_strsize())
-        mem, addr = _aligned(lib.d_ocp_qp_ipm_ws_memsize(self._dim, self._arg))
-        self._keep.append(mem)
-        lib.d_ocp_qp_ipm_ws_create(self._dim, self._arg, self._ws, addr)
+        self.hot_iter_max = None if hot_iter_max is None else int(hot_iter_max)
+        cold = mode if cold_mode is None else cold_mode
+        self._arg_hot, self._ws_hot = self._ipm_pair(mode)
+        if cold == mode and self.hot_iter_max is None:
+            self._arg_cold, self._ws_cold = self._arg_hot, self._ws_hot
+        else:
+            self._arg_cold, self._ws_cold = self._ipm_pair(cold)
+        self._arg, self._ws = self._arg_cold, self._ws_cold  # the pair of the last solve
+        self.set_options(iter_max=iter_max, tol=tol, mu0=mu0)
         self._status, self._iter = ctypes.c_int(-1), ctypes.c_int(0)
         self._p_status, self._p_iter = ctypes.byref(self._status), ctypes.byref(self._iter)
 
@@ -247,7 +247,7 @@ class HpipmOcpQP:
                      nbs + ngs + ob[k] + np.arange(nbk[k]), 2 * nbs + ngs + og[k] + np.arange(ngk[k])]
         self._t_perm = np.concatenate(perm).astype(np.intp)
         self._t_sign = np.r_[-np.ones(nbs + ngs), np.ones(nbs + ngs)]
-        self._warm = 0  # warm_start value currently in the IPM arguments
+        self._warm: dict[int, int] = {}  # warm_start value currently in each IPM argument set (by id)
         self._hot_next = False
         self.solution_valid = False  # the solution memory holds a successful solve (hot start possible)
 
@@ -315,18 +315,40 @@ class HpipmOcpQP:
             self.constraint_on[start:start + n] = m != 0.0
             self._masks[(field, stage)] = m.copy()
 
+    def _ipm_pair(self, mode: str) -> tuple[ctypes.Array, ctypes.Array]:
+        """HPIPM IPM arguments (defaults of ``mode``) and the workspace sized for them."""
+        lib = self._lib
+        arg = ctypes.create_string_buffer(lib.d_ocp_qp_ipm_arg_strsize())
+        mem, addr = _aligned(lib.d_ocp_qp_ipm_arg_memsize(self._dim))
+        self._keep.append(mem)
+        lib.d_ocp_qp_ipm_arg_create(self._dim, arg, addr)
+        lib.d_ocp_qp_ipm_arg_set_default(MODES[mode], arg)
+        if self.exit_residuals:  # residuals (and the equality multipliers) computed on exit in every mode
+            lib.d_ocp_qp_ipm_arg_set_comp_res_exit(ctypes.byref(ctypes.c_int(1)), arg)
+        ws = ctypes.create_string_buffer(lib.d_ocp_qp_ipm_ws_strsize())
+        mem, addr = _aligned(lib.d_ocp_qp_ipm_ws_memsize(self._dim, arg))
+        self._keep.append(mem)
+        lib.d_ocp_qp_ipm_ws_create(self._dim, arg, ws, addr)
+        return arg, ws
+
     def set_options(self, iter_max: int | None = None, tol: float | None = None, mu0: float | None = None) -> None:
-        """IPM iteration limit, the four residual tolerances and the initial barrier parameter (cold starts)."""
-        lib, arg = self._lib, self._arg
-        if iter_max is not None:
-            lib.d_ocp_qp_ipm_arg_set_iter_max(ctypes.byref(ctypes.c_int(int(iter_max))), arg)
-        if tol is not None:
-            v = ctypes.byref(ctypes.c_double(float(tol)))
-            for fn in (lib.d_ocp_qp_ipm_arg_set_tol_stat, lib.d_ocp_qp_ipm_arg_set_tol_eq,
-                       lib.d_ocp_qp_ipm_arg_set_tol_ineq, lib.d_ocp_qp_ipm_arg_set_tol_comp):
-                fn(v, arg)
-        if mu0 is not None:
-            lib.d_ocp_qp_ipm_arg_set_mu0(ctypes.byref(ctypes.c_double(float(mu0))), arg)
+        """IPM iteration limit (hot starts: at most ``hot_iter_max``), the four residual tolerances and the initial
+        barrier parameter (cold starts), for both argument sets."""
+        lib = self._lib
+        pairs = [self._arg_cold] + ([self._arg_hot] if self._arg_hot is not self._arg_cold else [])
+        for arg in pairs:
+            if iter_max is not None:
+                n = int(iter_max)
+                if arg is self._arg_hot and self.hot_iter_max is not None:
+                    n = min(n, self.hot_iter_max)
+                lib.d_ocp_qp_ipm_arg_set_iter_max(ctypes.byref(ctypes.c_int(n)), arg)
+            if tol is not None:
+                v = ctypes.byref(ctypes.c_double(float(tol)))
+                for fn in (lib.d_ocp_qp_ipm_arg_set_tol_stat, lib.d_ocp_qp_ipm_arg_set_tol_eq,
+                           lib.d_ocp_qp_ipm_arg_set_tol_ineq, lib.d_ocp_qp_ipm_arg_set_tol_comp):
+                    fn(v, arg)
+            if mu0 is not None:
+                lib.d_ocp_qp_ipm_arg_set_mu0(ctypes.byref(ctypes.c_double(float(mu0))), arg)
 
     def clone(self, mode: str = "speed_abs", iter_max: int = 100, tol: float = 1e-8,
               mu0: float | None = None) -> HpipmOcpQP:
@@ -418,10 +440,12 @@ class HpipmOcpQP:
         the bound array (:meth:`bind_primal`) or :attr:`u` / :attr:`x`. Starts cold unless :meth:`hot_start`
         was called since the last solve."""
         lib = self._lib
-        warm = 3 if self._hot_next else 0
-        if warm != self._warm:
+        hot = self._hot_next
+        self._arg, self._ws = (self._arg_hot, self._ws_hot) if hot else (self._arg_cold, self._ws_cold)
+        warm = 3 if hot else 0
+        if warm != self._warm.get(id(self._arg), 0):  # a shared argument set switches its warm-start flag
             lib.d_ocp_qp_ipm_arg_set_warm_start(ctypes.byref(ctypes.c_int(warm)), self._arg)
-            self._warm = warm
+            self._warm[id(self._arg)] = warm
         self._hot_next = False
         lib.d_ocp_qp_set_all(*self._set_args)
         lib.d_ocp_qp_ipm_solve(self._set_args[-1], self._get_args[0], self._arg, self._ws)

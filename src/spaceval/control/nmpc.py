@@ -73,6 +73,16 @@ HPIPM_MU0 = 1e-2
 #: inequalities, complementarity) are below ``qp_tol``; ``speed_abs`` (the CasADi plugin's mode, used before) tests
 #: only the mean complementarity, which a hot-started iterate can meet before it is feasible
 HPIPM_MODE = "speed"
+#: HPIPM mode of a cold start (no usable previous solution, or a hot start that failed): ``speed_abs``, which on
+#: hard QPs (the robot far off its reference, many active bounds) needs fewer iterations than ``speed`` and fails
+#: less often (measured on a campaign run at 1.9·α*·D: median 17 against 25 iterations, no failure against two)
+HPIPM_COLD_MODE = "speed_abs"
+#: iteration limit of a hot-started QP; one that has not converged by then is solved again from a cold start (on
+#: the same hard run a hot start that does not help ran to 100 iterations, median 38, and failed 57 times)
+HPIPM_HOT_ITER_MAX = 15
+#: QPs started cold after a hot start failed (1 s at 20 Hz): on a hard stretch of a run the hot start keeps failing,
+#: and every failure costs ``HPIPM_HOT_ITER_MAX`` wasted iterations
+HPIPM_HOT_COOLDOWN = 20
 
 
 @dataclass
@@ -456,9 +466,11 @@ class _StructuredRTI:
         opts = dict(settings.solver_options.get("hpipm", {}))
         self.qp = HpipmOcpQP([0] + [nx] * N, [nz] * N + [0], [len(idx)] * N + [0], [nh] * N + [0],
                              [idx] * N + [[]], mode=str(opts.pop("mode", HPIPM_MODE)),
-                             iter_max=settings.qp_max_iter, tol=settings.qp_tol, mu0=opts.pop("mu0", HPIPM_MU0))
+                             iter_max=settings.qp_max_iter, tol=settings.qp_tol, mu0=opts.pop("mu0", HPIPM_MU0),
+                             cold_mode=str(opts.pop("cold_mode", HPIPM_COLD_MODE)),
+                             hot_iter_max=int(opts.pop("hot_iter_max", HPIPM_HOT_ITER_MAX)))
         if opts:
-            raise ValueError(f"unsupported hpipm_ocp options: {', '.join(opts)} (mode, mu0)")
+            raise ValueError(f"unsupported hpipm_ocp options: {', '.join(opts)} (mode, mu0, cold_mode, hot_iter_max)")
         for k in range(N):
             for fname, bound in (("lbu", lbz[idx]), ("ubu", ubz[idx]), ("lg", lh), ("ug", uh)):
                 if not np.all(np.isfinite(bound)):
@@ -482,13 +494,20 @@ class _StructuredRTI:
         # a fixed 1e-3 and qp_tol = 1e-8 a converging SQP stalls at ‖Δw‖ ≈ 1e-6)
         self.hot_mu = float(100.0 * settings.qp_tol if mu is None else mu)
         self._shift: int | None = None  # stage shift for the next call's hot start (None: cold)
+        self.n_hot_failed = 0  # hot-started QPs solved again from a cold start
+        self._cooldown = 0  # QPs still to start cold after the last failed hot start
 
     def warm(self, shift: int) -> None:
         """The next QP is linearised at the previous solution shifted by ``shift`` stages: hot-start it."""
         self._shift = int(shift)
 
     def cold(self) -> None:
+        """The next QP starts cold (a failed step, a cold start of the controller)."""
         self._shift = None
+
+    def reset(self) -> None:
+        self._shift = None
+        self._cooldown = 0
 
     def __call__(self, w: np.ndarray, x0: np.ndarray, d: np.ndarray, ref: np.ndarray
                  ) -> tuple[np.ndarray, int, int]:
@@ -499,9 +518,18 @@ class _StructuredRTI:
         a_d[:] = d
         a_r[:] = ref.ravel()  # (N+1, 19) row-major = (19, N+1) column-major
         self._trigger()
+        hot = False
         if self.hot and self._shift is not None:
-            self.qp.hot_start(self._shift, self.hot_mu)
+            if self._cooldown > 0:
+                self._cooldown -= 1
+            else:
+                hot = self.qp.hot_start(self._shift, self.hot_mu)
         status, iters = self.qp.solve()
+        if hot and status != 0:  # the hot start did not converge within its limit: the same QP from a cold start
+            self.n_hot_failed += 1
+            self._cooldown = HPIPM_HOT_COOLDOWN
+            status, cold_iters = self.qp.solve()
+            iters += cold_iters
         # only the step's first QP is hot-started: further SQP iterations of the same step start cold (measured:
         # hot-started, a converging SQP at qp_tol = 1e-8 creeps at ‖Δw‖ ≈ 1e-6 instead of reaching sqp_tol 1e-7)
         self._shift = None
@@ -631,7 +659,7 @@ class _NMPCBase:
         #: iterations (the last entry: qp_max_iter or more); see qp_iteration_quantile()
         self.qp_iteration_histogram = np.zeros(self._hist_top + 1, dtype=np.int64)
         if self._struct is not None:
-            self._struct.cold()
+            self._struct.reset()
 
     def set_reference(self, reference: Reference) -> None:
         """Track ``reference`` (a :class:`~spaceval.control.reference.Reference`; time in s from its start). If it
