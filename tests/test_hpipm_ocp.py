@@ -283,6 +283,11 @@ def test_hot_started_qps_are_solved_correctly(platforms, case):
         assert np.abs(qp.sol_ux[:6] - tight.sol_ux[:6]).max() < 1e-2  # the applied input (measured ≤ 5e-3)
         x = plant(x, out.u_space, np.zeros(6))
     assert np.sum(qp.constraint_on & (qp.sol_lam > 1e-2)) >= qp.N  # bounds active (what makes a cold start slow)
+    h = ctrl.qp_iteration_histogram  # every QP counted once, by its iterations (bench_sim's median / p99)
+    assert h.sum() == ctrl.n_qp and h[ctrl.last_qp_iterations] >= 1
+    counts = np.sort(np.repeat(np.arange(h.size), h))
+    for q in (0.5, 0.99, 1.0):  # the smallest count with at least a fraction q of the QPs at or below it
+        assert ctrl.qp_iteration_quantile(q) == counts[int(np.ceil(q * counts.size)) - 1]
     assert max(err_hot) < 0.05 and np.median(err_hot) <= np.median(err_cold), (np.median(err_hot), np.median(err_cold))
     # measured (medians, hot / cold in the same mode / cold as before): space 4 / 6 / 8, underwater 3 / 6 / 8; on
     # the planar mission's closed loops 1 / 4 / 7
