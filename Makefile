@@ -2,7 +2,7 @@
 #   make demo   creates .venv (if missing), installs spaceval with its test extras, runs the main job
 #   make test   creates .venv (if missing), installs spaceval with its test extras, runs ruff, the layers
 #               contract (import-linter) and the tests
-#   make demo-3d  the 3-D inspection mission with the CubeSat in Basilisk (≈ 3 min)
+#   make demo-3d  the 3-D inspection mission with the CubeSat in Basilisk (≈ 6–8 min: the 3-D MILP alone takes ≈ 200 s)
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
