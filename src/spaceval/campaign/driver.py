@@ -17,7 +17,7 @@ from __future__ import annotations
 import logging
 import shlex
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -127,6 +127,25 @@ def _cluster(workers: int, scheduler: str | None, processes: bool, dashboard: st
     return cluster, Client(cluster)
 
 
+def _as_they_finish(client: Any, fn: Any, shipped: Any, indices: list[int], key: str, *args: Any
+                    ) -> Iterator[tuple[int, Any, Exception | None]]:
+    """Submit ``fn(shipped, i, *args)`` for every run index ``i`` (task key ``{key}-{i}``) and yield ``(i, result,
+    None)``, or ``(i, None, exception)`` if the task failed, as the tasks finish; each future is released once
+    its result is taken."""
+    from distributed import as_completed
+
+    futures = [client.submit(fn, shipped, i, *args, key=f"{key}-{i}", pure=False) for i in indices]
+    index_of = {f.key: i for f, i in zip(futures, indices, strict=True)}
+    for fut in as_completed(futures):
+        i = index_of[fut.key]
+        try:
+            out, err = fut.result(), None
+        except Exception as exc:  # noqa: BLE001  (handed to the caller, which records it)
+            out, err = None, exc
+        fut.release()
+        yield i, out, err
+
+
 def run_campaign(mission_path: str | Path, out_dir: str | Path, runs: int, options: CampaignOptions | None = None,
                  *, workers: int = 2, scheduler: str | None = None, worst: int = 3,
                  progress: CampaignProgress | None = None, retry_failed: bool = False, processes: bool = True,
@@ -176,21 +195,13 @@ def run_campaign(mission_path: str | Path, out_dir: str | Path, runs: int, optio
                 cluster, client = _cluster(workers, scheduler, processes, dashboard)
                 shipped = client.scatter(ctx, broadcast=True)
             if todo:
-                from distributed import as_completed
-
-                futures = [client.submit(execute_run, shipped, i, runner, key=f"spaceval-run-{man['hash'][:8]}-{i}",
-                                         pure=False) for i in todo]
-                index_of = {f.key: i for f, i in zip(futures, todo, strict=True)}
-                for fut in as_completed(futures):
-                    i = index_of[fut.key]
-                    try:
-                        row = fut.result()
-                    except Exception as exc:  # noqa: BLE001  (the task itself failed, e.g. its workers died)
+                for i, row, exc in _as_they_finish(client, execute_run, shipped, todo,
+                                                   f"spaceval-run-{man['hash'][:8]}", runner):
+                    if exc is not None:  # the task itself failed, e.g. its workers died
                         row = {"index": i, "status": "error", "error": f"{type(exc).__name__}: {exc}",
                                "traceback": None, "wall_time_s": None}
                     store.write_row(row)
                     rows[i] = row
-                    fut.release()
                     report()
             table_rows = [rows[i] for i in sorted(rows)]
             store.write_table(table_rows)
@@ -203,24 +214,16 @@ def run_campaign(mission_path: str | Path, out_dir: str | Path, runs: int, optio
             report_errors: dict[int, str] = {}
             chosen = [b["index"] for b in bad if b.get("status") == "ok"][:worst]
             if chosen:  # flown again on the workers at once; the reports are written here as they come back
-                from distributed import as_completed
-
                 why = {r["index"]: r["why"] for r in bad}
                 logger.info("worst     runs %s: full reports in worst/<i>/", ", ".join(map(str, chosen)))
-                futures = [client.submit(report_files, shipped, i, key=f"spaceval-worst-{man['hash'][:8]}-{i}",
-                                         pure=False) for i in chosen]
-                index_of = {f.key: i for f, i in zip(futures, chosen, strict=True)}
-                for fut in as_completed(futures):
-                    i = index_of[fut.key]
-                    try:
-                        made = fut.result()
-                    except Exception as exc:  # noqa: BLE001  (recorded in summary.json; the rows are kept)
+                for i, made, exc in _as_they_finish(client, report_files, shipped, chosen,
+                                                    f"spaceval-worst-{man['hash'][:8]}"):
+                    if exc is not None:  # recorded in summary.json; the rows are kept
                         report_errors[i] = f"{type(exc).__name__}: {exc}"
                         logger.warning("worst     run %d: its full report failed (%s)", i, report_errors[i])
                         continue
                     logger.info("worst     run %d (%s): worst/%d/", i, why[i], i)
                     rerun(ctx, i, root / "worst" / str(i), report=made)
-                    fut.release()
                     reports[i] = f"worst/{i}/index.html"
         finally:
             if client is not None:
