@@ -173,8 +173,18 @@ class HpipmOcpQP:
             sizes[f] = sizes[f][:N]  # dynamics: stages 0..N-1
         self.fields: dict[str, np.ndarray] = {}
         ptrs: dict[str, np.ndarray] = {}
+        # the four bound vectors live in one array [lbu, lg, ubu, ug] (each over all stages), so the slacks at
+        # Δ = 0 of every inequality are one gather from it (hot start)
+        nbs, ngs = int(nbk.sum()), int(ngk.sum())
+        self._bounds = np.zeros(2 * (nbs + ngs))
+        self._keep.append(self._bounds)
+        bound_at = {"lbu": 0, "lg": nbs, "ubu": nbs + ngs, "ug": 2 * nbs + ngs}
         for f in _MAT_FIELDS:
-            self.fields[f], ptrs[f] = self._stage_arrays(sizes[f], np.float64)
+            flat = None
+            if f in bound_at:
+                n = nbs if f in ("lbu", "ubu") else ngs
+                flat = self._bounds[bound_at[f]:bound_at[f] + n]
+            self.fields[f], ptrs[f] = self._stage_arrays(sizes[f], np.float64, flat)
         self.idxbu, ptrs["idxbu"] = self._stage_arrays(nbk, np.int32)
         for k in range(N + 1):
             idx = np.asarray(idxbu[k], dtype=np.int64)
@@ -239,7 +249,6 @@ class HpipmOcpQP:
         self._pi_off = np.r_[0, np.cumsum(nxk[1:])].astype(np.int64)
         self._gather: dict[int, tuple[np.ndarray, np.ndarray] | None] = {}
         # slack of every inequality at Δ = 0 (the primal hot start) = t_perm-gather of [−lbu, −lg, ubu, ug]
-        nbs, ngs = int(nbk.sum()), int(ngk.sum())
         ob, og = np.r_[0, np.cumsum(nbk)[:-1]], np.r_[0, np.cumsum(ngk)[:-1]]
         perm = []
         for k in range(N + 1):
@@ -247,7 +256,16 @@ class HpipmOcpQP:
                      nbs + ngs + ob[k] + np.arange(nbk[k]), 2 * nbs + ngs + og[k] + np.arange(ngk[k])]
         self._t_perm = np.concatenate(perm).astype(np.intp)
         self._t_sign = np.r_[-np.ones(nbs + ngs), np.ones(nbs + ngs)]
-        self._warm: dict[int, int] = {}  # warm_start value currently in each IPM argument set (by id)
+        nc = int(nct.sum())
+        self._work = np.empty(nc)  # scratch of the hot start
+        self._mask = np.empty(nc, dtype=bool)
+        self._mask2 = np.empty(nc, dtype=bool)
+        self._update_on()
+        # warm_start of each argument set: the hot one keeps 3, the cold one 0; a shared set switches per solve
+        self._shared = self._arg_hot is self._arg_cold
+        self._shared_warm = 0
+        if not self._shared:
+            lib.d_ocp_qp_ipm_arg_set_warm_start(ctypes.byref(ctypes.c_int(3)), self._arg_hot)
         self._hot_next = False
         self.solution_valid = False  # the solution memory holds a successful solve (hot start possible)
 
@@ -264,10 +282,13 @@ class HpipmOcpQP:
             return np.zeros(0)
         return np.ctypeslib.as_array((ctypes.c_double * n).from_address(pa))
 
-    def _stage_arrays(self, sizes: np.ndarray, dtype: type) -> tuple[np.ndarray, np.ndarray]:
-        """One flat array holding every stage's block and the array of the blocks' addresses."""
+    def _stage_arrays(self, sizes: np.ndarray, dtype: type, flat: np.ndarray | None = None
+                      ) -> tuple[np.ndarray, np.ndarray]:
+        """One flat array holding every stage's block (``flat`` if given: a contiguous view of the right size)
+        and the array of the blocks' addresses."""
         sizes = np.asarray(sizes, dtype=np.int64)
-        flat = np.zeros(int(sizes.sum()), dtype=dtype)
+        if flat is None:
+            flat = np.zeros(int(sizes.sum()), dtype=dtype)
         offs = np.r_[0, np.cumsum(sizes)[:-1]]
         ptrs = (flat.ctypes.data + offs * flat.itemsize).astype(np.uint64)
         self._keep.append(flat)
@@ -314,6 +335,17 @@ class HpipmOcpQP:
             start = int(self._c_off[stage]) + {"lbu": 0, "lg": nb, "ubu": nb + ng, "ug": 2 * nb + ng}[field]
             self.constraint_on[start:start + n] = m != 0.0
             self._masks[(field, stage)] = m.copy()
+            self._update_on()
+
+    def _update_on(self) -> None:
+        """Index arrays of the switched-on inequalities (HPIPM's order) and where their slacks at Δ = 0 come from."""
+        on = np.flatnonzero(self.constraint_on)
+        self._all_on = on.size == self.constraint_on.size
+        self._on_idx = on.astype(np.intp)
+        self._t0_src = self._t_perm[on]  # index into the bound array [lbu, lg, ubu, ug]
+        self._t0_sign = self._t_sign[self._t_perm][on]
+        self._t0 = np.empty(on.size)
+        self._lam_on, self._t_on = np.empty(on.size), np.empty(on.size)
 
     def _ipm_pair(self, mode: str) -> tuple[ctypes.Array, ctypes.Array]:
         """HPIPM IPM arguments (defaults of ``mode``) and the workspace sized for them."""
@@ -388,8 +420,7 @@ class HpipmOcpQP:
 
     def slacks_at_zero(self) -> np.ndarray:
         """Each inequality's slack at Δ = 0 for the QP in :attr:`fields`, in HPIPM's order (negative: violated)."""
-        f = self.fields
-        return (np.concatenate((f["lbu"], f["lg"], f["ubu"], f["ug"])) * self._t_sign)[self._t_perm]
+        return self._bounds[self._t_perm] * self._t_sign[self._t_perm]
 
     def residuals(self) -> tuple[float, float, float, float]:
         """HPIPM's max-norm residuals of the last solve (stationarity, equality, inequality, complementarity);
@@ -402,6 +433,22 @@ class HpipmOcpQP:
             out.append(v.value)
         return out[0], out[1], out[2], out[3]
 
+    def has_active(self, ratio: float = 1.0) -> bool:
+        """Whether a switched-on inequality of the last solution is active: its multiplier λ > ``ratio`` · its
+        slack t (at an interior-point solution an active pair has λ ≫ t, an inactive one λ ≪ t)."""
+        if self._all_on:
+            lam, t = self.sol_lam, self.sol_t
+        else:
+            lam, t = self._lam_on, self._t_on
+            np.take(self.sol_lam, self._on_idx, out=lam)
+            np.take(self.sol_t, self._on_idx, out=t)
+        n = lam.size
+        if not n:
+            return False
+        w = self._work[:n]
+        np.multiply(t, ratio, out=w)
+        return bool(np.greater(lam, w, out=self._mask[:n]).any())
+
     def hot_start(self, shift: int = 0, mu: float = 1e-3, slacks: str = "current") -> bool:
         """Start the next :meth:`solve` from the last successful solution (module docstring): multipliers and
         slacks shifted by ``shift`` stages, λ raised to ``mu/t`` where λ·t < ``mu``, primal step zero. Returns
@@ -410,25 +457,39 @@ class HpipmOcpQP:
         self._hot_next = False
         if not self.solution_valid or shift < 0:
             return False
-        lam, t = self.sol_lam, self.sol_t
+        lam, t, work = self.sol_lam, self.sol_t, self._work
         if shift:
             g = self._stage_gather(int(shift))
             if g is None:
                 return False
-            lam[:] = lam[g[0]]
-            t[:] = t[g[0]]
-            self.sol_pi[:] = self.sol_pi[g[1]]
+            np.take(lam, g[0], out=lam)  # (np.take buffers an output that overlaps its input)
+            np.take(t, g[0], out=t)
+            np.take(self.sol_pi, g[1], out=self.sol_pi)
+        on = self.constraint_on
         if slacks == "current":  # the slacks of the new QP at the primal start, where it is feasible
-            t0 = self.slacks_at_zero()
-            on = self.constraint_on
-            t[on] = t0[on]
+            t0 = self._t0
+            np.take(self._bounds, self._t0_src, out=t0)
+            t0 *= self._t0_sign
+            if self._all_on:
+                t[:] = t0
+            else:
+                t[self._on_idx] = t0
         np.maximum(t, 1e-12, out=t)
         np.maximum(lam, 1e-12, out=lam)
-        low = (lam * t < mu) & self.constraint_on
-        active = low & (lam > t)  # strongly active: keep λ, move the slack off the bound
-        t[active] = mu / lam[active]
-        low &= ~active  # inactive: keep the slack, raise the multiplier
-        lam[low] = mu / t[low]
+        # pairs with λ·t < mu are moved to λ·t = mu: a strongly active one (λ > t) keeps λ and gets t = mu/λ, the
+        # others keep t and get λ = mu/t; max(t, mu/λ) (max(λ, mu/t)) is exactly that, and no change where λ·t ≥ mu
+        m, m2 = self._mask, self._mask2
+        np.greater(lam, t, out=m)
+        np.logical_not(m, out=m2)
+        if not self._all_on:
+            m &= on
+            m2 &= on
+        np.divide(mu, lam, out=work)
+        np.maximum(work, t, out=work)
+        np.copyto(t, work, where=m)
+        np.divide(mu, t, out=work)
+        np.maximum(work, lam, out=work)
+        np.copyto(lam, work, where=m2)
         self.sol_ux[:] = 0.0
         self._hot_next = True
         return True
@@ -442,10 +503,9 @@ class HpipmOcpQP:
         lib = self._lib
         hot = self._hot_next
         self._arg, self._ws = (self._arg_hot, self._ws_hot) if hot else (self._arg_cold, self._ws_cold)
-        warm = 3 if hot else 0
-        if warm != self._warm.get(id(self._arg), 0):  # a shared argument set switches its warm-start flag
-            lib.d_ocp_qp_ipm_arg_set_warm_start(ctypes.byref(ctypes.c_int(warm)), self._arg)
-            self._warm[id(self._arg)] = warm
+        if self._shared and self._shared_warm != (3 if hot else 0):  # one argument set for both: switch its flag
+            self._shared_warm = 3 if hot else 0
+            lib.d_ocp_qp_ipm_arg_set_warm_start(ctypes.byref(ctypes.c_int(self._shared_warm)), self._arg)
         self._hot_next = False
         lib.d_ocp_qp_set_all(*self._set_args)
         lib.d_ocp_qp_ipm_solve(self._set_args[-1], self._get_args[0], self._arg, self._ws)

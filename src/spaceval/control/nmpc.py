@@ -129,6 +129,9 @@ class NMPCSettings:
     # spaceval.control.hpipm_ocp)
     qp_hot_start: bool = True
     qp_hot_start_mu: float | None = None
+    # hot-start only if an inequality of the previous QP's solution is active (λ > t): with none active a cold start
+    # (HPIPM_COLD_MODE, μ₀) needs one interior-point iteration and costs less than the hot start (False: always hot)
+    qp_hot_start_if_active: bool = True
     solver_options: dict[str, Any] = field(default_factory=dict)  # merged into the plugin's options
 
     def validate(self) -> None:
@@ -495,6 +498,8 @@ class _StructuredRTI:
         self.hot_mu = float(100.0 * settings.qp_tol if mu is None else mu)
         self._shift: int | None = None  # stage shift for the next call's hot start (None: cold)
         self.n_hot_failed = 0  # hot-started QPs solved again from a cold start
+        self.if_active = bool(settings.qp_hot_start_if_active)
+        self.n_cold_inactive = 0  # QPs started cold because nothing was active in the previous solution
         self._cooldown = 0  # QPs still to start cold after the last failed hot start
 
     def warm(self, shift: int) -> None:
@@ -522,8 +527,10 @@ class _StructuredRTI:
         if self.hot and self._shift is not None:
             if self._cooldown > 0:
                 self._cooldown -= 1
-            else:
+            elif not self.if_active or (self.qp.solution_valid and self.qp.has_active()):
                 hot = self.qp.hot_start(self._shift, self.hot_mu)
+            else:
+                self.n_cold_inactive += 1
         status, iters = self.qp.solve()
         if hot and status != 0:  # the hot start did not converge within its limit: the same QP from a cold start
             self.n_hot_failed += 1
