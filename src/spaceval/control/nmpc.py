@@ -555,9 +555,13 @@ class _ReferenceWindow:
 
     phases = 4
 
-    def __init__(self, reference: Reference, N: int, dt: float, block: int) -> None:
+    def __init__(self, reference: Reference, N: int, dt: float, block: int, first_period: float | None = None
+                 ) -> None:
         self.reference, self.N, self.dt, self.block = reference, N, dt, max(int(block), 0)
-        self._grids: list[tuple[float, np.ndarray]] = []  # (anchor, rows), most recently created first
+        #: [s] the first stage's u_ff is the reference input averaged over this (the control period) instead of dt
+        self.first_period = first_period if first_period is not None and reference.has_inputs else None
+        # (anchor, rows, first-stage u_ff of every row or None), most recently created first
+        self._grids: list[tuple[float, np.ndarray, np.ndarray | None]] = []
 
     @property
     def _t0(self) -> float | None:
@@ -572,20 +576,37 @@ class _ReferenceWindow:
         out[:, NX:] = ref.stage_inputs(t, n, self.dt)
         return out
 
+    def _first_inputs(self, t: float, n: int) -> np.ndarray | None:
+        """The first-stage feed-forward (n, 6) for the rows from ``t`` on (None: rows as they are)."""
+        if self.first_period is None:
+            return None
+        return self.reference.interval_inputs(t + self.dt * np.arange(n), self.first_period)
+
     def sample(self, t: float) -> np.ndarray:
+        """The N + 1 stage rows from ``t`` on (a view into the cached block unless the first row is changed)."""
         if self.block == 0:
-            return self.rows(t, self.N + 1)
-        for i, (t0, rows) in enumerate(self._grids):
-            m = int(round((t - t0) / self.dt))
-            if abs(t - (t0 + m * self.dt)) <= 1e-9:
-                if 0 <= m and m + self.N < rows.shape[0]:
-                    return rows[m:m + self.N + 1]
-                del self._grids[i]  # the same grid, out of its block: re-anchor it at t
-                break
-        rows = self.rows(float(t), self.N + 1 + self.block)
-        self._grids.insert(0, (float(t), rows))
-        del self._grids[self.phases:]
-        return rows[: self.N + 1]
+            rows, ff0, m = self.rows(t, self.N + 1), self._first_inputs(t, 1), 0
+        else:
+            for i, (t0, rows, ff0) in enumerate(self._grids):
+                m = int(round((t - t0) / self.dt))
+                if abs(t - (t0 + m * self.dt)) <= 1e-9:
+                    if 0 <= m and m + self.N < rows.shape[0]:
+                        break
+                    del self._grids[i]  # the same grid, out of its block: re-anchor it at t
+                    m = -1
+                    break
+            else:
+                m = -1
+            if m < 0:
+                n = self.N + 1 + self.block
+                rows, ff0, m = self.rows(float(t), n), self._first_inputs(float(t), n), 0
+                self._grids.insert(0, (float(t), rows, ff0))
+                del self._grids[self.phases:]
+        out = rows[m:m + self.N + 1]
+        if ff0 is not None:
+            out = out.copy()
+            out[0, NX:] = ff0[m]
+        return out
 
 
 # --- controllers --------------------------------------------------------------------------------------------
@@ -648,6 +669,13 @@ class _NMPCBase:
         self._reference: Reference | None = None
         self._ref_window: _ReferenceWindow | None = None
         self._nxz = ocp.nxz
+        # two persistent iterate buffers: a step shifts the previous solution (in one) into the other and iterates
+        # there, with the views of both made once
+        self._wbuf = (np.zeros(ocp.nv), np.zeros(ocp.nv))
+        self._wviews: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        for b in self._wbuf:
+            self._wviews[id(b)] = (self._stage_states(b, 3, 4), self._stage_states(b),
+                                   self._stage_states(b, ocp.nx, 6, ocp.N))
         self.reset()
 
     # --- public API ------------------------------------------------------------------------------------
@@ -673,8 +701,9 @@ class _NMPCBase:
         carries inputs (:meth:`Reference.with_model_feedforward` with this controller's ``model``), their stage
         averages are the feed-forward ``u_ff`` of ``u_ref = u_ff − K(x) d̂``; otherwise ``u_ff = 0``."""
         self._reference = reference
-        self._ref_window = _ReferenceWindow(reference, self.settings.N, self.settings.dt,
-                                            self.settings.reference_block)
+        st = self.settings
+        tc = st.control_period if st.control_period is not None and st.control_period < st.dt else None
+        self._ref_window = _ReferenceWindow(reference, st.N, st.dt, st.reference_block, tc)
 
     def qp_iteration_quantile(self, q: float) -> float:
         """The ``q`` quantile (0–1) of the QP iteration counts since :meth:`reset` (NaN before any QP): the
@@ -732,14 +761,30 @@ class _NMPCBase:
     def _clip_space(self, u: np.ndarray) -> np.ndarray:
         return np.minimum(np.maximum(u, self._clip_lo), self._clip_hi)
 
+    def _other_buffer(self, w: np.ndarray) -> np.ndarray:
+        """The persistent iterate buffer that is not ``w`` (the solution of the last step lives in one of them)."""
+        b0, b1 = self._wbuf
+        return b1 if w is b0 else b0
+
+    def _buffer_views(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(quaternions (N+1, 4), stage states (N+1, 13), stage inputs (N, 6)) as views of ``w`` (made once for the
+        persistent buffers)."""
+        v = self._wviews.get(id(w))  # (the buffers live as long as the controller: their ids are theirs)
+        if v is None:
+            N = self.ocp.N
+            v = (self._stage_states(w, 3, 4), self._stage_states(w), self._stage_states(w, self.ocp.nx, 6, N))
+        return v
+
     def _shift(self, w: np.ndarray, k: int, d: np.ndarray) -> np.ndarray:
-        """``w`` shifted by ``k`` stages (a new array); the tail is propagated with the last input."""
+        """``w`` shifted by ``k`` stages into the other persistent buffer (not ``w``); the tail is propagated with
+        the last input."""
+        out = self._other_buffer(w)
         if k <= 0:
-            return w.copy()
+            out[:] = w
+            return out
         ocp = self.ocp
         N, nx, nxz = ocp.N, ocp.nx, ocp.nxz
         k = min(k, N)
-        out = np.empty_like(w)
         keep = (N - k) * nxz
         out[:keep] = w[k * nxz:N * nxz]
         z_last = w[(N - 1) * nxz + nx:N * nxz]
@@ -791,7 +836,7 @@ class _NMPCBase:
         """Up to ``max_iter`` GN-SQP iterations on ``w`` (updated in place); ``tol=None`` means exactly one
         (RTI). Returns (w, iterations, status, ok)."""
         it = 0
-        quats = self._stage_states(w, 3, 4)  # the N+1 quaternions, renormalised after each step
+        quats = self._buffer_views(w)[0]  # the N+1 quaternions, renormalised after each step
         for it in range(1, max_iter + 1):
             self.n_qp += 1
             try:
@@ -800,11 +845,12 @@ class _NMPCBase:
                 return w, it, str(exc), False
             except RuntimeError as exc:  # solver plugin errors
                 return w, it, f"qp_error:{str(exc).splitlines()[-1][:120]}", False
-            if dw.shape != w.shape or not np.isfinite(dw).all():
+            if dw.shape != w.shape or not math.isfinite(dw.sum()):  # (a sum of finite steps does not overflow)
                 return w, it, "qp_nan", False
             w += dw
             w[:NX] = x
-            quats /= np.sqrt(np.einsum("ij,ij->i", quats, quats))[:, None]
+            nrm = np.einsum("ij,ij->i", quats, quats)
+            quats /= np.sqrt(nrm, out=nrm)[:, None]
             if tol is None:
                 return w, it, "ok", True
             if float(np.abs(dw).max()) < tol:
@@ -821,15 +867,12 @@ class _NMPCBase:
         x[3:7] /= math.sqrt(float(x[3:7] @ x[3:7]))
         self._x_meas = x
         d = np.asarray(d_hat, dtype=float).reshape(6)
-        if not np.isfinite(d).all():
+        if not math.isfinite(d.sum()):
             log.warning("non-finite disturbance estimate at t=%.3f s: using zero", t)
             d = np.zeros(6)
-        ref = self._ref_window.sample(t)  # (N+1, 19): x_ref and u_ff per stage
-        tc = st.control_period
-        if tc is not None and tc < st.dt and self._reference.has_inputs:
-            # the first input is held for tc only: feed forward the reference's input over that time
-            ref = ref.copy()
-            ref[0, NX:] = self._reference.stage_inputs(t, 1, tc)[0]
+        # (N+1, 19): x_ref and u_ff per stage (the first u_ff over the control period: the first input is held for
+        # that long only)
+        ref = self._ref_window.sample(t)
         cold = self._w is None
         if cold:
             w0 = self._initial_guess(x, ref, d)
@@ -843,9 +886,11 @@ class _NMPCBase:
         if float(w0[3:7] @ x[3:7]) < 0:  # same attitude, other sign: match the warm start
             x = x.copy()
             x[3:7] *= -1.0
-        w_start = w0.copy()
+        # the start for a fallback: an RTI step leaves w0 unchanged when its QP fails, the iterations of a cold start
+        # or an SQP step may not
+        w_start = w0.copy() if cold or st.mode != "rti" else w0
         w0[:NX] = x
-        if not np.isfinite(x).all():
+        if not math.isfinite(x.sum()):
             w, its, status, ok = w0, 0, "state_nonfinite", False
         elif cold:
             w, its, status, ok = self._iterate(w0, x, d, ref, max(st.init_iterations, 1), st.sqp_tol)
@@ -884,8 +929,8 @@ class _NMPCBase:
         return u, status, its, True, w_start
 
     def _prediction(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        nx = self.ocp.nx
-        return self._stage_states(w).copy(), self._stage_states(w, nx, 6, self.ocp.N).copy()
+        _, X, U = self._buffer_views(w)
+        return X.copy(), U.copy()
 
 
 class SpaceNMPC(_NMPCBase):

@@ -341,6 +341,15 @@ class Reference:
         lin = C[ii] + tau * u[ii] + 0.5 * tau * tau / h * (u[ii + 1] - u[ii])
         return np.where(inner[:, None], lin, C[i] + tau * u[i])
 
+    def interval_inputs(self, starts: Any, length: float) -> np.ndarray:
+        """Average input over ``[s, s + length]`` for each of ``starts`` (m, 6) (zeros without inputs): the
+        feed-forward of a first stage held for ``length`` only, for many start times in one call."""
+        s = np.atleast_1d(np.asarray(starts, dtype=float))
+        if self.inputs is None:
+            return np.zeros((s.size, 6))
+        U = self._input_integral(np.concatenate((s, s + length)))
+        return (U[s.size:] - U[:s.size]) / length
+
     def stage_inputs(self, t0: float, N: int, dt: float) -> np.ndarray:
         """Feed-forward per NMPC stage (N, 6): the average input over ``[t0 + k dt, t0 + (k+1) dt]`` (zeros
         without inputs)."""
