@@ -295,6 +295,52 @@ def test_hot_started_qps_are_solved_correctly(platforms, case):
         (np.median(hot_its), np.median(same_its), np.median(cold_its))
 
 
+@pytest.mark.parametrize("case", ["nothing_active", "workspace_active"])
+def test_hot_start_only_when_something_is_active(platforms, case):
+    """With no inequality active in the previous solution (every λ < t: the inputs far inside their box) the next QP
+    starts cold (``speed_abs``, μ₀ = 1e-2) and needs one interior-point iteration; with the soft workspace's slack
+    bound active (λ = slack weight) it is hot-started. Either way every QP is re-checked: KKT residuals computed
+    in NumPy and the applied input against a tight ``robust`` solve of the same QP."""
+    atmos, _ = platforms
+    if case == "nothing_active":
+        st = NMPCSettings(N=10, compiled=False)
+        target = _state(0.05, 0.02, 0.03)  # a small move: no input near its bound
+    else:
+        st = NMPCSettings(N=10, compiled=False, workspace=((-np.inf, -0.25, -np.inf), (0.4, 0.25, np.inf)))
+        target = _state(0.9, 0.5, 1.0)
+    ctrl = SpaceNMPC(atmos, st)
+    ctrl.set_reference(Reference.constant(target))
+    plant = compiled_rk4_step(ctrl.model, 0.05)
+    x, its = _state(), []
+    qp, rti = ctrl._struct.qp, ctrl._struct
+    for k in range(30):
+        active = k > 0 and qp.has_active()
+        n_hot, n_cold = rti.n_hot, rti.n_cold_inactive
+        out = ctrl.step(0.05 * k, x, np.zeros(6))
+        assert out.status in ("ok", "converged") and not out.fallback
+        if k > 0:  # step 0 is the controller's cold start
+            assert (rti.n_hot - n_hot, rti.n_cold_inactive - n_cold) == ((1, 0) if active else (0, 1)), k
+            its.append(ctrl.last_qp_iterations)
+        r_stat, r_eq, r_ineq, r_comp = _kkt_residuals(qp)
+        assert r_stat < 2e-3 and r_eq < 1e-5 and r_ineq < 1e-5 and r_comp < 5e-3, (k, r_stat, r_eq, r_ineq, r_comp)
+        tight = qp.clone(mode="robust", tol=1e-10, iter_max=200)
+        assert tight.solve()[0] == 0
+        assert np.abs(qp.sol_ux[:6] - tight.sol_ux[:6]).max() < 1e-3
+        x = plant(x, out.u_space, np.zeros(6))
+    if case == "nothing_active":
+        lam = qp.sol_lam[qp.constraint_on]
+        assert rti.n_hot == 0 and rti.n_cold_inactive == 29 and lam.max() < 1e-3 and max(its) == 1
+    else:
+        assert rti.n_hot == 29 and rti.n_cold_inactive == 0
+        assert np.sum(qp.constraint_on & (qp.sol_lam > 1.0)) >= qp.N  # the slack bounds (λ = 400)
+    # the option off: always hot (the previous behaviour)
+    ctrl = SpaceNMPC(atmos, NMPCSettings(N=10, compiled=False, qp_hot_start_if_active=False))
+    ctrl.set_reference(Reference.constant(target))
+    for k in range(3):
+        ctrl.step(0.05 * k, _state(), np.zeros(6))
+    assert ctrl._struct.n_hot == 2 and ctrl._struct.n_cold_inactive == 0
+
+
 def test_hot_start_needs_a_valid_previous_solution(platforms):
     atmos, _ = platforms
     ctrl = SpaceNMPC(atmos, NMPCSettings(N=6, compiled=False))

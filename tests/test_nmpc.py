@@ -272,6 +272,19 @@ def test_reference_window_matches_sample(atmos):
         assert rows.shape == (11, 19)
         assert np.allclose(rows[:, :13], ref.sample(t, 10, DT), atol=1e-12, rtol=0)
         assert np.allclose(rows[:, 13:], ref.stage_inputs(t, 11, DT), atol=1e-9, rtol=0)
+    # the first stage held for a control period of 0.05 s: its u_ff is the input averaged over that period (an
+    # independent fine-grid mean), the other rows unchanged; the cached block is not modified
+    win = type(win)(ref, 10, DT, 7, first_period=0.05)
+    for t in [0.0, 0.05, 0.1, 0.85, 0.9, 2.0, 0.15]:
+        rows = win.sample(t)
+        grid = t + np.linspace(0.0, 0.05, 5001)
+        assert np.allclose(rows[0, 13:], ref.input_values(grid)[:-1].mean(axis=0), atol=2e-2, rtol=0)
+        assert np.allclose(rows[0, 13:], ref.stage_inputs(t, 1, 0.05)[0], atol=1e-9, rtol=0)
+        assert np.allclose(rows[1:, 13:], ref.stage_inputs(t, 11, DT)[1:], atol=1e-9, rtol=0)
+        assert np.allclose(rows[:, :13], ref.sample(t, 10, DT), atol=1e-12, rtol=0)
+        assert np.allclose(win.sample(t)[0, 13:], rows[0, 13:], atol=0, rtol=0)  # the same from the cache
+    assert np.allclose(ref.interval_inputs([0.2, 0.7], 0.3), np.stack([ref.stage_inputs(s, 1, 0.3)[0]
+                                                                       for s in (0.2, 0.7)]), atol=1e-12, rtol=0)
     # 20 Hz control on 0.1 s stages: two interleaved grids, both cached
     win = type(win)(ref, 10, DT, 7)
     for k in range(8):

@@ -500,6 +500,7 @@ class _StructuredRTI:
         self.n_hot_failed = 0  # hot-started QPs solved again from a cold start
         self.if_active = bool(settings.qp_hot_start_if_active)
         self.n_cold_inactive = 0  # QPs started cold because nothing was active in the previous solution
+        self.n_hot = 0  # hot-started QPs
         self._cooldown = 0  # QPs still to start cold after the last failed hot start
 
     def warm(self, shift: int) -> None:
@@ -531,6 +532,7 @@ class _StructuredRTI:
                 hot = self.qp.hot_start(self._shift, self.hot_mu)
             else:
                 self.n_cold_inactive += 1
+        self.n_hot += hot
         status, iters = self.qp.solve()
         if hot and status != 0:  # the hot start did not converge within its limit: the same QP from a cold start
             self.n_hot_failed += 1
