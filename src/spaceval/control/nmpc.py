@@ -584,26 +584,31 @@ class _ReferenceWindow:
             return None
         return self.reference.interval_inputs(t + self.dt * np.arange(n), self.first_period)
 
+    def _cached(self, t: float) -> tuple[np.ndarray, np.ndarray | None, int] | None:
+        """(rows, first-stage inputs, index of t) of the cached grid through ``t``, or None (a grid through ``t``
+        that has run out of its block is dropped, so that it is re-anchored at ``t``)."""
+        for i, (t0, rows, ff0) in enumerate(self._grids):
+            m = int(round((t - t0) / self.dt))
+            if abs(t - (t0 + m * self.dt)) <= 1e-9:
+                if 0 <= m and m + self.N < rows.shape[0]:
+                    return rows, ff0, m
+                del self._grids[i]
+                return None
+        return None
+
     def sample(self, t: float) -> np.ndarray:
         """The N + 1 stage rows from ``t`` on (a view into the cached block unless the first row is changed)."""
         if self.block == 0:
             rows, ff0, m = self.rows(t, self.N + 1), self._first_inputs(t, 1), 0
         else:
-            for i, (t0, rows, ff0) in enumerate(self._grids):
-                m = int(round((t - t0) / self.dt))
-                if abs(t - (t0 + m * self.dt)) <= 1e-9:
-                    if 0 <= m and m + self.N < rows.shape[0]:
-                        break
-                    del self._grids[i]  # the same grid, out of its block: re-anchor it at t
-                    m = -1
-                    break
-            else:
-                m = -1
-            if m < 0:
+            hit = self._cached(t)
+            if hit is None:
                 n = self.N + 1 + self.block
-                rows, ff0, m = self.rows(float(t), n), self._first_inputs(float(t), n), 0
+                rows, ff0 = self.rows(float(t), n), self._first_inputs(float(t), n)
                 self._grids.insert(0, (float(t), rows, ff0))
                 del self._grids[self.phases:]
+                hit = (rows, ff0, 0)
+            rows, ff0, m = hit
         out = rows[m:m + self.N + 1]
         if ff0 is not None:
             out = out.copy()
