@@ -228,7 +228,10 @@ def test_solution_views_hold_hpipms_solution(platforms):
     ctrl.step(0.0, _state(), np.zeros(6))
     qp = ctrl._struct.qp
     nz, nx, nb, ng = int(qp.nu[0]), 13, int(qp.nbu[0]), int(qp.ng[0])
-    dw = ctrl._struct.dw
+    dw = ctrl._struct.dw.copy()  # the solve's gather from HPIPM's memory
+    assert qp._ux_perm is not None and not np.any(qp.lam_lb)  # (nothing unpacked by the solve itself)
+    qp.read_multipliers()
+    assert np.array_equal(ctrl._struct.dw, dw)  # d_ocp_qp_sol_get_all writes the same primal solution
     ux = qp.sol_ux
     assert np.array_equal(ux[:nz], dw[nx:nx + nz])  # stage 0: u only
     assert np.array_equal(ux[nz:2 * nz + nx], np.r_[dw[nx + nz + nx:2 * (nx + nz)], dw[nx + nz:nx + nz + nx]])

@@ -220,6 +220,8 @@ class HpipmOcpQP:
         self.u, p_u = self._stage_arrays(nuk, np.float64)
         self.x, p_x = self._stage_arrays(nxk, np.float64)
         self._bind(p_u, p_x)
+        self._ux_perm: np.ndarray | None = None  # see bind_primal
+        self._ux_dst: np.ndarray | None = None
 
         # IPM arguments and workspace: one pair for cold starts (``cold_mode``), one for hot starts (``mode``,
         # ``warm_start = 3``, at most ``hot_iter_max`` iterations); the same pair when both are alike
@@ -319,6 +321,27 @@ class HpipmOcpQP:
         p_x = (base + np.asarray(x_offsets, dtype=np.int64) * 8).astype(np.uint64)
         self._keep.append(target)
         self._bind(p_u, p_x)
+        # if the stages fill one contiguous range of the target, a solve copies the primal solution out of HPIPM's
+        # memory with one gather (instead of d_ocp_qp_sol_get_all, which also unpacks every multiplier)
+        src, dst, o = [], [], 0
+        for k in range(self.N + 1):
+            nu, nx = int(self.nu[k]), int(self.nx[k])
+            src += [np.arange(o, o + nu), np.arange(o + nu, o + nu + nx)]
+            dst += [u_offsets[k] + np.arange(nu), x_offsets[k] + np.arange(nx)]
+            o += nu + nx
+        src, dst = np.concatenate(src).astype(np.intp), np.concatenate(dst).astype(np.intp)
+        order = np.argsort(dst)
+        lo = int(dst.min()) if dst.size else 0
+        if dst.size and np.array_equal(dst[order], np.arange(lo, lo + dst.size)):
+            self._ux_perm, self._ux_dst = src[order], target[lo:lo + dst.size]
+        else:
+            self._ux_perm = self._ux_dst = None
+
+    def read_multipliers(self) -> None:
+        """Copy the last solution's multipliers into :attr:`pi`, :attr:`lam_lb`, :attr:`lam_ub`, :attr:`lam_lg`,
+        :attr:`lam_ug` (and the primal into its arrays): a solve leaves them alone when :meth:`bind_primal` gave
+        a contiguous target (the hot start reads HPIPM's memory directly, :attr:`sol_lam`, :attr:`sol_t`)."""
+        self._lib.d_ocp_qp_sol_get_all(*self._get_args)
 
     def set_masks(self, field: str, stage: int, mask: np.ndarray) -> None:
         """Switch single bounds on (1) or off (0): ``field`` in ``lbu``, ``ubu``, ``lg``, ``ug``. Only the bounds
@@ -511,7 +534,10 @@ class HpipmOcpQP:
         lib.d_ocp_qp_ipm_solve(self._set_args[-1], self._get_args[0], self._arg, self._ws)
         lib.d_ocp_qp_ipm_get_status(self._ws, self._p_status)
         lib.d_ocp_qp_ipm_get_iter(self._ws, self._p_iter)
-        lib.d_ocp_qp_sol_get_all(*self._get_args)
+        if self._ux_perm is not None:
+            np.take(self.sol_ux, self._ux_perm, out=self._ux_dst)
+        else:
+            lib.d_ocp_qp_sol_get_all(*self._get_args)
         status = self._status.value
         self.solution_valid = status == 0
         return status, self._iter.value
