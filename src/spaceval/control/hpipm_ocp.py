@@ -468,9 +468,9 @@ class HpipmOcpQP:
         n = lam.size
         if not n:
             return False
-        w = self._work[:n]
-        np.multiply(t, ratio, out=w)
-        return bool(np.greater(lam, w, out=self._mask[:n]).any())
+        if ratio != 1.0:
+            t = np.multiply(t, ratio, out=self._work[:n])
+        return np.count_nonzero(np.greater(lam, t, out=self._mask[:n])) > 0
 
     def hot_start(self, shift: int = 0, mu: float = 1e-3, slacks: str = "current") -> bool:
         """Start the next :meth:`solve` from the last successful solution (module docstring): multipliers and
