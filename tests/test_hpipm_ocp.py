@@ -318,6 +318,8 @@ def test_hot_start_only_when_something_is_active(platforms, case):
     qp, rti = ctrl._struct.qp, ctrl._struct
     for k in range(30):
         active = k > 0 and qp.has_active()
+        if k > 0:  # against a plain pass over the switched-on pairs (has_active tests the last active one first)
+            assert active == bool(np.any((qp.sol_lam > qp.sol_t)[qp.constraint_on]))
         n_hot, n_cold = rti.n_hot, rti.n_cold_inactive
         out = ctrl.step(0.05 * k, x, np.zeros(6))
         assert out.status in ("ok", "converged") and not out.fallback

@@ -369,6 +369,7 @@ class HpipmOcpQP:
         self._t0_sign = self._t_sign[self._t_perm][on]
         self._t0 = np.empty(on.size)
         self._lam_on, self._t_on = np.empty(on.size), np.empty(on.size)
+        self._last_active = -1  # a switched-on pair found active by has_active (tested first next time)
 
     def _ipm_pair(self, mode: str) -> tuple[ctypes.Array, ctypes.Array]:
         """HPIPM IPM arguments (defaults of ``mode``) and the workspace sized for them."""
@@ -458,7 +459,12 @@ class HpipmOcpQP:
 
     def has_active(self, ratio: float = 1.0) -> bool:
         """Whether a switched-on inequality of the last solution is active: its multiplier λ > ``ratio`` · its
-        slack t (at an interior-point solution an active pair has λ ≫ t, an inactive one λ ≪ t)."""
+        slack t (at an interior-point solution an active pair has λ ≫ t, an inactive one λ ≪ t). The pair found
+        active last time is tested first (in the mission's QPs the same slack bound stays active): two scalar reads
+        instead of a pass over all pairs."""
+        i = self._last_active
+        if i >= 0 and self.sol_lam[i] > ratio * self.sol_t[i]:
+            return True
         if self._all_on:
             lam, t = self.sol_lam, self.sol_t
         else:
@@ -470,7 +476,13 @@ class HpipmOcpQP:
             return False
         if ratio != 1.0:
             t = np.multiply(t, ratio, out=self._work[:n])
-        return np.count_nonzero(np.greater(lam, t, out=self._mask[:n])) > 0
+        m = np.greater(lam, t, out=self._mask[:n])
+        if np.count_nonzero(m) == 0:
+            self._last_active = -1
+            return False
+        j = int(np.argmax(m))
+        self._last_active = j if self._all_on else int(self._on_idx[j])
+        return True
 
     def hot_start(self, shift: int = 0, mu: float = 1e-3, slacks: str = "current") -> bool:
         """Start the next :meth:`solve` from the last successful solution (module docstring): multipliers and
