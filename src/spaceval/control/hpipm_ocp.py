@@ -32,6 +32,8 @@ which at a previous solution is already below the tolerance). HPIPM's own ``warm
 the given point) does the rest; its ``warm_start = 2`` clips λ and t to ≥ 0.1, which is no better than a cold
 start. The multipliers and slacks are read and written in HPIPM's solution memory through NumPy views
 (:attr:`HpipmOcpQP.sol_lam`, :attr:`HpipmOcpQP.sol_t`, HPIPM's stage order ``[lb, lg, ub, ug]``).
+:meth:`HpipmOcpQP.has_active` tells whether the last solution has an active inequality (λ > t): the NMPC
+hot-starts only then, since with nothing active a cold start needs one iteration and costs less.
 
 If the library or one of its symbols cannot be loaded, :class:`HpipmUnavailable` is raised (the NMPC then uses the
 CasADi plugin).
