@@ -10,12 +10,14 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from spaceval.campaign.driver import run_campaign
@@ -109,7 +111,11 @@ def test_a_run_that_raises_is_recorded_with_its_traceback(one: tuple[Path, dict]
     assert json.loads((out / "runs" / "run-000002.json").read_text())["error"] == bad["error"]
 
 
-def test_resume_after_kill_loses_and_duplicates_nothing(tmp_path: Path, capsys) -> None:
+def _no_milp(*args, **kwargs):
+    raise AssertionError("the resumed campaign solved the MILP")
+
+
+def test_resume_after_kill_loses_and_duplicates_nothing(tmp_path: Path, capsys, monkeypatch, eight: Path) -> None:
     out = tmp_path / "ck"
     cmd = [sys.executable, "-c", "import sys; from spaceval.cli import main; sys.exit(main(sys.argv[1:]))",
            "campaign", str(SMALL), "--runs", "2", "--workers", "1", "-o", str(out), "--worst", "0", "--quiet", *ARGS]
@@ -129,7 +135,10 @@ def test_resume_after_kill_loses_and_duplicates_nothing(tmp_path: Path, capsys) 
     # another campaign into the same directory is refused (before planning)
     assert main(["campaign", str(SMALL), "--runs", "2", "-o", str(out), "--quiet", "--max-scale", "1", *ARGS]) == 2
     assert "differs in: options.max_scale" in capsys.readouterr().err
-    # the same command resumes: every run once, the finished one untouched
+    # the same command resumes from the saved plan (the MILP is never solved): every run once, the finished one
+    # untouched, the rows those of the uninterrupted campaign
+    assert (out / "plan" / "plan.npz").is_file() and (out / "plan" / "underwater_plan.npz").is_file()
+    monkeypatch.setattr("spaceval.planning.solvers._solve_highs", _no_milp)
     assert main(["campaign", str(SMALL), "--runs", "2", "--workers", "1", "-o", str(out), "--worst", "0", "--quiet",
                  *ARGS]) == 0
     rows = read_table(out / "runs.parquet")
@@ -137,3 +146,39 @@ def test_resume_after_kill_loses_and_duplicates_nothing(tmp_path: Path, capsys) 
     after = {p.name: p.read_bytes() for p in (out / "runs").glob("run-*.json")}
     assert len(after) == 2 and all(after[k] == v for k, v in before.items())
     assert json.loads((out / "summary.json").read_text())["completed"] == 2
+    assert [_comparable(r) for r in rows] == [_comparable(r) for r in read_table(eight / "runs.parquet")[:2]]
+
+
+def _saved_plan_meta(plan_npz: Path, **changes) -> None:
+    """Rewrite ``plan.npz`` with its metadata's entries changed."""
+    with np.load(plan_npz, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    meta = json.loads(str(arrays["meta"]))
+    for k, v in changes.items():
+        meta["options"][k] = v
+    arrays["meta"] = np.array(json.dumps(meta))
+    np.savez(plan_npz, **arrays)
+
+
+def test_a_campaign_from_before_the_saved_plan_plans_once_then_resumes_from_it(eight: Path, tmp_path: Path,
+                                                                                monkeypatch, capsys) -> None:
+    out = tmp_path / "old"
+    shutil.copytree(eight, out, ignore=shutil.ignore_patterns("plan", "worst"))  # the directory format before plan/
+    import spaceval.planning.solvers as solvers
+
+    solves = []
+    real = solvers._solve_highs
+    monkeypatch.setattr(solvers, "_solve_highs", lambda *a, **k: solves.append(1) or real(*a, **k))
+    cmd = ["campaign", str(SMALL), "--runs", "8", "--workers", "1", "-o", str(out), "--worst", "0", "--quiet", *ARGS]
+    assert main(cmd) == 0
+    assert solves and (out / "plan" / "plan.npz").is_file()  # planned once, then saved
+    rows = read_table(out / "runs.parquet")
+    assert [_comparable(r) for r in rows] == [_comparable(r) for r in read_table(eight / "runs.parquet")]
+    n = len(solves)
+    assert main(cmd) == 0 and len(solves) == n  # the next resume reads it
+    # a saved plan that does not match the mission is refused, naming the file and the field
+    _saved_plan_meta(out / "plan" / "plan.npz", rotation_weight=123.0)
+    capsys.readouterr()
+    assert main(cmd) == 2
+    err = capsys.readouterr().err
+    assert "plan.npz" in err and "rotation_weight" in err and "Traceback" not in err

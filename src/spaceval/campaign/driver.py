@@ -1,7 +1,9 @@
 """A campaign on Dask distributed: :func:`run_campaign`; one run's full report: :func:`rerun`.
 
-:func:`run_campaign` loads the mission, plans, certifies and maps it once (:func:`~spaceval.validation.pipeline.prepare`),
-ships that (:class:`~spaceval.campaign.execute.CampaignContext`, scattered to every worker once) and submits one task
+:func:`run_campaign` loads the mission, plans, certifies and maps it once (:func:`~spaceval.validation.pipeline.prepare`)
+and keeps that in ``DIR/plan/`` (:func:`~spaceval.validation.pipeline.save_prepared`), which a resume reads instead of
+planning again (:func:`~spaceval.validation.pipeline.load_prepared`: checked against the mission and the manifest),
+ships it (:class:`~spaceval.campaign.execute.CampaignContext`, scattered to every worker once) and submits one task
 per run not yet in the directory. By default the tasks run on a :class:`distributed.LocalCluster` of ``workers``
 processes with one thread each; ``scheduler`` (an address such as ``tcp://10.0.0.5:8786``) uses an existing
 cluster instead (workers started with ``dask worker ADDRESS`` on machines where spaceval is installed). The
@@ -24,14 +26,21 @@ from typing import Any
 from spaceval.atomic import atomic_write, output_dir
 from spaceval.campaign.execute import WORKER_POOL, CampaignContext, execute_run, fly_pair
 from spaceval.campaign.sampling import PROFILES, CampaignOptions, sample_run
-from spaceval.campaign.store import MANIFEST, TABLE, CampaignStore, identity, manifest
+from spaceval.campaign.store import MANIFEST, PLAN_DIR, TABLE, CampaignStore, identity, manifest
 from spaceval.campaign.summary import summarise, worst_runs, write_figures, write_index
 from spaceval.errors import SpacevalError
 from spaceval.jsonio import to_json
 from spaceval.mission import Mission, load_mission
 from spaceval.platforms import load_platform
 from spaceval.report.writer import write_outputs
-from spaceval.validation.pipeline import ValidateOptions, ValidationResult, check_plants, prepare
+from spaceval.validation.pipeline import (
+    ValidateOptions,
+    ValidationResult,
+    check_plants,
+    load_prepared,
+    prepare,
+    save_prepared,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -39,10 +48,16 @@ logger = logging.getLogger(__name__)
 CampaignProgress = Callable[[int, int, int, int, int], None]
 
 
-def context(mission: Mission, options: CampaignOptions) -> CampaignContext:
-    """Plan, certify and map once (the offline stages every run shares)."""
+def context(mission: Mission, options: CampaignOptions, saved: str | Path | None = None) -> CampaignContext:
+    """The offline stages every run shares: read from ``saved`` (a campaign directory's ``plan/``, written by
+    :func:`~spaceval.validation.pipeline.save_prepared`; checked against the mission) if it holds a plan, else
+    planned, certified and mapped here."""
     check_plants(mission)
-    prepared = prepare(mission, ValidateOptions(preroll_s=options.preroll_s, compiled=options.compiled))
+    vopts = ValidateOptions(preroll_s=options.preroll_s, compiled=options.compiled)
+    if saved is not None and (Path(saved) / "plan.npz").is_file():
+        prepared = load_prepared(saved, mission, vopts)
+    else:
+        prepared = prepare(mission, vopts)
     return CampaignContext(mission, prepared, load_platform(prepared.mapping.platform),
                            load_platform(mission.space_platform), options)
 
@@ -171,9 +186,12 @@ def run_campaign(mission_path: str | Path, out_dir: str | Path, runs: int, optio
     with resumable_dir(out_dir, command="campaign", kind_file=MANIFEST) as root:
         store = CampaignStore(root)
         store.precheck(identity(mission, options))  # another campaign's directory: refused before planning
-        ctx = context(mission, options)
+        saved = root / PLAN_DIR  # the plan, certification and mapping of the first start (a resume reads them)
+        ctx = context(mission, options, saved)
         man = manifest(mission, ctx.prepared, options)
-        resumed = store.open(man)
+        resumed = store.open(man)  # the plan's hash must be the manifest's
+        if ctx.prepared.plan_source is None:  # planned here: a new campaign, or one from before plan/ was saved
+            save_prepared(ctx.prepared, saved)
         done = store.rows()
         todo = [i for i in range(runs)
                 if i not in done or (retry_failed and done[i].get("status") != "ok")]
@@ -234,7 +252,7 @@ def run_campaign(mission_path: str | Path, out_dir: str | Path, runs: int, optio
                                   "report": reports.get(r["index"]),
                                   **({"report_error": report_errors[r["index"]]} if r["index"] in report_errors
                                      else {})} for r in bad]
-        summary["files"] = [TABLE, "summary.json", *figures, "index.html", MANIFEST, "runs/"]
+        summary["files"] = [TABLE, "summary.json", *figures, "index.html", MANIFEST, "runs/", f"{PLAN_DIR}/"]
         write_index(summary, bad, figures, root, commands, reports)
         atomic_write(root / "summary.json", to_json(summary) + "\n")
     return summary

@@ -1,6 +1,8 @@
 """The campaign directory: its manifest, one row file per finished run, the combined Parquet table.
 
     DIR/campaign.json          the manifest: mission, plan and options, and their hash (a resume must match it)
+    DIR/plan/                  the plan (with its certification) and the mapping, written once atomically; a resume
+                               reads them instead of planning (spaceval.validation.pipeline.save_prepared)
     DIR/runs/run-000017.json   one row per finished run (ok or error), written atomically when it finishes
     DIR/runs.parquet           every row of runs 0..N−1, sorted by index (pyarrow), rewritten atomically
     DIR/summary.json, figures, index.html, worst/<i>/   (spaceval.campaign.summary, spaceval.campaign.driver)
@@ -32,6 +34,8 @@ logger = logging.getLogger(__name__)
 MANIFEST = "campaign.json"
 RUNS_DIR = "runs"
 TABLE = "runs.parquet"
+#: the plan, certification and mapping of the campaign's first start (``spaceval validate``'s ``plan/`` layout)
+PLAN_DIR = "plan"
 
 
 def plan_digest(prepared: Any) -> str:

@@ -126,3 +126,39 @@ def write_mapping(m: Mapping, out_dir: str | Path) -> dict[str, Path]:
     np.savez(paths["npz"], t=s.t, states=s.states, inputs=u, dt=s.dt_underwater, alpha=s.alpha, n=n)
     paths["mapping"].write_text(to_json(m.summary()) + "\n", encoding="utf-8")
     return paths
+
+
+def read_mapping(plan_dir: str | Path, plan_pose: np.ndarray | None = None) -> Mapping:
+    """The :class:`Mapping` that :func:`write_mapping` wrote into ``plan_dir`` (``underwater_plan.npz`` and
+    ``mapping.json``), exactly (floats round-trip through NPZ and JSON); ``plan_pose``: the space plan's knot
+    poses (not stored with the mapping). A missing or damaged file is a :class:`SpacevalError` naming it."""
+    import json
+
+    from spaceval.jsonio import number
+
+    d = Path(plan_dir)
+    npz, meta = d / "underwater_plan.npz", d / "mapping.json"
+    for f in (npz, meta):
+        if not f.is_file():
+            raise SpacevalError("no mapping here (map the plan with `spaceval map`)", where=str(f))
+    try:
+        with np.load(npz, allow_pickle=False) as z:
+            t, states, inputs = (np.asarray(z[k], float) for k in ("t", "states", "inputs"))
+            dt, alpha = float(z["dt"]), float(z["alpha"])
+    except (OSError, ValueError, KeyError) as exc:
+        raise SpacevalError(f"damaged mapping file ({type(exc).__name__}: {exc})", where=str(npz)) from None
+    n = t.shape[0]
+    if t.ndim != 1 or states.shape != (n, 13) or inputs.shape != (n, 6):
+        raise SpacevalError(f"damaged mapping file: t {t.shape}, states {states.shape}, inputs {inputs.shape} "
+                            f"(expected (n,), (n, 13), (n, 6))", where=str(npz))
+    try:
+        s = json.loads(meta.read_text(encoding="utf-8"))
+        scaling = TimeScaling(dt_space=number(s["dt_space"]), dt_underwater=dt, alpha=alpha,
+                              alpha_underwater=number(s["alpha_underwater"]), t=t, states=states,
+                              inputs=inputs[:-1], binding_knot=int(s["binding"]["knot"]),
+                              binding_face=int(s["binding"]["face"]))
+        return Mapping(scaling, str(s["formula_underwater"]), number(s["rho_space"]), number(s["rho_underwater"]),
+                       number(s["certification"]["dynamics_residual"]), str(s["platform"]),
+                       None if plan_pose is None else np.asarray(plan_pose, float))
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise SpacevalError(f"damaged mapping file ({type(exc).__name__}: {exc})", where=str(meta)) from None

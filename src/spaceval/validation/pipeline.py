@@ -31,12 +31,12 @@ from typing import Any
 from spaceval.control.nmpc import NMPCSettings
 from spaceval.control.reference import Reference
 from spaceval.errors import SpacevalError
-from spaceval.jsonio import to_json
-from spaceval.mapping.io import Mapping, map_plan
+from spaceval.jsonio import number, to_json
+from spaceval.mapping.io import Mapping, map_plan, read_mapping, write_mapping
 from spaceval.mission import Mission
 from spaceval.planning.attitude import plan_rotation
-from spaceval.planning.certify import certify
-from spaceval.planning.plan_io import read_plan
+from spaceval.planning.certify import CertificationReport, CheckResult, certify
+from spaceval.planning.plan_io import read_plan, write_plan
 from spaceval.planning.planner import RHO_TOL, PlanResult, attitude_predicates, plan, resolve_options
 from spaceval.platforms import load_platform
 from spaceval.sim.config import RunRates
@@ -199,6 +199,73 @@ def prepare(mission: Mission, opts: ValidateOptions | None = None, saved_plan: s
     ms = mp.summary()
     logger.info("          Δt %g → %.4g s, t_f %g → %.4g s (speed-up %.3f×)", res.dt, ms["dt_underwater"],
                 ms["t_f_space"], ms["t_f_underwater"], ms["speedup"])
+    return Prepared(mission, res, cert, mp, source)
+
+
+def save_prepared(prepared: Prepared, out_dir: str | Path) -> Path:
+    """Write the offline stages into ``out_dir`` atomically (a staging directory put in place when complete;
+    :func:`spaceval.atomic.output_dir`): the plan files with the certification (:func:`write_plan`) and the
+    mapping (:func:`write_mapping`) — the layout of ``spaceval validate``'s ``plan/`` directory, which
+    :func:`load_prepared` and ``spaceval validate --plan`` read."""
+    from spaceval.atomic import output_dir
+
+    with output_dir(out_dir, command="save plan") as stage:
+        write_plan(prepared.plan, stage, prepared.mission, prepared.certification.as_dict())
+        write_mapping(prepared.mapping, stage)
+    return Path(out_dir)
+
+
+def _certification(summary_file: Path) -> CertificationReport:
+    """The certification :func:`write_plan` recorded in ``summary.json`` (``CertificationReport.as_dict``)."""
+    try:
+        checks = json.loads(summary_file.read_text(encoding="utf-8"))["certification"]["checks"]
+        fields = ("name", "passed", "value", "tolerance", "detail")
+        return CertificationReport([CheckResult(c["name"], bool(c["passed"]), number(c["value"]),
+                                                number(c["tolerance"]), str(c["detail"]),
+                                                {k: v for k, v in c.items() if k not in fields})
+                                    for c in checks.values()])
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
+        raise SpacevalError(f"no readable certification ({type(exc).__name__}: {exc}): plan it again",
+                            where=str(summary_file)) from None
+
+
+def load_prepared(path: str | Path, mission: Mission, opts: ValidateOptions | None = None) -> Prepared:
+    """The offline stages :func:`save_prepared` wrote into ``path`` (or a ``spaceval validate`` run's ``plan/``),
+    for ``mission``, without planning, certifying or mapping again. Checked as ``spaceval validate --plan``
+    checks a saved plan (:func:`check_plan_matches`; its ρ recomputed on the mission's specification with the
+    certification's cheap checks, which must pass) and the mapping against the plan and the mission's
+    underwater platform: a mismatch is a :class:`SpacevalError` naming the file and the field."""
+    opts = opts or ValidateOptions()
+    res, f = load_saved_plan(path)
+    source = str(f)
+    check_plan_matches(res, mission, opts.planner_mode, where=source)
+    options = resolve_options(mission, mode=opts.planner_mode)
+    if not mission.planar or attitude_predicates(mission, mission.planning_spec(options)):
+        res.extra["rotation"] = plan_rotation(res, mission).as_dict()  # as plan() reports it (not saved)
+    quick = certify(res, mission, nonlinear=False)  # ρ, inputs, dynamics: no NLP
+    rob = quick.check("robustness")
+    if abs(rob.data["rho_recomputed"] - res.rho) > RHO_TOL:
+        raise SpacevalError(f"the plan's ρ on this mission's specification is {rob.data['rho_recomputed']:.6g}, "
+                            f"it records {res.rho:.6g}: it was made for another version of the mission "
+                            "(formula or regions changed); plan it again", where=source)
+    cert = _certification(f.parent / "summary.json")
+    recorded = {c.name: c.passed for c in cert.checks}
+    for c in quick.checks:
+        if not c.passed and recorded.get(c.name, False):
+            raise SpacevalError(f"the plan fails its '{c.name}' check now ({c.detail}), its certification says it "
+                                "passed: it was made for another version of the mission or platform; plan it again",
+                                where=source)
+    mp = read_mapping(f.parent, plan_pose=res.pose())
+    where = str(f.parent / "mapping.json")
+    uw = load_platform(mission.underwater_platform).name
+    for what, theirs, ours in (("platform", mp.platform, uw), ("dt_space", mp.scaling.dt_space, res.dt),
+                               ("alpha", mp.scaling.alpha, res.alpha), ("rho_space", mp.rho_space, res.rho),
+                               ("knots", mp.scaling.t.shape[0], res.t.shape[0])):
+        if theirs != ours:
+            raise SpacevalError(f"the mapping's {what} is {theirs}, the plan's (mission's) {ours}: it maps another "
+                                "plan; plan and map it again", where=where)
+    logger.info("plan      %s: reused from %s (α* = %.4g, ρ = %.4g, certified: %s)", mission.name, source,
+                res.alpha, res.rho, "yes" if cert.certified else "NO")
     return Prepared(mission, res, cert, mp, source)
 
 
