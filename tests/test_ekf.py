@@ -144,3 +144,35 @@ def test_compiled_update_equals_the_numpy_reference() -> None:
         assert np.abs(a.x - b.x).max() < 1e-12 * max(1.0, np.abs(b.x).max())
         assert np.abs(a.P - b.P).max() < 1e-12 * max(1.0, np.abs(b.P).max())
         assert a.nis == pytest.approx(b.nis, rel=1e-9)
+
+
+def test_filters_share_their_functions_per_model_parameters_and_each_estimate_with_their_own() -> None:
+    """A campaign builds its filters per run from new (equal) nominal models: they share the step, update and
+    mapped-update functions, built once per process; a model with other parameters gets its own, and each
+    filter's block of updates is its own model's NumPy update (the cache never hands over another model)."""
+    from spaceval.models.factory import nominal_model
+    from spaceval.models.params import RigidBodyParams
+
+    plat = load_platform("atmos")
+    a, b = nominal_model(plat), nominal_model(plat)  # equal parameters, two objects
+    heavy = SpaceRobotModel(RigidBodyParams(mass=1.3 * plat.rigid_body.mass, inertia=plat.rigid_body.inertia))
+    ea, eb, eh = (DisturbanceEKF(m) for m in (a, b, heavy))
+    assert discrete_step_function(a) is discrete_step_function(b)
+    assert ea._update_fn is eb._update_fn and ea._update_fn is not eh._update_fn
+    rng = np.random.default_rng(4)
+    q = np.array([0.9, 0.0, 0.0, 0.1]) / np.linalg.norm([0.9, 0.0, 0.0, 0.1])
+    refs = [DisturbanceEKF(m) for m in (a, heavy)]
+    out = {}
+    for name, ekf, ref in (("a", ea, refs[0]), ("heavy", eh, refs[1])):
+        for blk in range(10):
+            t = 0.02 * (3 * blk + np.arange(3))
+            Z, u = 0.05 * rng.normal(size=(3, 6)), rng.normal(size=6)
+            got = ekf.update_many(t, Z, u, np.tile(q, (3, 1)))
+            for i in range(3):
+                want = ref.update_reference(float(t[i]), Z[i], u, q)
+                assert np.abs(got.x[i] - want.x).max() < 1e-12 * max(1.0, np.abs(want.x).max())
+        out[name] = ekf.x.copy()
+        rng = np.random.default_rng(4)  # the same measurements for the other model
+    eb.update_many(np.arange(3) * 0.02, np.zeros((3, 6)), np.zeros(6), np.tile(q, (3, 1)))
+    assert eb._many[3].function is ea._many[3].function and eh._many[3].function is not ea._many[3].function
+    assert np.abs(out["a"] - out["heavy"]).max() > 1e-6  # other parameters, another estimate

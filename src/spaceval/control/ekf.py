@@ -42,6 +42,23 @@ log = logging.getLogger(__name__)
 NS, NZ = 12, 6
 
 _STEP_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+#: the symbolic step and update functions per model *parameters* (:func:`_model_key`), kept per process: a
+#: campaign builds its filters per run from equal nominal models (new objects each time)
+_STEP_BY_KEY: dict[tuple[Any, ...], ca.Function] = {}
+_UPDATE_BY_KEY: dict[tuple[Any, ...], ca.Function] = {}
+_MAPPED_BY_KEY: dict[tuple[Any, ...], ca.Function] = {}
+
+
+def _cached(by_key: dict[tuple[Any, ...], ca.Function], key: tuple[Any, ...] | None, build: Any) -> ca.Function:
+    """``by_key[key]``, built with ``build()`` if missing (at most 32 kept; ``key=None``: not kept)."""
+    fn = by_key.get(key) if key is not None else None
+    if fn is None:
+        fn = build()
+        if key is not None:
+            if len(by_key) >= 32:
+                by_key.pop(next(iter(by_key)))
+            by_key[key] = fn
+    return fn
 
 
 @dataclass
@@ -80,11 +97,16 @@ class Estimate:
 def discrete_step_function(model: ControlAffineModel) -> ca.Function:
     """``ca.Function`` ``ekf_step`` (s (12), u (6), q (4), p (3), dt) -> (s⁺ (12), A = ∂s⁺/∂s (12×12)).
 
-    One RK4 step of ``model.xdot`` for the velocity states with p and q held, d a random walk. Cached per model.
+    One RK4 step of ``model.xdot`` for the velocity states with p and q held, d a random walk. Cached per model
+    object and per model parameters (:func:`_model_key`).
     """
     fn = _STEP_CACHE.get(model)
-    if fn is not None:
-        return fn
+    if fn is None:
+        fn = _STEP_CACHE[model] = _cached(_STEP_BY_KEY, _model_key(model), lambda: _step_function(model))
+    return fn
+
+
+def _step_function(model: ControlAffineModel) -> ca.Function:
     s, u, q, p, dt = ca.SX.sym("s", NS), ca.SX.sym("u", 6), ca.SX.sym("q", 4), ca.SX.sym("p", 3), ca.SX.sym("dt")
     d = s[6:12]
 
@@ -94,10 +116,8 @@ def discrete_step_function(model: ControlAffineModel) -> ca.Function:
 
     nu_next = rk4_step(nu_dot, s[0:6], u, d, dt, None)
     s_next = ca.vertcat(nu_next, d)
-    fn = ca.Function("ekf_step", [s, u, q, p, dt], [s_next, ca.densify(ca.jacobian(s_next, s))],
-                     ["s", "u", "q", "p", "dt"], ["s_next", "A"])
-    _STEP_CACHE[model] = fn
-    return fn
+    return ca.Function("ekf_step", [s, u, q, p, dt], [s_next, ca.densify(ca.jacobian(s_next, s))],
+                       ["s", "u", "q", "p", "dt"], ["s_next", "A"])
 
 
 _UPDATE_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -108,11 +128,15 @@ def update_function(model: ControlAffineModel) -> ca.Function:
     predict-and-correct step of :class:`DisturbanceEKF` (Joseph form) as a single compiled expression.
 
     ``qvar`` and ``rvar`` are the diagonals of the process and measurement noise covariances. With ``dt = 0``
-    the prediction is the identity (the filter's first update). Cached per model.
+    the prediction is the identity (the filter's first update). Cached per model object and parameters.
     """
     fn = _UPDATE_CACHE.get(model)
-    if fn is not None:
-        return fn
+    if fn is None:
+        fn = _UPDATE_CACHE[model] = _cached(_UPDATE_BY_KEY, _model_key(model), lambda: _update_function(model))
+    return fn
+
+
+def _update_function(model: ControlAffineModel) -> ca.Function:
     step = discrete_step_function(model)
     s, u, q, p, dt = ca.SX.sym("s", NS), ca.SX.sym("u", 6), ca.SX.sym("q", 4), ca.SX.sym("p", 3), ca.SX.sym("dt")
     P = ca.SX.sym("P", NS, NS)
@@ -129,10 +153,8 @@ def update_function(model: ControlAffineModel) -> ca.Function:
     IKH[:, 0:NZ] = IKH[:, 0:NZ] - K
     P_new = ca.mtimes([IKH, P_pred, IKH.T]) + ca.mtimes([K, ca.diag(rv), K.T])
     P_new = 0.5 * (P_new + P_new.T)
-    fn = ca.Function("ekf_update", [s, P, u, q, p, dt, z, qv, rv], [s_new, P_new, nis],
-                     ["s", "P", "u", "q", "p", "dt", "z", "qvar", "rvar"], ["s_next", "P_next", "nis"])
-    _UPDATE_CACHE[model] = fn
-    return fn
+    return ca.Function("ekf_update", [s, P, u, q, p, dt, z, qv, rv], [s_new, P_new, nis],
+                       ["s", "P", "u", "q", "p", "dt", "z", "qvar", "rvar"], ["s_next", "P_next", "nis"])
 
 
 _COMPILED_CACHE: dict[tuple[Any, ...], ca.Function] = {}
@@ -170,12 +192,10 @@ class _MappedUpdate:
     (rows × k) matrix is stored column by column, i.e. as a C-ordered NumPy (k, rows) array, so the per-update
     rows go in and out without reshaping."""
 
-    def __init__(self, update: ca.Function, k: int, rvar: np.ndarray) -> None:
-        mapped = update.mapaccum(f"ekf_update_{k}", k, [0, 1], [0, 1])
-        ins = [ca.MX.sym(mapped.name_in(i), mapped.sparsity_in(i)) for i in range(mapped.n_in())]
-        S, P, nis = mapped(*ins)
-        diag = ca.vertcat(*[P[i, i::NS] for i in range(NS)])  # row i: P_ii of each update (P is 12 × 12k)
-        self.function = ca.Function(f"ekf_updates_{k}", ins, [ca.vertcat(S, diag, nis), P[:, (k - 1) * NS:]])
+    def __init__(self, update: ca.Function, k: int, rvar: np.ndarray, key: tuple[Any, ...] | None = None) -> None:
+        # the mapped function is kept per process for the same update (``key``: the model's parameters and
+        # whether it is compiled) and k; the buffers below are this filter's
+        self.function = _cached(_MAPPED_BY_KEY, None if key is None else (key, k), lambda: self.mapped(update, k))
         self.s, self.P = np.zeros(NS), np.zeros((NS, NS))
         self.u, self.q, self.p = np.zeros((k, 6)), np.zeros((k, 4)), np.zeros((k, 3))
         self.dt, self.z, self.qv = np.zeros(k), np.zeros((k, NZ)), np.zeros((k, NS))
@@ -187,6 +207,15 @@ class _MappedUpdate:
         for i, a in enumerate((self.out, self.P_out)):
             buf.set_res(i, memoryview(a.reshape(-1)))
         self._buf = buf
+
+    @staticmethod
+    def mapped(update: ca.Function, k: int) -> ca.Function:
+        """The update mapped over ``k`` updates, returning ``[s, diag P, nis]`` per update and the last P."""
+        mapped = update.mapaccum(f"ekf_update_{k}", k, [0, 1], [0, 1])
+        ins = [ca.MX.sym(mapped.name_in(i), mapped.sparsity_in(i)) for i in range(mapped.n_in())]
+        S, P, nis = mapped(*ins)
+        diag = ca.vertcat(*[P[i, i::NS] for i in range(NS)])  # row i: P_ii of each update (P is 12 × 12k)
+        return ca.Function(f"ekf_updates_{k}", ins, [ca.vertcat(S, diag, nis), P[:, (k - 1) * NS:]])
 
     def __call__(self, s: np.ndarray, P: np.ndarray, u: np.ndarray, Q: np.ndarray, p: np.ndarray | None,
                  dt: np.ndarray, Z: np.ndarray, qv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -240,6 +269,8 @@ class DisturbanceEKF:
         self.settings = settings or EKFSettings()
         self._step = CompiledFunction(discrete_step_function(model))
         self._update_fn = compiled_update(model, self.settings.compiled)
+        key = _model_key(model)
+        self._key = None if key is None else (key, bool(self.settings.compiled))
         self._update = CompiledFunction(self._update_fn)
         self._many: dict[int, CompiledFunction] = {}
         self._qvar_cache: dict[float, np.ndarray] = {}
@@ -330,7 +361,7 @@ class DisturbanceEKF:
             prev = ti
         mapped = self._many.get(k)
         if mapped is None:
-            mapped = self._many[k] = _MappedUpdate(self._update_fn, k, self._rvar)
+            mapped = self._many[k] = _MappedUpdate(self._update_fn, k, self._rvar, self._key)
         qv = (self._qstd * dts[:, None]) ** 2  # = diag(process_noise(dt)) row by row (the same arithmetic)
         out, P = mapped(self.x, self.P, u, Q, p, dts, Z, qv)
         if not math.isfinite(float(out.sum())):  # one by one, with update()'s reset

@@ -23,8 +23,9 @@ from dataclasses import replace
 import casadi as ca
 import numpy as np
 
+from spaceval.models.backend import CompiledFunction
 from spaceval.models.integrators import casadi_rk4_step, compiled_rk4_step
-from spaceval.models.params import RigidBodyParams, params_key
+from spaceval.models.params import RigidBodyParams
 from spaceval.models.rigid_body import SpaceRobotModel
 from spaceval.platforms.loader import Platform, load_platform
 from spaceval.sim.config import PlantConfig
@@ -64,11 +65,19 @@ class AtmosFloorPlant(BasePlant):
         super().__init__(config, platform, G_true, planar=True)
         self.nominal = SpaceRobotModel(platform.rigid_body)
         self.model = SpaceRobotModel(true_rigid_body(platform.rigid_body, mm.mass_scale, mm.inertia_scale))
-        self._step = compiled_rk4_step(self.model, self.dt)
-        self._xdot = self.model.compiled("xdot")
-        self._drift_nom = self.nominal.compiled("drift_wrench")
         self.field: FloorField | None = None
         self._d = np.zeros(6)
+        self._fns: dict[str, CompiledFunction] = {}
+
+    def _fn(self, name: str) -> CompiledFunction:
+        """The numeric step, ẋ and nominal drift, built when first needed: the compiled blocks (the closed loop)
+        use none of them, the initial signals use ẋ and the drift once."""
+        f = self._fns.get(name)
+        if f is None:
+            f = self._fns[name] = (compiled_rk4_step(self.model, self.dt) if name == "step" else
+                                   self.model.compiled("xdot") if name == "xdot" else
+                                   self.nominal.compiled("drift_wrench"))
+        return f
 
     def _build_environment(self, rng: np.random.Generator) -> None:
         self.field = FloorField(self.config.floor, rng)
@@ -77,9 +86,6 @@ class AtmosFloorPlant(BasePlant):
 
     def _block_inputs(self, k0: int, n: int) -> tuple[np.ndarray, np.ndarray]:
         return np.empty((n, 0)), self._field_params
-
-    def _block_key(self) -> tuple:
-        return params_key(self.model.rigid_body, self.nominal.rigid_body, self.config.floor.n_bumps)
 
     def _tick_function(self) -> ca.Function:
         """``atmos_tick`` (x, w, u_cmd, e (0), field) -> (x⁺, D, D_eq): the field at the step start, one RK4 step
@@ -118,15 +124,15 @@ class AtmosFloorPlant(BasePlant):
         return d
 
     def _sim_step(self, x: np.ndarray, wrench_B: np.ndarray, t: float) -> np.ndarray:
-        return self._project(self._step(x, wrench_B, self._field_d(x)))
+        return self._project(self._fn("step")(x, wrench_B, self._field_d(x)))
 
     def _external_disturbance(self, x: np.ndarray, t: float) -> np.ndarray:
         return self._field_d(x).copy()
 
     def _true_xdot(self, x: np.ndarray, wrench_B: np.ndarray, t: float) -> np.ndarray:
-        xd = self._xdot(x, wrench_B, self._field_d(x))
+        xd = self._fn("xdot")(x, wrench_B, self._field_d(x))
         xd[7:13] *= _IN_PLANE_NU_DOT  # the air bearings react the out-of-plane wrench
         return xd
 
     def _nominal_drift(self, x: np.ndarray) -> np.ndarray:
-        return self._drift_nom(x)
+        return self._fn("drift")(x)

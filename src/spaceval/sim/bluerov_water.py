@@ -159,10 +159,17 @@ class BlueRovWaterPlant(BasePlant):
         self.nominal = UnderwaterModel(platform.rigid_body, platform.hydro)
         rb, hydro = true_params(platform.rigid_body, platform.hydro, config.mismatch)
         self.model = UnderwaterModel(rb, hydro)
-        self._fn = water_functions(self.model, self.dt)
-        self._drift_nom = self.nominal.compiled("drift_wrench")
+        self._fns: dict[str, CompiledFunction] | None = None
         self.tether = Tether(config.tether)
         self.current: SlowCurrent | None = None
+
+    @property
+    def _fn(self) -> dict[str, CompiledFunction]:
+        """:func:`water_functions` of the true model, built when first needed: the compiled blocks (the closed
+        loop) use none of them, the initial signals use ``xdot`` and ``current`` once."""
+        if self._fns is None:
+            self._fns = water_functions(self.model, self.dt)
+        return self._fns
 
     def _build_environment(self, rng: np.random.Generator) -> None:
         self.current = SlowCurrent(self.config.current, rng)
@@ -176,10 +183,6 @@ class BlueRovWaterPlant(BasePlant):
         E[:, 0] = k * dt + 0.5 * dt
         E[:, 1] = (k + 1) * dt
         return E, self._current_params
-
-    def _block_key(self) -> tuple:
-        return params_key(self.model.rigid_body, self.model.hydro, self.nominal.rigid_body, self.nominal.hydro,
-                          self.config.tether, self.config.current.n_modes)
 
     def _tick_function(self) -> ca.Function:
         """``water_tick`` (x, w, u_cmd, e (2), current) -> (x⁺, D, D_eq): the tether at the step start, one RK4
@@ -244,4 +247,4 @@ class BlueRovWaterPlant(BasePlant):
         return self._fn["xdot"](x, wrench_B, self._tether_d(x, vc), vc, ac)
 
     def _nominal_drift(self, x: np.ndarray) -> np.ndarray:
-        return self._drift_nom(x)
+        return self.nominal.compiled("drift_wrench")(x)

@@ -22,6 +22,7 @@ saturate), the forces pass a first-order lag and per-thruster gain errors, and t
 
 from __future__ import annotations
 
+import hashlib
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
@@ -187,6 +188,74 @@ def equivalent_disturbance_c(nominal: Any, x: ca.SX, nu_dot: ca.SX, u_cmd: ca.SX
 
 
 _BLOCK_CACHE: dict[tuple[Any, ...], ca.Function] = {}
+_LIFTED_CACHE: dict[str, ca.Function] = {}
+
+
+def lift_constants(fn: ca.Function) -> tuple[str, np.ndarray, Any]:
+    """``(digest, constants, structure)`` of an SX function: the values of its algorithm's constants in order, and
+    its algorithm without them (``structure``, hashable; ``digest`` its SHA-256): two functions with equal digests
+    compute the same operations on the same operands and differ only in their constants' values.
+
+    A plant's step function embeds its physical parameters (the sampled model mismatch) as such constants;
+    :func:`lifted_function` turns the structure into one function that takes them as an input, evaluating the
+    same operations in the same order: the same numbers, bit for bit, for every parameter value."""
+    consts: list[float] = []
+    instr: list[tuple[Any, ...]] = []
+    for k in range(fn.n_instructions()):
+        op = fn.instruction_id(k)
+        if op == ca.OP_CONST:
+            consts.append(fn.instruction_constant(k))
+            instr.append((op, fn.instruction_output(k)[0]))
+        else:
+            instr.append((op, tuple(fn.instruction_input(k)), tuple(fn.instruction_output(k))))
+
+    def sp(s: ca.Sparsity) -> tuple[Any, ...]:
+        return (s.size1(), s.size2(), tuple(s.colind()), tuple(s.row()))
+
+    structure = (fn.name(), tuple(fn.name_in()), tuple(sp(fn.sparsity_in(i)) for i in range(fn.n_in())),
+                 tuple(fn.name_out()), tuple(sp(fn.sparsity_out(i)) for i in range(fn.n_out())), tuple(instr))
+    digest = hashlib.sha256(repr(structure).encode()).hexdigest()
+    return digest, np.array(consts, dtype=float), structure
+
+
+def lifted_function(digest: str, structure: Any) -> ca.Function:
+    """The function of :func:`lift_constants`' ``structure`` with its constants as one more, last input ``c``
+    (kept per process by ``digest``)."""
+    fn = _LIFTED_CACHE.get(digest)
+    if fn is not None:
+        return fn
+    name, names_in, sp_in, names_out, sp_out, instr = structure
+
+    def sparsity(t: tuple[Any, ...]) -> ca.Sparsity:
+        return ca.Sparsity(t[0], t[1], list(t[2]), list(t[3]))
+
+    ins = [ca.SX.sym(n, sparsity(t)) for n, t in zip(names_in, sp_in, strict=True)]
+    n_const = sum(1 for i in instr if i[0] == ca.OP_CONST)
+    C = ca.SX.sym("c", n_const)
+    outs: list[list[Any]] = [[None] * len(t[3]) for t in sp_out]
+    w: dict[int, Any] = {}
+    j = 0
+    for ins_k in instr:
+        op = ins_k[0]
+        if op == ca.OP_CONST:
+            w[ins_k[1]] = C[j]
+            j += 1
+            continue
+        a, o = ins_k[1], ins_k[2]
+        if op == ca.OP_INPUT:
+            w[o[0]] = ins[a[0]].nz[a[1]]
+        elif op == ca.OP_OUTPUT:
+            outs[o[0]][o[1]] = w[a[0]]
+        elif len(a) == 1:
+            w[o[0]] = ca.SX.unary(op, w[a[0]])
+        else:
+            w[o[0]] = ca.SX.binary(op, w[a[0]], w[a[1]])
+    res = [ca.SX(sparsity(t), ca.vertcat(*nz)) if nz else ca.SX(sparsity(t)) for t, nz in zip(sp_out, outs, strict=True)]
+    fn = ca.Function(name, [*ins, C], res, [*names_in, "c"], list(names_out))
+    if len(_LIFTED_CACHE) >= 32:
+        _LIFTED_CACHE.pop(next(iter(_LIFTED_CACHE)))
+    _LIFTED_CACHE[digest] = fn
+    return fn
 
 
 class ThrusterStage:
@@ -311,12 +380,15 @@ class _BlockBuffer:
             rows, cols = shape
             return np.zeros(rows) if cols == 1 else np.zeros((cols, rows))
 
+        self.function = fn
         names = fn.name_in()
         self._ins = [arr(fn.size_in(i)) for i in range(fn.n_in())]
         by = dict(zip(names, self._ins, strict=True))
         self.x0, self.mu0, self.mu_cmd, self.G = by["x"], by["mu0"], by["mu_cmd"], by["G"]
         self.alpha, self.u, self.e, self.p = by["alpha"], by["u_cmd"], by["e"], by["p"]
         self.s, self.noise, self.added = by.get("s"), by.get("noise"), by.get("added")
+        # the step's and the sensor's constants (physical parameters, noise levels: :func:`lift_constants`)
+        self.c, self.cs = by.get("c"), by.get("cs")
         self.out = np.zeros((n, fn.size1_out(0)))
         self.ticks = 1 + np.arange(n)  # the block's ticks after its first one's predecessor
         self.s_out = np.zeros(fn.size1_out(1)) if fn.n_out() > 1 else None
@@ -359,6 +431,7 @@ class BasePlant(ABC):
         self._last_block: StepBlock | None = None
         self.seed: int | None = None
         self._block_fns: dict[int, _BlockBuffer] = {}
+        self._lifted_fns: dict[str, tuple[str, np.ndarray, ca.Function]] = {}
         # a compiled step samples the sensor itself when the sensor samples at every tick
         self._inline_sensor = self.compiled_step and config.sensor.enabled and self._sensor_every == 1
 
@@ -594,16 +667,18 @@ class BasePlant(ABC):
 
     def _block_buffer(self, n: int) -> _BlockBuffer:
         """The ``n``-step function of :meth:`_build_block` behind a buffer (:class:`_BlockBuffer`). The function is
-        built once per process for the same physics (:meth:`_block_key`, the sensor, the thrusters' count) and
-        ``n``: a campaign that builds a plant per run pays it once. The true thruster geometry and the lag
-        factor are inputs (set here, per plant)."""
+        built once per process for the same structure of the step (:meth:`_lifted_tick`: the physics without its
+        parameters' values), the sensor, the thrusters' count and ``n``: a campaign that builds a plant per run,
+        with its own sampled mismatch, pays it once. The step's constants (the true and nominal parameters), the
+        true thruster geometry and the lag factor are inputs (set here, per plant)."""
         buf = self._block_fns.get(n)
         if buf is None:
-            sensor = (self.config.sensor, self.planar) if self._inline_sensor else None
-            key = (type(self).__name__, self.dt, n, sensor, self.added.active, self.thrusters.m, *self._block_key())
+            digest, consts, tick = self._lifted("tick")
+            sdigest, sconsts, sensor = self._lifted("sensor") if self._inline_sensor else (None, None, None)
+            key = (type(self).__name__, self.dt, n, sdigest, self.added.active, self.thrusters.m, digest)
             f = _BLOCK_CACHE.get(key)
             if f is None:
-                f = self._build_block(n)
+                f = self._build_block(n, tick, sensor)
                 if len(_BLOCK_CACHE) >= 64:
                     _BLOCK_CACHE.pop(next(iter(_BLOCK_CACHE)))
                 _BLOCK_CACHE[key] = f
@@ -611,9 +686,26 @@ class BasePlant(ABC):
             thr = self.thrusters
             buf.G[:] = (thr.G_true if thr.mask is None else thr.G_true * thr.mask[:, None]).T
             buf.alpha[:] = thr.alpha
+            buf.c[:] = consts
+            if buf.cs is not None:
+                buf.cs[:] = sconsts
         return buf
 
-    def _build_block(self, n: int) -> ca.Function:
+    def _lifted(self, which: str) -> tuple[str, np.ndarray, ca.Function]:
+        """(digest, constants, function) of :meth:`_tick_function` (``which="tick"``) or of the sensor's sample
+        function (``"sensor"``) with its constants lifted to a last input (:func:`lift_constants`,
+        :func:`lifted_function`): the block functions are kept per process by the digests, so plants whose
+        parameters differ (a campaign samples the model mismatch and the sensor noise per run) share them and
+        pass their own constants."""
+        out = self._lifted_fns.get(which)
+        if out is None:
+            digest, consts, structure = lift_constants(self._tick_function() if which == "tick"
+                                                       else self.sensor.function)
+            out = self._lifted_fns[which] = (digest, consts, lifted_function(digest, structure))
+        return out
+
+    def _build_block(self, n: int, tick: ca.Function | None = None, sensor: ca.Function | None = None
+                     ) -> ca.Function:
         """``n`` steps of the thrusters and of :meth:`_tick_function` unrolled into one function (inlined by CasADi;
         evaluated by its virtual machine)::
 
@@ -624,15 +716,22 @@ class BasePlant(ABC):
         lag; :meth:`ThrusterStage.advance`), the thrusters' wrench ``w_j = G μ_j`` (G: the true geometry, rows of
         uncontrolled axes zeroed on planar plants), then the tick. Column j of ``out`` is the tick's
         ``[x (13), D (6), D_eq (6), μ_j (m), w_j (6)]`` and, with the sensor inlined (memory ``s``, standard normal
-        draws), ``z (13)``: a sample of :func:`~spaceval.sim.sensors.sensor_function` after the step."""
-        tick = self._tick_function()
+        draws), ``z (13)``: a sample of :func:`~spaceval.sim.sensors.sensor_function` after the step.
+
+        ``tick``, ``sensor``: the step and the sensor's sample function with their constants lifted to a last
+        input (:meth:`_lifted`; the block then takes them as its last inputs ``c`` and ``cs``); None:
+        :meth:`_tick_function` and the sensor's function as they are, their constants inlined (the same numbers;
+        what the tests compare the lifted blocks with)."""
+        lifted = tick is not None
+        tick = tick if lifted else self._tick_function()
         m = self.thrusters.m
         x0, u = ca.SX.sym("x", 13), ca.SX.sym("u_cmd", 6)
         mu0, MU, G, alpha = ca.SX.sym("mu0", m), ca.SX.sym("mu_cmd", m, n), ca.SX.sym("G", 6, m), ca.SX.sym("alpha")
         E, P = ca.SX.sym("e", tick.size1_in(3), n), ca.SX.sym("p", tick.size1_in(4))
         ins = [x0, mu0, MU, G, alpha, u, E, P]
         names = ["x", "mu0", "mu_cmd", "G", "alpha", "u_cmd", "e", "p"]
-        sample = self.sensor.function if self._inline_sensor else None
+        sample = (sensor if lifted else self.sensor.function) if self._inline_sensor else None
+        CS = ca.SX.sym("cs", sample.size1_in(3)) if lifted and sample is not None else None
         if sample is not None:
             S, NZ = ca.SX.sym("s", sample.size1_in(0)), ca.SX.sym("noise", 6, n)
             ins += [S, NZ]
@@ -642,6 +741,7 @@ class BasePlant(ABC):
         if A is not None:
             ins.append(A)
             names.append("added")
+        C = ca.SX.sym("c", tick.size1_in(5)) if lifted else None
         mask = ca.DM(self._mask6 if self._mask6 is not None else np.ones(6))
         cols = []
         xk, mu = x0, mu0
@@ -653,17 +753,21 @@ class BasePlant(ABC):
                 R = rotmat_c(ca.vertsplit(xk[3:7]))
                 FB = [R[0][i] * A[0, j] + R[1][i] * A[1, j] + R[2][i] * A[2, j] for i in range(3)]
                 wj = wj + mask * ca.vertcat(*FB, A[3:6, j])
-            xk, d, deq = tick(xk, wj, u, E[:, j], P)
+            xk, d, deq = tick(xk, wj, u, E[:, j], P, C) if lifted else tick(xk, wj, u, E[:, j], P)
             if A is not None:
                 d = d + mask * A[:, j + 1]  # reported at the tick after the step, as the environment's
             col = [xk, d, deq, mu, w_thr]
             if sample is not None:
-                S, z = sample(S, xk, NZ[:, j])
+                S, z = sample(S, xk, NZ[:, j], CS) if CS is not None else sample(S, xk, NZ[:, j])
                 col.append(z)
             cols.append(ca.vertcat(*col))
         outs = [ca.horzcat(*cols)]
         if sample is not None:
             outs.append(S)
+        for sym, nm in ((C, "c"), (CS, "cs")):
+            if sym is not None:
+                ins.append(sym)
+                names.append(nm)
         # common subexpressions (e.g. the drift at the new state, shared by the disturbance outputs) evaluated once:
         # the same numbers, a third fewer VM instructions for the BlueROV
         return ca.Function(f"{self.name}_block_{n}", ins, outs, names, ["out", "s_next"][:len(outs)], {"cse": True})
@@ -678,10 +782,6 @@ class BasePlant(ABC):
         (x⁺, D (6), D_eq (6)): the state after the step with the delivered wrench ``w``, and the external and the
         equivalent disturbance there (:class:`StepInfo`); ``e``: the environment's inputs of this step, ``p``:
         the realisation's constants."""
-        raise NotImplementedError
-
-    def _block_key(self) -> tuple[Any, ...]:
-        """Everything besides the step and ``n`` that :meth:`_build_block`'s function depends on (hashable)."""
         raise NotImplementedError
 
     def _equivalent_disturbance(self, x: np.ndarray, xdot: np.ndarray, u_cmd: np.ndarray) -> np.ndarray:
