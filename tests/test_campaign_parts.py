@@ -312,3 +312,47 @@ def test_a_pooled_controller_flies_the_same_run_as_a_fresh_build() -> None:
     assert fresh["uw_controller_reused"] is False and pooled["uw_controller_reused"] is True
     (k1, c1, r1), (k2, c2, r2) = pool.take(sc), pool.take(sc)
     assert k1 == k2 and c1 is not c2 and (r1, r2) == (True, False) and pool.built == 3
+
+
+# --- the saved plan a resume reads ---------------------------------------------------------------------------
+
+
+def test_the_saved_plan_certification_and_mapping_read_back_exactly_and_mismatches_name_their_field(
+        tmp_path: Path) -> None:
+    """save_prepared → load_prepared gives the same plan, certification and mapping (the plan hash a campaign's
+    manifest records, the mapping's every field, the certification's dict); a mapping made for another robot, a
+    missing mapping file and a plan of another mission are refused, each naming its file and field."""
+    import json
+    import shutil
+
+    from spaceval.campaign.store import plan_digest
+    from spaceval.jsonio import to_json
+    from spaceval.validation.pipeline import load_prepared, prepare, save_prepared
+
+    mission = load_mission(SMALL)
+    prep = prepare(mission)
+    d = save_prepared(prep, tmp_path / "plan")
+    back = load_prepared(d, mission)
+    assert plan_digest(back) == plan_digest(prep)
+    assert back.mapping.summary() == prep.mapping.summary()
+    assert back.mapping.formula_underwater == prep.mapping.formula_underwater
+    assert np.array_equal(back.mapping.scaling.inputs, prep.mapping.scaling.inputs)
+    assert json.loads(to_json(back.certification.as_dict())) == json.loads(to_json(prep.certification.as_dict()))
+    assert back.plan_source == str(d / "plan.npz")
+
+    other = tmp_path / "other"
+    shutil.copytree(d, other)
+    meta = json.loads((other / "mapping.json").read_text())
+    meta["platform"] = "some_other_rov"
+    (other / "mapping.json").write_text(json.dumps(meta))
+    with pytest.raises(SpacevalError, match="mapping's platform is some_other_rov") as e:
+        load_prepared(other, mission)
+    assert e.value.where.endswith("mapping.json")
+    (other / "underwater_plan.npz").unlink()
+    with pytest.raises(SpacevalError, match="no mapping here") as e:
+        load_prepared(other, mission)
+    assert e.value.where.endswith("underwater_plan.npz")
+    planar = load_mission(ROOT / "missions" / "planar.yaml")
+    with pytest.raises(SpacevalError, match="the plan is for mission") as e:
+        load_prepared(d, planar)
+    assert e.value.where.endswith("plan.npz")

@@ -207,7 +207,10 @@ def lift_constants(fn: ca.Function) -> tuple[str, np.ndarray, Any]:
             consts.append(fn.instruction_constant(k))
             instr.append((op, fn.instruction_output(k)[0]))
         else:
-            instr.append((op, tuple(fn.instruction_input(k)), tuple(fn.instruction_output(k))))
+            a = tuple(fn.instruction_input(k))
+            if op in (ca.OP_CALL, ca.OP_PARAMETER) or not 1 <= len(a) <= 2:  # not an elementwise SX operation
+                raise ValueError(f"lift_constants: {fn.name()} has an operation it cannot replay (op {op})")
+            instr.append((op, a, tuple(fn.instruction_output(k))))
 
     def sp(s: ca.Sparsity) -> tuple[Any, ...]:
         return (s.size1(), s.size2(), tuple(s.colind()), tuple(s.row()))
