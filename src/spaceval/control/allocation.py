@@ -10,16 +10,20 @@ Problem, for the allocation matrix G (6×m, wrench [F_B (N); τ_B (N·m)] = G μ
   ``min Σ_j W_j |(G μ − w)_j|`` (LP, HiGHS), then the minimum-norm forces producing that wrench.
   ``saturated = True`` and ``achieved = G μ`` are reported.
 
-Speed (plant loops at 20–100 Hz): feasibility is a matrix–vector product with the precomputed exact
-H-representation of the wrench zonotope; the min-norm QP is solved through its dual,
-``μ(λ) = clip(Gᵀλ, μ_min, μ_max)``, ``G μ(λ) = w``, by a semismooth Newton method with line search
-(finite termination on this piecewise-linear equation; warm-started from the previous call, so a slowly
-varying command usually needs one step). The problem is tiny (r ≤ 6 dual variables, m ≤ 24 thrusters), so
-the Newton iterations run on Python floats: a NumPy call costs 2–30 µs here whatever its size, a float
-operation ≈ 0.05 µs. The Newton matrix ``A_F A_Fᵀ`` (F = the thrusters strictly inside their limits) is
-factorised once per free set (Cholesky, cached). Typical cost: 10–30 µs per call for feasible wrenches;
-the saturated case solves a persistent, warm-started HiGHS LP (≈ 0.1 ms; falls back to
-``scipy.optimize.linprog``).
+Speed (plant loops at 20–100 Hz): the min-norm QP is solved through its dual,
+``μ(λ) = clip(Gᵀλ, μ_min, μ_max)``, ``G μ(λ) = w``, by a semismooth Newton method (finite termination on this
+piecewise-linear equation). The fast path (default) tries, in one compiled CasADi call (:func:`step_function`,
+≈ 2000 VM instructions for the CubeSat's 24 thrusters), the unconstrained min-norm forces and one *full* Newton
+step from the previous call's λ with the inverse Newton matrix ``(A_F A_Fᵀ + εI)⁻¹`` of that λ's free set F,
+computed once per free set and kept: the dual equation is linear while the free set stays the same, so for a
+slowly varying command that step is exact and the answer (in a closed loop, nearly every call: the CubeSat's
+one-directional thrusters make the unconstrained solution infeasible, so every call is a Newton call). More full
+steps in NumPy if the free set changed, the line-searched Python-float method (:meth:`ThrusterAllocator._min_norm`)
+if they do not converge. A converged iterate proves the wrench feasible (``G μ = w`` to 1e-12 of the scale with μ
+within the limits), so the feasibility test — a matrix–vector product with the precomputed exact H-representation
+of the wrench zonotope — runs only when the steps fail; an infeasible wrench goes to the saturation LP, a
+persistent, warm-started HiGHS model (≈ 0.1 ms; falls back to ``scipy.optimize.linprog``). Typical cost: one
+compiled call and a few NumPy operations, ≈ 25–60 µs per call (benchmarks/bench_basilisk.py).
 
 Planar platforms control (Fx, Fy, τz) only: the other components of the requested wrench are ignored
 (reacted by the air bearings) and do not count as saturation; ``achieved`` is still the full G μ.
@@ -76,7 +80,7 @@ class ThrusterAllocator:
         axes: Sequence[int] | None = None,
         weights: Sequence[float] | None = None,
         tol: float = 1e-12,
-        compiled: bool = True,
+        fast: bool = True,
     ) -> None:
         self.G = np.asarray(G, dtype=float)
         self.lo = np.asarray(lower, dtype=float)
@@ -112,15 +116,21 @@ class ThrusterAllocator:
         self._lo_f, self._hi_f = self.lo.tolist(), self.hi.tolist()
         self._bz_feas = self.bz + 1e-9 * self.scale  # allocate()'s feasibility bound (tolerance 1e-9)
         self._chol: dict[int, list[list[float]] | None] = {}  # free-set bit mask -> Cholesky factor of A_F A_Fᵀ + εI
-        self.compiled = compiled  # feasible wrenches through the compiled fast path (fast_function)
-        self._fast: tuple[_Buffered, _Buffered] | None = None
+        self.fast = fast  # the NumPy fast path (_allocate_fast); False: the Python-float method throughout
+        self._QT = np.ascontiguousarray(self.Q.T)
+        self._ArT = np.ascontiguousarray(self.Ar.T)
+        self._P0 = self._ArT @ self.pinv_dual  # y -> the unconstrained min-norm forces
+        self._inv: dict[int, np.ndarray | None] = {}  # free set (bit mask) -> (A_F A_Fᵀ + εI)⁻¹ (_full_steps)
+        self._key: int | None = None  # the free set of the warm start λ (self._lam), if known
+        # the compiled first step (step_function); its free-set keys are exact in a double up to 53 thrusters
+        self._step = _Buffered(step_function(self)) if fast and self.m <= 53 else None
 
     @classmethod
     def from_platform(cls, platform: Platform, weights: Sequence[float] | None = None,
-                      compiled: bool = True) -> ThrusterAllocator:
+                      fast: bool = True) -> ThrusterAllocator:
         """Allocator for a :class:`~spaceval.platforms.Platform` (planar: axes Fx, Fy, τz)."""
         t = platform.thrusters
-        return cls(platform.G, t.min, t.max, axes=platform.wrench_axes, weights=weights, compiled=compiled)
+        return cls(platform.G, t.min, t.max, axes=platform.wrench_axes, weights=weights, fast=fast)
 
     # --- feasibility -----------------------------------------------------------------------------
     def _split(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
@@ -283,14 +293,13 @@ class ThrusterAllocator:
     def allocate(self, wrench: np.ndarray, warm_start: bool = True) -> AllocationResult:
         """Forces for the body ``wrench`` (6,) [N, N·m]: exact min-norm if feasible, else saturated.
 
-        With ``compiled`` (the default) a feasible wrench costs one call of :func:`fast_function`; the
-        Python-float Newton method (:meth:`_min_norm`) takes over when its full steps do not converge."""
+        With ``fast`` (the default) through :meth:`_allocate_fast` (NumPy, full Newton steps with the Newton
+        matrices' inverses kept per free set); the Python-float, line-searched Newton method (:meth:`_min_norm`)
+        takes over when its full steps do not converge, and is the whole method without ``fast``."""
         w = np.asarray(wrench, dtype=float).reshape(-1)
         if w.shape != (self.G.shape[0],):
             raise ValueError(f"wrench must have {self.G.shape[0]} components")
-        if self.compiled:
-            if self._fast is None:
-                self._fast = tuple(_Buffered(f) for f in fast_functions(self))
+        if self.fast:
             return self._allocate_fast(w, warm_start)
         wa = w if self._all_axes else w[self._ax]
         y = self.Q.T @ wa
@@ -308,34 +317,116 @@ class ThrusterAllocator:
         return self._finish(w, wa, feasible, mu, method, iters)
 
     def _allocate_fast(self, w: np.ndarray, warm_start: bool) -> AllocationResult:
+        """The fast path of :meth:`allocate`: the unconstrained min-norm forces if they are within the limits, else
+        full semismooth Newton steps from the warm start (:meth:`_full_steps`) — the first one, from the previous
+        call's λ, in the same compiled call (:func:`step_function`) as the unconstrained solution; the feasibility
+        check (the zonotope's facets) only when the steps do not converge: a converged iterate is itself the proof
+        that the wrench is feasible (``Ar μ = y`` to 1e-12 of the scale, μ within the limits)."""
+        wa = w if self._all_axes else w[self._ax]
+        key = self._key if warm_start else None
+        M = self._inv.get(key) if key is not None else None
+        if M is None or self._step is None:
+            return self._allocate_numpy(w, wa, warm_start)
         r, m = self._r, self.m
-        check, newton = self._fast
-        o = check(w)
-        feasible = o[0] <= 0.0 and o[1] <= 1e-9 * self.scale
-        mu, method, iters = None, "pinv", 0
-        if feasible:
-            y, lam0 = o[3:3 + r], o[3 + r:3 + 2 * r]
-            if o[2] <= 0.0:  # the unconstrained min-norm forces are within the limits
-                mu, self._lam = np.array(o[3 + 2 * r:]), lam0
-            else:
-                method = "newton"
-                start = self._lam if warm_start else lam0
-                o = newton(y, start)
-                tol, i = self.tol * self.scale, 0
-                for k in range(FAST_NEWTON_STEPS + 1):
-                    if o[i] <= tol:
-                        mu, self._lam, iters = np.array(o[i + 1 + r:i + 1 + r + m]), o[i + 1:i + 1 + r], k
-                        break
-                    i += 1 + r + m
-                if mu is None:  # full Newton steps did not converge: the line-searched method
-                    mu, method, iters = self._newton(y, start)
-        return self._finish(w, w if self._all_axes else w[self._ax], feasible, mu, method, iters)
+        o = self._step(w, self._lam, M)
+        if o[1] > 1e-9 * self.scale:  # off the thrusters' range: saturate
+            return self._finish(w, wa, False, None, "pinv", 0)
+        i = 5  # o = [viol, perp, ‖res0‖, ‖res1‖, key(t0), key(t1), y, λ_p, t0, λ1, μ1]
+        if o[0] <= 0.0:  # the unconstrained min-norm forces t0 are within the limits
+            self._lam, self._key = np.array(o[i + 1 + r:i + 1 + 2 * r]), int(o[4])
+            return self._finish(w, wa, True, np.array(o[i + 1 + 2 * r:i + 1 + 2 * r + m]), "pinv", 0)
+        tol = self.tol * self.scale
+        if o[2] <= tol:  # the warm start solves it already
+            return self._finish(w, wa, True, np.minimum(np.maximum(self._ArT @ self._lam, self.lo), self.hi),
+                                "newton", 0)
+        j = i + 1 + 2 * r + m
+        lam1 = np.array(o[j:j + r])
+        if o[3] <= tol:
+            self._lam, self._key = lam1, int(o[5])
+            return self._finish(w, wa, True, np.array(o[j + r:j + r + m]), "newton", 1)
+        y = np.array(o[i + 1:i + 1 + r])
+        lam0 = np.asarray(self._lam)
+        mu, iters = self._full_steps(y, lam1, FAST_NEWTON_STEPS - 1)
+        return self._after_steps(w, wa, y, lam0, mu, iters + 1)
+
+    def _allocate_numpy(self, w: np.ndarray, wa: np.ndarray, warm_start: bool) -> AllocationResult:
+        """:meth:`_allocate_fast` in NumPy alone (a cold start, a warm start whose free set has no Newton matrix)."""
+        y = self._QT @ wa
+        if not self._square and float(np.linalg.norm(wa - self.Q @ y)) > 1e-9 * self.scale:
+            return self._finish(w, wa, False, None, "pinv", 0)  # off the thrusters' range: saturate
+        t0 = self._P0 @ y  # the unconstrained min-norm forces Arᵀ (Ar Arᵀ)⁻¹ y
+        if (t0 - self.lo).min() >= 0.0 and (self.hi - t0).min() >= 0.0:
+            self._lam, self._key = self.pinv_dual @ y, self._key_of(t0)
+            return self._finish(w, wa, True, t0, "pinv", 0)
+        lam = np.asarray(self._lam, dtype=float) if warm_start else self.pinv_dual @ y
+        mu, iters = self._full_steps(y, lam, FAST_NEWTON_STEPS)
+        return self._after_steps(w, wa, y, lam, mu, iters)
+
+    def _after_steps(self, w: np.ndarray, wa: np.ndarray, y: np.ndarray, lam0: np.ndarray, mu: np.ndarray | None,
+                     iters: int) -> AllocationResult:
+        if mu is not None:
+            return self._finish(w, wa, True, mu, "newton", iters)
+        feasible = bool((self.Hz @ y <= self._bz_feas).all())
+        if feasible:  # full steps did not converge: the line-searched method from the same start
+            mu, method, iters = self._newton(y.tolist(), lam0.tolist())
+        else:
+            mu, method, iters = None, "pinv", 0
+        return self._finish(w, wa, feasible, mu, method, iters)
+
+    def _key_of(self, t: np.ndarray) -> int | None:
+        """The free set of ``t = Arᵀλ`` (thrusters strictly inside their limits) as the bit mask ``Σ 2^i``; its
+        Newton matrix's inverse is computed and kept on the way (see :meth:`_full_steps`)."""
+        free = (t > self.lo) & (t < self.hi)
+        key = int.from_bytes(np.packbits(free, bitorder="little").tobytes(), "little")
+        if key not in self._inv and len(self._inv) < 4096:
+            self._inv[key] = self._inverse(free)
+        return key
+
+    def _full_steps(self, y: np.ndarray, lam: np.ndarray, steps: int) -> tuple[np.ndarray | None, int]:
+        """Up to ``steps`` *full* semismooth Newton steps on the dual from ``lam``:
+        ``λ_{k+1} = λ_k + (A_F A_Fᵀ + εI)⁻¹ res_k`` with ``μ_k = clip(Arᵀλ_k)``, ``res_k = y − Ar μ_k`` and F the
+        thrusters strictly inside their limits at ``Arᵀλ_k`` — the steps that the line-searched method
+        (:meth:`_min_norm`) takes whenever a full step decreases the dual objective enough. Returns the first
+        iterate with ``‖res_k‖ ≤ tol`` and its k (its λ and free set kept as the next call's warm start), or
+        ``(None, steps)``.
+
+        ``(A_F A_Fᵀ + εI)⁻¹`` is computed once per free set and kept (a closed loop's free sets repeat: a slowly
+        varying command stays on one, so the step from the previous command's λ is exact — the dual equation is
+        linear there — and one step converges)."""
+        lo, hi, Ar, ArT, inv = self.lo, self.hi, self.Ar, self._ArT, self._inv
+        tol2 = (self.tol * self.scale) ** 2
+        for k in range(steps + 1):
+            t = ArT @ lam
+            mu = np.minimum(np.maximum(t, lo), hi)
+            res = y - Ar @ mu
+            key = self._key_of(t)
+            if res @ res <= tol2:
+                self._lam, self._key = lam, key
+                return mu, k
+            M = inv.get(key)
+            if k == steps or M is None:
+                break
+            lam = lam + M @ res
+        return None, steps
+
+    def _inverse(self, free: np.ndarray) -> np.ndarray | None:
+        """``(A_F A_Fᵀ + 1e-14 I)⁻¹`` for the free set ``free`` (bool (m,)), or None if that matrix is not
+        numerically positive definite (too few free thrusters: the line-searched method's gradient step)."""
+        Af = self.Ar[:, free]
+        H = Af @ Af.T + 1e-14 * np.eye(self._r)
+        try:
+            L = np.linalg.cholesky(H)
+        except np.linalg.LinAlgError:
+            return None
+        Li = np.linalg.inv(L)
+        M = Li.T @ Li
+        return M if np.all(np.isfinite(M)) else None
 
     def _newton(self, y: list[float], lam0: list[float]) -> tuple[np.ndarray | None, str, int]:
         mu_f, lam, iters, ok = self._min_norm(y, lam0)
         if not ok:
             return None, "newton", iters
-        self._lam = lam
+        self._lam, self._key = lam, None
         return np.array(mu_f), "newton", iters
 
     def _finish(self, w: np.ndarray, wa: np.ndarray, feasible: bool, mu: np.ndarray | None, method: str,
@@ -356,68 +447,63 @@ class ThrusterAllocator:
         return AllocationResult(mu, achieved, w, err, saturated, method, iters)
 
 
-#: full Newton steps unrolled in the compiled fast path (a slowly varying command converges in one)
+#: full Newton steps of the fast path before the line-searched method takes over (a slowly varying command
+#: converges in one)
 FAST_NEWTON_STEPS = 3
 
-_FAST_CACHE: dict[bytes, tuple[ca.Function, ca.Function]] = {}
+_STEP_CACHE: dict[bytes, ca.Function] = {}
 
 
-def fast_functions(al: ThrusterAllocator, steps: int = FAST_NEWTON_STEPS) -> tuple[ca.Function, ca.Function]:
-    """What :meth:`ThrusterAllocator.allocate` needs for a feasible wrench as two CasADi expressions (evaluated by
-    the VM through a buffer, a few µs each), each returning one packed column:
-
-    * ``alloc_check`` (w (6)) -> ``[margin, perp, viol, y (r), λ₀ (r), t₀ (m)]``: ``margin = max(H_z y − b_z − tol)``
-      (feasible iff ≤ 0 and ``perp`` ≤ tol), ``λ₀, t₀ = Arᵀλ₀`` the unconstrained min-norm solution and ``viol``
-      its worst bound violation (≤ 0: within the limits, the answer);
-    * ``alloc_newton`` (y (r), λ_warm (r)) -> ``[‖res_k‖, λ_k (r), μ_k (m)]`` for k = 0..steps: the iterates of
-      ``steps`` *full* semismooth Newton steps from ``λ_warm`` (``λ_{k+1} = λ_k + (A_F A_Fᵀ + εI)⁻¹ res_k``, F
-      the free thrusters of λ_k, ``μ_k = clip(Arᵀλ_k)``, ``res_k = y − Ar μ_k``). The caller takes the first
-      iterate with ``‖res_k‖ ≤ tol``: the iterate the line-searched Newton method of
-      :meth:`ThrusterAllocator._min_norm` returns whenever it takes full steps; it falls back to that method
-      otherwise.
-
-    Cached per allocation problem (G, limits, axes)."""
-    key = b"|".join([al.G.tobytes(), al.lo.tobytes(), al.hi.tobytes(), al._ax.tobytes(), str(steps).encode()])
-    fns = _FAST_CACHE.get(key)
-    if fns is not None:
-        return fns
-    r = al._r
+def step_function(al: ThrusterAllocator) -> ca.Function:
+    """The fast path's one compiled call (:meth:`ThrusterAllocator._allocate_fast`), evaluated by CasADi's VM
+    through a buffer: ``alloc_step(w (6), λ (r), M (r×r)) -> [viol, perp, ‖res₀‖, ‖res₁‖, key(t₀), key(t₁),
+    y (r), λ_p (r), t₀ (m), λ₁ (r), μ₁ (m)]`` with ``y = Qᵀ w_axes``, ``perp`` its distance from range(A) (0 for
+    a full-rank A), ``λ_p = (Ar Arᵀ)⁻¹ y`` and ``t₀ = Arᵀ λ_p`` the unconstrained min-norm forces and ``viol`` their
+    worst bound violation (≤ 0: within the limits, the answer); then one full semismooth Newton step from ``λ``
+    with ``M = (A_F A_Fᵀ + εI)⁻¹`` of λ's free set F: ``res₀ = y − Ar clip(Arᵀλ)``, ``λ₁ = λ + M res₀``,
+    ``μ₁ = clip(Arᵀλ₁)``, ``res₁ = y − Ar μ₁``. ``key(t) = Σ_{lo_i < t_i < hi_i} 2^i`` (the free set of the forces
+    ``t``, exact in a double for up to 53 thrusters). Cached per allocation problem (G, limits, axes)."""
+    key = b"|".join([al.G.tobytes(), al.lo.tobytes(), al.hi.tobytes(), al._ax.tobytes()])
+    fn = _STEP_CACHE.get(key)
+    if fn is not None:
+        return fn
+    r, m = al._r, al.m
     lo, hi = ca.DM(al.lo), ca.DM(al.hi)
     ArT, Ar = ca.DM(al.Ar.T), ca.DM(al.Ar)
-    w = ca.SX.sym("w", al.G.shape[0])
+    bits = ca.DM([2.0 ** i for i in range(m)])
+    w, lam, M = ca.SX.sym("w", al.G.shape[0]), ca.SX.sym("lam", r), ca.SX.sym("M", r, r)
     wa = w[list(al.axes)]
     y = ca.mtimes(ca.DM(al.Q.T), wa)
     perp = ca.SX(0.0) if al._square else ca.norm_2(wa - ca.mtimes(ca.DM(al.Q), y))
-    margin = ca.mmax(ca.mtimes(ca.DM(al.Hz), y) - ca.DM(al._bz_feas))
-    lam0 = ca.mtimes(ca.DM(al.pinv_dual), y)
-    t0 = ca.mtimes(ArT, lam0)
+    lam_p = ca.mtimes(ca.DM(al.pinv_dual), y)
+    t0 = ca.mtimes(ArT, lam_p)
     viol = ca.fmax(ca.mmax(lo - t0), ca.mmax(t0 - hi))
-    check = ca.Function("alloc_check", [w], [ca.vertcat(margin, perp, viol, y, lam0, t0)])
-    ys, lam_warm = ca.SX.sym("y", r), ca.SX.sym("lam", r)
-    eps = 1e-14 * ca.DM.eye(r)
-    lam, outs = lam_warm, []
-    for k in range(steps + 1):
-        t = ca.mtimes(ArT, lam)
-        mu = ca.fmin(ca.fmax(t, lo), hi)
-        res = ys - ca.mtimes(Ar, mu)
-        outs += [ca.norm_2(res), lam, mu]
-        if k < steps:
-            free = (t > lo) * (t < hi)
-            H = ca.mtimes([Ar, ca.diag(free), ArT]) + eps
-            lam = lam + ca.solve(H, res)
-    newton = ca.Function("alloc_newton", [ys, lam_warm], [ca.vertcat(*outs)])
-    return _FAST_CACHE.setdefault(key, (check, newton))
+
+    def key_of(t: ca.SX) -> ca.SX:
+        return ca.dot(bits, (t > lo) * (t < hi))
+
+    res0 = y - ca.mtimes(Ar, ca.fmin(ca.fmax(ca.mtimes(ArT, lam), lo), hi))
+    lam1 = lam + ca.mtimes(M, res0)
+    t1 = ca.mtimes(ArT, lam1)
+    mu1 = ca.fmin(ca.fmax(t1, lo), hi)
+    res1 = y - ca.mtimes(Ar, mu1)
+    out = ca.vertcat(viol, perp, ca.norm_2(res0), ca.norm_2(res1), key_of(t0), key_of(t1), y, lam_p, t0, lam1, mu1)
+    fn = ca.Function("alloc_step", [w, lam, M], [out], {"cse": True})
+    return _STEP_CACHE.setdefault(key, fn)
 
 
 class _Buffered:
-    """A one-output CasADi function behind a buffer: ``(*vectors) ->`` its output as a list of floats."""
+    """A one-output CasADi function behind a buffer: ``(*arguments) ->`` its output as a list of floats. A matrix
+    argument is an (n2, n1) C-ordered array of the (n1 × n2) CasADi matrix (its transpose: CasADi stores by
+    columns), so a symmetric matrix goes in as it is."""
 
     def __init__(self, fn: ca.Function) -> None:
-        self._ins = [np.zeros(fn.size1_in(i)) for i in range(fn.n_in())]
+        self._ins = [np.zeros(fn.size1_in(i)) if fn.size2_in(i) == 1 else np.zeros((fn.size2_in(i), fn.size1_in(i)))
+                     for i in range(fn.n_in())]
         self._out = np.zeros(fn.size1_out(0))
         buf, self._trigger = fn.buffer()
         for i, a in enumerate(self._ins):
-            buf.set_arg(i, memoryview(a))
+            buf.set_arg(i, memoryview(a.reshape(-1)))
         buf.set_res(0, memoryview(self._out))
         self._buf = buf
 
