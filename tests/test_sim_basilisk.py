@@ -206,25 +206,32 @@ def test_a_campaign_s_added_wrench_acts_on_the_basilisk_plant() -> None:
 @pytest.mark.parametrize("scale, sensor_hz", [(1.0, 100.0), (0.0, 50.0)])
 def test_a_block_of_ticks_gives_what_the_generic_tick_by_tick_path_gives(scale: float, sensor_hz: float) -> None:
     """The plant's own block path (Basilisk per tick; the disturbance, the equivalent disturbance and — sensor at
-    every tick — the sensor's samples of the block at once) against the base class's generic path (every signal
-    tick by tick), from the same start: the same states, measurements and signals; with and without the
-    disturbance, the sensor at every tick and at every other."""
+    every tick — the thrusters' lag and geometry and the sensor's samples of the block at once) against the base
+    class's generic path (the thruster stage in NumPy, every signal tick by tick), from the same start: the same
+    states, measurements and signals — to the bit with the sensor at every other tick (the thrusters then run in
+    NumPy on both), to rounding with the sensor at every tick; with and without the disturbance."""
     from spaceval.sim.plant import BasePlant
 
     cfg = basilisk_plant_config(CUBESAT, alpha=1.2, scale=scale, seed=0, sensor=SensorConfig(rate_hz=sensor_hz))
     a, b = make_plant(cfg), make_plant(cfg)
-    b.__class__ = type("TickByTick", (CubeSatBasiliskPlant,), {"_simulate": BasePlant._simulate})
+    b.__class__ = type("TickByTick", (CubeSatBasiliskPlant,), {"_simulate": BasePlant._simulate,
+                                                               "_advance": BasePlant._advance})
     a.reset(_x0(), 0)
     b.reset(_x0(), 0)
+    exact = sensor_hz != cfg.sim_rate_hz
     rng = np.random.default_rng(0)
     for k in range(24):
         u = rng.uniform(-1, 1, 6) * np.array([0.5, 0.5, 0.5, 0.05, 0.05, 0.05])
         n = (5, 2, 3, 1)[k % 4]
         A, B = a.advance(u, n), b.advance(u, n)
-        for f in ("t", "x", "x_meas", "applied", "disturbance"):
-            assert np.array_equal(getattr(A, f), getattr(B, f)), f
+        assert np.array_equal(A.t, B.t) and np.array_equal(A.thruster_forces, B.thruster_forces)
+        for f in ("x", "x_meas", "applied", "disturbance"):
+            if exact:
+                assert np.array_equal(getattr(A, f), getattr(B, f)), f
+            else:  # rounding: the compiled thruster stage sums G μ in another order than NumPy
+                assert np.allclose(getattr(A, f), getattr(B, f), rtol=0, atol=1e-13), f
         assert np.allclose(A.disturbance_equivalent, B.disturbance_equivalent, rtol=0, atol=1e-12)
-        assert np.array_equal(a.state, b.state) and a.t == b.t
+        assert np.allclose(a.state, b.state, rtol=0, atol=0 if exact else 1e-13) and a.t == b.t
     assert (np.abs(A.disturbance).max() > 0) == (scale > 0)  # the disturbance is on when asked for
     assert np.abs(A.x_meas - A.x).max() > 0  # the sensor is noisy
 

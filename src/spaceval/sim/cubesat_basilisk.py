@@ -31,8 +31,9 @@ the thrusters' 10 ms lag changes the wrench from tick to tick), at little more t
 * states and commands go through NumPy arrays laid over the messages' payloads in Basilisk's memory
   (:func:`payload_view`; the layouts are checked against Basilisk's API when the plant is built), instead of
   payload objects created by every ``.read()`` and set field by field for every ``.write()``;
-* per control period (the runner advances the plant one period at a time) two compiled CasADi calls: before it,
-  every tick's effector commands (the disturbance, its force turned into N); after it, from the deputy's raw
+* per control period (the runner advances the plant one period at a time) the allocation and two compiled CasADi
+  calls: before the ticks, the thrusters' lag and true geometry over the period and every tick's effector
+  commands (the disturbance, its force turned into N); after them, from the deputy's raw
   payloads of every tick, the Hill-frame states (the frame conversion above, written once on scalar components,
   also evaluated on floats for the tests against Basilisk's own conversions), the EKF's target and the sensor's
   samples. Between them Python only copies three commands in and one state payload out per tick.
@@ -96,7 +97,7 @@ from spaceval.sim.config import (
     Vec3,
     _require,
 )
-from spaceval.sim.plant import BasePlant, equivalent_disturbance_c
+from spaceval.sim.plant import BasePlant, StepBlock, equivalent_disturbance_c
 from spaceval.sim.sensors import Measurement
 
 KIND = "cubesat_basilisk"
@@ -415,6 +416,47 @@ def _commands_function(n: int, k: int) -> ca.Function:
                        {"cse": True})
 
 
+@lru_cache(maxsize=32)
+def _thrusters_and_commands_function(n: int, k: int, m: int, lag: bool) -> ca.Function:
+    """The thrusters of ``n`` steps and their commands, in one call: ``(t (n+1), μ₀ (m), μ_cmd (m), G (6×m), α,
+    P, orbit, half_dt) -> out ((9 + 6 + m + 6) × n)``. Per step j the delivered forces
+    ``μ_j = μ_{j−1} + α (μ_cmd − μ_{j−1})`` (``= μ_cmd`` without a lag), the wrench ``w_j = G μ_j`` (G: the true
+    geometry) — :meth:`~spaceval.sim.plant.ThrusterStage.advance`'s arithmetic, the same forces to the bit —, then
+    :func:`_commands_function` of those wrenches; column j of ``out`` is ``[C_j (9), D_j (6), μ_j (m), w_j (6)]``."""
+    t, mu0, mu_cmd = ca.SX.sym("t", n + 1), ca.SX.sym("mu0", m), ca.SX.sym("mu_cmd", m)
+    G, alpha, p = ca.SX.sym("G", 6, m), ca.SX.sym("alpha"), ca.SX.sym("P", 6 * (1 + 3 * k))
+    orbit, half_dt = ca.SX.sym("orbit", 2), ca.SX.sym("half_dt")
+    mus, ws, mu = [], [], mu0
+    for _ in range(n):
+        mu = mu + alpha * (mu_cmd - mu) if lag else mu_cmd
+        mus.append(mu)
+        ws.append(ca.mtimes(G, mu))
+    W = ca.horzcat(*ws)
+    C, D = _commands_function(n, k)(t, ca.reshape(W, 6 * n, 1), p, orbit, half_dt)
+    out = ca.vertcat(C, D, ca.horzcat(*mus), W)
+    return ca.Function(f"bsk_thrusters_commands_{n}", [t, mu0, mu_cmd, G, alpha, p, orbit, half_dt],
+                       [ca.densify(out)], {"cse": True})
+
+
+class _Buffer:
+    """A one-output CasADi function behind a buffer: its arguments as preallocated flat arrays (``ins``, filled in
+    place by the caller; a matrix argument column by column), its (r × n) output as the C-ordered (n, r) array
+    ``out`` (row j: column j), refreshed by :meth:`__call__`."""
+
+    def __init__(self, fn: ca.Function) -> None:
+        self.ins = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
+        self.out = np.zeros((fn.size2_out(0), fn.size1_out(0)))
+        buf, self._trigger = fn.buffer()
+        for i, a in enumerate(self.ins):
+            buf.set_arg(i, memoryview(a))
+        buf.set_res(0, memoryview(self.out.reshape(-1)))
+        self._buf = buf
+
+    def __call__(self) -> np.ndarray:
+        self._trigger()
+        return self.out
+
+
 def inertial_state(r_c: np.ndarray, v_c: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray,
                                                                                  np.ndarray, np.ndarray]:
     """Inverse of :func:`relative_state`: ``(r_d, v_d, C_BN, ω_BN,B)`` of a deputy with Hill-frame 13-state
@@ -518,6 +560,7 @@ class CubeSatBasiliskPlant(BasePlant):
         self.disturbance: SpaceDisturbance | None = None
         self._bsk: dict[str, Any] | None = None
         self._fns: dict[tuple[Any, ...], CompiledFunction] = {}
+        self._pre: dict[tuple[int, bytes], _Buffer] = {}  # _pre_buffer's, by block length and realisation
         self._half_dt = 0.5 * self.dt
         self._physics_key = params_key(self.true_rigid_body, self.nominal.rigid_body, self.orbit, config.sensor)
         # the block's signals take the sensor's samples too when it samples at every tick
@@ -619,10 +662,74 @@ class CubeSatBasiliskPlant(BasePlant):
     def _build_environment(self, rng: np.random.Generator) -> None:
         self.disturbance = SpaceDisturbance(self.config.space_disturbance, rng)
 
+    def _advance(self, u_cmd: np.ndarray, n: int, signals: bool) -> StepBlock | None:
+        """:meth:`BasePlant._advance` for a block of ``n`` ticks in three steps: the allocation (the thruster stage's
+        ``command``); one compiled call for the thrusters' lag and true geometry over the block and the effector
+        commands of every tick (:func:`_thrusters_and_commands_function`); Basilisk tick by tick; one compiled call
+        for the states, the signals and the sensor's samples (:meth:`_signals`). The same simulation as the generic
+        path (tested). Blocks that need more — a campaign's added wrench, a thruster fault starting in the block, a
+        sensor slower than the ticks, a plant without its sensor — take the generic path."""
+        thr = self.thrusters
+        if (n <= 0 or self.added.active or not self._sample_inline
+                or thr.fault_step(self._k, n, self.dt) is not None):
+            return BasePlant._advance(self, u_cmd, n, signals)
+        u = np.asarray(u_cmd, dtype=float).reshape(6)
+        if not math.isfinite(float(u.sum())):
+            raise SpacevalError(f"commanded wrench is not finite at t = {self.t:.3f} s: {u}")
+        thr.command(u)
+        self._info = None
+        self._last_block = None
+        k0, m, dt = self._k, thr.m, self.dt
+        b = self._pre_buffer(n)
+        t_in = b.ins[0]
+        t_in[:] = b.ticks
+        t_in += k0
+        t_in *= dt
+        b.ins[1][:] = thr.mu
+        b.ins[2][:] = thr.mu_cmd
+        out = b().copy()  # the buffer is refilled by the next block
+        DEP = self._write_and_tick(out, None, n).ravel()
+        D, MU, W = out[:, 9:15], out[:, 15:15 + m], out[:, 15 + m:21 + m]
+        thr.mu, thr.applied = MU[-1].copy(), W[-1].copy()
+        self._k = k0 + n
+        t = t_in[1:].copy()
+        sensor = self.sensor
+        X, DEQ, Z, memory = self._signals(n, True)(t, DEP, self._x[3:7], self._orbit, W.ravel(), D.ravel(),
+                                                   thr.commanded, sensor.memory, sensor.noise.take(n).ravel())
+        X, Z = _rows(X, n), _rows(Z, n)
+        sensor.set_memory(memory, t[-1], Z[-1])
+        self._x = X[-1].copy()
+        if not signals:
+            self._last_block = None
+            return None
+        block = StepBlock(t=t, x=X, x_meas=Z, t_meas=t, applied=W, thruster_forces=MU, disturbance=D,
+                          disturbance_equivalent=_rows(DEQ, n), commanded=thr.commanded.copy(),
+                          achieved=thr.achieved.copy(), thruster_commands=thr.mu_cmd.copy(), saturated=thr.saturated)
+        self._last_block = block  # Plant.info reads its last tick
+        return block
+
+    def _pre_buffer(self, n: int) -> _Buffer:
+        """:func:`_thrusters_and_commands_function` of ``n`` ticks behind a buffer, its per-plant inputs set (the
+        true geometry, the lag factor, the disturbance realisation, the orbit, dt/2); ``ticks``: 0..n."""
+        key = (n, self.disturbance.params_flat.tobytes())
+        b = self._pre.get(key)
+        if b is None:
+            thr = self.thrusters
+            f = _thrusters_and_commands_function(n, self.disturbance.config.n_modes, thr.m, thr.alpha < 1.0)
+            b = _Buffer(f)
+            for i, v in ((3, thr.G_true.ravel(order="F")), (4, thr.alpha), (5, self.disturbance.params_flat),
+                         (6, self._orbit), (7, self._half_dt)):
+                b.ins[i][:] = v
+            b.ticks = np.arange(n + 1, dtype=float)
+            if len(self._pre) > 16:
+                self._pre.clear()
+            self._pre[key] = b
+        return b
+
     def _write_and_tick(self, C: np.ndarray | None, wrenches: np.ndarray, n: int) -> np.ndarray:
-        """Steps ``n`` ticks of Basilisk: each writes its commands (``C`` (n, 9) rows ``[F_B, F_N, τ]``, or with
-        no disturbance the wrenches (n, 6) alone) straight into the messages' payloads, takes one task pass and
-        copies the deputy's raw state payload out -> (n, 18)."""
+        """Steps ``n`` ticks of Basilisk: each writes its commands (``C`` (n, ≥ 9) rows ``[F_B, F_N, τ, …]``, or
+        with no disturbance the wrenches (n, 6) alone) straight into the messages' payloads, takes one task pass
+        and copies the deputy's raw state payload out -> (n, 18)."""
         f_body, f_inertial, torque, dep, tick = self._f_body, self._f_inertial, self._torque, self._deputy, self._tick
         DEP = np.empty((n, 18))
         if C is not None:
