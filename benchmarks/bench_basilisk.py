@@ -11,11 +11,14 @@ and the space closed loop's speed as a multiple of real time, with where the tim
    payload objects set and written, ``StepUntilStop`` as ``ExecuteSimulation`` calls it — which hands the step to
    Basilisk's worker thread —, the states read with ``.read()`` into payload objects and converted in Python,
    the signals of each tick computed at that tick); both give the same states (checked here).
-2. The 3-D validate once (``--no-validate`` skips it): wall and CPU time of the whole job, the space closed loop's
-   real-time factor and the runner's wall-time split (plant, controller, estimators, runner).
+2. The 3-D validate once (``--no-validate`` skips it; ``--plan DIR`` reuses an earlier validate's plan instead of
+   solving the MILP): wall and CPU time of the whole job, the space closed loop's real-time factor and the runner's
+   wall-time split (plant, controller, estimators, runner).
 3. The space closed loop flown again from the same plan, the runner's clock switched to this thread's CPU time:
    the split in CPU seconds, which other jobs on a shared machine do not inflate (Basilisk now runs on this
-   thread, so the plant's share includes it).
+   thread, so the plant's share includes it), with the plant's parts (allocation, Basilisk's task passes, the
+   compiled thrusters-and-commands call) and the EKF timed by wrappers, and what 20x real time would leave for the
+   NMPC.
 
 4. The integration step (``--no-step`` skips it): could Basilisk step at the control period (50 ms) instead of
    the 10 ms tick with the same accuracy? spaceval's Hill-frame model (RK4, the model of the cross-check test)
@@ -57,6 +60,7 @@ class BasiliskApiStepped(CubeSatBasiliskPlant):
     """The plant stepped through Basilisk's documented Python path, for comparison (module docstring, 1.): tick by
     tick through the base class's generic block (its signals computed per tick too)."""
 
+    _advance = BasePlant._advance  # the generic block: the thruster stage in NumPy, then _simulate tick by tick
     _simulate = BasePlant._simulate
 
     def _sim_step(self, x: np.ndarray, wrench_B: np.ndarray, t: float) -> np.ndarray:
@@ -148,28 +152,61 @@ def split_row(split: dict[str, float], total: float) -> str:
     return ", ".join(f"{k} {v:.2f} s ({100 * v / total:.0f} %)" for k, v in split.items())
 
 
-def validate3d() -> None:
+class _PartTimer:
+    """Thread-CPU time spent in named methods while active (wrappers set on the classes, removed on exit)."""
+
+    def __init__(self, targets: list[tuple[type, str, str]]) -> None:
+        self.targets, self.seconds, self.calls, self._saved = targets, {}, {}, []
+
+    def __enter__(self) -> _PartTimer:
+        for cls, name, label in self.targets:
+            f = cls.__dict__[name]
+            self._saved.append((cls, name, f))
+            self.seconds[label], self.calls[label] = 0.0, 0
+
+            def timed(*a, _f=f, _label=label, **k):
+                c0 = time.thread_time()
+                try:
+                    return _f(*a, **k)
+                finally:
+                    self.seconds[_label] += time.thread_time() - c0
+                    self.calls[_label] += 1
+            setattr(cls, name, timed)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for cls, name, f in self._saved:
+            setattr(cls, name, f)
+
+
+def validate3d(plan: str | None) -> None:
+    from spaceval.control.allocation import ThrusterAllocator
+    from spaceval.control.ekf import DisturbanceEKF
     from spaceval.mission import load_mission
     from spaceval.report.writer import write_outputs
+    from spaceval.sim import cubesat_basilisk as cb
     from spaceval.sim import runner
-    from spaceval.validation.pipeline import ValidateOptions, run_validation
+    from spaceval.validation.pipeline import ValidateOptions, prepare, run_validation
     from spaceval.validation.scenario import fly
 
     load0 = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as d:
         t0, c0 = time.perf_counter(), time.process_time()
         mission = load_mission(ROOT / "missions" / "inspection3d.yaml")
-        res = run_validation(mission, ValidateOptions(seed=0))
+        opts = ValidateOptions(seed=0)
+        prepared = prepare(mission, opts, saved_plan=plan) if plan else None
+        res = run_validation(mission, opts, prepared=prepared)
         write_outputs(res, d)
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     sp, uw = res.space, res.underwater
     m = sp.log.meta
     rt = m["realtime_factor"]
-    report(f"spaceval validate missions/inspection3d.yaml (one run, seed 0; load average {load0:.1f} -> "
-           f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)", [
-        ("whole validate", f"wall {wall:.1f} s, CPU {cpu:.1f} s"),
-        ("space closed loop (basilisk)", f"{rt:.1f}x real time (goal >= 20x: {'met' if rt >= 20 else 'NOT met'}), "
-                                         f"{m['wall_time_s']:.1f} s wall for {m['duration_s']:.0f} s"),
+    report(f"spaceval validate missions/inspection3d.yaml (one run, seed 0{', plan reused' if plan else ''}; load "
+           f"average {load0:.1f} -> {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)", [
+        ("whole validate" + (" (without the MILP)" if plan else ""), f"wall {wall:.1f} s, CPU {cpu:.1f} s"),
+        ("space closed loop (basilisk), wall clock", f"{rt:.1f}x real time (goal >= 20x: "
+                                                     f"{'met' if rt >= 20 else 'NOT met'}), {m['wall_time_s']:.1f} s "
+                                                     f"wall for {m['duration_s']:.0f} s"),
         ("  its wall-time split", split_row(m["time_split_s"], m["wall_time_s"])),
         ("underwater closed loop", f"{uw.log.meta['realtime_factor']:.1f}x real time, "
                                    f"{uw.log.meta['wall_time_s']:.1f} s wall"),
@@ -177,23 +214,38 @@ def validate3d() -> None:
         ("verdicts", f"underwater {uw.verdict.verdict}, space {sp.verdict.verdict}"),
     ])
 
-    # the space closed loop again, on this thread's CPU clock (the runner times its parts with perf_counter)
+    # the space closed loop again, on this thread's CPU clock (the runner times its parts with perf_counter), the
+    # plant's and the estimator's parts timed by wrappers
     clock = getattr(runner, "time", None)
     if clock is None or not hasattr(clock, "perf_counter"):
         print("  (the runner no longer times with time.perf_counter: no CPU split)")
         return
+    parts = [(ThrusterAllocator, "allocate", "allocation"),
+             (cb.CubeSatBasiliskPlant, "_write_and_tick", "Basilisk's task passes (+ payload copies)"),
+             (cb._Buffer, "__call__", "compiled: thrusters + commands"),
+             (DisturbanceEKF, "update_many", "EKF updates")]
     runner.time = type("CpuClock", (), {"perf_counter": staticmethod(time.thread_time)})
     try:
-        log = fly(sp.scenario)
+        with _PartTimer(parts) as pt:
+            log = fly(sp.scenario)
     finally:
         runner.time = clock
     m = log.meta
-    report("the space closed loop again, timed on CPU (thread) time", [
-        ("real-time factor on CPU time", f"{m['realtime_factor']:.1f}x ({m['wall_time_s']:.2f} s CPU for "
-                                         f"{m['duration_s']:.0f} s)"),
-        ("CPU split", split_row(m["time_split_s"], m["wall_time_s"])),
-        ("plant alone", f"{m['plant_realtime_factor']:.1f}x real time"),
-    ])
+    loop = m["wall_time_s"]
+    total = m["duration_s"]  # the closed loop's, pre-roll included
+    ticks = round(total * 100)
+    ctrl = m["time_split_s"]["controller"]
+    rows = [("real-time factor on CPU time", f"{m['realtime_factor']:.1f}x ({loop:.2f} s CPU for the closed loop's "
+                                             f"{total:.0f} s, {m.get('preroll_s', 0.0):.0f} s of them pre-roll)"),
+            ("CPU split", split_row(m["time_split_s"], loop)),
+            ("plant alone", f"{m['plant_realtime_factor']:.1f}x real time")]
+    for label, sec in pt.seconds.items():
+        n = max(pt.calls[label], 1)
+        rows.append((f"  {label}", f"{sec:.3f} s, {pt.calls[label]} calls, {1e6 * sec / n:.1f} µs per call"))
+    rows.append(("  Basilisk per tick", f"{1e6 * pt.seconds[parts[1][2]] / max(ticks, 1):.1f} µs ({ticks} ticks)"))
+    rows.append(("everything but the NMPC", f"{loop - ctrl:.2f} s; 20x real time leaves {total / 20:.2f} s in all, "
+                                           f"i.e. {total / 20 - (loop - ctrl):.2f} s for the NMPC (it took {ctrl:.2f} s)"))
+    report("the space closed loop again, timed on CPU (thread) time", rows)
 
 
 def integration_step() -> None:
@@ -245,13 +297,15 @@ def main() -> None:
     ap.add_argument("--no-validate", action="store_true", help="skip the whole 3-D validate")
     ap.add_argument("--no-plants", action="store_true", help="skip the plant comparison")
     ap.add_argument("--no-step", action="store_true", help="skip the integration-step study")
+    ap.add_argument("--plan", metavar="DIR", help="reuse the plan of an earlier `spaceval validate -o DIR` of the 3-D "
+                                                  "mission (skips the MILP, ≈ 200 s)")
     args = ap.parse_args()
     if not args.no_plants:
         plants(args)
     if not args.no_step:
         integration_step()
     if not args.no_validate:
-        validate3d()
+        validate3d(args.plan)
 
 
 if __name__ == "__main__":

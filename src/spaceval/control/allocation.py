@@ -441,8 +441,11 @@ class ThrusterAllocator:
             if not ok:
                 mu, method = mu_lp, "lp-raw"
         achieved = self.G @ mu
-        err = np.zeros(w.shape[0])
-        err[self._ax] = achieved[self._ax] - wa
+        if self._all_axes:
+            err = achieved - wa
+        else:
+            err = np.zeros(w.shape[0])
+            err[self._ax] = achieved[self._ax] - wa
         saturated = not feasible and bool(np.linalg.norm(err) > 1e-9 * self.scale)
         return AllocationResult(mu, achieved, w, err, saturated, method, iters)
 
