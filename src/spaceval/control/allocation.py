@@ -116,7 +116,7 @@ class ThrusterAllocator:
         self._lo_f, self._hi_f = self.lo.tolist(), self.hi.tolist()
         self._bz_feas = self.bz + 1e-9 * self.scale  # allocate()'s feasibility bound (tolerance 1e-9)
         self._chol: dict[int, list[list[float]] | None] = {}  # free-set bit mask -> Cholesky factor of A_F A_Fᵀ + εI
-        self.fast = fast  # the NumPy fast path (_allocate_fast); False: the Python-float method throughout
+        self.fast = fast  # the fast path (_allocate_fast); False: the Python-float method throughout
         self._QT = np.ascontiguousarray(self.Q.T)
         self._ArT = np.ascontiguousarray(self.Ar.T)
         self._P0 = self._ArT @ self.pinv_dual  # y -> the unconstrained min-norm forces
@@ -293,9 +293,10 @@ class ThrusterAllocator:
     def allocate(self, wrench: np.ndarray, warm_start: bool = True) -> AllocationResult:
         """Forces for the body ``wrench`` (6,) [N, N·m]: exact min-norm if feasible, else saturated.
 
-        With ``fast`` (the default) through :meth:`_allocate_fast` (NumPy, full Newton steps with the Newton
-        matrices' inverses kept per free set); the Python-float, line-searched Newton method (:meth:`_min_norm`)
-        takes over when its full steps do not converge, and is the whole method without ``fast``."""
+        With ``fast`` (the default) through :meth:`_allocate_fast` (one compiled call with the first full Newton
+        step from the warm start, further full steps in NumPy, the Newton matrices' inverses kept per free set);
+        the Python-float, line-searched Newton method (:meth:`_min_norm`) takes over when the full steps do not
+        converge, and is the whole method without ``fast``."""
         w = np.asarray(wrench, dtype=float).reshape(-1)
         if w.shape != (self.G.shape[0],):
             raise ValueError(f"wrench must have {self.G.shape[0]} components")
@@ -323,9 +324,9 @@ class ThrusterAllocator:
         check (the zonotope's facets) only when the steps do not converge: a converged iterate is itself the proof
         that the wrench is feasible (``Ar μ = y`` to 1e-12 of the scale, μ within the limits)."""
         wa = w if self._all_axes else w[self._ax]
-        key = self._key if warm_start else None
-        M = self._inv.get(key) if key is not None else None
-        if M is None or self._step is None:
+        key = self._key if warm_start and self._step is not None else None
+        M = self._inverse_of(key) if key is not None else None
+        if M is None:  # a cold start, or no Newton matrix on the warm start's free set
             return self._allocate_numpy(w, wa, warm_start)
         r, m = self._r, self.m
         o = self._step(w, self._lam, M)
@@ -373,7 +374,7 @@ class ThrusterAllocator:
             mu, method, iters = None, "pinv", 0
         return self._finish(w, wa, feasible, mu, method, iters)
 
-    def _key_of(self, t: np.ndarray) -> int | None:
+    def _key_of(self, t: np.ndarray) -> int:
         """The free set of ``t = Arᵀλ`` (thrusters strictly inside their limits) as the bit mask ``Σ 2^i``; its
         Newton matrix's inverse is computed and kept on the way (see :meth:`_full_steps`)."""
         free = (t > self.lo) & (t < self.hi)
@@ -381,6 +382,15 @@ class ThrusterAllocator:
         if key not in self._inv and len(self._inv) < 4096:
             self._inv[key] = self._inverse(free)
         return key
+
+    def _inverse_of(self, key: int) -> np.ndarray | None:
+        """The kept inverse Newton matrix of the free set ``key`` (bit mask), computed now if it is not kept yet."""
+        M = self._inv.get(key, _MISSING)
+        if M is _MISSING:
+            M = self._inverse(np.array([(key >> i) & 1 for i in range(self.m)], dtype=bool))
+            if len(self._inv) < 4096:
+                self._inv[key] = M
+        return M
 
     def _full_steps(self, y: np.ndarray, lam: np.ndarray, steps: int) -> tuple[np.ndarray | None, int]:
         """Up to ``steps`` *full* semismooth Newton steps on the dual from ``lam``:
@@ -455,6 +465,7 @@ class ThrusterAllocator:
 FAST_NEWTON_STEPS = 3
 
 _STEP_CACHE: dict[bytes, ca.Function] = {}
+_MISSING = object()
 
 
 def step_function(al: ThrusterAllocator) -> ca.Function:
