@@ -23,7 +23,9 @@ if they do not converge. A converged iterate proves the wrench feasible (``G μ 
 within the limits), so the feasibility test — a matrix–vector product with the precomputed exact H-representation
 of the wrench zonotope — runs only when the steps fail; an infeasible wrench goes to the saturation LP, a
 persistent, warm-started HiGHS model (≈ 0.1 ms; falls back to ``scipy.optimize.linprog``). Typical cost: one
-compiled call and a few NumPy operations, ≈ 25–60 µs per call (benchmarks/bench_basilisk.py).
+compiled call and a few NumPy operations, ≈ 60–75 µs per call for the CubeSat on a loaded 2-core machine (the
+previous fast path, two compiled calls with three unrolled Newton steps: 160–190 µs); 2–4× that inside a closed
+loop, whose NMPC evicts the caches between the calls (docs/validation.md, "Speed of the Basilisk run").
 
 Planar platforms control (Fx, Fy, τz) only: the other components of the requested wrench are ignored
 (reacted by the air bearings) and do not count as saturation; ``achieved`` is still the full G μ.
