@@ -160,6 +160,28 @@ def check_plan_matches(res: PlanResult, mission: Mission, planner_mode: str | No
                             f"{res.options.get(k)!r}, mission {ours.get(k)!r}): plan it again", where=where)
 
 
+def _saved_plan(path: str | Path, mission: Mission, opts: ValidateOptions) -> tuple[PlanResult, str]:
+    """A saved plan (:func:`load_saved_plan`) checked against ``mission`` (:func:`check_plan_matches`), with the
+    rotation summary that :func:`plan` reports (not saved) restored; and the file it came from."""
+    res, f = load_saved_plan(path)
+    source = str(f)
+    check_plan_matches(res, mission, opts.planner_mode, where=source)
+    options = resolve_options(mission, mode=opts.planner_mode)
+    if not mission.planar or attitude_predicates(mission, mission.planning_spec(options)):
+        res.extra["rotation"] = plan_rotation(res, mission).as_dict()
+    return res, source
+
+
+def _check_saved_rho(cert: CertificationReport, res: PlanResult, source: str) -> None:
+    """A saved plan's ρ recomputed on this mission's specification (``cert``'s robustness check) must be the one
+    it records."""
+    rob = next(c for c in cert.checks if c.name == "robustness")
+    if abs(rob.data["rho_recomputed"] - res.rho) > RHO_TOL:
+        raise SpacevalError(f"the plan's ρ on this mission's specification is {rob.data['rho_recomputed']:.6g}, "
+                            f"it records {res.rho:.6g}: it was made for another version of the mission "
+                            "(formula or regions changed); plan it again", where=source)
+
+
 def prepare(mission: Mission, opts: ValidateOptions | None = None, saved_plan: str | Path | None = None) -> Prepared:
     """Plan (eq. 14), certify, and map (eq. 15); raises if the mission has no satisfying plan.
 
@@ -170,23 +192,14 @@ def prepare(mission: Mission, opts: ValidateOptions | None = None, saved_plan: s
     opts = opts or ValidateOptions()
     source = None
     if saved_plan is not None:
-        res, f = load_saved_plan(saved_plan)
-        source = str(f)
-        check_plan_matches(res, mission, opts.planner_mode, where=source)
-        options = resolve_options(mission, mode=opts.planner_mode)
-        if not mission.planar or attitude_predicates(mission, mission.planning_spec(options)):
-            res.extra["rotation"] = plan_rotation(res, mission).as_dict()  # as plan() reports it (not saved)
+        res, source = _saved_plan(saved_plan, mission, opts)
         logger.info("plan      %s: reused from %s", mission.name, source)
     else:
         logger.info("plan      %s: robust MILP (eq. 14)", mission.name)
         res = plan(mission, mode=opts.planner_mode, log_file=opts.solver_log)
     cert = certify(res, mission, nonlinear=opts.nonlinear_certificate)
     if source is not None:
-        rob = next(c for c in cert.checks if c.name == "robustness")
-        if abs(rob.data["rho_recomputed"] - res.rho) > RHO_TOL:
-            raise SpacevalError(f"the plan's ρ on this mission's specification is {rob.data['rho_recomputed']:.6g}, "
-                                f"it records {res.rho:.6g}: it was made for another version of the mission "
-                                "(formula or regions changed); plan it again", where=source)
+        _check_saved_rho(cert, res, source)
     if res.rho < 0:
         raise SpacevalError(f"mission '{mission.name}' has no satisfying plan: {res.diagnosis}")
     if res.status != "optimal":
@@ -236,18 +249,10 @@ def load_prepared(path: str | Path, mission: Mission, opts: ValidateOptions | No
     certification's cheap checks, which must pass) and the mapping against the plan and the mission's
     underwater platform: a mismatch is a :class:`SpacevalError` naming the file and the field."""
     opts = opts or ValidateOptions()
-    res, f = load_saved_plan(path)
-    source = str(f)
-    check_plan_matches(res, mission, opts.planner_mode, where=source)
-    options = resolve_options(mission, mode=opts.planner_mode)
-    if not mission.planar or attitude_predicates(mission, mission.planning_spec(options)):
-        res.extra["rotation"] = plan_rotation(res, mission).as_dict()  # as plan() reports it (not saved)
+    res, source = _saved_plan(path, mission, opts)
+    f = Path(source)
     quick = certify(res, mission, nonlinear=False)  # ρ, inputs, dynamics: no NLP
-    rob = quick.check("robustness")
-    if abs(rob.data["rho_recomputed"] - res.rho) > RHO_TOL:
-        raise SpacevalError(f"the plan's ρ on this mission's specification is {rob.data['rho_recomputed']:.6g}, "
-                            f"it records {res.rho:.6g}: it was made for another version of the mission "
-                            "(formula or regions changed); plan it again", where=source)
+    _check_saved_rho(quick, res, source)
     cert = _certification(f.parent / "summary.json")
     recorded = {c.name: c.passed for c in cert.checks}
     for c in quick.checks:
