@@ -384,3 +384,76 @@ def test_a_failed_hot_start_is_solved_again_cold_then_cools_down(platforms):
     assert ctrl._struct.n_hot_failed == 3 and ctrl.n_fallback == 0
     with pytest.raises(ValueError, match="unsupported hpipm_ocp options"):
         SpaceNMPC(atmos, NMPCSettings(N=4, compiled=False, solver_options={"hpipm": {"hot_iters": 1}}))
+
+
+def _filled_qp(seed: int) -> HpipmOcpQP:
+    """The oracle test's QP (boxes, general rows, two masked upper bounds), filled from ``_random_ocp(seed)``."""
+    A, B, b, H, g, C, D = _random_ocp(seed)
+    N, nx, nu = len(A), 3, 2
+    qp = HpipmOcpQP([0] + [nx] * N, [nu] * N + [0], [nu] * N + [0], [1] * N + [0],
+                    [list(range(nu))] * N + [[]], tol=1e-10, mode="speed", cold_mode="speed_abs", hot_iter_max=5)
+    F = qp.fields
+    col = lambda blocks: np.concatenate([m.ravel(order="F") for m in blocks])  # noqa: E731
+    F["A"][:], F["B"][:], F["b"][:] = col(A[1:]), col(B), np.concatenate(b)
+    F["Q"][:] = col([H[k][:nx, :nx] for k in range(1, N + 1)])
+    F["S"][:] = col([H[k][nx:, :nx] for k in range(1, N)])
+    F["R"][:] = col([H[k][nx:, nx:] for k in range(N)])
+    F["q"][:] = np.concatenate([g[k][:nx] for k in range(1, N + 1)])
+    F["r"][:] = np.concatenate([g[k][nx:] for k in range(N)])
+    F["C"][:], F["D"][:] = col(C[1:]), col(D)
+    F["lbu"][:], F["ubu"][:] = -0.4, 0.4
+    F["lg"][:], F["ug"][:] = -0.3, 0.3
+    for k in (1, 3):
+        qp.set_masks("ug", k, [0.0])
+    return qp
+
+
+@pytest.mark.parametrize("hot", [False, True])
+def test_a_nan_solve_leaves_no_trace(hot):
+    """A QP with a NaN in its data fails (NAN_SOL); the same object then solves a good QP exactly as a new object
+    does, cold or hot-started. (Before the fix HPIPM's workspace kept NaNs and every later solve was NAN_SOL.)"""
+    fresh = _filled_qp(0)
+    assert fresh.solve()[0] == 0
+    used = _filled_qp(0)
+    assert used.solve()[0] == 0
+    good = {k: v.copy() for k, v in used.fields.items()}
+    used.fields["lg"][2] = np.nan  # (a NaN in q, b or A leaves no trace in HPIPM; one in a bound did)
+    if hot:
+        assert used.hot_start(0, 1e-6)
+    status, _ = used.solve()
+    assert status == 3  # NAN_SOL
+    assert not used.solution_valid
+    for k, v in good.items():
+        used.fields[k][:] = v
+    status, _ = used.solve()
+    assert status == 0
+    assert np.array_equal(used.u, fresh.u) and np.array_equal(used.x, fresh.x)
+    assert np.isfinite(used.sol_lam).all() and np.isfinite(used.sol_t).all()
+
+
+def test_nmpc_reset_after_a_failed_qp_steps_like_a_new_controller(platforms):
+    """A controller whose QP blew up (a NaN bound, as in a diverged run), once reset, steps exactly as a newly
+    built one: what a campaign worker relies on when it reuses its NMPC for the next run."""
+    atmos, bluerov = platforms
+    s = NMPCSettings(N=10, compiled=False)
+    ref = Reference.constant(_state(0.5, 0.2, 0.3))
+    used, fresh = (UnderwaterNMPC(atmos, bluerov, s) for _ in range(2))
+    for c in (used, fresh):
+        c.set_reference(ref)
+    qp = used._struct.qp
+    solve = qp.solve
+
+    def poisoned() -> tuple[int, int]:  # the QP of a diverged run: a NaN bound (what a campaign's run 16 had)
+        qp.fields["lg"][:] = np.nan
+        return solve()
+
+    qp.solve = poisoned
+    for k in range(3):
+        bad = used.step(0.05 * k, _state(), np.zeros(6))
+        assert bad.fallback and bad.status == "qp_failed:NAN_SOL"
+    qp.solve = solve
+    used.reset()
+    for k in range(5):
+        x = _state(0.01 * k, 0.0, 0.01 * k)
+        a, b = used.step(0.05 * k, x, np.zeros(6)), fresh.step(0.05 * k, x, np.zeros(6))
+        assert not a.fallback and np.array_equal(a.u, b.u)

@@ -229,14 +229,10 @@ class HpipmOcpQP:
         # ``warm_start = 3``, at most ``hot_iter_max`` iterations); the same pair when both are alike
         self.exit_residuals = bool(exit_residuals)
         self.hot_iter_max = None if hot_iter_max is None else int(hot_iter_max)
-        cold = mode if cold_mode is None else cold_mode
-        self._arg_hot, self._ws_hot = self._ipm_pair(mode)
-        if cold == mode and self.hot_iter_max is None:
-            self._arg_cold, self._ws_cold = self._arg_hot, self._ws_hot
-        else:
-            self._arg_cold, self._ws_cold = self._ipm_pair(cold)
-        self._arg, self._ws = self._arg_cold, self._ws_cold  # the pair of the last solve
-        self.set_options(iter_max=iter_max, tol=tol, mu0=mu0)
+        self._modes = (mode, mode if cold_mode is None else cold_mode)
+        self._options: dict[str, float | None] = {"iter_max": iter_max, "tol": tol, "mu0": mu0}
+        self._ws_keep: list[object] = []
+        self._make_workspaces()
         self._status, self._iter = ctypes.c_int(-1), ctypes.c_int(0)
         self._p_status, self._p_iter = ctypes.byref(self._status), ctypes.byref(self._iter)
 
@@ -265,11 +261,6 @@ class HpipmOcpQP:
         self._mask = np.empty(nc, dtype=bool)
         self._mask2 = np.empty(nc, dtype=bool)
         self._update_on()
-        # warm_start of each argument set: the hot one keeps 3, the cold one 0; a shared set switches per solve
-        self._shared = self._arg_hot is self._arg_cold
-        self._shared_warm = 0
-        if not self._shared:
-            lib.d_ocp_qp_ipm_arg_set_warm_start(ctypes.byref(ctypes.c_int(3)), self._arg_hot)
         self._hot_next = False
         self.solution_valid = False  # the solution memory holds a successful solve (hot start possible)
 
@@ -373,19 +364,38 @@ class HpipmOcpQP:
         self._lam_on, self._t_on = np.empty(on.size), np.empty(on.size)
         self._last_active = -1  # a switched-on pair found active by has_active (tested first next time)
 
+    def _make_workspaces(self) -> None:
+        """(Re-)create the IPM argument sets and workspaces in new, zeroed memory, with the options and the
+        warm-start flags: one pair for cold starts (``cold_mode``), one for hot starts (``mode``, ``warm_start =
+        3``, at most ``hot_iter_max`` iterations); the same pair when both are alike."""
+        mode, cold = self._modes
+        self._ws_keep = []
+        self._arg_hot, self._ws_hot = self._ipm_pair(mode)
+        if cold == mode and self.hot_iter_max is None:
+            self._arg_cold, self._ws_cold = self._arg_hot, self._ws_hot
+        else:
+            self._arg_cold, self._ws_cold = self._ipm_pair(cold)
+        self._arg, self._ws = self._arg_cold, self._ws_cold  # the pair of the last solve
+        self.set_options(**self._options)
+        # warm_start of each argument set: the hot one keeps 3, the cold one 0; a shared set switches per solve
+        self._shared = self._arg_hot is self._arg_cold
+        self._shared_warm = 0
+        if not self._shared:
+            self._lib.d_ocp_qp_ipm_arg_set_warm_start(ctypes.byref(ctypes.c_int(3)), self._arg_hot)
+
     def _ipm_pair(self, mode: str) -> tuple[ctypes.Array, ctypes.Array]:
         """HPIPM IPM arguments (defaults of ``mode``) and the workspace sized for them."""
         lib = self._lib
         arg = ctypes.create_string_buffer(lib.d_ocp_qp_ipm_arg_strsize())
         mem, addr = _aligned(lib.d_ocp_qp_ipm_arg_memsize(self._dim))
-        self._keep.append(mem)
+        self._ws_keep.append(mem)
         lib.d_ocp_qp_ipm_arg_create(self._dim, arg, addr)
         lib.d_ocp_qp_ipm_arg_set_default(MODES[mode], arg)
         if self.exit_residuals:  # residuals (and the equality multipliers) computed on exit in every mode
             lib.d_ocp_qp_ipm_arg_set_comp_res_exit(ctypes.byref(ctypes.c_int(1)), arg)
         ws = ctypes.create_string_buffer(lib.d_ocp_qp_ipm_ws_strsize())
         mem, addr = _aligned(lib.d_ocp_qp_ipm_ws_memsize(self._dim, arg))
-        self._keep.append(mem)
+        self._ws_keep.append(mem)
         lib.d_ocp_qp_ipm_ws_create(self._dim, arg, ws, addr)
         return arg, ws
 
@@ -393,6 +403,9 @@ class HpipmOcpQP:
         """IPM iteration limit (hot starts: at most ``hot_iter_max``), the four residual tolerances and the initial
         barrier parameter (cold starts), for both argument sets."""
         lib = self._lib
+        for k, v in (("iter_max", iter_max), ("tol", tol), ("mu0", mu0)):
+            if v is not None:
+                self._options[k] = v
         pairs = [self._arg_cold] + ([self._arg_hot] if self._arg_hot is not self._arg_cold else [])
         for arg in pairs:
             if iter_max is not None:
@@ -554,7 +567,22 @@ class HpipmOcpQP:
             lib.d_ocp_qp_sol_get_all(*self._get_args)
         status = self._status.value
         self.solution_valid = status == 0
+        if status == 3:  # NAN_SOL
+            self.clear_solution()
         return status, self._iter.value
+
+    def clear_solution(self) -> None:
+        """Forget the last solution and every value HPIPM kept from it: the solution memory zeroed, the IPM
+        workspaces made anew (the state of a new object); the next solve starts cold. Called after a NAN_SOL
+        solve: HPIPM's cold start does not re-initialise everything in its workspace, so a NaN left there by a
+        diverged QP made every later solve of the object NAN_SOL, cold or hot (measured: a campaign worker's
+        underwater NMPC stayed broken for all its later runs)."""
+        for a in (self.sol_lam, self.sol_t, self.sol_ux, self.sol_pi):
+            a[:] = 0.0
+        self._make_workspaces()
+        self.solution_valid = False
+        self._hot_next = False
+        self._last_active = -1
 
 
 __all__ = ["MODES", "STATUS_NAMES", "HpipmOcpQP", "HpipmUnavailable", "library_path"]

@@ -512,8 +512,11 @@ class _StructuredRTI:
         self._shift = None
 
     def reset(self) -> None:
+        """As built: no hot start armed, HPIPM's solution memory cleared (a reused controller then solves its
+        first QP exactly as a new one does)."""
         self._shift = None
         self._cooldown = 0
+        self.qp.clear_solution()
 
     def __call__(self, w: np.ndarray, x0: np.ndarray, d: np.ndarray, ref: np.ndarray
                  ) -> tuple[np.ndarray, int, int]:
