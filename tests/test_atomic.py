@@ -99,6 +99,24 @@ def test_refuses_to_replace_a_directory_spaceval_did_not_write(tmp_path: Path) -
         pass
 
 
+@pytest.mark.parametrize("finished", [False, True])
+def test_a_campaign_directory_is_never_replaced_by_another_output(tmp_path: Path, finished: bool) -> None:
+    """`campaign --rerun I -o CAMPAIGN_DIR` (or `validate -o` it) once replaced a campaign's runs with one report."""
+    d = tmp_path / "camp"
+    try:
+        with atomic.resumable_dir(d, command="campaign") as root:
+            atomic_write(root / "runs.txt", "a run\n")
+            if not finished:  # interrupted: the marker says complete: false
+                raise KeyboardInterrupt
+    except KeyboardInterrupt:
+        pass
+    assert json.loads((d / atomic.MARKER).read_text())["complete"] is finished
+    with pytest.raises(SpacevalError, match="results of `spaceval campaign`.*refusing to replace"), \
+            output_dir(d, command="campaign --rerun"):
+        pass
+    assert (d / "runs.txt").read_text() == "a run\n"
+
+
 def test_keep_existing_adds_files(tmp_path: Path) -> None:
     d = tmp_path / "plan"
     d.mkdir()

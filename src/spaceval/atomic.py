@@ -231,6 +231,22 @@ def _check_target(target: Path, keep_existing: bool) -> None:
         raise SpacevalError("the output directory is not writable", where=str(target))
 
 
+def _refuse_resumable(target: Path, command: str) -> None:
+    """A directory kept by :func:`resumable_dir` (a campaign: hours of runs) is never replaced by another
+    job's output (e.g. ``campaign --rerun I -o`` the campaign's own directory)."""
+    marker = target / MARKER
+    if not marker.is_file():
+        return
+    try:
+        info = json.loads(marker.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return
+    if isinstance(info, dict) and info.get("resumable"):
+        raise SpacevalError(f"holds the results of `spaceval {info.get('command', '?')}` (kept run by run): "
+                            f"refusing to replace them with the output of `{command or 'this command'}`; "
+                            "choose another directory", where=str(target))
+
+
 def _resolve(target: str | Path) -> Path:
     """The directory a job writes: a symlink's target (the link is kept), ``.``/``..`` made absolute."""
     target = Path(target)
@@ -257,6 +273,7 @@ def output_dir(target: str | Path, command: str = "", keep_existing: bool = Fals
     with DirLock(target, command):
         _recover_or_raise(target)
         _check_target(target, keep_existing)
+        _refuse_resumable(target, command)
         existed = target.exists()
         stage = target.parent / f".{target.name}.stage-{os.getpid()}-{secrets.token_hex(4)}"
         try:
