@@ -422,3 +422,20 @@ def test_compiled_matches_vm(atmos):
         c.set_reference(Reference.constant(_state(0.3, 0.1, 0.2)))
     oa, ob = a.step(0.0, _state(), np.zeros(6)), b.step(0.0, _state(), np.zeros(6))
     assert np.allclose(oa.u, ob.u, atol=1e-6)
+
+
+def test_a_long_failure_is_logged_sparsely(atmos, monkeypatch, caplog):
+    """A run whose QPs keep failing logs its first ten fallbacks, then every hundredth (the count is exact)."""
+    ctrl = SpaceNMPC(atmos, NMPCSettings(N=8, compiled=False))
+    ctrl.set_reference(Reference.constant(_state(0.3, 0.0, 0.0)))
+
+    def broken(*args, **kwargs):
+        raise QPFailure("qp_failed:forced")
+
+    monkeypatch.setattr(ctrl, "_solve_qp", broken)
+    with caplog.at_level(logging.WARNING, logger="spaceval.control.nmpc"):
+        for k in range(205):
+            assert ctrl.step(k * DT, _state(), np.zeros(6)).fallback
+    said = [r.message for r in caplog.records if "NMPC solve failed" in r.message]
+    assert ctrl.n_fallback == 205 and len(said) == 12
+    assert "(100 fallbacks)" in said[10] and "(200 fallbacks)" in said[11] and "every 100th" in said[9]

@@ -63,6 +63,8 @@ NR = NX + NU  # rows of a stage reference: x_ref (13) and the feed-forward u_ff 
 DEFAULT_Q: tuple[float, ...] = (200.0, 200.0, 200.0, 40.0, 40.0, 40.0, 10.0, 10.0, 10.0, 5.0, 5.0, 5.0)
 #: default input weights on [F (3) N, τ (3) N·m]
 DEFAULT_R: tuple[float, ...] = (1.0, 1.0, 1.0, 20.0, 20.0, 20.0)
+#: the NMPC logs its first FALLBACK_LOG_FIRST fallbacks after a reset as warnings, then every FALLBACK_LOG_EVERY-th
+FALLBACK_LOG_FIRST, FALLBACK_LOG_EVERY = 10, 100
 #: initial barrier parameter of HPIPM's interior point in the ``hpipm_ocp`` path (HPIPM's own default in mode
 #: ``speed_abs`` is 10). The RTI QP starts at Δw = 0, the shifted previous solution, usually with every inequality
 #: far from active: from μ₀ = 1e-2 one interior-point iteration meets the 1e-5 tolerances where μ₀ = 10 needs two
@@ -923,15 +925,20 @@ class _NMPCBase:
         self.n_fallback += 1
         if self._struct is not None:
             self._struct.cold()
+        n = self.n_fallback
+        # the first ten of a run, then every hundredth (a saturated run can fail for minutes: one line per step
+        # buried a campaign's progress under 70 000 lines); the run's count is in its summary
+        say = log.warning if n <= FALLBACK_LOG_FIRST or n % FALLBACK_LOG_EVERY == 0 else log.debug
+        more = (f"; further failures logged every {FALLBACK_LOG_EVERY}th" if n == FALLBACK_LOG_FIRST else "")
         if self._have_solution:
-            log.warning("NMPC solve failed at t=%.3f s (%s): using the shifted previous solution (%d fallbacks)",
-                        t, status, self.n_fallback)
+            say("NMPC solve failed at t=%.3f s (%s): using the shifted previous solution (%d fallbacks%s)",
+                t, status, n, more)
             self._w = w_start
             self._w[:NX] = x
             u = w_start[nx:nx + 6].copy()
         else:
-            log.warning("NMPC solve failed at t=%.3f s (%s) with no previous solution: using the clipped u_ref "
-                        "(%d fallbacks)", t, status, self.n_fallback)
+            say("NMPC solve failed at t=%.3f s (%s) with no previous solution: using the clipped u_ref "
+                "(%d fallbacks%s)", t, status, n, more)
             self._w = None
             u = self._clip_space(self._u_ref(x, d, ref[0, NX:]))
         if not np.isfinite(u).all():  # e.g. a non-finite state in K(x): the feed-forward alone, else zero
