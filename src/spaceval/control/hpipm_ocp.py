@@ -424,7 +424,8 @@ class HpipmOcpQP:
     def clone(self, mode: str = "speed_abs", iter_max: int = 100, tol: float = 1e-8,
               mu0: float | None = None) -> HpipmOcpQP:
         """A new QP with the same dimensions, boxes and masks, a copy of the stage data and its own options (e.g.
-        a tight-tolerance solve that re-checks this one)."""
+        a tight-tolerance solve that re-checks this one): one IPM mode for every solve (no separate cold mode, no
+        hot-start iteration limit) and residuals computed on exit."""
         (nx, nu, nbu, ng), idxbu = self._init_args
         other = HpipmOcpQP(nx, nu, nbu, ng, idxbu, mode=mode, iter_max=iter_max, tol=tol, mu0=mu0,
                            exit_residuals=True)
