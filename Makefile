@@ -2,7 +2,7 @@
 #   make demo   creates .venv (if missing), installs spaceval with its test extras, runs the main job
 #   make test   creates .venv (if missing), installs spaceval with its test extras, runs ruff, the layers
 #               contract (import-linter) and the tests
-#   make demo-3d  the 3-D inspection mission with the CubeSat in Basilisk (≈ 6–8 min: the 3-D MILP alone takes ≈ 200 s)
+#   make demo-3d  only the 3-D inspection mission with the CubeSat in Basilisk (the last step of `make demo`)
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
@@ -31,8 +31,8 @@ test: $(STAMP)
 demo: $(STAMP)
 	bash scripts/demo.sh $(BIN) $(OUT)
 
-# the 3-D inspection mission, both sides (BlueROV2 underwater, CubeSat in Basilisk); ≈ 3 min of CPU on its own,
-# so not part of `make demo`, which stays under 3 minutes
+# the 3-D inspection mission, both sides (BlueROV2 underwater, CubeSat in Basilisk): the last step of `make demo`
+# (whole demo 55 s on an idle 2-core machine with an empty compile cache, the 3-D step 26 s of it, its MILP 15 s)
 demo-3d: $(STAMP)
 	$(BIN)/spaceval validate missions/inspection3d.yaml -o $(OUT)/inspection3d --seed 0 --disturbance-scale 0.5
 

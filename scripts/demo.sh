@@ -14,4 +14,8 @@ echo "== 3. the same with a current 1.5x beyond what the plan can reject: the ve
 "$BIN/spaceval" validate missions/planar.yaml -o "$OUT/planar_strong_current" --seed 0 --disturbance-scale 1.5 \
     --no-space-run
 echo
-echo "report: $OUT/planar/index.html (and $OUT/planar_strong_current/index.html); verdicts in summary.json"
+echo "== 4. the 3-D inspection mission: attitude on SO(3), the BlueROV2 underwater and the CubeSat in Basilisk"
+"$BIN/spaceval" validate missions/inspection3d.yaml -o "$OUT/inspection3d" --seed 0 --disturbance-scale 0.5
+echo
+echo "reports: $OUT/planar/index.html, $OUT/planar_strong_current/index.html, $OUT/inspection3d/index.html;"
+echo "verdicts in each summary.json"
