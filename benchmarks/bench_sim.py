@@ -27,6 +27,7 @@ jobs the wall clock also counts the time the process waited for a core.
 
 from __future__ import annotations
 
+import argparse
 import sys
 import tempfile
 import time
@@ -63,6 +64,10 @@ def plant_rtf(plant, x0, u, sim_seconds: float, chunk: float) -> float:
 
 
 def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--profile", action="store_true", help="profile the mission loops (cProfile on CPU time)")
+    ap.add_argument("--no-mission", action="store_true", help="skip the validation job's closed loops")
+    args = ap.parse_args()
     rows = []
     cases = {
         "atmos_floor": ("atmos", pose(1.5, 0.0, 0.0, 0.0), np.array([0.3, -0.2, 0, 0, 0, 0.02])),
@@ -114,8 +119,8 @@ def main() -> None:
         rows.append(("MCAP write, 75 s run (zstd)",
                      f"{time.perf_counter() - t0:8.3f} s, {p.stat().st_size / 1e6:.1f} MB"))
     report("sim: truth plants and closed loop (100 Hz sim, 20 Hz control, 50 Hz estimators)", rows)
-    if "--no-mission" not in sys.argv:
-        mission_loops("--profile" in sys.argv)
+    if not args.no_mission:
+        mission_loops(args.profile)
 
 
 def mission_loops(profile: bool) -> None:
