@@ -70,6 +70,7 @@ def test_eight_runs_through_the_cli(eight: Path, capsys) -> None:
     w = s["worst_runs"][0]
     assert w["report"] == f"worst/{w['index']}/index.html" and (eight / w["report"]).is_file()
     assert f"--rerun {w['index']}" in w["command"] and "--seed 3" in w["command"]
+    assert f"--plan {eight}" in w["command"]
     rep = json.loads((eight / "worst" / str(w["index"]) / "summary.json").read_text())
     row = rows[w["index"]]
     assert rep["underwater"]["verdict"] == row["uw_verdict"]
@@ -182,3 +183,28 @@ def test_a_campaign_from_before_the_saved_plan_plans_once_then_resumes_from_it(e
     assert main(cmd) == 2
     err = capsys.readouterr().err
     assert "plan.npz" in err and "rotation_weight" in err and "Traceback" not in err
+
+
+def test_rerun_with_the_campaigns_plan(eight: Path, tmp_path: Path, capsys, monkeypatch) -> None:
+    """`--rerun I --plan CAMPAIGN_DIR` flies the campaign's saved plan (no MILP) and reproduces the row; `-o` the
+    campaign's own directory is refused and leaves it intact; `--plan` alone or without a plan is a clear error."""
+    rows = read_table(eight / "runs.parquet")
+    monkeypatch.setattr("spaceval.planning.solvers._solve_highs", _no_milp)
+    out = tmp_path / "r1"
+    assert main(["campaign", str(SMALL), "--rerun", "1", "--plan", str(eight), "-o", str(out), "--quiet",
+                 *ARGS]) == 0
+    rep = json.loads((out / "summary.json").read_text())
+    assert rep["underwater"]["robustness"] == rows[1]["uw_robustness"]
+    assert rep["space"]["robustness"] == rows[1]["sp_robustness"]
+    before = sorted(p.name for p in (eight / "runs").iterdir())
+    capsys.readouterr()
+    assert main(["campaign", str(SMALL), "--rerun", "1", "--plan", str(eight), "-o", str(eight), "--quiet",
+                 *ARGS]) == 2
+    assert "refusing to replace" in capsys.readouterr().err
+    assert sorted(p.name for p in (eight / "runs").iterdir()) == before and (eight / "runs.parquet").is_file()
+    assert main(["campaign", str(SMALL), "--runs", "2", "--plan", str(eight), "-o", str(tmp_path / "x"),
+                 "--quiet", *ARGS]) == 2
+    assert "--plan goes with --rerun" in capsys.readouterr().err
+    assert main(["campaign", str(SMALL), "--rerun", "1", "--plan", str(tmp_path), "-o", str(tmp_path / "y"),
+                 "--quiet", *ARGS]) == 2
+    assert "holds no saved plan" in capsys.readouterr().err

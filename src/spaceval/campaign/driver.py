@@ -62,8 +62,21 @@ def context(mission: Mission, options: CampaignOptions, saved: str | Path | None
                            load_platform(mission.space_platform), options)
 
 
-def cli_command(mission_path: str | Path, options: CampaignOptions, index: int, out: str | Path) -> str:
-    """The ``spaceval campaign … --rerun I -o OUT`` command that re-creates run ``index``'s full report."""
+def saved_plan_dir(path: str | Path) -> Path:
+    """The folder holding a saved plan (``plan.npz``): ``path`` itself, or ``path/plan`` (a campaign
+    directory); a clear error if neither holds one."""
+    p = Path(path)
+    for d in (p / PLAN_DIR, p):
+        if (d / "plan.npz").is_file():
+            return d
+    raise SpacevalError("holds no saved plan (no plan.npz, nor plan/plan.npz): give a campaign directory or the "
+                        "output of `spaceval plan`/`spaceval validate` for this mission", where=str(p))
+
+
+def cli_command(mission_path: str | Path, options: CampaignOptions, index: int, out: str | Path,
+                plan: str | Path | None = None) -> str:
+    """The ``spaceval campaign … --rerun I [--plan DIR] -o OUT`` command that re-creates run ``index``'s full
+    report (``plan``: the campaign's directory, whose saved plan it reuses)."""
     d = CampaignOptions()
     parts = ["spaceval", "campaign", str(mission_path), "--seed", str(options.seed)]
     if options.max_scale != d.max_scale:
@@ -76,7 +89,10 @@ def cli_command(mission_path: str | Path, options: CampaignOptions, index: int, 
         parts += ["--preroll", repr(options.preroll_s)]
     if not options.compiled:
         parts.append("--no-compile")
-    parts += ["--rerun", str(index), "-o", str(out)]
+    parts += ["--rerun", str(index)]
+    if plan is not None:
+        parts += ["--plan", str(plan)]
+    parts += ["-o", str(out)]
     return shlex.join(parts)
 
 
@@ -227,7 +243,8 @@ def run_campaign(mission_path: str | Path, out_dir: str | Path, runs: int, optio
             figures = write_figures(table_rows, root, ctx.alpha)
             bad = worst_runs(table_rows, max(worst, 10))
             commands = {r["index"]: cli_command(mission_path, options, r["index"],
-                                                Path(out_dir) / "worst" / str(r["index"])) for r in bad}
+                                                Path(out_dir) / "worst" / str(r["index"]), plan=out_dir)
+                        for r in bad}
             reports: dict[int, str] = {}
             report_errors: dict[int, str] = {}
             chosen = [b["index"] for b in bad if b.get("status") == "ok"][:worst]

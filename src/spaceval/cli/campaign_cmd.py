@@ -58,6 +58,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--retry-failed", action="store_true", help="run again the runs recorded with an error")
     p.add_argument("--rerun", type=whole(0, 10**6, "rerun"), default=None, metavar="I",
                    help="re-create run I of the campaign (same options and seed) as a full report in DIR")
+    p.add_argument("--plan", metavar="DIR", default=None,
+                   help="with --rerun: fly with the plan saved in DIR (the campaign's directory, its plan/ folder, "
+                        "or a `spaceval plan`/`validate` output of the mission) instead of planning again")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.add_argument("--json", action="store_true", help="print summary.json")
     p.set_defaults(func=cmd_campaign)
@@ -94,7 +97,7 @@ def _rate(r: dict[str, Any]) -> str:
 
 
 def cmd_campaign(args: argparse.Namespace) -> int:
-    from spaceval.campaign.driver import context, rerun, run_campaign
+    from spaceval.campaign.driver import context, rerun, run_campaign, saved_plan_dir
     from spaceval.campaign.sampling import PROFILES, CampaignOptions
     from spaceval.mission import load_mission
 
@@ -102,8 +105,12 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     configure_logging(verbose=not quiet)
     opts = CampaignOptions(seed=args.seed, max_scale=args.max_scale, fault_probability=args.fault_probability,
                            profiles=args.profiles or PROFILES, preroll_s=args.preroll, compiled=not args.no_compile)
+    if args.plan is not None and args.rerun is None:
+        raise SpacevalError("--plan goes with --rerun I (a campaign keeps and reuses its own plan in DIR/plan/)",
+                            where="--plan")
     if args.rerun is not None:
-        s = rerun(context(load_mission(args.mission), opts), args.rerun, args.out)
+        saved = None if args.plan is None else saved_plan_dir(args.plan)
+        s = rerun(context(load_mission(args.mission), opts, saved=saved), args.rerun, args.out)
         if args.json:
             print_json(s)
         else:
