@@ -11,7 +11,10 @@
   (median, 90th percentile, max, all); the same for the space run's estimator;
 * ``within_space_bounds``: the same two rates over the runs whose space estimator's d̂ stayed inside α*·D_sp (the
   premise of the paper's claim about the space mission);
-* ``by_scale``: the same rates in bins of the disturbance scale s;
+* ``by_scale``: the same rates in bins of the disturbance scale s; ``by_fault``: the same by injected fault kind
+  (``none``, ``stuck_off``, ``stuck_on``, ``weakened``): the claim is about disturbances, a fault is outside it;
+* ``solver_fallbacks``: per robot, how many runs had NMPC steps that fell back (a QP that failed) and the runs
+  with the most — a run whose controller failed for long measures the controller, not the disturbance;
 * ``cpu_per_run_s``: where a run's CPU time goes (medians over the completed runs that recorded it, of the
   worker thread's CPU time): per robot building the controller, estimators, reference and plant (``setup``), the
   closed loop (``loop``), the judge (``judge``), and the whole run (``total``, sampling and the row included);
@@ -95,6 +98,18 @@ def summarise(rows: list[dict[str, Any]], runs: int, manifest: dict[str, Any], b
                          "uw_pass": sum(r["uw_verdict"] == "PASS" for r in sel),
                          "sp_satisfied": sum(r["sp_satisfaction"] == "satisfied" for r in sel),
                          "false_evidence_rate": f, "miss_rate": m})
+    by_fault = {}
+    for kind in sorted({str(r.get("fault", "none")) for r in ok}):
+        sel = [r for r in ok if str(r.get("fault", "none")) == kind]
+        f, m = _rates(sel)
+        by_fault[kind] = {"runs": len(sel), "uw_pass": sum(r["uw_verdict"] == "PASS" for r in sel),
+                          "sp_satisfied": sum(r["sp_satisfaction"] == "satisfied" for r in sel),
+                          "false_evidence_rate": f, "miss_rate": m}
+    fallbacks = {}
+    for side, name in (("uw", "underwater"), ("sp", "space")):
+        col = f"{side}_solver_fallbacks"
+        hit = sorted(((int(r[col]), int(r["index"])) for r in ok if r.get(col)), reverse=True)
+        fallbacks[name] = {"runs": len(hit), "most": [{"index": i, "fallbacks": n} for n, i in hit[:10]]}
     walls = [r["wall_time_s"] for r in rows if r.get("wall_time_s") is not None]
     return {
         "mission": manifest["mission"], "alpha": manifest["alpha"], "rho": manifest["rho"],
@@ -109,6 +124,8 @@ def summarise(rows: list[dict[str, Any]], runs: int, manifest: dict[str, Any], b
                                 "false_evidence_rate": fe_in, "miss_rate": miss_in},
         "faults": {"underwater": _faults(ok, "uw"), "space": _faults(ok, "sp")},
         "by_scale": by_scale,
+        "by_fault": by_fault,
+        "solver_fallbacks": fallbacks,
         "wall_time_per_run_s": {"median": float(np.median(walls)) if walls else None,
                                 "total": float(np.sum(walls)) if walls else 0.0},
         "cpu_per_run_s": cpu_split(ok),

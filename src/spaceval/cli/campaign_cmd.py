@@ -141,6 +141,13 @@ def cmd_campaign(args: argparse.Namespace) -> int:
              f"false evidence {_rate(s['within_space_bounds']['false_evidence_rate'])}; "
              f"miss {_rate(s['within_space_bounds']['miss_rate'])}"),
             ("faults flagged", _rate(fu["fraction_flagged"])),
+            ("without faults", f"false evidence {_rate(s['by_fault']['none']['false_evidence_rate'])}"
+             if "none" in s["by_fault"] else "every run had a fault"),
+            ("NMPC fallbacks", "runs with a failed QP: underwater {}, space {}{}".format(
+                s["solver_fallbacks"]["underwater"]["runs"], s["solver_fallbacks"]["space"]["runs"],
+                "".join(f"; worst {side}: run {m[0]['index']} ({m[0]['fallbacks']} steps)"
+                        for side, m in (("underwater", s["solver_fallbacks"]["underwater"]["most"]),
+                                        ("space", s["solver_fallbacks"]["space"]["most"])) if m))),
             ("report", f"{args.out}/index.html")]
     print_rows(rows)
     for w in s["worst_runs"][:5]:
