@@ -97,7 +97,7 @@ from spaceval.sim.config import (
     Vec3,
     _require,
 )
-from spaceval.sim.plant import BasePlant, StepBlock, equivalent_disturbance_c
+from spaceval.sim.plant import BasePlant, StepBlock, equivalent_disturbance_c, lag_step
 from spaceval.sim.sensors import Measurement
 
 KIND = "cubesat_basilisk"
@@ -428,7 +428,7 @@ def _thrusters_and_commands_function(n: int, k: int, m: int, lag: bool) -> ca.Fu
     orbit, half_dt = ca.SX.sym("orbit", 2), ca.SX.sym("half_dt")
     mus, ws, mu = [], [], mu0
     for _ in range(n):
-        mu = mu + alpha * (mu_cmd - mu) if lag else mu_cmd
+        mu = lag_step(mu, mu_cmd, alpha) if lag else mu_cmd
         mus.append(mu)
         ws.append(ca.mtimes(G, mu))
     W = ca.horzcat(*ws)

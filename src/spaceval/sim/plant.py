@@ -261,6 +261,14 @@ def lifted_function(digest: str, structure: Any) -> ca.Function:
     return fn
 
 
+def lag_step(mu: Any, mu_cmd: Any, alpha: Any) -> Any:
+    """One step of the thrusters' first-order lag, ``μ + α (μ_cmd − μ)`` with ``α = 1 − e^(−dt/τ)`` (the exact
+    discretisation of τ μ̇ = μ_cmd − μ for a command held over the step), for floats, NumPy arrays and CasADi
+    symbols alike: :class:`ThrusterStage`, the plants' compiled blocks and the Basilisk plant's compiled thruster
+    call all use it, so their forces agree to the bit."""
+    return mu + alpha * (mu_cmd - mu)
+
+
 class ThrusterStage:
     """Allocation (nominal G, limits), per-thruster gains, first-order lag, true lever arms."""
 
@@ -322,7 +330,7 @@ class ThrusterStage:
                 self.mu = self.mu_cmd
                 self.applied = self._wrench(self.mu)
         else:
-            self.mu = self.mu + self.alpha * (self.mu_cmd - self.mu)
+            self.mu = lag_step(self.mu, self.mu_cmd, self.alpha)
             self.applied = self._wrench(self.mu)
         return self.applied
 
@@ -749,7 +757,7 @@ class BasePlant(ABC):
         cols = []
         xk, mu = x0, mu0
         for j in range(n):
-            mu = ca.if_else(alpha >= 1.0, MU[:, j], mu + alpha * (MU[:, j] - mu))
+            mu = ca.if_else(alpha >= 1.0, MU[:, j], lag_step(mu, MU[:, j], alpha))
             w_thr = ca.mtimes(G, mu)
             wj = w_thr
             if A is not None:  # [R(q)ᵀ F_W; τ_B] at the step start, added to the thrusters' wrench
