@@ -231,6 +231,14 @@ def _check_target(target: Path, keep_existing: bool) -> None:
         raise SpacevalError("the output directory is not writable", where=str(target))
 
 
+def check_output_target(target: str | Path, command: str = "") -> None:
+    """Raise now the error :func:`output_dir` would raise for ``target`` (not a directory, not spaceval's, not
+    writable, a campaign's), for a job that computes for long before it writes."""
+    t = _resolve(target)
+    _check_target(t, keep_existing=False)
+    _refuse_resumable(t, command)
+
+
 def _refuse_resumable(target: Path, command: str) -> None:
     """A directory kept by :func:`resumable_dir` (a campaign: hours of runs) is never replaced by another
     job's output (e.g. ``campaign --rerun I -o`` the campaign's own directory)."""

@@ -23,7 +23,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-from spaceval.atomic import atomic_write, output_dir
+from spaceval.atomic import atomic_write, check_output_target, output_dir
 from spaceval.campaign.execute import WORKER_POOL, CampaignContext, execute_run, fly_pair
 from spaceval.campaign.sampling import PROFILES, CampaignOptions, sample_run
 from spaceval.campaign.store import MANIFEST, PLAN_DIR, TABLE, CampaignStore, identity, manifest
@@ -126,6 +126,7 @@ def rerun(ctx: CampaignContext, index: int, out_dir: str | Path, logs: bool = Fa
     """Write run ``index``'s full report into ``out_dir`` (atomically): ``report`` from :func:`report_files` (e.g.
     made on a worker), else flown and drawn here. Returns the report's summary."""
     if report is None:
+        check_output_target(out_dir, command="campaign --rerun")  # before the run is flown
         report = report_files(ctx, index, logs, pool=None)
     with output_dir(out_dir, command="campaign --rerun") as stage:
         for rel, data in report["files"].items():
