@@ -25,9 +25,14 @@ QP solve are called as one CasADi function through a ``FunctionBuffer`` (:class:
 matrix crosses the Python boundary. The current state is embedded by fixing Δx₀. ``mode='sqp'`` iterates the same QPs until ``‖Δw‖∞ < sqp_tol`` (the converged
 solution the benchmark compares RTI against).
 
-Robustness: a QP that fails (status, exception or non-finite step) or an SQP that does not converge falls
-back to the shifted previous solution (its first input), is counted (``n_fallback``) and logged; with no
-previous solution the input is the clipped ``u_ref``. The returned input is always finite and inside U.
+Robustness: a QP that fails (status, exception or non-finite step) at the shifted previous solution is solved
+once more from the reference-based initial guess (the first call's start; ``restart``): the failure says that
+linearisation point is unusable, and without the restart the fallback kept it as the next warm start, so every
+later QP of the run failed the same way. A restart that succeeds is the step's solution (status
+``restarted:<reason>``, counted in ``n_restart``, logged). A restart that fails too, or an SQP that does not
+converge, falls back to the shifted previous solution (its first input), is counted (``n_fallback``) and
+logged; with no previous solution the input is the clipped ``u_ref``. The returned input is always finite and
+inside U.
 """
 
 from __future__ import annotations
@@ -134,6 +139,9 @@ class NMPCSettings:
     # hot-start only if an inequality of the previous QP's solution is active (λ > t): with none active a cold start
     # (HPIPM_COLD_MODE, μ₀) needs one interior-point iteration and costs less than the hot start (False: always hot)
     qp_hot_start_if_active: bool = True
+    # a step whose QP (SQP) fails from the shifted previous solution is solved once more from the reference-based
+    # initial guess before it falls back (False: fall back at once, as before)
+    restart: bool = True
     solver_options: dict[str, Any] = field(default_factory=dict)  # merged into the plugin's options
 
     def validate(self) -> None:
@@ -158,7 +166,9 @@ class ControlOutput:
     """Result of one control step.
 
     ``u``: the applied body wrench (6) [N, N·m]; ``u_space``: the spacecraft wrench before feedback equivalence
-    (equals ``u`` for the space NMPC); ``status``: ``'ok'`` (RTI), ``'converged'`` (SQP) or the failure reason;
+    (equals ``u`` for the space NMPC); ``status``: ``'ok'`` (RTI), ``'converged'`` (SQP), ``'restarted:<reason>'``
+    (the warm-started QP failed for ``<reason>``, the restart from the reference solved the step) or the failure
+    reason;
     ``solve_time_s`` wall time of the step [s]; ``iterations`` QPs solved; ``fallback`` True if the input came
     from the previous solution or ``u_ref``; ``x_pred`` (N+1, 13) and ``u_pred`` (N, 6) the predicted plan.
     """
@@ -699,6 +709,7 @@ class _NMPCBase:
         self._have_solution = False
         self.n_steps = 0
         self.n_fallback = 0
+        self.n_restart = 0  # steps whose warm-started solve failed and was solved again from the initial guess
         self.n_qp = 0
         self.last_status = "reset"
         self._hist_top = max(int(self.settings.qp_max_iter), 1)
@@ -914,14 +925,31 @@ class _NMPCBase:
             w, its, status, ok = self._iterate(w0, x, d, ref, 1, None)
         else:
             w, its, status, ok = self._iterate(w0, x, d, ref, st.sqp_max_iter, st.sqp_tol)
+        failed = status
+        # a failed QP (not an SQP that ran out of iterations) at the shifted previous solution: solve the step again
+        # from the reference-based initial guess (see _restart)
+        if not ok and not cold and st.restart and status not in ("sqp_max_iter", "state_nonfinite"):
+            w, its_r, status, ok = self._restart(self._x_meas, d, ref)
+            its += its_r
         self._t_prev = t
         self.n_steps += 1
         self.last_status = status
         nx = self.ocp.nx
         if ok:
+            if status == "restarted":
+                self.n_restart += 1
+                n = self.n_restart
+                say = log.warning if n <= FALLBACK_LOG_FIRST or n % FALLBACK_LOG_EVERY == 0 else log.debug
+                say("NMPC solve failed at t=%.3f s (%s): solved again from the reference-based initial guess "
+                    "(%d restarts%s)", t, failed, n,
+                    f"; further restarts logged every {FALLBACK_LOG_EVERY}th" if n == FALLBACK_LOG_FIRST else "")
+                status = f"restarted:{failed}"
+                self.last_status = status
             self._w = w
             self._have_solution = True
             return w[nx:nx + 6].copy(), status, its, False, w
+        if failed != status:  # the restart failed too: report the warm-started QP's failure
+            status = self.last_status = failed
         self.n_fallback += 1
         if self._struct is not None:
             self._struct.cold()
@@ -944,6 +972,28 @@ class _NMPCBase:
         if not np.isfinite(u).all():  # e.g. a non-finite state in K(x): the feed-forward alone, else zero
             u = self._clip_space(np.nan_to_num(ref[0, NX:], nan=0.0, posinf=0.0, neginf=0.0))
         return u, status, its, True, w_start
+
+    def _restart(self, x: np.ndarray, d: np.ndarray, ref: np.ndarray) -> tuple[np.ndarray, int, str, bool]:
+        """The step solved again from the reference-based initial guess (:meth:`_initial_guess`, HPIPM started
+        cold) after the QP at the shifted previous solution failed: one QP (RTI) or up to ``sqp_max_iter`` (SQP).
+        Returns (w, QPs, status, ok) with status ``'restarted'`` on success.
+
+        Why: the failed QP says its linearisation point is unusable, and the fallback keeps that point (shifted)
+        as the next step's warm start, so without a restart every later QP is linearised at (almost) the same
+        point and fails the same way. Measured on a campaign run (planar, run 895): one d̂ of the EKF's start
+        transient with τ_z = −2.7 N·m (U: ±0.24) made the RTI step predict a spin-up to 47 rad/s; at ω·dt ≈ 4.6
+        rad per stage the RK4 step of the body-frame transport −ω × v has gain |R(iω·dt)| ≈ 14 (RK4 is stable for
+        ω·dt < 2.83), the linearised dynamics grew by 1e7 over the horizon, HPIPM stopped at its iteration limit
+        and every later QP of the run failed (1500 fallbacks). The reference is independent of that history."""
+        if self._struct is not None:
+            self._struct.cold()
+        w0 = self._initial_guess(x, ref, d)
+        st = self.settings
+        if st.mode == "rti":
+            w, its, status, ok = self._iterate(w0, x, d, ref, 1, None)
+        else:
+            w, its, status, ok = self._iterate(w0, x, d, ref, st.sqp_max_iter, st.sqp_tol)
+        return w, its, ("restarted" if ok else status), ok
 
     def _prediction(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         _, X, U = self._buffer_views(w)
