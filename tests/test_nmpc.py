@@ -439,3 +439,64 @@ def test_a_long_failure_is_logged_sparsely(atmos, monkeypatch, caplog):
     said = [r.message for r in caplog.records if "NMPC solve failed" in r.message]
     assert ctrl.n_fallback == 205 and len(said) == 12
     assert "(100 fallbacks)" in said[10] and "(200 fallbacks)" in said[11] and "every 100th" in said[9]
+
+
+def test_a_failed_qp_at_a_spinning_warm_start_is_solved_again_from_the_reference(atmos):
+    """Campaign run 895 (planar, 1.35·α*·D) in miniature. At rest on the reference, one d̂ of the EKF's start
+    transient far beyond the torque limit (τ_z = −2.7 N·m, U: ±0.24) makes the RTI step plan a spin-up to ≈ 47
+    rad/s; the next QP, linearised on that plan (4.7 rad per stage, where RK4's ω × v term is unstable), fails
+    at HPIPM's iteration limit although d̂ is back inside what U rejects. Without the restart the fallback kept
+    that plan as the warm start and every later QP failed (the run: 1500 fallbacks, the robot 170 m away); with
+    it the step is solved from the reference-based initial guess and the controller works on."""
+    kick = np.array([1.0, 1.9, 0.0, 0.0, 0.0, -2.7])
+    calm = np.array([1.0, -0.3, 0.0, 0.0, 0.0, -0.2])  # inside U: u = −K d̂ rejects it
+    target = _state(1.5)
+    lo, hi = atmos.U
+    runs = {}
+    for restart in (False, True):
+        ctrl = SpaceNMPC(atmos, _settings(N=30, restart=restart))
+        ctrl.set_reference(Reference.constant(target))
+        outs = [ctrl.step(0.0, target, np.zeros(6)), ctrl.step(DT, target, kick)]
+        assert not outs[1].fallback and np.abs(outs[1].x_pred[:, 12]).max() > 40  # the planned spin
+        outs += [ctrl.step(k * DT, target, calm) for k in range(2, 8)]
+        runs[restart] = ctrl, outs
+    ctrl, outs = runs[False]  # the failure mode: the QP fails for good
+    assert all(o.fallback and o.status == "qp_failed:MAX_ITER" for o in outs[2:]) and ctrl.n_fallback == 6
+    ctrl, outs = runs[True]
+    assert outs[2].status == "restarted:qp_failed:MAX_ITER" and not outs[2].fallback
+    assert all(o.status == "ok" and not o.fallback for o in outs[3:])
+    assert ctrl.n_fallback == 0 and ctrl.n_restart == 1
+    for o in outs[2:]:
+        assert np.all(o.u >= lo - 1e-9) and np.all(o.u <= hi + 1e-9)
+    last = outs[-1]
+    assert np.abs(last.x_pred[:, 10:13]).max() < 0.1  # no spin planned any more
+    assert np.allclose(last.u[[0, 1, 5]], -calm[[0, 1, 5]], atol=0.05)  # it rejects d̂ (at rest, yaw 0: K = −I)
+
+
+@pytest.mark.parametrize("mode", ["rti", "sqp"])
+def test_restart_solves_the_step_or_falls_back_as_before(atmos, monkeypatch, caplog, mode):
+    """A QP failure at the warm start is solved again from the reference (RTI and SQP): the step is no fallback,
+    its status names the failure; a restart that fails too falls back with the warm-started QP's status."""
+    ctrl = SpaceNMPC(atmos, _settings(N=10, mode=mode))
+    ctrl.set_reference(Reference.constant(_state(0.5, 0.0, 0.0)))
+    assert not ctrl.step(0.0, _state(), np.zeros(6)).fallback
+    original = ctrl._solve_qp
+    left = {"n": 1}
+
+    def fails(data):
+        if left["n"] > 0:
+            left["n"] -= 1
+            raise QPFailure("qp_failed:forced")
+        return original(data)
+
+    monkeypatch.setattr(ctrl, "_solve_qp", fails)
+    with caplog.at_level(logging.WARNING, logger="spaceval.control.nmpc"):
+        out = ctrl.step(DT, _state(), np.zeros(6))
+        assert not out.fallback and out.status == "restarted:qp_failed:forced"
+        assert ctrl.n_restart == 1 and ctrl.n_fallback == 0
+        assert any("solved again from the reference" in r.message for r in caplog.records)
+        left["n"] = 2  # the warm-started QP and the restart's first QP
+        out = ctrl.step(2 * DT, _state(), np.zeros(6))
+    assert out.fallback and out.status == "qp_failed:forced" and ctrl.n_fallback == 1 and ctrl.n_restart == 1
+    assert np.all(np.isfinite(out.u))
+    assert ctrl.step(3 * DT, _state(), np.zeros(6)).status in ("ok", "converged")
