@@ -183,7 +183,8 @@ def test_summary_counts_against_a_hand_made_table() -> None:
     rows = [_row(0, "PASS", "satisfied", 0.2), _row(1, "PASS", "violated", 0.9, sp_within_bounds=False), _row(2, "FAIL", "satisfied", 1.2),
             _row(3, "FAIL", "violated", 1.9), _row(4, "PASS", "satisfied", 0.5),
             _row(5, "FAIL", "satisfied", 1.5, fault="stuck_on", uw_fault_flagged=True, uw_fault_delay_s=0.4),
-            _row(6, "PASS", "satisfied", 0.1, fault="weakened", uw_fault_flagged=False, uw_solver_fallbacks=3),
+            _row(6, "PASS", "satisfied", 0.1, fault="weakened", uw_fault_flagged=False, uw_solver_fallbacks=3,
+                 uw_solver_restarts=2),
             {"index": 7, "status": "error", "error": "ValueError: boom", "wall_time_s": 0.1}]
     man = {"mission": "m", "alpha": 1.0, "rho": 0.25, "hash": "h", "options": CampaignOptions().as_dict()}
     s = summarise(rows, 8, man)
@@ -201,8 +202,9 @@ def test_summary_counts_against_a_hand_made_table() -> None:
     assert set(bf) == {"none", "stuck_on", "weakened"} and bf["none"]["runs"] == 5
     assert (bf["none"]["false_evidence_rate"]["k"], bf["none"]["false_evidence_rate"]["n"]) == (1, 3)
     assert (bf["weakened"]["uw_pass"], bf["stuck_on"]["miss_rate"]["k"]) == (1, 1)
-    assert s["solver_fallbacks"]["space"] == {"runs": 0, "most": []}
-    assert s["solver_fallbacks"]["underwater"] == {"runs": 1, "most": [{"index": 6, "fallbacks": 3}]}
+    assert s["solver_fallbacks"]["space"] == {"runs": 0, "most": [], "restarted_runs": 0}
+    assert s["solver_fallbacks"]["underwater"] == {"runs": 1, "most": [{"index": 6, "fallbacks": 3}],
+                                                   "restarted_runs": 1}
     assert s["failed_runs"] == [{"index": 7, "error": "ValueError: boom"}]
     worst = worst_runs(rows, 3)
     assert [(w["index"], w["why"]) for w in worst] == [(1, "false evidence"), (2, "miss"), (5, "miss")]

@@ -371,3 +371,22 @@ def test_controller_weights_reach_only_their_run() -> None:
     given = NMPCSettings(N=10)
     assert nmpc_settings(m, "underwater", given) is given  # explicit settings are used as they are
     assert parse_mission(BASE, file="m.yaml").controllers == {}
+
+
+def test_cli_logging_follows_the_current_stderr() -> None:
+    """The CLI's log handlers write to the stderr of the moment, not to the one they were made with (that one
+    may be closed since: a captured stream in an earlier test printed "--- Logging error ---" instead)."""
+    import contextlib
+    import io
+    import logging
+
+    from spaceval.cli.output import configure_logging
+
+    first = io.StringIO()
+    with contextlib.redirect_stderr(first):
+        configure_logging(verbose=False)
+    first.close()
+    second = io.StringIO()
+    with contextlib.redirect_stderr(second):
+        logging.getLogger("spaceval.control.nmpc").warning("a warning after the first stream closed")
+    assert "spaceval: WARNING: a warning after the first stream closed" in second.getvalue()

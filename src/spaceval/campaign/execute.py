@@ -103,6 +103,7 @@ def _side(prefix: str, sc: Scenario, log: Any, v: Verdict, sample: RunSample, du
                     "outside_before_fault": not before.within_bounds})
     out.update({"wall_time_s": v.wall_time_s, "realtime_factor": v.realtime_factor,
                 "solver_median_ms": v.solver.median_ms, "solver_fallbacks": v.solver.fallbacks,
+                "solver_restarts": v.solver.restarts,
                 "setup_cpu_s": log.meta.get("setup_cpu_s"), "loop_cpu_s": log.meta.get("loop_cpu_s"),
                 "judge_cpu_s": judge_cpu_s, "controller_reused": log.meta.get("controller_reused")})
     return {f"{prefix}_{k}": val for k, val in out.items()}

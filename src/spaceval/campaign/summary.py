@@ -14,7 +14,8 @@
 * ``by_scale``: the same rates in bins of the disturbance scale s; ``by_fault``: the same by injected fault kind
   (``none``, ``stuck_off``, ``stuck_on``, ``weakened``): the claim is about disturbances, a fault is outside it;
 * ``solver_fallbacks``: per robot, how many runs had NMPC steps that fell back (a QP that failed) and the runs
-  with the most — a run whose controller failed for long measures the controller, not the disturbance;
+  with the most — a run whose controller failed for long measures the controller, not the disturbance — and
+  how many runs had steps whose QP was solved again from the reference (``restarted_runs``);
 * ``cpu_per_run_s``: where a run's CPU time goes (medians over the completed runs that recorded it, of the
   worker thread's CPU time): per robot building the controller, estimators, reference and plant (``setup``), the
   closed loop (``loop``), the judge (``judge``), and the whole run (``total``, sampling and the row included);
@@ -109,7 +110,8 @@ def summarise(rows: list[dict[str, Any]], runs: int, manifest: dict[str, Any], b
     for side, name in (("uw", "underwater"), ("sp", "space")):
         col = f"{side}_solver_fallbacks"
         hit = sorted(((int(r[col]), int(r["index"])) for r in ok if r.get(col)), reverse=True)
-        fallbacks[name] = {"runs": len(hit), "most": [{"index": i, "fallbacks": n} for n, i in hit[:10]]}
+        fallbacks[name] = {"runs": len(hit), "most": [{"index": i, "fallbacks": n} for n, i in hit[:10]],
+                           "restarted_runs": sum(bool(r.get(f"{side}_solver_restarts")) for r in ok)}
     walls = [r["wall_time_s"] for r in rows if r.get("wall_time_s") is not None]
     return {
         "mission": manifest["mission"], "alpha": manifest["alpha"], "rho": manifest["rho"],

@@ -143,8 +143,9 @@ def cmd_campaign(args: argparse.Namespace) -> int:
             ("faults flagged", _rate(fu["fraction_flagged"])),
             ("without faults", f"false evidence {_rate(s['by_fault']['none']['false_evidence_rate'])}"
              if "none" in s["by_fault"] else "every run had a fault"),
-            ("NMPC fallbacks", "runs with a failed QP: underwater {}, space {}{}".format(
+            ("NMPC fallbacks", "runs with a fallback: underwater {}, space {}; with a restart: {}, {}{}".format(
                 s["solver_fallbacks"]["underwater"]["runs"], s["solver_fallbacks"]["space"]["runs"],
+                s["solver_fallbacks"]["underwater"]["restarted_runs"], s["solver_fallbacks"]["space"]["restarted_runs"],
                 "".join(f"; worst {side}: run {m[0]['index']} ({m[0]['fallbacks']} steps)"
                         for side, m in (("underwater", s["solver_fallbacks"]["underwater"]["most"]),
                                         ("space", s["solver_fallbacks"]["space"]["most"])) if m))),

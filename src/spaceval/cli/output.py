@@ -92,6 +92,24 @@ def stderr_to(path: str | os.PathLike | None) -> Iterator[None]:
         os.close(fd)
 
 
+class _CurrentStream(logging.StreamHandler):
+    """A stream handler that writes to whatever ``sys.stdout`` / ``sys.stderr`` is when a record comes, not to
+    the stream of the moment it was made (which may be closed or replaced since: a redirected or captured
+    stream, the CLI run several times in one process)."""
+
+    def __init__(self, name: str) -> None:
+        self._stream_name = name
+        super().__init__()
+
+    @property  # type: ignore[override]
+    def stream(self) -> Any:
+        return getattr(sys, self._stream_name)
+
+    @stream.setter
+    def stream(self, value: Any) -> None:  # StreamHandler.__init__ / setStream: the stream is always sys's own
+        pass
+
+
 def configure_logging(verbose: bool = True) -> None:
     """Route the library's ``spaceval`` logger to the terminal: information (the stages of a job) on stdout as
     plain lines when ``verbose``, warnings and errors on stderr as ``spaceval: warning: …``. Replaces the
@@ -100,10 +118,10 @@ def configure_logging(verbose: bool = True) -> None:
     for h in list(lg.handlers):
         if getattr(h, _HANDLER_TAG, False):
             lg.removeHandler(h)
-    out = logging.StreamHandler(sys.stdout)
+    out = _CurrentStream("stdout")
     out.setFormatter(logging.Formatter("%(message)s"))
     out.addFilter(lambda r: r.levelno < logging.WARNING)
-    err = logging.StreamHandler(sys.stderr)
+    err = _CurrentStream("stderr")
     err.setLevel(logging.WARNING)
     err.setFormatter(logging.Formatter("spaceval: %(levelname)s: %(message)s"))
     for h in (out, err):

@@ -84,22 +84,28 @@ def executed_signal(log: RunLog, extra_times: np.ndarray | None = None, plan_t: 
 
 @dataclass(frozen=True)
 class SolverStats:
-    """The controller's solves over a run: count, median and 99th percentile time [ms], fallbacks."""
+    """The controller's solves over a run: count, median and 99th percentile time [ms], fallbacks (steps whose
+    QP failed and that flew a fallback input) and restarts (steps whose QP failed at the warm start and was solved
+    again from the reference, status ``restarted:…``)."""
 
     steps: int
     median_ms: float | None
     p99_ms: float | None
     fallbacks: int
+    restarts: int = 0
 
     @classmethod
     def of(cls, log: RunLog) -> SolverStats:
         c = log.control
         st = np.asarray(c["solve_time_s"], float)
+        restarts = sum(str(s).startswith("restarted:") for s in c["status"]) if "status" in c else 0
         return cls(int(st.size), float(np.median(st) * 1e3) if st.size else None,
-                   float(np.percentile(st, 99) * 1e3) if st.size else None, int(np.count_nonzero(c["fallback"])))
+                   float(np.percentile(st, 99) * 1e3) if st.size else None, int(np.count_nonzero(c["fallback"])),
+                   int(restarts))
 
     def as_dict(self) -> dict[str, Any]:
-        return {"steps": self.steps, "median_ms": self.median_ms, "p99_ms": self.p99_ms, "fallbacks": self.fallbacks}
+        return {"steps": self.steps, "median_ms": self.median_ms, "p99_ms": self.p99_ms, "fallbacks": self.fallbacks,
+                "restarts": self.restarts}
 
 
 @dataclass(frozen=True)
