@@ -126,7 +126,10 @@ def main() -> None:
                  (f"{name}: run wall / CPU median", f"{statistics.median(r['wall_time_s'] for r in rs):.2f} s / "
                                                     f"{statistics.median(r['cpu_time_s'] for r in rs):.2f} s")]
     rows += [("speed-up 1 -> 2 workers", f"{rate[2] / rate[1]:.2f}x"),
-             ("1000 runs at the 2-worker rate", f"{1000 / rate[2]:.0f} min (goal <= 10 min)")]
+             ("1000 runs at the 2-worker rate",
+              f"{1000 / rate[2]:.0f} min" + (" (goal <= 10 min)" if Path(args.mission).name == "planar.yaml" else
+                                             f" of {Path(args.mission).name}; the goal (<= 10 min) is for "
+                                             "--mission missions/planar.yaml"))]
     cpu = cpu_split(res[1][2] + res[2][2])
     rows.append(("CPU per run (median)", f"{_s(cpu['total'])} over {cpu['runs']} rows"))
     for side in ("underwater", "space"):
