@@ -364,3 +364,44 @@ def test_the_saved_plan_certification_and_mapping_read_back_exactly_and_mismatch
     with pytest.raises(SpacevalError, match="the plan is for mission") as e:
         load_prepared(d, planar)
     assert e.value.where.endswith("plan.npz")
+
+
+def test_faults_matched_by_authority() -> None:
+    """``fault_match='authority'``: the underwater thruster is the one whose loss leaves the closest share of the
+    inscribed force/torque envelope radii to the space thruster's (the BlueROV2's horizontal thrusters for any
+    of ATMOS's: ATMOS keeps 0.50 / 0.75, a horizontal one leaves the BlueROV2 0.44 / 0.81, a vertical one 1.0 /
+    0.63); ``index`` (the default) keeps the same index and the manifests of older campaigns."""
+    from spaceval.campaign.sampling import authority_losses, fault_thruster
+    from spaceval.geometry.envelope import compute_envelopes
+
+    atmos, rov = load_platform("atmos"), load_platform("bluerov2_heavy")
+    la, lr = authority_losses(atmos), authority_losses(rov)
+    assert la.shape == (8, 2) and np.allclose(la, [0.5, 0.75])
+    vertical = [i for i in range(8) if abs(rov.thrusters.directions[i][2]) > 0.9]
+    assert len(vertical) == 4 and np.allclose(lr[vertical, 0], 1.0) and np.all(lr[vertical, 1] < 0.7)
+    horizontal = [i for i in range(8) if i not in vertical]
+    assert np.all(lr[horizontal, 0] < 0.5)
+    # one entry by hand: the envelope with thruster 0 off, against the full one
+    thr = rov.thrusters
+    lo, hi = np.array(thr.min, float), np.array(thr.max, float)
+    lo[0] = hi[0] = 0.0
+    e = compute_envelopes(dataclasses.replace(rov, thrusters=dataclasses.replace(thr, min=lo, max=hi)))
+    assert lr[0, 0] == pytest.approx(e.force.radius / compute_envelopes(rov).force.radius)
+    mission = load_mission(ROOT / "missions" / "planar.yaml")
+    seen = set()
+    for i in range(60):
+        s = sample_run(CampaignOptions(seed=1), i, mission, rov, atmos)
+        j_sp = fault_thruster(s, atmos, "space", match="authority")
+        j_index = fault_thruster(s, rov, "underwater", atmos, "index")
+        j_auth = fault_thruster(s, rov, "underwater", atmos, "authority")
+        assert j_sp == j_index == min(int(s.fault_thruster_u * 8), 7)
+        assert j_auth in horizontal
+        seen.add(j_auth)
+        if s.fault != "none":
+            o, _ = plant_options(s, "underwater", rov, 1.0, 80.0, 5.0, space=atmos, fault_match="authority")
+            assert o["thrusters"].fault.thruster == j_auth
+    assert seen == set(horizontal)  # the ties are split by u, not always the first
+    assert "fault_match" not in CampaignOptions().as_dict()
+    assert CampaignOptions(fault_match="authority").as_dict()["fault_match"] == "authority"
+    with pytest.raises(SpacevalError, match="fault_match"):
+        CampaignOptions(fault_match="nearest")

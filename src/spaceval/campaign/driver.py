@@ -89,6 +89,8 @@ def cli_command(mission_path: str | Path, options: CampaignOptions, index: int, 
         parts += ["--preroll", repr(options.preroll_s)]
     if not options.compiled:
         parts.append("--no-compile")
+    if options.fault_match != d.fault_match:
+        parts += ["--fault-match", options.fault_match]
     parts += ["--rerun", str(index)]
     if plan is not None:
         parts += ["--plan", str(plan)]

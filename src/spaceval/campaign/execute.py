@@ -24,7 +24,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from spaceval.campaign.sampling import CampaignOptions, RunSample, fault_thruster, plant_options, sample_run
+from spaceval.campaign.sampling import CampaignOptions, RunSample, plant_options, sample_run
 from spaceval.conventions import WRENCH_AXES
 from spaceval.mission import Mission
 from spaceval.platforms.loader import Platform
@@ -69,11 +69,13 @@ def scenarios(ctx: CampaignContext, sample: RunSample) -> tuple[Scenario, Scenar
           "feedforward": o.feedforward}
     t_uw = float(mp.scaling.t[-1])
     t_sp = float(res.t[-1])
-    popt, wrench = plant_options(sample, "underwater", ctx.underwater, ctx.alpha, t_uw, o.preroll_s)
+    popt, wrench = plant_options(sample, "underwater", ctx.underwater, ctx.alpha, t_uw, o.preroll_s,
+                                 space=ctx.space, fault_match=o.fault_match)
     uw = underwater_scenario(ctx.mission, mp, res.alpha, 0.0, seed=sample.seed, underwater_platform=ctx.underwater,
                              space_platform=ctx.space, plan_pose=res.pose(), **kw, **popt)
     uw = dataclasses.replace(uw, plant=dataclasses.replace(uw.plant, wrench=wrench))
-    popt, wrench = plant_options(sample, "space", ctx.space, ctx.alpha, t_sp, o.preroll_s)
+    popt, wrench = plant_options(sample, "space", ctx.space, ctx.alpha, t_sp, o.preroll_s,
+                                 fault_match=o.fault_match)
     sp = space_scenario(ctx.mission, res, res.alpha, 0.0, seed=sample.seed + 1, space_platform=ctx.space, **kw,
                         **popt)
     sp = dataclasses.replace(sp, plant=dataclasses.replace(sp.plant, wrench=wrench))
@@ -97,7 +99,8 @@ def _side(prefix: str, sc: Scenario, log: Any, v: Verdict, sample: RunSample, du
         est = log.streams[f"estimate/{sc.estimator}"]
         after = disturbance_check(est.t, est["d_hat"], sc.platform.D_bar, sc.alpha, t_start=onset)
         before = disturbance_check(est.t[est.t < onset], est["d_hat"][est.t < onset], sc.platform.D_bar, sc.alpha)
-        out.update({"fault_thruster": fault_thruster(sample, sc.platform), "fault_onset_s": onset,
+        thruster = sc.plant.thrusters.fault.thruster  # what the plant was given (fault_thruster)
+        out.update({"fault_thruster": thruster, "fault_onset_s": onset,
                     "fault_flagged": not after.within_bounds, "fault_first_exceedance_s": after.first_exceedance_s,
                     "fault_delay_s": (after.first_exceedance_s - onset) if not after.within_bounds else None,
                     "outside_before_fault": not before.within_bounds})

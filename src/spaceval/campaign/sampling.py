@@ -19,6 +19,11 @@ disturbance for both robots); :func:`plant_options` turns it into each robot's p
 * **sensor noise** (position and attitude standard deviations, the same on both robots);
 * **a thruster fault** with probability ``fault_probability``: stuck off, weakened (×0.2–0.7) or stuck on
   (0.2–0.6 of full thrust) on a random thruster from a random time in [10 %, 70 %] of the mission, on both robots.
+  Which thruster (``fault_match``): ``index`` — thruster ⌊u·m⌋ on each robot (the same index; not the same
+  difficulty: thruster 7 is one of ATMOS's +y thrusters but one of the BlueROV2's vertical ones); ``authority`` —
+  thruster ⌊u·m_sp⌋ in space and, underwater, the thruster whose loss leaves the closest share of the inscribed
+  force and torque envelope radii (:func:`authority_losses`; ties split by the same u), so that both robots lose
+  about the same share of their control authority.
 """
 
 from __future__ import annotations
@@ -45,6 +50,7 @@ from spaceval.sim.registry import plant_entry
 from spaceval.sim.sizing import ATMOS_THRUSTERS, BLUEROV_THRUSTERS
 
 PROFILES = ("constant", "drift", "gusts", "switching")
+FAULT_MATCHES = ("index", "authority")
 FAULTS = ("stuck_off", "weakened", "stuck_on")
 #: the axes a planar space platform moves in (Fx, Fy, τz); a 3-D one uses all six
 PLANAR_AXES = (0, 1, 5)
@@ -67,12 +73,16 @@ class CampaignOptions:
     compiled: bool = True
     controller_velocity: str = "estimate"
     feedforward: bool = True
+    fault_match: str = "index"
 
     def __post_init__(self) -> None:
         if not (isinstance(self.seed, int) and 0 <= self.seed < 2**32):
             raise SpacevalError(f"the seed must be a whole number in [0, 2^32 − 1], got {self.seed!r}", where="seed")
         if not (math.isfinite(self.max_scale) and 0 <= self.max_scale <= 10):
             raise SpacevalError(f"max_scale must be in [0, 10], got {self.max_scale:g}", where="max_scale")
+        if self.fault_match not in FAULT_MATCHES:
+            raise SpacevalError(f"fault_match must be one of {', '.join(FAULT_MATCHES)}, got {self.fault_match!r}",
+                                where="fault_match")
         if not 0 <= self.fault_probability <= 1:
             raise SpacevalError(f"fault_probability must be in [0, 1], got {self.fault_probability:g}",
                                 where="fault_probability")
@@ -86,6 +96,8 @@ class CampaignOptions:
     def as_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
         d["profiles"] = list(self.profiles)
+        if self.fault_match == "index":  # the default, left out: manifests written before the option still match
+            del d["fault_match"]
         return d
 
 
@@ -109,7 +121,7 @@ class RunSample:
     mismatch_sp: dict[str, Any]
     fault: str  # "none" or one of FAULTS
     fault_onset: float
-    fault_thruster_u: float  # uniform in [0, 1): the thruster index is floor(u·m) on each robot
+    fault_thruster_u: float  # uniform in [0, 1): picks the thruster (fault_thruster)
     fault_factor: float
 
     def row(self) -> dict[str, Any]:
@@ -206,23 +218,60 @@ def sample_run(opts: CampaignOptions, index: int, mission: Mission, underwater: 
                      fault_thruster_u=fault_u, fault_factor=factor)
 
 
-def fault_thruster(sample: RunSample, platform: Platform) -> int:
-    """The faulty thruster's index on ``platform``."""
+def authority_losses(platform: Platform) -> np.ndarray:
+    """(m, 2): per thruster, the share of the inscribed force and torque envelope radii
+    (:func:`~spaceval.geometry.envelope.compute_envelopes`, cube) that the platform keeps with that thruster off."""
+    key = (platform.name, platform.thrusters.count, tuple(np.asarray(platform.thrusters.max, float)))
+    hit = _AUTHORITY.get(key)
+    if hit is not None:
+        return hit
+    from spaceval.geometry.envelope import compute_envelopes
+
+    thr = platform.thrusters
+    full = compute_envelopes(platform)
+    out = np.empty((thr.count, 2))
+    for i in range(thr.count):
+        lo, hi = np.array(thr.min, float), np.array(thr.max, float)
+        lo[i] = hi[i] = 0.0
+        e = compute_envelopes(dataclasses.replace(platform, thrusters=dataclasses.replace(thr, min=lo, max=hi)))
+        out[i] = (e.force.radius / full.force.radius, e.torque.radius / full.torque.radius)
+    _AUTHORITY[key] = out
+    return out
+
+
+_AUTHORITY: dict[tuple[Any, ...], np.ndarray] = {}
+
+
+def fault_thruster(sample: RunSample, platform: Platform, role: str = "space", space: Platform | None = None,
+                   match: str = "index") -> int:
+    """The faulty thruster's index on ``platform`` (the robot of ``role``): ⌊u·m⌋, or with ``match`` =
+    ``authority`` underwater the thruster whose loss is closest to the space thruster's (see the module
+    docstring; ``space``: the space platform)."""
+    u = sample.fault_thruster_u
     m = platform.thrusters.count
-    return min(int(sample.fault_thruster_u * m), m - 1)
+    if match == "index" or role == "space":
+        return min(int(u * m), m - 1)
+    if space is None:
+        raise ValueError("fault_match 'authority' needs the space platform")
+    target = authority_losses(space)[min(int(u * space.thrusters.count), space.thrusters.count - 1)]
+    dist = np.abs(authority_losses(platform) - target).sum(axis=1)
+    ties = np.flatnonzero(dist <= dist.min() + 1e-9)
+    return int(ties[min(int(u * ties.size), ties.size - 1)])
 
 
 def plant_options(sample: RunSample, role: str, platform: Platform, alpha: float, duration_s: float,
-                  preroll_s: float) -> tuple[dict[str, Any], WrenchProfileConfig]:
+                  preroll_s: float, space: Platform | None = None, fault_match: str = "index"
+                  ) -> tuple[dict[str, Any], WrenchProfileConfig]:
     """The plant options of one robot (``role`` ``underwater`` or ``space``) for the scenario factories, and the
     added wrench profile to put into its plant configuration. ``duration_s``: that robot's mission length [s]
-    (the mission clock starts after ``preroll_s``)."""
+    (the mission clock starts after ``preroll_s``); ``space``, ``fault_match``: see :func:`fault_thruster`."""
     kind = plant_entry(platform).kind
     mm = sample.mismatch_uw if role == "underwater" else sample.mismatch_sp
     default_thr = {"bluerov_water": BLUEROV_THRUSTERS, "cubesat_basilisk": CUBESAT_THRUSTERS}.get(kind, ATMOS_THRUSTERS)
     fault = ThrusterFaultConfig()
     if sample.fault != "none":
-        fault = ThrusterFaultConfig(kind=sample.fault, thruster=fault_thruster(sample, platform),
+        fault = ThrusterFaultConfig(kind=sample.fault,
+                                    thruster=fault_thruster(sample, platform, role, space, fault_match),
                                     t_start_s=preroll_s + sample.fault_onset * duration_s,
                                     factor=sample.fault_factor)
     opts: dict[str, Any] = {

@@ -52,6 +52,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="disturbance time profiles drawn from (default constant,drift,gusts,switching)")
     p.add_argument("--preroll", type=real(0.0, 60.0), default=5.0, metavar="SECONDS",
                    help="the robots hold their start pose this long before the mission (default 5)")
+    p.add_argument("--fault-match", choices=("index", "authority"), default="index",
+                   help="which thruster fails on each robot: the same index (default), or underwater the one whose "
+                        "loss leaves the closest share of the control authority (force and torque envelopes)")
     p.add_argument("--no-compile", action="store_true", help="do not compile the NMPC (slower, no C compiler)")
     p.add_argument("--worst", type=whole(0, 100, "worst"), default=3, metavar="K",
                    help="write full reports of the K worst runs into DIR/worst/<i>/ (default 3)")
@@ -104,7 +107,8 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     quiet = args.quiet or args.json
     configure_logging(verbose=not quiet)
     opts = CampaignOptions(seed=args.seed, max_scale=args.max_scale, fault_probability=args.fault_probability,
-                           profiles=args.profiles or PROFILES, preroll_s=args.preroll, compiled=not args.no_compile)
+                           profiles=args.profiles or PROFILES, preroll_s=args.preroll, compiled=not args.no_compile,
+                           fault_match=args.fault_match)
     if args.plan is not None and args.rerun is None:
         raise SpacevalError("--plan goes with --rerun I (a campaign keeps and reuses its own plan in DIR/plan/)",
                             where="--plan")
