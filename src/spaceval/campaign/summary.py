@@ -79,6 +79,14 @@ def _rates(ok: list[dict[str, Any]]) -> tuple[dict[str, Any], dict[str, Any]]:
     return fe, miss
 
 
+def _group(sel: list[dict[str, Any]]) -> dict[str, Any]:
+    """Counts and both rates of a group of completed rows (a scale bin, a fault kind)."""
+    f, m = _rates(sel)
+    return {"runs": len(sel), "uw_pass": sum(r["uw_verdict"] == "PASS" for r in sel),
+            "sp_satisfied": sum(r["sp_satisfaction"] == "satisfied" for r in sel),
+            "false_evidence_rate": f, "miss_rate": m}
+
+
 def summarise(rows: list[dict[str, Any]], runs: int, manifest: dict[str, Any], bins: int = 4) -> dict[str, Any]:
     """``summary.json`` of the rows of runs 0..runs−1 (see the module docstring)."""
     ok = [r for r in rows if r.get("status") == "ok"]
@@ -94,18 +102,9 @@ def summarise(rows: list[dict[str, Any]], runs: int, manifest: dict[str, Any], b
     by_scale = []
     for lo, hi in zip(edges[:-1], edges[1:], strict=True):
         sel = [r for r in ok if lo <= r["scale"] < hi or (hi == edges[-1] and r["scale"] == hi)]
-        f, m = _rates(sel)
-        by_scale.append({"scale": [float(lo), float(hi)], "runs": len(sel),
-                         "uw_pass": sum(r["uw_verdict"] == "PASS" for r in sel),
-                         "sp_satisfied": sum(r["sp_satisfaction"] == "satisfied" for r in sel),
-                         "false_evidence_rate": f, "miss_rate": m})
-    by_fault = {}
-    for kind in sorted({str(r.get("fault", "none")) for r in ok}):
-        sel = [r for r in ok if str(r.get("fault", "none")) == kind]
-        f, m = _rates(sel)
-        by_fault[kind] = {"runs": len(sel), "uw_pass": sum(r["uw_verdict"] == "PASS" for r in sel),
-                          "sp_satisfied": sum(r["sp_satisfaction"] == "satisfied" for r in sel),
-                          "false_evidence_rate": f, "miss_rate": m}
+        by_scale.append({"scale": [float(lo), float(hi)], **_group(sel)})
+    kinds = sorted({str(r.get("fault", "none")) for r in ok})
+    by_fault = {k: _group([r for r in ok if str(r.get("fault", "none")) == k]) for k in kinds}
     fallbacks = {}
     for side, name in (("uw", "underwater"), ("sp", "space")):
         col = f"{side}_solver_fallbacks"

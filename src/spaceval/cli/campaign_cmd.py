@@ -52,7 +52,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="disturbance time profiles drawn from (default constant,drift,gusts,switching)")
     p.add_argument("--preroll", type=real(0.0, 60.0), default=5.0, metavar="SECONDS",
                    help="the robots hold their start pose this long before the mission (default 5)")
-    p.add_argument("--fault-match", choices=("index", "authority"), default="index",
+    p.add_argument("--fault-match", choices=("index", "authority"), default="index",  # sampling.FAULT_MATCHES (lazy import)
                    help="which thruster fails on each robot: the same index (default), or underwater the one whose "
                         "loss leaves the closest share of the control authority (force and torque envelopes)")
     p.add_argument("--no-compile", action="store_true", help="do not compile the NMPC (slower, no C compiler)")

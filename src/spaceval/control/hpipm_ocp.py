@@ -231,7 +231,6 @@ class HpipmOcpQP:
         self.hot_iter_max = None if hot_iter_max is None else int(hot_iter_max)
         self._modes = (mode, mode if cold_mode is None else cold_mode)
         self._options: dict[str, float | None] = {"iter_max": iter_max, "tol": tol, "mu0": mu0}
-        self._ws_keep: list[object] = []
         self._make_workspaces()
         self._status, self._iter = ctypes.c_int(-1), ctypes.c_int(0)
         self._p_status, self._p_iter = ctypes.byref(self._status), ctypes.byref(self._iter)
@@ -369,7 +368,7 @@ class HpipmOcpQP:
         warm-start flags: one pair for cold starts (``cold_mode``), one for hot starts (``mode``, ``warm_start =
         3``, at most ``hot_iter_max`` iterations); the same pair when both are alike."""
         mode, cold = self._modes
-        self._ws_keep = []
+        self._ws_keep: list[object] = []  # the memory of the current argument sets and workspaces
         self._arg_hot, self._ws_hot = self._ipm_pair(mode)
         if cold == mode and self.hot_iter_max is None:
             self._arg_cold, self._ws_cold = self._arg_hot, self._ws_hot

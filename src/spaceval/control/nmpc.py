@@ -560,6 +560,14 @@ class _StructuredRTI:
         return self.dw, status, iters
 
 
+def _sparse_log(n: int, what: str) -> tuple[Any, str]:
+    """(the logging call, a suffix for the message) of the n-th event of a run: a warning for the first
+    FALLBACK_LOG_FIRST, then for every FALLBACK_LOG_EVERY-th, debug otherwise (a saturated run can fail for minutes:
+    one line per step buried a campaign's progress under 70 000 lines); the run's counts are in its summary."""
+    say = log.warning if n <= FALLBACK_LOG_FIRST or n % FALLBACK_LOG_EVERY == 0 else log.debug
+    return say, (f"; further {what} logged every {FALLBACK_LOG_EVERY}th" if n == FALLBACK_LOG_FIRST else "")
+
+
 class _ReferenceWindow:
     """Stage references ``[x_ref, u_ff]`` (rows of 19: :meth:`Reference.sample` and
     :meth:`Reference.stage_inputs`) on the stage grid, computed ``block`` stages ahead and reused while the
@@ -938,11 +946,9 @@ class _NMPCBase:
         if ok:
             if status == "restarted":
                 self.n_restart += 1
-                n = self.n_restart
-                say = log.warning if n <= FALLBACK_LOG_FIRST or n % FALLBACK_LOG_EVERY == 0 else log.debug
+                say, more = _sparse_log(self.n_restart, "restarts")
                 say("NMPC solve failed at t=%.3f s (%s): solved again from the reference-based initial guess "
-                    "(%d restarts%s)", t, failed, n,
-                    f"; further restarts logged every {FALLBACK_LOG_EVERY}th" if n == FALLBACK_LOG_FIRST else "")
+                    "(%d restarts%s)", t, failed, self.n_restart, more)
                 status = f"restarted:{failed}"
                 self.last_status = status
             self._w = w
@@ -954,10 +960,7 @@ class _NMPCBase:
         if self._struct is not None:
             self._struct.cold()
         n = self.n_fallback
-        # the first ten of a run, then every hundredth (a saturated run can fail for minutes: one line per step
-        # buried a campaign's progress under 70 000 lines); the run's count is in its summary
-        say = log.warning if n <= FALLBACK_LOG_FIRST or n % FALLBACK_LOG_EVERY == 0 else log.debug
-        more = (f"; further failures logged every {FALLBACK_LOG_EVERY}th" if n == FALLBACK_LOG_FIRST else "")
+        say, more = _sparse_log(n, "failures")
         if self._have_solution:
             say("NMPC solve failed at t=%.3f s (%s): using the shifted previous solution (%d fallbacks%s)",
                 t, status, n, more)
