@@ -60,14 +60,13 @@ def build_costs(mission: Path, runs: int, preroll: float, plan: Path | None) -> 
     from spaceval.control.ekf import DisturbanceEKF, DualEKF
     from spaceval.mission import load_mission
     from spaceval.models.factory import nominal_model
-    from spaceval.platforms import load_platform
     from spaceval.sim.registry import make_plant
     from spaceval.validation.pipeline import ValidateOptions, prepare
 
     m = load_mission(mission)
     opts = CampaignOptions(seed=11, preroll_s=preroll)
     prep = prepare(m, ValidateOptions(preroll_s=preroll), saved_plan=plan)
-    ctx = CampaignContext(m, prep, load_platform(prep.mapping.platform), load_platform(m.space_platform), opts)
+    ctx = CampaignContext(m, prep, m.underwater, m.space, opts)
     out: dict[str, list[float]] = {}
     for i in range(runs):
         for sc in scenarios(ctx, sample_run(opts, i, m, ctx.underwater, ctx.space)):

@@ -353,7 +353,7 @@ def test_the_saved_plan_certification_and_mapping_read_back_exactly_and_mismatch
     meta = json.loads((other / "mapping.json").read_text())
     meta["platform"] = "some_other_rov"
     (other / "mapping.json").write_text(json.dumps(meta))
-    with pytest.raises(SpacevalError, match="mapping's platform is some_other_rov") as e:
+    with pytest.raises(SpacevalError, match="mapping was made for platform 'some_other_rov'") as e:
         load_prepared(other, mission)
     assert e.value.where.endswith("mapping.json")
     (other / "underwater_plan.npz").unlink()

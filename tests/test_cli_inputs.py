@@ -165,8 +165,8 @@ def test_encodings(tmp_path: Path, capsys) -> None:
 @pytest.mark.parametrize("edit, fragment", [
     (("space: atmos", "space: atmoss"), "27: field platforms.space: unknown platform 'atmoss'"),
     (("space: atmos", "space: bluerov2_heavy"), "field platforms.space: platform 'bluerov2_heavy' is an underwater"),
-    (("underwater: bluerov2_heavy", "underwater: missing.yaml"), "field platforms.underwater: "
-                                                                   "invalid platform file: missing.yaml"),
+    (("underwater: bluerov2_heavy", "underwater: missing.yaml"),
+     "missing.yaml: platform file not found (relative to"),
     (("color: tab:red", "color: notacolour"), "14: field regions.A.color: not a colour"),
     (("name: planar\n", "name: planar\nboundary: {x: [0, 5]}\n"), "6: field boundary: unknown field"),
     (("workspace: {x: [0, 5], y: [-1, 1]}", "workspace: {x: [0, 5]}"), "the workspace must bound every position"),

@@ -88,10 +88,9 @@ def _assert_same_run(j: dict, s: dict, tol: float = 1e-9) -> None:
 def _replayed(rec: Recording, sim, **cond) -> dict:
     cond.setdefault("start_s", PREROLL if rec.start_ns is None else None)
     c = condition(rec, sim["pd"].t_f, ConditionOptions(**cond))
-    from spaceval.platforms import load_platform
 
     m = sim["pd"].mission
-    est = replay_ekf(c, load_platform(m.space_platform), load_platform(m.underwater_platform), sim["pd"].plan.alpha,
+    est = replay_ekf(c, m.space, m.underwater, sim["pd"].plan.alpha,
                      JudgeOptions())
     return est
 

@@ -31,7 +31,6 @@ from spaceval.campaign.summary import summarise, worst_runs, write_figures, writ
 from spaceval.errors import SpacevalError
 from spaceval.jsonio import to_json
 from spaceval.mission import Mission, load_mission
-from spaceval.platforms import load_platform
 from spaceval.report.writer import write_outputs
 from spaceval.validation.pipeline import (
     ValidateOptions,
@@ -58,8 +57,7 @@ def context(mission: Mission, options: CampaignOptions, saved: str | Path | None
         prepared = load_prepared(saved, mission, vopts)
     else:
         prepared = prepare(mission, vopts)
-    return CampaignContext(mission, prepared, load_platform(prepared.mapping.platform),
-                           load_platform(mission.space_platform), options)
+    return CampaignContext(mission, prepared, mission.underwater, mission.space, options)
 
 
 def saved_plan_dir(path: str | Path) -> Path:

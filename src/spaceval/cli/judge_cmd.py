@@ -68,7 +68,6 @@ def _offsets(items: list[str]) -> dict[str, float]:
 
 def read_recording(args: argparse.Namespace):
     """The recording named by ``args.run_log`` (bag or CSV) with the topics and frames of ``args``."""
-    from spaceval.platforms import load_platform
     from spaceval.recordings.bag import BagTopics, read_bag
     from spaceval.recordings.csvlog import read_csv
 
@@ -77,10 +76,10 @@ def read_recording(args: argparse.Namespace):
         return read_csv(path, world=args.world_frame, body=args.body_frame)
     G = None
     if args.thruster_topic:
-        from spaceval.validation.recorded import load_plan_dir
+        from spaceval.validation.recorded import load_plan_dir, tested_platform
 
         pd = load_plan_dir(args.plan, args.mission)
-        G = load_platform(args.platform or (pd.mapping or {}).get("platform") or pd.mission.underwater_platform).G
+        G = tested_platform(pd.mission, args.platform).G
     topics = BagTopics(pose=args.pose_topic, measurement=args.measurement_topic, wrench=args.wrench_topic,
                        thrusters=args.thruster_topic, space_wrench=args.space_wrench_topic, start=args.start_topic,
                        world=args.world_frame, body=args.body_frame)

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import itertools
 from typing import Any
 
 import numpy as np
 
 from spaceval.cli.output import print_json, print_rows
+from spaceval.geometry import box_scale, unproducible_axes
 from spaceval.platforms import WRENCH_LABELS, Platform, list_platforms, load_platform
 
 
@@ -22,29 +22,6 @@ def wrench_range(p: Platform) -> dict[str, list[float]]:
     return out
 
 
-def box_scale(p: Platform) -> float:
-    """Largest s such that s·U (on the controlled axes) lies in the thrusters' wrench zonotope.
-
-    s ≥ 1 means every wrench of the box U is producible, forces and torques simultaneously.
-    """
-    from spaceval.control.allocation import ThrusterAllocator
-
-    al = ThrusterAllocator.from_platform(p)
-    ax = list(p.wrench_axes)
-    lo, hi = p.U[0][ax], p.U[1][ax]
-    s = np.inf
-    for corner in itertools.product(*zip(lo, hi, strict=True)):
-        v = np.asarray(corner)
-        y = al.Q.T @ v
-        if np.linalg.norm(v - al.Q @ y) > 1e-12 * max(1.0, float(np.abs(v).max())):
-            return 0.0
-        hv = al.Hz @ y
-        pos = hv > 1e-15
-        if np.any(pos):
-            s = min(s, float(np.min(al.bz[pos] / hv[pos])))
-    return float(s)
-
-
 def platform_summary(p: Platform) -> dict[str, Any]:
     """Plain-data description of a platform with derived quantities (SI units)."""
     t = p.thrusters
@@ -53,6 +30,7 @@ def platform_summary(p: Platform) -> dict[str, Any]:
         "kind": p.kind,
         "planar": p.planar,
         "file": p.file,
+        "sha256": p.sha256,
         "description": p.description,
         "mass": p.rigid_body.mass,
         "inertia": p.rigid_body.inertia,
@@ -68,6 +46,7 @@ def platform_summary(p: Platform) -> dict[str, Any]:
         "allocation_rank": int(np.linalg.matrix_rank(p.G)),
         "wrench_range": wrench_range(p),
         "U_scale_achievable": box_scale(p),
+        "U_unproducible": [{"axis": a, "limit": lim, "thrusters": r} for a, lim, r in unproducible_axes(p)],
         "sources": list(p.sources),
     }
     if p.hydro is not None:
@@ -95,6 +74,7 @@ def _print_human(d: dict[str, Any]) -> None:
         ("platform", d["name"]),
         ("kind", d["kind"] + (" (planar)" if d["planar"] else "")),
         ("file", d["file"]),
+        ("sha256", d["sha256"]),
         ("mass", f"{d['mass']:g} kg"),
         ("inertia diag", _vec(np.diag(d["inertia"])) + " kg·m²"),
         ("thrusters", str(len(d["thrusters"]))),
@@ -104,8 +84,13 @@ def _print_human(d: dict[str, Any]) -> None:
         ("U lower", _vec(d["U"]["lower"])),
         ("D upper", _vec(d["D"]["upper"])),
         ("D lower", _vec(d["D"]["lower"])),
-        ("U scale achievable", f"{d['U_scale_achievable']:.4g}  (>= 1: whole box U producible)"),
+        ("U scale achievable", f"{d['U_scale_achievable']:.4g}  (largest s with s·U inside the thrusters' "
+                               "envelope; >= 1: every wrench of U producible, forces and torques together)"),
+        ("input set used", "U ∩ thruster envelope (docs/platforms.md)"),
     ]
+    for bad in d["U_unproducible"]:
+        rows.append(("warning", f"U reaches {bad['limit']:g} on {bad['axis']}, the thrusters alone "
+                                f"{bad['thrusters']:.4g}: the envelope cuts U there"))
     if "hydro" in d:
         h = d["hydro"]
         rows += [

@@ -79,7 +79,7 @@ def cmd_check(args: argparse.Namespace) -> int:
         "dimensions": list(m.dims),
         "regions": _region_rows(m),
         "workspace": {k: list(v) for k, v in m.workspace.items()},
-        "platforms": {"space": m.space_platform, "underwater": m.underwater_platform},
+        "platforms": {role: m.platform(role).identity.as_dict() for role in ("space", "underwater")},
     }
     if args.json:
         print_json(out)
@@ -87,7 +87,9 @@ def cmd_check(args: argparse.Namespace) -> int:
     print(f"mission   {m.name}  ({m.file})")
     print(f"formula   {out['formula']}")
     print(f"horizon   {num(out['horizon'])} s   (t_f = {num(m.horizon)} s, {m.n_knots} knots every {num(m.dt)} s)")
-    print(f"platforms space: {m.space_platform}, underwater: {m.underwater_platform}")
+    for role in ("space", "underwater"):
+        ident = m.platform(role).identity
+        print(f"platform  {role}: {ident.name} ({ident.file}, sha256 {ident.sha256[:12]}…)")
     if m.workspace:
         print("workspace " + ", ".join(f"{k} ∈ [{num(a)}, {num(b)}]" for k, (a, b) in m.workspace.items()))
     print("regions")

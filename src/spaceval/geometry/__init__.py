@@ -7,6 +7,7 @@ from spaceval.geometry.envelope import (
     envelope_from_rows,
     gyroscopic_torque_bound,
 )
+from spaceval.geometry.input_set import box_scale, input_polytope, thruster_zonotope, unproducible_axes
 from spaceval.geometry.polytope import (
     Polytope,
     box_polytope,
@@ -34,6 +35,7 @@ __all__ = [
     "ZonotopeHRep",
     "alpha_max",
     "box_polytope",
+    "box_scale",
     "box_to_hrep",
     "bruteforce_hrep",
     "chebyshev_center",
@@ -41,12 +43,15 @@ __all__ = [
     "disturbance_map",
     "envelope_from_rows",
     "gyroscopic_torque_bound",
+    "input_polytope",
     "inscribed_radius",
     "inscribed_shape",
     "rotation_matrix",
     "rotation_robust_coefficients",
     "tighten",
+    "thruster_zonotope",
     "tightening_coefficients",
     "unit_shape_vertices",
+    "unproducible_axes",
     "zonotope_hrep",
 ]

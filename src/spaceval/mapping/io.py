@@ -8,7 +8,7 @@ row), ``underwater_plan.npz`` and ``mapping.json``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -16,13 +16,14 @@ import numpy as np
 
 from spaceval.conventions import WRENCH_AXES
 from spaceval.errors import SpacevalError
-from spaceval.geometry import box_to_hrep
+from spaceval.geometry import input_polytope
 from spaceval.jsonio import to_json
 from spaceval.mapping.time_scaling import TimeScaling, dynamics_residual, time_scale
 from spaceval.mission import Mission
 from spaceval.models.factory import nominal_model
 from spaceval.models.quaternion import euler_rates_to_body, quat_from_euler, quat_to_euler, rotate_inverse
 from spaceval.platforms import Platform, load_platform
+from spaceval.platforms.loader import check_platform_unchanged
 from spaceval.spec import Signal, robustness, scale_intervals, to_text
 from spaceval.spec.formula import POSE_DIMS
 from spaceval.trajectory import write_trajectory
@@ -41,6 +42,13 @@ class Mapping:
     platform: str
     #: the space plan's knot poses (k, 6: x y z roll pitch yaw), which the underwater run is compared with
     plan_pose: np.ndarray | None = None
+    #: the underwater platform mapped for: name, resolved file, SHA-256 (:attr:`Platform.identity`; empty for a
+    #: mapping written before platforms were hashed)
+    platform_id: dict[str, Any] = field(default_factory=dict)
+
+    def check_platform(self, platform: Platform, where: str | None = None) -> None:
+        """Refuse (:class:`SpacevalError`) unless this mapping was made for ``platform`` as its file is now."""
+        check_platform_unchanged({**self.platform_id, "name": self.platform}, platform, "mapping", where)
 
     def summary(self) -> dict[str, Any]:
         s = self.scaling
@@ -52,7 +60,7 @@ class Mapping:
             "t_f_underwater": s.t_f_underwater, "speedup": s.speedup, "time_scale": s.scale, "alpha": s.alpha,
             "alpha_underwater": s.alpha_underwater, "rho_space": self.rho_space,
             "rho_underwater": self.rho_underwater, "formula_underwater": self.formula_underwater,
-            "platform": self.platform, "binding": {"knot": s.binding_knot, "t": float(s.t[s.binding_knot]),
+            "platform": self.platform, "platform_id": self.platform_id, "binding": {"knot": s.binding_knot, "t": float(s.t[s.binding_knot]),
                                                    "face": s.binding_face},
             "certification": {"alpha_within_1pct": alpha_ok, "rho_equal": rho_ok, "dynamics_residual":
                               self.dynamics_residual, "dynamics_ok": dyn_ok},
@@ -82,12 +90,14 @@ def map_knots(mission: Mission, pose: np.ndarray, velocity: np.ndarray, dt: floa
               rho_space: float, platform: Platform | str | None = None) -> Mapping:
     """Eq. (15) for a space plan given by its knot poses (n, 6: x y z roll pitch yaw) and velocities
     (n, 6: world velocity, Euler rates), knot spacing ``dt`` and robustness degree ``alpha``."""
-    if not isinstance(platform, Platform):
-        platform = load_platform(platform or mission.underwater_platform)
+    if platform is None:
+        platform = mission.underwater
+    elif not isinstance(platform, Platform):
+        platform = load_platform(platform, base_dir=Path(mission.file).parent if mission.file else None)
     if platform.kind != "underwater":
         raise SpacevalError(f"platform '{platform.name}' is not an underwater platform")
     model = nominal_model(platform)
-    H, b = box_to_hrep(*platform.U)
+    H, b = input_polytope(platform)  # U ∩ the thrusters' zonotope: what the robot can really produce
     P = pose[:, :3]
     Q = np.asarray(quat_from_euler(pose[:, 3:6]))
     v_end_B = np.asarray(rotate_inverse(Q[-1], velocity[-1, :3]))
@@ -100,7 +110,7 @@ def map_knots(mission: Mission, pose: np.ndarray, velocity: np.ndarray, dt: floa
     rho_uw = float(robustness(scale_intervals(mission.planning_spec(), scaling.scale), sig, mission.regions)[0])
     return Mapping(scaling, to_text(phi_uw), rho_space, rho_uw,
                    dynamics_residual(model, scaling.states, scaling.inputs, scaling.dt_underwater), platform.name,
-                   np.asarray(pose, float))
+                   np.asarray(pose, float), platform.identity.as_dict())
 
 
 def write_mapping(m: Mapping, out_dir: str | Path) -> dict[str, Path]:
@@ -159,6 +169,7 @@ def read_mapping(plan_dir: str | Path, plan_pose: np.ndarray | None = None) -> M
                               binding_face=int(s["binding"]["face"]))
         return Mapping(scaling, str(s["formula_underwater"]), number(s["rho_space"]), number(s["rho_underwater"]),
                        number(s["certification"]["dynamics_residual"]), str(s["platform"]),
-                       None if plan_pose is None else np.asarray(plan_pose, float))
+                       None if plan_pose is None else np.asarray(plan_pose, float),
+                       dict(s.get("platform_id") or {}))
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise SpacevalError(f"damaged mapping file ({type(exc).__name__}: {exc})", where=str(meta)) from None

@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from spaceval.errors import SpacevalError
+from spaceval.platforms.loader import Platform, load_platform
 from spaceval.spec.attitude import AttitudeNear, Pointing
 from spaceval.spec.formula import (
     ANGLE_DIMS,
@@ -122,8 +123,10 @@ class Mission:
     final: str | None
     workspace: dict[str, tuple[float, float]]
     obstacles: tuple[str, ...]
-    space_platform: str
-    underwater_platform: str
+    #: the platforms, resolved once when the mission is loaded (a shipped name or a file relative to the mission's
+    #: folder): plan, map, plants, controllers, estimators, judge and campaigns all use these objects
+    space: Platform = field(compare=False)
+    underwater: Platform = field(compare=False)
     planner: PlannerOptions = field(default_factory=PlannerOptions)
     description: str = ""
     #: NMPC weights per run role (``"underwater"``, ``"space"``): NMPCSettings field -> value (tuple or
@@ -133,6 +136,12 @@ class Mission:
     @property
     def planar(self) -> bool:
         return "z" not in self.dims
+
+    def platform(self, role: str) -> Platform:
+        """The mission's ``"space"`` or ``"underwater"`` platform."""
+        if role not in ("space", "underwater"):
+            raise SpacevalError(f"a platform role is 'space' or 'underwater', not {role!r}")
+        return self.space if role == "space" else self.underwater
 
     @property
     def n_knots(self) -> int:
@@ -234,15 +243,16 @@ def _build(doc: YamlDoc) -> Mission:
 
     plat = top.sub("platforms")
     plat.reject_unknown({"space", "underwater"})
-    space = _platform(plat, "space", planar="z" not in dims)
-    underwater = _platform(plat, "underwater", planar="z" not in dims)
+    base = None if doc.file.startswith("<") else Path(doc.file).resolve().parent
+    space = _platform(plat, "space", planar="z" not in dims, base_dir=base)
+    underwater = _platform(plat, "underwater", planar="z" not in dims, base_dir=base)
 
     planner = _planner(top)
     controllers = _controllers(top)
     return Mission(
         name=name, file=doc.file, dims=dims, horizon=t_f, dt=dt, regions=regions, formula_text=formula_text,
         formula=formula, initial=initial, final=final, workspace=workspace, obstacles=obstacles,
-        space_platform=space, underwater_platform=underwater, planner=planner,
+        space=space, underwater=underwater, planner=planner,
         description=str(top.raw("description", "")), controllers=controllers,
     )
 
@@ -277,14 +287,13 @@ def _controllers(top: Fields) -> dict[str, dict[str, object]]:
     return out
 
 
-def _platform(plat: Fields, role: str, planar: bool) -> str:
-    """The platform name of ``role`` (space or underwater), checked now: it must load, be of that kind, and a
-    3-D mission needs a 3-D space platform (plan and validate would fail on it later)."""
-    from spaceval.platforms.loader import load_platform
-
+def _platform(plat: Fields, role: str, planar: bool, base_dir: Path | None) -> Platform:
+    """The platform of ``role`` (space or underwater): a shipped name or a file (relative to the mission's folder
+    ``base_dir``), loaded and checked now: it must load, be of that kind, and a 3-D mission needs a 3-D space
+    platform (plan and validate would fail on it later)."""
     name = plat.string(role)
     try:
-        p = load_platform(name)
+        p = load_platform(name, base_dir=base_dir)
     except SpacevalError as exc:
         raise plat.error(role, exc.message if exc.where is None else f"invalid platform file: {exc}") from None
     if p.kind != role:
@@ -292,7 +301,7 @@ def _platform(plat: Fields, role: str, planar: bool) -> str:
                               f"{'an' if role == 'underwater' else 'a'} {role} one")
     if role == "space" and p.planar and not planar:
         raise plat.error(role, f"platform '{name}' is planar but the mission plans in 3-D (dimensions include z)")
-    return name
+    return p
 
 
 def _color(r: Fields, key: str) -> str:

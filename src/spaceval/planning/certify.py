@@ -36,7 +36,7 @@ from spaceval.models.linear import LinearPlanningModel
 from spaceval.models.quaternion import euler_rates_to_body, quat_from_euler, quat_to_euler, quat_to_rotmat
 from spaceval.models.rigid_body import SpaceRobotModel
 from spaceval.planning.planner import PlanResult, attitude_predicates, input_set, resolve_options
-from spaceval.platforms.loader import Platform, load_platform
+from spaceval.platforms.loader import Platform
 from spaceval.spec.attitude import QUAT_DIMS
 from spaceval.spec.formula import Formula, regions_used
 from spaceval.spec.robustness import Evaluator, Signal
@@ -85,7 +85,7 @@ class CertificationReport:
 def certify(plan: PlanResult, mission: Mission, platform: Platform | None = None, nonlinear: bool = True,
             substeps: int = 2, verbose: bool = False) -> CertificationReport:
     """Run the checks of the module docstring on ``plan`` for ``mission``."""
-    platform = platform or load_platform(mission.space_platform)
+    platform = platform or mission.space
     opts = resolve_options(mission, input_set=plan.input_set, envelope_shape=plan.envelope_shape)
     sound = bool(plan.options.get("sound_between_knots", opts.sound_between_knots))
     spec = mission.planning_spec(dataclasses.replace(opts, sound_between_knots=sound))

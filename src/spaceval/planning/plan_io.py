@@ -31,7 +31,7 @@ from spaceval.trajectory import write_trajectory
 CSV_COLUMNS = (*POSE_DIMS, *VELOCITY_DIMS, *WRENCH_NAMES)
 _META_KEYS = ("mission", "alpha", "alpha_milp", "rho", "rho_milp", "fuel", "objective", "status", "mip_gap", "nodes",
               "solve_time_s", "solver", "mode", "input_set", "envelope_shape", "dt", "t_f", "options", "encoding",
-              "critical", "diagnosis", "platform")
+              "critical", "diagnosis", "platform", "platforms")
 
 
 def write_plan(plan: PlanResult, out_dir: str | Path, mission: Mission | None = None,
@@ -135,5 +135,5 @@ def _read_plan(p: Path) -> PlanResult:
         b=arr["b"], s=arr["s"], D_bar=arr["D_bar"], axes=tuple(int(a) for a in arr["axes"]), dt=num(meta["dt"]),
         t_f=num(meta["t_f"]), options=meta["options"], stages=stages, encoding=meta["encoding"],
         critical=meta["critical"], fixed_angles=tuple(meta.get("fixed_angles", ())), diagnosis=meta["diagnosis"],
-        platform=meta.get("platform", ""),
+        platform=meta.get("platform", ""), platforms=dict(meta.get("platforms") or {}),
     )

@@ -44,8 +44,8 @@ from spaceval.conventions import WRENCH_AXES
 from spaceval.errors import SolverError, SpacevalError
 from spaceval.geometry import (
     alpha_max,
-    box_to_hrep,
     compute_envelopes,
+    input_polytope,
     rotation_robust_coefficients,
     tightening_coefficients,
 )
@@ -54,7 +54,7 @@ from spaceval.models.linear import LinearPlanningModel
 from spaceval.planning.attitude import dims_of as attitude_dims
 from spaceval.planning.solvers import MilpModel, SolveResult, solve
 from spaceval.planning.stl_milp import Aff, EncodingStats, StlEncoder
-from spaceval.platforms.loader import Platform, load_platform
+from spaceval.platforms.loader import Platform
 from spaceval.spec.attitude import ATTITUDE_NODES
 from spaceval.spec.formula import (
     ANGLE_DIMS,
@@ -177,6 +177,9 @@ class PlanResult:
     diagnosis: str | None = None
     platform: str = ""
     extra: dict[str, Any] = field(default_factory=dict)
+    #: the identities (name, file, SHA-256) of the platforms the plan was made with: ``{"space": …}`` and, for
+    #: ``alpha_cap: underwater``, ``"underwater"`` (:attr:`~spaceval.platforms.Platform.identity`)
+    platforms: dict[str, Any] = field(default_factory=dict)
 
     @property
     def satisfied(self) -> bool:
@@ -214,7 +217,7 @@ class PlanResult:
             "nodes": self.nodes, "solver": self.solver, "mode": self.mode, "objective": self.objective,
             "alpha_milp": self.alpha_milp, "rho_milp": self.rho_milp, "fuel": self.fuel,
             "input_set": self.input_set, "envelope_shape": self.envelope_shape, "dt": self.dt,
-            "knots": int(self.t.size), "platform": self.platform, "diagnosis": self.diagnosis,
+            "knots": int(self.t.size), "platform": self.platform, "platforms": self.platforms, "diagnosis": self.diagnosis,
             "critical": self.critical, "stages": [s.as_dict() for s in self.stages], "encoding": self.encoding,
             "fixed_angles": list(self.fixed_angles), "rotation": self.extra.get("rotation"),
         }
@@ -246,8 +249,8 @@ def alpha_cap_value(mission: Mission, options: PlannerOptions) -> float | None:
         return None
     if cap != "underwater":
         return float(cap)
-    uw = load_platform(mission.underwater_platform)
-    H, b = box_to_hrep(*uw.U)
+    uw = mission.underwater
+    H, b = input_polytope(uw)
     if mission.planar:
         # rotation about z only: sup over yaw of Σ_j |(K(ψ)ᵀ h_i)_j| D̄_j on a fine grid (the sup of a sum of
         # |sinusoids|; a grid of 20 001 points is within 1e-7 of it), then a margin of 1e-6
@@ -271,6 +274,15 @@ def alpha_cap_value(mission: Mission, options: PlannerOptions) -> float | None:
         hold = np.abs(v[:, 2]) if mission.planar else np.linalg.norm(v, axis=1)
     pos = s_rot > 0
     return float(np.min((b[pos] - hold[pos]) / s_rot[pos])) if pos.any() else None
+
+
+def _platform_ids(mission: Mission, options: PlannerOptions, space: Platform) -> dict[str, Any]:
+    """What :attr:`PlanResult.platforms` records: the space platform planned with and, when α is capped by the
+    underwater robot, the underwater one."""
+    ids: dict[str, Any] = {"space": space.identity.as_dict()}
+    if options.alpha_cap == "underwater":
+        ids["underwater"] = mission.underwater.identity.as_dict()
+    return ids
 
 
 def input_set(platform: Platform, options: PlannerOptions, planar: bool) -> tuple[np.ndarray, np.ndarray,
@@ -369,7 +381,7 @@ def build_problem(mission: Mission, options: PlannerOptions, platform: Platform 
                   relax: frozenset[str] = frozenset()) -> PlanProblem:
     """Assemble the MILP of eq. (14) (``relax`` drops hard constraint groups, for diagnosis only:
     ``rate``, ``rest``, ``workspace``)."""
-    platform = platform or load_platform(mission.space_platform)
+    platform = platform or mission.space
     planar = mission.planar
     lin = LinearPlanningModel(platform.rigid_body, mission.dt, planar=planar)
     H, b, axes = input_set(platform, options, planar)
@@ -668,6 +680,7 @@ def _result(prob: PlanProblem, x: np.ndarray, rho_milp: float, stages: list[Stag
         encoding={**prob.stats.as_dict(), "columns": prob.milp.n_cols, "rows": prob.milp.n_rows,
                   "integers": prob.milp.n_integer},
         critical={}, fixed_angles=prob.fixed_angles, platform=prob.platform.name,
+        platforms=_platform_ids(mission, opts, prob.platform),
     )
     ev = Evaluator(res.signal(), mission.regions)
     res.rho = float(ev.rho(prob.spec)[0])

@@ -25,6 +25,8 @@ Schema (SI units, FLU body frame; see the shipped files for commented examples):
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -34,7 +36,7 @@ import numpy as np
 from spaceval.conventions import WRENCH_AXES
 from spaceval.errors import SpacevalError
 from spaceval.models.params import STANDARD_GRAVITY, HydroParams, OrbitParams, RigidBodyParams
-from spaceval.yamlio import Fields, YamlDoc, load_yaml, to_number
+from spaceval.yamlio import Fields, YamlDoc, parse_yaml, read_text, to_number
 
 WRENCH_LABELS: tuple[str, ...] = WRENCH_AXES
 KINDS = ("space", "underwater")
@@ -67,13 +69,30 @@ class Thrusters:
 
 
 @dataclass(frozen=True)
+class PlatformId:
+    """Which platform a run used, exactly: its ``name``, the resolved absolute ``file`` it was read from, the
+    SHA-256 of that file's bytes, and whether it is one of the shipped files."""
+
+    name: str
+    file: str
+    sha256: str
+    shipped: bool = False
+
+    def as_dict(self) -> dict[str, object]:
+        return {"name": self.name, "file": self.file, "sha256": self.sha256, "shipped": self.shipped}
+
+
+@dataclass(frozen=True, eq=False)
 class Platform:
     """A robot platform: rigid body, thrusters, wrench limits U, disturbance box D (SI, FLU).
 
     ``U`` and ``D`` are boxes ``(lower, upper)`` of 6-vectors ordered [Fx, Fy, Fz, τx, τy, τz]
     (N, N·m); ``G`` is the 6×m allocation matrix ``[directions; positions × directions]``.
     ``hydro`` is set for underwater platforms, ``orbit`` (optionally) for space ones. ``planar``
-    platforms act only on the wrench components ``wrench_axes`` = (Fx, Fy, τz).
+    platforms act only on the wrench components ``wrench_axes`` = (Fx, Fy, τz). ``file`` is the resolved
+    absolute path of the data file and ``sha256`` the digest of its bytes (:attr:`identity`); the input set the
+    robot can really produce is U ∩ the thrusters' wrench zonotope (:func:`spaceval.geometry.input_polytope`).
+    Platforms compare by identity (they hold arrays); compare ``identity`` for "the same file".
     """
 
     name: str
@@ -89,6 +108,13 @@ class Platform:
     description: str = ""
     sources: tuple[str, ...] = ()
     file: str = ""
+    sha256: str = ""
+
+    @property
+    def identity(self) -> PlatformId:
+        """Name, resolved file and content hash (what summaries, mappings, plans and campaign rows record)."""
+        shipped = bool(self.file) and Path(self.file).parent == data_dir().resolve()
+        return PlatformId(self.name, self.file, self.sha256, shipped)
 
     @property
     def wrench_axes(self) -> tuple[int, ...]:
@@ -126,32 +152,71 @@ def list_platforms() -> list[str]:
     return sorted(p.stem for p in data_dir().glob("*.yaml"))
 
 
-def resolve_platform_file(name_or_path: str | Path) -> Path:
-    """The YAML file of a shipped platform name, or the given path if it names a file.
+def resolve_platform_file(name_or_path: str | Path, base_dir: str | Path | None = None) -> Path:
+    """The YAML file of a shipped platform name, or of a path (absolute, or relative to ``base_dir`` — a
+    mission file's folder — when given, else to the working directory), resolved to an absolute path.
 
-    Raises :class:`SpacevalError` for an unknown name (listing the known ones).
+    A string is a path if it ends in ``.yaml``/``.yml`` or contains a path separator; otherwise it is a shipped
+    name. Raises :class:`SpacevalError` for a missing file or an unknown name (listing the known ones).
     """
     s = str(name_or_path)
-    p = Path(s)
-    if s.endswith((".yaml", ".yml")) or p.is_file() or "/" in s or "\\" in s:
+    if s.endswith((".yaml", ".yml")) or "/" in s or "\\" in s or isinstance(name_or_path, Path):
+        p = Path(s).expanduser()
+        if not p.is_absolute() and base_dir is not None:
+            p = Path(base_dir) / p
         if not p.is_file():
-            raise SpacevalError("platform file not found", where=s)
-        return p
+            rel = f" (relative to {base_dir})" if base_dir is not None and not Path(s).is_absolute() else ""
+            raise SpacevalError(f"platform file not found{rel}", where=str(p))
+        return p.resolve()
     cand = data_dir() / f"{s}.yaml"
     if not cand.is_file():
         known = ", ".join(list_platforms())
-        raise SpacevalError(f"unknown platform '{s}' (known: {known}; or give a path to a YAML file)")
-    return cand
+        raise SpacevalError(f"unknown platform '{s}' (known: {known}; or give a path to a YAML file, e.g. "
+                            f"./{s}.yaml)")
+    return cand.resolve()
 
 
-def load_platform(name_or_path: str | Path) -> Platform:
-    """Load a platform by shipped name (``atmos``, ``cubesat``, ``bluerov2_heavy``) or YAML path.
+def load_platform(name_or_path: str | Path, base_dir: str | Path | None = None) -> Platform:
+    """Load a platform by shipped name (``atmos``, ``cubesat``, ``bluerov2_heavy``) or YAML path (relative paths
+    from ``base_dir`` when given: :func:`resolve_platform_file`). The platform records its resolved file and the
+    SHA-256 of the bytes it was built from (:attr:`Platform.identity`).
 
     Raises :class:`SpacevalError` naming file, line and field on any invalid content.
     """
-    path = resolve_platform_file(name_or_path)
-    doc = load_yaml(path)
-    return platform_from_doc(doc, default_name=path.stem)
+    path = resolve_platform_file(name_or_path, base_dir)
+    text = read_text(path)
+    raw = path.read_bytes()
+    if raw.decode("utf-8-sig", errors="replace") != text:
+        raise SpacevalError("the file changed while it was read", where=str(path))
+    p = platform_from_doc(parse_yaml(text, file=str(path)), default_name=path.stem)
+    return dataclasses.replace(p, sha256=hashlib.sha256(raw).hexdigest())
+
+
+def file_sha256(path: str | Path) -> str:
+    """SHA-256 of a file's bytes (hex); '' if it cannot be read."""
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError:
+        return ""
+
+
+def check_platform_unchanged(recorded: dict | PlatformId | None, platform: Platform, what: str,
+                             where: str | None = None) -> None:
+    """Refuse (:class:`SpacevalError`) when ``recorded`` — the platform identity a plan, mapping or run recorded
+    — is not ``platform``'s: another name, or the same file whose content changed since (SHA-256). An old record
+    without a hash is checked by name only."""
+    if recorded is None:
+        return
+    rec = recorded.as_dict() if isinstance(recorded, PlatformId) else dict(recorded)
+    ident = platform.identity
+    if rec.get("name") not in (None, ident.name):
+        raise SpacevalError(f"the {what} was made for platform '{rec.get('name')}', the mission's is "
+                            f"'{ident.name}' ({ident.file}): plan (map) it again", where=where)
+    sha = rec.get("sha256")
+    if sha and ident.sha256 and sha != ident.sha256:
+        raise SpacevalError(f"platform file {ident.file} changed since the {what} was made (SHA-256 "
+                            f"{str(sha)[:12]}… then, {ident.sha256[:12]}… now): plan (map) it again, or restore the "
+                            "file", where=where)
 
 
 def _matrix3(f: Fields, key: str) -> np.ndarray:
@@ -346,5 +411,5 @@ def platform_from_doc(doc: YamlDoc, default_name: str = "platform") -> Platform:
         orbit=orbit,
         description=description.strip(),
         sources=sources,
-        file=doc.file,
+        file=str(Path(doc.file).resolve()) if doc.file and not doc.file.startswith("<") else doc.file,
     )

@@ -38,7 +38,7 @@ from spaceval.planning.attitude import plan_rotation
 from spaceval.planning.certify import CertificationReport, CheckResult, certify
 from spaceval.planning.plan_io import read_plan, write_plan
 from spaceval.planning.planner import RHO_TOL, PlanResult, attitude_predicates, plan, resolve_options
-from spaceval.platforms import load_platform
+from spaceval.platforms.loader import check_platform_unchanged
 from spaceval.sim.config import RunRates
 from spaceval.sim.registry import plant_entry
 from spaceval.sim.runner import RunLog
@@ -145,9 +145,11 @@ def check_plan_matches(res: PlanResult, mission: Mission, planner_mode: str | No
     ``planner_mode`` override). The specification and regions are not stored with a plan; :func:`prepare` checks
     them by recomputing the plan's ρ on the mission's specification."""
     where = where or "plan"
-    sp = load_platform(mission.space_platform).name
+    sp = mission.space.name
     if res.mission != mission.name:
         raise SpacevalError(f"the plan is for mission '{res.mission}', not '{mission.name}'", where=where)
+    for role, rec in res.platforms.items():
+        check_platform_unchanged(rec, mission.platform(role), "plan", where)
     for what, theirs, ours in (("space platform", res.platform, sp), ("Δt", res.dt, mission.dt),
                                ("t_f", res.t_f, mission.horizon)):
         if theirs != ours:
@@ -262,8 +264,8 @@ def load_prepared(path: str | Path, mission: Mission, opts: ValidateOptions | No
                                 where=source)
     mp = read_mapping(f.parent, plan_pose=res.pose())
     where = str(f.parent / "mapping.json")
-    uw = load_platform(mission.underwater_platform).name
-    for what, theirs, ours in (("platform", mp.platform, uw), ("dt_space", mp.scaling.dt_space, res.dt),
+    mp.check_platform(mission.underwater, where)
+    for what, theirs, ours in (("dt_space", mp.scaling.dt_space, res.dt),
                                ("alpha", mp.scaling.alpha, res.alpha), ("rho_space", mp.rho_space, res.rho),
                                ("knots", mp.scaling.t.shape[0], res.t.shape[0])):
         if theirs != ours:
@@ -327,9 +329,9 @@ class ValidationResult:
 
 def check_plants(mission: Mission, space_run: bool = True) -> None:
     """Raise :class:`SpacevalError` now if a platform the job would fly has no truth plant."""
-    plant_entry(load_platform(mission.underwater_platform))
+    plant_entry(mission.underwater)
     if space_run:
-        plant_entry(load_platform(mission.space_platform))
+        plant_entry(mission.space)
 
 
 def run_validation(mission: Mission, options: ValidateOptions | None = None, *, progress: Progress | None = None,
@@ -346,8 +348,7 @@ def run_validation(mission: Mission, options: ValidateOptions | None = None, *, 
     prepared = prepared or prepare(mission, opts)
     res, mp = prepared.plan, prepared.mapping
     kw = opts.scenario_settings()
-    sp = load_platform(mission.space_platform)
-    uw = load_platform(mp.platform)
+    sp, uw = mission.space, mission.underwater
     runs: dict[str, RunResult] = {}
     sc = underwater_scenario(mission, mp, res.alpha, opts.disturbance_scale, seed=opts.seed,
                              underwater_platform=uw, space_platform=sp, plan_pose=res.pose(), **kw)

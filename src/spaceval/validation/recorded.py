@@ -53,7 +53,7 @@ from spaceval.errors import SpacevalError
 from spaceval.mission import Mission, load_mission
 from spaceval.models.factory import nominal_model
 from spaceval.platforms import load_platform
-from spaceval.platforms.loader import Platform
+from spaceval.platforms.loader import Platform, check_platform_unchanged
 from spaceval.recordings.series import Conditioned, ConditionOptions, Recording, condition, twist_from_poses
 from spaceval.sim.registry import disturbance_plant_config
 from spaceval.sim.runner import RunLog, Stream
@@ -121,12 +121,17 @@ def load_plan_dir(path: str | Path, mission_file: str | None = None) -> PlanDir:
     if plan.mission != mission.name:
         raise SpacevalError(f"the plan is for mission '{plan.mission}', the mission file is '{mission.name}'",
                             where=str(mfile))
+    for role, rec in plan.platforms.items():  # the platform files as they were when the plan was made
+        check_platform_unchanged(rec, mission.platform(role), "plan", where=str(d / "plan.npz"))
     if not ((d / "underwater_plan.npz").exists() and (d / "mapping.json").exists()):
         # a space plan only: enough to judge the space platform (ATMOS on its floor)
         return PlanDir(d, mission, plan, None, None, None, None, summary)
     with np.load(d / "underwater_plan.npz", allow_pickle=False) as z:
         t, states, inputs = z["t"], z["states"], z["inputs"]
-    return PlanDir(d, mission, plan, t, states, inputs, _json(d / "mapping.json"), summary)
+    mapping = _json(d / "mapping.json")
+    check_platform_unchanged(mapping.get("platform_id") or {"name": mapping.get("platform")}, mission.underwater,
+                             "mapping", where=str(d / "mapping.json"))
+    return PlanDir(d, mission, plan, t, states, inputs, mapping, summary)
 
 
 # --- options -------------------------------------------------------------------------------------------------
@@ -327,6 +332,22 @@ class Judgement:
     verdict: Any = None  # its Verdict (before the gap rule; summary[role]["verdict"] is final)
 
 
+def tested_platform(mission: Mission, platform: str | None = None) -> Platform:
+    """The robot a recording is judged as: the mission's underwater platform by default; ``platform`` (a shipped
+    name or a file) must be one of the mission's two, as their files are now (a recording of another robot has no
+    plan to be judged against: map the plan for it first)."""
+    if platform is None:
+        return mission.underwater
+    p = load_platform(platform)
+    for role in ("underwater", "space"):
+        m = mission.platform(role)
+        if p.identity.name == m.identity.name and p.identity.sha256 == m.identity.sha256:
+            return m
+    raise SpacevalError(f"platform '{p.name}' ({p.file}) is neither the mission's underwater platform "
+                        f"'{mission.underwater.name}' ({mission.underwater.file}) nor its space platform "
+                        f"'{mission.space.name}' ({mission.space.file}) as their files are now", where="--platform")
+
+
 def judge_recording(rec: Recording, plan_dir: str | Path | PlanDir, opts: JudgeOptions | None = None,
                     mission_file: str | None = None) -> Judgement:
     """Judge ``rec`` against the plan in ``plan_dir`` (module docstring); no files are written
@@ -339,13 +360,12 @@ def judge_recording(rec: Recording, plan_dir: str | Path | PlanDir, opts: JudgeO
     opts = opts or JudgeOptions()
     pd = plan_dir if isinstance(plan_dir, PlanDir) else load_plan_dir(plan_dir, mission_file)
     mission, plan = pd.mission, pd.plan
-    sp = load_platform(mission.space_platform)
-    default = pd.mapping.get("platform") if pd.mapping else mission.underwater_platform
-    tested = load_platform(opts.platform or default)
+    sp = mission.space
+    tested = tested_platform(mission, opts.platform)
     alpha, rho_plan = float(plan.alpha), float(plan.rho)
     # the space platform (ATMOS on its floor) flies the space plan against φ_sp and α*·D_sp; any other the
     # underwater plan against φ_uw and α*·D_uw
-    run = "space" if tested.name == sp.name else "underwater"
+    run = "space" if tested is sp else "underwater"
     if run == "space":
         phi, plan_t, t_f = mission.spec, np.asarray(plan.t, float), float(plan.t[-1])
     else:

@@ -50,7 +50,7 @@ from spaceval.mapping.io import Mapping
 from spaceval.mission import Mission
 from spaceval.models.factory import nominal_model
 from spaceval.models.quaternion import euler_rates_to_body, quat_from_euler, rotate
-from spaceval.platforms.loader import Platform, load_platform
+from spaceval.platforms.loader import Platform
 from spaceval.sim.config import (
     MismatchConfig,
     PlantConfig,
@@ -265,10 +265,12 @@ def underwater_scenario(mission: Mission, mapping: Mapping, alpha: float, distur
 
     ``plan_pose`` (k, 6): the space plan's knot poses (what δ compares with; default: those the mapping
     recorded). ``nominal_plant``: a plant identical to the models (no disturbance or noise).
-    Platforms default to the mission's (loaded once here).
+    Platforms default to the mission's (resolved once, when it was loaded); the mapping must have been made for
+    the underwater one as its file is now (else :class:`SpacevalError` naming the file).
     """
-    uw = underwater_platform or load_platform(mapping.platform)
-    sp = space_platform or load_platform(mission.space_platform)
+    uw = underwater_platform or mission.underwater
+    mapping.check_platform(uw)  # the time scaling was computed for this robot, as its file is now
+    sp = space_platform or mission.space
     rates = rates or RunRates()
     knots = Knots.from_mapping(mapping)
     if "plan_states" not in plant_options:  # the current is sized on the motion the robot will fly
@@ -293,7 +295,7 @@ def space_scenario(mission: Mission, plan: Any, alpha: float | None = None, dist
     """The space run: the mission's space platform flies ``plan`` (a :class:`~spaceval.planning.planner.PlanResult`)
     with the space NMPC and its EKF, on a plant whose external disturbance peaks at ``disturbance_scale``·α*·D_sp,
     judged against φ. ``alpha`` defaults to the plan's α*. (The validation job seeds it with its seed + 1.)"""
-    sp = space_platform or load_platform(mission.space_platform)
+    sp = space_platform or mission.space
     alpha = plan.alpha if alpha is None else alpha
     rates = rates or RunRates()
     common = _common(mission, sp, alpha, disturbance_scale, seed, rates, nmpc, compiled, nominal_plant,
