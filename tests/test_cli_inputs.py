@@ -361,13 +361,17 @@ def test_controller_weights_reach_only_their_run() -> None:
     import dataclasses
 
     from spaceval.control.nmpc import NMPCSettings
-    from spaceval.validation.scenario import nmpc_settings
+    from spaceval.validation.scenario import controller_spec, nmpc_overrides, nmpc_settings
 
     m = parse_mission(BASE.rstrip("\n") + "\ncontrollers: {underwater: {R: [0.05, 0.05, 0.05, 0.5, 0.5, 0.5]}}\n",
                       file="m.yaml")
-    uw, sp = nmpc_settings(m, "underwater"), nmpc_settings(m, "space")
-    assert tuple(uw.R) == (0.05, 0.05, 0.05, 0.5, 0.5, 0.5) and tuple(uw.Q) == tuple(NMPCSettings().Q)
-    assert dataclasses.asdict(sp) == dataclasses.asdict(NMPCSettings())  # the space run keeps the defaults
+    # the shorthand is the built-in NMPC's parameters, for the underwater run only
+    uw, sp = controller_spec(m, "underwater"), controller_spec(m, "space")
+    assert uw.entry == "nmpc" and sp.entry == "nmpc" and dict(sp.params) == {}
+    built = nmpc_overrides(nmpc_settings(m, "underwater"), dict(uw.params))
+    assert tuple(built.R) == (0.05, 0.05, 0.05, 0.5, 0.5, 0.5) and tuple(built.Q) == tuple(NMPCSettings().Q)
+    assert dataclasses.asdict(nmpc_overrides(nmpc_settings(m, "space"), dict(sp.params))) == \
+        dataclasses.asdict(NMPCSettings())  # the space run keeps the defaults
     given = NMPCSettings(N=10)
     assert nmpc_settings(m, "underwater", given) is given  # explicit settings are used as they are
     assert parse_mission(BASE, file="m.yaml").controllers == {}

@@ -18,6 +18,7 @@ from spaceval.geometry.polytope import (
 from spaceval.geometry.shapes import SHAPES, inscribed_shape, unit_shape_vertices
 from spaceval.geometry.tightening import (
     alpha_max,
+    attitude_robust_coefficients,
     disturbance_map,
     rotation_matrix,
     rotation_robust_coefficients,
@@ -34,6 +35,7 @@ __all__ = [
     "Zonotope",
     "ZonotopeHRep",
     "alpha_max",
+    "attitude_robust_coefficients",
     "box_polytope",
     "box_scale",
     "box_to_hrep",

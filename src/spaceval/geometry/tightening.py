@@ -125,3 +125,22 @@ def rotation_robust_coefficients(H: np.ndarray, D_bar: np.ndarray) -> np.ndarray
     if H.shape[1] != 6 or Db.shape != (6,):
         raise ValueError("H must have 6 columns and D_bar 6 entries ([F; τ])")
     return np.linalg.norm(H[:, :3], axis=1) * np.linalg.norm(Db[:3]) + np.abs(H[:, 3:]) @ Db[3:]
+
+
+def yaw_robust_coefficients(H: np.ndarray, D_bar: np.ndarray) -> np.ndarray:
+    """``s_i = sup_ψ Σ_j |(K(ψ)ᵀ h_i)_j| D̄_j`` for rotations about z only (a planar robot that stays level), on
+    a grid of 20 001 yaw angles (the sup of a sum of |sinusoids|: within 1e-7 of it), raised by 1e-6 (relative)."""
+    psi = np.linspace(-np.pi, np.pi, 20001)
+    c, sn = np.cos(psi), np.sin(psi)
+    Kt = np.zeros((psi.size, 6, 6))
+    Kt[:, 0, 0], Kt[:, 0, 1], Kt[:, 1, 0], Kt[:, 1, 1] = c, sn, -sn, c
+    Kt[:, 2, 2] = 1.0
+    Kt[:, 3:, 3:] = np.eye(3)
+    return tightening_coefficients(H, Kt, D_bar).max(axis=0) * (1 + 1e-6)
+
+
+def attitude_robust_coefficients(H: np.ndarray, D_bar: np.ndarray, planar: bool) -> np.ndarray:
+    """The tightening coefficients that hold at every attitude the robot can take: about z only if ``planar``
+    (:func:`yaw_robust_coefficients`), else over SO(3) (:func:`rotation_robust_coefficients`). ``U ⊖ α K(q) D``
+    for every such q is then ``{u : H u ≤ b − α s}``."""
+    return yaw_robust_coefficients(H, D_bar) if planar else rotation_robust_coefficients(H, D_bar)

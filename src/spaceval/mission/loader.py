@@ -15,8 +15,9 @@ Format (see ``missions/planar.yaml`` for a commented example)::
     obstacles: [Obj]                 # regions avoided at every time: G[0,t_f] ¬in(Obj)
     platforms: {space: atmos, underwater: bluerov2_heavy}
     planner: {...}                   # see PlannerOptions
-    controllers:                     # optional NMPC weights per run (NMPCSettings fields Q, R, P, P_scale)
-      underwater: {Q: [...12], R: [...6]}
+    controllers:                     # optional, per run: the controller flown (default: the built-in NMPC)
+      underwater: {entry: my_lab.control:make, params: {kp: 2.0}}   # a registered name, module:factory or file.py:factory
+      space: {Q: [...12], R: [...6]}  # shorthand: the built-in NMPC's weights (NMPCSettings Q, R, P, P_scale)
 
 The full specification that the planner satisfies and that ρ is reported for is
 ``in(X0) ∧ φ ∧ F[t_f,t_f] in(Xf) ∧ G[0,t_f] ¬in(O) ...`` (:attr:`Mission.spec`).
@@ -129,8 +130,9 @@ class Mission:
     underwater: Platform = field(compare=False)
     planner: PlannerOptions = field(default_factory=PlannerOptions)
     description: str = ""
-    #: NMPC weights per run role (``"underwater"``, ``"space"``): NMPCSettings field -> value (tuple or
-    #: float); a run whose role is absent uses the defaults (docs/control.md)
+    #: the controller per run role (``"underwater"``, ``"space"``): ``{"entry": str, "params": dict, "base_dir":
+    #: the mission's folder}`` (the shorthand of NMPC weights becomes the ``nmpc`` entry's params); a role that is
+    #: absent flies the built-in NMPC with its defaults (docs/controllers.md)
     controllers: dict[str, dict[str, object]] = field(default_factory=dict)
 
     @property
@@ -258,33 +260,77 @@ def _build(doc: YamlDoc) -> Mission:
 
 
 def _controllers(top: Fields) -> dict[str, dict[str, object]]:
-    """The optional ``controllers`` block: per run role, NMPC weights (Q (12) ≥ 0, R (6) > 0, P (12) ≥ 0,
-    P_scale > 0), checked here so that a bad value is an error at its line, not inside a run."""
+    """The optional ``controllers`` block: per run role ``{entry, params}`` or the shorthand of the built-in NMPC's
+    weights (Q (12) ≥ 0, R (6) > 0, P (12) ≥ 0, P_scale > 0). The built-in's weights are checked here, so that a
+    bad value is an error at its line, not inside a run; a plugin's entry is resolved by ``spec check`` and before
+    any run (its parameters are plain data: numbers, strings, lists, mappings)."""
     if not top.has("controllers"):
         return {}
     c = top.sub("controllers")
     c.reject_unknown(set(CONTROLLER_ROLES))
+    base = None if top.doc.file.startswith("<") else str(Path(top.doc.file).resolve().parent)
     out: dict[str, dict[str, object]] = {}
     for role in CONTROLLER_ROLES:
         if not c.has(role):
             continue
         r = c.sub(role)
-        r.reject_unknown(set(_CONTROLLER_FIELDS))
-        vals: dict[str, object] = {}
-        for key, n in _CONTROLLER_FIELDS.items():
-            if not r.has(key):
-                continue
-            if n is None:
-                vals[key] = r.number(key, positive=True, maximum=1e6)
-                continue
-            v = r.vector(key, n)
-            if key == "R" and any(not x > 0 for x in v):
-                raise r.error(key, "input weights R must be positive")
-            if any(x < 0 or not math.isfinite(x) for x in v):
-                raise r.error(key, f"weights {key} must be finite and non-negative")
-            vals[key] = tuple(v)
-        out[role] = vals
+        if r.has("entry") or r.has("params"):
+            r.reject_unknown({"entry", "params"})
+            entry = r.string("entry", "nmpc").strip()
+            if not entry:
+                raise r.error("entry", "the controller entry is empty (a registered name, module:factory or "
+                                       "file.py:factory)")
+            params: dict[str, object] = {}
+            if r.has("params"):
+                p = r.sub("params")
+                params = _nmpc_weights(p, strict=False) if entry == "nmpc" else _plain_params(p)
+            out[role] = {"entry": entry, "params": params, "base_dir": base}
+            continue
+        r.reject_unknown(set(_CONTROLLER_FIELDS) | {"entry", "params"})
+        out[role] = {"entry": "nmpc", "params": _nmpc_weights(r, strict=True), "base_dir": base}
     return out
+
+
+def _nmpc_weights(r: Fields, strict: bool) -> dict[str, object]:
+    """The built-in NMPC's weights of a ``controllers`` entry, checked (other NMPCSettings fields pass through
+    unless ``strict``: the controller checks them when it is built)."""
+    vals: dict[str, object] = {}
+    for key, n in _CONTROLLER_FIELDS.items():
+        if not r.has(key):
+            continue
+        if n is None:
+            vals[key] = r.number(key, positive=True, maximum=1e6)
+            continue
+        v = r.vector(key, n)
+        if key == "R" and any(not x > 0 for x in v):
+            raise r.error(key, "input weights R must be positive")
+        if any(x < 0 or not math.isfinite(x) for x in v):
+            raise r.error(key, f"weights {key} must be finite and non-negative")
+        vals[key] = tuple(v)
+    if not strict:
+        for key in r.node:
+            if key not in vals:
+                vals[key] = _plain_value(r, key, r.raw(key))
+    return vals
+
+
+def _plain_params(p: Fields) -> dict[str, object]:
+    return {str(k): _plain_value(p, k, p.raw(k)) for k in p.node}
+
+
+def _plain_value(f: Fields, key: object, v: object) -> object:
+    """A parameter value as plain data; non-finite numbers are refused at their line."""
+    if isinstance(v, bool) or v is None or isinstance(v, str):
+        return v
+    if isinstance(v, (int, float)):
+        if not math.isfinite(float(v)):
+            raise f.error(key, f"parameter {key} is {v}: not a finite number")
+        return v
+    if isinstance(v, list):
+        return [_plain_value(f, key, x) for x in v]
+    if isinstance(v, dict):
+        return {str(k): _plain_value(f, key, x) for k, x in v.items()}
+    raise f.error(key, f"parameter {key} is not plain data (numbers, strings, lists, mappings)")
 
 
 def _platform(plat: Fields, role: str, planar: bool, base_dir: Path | None) -> Platform:

@@ -44,9 +44,9 @@ from spaceval.conventions import WRENCH_AXES
 from spaceval.errors import SolverError, SpacevalError
 from spaceval.geometry import (
     alpha_max,
+    attitude_robust_coefficients,
     compute_envelopes,
     input_polytope,
-    rotation_robust_coefficients,
     tightening_coefficients,
 )
 from spaceval.mission.loader import Mission, PlannerOptions
@@ -251,18 +251,7 @@ def alpha_cap_value(mission: Mission, options: PlannerOptions) -> float | None:
         return float(cap)
     uw = mission.underwater
     H, b = input_polytope(uw)
-    if mission.planar:
-        # rotation about z only: sup over yaw of Σ_j |(K(ψ)ᵀ h_i)_j| D̄_j on a fine grid (the sup of a sum of
-        # |sinusoids|; a grid of 20 001 points is within 1e-7 of it), then a margin of 1e-6
-        psi = np.linspace(-np.pi, np.pi, 20001)
-        c, sn = np.cos(psi), np.sin(psi)
-        Kt = np.zeros((psi.size, 6, 6))
-        Kt[:, 0, 0], Kt[:, 0, 1], Kt[:, 1, 0], Kt[:, 1, 1] = c, sn, -sn, c
-        Kt[:, 2, 2] = 1.0
-        Kt[:, 3:, 3:] = np.eye(3)
-        s_rot = tightening_coefficients(H, Kt, uw.D_bar).max(axis=0) * (1 + 1e-6)
-    else:
-        s_rot = rotation_robust_coefficients(H, uw.D_bar)
+    s_rot = attitude_robust_coefficients(H, uw.D_bar, planar=mission.planar)
     # the robot must also hold its restoring wrench g(η) = [(W−B) k; (W r_g − B r_b) × k], k = R(q)ᵀ e_z:
     # for face i, h_iᵀ g = kᵀ v_i with v_i = (W−B) h_F + h_τ × (W r_g − B r_b); max over unit k is ‖v_i‖
     # (planar: the robot stays level, k = e_z, so |v_i,z|)

@@ -42,6 +42,7 @@ from spaceval.platforms.loader import check_platform_unchanged
 from spaceval.sim.config import RunRates
 from spaceval.sim.registry import plant_entry
 from spaceval.sim.runner import RunLog
+from spaceval.validation.controllers import ControllerSpec
 from spaceval.validation.judge import Verdict, judge
 from spaceval.validation.scenario import (
     CONTROLLER_VELOCITIES,
@@ -87,6 +88,9 @@ class ValidateOptions:
     # planner objective (None: the mission's, whose default is lexicographic; docs/planner.md)
     planner_mode: str | None = None
     solver_log: str | None = None  # the MILP solver's log is appended to this file (None: not logged)
+    # the controller per run role ("underwater", "space") overriding the mission's controllers block (None or a
+    # missing role: the mission's, else the built-in NMPC); see spaceval.validation.controllers
+    controllers: dict[str, ControllerSpec] | None = None
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.disturbance_scale) and self.disturbance_scale >= 0):
@@ -102,6 +106,10 @@ class ValidateOptions:
         if self.planner_mode not in (None, "weighted", "lexicographic"):
             raise SpacevalError(f"planner_mode must be 'weighted' or 'lexicographic', not {self.planner_mode!r}",
                                 where="planner_mode")
+        bad = sorted(set(self.controllers or {}) - {"underwater", "space"})
+        if bad:
+            raise SpacevalError(f"controllers are given per run role (underwater, space), not {', '.join(bad)}",
+                                where="controllers")
         if not self.feedforward_corner_tol > 0:
             raise SpacevalError(f"feedforward_corner_tol must be positive, got {self.feedforward_corner_tol:g}",
                                 where="feedforward_corner_tol")
@@ -321,8 +329,10 @@ class ValidationResult:
             "seed": o.seed, "preroll_s": o.preroll_s, "plan_certified": self.certification.certified,
             "mapping_certified": ms["certified"], "plan_rotation": self.plan.extra.get("rotation"),
             "plan_source": self.plan_source,
-            "underwater": self.underwater.verdict.as_dict(),
-            "space": self.space.verdict.as_dict() if self.space is not None else None,
+            "platforms": {role: self.mission.platform(role).identity.as_dict() for role in ("underwater", "space")},
+            "underwater": {**self.underwater.verdict.as_dict(), **run_provenance(self.underwater)},
+            "space": ({**self.space.verdict.as_dict(), **run_provenance(self.space)} if self.space is not None
+                      else None),
             "wall_time_s": self.wall_time_s,
         }
 
@@ -332,6 +342,18 @@ def check_plants(mission: Mission, space_run: bool = True) -> None:
     plant_entry(mission.underwater)
     if space_run:
         plant_entry(mission.space)
+
+
+def _controller_text(sc: Scenario) -> str:
+    if sc.controller.is_builtin:
+        return "feedback-equivalent NMPC" if sc.role == "underwater" else "space NMPC"
+    return f"controller {sc.controller.entry}"
+
+
+def run_provenance(run: RunResult) -> dict[str, Any]:
+    """What a summary records of the run's controller and platforms (:func:`~spaceval.validation.scenario.fly`'s
+    log metadata)."""
+    return {"controller": run.log.meta.get("controller_provenance"), "platforms": run.log.meta.get("platforms")}
 
 
 def run_validation(mission: Mission, options: ValidateOptions | None = None, *, progress: Progress | None = None,
@@ -350,15 +372,17 @@ def run_validation(mission: Mission, options: ValidateOptions | None = None, *, 
     kw = opts.scenario_settings()
     sp, uw = mission.space, mission.underwater
     runs: dict[str, RunResult] = {}
+    ctl = opts.controllers or {}
     sc = underwater_scenario(mission, mp, res.alpha, opts.disturbance_scale, seed=opts.seed,
-                             underwater_platform=uw, space_platform=sp, plan_pose=res.pose(), **kw)
-    logger.info("run       underwater: %s plant, feedback-equivalent NMPC, dual EKF", uw.name)
+                             underwater_platform=uw, space_platform=sp, plan_pose=res.pose(),
+                             controller=ctl.get("underwater"), **kw)
+    logger.info("run       underwater: %s plant, %s, dual EKF", uw.name, _controller_text(sc))
     log = fly(sc, progress)
     runs["underwater"] = RunResult(sc, log, judge(sc, log))
     if opts.space_run:
         sc = space_scenario(mission, res, res.alpha, opts.disturbance_scale, seed=opts.seed + 1,
-                            space_platform=sp, **kw)
-        logger.info("run       space: %s plant, space NMPC, EKF", sp.name)
+                            space_platform=sp, controller=ctl.get("space"), **kw)
+        logger.info("run       space: %s plant, %s, EKF", sp.name, _controller_text(sc))
         log = fly(sc, progress)
         runs["space"] = RunResult(sc, log, judge(sc, log))
     return ValidationResult(mission, opts, res, prepared.certification, mp, runs,

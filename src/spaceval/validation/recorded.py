@@ -392,6 +392,8 @@ def judge_recording(rec: Recording, plan_dir: str | Path | PlanDir, opts: JudgeO
     metrics["solver"] = None
     metrics["plant"] = tested.name
     metrics["plant_config"] = None
+    metrics["controller"] = None  # a recording: the controller that flew is the robot's stack, not ours
+    metrics["platforms"] = {"robot": tested.identity.as_dict(), "space_model": sp.identity.as_dict()}
 
     # gaps: can the verdict be trusted?
     dims = sorted({d for r in regions_used(phi) for d in mission.regions[r].dims}, key=POSE_DIMS.index)
@@ -430,10 +432,12 @@ def judge_recording(rec: Recording, plan_dir: str | Path | PlanDir, opts: JudgeO
         "speedup": ms.get("speedup"), "disturbance_scale": None, "seed": None, "preroll_s": None,
         "plan_certified": pd.plan_summary.get("certified"), "mapping_certified": ms.get("certified"),
         "plan_rotation": getattr(plan, "extra", {}).get("rotation"), "plan_source": str(pd.path / "plan.npz"),
+        "platforms": {role: mission.platform(role).identity.as_dict() for role in ("underwater", "space")},
         "underwater": metrics if run == "underwater" else None, "space": metrics if run == "space" else None,
         "recording": metrics["recording"], "wall_time_s": None,
         "files": ["summary.json"] + ([figure, "index.html"] if opts.figures else []),
         "judged": {"recording": rec.file, "format": rec.format, "plan_dir": str(pd.path), "platform": tested.name,
+                   "platform_id": tested.identity.as_dict(),
                    "run": run},
     }
     summary["wall_time_s"] = time.perf_counter() - t0

@@ -64,6 +64,13 @@ from spaceval.sim.runner import RunLog, run
 from spaceval.sim.sensors import twist_noise_std
 from spaceval.spec import scale_intervals
 from spaceval.spec.formula import Formula
+from spaceval.validation.controllers import (
+    BUILTIN,
+    ControllerContext,
+    ControllerError,
+    ControllerSpec,
+    build,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -124,7 +131,9 @@ class Scenario:
     * ``nmpc``, ``ekf``: controller and estimator settings; ``controller_velocity``: ``"estimate"`` (the EKF's
       filtered twist) or ``"measured"``; ``feedforward``: dynamically consistent references with the M_sp
       wrench fed forward (``corner_tol`` [m, rad]: their corner rounding);
-    * ``rates``, ``preroll_s`` (the robot holds its start pose this long before the mission), ``seed``.
+    * ``rates``, ``preroll_s`` (the robot holds its start pose this long before the mission), ``seed``;
+    * ``controller``: the :class:`~spaceval.validation.controllers.ControllerSpec` flown (entry and parameters;
+      the built-in NMPC, configured by ``nmpc``, by default).
 
     Scenarios pickle (for campaigns that ship them to workers) and compare by identity (they hold arrays).
     """
@@ -148,6 +157,8 @@ class Scenario:
     rates: RunRates = field(default_factory=RunRates)
     preroll_s: float = 5.0
     seed: int = 0
+    #: the controller flown (:mod:`spaceval.validation.controllers`; default the built-in NMPC with ``nmpc``)
+    controller: ControllerSpec = field(default_factory=ControllerSpec)
 
     def __post_init__(self) -> None:
         if self.role not in ROLES:
@@ -225,16 +236,29 @@ def _workspace(mission: Mission) -> tuple[list[float], list[float]]:
 
 
 def nmpc_settings(mission: Mission, role: str, nmpc: NMPCSettings | None = None) -> NMPCSettings:
-    """The NMPC settings of a run: ``nmpc`` as given, or (None) the defaults with the weights the mission sets for
-    this run's ``role`` (its ``controllers`` block; the paper tunes Q, R, P per controller, §VII-A)."""
-    if nmpc is not None:
-        return nmpc
-    return dataclasses.replace(NMPCSettings(), **mission.controllers.get(role, {}))
+    """The built-in NMPC's settings of a run: ``nmpc`` as given, or (None) the defaults. The weights a mission sets
+    for the built-in controller (its ``controllers`` block; the paper tunes Q, R, P per controller, §VII-A) are
+    the ``nmpc`` entry's parameters, applied on top when the controller is built
+    (:func:`controller_spec`, :func:`~spaceval.validation.controllers.nmpc`)."""
+    return nmpc if nmpc is not None else NMPCSettings()
+
+
+def controller_spec(mission: Mission, role: str, controller: ControllerSpec | str | None = None) -> ControllerSpec:
+    """The controller a run of ``role`` flies: ``controller`` (a spec, or an entry string), else the mission's
+    ``controllers`` block for the role, else the built-in NMPC."""
+    if isinstance(controller, ControllerSpec):
+        return controller
+    if isinstance(controller, str):
+        return ControllerSpec(controller)
+    c = mission.controllers.get(role)
+    if not c:
+        return ControllerSpec()
+    return ControllerSpec(str(c.get("entry", BUILTIN)), dict(c.get("params", {})), c.get("base_dir"))
 
 
 def _common(mission: Mission, platform: Platform, alpha: float, disturbance_scale: float, seed: int,
             rates: RunRates, nmpc: NMPCSettings | None, compiled: bool, nominal: bool,
-            plant_options: dict[str, Any], role: str) -> dict[str, Any]:
+            plant_options: dict[str, Any], role: str, controller: ControllerSpec | str | None) -> dict[str, Any]:
     if disturbance_scale < 0:
         raise SpacevalError(f"the disturbance scale must be ≥ 0, got {disturbance_scale:g}")
     plant_entry(platform)  # a clear error now if no truth plant simulates this platform
@@ -246,7 +270,8 @@ def _common(mission: Mission, platform: Platform, alpha: float, disturbance_scal
     settings = dataclasses.replace(nmpc_settings(mission, role, nmpc), compiled=compiled,
                                    workspace=_workspace(mission),
                                    control_period=1.0 / rates.control_hz)
-    return {"plant": plant, "nmpc": settings, "ekf": ekf_settings(plant, compiled), "rates": rates}
+    return {"plant": plant, "nmpc": settings, "ekf": ekf_settings(plant, compiled), "rates": rates,
+            "controller": controller_spec(mission, role, controller)}
 
 
 def underwater_scenario(mission: Mission, mapping: Mapping, alpha: float, disturbance_scale: float = 0.5, *,
@@ -255,7 +280,8 @@ def underwater_scenario(mission: Mission, mapping: Mapping, alpha: float, distur
                         nmpc: NMPCSettings | None = None, compiled: bool = True, preroll_s: float = 5.0,
                         controller_velocity: str = "estimate", feedforward: bool = True,
                         corner_tol: float = 0.004, nominal_plant: bool = False,
-                        plan_pose: np.ndarray | None = None, **plant_options: Any) -> Scenario:
+                        plan_pose: np.ndarray | None = None, controller: ControllerSpec | str | None = None,
+                        **plant_options: Any) -> Scenario:
     """The underwater run of a validation: the robot of ``mapping`` flies the mapped plan (eq. 15) with the
     feedback-equivalent NMPC and the dual EKF, its plant's external disturbance peaking at
     ``disturbance_scale``·α*·D_uw (:func:`~spaceval.sim.registry.disturbance_plant_config`; ``plant_options``
@@ -276,7 +302,7 @@ def underwater_scenario(mission: Mission, mapping: Mapping, alpha: float, distur
     if "plan_states" not in plant_options:  # the current is sized on the motion the robot will fly
         plant_options = {**plant_options, "plan_states": plan_states(knots, feedforward, corner_tol, rates)}
     common = _common(mission, uw, alpha, disturbance_scale, seed, rates, nmpc, compiled, nominal_plant,
-                     plant_options, "underwater")
+                     plant_options, "underwater", controller)
     if plan_pose is None:
         plan_pose = mapping.plan_pose
     return Scenario(role="underwater", mission=mission, platform=uw, space_platform=sp,
@@ -291,7 +317,8 @@ def space_scenario(mission: Mission, plan: Any, alpha: float | None = None, dist
                    seed: int = 1, space_platform: Platform | None = None, rates: RunRates | None = None,
                    nmpc: NMPCSettings | None = None, compiled: bool = True, preroll_s: float = 5.0,
                    controller_velocity: str = "estimate", feedforward: bool = True, corner_tol: float = 0.004,
-                   nominal_plant: bool = False, **plant_options: Any) -> Scenario:
+                   nominal_plant: bool = False, controller: ControllerSpec | str | None = None,
+                   **plant_options: Any) -> Scenario:
     """The space run: the mission's space platform flies ``plan`` (a :class:`~spaceval.planning.planner.PlanResult`)
     with the space NMPC and its EKF, on a plant whose external disturbance peaks at ``disturbance_scale``·α*·D_sp,
     judged against φ. ``alpha`` defaults to the plan's α*. (The validation job seeds it with its seed + 1.)"""
@@ -299,7 +326,7 @@ def space_scenario(mission: Mission, plan: Any, alpha: float | None = None, dist
     alpha = plan.alpha if alpha is None else alpha
     rates = rates or RunRates()
     common = _common(mission, sp, alpha, disturbance_scale, seed, rates, nmpc, compiled, nominal_plant,
-                     plant_options, "space")
+                     plant_options, "space", controller)
     return Scenario(role="space", mission=mission, platform=sp, space_platform=sp, knots=Knots.from_plan(plan),
                     formula=mission.spec, plan_t=np.asarray(plan.t, float), plan_pose=np.asarray(plan.pose(), float),
                     alpha=float(alpha), plan_rho=float(plan.rho), controller_velocity=controller_velocity, feedforward=feedforward,
@@ -367,10 +394,11 @@ def _x0(reference: Reference) -> np.ndarray:
 
 
 class ControllerPool:
-    """Idle NMPCs of finished runs, by what they are built from (the role, both platforms, the NMPC settings),
-    for the next run in the same process (see the module docstring). Thread-safe: a controller in use is out of
-    the pool, so two concurrent runs never share one; at most ``max_keys`` kinds are kept (oldest dropped).
-    A run that raises does not return its controller."""
+    """Idle built-in NMPCs of finished runs, by what they are built from (the role, both platforms, the NMPC
+    settings), for the next run in the same process (see the module docstring). Thread-safe: a controller in use
+    is out of the pool, so two concurrent runs never share one; at most ``max_keys`` kinds are kept (oldest
+    dropped). A run that raises does not return its controller. Plugin controllers are built by their factory for
+    every run; those that wrap ``context.default_controller()`` get its NMPC from the pool too."""
 
     def __init__(self, max_keys: int = 8) -> None:
         self.max_keys = max_keys
@@ -380,21 +408,23 @@ class ControllerPool:
         self.reused = 0
 
     @staticmethod
-    def key(sc: Scenario) -> str:
-        """What the NMPC of ``sc`` is built from, as a digest (equal settings and platforms: equal keys)."""
-        data = pickle.dumps((sc.role, sc.platform, sc.space_platform, sc.nmpc), protocol=pickle.HIGHEST_PROTOCOL)
+    def key(sc: Scenario, settings: NMPCSettings | None = None) -> str:
+        """What the built-in NMPC of ``sc`` (with ``settings``, default ``sc.nmpc``) is built from, as a digest
+        (equal settings and platforms: equal keys)."""
+        data = pickle.dumps((sc.role, sc.platform, sc.space_platform, settings or sc.nmpc),
+                            protocol=pickle.HIGHEST_PROTOCOL)
         return hashlib.sha256(data).hexdigest()
 
-    def take(self, sc: Scenario) -> tuple[str, Any, bool]:
-        """(key, an idle controller for ``sc`` or a newly built one, whether it was idle)."""
-        key = self.key(sc)
+    def take(self, sc: Scenario, settings: NMPCSettings | None = None) -> tuple[str, Any, bool]:
+        """(key, an idle NMPC for ``sc`` or a newly built one, whether it was idle)."""
+        key = self.key(sc, settings)
         with self._lock:
             idle = self._idle.get(key)
             if idle:
                 self.reused += 1
                 return key, idle.pop(), True
             self.built += 1
-        return key, build_controller(sc), False
+        return key, build_controller(sc, settings), False
 
     def give(self, key: str, ctrl: Any) -> None:
         """Return ``ctrl`` (built for ``key``) after a run that finished."""
@@ -405,56 +435,185 @@ class ControllerPool:
                 self._idle.popitem(last=False)
 
 
-def build_controller(sc: Scenario) -> Any:
-    """The NMPC a run of ``sc`` flies with (underwater: the feedback-equivalent one predicting with M_sp)."""
+def build_controller(sc: Scenario, settings: NMPCSettings | None = None) -> Any:
+    """The built-in NMPC of a run of ``sc`` (underwater: the feedback-equivalent one predicting with M_sp) with
+    ``settings`` (default ``sc.nmpc``); its reference is not set."""
+    st = settings or sc.nmpc
     if sc.role == "underwater":
-        return UnderwaterNMPC(sc.space_platform, sc.platform, sc.nmpc)
-    return SpaceNMPC(sc.platform, sc.nmpc)
+        return UnderwaterNMPC(sc.space_platform, sc.platform, st)
+    return SpaceNMPC(sc.platform, st)
 
 
-def fly(scenario: Scenario, progress: Progress | None = None, pool: ControllerPool | None = None) -> RunLog:
+def nmpc_overrides(base: NMPCSettings, overrides: dict[str, Any], entry: str = BUILTIN) -> NMPCSettings:
+    """``base`` with the fields ``overrides`` names replaced (lists become tuples), checked: an unknown field or a
+    bad value is a :class:`~spaceval.validation.controllers.ControllerError` naming it."""
+    if not overrides:
+        return base
+    names = {f.name for f in dataclasses.fields(NMPCSettings)}
+    bad = sorted(set(overrides) - names)
+    if bad:
+        raise ControllerError(f"controller '{entry}': unknown NMPC parameter(s) {', '.join(bad)} (NMPCSettings "
+                              f"fields: {', '.join(sorted(names))})")
+    clean = {k: tuple(v) if isinstance(v, list) else v for k, v in overrides.items()}
+    st = dataclasses.replace(base, **clean)
+    try:
+        st.validate()
+    except (ValueError, TypeError) as exc:
+        raise ControllerError(f"controller '{entry}': {exc}") from None
+    return st
+
+
+#: (role, platforms, α*, planar) digest -> the context's models, feedback equivalence and input sets
+_PARTS: OrderedDict[str, dict[str, Any]] = OrderedDict()
+_PARTS_LOCK = threading.Lock()
+
+
+def _context_parts(sc: Scenario) -> dict[str, Any]:
+    """The parts of a :class:`ControllerContext` that depend only on the robots and α* (cached per process: a
+    campaign's runs share them)."""
+    from spaceval.control.feedback_equivalence import FeedbackEquivalence
+    from spaceval.geometry import attitude_robust_coefficients, input_polytope
+
+    key = hashlib.sha256(pickle.dumps((sc.role, sc.platform, sc.space_platform, sc.alpha, sc.mission.planar),
+                                      protocol=pickle.HIGHEST_PROTOCOL)).hexdigest()
+    with _PARTS_LOCK:
+        hit = _PARTS.get(key)
+    if hit is not None:
+        return hit
+    space_model = nominal_model(sc.space_platform, orbital=True)  # M_sp as the NMPCs predict with it
+    uw_model = nominal_model(sc.platform) if sc.role == "underwater" else None
+    fe = FeedbackEquivalence(space_model, uw_model).compiled() if uw_model is not None else None
+    H, b = input_polytope(sc.platform)
+    s = attitude_robust_coefficients(H, sc.platform.D_bar, planar=sc.mission.planar)
+    parts = {"space_model": space_model, "underwater_model": uw_model, "feedback_equivalence": fe,
+             "U_polytope": (H, b), "U_tightened": (H, b - sc.alpha * s)}
+    with _PARTS_LOCK:
+        _PARTS[key] = parts
+        while len(_PARTS) > 16:
+            _PARTS.popitem(last=False)
+    return parts
+
+
+def _spec_of(sc: Scenario, controller: Any) -> ControllerSpec:
+    if controller is None:
+        return sc.controller
+    if isinstance(controller, (ControllerSpec, str)):
+        return controller_spec(sc.mission, sc.role, controller)
+    if callable(controller):  # a factory given in Python: registered for this call under a name of its own
+        return _CallableSpec(controller)
+    raise SpacevalError(f"controller must be a ControllerSpec, an entry string or a factory, not "
+                        f"{type(controller).__name__}", where="controller")
+
+
+class _CallableSpec(ControllerSpec):
+    """A :class:`ControllerSpec` for a factory passed to :func:`fly` as a Python callable."""
+
+    def __init__(self, factory: Callable[[ControllerContext], Any]) -> None:
+        name = f"{getattr(factory, '__module__', '?')}:{getattr(factory, '__qualname__', type(factory).__name__)}"
+        super().__init__(name, {}, None)
+        object.__setattr__(self, "factory", factory)
+
+
+def make_controller(sc: Scenario, reference: Reference, spec: ControllerSpec, pool: ControllerPool | None = None
+                    ) -> tuple[Any, dict[str, Any], list[tuple[str, Any]], list[bool]]:
+    """The guarded controller of a run (:func:`~spaceval.validation.controllers.build`), its provenance, the
+    pooled NMPCs it took (to give back after the run) and whether each was reused."""
+    taken: list[tuple[str, Any]] = []
+    reused: list[bool] = []
+
+    def default_controller(**overrides: Any) -> Any:
+        settings = nmpc_overrides(sc.nmpc, overrides, spec.entry)
+        if pool is not None:
+            key, ctrl, was_idle = pool.take(sc, settings)
+            taken.append((key, ctrl))
+            reused.append(was_idle)
+        else:
+            ctrl = build_controller(sc, settings)
+        ctrl.set_reference(reference)
+        return ctrl
+
+    parts = _context_parts(sc)
+    ctx = ControllerContext(
+        role=sc.role, platform=sc.platform, space_platform=sc.space_platform, U=sc.platform.U,
+        D=sc.platform.D, alpha=sc.alpha, rates=sc.rates, reference=reference, knots=sc.knots,
+        preroll_s=sc.preroll_s, mission=sc.mission, formula=sc.formula, plan_t=sc.plan_t, plan_pose=sc.plan_pose,
+        seed=sc.seed, params=dict(spec.params), nmpc=sc.nmpc, default_controller=default_controller,
+        entry=spec.entry, **parts)
+    if isinstance(spec, _CallableSpec):
+        from spaceval.validation.controllers import CheckedController
+
+        try:
+            inner = spec.factory(ctx)  # type: ignore[attr-defined]
+        except SpacevalError:
+            raise
+        except Exception as exc:  # noqa: BLE001 (a factory's error, reported on one line)
+            raise ControllerError(f"controller '{spec.entry}': its factory raised {type(exc).__name__}: {exc}"
+                                  ) from None
+        ctrl = CheckedController(inner, spec.entry)
+        prov = {"entry": spec.entry, "target": spec.entry, "module": getattr(spec.factory, "__module__", None),  # type: ignore[attr-defined]
+                "file": None, "sha256": None, "version": None, "params": {}}
+    else:
+        ctrl, prov = build(spec, ctx)
+    return ctrl, prov, taken, reused
+
+
+def fly(scenario: Scenario, progress: Progress | None = None, pool: ControllerPool | None = None,
+        controller: ControllerSpec | str | Callable[[ControllerContext], Any] | None = None) -> RunLog:
     """Fly ``scenario`` in closed loop (see the module docstring); ``progress(role, t, total)`` in mission time;
-    ``pool``: take the NMPC from it and give it back after the run (:class:`ControllerPool`).
+    ``pool``: take the built-in NMPCs from it and give them back after the run (:class:`ControllerPool`);
+    ``controller``: fly this instead of ``scenario.controller`` (a spec, an entry string or a factory
+    ``context -> controller``; :mod:`spaceval.validation.controllers`).
+
+    The controller is built by its factory from the run's :class:`ControllerContext` (the built-in NMPC through
+    the same path), checked with a dry call, and guarded during the run: a protocol error or a failure ends the
+    run with a :class:`~spaceval.validation.controllers.ControllerError`. The framework wires the reference with
+    the M_sp feed-forward, the velocity source (``controller_velocity``), the fed disturbance estimate, the
+    pre-roll and the logging.
 
     The returned log covers the mission ``[0, t_f]`` (the pre-roll dropped, ``meta["preroll_s"]`` records it);
-    ``log.reference`` is the reference the controller tracked, in the run's time (pre-roll included).
+    ``log.reference`` is the reference the controller tracked, in the run's time (pre-roll included);
+    ``log.meta["controller_provenance"]`` names the controller (entry, module, file hash, version, parameters)
+    and ``log.meta["platforms"]`` the platforms' identities.
     """
     sc = scenario
     c0 = time.thread_time()
+    spec = _spec_of(sc, controller)
     interp = reference_interpolation(sc.feedforward, sc.corner_tol)
-    reused = False
-    if pool is not None:
-        key, ctrl, reused = pool.take(sc)
-    else:
-        ctrl = build_controller(sc)
     ref = with_preroll(sc.knots.reference(**interp), sc.preroll_s)
     if sc.feedforward:
-        ref = ref.with_model_feedforward(ctrl.model)
-    ctrl.set_reference(ref)
+        ref = ref.with_model_feedforward(_context_parts(sc)["space_model"])
+    ctrl, prov, taken, reused = make_controller(sc, ref, spec, pool)
     if sc.role == "underwater":
         # the space-model EKF predicts with the NMPC's M_sp: with the CW terms when the platform has an orbit
         dual = DualEKF(nominal_model(sc.space_platform, orbital=True), nominal_model(sc.platform), sc.ekf, sc.ekf)
         estimators = {"space": dual.space, "underwater": dual.underwater}
     else:
         estimators = {"space": DisturbanceEKF(nominal_model(sc.platform, orbital=True), sc.ekf)}
-    controller = EstimatedVelocity(ctrl, estimators[sc.role]) if sc.controller_velocity == "estimate" else ctrl
+    x0 = _x0(ref)
+    ctrl.dry_run(x0)
+    controller_ = EstimatedVelocity(ctrl, estimators[sc.role]) if sc.controller_velocity == "estimate" else ctrl
     plant = make_plant(sc.plant, sc.platform)
     duration = math.ceil(ref.t_end * sc.rates.sim_hz - 1e-9) / sc.rates.sim_hz
     clock = None
     if progress is not None:
         def clock(t: float, total: float) -> None:
             progress(sc.role, t - sc.preroll_s, total - sc.preroll_s)
-    logger.debug("fly %s: %s plant, %s, %.1f s (pre-roll %.1f s)", sc.role, sc.plant.kind, type(ctrl).__name__,
-              duration, sc.preroll_s)
+    logger.debug("fly %s: %s plant, %s (%s), %.1f s (pre-roll %.1f s)", sc.role, sc.plant.kind, spec.entry,
+                 type(ctrl.inner).__name__, duration, sc.preroll_s)
     c1 = time.thread_time()
-    rlog = run(plant, controller, estimators, duration=duration, rates=sc.rates, x0=_x0(ref), seed=sc.seed,
+    rlog = run(plant, controller_, estimators, duration=duration, rates=sc.rates, x0=x0, seed=sc.seed,
                feed="space", verdict_estimator=sc.role, reference=False, progress=clock)
     c2 = time.thread_time()
     if pool is not None:
-        pool.give(key, ctrl)
+        for key, nmpc in taken:
+            pool.give(key, nmpc)
     rlog.control.data["reference"] = ref.states(rlog.control.t)
     rlog.reference = ref
+    rlog.meta["controller"] = type(ctrl.inner).__name__
+    rlog.meta["controller_provenance"] = prov
+    rlog.meta["platforms"] = {"robot": sc.platform.identity.as_dict(),
+                              "space_model": sc.space_platform.identity.as_dict()}
     rlog.meta["setup_cpu_s"] = c1 - c0
     rlog.meta["loop_cpu_s"] = c2 - c1
-    rlog.meta["controller_reused"] = reused
+    rlog.meta["controller_reused"] = bool(reused) and all(reused)
     return drop_preroll(rlog, sc.preroll_s)
