@@ -56,3 +56,44 @@ def whole(lo: int = 0, hi: int = 2**31 - 1, name: str = "") -> Callable[[str], i
 
 
 seed = whole(0, SEED_MAX, "seed")
+
+
+def add_controller_args(p: argparse.ArgumentParser) -> None:
+    """``--controller SIDE=ENTRY`` and ``--controller-params SIDE=MAPPING`` (both repeatable)."""
+    p.add_argument("--controller", action="append", default=[], metavar="SIDE=ENTRY",
+                   help="fly this controller on SIDE (underwater or space) instead of the mission's: a registered "
+                        "name (nmpc, or an installed package's spaceval.controllers entry point), "
+                        "package.module:factory or path/to/file.py:factory (docs/controllers.md); repeatable")
+    p.add_argument("--controller-params", action="append", default=[], metavar="SIDE=MAPPING",
+                   help="parameters of SIDE's controller as a YAML/JSON mapping, e.g. "
+                        "'underwater={omega_pos: 1.0}' (replace the mission's params for that side)")
+
+
+def controllers_from_args(args: argparse.Namespace, mission: object) -> dict[str, object]:
+    """The ``ControllerSpec`` per side that ``--controller`` / ``--controller-params`` ask for (sides not named
+    keep the mission's controller); a malformed option is a :class:`~spaceval.errors.SpacevalError`."""
+    from spaceval.errors import SpacevalError
+    from spaceval.validation.controllers import ControllerSpec, finite_params, parse_controller_option
+    from spaceval.validation.scenario import controller_spec
+    from spaceval.yamlio import parse_yaml
+
+    out: dict[str, ControllerSpec] = {}
+    for text in args.controller:
+        side, spec = parse_controller_option(text)
+        if side in out:
+            raise SpacevalError(f"--controller names the {side} controller twice", where="--controller")
+        out[side] = spec
+    for text in args.controller_params:
+        side, sep, body = text.partition("=")
+        side = side.strip()
+        if not sep or side not in ("underwater", "space"):
+            raise SpacevalError(f"--controller-params '{text}': expected SIDE=MAPPING with SIDE underwater or space",
+                                where="--controller-params")
+        params = parse_yaml(body, file="--controller-params").data
+        if not isinstance(params, dict):
+            raise SpacevalError(f"--controller-params '{text}': the parameters must be a mapping, e.g. "
+                                f"{side}={{omega_pos: 1.0}}", where="--controller-params")
+        finite_params(params, "--controller-params")
+        base = out.get(side) or controller_spec(mission, side)  # type: ignore[arg-type]
+        out[side] = ControllerSpec(base.entry, params, base.base_dir)
+    return out

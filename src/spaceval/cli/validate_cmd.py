@@ -5,11 +5,17 @@ from __future__ import annotations
 import argparse
 
 from spaceval.atomic import output_dir
-from spaceval.cli.args import DISTURBANCE_SCALE_MAX, real, seed
+from spaceval.cli.args import DISTURBANCE_SCALE_MAX, add_controller_args, controllers_from_args, real, seed
 from spaceval.cli.output import TqdmProgress, configure_logging, print_json, print_verdict, stderr_to
 from spaceval.mission import load_mission
 from spaceval.report.writer import write_outputs
-from spaceval.validation.pipeline import ValidateOptions, check_plants, prepare, run_validation
+from spaceval.validation.pipeline import (
+    ValidateOptions,
+    check_controllers,
+    check_plants,
+    prepare,
+    run_validation,
+)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -17,7 +23,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description="Plan the mission (eq. 14), time-scale it for the underwater robot (eq. 15), "
                                    "fly the underwater plant with the feedback-equivalent NMPC and the dual EKF "
                                    "and the space plant with the space NMPC, and decide whether the underwater "
-                                   "run is evidence of space operation. Writes DIR/index.html, "
+                                   "run is evidence of space operation (or fly your own controller: "
+                                   "--controller). Writes DIR/index.html, "
                                    "summary.json, figures, MCAP and NPZ logs.")
     p.add_argument("mission", metavar="MISSION", help="mission YAML file")
     p.add_argument("-o", "--out", required=True, metavar="DIR", help="output directory (created)")
@@ -31,6 +38,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="reuse the plan of an earlier `spaceval plan -o DIR` or `spaceval validate -o DIR` of this "
                         "mission instead of solving the MILP again (checked against the mission, then certified "
                         "and mapped again)")
+    add_controller_args(p)
     p.add_argument("--no-compile", action="store_true", help="do not compile the NMPC (slower, no C compiler)")
     p.add_argument("--no-space-run", action="store_true", help="skip the space (reference platform) run")
     p.add_argument("--mode", choices=("lexicographic", "weighted"),
@@ -45,12 +53,15 @@ def cmd_validate(args: argparse.Namespace) -> int:
     quiet = args.quiet or args.json
     configure_logging(verbose=not quiet)
     mission = load_mission(args.mission)
+    controllers = controllers_from_args(args, mission)
     # the whole job runs under DIR's lock and writes into a staging directory that replaces DIR when complete
     with output_dir(args.out, command="validate") as stage, stderr_to(stage / "solver.log" if quiet else None):
         opts = ValidateOptions(seed=args.seed, disturbance_scale=args.disturbance_scale,
                                compiled=not args.no_compile, space_run=not args.no_space_run,
-                               planner_mode=args.mode, solver_log=str(stage / "solver.log"))
+                               planner_mode=args.mode, solver_log=str(stage / "solver.log"),
+                               controllers=controllers)
         check_plants(mission, opts.space_run)
+        check_controllers(mission, controllers, opts.space_run)
         prepared = prepare(mission, opts, saved_plan=args.plan) if args.plan else None
         with TqdmProgress(enabled=not quiet) as progress:
             result = run_validation(mission, opts, progress=progress, prepared=prepared)

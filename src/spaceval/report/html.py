@@ -95,6 +95,7 @@ def write_report(summary: dict[str, Any], figures: dict[str, str], out_dir: str 
                              ("first exceedance [s]", run["first_exceedance_s"]),
                              ("plant", run.get("plant_description", run.get("plant")))], ("", "")))
         parts.append(_table(drows, ("axis", "fraction of time inside α*·D", "peak |d̂| / (α*·D̄)")))
+    parts.append(_provenance_section(summary, uw, sp))
     rec = summary.get("recording")
     if rec:
         parts.append(_recording_section(rec, uw.get("gaps") or {}))
@@ -106,6 +107,32 @@ def write_report(summary: dict[str, Any], figures: dict[str, str], out_dir: str 
     p = Path(out_dir) / "index.html"
     p.write_text("\n".join(parts), encoding="utf-8")
     return p
+
+
+def _short(sha: Any) -> str:
+    return f"{sha[:12]}…" if isinstance(sha, str) and sha else "—"
+
+
+def _provenance_section(summary: dict[str, Any], uw: dict[str, Any], sp: dict[str, Any]) -> str:
+    """What flew: each platform (name, file, SHA-256) and each run's controller (entry, module file and hash,
+    version, parameters)."""
+    out = ["<h2>What flew</h2>"]
+    plats = summary.get("platforms") or {}
+    if plats:
+        out.append(_table([(role, p.get("name"), p.get("file"), _short(p.get("sha256")),
+                            "shipped" if p.get("shipped") else "user file")
+                           for role, p in plats.items() if p],
+                          ("platform", "name", "file", "SHA-256", "")))
+    rows = []
+    for role, run in (("underwater", uw), ("space", sp)):
+        c = (run or {}).get("controller")
+        if not c:
+            continue
+        params = ", ".join(f"{k}={v}" for k, v in (c.get("params") or {}).items()) or "—"
+        rows.append((role, c.get("entry"), c.get("file"), _short(c.get("sha256")), c.get("version"), params))
+    if rows:
+        out.append(_table(rows, ("controller", "entry", "module file", "SHA-256", "version", "parameters")))
+    return "\n".join(out) if len(out) > 1 else ""
 
 
 def _recording_section(rec: dict[str, Any], gaps: dict[str, Any]) -> str:

@@ -344,6 +344,21 @@ def check_plants(mission: Mission, space_run: bool = True) -> None:
         plant_entry(mission.space)
 
 
+def check_controllers(mission: Mission, overrides: dict[str, ControllerSpec] | None = None,
+                      space_run: bool = True) -> dict[str, dict[str, Any]]:
+    """Resolve every controller the job would fly (``overrides`` per role, else the mission's) now: an entry that
+    cannot be imported or is not a factory is a :class:`SpacevalError` before any work. Returns their provenance
+    per role."""
+    from spaceval.validation.controllers import resolve
+    from spaceval.validation.scenario import controller_spec
+
+    out = {}
+    for role in ("underwater", "space") if space_run else ("underwater",):
+        spec = controller_spec(mission, role, (overrides or {}).get(role))
+        out[role] = resolve(spec)[1]
+    return out
+
+
 def _controller_text(sc: Scenario) -> str:
     if sc.controller.is_builtin:
         return "feedback-equivalent NMPC" if sc.role == "underwater" else "space NMPC"
