@@ -16,6 +16,7 @@ the worst runs' full reports (``worst/<i>/``: flown again and drawn on the worke
 
 from __future__ import annotations
 
+import json
 import logging
 import shlex
 import tempfile
@@ -89,6 +90,14 @@ def cli_command(mission_path: str | Path, options: CampaignOptions, index: int, 
         parts.append("--no-compile")
     if options.fault_match != d.fault_match:
         parts += ["--fault-match", options.fault_match]
+    for role, spec in sorted(options.controllers.items()):
+        entry = spec.entry
+        target, sep, attr = entry.rpartition(":")
+        if sep and target.endswith(".py") and spec.base_dir and not Path(target).is_absolute():
+            entry = f"{Path(spec.base_dir) / target}:{attr}"  # the command works from any folder
+        parts += ["--controller", f"{role}={entry}"]
+        if spec.params:
+            parts += ["--controller-params", f"{role}={json.dumps(dict(spec.params), sort_keys=True)}"]
     parts += ["--rerun", str(index)]
     if plan is not None:
         parts += ["--plan", str(plan)]

@@ -71,13 +71,15 @@ def scenarios(ctx: CampaignContext, sample: RunSample) -> tuple[Scenario, Scenar
     t_sp = float(res.t[-1])
     popt, wrench = plant_options(sample, "underwater", ctx.underwater, ctx.alpha, t_uw, o.preroll_s,
                                  space=ctx.space, fault_match=o.fault_match)
+    ctl = o.controllers
     uw = underwater_scenario(ctx.mission, mp, res.alpha, 0.0, seed=sample.seed, underwater_platform=ctx.underwater,
-                             space_platform=ctx.space, plan_pose=res.pose(), **kw, **popt)
+                             space_platform=ctx.space, plan_pose=res.pose(), controller=ctl.get("underwater"),
+                             **kw, **popt)
     uw = dataclasses.replace(uw, plant=dataclasses.replace(uw.plant, wrench=wrench))
     popt, wrench = plant_options(sample, "space", ctx.space, ctx.alpha, t_sp, o.preroll_s,
                                  fault_match=o.fault_match)
-    sp = space_scenario(ctx.mission, res, res.alpha, 0.0, seed=sample.seed + 1, space_platform=ctx.space, **kw,
-                        **popt)
+    sp = space_scenario(ctx.mission, res, res.alpha, 0.0, seed=sample.seed + 1, space_platform=ctx.space,
+                        controller=ctl.get("space"), **kw, **popt)
     sp = dataclasses.replace(sp, plant=dataclasses.replace(sp.plant, wrench=wrench))
     return uw, sp
 
@@ -109,6 +111,9 @@ def _side(prefix: str, sc: Scenario, log: Any, v: Verdict, sample: RunSample, du
                 "solver_restarts": v.solver.restarts,
                 "setup_cpu_s": log.meta.get("setup_cpu_s"), "loop_cpu_s": log.meta.get("loop_cpu_s"),
                 "judge_cpu_s": judge_cpu_s, "controller_reused": log.meta.get("controller_reused")})
+    prov = log.meta.get("controller_provenance") or {}
+    out.update({"controller": prov.get("entry"), "controller_sha256": prov.get("sha256"),
+                "platform": sc.platform.name, "platform_sha256": sc.platform.sha256})
     return {f"{prefix}_{k}": val for k, val in out.items()}
 
 

@@ -74,6 +74,9 @@ class CampaignOptions:
     controller_velocity: str = "estimate"
     feedforward: bool = True
     fault_match: str = "index"
+    #: the controller per run role overriding the mission's (``--controller``; empty: the mission's, else the
+    #: built-in NMPC); every worker resolves the entry itself (a file, or a module it can import)
+    controllers: dict[str, Any] = dataclasses.field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not (isinstance(self.seed, int) and 0 <= self.seed < 2**32):
@@ -98,6 +101,7 @@ class CampaignOptions:
         d["profiles"] = list(self.profiles)
         if self.fault_match == "index":  # the default, left out: manifests written before the option still match
             del d["fault_match"]
+        del d["controllers"]  # in the manifest's "controllers" (with the files' hashes; store.identity)
         return d
 
 

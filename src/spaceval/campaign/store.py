@@ -50,9 +50,23 @@ def plan_digest(prepared: Any) -> str:
 
 def identity(mission: Any, options: Any) -> dict[str, Any]:
     """The part of the campaign's identity known before planning: the mission (name, file hash) and the options."""
+    from spaceval.validation.pipeline import check_controllers
+
     text = Path(mission.file).read_bytes() if mission.file and Path(mission.file).is_file() else b""
-    return {"mission": mission.name, "mission_sha256": hashlib.sha256(text).hexdigest(),
-            "options": options.as_dict()}
+    out = {"mission": mission.name, "mission_sha256": hashlib.sha256(text).hexdigest(),
+           "options": options.as_dict()}
+    # the controllers flown, when not the built-in NMPC (left out otherwise: older manifests still match), with
+    # their module files' hashes: a resume with another controller, or an edited one, is refused
+    ctl = {role: {"entry": p["entry"], "params": p["params"], "sha256": p["sha256"]}
+           for role, p in check_controllers(mission, getattr(options, "controllers", None)).items()
+           if p["entry"] != "nmpc" or p["params"]}
+    if ctl:
+        out["controllers"] = ctl
+    # the platform files, when not the shipped ones (their content is part of spaceval's code hash)
+    plats = {role: mission.platform(role).identity.as_dict() for role in ("underwater", "space")}
+    if not all(p["shipped"] for p in plats.values()):
+        out["platforms"] = {role: {"name": p["name"], "sha256": p["sha256"]} for role, p in plats.items()}
+    return out
 
 
 def manifest(mission: Any, prepared: Any, options: Any) -> dict[str, Any]:
@@ -76,6 +90,7 @@ def code_digest() -> str:
 
 def _differences(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
     out = [k for k in ("mission", "mission_sha256", "plan_sha256") if k in new and old.get(k) != new.get(k)]
+    out += [k for k in ("controllers", "platforms") if old.get(k) != new.get(k)]  # absent: the built-in / shipped
     oo, no = old.get("options", {}), new.get("options", {})
     out += [f"options.{k}" for k in sorted(set(oo) | set(no)) if oo.get(k) != no.get(k)]
     return out

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import math
 from collections.abc import Callable
+from pathlib import Path
 
 #: seeds go to numpy's SeedSequence (non-negative) and are offset per run; keep them in uint32
 SEED_MAX = 2**32 - 1
@@ -79,7 +80,7 @@ def controllers_from_args(args: argparse.Namespace, mission: object) -> dict[str
 
     out: dict[str, ControllerSpec] = {}
     for text in args.controller:
-        side, spec = parse_controller_option(text)
+        side, spec = parse_controller_option(text, base_dir=str(Path.cwd()))  # a relative file: from here
         if side in out:
             raise SpacevalError(f"--controller names the {side} controller twice", where="--controller")
         out[side] = spec

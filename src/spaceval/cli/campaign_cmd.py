@@ -6,7 +6,7 @@ import argparse
 import sys
 from typing import Any
 
-from spaceval.cli.args import real, seed, whole
+from spaceval.cli.args import add_controller_args, controllers_from_args, real, seed, whole
 from spaceval.cli.output import configure_logging, print_json, print_rows
 from spaceval.errors import SpacevalError
 
@@ -55,6 +55,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--fault-match", choices=("index", "authority"), default="index",  # sampling.FAULT_MATCHES (lazy import)
                    help="which thruster fails on each robot: the same index (default), or underwater the one whose "
                         "loss leaves the closest share of the control authority (force and torque envelopes)")
+    add_controller_args(p)
     p.add_argument("--no-compile", action="store_true", help="do not compile the NMPC (slower, no C compiler)")
     p.add_argument("--worst", type=whole(0, 100, "worst"), default=3, metavar="K",
                    help="write full reports of the K worst runs into DIR/worst/<i>/ (default 3)")
@@ -106,9 +107,10 @@ def cmd_campaign(args: argparse.Namespace) -> int:
 
     quiet = args.quiet or args.json
     configure_logging(verbose=not quiet)
+    controllers = controllers_from_args(args, load_mission(args.mission))
     opts = CampaignOptions(seed=args.seed, max_scale=args.max_scale, fault_probability=args.fault_probability,
                            profiles=args.profiles or PROFILES, preroll_s=args.preroll, compiled=not args.no_compile,
-                           fault_match=args.fault_match)
+                           fault_match=args.fault_match, controllers=controllers)
     if args.plan is not None and args.rerun is None:
         raise SpacevalError("--plan goes with --rerun I (a campaign keeps and reuses its own plan in DIR/plan/)",
                             where="--plan")

@@ -12,6 +12,7 @@ from spaceval.errors import SpacevalError
 from spaceval.mapping.io import map_plan, write_mapping
 from spaceval.mission import load_mission
 from spaceval.planning.plan_io import read_plan
+from spaceval.platforms import load_platform
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -21,7 +22,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "underwater_plan.npz and mapping.json.")
     p.add_argument("plan_dir", metavar="DIR", help="directory written by `spaceval plan`")
     p.add_argument("--mission", metavar="MISSION", help="mission file (default: the one the plan records)")
-    p.add_argument("--platform", metavar="NAME", help="underwater platform (default: the mission's)")
+    p.add_argument("--platform", metavar="NAME", help="underwater platform: a shipped name or a YAML file (relative "
+                   "to the working directory; default: the mission's)")
     p.add_argument("--json", action="store_true", help="print mapping.json")
     p.set_defaults(func=cmd_map)
 
@@ -58,7 +60,7 @@ def cmd_map(args: argparse.Namespace) -> int:
     with output_dir(d, command="map", keep_existing=True) as stage:
         mission = load_mission(mission_of(d, args.mission))
         plan = read_plan(d)
-        m = map_plan(mission, plan, args.platform)
+        m = map_plan(mission, plan, load_platform(args.platform) if args.platform else None)  # from here
         write_mapping(m, stage)
     s = m.summary()
     if args.json:

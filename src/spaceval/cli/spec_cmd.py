@@ -61,12 +61,22 @@ def _region_rows(m: Mission) -> list[dict]:
 
 def cmd_check(args: argparse.Namespace) -> int:
     m = load_mission(args.mission)  # fields, platforms (name, kind), colours, sizes
+    from spaceval.geometry import input_polytope
     from spaceval.planning.planner import check_geometry
+    from spaceval.validation.pipeline import check_controllers, check_plants
 
     try:  # what `plan` would refuse before solving: workspace bounds, start/end regions inside it
         check_geometry(m)
     except SpacevalError as exc:
         raise SpacevalError(exc.message, where=exc.where or m.file) from None
+    # what `validate` would refuse for a platform or controller reason: a robot without a truth plant or whose
+    # thrusters do not span its wrench axes, a controller entry that does not resolve
+    try:
+        check_plants(m)
+        input_polytope(m.underwater)
+    except SpacevalError as exc:
+        raise SpacevalError(exc.message, where=m.file) from None
+    controllers = check_controllers(m)
     spec = m.spec
     out = {
         "mission": m.name,
@@ -80,6 +90,7 @@ def cmd_check(args: argparse.Namespace) -> int:
         "regions": _region_rows(m),
         "workspace": {k: list(v) for k, v in m.workspace.items()},
         "platforms": {role: m.platform(role).identity.as_dict() for role in ("space", "underwater")},
+        "controllers": controllers,
     }
     if args.json:
         print_json(out)
@@ -90,6 +101,10 @@ def cmd_check(args: argparse.Namespace) -> int:
     for role in ("space", "underwater"):
         ident = m.platform(role).identity
         print(f"platform  {role}: {ident.name} ({ident.file}, sha256 {ident.sha256[:12]}…)")
+    for role, c in controllers.items():
+        params = ", ".join(f"{k}={v}" for k, v in (c["params"] or {}).items())
+        print(f"control   {role}: {c['entry']}" + (f" ({params})" if params else "")
+              + (f"  [{c['file']}]" if c["entry"] != "nmpc" else ""))
     if m.workspace:
         print("workspace " + ", ".join(f"{k} ∈ [{num(a)}, {num(b)}]" for k, (a, b) in m.workspace.items()))
     print("regions")

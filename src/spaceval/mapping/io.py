@@ -103,7 +103,11 @@ def map_knots(mission: Mission, pose: np.ndarray, velocity: np.ndarray, dt: floa
     v_end_B = np.asarray(rotate_inverse(Q[-1], velocity[-1, :3]))
     # Euler rates at the last knot -> body rates (zero for plans that end at rest, as both missions do)
     end = np.concatenate([v_end_B, euler_rates_to_body(pose[-1, 3:6], velocity[-1, 3:6])])
-    scaling = time_scale(dt, P, Q, model, H, b, platform.D_bar, alpha, end_twist=end)
+    try:
+        scaling = time_scale(dt, P, Q, model, H, b, platform.D_bar, alpha, end_twist=end)
+    except SpacevalError as exc:
+        raise SpacevalError(f"underwater platform '{platform.name}' ({platform.file}): {exc.message}",
+                            where=exc.where) from None
     phi_uw = scale_intervals(mission.spec, scaling.scale)
     sig = Signal(scaling.t, {d: pose[:, i] for i, d in enumerate(POSE_DIMS)})
     # ρ* is the planner's (widened-window) specification's; the same formula, scaled, on the underwater knots
