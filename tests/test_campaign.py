@@ -8,6 +8,7 @@ worker process (a run is in flight when the first row appears)."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import shutil
@@ -208,3 +209,25 @@ def test_rerun_with_the_campaigns_plan(eight: Path, tmp_path: Path, capsys, monk
     assert main(["campaign", str(SMALL), "--rerun", "1", "--plan", str(tmp_path), "-o", str(tmp_path / "y"),
                  "--quiet", *ARGS]) == 2
     assert "holds no saved plan" in capsys.readouterr().err
+
+
+def test_a_campaign_flies_a_plugin_controller_on_its_workers_and_records_it(tmp_path: Path, capsys) -> None:
+    """Two runs with the example PD controller on a local cluster of worker processes: every row names the
+    controller and its file's hash; resuming the directory with the built-in NMPC is refused."""
+    pd = ROOT / "examples" / "controllers" / "pd.py"
+    out = tmp_path / "pd"
+    assert main(["campaign", str(SMALL), "--runs", "2", "--workers", "2", "-o", str(out), "--worst", "0", "--quiet",
+                 "--controller", f"underwater={pd}:make", "--controller", f"space={pd}:make",
+                 "--controller-params", "space={zeta: 0.8}", *ARGS]) == 0
+    rows = read_table(out / "runs.parquet")
+    digest = hashlib.sha256(pd.read_bytes()).hexdigest()
+    assert len(rows) == 2 and all(r["status"] == "ok" for r in rows)
+    for r in rows:
+        assert r["uw_controller"] == r["sp_controller"] == f"{pd}:make"
+        assert r["uw_controller_sha256"] == r["sp_controller_sha256"] == digest
+        assert r["uw_platform"] == "bluerov2_heavy" and len(r["uw_platform_sha256"]) == 64
+    man = json.loads((out / "campaign.json").read_text())
+    assert man["controllers"]["space"]["params"] == {"zeta": 0.8}
+    capsys.readouterr()
+    assert main(["campaign", str(SMALL), "--runs", "3", "--workers", "1", "-o", str(out), "--quiet", *ARGS]) == 2
+    assert "differs in: controllers" in capsys.readouterr().err

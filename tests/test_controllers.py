@@ -146,7 +146,11 @@ def test_entries_resolve_by_name_module_and_file_with_provenance(tmp_path: Path,
     import importlib.metadata as md
 
     ep = md.EntryPoint("mylab", "spaceval.validation.controllers:nmpc", "spaceval.controllers")
+    from spaceval.validation import controllers as ctl
+
     monkeypatch.setattr(md, "entry_points", lambda group=None: [ep] if group == "spaceval.controllers" else [])
+    ctl._registered.cache_clear()  # the entry points are read once per process
+    monkeypatch.setattr(ctl, "_registered", ctl._registered.__wrapped__)
     assert registered()["mylab"] == "spaceval.validation.controllers:nmpc"
     assert resolve(ControllerSpec("mylab"))[1]["target"] == "spaceval.validation.controllers:nmpc"
 

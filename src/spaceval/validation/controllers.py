@@ -33,6 +33,7 @@ naming the controller, the time and what was wrong.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib
 import importlib.util
@@ -144,13 +145,20 @@ class ControllerContext:
 
 
 def registered() -> dict[str, str]:
-    """Registered names -> ``module:factory``: the built-ins and the ``spaceval.controllers`` entry points."""
+    """Registered names -> ``module:factory``: the built-ins and the ``spaceval.controllers`` entry points (read
+    once per process: scanning the installed distributions costs tens of ms, and a campaign resolves its
+    controllers for every run)."""
+    return dict(_registered())
+
+
+@functools.lru_cache(maxsize=1)
+def _registered() -> tuple[tuple[str, str], ...]:
     from importlib.metadata import entry_points
 
     out = dict(BUILTINS)
     for ep in entry_points(group=ENTRY_POINT_GROUP):
         out.setdefault(ep.name, ep.value)
-    return out
+    return tuple(out.items())
 
 
 def _file_module(path: Path, entry: str) -> Any:
@@ -221,21 +229,36 @@ def provenance(spec: ControllerSpec, module: Any, target: str) -> dict[str, Any]
         src = inspect.getsourcefile(module)
     except TypeError:
         src = None
-    sha = ""
-    if src and Path(src).is_file():
-        sha = hashlib.sha256(Path(src).read_bytes()).hexdigest()
+    sha = _file_sha256(str(Path(src).resolve()), *_stat(src)) if src and Path(src).is_file() else ""
     return {"entry": spec.entry, "target": target, "module": getattr(module, "__name__", None),
             "file": str(Path(src).resolve()) if src else None, "sha256": sha or None,
             "version": _version(module), "params": _plain(dict(spec.params))}
+
+
+def _stat(path: str) -> tuple[int, int]:
+    st = Path(path).stat()
+    return st.st_mtime_ns, st.st_size
+
+
+@functools.lru_cache(maxsize=64)
+def _file_sha256(path: str, mtime_ns: int, size: int) -> str:
+    """SHA-256 of a module's source (cached per path, modification time and size)."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def _version(module: Any) -> str | None:
     v = getattr(module, "__version__", None)
     if isinstance(v, str):
         return v
+    return _distribution_version(str(getattr(module, "__name__", "")).split(".")[0])
+
+
+@functools.lru_cache(maxsize=64)
+def _distribution_version(top: str) -> str | None:
+    """``"<distribution> <version>"`` of the installed distribution providing the top-level package ``top``
+    (cached: :func:`importlib.metadata.packages_distributions` scans every installed distribution)."""
     from importlib.metadata import PackageNotFoundError, packages_distributions, version
 
-    top = str(getattr(module, "__name__", "")).split(".")[0]
     for dist in packages_distributions().get(top, []):
         try:
             return f"{dist} {version(dist)}"
