@@ -113,7 +113,8 @@ def _side(prefix: str, sc: Scenario, log: Any, v: Verdict, sample: RunSample, du
                 "judge_cpu_s": judge_cpu_s, "controller_reused": log.meta.get("controller_reused")})
     prov = log.meta.get("controller_provenance") or {}
     out.update({"controller": prov.get("entry"), "controller_sha256": prov.get("sha256"),
-                "platform": sc.platform.name, "platform_sha256": sc.platform.sha256})
+                "platform": sc.platform.name, "platform_file": sc.platform.file,
+                "platform_sha256": sc.platform.sha256})
     return {f"{prefix}_{k}": val for k, val in out.items()}
 
 
