@@ -26,39 +26,13 @@ from typing import Any
 import numpy as np
 
 from spaceval.errors import SpacevalError
+
+# frames: NED/FRD ↔ ENU/FLU live in one place for the recordings, the PX4 bridge and the log readers
+from spaceval.models.frames import BODY_FRAMES, WORLD_FRAMES, body_to_flu, pose_to_enu  # noqa: F401 (re-exported)
 from spaceval.models.quaternion import quat_multiply, rotate_inverse
 
 ROLES = ("pose", "measurement", "wrench", "space_wrench")
 WIDTH = {"pose": 7, "measurement": 7, "wrench": 6, "space_wrench": 6}
-
-# --- frames ------------------------------------------------------------------------------------------------
-# World NED (x north, y east, z down) -> ENU (x east, y north, z up), and body FRD -> FLU (REP-103, as MAVROS
-# converts): p_ENU = R_EN p_NED, v_FLU = R_BF v_FRD, R_WB(ENU/FLU) = R_EN R_WB(NED/FRD) R_BF.
-R_EN = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
-R_BF = np.diag([1.0, -1.0, -1.0])
-_Q_EN = np.array([0.0, math.sqrt(0.5), math.sqrt(0.5), 0.0])  # rotation by π about (1, 1, 0)/√2
-_Q_BF = np.array([0.0, 1.0, 0.0, 0.0])  # rotation by π about x
-WORLD_FRAMES = ("enu", "ned")
-BODY_FRAMES = ("flu", "frd")
-
-
-def pose_to_enu(pose: np.ndarray) -> np.ndarray:
-    """Poses ``[p, q]`` (n, 7) given in NED/FRD, as ENU/FLU (the project's W and B); an involution."""
-    pose = np.asarray(pose, float)
-    p = pose[:, 0:3] @ R_EN.T
-    q = np.asarray(quat_multiply(quat_multiply(_Q_EN, pose[:, 3:7]), _Q_BF))
-    q = q / np.linalg.norm(q, axis=1, keepdims=True)
-    q = np.where(q[:, :1] < 0, -q, q)
-    return np.column_stack([p, q])
-
-
-def body_to_flu(v: np.ndarray) -> np.ndarray:
-    """Body vectors stacked as (n, 3k) in FRD, as FLU (y and z negated in every triple)."""
-    v = np.array(v, float)
-    for k in range(v.shape[1] // 3):
-        v[:, 3 * k + 1: 3 * k + 3] *= -1.0
-    return v
-
 
 # --- data ------------------------------------------------------------------------------------------------
 
