@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from spaceval.bridge import px4_msgs as P
 from spaceval.models.frames import quat_to_enu, state_from_ned, state_to_ned

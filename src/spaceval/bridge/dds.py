@@ -34,15 +34,17 @@ def use_loopback() -> None:
     os.environ["CYCLONEDDS_URI"] = LOOPBACK_XML
 
 
-def qos(kind: str) -> Any:
-    """PX4's QoS: ``"px4_out"`` — how PX4 publishes (best effort, transient local, keep last 1) and how a reader
-    of ``fmu/out`` must read (best effort); ``"px4_in"`` — what PX4 reads (best effort, volatile)."""
+def qos(kind: str, reader: bool = False) -> Any:
+    """PX4's QoS: ``"px4_out"`` — how PX4 publishes (best effort, transient local) and how a reader of
+    ``fmu/out`` must read (best effort); ``"px4_in"`` — what PX4 reads (best effort, volatile). A reader keeps
+    the last 64 samples (a burst of odometry between two takes is not lost; the depth is the reader's own)."""
     from cyclonedds.core import Policy, Qos
 
+    depth = Policy.History.KeepLast(64 if reader else 1)
     if kind == "px4_out":
-        return Qos(Policy.Reliability.BestEffort, Policy.Durability.TransientLocal, Policy.History.KeepLast(1))
+        return Qos(Policy.Reliability.BestEffort, Policy.Durability.TransientLocal, depth)
     if kind == "px4_in":
-        return Qos(Policy.Reliability.BestEffort, Policy.Durability.Volatile, Policy.History.KeepLast(8))
+        return Qos(Policy.Reliability.BestEffort, Policy.Durability.Volatile, depth)
     raise ValueError(f"unknown QoS kind {kind!r}")
 
 
@@ -79,7 +81,7 @@ class Participant:
     def reader(self, topic: str, type_key: str, kind: str) -> Any:
         from cyclonedds.sub import DataReader
 
-        return DataReader(self.dp, self._topic(topic, type_key), qos=qos(kind))
+        return DataReader(self.dp, self._topic(topic, type_key), qos=qos(kind, reader=True))
 
     def close(self) -> None:
         """Delete the participant and everything it owns (Cyclone frees it with the last reference)."""

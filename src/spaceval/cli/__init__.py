@@ -26,6 +26,8 @@ COMMAND_MODULES = [
     "spaceval.cli.validate_cmd",
     "spaceval.cli.campaign_cmd",
     "spaceval.cli.judge_cmd",
+    "spaceval.cli.fly_cmd",
+    "spaceval.cli.sil_cmd",
     "spaceval.cli.export_cmd",
     "spaceval.cli.platform_cmd",
     "spaceval.cli.envelope_cmd",

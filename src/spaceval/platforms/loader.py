@@ -21,6 +21,7 @@ Schema (SI units, FLU body frame; see the shipped files for commented examples):
       {added_mass: [6] or 6×6, linear_damping: [6], quadratic_damping: [6], displaced_volume: m³,
        water_density: kg/m³, gravity: m/s² (optional, 9.81), r_g: [3] m, r_b: [3] m}
     orbit: {altitude: m, mu: m³/s² (optional), earth_radius: m (optional)}   # space, optional
+    px4: {thrust_scale: [3] N, torque_scale: [3] N·m}   # optional: the wrench of a setpoint of 1 per FRD axis
 """
 
 from __future__ import annotations
@@ -109,6 +110,22 @@ class Platform:
     sources: tuple[str, ...] = ()
     file: str = ""
     sha256: str = ""
+    #: PX4's normalisation ``(thrust_scale (3) [N], torque_scale (3) [N·m])``: a thrust (torque) setpoint of 1 on
+    #: an FRD body axis is this force (torque); None: derived from the thrusters (:attr:`setpoint_scales`)
+    px4: tuple[np.ndarray, np.ndarray] | None = None
+
+    @property
+    def setpoint_scales(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(thrust (3), torque (3))`` [N, N·m] per FRD axis that PX4's normalised setpoints are multiples of:
+        the file's ``px4`` block, else what the thrusters reach alone on each axis (the smaller of the two
+        directions; 1 on an axis they cannot act on)."""
+        if self.px4 is not None:
+            return self.px4
+        lo, hi = self.thrusters.min, self.thrusters.max
+        reach = np.array([min(-np.sum(np.minimum(g * lo, g * hi)), np.sum(np.maximum(g * lo, g * hi)))
+                          for g in self.G])
+        reach = np.where(reach > 1e-9, reach, 1.0)
+        return reach[0:3], reach[3:6]
 
     @property
     def identity(self) -> PlatformId:
@@ -372,7 +389,8 @@ def platform_from_doc(doc: YamlDoc, default_name: str = "platform") -> Platform:
     """Validate a parsed platform YAML document and build the :class:`Platform`."""
     f = Fields(doc)
     f.reject_unknown(
-        {"name", "kind", "planar", "description", "sources", "rigid_body", "thrusters", "limits", "hydro", "orbit"}
+        {"name", "kind", "planar", "description", "sources", "rigid_body", "thrusters", "limits", "hydro", "orbit",
+         "px4"}
     )
     name = f.string("name", default_name)
     kind = f.string("kind")
@@ -397,6 +415,17 @@ def platform_from_doc(doc: YamlDoc, default_name: str = "platform") -> Platform:
         if kind != "space":
             raise f.error("orbit", "only space platforms have an orbit block")
         orbit = _orbit(f)
+    px4 = None
+    if f.has("px4"):
+        x = f.sub("px4")
+        x.reject_unknown({"thrust_scale", "torque_scale"})
+        scales = []
+        for key in ("thrust_scale", "torque_scale"):
+            v = np.array(x.vector(key, 3))
+            if np.any(~(v > 0)) or not np.all(np.isfinite(v)):
+                raise x.error(key, "setpoint scales must be positive finite numbers (N or N·m per unit setpoint)")
+            scales.append(v)
+        px4 = (scales[0], scales[1])
     G = thr.allocation_matrix()
     return Platform(
         name=name,
@@ -412,4 +441,5 @@ def platform_from_doc(doc: YamlDoc, default_name: str = "platform") -> Platform:
         description=description.strip(),
         sources=sources,
         file=str(Path(doc.file).resolve()) if doc.file and not doc.file.startswith("<") else doc.file,
+        px4=px4,
     )

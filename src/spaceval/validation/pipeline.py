@@ -330,7 +330,8 @@ class ValidationResult:
             "mapping_certified": ms["certified"], "plan_rotation": self.plan.extra.get("rotation"),
             "plan_source": self.plan_source,
             "platforms": {role: self.mission.platform(role).identity.as_dict() for role in ("underwater", "space")},
-            "underwater": {**self.underwater.verdict.as_dict(), **run_provenance(self.underwater)},
+            "underwater": ({**self.underwater.verdict.as_dict(), **run_provenance(self.underwater)}
+                           if "underwater" in self.runs else None),
             "space": ({**self.space.verdict.as_dict(), **run_provenance(self.space)} if self.space is not None
                       else None),
             "wall_time_s": self.wall_time_s,

@@ -557,6 +557,88 @@ def make_controller(sc: Scenario, reference: Reference, spec: ControllerSpec, po
     return ctrl, prov, taken, reused
 
 
+@dataclass
+class Flight:
+    """Everything a run of a scenario needs besides its plant (:func:`prepare_flight`): the reference (run time,
+    pre-roll included), the guarded controller and what the velocity source wraps it in, the estimators, the
+    start state, the duration, and the controller's provenance and pooled NMPCs. :func:`fly` flies it on the
+    scenario's simulated plant; the PX4 bridge (:mod:`spaceval.bridge`) flies it on a vehicle over DDS."""
+
+    scenario: Scenario
+    reference: Reference
+    guarded: Any
+    controller: Any
+    estimators: dict[str, Any]
+    x0: np.ndarray
+    duration: float
+    provenance: dict[str, Any]
+    taken: list[tuple[str, Any]]
+    reused: list[bool]
+    setup_start_cpu_s: float
+
+    def run_kwargs(self) -> dict[str, Any]:
+        """The keyword arguments of :func:`~spaceval.sim.runner.run` for this flight (besides plant and
+        controller)."""
+        sc = self.scenario
+        return {"duration": self.duration, "rates": sc.rates, "x0": self.x0, "seed": sc.seed, "feed": "space",
+                "verdict_estimator": sc.role, "reference": False}
+
+    def finish(self, rlog: RunLog, pool: ControllerPool | None, loop_cpu: tuple[float, float]) -> RunLog:
+        """The run's log as :func:`fly` returns it: pooled NMPCs given back, the reference and the provenance
+        logged, the pre-roll dropped."""
+        sc = self.scenario
+        if pool is not None:
+            for key, nmpc in self.taken:
+                pool.give(key, nmpc)
+        rlog.control.data["reference"] = self.reference.states(rlog.control.t)
+        rlog.reference = self.reference
+        rlog.meta["controller"] = type(self.guarded.inner).__name__
+        rlog.meta["controller_provenance"] = self.provenance
+        rlog.meta["platforms"] = {"robot": sc.platform.identity.as_dict(),
+                                  "space_model": sc.space_platform.identity.as_dict()}
+        rlog.meta["setup_cpu_s"] = loop_cpu[0] - self.setup_start_cpu_s
+        rlog.meta["loop_cpu_s"] = loop_cpu[1] - loop_cpu[0]
+        rlog.meta["controller_reused"] = bool(self.reused) and all(self.reused)
+        return drop_preroll(rlog, sc.preroll_s)
+
+
+def estimators_for(sc: Scenario) -> dict[str, Any]:
+    """The run's disturbance EKFs: underwater the dual EKF (the space-model filter fed to the controller, the
+    underwater-model filter for the verdict), in space one space-model EKF (with the CW terms of an orbit)."""
+    if sc.role == "underwater":
+        dual = DualEKF(nominal_model(sc.space_platform, orbital=True), nominal_model(sc.platform), sc.ekf, sc.ekf)
+        return {"space": dual.space, "underwater": dual.underwater}
+    return {"space": DisturbanceEKF(nominal_model(sc.platform, orbital=True), sc.ekf)}
+
+
+def start_state(sc: Scenario) -> np.ndarray:
+    """The state (13,) a run of ``sc`` starts from: the plan's first pose, at rest."""
+    ref = with_preroll(sc.knots.reference(**reference_interpolation(sc.feedforward, sc.corner_tol)), sc.preroll_s)
+    return _x0(ref)
+
+
+def prepare_flight(scenario: Scenario, pool: ControllerPool | None = None,
+                   controller: ControllerSpec | str | Callable[[ControllerContext], Any] | None = None) -> Flight:
+    """Build what a run of ``scenario`` needs besides its plant (see :class:`Flight`): the reference with the M_sp
+    feed-forward, the controller from its factory (checked with a dry call), the velocity source, the EKFs."""
+    sc = scenario
+    c0 = time.thread_time()
+    spec = _spec_of(sc, controller)
+    interp = reference_interpolation(sc.feedforward, sc.corner_tol)
+    ref = with_preroll(sc.knots.reference(**interp), sc.preroll_s)
+    if sc.feedforward:
+        ref = ref.with_model_feedforward(_context_parts(sc)["space_model"])
+    ctrl, prov, taken, reused = make_controller(sc, ref, spec, pool)
+    estimators = estimators_for(sc)
+    x0 = _x0(ref)
+    ctrl.dry_run(x0)
+    wrapped = EstimatedVelocity(ctrl, estimators[sc.role]) if sc.controller_velocity == "estimate" else ctrl
+    duration = math.ceil(ref.t_end * sc.rates.sim_hz - 1e-9) / sc.rates.sim_hz
+    logger.debug("fly %s: %s, %s (%s), %.1f s (pre-roll %.1f s)", sc.role, sc.plant.kind, spec.entry,
+                 type(ctrl.inner).__name__, duration, sc.preroll_s)
+    return Flight(sc, ref, ctrl, wrapped, estimators, x0, duration, prov, taken, reused, c0)
+
+
 def fly(scenario: Scenario, progress: Progress | None = None, pool: ControllerPool | None = None,
         controller: ControllerSpec | str | Callable[[ControllerContext], Any] | None = None) -> RunLog:
     """Fly ``scenario`` in closed loop (see the module docstring); ``progress(role, t, total)`` in mission time;
@@ -568,7 +650,7 @@ def fly(scenario: Scenario, progress: Progress | None = None, pool: ControllerPo
     the same path), checked with a dry call, and guarded during the run: a protocol error or a failure ends the
     run with a :class:`~spaceval.validation.controllers.ControllerError`. The framework wires the reference with
     the M_sp feed-forward, the velocity source (``controller_velocity``), the fed disturbance estimate, the
-    pre-roll and the logging.
+    pre-roll and the logging (:func:`prepare_flight`).
 
     The returned log covers the mission ``[0, t_f]`` (the pre-roll dropped, ``meta["preroll_s"]`` records it);
     ``log.reference`` is the reference the controller tracked, in the run's time (pre-roll included);
@@ -576,44 +658,12 @@ def fly(scenario: Scenario, progress: Progress | None = None, pool: ControllerPo
     and ``log.meta["platforms"]`` the platforms' identities.
     """
     sc = scenario
-    c0 = time.thread_time()
-    spec = _spec_of(sc, controller)
-    interp = reference_interpolation(sc.feedforward, sc.corner_tol)
-    ref = with_preroll(sc.knots.reference(**interp), sc.preroll_s)
-    if sc.feedforward:
-        ref = ref.with_model_feedforward(_context_parts(sc)["space_model"])
-    ctrl, prov, taken, reused = make_controller(sc, ref, spec, pool)
-    if sc.role == "underwater":
-        # the space-model EKF predicts with the NMPC's M_sp: with the CW terms when the platform has an orbit
-        dual = DualEKF(nominal_model(sc.space_platform, orbital=True), nominal_model(sc.platform), sc.ekf, sc.ekf)
-        estimators = {"space": dual.space, "underwater": dual.underwater}
-    else:
-        estimators = {"space": DisturbanceEKF(nominal_model(sc.platform, orbital=True), sc.ekf)}
-    x0 = _x0(ref)
-    ctrl.dry_run(x0)
-    controller_ = EstimatedVelocity(ctrl, estimators[sc.role]) if sc.controller_velocity == "estimate" else ctrl
+    fl = prepare_flight(sc, pool, controller)
     plant = make_plant(sc.plant, sc.platform)
-    duration = math.ceil(ref.t_end * sc.rates.sim_hz - 1e-9) / sc.rates.sim_hz
     clock = None
     if progress is not None:
         def clock(t: float, total: float) -> None:
             progress(sc.role, t - sc.preroll_s, total - sc.preroll_s)
-    logger.debug("fly %s: %s plant, %s (%s), %.1f s (pre-roll %.1f s)", sc.role, sc.plant.kind, spec.entry,
-                 type(ctrl.inner).__name__, duration, sc.preroll_s)
     c1 = time.thread_time()
-    rlog = run(plant, controller_, estimators, duration=duration, rates=sc.rates, x0=x0, seed=sc.seed,
-               feed="space", verdict_estimator=sc.role, reference=False, progress=clock)
-    c2 = time.thread_time()
-    if pool is not None:
-        for key, nmpc in taken:
-            pool.give(key, nmpc)
-    rlog.control.data["reference"] = ref.states(rlog.control.t)
-    rlog.reference = ref
-    rlog.meta["controller"] = type(ctrl.inner).__name__
-    rlog.meta["controller_provenance"] = prov
-    rlog.meta["platforms"] = {"robot": sc.platform.identity.as_dict(),
-                              "space_model": sc.space_platform.identity.as_dict()}
-    rlog.meta["setup_cpu_s"] = c1 - c0
-    rlog.meta["loop_cpu_s"] = c2 - c1
-    rlog.meta["controller_reused"] = bool(reused) and all(reused)
-    return drop_preroll(rlog, sc.preroll_s)
+    rlog = run(plant, fl.controller, fl.estimators, progress=clock, **fl.run_kwargs())
+    return fl.finish(rlog, pool, (c1, time.thread_time()))

@@ -33,3 +33,9 @@ limits:
   # Symmetric boxes given by their half-widths, order [Fx, Fy, Fz, τx, τy, τz] (N, N·m).
   U: [1.42, 1.42, 1.42, 0.24, 0.24, 0.24]   # Ū, space platforms [P §VII-A]
   D: [0.64, 0.64, 0.64, 0.01, 0.01, 0.01]   # D̄, space platforms [P §VII-A]
+# PX4's normalised setpoints per FRD body axis: a thrust setpoint of 1 is two 1.4 N thrusters (2.8 N), as the
+# paper's controller node scales it for ATMOS (the authors' public code); torque: what the thrusters reach about z
+# alone (derived; not given there)
+px4:
+  thrust_scale: [2.8, 2.8, 1.0]      # N (no thrust along z: the scale is unused)
+  torque_scale: [1.0, 1.0, 0.43]     # N·m (about z: what this file's thrusters reach alone; x, y unused)

@@ -46,3 +46,8 @@ limits:
   # Symmetric boxes given by their half-widths, order [Fx, Fy, Fz, τx, τy, τz] (N, N·m).
   U: [21.0, 21.0, 30.0, 20.0, 11.0, 17.0]   # Ū, reduced to avoid cavitation [P §VII-A]
   D: [10.0, 10.0, 10.0, 5.0, 5.0, 5.0]      # D̄ [P §VII-A]
+# PX4's normalised thrust / torque setpoints [−1, 1] per FRD body axis: the wrench of a setpoint of 1, as the
+# paper's controller node scales them for this robot (the authors' public code for the same experiments)
+px4:
+  thrust_scale: [72.0, 72.0, 26.0]   # N
+  torque_scale: [20.0, 14.0, 22.0]   # N·m

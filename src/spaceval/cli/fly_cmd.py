@@ -1,0 +1,82 @@
+"""``spaceval fly MISSION --plan DIR --robot px4:NS``: fly the validated controller on a PX4 vehicle over DDS."""
+
+from __future__ import annotations
+
+import argparse
+
+from spaceval.atomic import output_dir
+from spaceval.cli.args import add_controller_args, controllers_from_args, real, seed, whole
+from spaceval.cli.output import configure_logging, print_json, print_rows
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("fly", help="fly the plan on a PX4 robot over DDS (the validated EKF + controller, live)",
+                       description="Fly a saved plan on a PX4 vehicle (a robot, or `spaceval sil`) over DDS with the "
+                                   "same EKF and controller as `spaceval validate` (feedback equivalence underwater), "
+                                   "under a safety supervisor that sends zero setpoints first on every way out "
+                                   "(geofence, stale odometry, controller failure, Ctrl-C/SIGTERM, maximum "
+                                   "duration, the vehicle leaving OFFBOARD). Records everything to DIR/recording.mcap "
+                                   "and judges the run as `validate` does (docs/pool.md).")
+    p.add_argument("mission", metavar="MISSION", help="mission YAML file")
+    p.add_argument("--plan", required=True, metavar="DIR", help="the plan of `spaceval plan`+`map` or `validate`")
+    p.add_argument("--robot", required=True, metavar="px4:NAMESPACE", help="the vehicle: px4:NS (NS may be empty)")
+    p.add_argument("-o", "--out", required=True, metavar="DIR", help="output directory (created)")
+    p.add_argument("--side", choices=("underwater", "space"), default="underwater",
+                   help="which plan to fly: the mapped underwater plan (default) or the space plan")
+    p.add_argument("--domain", type=whole(0, 232, "domain"), default=0, help="DDS domain id (ROS_DOMAIN_ID; default 0)")
+    p.add_argument("--px4-release", choices=("1.15", "1.16", "1.17"), default="1.15",
+                   help="PX4 release of the vehicle (the status topic is vehicle_status_v1 from 1.16 on)")
+    p.add_argument("--arm", action="store_true",
+                   help="arm and switch to OFFBOARD with VehicleCommand (off by default: on hardware the operator arms)")
+    p.add_argument("--start", choices=("now", "enter"), default="enter",
+                   help="start the mission as soon as the vehicle is armed in OFFBOARD (now) or on Enter (default)")
+    p.add_argument("--wait", type=real(0.0, 3600.0, lo_open=True), default=30.0, metavar="SECONDS",
+                   help="how long to wait for the vehicle's odometry and for OFFBOARD (default 30)")
+    p.add_argument("--geofence-margin", type=real(0.0, 100.0), default=0.5, metavar="M",
+                   help="abort when the robot leaves the mission's workspace by more than M metres (default 0.5)")
+    p.add_argument("--stale", type=real(0.0, 10.0, lo_open=True), default=0.2, metavar="SECONDS",
+                   help="abort after this long without odometry (default 0.2)")
+    p.add_argument("--seed", type=seed, default=0, help="seed of the run's scenario (default 0)")
+    p.add_argument("--loopback", action="store_true", help="keep DDS on the loopback interface (tests, SIL)")
+    add_controller_args(p)
+    p.add_argument("--no-compile", action="store_true", help="do not compile the NMPC (slower, no C compiler)")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.add_argument("--json", action="store_true", help="print summary.json")
+    p.set_defaults(func=cmd_fly)
+
+
+def cmd_fly(args: argparse.Namespace) -> int:
+    from spaceval.bridge.live import FlyOptions, fly_robot, parse_robot
+    from spaceval.bridge.supervisor import SupervisorSettings
+    from spaceval.mission import load_mission
+    from spaceval.validation.pipeline import ValidateOptions, load_prepared
+
+    configure_logging(verbose=not (args.quiet or args.json))
+    parse_robot(args.robot)
+    if args.loopback:
+        from spaceval.bridge.dds import use_loopback
+
+        use_loopback()
+    mission = load_mission(args.mission)
+    controllers = controllers_from_args(args, mission)
+    opts = FlyOptions(side=args.side, domain=args.domain, release=args.px4_release, arm=args.arm, start=args.start,
+                      wait_s=args.wait, seed=args.seed, compiled=not args.no_compile,
+                      supervisor=SupervisorSettings(args.geofence_margin, args.stale),
+                      controller=controllers.get(args.side))
+    prepared = load_prepared(args.plan, mission, ValidateOptions(compiled=not args.no_compile))
+    with output_dir(args.out, command="fly") as stage:
+        res = fly_robot(prepared, args.robot, stage, opts)
+    s = res.summary
+    if args.json:
+        print_json(s)
+        return 0 if s.get("stopped") is None else 1
+    run = s.get(args.side)
+    rows = [("robot", args.robot), ("side", args.side)]
+    if run:
+        rows += [("verdict", run["verdict"]), ("δ", f"{run['delta']:.4g}"), ("ρ executed", f"{run['robustness']:.4g}")]
+    st = s.get("stopped")
+    rows.append(("stopped", "no (the mission finished)" if st is None else f"{st['cause']} at t = {st['t']:.2f} s: "
+                                                                       f"{st['detail']}"))
+    rows.append(("report", f"{args.out}/" + ("index.html" if run else "summary.json")))
+    print_rows(rows)
+    return 0 if st is None else 1

@@ -1,0 +1,76 @@
+"""``spaceval sil MISSION --plan DIR --serve px4:NS``: spaceval's plant as a PX4-like vehicle on DDS."""
+
+from __future__ import annotations
+
+import argparse
+
+from spaceval.cli.args import real, seed, whole
+from spaceval.cli.output import configure_logging, print_json, print_rows
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("sil", help="serve the mission's plant as a PX4-like vehicle on DDS (software in the loop)",
+                       description="Simulate the mission's robot (BlueROV2 in water, ATMOS on its floor, the CubeSat "
+                                   "in Basilisk) and serve it as a PX4 vehicle over DDS: odometry and status out, "
+                                   "offboard mode, thrust/torque setpoints and commands in, PX4's arming / OFFBOARD "
+                                   "state machine and its failsafe when the proof of life stops. Real time, or "
+                                   "--lockstep (the simulation advances when the setpoint for the current odometry "
+                                   "arrives). docs/pool.md.")
+    p.add_argument("mission", metavar="MISSION", help="mission YAML file")
+    p.add_argument("--plan", required=True, metavar="DIR", help="the plan (its start pose and the run's length)")
+    p.add_argument("--serve", required=True, metavar="px4:NAMESPACE", help="the vehicle's namespace: px4:NS")
+    p.add_argument("--side", choices=("underwater", "space"), default="underwater",
+                   help="which robot: the underwater platform (default) or the space platform")
+    p.add_argument("--lockstep", action="store_true", help="advance only on setpoints (no real-time pacing)")
+    p.add_argument("--domain", type=whole(0, 232, "domain"), default=0, help="DDS domain id (default 0)")
+    p.add_argument("--px4-release", choices=("1.15", "1.16", "1.17"), default="1.15", help="PX4 release spoken")
+    p.add_argument("--duration", type=real(0.0, 36000.0, lo_open=True), default=None, metavar="SECONDS",
+                   help="simulated time to serve (default: the run's length with its pre-roll)")
+    p.add_argument("--seed", type=seed, default=0, help="seed of the plant (default 0: as `validate --seed 0`)")
+    p.add_argument("--record", metavar="FILE.npz", default=None, help="write the simulated truth here")
+    p.add_argument("--loopback", action="store_true", help="keep DDS on the loopback interface (tests)")
+    p.add_argument("--no-compile", action="store_true", help="(accepted for symmetry with fly; the plant is compiled)")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.set_defaults(func=cmd_sil)
+
+
+def cmd_sil(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from spaceval.atomic import atomic_write
+    from spaceval.bridge import px4_msgs as P
+    from spaceval.bridge.dds import Participant, use_loopback
+    from spaceval.bridge.live import _signals_as_interrupt, flight_scenario, parse_robot
+    from spaceval.bridge.sil import SilVehicle
+    from spaceval.mission import load_mission
+    from spaceval.validation.pipeline import ValidateOptions, load_prepared
+    from spaceval.validation.scenario import prepare_flight, start_state
+
+    configure_logging(verbose=not (args.quiet or args.json))
+    _, ns = parse_robot(args.serve)
+    if args.loopback:
+        use_loopback()
+    mission = load_mission(args.mission)
+    prepared = load_prepared(args.plan, mission, ValidateOptions(compiled=False))
+    sc = flight_scenario(prepared, args.side, args.seed, compiled=False)
+    duration = args.duration if args.duration is not None else prepare_flight(sc).duration
+    dds = Participant(args.domain)
+    veh = SilVehicle(dds, P.Px4Topics(ns, args.px4_release), sc, start_state(sc), lockstep=args.lockstep,
+                     duration_s=duration)
+    with _signals_as_interrupt():
+        res = veh.serve()
+    if args.record:
+        import io
+
+        buf = io.BytesIO()
+        np.savez(buf, t=res.t, x_true=res.x_true, x_meas=res.x_meas, u=res.u)
+        atomic_write(args.record, buf.getvalue())
+    s = {"serve": args.serve, "platform": sc.platform.identity.as_dict(), "lockstep": args.lockstep, **res.as_dict()}
+    if args.json:
+        print_json(s)
+    else:
+        print_rows([("served", f"{args.serve} ({sc.platform.name}, {'lockstep' if args.lockstep else 'real time'})"),
+                    ("simulated", f"{s['t_end']:.2f} s, {s['ticks']} ticks"), ("ended", s["end"]),
+                    ("events", "; ".join(f"{e['event']} at {e['t']:.2f} s" for e in res.events) or "none")])
+    return 0
