@@ -16,8 +16,10 @@ delay and all), ``fmu/out/vehicle_status`` at 5 Hz and ``fmu/out/vehicle_command
 Real time (default): one simulation tick per ``dt`` of wall time, the latest setpoint held. ``lockstep``: the
 simulation advances one control period at a time, when the setpoint computed from the current odometry arrives
 (its ``timestamp_sample`` equals the odometry's stamp); while it waits, time stands still and the current odometry
-is repeated. Either way the run ends at ``duration_s`` of simulated time, on ``stop()`` or a signal; what was
-simulated (true states, applied wrenches, events) is returned by :meth:`SilVehicle.serve`.
+is repeated. Either way the run ends ``duration_s`` of simulated time after the first setpoint in OFFBOARD (counted from
+the odometry it answered)
+(before that, in real time, the robot drifts with its thrusters off, as a real one would), on ``stop()`` or a
+signal; what was simulated (true states, applied wrenches, events) is returned by :meth:`SilVehicle.serve`.
 """
 
 from __future__ import annotations
@@ -180,7 +182,8 @@ class SilVehicle:
         plant.reset(self.x0, self.sc.seed)
         plant.advance(np.zeros(6), self.kc)  # load the plant's compiled code now, not within the first setpoint's
         plant.reset(self.x0, self.sc.seed)  # time budget; reset(x0, seed) restores every state and random stream
-        n_end = math.inf if self.duration_s is None else int(round(self.duration_s / self.dt))
+        n_run = math.inf if self.duration_s is None else int(round(self.duration_s / self.dt))
+        n_end: float = math.inf  # set when the vehicle first enters OFFBOARD
         k = 0
         ts, xt, xm, us = [0.0], [plant.state.copy()], [plant.measure().x.copy()], [np.zeros(6)]
         status_every = max(1, int(round(self.rates.sim_hz / STATUS_HZ)))
@@ -196,6 +199,10 @@ class SilVehicle:
                     break
                 t = k * self.dt
                 self._inputs(t)
+                if n_end == math.inf and self.offboard and self.s.sp_sample >= 0:
+                    # the controller took over: its run's stamps count from the odometry it answered
+                    k0 = min(k, int(round(self.s.sp_sample * 1e-6 / self.dt)))
+                    n_end = k0 + n_run
                 if self.lockstep:
                     if not (self.offboard and self.s.sp_sample == self._stamp(t)):
                         now = time.monotonic()
@@ -205,7 +212,7 @@ class SilVehicle:
                             last_pub = now
                         time.sleep(0.0002)
                         continue
-                    n = min(self.kc, n_end - k) if n_end != math.inf else self.kc
+                    n = int(min(self.kc, n_end - k))
                 else:
                     n = 1
                 u = self._u()

@@ -25,6 +25,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--platform", metavar="NAME", help="underwater platform: a shipped name or a YAML file (relative "
                    "to the working directory; default: the mission's)")
     p.add_argument("--json", action="store_true", help="print mapping.json")
+    p.add_argument("--quiet", action="store_true", help="print nothing (errors still go to stderr)")
     p.set_defaults(func=cmd_map)
 
 
@@ -65,6 +66,8 @@ def cmd_map(args: argparse.Namespace) -> int:
     s = m.summary()
     if args.json:
         print_json(s)
+        return 0
+    if args.quiet:
         return 0
     rows = [
         ("platform", s["platform"]),

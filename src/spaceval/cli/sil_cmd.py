@@ -27,6 +27,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--duration", type=real(0.0, 36000.0, lo_open=True), default=None, metavar="SECONDS",
                    help="simulated time to serve (default: the run's length with its pre-roll)")
     p.add_argument("--seed", type=seed, default=0, help="seed of the plant (default 0: as `validate --seed 0`)")
+    p.add_argument("--push", metavar="FX,FY,FZ", default=None,
+                   help="add a constant external force [N, world frame] to the plant's environment (e.g. to test a "
+                        "controller's or the supervisor's limits)")
     p.add_argument("--record", metavar="FILE.npz", default=None, help="write the simulated truth here")
     p.add_argument("--loopback", action="store_true", help="keep DDS on the loopback interface (tests)")
     p.add_argument("--no-compile", action="store_true", help="(accepted for symmetry with fly; the plant is compiled)")
@@ -54,6 +57,20 @@ def cmd_sil(args: argparse.Namespace) -> int:
     mission = load_mission(args.mission)
     prepared = load_prepared(args.plan, mission, ValidateOptions(compiled=False))
     sc = flight_scenario(prepared, args.side, args.seed, compiled=False)
+    if args.push is not None:
+        import dataclasses
+
+        from spaceval.errors import SpacevalError
+        from spaceval.sim.config import WrenchProfileConfig
+
+        try:
+            f = [float(v) for v in args.push.split(",")]
+        except ValueError:
+            raise SpacevalError(f"--push '{args.push}': expected three numbers FX,FY,FZ [N]") from None
+        if len(f) != 3 or not all(np.isfinite(f)):
+            raise SpacevalError(f"--push '{args.push}': expected three finite numbers FX,FY,FZ [N]")
+        sc = dataclasses.replace(sc, plant=dataclasses.replace(
+            sc.plant, wrench=WrenchProfileConfig(profile="constant", amplitude=(*f, 0.0, 0.0, 0.0))))
     duration = args.duration if args.duration is not None else prepare_flight(sc).duration
     dds = Participant(args.domain)
     veh = SilVehicle(dds, P.Px4Topics(ns, args.px4_release), sc, start_state(sc), lockstep=args.lockstep,
