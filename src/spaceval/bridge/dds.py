@@ -65,20 +65,21 @@ class Participant:
                                 "CYCLONEDDS_URI)") from None
         self._topics: dict[str, Any] = {}
 
-    def _topic(self, name: str, type_key: str) -> Any:
+    def _topic(self, name: str, type_key: str | Any) -> Any:
+        """The topic ``name`` of ``type_key`` (a :data:`~spaceval.bridge.px4_msgs.FIELDS` key, or a type)."""
         from cyclonedds.topic import Topic
 
         t = self._topics.get(name)
         if t is None:
-            t = self._topics[name] = Topic(self.dp, name, idl_type(type_key))
+            t = self._topics[name] = Topic(self.dp, name, idl_type(type_key) if isinstance(type_key, str) else type_key)
         return t
 
-    def writer(self, topic: str, type_key: str, kind: str) -> Any:
+    def writer(self, topic: str, type_key: str | Any, kind: str) -> Any:
         from cyclonedds.pub import DataWriter
 
         return DataWriter(self.dp, self._topic(topic, type_key), qos=qos(kind))
 
-    def reader(self, topic: str, type_key: str, kind: str) -> Any:
+    def reader(self, topic: str, type_key: str | Any, kind: str) -> Any:
         from cyclonedds.sub import DataReader
 
         return DataReader(self.dp, self._topic(topic, type_key), qos=qos(kind, reader=True))
@@ -96,6 +97,24 @@ def participant(domain_id: int = 0) -> Iterator[Participant]:
         yield p
     finally:
         p.close()
+
+
+class Waiter:
+    """Block until one of ``readers`` has data or ``timeout_s`` passes (a Cyclone DDS wait set: no polling)."""
+
+    def __init__(self, participant: Participant, readers: list[Any]) -> None:
+        from cyclonedds.core import InstanceState, ReadCondition, SampleState, ViewState, WaitSet
+
+        self.ws = WaitSet(participant.dp)
+        self._conds = []
+        for r in readers:
+            c = ReadCondition(r, SampleState.NotRead | ViewState.Any | InstanceState.Any)
+            self.ws.attach(c)
+            self._conds.append(c)
+
+    def wait(self, timeout_s: float) -> bool:
+        """True if data arrived within ``timeout_s``."""
+        return self.ws.wait(max(1, int(timeout_s * 1e9))) > 0
 
 
 def take_all(reader: Any) -> list[Any]:

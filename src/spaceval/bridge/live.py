@@ -68,12 +68,14 @@ class FlyOptions:
     compiled: bool = True
     supervisor: SupervisorSettings = field(default_factory=SupervisorSettings)
     controller: Any = None
+    status: bool = True  # the terminal status line
 
     def __post_init__(self) -> None:
         if self.side not in ("underwater", "space"):
             raise SpacevalError(f"--side must be underwater or space, not {self.side!r}", where="--side")
-        if self.start not in ("now", "enter"):
-            raise SpacevalError(f"--start must be now or enter, not {self.start!r}", where="--start")
+        if self.start not in ("now", "enter") and not self.start.startswith("/"):
+            raise SpacevalError(f"--start must be now, enter or a topic such as {P.START_TOPIC}, not "
+                                f"{self.start!r}", where="--start")
         if not 0 < self.wait_s <= 3600:
             raise SpacevalError(f"--wait must be in (0, 3600] s, got {self.wait_s}", where="--wait")
 
@@ -115,9 +117,55 @@ def _wait(link: Px4Link, until: Callable[[], bool], seconds: float, what: str) -
         time.sleep(0.1)
 
 
+def _take(reader: Any) -> list[Any]:
+    from spaceval.bridge.dds import take_all
+
+    return take_all(reader)
+
+
 def _enter_pressed() -> bool:
     r, _, _ = select.select([sys.stdin], [], [], 0)
     return bool(r) and sys.stdin.readline() is not None
+
+
+class StatusLine:
+    """The terminal status line of a live run, every second of run time: mission time, the position error to the
+    reference now and its maximum so far, and the verdict estimator's d̂ as a share of α*·D̄ (largest axis) now and
+    its maximum so far (1 = the claim's premise reached). On a terminal one line is rewritten; otherwise a line is
+    printed every 5 s."""
+
+    def __init__(self, flight: Any, vehicle: DdsVehicle, enabled: bool = True) -> None:
+        self.flight, self.vehicle, self.enabled = flight, vehicle, enabled
+        sc = flight.scenario
+        self.bound = sc.alpha * sc.platform.D_bar
+        self.ekf = flight.estimators[sc.role]
+        self.err_max = self.ratio_max = 0.0
+        self.tty = sys.stderr.isatty()
+        self._last_print = -math.inf
+
+    def __call__(self, t: float, total: float) -> None:
+        if not self.enabled:
+            return
+        sc = self.flight.scenario
+        x = self.vehicle.state
+        p_ref = self.flight.reference.states(np.array([t]))[0, 0:3]
+        err = float(np.max(np.abs(x[0:3] - p_ref)))
+        d = np.asarray(self.ekf.x[6:12], float)  # the EKF state [v, ω, F_d, τ_d]: its disturbance part
+        ok = self.bound > 0
+        ratio = float(np.max(np.abs(d[ok]) / self.bound[ok])) if ok.any() else 0.0
+        if t >= sc.preroll_s:  # the mission's own time; the pre-roll holds the start pose
+            self.err_max, self.ratio_max = max(self.err_max, err), max(self.ratio_max, ratio)
+        line = (f"fly  t = {t - sc.preroll_s:7.2f} / {total - sc.preroll_s:.1f} s   |p − p_ref| {err:6.3f} m "
+                f"(max {self.err_max:.3f})   d̂/α*·D̄ {ratio:5.2f} (max {self.ratio_max:.2f})")
+        if self.tty:
+            print("\r" + line, end="", file=sys.stderr, flush=True)
+        elif t - self._last_print >= 5.0 or t >= total:
+            print(line, file=sys.stderr, flush=True)
+            self._last_print = t
+
+    def close(self) -> None:
+        if self.enabled and self.tty:
+            print(file=sys.stderr)
 
 
 @dataclass
@@ -165,10 +213,16 @@ def fly_robot(prepared: Prepared, robot: str, out_dir: Path, opts: FlyOptions) -
             if opts.start == "enter":
                 print("spaceval: vehicle armed in OFFBOARD; press Enter to start the mission", file=sys.stderr)
                 _wait(link, _enter_pressed, 3600.0, "Enter")
+            elif opts.start != "now":  # a topic: the first std_msgs/Bool with data true on it starts the mission
+                r_start = dds.reader("rt" + opts.start, P.std_bool_type(), "px4_in")
+                logger.info("fly       waiting for true on %s", opts.start)
+                _wait(link, lambda: any(m.data for m in _take(r_start)), 3600.0, f"the start message on {opts.start}")
             logger.info("fly       %s: started (%s side, %.1f s with the pre-roll)", robot, opts.side,
                         flight.duration)
             c1 = time.thread_time()
-            rlog = run(vehicle, controller, flight.estimators, **flight.run_kwargs())
+            status = StatusLine(flight, vehicle, enabled=opts.status)
+            rlog = run(vehicle, controller, flight.estimators, progress=status, **flight.run_kwargs())
+            status.close()
             t_run = flight.duration
             sup.zero()
             sup.record("end", t_run, "the mission finished")
@@ -185,7 +239,7 @@ def fly_robot(prepared: Prepared, robot: str, out_dir: Path, opts: FlyOptions) -
         finally:
             sup.zero()
             write_recording(out_dir / "recording.mcap", link, vehicle)
-    summary = _write(prepared, sc, log, sup, stop, out_dir, robot, opts)
+    summary = _write(prepared, sc, log, sup, stop, out_dir, robot, opts, vehicle)
     return LiveResult(summary, sup.events, log)
 
 
@@ -244,8 +298,27 @@ def write_recording(path: Path, link: Px4Link, vehicle: DdsVehicle) -> None:
         wr.finish()
 
 
+def link_figures(vehicle: DdsVehicle, log: Any) -> dict[str, Any]:
+    """The link's timing: the turnaround from taking an odometry sample to sending the setpoint it answers, and
+    that turnaround beyond the controller's own step time (``solve_time_s`` of the log, where the controller
+    reports one): median and p99 [ms]."""
+    tr = np.array(vehicle.turnaround, float).reshape(-1, 2)
+    total = (tr[:, 1] - tr[:, 0]) * 1e3 if tr.size else np.zeros(0)
+    out: dict[str, Any] = {"setpoints": int(total.size)}
+    if total.size:
+        out.update({"turnaround_median_ms": float(np.median(total)), "turnaround_p99_ms": float(np.quantile(total, 0.99))})
+    if log is not None and total.size:
+        solve = np.asarray(log.control["solve_time_s"], float) * 1e3
+        n = min(solve.size, total.size)
+        extra = total[-n:] - solve[-n:]
+        if np.isfinite(extra).all():
+            out.update({"beyond_controller_median_ms": float(np.median(extra)),
+                        "beyond_controller_p99_ms": float(np.quantile(extra, 0.99))})
+    return out
+
+
 def _write(prepared: Prepared, sc: Scenario, log: Any, sup: Supervisor, stop: SafetyStop | None, out_dir: Path,
-           robot: str, opts: FlyOptions) -> dict[str, Any]:
+           robot: str, opts: FlyOptions, vehicle_: DdsVehicle) -> dict[str, Any]:
     """The report of a completed run (the validate job's, for the side flown) or, for a stopped one, the
     summary with the cause; both with the supervisor's events."""
     from spaceval.jsonio import to_json
@@ -264,6 +337,7 @@ def _write(prepared: Prepared, sc: Scenario, log: Any, sup: Supervisor, stop: Sa
     s["side"] = opts.side
     s["stopped"] = None if stop is None else {"cause": stop.cause, "t": stop.t, "detail": stop.detail}
     s["supervisor_events"] = sup.events
+    s["link"] = link_figures(vehicle_, log)
     if "recording.mcap" not in s.get("files", []):
         s.setdefault("files", []).append("recording.mcap")
     (out_dir / "summary.json").write_text(to_json(s) + "\n", encoding="utf-8")

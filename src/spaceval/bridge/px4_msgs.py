@@ -202,3 +202,40 @@ class Px4Topics:
     @property
     def command(self) -> str:
         return dds_topic(self.ns, "in", "vehicle_command")
+
+
+# --- the two ROS 2 standard messages the bridge uses besides px4_msgs --------------------------------------
+#: the mission's start trigger (the paper's controller node starts on ``std_msgs/Bool`` at /space_validation/start)
+START_TOPIC = "/space_validation/start"
+
+
+def std_bool_type() -> Any:
+    """``std_msgs/msg/Bool`` (``bool data``) as a Cyclone DDS type."""
+    cls = _TYPES.get("std_msgs/Bool")
+    if cls is None:
+        from cyclonedds.idl import make_idl_struct
+
+        cls = _TYPES["std_msgs/Bool"] = make_idl_struct("Bool_", "std_msgs::msg::dds_::Bool_", {"data": bool})
+    return cls
+
+
+def clock_type() -> Any:
+    """``rosgraph_msgs/msg/Clock`` (``builtin_interfaces/Time clock``: ``int32 sec``, ``uint32 nanosec``), what a
+    lockstep vehicle publishes on ``/clock`` for ROS 2 nodes running with ``use_sim_time``."""
+    cls = _TYPES.get("rosgraph_msgs/Clock")
+    if cls is None:
+        from cyclonedds.idl import make_idl_struct
+        from cyclonedds.idl import types as t
+
+        time_ = make_idl_struct("Time_", "builtin_interfaces::msg::dds_::Time_", {"sec": t.int32, "nanosec": t.uint32})
+        cls = _TYPES["rosgraph_msgs/Clock"] = make_idl_struct("Clock_", "rosgraph_msgs::msg::dds_::Clock_",
+                                                              {"clock": time_})
+        _TYPES["builtin_interfaces/Time"] = time_
+    return cls
+
+
+def clock_sample(t: float) -> Any:
+    """A ``Clock`` at ``t`` [s] of simulated time."""
+    cls = clock_type()
+    sec = int(t // 1)
+    return cls(clock=_TYPES["builtin_interfaces/Time"](sec=sec, nanosec=int(round((t - sec) * 1e9)) % 1_000_000_000))

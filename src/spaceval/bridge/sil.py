@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from spaceval.bridge import px4_msgs as P
-from spaceval.bridge.dds import Participant, take_all
+from spaceval.bridge.dds import Participant, Waiter, take_all
 from spaceval.bridge.vehicle import decode_setpoints, odometry_sample
 from spaceval.sim.registry import make_plant
 
@@ -52,10 +52,15 @@ class SilResult:
     u: np.ndarray
     events: list[dict[str, Any]]
     end: str
+    #: wall time [s] from the controller's first setpoint to the end (the served run), and the simulated time in it
+    served_wall_s: float = math.nan
+    served_sim_s: float = math.nan
 
     def as_dict(self) -> dict[str, Any]:
         return {"ticks": int(self.t.size), "t_end": float(self.t[-1]) if self.t.size else 0.0,
-                "events": self.events, "end": self.end}
+                "events": self.events, "end": self.end, "served_wall_s": self.served_wall_s,
+                "served_sim_s": self.served_sim_s,
+                "realtime_factor": self.served_sim_s / self.served_wall_s if self.served_wall_s > 0 else None}
 
 
 @dataclass
@@ -95,6 +100,9 @@ class SilVehicle:
         self.r_thrust = dds.reader(topics.thrust, "VehicleThrustSetpoint", "px4_in")
         self.r_torque = dds.reader(topics.torque, "VehicleTorqueSetpoint", "px4_in")
         self.r_cmd = dds.reader(topics.command, "VehicleCommand", "px4_in")
+        self._waiter = Waiter(dds, [self.r_thrust, self.r_torque, self.r_cmd, self.r_mode])
+        # lockstep: the simulated time on /clock, for ROS 2 nodes running with use_sim_time
+        self.w_clock = dds.writer("rt/clock", P.clock_type(), "px4_in") if lockstep else None
         self.s = _State()
         self.events: list[dict[str, Any]] = []
         self._stop: str | None = None
@@ -190,6 +198,8 @@ class SilVehicle:
         next_wall = time.monotonic()
         last_pub = -math.inf
         end = "duration"
+        served: tuple[float, int] | None = None
+        wall_end = math.nan
         try:
             self.w_odom.write(odometry_sample(xm[-1], self._stamp(0.0)))
             self._status(0.0)
@@ -203,6 +213,7 @@ class SilVehicle:
                     # the controller took over: its run's stamps count from the odometry it answered
                     k0 = min(k, int(round(self.s.sp_sample * 1e-6 / self.dt)))
                     n_end = k0 + n_run
+                    served = (time.monotonic(), k)
                 if self.lockstep:
                     if not (self.offboard and self.s.sp_sample == self._stamp(t)):
                         now = time.monotonic()
@@ -210,7 +221,7 @@ class SilVehicle:
                             self.w_odom.write(odometry_sample(xm[-1], self._stamp(t)))
                             self._status(t)
                             last_pub = now
-                        time.sleep(0.0002)
+                        self._waiter.wait(0.01)
                         continue
                     n = int(min(self.kc, n_end - k))
                 else:
@@ -223,6 +234,8 @@ class SilVehicle:
                     xt.append(blk.x[j].copy())
                     xm.append(blk.x_meas[j].copy())
                     us.append(u.copy())
+                    if self.w_clock is not None:
+                        self.w_clock.write(P.clock_sample(k * self.dt))
                     self.w_odom.write(odometry_sample(blk.x_meas[j], self._stamp(k * self.dt)))
                     if k % status_every == 0:
                         self._status(k * self.dt)
@@ -232,6 +245,7 @@ class SilVehicle:
                     pause = next_wall - time.monotonic()
                     if pause > 0:
                         time.sleep(pause)
+            wall_end = time.monotonic()
             # linger: the last samples must reach a best-effort reader before the writer goes away
             linger = time.monotonic() + 0.5
             while time.monotonic() < linger:
@@ -239,4 +253,7 @@ class SilVehicle:
                 time.sleep(0.05)
         except KeyboardInterrupt:
             end = "signal"
-        return SilResult(np.array(ts), np.array(xt), np.array(xm), np.array(us), self.events, end)
+        if served is not None and math.isnan(wall_end):
+            wall_end = time.monotonic()
+        sw, ss = ((wall_end - served[0], (k - served[1]) * self.dt) if served is not None else (math.nan, math.nan))
+        return SilResult(np.array(ts), np.array(xt), np.array(xm), np.array(us), self.events, end, sw, ss)

@@ -46,9 +46,10 @@ def odometry_sample(x: np.ndarray, stamp_us: int) -> Any:
     """spaceval's 13-state (ENU/FLU) as a ``VehicleOdometry`` stamped ``stamp_us``."""
     p, q, v, w = state_to_ned(x)
     nan3 = [math.nan] * 3
-    return P.make("VehicleOdometry", timestamp=stamp_us, timestamp_sample=stamp_us, pose_frame=P.POSE_FRAME_NED,
-                  position=p, q=q, velocity_frame=P.VELOCITY_FRAME_NED, velocity=v, angular_velocity=w,
-                  position_variance=nan3, orientation_variance=nan3, velocity_variance=nan3, quality=100)
+    return P.idl_type("VehicleOdometry")(
+        timestamp=stamp_us, timestamp_sample=stamp_us, pose_frame=P.POSE_FRAME_NED, position=p.tolist(),
+        q=q.tolist(), velocity_frame=P.VELOCITY_FRAME_NED, velocity=v.tolist(), angular_velocity=w.tolist(),
+        position_variance=nan3, orientation_variance=nan3, velocity_variance=nan3, reset_counter=0, quality=100)
 
 
 def odometry_state(msg: Any) -> np.ndarray:
@@ -68,6 +69,8 @@ class Px4Link:
     """The controller's end of a PX4 vehicle on DDS (namespace and release in ``topics``)."""
 
     def __init__(self, dds: Participant, topics: P.Px4Topics, platform: Platform) -> None:
+        from spaceval.bridge.dds import Waiter
+
         self.topics, self.platform = topics, platform
         self.w_mode = dds.writer(topics.offboard_mode, "OffboardControlMode", "px4_in")
         self.w_thrust = dds.writer(topics.thrust, "VehicleThrustSetpoint", "px4_in")
@@ -75,6 +78,7 @@ class Px4Link:
         self.w_cmd = dds.writer(topics.command, "VehicleCommand", "px4_in")
         self.r_odom = dds.reader(topics.odometry, "VehicleOdometry", "px4_out")
         self.r_status = dds.reader(topics.status, topics.status_type, "px4_out")
+        self.odometry_waiter = Waiter(dds, [self.r_odom])
         self.status: Any = None
         self.sent: list[tuple[float, str, Any]] = []  # (wall time, topic, sample): what was published
 
@@ -131,6 +135,7 @@ class Px4Link:
 class _Sample:
     stamp_us: int
     x: np.ndarray
+    recv: float = 0.0  # time.perf_counter() when it was taken from the reader
 
 
 class DdsVehicle:
@@ -154,6 +159,8 @@ class DdsVehicle:
         self._queue: list[_Sample] = []
         self._u = np.zeros(6)
         self.received: list[tuple[float, Any]] = []
+        #: per setpoint sent: (perf_counter when the odometry it answers was taken, perf_counter when sent)
+        self.turnaround: list[tuple[float, float]] = []
 
     # --- the Plant protocol ----------------------------------------------------------------------------------
     @property
@@ -207,6 +214,7 @@ class DdsVehicle:
         self._u = np.asarray(u_cmd, float).copy()
         now_us = self._last.stamp_us
         self.link.setpoint(self._u, now_us, now_us)
+        self.turnaround.append((self._last.recv, time.perf_counter()))
         dt_us = self.dt * 1e6
         ticks_us = now_us + dt_us * np.arange(1, n + 1)
         half = 0.5 * dt_us
@@ -222,7 +230,7 @@ class DdsVehicle:
                     if self.on_stale is not None:
                         self.on_stale(self.t, f"no odometry for {self.stale_s:g} s on {self.link.topics.odometry}")
                     raise SpacevalError(f"no odometry for {self.stale_s:g} s")
-                time.sleep(0.0001)
+                self.link.odometry_waiter.wait(0.005)
         stamps = np.array([g.stamp_us for g in got])
         idx = np.searchsorted(stamps, ticks_us + half, side="right") - 1  # newest at or before each tick
         rows = [got[i] if i >= 0 else self._last for i in idx]
@@ -250,7 +258,7 @@ class DdsVehicle:
             s = int(msg.timestamp_sample)
             if s <= last:
                 continue
-            self._queue.append(_Sample(s, odometry_state(msg)))
+            self._queue.append(_Sample(s, odometry_state(msg), time.perf_counter()))
             last = s
             got = True
         return got

@@ -28,8 +28,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="PX4 release of the vehicle (the status topic is vehicle_status_v1 from 1.16 on)")
     p.add_argument("--arm", action="store_true",
                    help="arm and switch to OFFBOARD with VehicleCommand (off by default: on hardware the operator arms)")
-    p.add_argument("--start", choices=("now", "enter"), default="enter",
-                   help="start the mission as soon as the vehicle is armed in OFFBOARD (now) or on Enter (default)")
+    p.add_argument("--start", default="enter", metavar="now|enter|TOPIC",
+                   help="start the mission as soon as the vehicle is armed in OFFBOARD (now), on Enter (default), or "
+                        "on the first std_msgs/Bool true on TOPIC (e.g. /space_validation/start)")
     p.add_argument("--wait", type=real(0.0, 3600.0, lo_open=True), default=30.0, metavar="SECONDS",
                    help="how long to wait for the vehicle's odometry and for OFFBOARD (default 30)")
     p.add_argument("--geofence-margin", type=real(0.0, 100.0), default=0.5, metavar="M",
@@ -62,7 +63,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
     opts = FlyOptions(side=args.side, domain=args.domain, release=args.px4_release, arm=args.arm, start=args.start,
                       wait_s=args.wait, seed=args.seed, compiled=not args.no_compile,
                       supervisor=SupervisorSettings(args.geofence_margin, args.stale),
-                      controller=controllers.get(args.side))
+                      controller=controllers.get(args.side), status=not (args.quiet or args.json))
     prepared = load_prepared(args.plan, mission, ValidateOptions(compiled=not args.no_compile))
     with output_dir(args.out, command="fly") as stage:
         res = fly_robot(prepared, args.robot, stage, opts)

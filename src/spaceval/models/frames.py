@@ -25,8 +25,16 @@ BODY_FRAMES = ("flu", "frd")
 
 def quat_to_enu(q: np.ndarray) -> np.ndarray:
     """Attitudes ``[qw, qx, qy, qz]`` (n, 4) or (4,) rotating FRD into NED, as rotating FLU into ENU (``qw ≥ 0``);
-    an involution."""
+    an involution. ``Q_EN ⊗ q ⊗ Q_BF`` written out (the bridge converts every odometry sample)."""
     q = np.asarray(q, float)
+    if q.ndim == 1:
+        w, x, y, z = q
+        s = math.sqrt(0.5)
+        # (0, s, s, 0) ⊗ (w, x, y, z) ⊗ (0, 1, 0, 0), expanded
+        out = np.array([-s * (w + z), -s * (x + y), s * (y - x), s * (z - w)])
+        n = math.sqrt(float(out @ out))
+        out = out / n
+        return -out if out[0] < 0 else out
     out = np.asarray(quat_multiply(quat_multiply(Q_EN, q), Q_BF), float)
     out = out / np.linalg.norm(out, axis=-1, keepdims=True)
     return np.where(out[..., :1] < 0, -out, out)
