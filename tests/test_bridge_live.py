@@ -305,3 +305,37 @@ def _no_stray_processes():
 
 
 assert shutil.which(SPACEVAL) or Path(SPACEVAL).exists()
+
+
+def test_the_live_foxglove_view_serves_while_flying(plans, tmp_path: Path) -> None:
+    """`--foxglove 127.0.0.1:PORT`: a WebSocket server accepts connections while the robot flies (loopback)."""
+    import socket
+
+    with socket.socket() as s:  # a free port on loopback
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    dom = _domain()
+    sil = _sil(SMALL, plans["small"], dom, "--lockstep")
+    out = tmp_path / "fly"
+    connected: list[bool] = []
+
+    def probe() -> None:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and not connected:
+            try:
+                with socket.create_connection(("127.0.0.1", port), timeout=0.2) as c:
+                    c.sendall(b"GET / HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+                              b"Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n"
+                              b"Sec-WebSocket-Protocol: foxglove.sdk.v1\r\n\r\n")
+                    connected.append(b"101" in c.recv(200))
+            except OSError:
+                time.sleep(0.05)
+
+    th = threading.Thread(target=probe, daemon=True)
+    th.start()
+    try:
+        assert main(_fly_args(SMALL, plans["small"], dom, out, "--foxglove", f"127.0.0.1:{port}")) == 0
+    finally:
+        sil.kill()
+        th.join(5)
+    assert connected and connected[0], "the Foxglove server did not answer the WebSocket upgrade"

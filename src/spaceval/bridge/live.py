@@ -69,6 +69,7 @@ class FlyOptions:
     supervisor: SupervisorSettings = field(default_factory=SupervisorSettings)
     controller: Any = None
     status: bool = True  # the terminal status line
+    foxglove: str | None = None  # HOST:PORT of a live Foxglove view (spaceval.bridge.liveview)
 
     def __post_init__(self) -> None:
         if self.side not in ("underwater", "space"):
@@ -134,8 +135,8 @@ class StatusLine:
     its maximum so far (1 = the claim's premise reached). On a terminal one line is rewritten; otherwise a line is
     printed every 5 s."""
 
-    def __init__(self, flight: Any, vehicle: DdsVehicle, enabled: bool = True) -> None:
-        self.flight, self.vehicle, self.enabled = flight, vehicle, enabled
+    def __init__(self, flight: Any, vehicle: DdsVehicle, enabled: bool = True, view: Any = None) -> None:
+        self.flight, self.vehicle, self.enabled, self.view = flight, vehicle, enabled, view
         sc = flight.scenario
         self.bound = sc.alpha * sc.platform.D_bar
         self.ekf = flight.estimators[sc.role]
@@ -144,7 +145,7 @@ class StatusLine:
         self._last_print = -math.inf
 
     def __call__(self, t: float, total: float) -> None:
-        if not self.enabled:
+        if not self.enabled and self.view is None:
             return
         sc = self.flight.scenario
         x = self.vehicle.state
@@ -155,6 +156,11 @@ class StatusLine:
         ratio = float(np.max(np.abs(d[ok]) / self.bound[ok])) if ok.any() else 0.0
         if t >= sc.preroll_s:  # the mission's own time; the pre-roll holds the start pose
             self.err_max, self.ratio_max = max(self.err_max, err), max(self.ratio_max, ratio)
+        if self.view is not None:
+            self.view.update(t, x, {"t": t - sc.preroll_s, "position_error_m": err, "position_error_max_m": self.err_max,
+                                    "d_ratio": ratio, "d_ratio_max": self.ratio_max, "d_hat": d.tolist()})
+        if not self.enabled:
+            return
         line = (f"fly  t = {t - sc.preroll_s:7.2f} / {total - sc.preroll_s:.1f} s   |p − p_ref| {err:6.3f} m "
                 f"(max {self.err_max:.3f})   d̂/α*·D̄ {ratio:5.2f} (max {self.ratio_max:.2f})")
         if self.tty:
@@ -199,6 +205,12 @@ def fly_robot(prepared: Prepared, robot: str, out_dir: Path, opts: FlyOptions) -
     vehicle = DdsVehicle(link, sc.platform, sc.rates.sim_hz, settings.stale_s, on_stale=stale,
                          start_timeout_s=opts.wait_s)
     controller = _VehicleWatch(SupervisedController(flight.controller, sup), link, sup)
+    view = None
+    if opts.foxglove:
+        from spaceval.bridge.liveview import LiveView
+
+        view = LiveView(opts.foxglove, flight)
+        logger.info("fly       live view: Foxglove on ws://%s (port %d)", opts.foxglove, view.port)
     rlog = None
     stop: SafetyStop | None = None
     t_run = 0.0
@@ -220,8 +232,9 @@ def fly_robot(prepared: Prepared, robot: str, out_dir: Path, opts: FlyOptions) -
             logger.info("fly       %s: started (%s side, %.1f s with the pre-roll)", robot, opts.side,
                         flight.duration)
             c1 = time.thread_time()
-            status = StatusLine(flight, vehicle, enabled=opts.status)
-            rlog = run(vehicle, controller, flight.estimators, progress=status, **flight.run_kwargs())
+            status = StatusLine(flight, vehicle, enabled=opts.status, view=view)
+            rlog = run(vehicle, controller, flight.estimators, progress=status,
+                       progress_every_s=0.1 if view is not None else 1.0, **flight.run_kwargs())
             status.close()
             t_run = flight.duration
             sup.zero()
@@ -238,6 +251,8 @@ def fly_robot(prepared: Prepared, robot: str, out_dir: Path, opts: FlyOptions) -
             raise
         finally:
             sup.zero()
+            if view is not None:
+                view.close()
             write_recording(out_dir / "recording.mcap", link, vehicle)
     summary = _write(prepared, sc, log, sup, stop, out_dir, robot, opts, vehicle)
     return LiveResult(summary, sup.events, log)

@@ -37,6 +37,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="abort when the robot leaves the mission's workspace by more than M metres (default 0.5)")
     p.add_argument("--stale", type=real(0.0, 10.0, lo_open=True), default=0.2, metavar="SECONDS",
                    help="abort after this long without odometry (default 0.2)")
+    p.add_argument("--foxglove", metavar="HOST:PORT", default=None,
+                   help="serve a live Foxglove view (plan, reference and measured pose, margins) on this address, "
+                        "e.g. 127.0.0.1:8765")
     p.add_argument("--seed", type=seed, default=0, help="seed of the run's scenario (default 0)")
     p.add_argument("--loopback", action="store_true", help="keep DDS on the loopback interface (tests, SIL)")
     add_controller_args(p)
@@ -54,6 +57,10 @@ def cmd_fly(args: argparse.Namespace) -> int:
 
     configure_logging(verbose=not (args.quiet or args.json))
     parse_robot(args.robot)
+    if args.foxglove is not None:
+        from spaceval.bridge.liveview import parse_address
+
+        parse_address(args.foxglove)
     if args.loopback:
         from spaceval.bridge.dds import use_loopback
 
@@ -63,7 +70,8 @@ def cmd_fly(args: argparse.Namespace) -> int:
     opts = FlyOptions(side=args.side, domain=args.domain, release=args.px4_release, arm=args.arm, start=args.start,
                       wait_s=args.wait, seed=args.seed, compiled=not args.no_compile,
                       supervisor=SupervisorSettings(args.geofence_margin, args.stale),
-                      controller=controllers.get(args.side), status=not (args.quiet or args.json))
+                      controller=controllers.get(args.side), status=not (args.quiet or args.json),
+                      foxglove=args.foxglove)
     prepared = load_prepared(args.plan, mission, ValidateOptions(compiled=not args.no_compile))
     with output_dir(args.out, command="fly") as stage:
         res = fly_robot(prepared, args.robot, stage, opts)
