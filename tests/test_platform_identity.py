@@ -27,6 +27,7 @@ from spaceval.validation.pipeline import ValidateOptions, load_prepared, prepare
 from spaceval.validation.scenario import underwater_scenario
 
 from .conftest import ROOT
+from .test_cli_inputs import _fails
 
 PLANAR = ROOT / "missions" / "planar.yaml"
 SHIPPED_ROV = data_dir() / "bluerov2_heavy.yaml"
@@ -73,17 +74,6 @@ def case(tmp_path_factory):
     prepared = prepare(mission, ValidateOptions(nonlinear_certificate=False))
     return SimpleNamespace(folder=folder, mission_file=mission_file, mission=mission, prepared=prepared,
                            rov_file=(folder / "my_rov.yaml").resolve())
-
-
-def _fails(capsys, argv: list[str]) -> str:
-    """Run the CLI expecting exit code 2 and one error line on stderr, no traceback; returns that line."""
-    code = main(argv)
-    err = capsys.readouterr().err
-    assert code == 2, err
-    assert "Traceback" not in err
-    lines = [ln for ln in err.splitlines() if not ln.startswith(("spaceval: note:", "spaceval: warning:"))]
-    assert len(lines) == 1 and lines[0].startswith("spaceval: error: "), err
-    return lines[0]
 
 
 # --- 1. the mission's platform file, resolved from the mission's folder ----------------------------------------

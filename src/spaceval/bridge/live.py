@@ -95,7 +95,7 @@ def flight_scenario(prepared: Prepared, side: str, seed: int = 0, compiled: bool
 
 
 @contextmanager
-def _signals_as_interrupt() -> Iterator[None]:
+def signals_as_interrupt() -> Iterator[None]:
     """SIGTERM raises KeyboardInterrupt like Ctrl-C does, for the duration (restored after)."""
     def handler(signum: int, frame: Any) -> None:
         raise KeyboardInterrupt(signal.Signals(signum).name)
@@ -214,7 +214,7 @@ def fly_robot(prepared: Prepared, robot: str, out_dir: Path, opts: FlyOptions) -
     rlog = None
     stop: SafetyStop | None = None
     t_run = 0.0
-    with _signals_as_interrupt():
+    with signals_as_interrupt():
         try:
             _wait(link, lambda: bool(vehicle._fill()) or bool(vehicle._queue), opts.wait_s, "odometry")
             _wait(link, lambda: link.status is not None, opts.wait_s, "the vehicle's status")

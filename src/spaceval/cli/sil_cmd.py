@@ -32,7 +32,6 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "controller's or the supervisor's limits)")
     p.add_argument("--record", metavar="FILE.npz", default=None, help="write the simulated truth here")
     p.add_argument("--loopback", action="store_true", help="keep DDS on the loopback interface (tests)")
-    p.add_argument("--no-compile", action="store_true", help="(accepted for symmetry with fly; the plant is compiled)")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=cmd_sil)
@@ -44,7 +43,7 @@ def cmd_sil(args: argparse.Namespace) -> int:
     from spaceval.atomic import atomic_write
     from spaceval.bridge import px4_msgs as P
     from spaceval.bridge.dds import Participant, use_loopback
-    from spaceval.bridge.live import _signals_as_interrupt, flight_scenario, parse_robot
+    from spaceval.bridge.live import flight_scenario, parse_robot, signals_as_interrupt
     from spaceval.bridge.sil import SilVehicle
     from spaceval.mission import load_mission
     from spaceval.validation.pipeline import ValidateOptions, load_prepared
@@ -75,7 +74,7 @@ def cmd_sil(args: argparse.Namespace) -> int:
     dds = Participant(args.domain)
     veh = SilVehicle(dds, P.Px4Topics(ns, args.px4_release), sc, start_state(sc), lockstep=args.lockstep,
                      duration_s=duration)
-    with _signals_as_interrupt():
+    with signals_as_interrupt():
         res = veh.serve()
     if args.record:
         import io
