@@ -110,6 +110,7 @@ def test_fly_against_sil_in_lockstep_is_the_in_process_run(plans, tmp_path: Path
         sil.kill()
     s = json.loads((out / "summary.json").read_text())
     assert s["stopped"] is None and s["supervisor_events"][-1]["cause"] == "end"
+    assert "Live run on <code>px4:rov</code>" in (out / "index.html").read_text()
     served = json.loads(so)
     assert served["end"] == "duration" and [e["event"] for e in served["events"]][:2] == ["offboard", "armed"]
     # the same scenario in process

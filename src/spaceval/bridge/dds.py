@@ -122,9 +122,9 @@ def take_all(reader: Any) -> list[Any]:
     out = []
     while True:
         got = reader.take(N=64)
-        if not got:
-            return out
         out.extend(s for s in got if s is not None and not _is_invalid(s))
+        if len(got) < 64:  # the reader is empty now: no second call (each costs ≈ 0.1 ms in the binding)
+            return out
 
 
 def _is_invalid(sample: Any) -> bool:

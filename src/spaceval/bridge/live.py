@@ -339,20 +339,19 @@ def _write(prepared: Prepared, sc: Scenario, log: Any, sup: Supervisor, stop: Sa
     from spaceval.jsonio import to_json
     from spaceval.report.writer import write_outputs
 
+    extra = {"robot": robot, "side": opts.side,
+             "stopped": None if stop is None else {"cause": stop.cause, "t": stop.t, "detail": stop.detail},
+             "supervisor_events": sup.events, "link": link_figures(vehicle_, log)}
     if log is not None:
         result = ValidationResult(prepared.mission, ValidateOptions(seed=opts.seed, logs=True, figures=True),
                                   prepared.plan, prepared.certification, prepared.mapping,
-                                  {opts.side: RunResult(sc, log, judge(sc, log))}, plan_source=prepared.plan_source)
+                                  {opts.side: RunResult(sc, log, judge(sc, log))}, plan_source=prepared.plan_source,
+                                  extra=extra)
         s = write_outputs(result, out_dir)
     else:
         s = {"mission": prepared.mission.name, "alpha": prepared.plan.alpha, "rho": prepared.plan.rho,
              "underwater": None, "space": None, "verdict": "ABORTED",
-             "files": ["summary.json", "recording.mcap"]}
-    s["robot"] = robot
-    s["side"] = opts.side
-    s["stopped"] = None if stop is None else {"cause": stop.cause, "t": stop.t, "detail": stop.detail}
-    s["supervisor_events"] = sup.events
-    s["link"] = link_figures(vehicle_, log)
+             "files": ["summary.json", "recording.mcap"], **extra}
     if "recording.mcap" not in s.get("files", []):
         s.setdefault("files", []).append("recording.mcap")
     (out_dir / "summary.json").write_text(to_json(s) + "\n", encoding="utf-8")

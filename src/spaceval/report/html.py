@@ -96,6 +96,7 @@ def write_report(summary: dict[str, Any], figures: dict[str, str], out_dir: str 
                              ("plant", run.get("plant_description", run.get("plant")))], ("", "")))
         parts.append(_table(drows, ("axis", "fraction of time inside α*·D", "peak |d̂| / (α*·D̄)")))
     parts.append(_provenance_section(summary, uw, sp))
+    parts.append(_supervisor_section(summary))
     rec = summary.get("recording")
     if rec:
         parts.append(_recording_section(rec, uw.get("gaps") or {}))
@@ -107,6 +108,25 @@ def write_report(summary: dict[str, Any], figures: dict[str, str], out_dir: str 
     p = Path(out_dir) / "index.html"
     p.write_text("\n".join(parts), encoding="utf-8")
     return p
+
+
+def _supervisor_section(summary: dict[str, Any]) -> str:
+    """A live run's robot, how it ended and the safety supervisor's events (``spaceval fly``)."""
+    events = summary.get("supervisor_events")
+    if events is None:
+        return ""
+    st = summary.get("stopped")
+    out = [f"<h2>Live run on <code>{html.escape(str(summary.get('robot')))}</code></h2>",
+           "<p>" + ("The mission finished." if st is None else
+                    f"<b>Stopped</b> at t = {_fmt(st.get('t'))} s ({html.escape(str(st.get('cause')))}): "
+                    f"{html.escape(str(st.get('detail')))}; zero setpoints sent first.") + "</p>"]
+    out.append(_table([(e.get("t"), e.get("cause"), e.get("detail")) for e in events],
+                      ("t [s]", "supervisor event", "detail")))
+    link = summary.get("link") or {}
+    if link.get("turnaround_median_ms") is not None:
+        out.append(f"<p class='note'>Odometry → setpoint: median {_fmt(link.get('turnaround_median_ms'))} ms, "
+                   f"p99 {_fmt(link.get('turnaround_p99_ms'))} ms ({link.get('setpoints')} setpoints).</p>")
+    return "\n".join(out)
 
 
 def _short(sha: Any) -> str:
@@ -173,6 +193,7 @@ def _write_space_only(summary: dict[str, Any], figures: dict[str, str], out_dir:
                      ("ρ executed (samples)", sp["robustness"]), ("ρ executed (knots)", sp.get("robustness_knots")),
                      ("φ satisfied", sp["satisfied"]), ("disturbances inside α*·D", sp["disturbance_within_bounds"]),
                      ("first exceedance [s]", sp["first_exceedance_s"])], ("", ""))]
+    parts.append(_supervisor_section(summary))
     if summary.get("recording"):
         parts.append(_recording_section(summary["recording"], sp.get("gaps") or {}))
     for caption, fname in figures.items():

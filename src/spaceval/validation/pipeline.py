@@ -309,6 +309,8 @@ class ValidationResult:
     runs: dict[str, RunResult]
     wall_time_s: float = 0.0
     plan_source: str | None = None  # the saved plan reused (None: planned in this job)
+    #: more entries for summary.json (a live run: the robot, the supervisor's events, the link's timing)
+    extra: dict[str, Any] = field(default_factory=dict)
 
     @property
     def underwater(self) -> RunResult:
@@ -335,6 +337,7 @@ class ValidationResult:
             "space": ({**self.space.verdict.as_dict(), **run_provenance(self.space)} if self.space is not None
                       else None),
             "wall_time_s": self.wall_time_s,
+            **self.extra,
         }
 
 
