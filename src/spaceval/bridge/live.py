@@ -246,7 +246,10 @@ def fly_robot(prepared: Prepared, robot: str, out_dir: Path, opts: FlyOptions) -
         except KeyboardInterrupt as exc:
             stop = sup.trip("signal", vehicle.t, f"interrupted ({exc or 'SIGINT'})")
             log = None
-        except BaseException as exc:
+        except SpacevalError as exc:  # e.g. no odometry, a diverged estimator: stopped, recorded, reported
+            stop = sup.trip("error", vehicle.t, str(exc))
+            log = None
+        except BaseException as exc:  # anything else: zeros first, then it propagates
             sup.trip("error", vehicle.t, f"{type(exc).__name__}: {exc}")
             raise
         finally:
