@@ -133,7 +133,15 @@ def test_fly_against_sil_in_lockstep_is_the_in_process_run(plans, tmp_path: Path
     with open(out / "recording.mcap", "rb") as f:
         topics = {c.topic for c in make_reader(f).get_summary().channels.values()}
     assert {"/rov/fmu/out/vehicle_odometry", "/rov/fmu/in/vehicle_thrust_setpoint",
-            "/rov/fmu/in/offboard_control_mode", "/rov/fmu/in/vehicle_command"} <= topics
+            "/rov/fmu/in/offboard_control_mode", "/rov/fmu/in/vehicle_command", "/spaceval/mission_start"} <= topics
+    # ... and `spaceval judge` reads it (PX4 odometry and setpoints, the start marker) to the same verdict
+    judged = tmp_path / "judged"
+    assert main(["judge", str(out / "recording.mcap"), "--plan", str(plans["planar"]), "-o", str(judged),
+                 "--pose-topic", "/rov/fmu/out/vehicle_odometry", "--wrench-topic",
+                 "/rov/fmu/in/vehicle_thrust_setpoint", "--start-topic", "/spaceval/mission_start", "--no-figures",
+                 "--no-align-clocks", "--json"]) == 0  # lockstep: the stamps are simulated time, not the receive clock
+    j = json.loads((judged / "summary.json").read_text())["underwater"]
+    assert j["verdict"] == uw["verdict"] and abs(j["delta"] - uw["delta"]) < 0.01, (j["delta"], uw["delta"])
 
 
 def load_mission_():

@@ -256,7 +256,8 @@ def fly_robot(prepared: Prepared, robot: str, out_dir: Path, opts: FlyOptions) -
             sup.zero()
             if view is not None:
                 view.close()
-            write_recording(out_dir / "recording.mcap", link, vehicle)
+            write_recording(out_dir / "recording.mcap", link, vehicle,
+                            None if vehicle._t0_us is None else vehicle._t0_us * 1e-6 + sc.preroll_s)
     summary = _write(prepared, sc, log, sup, stop, out_dir, robot, opts, vehicle)
     return LiveResult(summary, sup.events, log)
 
@@ -289,17 +290,41 @@ class _VehicleWatch:
         return self.inner.step(t, x, d_hat)
 
 
-def write_recording(path: Path, link: Px4Link, vehicle: DdsVehicle) -> None:
+#: the recording's marker of the mission start: a ``std_msgs/msg/Header`` stamped on the vehicle's clock
+MISSION_START_TOPIC = "/spaceval/mission_start"
+_HEADER_MSG = ("builtin_interfaces/Time stamp\nstring frame_id\n" + "=" * 80 +
+               "\nMSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n")
+
+
+def write_recording(path: Path, link: Px4Link, vehicle: DdsVehicle, mission_start_s: float | None = None) -> None:
     """Every sample sent (``link.sent``) and received (``vehicle.received``) into one MCAP file, ROS 2 CDR
-    encoding with ``ros2msg`` schemas (the ``.msg`` text of :mod:`spaceval.bridge.px4_msgs`), by wall time."""
+    encoding with ``ros2msg`` schemas (the ``.msg`` text of :mod:`spaceval.bridge.px4_msgs`), by wall time; with
+    ``mission_start_s`` (the vehicle's clock) a ``std_msgs/msg/Header`` on :data:`MISSION_START_TOPIC`, so that
+    ``spaceval judge recording.mcap --start-topic /spaceval/mission_start`` finds the start (docs/pool.md)."""
     from mcap.writer import Writer
 
     entries = [(w, topic, s) for w, topic, s in link.sent]
-    entries += [(w, link.topics.odometry, s) for w, s in vehicle.received]
+    last = -1
+    for w, s in vehicle.received:  # each odometry sample once (a waiting lockstep vehicle repeats its current one)
+        if int(s.timestamp_sample) > last:
+            entries.append((w, link.topics.odometry, s))
+            last = int(s.timestamp_sample)
     entries.sort(key=lambda e: e[0])
     with open(path, "wb") as f:
         wr = Writer(f)
         wr.start(profile="ros2", library="spaceval")
+        if mission_start_s is not None:
+            from rosbags.typesys import Stores, get_typestore
+
+            ts = get_typestore(Stores.ROS2_HUMBLE)
+            sec = int(mission_start_s // 1)
+            stamp = ts.types["builtin_interfaces/msg/Time"](sec=sec, nanosec=int(round((mission_start_s - sec) * 1e9)))
+            raw = bytes(ts.serialize_cdr(ts.types["std_msgs/msg/Header"](stamp=stamp, frame_id="mission_start"),
+                                         "std_msgs/msg/Header"))
+            sid = wr.register_schema(name="std_msgs/msg/Header", encoding="ros2msg", data=_HEADER_MSG.encode())
+            cid = wr.register_channel(topic=MISSION_START_TOPIC, message_encoding="cdr", schema_id=sid)
+            ns = int(entries[0][0] * 1e9) - 1 if entries else 0  # first in time and in the file
+            wr.add_message(cid, log_time=ns, data=raw, publish_time=ns)
         schemas: dict[str, int] = {}
         channels: dict[str, int] = {}
         for wall, topic, sample in entries:
@@ -316,13 +341,16 @@ def write_recording(path: Path, link: Px4Link, vehicle: DdsVehicle) -> None:
         wr.finish()
 
 
-def link_figures(vehicle: DdsVehicle, log: Any) -> dict[str, Any]:
+def link_figures(vehicle: DdsVehicle, log: Any, preroll_s: float = 0.0) -> dict[str, Any]:
     """The link's timing: the turnaround from taking an odometry sample to sending the setpoint it answers, and
     that turnaround beyond the controller's own step time (``solve_time_s`` of the log, where the controller
-    reports one): median and p99 [ms]."""
+    reports one): median and p99 [ms]; and the mission's start on the vehicle's clock (``mission_start_s``: the
+    run's first odometry stamp plus the pre-roll, what ``spaceval judge --start`` takes for recording.mcap)."""
     tr = np.array(vehicle.turnaround, float).reshape(-1, 2)
     total = (tr[:, 1] - tr[:, 0]) * 1e3 if tr.size else np.zeros(0)
     out: dict[str, Any] = {"setpoints": int(total.size)}
+    if vehicle._t0_us is not None:
+        out["mission_start_s"] = vehicle._t0_us * 1e-6 + preroll_s
     if total.size:
         out.update({"turnaround_median_ms": float(np.median(total)), "turnaround_p99_ms": float(np.quantile(total, 0.99))})
     if log is not None and total.size:
@@ -344,7 +372,7 @@ def _write(prepared: Prepared, sc: Scenario, log: Any, sup: Supervisor, stop: Sa
 
     extra = {"robot": robot, "side": opts.side,
              "stopped": None if stop is None else {"cause": stop.cause, "t": stop.t, "detail": stop.detail},
-             "supervisor_events": sup.events, "link": link_figures(vehicle_, log)}
+             "supervisor_events": sup.events, "link": link_figures(vehicle_, log, sc.preroll_s)}
     if log is not None:
         result = ValidationResult(prepared.mission, ValidateOptions(seed=opts.seed, logs=True, figures=True),
                                   prepared.plan, prepared.certification, prepared.mapping,

@@ -74,16 +74,16 @@ def read_recording(args: argparse.Namespace):
     path = Path(args.run_log)
     if path.suffix.lower() == ".csv":
         return read_csv(path, world=args.world_frame, body=args.body_frame)
-    G = None
-    if args.thruster_topic:
-        from spaceval.validation.recorded import load_plan_dir, tested_platform
+    from spaceval.validation.recorded import load_plan_dir, tested_platform
 
-        pd = load_plan_dir(args.plan, args.mission)
-        G = tested_platform(pd.mission, args.platform).G
+    def tested():  # read only when the recording needs it (thruster forces, PX4 setpoints)
+        return tested_platform(load_plan_dir(args.plan, args.mission).mission, args.platform)
+
     topics = BagTopics(pose=args.pose_topic, measurement=args.measurement_topic, wrench=args.wrench_topic,
                        thrusters=args.thruster_topic, space_wrench=args.space_wrench_topic, start=args.start_topic,
                        world=args.world_frame, body=args.body_frame)
-    return read_bag(path, topics, G)
+    # the allocation turns thruster forces into a wrench; the setpoint scales turn PX4's normalised setpoints into one
+    return read_bag(path, topics, tested().G if args.thruster_topic else None, lambda: tested().setpoint_scales)
 
 
 def cmd_judge(args: argparse.Namespace) -> int:

@@ -13,6 +13,10 @@ wrench             ``geometry_msgs/msg/WrenchStamped`` (body wrench applied), ``
 thrusters          ``std_msgs/msg/Float64MultiArray`` / ``Float32MultiArray``: thruster forces [N], turned
                    into the body wrench through the platform's allocation matrix ``G`` (``u = G f``)
 space_wrench       as wrench (the spacecraft wrench before feedback equivalence, optional)
+PX4 (``spaceval fly``'s ``recording.mcap``, or a bag of PX4's topics): ``px4_msgs/msg/VehicleOdometry`` as pose and
+                   measurement (NED/FRD, stamps ``timestamp_sample`` µs; converted to ENU/FLU here), and
+                   ``px4_msgs/msg/VehicleThrustSetpoint`` as the wrench, paired by ``timestamp_sample`` with the
+                   ``vehicle_torque_setpoint`` topic beside it and scaled by the platform's setpoint scales
 start              any type: the first message marks the mission start (its header stamp if it has one)
 =================  ==============================================================================
 
@@ -38,9 +42,11 @@ import numpy as np
 from spaceval.errors import SpacevalError
 from spaceval.recordings.series import Recording, Series
 
+PX4_ODOMETRY = "px4_msgs/msg/VehicleOdometry"
+PX4_THRUST, PX4_TORQUE = "px4_msgs/msg/VehicleThrustSetpoint", "px4_msgs/msg/VehicleTorqueSetpoint"
 POSE_TYPES = ("geometry_msgs/msg/PoseStamped", "nav_msgs/msg/Odometry", "geometry_msgs/msg/PoseWithCovarianceStamped",
-              "geometry_msgs/msg/TransformStamped")
-WRENCH_TYPES = ("geometry_msgs/msg/WrenchStamped", "geometry_msgs/msg/Wrench")
+              "geometry_msgs/msg/TransformStamped", PX4_ODOMETRY)
+WRENCH_TYPES = ("geometry_msgs/msg/WrenchStamped", "geometry_msgs/msg/Wrench", PX4_THRUST)
 THRUSTER_TYPES = ("std_msgs/msg/Float64MultiArray", "std_msgs/msg/Float32MultiArray")
 STORAGES = ("mcap", "sqlite3")
 
@@ -121,9 +127,23 @@ def bag_format(path: Path) -> str:
     return "mcap" if path.suffix == ".mcap" else "sqlite3"
 
 
-def read_bag(path: str | Path, topics: BagTopics | None = None, thruster_allocation: np.ndarray | None = None
-             ) -> Recording:
-    """Read the roles of ``topics`` from the bag at ``path`` (see the module docstring)."""
+def _px4_pose(msg: Any) -> tuple[list[float], list[float]]:
+    """A ``VehicleOdometry`` (NED/FRD) as ([p, q], [v_B, ω_B]) in ENU/FLU."""
+    from spaceval.models.frames import state_from_ned
+
+    if msg.pose_frame != 1 or msg.velocity_frame != 1:
+        raise ValueError(f"odometry in pose frame {msg.pose_frame} / velocity frame {msg.velocity_frame}: spaceval "
+                         "reads NED pose and NED velocity (frames 1 and 1)")
+    x = state_from_ned(np.asarray(msg.position, float), np.asarray(msg.q, float), np.asarray(msg.velocity, float),
+                       np.asarray(msg.angular_velocity, float))
+    return x[0:7].tolist(), x[7:13].tolist()
+
+
+def read_bag(path: str | Path, topics: BagTopics | None = None, thruster_allocation: np.ndarray | None = None,
+             setpoint_scales: Any = None) -> Recording:
+    """Read the roles of ``topics`` from the bag at ``path`` (see the module docstring); ``setpoint_scales``: the
+    platform's PX4 setpoint scales (thrust (3) N, torque (3) N·m), or a function returning them (called only for
+    a PX4 setpoint wrench topic)."""
     topics = topics or BagTopics()
     path = Path(path)
     ts = _typestore()
@@ -145,6 +165,14 @@ def read_bag(path: str | Path, topics: BagTopics | None = None, thruster_allocat
             wanted["space_wrench"] = (topics.space_wrench, WRENCH_TYPES)
         if topics.start:
             wanted["start"] = (topics.start, None)
+        wc = conns.get(topics.wrench or "")
+        if "wrench" in wanted and wc is not None and wc.msgtype == PX4_THRUST:
+            if setpoint_scales is None:
+                raise SpacevalError("PX4 setpoints need the platform's setpoint scales", where=str(path))
+            if callable(setpoint_scales):
+                setpoint_scales = setpoint_scales()
+            wanted["torque"] = (topics.wrench.replace("vehicle_thrust_setpoint", "vehicle_torque_setpoint"),
+                                (PX4_TORQUE,))
         for role, (topic, types) in wanted.items():
             c = conns.get(topic)
             if c is None:
@@ -184,7 +212,9 @@ def read_bag(path: str | Path, topics: BagTopics | None = None, thruster_allocat
             except errors as exc:
                 raise SpacevalError(f"message at receive time {recv / 1e9:.9f} s does not decode as {conn.msgtype} "
                                     f"({exc})", where=f"{path}:{conn.topic}") from None
-            header = getattr(msg, "header", None)
+            # a std_msgs/msg/Header is its own header (the start markers of write_bag and spaceval fly)
+            header = msg if conn.msgtype == "std_msgs/msg/Header" else getattr(msg, "header", None)
+            px4_us = getattr(msg, "timestamp_sample", None) if conn.msgtype.startswith("px4_msgs/") else None
             for role in by_topic[conn.topic]:
                 r = rows[role]
                 if role == "start":
@@ -195,14 +225,26 @@ def read_bag(path: str | Path, topics: BagTopics | None = None, thruster_allocat
                     r["t"].append(_stamp_ns(header) if header is not None else recv)
                     r["recv"].append(recv)
                     continue
-                stamped[role] = header is not None
-                r["t"].append(_stamp_ns(header) if header is not None else recv)
+                stamped[role] = header is not None or px4_us is not None
+                r["t"].append(_stamp_ns(header) if header is not None else
+                              int(px4_us) * 1000 if px4_us is not None else recv)
                 r["recv"].append(recv)
-                if role in ("pose", "measurement"):
+                if role in ("pose", "measurement") and conn.msgtype == PX4_ODOMETRY:
+                    try:
+                        v, tw = _px4_pose(msg)
+                    except ValueError as exc:
+                        raise SpacevalError(f"message at receive time {recv / 1e9:.9f} s: {exc}",
+                                            where=f"{path}:{conn.topic}") from None
+                    frames[role] = "px4_ned_converted"
+                    r["v"].append(v)
+                    r["tw"].append(tw)
+                elif role in ("pose", "measurement"):
                     v, tw, frame = _pose_of(msg, conn.msgtype)
                     frames.setdefault(role, frame)
                     r["v"].append(v)
                     r["tw"].append(tw)
+                elif role == "wrench" and conn.msgtype == PX4_THRUST or role == "torque":
+                    r["v"].append([float(v) for v in msg.xyz])
                 elif role == "thrusters":
                     f = np.asarray(msg.data, float)
                     if f.size != thruster_allocation.shape[1]:
@@ -219,6 +261,9 @@ def read_bag(path: str | Path, topics: BagTopics | None = None, thruster_allocat
     fmt = bag_format(path)
     series: dict[str, Series] = {}
     start = None
+    if "torque" in rows:  # PX4 setpoints: thrust and torque paired by stamp, scaled, FRD -> FLU
+        _pair_px4_setpoints(rows, setpoint_scales, f"{path}:{wanted['wrench'][0]}")
+        del rows["torque"]
     for role, r in rows.items():
         topic = wanted[role][0]
         src = f"{path}:{topic}"
@@ -229,6 +274,9 @@ def read_bag(path: str | Path, topics: BagTopics | None = None, thruster_allocat
             continue
         frame = frames.get(role, "")
         world = topics.world if role in ("pose", "measurement") else "enu"
+        body = "flu" if r.get("px4") else topics.body  # PX4 setpoints: converted from FRD above
+        if frame == "px4_ned_converted":
+            world, frame = "enu", ""  # converted from NED/FRD above
         if role in ("pose", "measurement") and world == "enu" and frame.lower().endswith("ned"):
             raise SpacevalError(f"frame_id '{frame}' says NED but the topic is declared ENU: pass the NED "
                                 f"declaration (--world-frame ned)", where=src)
@@ -238,7 +286,7 @@ def read_bag(path: str | Path, topics: BagTopics | None = None, thruster_allocat
         name = "wrench" if role == "thrusters" else role
         series[name] = Series(name, src, np.asarray(r["t"], np.int64), np.asarray(r["v"], float),
                               tw if role == "measurement" or (role == "pose" and "measurement" not in rows) else None,
-                              np.asarray(r["recv"], np.int64), world, topics.body, stamped[role])
+                              np.asarray(r["recv"], np.int64), world, body, stamped[role])
     if "wrench" not in series:
         raise SpacevalError("no wrench topic given (--wrench-topic or --thruster-topic)", where=str(path))
     if "measurement" not in series and series["pose"].twist is not None:
@@ -252,6 +300,26 @@ def read_bag(path: str | Path, topics: BagTopics | None = None, thruster_allocat
         rec.start_ns, rec.start_recv_ns, rec.start_stamped, rec.start_source = start[0], start[1], start[2], \
             f"{path}:{start[3]}"
     return rec
+
+
+def _pair_px4_setpoints(rows: dict[str, dict[str, list]], scales: Any, src: str) -> None:
+    """Replace the wrench rows (PX4 thrust setpoints) by full FLU body wrenches: each thrust setpoint with the
+    torque setpoint of the same ``timestamp_sample`` (the last of repeats), times the setpoint scales."""
+    from spaceval.models.frames import body_to_flu
+
+    th, tq = rows["wrench"], rows["torque"]
+    torque = {t: v for t, v in zip(tq["t"], tq["v"], strict=True)}
+    f_scale, t_scale = (np.asarray(s, float) for s in scales)
+    last: dict[int, tuple[int, list[float]]] = {}
+    for t, recv, v in zip(th["t"], th["recv"], th["v"], strict=True):
+        if t in torque:
+            w = np.concatenate([np.asarray(v) * f_scale, np.asarray(torque[t]) * t_scale])
+            last[t] = (recv, body_to_flu(w).tolist())
+    if not last:
+        raise SpacevalError("no thrust setpoint has a torque setpoint of the same timestamp_sample", where=src)
+    ts = sorted(last)
+    rows["wrench"] = {"t": ts, "recv": [last[t][0] for t in ts], "v": [last[t][1] for t in ts],
+                      "tw": [None] * len(ts), "px4": True}
 
 
 # --- writing -------------------------------------------------------------------------------------------------
