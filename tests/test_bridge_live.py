@@ -73,12 +73,17 @@ class Listener:
         self.thread.start()
 
     def _loop(self) -> None:
+        # thrust and torque of one setpoint share their stamps; they may arrive in different polls
+        thrust: dict[tuple[int, int], np.ndarray] = {}
+        torque: dict[tuple[int, int], np.ndarray] = {}
         while not self._stop:
             now = time.monotonic()
-            thrust = take_all(self.r_thrust)
-            torque = take_all(self.r_torque)
-            for a, b in zip(thrust, torque, strict=False):
-                self.setpoints.append((now, np.concatenate([np.asarray(a.xyz), np.asarray(b.xyz)])))
+            for m in take_all(self.r_thrust):
+                thrust[(m.timestamp, m.timestamp_sample)] = np.asarray(m.xyz)
+            for m in take_all(self.r_torque):
+                torque[(m.timestamp, m.timestamp_sample)] = np.asarray(m.xyz)
+            for key in [k for k in thrust if k in torque]:
+                self.setpoints.append((now, np.concatenate([thrust.pop(key), torque.pop(key)])))
             if take_all(self.r_odom):
                 self.odometry.append(now)
             time.sleep(0.002)

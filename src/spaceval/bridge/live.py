@@ -216,7 +216,7 @@ def fly_robot(prepared: Prepared, robot: str, out_dir: Path, opts: FlyOptions) -
     t_run = 0.0
     with signals_as_interrupt():
         try:
-            _wait(link, lambda: bool(vehicle._fill()) or bool(vehicle._queue), opts.wait_s, "odometry")
+            _wait(link, vehicle.has_odometry, opts.wait_s, "odometry")
             _wait(link, lambda: link.status is not None, opts.wait_s, "the vehicle's status")
             if opts.arm:
                 _stream(link, 1.2)  # PX4 accepts OFFBOARD after a second of proof of life
@@ -257,7 +257,7 @@ def fly_robot(prepared: Prepared, robot: str, out_dir: Path, opts: FlyOptions) -
             if view is not None:
                 view.close()
             write_recording(out_dir / "recording.mcap", link, vehicle,
-                            None if vehicle._t0_us is None else vehicle._t0_us * 1e-6 + sc.preroll_s)
+                            None if vehicle.start_stamp_s is None else vehicle.start_stamp_s + sc.preroll_s)
     summary = _write(prepared, sc, log, sup, stop, out_dir, robot, opts, vehicle)
     return LiveResult(summary, sup.events, log)
 
@@ -349,8 +349,8 @@ def link_figures(vehicle: DdsVehicle, log: Any, preroll_s: float = 0.0) -> dict[
     tr = np.array(vehicle.turnaround, float).reshape(-1, 2)
     total = (tr[:, 1] - tr[:, 0]) * 1e3 if tr.size else np.zeros(0)
     out: dict[str, Any] = {"setpoints": int(total.size)}
-    if vehicle._t0_us is not None:
-        out["mission_start_s"] = vehicle._t0_us * 1e-6 + preroll_s
+    if vehicle.start_stamp_s is not None:
+        out["mission_start_s"] = vehicle.start_stamp_s + preroll_s
     if total.size:
         out.update({"turnaround_median_ms": float(np.median(total)), "turnaround_p99_ms": float(np.quantile(total, 0.99))})
     if log is not None and total.size:

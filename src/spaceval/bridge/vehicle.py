@@ -245,6 +245,16 @@ class DdsVehicle:
                          commanded=self._u.copy(), achieved=self._u.copy(), thruster_commands=np.zeros(m),
                          saturated=False)
 
+    def has_odometry(self) -> bool:
+        """Whether any odometry has arrived (taking what is there now)."""
+        self._fill()
+        return bool(self._queue) or self._last is not None
+
+    @property
+    def start_stamp_s(self) -> float | None:
+        """The vehicle-clock stamp [s] of the run's first odometry sample (None before :meth:`reset`)."""
+        return None if self._t0_us is None else self._t0_us * 1e-6
+
     # --- internals --------------------------------------------------------------------------------------------
     def _time(self, stamp_us: int) -> float:
         return (stamp_us - (self._t0_us or 0)) * 1e-6
