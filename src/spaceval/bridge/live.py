@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from spaceval.bridge import px4_msgs as P
-from spaceval.bridge.dds import Participant
+from spaceval.bridge.dds import Participant, take_all
 from spaceval.bridge.supervisor import SafetyStop, SupervisedController, Supervisor, SupervisorSettings
 from spaceval.bridge.vehicle import DdsVehicle, Px4Link
 from spaceval.errors import SpacevalError
@@ -116,12 +116,6 @@ def _wait(link: Px4Link, until: Callable[[], bool], seconds: float, what: str) -
         link.proof_of_life()
         link.poll_status()
         time.sleep(0.1)
-
-
-def _take(reader: Any) -> list[Any]:
-    from spaceval.bridge.dds import take_all
-
-    return take_all(reader)
 
 
 def _enter_pressed() -> bool:
@@ -228,7 +222,7 @@ def fly_robot(prepared: Prepared, robot: str, out_dir: Path, opts: FlyOptions) -
             elif opts.start != "now":  # a topic: the first std_msgs/Bool with data true on it starts the mission
                 r_start = dds.reader("rt" + opts.start, P.std_bool_type(), "px4_in")
                 logger.info("fly       waiting for true on %s", opts.start)
-                _wait(link, lambda: any(m.data for m in _take(r_start)), 3600.0, f"the start message on {opts.start}")
+                _wait(link, lambda: any(m.data for m in take_all(r_start)), 3600.0, f"the start message on {opts.start}")
             logger.info("fly       %s: started (%s side, %.1f s with the pre-roll)", robot, opts.side,
                         flight.duration)
             c1 = time.thread_time()

@@ -47,7 +47,7 @@ def cmd_sil(args: argparse.Namespace) -> int:
     from spaceval.bridge.sil import SilVehicle
     from spaceval.mission import load_mission
     from spaceval.validation.pipeline import ValidateOptions, load_prepared
-    from spaceval.validation.scenario import prepare_flight, start_state
+    from spaceval.validation.scenario import start_state
 
     configure_logging(verbose=not (args.quiet or args.json))
     _, ns = parse_robot(args.serve)
@@ -70,7 +70,7 @@ def cmd_sil(args: argparse.Namespace) -> int:
             raise SpacevalError(f"--push '{args.push}': expected three finite numbers FX,FY,FZ [N]")
         sc = dataclasses.replace(sc, plant=dataclasses.replace(
             sc.plant, wrench=WrenchProfileConfig(profile="constant", amplitude=(*f, 0.0, 0.0, 0.0))))
-    duration = args.duration if args.duration is not None else prepare_flight(sc).duration
+    duration = args.duration if args.duration is not None else sc.run_duration_s
     dds = Participant(args.domain)
     veh = SilVehicle(dds, P.Px4Topics(ns, args.px4_release), sc, start_state(sc), lockstep=args.lockstep,
                      duration_s=duration)

@@ -76,11 +76,20 @@ class Wrench:
 class ControllerSpec:
     """Which controller a run flies: ``entry`` (see the module docstring), its ``params`` (plain data: numbers,
     strings, lists, mappings), and ``base_dir``: the folder a relative file entry is resolved from (the
-    mission's; None: the working directory). Pickles (campaigns ship it to the workers, which resolve it)."""
+    mission's; None: the working directory). Pickles (campaigns ship it to the workers, which resolve it).
+    ``factory``: a factory given in Python (``fly(sc, controller=callable)``), used as it is instead of resolving
+    ``entry`` (which then only names it)."""
 
     entry: str = BUILTIN
     params: Mapping[str, Any] = field(default_factory=dict)
     base_dir: str | None = None
+    factory: Callable[[Any], Any] | None = None
+
+    @classmethod
+    def of_factory(cls, factory: Callable[[Any], Any]) -> ControllerSpec:
+        """The spec of a factory given in Python, named ``module:qualname``."""
+        name = f"{getattr(factory, '__module__', '?')}:{getattr(factory, '__qualname__', type(factory).__name__)}"
+        return cls(name, {}, None, factory)
 
     @property
     def is_builtin(self) -> bool:
@@ -193,6 +202,8 @@ def resolve(spec: ControllerSpec) -> tuple[Callable[[ControllerContext], Any], d
     """The factory of ``spec`` and its provenance: ``entry``, ``target`` (``module:factory``), ``module``, ``file``
     (the module's source), ``sha256`` of that file, ``version`` (the module's ``__version__`` or its
     distribution's), ``params``. :class:`ControllerError` (one line) if it cannot be imported or is not callable."""
+    if spec.factory is not None:
+        return spec.factory, provenance(spec, inspect.getmodule(spec.factory), spec.entry)
     entry = spec.entry.strip()
     target = registered().get(entry, entry)
     modname, attr = _split(target)

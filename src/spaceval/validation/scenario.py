@@ -187,6 +187,13 @@ class Scenario:
         n = math.ceil(float(self.knots.t[-1]) * self.rates.sim_hz - 1e-9)
         return n / self.rates.sim_hz
 
+    @property
+    def run_duration_s(self) -> float:
+        """What a run simulates: the pre-roll and the plan, rounded up to whole simulation steps [s] (the
+        reference :func:`with_preroll` builds ends at the plan's last knot plus the pre-roll)."""
+        t_end = float(self.knots.t[-1]) + self.preroll_s if self.preroll_s > 0 else float(self.knots.t[-1])
+        return math.ceil(t_end * self.rates.sim_hz - 1e-9) / self.rates.sim_hz
+
 
 # --- factories ---------------------------------------------------------------------------------------------
 
@@ -499,19 +506,10 @@ def _spec_of(sc: Scenario, controller: Any) -> ControllerSpec:
         return sc.controller
     if isinstance(controller, (ControllerSpec, str)):
         return controller_spec(sc.mission, sc.role, controller)
-    if callable(controller):  # a factory given in Python: registered for this call under a name of its own
-        return _CallableSpec(controller)
+    if callable(controller):  # a factory given in Python
+        return ControllerSpec.of_factory(controller)
     raise SpacevalError(f"controller must be a ControllerSpec, an entry string or a factory, not "
                         f"{type(controller).__name__}", where="controller")
-
-
-class _CallableSpec(ControllerSpec):
-    """A :class:`ControllerSpec` for a factory passed to :func:`fly` as a Python callable."""
-
-    def __init__(self, factory: Callable[[ControllerContext], Any]) -> None:
-        name = f"{getattr(factory, '__module__', '?')}:{getattr(factory, '__qualname__', type(factory).__name__)}"
-        super().__init__(name, {}, None)
-        object.__setattr__(self, "factory", factory)
 
 
 def make_controller(sc: Scenario, reference: Reference, spec: ControllerSpec, pool: ControllerPool | None = None
@@ -539,21 +537,7 @@ def make_controller(sc: Scenario, reference: Reference, spec: ControllerSpec, po
         preroll_s=sc.preroll_s, mission=sc.mission, formula=sc.formula, plan_t=sc.plan_t, plan_pose=sc.plan_pose,
         seed=sc.seed, params=dict(spec.params), nmpc=sc.nmpc, default_controller=default_controller,
         entry=spec.entry, **parts)
-    if isinstance(spec, _CallableSpec):
-        from spaceval.validation.controllers import CheckedController
-
-        try:
-            inner = spec.factory(ctx)  # type: ignore[attr-defined]
-        except SpacevalError:
-            raise
-        except Exception as exc:  # noqa: BLE001 (a factory's error, reported on one line)
-            raise ControllerError(f"controller '{spec.entry}': its factory raised {type(exc).__name__}: {exc}"
-                                  ) from None
-        ctrl = CheckedController(inner, spec.entry)
-        prov = {"entry": spec.entry, "target": spec.entry, "module": getattr(spec.factory, "__module__", None),  # type: ignore[attr-defined]
-                "file": None, "sha256": None, "version": None, "params": {}}
-    else:
-        ctrl, prov = build(spec, ctx)
+    ctrl, prov = build(spec, ctx)
     return ctrl, prov, taken, reused
 
 
@@ -633,7 +617,7 @@ def prepare_flight(scenario: Scenario, pool: ControllerPool | None = None,
     x0 = _x0(ref)
     ctrl.dry_run(x0)
     wrapped = EstimatedVelocity(ctrl, estimators[sc.role]) if sc.controller_velocity == "estimate" else ctrl
-    duration = math.ceil(ref.t_end * sc.rates.sim_hz - 1e-9) / sc.rates.sim_hz
+    duration = sc.run_duration_s
     logger.debug("fly %s: %s, %s (%s), %.1f s (pre-roll %.1f s)", sc.role, sc.plant.kind, spec.entry,
                  type(ctrl.inner).__name__, duration, sc.preroll_s)
     return Flight(sc, ref, ctrl, wrapped, estimators, x0, duration, prov, taken, reused, c0)
