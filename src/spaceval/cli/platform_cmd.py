@@ -14,12 +14,8 @@ from spaceval.platforms import WRENCH_LABELS, Platform, list_platforms, load_pla
 
 def wrench_range(p: Platform) -> dict[str, list[float]]:
     """Per wrench component, the [min, max] the thrusters can produce alone on that axis [N, N·m]."""
-    lo, hi = p.thrusters.min, p.thrusters.max
-    out = {}
-    for i, lab in enumerate(WRENCH_LABELS):
-        g = p.G[i]
-        out[lab] = [float(np.sum(np.minimum(g * lo, g * hi))), float(np.sum(np.maximum(g * lo, g * hi)))]
-    return out
+    lo, hi = p.axis_reach
+    return {lab: [float(lo[i]), float(hi[i])] for i, lab in enumerate(WRENCH_LABELS)}
 
 
 def platform_summary(p: Platform) -> dict[str, Any]:

@@ -83,12 +83,10 @@ def unproducible_axes(platform: Platform) -> list[tuple[str, float, float]]:
     for each controlled component whose ``Ū`` (or ``U̲``) lies beyond what the thrusters produce on it."""
     from spaceval.conventions import WRENCH_AXES
 
-    thr = platform.thrusters
+    lo, hi = platform.axis_reach
     out = []
     for i in platform.wrench_axes:
-        g = platform.G[i]
-        reach_hi = float(np.sum(np.maximum(g * thr.min, g * thr.max)))
-        reach_lo = float(np.sum(np.minimum(g * thr.min, g * thr.max)))
+        reach_lo, reach_hi = float(lo[i]), float(hi[i])
         if platform.U[1][i] > reach_hi * (1 + 1e-9) + 1e-12:
             out.append((WRENCH_AXES[i], float(platform.U[1][i]), reach_hi))
         if platform.U[0][i] < reach_lo * (1 + 1e-9) - 1e-12:

@@ -115,15 +115,22 @@ class Platform:
     px4: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
+    def axis_reach(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(lowest (6), highest (6))`` wrench the thrusters produce on each axis alone [N, N·m]: per component
+        ``j``, the sums over thrusters of ``min`` / ``max`` of ``G_jk μ_k`` over ``μ_k ∈ [min_k, max_k]``."""
+        lo, hi = self.thrusters.min, self.thrusters.max
+        a, b = self.G * lo, self.G * hi
+        return np.minimum(a, b).sum(axis=1), np.maximum(a, b).sum(axis=1)
+
+    @property
     def setpoint_scales(self) -> tuple[np.ndarray, np.ndarray]:
         """``(thrust (3), torque (3))`` [N, N·m] per FRD axis that PX4's normalised setpoints are multiples of:
         the file's ``px4`` block, else what the thrusters reach alone on each axis (the smaller of the two
         directions; 1 on an axis they cannot act on)."""
         if self.px4 is not None:
             return self.px4
-        lo, hi = self.thrusters.min, self.thrusters.max
-        reach = np.array([min(-np.sum(np.minimum(g * lo, g * hi)), np.sum(np.maximum(g * lo, g * hi)))
-                          for g in self.G])
+        lo, hi = self.axis_reach
+        reach = np.minimum(-lo, hi)
         reach = np.where(reach > 1e-9, reach, 1.0)
         return reach[0:3], reach[3:6]
 
