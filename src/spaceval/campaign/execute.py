@@ -75,12 +75,12 @@ def scenarios(ctx: CampaignContext, sample: RunSample) -> tuple[Scenario, Scenar
     uw = underwater_scenario(ctx.mission, mp, res.alpha, 0.0, seed=sample.seed, underwater_platform=ctx.underwater,
                              space_platform=ctx.space, plan_pose=res.pose(), controller=ctl.get("underwater"),
                              **kw, **popt)
-    uw = dataclasses.replace(uw, plant=dataclasses.replace(uw.plant, wrench=wrench))
+    uw = dataclasses.replace(uw, plant=dataclasses.replace(uw.plant, wrench=wrench), requested_scale=sample.scale)
     popt, wrench = plant_options(sample, "space", ctx.space, ctx.alpha, t_sp, o.preroll_s,
                                  fault_match=o.fault_match)
     sp = space_scenario(ctx.mission, res, res.alpha, 0.0, seed=sample.seed + 1, space_platform=ctx.space,
                         controller=ctl.get("space"), **kw, **popt)
-    sp = dataclasses.replace(sp, plant=dataclasses.replace(sp.plant, wrench=wrench))
+    sp = dataclasses.replace(sp, plant=dataclasses.replace(sp.plant, wrench=wrench), requested_scale=sample.scale)
     return uw, sp
 
 
@@ -94,6 +94,12 @@ def _side(prefix: str, sc: Scenario, log: Any, v: Verdict, sample: RunSample, du
         "peak_ratio_max": max(d.peak_ratio.values()),
     }
     out.update({f"peak_ratio_{a}": d.peak_ratio[a] for a in WRENCH_AXES})
+    # what the environment applied (the added profile, the tether): the delivered scale beside the sampled one
+    dl = v.delivered
+    if dl is not None:
+        out["delivered_scale"] = dl.delivered
+        out["delivered_axis"] = dl.peak_axis
+        out.update({f"delivered_{a}": dl.per_axis.get(a) for a in WRENCH_AXES})
     if v.space_equivalent is not None:  # underwater: the space-model EKF's d̂ (what the NMPC fed) against α*·D_sp
         out["space_equivalent_peak_ratio_max"] = max(v.space_equivalent.peak_ratio.values())
     if sample.fault != "none":

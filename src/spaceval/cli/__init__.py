@@ -16,6 +16,7 @@ import warnings
 from typing import NoReturn
 
 from spaceval import __version__
+from spaceval.cli.output import start_command
 from spaceval.errors import SpacevalError
 
 # Subcommand modules, in the order of the pipeline. Add one line per new command module.
@@ -69,6 +70,7 @@ def main(argv: list[str] | None = None) -> int:
     Warnings raised while a command runs (e.g. an interval past the mission horizon) are printed as
     ``spaceval: warning: ...`` lines on stderr.
     """
+    start_command()  # the wall time a command prints is the command's own
     parser = build_parser()
     try:
         args = parser.parse_args(argv)

@@ -4,14 +4,36 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import math
 import os
 import sys
+import time
 from collections.abc import Iterator
 from typing import Any
 
 from spaceval.jsonio import to_json
 
 _HANDLER_TAG = "_spaceval_cli"
+#: when this process started the CLI (module import, before the heavy libraries): the true wall time of a command
+COMMAND_START = time.perf_counter()
+
+
+def command_wall_time() -> float:
+    """Seconds since the command started (:data:`COMMAND_START`, :func:`start_command`)."""
+    return time.perf_counter() - COMMAND_START
+
+
+_FIRST_COMMAND = [True]
+
+
+def start_command() -> None:
+    """``spaceval.cli.main`` calls this for every command: the first is timed from the CLI's import (the
+    libraries' import included), later ones in the same process (tests, notebooks) from this call."""
+    global COMMAND_START
+    if _FIRST_COMMAND[0]:
+        _FIRST_COMMAND[0] = False
+        return
+    COMMAND_START = time.perf_counter()
 
 
 def print_json(obj: Any) -> None:
@@ -41,8 +63,9 @@ def verdict_rows(s: dict[str, Any], out: str) -> list[tuple[str, str]]:
     what, _ = _RUNS[main]
     m = s[main]
     rows = [("", ""), ("VERDICT", f"{m['verdict']}  ({'recorded ' if judged else ''}{what})")]
-    if m["reason"]:
-        rows.append(("  why", m["reason"]))
+    if m.get("reason"):
+        code = m.get("reason_code")
+        rows.append(("  why", f"[{code}] {m['reason']}" if code else m["reason"]))
     rows += [("alpha*", f"{s['alpha']:.4g}"), ("rho (plan)", f"{s['rho']:.4g}")]
     for role, (_, dset) in _RUNS.items():
         r = s.get(role)
@@ -53,14 +76,25 @@ def verdict_rows(s: dict[str, Any], out: str) -> list[tuple[str, str]]:
         if role != main:
             line += f" (verdict {r['verdict']})"
         rows.append((role, line))
+        dl = r.get("delivered")
+        if dl and dl.get("requested") is not None:
+            cal = "" if dl.get("calibrated") else ", not calibrated"
+            if dl.get("calibrated") and not dl.get("converged", True):
+                cal = ", NOT within tolerance"
+            rows.append(("  disturbance", f"delivered {dl['delivered']:.3f} of S = {dl['requested']:g} asked "
+                                          f"({100 * (dl.get('error') or 0.0):+.1f} %, peak on {dl['peak_axis']}"
+                                          f"{cal}; {len(dl.get('iterations', [])) or 1} run(s))"))
     rec = s.get("recording")
     if rec is not None:
         g = m["gaps"]
         rows.append(("gaps", f"{rec['gaps_total']} (longest pose interval {g['longest_pose_interval_s']:.3f} s, "
                              f"admissible {g['admissible_gap_s']:.3f} s)"))
         rows += [("  note", n) for n in rec["notes"]]
-    if s.get("wall_time_s") is not None:
-        rows.append(("wall time", f"{s['wall_time_s']:.1f} s"))
+    cur = (s.get("inputs") or {}).get("current")
+    if cur:
+        rows.append(("current", f"heading {cur['heading_deg']:.0f}° ({cur['heading_mode']}), mean "
+                                f"{cur['mean_speed_mps']:.3f} m/s, variation {cur['variation']:g}"))
+    rows.append(("wall time", f"{command_wall_time():.1f} s"))
     report = "index.html" if "index.html" in s.get("files", ["index.html"]) else "summary.json"
     rows.append(("report", f"{out}/{report}"))
     return rows
@@ -130,16 +164,48 @@ def configure_logging(verbose: bool = True) -> None:
     lg.setLevel(logging.INFO if verbose else logging.WARNING)
 
 
+def is_terminal(stream: Any = None) -> bool:
+    """Whether ``stream`` (default stderr) is a terminal: progress bars there, plain lines elsewhere."""
+    s = sys.stderr if stream is None else stream
+    try:
+        return bool(s.isatty())
+    except (AttributeError, ValueError):
+        return False
+
+
+class PlainProgress:
+    """Progress off a terminal (a log file, a pipe, CI): one plain line per quarter of each run, no control
+    characters."""
+
+    def __init__(self) -> None:
+        self.next: dict[str, float] = {}
+
+    def __call__(self, stage: str, t: float, total: float) -> None:
+        if total <= 0:
+            return
+        mark = self.next.setdefault(stage, 0.25)
+        if t >= mark * total:
+            frac = min(t / total, 1.0)
+            print(f"{stage:>10}  {max(t, 0.0):7.1f}/{total:.1f} s simulated ({100 * frac:3.0f} %)", file=sys.stderr,
+                  flush=True)
+            self.next[stage] = math.floor(frac * 4 + 1e-9) / 4 + 0.25 if frac < 1 else math.inf
+
+
 class TqdmProgress:
     """A :mod:`tqdm` progress bar per simulated run on stderr: ``progress(stage, t, total)`` in mission time [s]
-    (the pre-roll, t < 0, shows as 0). Use as a context manager so the bars close."""
+    (the pre-roll, t < 0, shows as 0); off a terminal, plain lines instead (:class:`PlainProgress`). Use as a
+    context manager so the bars close."""
 
     def __init__(self, enabled: bool = True) -> None:
         self.enabled = enabled
         self.bars: dict[str, Any] = {}
+        self.plain = None if is_terminal() else PlainProgress()
 
     def __call__(self, stage: str, t: float, total: float) -> None:
         if not self.enabled:
+            return
+        if self.plain is not None:
+            self.plain(stage, t, total)
             return
         from tqdm import tqdm
 

@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 
 from spaceval.atomic import output_dir
 from spaceval.cli.args import DISTURBANCE_SCALE_MAX, add_controller_args, controllers_from_args, real, seed
 from spaceval.cli.output import TqdmProgress, configure_logging, print_json, print_verdict, stderr_to
+from spaceval.errors import SpacevalError
 from spaceval.mission import load_mission
+from spaceval.mission.environment import HEADING_MODES, CurrentSpec
 from spaceval.report.writer import write_outputs
 from spaceval.validation.pipeline import (
     ValidateOptions,
@@ -30,10 +33,22 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("-o", "--out", required=True, metavar="DIR", help="output directory (created)")
     p.add_argument("--seed", type=seed, default=0, help="seed of every random stream, 0 to 2^32 − 1 (default 0)")
     p.add_argument("--disturbance-scale", type=real(0.0, DISTURBANCE_SCALE_MAX), default=0.5, metavar="S",
-                   help="the plants' external disturbances peak at S·α*·D̄ per axis over the mission: the water "
-                        "current's added force and torque on the underwater robot along its planned motion, the "
-                        "floor field's largest force, the CubeSat's force and torque; mismatch, tether and noise "
-                        f"come on top. 0 ≤ S ≤ {DISTURBANCE_SCALE_MAX:g} (default 0.5; docs/validation.md)")
+                   help="the true external disturbance (water current and tether on the underwater robot, the "
+                        "floor field, the CubeSat's force and torque) peaks at S·α*·D̄ (box norm: max over the axes "
+                        "of |d_j|/(α*·D̄_j)) on the executed run: each run is flown, measured and rescaled until it "
+                        "delivers S within ±1 %% (the summary records the delivered peak per axis); mismatch and "
+                        f"noise come on top. 0 ≤ S ≤ {DISTURBANCE_SCALE_MAX:g} (default 0.5; docs/validation.md)")
+    p.add_argument("--no-calibrate", action="store_true",
+                   help="size the disturbances once before each run (on the planned motion) instead of calibrating "
+                        "them on the executed run; the delivered scale is still measured and reported")
+    p.add_argument("--current-heading", metavar="DEG|MODE",
+                   help="where the water current flows to: degrees (world, from +x towards +y), or "
+                        f"{', '.join(HEADING_MODES)} (the plan's main direction of travel, that turned by +90°, or "
+                        "the worst of the mission's search_headings headings by executed ρ); default: the "
+                        "mission's environment: current: heading, else 0")
+    p.add_argument("--current-variation", type=real(0.0, 1.0), metavar="F",
+                   help="the current's slow variation as a share of its mean speed, 0 (steady) to 1 (default: "
+                        "the mission's, else 0.1)")
     p.add_argument("--plan", metavar="DIR",
                    help="reuse the plan of an earlier `spaceval plan -o DIR` or `spaceval validate -o DIR` of this "
                         "mission instead of solving the MILP again (checked against the mission, then certified "
@@ -54,12 +69,13 @@ def cmd_validate(args: argparse.Namespace) -> int:
     configure_logging(verbose=not quiet)
     mission = load_mission(args.mission)
     controllers = controllers_from_args(args, mission)
+    current = current_from_args(args, mission.current)
     # the whole job runs under DIR's lock and writes into a staging directory that replaces DIR when complete
     with output_dir(args.out, command="validate") as stage, stderr_to(stage / "solver.log" if quiet else None):
         opts = ValidateOptions(seed=args.seed, disturbance_scale=args.disturbance_scale,
                                compiled=not args.no_compile, space_run=not args.no_space_run,
                                planner_mode=args.mode, solver_log=str(stage / "solver.log"),
-                               controllers=controllers)
+                               controllers=controllers, current=current, calibrate=not args.no_calibrate)
         check_plants(mission, opts.space_run)
         check_controllers(mission, controllers, opts.space_run)
         prepared = prepare(mission, opts, saved_plan=args.plan) if args.plan else None
@@ -71,3 +87,16 @@ def cmd_validate(args: argparse.Namespace) -> int:
         return 0
     print_verdict(s, args.out)
     return 0
+
+
+def current_from_args(args: argparse.Namespace, base: CurrentSpec) -> CurrentSpec:
+    """The mission's current with ``--current-heading`` / ``--current-variation`` applied (checked)."""
+    changes: dict = {}
+    if getattr(args, "current_heading", None) is not None:
+        changes["heading"] = CurrentSpec.parse_heading(args.current_heading)
+    if getattr(args, "current_variation", None) is not None:
+        changes["variation"] = args.current_variation
+    try:
+        return dataclasses.replace(base, **changes)
+    except SpacevalError as exc:
+        raise SpacevalError(exc.message, where="--current-heading") from None

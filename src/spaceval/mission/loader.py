@@ -18,6 +18,8 @@ Format (see ``missions/planar.yaml`` for a commented example)::
     controllers:                     # optional, per run: the controller flown (default: the built-in NMPC)
       underwater: {entry: my_lab.control:make, params: {kp: 2.0}}   # a registered name, module:factory or file.py:factory
       space: {Q: [...12], R: [...6]}  # shorthand: the built-in NMPC's weights (NMPCSettings Q, R, P, P_scale)
+    environment:                     # optional: the underwater current's heading and profile (CurrentSpec)
+      current: {heading: cross-track, variation: 0.1, periods_s: [30, 120]}
 
 The full specification that the planner satisfies and that ρ is reported for is
 ``in(X0) ∧ φ ∧ F[t_f,t_f] in(Xf) ∧ G[0,t_f] ¬in(O) ...`` (:attr:`Mission.spec`).
@@ -31,6 +33,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from spaceval.errors import SpacevalError
+from spaceval.mission.environment import HEADING_MODES, CurrentSpec
 from spaceval.platforms.loader import Platform, load_platform
 from spaceval.spec.attitude import AttitudeNear, Pointing
 from spaceval.spec.formula import (
@@ -53,7 +56,7 @@ from spaceval.spec.parser import parse
 from spaceval.yamlio import Fields, YamlDoc, load_yaml, parse_yaml
 
 _TOP_FIELDS = {"name", "description", "dimensions", "horizon", "dt", "regions", "formula", "initial", "final",
-               "workspace", "obstacles", "platforms", "planner", "wrap_angles", "controllers"}
+               "workspace", "obstacles", "platforms", "planner", "wrap_angles", "controllers", "environment"}
 #: runs whose NMPC a mission may configure, and the NMPCSettings fields it may set (the weights)
 CONTROLLER_ROLES = ("underwater", "space")
 _CONTROLLER_FIELDS = {"Q": 12, "R": 6, "P": 12, "P_scale": None}
@@ -134,6 +137,8 @@ class Mission:
     #: the mission's folder}`` (the shorthand of NMPC weights becomes the ``nmpc`` entry's params); a role that is
     #: absent flies the built-in NMPC with its defaults (docs/controllers.md)
     controllers: dict[str, dict[str, object]] = field(default_factory=dict)
+    #: the underwater current's heading and profile (``environment: current:``; docs/validation.md)
+    current: CurrentSpec = field(default_factory=CurrentSpec)
 
     @property
     def planar(self) -> bool:
@@ -251,12 +256,45 @@ def _build(doc: YamlDoc) -> Mission:
 
     planner = _planner(top)
     controllers = _controllers(top)
+    current = _current(top)
     return Mission(
         name=name, file=doc.file, dims=dims, horizon=t_f, dt=dt, regions=regions, formula_text=formula_text,
         formula=formula, initial=initial, final=final, workspace=workspace, obstacles=obstacles,
         space=space, underwater=underwater, planner=planner,
-        description=str(top.raw("description", "")), controllers=controllers,
+        description=str(top.raw("description", "")), controllers=controllers, current=current,
     )
+
+
+def _current(top: Fields) -> CurrentSpec:
+    """The optional ``environment: current:`` block (:class:`CurrentSpec`), checked at its lines."""
+    if not top.has("environment"):
+        return CurrentSpec()
+    env = top.sub("environment")
+    env.reject_unknown({"current"})
+    if not env.has("current"):
+        return CurrentSpec()
+    c = env.sub("current")
+    c.reject_unknown({"heading", "variation", "periods_s", "search_headings"})
+    kw: dict[str, object] = {}
+    if c.has("heading"):
+        h = c.raw("heading")
+        if isinstance(h, str):
+            if h.strip().lower() not in HEADING_MODES:
+                raise c.error("heading", f"expected degrees or one of {', '.join(HEADING_MODES)}, got {h!r}")
+            kw["heading"] = h.strip().lower()
+        else:
+            kw["heading"] = c.number("heading")
+    if c.has("variation"):
+        kw["variation"] = c.number("variation", nonneg=True)
+    if c.has("periods_s"):
+        lo, hi = c.vector("periods_s", 2)
+        kw["periods_s"] = (lo, hi)
+    if c.has("search_headings"):
+        kw["search_headings"] = _whole(c, "search_headings", 8)
+    try:
+        return CurrentSpec(**kw)  # type: ignore[arg-type]
+    except SpacevalError as exc:
+        raise c.error(exc.where or "current", exc.message) from None
 
 
 def _controllers(top: Fields) -> dict[str, dict[str, object]]:

@@ -125,6 +125,7 @@ def disturbance_plant_config(
     heading_rad: float = 0.0,
     variation: float = 0.1,
     plan_states: Any = None,
+    periods_s: tuple[float, float] | None = None,
     mismatch: MismatchConfig | None = None,
     thrusters: ThrusterConfig | None = None,
     sensor: SensorConfig | None = None,
@@ -140,7 +141,7 @@ def disturbance_plant_config(
     that the disturbance it adds to still water peaks at ``S·α·D̄`` *along that motion* (quadratic drag grows
     with the speed through the water); None sizes it on the robot at rest (``heading_rad``). The floor field
     and the CubeSat's disturbance do not depend on the motion and ignore it. ``current_direction_w``,
-    ``heading_rad`` and ``variation`` shape the BlueROV's current; ``mismatch`` … ``tether`` replace the
+    ``heading_rad``, ``variation`` and ``periods_s`` (of the slow variation) shape the BlueROV's current; ``mismatch`` … ``tether`` replace the
     plant's default imperfections (which the builders document).
     """
     p = platform if isinstance(platform, Platform) else load_platform(platform)
@@ -154,7 +155,7 @@ def disturbance_plant_config(
     common = {"kind": entry.kind, "platform": str(pname), "sim_rate_hz": sim_rate_hz, "seed": int(seed),
               "environment_seed": environment_seed}
     return entry.size(p, D, scale, alpha, common, notes, current_direction_w=current_direction_w,
-                      heading_rad=heading_rad, variation=variation, plan_states=plan_states, mismatch=mismatch,
+                      heading_rad=heading_rad, variation=variation, plan_states=plan_states, periods_s=periods_s, mismatch=mismatch,
                       thrusters=thrusters, sensor=sensor, tether=tether)
 
 

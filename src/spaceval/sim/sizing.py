@@ -147,6 +147,7 @@ def current_speed_for_peak(model: UnderwaterModel, states: Any, direction_w: Any
 def current_plant_config(platform: Platform, D: np.ndarray, scale: float, alpha: float, common: dict[str, Any],
                          notes: list[tuple[str, Any]], *, current_direction_w: Any = (1.0, 0.0, 0.0),
                          heading_rad: float = 0.0, variation: float = 0.1, plan_states: Any = None,
+                         periods_s: tuple[float, float] | None = None,
                          mismatch: MismatchConfig | None = None, thrusters: ThrusterConfig | None = None,
                          sensor: SensorConfig | None = None, tether: TetherConfig | None = None) -> PlantConfig:
     """BlueROV2 in water: a current whose added disturbance peaks at ``S·α·D̄`` over ``plan_states`` (n, 13)
@@ -170,10 +171,12 @@ def current_plant_config(platform: Platform, D: np.ndarray, scale: float, alpha:
     mean = s_peak / (1.0 + variation)
     notes += [("current_sized_on", sized_on), ("current_peak_axis", WRENCH_AXES[j]),
               ("current_target_drag_n", fraction * float(D[j])), ("current_peak_speed_mps", s_peak),
-              ("current_mean_speed_mps", mean), ("current_heading_rad", float(heading_rad))]
+              ("current_mean_speed_mps", mean), ("current_heading_rad", float(heading_rad)),
+              ("current_direction_w", tuple(float(v) for v in e_w))]
     if sized_on == "plan":
         notes += [("current_peak_sample", i), ("current_peak_sample_speed_mps", float(np.linalg.norm(states[i, 7:10])))]
-    cur = CurrentConfig(velocity_w=tuple(float(v) for v in mean * e_w), variation=float(variation))
+    cur = CurrentConfig(velocity_w=tuple(float(v) for v in mean * e_w), variation=float(variation),
+                        **({"periods_s": tuple(float(v) for v in periods_s)} if periods_s is not None else {}))
     return PlantConfig(
         **common, mismatch=mm, thrusters=thrusters or BLUEROV_THRUSTERS, sensor=sensor or SensorConfig(),
         current=cur, tether=tether or TetherConfig(enabled=True), notes=tuple(notes))

@@ -18,15 +18,19 @@ from spaceval.conventions import euler_branch_near, quat_interp
 from spaceval.models.quaternion import quat_to_euler
 from spaceval.planning.planner import attitude_predicates
 from spaceval.sim.runner import RunLog
-from spaceval.spec import SATISFIED, VIOLATED, Signal, robustness, satisfaction
+from spaceval.spec import Signal, robustness
 from spaceval.spec.attitude import QUAT_DIMS
 from spaceval.spec.formula import POSE_DIMS, regions_used
+from spaceval.spec.robustness import Critical, assess
 from spaceval.validation.metrics import (
+    DeliveredScale,
     Deviation,
     DisturbanceCheck,
+    delivered_scale,
     deviation,
     disturbance_check,
     interpolate_plan,
+    verdict_reason,
 )
 from spaceval.validation.metrics import verdict as verdict_of
 from spaceval.validation.scenario import Scenario
@@ -118,8 +122,11 @@ class Verdict:
     ``satisfied`` its first value;
     ``disturbance``: the verdict estimator's d̂ against α*·D; ``space_equivalent``: underwater runs only, the
     space-model EKF's d̂ (what the NMPC fed forward) against α*·D_sp, for information; ``verdict``: ``PASS`` iff
-    φ is satisfied and d̂ stayed inside, ``UNDECIDED`` at ρ = 0 with d̂ inside, else ``FAIL``; ``reason``: why not. The rest describes the run (plant, seed, speed,
-    solver).
+    φ is satisfied and d̂ stayed inside, ``UNDECIDED`` at ρ = 0 with d̂ inside, else ``FAIL``; ``reason_code`` and
+    ``reason``: why (:func:`~spaceval.validation.metrics.verdict_reason`: ``pass``, ``phi_violated``,
+    ``premise_broken``, ``both``, ``boundary``); ``critical``: the sub-formula, time and face that decide ρ;
+    ``delivered``: the disturbance the plant's environment applied against the scale asked for (None for a
+    log without ``d_true``). The rest describes the run (plant, seed, speed, solver).
     """
 
     deviation: Deviation
@@ -138,6 +145,9 @@ class Verdict:
     wall_time_s: Any
     solver: SolverStats
     space_equivalent: DisturbanceCheck | None = None
+    reason_code: str = ""
+    critical: Critical | None = None
+    delivered: DeliveredScale | None = None
 
     @property
     def delta(self) -> float:
@@ -159,7 +169,9 @@ class Verdict:
             "first_exceedance_axis": d.first_exceedance_axis, "disturbance": d.as_dict(), "verdict": self.verdict,
             "plant": self.plant, "platform": self.platform, "plant_config": self.plant_config, "seed": self.seed,
             "realtime_factor": self.realtime_factor, "wall_time_s": self.wall_time_s,
-            "solver": self.solver.as_dict(), "reason": self.reason,
+            "solver": self.solver.as_dict(), "reason": self.reason, "reason_code": self.reason_code,
+            "critical": self.critical.as_dict() if self.critical is not None else None,
+            "delivered": self.delivered.as_dict() if self.delivered is not None else None,
         }
         if self.space_equivalent is not None:
             out["space_equivalent_disturbance"] = self.space_equivalent.as_dict()
@@ -176,28 +188,27 @@ def judge(scenario: Scenario, log: RunLog) -> Verdict:
         dims.append("attitude")  # the geodesic angle to the plan's attitude (validation.metrics)
     plan_cols = {d: plan_pose[:, i] for i, d in enumerate(POSE_DIMS)}
     dev = deviation(sig.t, sig.values, plan_t, plan_cols, dims)
-    rho_dense = float(robustness(phi, sig, mission.regions)[0])
+    a = assess(phi, sig, mission.regions)  # ρ at the plant rate and the sub-formula that decides it
+    rho_dense = float(a.rho)
     # at the knots: the executed pose at the knot times (nearest log sample; the log is at ≥ 50 Hz)
     idx = np.clip(np.searchsorted(sig.t, plan_t - 1e-9), 0, sig.t.size - 1)
     knots = Signal(plan_t, {d: v[idx] for d, v in sig.values.items()})
     rho_knots = float(robustness(phi, knots, mission.regions)[0])
     est = log.streams[f"estimate/{sc.estimator}"]
     dchk = disturbance_check(est.t, est["d_hat"], sc.platform.D_bar, sc.alpha)
-    status = satisfaction(rho_dense)  # three-valued: ρ > 0 satisfied, ρ < 0 violated, ρ = 0 boundary
-    sat = status == SATISFIED
-    reasons = []
-    if status != SATISFIED:
-        reasons.append(f"φ violated (ρ = {rho_dense:.3g})" if status == VIOLATED
-                       else "ρ = 0: the run is on the boundary of φ (undecided)")
-    if not dchk.within_bounds:
-        reasons.append(f"estimated disturbance left α*·D at t = {dchk.first_exceedance_s:.2f} s "
-                       f"on {dchk.first_exceedance_axis}")
+    status = a.satisfaction  # three-valued: ρ > 0 satisfied, ρ < 0 violated, ρ = 0 boundary
+    code, reason = verdict_reason(status, dchk, rho_dense, a.critical.describe(), sc.role)
+    delivered = None
+    if "d_true" in log.plant:
+        delivered = delivered_scale(log.plant.t, log.plant["d_true"], sc.platform.D_bar, sc.alpha,
+                                    sc.requested_scale)
     space_eq = None
     if sc.role == "underwater" and "estimate/space" in log.streams:
         e = log.streams["estimate/space"]
         space_eq = disturbance_check(e.t, e["d_hat"], sc.space_platform.D_bar, sc.alpha)
-    return Verdict(deviation=dev, robustness=rho_dense, robustness_knots=rho_knots, satisfied=sat,
-                   satisfaction=status, disturbance=dchk, verdict=verdict_of(status, dchk), reason="; ".join(reasons),
+    return Verdict(deviation=dev, robustness=rho_dense, robustness_knots=rho_knots, satisfied=a.satisfied,
+                   satisfaction=status, disturbance=dchk, verdict=verdict_of(status, dchk), reason=reason,
+                   reason_code=code, critical=a.critical, delivered=delivered,
                    plant=log.meta.get("plant"), platform=sc.platform.name,
                    plant_config=log.meta.get("plant_config"), seed=log.meta.get("seed"),
                    realtime_factor=log.meta.get("realtime_factor"), wall_time_s=log.meta.get("wall_time_s"),

@@ -23,6 +23,21 @@ Disturbance check
 -----------------
 Per axis j, the estimate ``d̂_j(t)`` is inside ``α·D`` when ``|d̂_j(t)| ≤ α·D̄_j``; reported with the
 fraction of time inside and the first exceedance time.
+
+Delivered disturbance scale
+---------------------------
+What ``--disturbance-scale S`` promises is measured on the executed run, from the plant's true *external*
+disturbance ``d_true`` (the environment's wrench in the d-convention: floor field, current and tether, a
+campaign's added profile; not model mismatch): per axis ``r_j = max_t |d_true_j(t)| / (α*·D̄_j)`` over the
+mission ``[0, t_f]`` (axes with ``D̄_j = 0`` left out), and the delivered scale ``S_del = max_j r_j`` — the
+box norm the claim ``d ∈ α*·D`` is stated in (:func:`delivered_scale`). The validation calibrates its plants
+in closed loop until ``S_del`` is within a tolerance of S (:mod:`spaceval.validation.delivery`).
+
+Verdict reasons
+---------------
+:func:`verdict_reason` gives every verdict a code and a sentence: ``pass``; ``phi_violated`` (φ violated while
+d̂ stayed inside α*·D — a failure *under the premise*); ``premise_broken`` (d̂ left α*·D: the claim does not
+cover the run, whatever φ did); ``both``; ``boundary`` (ρ = 0 with d̂ inside: UNDECIDED).
 """
 
 from __future__ import annotations
@@ -141,6 +156,89 @@ def disturbance_check(
         fraction_inside={a: float(inside[:, j].mean()) if inside.size else 1.0 for j, a in enumerate(axes)},
         peak_ratio={a: float(ratio[j]) for j, a in enumerate(axes)}, bound=bound,
     )
+
+
+@dataclass(frozen=True)
+class DeliveredScale:
+    """The disturbance a run's environment actually applied, against the scale asked for (module docstring):
+    ``per_axis`` r_j, ``peak`` max |d_true_j| [N, N·m], ``delivered`` max_j r_j, reached on ``peak_axis`` at
+    ``peak_time_s``; ``requested`` S (None: not asked, e.g. a recorded run)."""
+
+    requested: float | None
+    delivered: float
+    per_axis: dict[str, float]
+    peak: dict[str, float]
+    peak_axis: str | None
+    peak_time_s: float | None
+
+    @property
+    def error(self) -> float | None:
+        """``S_del / S − 1`` (None when S was not asked or is 0)."""
+        if not self.requested:
+            return None
+        return self.delivered / self.requested - 1.0
+
+    def as_dict(self) -> dict:
+        return {"requested": self.requested, "delivered": self.delivered, "per_axis": self.per_axis,
+                "peak": self.peak, "peak_axis": self.peak_axis, "peak_time_s": self.peak_time_s,
+                "error": self.error}
+
+
+def delivered_scale(t: np.ndarray, d_true: np.ndarray, d_bar: np.ndarray, alpha: float,
+                    requested: float | None = None, axes: Sequence[str] = AXES) -> DeliveredScale:
+    """The delivered scale of the true external disturbance ``d_true`` (n, 6) at times ``t`` (n,) against
+    ``α·D̄`` (module docstring); ``t`` should cover the mission only (a log with the pre-roll dropped)."""
+    t = np.asarray(t, float)
+    d = np.atleast_2d(np.asarray(d_true, float))
+    D = np.asarray(d_bar, float).reshape(-1)
+    if d.shape[1] != D.size or t.shape[0] != d.shape[0]:
+        raise ValueError(f"d_true is {d.shape}, t {t.shape}, D̄ {D.shape}: they do not match")
+    if not alpha > 0:
+        raise ValueError(f"α must be positive, got {alpha:g}")
+    peak = np.abs(d).max(axis=0, initial=0.0)
+    use = D > 0
+    ratio = np.where(use, peak / np.where(use, alpha * D, 1.0), 0.0)
+    if not use.any() or d.shape[0] == 0:
+        return DeliveredScale(requested, 0.0, {}, {a: float(v) for a, v in zip(axes, peak, strict=True)}, None, None)
+    j = int(np.argmax(ratio))
+    k = int(np.argmax(np.abs(d[:, j])))
+    return DeliveredScale(
+        requested=None if requested is None else float(requested), delivered=float(ratio[j]),
+        per_axis={a: float(ratio[i]) for i, a in enumerate(axes) if use[i]},
+        peak={a: float(v) for a, v in zip(axes, peak, strict=True)}, peak_axis=axes[j], peak_time_s=float(t[k]))
+
+
+#: verdict reason codes (:func:`verdict_reason`; a recorded run adds ``inconclusive_window`` and
+#: ``inconclusive_gap``, :mod:`spaceval.validation.recorded`)
+REASON_CODES = ("pass", "phi_violated", "premise_broken", "both", "boundary", "inconclusive_window",
+                "inconclusive_gap")
+
+
+def verdict_reason(satisfied: bool | str, disturbances: DisturbanceCheck, rho: float,
+                   critical: str | None = None, role: str = "underwater") -> tuple[str, str]:
+    """(code, sentence) of a run's verdict (module docstring). ``critical``: the deciding sub-formula as text
+    (:meth:`spaceval.spec.robustness.Critical.describe`), named in the sentence of a violation."""
+    status = satisfied if isinstance(satisfied, str) else (SATISFIED if satisfied else VIOLATED)
+    d = disturbances
+    phi = "φ_uw" if role == "underwater" else "φ"
+    where = f"; decided by {critical}" if critical else ""
+    broken = (f"the estimated disturbance left α*·D on {d.first_exceedance_axis} at t = "
+              f"{d.first_exceedance_s:.2f} s (peak {max(d.peak_ratio.values(), default=0.0):.3g}× α*·D̄)"
+              if not d.within_bounds else "")
+    if status == VIOLATED and d.within_bounds:
+        return "phi_violated", (f"{phi} violated under the premise (ρ = {rho:.3g} with d̂ inside α*·D throughout): "
+                                f"the controller failed a disturbance the claim covers{where}")
+    if status == VIOLATED:
+        return "both", (f"{phi} violated (ρ = {rho:.3g}){where}, and {broken}: the run is outside the claim's "
+                        "premise, so it says nothing about the space mission under α*·D_sp")
+    if not d.within_bounds:
+        sat = f"{phi} satisfied (ρ = {rho:.3g})" if status == SATISFIED else f"ρ = 0 ({phi} on its boundary)"
+        return "premise_broken", (f"premise broken: {broken}; {sat}, but the claim is not covered: the run "
+                                  "met more than α*·D")
+    if status == BOUNDARY:
+        return "boundary", f"ρ = 0: the run is on the boundary of {phi}, neither {phi} nor its negation holds{where}"
+    return "pass", (f"{phi} satisfied (ρ = {rho:.3g}) with d̂ inside α*·D throughout: evidence that the space "
+                    "mission succeeds under α*·D_sp")
 
 
 def verdict(satisfied: bool | str, disturbances: DisturbanceCheck) -> str:

@@ -30,10 +30,12 @@ from typing import Any
 
 from spaceval.control.nmpc import NMPCSettings
 from spaceval.control.reference import Reference
+from spaceval.conventions import WRENCH_AXES
 from spaceval.errors import SpacevalError
 from spaceval.jsonio import number, to_json
 from spaceval.mapping.io import Mapping, map_plan, read_mapping, write_mapping
 from spaceval.mission import Mission
+from spaceval.mission.environment import CurrentSpec
 from spaceval.planning.attitude import plan_rotation
 from spaceval.planning.certify import CertificationReport, CheckResult, certify
 from spaceval.planning.plan_io import read_plan, write_plan
@@ -42,10 +44,23 @@ from spaceval.platforms.loader import check_platform_unchanged
 from spaceval.sim.config import RunRates
 from spaceval.sim.registry import plant_entry
 from spaceval.sim.runner import RunLog
+from spaceval.spec import scale_intervals
+from spaceval.spec.printer import to_text
 from spaceval.validation.controllers import ControllerSpec
+from spaceval.validation.delivery import (
+    DEFAULT_TOL,
+    Calibration,
+    HeadingTrial,
+    calibrate,
+    current_options,
+    fixed_heading,
+    search_heading,
+)
 from spaceval.validation.judge import Verdict, judge
 from spaceval.validation.scenario import (
     CONTROLLER_VELOCITIES,
+    ControllerPool,
+    Knots,
     Progress,
     Scenario,
     fly,
@@ -60,8 +75,12 @@ logger = logging.getLogger(__name__)
 class ValidateOptions:
     """Options of :func:`run_validation` (checked when built: a bad value is a :class:`SpacevalError`).
 
-    ``disturbance_scale`` S sets the plants' external disturbances to S·α*·D (floor field peak for ATMOS, the
-    current's drag for the BlueROV); model mismatch, thruster errors, the tether and sensor noise come on top.
+    ``disturbance_scale`` S sets the plants' external disturbances to peak at S·α*·D̄ (box norm) on the executed
+    run: each run is calibrated in closed loop until its delivered scale is within ``calibration_tol`` of S
+    (:mod:`spaceval.validation.delivery`; ``calibrate=False``: sized once before the run and only measured).
+    The floor field for ATMOS, the current and tether for the BlueROV (``current``: its heading and profile,
+    default the mission's ``environment: current:``), the CubeSat's force and torque; model mismatch, thruster
+    errors and sensor noise come on top.
     """
 
     seed: int = 0
@@ -91,6 +110,11 @@ class ValidateOptions:
     # the controller per run role ("underwater", "space") overriding the mission's controllers block (None or a
     # missing role: the mission's, else the built-in NMPC); see spaceval.validation.controllers
     controllers: dict[str, ControllerSpec] | None = None
+    #: the underwater current's heading and profile (None: the mission's ``environment: current:``)
+    current: CurrentSpec | None = None
+    #: fly, measure and rescale until the delivered scale is within ``calibration_tol`` of S
+    calibrate: bool = True
+    calibration_tol: float = DEFAULT_TOL
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.disturbance_scale) and self.disturbance_scale >= 0):
@@ -110,6 +134,9 @@ class ValidateOptions:
         if bad:
             raise SpacevalError(f"controllers are given per run role (underwater, space), not {', '.join(bad)}",
                                 where="controllers")
+        if not (math.isfinite(self.calibration_tol) and 0 < self.calibration_tol <= 0.5):
+            raise SpacevalError(f"calibration_tol must be in (0, 0.5], got {self.calibration_tol:g}",
+                                where="calibration_tol")
         if not self.feedforward_corner_tol > 0:
             raise SpacevalError(f"feedforward_corner_tol must be positive, got {self.feedforward_corner_tol:g}",
                                 where="feedforward_corner_tol")
@@ -291,10 +318,20 @@ class RunResult:
     scenario: Scenario
     log: RunLog
     verdict: Verdict
+    #: how the run's environment was calibrated to deliver S (None: not calibrated, e.g. a live run)
+    calibration: Calibration | None = None
 
     @property
     def reference(self) -> Reference:
         return self.log.reference
+
+    def entry(self) -> dict[str, Any]:
+        """The run's entry of ``summary.json``: its verdict, controller and platforms, and the delivered scale
+        with the calibration's history."""
+        out = {**self.verdict.as_dict(), **run_provenance(self)}
+        if self.calibration is not None:
+            out["delivered"] = self.calibration.as_dict()
+        return out
 
 
 @dataclass
@@ -311,6 +348,10 @@ class ValidationResult:
     plan_source: str | None = None  # the saved plan reused (None: planned in this job)
     #: more entries for summary.json (a live run: the robot, the supervisor's events, the link's timing)
     extra: dict[str, Any] = field(default_factory=dict)
+    #: the underwater current flown: heading [deg], its mode, profile and mean speed (None: no current)
+    current: dict[str, Any] | None = None
+    #: the adversarial heading search's trials (empty unless ``heading: adversarial``)
+    heading_trials: list[HeadingTrial] = field(default_factory=list)
 
     @property
     def underwater(self) -> RunResult:
@@ -332,13 +373,68 @@ class ValidationResult:
             "mapping_certified": ms["certified"], "plan_rotation": self.plan.extra.get("rotation"),
             "plan_source": self.plan_source,
             "platforms": {role: self.mission.platform(role).identity.as_dict() for role in ("underwater", "space")},
-            "underwater": ({**self.underwater.verdict.as_dict(), **run_provenance(self.underwater)}
-                           if "underwater" in self.runs else None),
-            "space": ({**self.space.verdict.as_dict(), **run_provenance(self.space)} if self.space is not None
-                      else None),
+            "inputs": self.inputs(), "claim": self.claim(),
+            "underwater": self.underwater.entry() if "underwater" in self.runs else None,
+            "space": self.space.entry() if self.space is not None else None,
+            "current_search": [t.as_dict() for t in self.heading_trials] or None,
             "wall_time_s": self.wall_time_s,
             **self.extra,
         }
+
+    def claim(self) -> dict[str, Any]:
+        """What a PASS claims, in physical units: α*·D̄ per axis [N, N·m] of both platforms."""
+        a = float(self.plan.alpha)
+        return {"alpha": a, **{role: {ax: a * float(v) for ax, v in zip(WRENCH_AXES, self.mission.platform(role).D_bar,
+                                                                         strict=True)}
+                              for role in ("space", "underwater")}}
+
+    def inputs(self) -> dict[str, Any]:
+        """Everything the verdict was computed from, for a standalone record: mission (file and hash), φ and
+        φ_uw, regions, S, seed, the current, the controllers, the platforms and spaceval's version."""
+        return run_inputs(self.mission, self.mapping, self.options, self.runs, self.current)
+
+
+def _sha256(path: str) -> str | None:
+    import hashlib
+
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError:
+        return None
+
+
+def short_bounds(text: str) -> str:
+    """``text`` (a formula) with long numbers shortened to 4 significant digits, for reading (not parsing)."""
+    import re
+
+    return re.sub(r"\d+\.\d{5,}(?:e[-+]?\d+)?", lambda m: f"{float(m.group(0)):.4g}", text)
+
+
+def spaceval_version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("spaceval")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def run_inputs(mission: Mission, mapping: Mapping, opts: ValidateOptions, runs: dict[str, RunResult],
+               current: dict[str, Any] | None) -> dict[str, Any]:
+    """The ``inputs`` block of a validation's ``summary.json`` (:meth:`ValidationResult.inputs`)."""
+    phi_uw = to_text(scale_intervals(mission.spec, mapping.scaling.scale))
+    return {
+        "mission": {"name": mission.name, "file": str(Path(mission.file).resolve()), "sha256": _sha256(mission.file)},
+        "spec": to_text(mission.spec), "spec_underwater": short_bounds(phi_uw), "spec_underwater_exact": phi_uw,
+        "time_scale": float(mapping.scaling.scale),
+        "regions": {n: {"dims": list(r.dims), "lower": [float(v) for v in r.lower], "upper": [float(v) for v in r.upper],
+                        "label": r.label} for n, r in mission.regions.items()},
+        "disturbance_scale": opts.disturbance_scale, "seed": opts.seed, "calibrated": opts.calibrate,
+        "calibration_tol": opts.calibration_tol, "current": current,
+        "controllers": {role: run.log.meta.get("controller_provenance") for role, run in runs.items()},
+        "platforms": {role: mission.platform(role).identity.as_dict() for role in ("underwater", "space")},
+        "spaceval_version": spaceval_version(),
+    }
 
 
 def check_plants(mission: Mission, space_run: bool = True) -> None:
@@ -392,17 +488,68 @@ def run_validation(mission: Mission, options: ValidateOptions | None = None, *, 
     sp, uw = mission.space, mission.underwater
     runs: dict[str, RunResult] = {}
     ctl = opts.controllers or {}
-    sc = underwater_scenario(mission, mp, res.alpha, opts.disturbance_scale, seed=opts.seed,
-                             underwater_platform=uw, space_platform=sp, plan_pose=res.pose(),
-                             controller=ctl.get("underwater"), **kw)
-    logger.info("run       underwater: %s plant, %s, dual EKF", uw.name, _controller_text(sc))
-    log = fly(sc, progress)
-    runs["underwater"] = RunResult(sc, log, judge(sc, log))
+    pool = ControllerPool()  # calibration and heading search fly the same robots again: build each NMPC once
+    S = opts.disturbance_scale
+    calibrating = opts.calibrate and not opts.nominal_plants
+    flown = [0]
+
+    def fly_fn(sc: Scenario) -> RunLog:
+        flown[0] += 1
+        if progress is None:
+            return fly(sc, None, pool)
+        label = sc.role if flown[0] == 1 else f"{sc.role} #{flown[0]}"
+        return fly(sc, lambda _role, t, total: progress(label, t, total), pool)
+
+    cur = opts.current or mission.current
+    heading = fixed_heading(cur, Knots.from_mapping(mp))
+
+    def make_uw(scale: float, h: float) -> Scenario:
+        return underwater_scenario(mission, mp, res.alpha, scale, seed=opts.seed, underwater_platform=uw,
+                                   space_platform=sp, plan_pose=res.pose(), controller=ctl.get("underwater"),
+                                   **current_options(cur, h), **kw)
+
+    trials: list[HeadingTrial] = []
+    if heading is None:
+        logger.info("current   adversarial heading: %d headings, the worst run's is kept", cur.search_headings)
+        heading, trials = search_heading(lambda h: make_uw(S, h), cur.search_headings, fly_fn, judge)
+    first = make_uw(S, heading)
+    logger.info("run       underwater: %s plant, %s, dual EKF", uw.name, _controller_text(first))
+    flown[0] = 0
+    cal = calibrate(lambda s: first if s == S else make_uw(s, heading), S, fly_fn, tol=opts.calibration_tol,
+                    enabled=calibrating)
+    runs["underwater"] = RunResult(cal.scenario, cal.log, judge(cal.scenario, cal.log), cal)
+    _log_delivery(cal)
     if opts.space_run:
-        sc = space_scenario(mission, res, res.alpha, opts.disturbance_scale, seed=opts.seed + 1,
-                            space_platform=sp, controller=ctl.get("space"), **kw)
-        logger.info("run       space: %s plant, %s, EKF", sp.name, _controller_text(sc))
-        log = fly(sc, progress)
-        runs["space"] = RunResult(sc, log, judge(sc, log))
+        def make_sp(scale: float) -> Scenario:
+            return space_scenario(mission, res, res.alpha, scale, seed=opts.seed + 1, space_platform=sp,
+                                  controller=ctl.get("space"), **kw)
+
+        first_sp = make_sp(S)
+        logger.info("run       space: %s plant, %s, EKF", sp.name, _controller_text(first_sp))
+        flown[0] = 0
+        cal = calibrate(lambda s: first_sp if s == S else make_sp(s), S, fly_fn, tol=opts.calibration_tol,
+                        enabled=calibrating)
+        runs["space"] = RunResult(cal.scenario, cal.log, judge(cal.scenario, cal.log), cal)
+        _log_delivery(cal)
+    current = _current_record(runs["underwater"].scenario, cur, heading)
     return ValidationResult(mission, opts, res, prepared.certification, mp, runs,
-                            wall_time_s=time.perf_counter() - t0, plan_source=prepared.plan_source)
+                            wall_time_s=time.perf_counter() - t0, plan_source=prepared.plan_source, current=current,
+                            heading_trials=trials)
+
+
+def _log_delivery(cal: Calibration) -> None:
+    d = cal.delivered
+    if d.requested:
+        logger.info("          disturbance delivered %.4g of %.4g asked (%+.1f %%, peak on %s at t = %.1f s; %d run%s)",
+                    d.delivered, d.requested, 100 * (d.error or 0.0), d.peak_axis, d.peak_time_s or 0.0,
+                    len(cal.iterations), "" if len(cal.iterations) == 1 else "s")
+
+
+def _current_record(sc: Scenario, spec: CurrentSpec, heading: float) -> dict[str, Any] | None:
+    """The current the underwater run flew (None if its plant has none)."""
+    c = getattr(sc.plant, "current", None)
+    if c is None:
+        return None
+    mean = float(math.hypot(*c.velocity_w[:2]))
+    return {"heading_deg": math.degrees(heading) % 360.0, "heading_mode": spec.mode, "mean_speed_mps": mean,
+            "peak_speed_mps": mean * (1.0 + c.variation), "variation": c.variation, "periods_s": list(c.periods_s)}

@@ -159,6 +159,9 @@ class Scenario:
     seed: int = 0
     #: the controller flown (:mod:`spaceval.validation.controllers`; default the built-in NMPC with ``nmpc``)
     controller: ControllerSpec = field(default_factory=ControllerSpec)
+    #: the disturbance scale S the run was asked for (its verdict reports the delivered one beside it); the
+    #: plant may have been sized with another scale to deliver S (:mod:`spaceval.validation.delivery`)
+    requested_scale: float | None = None
 
     def __post_init__(self) -> None:
         if self.role not in ROLES:
@@ -317,7 +320,8 @@ def underwater_scenario(mission: Mission, mapping: Mapping, alpha: float, distur
                     plan_t=mapping.scaling.t, plan_pose=np.asarray(plan_pose, float), alpha=float(alpha),
                     plan_rho=float(mapping.rho_space),
                     controller_velocity=controller_velocity, feedforward=feedforward, corner_tol=corner_tol,
-                    preroll_s=preroll_s, seed=seed, **common)
+                    preroll_s=preroll_s, seed=seed, requested_scale=None if nominal_plant else float(disturbance_scale),
+                    **common)
 
 
 def space_scenario(mission: Mission, plan: Any, alpha: float | None = None, disturbance_scale: float = 0.5, *,
@@ -337,7 +341,8 @@ def space_scenario(mission: Mission, plan: Any, alpha: float | None = None, dist
     return Scenario(role="space", mission=mission, platform=sp, space_platform=sp, knots=Knots.from_plan(plan),
                     formula=mission.spec, plan_t=np.asarray(plan.t, float), plan_pose=np.asarray(plan.pose(), float),
                     alpha=float(alpha), plan_rho=float(plan.rho), controller_velocity=controller_velocity, feedforward=feedforward,
-                    corner_tol=corner_tol, preroll_s=preroll_s, seed=seed, **common)
+                    corner_tol=corner_tol, preroll_s=preroll_s, seed=seed,
+                    requested_scale=None if nominal_plant else float(disturbance_scale), **common)
 
 
 # --- flying ----------------------------------------------------------------------------------------------------
