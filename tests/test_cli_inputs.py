@@ -59,6 +59,9 @@ def _fails(capsys, argv: list[str]) -> str:
     (["bench", "nmpc", "--duration", "nan"], "--duration"),
     (["bench", "nmpc", "--duration", "-1"], "--duration"),
     (["bench", "nmpc", "--solver", "bogus"], "--solver"),
+    (["judge", "run.csv", "--plan", "P", "-o", "X", "--start", "inf"], "--start"),
+    (["export", "P", "-o", "X", "--t0", "nan"], "--t0"),
+    (["spec", "robustness", str(PLANAR), "-t", "x.csv", "--time-scale", "0"], "--time-scale"),
 ])
 def test_cli_numbers_are_checked_before_any_work(capsys, tmp_path: Path, monkeypatch, argv, option) -> None:
     monkeypatch.chdir(tmp_path)
@@ -211,6 +214,27 @@ def test_envelope_plot_of_a_degenerate_layout(tmp_path: Path, capsys) -> None:
     line = _fails(capsys, ["envelope", str(p), "--plot", str(tmp_path / "fig.png")])
     assert "degenerate" in line and "span 1 of its 2 axes" in line
     assert sorted(x.name for x in tmp_path.iterdir()) == ["degenerate.yaml"]
+
+
+def test_single_files_are_never_overwritten(tmp_path: Path, capsys) -> None:
+    """`envelope --plot FILE` and `sil --record FILE` write a new file or nothing: an existing one is refused before
+    any work, its bytes kept; a new figure appears complete, with no temporary file beside it."""
+    fig = tmp_path / "fig.png"
+    fig.write_bytes(b"my figure")
+    line = _fails(capsys, ["envelope", "atmos", "--plot", str(fig)])
+    assert line == (f"spaceval: error: {fig}: exists already: spaceval never overwrites a file it did not write; "
+                    "remove it or choose another name")
+    assert fig.read_bytes() == b"my figure"
+    assert "is a directory" in _fails(capsys, ["envelope", "atmos", "--plot", str(tmp_path)])
+    new = tmp_path / "new.svg"
+    assert main(["envelope", "atmos", "--plot", str(new)]) == 0
+    assert new.read_text().lstrip().startswith("<?xml")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fig.png", "new.svg"]
+    rec = tmp_path / "truth.npz"
+    rec.write_bytes(b"earlier run")
+    line = _fails(capsys, ["sil", str(PLANAR), "--plan", str(tmp_path / "noplan"), "--serve", "px4:rov", "--record",
+                           str(rec)])
+    assert f"{rec}: exists already" in line and rec.read_bytes() == b"earlier run"
 
 
 LINE = """

@@ -293,3 +293,150 @@ def test_boundary_is_neither_satisfied_nor_violated(capsys, tmp_path: Path) -> N
     assert data["rho"] == 0.0 and data["satisfaction"] == "boundary" and data["satisfied"] is False
     code, out, _ = run(capsys, "spec", "robustness", mission, "-t", str(traj), "--task-only")
     assert "BOUNDARY" in out
+
+
+# --- trajectories with the attitude as quaternions, multi-rate logs, φ_uw by --time-scale ---------------------------
+
+
+def _planar_with_quaternions(tmp_path: Path, name: str, *, scale: float = 1.0) -> tuple[Path, Path]:
+    """The hand-made planar trajectory twice: with a yaw column, and with qw..qz instead (and z, roll, pitch 0);
+    ``scale`` stretches its time axis."""
+    yaw_file = planar_trajectory(tmp_path / f"{name}_yaw.csv")
+    from spaceval.trajectory import read_trajectory
+
+    sig = read_trajectory(yaw_file)
+    yaw = sig["yaw"]
+    cols = {"x": sig["x"], "y": sig["y"], "z": np.zeros(len(sig)), "qw": np.cos(yaw / 2), "qx": np.zeros(len(sig)),
+            "qy": np.zeros(len(sig)), "qz": np.sin(yaw / 2)}
+    q_file = tmp_path / f"{name}_quat.csv"
+    write_trajectory(q_file, sig.t * scale, cols)
+    if scale != 1.0:
+        write_trajectory(yaw_file, sig.t * scale, {"x": sig["x"], "y": sig["y"], "yaw": yaw})
+    return yaw_file, q_file
+
+
+def test_quaternion_columns_give_the_yaw_trajectorys_rho(capsys, tmp_path: Path) -> None:
+    yaw_file, q_file = _planar_with_quaternions(tmp_path, "p")
+    res = []
+    for f in (yaw_file, q_file):
+        code, out, err = run(capsys, "spec", "robustness", str(PLANAR), "-t", str(f), "--json")
+        assert code == 0, err
+        res.append(json.loads(out))
+    a, b = res
+    assert a["derived"] == [] and b["derived"] == ["roll", "pitch", "yaw"]
+    assert b["rho"] == pytest.approx(a["rho"], abs=1e-12) and b["critical"]["formula"] == a["critical"]["formula"]
+    # a miss on the yaw alone is seen through the quaternion: A is a yaw box around -π/2
+    sig_rows = q_file.read_text().splitlines()
+    header = sig_rows[0].split(",")
+    iqw, iqz, it = header.index("qw"), header.index("qz"), header.index("t")
+    turned = [sig_rows[0]]
+    for row in sig_rows[1:]:
+        c = row.split(",")
+        if 20.0 <= float(c[it]) <= 25.0:  # face +x instead of -y while in A
+            c[iqw], c[iqz] = "1.0", "0.0"
+        turned.append(",".join(c))
+    bad = tmp_path / "turned.csv"
+    bad.write_text("\n".join(turned) + "\n")
+    code, out, err = run(capsys, "spec", "robustness", str(PLANAR), "-t", str(bad), "--json")
+    assert code == 0, err
+    data = json.loads(out)
+    assert data["satisfaction"] == "violated" and data["critical"]["face"].startswith("yaw")
+
+
+def test_a_multi_rate_log_uses_its_pose_rows(capsys, tmp_path: Path) -> None:
+    """Rows of another group (empty pose cells) carry no pose sample; half-filled pose rows are refused."""
+    _, q_file = _planar_with_quaternions(tmp_path, "m")
+    rows = q_file.read_text().splitlines()
+    header = rows[0] + ",Fx"
+    lines = [header]
+    for k, row in enumerate(rows[1:]):
+        lines.append(row + ",")
+        if k % 5 == 0:  # a command row between two pose rows: only t and Fx filled
+            t = float(row.split(",")[0]) + 0.03
+            lines.append(",".join([repr(t)] + [""] * (len(header.split(",")) - 2) + ["2.5"]))
+    mixed = tmp_path / "mixed.csv"
+    mixed.write_text("\n".join(lines) + "\n")
+    code, out, err = run(capsys, "spec", "robustness", str(PLANAR), "-t", str(q_file), "--json")
+    ref = json.loads(out)
+    code, out, err = run(capsys, "spec", "robustness", str(PLANAR), "-t", str(mixed), "--json")
+    assert code == 0, err
+    data = json.loads(out)
+    assert data["samples"] == ref["samples"] == len(rows) - 1 and data["rho"] == ref["rho"]
+    cells = lines[3].split(",")  # a pose row (file line 4) with its y cell empty
+    cells[2] = ""
+    half = [*lines[:3], ",".join(cells), *lines[4:]]
+    (tmp_path / "half.csv").write_text("\n".join(half) + "\n")
+    code, out, err = run(capsys, "spec", "robustness", str(PLANAR), "-t", str(tmp_path / "half.csv"))
+    assert code == 2 and out == "" and "half.csv:4" in err and "is empty on a row where" in err, err
+
+
+@pytest.mark.parametrize(
+    ("csv", "fragment"),
+    [
+        ("t,x,y,qw,qx,qy\n0,1,0,1,0,0\n", "missing column 'yaw' (or the attitude columns qw, qx, qy, qz)"),
+        ("t,x,y,qw,qx,qy,qz\n0,1.5,0,1,0,0,0\n1,1.5,0,1.1,0,0,0\n", "not a unit quaternion (norm 1.1) at t = 1"),
+        ("t,x,y,qw,qx,qy,qz\n0,1.5,0,1,0,0,nan\n", "column 'qz' is nan (NaN or infinite)"),
+        ("t,x,y,qw,qx,qy,qz\n,1.5,0,1,0,0,0\n", "column 't': '' is not a number"),
+    ],
+)
+def test_bad_quaternion_trajectory(capsys, tmp_path: Path, csv: str, fragment: str) -> None:
+    p = tmp_path / "traj.csv"
+    p.write_text(csv)
+    code, out, err = run(capsys, "spec", "robustness", str(PLANAR), "--trajectory", str(p))
+    assert code == 2 and out == "" and "Traceback" not in err
+    assert fragment in err and "traj.csv" in err, err
+    assert len(err.strip().splitlines()) == 1
+
+
+def test_time_scale_evaluates_the_scaled_formula(capsys, tmp_path: Path) -> None:
+    """φ with its intervals × s on the trajectory slowed down by s is ρ of φ on the original (both
+    interpolated, windows ending on the same fractions of the segments)."""
+    _, q_file = _planar_with_quaternions(tmp_path, "orig")
+    _, slow = _planar_with_quaternions(tmp_path, "slow", scale=1.25)
+    code, out, _ = run(capsys, "spec", "robustness", str(PLANAR), "-t", str(q_file), "--json")
+    ref = json.loads(out)
+    code, out, err = run(capsys, "spec", "robustness", str(PLANAR), "-t", str(slow), "--time-scale", "1.25", "--json")
+    assert code == 0, err
+    data = json.loads(out)
+    assert data["underwater"] is True and data["time_scale"] == 1.25 and data["time_scale_source"] == "--time-scale"
+    assert "F[25,31.25] in(A)" in data["formula"] and "F[93.75,93.75] in(Xf)" in data["formula"]
+    assert data["rho"] == pytest.approx(ref["rho"], abs=1e-9)
+    code, out, _ = run(capsys, "spec", "robustness", str(PLANAR), "-t", str(slow), "--json")
+    assert json.loads(out)["rho"] < ref["rho"] - 0.1  # unscaled, the slow robot is late
+    for bad in ("0", "-1", "nan"):
+        code, out, err = run(capsys, "spec", "robustness", str(PLANAR), "-t", str(slow), "--time-scale", bad)
+        assert code == 2 and "argument --time-scale" in err and len(err.strip().splitlines()) == 1, err
+
+
+def _subparsers(parser):
+    import argparse
+
+    for a in parser._actions:
+        if isinstance(a, argparse._SubParsersAction):
+            helps = {c.dest: c.help for c in a._choices_actions}
+            for name, sub in a.choices.items():
+                yield name, helps.get(name), sub
+                yield from ((f"{name} {n}", h, p) for n, h, p in _subparsers(sub))
+
+
+#: commands that print progress while they work: each has --quiet
+PROGRESS = {"plan", "map", "validate", "campaign", "judge", "fly", "sil", "bench", "export"}
+
+
+def test_every_command_has_a_help_line_a_description_and_quiet_where_it_reports_progress(capsys) -> None:
+    from spaceval.cli import build_parser
+
+    seen = set()
+    for name, help_line, sub in _subparsers(build_parser()):
+        seen.add(name)
+        assert help_line and help_line.strip(), f"`spaceval {name}` has no help line in its parent's listing"
+        assert sub.description and len(sub.description) > len(help_line) / 2, f"`spaceval {name}` has no description"
+        if name in PROGRESS:
+            assert "--quiet" in sub._option_string_actions, f"`spaceval {name}` has no --quiet"
+    assert {"spec", "spec check", "spec robustness", "platform show", "platform list", "envelope", "bench"} <= seen
+    assert PROGRESS <= seen
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    listing = capsys.readouterr().out
+    for name in ("judge", "export", "platform", "envelope", "bench"):
+        assert f"    {name} " in listing

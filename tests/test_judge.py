@@ -64,10 +64,12 @@ def sim(tmp_path_factory):
         opts = ValidateOptions(nonlinear_certificate=False, figures=False, logs=False, space_run=True,
                                compiled=False, preroll_s=PREROLL)
         summary = validate(MISSION, out, opts)
-    log = full[0]
+    # the runs flown, the last per platform: the judged ones (the disturbance calibration flies a run per iteration)
+    last = {lg.meta["platform"]: lg for lg in full}
+    log = last[summary["underwater"]["platform"]]
     rec = recording_from_runlog(log, mission_start_s=PREROLL)
     return {"summary": summary, "log": log, "rec": rec, "plan": out, "pd": load_plan_dir(out), "tmp": out,
-            "space_log": full[1]}
+            "space_log": last[summary["space"]["platform"]]}
 
 
 def _judge(rec: Recording, sim, **cond) -> dict:
@@ -152,6 +154,11 @@ def test_cli_judges_a_bag_and_a_csv_log_into_the_validate_report(sim, tmp_path: 
     s = json.loads((out / "summary.json").read_text())
     assert set(sim["summary"]) <= set(s)
     assert set(sim["summary"]["underwater"]) <= set(s["underwater"])
+    # the claim and the formulas are validate's; what only a simulation sets is None
+    assert s["claim"] == sim["summary"]["claim"]
+    for k in ("spec", "spec_underwater_exact", "time_scale", "regions", "mission"):
+        assert s["inputs"][k] == sim["summary"]["inputs"][k], k
+    assert s["inputs"]["seed"] is None and s["inputs"]["recording"].endswith("run.bag.mcap")
     _assert_same_run(s, sim["summary"])
     html = (out / "index.html").read_text()
     assert "Recording" in html and s["underwater"]["verdict"] in html
@@ -218,6 +225,7 @@ def test_a_gap_that_could_hide_a_violation_makes_the_verdict_inconclusive(sim) -
     j = _judge(gapped(3.0, 3.2), sim)
     uw = j["underwater"]
     assert uw["verdict"] == "INCONCLUSIVE" and "could hide" in uw["reason"]
+    assert uw["reason_code"] == "inconclusive_gap"
     g = uw["gaps"]
     assert g["longest_pose_interval_s"] == pytest.approx(0.2, abs=1e-9)
     assert [x["length_s"] for x in j["recording"]["gaps"] if x["role"] == "pose"] == pytest.approx([0.2])
@@ -229,6 +237,26 @@ def test_a_gap_that_could_hide_a_violation_makes_the_verdict_inconclusive(sim) -
     short = 0.8 * g["admissible_gap_s"]
     j2 = _judge(gapped(3.0, 3.0 + short), sim)
     assert j2["underwater"]["verdict"] == "PASS" and j2["underwater"]["gaps"]["conclusive"]
+    assert j2["underwater"]["reason_code"] != "inconclusive_gap"
+
+
+def test_a_window_without_samples_is_inconclusive_with_its_reason_code(sim, monkeypatch) -> None:
+    """ρ = −∞ (a window of φ holds no pose sample) with d̂ inside α*·D: INCONCLUSIVE, ``inconclusive_window``."""
+    import dataclasses
+
+    import spaceval.validation.judge as judge_mod
+
+    real = judge_mod.judge
+
+    def no_sample(scenario, log):
+        v = real(scenario, log)
+        return dataclasses.replace(v, robustness=-math.inf, verdict="FAIL", reason="φ violated (ρ = -inf)")
+
+    monkeypatch.setattr(judge_mod, "judge", no_sample)
+    uw = _judge(sim["rec"], sim)["underwater"]
+    assert uw["disturbance_within_bounds"]
+    assert uw["verdict"] == "INCONCLUSIVE" and uw["reason_code"] == "inconclusive_window"
+    assert "holds no pose sample" in uw["reason"] and not uw["gaps"]["conclusive"]
 
 
 def test_admissible_gap_inverts_the_excursion_bound() -> None:
@@ -573,3 +601,186 @@ def test_a_message_that_does_not_decode_is_named_by_topic_and_time(tmp_path: Pat
                                                       "geometry_msgs/msg/WrenchStamped"))
     with pytest.raises(SpacevalError, match=r"bad:/mocap/pose: message at receive time 2\.500000000 s does not decode"):
         read_bag(p)
+
+
+# --- spec robustness on the judge's CSV logs and the exported plan: φ_uw -------------------------------------------
+
+
+def _epoch_plus(path: Path, seconds: float) -> str:
+    """The first stamp of the CSV ``path`` plus ``seconds``, as exact decimal text (the file's clock)."""
+    from decimal import Decimal
+
+    first = path.read_text().splitlines()[1].split(",")[0]
+    return str(Decimal(first) + Decimal(repr(seconds)))
+
+
+def test_spec_robustness_of_a_judged_csv_log_is_the_judges_underwater_rho(sim, tmp_path: Path, capsys) -> None:
+    """The CSV log judged (quaternion columns, multi-rate rows with empty cells) read back by `spec robustness
+    --plan`: φ_uw, evaluated at the mission start, gives the ρ executed the judge reported."""
+    csv = write_csv(sim["rec"], tmp_path / "run.csv")
+    assert main(["judge", str(csv), "--plan", str(sim["plan"]), "-o", str(tmp_path / "j"), "--start", str(PREROLL),
+                 "--no-figures", "--json"]) == 0
+    judged = json.loads(capsys.readouterr().out)["underwater"]
+    at = _epoch_plus(csv, PREROLL)
+    assert main(["spec", "robustness", str(MISSION), "-t", str(csv), "--plan", str(sim["plan"]), "--at", at,
+                 "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    mapping = json.loads((sim["pd"].path / "mapping.json").read_text())
+    assert res["underwater"] is True and res["time_scale"] == mapping["time_scale"]
+    assert res["formula"] == mapping["formula_underwater"]  # φ_uw, the formula the judge evaluates
+    assert res["derived"] == ["roll", "pitch", "yaw"]  # from qw, qx, qy, qz
+    assert res["samples"] == len(sim["rec"]["pose"])  # the pose rows only
+    assert res["rho"] == pytest.approx(judged["robustness"], abs=1e-9)
+    assert res["satisfaction"] == judged["satisfaction"]
+    # the same with --time-scale; and the space formula on the same log is another number (the scale matters)
+    assert main(["spec", "robustness", str(MISSION), "-t", str(csv), "--time-scale", repr(mapping["time_scale"]),
+                 "--at", at, "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["rho"] == res["rho"]
+    assert main(["spec", "robustness", str(MISSION), "-t", str(csv), "--at", at, "--json"]) == 0
+    phi_sp = json.loads(capsys.readouterr().out)
+    # φ_sp's F[12,12] in(Xf) looks past the 9 s log of the 7.06 s underwater mission: an empty window
+    assert phi_sp["underwater"] is False and phi_sp["time_scale"] == 1.0
+    assert phi_sp["rho"] == "-inf" and "warning" in phi_sp
+    # the text output names the scaled formula and the derived angles
+    assert main(["spec", "robustness", str(MISSION), "-t", str(csv), "--plan", str(sim["plan"]), "--at", at]) == 0
+    out = capsys.readouterr().out
+    assert "φ_uw" in out and "mapping.json" in out and "roll, pitch, yaw from the quaternion" in out
+
+
+def test_spec_robustness_of_the_exported_plan_is_the_mappings_rho(sim, tmp_path: Path, capsys) -> None:
+    out = tmp_path / "plan.csv"
+    assert main(["export", str(sim["plan"]), "--format", "csv", "-o", str(out), "--quiet"]) == 0
+    assert capsys.readouterr().out == ""
+    mapping = json.loads((sim["pd"].path / "mapping.json").read_text())
+    for extra in ([], ["--sampled"]):
+        assert main(["spec", "robustness", str(MISSION), "-t", str(out), "--plan", str(sim["plan"]), "--json",
+                     *extra]) == 0
+        res = json.loads(capsys.readouterr().out)
+        assert res["rho"] == pytest.approx(mapping["rho_underwater"], abs=1e-12), extra
+    # --plan and --time-scale are one choice; a plan without a mapping has no φ_uw
+    code = main(["spec", "robustness", str(MISSION), "-t", str(out), "--plan", str(sim["plan"]), "--time-scale", "1"])
+    err = capsys.readouterr().err
+    assert code == 2 and "not allowed with argument" in err
+    space_only = tmp_path / "space_plan"
+    shutil.copytree(sim["pd"].path, space_only)
+    (space_only / "mapping.json").unlink()
+    (space_only / "underwater_plan.npz").unlink()
+    code = main(["spec", "robustness", str(MISSION), "-t", str(out), "--plan", str(space_only)])
+    err = capsys.readouterr().err
+    assert code == 2 and "run `spaceval map" in err and len(err.strip().splitlines()) == 1, err
+
+
+# --- a still pre-roll without --start: the hint; --quiet ---------------------------------------------------------
+
+
+def test_a_still_pre_roll_without_start_gives_a_hint(sim, tmp_path: Path, capsys) -> None:
+    csv = write_csv(sim["rec"], tmp_path / "run.csv")  # a CSV has no start marker: t = 0 is the first pose sample
+    out = tmp_path / "j"
+    assert main(["judge", str(csv), "--plan", str(sim["plan"]), "-o", str(out), "--no-figures"]) == 0
+    text = capsys.readouterr().out
+    assert text.startswith(f"reading {csv}\n")  # progress lines without --quiet
+    assert "replaying the dual EKF" in text
+    s = json.loads((out / "summary.json").read_text())
+    (hint,) = s["hints"]
+    still = s["recording"]["still_at_start"]
+    # the robot waits PREROLL s at the start, then follows the plan: the suggested start is the pre-roll
+    assert still["left"] and still["still_s"] > still["plan_still_s"] + 1.0
+    assert still["suggested_start_s"] == pytest.approx(PREROLL, abs=0.15)
+    assert f"pass --start {still['suggested_start_s']:.1f}" in hint
+    assert _printed(text, "hint") == hint
+    # --quiet: the verdict table only (no progress, no hint line); the hint stays in summary.json
+    assert main(["judge", str(csv), "--plan", str(sim["plan"]), "-o", str(out), "--no-figures", "--quiet"]) == 0
+    quiet = capsys.readouterr().out
+    assert "reading" not in quiet and "replaying" not in quiet and "hint" not in quiet
+    assert _printed(quiet, "VERDICT") == _printed(text, "VERDICT")
+    assert json.loads((out / "summary.json").read_text())["hints"] == [hint]
+    # with the start given there is nothing to hint
+    assert main(["judge", str(csv), "--plan", str(sim["plan"]), "-o", str(out), "--no-figures", "--start",
+                 str(PREROLL)]) == 0
+    assert "hint" not in capsys.readouterr().out
+    s = json.loads((out / "summary.json").read_text())
+    assert s["hints"] == [] and s["recording"]["still_at_start"] is None
+
+
+def test_no_hint_when_the_recording_starts_with_the_mission(sim) -> None:
+    """The same run cut at the mission start: the robot leaves the start pose when the plan does."""
+    rec = sim["rec"]
+    series = {r: x.take(x.t_ns >= rec.start_ns) for r, x in rec.series.items()}
+    cut = Recording(rec.file, rec.format, series)  # no start marker, the first pose sample is the start
+    j = judge_recording(cut, sim["pd"], JudgeOptions(figures=False))
+    still = j.summary["recording"]["still_at_start"]
+    assert still is not None and abs(still["suggested_start_s"]) < 0.5
+    assert j.summary["hints"] == []
+    assert j.summary["underwater"]["verdict"] == sim["summary"]["underwater"]["verdict"]
+
+
+def test_still_at_start_against_a_plan_by_hand() -> None:
+    from spaceval.validation.recorded import STILL_HINT_S, STILL_POSITION_M, still_at_start, still_hint
+
+    plan_t = np.array([0.0, 1.0, 2.0, 3.0])
+    plan_pose = np.zeros((4, 6))
+    plan_pose[:, 0] = [0.0, 0.0, 1.0, 2.0]  # at rest for 1 s, then 1 m/s along x: leaves 5 cm after 1.05 s
+    t = np.arange(0.0, 8.0, 0.01)
+    x = np.clip(t - 4.0, 0.0, None)  # waits 3 s longer than the plan, then follows it
+    pose = np.column_stack([x, np.zeros((t.size, 2)), np.ones(t.size), np.zeros((t.size, 3))])
+    info = still_at_start(t, pose, plan_t, plan_pose, ["x", "y", "yaw"])
+    assert info["still_s"] == pytest.approx(4.0 + STILL_POSITION_M, abs=0.011)
+    assert info["plan_still_s"] == pytest.approx(1.0 + STILL_POSITION_M, abs=0.011)
+    assert info["suggested_start_s"] == pytest.approx(3.0, abs=0.02)
+    assert "pass --start 3.0" in still_hint(info)
+    # a wait shorter than the threshold is no hint; a robot that starts elsewhere is not "at the start"
+    x2 = np.clip(t - (1.0 + 0.5 * STILL_HINT_S), 0.0, None)
+    info2 = still_at_start(t, np.column_stack([x2, pose[:, 1:]]), plan_t, plan_pose, ["x", "y", "yaw"])
+    assert info2["suggested_start_s"] == pytest.approx(0.5 * STILL_HINT_S, abs=0.02) and still_hint(info2) is None
+    assert still_at_start(t, np.column_stack([x + 0.2, pose[:, 1:]]), plan_t, plan_pose, ["x", "y"]) is None
+    # the yaw counts when the mission has it: turned 0.2 rad, the robot is not at the start pose
+    turned = pose.copy()
+    turned[:, 3], turned[:, 6] = math.cos(0.1), math.sin(0.1)
+    assert still_at_start(t, turned, plan_t, plan_pose, ["x", "y", "yaw"]) is None
+    assert still_at_start(t, turned, plan_t, plan_pose, ["x", "y"]) is not None
+    # never leaving while the plan does: a hint without a start to suggest
+    info3 = still_at_start(t, np.column_stack([np.zeros(t.size), pose[:, 1:]]), plan_t, plan_pose, ["x"])
+    assert not info3["left"] and "whole recording" in still_hint(info3)
+
+
+# --- outputs: judge/fly never replace another command's directory -------------------------------------------------
+
+
+def test_judge_and_fly_refuse_another_commands_output_directory(sim, tmp_path: Path, capsys) -> None:
+    csv = write_csv(sim["rec"], tmp_path / "run.csv")
+    other = tmp_path / "validate_run"
+    other.mkdir()
+    (other / ".spaceval").write_text(json.dumps({"command": "validate", "complete": True}))
+    (other / "summary.json").write_text("{}")
+    holder = tmp_path / "pool"
+    holder.mkdir()
+    inside = write_csv(sim["rec"], holder / "run.csv")
+    (holder / ".spaceval").write_text(json.dumps({"command": "judge", "complete": True}))
+    cases = [(other, csv, "holds the output of `spaceval validate`"), (holder, inside, "which this command reads"),
+             (sim["plan"], csv, "which this command reads")]
+    for out, log, msg in cases:
+        code = main(["judge", str(log), "--plan", str(sim["plan"]), "-o", str(out), "--start", "2", "--no-figures"])
+        err = capsys.readouterr().err
+        assert code == 2 and err.startswith(f"spaceval: error: {out}: ") and msg in err, err
+        assert len(err.strip().splitlines()) == 1
+    assert (other / "summary.json").read_text() == "{}" and inside.exists()
+    assert (sim["plan"] / "plan" / "mapping.json").exists()
+    code = main(["fly", str(MISSION), "--plan", str(sim["plan"]), "--robot", "px4:rov", "-o", str(other)])
+    err = capsys.readouterr().err
+    assert code == 2 and "holds the output of `spaceval validate`" in err and "refusing to replace" in err, err
+    code = main(["fly", str(MISSION), "--plan", str(sim["plan"]), "--robot", "px4:rov", "-o", str(sim["plan"])])
+    assert code == 2 and "which this command reads" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, fragment", [
+    (["--start", "nan"], "argument --start: must be a finite number"),
+    (["--start", "-1"], "argument --start: must be ≥ 0"),
+    (["--clock-offset", "wrench=nan"], "must be a finite number of seconds"),
+    (["--clock-offset", "wrench=1e9"], "within ±3600"),
+])
+def test_judge_numbers_are_checked_where_they_enter(sim, tmp_path: Path, capsys, argv, fragment) -> None:
+    csv = write_csv(sim["rec"], tmp_path / "run.csv")
+    code = main(["judge", str(csv), "--plan", str(sim["plan"]), "-o", str(tmp_path / "o"), *argv])
+    err = capsys.readouterr().err
+    assert code == 2 and fragment in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    assert not (tmp_path / "o").exists()

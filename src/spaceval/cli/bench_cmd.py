@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from spaceval.cli.args import real
+from spaceval.cli.output import configure_logging
 from spaceval.control.nmpc import NMPCSettings, SpaceNMPC, UnderwaterNMPC
 from spaceval.control.reference import Reference
 from spaceval.errors import SpacevalError
@@ -54,6 +55,7 @@ def planar_reference(source: str = "auto", mission: str | Path = "missions/plana
             from spaceval.mission.loader import load_mission
             from spaceval.planning import plan
 
+            log.info("planning %s for the reference", mission)
             res = plan(load_mission(mission), time_limit=60.0)
             return Reference.from_plan(res), f"plan of {mission} (rho={res.rho:.3f})"
         except (ImportError, SpacevalError, OSError, RuntimeError, ValueError, TypeError, AttributeError) as exc:
@@ -104,6 +106,8 @@ def run_nmpc_benchmark(compiled: bool = True, solver: str = "hpipm_ocp", duratio
     for kind in ("space", "underwater"):
         for tag, slv in variants:
             mode = "sqp" if tag == "sqp" else "rti"
+            log.info("%s NMPC, %s (%s): %.1f s closed loop", kind, "converged SQP" if tag == "sqp" else
+                     f"real-time iteration{' with the fallback solver' if tag == 'fallback' else ''}", slv, t_end)
             st = NMPCSettings(N=N, dt=dt, solver=slv, compiled=compiled, mode=mode, **overrides)
             t_build = time.perf_counter()
             if kind == "space":
@@ -148,6 +152,7 @@ def run_nmpc_benchmark(compiled: bool = True, solver: str = "hpipm_ocp", duratio
 def _cmd(args: argparse.Namespace) -> int:
     if args.target != "nmpc":
         raise SpacevalError(f"unknown benchmark {args.target!r} (available: nmpc)")
+    configure_logging(verbose=not (args.quiet or args.json))
     res = run_nmpc_benchmark(compiled=not args.no_compile, solver=args.solver, duration=args.duration,
                              reference=args.reference, converged=not args.no_converged,
                              fallback_solver=args.fallback_solver or None)
@@ -170,7 +175,13 @@ def _cmd(args: argparse.Namespace) -> int:
 
 def register(sub: Any) -> None:
     """Add ``bench`` to the CLI."""
-    p = sub.add_parser("bench", help="benchmarks (nmpc: closed-loop NMPC timing and tracking)")
+    p = sub.add_parser("bench", help="benchmarks (nmpc: closed-loop NMPC timing and tracking)",
+                       description="nmpc: fly the planar mission's reference (its plan, or a built-in reference "
+                                   "through the region centres) in a closed loop with the space NMPC on ATMOS and "
+                                   "the feedback-equivalent NMPC on the BlueROV2 Heavy; report the median, p99 and "
+                                   "maximum solve time per step, the RMS tracking error against the same OCP "
+                                   "solved to convergence, and a fallback solver's times in the same loop. "
+                                   "docs/control.md.")
     p.add_argument("target", choices=["nmpc"], help="what to benchmark")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--solver", default="hpipm_ocp", choices=("hpipm_ocp", "hpipm", "osqp", "qrqp"),
@@ -183,4 +194,5 @@ def register(sub: Any) -> None:
     p.add_argument("--reference", choices=["auto", "plan", "builtin"], default="auto",
                    help="plan the planar mission, or use the built-in reference")
     p.add_argument("--no-converged", action="store_true", help="skip the converged (SQP) reference runs")
+    p.add_argument("--quiet", action="store_true", help="no progress lines: only the result")
     p.set_defaults(func=_cmd)

@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from spaceval.atomic import atomic_file
 from spaceval.cli.args import real
 from spaceval.cli.output import print_json, print_rows
 from spaceval.errors import SpacevalError
@@ -48,6 +47,10 @@ def envelope_summary(envs: Envelopes, plot: str | None = None) -> dict[str, Any]
 
 
 def _run(args: argparse.Namespace) -> int:
+    from spaceval.recordings.export import check_new_output, new_file
+
+    if args.plot:
+        check_new_output(args.plot)  # a new file: an existing one is never overwritten
     p = load_platform(args.name)
     envs = compute_envelopes(p, shape=args.shape, omega_max=args.omega_max)
     plot = None
@@ -64,7 +67,7 @@ def _run(args: argparse.Namespace) -> int:
                     f"{rank} of its {e.zonotope.dim} axes {', '.join(e.labels)}; inscribed radius "
                     f"{e.radius:g})", where=p.file or args.name)
         try:
-            with atomic_file(args.plot) as tmp:  # the figure appears complete or not at all
+            with new_file(args.plot) as tmp:  # the figure appears complete or not at all, over nothing
                 draw_envelopes(envs, Figure(figsize=(11, 5))).savefig(tmp, dpi=120)
             plot = str(args.plot)
         except ValueError as exc:  # e.g. an unknown image format
@@ -95,11 +98,18 @@ def _run(args: argparse.Namespace) -> int:
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``envelope``."""
-    p = subparsers.add_parser("envelope", help="force/torque envelopes: zonotope, inscribed ball and shape")
+    p = subparsers.add_parser("envelope", help="force/torque envelopes: zonotope, inscribed ball and shape",
+                              description="Compute a platform's control envelopes from its thrusters: the force and "
+                                          "torque zonotopes (the wrenches the thrusters can produce), the largest "
+                                          "inscribed ball and the inscribed cube, octahedron or icosahedron used as "
+                                          "the planner's input set U_spL (--shape); with --omega-max the torque "
+                                          "radius is shrunk by the gyroscopic term max |ω×Jω| over |ω| ≤ "
+                                          "--omega-max. --plot writes a figure (a new file: an "
+                                          "existing one is refused). docs/platforms.md.")
     p.add_argument("name", help="platform name or path to a platform YAML file")
     p.add_argument("--shape", choices=SHAPES, default="cube", help="inscribed polytope (default: cube)")
     p.add_argument("--omega-max", type=real(0.0, 1e3), default=None, metavar="RAD_S",
                    help="shrink the torque radius by max |ω×Jω| over |ω| <= RAD_S")
-    p.add_argument("--plot", metavar="FILE", help="save a figure (.png, .pdf, .svg)")
+    p.add_argument("--plot", metavar="FILE", help="save a figure (.png, .pdf, .svg) to this new file")
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(func=_run)

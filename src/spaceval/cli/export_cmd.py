@@ -4,7 +4,11 @@ from __future__ import annotations
 
 import argparse
 
+from spaceval.cli.args import real
 from spaceval.recordings.export import FORMATS, export_plan
+
+#: the latest first-knot stamp: ROS 2 stamps hold whole seconds in an int32 (2³¹ − 1 s), with room for the plan
+T0_MAX = 2.0e9
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -12,18 +16,24 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description="Write the underwater plan of DIR (poses, body twists, feed-forward wrench, "
                                    "knot times) as a ROS 2 bag (nav_msgs/Path on /plan/path, "
                                    "trajectory_msgs/MultiDOFJointTrajectory on /plan/trajectory, WrenchStamped on "
-                                   "/plan/wrench) or as CSV. See docs/judge.md.")
+                                   "/plan/wrench) or as CSV. OUT must not exist (a bag may go into an empty "
+                                   "directory): nothing is ever overwritten, and OUT appears complete or not at "
+                                   "all. See docs/judge.md.")
     p.add_argument("plan_dir", metavar="DIR", help="directory written by `spaceval map` (or `spaceval validate`)")
     p.add_argument("--format", choices=FORMATS, default="ros2-bag", help="ros2-bag (default) or csv")
-    p.add_argument("-o", "--out", required=True, metavar="OUT", help="bag directory or CSV file to create")
+    p.add_argument("-o", "--out", required=True, metavar="OUT",
+                   help="bag directory or CSV file to create (never overwritten)")
     p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap", help="bag storage (default mcap)")
     p.add_argument("--frame", choices=("enu", "ned"), default="enu",
                    help="enu: ENU world / FLU body (default); ned: NED world / FRD body")
-    p.add_argument("--t0", type=float, default=0.0, metavar="SECONDS", help="stamp of the first knot (default 0)")
+    p.add_argument("--t0", type=real(0.0, T0_MAX, name="stamp"), default=0.0, metavar="SECONDS",
+                   help=f"stamp of the first knot [s], 0 to {T0_MAX:g} (default 0)")
+    p.add_argument("--quiet", action="store_true", help="print nothing on success (errors still go to stderr)")
     p.set_defaults(func=cmd_export)
 
 
 def cmd_export(args: argparse.Namespace) -> int:
     out = export_plan(args.plan_dir, args.out, args.format, args.storage, args.frame, args.t0)
-    print(f"wrote {out}")
+    if not args.quiet:
+        print(f"wrote {out}")
     return 0

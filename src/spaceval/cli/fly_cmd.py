@@ -6,6 +6,7 @@ import argparse
 
 from spaceval.atomic import output_dir
 from spaceval.cli.args import add_controller_args, controllers_from_args, real, seed, whole
+from spaceval.cli.judge_cmd import refuse_foreign_output
 from spaceval.cli.output import configure_logging, print_json, print_rows
 
 
@@ -20,7 +21,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("mission", metavar="MISSION", help="mission YAML file")
     p.add_argument("--plan", required=True, metavar="DIR", help="the plan of `spaceval plan`+`map` or `validate`")
     p.add_argument("--robot", required=True, metavar="px4:NAMESPACE", help="the vehicle: px4:NS (NS may be empty)")
-    p.add_argument("-o", "--out", required=True, metavar="DIR", help="output directory (created)")
+    p.add_argument("-o", "--out", required=True, metavar="DIR",
+                   help="output directory (created; an earlier fly's is replaced whole, another command's refused)")
     p.add_argument("--side", choices=("underwater", "space"), default="underwater",
                    help="which plan to fly: the mapped underwater plan (default) or the space plan")
     p.add_argument("--domain", type=whole(0, 232, "domain"), default=0, help="DDS domain id (ROS_DOMAIN_ID; default 0)")
@@ -72,6 +74,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
                       supervisor=SupervisorSettings(args.geofence_margin, args.stale),
                       controller=controllers.get(args.side), status=not (args.quiet or args.json),
                       foxglove=args.foxglove)
+    refuse_foreign_output(args.out, "fly", [args.plan, args.mission])  # a plan, a validate run, a judgement
     prepared = load_prepared(args.plan, mission, ValidateOptions(compiled=not args.no_compile))
     with output_dir(args.out, command="fly") as stage:
         res = fly_robot(prepared, args.robot, stage, opts)

@@ -3,12 +3,19 @@
 from __future__ import annotations
 
 import argparse
+import json
+import logging
+import math
+import os
 from pathlib import Path
 
-from spaceval.cli.output import print_json, print_verdict
+from spaceval.cli.args import real
+from spaceval.cli.output import configure_logging, print_json, print_rows, verdict_rows
 from spaceval.errors import SpacevalError
 
 ROLES = ("measurement", "wrench", "space_wrench")
+
+log = logging.getLogger("spaceval.cli.judge")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -17,15 +24,18 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "CSV log), replay the dual EKF on its measurements, and write the same "
                                    "summary.json, figure and index.html as `spaceval validate` does for a "
                                    "simulated run. Gaps in the recording that could hide a violation make the "
-                                   "verdict INCONCLUSIVE. See docs/judge.md.")
+                                   "verdict INCONCLUSIVE; a recording that begins with the robot still at the "
+                                   "start (a pre-roll) without --start gets a hint. See docs/judge.md.")
     p.add_argument("run_log", metavar="RUN_LOG", help="bag directory, .mcap, .db3 or .csv file")
     p.add_argument("--plan", required=True, metavar="DIR",
                    help="directory written by `spaceval plan` + `spaceval map` (or by `spaceval validate`)")
-    p.add_argument("-o", "--out", required=True, metavar="OUT", help="output directory (replaced atomically)")
+    p.add_argument("-o", "--out", required=True, metavar="OUT",
+                   help="output directory (replaced atomically; a directory another command wrote, e.g. a plan, a "
+                        "validate run or a fly recording, is refused)")
     p.add_argument("--mission", metavar="MISSION", help="mission file (default: the one the plan records)")
     p.add_argument("--platform", metavar="NAME", help="the tested robot (default: the plan's underwater platform)")
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--start", type=float, metavar="T",
+    g.add_argument("--start", type=real(0.0, 1e6, name="start"), metavar="T",
                    help="mission start, seconds after the first pose sample (default: the first pose sample)")
     g.add_argument("--start-topic", metavar="TOPIC", help="topic whose first message marks the mission start")
     p.add_argument("--pose-topic", default="/mocap/pose", metavar="TOPIC",
@@ -48,6 +58,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-align-clocks", action="store_true",
                    help="do not estimate clock offsets between topics from the bag's receive times")
     p.add_argument("--no-figures", action="store_true", help="summary.json only")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress lines and no hints: only the verdict table (or errors); hints stay in "
+                        "summary.json")
     p.add_argument("--json", action="store_true", help="print summary.json")
     p.set_defaults(func=cmd_judge)
 
@@ -60,10 +73,34 @@ def _offsets(items: list[str]) -> dict[str, float]:
         if not sep or role not in ROLES:
             raise SpacevalError(f"--clock-offset '{it}': expected ROLE=SECONDS with ROLE one of {', '.join(ROLES)}")
         try:
-            out[role] = float(val)
+            v = float(val)
         except ValueError:
             raise SpacevalError(f"--clock-offset '{it}': '{val}' is not a number") from None
+        if not (math.isfinite(v) and abs(v) <= 3600.0):
+            raise SpacevalError(f"--clock-offset '{it}': the offset must be a finite number of seconds within "
+                                "±3600")
+        out[role] = v
     return out
+
+
+def refuse_foreign_output(out: str, command: str, inputs: list[str]) -> None:
+    """``command`` replaces its output directory ``out`` whole: refuse, before any work, a directory that
+    another spaceval command wrote (its ``.spaceval`` marker names that command: a plan, a validate run, a
+    recording of `spaceval fly`, ...) and one that holds one of ``inputs`` (the files the command reads)."""
+    d = Path(os.path.realpath(out))
+    for f in inputs:
+        r = Path(os.path.realpath(f))
+        if r == d or d in r.parents:
+            raise SpacevalError(f"holds {f}, which this command reads: refusing to replace it with the output of "
+                                f"`spaceval {command}`; choose another output directory", where=out)
+    try:
+        info = json.loads((d / ".spaceval").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return  # not spaceval's (the atomic writer refuses a foreign non-empty directory) or unreadable
+    other = info.get("command") if isinstance(info, dict) else None
+    if other and other != command:
+        raise SpacevalError(f"holds the output of `spaceval {other}`: refusing to replace it with the output of "
+                            f"`spaceval {command}`; choose another output directory", where=out)
 
 
 def read_recording(args: argparse.Namespace):
@@ -91,15 +128,22 @@ def cmd_judge(args: argparse.Namespace) -> int:
     from spaceval.report.recorded import judge_to_dir
     from spaceval.validation.recorded import JudgeOptions
 
+    quiet = args.quiet or args.json
+    configure_logging(verbose=not quiet)
     if args.start_topic and Path(args.run_log).suffix.lower() == ".csv":
         raise SpacevalError("--start-topic needs a bag; give --start T for a CSV log")
-    rec = read_recording(args)
     copts = ConditionOptions(start_s=args.start, clock_offsets=_offsets(args.clock_offset),
                              align_clocks=not args.no_align_clocks)
+    refuse_foreign_output(args.out, "judge", [args.run_log, args.plan] + ([args.mission] if args.mission else []))
+    log.info("reading %s", args.run_log)
+    rec = read_recording(args)
     opts = JudgeOptions(condition=copts, platform=args.platform, figures=not args.no_figures)
     s = judge_to_dir(rec, args.plan, args.out, opts, args.mission)
     if args.json:
         print_json(s)
         return 0
-    print_verdict(s, args.out)
+    rows = verdict_rows(s, args.out)
+    if not quiet:
+        rows += [("hint", h) for h in s.get("hints", [])]
+    print_rows(rows)
     return 0

@@ -135,13 +135,22 @@ def _list(args: argparse.Namespace) -> int:
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``platform show`` and ``platform list``."""
-    p = subparsers.add_parser("platform", help="show a platform's parameters and derived quantities")
+    p = subparsers.add_parser("platform", help="show a platform's parameters and derived quantities",
+                              description="Inspect the robots spaceval knows: the shipped platforms and your own "
+                                          "platform files (docs/platforms.md).")
     sub = p.add_subparsers(dest="platform_command", metavar="ACTION")
     sub.required = True
-    show = sub.add_parser("show", help="parameters and derived quantities of one platform")
+    show = sub.add_parser("show", help="parameters and derived quantities of one platform",
+                          description="Print a platform's parameters (mass, inertia, thrusters, hydrodynamics or "
+                                      "orbit, the input box U and the disturbance box D), its file and SHA-256, and "
+                                      "derived quantities: the allocation rank (the matrix with --json), the controlled axes, "
+                                      "each axis's wrench range from the thrusters alone and the largest scale of U "
+                                      "the thrusters can produce.")
     show.add_argument("name", help=f"platform name ({', '.join(list_platforms())}) or path to a YAML file")
     show.add_argument("--json", action="store_true", help="machine-readable output")
     show.set_defaults(func=_show)
-    lst = sub.add_parser("list", help="names of the shipped platforms")
+    lst = sub.add_parser("list", help="names of the shipped platforms",
+                         description="Print the names of the platforms shipped with spaceval (usable wherever a "
+                                     "platform is named, e.g. in a mission's platforms: block).")
     lst.add_argument("--json", action="store_true", help="machine-readable output")
     lst.set_defaults(func=_list)

@@ -30,7 +30,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--push", metavar="FX,FY,FZ", default=None,
                    help="add a constant external force [N, world frame] to the plant's environment (e.g. to test a "
                         "controller's or the supervisor's limits)")
-    p.add_argument("--record", metavar="FILE.npz", default=None, help="write the simulated truth here")
+    p.add_argument("--record", metavar="FILE.npz", default=None,
+                   help="write the simulated truth here (a new file: an existing one is refused)")
     p.add_argument("--loopback", action="store_true", help="keep DDS on the loopback interface (tests)")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -40,16 +41,18 @@ def register(sub: argparse._SubParsersAction) -> None:
 def cmd_sil(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from spaceval.atomic import atomic_write
     from spaceval.bridge import px4_msgs as P
     from spaceval.bridge.dds import Participant, use_loopback
     from spaceval.bridge.live import flight_scenario, parse_robot, signals_as_interrupt
     from spaceval.bridge.sil import SilVehicle
     from spaceval.mission import load_mission
+    from spaceval.recordings.export import check_new_output, new_file
     from spaceval.validation.pipeline import ValidateOptions, load_prepared
     from spaceval.validation.scenario import start_state
 
     configure_logging(verbose=not (args.quiet or args.json))
+    if args.record:
+        check_new_output(args.record)  # never overwritten: refused before the vehicle is served
     _, ns = parse_robot(args.serve)
     if args.loopback:
         use_loopback()
@@ -81,7 +84,8 @@ def cmd_sil(args: argparse.Namespace) -> int:
 
         buf = io.BytesIO()
         np.savez(buf, t=res.t, x_true=res.x_true, x_meas=res.x_meas, u=res.u)
-        atomic_write(args.record, buf.getvalue())
+        with new_file(args.record) as tmp:  # complete or absent, and never over an existing file
+            tmp.write_bytes(buf.getvalue())
     s = {"serve": args.serve, "platform": sc.platform.identity.as_dict(), "lockstep": args.lockstep, **res.as_dict()}
     if args.json:
         print_json(s)

@@ -18,19 +18,31 @@ Each row is one time; a group's cells on a row are either all filled (a sample o
 all empty (no sample), so signals at different rates share one file (e.g. pose rows at 120 Hz, wrench cells
 filled on every sixth). Frames are ENU/FLU unless declared otherwise on the command line; the CSV has no
 receive times, so clock offsets between groups must be declared (``--clock-offset wrench=0.03``).
+
+:func:`read_trajectory_signal` reads such a log (or any trajectory CSV, e.g. ``spaceval export --format csv``)
+as the :class:`~spaceval.spec.robustness.Signal` that ``spaceval spec robustness`` evaluates: the pose rows only,
+with the ZYX Euler angles derived from the quaternion columns when the file has no ``roll``/``pitch``/``yaw``
+(the angles the judge's executed signal has, :func:`spaceval.validation.judge.executed_signal`).
 """
 
 from __future__ import annotations
 
 import csv
+import io
 import math
+from collections.abc import Iterable
 from decimal import Decimal, InvalidOperation
 from pathlib import Path
 
 import numpy as np
 
 from spaceval.errors import SpacevalError
+from spaceval.models.quaternion import quat_to_euler
 from spaceval.recordings.series import Recording, Series
+from spaceval.spec.attitude import QUAT_DIMS
+from spaceval.spec.robustness import Signal
+from spaceval.trajectory import MAX_TRAJECTORY_BYTES
+from spaceval.yamlio import read_text
 
 GROUPS = {
     "pose": ("x", "y", "z", "qw", "qx", "qy", "qz"),
@@ -176,3 +188,138 @@ def write_csv(rec: Recording, path: str | Path) -> Path:
                 out += [repr(float(v)) if math.isfinite(v) else str(v) for v in vals] if vals else [""] * len(GROUPS[g])
             w.writerow(out)
     return p
+
+
+# --- a trajectory CSV as a signal (``spaceval spec robustness``) ----------------------------------------------
+
+EULER_DIMS = ("roll", "pitch", "yaw")
+#: a quaternion whose norm is off by more than this is refused (as by the judge's conditioning), others normalised
+MAX_QUAT_NORM_ERROR = 1e-3
+
+
+def _used_columns(header: list[str], required: Iterable[str], where: str) -> tuple[list[str], bool]:
+    """The columns to read for ``required`` dimensions, and whether the Euler angles come from the quaternion."""
+    have = set(header)
+    quat = all(q in have for q in QUAT_DIMS)
+    derive = False
+    used: list[str] = []
+    for r in required:
+        if r in have:
+            used.append(r)
+        elif r in EULER_DIMS and quat:
+            derive = True
+        else:
+            alt = " (or the attitude columns qw, qx, qy, qz)" if r in EULER_DIMS else ""
+            raise SpacevalError(f"missing column '{r}'{alt} (columns: {', '.join(header)})", where=where)
+    if quat:  # the attitude itself: attitude predicates read it, and slerp interpolates it
+        used += [q for q in QUAT_DIMS if q not in used]
+    return used, derive
+
+
+def read_trajectory_signal(path: str | Path, required: Iterable[str] = (), interpolate: bool = True
+                           ) -> tuple[Signal, list[str]]:
+    """A trajectory CSV as the :class:`Signal` that ``spaceval spec robustness`` evaluates, and the names of the
+    columns derived rather than read.
+
+    The file has a ``t`` column [s, any origin: subtracted from the first stamp exactly in decimal] and the
+    ``required`` dimensions, or, for ``roll``/``pitch``/``yaw``, the attitude ``qw qx qy qz`` (body → world): then
+    all three Euler angles are derived (ZYX, :func:`~spaceval.models.quaternion.quat_to_euler`, made continuous
+    in time), as the judge derives them. Quaternions whose norm is off by more than 10⁻³ are refused, others
+    normalised and made sign-continuous (so they interpolate the short way); they are kept as ``qw..qz``.
+    Only ``t`` and the columns used are read: a row whose used cells are all empty carries no sample (a
+    multi-rate log of :func:`write_csv` fills the pose cells on the pose rows only) and is skipped; a row with
+    some of them empty is refused. Errors name the file, line and column (not UTF-8, no ``t``, repeated or
+    missing columns, a value that is not a number, NaN or infinite, time not strictly increasing).
+    """
+    p = Path(path)
+    text = read_text(p, max_bytes=MAX_TRAJECTORY_BYTES, what="trajectory file")
+    with io.StringIO(text, newline="") as fh:
+        reader = csv.reader(fh)
+        try:
+            header = [h.strip() for h in next(reader)]
+        except StopIteration:
+            raise SpacevalError("trajectory file is empty", where=str(p)) from None
+        except csv.Error as exc:
+            raise SpacevalError(f"not a CSV file ({exc})", where=f"{p}:1") from None
+        if "t" not in header:
+            raise SpacevalError(f"no 't' column (columns: {', '.join(header)})", where=f"{p}:1")
+        if len(set(header)) != len(header):
+            raise SpacevalError("repeated column names", where=f"{p}:1")
+        used, derive = _used_columns(header, [r for r in required if r != "t"], f"{p}:1")
+        idx = [header.index(c) for c in used]
+        it = header.index("t")
+        rows: list[list[float]] = []
+        times: list[float] = []
+        first: Decimal | None = None
+        while True:
+            try:
+                row = next(reader)
+            except StopIteration:
+                break
+            except csv.Error as exc:
+                raise SpacevalError(f"not a valid CSV row ({exc})", where=f"{p}:{reader.line_num}") from None
+            where = f"{p}:{reader.line_num}"
+            if not row or all(not c.strip() for c in row):
+                continue
+            if len(row) != len(header):
+                raise SpacevalError(f"expected {len(header)} values, got {len(row)}", where=where)
+            cells = [row[i].strip() for i in idx]
+            if used and not any(cells):
+                continue  # no sample of the used columns on this row (another group's row of a multi-rate log)
+            empty = [c for c, v in zip(used, cells, strict=True) if not v]
+            if empty:
+                raise SpacevalError(f"column '{empty[0]}' is empty on a row where "
+                                    f"{', '.join(c for c, v in zip(used, cells, strict=True) if v)} are filled",
+                                    where=where)
+            vals = []
+            for name, cell in zip(used, cells, strict=True):
+                try:
+                    v = float(cell)
+                except ValueError:
+                    raise SpacevalError(f"column '{name}': '{cell}' is not a number", where=where) from None
+                if not math.isfinite(v):
+                    raise SpacevalError(f"column '{name}' is {cell} (NaN or infinite)", where=where)
+                vals.append(v)
+            cell = row[it].strip()
+            try:
+                stamp = Decimal(cell)
+            except InvalidOperation:
+                raise SpacevalError(f"column 't': '{cell}' is not a number", where=where) from None
+            if not stamp.is_finite():
+                raise SpacevalError(f"column 't' is {cell} (NaN or infinite)", where=where)
+            if first is None:
+                first = stamp
+            tau = float(stamp - first)  # exact in decimal, one rounding
+            if times and tau <= times[-1]:
+                raise SpacevalError(f"time is not increasing: t = {cell} after {float(first) + times[-1]:.15g}",
+                                    where=where)
+            times.append(tau)
+            rows.append(vals)
+    if not rows:
+        raise SpacevalError("trajectory has no samples", where=str(p))
+    data = np.array(rows, float).reshape(len(rows), len(used))
+    cols = {c: data[:, i] for i, c in enumerate(used)}
+    derived: list[str] = []
+    if all(q in cols for q in QUAT_DIMS):
+        q = np.column_stack([cols[d] for d in QUAT_DIMS])
+        n = np.linalg.norm(q, axis=1)
+        bad = np.abs(n - 1.0) > MAX_QUAT_NORM_ERROR
+        if bad.any():
+            k = int(np.argmax(bad))
+            raise SpacevalError(f"qw, qx, qy, qz is not a unit quaternion (norm {n[k]:.6g}) at t = "
+                                f"{float(first) + times[k]:.15g}", where=str(p))
+        q = q / n[:, None]
+        q[q[:, 0] < 0] *= -1.0  # canonical, as the judge's conditioning, then sign-continuous (executed_signal)
+        flip = np.cumprod(np.where(np.sum(q[1:] * q[:-1], axis=1) < 0, -1.0, 1.0))
+        q[1:] *= flip[:, None]
+        cols.update({d: q[:, i] for i, d in enumerate(QUAT_DIMS)})
+        if derive:
+            rpy = np.asarray(quat_to_euler(q), float).reshape(-1, 3)
+            rpy[:, 0], rpy[:, 2] = np.unwrap(rpy[:, 0]), np.unwrap(rpy[:, 2])  # continuous in time
+            for i, d in enumerate(EULER_DIMS):
+                if d not in cols:
+                    cols[d] = rpy[:, i]
+                    derived.append(d)
+    sig = Signal(np.asarray(times, float), cols, interpolate=interpolate,
+                 origin=first if first is not None else Decimal(0))
+    return sig, derived

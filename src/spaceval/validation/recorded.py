@@ -30,14 +30,29 @@ norm over the force axes, roll/pitch/yaw the torque axes x/y/z (near-level attit
 changes the robustness of φ by at most ``e`` (unit-row predicates, see :mod:`spaceval.validation.metrics`), so
 the observed ``ρ_exec ≥ 0`` proves satisfaction only if ``e(g) < ρ_exec`` for the longest pose interval ``g`` in
 the window. Otherwise a violation could hide in the gap and a PASS becomes ``INCONCLUSIVE`` (a FAIL stays a
-FAIL: what was seen already violates). A time window of φ without any pose sample (ρ = −∞) is INCONCLUSIVE too, unless d̂ left α*·D. The report lists every gap (interval longer than 1.5 nominal periods) of
-every topic with its length, the longest interval, ``e`` and the longest admissible gap ``g*`` with
-``e(g*) = ρ_exec``.
+FAIL: what was seen already violates; an UNDECIDED stays UNDECIDED). A time window of φ without any pose sample
+(ρ = −∞) is INCONCLUSIVE too, unless d̂ left α*·D. The report lists every gap (interval longer than 1.5 nominal
+periods) of every topic with its length, the longest interval, ``e`` and the longest admissible gap ``g*`` with
+``e(g*) = ρ_exec``. An INCONCLUSIVE verdict's ``reason_code`` says which rule made it: ``inconclusive_gap``
+(the pose unseen too long) or ``inconclusive_window`` (a window of φ holds no sample); every other verdict keeps
+the code :func:`~spaceval.validation.judge.judge` gave it (``pass``, ``phi_violated``, ``premise_broken``,
+``both``, ``boundary``).
+
+A still pre-roll
+----------------
+Without a mission start (no ``--start``, no start marker) the first pose sample is t = 0. A recording that
+begins with the robot waiting at the start (a pre-roll) then counts the wait as mission time and shifts the
+verdict. :func:`still_at_start` detects it: the robot counts as *at the plan's start pose* while its position
+(over the mission's position dimensions) is within :data:`STILL_POSITION_M` of the plan's first knot and each of
+the mission's angle dimensions within :data:`STILL_ANGLE_RAD`; when it stays there at least :data:`STILL_HINT_S`
+longer than the plan does (the plan linear between its knots), the summary's ``hints`` say so and suggest
+``--start`` = the difference (``recording.still_at_start`` has the numbers).
 """
 
 from __future__ import annotations
 
 import json
+import logging
 import math
 import time
 from dataclasses import dataclass, field
@@ -48,7 +63,7 @@ import numpy as np
 
 from spaceval.control.ekf import DualEKF
 from spaceval.control.feedback_equivalence import FeedbackEquivalence
-from spaceval.conventions import quat_slerp
+from spaceval.conventions import quat_slerp, wrap_angle
 from spaceval.errors import SpacevalError
 from spaceval.mission import Mission, load_mission
 from spaceval.models.factory import nominal_model
@@ -61,6 +76,15 @@ from spaceval.spec import scale_intervals
 from spaceval.spec.formula import POSE_DIMS, regions_used
 
 ANGLE_AXIS = {"roll": 3, "pitch": 4, "yaw": 5}
+
+log = logging.getLogger(__name__)
+
+#: the robot is at the plan's start pose while its position is within this of the first knot [m] ...
+STILL_POSITION_M = 0.05
+#: ... and each of the mission's angles within this [rad]
+STILL_ANGLE_RAD = 0.1
+#: a hint is given when the robot stays at the start pose this much longer than the plan does [s]
+STILL_HINT_S = 1.0
 
 
 # --- the plan directory ------------------------------------------------------------------------------------
@@ -201,6 +225,66 @@ def admissible_gap(margin: float, v_bar: float, a_bar: float) -> float:
     g_a = math.sqrt(8.0 * margin / a_bar) if a_bar > 0 else math.inf
     g_v = 2.0 * margin / v_bar if v_bar > 0 else math.inf
     return max(g_a, g_v)
+
+
+# --- a still pre-roll --------------------------------------------------------------------------------------
+
+
+def still_at_start(t: np.ndarray, pose: np.ndarray, plan_t: np.ndarray, plan_pose: np.ndarray,
+                   dims: list[str]) -> dict[str, Any] | None:
+    """How long the recorded robot stays at the plan's start pose from the first pose sample on, against how
+    long the plan stays there (module docstring, "A still pre-roll"); None if the first sample is not there.
+
+    ``t``, ``pose`` (n, 7: position, quaternion): the recorded pose on the mission clock; ``plan_t``,
+    ``plan_pose`` (k, 6: x y z roll pitch yaw): the plan's knots; ``dims``: the mission's pose dimensions.
+    Returns ``still_s`` (when the robot first leaves the start pose, seconds after the first pose sample; the
+    recording's length if it never does), ``plan_still_s`` (when the plan leaves it), ``left`` (whether the
+    robot left), ``suggested_start_s`` (``still_s − plan_still_s``) and the tolerances."""
+    from spaceval.models.quaternion import quat_to_euler
+
+    t = np.asarray(t, float)
+    pos = [i for i, d in enumerate(("x", "y", "z")) if d in dims]
+    ang = [i for i, d in enumerate(("roll", "pitch", "yaw")) if d in dims]
+    start = np.asarray(plan_pose[0], float)
+
+    def at_start(p: np.ndarray, rpy: np.ndarray) -> np.ndarray:
+        ok = np.linalg.norm(p[:, pos] - start[pos], axis=1) <= STILL_POSITION_M if pos else np.ones(len(p), bool)
+        for i in ang:
+            ok &= np.abs(wrap_angle(rpy[:, i] - start[3 + i])) <= STILL_ANGLE_RAD
+        return ok
+
+    rpy = np.asarray(quat_to_euler(np.asarray(pose[:, 3:7], float)), float).reshape(-1, 3)
+    here = at_start(np.asarray(pose[:, 0:3], float), rpy)
+    if not here.size or not here[0] or t.size < 2:
+        return None
+    off = np.flatnonzero(~here)
+    left = bool(off.size)
+    still = float(t[off[0]] - t[0]) if left else float(t[-1] - t[0])
+    # the plan, linear between its knots (angles the short way), on a 10 ms grid
+    tg = np.arange(float(plan_t[0]), float(plan_t[-1]) + 5e-3, 0.01)
+    pp = np.column_stack([np.interp(tg, plan_t, plan_pose[:, i]) for i in range(3)])
+    pa = np.column_stack([np.interp(tg, plan_t, np.unwrap(plan_pose[:, 3 + i])) for i in range(3)])
+    plan_here = at_start(pp, pa)
+    plan_off = np.flatnonzero(~plan_here)
+    plan_still = float(tg[plan_off[0]] - plan_t[0]) if plan_off.size else math.inf
+    return {"still_s": still, "left": left, "plan_still_s": plan_still,
+            "suggested_start_s": still - plan_still if math.isfinite(plan_still) else None,
+            "position_tolerance_m": STILL_POSITION_M, "angle_tolerance_rad": STILL_ANGLE_RAD,
+            "hint_threshold_s": STILL_HINT_S}
+
+
+def still_hint(info: dict[str, Any] | None) -> str | None:
+    """The hint of :func:`still_at_start`'s result, or None when the robot did not wait noticeably longer than
+    the plan (less than :data:`STILL_HINT_S`)."""
+    if info is None or info["suggested_start_s"] is None or info["suggested_start_s"] < STILL_HINT_S:
+        return None
+    s, w = info["suggested_start_s"], info["still_s"]
+    if not info["left"]:
+        return (f"the robot stays at the plan's start pose for the whole recording ({w:.1f} s), while the plan "
+                f"leaves it after {info['plan_still_s']:.1f} s: did the mission start?")
+    return (f"the robot is still at the start for the first {w:.1f} s of the recording, {s:.1f} s longer than the "
+            f"plan stays there: pass --start {s:.1f} if the mission started then (without --start or "
+            f"--start-topic the first pose sample is taken as the start)")
 
 
 # --- the judge ------------------------------------------------------------------------------------------------
@@ -348,6 +432,42 @@ def tested_platform(mission: Mission, platform: str | None = None) -> Platform:
                         f"'{mission.space.name}' ({mission.space.file}) as their files are now", where="--platform")
 
 
+def recording_inputs(mission: Mission, pd: PlanDir, rec: Recording, phi: Any, alpha: float
+                     ) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The ``inputs`` and ``claim`` blocks of a judged recording's summary, with validate's keys
+    (:meth:`~spaceval.validation.pipeline.ValidationResult.inputs`): what a simulated run sets (the disturbance
+    scale, the seed, the calibration, the current, the controllers) is None, the pool's; ``recording`` names the
+    file and ``formula_judged`` the formula evaluated (φ_uw, or φ for the space platform)."""
+    import hashlib
+
+    from spaceval.conventions import WRENCH_AXES
+    from spaceval.spec.printer import to_text
+    from spaceval.validation.pipeline import short_bounds, spaceval_version
+
+    try:
+        sha = hashlib.sha256(Path(mission.file).read_bytes()).hexdigest()
+    except OSError:
+        sha = None
+    ts = (pd.mapping or {}).get("time_scale")
+    phi_uw = to_text(scale_intervals(mission.spec, float(ts))) if ts else None
+    inputs = {
+        "mission": {"name": mission.name, "file": str(Path(mission.file).resolve()), "sha256": sha},
+        "spec": to_text(mission.spec), "spec_underwater": short_bounds(phi_uw) if phi_uw else None,
+        "spec_underwater_exact": phi_uw, "time_scale": float(ts) if ts else None,
+        "regions": {n: {"dims": list(r.dims), "lower": [float(v) for v in r.lower], "upper": [float(v) for v in r.upper],
+                        "label": r.label} for n, r in mission.regions.items()},
+        "disturbance_scale": None, "seed": None, "calibrated": None, "calibration_tol": None, "current": None,
+        "controllers": None,
+        "platforms": {role: mission.platform(role).identity.as_dict() for role in ("underwater", "space")},
+        "spaceval_version": spaceval_version(),
+        "recording": rec.file, "formula_judged": to_text(phi),
+    }
+    claim = {"alpha": alpha, **{role: {ax: alpha * float(v) for ax, v in zip(WRENCH_AXES, mission.platform(role).D_bar,
+                                                                            strict=True)}
+                                for role in ("space", "underwater")}}
+    return inputs, claim
+
+
 def judge_recording(rec: Recording, plan_dir: str | Path | PlanDir, opts: JudgeOptions | None = None,
                     mission_file: str | None = None) -> Judgement:
     """Judge ``rec`` against the plan in ``plan_dir`` (module docstring); no files are written
@@ -373,10 +493,15 @@ def judge_recording(rec: Recording, plan_dir: str | Path | PlanDir, opts: JudgeO
         phi = scale_intervals(mission.spec, float(pd.mapping["time_scale"]))
         plan_t, t_f = pd.t, pd.t_f
     c = condition(rec, t_f, opts.condition)
+    start_note = next((n for n in c.notes if n.startswith("mission start")), "mission start")
+    log.info("recording %s: %d pose samples; %s; mission window [0, %.3f] s", Path(rec.file).name, c.t["pose"].size,
+             start_note, t_f)
+    role = "measurement" if "measurement" in c.t else "pose"
+    log.info("replaying the dual EKF on %d measurements", c.t[role].size)
     est = replay_ekf(c, sp, tested, alpha, opts)
     meta = {"plant": f"recording {Path(rec.file).name}", "seed": None, "realtime_factor": None,
             "wall_time_s": None, "platform": tested.name}
-    log = recorded_log(c, est, t_f, meta)
+    run_log = recorded_log(c, est, t_f, meta)
     plan_pose = plan.pose()
     if run == "space":
         knots = Knots.from_plan(plan)
@@ -387,7 +512,8 @@ def judge_recording(rec: Recording, plan_dir: str | Path | PlanDir, opts: JudgeO
     scenario = Scenario(role=run, mission=mission, platform=tested, space_platform=sp, plant=cfg, knots=knots,
                         formula=phi, plan_t=plan_t, plan_pose=plan_pose, alpha=alpha, plan_rho=rho_plan,
                         ekf=ekf_settings(cfg, opts.compiled), preroll_s=0.0)
-    verdict = judge(scenario, log)
+    log.info("judging the %s run: δ, ρ of %s, d̂ against α*·D", run, "φ_uw" if run == "underwater" else "φ")
+    verdict = judge(scenario, run_log)
     metrics, dev = verdict.as_dict(), verdict.deviation
     metrics["solver"] = None
     metrics["plant"] = tested.name
@@ -414,18 +540,30 @@ def judge_recording(rec: Recording, plan_dir: str | Path | PlanDir, opts: JudgeO
         # a time window of φ holds no pose sample: nothing was observed there, so nothing is decided
         gap_info["conclusive"] = False
         metrics["verdict"] = "INCONCLUSIVE"
+        metrics["reason_code"] = "inconclusive_window"
         metrics["reason"] = "a time window of φ holds no pose sample (ρ = -inf): the recording does not show it"
     elif metrics["verdict"] == "PASS" and not conclusive:
         metrics["verdict"] = "INCONCLUSIVE"
+        metrics["reason_code"] = "inconclusive_gap"
         metrics["reason"] = (f"the pose was not seen for {g:.3f} s (longest interval between samples); in that time "
                              f"the robot can leave the observed path by up to {exc[worst]:.3g} "
                              f"{'rad' if worst in ANGLE_AXIS else 'm'} ({worst}), which is not below the executed "
                              f"robustness ρ = {rho_exec:.3g}: a violation could hide in the gap (gaps up to "
                              f"{g_star:.3f} s are admissible)")
     metrics["recording"] = c.report()
+    # a still pre-roll counted as mission time (only when the start is the first pose sample)
+    hints: list[str] = []
+    still = None
+    if opts.condition.start_s is None and rec.start_ns is None:
+        still = still_at_start(c.t["pose"], c.values["pose"], plan_t, plan_pose, list(mission.dims))
+        hint = still_hint(still)
+        if hint is not None:
+            hints.append(hint)
+    metrics["recording"]["still_at_start"] = still
 
     ms = pd.mapping or {}
     figure = f"{run}.png"
+    inputs, claim = recording_inputs(mission, pd, rec, phi, alpha)
     summary: dict[str, Any] = {
         "mission": mission.name, "mission_file": str(Path(mission.file).resolve()), "alpha": alpha,
         "rho": rho_plan, "t_f_space": ms.get("t_f_space", float(plan.t[-1])), "t_f_underwater": ms.get("t_f_underwater"),
@@ -433,12 +571,14 @@ def judge_recording(rec: Recording, plan_dir: str | Path | PlanDir, opts: JudgeO
         "plan_certified": pd.plan_summary.get("certified"), "mapping_certified": ms.get("certified"),
         "plan_rotation": getattr(plan, "extra", {}).get("rotation"), "plan_source": str(pd.path / "plan.npz"),
         "platforms": {role: mission.platform(role).identity.as_dict() for role in ("underwater", "space")},
+        "inputs": inputs, "claim": claim,
         "underwater": metrics if run == "underwater" else None, "space": metrics if run == "space" else None,
-        "recording": metrics["recording"], "wall_time_s": None,
+        "current_search": None,  # the water current is the pool's, not searched
+        "recording": metrics["recording"], "hints": hints, "wall_time_s": None,
         "files": ["summary.json"] + ([figure, "index.html"] if opts.figures else []),
         "judged": {"recording": rec.file, "format": rec.format, "plan_dir": str(pd.path), "platform": tested.name,
                    "platform_id": tested.identity.as_dict(),
                    "run": run},
     }
     summary["wall_time_s"] = time.perf_counter() - t0
-    return Judgement(summary, log, pd, tested, dev, run, plan_t, opts.figures, scenario, verdict)
+    return Judgement(summary, run_log, pd, tested, dev, run, plan_t, opts.figures, scenario, verdict)
