@@ -68,6 +68,16 @@ def test_map_spec_robustness_agrees_on_the_underwater_csv(planned: Path, capsys,
     assert res["rho"] == pytest.approx(data["rho_underwater"], abs=2e-7)
 
 
+def test_map_of_the_shipped_planar_plan_is_unchanged_and_silent(planned: Path, capsys) -> None:
+    """75 → 80.2 s underwater (docs/planner.md): well within 3×, so `map` warns of nothing."""
+    capsys.readouterr()
+    assert main(["map", str(planned)]) == 0
+    out, err = capsys.readouterr()
+    assert "75 s -> 80.2 s" in out
+    assert "warning" not in err
+    assert json.loads((planned / "mapping.json").read_text())["warnings"] == []
+
+
 def test_map_bad_input(tmp_path: Path, capsys) -> None:
     assert main(["map", str(tmp_path / "missing")]) == 2
     assert "not a directory" in capsys.readouterr().err

@@ -61,5 +61,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
         rows.append(("output", str(args.out)))
         print_rows(rows)
     if res.diagnosis and res.rho < 0:
-        raise SpacevalError(f"mission '{m.name}': {res.diagnosis} (plan written to {args.out})")
+        # the diagnosis is one line, or a line and the explanation's indented lines: the output note ends the first
+        head, _, rest = res.diagnosis.partition("\n")
+        raise SpacevalError(f"mission '{m.name}': {head} (plan written to {args.out})" + (f"\n{rest}" if rest else ""))
     return 0

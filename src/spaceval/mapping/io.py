@@ -8,6 +8,9 @@ row), ``underwater_plan.npz`` and ``mapping.json``.
 
 from __future__ import annotations
 
+import math
+import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -30,6 +33,12 @@ from spaceval.trajectory import write_trajectory
 
 BODY_VEL = ("vx", "vy", "vz", "wx", "wy", "wz")
 WRENCH = WRENCH_AXES
+#: ``map`` (and the mapping stage of ``validate``) warns when the underwater plan is more than this many times as
+#: long as the space plan: the robot then has almost no authority left for motion at α* somewhere along the plan
+SLOWDOWN_WARN = 3.0
+#: time scalings spent finding the α at which a plan that warns would map within :data:`SLOWDOWN_WARN` (each a few
+#: milliseconds to a tenth of a second)
+SLOWDOWN_BISECTIONS = 12
 
 
 @dataclass
@@ -45,6 +54,8 @@ class Mapping:
     #: the underwater platform mapped for: name, resolved file, SHA-256 (:attr:`Platform.identity`; empty for a
     #: mapping written before platforms were hashed)
     platform_id: dict[str, Any] = field(default_factory=dict)
+    #: warnings about this mapping (an underwater plan more than :data:`SLOWDOWN_WARN`× as long as the space plan)
+    warnings: list[str] = field(default_factory=list)
 
     def check_platform(self, platform: Platform, where: str | None = None) -> None:
         """Refuse (:class:`SpacevalError`) unless this mapping was made for ``platform`` as its file is now."""
@@ -64,7 +75,7 @@ class Mapping:
                                                    "face": s.binding_face},
             "certification": {"alpha_within_1pct": alpha_ok, "rho_equal": rho_ok, "dynamics_residual":
                               self.dynamics_residual, "dynamics_ok": dyn_ok},
-            "certified": alpha_ok and rho_ok and dyn_ok,
+            "certified": alpha_ok and rho_ok and dyn_ok, "warnings": list(self.warnings),
         }
 
 
@@ -108,13 +119,62 @@ def map_knots(mission: Mission, pose: np.ndarray, velocity: np.ndarray, dt: floa
     except SpacevalError as exc:
         raise SpacevalError(f"underwater platform '{platform.name}' ({platform.file}): {exc.message}",
                             where=exc.where) from None
+    notes = []
+    slow = slowdown_warning(scaling, platform.name,
+                            lambda a: time_scale(dt, P, Q, model, H, b, platform.D_bar, a, end_twist=end),
+                            capped=mission.planner.alpha_cap is not None)
+    if slow is not None:
+        warnings.warn(slow, stacklevel=3)
+        notes.append(slow)
     phi_uw = scale_intervals(mission.spec, scaling.scale)
     sig = Signal(scaling.t, {d: pose[:, i] for i, d in enumerate(POSE_DIMS)})
     # ρ* is the planner's (widened-window) specification's; the same formula, scaled, on the underwater knots
     rho_uw = float(robustness(scale_intervals(mission.planning_spec(), scaling.scale), sig, mission.regions)[0])
     return Mapping(scaling, to_text(phi_uw), rho_space, rho_uw,
                    dynamics_residual(model, scaling.states, scaling.inputs, scaling.dt_underwater), platform.name,
-                   np.asarray(pose, float), platform.identity.as_dict())
+                   np.asarray(pose, float), platform.identity.as_dict(), notes)
+
+
+def slowdown_warning(scaling: TimeScaling, platform: str,
+                     rescale: Callable[[float], TimeScaling] | None = None, capped: bool = False) -> str | None:
+    """The warning for an underwater plan more than :data:`SLOWDOWN_WARN` times as long as the space plan (None
+    otherwise). ``rescale(α)``: the same plan's time scaling at a smaller α, used to say at which α this plan
+    would map within the factor (bisection, :data:`SLOWDOWN_BISECTIONS` time scalings; the duration only
+    shrinks as α does, since U_uw ⊖ α·K·D_uw grows). ``capped``: the mission already caps α (the advice is then
+    a lower number)."""
+    s = scaling
+    ratio = s.t_f_underwater / s.t_f_space
+    if not ratio > SLOWDOWN_WARN:
+        return None
+    where = (f"knot {s.binding_knot} (t = {s.binding_knot * s.dt_space:.4g} s in the space plan), face "
+             f"{s.binding_face}")
+    hint, good = "", None
+    if rescale is not None and s.alpha > 0:
+        lo, hi = 0.0, s.alpha  # α = lo maps within the factor (or is 0), α = hi does not
+        fits_at_zero = True
+        try:
+            fits_at_zero = rescale(0.0).t_f_underwater <= SLOWDOWN_WARN * s.t_f_space
+        except SpacevalError:
+            fits_at_zero = False
+        if fits_at_zero:
+            for _ in range(SLOWDOWN_BISECTIONS):
+                mid = 0.5 * (lo + hi)
+                try:
+                    ok = rescale(mid).t_f_underwater <= SLOWDOWN_WARN * s.t_f_space
+                except SpacevalError:
+                    ok = False
+                lo, hi = (mid, hi) if ok else (lo, mid)
+            good = math.floor(lo * 1000) / 1000
+            hint = f"; this plan would map within {SLOWDOWN_WARN:g}× at α ≤ {good:.3f}"
+        else:
+            hint = f"; even at α = 0 this plan takes more than {SLOWDOWN_WARN:g}× as long underwater"
+    cap = f"`alpha_cap: {good:.3f}`" if good else "`alpha_cap: <a number below α*>`"
+    advice = (f"plan with a lower cap on α (planner option {cap})" if capped else
+              f"plan with a cap on α that keeps a margin (planner option `alpha_cap: underwater`, or {cap})")
+    return (f"the underwater plan takes {s.t_f_underwater:.4g} s, {ratio:.3g}× the space plan's {s.t_f_space:g} s: "
+            f"at α* = {s.alpha:.4g} the underwater robot '{platform}' has almost no authority left for the motion "
+            f"at {where}{hint}. To test at the space plan's pace, {advice}, or give the underwater robot more "
+            "authority (U) or a smaller D̄ (docs/mapping.md)")
 
 
 def write_mapping(m: Mapping, out_dir: str | Path) -> dict[str, Path]:
@@ -174,6 +234,6 @@ def read_mapping(plan_dir: str | Path, plan_pose: np.ndarray | None = None) -> M
         return Mapping(scaling, str(s["formula_underwater"]), number(s["rho_space"]), number(s["rho_underwater"]),
                        number(s["certification"]["dynamics_residual"]), str(s["platform"]),
                        None if plan_pose is None else np.asarray(plan_pose, float),
-                       dict(s.get("platform_id") or {}))
+                       dict(s.get("platform_id") or {}), [str(w) for w in s.get("warnings") or []])
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise SpacevalError(f"damaged mapping file ({type(exc).__name__}: {exc})", where=str(meta)) from None

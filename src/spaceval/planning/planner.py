@@ -64,6 +64,7 @@ from spaceval.spec.formula import (
     Formula,
     dims_used,
     regions_used,
+    widen_for_knots,
 )
 from spaceval.spec.robustness import Evaluator, Signal, critical
 
@@ -220,6 +221,7 @@ class PlanResult:
             "knots": int(self.t.size), "platform": self.platform, "platforms": self.platforms, "diagnosis": self.diagnosis,
             "critical": self.critical, "stages": [s.as_dict() for s in self.stages], "encoding": self.encoding,
             "fixed_angles": list(self.fixed_angles), "rotation": self.extra.get("rotation"),
+            "alpha_cap": self.extra.get("alpha_cap"), "explanation": self.extra.get("explanation"),
         }
 
 
@@ -239,16 +241,59 @@ def resolve_options(mission: Mission, **overrides: Any) -> PlannerOptions:
         raise SpacevalError(f"unknown input set '{o.input_set}' (use envelope or box)")
     if o.solver not in ("highs", "scip", "gurobi"):
         raise SpacevalError(f"unknown solver '{o.solver}' (use highs, scip or gurobi)")
+    alpha_cap_form(o.alpha_cap)
     return o
 
 
-def alpha_cap_value(mission: Mission, options: PlannerOptions) -> float | None:
-    """The numeric upper bound on α from ``options.alpha_cap`` (see :class:`PlannerOptions`)."""
-    cap = options.alpha_cap
+#: ``alpha_cap: underwater`` keeps α* at most this fraction of what the underwater robot can reject at the plan's
+#: own knot attitudes (a 5 % margin; ``alpha_cap: {underwater: f}`` sets another f ∈ (0, 1], 1 = no margin).
+#: Without a margin a plan at the cap leaves the robot no authority for motion at its worst knot, and the time
+#: scaling of eq. 15 stretches the whole plan (75 → 3756 s on the planar mission flown by a BlueROV2 with
+#: D̄_F = 15 N). docs/planner.md, "alpha_cap: underwater"
+UNDERWATER_CAP_FRACTION = 0.95
+
+
+def alpha_cap_form(cap: Any) -> tuple[str, float] | None:
+    """``options.alpha_cap`` checked and normalised: None (no cap), ``("number", value)`` or
+    ``("underwater", f)`` (``"underwater"`` gives f = :data:`UNDERWATER_CAP_FRACTION`, ``{"underwater": f}``
+    any f ∈ (0, 1]). A bad value is a :class:`SpacevalError` naming the option."""
     if cap is None:
         return None
-    if cap != "underwater":
-        return float(cap)
+    if isinstance(cap, str):
+        if cap == "underwater":
+            return ("underwater", UNDERWATER_CAP_FRACTION)
+        raise SpacevalError(f"'{cap}' is not an α cap (use a number > 0, underwater, or {{underwater: f}} with "
+                            "f in (0, 1])", where="planner option alpha_cap")
+    if isinstance(cap, dict):
+        if set(cap) != {"underwater"}:
+            raise SpacevalError(f"expected {{underwater: f}} with f in (0, 1], got the keys {sorted(map(str, cap))}",
+                                where="planner option alpha_cap")
+        f = cap["underwater"]
+        if isinstance(f, bool) or not isinstance(f, (int, float)) or not (0.0 < float(f) <= 1.0):
+            raise SpacevalError(f"alpha_cap: {{underwater: f}} needs a fraction f in (0, 1] of the α the underwater "
+                                f"robot can reject (1: no margin), got {f!r}", where="planner option alpha_cap")
+        return ("underwater", float(f))
+    if isinstance(cap, bool) or not isinstance(cap, (int, float)) or not (math.isfinite(cap) and cap > 0):
+        raise SpacevalError(f"expected a number > 0, underwater, or {{underwater: f}}, got {cap!r}",
+                            where="planner option alpha_cap")
+    return ("number", float(cap))
+
+
+def underwater_cap_fraction(options: PlannerOptions) -> float | None:
+    """f of ``alpha_cap: underwater`` / ``{underwater: f}``; None for any other cap."""
+    form = alpha_cap_form(options.alpha_cap)
+    return form[1] if form is not None and form[0] == "underwater" else None
+
+
+def alpha_cap_value(mission: Mission, options: PlannerOptions) -> float | None:
+    """The hard upper bound on α from ``options.alpha_cap``: the number, or for ``underwater`` the largest α the
+    underwater platform can reject at *every* attitude while holding its restoring wrench (no margin; the
+    margin is applied at the plan's own attitudes by :func:`plan`, see :data:`UNDERWATER_CAP_FRACTION`)."""
+    form = alpha_cap_form(options.alpha_cap)
+    if form is None:
+        return None
+    if form[0] == "number":
+        return form[1]
     uw = mission.underwater
     H, b = input_polytope(uw)
     s_rot = attitude_robust_coefficients(H, uw.D_bar, planar=mission.planar)
@@ -265,11 +310,36 @@ def alpha_cap_value(mission: Mission, options: PlannerOptions) -> float | None:
     return float(np.min((b[pos] - hold[pos]) / s_rot[pos])) if pos.any() else None
 
 
+def underwater_alpha_at(mission: Mission, pose: np.ndarray) -> np.ndarray:
+    """(n,): the largest α the mission's underwater robot can reject at each of ``pose``'s attitudes (n, 6:
+    x y z [m], roll pitch yaw [rad]) while holding its restoring wrench at rest: ``min_i (b_i − h_iᵀ g(q)) /
+    s_i(q)`` over U_uw = U ∩ the thruster zonotope, with the exact tightening ``s_i(q) = Σ_j |(H K(q))_ij| D̄_j``
+    of eq. 15 (``K = blkdiag(R(q)ᵀ, I)``) and g(q) the hold that the time scaling needs at that knot (+inf
+    where no face tightens). Never below :func:`alpha_cap_value`'s every-attitude bound."""
+    from spaceval.models.factory import nominal_model
+    from spaceval.models.quaternion import quat_from_euler
+
+    uw = mission.underwater
+    pose = np.atleast_2d(np.asarray(pose, float))
+    n = pose.shape[0]
+    H, b = input_polytope(uw)
+    model = nominal_model(uw)
+    Q = np.asarray(quat_from_euler(pose[:, 3:6]), float).reshape(n, 4)
+    X = np.hstack([pose[:, :3], Q, np.zeros((n, 6))])
+    K = np.asarray(model.K(X), float).reshape(n, 6, 6)
+    s = tightening_coefficients(H, K, uw.D_bar)  # (n, faces)
+    hold = (-np.asarray(model.drift_wrench(X), float).reshape(n, 6)) @ H.T  # input that holds the robot at rest
+    tight = s > 1e-12
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a = np.where(tight, (b[None, :] - hold) / np.where(tight, s, 1.0), np.inf)
+    return a.min(axis=1)
+
+
 def _platform_ids(mission: Mission, options: PlannerOptions, space: Platform) -> dict[str, Any]:
     """What :attr:`PlanResult.platforms` records: the space platform planned with and, when α is capped by the
     underwater robot, the underwater one."""
     ids: dict[str, Any] = {"space": space.identity.as_dict()}
-    if options.alpha_cap == "underwater":
+    if underwater_cap_fraction(options) is not None:
         ids["underwater"] = mission.underwater.identity.as_dict()
     return ids
 
@@ -367,9 +437,11 @@ def check_geometry(mission: Mission) -> None:
 
 
 def build_problem(mission: Mission, options: PlannerOptions, platform: Platform | None = None,
-                  relax: frozenset[str] = frozenset()) -> PlanProblem:
+                  relax: frozenset[str] = frozenset(), spec: Formula | None = None) -> PlanProblem:
     """Assemble the MILP of eq. (14) (``relax`` drops hard constraint groups, for diagnosis only:
-    ``rate``, ``rest``, ``workspace``)."""
+    ``rate``, ``rest``, ``workspace``). ``spec``: a full specification to plan for instead of
+    :attr:`Mission.spec` (the infeasibility explanation's relaxed ones), widened like
+    :meth:`Mission.planning_spec` when ``sound_between_knots``."""
     platform = platform or mission.space
     planar = mission.planar
     lin = LinearPlanningModel(platform.rigid_body, mission.dt, planar=planar)
@@ -377,7 +449,10 @@ def build_problem(mission: Mission, options: PlannerOptions, platform: Platform 
     D_bar = platform.D_bar[list(axes)]
     s = tightening_coefficients(H, np.eye(len(axes)), D_bar)
     umax = _box_of(H, b)
-    spec = mission.planning_spec(options)
+    if spec is None:
+        spec = mission.planning_spec(options)
+    elif options.sound_between_knots:
+        spec = widen_for_knots(spec, mission.dt)
     used = _used_dims(mission, spec)
     N = mission.n_knots - 1
     t = np.arange(N + 1) * mission.dt
@@ -551,9 +626,16 @@ def plan(mission: Mission, platform: Platform | None = None, verbose: bool = Fal
     ``input_set=``, ``solver=``, ``time_limit=`` [s]). Raises :class:`SolverError` if no plan is found
     (with a diagnosis of which part of the mission fails); a plan with ρ < 0 is returned with
     ``diagnosis`` set. The diagnosis calls the mission unsatisfiable only when the solver proved it (optimal
-    status, or a proven bound ρ < 0); a solve stopped by its time limit is reported with its status, gap and
-    incumbent instead. ``log_file``: the solver's log is appended there instead of the terminal. Ctrl-C
-    raises :class:`~spaceval.planning.solvers.SolverInterrupted` within a fraction of a second."""
+    status, or a proven bound ρ < 0), and then explains it (:func:`spaceval.planning.explain.explain`: which
+    single time window or conjunct, relaxed, makes ρ > 0 possible); a solve stopped by its time limit is
+    reported with its status, gap and incumbent instead. ``log_file``: the solver's log is appended there
+    instead of the terminal. Ctrl-C raises :class:`~spaceval.planning.solvers.SolverInterrupted` within a
+    fraction of a second.
+
+    ``alpha_cap: underwater`` (fraction f, :data:`UNDERWATER_CAP_FRACTION`): α is bounded by what the underwater
+    robot can reject at every attitude, and the plan found must keep α* ≤ f · (what it can reject at the plan's
+    own knot attitudes); if it does not, the α and fuel stages are solved again with α ≤ f · the every-attitude
+    bound, which keeps that margin at any attitude (``PlanResult.extra["alpha_cap"]`` records which)."""
     opts = resolve_options(mission, **overrides)
     check_geometry(mission)
     t_start = time.perf_counter()
@@ -562,10 +644,16 @@ def plan(mission: Mission, platform: Platform | None = None, verbose: bool = Fal
     deadline = t_start + opts.time_limit
     stages: list[StageInfo] = []
     max_rho: SolveResult | None = None  # the max-ρ stage (lexicographic), whose status proves or not
+    margin = _UnderwaterMargin.of(mission, opts, prob)
     if opts.mode == "weighted":
         res = _run(prob, "weighted", prob.objective_weighted(), stages, verbose, None, deadline)
         _require(res, prob, diagnose)
         x = res.x
+        if margin is not None and margin.lower_cap_for(prob, x):
+            res2 = _run(prob, "weighted (underwater margin)", prob.objective_weighted(), stages, verbose,
+                        margin.start(prob, x), deadline)
+            x = res2.x if res2.has_solution else margin.start(prob, x)
+            res = res2 if res2.has_solution else res
         rho_milp = float(x[prob.rho])
         final = res
     else:
@@ -573,33 +661,108 @@ def plan(mission: Mission, platform: Platform | None = None, verbose: bool = Fal
         _require(r1, prob, diagnose)
         rho_star = float(r1.x[prob.rho])
         prob.milp.add_row({prob.rho: 1.0}, lo=rho_star - RHO_TOL)
-        r2 = _run(prob, "max alpha", {prob.alpha: -1.0}, stages, verbose, r1.x, deadline)
-        x2 = r2.x if r2.has_solution else r1.x
-        alpha_star = float(x2[prob.alpha])
-        prob.milp.add_row({prob.alpha: 1.0}, lo=alpha_star - ALPHA_TOL)
-        # the fuel stage is the last tie-break: ρ* and α* are already proven; it stops at its own gap or node
-        # limit (reproducible on any machine), the time limit being only a safety net
-        fuel_deadline = min(deadline, time.perf_counter() + opts.fuel_time_limit)
-        # first the best fuel with the discrete choices of the α stage kept (an LP: fast, exact for that
-        # choice), then branch-and-bound from it; the better of the two is kept
-        x_lp = _fuel_with_choices_fixed(prob, x2, stages, verbose, fuel_deadline)
-        start = x_lp if x_lp is not None else x2
-        r3 = None
-        if opts.fuel_node_limit > 0:  # 0: the fixed-choice stage only
-            r3 = _run(prob, "min fuel", prob.fuel_objective(), stages, verbose, start, fuel_deadline,
-                      opts.fuel_mip_gap, opts.fuel_node_limit)
-        fuel_of = prob.fuel_objective()
-        candidates = [c for c in (r3.x if r3 is not None and r3.has_solution else None, x_lp, x2) if c is not None]
-        x = min(candidates, key=lambda c: sum(v * float(c[j]) for j, v in fuel_of.items()))
+        alpha_row: list[int] = []  # the row α ≥ α* − tol, added after the α stage (freed for a second one)
+
+        def alpha_then_fuel(start: np.ndarray, tag: str = "") -> tuple[np.ndarray, SolveResult]:
+            if alpha_row:
+                prob.milp.row_lo[alpha_row[0]] = -math.inf
+            r2 = _run(prob, "max alpha" + tag, {prob.alpha: -1.0}, stages, verbose, start, deadline)
+            x2 = r2.x if r2.has_solution else start
+            alpha_star = float(x2[prob.alpha])
+            if alpha_row:
+                prob.milp.row_lo[alpha_row[0]] = alpha_star - ALPHA_TOL
+            else:
+                alpha_row.append(prob.milp.add_row({prob.alpha: 1.0}, lo=alpha_star - ALPHA_TOL))
+            # the fuel stage is the last tie-break: ρ* and α* are already proven; it stops at its own gap or node
+            # limit (reproducible on any machine), the time limit being only a safety net
+            fuel_deadline = min(deadline, time.perf_counter() + opts.fuel_time_limit)
+            # first the best fuel with the discrete choices of the α stage kept (an LP: fast, exact for that
+            # choice), then branch-and-bound from it; the better of the two is kept
+            x_lp = _fuel_with_choices_fixed(prob, x2, stages, verbose, fuel_deadline, tag)
+            fuel_start = x_lp if x_lp is not None else x2
+            r3 = None
+            if opts.fuel_node_limit > 0:  # 0: the fixed-choice stage only
+                r3 = _run(prob, "min fuel" + tag, prob.fuel_objective(), stages, verbose, fuel_start, fuel_deadline,
+                          opts.fuel_mip_gap, opts.fuel_node_limit)
+            fuel_of = prob.fuel_objective()
+            candidates = [c for c in (r3.x if r3 is not None and r3.has_solution else None, x_lp, x2)
+                          if c is not None]
+            return min(candidates, key=lambda c: sum(v * float(c[j]) for j, v in fuel_of.items())), r2
+
+        x, r2 = alpha_then_fuel(r1.x)
+        if margin is not None and margin.lower_cap_for(prob, x):
+            x, r2 = alpha_then_fuel(margin.start(prob, x), " (underwater margin)")
         rho_milp = rho_star
         final = r1 if r1.status != "optimal" else r2
         max_rho = r1
     wall = time.perf_counter() - t_start
-    return _result(prob, x, rho_milp, stages, final, wall, diagnose, verbose, max_rho)
+    res = _result(prob, x, rho_milp, stages, final, wall, diagnose, verbose, max_rho)
+    if margin is not None:
+        res.extra["alpha_cap"] = margin.record(mission, res)
+    return res
+
+
+@dataclass
+class _UnderwaterMargin:
+    """``alpha_cap: underwater`` with fraction f: the bound used for α and whether the plan had to be re-solved
+    under the margin at every attitude."""
+
+    fraction: float
+    every_attitude: float  # [–] what the underwater robot can reject at every attitude (the hard bound)
+    cap: float  # the bound on α the returned plan was solved with
+    first: dict[str, Any] | None = None  # the plan at the every-attitude bound, when it lacked the margin
+
+    @staticmethod
+    def of(mission: Mission, options: PlannerOptions, prob: PlanProblem) -> _UnderwaterMargin | None:
+        f = underwater_cap_fraction(options)
+        every = alpha_cap_value(mission, options) if f is not None else None
+        if f is None or every is None:
+            return None
+        return _UnderwaterMargin(f, every, float(prob.milp.ub[prob.alpha]))
+
+    def lower_cap_for(self, prob: PlanProblem, x: np.ndarray) -> bool:
+        """Whether the plan ``x`` lacks the margin at its own attitudes; if so the MILP's α bound is lowered to
+        f · the every-attitude bound (which keeps it at any attitude) and True is returned."""
+        if self.fraction >= 1.0:
+            return False
+        alpha = float(x[prob.alpha])
+        at = underwater_alpha_at(prob.mission, _poses_of(prob, x))
+        k = int(np.argmin(at))
+        if alpha <= self.fraction * float(at[k]) * (1 + 1e-9):
+            return False
+        self.first = {"alpha": alpha, "at_plan_attitudes": float(at[k]), "knot": k,
+                      "margin": 1.0 - alpha / float(at[k])}
+        self.cap = min(self.cap, self.fraction * self.every_attitude)
+        prob.milp.ub[prob.alpha] = self.cap
+        return True
+
+    def start(self, prob: PlanProblem, x: np.ndarray) -> np.ndarray:
+        """``x`` with α lowered to the new bound: still feasible (U ⊖ α D grows as α shrinks)."""
+        y = np.array(x, float)
+        y[prob.alpha] = min(float(y[prob.alpha]), self.cap)
+        return y
+
+    def record(self, mission: Mission, res: PlanResult) -> dict[str, Any]:
+        at = underwater_alpha_at(mission, res.pose())
+        k = int(np.argmin(at))
+        return {"mode": "underwater", "fraction": self.fraction, "every_attitude": self.every_attitude,
+                "cap": self.cap, "at_plan_attitudes": float(at[k]), "knot": k,
+                "margin": 1.0 - res.alpha / float(at[k]) if math.isfinite(at[k]) and at[k] > 0 else None,
+                "replanned": self.first is not None, "first_plan": self.first}
+
+
+def _poses_of(prob: PlanProblem, x: np.ndarray) -> np.ndarray:
+    """(N+1, 6) knot poses x y z roll pitch yaw of the MILP solution ``x`` (zeros for absent dimensions)."""
+    names = prob.linear.state_names
+    out = np.zeros((prob.X.shape[0], len(POSE_DIMS)))
+    for i, d in enumerate(POSE_DIMS):
+        if d in names:
+            out[:, i] = np.asarray(x)[prob.X[:, names.index(d)]]
+    return out
 
 
 def _fuel_with_choices_fixed(prob: PlanProblem, x: np.ndarray, stages: list[StageInfo], verbose: bool,
-                             deadline: float) -> np.ndarray | None:
+                             deadline: float, tag: str = "") -> np.ndarray | None:
     """Min fuel with every integer variable fixed at its value in ``x`` (ρ*, α* rows already in the model)."""
     m = prob.milp
     # the disjunctions' choices are fixed; the integers that pick an angle's 2π representative (n_*) stay free
@@ -610,7 +773,7 @@ def _fuel_with_choices_fixed(prob: PlanProblem, x: np.ndarray, stages: list[Stag
         v = float(np.round(x[j]))
         m.lb[j] = m.ub[j] = v
     try:
-        r = _run(prob, "min fuel (choices fixed)", prob.fuel_objective(), stages, verbose, x, deadline)
+        r = _run(prob, "min fuel (choices fixed)" + tag, prob.fuel_objective(), stages, verbose, x, deadline)
     finally:
         for j, (lo, hi) in zip(ints, saved, strict=True):
             m.lb[j], m.ub[j] = lo, hi
@@ -713,9 +876,22 @@ def _diagnose_rho(prob: PlanProblem, res: PlanResult, diagnose: bool, max_rho: S
     if proven:
         ub = min(ub, best) if proof.status == "optimal" else ub
         if best < 0 or ub < 0:
-            return (f"unsatisfiable even with α = 0: max ρ = {best:.6g} < 0 with these dynamics and limits, "
-                    f"proven by {proof.solver} (status {proof.status}, ρ ≤ {ub:.6g}) ({where})")
-        return f"ρ > 0 impossible: max ρ = {best:.6g}, proven by {proof.solver} (status {proof.status}) ({where})"
+            head = (f"unsatisfiable even with α = 0: max ρ = {best:.6g} < 0 with these dynamics and limits, "
+                    f"proven by {proof.solver} (status {proof.status}, ρ ≤ {ub:.6g})")
+        else:
+            head = f"ρ > 0 impossible: max ρ = {best:.6g}, proven by {proof.solver} (status {proof.status})"
+        if not diagnose:
+            return f"{head} ({where})"
+        from spaceval.planning.explain import explain
+
+        logger.info("[plan] %s; explaining it: each time window and conjunct relaxed alone (feasibility MILPs)",
+                    head.split(":")[0])
+        ex = explain(prob.mission, prob.options, prob.platform, log_file=prob.log_file)
+        res.extra["explanation"] = ex.as_dict()
+        lines = ex.lines()
+        if not ex.causes:  # the best plan's weakest part is then all there is to point at
+            lines.insert(1, f"the best plan found fails first at {where.removeprefix('critical: ')}")
+        return "\n".join([head, *("  " + line for line in lines)])
     status = proof.status if proof is not None else res.status
     gap = proof.mip_gap if proof is not None else res.mip_gap
     bound = f"; the solver proved only ρ ≤ {ub:.6g}" if math.isfinite(ub) else ""
