@@ -117,6 +117,28 @@ def test_a_campaign_directory_is_never_replaced_by_another_output(tmp_path: Path
     assert (d / "runs.txt").read_text() == "a run\n"
 
 
+def test_no_command_replaces_another_commands_output(tmp_path: Path) -> None:
+    """`validate -o` a judged pool run's directory would have replaced the judgement (and `plan -o` a validation)."""
+    d = tmp_path / "judged"
+    with output_dir(d, command="judge") as stage:
+        atomic_write(stage / "summary.json", "{}\n")
+    for other in ("validate", "plan", "campaign --rerun"):
+        with pytest.raises(SpacevalError, match="output of `spaceval judge`.*refusing to replace"), \
+                output_dir(d, command=other):
+            pass
+    assert (d / "summary.json").read_text() == "{}\n"
+    with output_dir(d, command="judge") as stage:  # its own command replaces it
+        atomic_write(stage / "summary.json", "[]\n")
+    assert (d / "summary.json").read_text() == "[]\n"
+    p = tmp_path / "plan"  # plan, map and the API's save plan share a directory
+    with output_dir(p, command="plan"):
+        pass
+    with output_dir(p, command="map", keep_existing=True):
+        pass
+    with output_dir(p, command="plan"):
+        pass
+
+
 def test_keep_existing_adds_files(tmp_path: Path) -> None:
     d = tmp_path / "plan"
     d.mkdir()

@@ -49,7 +49,13 @@ def _sil(mission: Path, plan: Path, domain: int, *extra: str, record: Path | Non
             str(domain), "--json", *extra]
     if record is not None:
         args += ["--record", str(record)]
-    return subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _STARTED.append(proc)
+    return proc
+
+
+#: the sil processes this module started (killed after each test if still running: never by name)
+_STARTED: list[subprocess.Popen] = []
 
 
 def _fly_args(mission: Path, plan: Path, domain: int, out: Path, *extra: str) -> list[str]:
@@ -315,7 +321,11 @@ def test_fly_refuses_bad_input_on_one_line(plans, tmp_path: Path, capsys) -> Non
 @pytest.fixture(autouse=True)
 def _no_stray_processes():
     yield
-    subprocess.run(["pkill", "-f", "spaceval sil .*--loopback"], check=False)
+    while _STARTED:
+        proc = _STARTED.pop()
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
 
 
 assert shutil.which(SPACEVAL) or Path(SPACEVAL).exists()

@@ -237,6 +237,7 @@ def check_output_target(target: str | Path, command: str = "") -> None:
     t = _resolve(target)
     _check_target(t, keep_existing=False)
     _refuse_resumable(t, command)
+    _refuse_other_command(t, command)
 
 
 def _refuse_resumable(target: Path, command: str) -> None:
@@ -253,6 +254,28 @@ def _refuse_resumable(target: Path, command: str) -> None:
         raise SpacevalError(f"holds the results of `spaceval {info.get('command', '?')}` (kept run by run): "
                             f"refusing to replace them with the output of `{command or 'this command'}`; "
                             "choose another directory", where=str(target))
+
+
+#: commands whose outputs may replace each other's (``map`` adds to a plan's directory; ``save plan`` is the
+#: Python API's ``plan``); every other command replaces only its own outputs
+_FAMILIES = {"plan": "plan", "map": "plan", "save plan": "plan"}
+
+
+def _refuse_other_command(target: Path, command: str) -> None:
+    """No command replaces another command's output (``validate -o`` a judged pool run's directory): the marker
+    names who wrote ``target``; a directory without a command name (older outputs, tests) is not refused."""
+    if not command:
+        return
+    try:
+        info = json.loads((target / MARKER).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return
+    theirs = info.get("command") if isinstance(info, dict) else None
+    if not theirs or info.get("resumable"):
+        return
+    if _FAMILIES.get(theirs, theirs) != _FAMILIES.get(command, command):
+        raise SpacevalError(f"holds the output of `spaceval {theirs}`: refusing to replace it with the output of "
+                            f"`spaceval {command}`; choose another directory (or remove this one)", where=str(target))
 
 
 def _resolve(target: str | Path) -> Path:
@@ -282,6 +305,7 @@ def output_dir(target: str | Path, command: str = "", keep_existing: bool = Fals
         _recover_or_raise(target)
         _check_target(target, keep_existing)
         _refuse_resumable(target, command)
+        _refuse_other_command(target, command)
         existed = target.exists()
         stage = target.parent / f".{target.name}.stage-{os.getpid()}-{secrets.token_hex(4)}"
         try:

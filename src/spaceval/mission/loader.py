@@ -97,8 +97,9 @@ class PlannerOptions:
     threads: int = 0  # 0: solver default
     # Upper bound on α: None (none), a number, or "underwater" = the largest α the mission's underwater
     # platform can reject at every attitude the mission can reach (so that the time scaling of eq. 15 is
-    # never empty; see docs/mapping.md)
-    alpha_cap: float | str | None = None
+    # never empty; see docs/mapping.md), keeping α* ≤ 0.95 × what it can reject at the plan's own attitudes (a
+    # margin, so the time scaling stays moderate); {"underwater": f} sets that fraction f ∈ (0, 1]
+    alpha_cap: float | str | dict | None = None
     # lexicographic mode: the last stage (min fuel at ρ*, α*) stops at this relative gap or node count — a
     # node limit, unlike a time limit, gives the same plan on every machine — with the time [s] as a safety
     # net; ρ* and α* are proven optimal before it starts
@@ -526,7 +527,11 @@ def _planner(top: Fields) -> PlannerOptions:
         raise p.error("input_weights", "weights must be non-negative")
     threads = _whole(p, "threads", d.threads)
     cap = p.raw("alpha_cap", None)
-    if cap is not None and cap != "underwater":
+    if isinstance(cap, dict):  # {underwater: f}: f × what the underwater robot can reject (docs/planner.md)
+        c = p.sub("alpha_cap")
+        c.reject_unknown({"underwater"})
+        cap = {"underwater": c.number("underwater", positive=True, maximum=1.0)}
+    elif cap is not None and cap != "underwater":
         cap = p.number("alpha_cap", positive=True)
     return PlannerOptions(
         alpha_cap=cap,

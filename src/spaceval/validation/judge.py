@@ -1,7 +1,7 @@
 """The verdict of one run (paper §VI–VII) as a value: :func:`judge` -> :class:`Verdict`.
 
 A run is evidence of space operation iff it satisfies its formula (robustness of the executed pose at the
-plant rate ≥ 0) and its verdict estimator's disturbance estimate stays inside α*·D of the platform flown
+plant rate > 0; UNDECIDED at ρ = 0) and its verdict estimator's disturbance estimate stays inside α*·D of the platform flown
 (:mod:`spaceval.validation.metrics`). :meth:`Verdict.as_dict` gives the run's entry of ``summary.json``.
 Judging reads only the log and the scenario, so a recorded log (read back with
 :func:`spaceval.report.log_io.read_npz`) is judged the same way as a fresh one.

@@ -514,7 +514,6 @@ def run_validation(mission: Mission, options: ValidateOptions | None = None, *, 
         heading, trials = search_heading(lambda h: make_uw(S, h), cur.search_headings, fly_fn, judge)
     first = make_uw(S, heading)
     logger.info("run       underwater: %s plant, %s, dual EKF", uw.name, _controller_text(first))
-    flown[0] = 0
     cal = calibrate(lambda s: first if s == S else make_uw(s, heading), S, fly_fn, tol=opts.calibration_tol,
                     enabled=calibrating)
     runs["underwater"] = RunResult(cal.scenario, cal.log, judge(cal.scenario, cal.log), cal)
