@@ -108,6 +108,7 @@ def cmd_check(args: argparse.Namespace) -> int:
         "workspace": {k: list(v) for k, v in m.workspace.items()},
         "platforms": {role: m.platform(role).identity.as_dict() for role in ("space", "underwater")},
         "controllers": controllers,
+        "current": m.current.as_dict(),
     }
     if args.json:
         print_json(out)
@@ -122,6 +123,10 @@ def cmd_check(args: argparse.Namespace) -> int:
         params = ", ".join(f"{k}={v}" for k, v in (c["params"] or {}).items())
         print(f"control   {role}: {c['entry']}" + (f" ({params})" if params else "")
               + (f"  [{c['file']}]" if c["entry"] != "nmpc" else ""))
+    cur = m.current
+    heading = f"{num(float(cur.heading))}°" if cur.mode == "fixed" else cur.mode
+    print(f"current   heading {heading}, variation {num(cur.variation)}, periods {num(cur.periods_s[0])}–"
+          f"{num(cur.periods_s[1])} s (its strength follows --disturbance-scale)")
     if m.workspace:
         print("workspace " + ", ".join(f"{k} ∈ [{num(a)}, {num(b)}]" for k, (a, b) in m.workspace.items()))
     print("regions")
