@@ -25,8 +25,7 @@
 
 from __future__ import annotations
 
-import html
-import math
+import json
 from pathlib import Path
 from typing import Any
 
@@ -211,47 +210,27 @@ def write_figures(rows: list[dict[str, Any]], out: Path, alpha: float) -> list[s
     return names
 
 
-def _fmt_rate(r: dict[str, Any]) -> str:
-    if r["estimate"] is None:
-        return "n/a (no run in the condition)"
-    lo, hi = r["ci95"]
-    return f"{r['k']}/{r['n']} = {r['estimate']:.3f} (95 % CI {lo:.3f}–{hi:.3f})"
-
-
 def write_index(summary: dict[str, Any], worst: list[dict[str, Any]], figures: list[str], out: Path,
                 commands: dict[int, str], reports: dict[int, str]) -> Path:
-    """``index.html``: the rates, the confusion matrix, the figures and the worst runs (their re-creating
-    command, and their full report when one was written)."""
-    e = html.escape
-    conf = summary["confusion"]
-    rows = "".join(f"<tr><th>{v}</th>" + "".join(f"<td>{conf[v][s]}</td>" for s in SATISFACTIONS) + "</tr>"
-                   for v in VERDICTS)
-    fu = summary["faults"]["underwater"]
-    items = []
-    for r in worst:
-        i = r["index"]
-        link = f' — <a href="{e(reports[i])}">full report</a>' if i in reports else ""
-        desc = (f"s = {r.get('scale', math.nan):.3f}, {e(str(r.get('profile')))}, fault {e(str(r.get('fault')))}; "
-                f"underwater {e(str(r.get('uw_verdict')))} (ρ = {r.get('uw_robustness', math.nan):.3f}), space "
-                f"{e(str(r.get('sp_satisfaction')))} (ρ = {r.get('sp_robustness', math.nan):.3f})"
-                if r.get("status") == "ok" else e(str(r.get("error"))))
-        items.append(f"<li><b>run {i}</b> ({e(r['why'])}): {desc}{link}<br><code>{e(commands[i])}</code></li>")
-    figs = "".join(f'<p><img src="{e(f)}" style="max-width:100%"></p>' for f in figures)
-    page = f"""<!doctype html><html><head><meta charset="utf-8"><title>campaign {e(summary['mission'])}</title>
-<style>body{{font-family:sans-serif;max-width:1000px;margin:2em auto}}td,th{{border:1px solid #ccc;padding:4px 10px}}
-table{{border-collapse:collapse}}code{{font-size:90%}}</style></head><body>
-<h1>Campaign: {e(summary['mission'])}</h1>
-<p>{summary['completed']} of {summary['runs']} runs completed, {summary['failed']} failed; α* = {summary['alpha']:.4g},
-ρ* = {summary['rho']:.4g}, seed {summary['seed']}.</p>
-<p><b>False evidence</b> (space violated | underwater PASS): {e(_fmt_rate(summary['false_evidence_rate']))}<br>
-<b>Miss rate</b> (underwater FAIL | space satisfied): {e(_fmt_rate(summary['miss_rate']))}<br>
-<b>Within α*·D_sp</b> (the {summary['within_space_bounds']['runs']} runs whose space d̂ stayed inside, the claim's
-premise): false evidence {e(_fmt_rate(summary['within_space_bounds']['false_evidence_rate']))}, miss rate
-{e(_fmt_rate(summary['within_space_bounds']['miss_rate']))}<br>
-<b>Faults flagged</b> by the underwater estimator: {e(_fmt_rate(fu['fraction_flagged']))}</p>
-<table><tr><th>underwater \\ space</th>{''.join(f'<th>{s}</th>' for s in SATISFACTIONS)}</tr>{rows}</table>
-{figs}
-<h2>Worst runs</h2><ul>{''.join(items) or '<li>none</li>'}</ul>
-<p>Rows: <code>runs.parquet</code>; numbers: <code>summary.json</code>.</p></body></html>
-"""
+    """``index.html``, written atomically: the standalone interactive page of the campaign
+    (:func:`spaceval.report.campaign_page.render_campaign`: rates, inputs, confusion matrix, rates by scale and by
+    fault, every run, the worst runs with their re-creating commands and links to their reports and rows). The
+    rows are read back from ``runs.parquet`` (else from ``runs/``), the inputs from the manifest."""
+    from spaceval.campaign.store import MANIFEST, RUNS_DIR, TABLE, read_table
+    from spaceval.report.campaign_page import render_campaign
+
+    out = Path(out)
+    rows: list[dict[str, Any]] = []
+    try:
+        if (out / TABLE).exists():
+            rows = read_table(out / TABLE)
+        else:
+            rows = [json.loads(p.read_text(encoding="utf-8")) for p in sorted((out / RUNS_DIR).glob("run-*.json"))]
+    except (OSError, ValueError):  # the page then shows no per-run figure; the numbers are summary.json's
+        rows = []
+    try:
+        manifest = json.loads((out / MANIFEST).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        manifest = {}
+    page = render_campaign(summary, worst, rows, manifest, out, commands, reports, figures)
     return atomic_write(out / "index.html", page)

@@ -1,1 +1,2 @@
-"""Reports: the paper's figure panels per platform, the HTML report, run logs (MCAP, NPZ)."""
+"""Reports: the standalone interactive HTML report (``html``, ``interactive``, ``page``; the campaign's page in
+``campaign_page``), the paper's figure panels per platform (Matplotlib PNGs beside it), run logs (MCAP, NPZ)."""

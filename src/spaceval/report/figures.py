@@ -22,7 +22,7 @@ from spaceval.geometry.tightening import tightening_coefficients
 from spaceval.mission import Mission
 from spaceval.models.quaternion import quat_to_rotmat
 from spaceval.sim.runner import RunLog
-from spaceval.spec.formula import POSE_DIMS, regions_used
+from spaceval.spec.formula import POSE_DIMS
 from spaceval.validation.judge import Verdict, executed_signal, judge
 from spaceval.validation.scenario import Scenario
 
@@ -62,30 +62,46 @@ class PanelData:
     rho: float  # the plan's ρ
     axes_used: tuple[int, ...] = (0, 1, 2, 3, 4, 5)
     notes: list[str] = field(default_factory=list)
+    q: np.ndarray | None = None  # (n, 4) executed attitude [qw qx qy qz], each sample signed like the plan's
+    plan_q: np.ndarray | None = None  # (n, 4) the plan's attitude at ``t`` (Euler angles linear between knots)
+    attitude_error_deg: np.ndarray | None = None  # (n,) geodesic angle between the two [deg]
+
+
+def attitude_against_plan(t: np.ndarray, q: np.ndarray, plan_t: np.ndarray, plan_pose: np.ndarray
+                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(executed q signed like the plan's, the plan's q at ``t``, the geodesic angle between them [deg]). The
+    plan's attitude between knots is the one δ measures against (Euler angles linear between knots,
+    :func:`spaceval.validation.metrics.deviation`); the angle is defined at every attitude (no Euler singularity)."""
+    from spaceval.models.quaternion import quat_from_euler
+    from spaceval.spec.attitude import geodesic_angle
+    from spaceval.validation.metrics import interpolate_plan
+
+    rpy = np.column_stack([interpolate_plan(plan_t, plan_pose[:, 3 + i], t, True) for i in range(3)])
+    qp = np.array(np.asarray(quat_from_euler(rpy), float).reshape(-1, 4))
+    if qp.shape[0] > 1:  # sign-continuous, so that the components are continuous curves
+        qp[1:] *= np.cumprod(np.where(np.sum(qp[1:] * qp[:-1], axis=1) < 0, -1.0, 1.0))[:, None]
+    qe = np.asarray(q, float) / np.linalg.norm(q, axis=1, keepdims=True)
+    qe = qe * np.where(np.sum(qe * qp, axis=1) < 0, -1.0, 1.0)[:, None]
+    return qe, qp, np.degrees(geodesic_angle(qe, qp))
 
 
 def draw_regions(ax, mission: Mission, a: str, b: str, names: list[str] | None = None) -> None:
     """Draw the mission's regions (default: those the specification uses) in the ``a``–``b`` plane.
 
     Rectangles in the region's colour, obstacles hatched; a region that does not constrain ``b`` spans the
-    workspace along it.
+    workspace along it. Labels are placed so that no two overlap (:func:`spaceval.report.labels.place_labels`).
     """
-    for name in names if names is not None else regions_used(mission.spec):
+    from spaceval.report.interactive import region_boxes, region_label_positions
+
+    pos = region_label_positions(mission, a, b)
+    for name, bx in region_boxes(mission, a, b, names):
         r = mission.regions[name]
-        if a not in r.dims:
-            continue
-        ia = r.dims.index(a)
-        lo_a, w_a = r.lower[ia], r.widths[ia]
-        if b in r.dims:
-            ib = r.dims.index(b)
-            lo_b, w_b = r.lower[ib], r.widths[ib]
-        else:
-            span = mission.workspace.get(b, (-1.0, 1.0))
-            lo_b, w_b = span[0], float(span[1] - span[0])
         obst = name in mission.obstacles
-        ax.add_patch(Rectangle((lo_a, lo_b), w_a, w_b, facecolor=r.color or "lightgray", alpha=0.35,
-                               edgecolor="k", hatch="//" if obst else None, lw=0.8))
-        ax.annotate(r.label or name, (lo_a + w_a / 2, lo_b + w_b / 2), ha="center", va="center", fontsize=8)
+        ax.add_patch(Rectangle((bx.lo_a, bx.lo_b), bx.hi_a - bx.lo_a, bx.hi_b - bx.lo_b,
+                               facecolor=r.color or "lightgray", alpha=0.35, edgecolor="k",
+                               hatch="//" if obst else None, lw=0.8))
+        ax.annotate(bx.label, pos.get(name, ((bx.lo_a + bx.hi_a) / 2, (bx.lo_b + bx.hi_b) / 2)), ha="center",
+                    va="center", fontsize=8)
 
 
 def draw_run(p: PanelData, mission: Mission, fig: Figure | None = None) -> Figure:
@@ -138,15 +154,28 @@ def draw_run(p: PanelData, mission: Mission, fig: Figure | None = None) -> Figur
         ax.set_title(f"(d) commanded {name} (U dotted, U⊖α*KD dashed)", fontsize=9)
         ax.set_ylabel(f"[{unit}]")
         ax.legend(fontsize=7, ncol=3)
-    # (e) attitude
+    # (e) attitude: planar missions their yaw; 3-D missions the quaternion and the rotation angle to the plan
+    # (Euler angles are singular at pitch ±π/2, where the 3-D mission's top view looks)
     axe = fig.add_subplot(gs[2, :2])
-    for i, n in enumerate(("roll", "pitch", "yaw")):
-        axe.plot(p.t, np.unwrap(p.rpy[:, i]), f"C{i}", label=n)
-        axe.plot(p.plan_t, p.plan_rpy[:, i], f"C{i}:", lw=1)
-    axe.set_title("(e) attitude (plan dotted)")
-    axe.set_ylabel("[rad]")
+    if mission.planar or p.q is None:
+        for i, n in enumerate(("roll", "pitch", "yaw")):
+            axe.plot(p.t, np.unwrap(p.rpy[:, i]), f"C{i}", label=n)
+            axe.plot(p.plan_t, p.plan_rpy[:, i], f"C{i}:", lw=1)
+        axe.set_title("(e) attitude (plan dotted)")
+        axe.set_ylabel("[rad]")
+    else:
+        for i, n in enumerate(("qw", "qx", "qy", "qz")):
+            axe.plot(p.t, p.q[:, i], f"C{i}", lw=1, label=n)
+            axe.plot(p.t, p.plan_q[:, i], f"C{i}:", lw=1)
+        axe.set_ylim(-1.05, 1.05)
+        axe.set_ylabel("quaternion")
+        axr = axe.twinx()
+        axr.plot(p.t, p.attitude_error_deg, "k", lw=1.2, label="∠(executed, plan)")
+        axr.set_ylabel("rotation angle to the plan [deg]")
+        axr.legend(fontsize=7, loc="upper right")
+        axe.set_title("(e) attitude quaternion (plan dotted) and its rotation angle to the plan (black)")
     axe.set_xlabel("t [s]")
-    axe.legend(fontsize=7, ncol=3)
+    axe.legend(fontsize=7, ncol=4, loc="upper left")
     # (f) disturbances
     for col, (sl, name, unit) in enumerate(((slice(0, 3), "force", "N"), (slice(3, 6), "torque", "N·m"))):
         ax = fig.add_subplot(gs[2, 2 + col])
@@ -185,7 +214,10 @@ def run_panel(scenario: Scenario, log: RunLog, verdict: Verdict | None = None, t
     if title is None:
         title = (f"{sc.role}: {plat.name} — verdict {v.verdict}, δ = {v.delta:.3f}, ρ(plan) = {plan_rho:.3f}, "
                  f"α* = {alpha:.3f}")
+    qe, qp, err = attitude_against_plan(sig.t, np.column_stack([sig[d] for d in ("qw", "qx", "qy", "qz")]),
+                                        sc.plan_t, sc.plan_pose)
     return PanelData(
+        q=qe, plan_q=qp, attitude_error_deg=err,
         title=title, t=sig.t, pos=np.column_stack([sig["x"], sig["y"], sig["z"]]),
         rpy=np.column_stack([sig["roll"], sig["pitch"], sig["yaw"]]), plan_t=sc.plan_t,
         plan_pos=sc.plan_pose[:, :3], plan_rpy=sc.plan_pose[:, 3:6], t_cmd=c.t, wrench=c["u"], u_bar=u_bar,

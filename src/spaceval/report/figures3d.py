@@ -62,17 +62,31 @@ def _pointing(mission: Mission, region: str) -> list[Pointing]:
     return [a for a in mission.regions[region].attitude if isinstance(a, Pointing)]
 
 
-def _box(ax, mission: Mission, name: str, a: int, b: int) -> None:
-    r = mission.regions[name]
+def _boxes(ax, mission: Mission, names: list[str], a: int, b: int) -> None:
+    """The regions that constrain both axes, labels placed so that none overlaps another
+    (:func:`spaceval.report.labels.place_labels`)."""
+    from spaceval.report.labels import Box2D, place_labels
+
     dims = ("x", "y", "z")
     da, db = dims[a], dims[b]
-    if da not in r.dims or db not in r.dims:
+    drawn = []
+    for name in names:
+        r = mission.regions[name]
+        if da not in r.dims or db not in r.dims:
+            continue
+        ia, ib = r.dims.index(da), r.dims.index(db)
+        obst = name in mission.obstacles
+        ax.add_patch(Rectangle((r.lower[ia], r.lower[ib]), r.widths[ia], r.widths[ib],
+                               facecolor=r.color or "lightgray", alpha=0.3, edgecolor="k",
+                               hatch="//" if obst else None, lw=0.7))
+        drawn.append(Box2D(name, r.lower[ia], r.upper[ia], r.lower[ib], r.upper[ib]))
+    if not drawn:
         return
-    ia, ib = r.dims.index(da), r.dims.index(db)
-    obst = name in mission.obstacles
-    ax.add_patch(Rectangle((r.lower[ia], r.lower[ib]), r.widths[ia], r.widths[ib], facecolor=r.color or "lightgray",
-                           alpha=0.3, edgecolor="k", hatch="//" if obst else None, lw=0.7))
-    ax.annotate(name, (r.center[ia], r.center[ib]), ha="center", va="center", fontsize=7)
+    ws_a, ws_b = mission.workspace.get(da, ()), mission.workspace.get(db, ())
+    span_a = (min([bx.lo_a for bx in drawn] + list(ws_a[:1])), max([bx.hi_a for bx in drawn] + list(ws_a[1:])))
+    span_b = (min([bx.lo_b for bx in drawn] + list(ws_b[:1])), max([bx.hi_b for bx in drawn] + list(ws_b[1:])))
+    for bx, p in zip(drawn, place_labels(drawn, span_a, span_b), strict=True):
+        ax.annotate(bx.label, p, ha="center", va="center", fontsize=7)
 
 
 def _box3d(ax, mission: Mission, name: str) -> None:
@@ -124,8 +138,7 @@ def trajectory_figure(mission: Mission, plan_t: np.ndarray, plan_pose: np.ndarra
         estep = max(1, int(round(arrow_every / max(float(np.median(np.diff(exec_t))), 1e-9))))
     for idx, (a, b) in enumerate(((0, 1), (0, 2), (1, 2))):
         ax = fig.add_subplot(2, 2, idx + 2)
-        for n in names:
-            _box(ax, mission, n, a, b)
+        _boxes(ax, mission, names, a, b)
         ax.plot(plan_pose[:, a], plan_pose[:, b], "k:", lw=1.2, label="plan")
         ax.quiver(plan_pose[sl, a], plan_pose[sl, b], c_plan[sl, a], c_plan[sl, b], angles="xy", scale=18,
                   width=0.004, color="k", alpha=0.8)

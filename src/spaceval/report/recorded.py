@@ -1,4 +1,6 @@
-"""The report of a judged recording (``spaceval judge``): ``summary.json``, the run's figure, ``index.html``."""
+"""The report of a judged recording (``spaceval judge``): ``summary.json``, the run's figure and ``index.html`` —
+validate's standalone interactive report (:mod:`spaceval.report.html`) of the recorded run, with its Recording
+section."""
 
 from __future__ import annotations
 
@@ -11,7 +13,7 @@ from spaceval.atomic import output_dir
 from spaceval.jsonio import to_json
 from spaceval.recordings.series import Recording
 from spaceval.report.figures import draw_run, run_panel
-from spaceval.report.html import write_report
+from spaceval.report.html import run_plots, write_report
 from spaceval.validation.recorded import Judgement, JudgeOptions, PlanDir, judge_recording
 
 
@@ -26,7 +28,9 @@ def _write_into(j: Judgement, d: Path) -> dict[str, Any]:
         draw_run(run_panel(j.scenario, j.log, j.verdict, title), j.plan.mission, fig)
         p = d / f"{j.role}.png"
         fig.savefig(p, dpi=110)
-        write_report(s, {f"Recorded run ({j.platform.name})": p.name}, d)
+        plan = j.plan.plan
+        plots = run_plots(j.plan.mission, plan.t, plan.pose(), [(j.scenario, j.log, j.verdict)], s)
+        write_report(s, {f"Recorded run ({j.platform.name})": p.name}, d, plots)
     (d / "summary.json").write_text(to_json(s) + "\n", encoding="utf-8")
     return s
 

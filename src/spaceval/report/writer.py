@@ -6,7 +6,9 @@ Files written into the directory it is given (``spaceval validate`` creates it):
     plan/plan.csv, plan.npz, summary.json, plan.png               (as `spaceval plan` writes them)
     plan/underwater_plan.csv/.npz, mapping.json                   (as `spaceval map` writes them)
     underwater.mcap/.npz, space.mcap/.npz                         (closed-loop runs; ``options.logs``)
-    underwater.png, space.png, index.html                         (report; ``options.figures``)
+    underwater.png, space.png                                     (Matplotlib panels; ``options.figures``)
+    index.html                                                    (the standalone interactive report:
+                                                                   plotly.js and every figure embedded)
     summary.json                                                  (the verdict's, last)
 
 Figures are drawn on :class:`matplotlib.figure.Figure` objects that are not registered with pyplot, so
@@ -27,7 +29,7 @@ from spaceval.mission import Mission, load_mission
 from spaceval.planning.plan_io import write_plan
 from spaceval.planning.planner import PlanResult, attitude_predicates
 from spaceval.report.figures import draw_plan, draw_run, run_panel
-from spaceval.report.html import write_report
+from spaceval.report.html import run_plots, write_report
 from spaceval.report.log_io import write_mcap, write_npz
 from spaceval.validation.pipeline import (
     Prepared,
@@ -117,7 +119,9 @@ def write_outputs(result: ValidationResult, out_dir: str | Path) -> dict[str, An
     summary = result.summary()
     summary["files"] = [*files, "summary.json"] + (["index.html"] if opts.figures else [])
     if opts.figures:
-        write_report(summary, figures, out)
+        plots = run_plots(mission, res.t, res.pose(), [(r.scenario, r.log, r.verdict) for r in result.runs.values()],
+                          summary)
+        write_report(summary, figures, out, plots)
     (out / "summary.json").write_text(to_json(summary) + "\n", encoding="utf-8")
     return summary
 

@@ -1,0 +1,318 @@
+"""The campaign's ``index.html``: one standalone interactive page (plotly.js embedded, no network).
+
+:func:`render_campaign` builds it from the campaign's ``summary.json`` (:func:`spaceval.campaign.summary.summarise`),
+its rows (``runs.parquet``), its manifest (``campaign.json``) and the worst runs with their re-creating commands
+and reports; :func:`spaceval.campaign.summary.write_index` writes it atomically. Sections (docs/report.md): the
+headline rates with their 95 % intervals; the campaign's inputs; the confusion matrix (underwater verdict against
+the space run's satisfaction of φ) as a table and a heat map; the rates by disturbance-scale bin and by injected
+fault (tables and bar charts with the intervals); the estimators' fault detection; every run's verdicts and
+robustness against its disturbance scale (hover: the run id); the worst runs with links to their full reports
+and row files.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from spaceval.report.page import (
+    NOT_RECORDED,
+    Raw,
+    code,
+    esc,
+    figure,
+    fmt,
+    page,
+    short_sha,
+    spaceval_version,
+    table,
+)
+
+VERDICTS = ("PASS", "FAIL", "UNDECIDED")
+SATISFACTIONS = ("satisfied", "violated", "boundary")
+VERDICT_COLORS = {"PASS": "#2ca02c", "FAIL": "#d62728", "UNDECIDED": "#7f7f7f"}
+
+
+def fmt_rate(r: dict[str, Any] | None) -> str:
+    """k/n = estimate (95 % CI lo–hi), or n/a without a run in the condition."""
+    if not r or r.get("estimate") is None:
+        return "n/a (no run in the condition)"
+    lo, hi = r["ci95"]
+    return f"{r['k']}/{r['n']} = {r['estimate']:.3f} (95 % CI {lo:.3f}–{hi:.3f})"
+
+
+def _layout(fig: Any, title: str, height: int) -> Any:
+    fig.update_layout(title={"text": title, "x": 0.01, "xanchor": "left", "font": {"size": 15}}, height=height,
+                      template="none", plot_bgcolor="white", paper_bgcolor="white",
+                      font={"family": "system-ui, sans-serif", "size": 12, "color": "#2a3f5f"},
+                      margin={"l": 70, "r": 20, "t": 70, "b": 60},
+                      legend={"orientation": "h", "yanchor": "bottom", "y": 1.0, "x": 1.0, "xanchor": "right"})
+    grid = {"gridcolor": "#e8e8e8", "zerolinecolor": "#c8c8c8", "linecolor": "#bbb", "showline": True}
+    fig.update_xaxes(**grid)
+    fig.update_yaxes(**grid)
+    return fig
+
+
+def confusion_figure(conf: dict[str, dict[str, int]]) -> Any:
+    import plotly.graph_objects as go
+
+    z = [[int(conf.get(v, {}).get(s, 0)) for s in SATISFACTIONS] for v in VERDICTS]
+    fig = go.Figure(go.Heatmap(z=z, x=[f"space {s}" for s in SATISFACTIONS], y=[f"underwater {v}" for v in VERDICTS],
+                               colorscale="Blues", text=z, texttemplate="%{text}", showscale=False,
+                               hovertemplate="%{y}, %{x}: %{z} runs<extra></extra>"))
+    fig.update_yaxes(autorange="reversed")
+    _layout(fig, "Confusion matrix: underwater verdict against the space run's outcome", 360)
+    fig.update_layout(margin={"l": 150})
+    return fig
+
+
+def _rate_bars(labels: Sequence[str], groups: Sequence[dict[str, Any]], title: str, xtitle: str) -> Any:
+    import plotly.graph_objects as go
+
+    fig = go.Figure()
+    for key, name, color in (("false_evidence_rate", "false evidence: P(space violated | underwater PASS)", "#d62728"),
+                             ("miss_rate", "miss: P(underwater FAIL | space satisfied)", "#1f77b4")):
+        est, lo, hi, text = [], [], [], []
+        for g in groups:
+            r = g.get(key) or {}
+            e = r.get("estimate")
+            est.append(e)
+            ci = r.get("ci95") or [None, None]
+            lo.append(None if e is None else e - ci[0])
+            hi.append(None if e is None else ci[1] - e)
+            text.append(f"{r.get('k', 0)}/{r.get('n', 0)}" if e is not None else "n/a")
+        fig.add_trace(go.Bar(x=list(labels), y=est, name=name, marker_color=color, text=text, textposition="outside",
+                             error_y={"type": "data", "symmetric": False, "array": hi, "arrayminus": lo,
+                                      "color": "#444"},
+                             hovertemplate="%{x}: %{text}, %{y:.3f}<extra>" + name + "</extra>"))
+    fig.update_layout(barmode="group")
+    fig.update_yaxes(title_text="rate (95 % Clopper–Pearson interval)", range=[0, 1.1])
+    fig.update_xaxes(title_text=xtitle)
+    return _layout(fig, title, 420)
+
+
+def _ok(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    return [r for r in rows if r.get("status") == "ok" and r.get("scale") is not None]
+
+
+def scatter_figure(rows: Sequence[dict[str, Any]]) -> Any:
+    """Each run's space robustness against its disturbance scale, coloured by its underwater verdict."""
+    import plotly.graph_objects as go
+
+    ok = _ok(rows)
+    fig = go.Figure()
+    for v in VERDICTS:
+        sel = [r for r in ok if r.get("uw_verdict") == v]
+        if not sel:
+            continue
+        fig.add_trace(go.Scatter(
+            x=[float(r["scale"]) for r in sel], y=[_num(r.get("sp_robustness")) for r in sel], mode="markers",
+            name=f"underwater {v} ({len(sel)})", marker={"color": VERDICT_COLORS[v], "size": 7, "opacity": 0.8},
+            customdata=[[int(r["index"]), str(r.get("profile")), str(r.get("fault")), _num(r.get("uw_robustness"))]
+                        for r in sel],
+            hovertemplate=("run %{customdata[0]}: s = %{x:.3f}, %{customdata[1]}, fault %{customdata[2]}<br>"
+                           "space ρ = %{y:.4g}, underwater ρ = %{customdata[3]:.4g}<extra></extra>")))
+    fig.add_hline(y=0.0, line={"color": "black", "width": 1})
+    fig.add_vline(x=1.0, line={"color": "black", "width": 1, "dash": "dash"})
+    fig.update_xaxes(title_text="disturbance scale s (peak |d_j| / (α*·D̄_j))")
+    fig.update_yaxes(title_text="executed ρ of the space run (< 0: violated)")
+    return _layout(fig, "Every run: the space run's robustness against s, coloured by the underwater verdict", 460)
+
+
+def robustness_figure(rows: Sequence[dict[str, Any]]) -> Any:
+    import plotly.graph_objects as go
+
+    ok = _ok(rows)
+    fig = go.Figure()
+    for side, color, name in (("uw", "#1f77b4", "underwater (φ_uw)"), ("sp", "#ff7f0e", "space (φ)")):
+        fig.add_trace(go.Scatter(x=[float(r["scale"]) for r in ok], y=[_num(r.get(f"{side}_robustness")) for r in ok],
+                                 mode="markers", name=name, marker={"color": color, "size": 6, "opacity": 0.75},
+                                 customdata=[int(r["index"]) for r in ok],
+                                 hovertemplate="run %{customdata}: s = %{x:.3f}, ρ = %{y:.4g}<extra>" + name + "</extra>"))
+    fig.add_hline(y=0.0, line={"color": "black", "width": 1})
+    fig.add_vline(x=1.0, line={"color": "black", "width": 1, "dash": "dash"})
+    fig.update_xaxes(title_text="disturbance scale s")
+    fig.update_yaxes(title_text="executed ρ")
+    return _layout(fig, "Executed robustness of both robots against the disturbance scale", 420)
+
+
+def _num(v: Any) -> float | None:
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        return None
+    return f if np.isfinite(f) else None
+
+
+def _inputs(summary: dict[str, Any], manifest: dict[str, Any], rows: Sequence[dict[str, Any]]) -> str:
+    opts = summary.get("options") or manifest.get("options") or {}
+    first = next(iter(_ok(rows)), {})
+    out = ["<h2 id='inputs'>Inputs</h2>"]
+    out.append(table([
+        ("mission", _nr(summary.get("mission"))),
+        ("mission file", Raw(code(manifest["mission_file"])) if manifest.get("mission_file") else Raw(NOT_RECORDED)),
+        ("mission file SHA-256", short_sha(manifest.get("mission_sha256"))),
+        ("plan SHA-256", short_sha(manifest.get("plan_sha256"))),
+        ("α*", _nr(summary.get("alpha"))), ("ρ* of the plan", _nr(summary.get("rho"))),
+        ("seed", _nr(summary.get("seed"))), ("runs asked for", _nr(summary.get("runs"))),
+        ("campaign identity (manifest hash)", short_sha(summary.get("manifest_hash") or manifest.get("hash"))),
+        ("spaceval version of the campaign", _nr(manifest.get("spaceval"))),
+        ("spaceval code SHA-256", short_sha(manifest.get("code_sha256"))),
+    ], ("input", "value"), row_header=True))
+    out.append("<h3>What is sampled (options)</h3>")
+    out.append(table([(k, Raw(esc(", ".join(map(str, v)))) if isinstance(v, (list, tuple)) else _nr(v))
+                      for k, v in opts.items()], ("option", "value"), row_header=True)
+               if opts else f"<p>{NOT_RECORDED}</p>")
+    prow = []
+    for side, role in (("uw", "underwater"), ("sp", "space")):
+        if not first:
+            break
+        prow.append((role, _nr(first.get(f"{side}_platform")),
+                     Raw(code(first[f"{side}_platform_file"])) if first.get(f"{side}_platform_file") else Raw(NOT_RECORDED),
+                     short_sha(first.get(f"{side}_platform_sha256")), _nr(first.get(f"{side}_controller")),
+                     short_sha(first.get(f"{side}_controller_sha256"))))
+    out.append("<h3>Platforms and controllers</h3>")
+    out.append(table(prow, ("robot", "platform", "platform file", "platform SHA-256", "controller",
+                            "controller file SHA-256"), row_header=True) if prow else f"<p>{NOT_RECORDED}</p>")
+    return "\n".join(out)
+
+
+def _nr(v: Any) -> Any:
+    return Raw(NOT_RECORDED) if v is None else v
+
+
+def _group_rows(groups: Sequence[tuple[str, dict[str, Any]]]) -> list[tuple[Any, ...]]:
+    return [(label, g.get("runs"), g.get("uw_pass"), g.get("sp_satisfied"), fmt_rate(g.get("false_evidence_rate")),
+             fmt_rate(g.get("miss_rate"))) for label, g in groups]
+
+
+_GROUP_HEADER = ("group", "runs", "underwater PASS", "space satisfied", "false evidence (95 % CI)", "miss rate (95 % CI)")
+
+
+def _faults(summary: dict[str, Any]) -> str:
+    f = summary.get("faults") or {}
+    rows = []
+    for role in ("underwater", "space"):
+        x = f.get(role)
+        if not isinstance(x, dict):
+            continue
+        d = x.get("delay") or {}
+        kinds = ", ".join(f"{k} {fmt_rate(v)}" for k, v in (x.get("by_kind") or {}).items()) or "—"
+        rows.append((role, x.get("injected"), fmt_rate(x.get("fraction_flagged")), x.get("already_outside_before"),
+                     Raw(f"median {fmt(d.get('median_s'))} s, p90 {fmt(d.get('p90_s'))} s, max {fmt(d.get('max_s'))} s"),
+                     kinds))
+    if not rows:
+        return ""
+    return ("<h3 id='faults'>Fault detection by the estimators</h3><p class='note'>A fault is flagged when d̂ left "
+            "α*·D at or after the fault's start.</p>"
+            + table(rows, ("estimator", "faults injected", "flagged (95 % CI)", "outside α*·D before the fault",
+                           "detection delay", "by kind"), row_header=True))
+
+
+def _worst(worst: Sequence[dict[str, Any]], commands: dict[int, str], reports: dict[int, str], out: Path) -> str:
+    rows = []
+    for r in worst:
+        i = int(r["index"])
+        links = []
+        rep = reports.get(i)
+        if rep and (out / rep).exists():
+            links.append(f"<a href='{esc(rep)}'>full report</a>")
+        row_file = f"runs/run-{i:06d}.json"
+        if (out / row_file).exists():
+            links.append(f"<a href='{esc(row_file)}'>row</a>")
+        ok = r.get("status") == "ok"
+        rows.append((i, r.get("why"), r.get("scale") if ok else "—", r.get("profile") if ok else "—",
+                     r.get("fault") if ok else "—",
+                     Raw(f"<span class='{esc(r.get('uw_verdict'))}'>{esc(r.get('uw_verdict'))}</span> "
+                         f"(ρ {fmt(r.get('uw_robustness'))})") if ok else Raw(esc(r.get("error"))),
+                     Raw(f"{esc(r.get('sp_satisfaction'))} (ρ {fmt(r.get('sp_robustness'))})") if ok else "—",
+                     Raw(" · ".join(links) or "—"), Raw(code(commands.get(i, "")))))
+    if not rows:
+        return "<h2 id='worst'>Worst runs</h2><p>none</p>"
+    return ("<h2 id='worst'>Worst runs</h2><p class='note'>False evidence first, then the misses with the largest "
+            "space ρ, then the underwater PASS runs closest to a space violation, then errors. Each command "
+            "re-creates its run exactly (same sample, same seeds).</p>"
+            + table(rows, ("run", "why", "s", "profile", "fault", "underwater verdict", "space outcome", "files",
+                           "re-creating command"), row_header=True))
+
+
+def render_campaign(summary: dict[str, Any], worst: Sequence[dict[str, Any]], rows: Sequence[dict[str, Any]],
+                    manifest: dict[str, Any], out: Path, commands: dict[int, str], reports: dict[int, str],
+                    figures: Sequence[str] = ()) -> str:
+    """The campaign's page (module docstring); ``out``: the campaign directory (links are checked against it),
+    ``figures``: extra image files beside it (listed, not embedded)."""
+    mission = summary.get("mission", "?")
+    fe, miss = summary.get("false_evidence_rate"), summary.get("miss_rate")
+    wb = summary.get("within_space_bounds") or {}
+    fu = (summary.get("faults") or {}).get("underwater") or {}
+    head = [f"<h1>Campaign: <code>{esc(mission)}</code></h1>",
+            "<nav class='toc'><a href='#rates'>Rates</a><a href='#inputs'>Inputs</a><a href='#confusion'>Confusion</a>"
+            "<a href='#scale'>By scale</a><a href='#fault'>By fault</a><a href='#runs'>Runs</a>"
+            "<a href='#worst'>Worst runs</a><a href='#files'>Files</a></nav>",
+            f"<p>{esc(summary.get('completed'))} of {esc(summary.get('runs'))} runs completed, "
+            f"{esc(summary.get('failed'))} failed; α* = {fmt(summary.get('alpha'))}, ρ* = {fmt(summary.get('rho'))}, "
+            f"seed {esc(summary.get('seed'))}.</p>",
+            "<h2 id='rates'>Rates</h2>",
+            table([("false evidence: P(space violated | underwater PASS)", fmt_rate(fe)),
+                   ("miss rate: P(underwater FAIL | space satisfied)", fmt_rate(miss)),
+                   (f"false evidence within the premise (the {wb.get('runs', '?')} runs whose space d̂ stayed inside "
+                    "α*·D_sp)", fmt_rate(wb.get("false_evidence_rate"))),
+                   ("miss rate within the premise", fmt_rate(wb.get("miss_rate"))),
+                   ("faults flagged by the underwater estimator", fmt_rate(fu.get("fraction_flagged")))],
+                  ("rate", "k/n = estimate (95 % Clopper–Pearson interval)"), row_header=True)]
+    failed = summary.get("failed_runs") or []
+    if failed:
+        head.append("<p><b>Runs that raised</b> (recorded, counted in failed):</p>"
+                    + table([(f.get("index"), f.get("error")) for f in failed], ("run", "error")))
+    parts = [*head, _inputs(summary, manifest, rows)]
+    conf = summary.get("confusion") or {}
+    parts.append("<h2 id='confusion'>Confusion matrix</h2>")
+    parts.append(table([(v, *[conf.get(v, {}).get(s, 0) for s in SATISFACTIONS]) for v in VERDICTS],
+                       ("underwater verdict \\ space outcome", *SATISFACTIONS), row_header=True))
+    parts.append(figure(confusion_figure(conf), "campaign-confusion", "Counts of runs per underwater verdict and "
+                        "space outcome (φ satisfied, violated, on its boundary)."))
+    by_scale = summary.get("by_scale") or []
+    labels = [f"{b['scale'][0]:.2g}–{b['scale'][1]:.2g}" for b in by_scale]
+    parts.append("<h2 id='scale'>By disturbance scale</h2><p class='note'>s in units of α*·D (the peak over the "
+                 "axes of |d_j| / (α*·D̄_j)); s ≤ 1 is inside the claim.</p>")
+    parts.append(table(_group_rows(list(zip([f"s in {lab}" for lab in labels], by_scale, strict=True))), _GROUP_HEADER,
+                       row_header=True))
+    if by_scale:
+        parts.append(figure(_rate_bars(labels, by_scale, "Rates by disturbance scale bin", "disturbance scale s"),
+                            "campaign-by-scale", "Both rates per bin of s, with their 95 % intervals (k/n on the bars)."))
+    by_fault = summary.get("by_fault") or {}
+    parts.append("<h2 id='fault'>By injected fault</h2><p class='note'>Faults are outside the claim (it is about "
+                 "disturbances); <code>none</code> is the runs without one.</p>")
+    parts.append(table(_group_rows(list(by_fault.items())), _GROUP_HEADER, row_header=True))
+    if by_fault:
+        parts.append(figure(_rate_bars(list(by_fault), list(by_fault.values()), "Rates by injected fault",
+                                       "fault kind"), "campaign-by-fault", "Both rates per fault kind with their "
+                            "95 % intervals."))
+    parts.append(_faults(summary))
+    if _ok(rows):
+        parts.append("<h2 id='runs'>Every run</h2>")
+        parts.append(figure(scatter_figure(rows), "campaign-runs", "One point per completed run; hover for its id, "
+                            "profile and fault. Points below zero are space violations; green ones there are false "
+                            "evidence."))
+        parts.append(figure(robustness_figure(rows), "campaign-robustness", "Executed ρ of both robots per run."))
+    else:
+        parts.append(f"<h2 id='runs'>Every run</h2><p>{NOT_RECORDED} (no completed row)</p>")
+    parts.append(_worst(worst, commands, reports, out))
+    fb = summary.get("solver_fallbacks") or {}
+    if fb:
+        parts.append("<h3>Controller failures</h3>" + table(
+            [(role, x.get("runs"), x.get("restarted_runs"),
+              ", ".join(f"run {m['index']}: {m['fallbacks']}" for m in x.get("most") or []) or "—")
+             for role, x in fb.items()], ("robot", "runs with fallbacks", "runs with restarts", "most fallbacks"),
+            row_header=True))
+    files = list(summary.get("files") or [])
+    extra = [f for f in figures if f not in files]
+    parts.append("<h2 id='files'>Files</h2><p class='note'>In the campaign directory (this page needs none of them).</p>"
+                 "<ul>" + "".join(f"<li><a href='{esc(f)}'><code>{esc(f)}</code></a></li>" for f in [*files, *extra])
+                 + "</ul>")
+    footer = (f"Report written by spaceval {esc(spaceval_version())}. A standalone file: plotly.js is embedded and "
+              "nothing is fetched from the network.")
+    return page(f"spaceval — campaign {mission}", parts, figures=True, footer=footer)
