@@ -148,8 +148,12 @@ def _verdict_section(summary: dict[str, Any]) -> str:
                    + (code(code_) if code_ else NOT_RECORDED)
                    + f"<br>{esc(reason) if reason else NOT_RECORDED}</div>")
         if v != "PASS":
-            out.append(f"<div class='critical'><b>{ROLE_TITLE[role]}: why {esc(v)}.</b> "
-                       + _critical_text(crit, role) + _exceedance_text(run) + "</div>")
+            if run.get("satisfied") is False or run.get("disturbance_within_bounds") is not False:
+                why = _critical_text(crit, role) + _exceedance_text(run)  # φ decides (and the premise, if broken)
+            else:  # φ holds: the premise decides; the sub-formula is the run's closest call
+                why = (_exceedance_text(run).removeprefix("<br>") + f"<br>{PHI[role]} itself holds: "
+                       + _critical_text(crit, role))
+            out.append(f"<div class='critical'><b>{ROLE_TITLE[role]}: why {esc(v)}.</b> " + why + "</div>")
         else:
             out.append("<p class='note'>" + _critical_text(crit, role) + " (the closest call of the run)</p>")
         expl = _delta_explanation(summary, role, run)

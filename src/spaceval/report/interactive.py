@@ -331,7 +331,7 @@ def paths3d_figure(mission: Mission, plan_pose: np.ndarray, runs: Sequence[RunDa
     step = max(1, plan_pose.shape[0] // 30)
     s = slice(None, None, step)
     ext = np.ptp(plan_pose[:, :3], axis=0).max() if plan_pose.shape[0] > 1 else 1.0
-    arrow = 0.08 * max(float(ext), 1.0)  # cone length [m] ("raw": the vector's own length in data units)
+    arrow = 0.05 * max(float(ext), 1.0)  # cone length [m] ("raw": the vector's own length in data units)
     fig.add_trace(go.Cone(x=_f32(plan_pose[s, 0]), y=_f32(plan_pose[s, 1]), z=_f32(plan_pose[s, 2]),
                           u=_f32(arrow * cam[s, 0]), v=_f32(arrow * cam[s, 1]), w=_f32(arrow * cam[s, 2]), anchor="tail",
                           sizemode="raw", sizeref=1.0, showscale=False, colorscale=[[0, "black"], [1, "black"]],
