@@ -219,6 +219,24 @@ def test_summary_counts_against_a_hand_made_table() -> None:
     assert cpu["underwater"]["setup_fresh"] is None
 
 
+def test_the_summary_bins_runs_by_the_delivered_scale_too() -> None:
+    """A drift that never reaches its peak delivers less than s, the tether adds to it: the rows' delivered scale
+    re-bins the runs (the last bin is open above: delivered may exceed max_scale)."""
+    man = {"mission": "m", "alpha": 1.0, "rho": 0.25, "hash": "h", "options": CampaignOptions().as_dict()}
+    rows = [_row(0, "PASS", "satisfied", 0.8, uw_delivered_scale=0.4, sp_delivered_scale=0.8),
+            _row(1, "FAIL", "satisfied", 1.2, uw_delivered_scale=1.3, sp_delivered_scale=1.2),
+            _row(2, "FAIL", "violated", 1.9, uw_delivered_scale=2.3, sp_delivered_scale=1.9),
+            _row(3, "PASS", "satisfied", 0.0, uw_delivered_scale=0.05, sp_delivered_scale=0.0)]
+    s = summarise(rows, 4, man)
+    assert [b["runs"] for b in s["by_scale"]] == [1, 1, 1, 1]  # sampled: 0.0 | 0.8 | 1.2 | 1.9 (bins of 0.5)
+    assert [b["runs"] for b in s["by_delivered_scale"]] == [2, 0, 1, 1]  # delivered: 0.05, 0.4 | — | 1.3 | 2.3
+    assert s["by_delivered_scale"][-1]["open_above"] and not s["by_delivered_scale"][0]["open_above"]
+    uw = s["delivered"]["underwater"]  # ratios over s > 0: 0.5, 1.0833, 1.2105
+    assert uw["runs"] == 3 and uw["median_ratio"] == pytest.approx(1.3 / 1.2)
+    assert s["delivered"]["space"]["median_ratio"] == pytest.approx(1.0)
+    assert summarise([_row(0, "PASS", "satisfied", 0.5)], 1, man)["by_delivered_scale"] == []  # older rows
+
+
 # --- the directory ------------------------------------------------------------------------------------------
 
 

@@ -11,7 +11,10 @@
   (median, 90th percentile, max, all); the same for the space run's estimator;
 * ``within_space_bounds``: the same two rates over the runs whose space estimator's d̂ stayed inside α*·D_sp (the
   premise of the paper's claim about the space mission);
-* ``by_scale``: the same rates in bins of the disturbance scale s; ``by_fault``: the same by injected fault kind
+* ``by_scale``: the same rates in bins of the sampled disturbance scale s; ``by_delivered_scale``: in the same
+  bins of the scale the underwater robot's environment delivered (``uw_delivered_scale``: the added profile and
+  the tether, measured on the run; docs/validation.md), and ``delivered``: per robot the delivered scale against
+  the sampled one (median, 10th and 90th percentile of their ratio, over the runs with s > 0); ``by_fault``: the same by injected fault kind
   (``none``, ``stuck_off``, ``stuck_on``, ``weakened``): the claim is about disturbances, a fault is outside it;
 * ``solver_fallbacks``: per robot, how many runs had NMPC steps that fell back (a QP that failed) and the runs
   with the most — a run whose controller failed for long measures the controller, not the disturbance — and
@@ -102,6 +105,20 @@ def summarise(rows: list[dict[str, Any]], runs: int, manifest: dict[str, Any], b
     for lo, hi in zip(edges[:-1], edges[1:], strict=True):
         sel = [r for r in ok if lo <= r["scale"] < hi or (hi == edges[-1] and r["scale"] == hi)]
         by_scale.append({"scale": [float(lo), float(hi)], **_group(sel)})
+    by_delivered = []
+    have = [r for r in ok if r.get("uw_delivered_scale") is not None]
+    if have:
+        for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+            last = hi == edges[-1]
+            sel = [r for r in have if lo <= r["uw_delivered_scale"] < hi or (last and r["uw_delivered_scale"] >= hi)]
+            by_delivered.append({"scale": [float(lo), float(hi)], "open_above": bool(last), **_group(sel)})
+    delivered = {}
+    for side, name in (("uw", "underwater"), ("sp", "space")):
+        ratio = [r[f"{side}_delivered_scale"] / r["scale"] for r in ok
+                 if r.get(f"{side}_delivered_scale") is not None and r.get("scale", 0) > 0]
+        delivered[name] = ({"runs": len(ratio), "median_ratio": float(np.median(ratio)),
+                            "p10_ratio": float(np.percentile(ratio, 10)), "p90_ratio": float(np.percentile(ratio, 90))}
+                           if ratio else None)
     kinds = sorted({str(r.get("fault", "none")) for r in ok})
     by_fault = {k: _group([r for r in ok if str(r.get("fault", "none")) == k]) for k in kinds}
     fallbacks = {}
@@ -124,6 +141,8 @@ def summarise(rows: list[dict[str, Any]], runs: int, manifest: dict[str, Any], b
                                 "false_evidence_rate": fe_in, "miss_rate": miss_in},
         "faults": {"underwater": _faults(ok, "uw"), "space": _faults(ok, "sp")},
         "by_scale": by_scale,
+        "by_delivered_scale": by_delivered,
+        "delivered": delivered,
         "by_fault": by_fault,
         "solver_fallbacks": fallbacks,
         "wall_time_per_run_s": {"median": float(np.median(walls)) if walls else None,

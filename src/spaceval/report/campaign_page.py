@@ -283,6 +283,17 @@ def render_campaign(summary: dict[str, Any], worst: Sequence[dict[str, Any]], ro
     if by_scale:
         parts.append(figure(_rate_bars(labels, by_scale, "Rates by disturbance scale bin", "disturbance scale s"),
                             "campaign-by-scale", "Both rates per bin of s, with their 95 % intervals (k/n on the bars)."))
+    by_del = summary.get("by_delivered_scale") or []
+    if by_del:
+        dl = summary.get("delivered") or {}
+        ratio = "; ".join(f"{name}: delivered/sampled median {d['median_ratio']:.3f} (10–90 %: {d['p10_ratio']:.3f}–"
+                          f"{d['p90_ratio']:.3f})" for name, d in dl.items() if d)
+        labs = [f"{b['scale'][0]:.2g}–{b['scale'][1]:.2g}" + ("+" if b.get("open_above") else "") for b in by_del]
+        parts.append("<h2 id='delivered'>By delivered disturbance scale</h2><p class='note'>The same rates in bins of "
+                     "the scale the underwater robot's environment really applied (the added profile and the tether, "
+                     f"measured on the run; docs/validation.md). {esc(ratio)}</p>")
+        parts.append(table(_group_rows(list(zip([f"delivered in {lab}" for lab in labs], by_del, strict=True))),
+                           _GROUP_HEADER, row_header=True))
     by_fault = summary.get("by_fault") or {}
     parts.append("<h2 id='fault'>By injected fault</h2><p class='note'>Faults are outside the claim (it is about "
                  "disturbances); <code>none</code> is the runs without one.</p>")

@@ -151,12 +151,7 @@ def write_page(path: str | Path, text: str) -> Path:
 
 
 def spaceval_version() -> str:
-    """The installed spaceval's version (``importlib.metadata``)."""
-    from importlib.metadata import PackageNotFoundError, version
+    """The installed spaceval's version (one place: :func:`spaceval.validation.pipeline.spaceval_version`)."""
+    from spaceval.validation.pipeline import spaceval_version as version
 
-    try:
-        return version("spaceval")
-    except PackageNotFoundError:
-        from spaceval import __version__
-
-        return __version__
+    return version()

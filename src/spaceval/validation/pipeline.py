@@ -411,12 +411,15 @@ def short_bounds(text: str) -> str:
 
 
 def spaceval_version() -> str:
+    """The installed spaceval's version (``importlib.metadata``; the package's own without an installation)."""
     from importlib.metadata import PackageNotFoundError, version
 
     try:
         return version("spaceval")
     except PackageNotFoundError:
-        return "unknown"
+        from spaceval import __version__
+
+        return __version__
 
 
 def run_inputs(mission: Mission, mapping: Mapping, opts: ValidateOptions, runs: dict[str, RunResult],
