@@ -382,11 +382,8 @@ class ValidationResult:
         }
 
     def claim(self) -> dict[str, Any]:
-        """What a PASS claims, in physical units: α*·D̄ per axis [N, N·m] of both platforms."""
-        a = float(self.plan.alpha)
-        return {"alpha": a, **{role: {ax: a * float(v) for ax, v in zip(WRENCH_AXES, self.mission.platform(role).D_bar,
-                                                                         strict=True)}
-                              for role in ("space", "underwater")}}
+        """What a PASS claims, in physical units: α*·D̄ per axis [N, N·m] of both platforms (:func:`claim_of`)."""
+        return claim_of(self.mission, self.plan.alpha)
 
     def inputs(self) -> dict[str, Any]:
         """Everything the verdict was computed from, for a standalone record: mission (file and hash), φ and
@@ -422,21 +419,39 @@ def spaceval_version() -> str:
         return __version__
 
 
+def mission_inputs(mission: Mission, time_scale: float | None) -> dict[str, Any]:
+    """What any verdict of ``mission`` was computed from, for a standalone record: the mission file and its hash,
+    φ, φ_uw (its intervals scaled by ``time_scale``; shortened for reading and exact), the regions, the platforms
+    and spaceval's version (validate's and judge's ``inputs`` blocks)."""
+    phi_uw = to_text(scale_intervals(mission.spec, float(time_scale))) if time_scale else None
+    return {
+        "mission": {"name": mission.name, "file": str(Path(mission.file).resolve()), "sha256": _sha256(mission.file)},
+        "spec": to_text(mission.spec), "spec_underwater": short_bounds(phi_uw) if phi_uw else None,
+        "spec_underwater_exact": phi_uw, "time_scale": float(time_scale) if time_scale else None,
+        "regions": {n: {"dims": list(r.dims), "lower": [float(v) for v in r.lower], "upper": [float(v) for v in r.upper],
+                        "label": r.label, "attitude": [to_text(a) for a in r.attitude]}
+                    for n, r in mission.regions.items()},
+        "platforms": {role: mission.platform(role).identity.as_dict() for role in ("underwater", "space")},
+        "spaceval_version": spaceval_version(),
+    }
+
+
+def claim_of(mission: Mission, alpha: float) -> dict[str, Any]:
+    """What a PASS claims, in physical units: α*·D̄ per axis [N, N·m] of both platforms."""
+    a = float(alpha)
+    return {"alpha": a, **{role: {ax: a * float(v) for ax, v in zip(WRENCH_AXES, mission.platform(role).D_bar,
+                                                                     strict=True)}
+                           for role in ("space", "underwater")}}
+
+
 def run_inputs(mission: Mission, mapping: Mapping, opts: ValidateOptions, runs: dict[str, RunResult],
                current: dict[str, Any] | None) -> dict[str, Any]:
     """The ``inputs`` block of a validation's ``summary.json`` (:meth:`ValidationResult.inputs`)."""
-    phi_uw = to_text(scale_intervals(mission.spec, mapping.scaling.scale))
     return {
-        "mission": {"name": mission.name, "file": str(Path(mission.file).resolve()), "sha256": _sha256(mission.file)},
-        "spec": to_text(mission.spec), "spec_underwater": short_bounds(phi_uw), "spec_underwater_exact": phi_uw,
-        "time_scale": float(mapping.scaling.scale),
-        "regions": {n: {"dims": list(r.dims), "lower": [float(v) for v in r.lower], "upper": [float(v) for v in r.upper],
-                        "label": r.label} for n, r in mission.regions.items()},
+        **mission_inputs(mission, mapping.scaling.scale),
         "disturbance_scale": opts.disturbance_scale, "seed": opts.seed, "calibrated": opts.calibrate,
         "calibration_tol": opts.calibration_tol, "current": current,
         "controllers": {role: run.log.meta.get("controller_provenance") for role, run in runs.items()},
-        "platforms": {role: mission.platform(role).identity.as_dict() for role in ("underwater", "space")},
-        "spaceval_version": spaceval_version(),
     }
 
 

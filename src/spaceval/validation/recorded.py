@@ -438,33 +438,16 @@ def recording_inputs(mission: Mission, pd: PlanDir, rec: Recording, phi: Any, al
     (:meth:`~spaceval.validation.pipeline.ValidationResult.inputs`): what a simulated run sets (the disturbance
     scale, the seed, the calibration, the current, the controllers) is None, the pool's; ``recording`` names the
     file and ``formula_judged`` the formula evaluated (φ_uw, or φ for the space platform)."""
-    import hashlib
-
-    from spaceval.conventions import WRENCH_AXES
     from spaceval.spec.printer import to_text
-    from spaceval.validation.pipeline import short_bounds, spaceval_version
+    from spaceval.validation.pipeline import claim_of, mission_inputs
 
-    try:
-        sha = hashlib.sha256(Path(mission.file).read_bytes()).hexdigest()
-    except OSError:
-        sha = None
     ts = (pd.mapping or {}).get("time_scale")
-    phi_uw = to_text(scale_intervals(mission.spec, float(ts))) if ts else None
     inputs = {
-        "mission": {"name": mission.name, "file": str(Path(mission.file).resolve()), "sha256": sha},
-        "spec": to_text(mission.spec), "spec_underwater": short_bounds(phi_uw) if phi_uw else None,
-        "spec_underwater_exact": phi_uw, "time_scale": float(ts) if ts else None,
-        "regions": {n: {"dims": list(r.dims), "lower": [float(v) for v in r.lower], "upper": [float(v) for v in r.upper],
-                        "label": r.label} for n, r in mission.regions.items()},
+        **mission_inputs(mission, float(ts) if ts else None),
         "disturbance_scale": None, "seed": None, "calibrated": None, "calibration_tol": None, "current": None,
-        "controllers": None,
-        "platforms": {role: mission.platform(role).identity.as_dict() for role in ("underwater", "space")},
-        "spaceval_version": spaceval_version(),
-        "recording": rec.file, "formula_judged": to_text(phi),
+        "controllers": None, "recording": rec.file, "formula_judged": to_text(phi),
     }
-    claim = {"alpha": alpha, **{role: {ax: alpha * float(v) for ax, v in zip(WRENCH_AXES, mission.platform(role).D_bar,
-                                                                            strict=True)}
-                                for role in ("space", "underwater")}}
+    claim = claim_of(mission, alpha)
     return inputs, claim
 
 
