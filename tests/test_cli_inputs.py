@@ -222,8 +222,8 @@ def test_single_files_are_never_overwritten(tmp_path: Path, capsys) -> None:
     fig = tmp_path / "fig.png"
     fig.write_bytes(b"my figure")
     line = _fails(capsys, ["envelope", "atmos", "--plot", str(fig)])
-    assert line == (f"spaceval: error: {fig}: exists already: spaceval never overwrites a file it did not write; "
-                    "remove it or choose another name")
+    assert line == (f"spaceval: error: {fig}: exists already: spaceval never replaces an existing file (not even one "
+                    "it wrote earlier); remove it or choose another name")
     assert fig.read_bytes() == b"my figure"
     assert "is a directory" in _fails(capsys, ["envelope", "atmos", "--plot", str(tmp_path)])
     new = tmp_path / "new.svg"

@@ -103,7 +103,7 @@ class _Sc:
     role: str = "underwater"
     alpha: float = 1.0
     platform: _Platform = _Platform(np.ones(6))
-    requested_scale: float | None = None
+    requested_scale: float | None = 1.0  # a plant that asks for a scale (None: nominal)
 
 
 def _fake_fly(response):
@@ -226,23 +226,58 @@ def test_each_verdict_has_its_reason_code(status: str, inside: bool, code: str) 
 
 
 def test_reason_codes_on_runs_built_to_break_each_premise(prepared, tmp_path: Path) -> None:
-    broken = _run(prepared, tmp_path / "a", disturbance_scale=1.5, space_run=False)["underwater"]
-    assert broken["verdict"] == "FAIL" and broken["reason_code"] in ("premise_broken", "both")
-    assert not broken["disturbance_within_bounds"]
+    """Seed 0: the NMPC at S = 1.5 keeps φ_uw but meets more than α*·D (premise broken), at S = 2.5 it loses φ_uw
+    too (both); the sluggish controller loses φ_uw at S = 0.3 with d̂ inside (violated under the premise)."""
     from spaceval.validation.controllers import ControllerSpec
 
-    weak = _run(prepared, tmp_path / "b", disturbance_scale=0.3, space_run=False,
-                controllers={"underwater": ControllerSpec(SLUGGISH)})["underwater"]
-    assert weak["verdict"] == "FAIL"
-    if weak["disturbance_within_bounds"]:
-        assert weak["reason_code"] == "phi_violated"
-    else:
-        assert weak["reason_code"] == "both"
-    assert weak["robustness"] < 0
+    broken = _run(prepared, tmp_path / "a", disturbance_scale=1.5, space_run=False)["underwater"]
+    assert (broken["verdict"], broken["reason_code"]) == ("FAIL", "premise_broken")
+    assert broken["robustness"] > 0 and not broken["disturbance_within_bounds"]
+    assert broken["first_exceedance_axis"] in broken["reason"]
+    sluggish = {"underwater": ControllerSpec(SLUGGISH)}
+    weak = _run(prepared, tmp_path / "b", disturbance_scale=0.3, space_run=False, controllers=sluggish)["underwater"]
+    assert (weak["verdict"], weak["reason_code"]) == ("FAIL", "phi_violated")
+    assert weak["robustness"] < 0 and weak["disturbance_within_bounds"]
     crit = weak["critical"]
-    assert crit["formula"] in weak["reason"] and crit["time"] is not None
-    good = _run(prepared, tmp_path / "c", disturbance_scale=0.5, space_run=False)["underwater"]
+    assert crit["formula"] in weak["reason"] and f"t = {crit['time']:.2f} s" in weak["reason"]
+    assert crit["face"] in weak["reason"] and crit["value"] == pytest.approx(weak["robustness"])
+    worse = _run(prepared, tmp_path / "c", disturbance_scale=2.5, space_run=False)["underwater"]
+    assert (worse["verdict"], worse["reason_code"]) == ("FAIL", "both")
+    assert worse["robustness"] < 0 and not worse["disturbance_within_bounds"]
+    good = _run(prepared, tmp_path / "d", disturbance_scale=0.5, space_run=False)["underwater"]
     assert good["verdict"] == "PASS" and good["reason_code"] == "pass"
-    summary = json.loads((tmp_path / "c" / "summary.json").read_text())
+    summary = json.loads((tmp_path / "d" / "summary.json").read_text())
     assert summary["inputs"]["disturbance_scale"] == 0.5 and summary["inputs"]["spec_underwater"]
     assert summary["claim"]["underwater"]["Fx"] == pytest.approx(summary["alpha"] * prepared.mission.underwater.D_bar[0])
+    assert "command_wall_time_s" not in summary  # only the CLI sets it (the Python API has no command)
+
+
+def test_nominal_plants_and_S_0_ask_for_nothing(prepared, tmp_path: Path) -> None:
+    """A nominal plant has no disturbance to deliver and S = 0 asks for none: no error, no convergence claimed."""
+    s = _run(prepared, tmp_path / "n", nominal_plants=True, space_run=False)
+    dl = s["underwater"]["delivered"]
+    assert dl["requested"] is None and dl["delivered"] == 0.0 and dl["error"] is None and dl["converged"] is None
+    assert dl["peak_axis"] is None and s["inputs"]["current"] is None and s["inputs"]["calibrated"] is False
+    s = _run(prepared, tmp_path / "z", disturbance_scale=0.0, space_run=False)
+    dl = s["underwater"]["delivered"]
+    assert dl["requested"] == 0.0 and dl["error"] is None and dl["converged"] is None and not dl["calibrated"]
+    assert 0 < dl["delivered"] < 0.2  # the tether alone
+    from spaceval.cli.output import delivered_text
+
+    assert "S = 0" in delivered_text(dl) and "%" not in delivered_text(dl)
+
+
+def test_the_command_prints_and_records_its_own_wall_time(tmp_path: Path, capsys) -> None:
+    """`validate` printed "wall time 2.0 s" for an 8.4 s command: the printed time is the command's own."""
+    import time
+
+    t0 = time.perf_counter()
+    code = main(["validate", str(PLANAR), "-o", str(tmp_path / "o"), "--no-space-run", "--quiet",
+                 "--disturbance-scale", "0.3"])
+    took = time.perf_counter() - t0
+    assert code == 0
+    out = capsys.readouterr().out
+    printed = float(next(line.split()[2] for line in out.splitlines() if line.startswith("wall time")))
+    s = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert s["wall_time_s"] <= s["command_wall_time_s"] <= printed <= took + 0.05
+    assert printed >= 0.8 * took  # the plan, both runs and the report's writing are in it

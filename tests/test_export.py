@@ -55,8 +55,8 @@ def test_csv_is_written_once_and_never_overwritten(plan_dir: Path, tmp_path: Pat
     assert np.allclose(s["x"], np.linspace(1.0, 2.0, 5)) and np.allclose(s["Fx"][:-1], 1.5)
     first = out.read_bytes()
     err = _fails(capsys, ["export", str(plan_dir), "--format", "csv", "-o", str(out), "--t0", "5"])
-    assert err == f"spaceval: error: {out}: exists already: spaceval never overwrites a file it did not write; " \
-                  "remove it or choose another name"
+    assert err == f"spaceval: error: {out}: exists already: spaceval never replaces an existing file (not even one " \
+                  "it wrote earlier); remove it or choose another name"
     assert out.read_bytes() == first
     mine = tmp_path / "notes.csv"  # a user's file
     mine.write_text("keep me\n")

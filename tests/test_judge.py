@@ -635,7 +635,7 @@ def test_spec_robustness_of_a_judged_csv_log_is_the_judges_underwater_rho(sim, t
     # the same with --time-scale; and the space formula on the same log is another number (the scale matters)
     assert main(["spec", "robustness", str(MISSION), "-t", str(csv), "--time-scale", repr(mapping["time_scale"]),
                  "--at", at, "--json"]) == 0
-    assert json.loads(capsys.readouterr().out)["rho"] == res["rho"]
+    assert json.loads(capsys.readouterr().out)["rho"] == pytest.approx(res["rho"], abs=1e-12)  # the same instant by its stamp
     assert main(["spec", "robustness", str(MISSION), "-t", str(csv), "--at", at, "--json"]) == 0
     phi_sp = json.loads(capsys.readouterr().out)
     # φ_sp's F[12,12] in(Xf) looks past the 9 s log of the 7.06 s underwater mission: an empty window

@@ -47,7 +47,7 @@ import os
 import secrets
 import shutil
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 from spaceval.errors import SpacevalError
@@ -231,10 +231,19 @@ def _check_target(target: Path, keep_existing: bool) -> None:
         raise SpacevalError("the output directory is not writable", where=str(target))
 
 
-def check_output_target(target: str | Path, command: str = "") -> None:
+def check_output_target(target: str | Path, command: str = "", inputs: Sequence[str | Path | None] = ()) -> None:
     """Raise now the error :func:`output_dir` would raise for ``target`` (not a directory, not spaceval's, not
-    writable, a campaign's), for a job that computes for long before it writes."""
+    writable, a campaign's, another command's), for a job that computes for long before it writes; and refuse a
+    ``target`` that is or holds one of ``inputs`` (the files the command reads: replacing it would lose them)."""
     t = _resolve(target)
+    for f in inputs:
+        if not f:
+            continue
+        r = Path(os.path.realpath(f))
+        if r == t or t in r.parents:
+            raise SpacevalError(f"holds {f}, which this command reads: refusing to replace it with the output of "
+                                f"`spaceval {command or 'this command'}`; choose another output directory",
+                                where=str(target))
     _check_target(t, keep_existing=False)
     _refuse_resumable(t, command)
     _refuse_other_command(t, command)
@@ -276,6 +285,19 @@ def _refuse_other_command(target: Path, command: str) -> None:
     if _FAMILIES.get(theirs, theirs) != _FAMILIES.get(command, command):
         raise SpacevalError(f"holds the output of `spaceval {theirs}`: refusing to replace it with the output of "
                             f"`spaceval {command}`; choose another directory (or remove this one)", where=str(target))
+
+
+def file_sha256(path: str | Path | None) -> str | None:
+    """The SHA-256 of a file's bytes as hex, None if there is no such readable file (records name what they came
+    from: missions, plans, platforms)."""
+    import hashlib
+
+    if not path:
+        return None
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError:
+        return None
 
 
 def _resolve(target: str | Path) -> Path:

@@ -70,7 +70,7 @@ def main(argv: list[str] | None = None) -> int:
     Warnings raised while a command runs (e.g. an interval past the mission horizon) are printed as
     ``spaceval: warning: ...`` lines on stderr.
     """
-    start_command()  # the wall time a command prints is the command's own
+    start_command(from_import=argv is None)  # the wall time a command prints is the command's own
     parser = build_parser()
     try:
         args = parser.parse_args(argv)

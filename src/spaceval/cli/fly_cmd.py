@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from spaceval.atomic import output_dir
+from spaceval.atomic import check_output_target, output_dir
 from spaceval.cli.args import add_controller_args, controllers_from_args, real, seed, whole
-from spaceval.cli.judge_cmd import refuse_foreign_output
 from spaceval.cli.output import configure_logging, print_json, print_rows
 
 
@@ -74,7 +73,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
                       supervisor=SupervisorSettings(args.geofence_margin, args.stale),
                       controller=controllers.get(args.side), status=not (args.quiet or args.json),
                       foxglove=args.foxglove)
-    refuse_foreign_output(args.out, "fly", [args.plan, args.mission])  # a plan, a validate run, a judgement
+    check_output_target(args.out, "fly", [args.plan, args.mission])  # a plan, a validate run, a judgement
     prepared = load_prepared(args.plan, mission, ValidateOptions(compiled=not args.no_compile))
     with output_dir(args.out, command="fly") as stage:
         res = fly_robot(prepared, args.robot, stage, opts)

@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import math
-import os
 from pathlib import Path
 
+from spaceval.atomic import check_output_target
 from spaceval.cli.args import real
 from spaceval.cli.output import configure_logging, print_json, print_rows, verdict_rows
 from spaceval.errors import SpacevalError
@@ -83,26 +82,6 @@ def _offsets(items: list[str]) -> dict[str, float]:
     return out
 
 
-def refuse_foreign_output(out: str, command: str, inputs: list[str]) -> None:
-    """``command`` replaces its output directory ``out`` whole: refuse, before any work, a directory that
-    another spaceval command wrote (its ``.spaceval`` marker names that command: a plan, a validate run, a
-    recording of `spaceval fly`, ...) and one that holds one of ``inputs`` (the files the command reads)."""
-    d = Path(os.path.realpath(out))
-    for f in inputs:
-        r = Path(os.path.realpath(f))
-        if r == d or d in r.parents:
-            raise SpacevalError(f"holds {f}, which this command reads: refusing to replace it with the output of "
-                                f"`spaceval {command}`; choose another output directory", where=out)
-    try:
-        info = json.loads((d / ".spaceval").read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return  # not spaceval's (the atomic writer refuses a foreign non-empty directory) or unreadable
-    other = info.get("command") if isinstance(info, dict) else None
-    if other and other != command:
-        raise SpacevalError(f"holds the output of `spaceval {other}`: refusing to replace it with the output of "
-                            f"`spaceval {command}`; choose another output directory", where=out)
-
-
 def read_recording(args: argparse.Namespace):
     """The recording named by ``args.run_log`` (bag or CSV) with the topics and frames of ``args``."""
     from spaceval.recordings.bag import BagTopics, read_bag
@@ -134,7 +113,8 @@ def cmd_judge(args: argparse.Namespace) -> int:
         raise SpacevalError("--start-topic needs a bag; give --start T for a CSV log")
     copts = ConditionOptions(start_s=args.start, clock_offsets=_offsets(args.clock_offset),
                              align_clocks=not args.no_align_clocks)
-    refuse_foreign_output(args.out, "judge", [args.run_log, args.plan] + ([args.mission] if args.mission else []))
+    # a plan, a validate run, a recording of `spaceval fly`, or the directory of one of its inputs
+    check_output_target(args.out, "judge", [args.run_log, args.plan, args.mission])
     log.info("reading %s", args.run_log)
     rec = read_recording(args)
     opts = JudgeOptions(condition=copts, platform=args.platform, figures=not args.no_figures)

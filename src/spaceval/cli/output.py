@@ -26,14 +26,15 @@ def command_wall_time() -> float:
 _FIRST_COMMAND = [True]
 
 
-def start_command() -> None:
-    """``spaceval.cli.main`` calls this for every command: the first is timed from the CLI's import (the
-    libraries' import included), later ones in the same process (tests, notebooks) from this call."""
+def start_command(from_import: bool) -> None:
+    """``spaceval.cli.main`` calls this for every command. ``from_import`` (the console script's first command):
+    time it from the CLI's import, the libraries' import included; otherwise (tests, notebooks calling
+    ``main([...])``, later commands in the same process) from this call."""
     global COMMAND_START
-    if _FIRST_COMMAND[0]:
-        _FIRST_COMMAND[0] = False
-        return
-    COMMAND_START = time.perf_counter()
+    first = _FIRST_COMMAND[0]
+    _FIRST_COMMAND[0] = False
+    if not (from_import and first):
+        COMMAND_START = time.perf_counter()
 
 
 def print_json(obj: Any) -> None:
@@ -78,12 +79,7 @@ def verdict_rows(s: dict[str, Any], out: str) -> list[tuple[str, str]]:
         rows.append((role, line))
         dl = r.get("delivered")
         if dl and dl.get("requested") is not None:
-            cal = "" if dl.get("calibrated") else ", not calibrated"
-            if dl.get("calibrated") and not dl.get("converged", True):
-                cal = ", NOT within tolerance"
-            rows.append(("  disturbance", f"delivered {dl['delivered']:.3f} of S = {dl['requested']:g} asked "
-                                          f"({100 * (dl.get('error') or 0.0):+.1f} %, peak on {dl['peak_axis']}"
-                                          f"{cal}; {len(dl.get('iterations', [])) or 1} run(s))"))
+            rows.append(("  disturbance", delivered_text(dl)))
     rec = s.get("recording")
     if rec is not None:
         g = m["gaps"]
@@ -98,6 +94,19 @@ def verdict_rows(s: dict[str, Any], out: str) -> list[tuple[str, str]]:
     report = "index.html" if "index.html" in s.get("files", ["index.html"]) else "summary.json"
     rows.append(("report", f"{out}/{report}"))
     return rows
+
+
+def delivered_text(dl: dict[str, Any]) -> str:
+    """One line of a run's ``delivered`` block: the scale delivered against the one asked for."""
+    runs = len(dl.get("iterations") or []) or 1
+    where = f"peak on {dl['peak_axis']}" if dl.get("peak_axis") else "nothing applied"
+    if not dl.get("requested"):  # S = 0: nothing asked, what remains is the tether's
+        return f"delivered {dl['delivered']:.3f} with S = 0 asked (the tether alone; {where}, not calibrated)"
+    cal = "" if dl.get("calibrated") else ", not calibrated"
+    if dl.get("converged") is False:
+        cal += ", NOT within tolerance"
+    return (f"delivered {dl['delivered']:.3f} of S = {dl['requested']:g} asked ({100 * dl['error']:+.1f} %, {where}"
+            f"{cal}; {runs} run{'s' if runs > 1 else ''})")
 
 
 def print_verdict(s: dict[str, Any], out: str) -> None:

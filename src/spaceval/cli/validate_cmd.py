@@ -5,9 +5,16 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
-from spaceval.atomic import output_dir
+from spaceval.atomic import check_output_target, output_dir
 from spaceval.cli.args import DISTURBANCE_SCALE_MAX, add_controller_args, controllers_from_args, real, seed
-from spaceval.cli.output import TqdmProgress, configure_logging, print_json, print_verdict, stderr_to
+from spaceval.cli.output import (
+    TqdmProgress,
+    command_wall_time,
+    configure_logging,
+    print_json,
+    print_verdict,
+    stderr_to,
+)
 from spaceval.errors import SpacevalError
 from spaceval.mission import load_mission
 from spaceval.mission.environment import HEADING_MODES, CurrentSpec
@@ -70,6 +77,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
     mission = load_mission(args.mission)
     controllers = controllers_from_args(args, mission)
     current = current_from_args(args, mission.current)
+    check_output_target(args.out, "validate", [args.mission, args.plan])  # -o over its own inputs loses them
     # the whole job runs under DIR's lock and writes into a staging directory that replaces DIR when complete
     with output_dir(args.out, command="validate") as stage, stderr_to(stage / "solver.log" if quiet else None):
         opts = ValidateOptions(seed=args.seed, disturbance_scale=args.disturbance_scale,
@@ -81,6 +89,9 @@ def cmd_validate(args: argparse.Namespace) -> int:
         prepared = prepare(mission, opts, saved_plan=args.plan) if args.plan else None
         with TqdmProgress(enabled=not quiet) as progress:
             result = run_validation(mission, opts, progress=progress, prepared=prepared)
+        # the command's own time so far (imports, loading, planning, runs; not the report's writing), beside the
+        # job's wall_time_s (planning to verdicts)
+        result.extra["command_wall_time_s"] = command_wall_time()
         s = write_outputs(result, stage)
     if args.json:
         print_json(s)

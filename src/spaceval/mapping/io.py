@@ -164,8 +164,9 @@ def slowdown_warning(scaling: TimeScaling, platform: str,
                 except SpacevalError:
                     ok = False
                 lo, hi = (mid, hi) if ok else (lo, mid)
-            good = math.floor(lo * 1000) / 1000
-            hint = f"; this plan would map within {SLOWDOWN_WARN:g}× at α ≤ {good:.3f}"
+            good = math.floor(lo * 1000) / 1000  # rounded down: a cap at it maps within the factor
+            hint = (f"; this plan would map within {SLOWDOWN_WARN:g}× at α ≤ {good:.3f}" if good > 0 else
+                    f"; even at α = 0.001 this plan takes more than {SLOWDOWN_WARN:g}× as long underwater")
         else:
             hint = f"; even at α = 0 this plan takes more than {SLOWDOWN_WARN:g}× as long underwater"
     cap = f"`alpha_cap: {good:.3f}`" if good else "`alpha_cap: <a number below α*>`"

@@ -96,8 +96,8 @@ def check_new_output(out: str | Path, kind: str = "file") -> Path:
         if out.is_dir():
             raise SpacevalError("is a directory: give the name of the file to create", where=str(out))
         if out.exists() or out.is_symlink():
-            raise SpacevalError("exists already: spaceval never overwrites a file it did not write; remove it or "
-                                "choose another name", where=str(out))
+            raise SpacevalError("exists already: spaceval never replaces an existing file (not even one it wrote "
+                                "earlier); remove it or choose another name", where=str(out))
     elif out.is_symlink() or (out.exists() and not out.is_dir()):
         raise SpacevalError("exists already (a file): it is never overwritten; choose a new directory name for "
                             "the bag", where=str(out))

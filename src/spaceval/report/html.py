@@ -14,12 +14,12 @@ Keys the summary lacks (summaries written before they existed) are shown as "not
 
 from __future__ import annotations
 
-import hashlib
 import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from spaceval.atomic import file_sha256
 from spaceval.report.interactive import Plot
 from spaceval.report.page import (
     NOT_RECORDED,
@@ -55,13 +55,6 @@ ROLE_TITLE = {"underwater": "Underwater run", "space": "Space run"}
 PHI = {"underwater": "φ_uw", "space": "φ"}
 
 
-def _sha256_file(path: str | Path | None) -> str | None:
-    try:
-        return hashlib.sha256(Path(path).read_bytes()).hexdigest() if path else None
-    except OSError:
-        return None
-
-
 def _inputs(summary: dict[str, Any]) -> dict[str, Any]:
     v = summary.get("inputs")
     return v if isinstance(v, dict) else {}
@@ -75,7 +68,7 @@ def mission_identity(summary: dict[str, Any]) -> dict[str, Any]:
     m.setdefault("file", summary.get("mission_file"))
     if not m.get("sha256"):
         m["sha256"] = None
-        m["sha256_now"] = _sha256_file(m.get("file"))  # of the file as it is now, not as it was run
+        m["sha256_now"] = file_sha256(m.get("file"))  # of the file as it is now, not as it was run
     return m
 
 
@@ -88,7 +81,7 @@ def paper_mission(summary: dict[str, Any], shipped: Path | None = None) -> tuple
     name = m.get("name")
     if name not in PAPER:
         return False, f"mission '{name}' is not one of the paper's ({', '.join(PAPER)})"
-    ref = _sha256_file((shipped or SHIPPED_MISSIONS) / f"{name}.yaml")
+    ref = file_sha256((shipped or SHIPPED_MISSIONS) / f"{name}.yaml")
     if ref is None:
         return False, f"the shipped missions/{name}.yaml is not available to compare the mission file with"
     sha = m.get("sha256") or m.get("sha256_now")

@@ -11,13 +11,13 @@ from __future__ import annotations
 
 import html
 import math
-import re
 from collections.abc import Iterable, Sequence
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
 from spaceval.atomic import atomic_write
+from spaceval.spec.printer import short_numbers  # noqa: F401  (re-exported: the pages import it from here)
 
 #: Plotly's configuration of every figure: no logo link, no "edit in Chart Studio", responsive width
 PLOTLY_CONFIG = {"displaylogo": False, "responsive": True, "scrollZoom": True,
@@ -45,7 +45,6 @@ nav.toc{font-size:.92em} nav.toc a{margin-right:1em}
 
 NOT_RECORDED = "<span class='nr'>not recorded</span>"
 
-_FLOAT = re.compile(r"(?<![\w.])[-+]?\d+\.\d+(?:[eE][-+]?\d+)?")
 
 
 def esc(v: Any) -> str:
@@ -67,12 +66,6 @@ def fmt(v: Any, digits: int = 4) -> str:
     if isinstance(v, (list, tuple)):
         return "[" + ", ".join(fmt(x, digits) for x in v) + "]"
     return esc(v)
-
-
-def short_numbers(text: str, digits: int = 4) -> str:
-    """``text`` (a formula) with every decimal number shortened to ``digits`` significant digits
-    (``F[21.385627353443564,26.73…]`` → ``F[21.39,26.73]``); integers are left as written."""
-    return _FLOAT.sub(lambda m: f"{float(m.group()):.{digits}g}", text)
 
 
 class Raw(str):

@@ -6,6 +6,8 @@ back to the same float (``repr``), integral values without a trailing ``.0``.
 
 from __future__ import annotations
 
+import re
+
 from spaceval.spec.attitude import AttitudeNear, Pointing
 from spaceval.spec.formula import (
     Always,
@@ -111,3 +113,12 @@ def _wrap_unary_arg(f: Formula) -> str:
     if isinstance(f, Linear):
         return f"({s})"
     return s if _level(f) >= _UNARY else f"({s})"
+
+
+_FLOAT = re.compile(r"(?<![\w.])[-+]?\d+\.\d+(?:[eE][-+]?\d+)?")
+
+
+def short_numbers(text: str, digits: int = 4) -> str:
+    """``text`` (a formula, for reading, not parsing) with every decimal number shortened to ``digits``
+    significant digits (``F[21.385627353443564,26.73…]`` → ``F[21.39,26.73]``); integers are left as written."""
+    return _FLOAT.sub(lambda m: f"{float(m.group()):.{digits}g}", text)

@@ -23,8 +23,10 @@ The current's heading
 ---------------------
 :class:`~spaceval.mission.environment.CurrentSpec` gives it in degrees or by name: :func:`track_heading` is the
 plan's main horizontal direction of travel; ``adversarial`` flies every one of ``search_headings`` evenly spaced
-headings once (each sized to S on its planned motion, not calibrated) and keeps the one whose run has the lowest
-executed ρ (ties: the larger δ), which :func:`search_heading` returns with the table of all headings.
+headings, each with up to two calibration runs (so that all are compared at the delivered S, within a few per
+cent), and keeps the one whose run has the lowest executed ρ (ties: the larger δ), which :func:`search_heading`
+returns with the table of all headings; its run is then calibrated to the tolerance (no further run when the
+search already got there).
 """
 
 from __future__ import annotations
@@ -67,7 +69,8 @@ class Calibration:
     log: RunLog
     delivered: DeliveredScale
     iterations: list[tuple[float, float]] = field(default_factory=list)
-    converged: bool = True
+    #: delivered within the tolerance (None: nothing was asked, S = 0 or a nominal plant)
+    converged: bool | None = True
     tolerance: float = DEFAULT_TOL
     calibrated: bool = True
 
@@ -79,9 +82,20 @@ class Calibration:
 
 
 def _next_scale(hist: list[tuple[float, float]], target: float) -> float:
-    """The next sizing scale: proportional correction, then the secant through the last two points (kept
-    positive and within a factor of 4 of the last one)."""
+    """The next sizing scale. Once runs below and above the target are known, the linear interpolation between
+    the closest of each (kept strictly inside them: a closed loop with saturation is not smooth, so a secant of
+    the last two points can run off); before that the secant through the last two points, or the proportional
+    correction — kept positive and within a factor of 4 of the last scale."""
     s, r = hist[-1]
+    below = [p for p in hist if p[1] < target]
+    above = [p for p in hist if p[1] > target]
+    if below and above:
+        (s0, r0), (s1, r1) = max(below, key=lambda p: p[1]), min(above, key=lambda p: p[1])
+        lo, hi = sorted((s0, s1))
+        nxt = s0 + (target - r0) * (s1 - s0) / (r1 - r0)
+        if not lo < nxt < hi or any(abs(nxt - p[0]) <= 1e-9 * max(1.0, nxt) for p in hist):
+            nxt = 0.5 * (s0 + s1)
+        return float(nxt)
     nxt = s * target / r
     if len(hist) >= 2:
         s0, r0 = hist[-2]
@@ -93,24 +107,33 @@ def _next_scale(hist: list[tuple[float, float]], target: float) -> float:
 
 
 def calibrate(make: Callable[[float], Scenario], requested: float, fly_fn: Callable[[Scenario], RunLog], *,
-              tol: float = DEFAULT_TOL, max_iter: int = DEFAULT_MAX_ITER, enabled: bool = True) -> Calibration:
+              tol: float = DEFAULT_TOL, max_iter: int = DEFAULT_MAX_ITER, enabled: bool = True,
+              history: list[tuple[float, float]] | None = None, warn: bool = True) -> Calibration:
     """Fly ``make(s)`` (a scenario whose plant is sized with scale ``s``) with ``fly_fn`` until its delivered
     scale is within ``tol`` of ``requested`` (module docstring). ``enabled=False`` (or S = 0) flies once with
-    ``s = S`` and only measures."""
+    ``s = S`` and only measures. ``history``: ``(s, delivered)`` pairs already flown (an earlier, shorter
+    calibration of the same runs): the iteration goes on from them; ``max_iter`` counts them. ``warn``: warn
+    when S cannot be delivered (the heading search's short calibrations do not: their runs are recorded)."""
     if not (tol > 0 and max_iter >= 1):
         raise SpacevalError(f"calibration needs tol > 0 and max_iter ≥ 1, got {tol:g}, {max_iter}")
     S = float(requested)
-    s = S
-    hist: list[tuple[float, float]] = []
+    hist: list[tuple[float, float]] = list(history or [])
+    s = _next_scale(hist, S) if hist and hist[-1][1] > 0 else S
+
+    def build(scale: float) -> Scenario:
+        sc = make(scale)  # a nominal plant asks for no scale (requested_scale None): it stays so
+        return sc if sc.requested_scale is None else replace(sc, requested_scale=S)
+
     while True:
-        sc = replace(make(s), requested_scale=S)
+        sc = build(s)
         log = fly_fn(sc)
-        d = delivered_of(sc, log, S)
+        d = delivered_of(sc, log)
         hist.append((s, d.delivered))
         logger.debug("calibrate %s: sizing scale %.6g → delivered %.6g (asked %.6g)", sc.role, s, d.delivered, S)
-        if not enabled or S == 0.0:
-            return Calibration(sc, log, d, hist, converged=S == 0.0 or abs(d.delivered / S - 1) <= tol,
-                               tolerance=tol, calibrated=False)
+        if not enabled or S == 0.0 or sc.requested_scale is None:
+            # not calibrated: converged says whether S was met anyway (None when nothing was asked: S = 0, nominal)
+            met = None if (S == 0.0 or sc.requested_scale is None) else abs(d.delivered / S - 1) <= tol
+            return Calibration(sc, log, d, hist, converged=met, tolerance=tol, calibrated=False)
         if abs(d.delivered / S - 1.0) <= tol:
             return Calibration(sc, log, d, hist, True, tol)
         if len(hist) >= max_iter or d.delivered <= 0.0:
@@ -119,13 +142,14 @@ def calibrate(make: Callable[[float], Scenario], requested: float, fly_fn: Calla
     # not converged: keep the run closest to S (the last one flown is judged only if it is that run)
     best = min(range(len(hist)), key=lambda i: abs(hist[i][1] / S - 1.0))
     if best != len(hist) - 1:
-        sc = replace(make(hist[best][0]), requested_scale=S)
+        sc = build(hist[best][0])
         log = fly_fn(sc)
-        d = delivered_of(sc, log, S)
+        d = delivered_of(sc, log)
     why = ("no disturbance was delivered" if d.delivered <= 0.0 else
            f"after {len(hist)} runs the closest is {d.delivered:.4g} ({100 * (d.delivered / S - 1):+.1f} %)")
-    warnings.warn(f"{sc.role} run: the disturbance scale {S:g} could not be delivered within ±{100 * tol:g} % "
-                  f"({why}); the run is judged with the delivered scale it had", stacklevel=2)
+    if warn:
+        warnings.warn(f"{sc.role} run: the disturbance scale {S:g} could not be delivered within ±{100 * tol:g} % "
+                      f"({why}); the run is judged with the delivered scale it had", stacklevel=2)
     return Calibration(sc, log, d, hist, converged=False, tolerance=tol)
 
 
@@ -166,32 +190,37 @@ def current_options(spec: CurrentSpec, heading_rad: float) -> dict[str, Any]:
 
 @dataclass(frozen=True)
 class HeadingTrial:
-    """One heading of the adversarial search and how its run scored."""
+    """One heading of the adversarial search and how its run scored (at its delivered scale)."""
 
     heading_deg: float
     rho: float
     delta: float
     verdict: str
     delivered: float
+    runs: int
 
     def as_dict(self) -> dict[str, Any]:
         return {"heading_deg": self.heading_deg, "rho": self.rho, "delta": self.delta, "verdict": self.verdict,
-                "delivered": self.delivered}
+                "delivered": self.delivered, "runs": self.runs}
 
 
-def search_heading(make: Callable[[float], Scenario], n: int, fly_fn: Callable[[Scenario], RunLog],
-                   judge_fn: Callable[[Scenario, RunLog], Any]) -> tuple[float, list[HeadingTrial]]:
-    """The adversarial heading [rad] of ``n`` evenly spaced ones (``make(heading_rad)`` builds a run sized to S
-    along it): the lowest executed ρ, ties broken by the larger δ; and every heading's trial."""
-    trials = []
+def search_heading(fly_at: Callable[[float], Calibration], n: int, judge_fn: Callable[[Scenario, RunLog], Any]
+                   ) -> tuple[float, list[HeadingTrial], Calibration]:
+    """The adversarial heading [rad] of ``n`` evenly spaced ones: ``fly_at(heading_rad)`` flies a run along it
+    (the pipeline gives each heading up to two runs of :func:`calibrate`, so the headings are compared at the same
+    delivered scale, not at whatever their sizing happened to deliver); the lowest executed ρ wins, ties broken
+    by the larger δ. Returns the heading, every heading's trial and the winner's calibrated run (the run judged
+    when it delivered S, so the winner is not flown again)."""
+    trials: list[HeadingTrial] = []
+    cals: list[Calibration] = []
     for k in range(n):
         h = 2.0 * math.pi * k / n
-        sc = make(h)
-        log = fly_fn(sc)
-        v = judge_fn(sc, log)
+        cal = fly_at(h)
+        v = judge_fn(cal.scenario, cal.log)
+        cals.append(cal)
         trials.append(HeadingTrial(round(math.degrees(h), 6), float(v.robustness), float(v.delta), v.verdict,
-                                   delivered_of(sc, log).delivered))
-        logger.info("          heading %5.1f°: ρ = %.4g, δ = %.4g, %s", trials[-1].heading_deg, v.robustness,
-                    v.delta, v.verdict)
+                                   cal.delivered.delivered, len(cal.iterations)))
+        logger.info("          heading %5.1f°: ρ = %.4g, δ = %.4g, %s (delivered %.3g)", trials[-1].heading_deg,
+                    v.robustness, v.delta, v.verdict, cal.delivered.delivered)
     worst = min(range(n), key=lambda i: (trials[i].rho, -trials[i].delta))
-    return math.radians(trials[worst].heading_deg), trials
+    return math.radians(trials[worst].heading_deg), trials, cals[worst]

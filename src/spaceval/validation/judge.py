@@ -21,6 +21,7 @@ from spaceval.sim.runner import RunLog
 from spaceval.spec import Signal, robustness
 from spaceval.spec.attitude import QUAT_DIMS
 from spaceval.spec.formula import POSE_DIMS, regions_used
+from spaceval.spec.printer import short_numbers
 from spaceval.spec.robustness import Critical, assess
 from spaceval.validation.metrics import (
     DeliveredScale,
@@ -84,6 +85,12 @@ def executed_signal(log: RunLog, extra_times: np.ndarray | None = None, plan_t: 
                 merged[d] = np.concatenate([v, extra])[order]
             return Signal(tt[order], merged, interpolate=True)
     return Signal(t, cols, interpolate=True)
+
+
+def short_critical(c: Critical) -> str:
+    """The deciding sub-formula for a sentence: its text with short numbers, the time to 10 ms, the face."""
+    face = f", face {short_numbers(c.face)}" if c.face else ""
+    return f"{short_numbers(c.formula)} at t = {c.time:.2f} s{face}" + (", under negation" if c.negated else "")
 
 
 @dataclass(frozen=True)
@@ -197,7 +204,7 @@ def judge(scenario: Scenario, log: RunLog) -> Verdict:
     est = log.streams[f"estimate/{sc.estimator}"]
     dchk = disturbance_check(est.t, est["d_hat"], sc.platform.D_bar, sc.alpha)
     status = a.satisfaction  # three-valued: ρ > 0 satisfied, ρ < 0 violated, ρ = 0 boundary
-    code, reason = verdict_reason(status, dchk, rho_dense, a.critical.describe(), sc.role)
+    code, reason = verdict_reason(status, dchk, rho_dense, short_critical(a.critical), sc.role)
     delivered = None
     if "d_true" in log.plant:
         delivered = delivered_scale(log.plant.t, log.plant["d_true"], sc.platform.D_bar, sc.alpha,

@@ -198,8 +198,10 @@ def delivered_scale(t: np.ndarray, d_true: np.ndarray, d_bar: np.ndarray, alpha:
     peak = np.abs(d).max(axis=0, initial=0.0)
     use = D > 0
     ratio = np.where(use, peak / np.where(use, alpha * D, 1.0), 0.0)
-    if not use.any() or d.shape[0] == 0:
-        return DeliveredScale(requested, 0.0, {}, {a: float(v) for a, v in zip(axes, peak, strict=True)}, None, None)
+    if not use.any() or d.shape[0] == 0 or not np.any(ratio > 0):  # nothing applied: no peak to name
+        return DeliveredScale(None if requested is None else float(requested), 0.0,
+                              {a: float(ratio[i]) for i, a in enumerate(axes) if use[i]},
+                              {a: float(v) for a, v in zip(axes, peak, strict=True)}, None, None)
     j = int(np.argmax(ratio))
     k = int(np.argmax(np.abs(d[:, j])))
     return DeliveredScale(

@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from spaceval.atomic import file_sha256
 from spaceval.control.nmpc import NMPCSettings
 from spaceval.control.reference import Reference
 from spaceval.conventions import WRENCH_AXES
@@ -45,7 +46,7 @@ from spaceval.sim.config import RunRates
 from spaceval.sim.registry import plant_entry
 from spaceval.sim.runner import RunLog
 from spaceval.spec import scale_intervals
-from spaceval.spec.printer import to_text
+from spaceval.spec.printer import short_numbers, to_text
 from spaceval.validation.controllers import ControllerSpec
 from spaceval.validation.delivery import (
     DEFAULT_TOL,
@@ -365,15 +366,17 @@ class ValidationResult:
         """The validation's ``summary.json`` without its file list (the writer adds ``files``)."""
         ms = self.mapping.summary()
         o = self.options
+        inputs = self.inputs()
         return {
             "mission": self.mission.name, "mission_file": str(Path(self.mission.file).resolve()),
             "alpha": self.plan.alpha, "rho": self.plan.rho, "t_f_space": ms["t_f_space"],
-            "t_f_underwater": ms["t_f_underwater"], "speedup": ms["speedup"], "disturbance_scale": o.disturbance_scale,
+            "t_f_underwater": ms["t_f_underwater"], "speedup": ms["speedup"],
+            "disturbance_scale": inputs["disturbance_scale"],
             "seed": o.seed, "preroll_s": o.preroll_s, "plan_certified": self.certification.certified,
             "mapping_certified": ms["certified"], "plan_rotation": self.plan.extra.get("rotation"),
             "plan_source": self.plan_source,
             "platforms": {role: self.mission.platform(role).identity.as_dict() for role in ("underwater", "space")},
-            "inputs": self.inputs(), "claim": self.claim(),
+            "inputs": inputs, "claim": self.claim(),
             "underwater": self.underwater.entry() if "underwater" in self.runs else None,
             "space": self.space.entry() if self.space is not None else None,
             "current_search": [t.as_dict() for t in self.heading_trials] or None,
@@ -389,22 +392,6 @@ class ValidationResult:
         """Everything the verdict was computed from, for a standalone record: mission (file and hash), φ and
         φ_uw, regions, S, seed, the current, the controllers, the platforms and spaceval's version."""
         return run_inputs(self.mission, self.mapping, self.options, self.runs, self.current)
-
-
-def _sha256(path: str) -> str | None:
-    import hashlib
-
-    try:
-        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-    except OSError:
-        return None
-
-
-def short_bounds(text: str) -> str:
-    """``text`` (a formula) with long numbers shortened to 4 significant digits, for reading (not parsing)."""
-    import re
-
-    return re.sub(r"\d+\.\d{5,}(?:e[-+]?\d+)?", lambda m: f"{float(m.group(0)):.4g}", text)
 
 
 def spaceval_version() -> str:
@@ -425,8 +412,8 @@ def mission_inputs(mission: Mission, time_scale: float | None) -> dict[str, Any]
     and spaceval's version (validate's and judge's ``inputs`` blocks)."""
     phi_uw = to_text(scale_intervals(mission.spec, float(time_scale))) if time_scale else None
     return {
-        "mission": {"name": mission.name, "file": str(Path(mission.file).resolve()), "sha256": _sha256(mission.file)},
-        "spec": to_text(mission.spec), "spec_underwater": short_bounds(phi_uw) if phi_uw else None,
+        "mission": {"name": mission.name, "file": str(Path(mission.file).resolve()), "sha256": file_sha256(mission.file)},
+        "spec": to_text(mission.spec), "spec_underwater": short_numbers(phi_uw) if phi_uw else None,
         "spec_underwater_exact": phi_uw, "time_scale": float(time_scale) if time_scale else None,
         "regions": {n: {"dims": list(r.dims), "lower": [float(v) for v in r.lower], "upper": [float(v) for v in r.upper],
                         "label": r.label, "attitude": [to_text(a) for a in r.attitude]}
@@ -447,10 +434,13 @@ def claim_of(mission: Mission, alpha: float) -> dict[str, Any]:
 def run_inputs(mission: Mission, mapping: Mapping, opts: ValidateOptions, runs: dict[str, RunResult],
                current: dict[str, Any] | None) -> dict[str, Any]:
     """The ``inputs`` block of a validation's ``summary.json`` (:meth:`ValidationResult.inputs`)."""
+    # a run flown here in simulation records what it was asked for; a live run (spaceval fly) met the pool's
+    simulated = any(run.calibration is not None for run in runs.values())
     return {
         **mission_inputs(mission, mapping.scaling.scale),
-        "disturbance_scale": opts.disturbance_scale, "seed": opts.seed, "calibrated": opts.calibrate,
-        "calibration_tol": opts.calibration_tol, "current": current,
+        "disturbance_scale": opts.disturbance_scale if simulated else None, "seed": opts.seed,
+        "calibrated": (opts.calibrate and not opts.nominal_plants) if simulated else None,
+        "calibration_tol": opts.calibration_tol if simulated else None, "current": current,
         "controllers": {role: run.log.meta.get("controller_provenance") for role, run in runs.items()},
     }
 
@@ -527,13 +517,23 @@ def run_validation(mission: Mission, options: ValidateOptions | None = None, *, 
                                    **current_options(cur, h), **kw)
 
     trials: list[HeadingTrial] = []
-    if heading is None:
+    tol = opts.calibration_tol
+    searched: Calibration | None = None
+    if heading is None:  # every heading at the delivered S (two calibration runs each), the worst kept
         logger.info("current   adversarial heading: %d headings, the worst run's is kept", cur.search_headings)
-        heading, trials = search_heading(lambda h: make_uw(S, h), cur.search_headings, fly_fn, judge)
+
+        def fly_at(h: float) -> Calibration:
+            return calibrate(lambda s: make_uw(s, h), S, fly_fn, tol=tol, max_iter=2, enabled=calibrating,
+                             warn=False)
+
+        heading, trials, searched = search_heading(fly_at, cur.search_headings, judge)
     first = make_uw(S, heading)
     logger.info("run       underwater: %s plant, %s, dual EKF", uw.name, _controller_text(first))
-    cal = calibrate(lambda s: first if s == S else make_uw(s, heading), S, fly_fn, tol=opts.calibration_tol,
-                    enabled=calibrating)
+    if searched is not None and searched.converged is not False:
+        cal = searched  # the search's run of this heading already delivered S (or was not to be calibrated)
+    else:
+        cal = calibrate(lambda s: first if s == S else make_uw(s, heading), S, fly_fn, tol=tol,
+                        enabled=calibrating, history=searched.iterations if searched is not None else None)
     runs["underwater"] = RunResult(cal.scenario, cal.log, judge(cal.scenario, cal.log), cal)
     _log_delivery(cal)
     if opts.space_run:
@@ -544,8 +544,7 @@ def run_validation(mission: Mission, options: ValidateOptions | None = None, *, 
         first_sp = make_sp(S)
         logger.info("run       space: %s plant, %s, EKF", sp.name, _controller_text(first_sp))
         flown[0] = 0
-        cal = calibrate(lambda s: first_sp if s == S else make_sp(s), S, fly_fn, tol=opts.calibration_tol,
-                        enabled=calibrating)
+        cal = calibrate(lambda s: first_sp if s == S else make_sp(s), S, fly_fn, tol=tol, enabled=calibrating)
         runs["space"] = RunResult(cal.scenario, cal.log, judge(cal.scenario, cal.log), cal)
         _log_delivery(cal)
     current = _current_record(runs["underwater"].scenario, cur, heading)
@@ -565,7 +564,7 @@ def _log_delivery(cal: Calibration) -> None:
 def _current_record(sc: Scenario, spec: CurrentSpec, heading: float) -> dict[str, Any] | None:
     """The current the underwater run flew (None if its plant has none)."""
     c = getattr(sc.plant, "current", None)
-    if c is None:
+    if c is None or sc.requested_scale is None:  # no current, or a nominal plant (nothing asked for)
         return None
     mean = float(math.hypot(*c.velocity_w[:2]))
     return {"heading_deg": math.degrees(heading) % 360.0, "heading_mode": spec.mode, "mean_speed_mps": mean,
