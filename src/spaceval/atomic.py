@@ -69,6 +69,15 @@ def _os_error(exc: OSError, target: str | Path, tmp: str | Path | None = None) -
     return SpacevalError(f"cannot write ({what})", where=name)
 
 
+def fsync_file(path: str | Path) -> None:
+    """Flush a written file's bytes to disk (before it is renamed or linked into place)."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
 @contextlib.contextmanager
 def atomic_file(path: str | Path) -> Iterator[Path]:
     """Yield a temporary path beside ``path`` (same suffix, so writers that infer a format from it work);
@@ -79,11 +88,7 @@ def atomic_file(path: str | Path) -> Iterator[Path]:
     tmp = parent / f".{target.stem}.tmp-{os.getpid()}-{secrets.token_hex(4)}{target.suffix}"
     try:
         yield tmp
-        fd = os.open(tmp, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
+        fsync_file(tmp)
         os.replace(tmp, target)
     except OSError as exc:
         _unlink(tmp)

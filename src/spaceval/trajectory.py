@@ -54,7 +54,7 @@ def read_trajectory(path: str | Path, required: Iterable[str] = (), interpolate:
         rows: list[list[float]] = []
         it = header.index("t")
         first: Decimal | None = None
-        for row in _rows(reader, p):
+        for row in csv_rows(reader, p):
             lineno = reader.line_num
             if not row or all(not c.strip() for c in row):
                 continue
@@ -90,7 +90,9 @@ def read_trajectory(path: str | Path, required: Iterable[str] = (), interpolate:
     return Signal(data[:, it], cols, interpolate=interpolate, origin=first if first is not None else Decimal(0))
 
 
-def _rows(reader: Any, p: Path) -> Iterator[list[str]]:
+def csv_rows(reader: Any, p: Path) -> Iterator[list[str]]:
+    """The rows of a :mod:`csv` reader of the file ``p``; a malformed row is a :class:`SpacevalError` naming
+    its line."""
     while True:
         try:
             row = next(reader)

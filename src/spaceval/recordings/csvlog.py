@@ -41,7 +41,7 @@ from spaceval.models.quaternion import quat_to_euler
 from spaceval.recordings.series import Recording, Series
 from spaceval.spec.attitude import QUAT_DIMS
 from spaceval.spec.robustness import Signal
-from spaceval.trajectory import MAX_TRAJECTORY_BYTES
+from spaceval.trajectory import MAX_TRAJECTORY_BYTES, csv_rows
 from spaceval.yamlio import read_text
 
 GROUPS = {
@@ -251,13 +251,7 @@ def read_trajectory_signal(path: str | Path, required: Iterable[str] = (), inter
         rows: list[list[float]] = []
         times: list[float] = []
         first: Decimal | None = None
-        while True:
-            try:
-                row = next(reader)
-            except StopIteration:
-                break
-            except csv.Error as exc:
-                raise SpacevalError(f"not a valid CSV row ({exc})", where=f"{p}:{reader.line_num}") from None
+        for row in csv_rows(reader, p):
             where = f"{p}:{reader.line_num}"
             if not row or all(not c.strip() for c in row):
                 continue

@@ -40,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
+from spaceval.atomic import fsync_file
 from spaceval.errors import SpacevalError
 from spaceval.models.quaternion import rotate
 from spaceval.recordings.bag import MessageFactory, write_messages
@@ -121,11 +122,7 @@ def new_file(out: str | Path) -> Iterator[Path]:
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
         yield tmp
-        fd = os.open(tmp, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
+        fsync_file(tmp)
         try:
             os.link(tmp, out)  # atomic, and never onto an existing name
         except FileExistsError:
