@@ -211,8 +211,10 @@ def _claim_section(summary: dict[str, Any]) -> str:
 def _current(summary: dict[str, Any], inp: dict[str, Any]) -> tuple[list[tuple[Any, ...]], str]:
     cur = inp.get("current")
     if isinstance(cur, dict):
-        known = {"heading_deg": "heading [deg]", "heading_mode": "heading mode", "mean_speed_mps": "mean speed [m/s]",
-                 "variation": "variation"}
+        known = {"heading_deg": "heading [deg] (where the water flows to, from +x towards +y)",
+                 "heading_mode": "heading mode", "mean_speed_mps": "mean speed [m/s]",
+                 "peak_speed_mps": "peak speed [m/s]", "variation": "slow variation (share of the mean speed)",
+                 "periods_s": "periods of the variation [s]"}
         rows: list[tuple[Any, ...]] = [(label, _nr(cur.get(k))) for k, label in known.items()]
         rows += [(k, v) for k, v in cur.items() if k not in known]
         return rows, ""
@@ -296,9 +298,12 @@ def _inputs_section(summary: dict[str, Any]) -> str:
     out.append(f"<h3>Water current{esc(note)}</h3>" + table(crows, ("current", "value"), row_header=True))
     search = summary.get("current_search")
     if isinstance(search, list) and search:
-        out.append("<p>Adversarial heading search (each heading flown; the worst kept):</p>"
-                   + table([(s.get("heading_deg"), s.get("rho"), s.get("delta"), Raw(_verdict_span(s.get("verdict"))))
-                            for s in search if isinstance(s, dict)], ("heading [deg]", "ρ executed", "δ", "verdict")))
+        out.append("<p>Adversarial heading search (each heading flown at the delivered S, the lowest executed ρ "
+                   "kept):</p>"
+                   + table([(s.get("heading_deg"), s.get("rho"), s.get("delta"), Raw(_verdict_span(s.get("verdict"))),
+                             _nr(s.get("delivered")))
+                            for s in search if isinstance(s, dict)],
+                           ("heading [deg]", "ρ executed", "δ", "verdict", "S delivered")))
     out.append(_provenance(summary, inp))
     return "\n".join(out)
 
