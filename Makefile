@@ -32,7 +32,7 @@ demo: $(STAMP)
 	bash scripts/demo.sh $(BIN) $(OUT)
 
 # the 3-D inspection mission, both sides (BlueROV2 underwater, CubeSat in Basilisk): the last step of `make demo`
-# (whole demo 55 s on an idle 2-core machine with an empty compile cache, the 3-D step 26 s of it, its MILP 15 s)
+# (whole demo 63 s on a 2-core machine, the 3-D step 35 s of it, its MILP 15 s; each run calibrated to deliver S)
 demo-3d: $(STAMP)
 	$(BIN)/spaceval validate missions/inspection3d.yaml -o $(OUT)/inspection3d --seed 0 --disturbance-scale 0.5
 
