@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 from pathlib import Path
@@ -423,7 +424,7 @@ def _subparsers(parser):
 PROGRESS = {"plan", "map", "validate", "campaign", "judge", "fly", "sil", "bench", "export"}
 
 
-def test_every_command_has_a_help_line_a_description_and_quiet_where_it_reports_progress(capsys) -> None:
+def test_every_command_has_a_help_line_a_description_and_quiet(capsys) -> None:
     from spaceval.cli import build_parser
 
     seen = set()
@@ -431,10 +432,14 @@ def test_every_command_has_a_help_line_a_description_and_quiet_where_it_reports_
         seen.add(name)
         assert help_line and help_line.strip(), f"`spaceval {name}` has no help line in its parent's listing"
         assert sub.description and len(sub.description) > len(help_line) / 2, f"`spaceval {name}` has no description"
-        if name in PROGRESS:
+        leaf = not any(isinstance(a, argparse._SubParsersAction) for a in sub._actions)
+        if leaf:  # every command that runs has --quiet (a group such as `spec` only dispatches)
             assert "--quiet" in sub._option_string_actions, f"`spaceval {name}` has no --quiet"
     assert {"spec", "spec check", "spec robustness", "platform show", "platform list", "envelope", "bench"} <= seen
     assert PROGRESS <= seen
+    # a result-only command with --quiet prints nothing; its exit code says how it went
+    assert main(["spec", "check", str(PLANAR), "--quiet"]) == 0 and capsys.readouterr().out == ""
+    assert main(["platform", "show", "atmos", "--quiet"]) == 0 and capsys.readouterr().out == ""
     with pytest.raises(SystemExit):
         main(["--help"])
     listing = capsys.readouterr().out

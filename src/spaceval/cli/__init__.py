@@ -7,7 +7,9 @@ which adds its parser and sets ``func`` (called with the parsed namespace, retur
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import io
 import os
 import signal
 import sys
@@ -85,7 +87,11 @@ def main(argv: list[str] | None = None) -> int:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            code = int(args.func(args) or 0)
+            if getattr(args, "silent_result", False) and getattr(args, "quiet", False):
+                with contextlib.redirect_stdout(io.StringIO()):  # a result-only command, --quiet: its exit code
+                    code = int(args.func(args) or 0)
+            else:
+                code = int(args.func(args) or 0)
         except SpacevalError as exc:
             code = 2
             _flush_warnings(caught)

@@ -6,7 +6,7 @@ import argparse
 from typing import Any
 
 from spaceval.cli.args import real
-from spaceval.cli.output import print_json, print_rows
+from spaceval.cli.output import QUIET_RESULT_HELP, print_json, print_rows
 from spaceval.errors import SpacevalError
 from spaceval.geometry import SHAPES, Envelope, Envelopes, compute_envelopes
 from spaceval.platforms import load_platform
@@ -113,3 +113,5 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--plot", metavar="FILE", help="save a figure (.png, .pdf, .svg) to this new file")
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(func=_run)
+    p.add_argument("--quiet", action="store_true", help=QUIET_RESULT_HELP)
+    p.set_defaults(silent_result=True)

@@ -14,6 +14,9 @@ from typing import Any
 from spaceval.jsonio import to_json
 
 _HANDLER_TAG = "_spaceval_cli"
+#: ``--quiet`` of the commands that print only their result (spec, platform, envelope): nothing on stdout
+QUIET_RESULT_HELP = ("print nothing: the exit code says whether it succeeded (0) or what was wrong (2, the error on "
+                     "stderr), e.g. `spec check --quiet` as a step of a script")
 #: when this process started the CLI (module import, before the heavy libraries): the true wall time of a command
 COMMAND_START = time.perf_counter()
 

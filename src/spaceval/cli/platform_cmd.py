@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from spaceval.cli.output import print_json, print_rows
+from spaceval.cli.output import QUIET_RESULT_HELP, print_json, print_rows
 from spaceval.geometry import box_scale, unproducible_axes
 from spaceval.platforms import WRENCH_LABELS, Platform, list_platforms, load_platform
 
@@ -149,8 +149,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     show.add_argument("name", help=f"platform name ({', '.join(list_platforms())}) or path to a YAML file")
     show.add_argument("--json", action="store_true", help="machine-readable output")
     show.set_defaults(func=_show)
+    show.add_argument("--quiet", action="store_true", help=QUIET_RESULT_HELP)
+    show.set_defaults(silent_result=True)
     lst = sub.add_parser("list", help="names of the shipped platforms",
                          description="Print the names of the platforms shipped with spaceval (usable wherever a "
                                      "platform is named, e.g. in a mission's platforms: block).")
     lst.add_argument("--json", action="store_true", help="machine-readable output")
     lst.set_defaults(func=_list)
+    lst.add_argument("--quiet", action="store_true", help=QUIET_RESULT_HELP)
+    lst.set_defaults(silent_result=True)

@@ -6,7 +6,7 @@ import argparse
 import math
 
 from spaceval.cli.args import real
-from spaceval.cli.output import print_json
+from spaceval.cli.output import QUIET_RESULT_HELP, print_json
 from spaceval.errors import SpacevalError
 from spaceval.mission import Mission, load_mission
 from spaceval.spec.formula import Formula, dims_used, horizon, regions_used, scale_intervals
@@ -29,6 +29,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.add_argument("mission", metavar="MISSION", help="mission YAML file")
     c.add_argument("--json", action="store_true", help="print JSON (keys: formula, horizon, regions, ...)")
     c.set_defaults(func=cmd_check)
+    c.add_argument("--quiet", action="store_true", help=QUIET_RESULT_HELP)
+    c.set_defaults(silent_result=True)
 
     r = ssub.add_parser("robustness", help="robustness ρ of a trajectory CSV against the mission's specification",
                         description="Evaluate the spatial robustness ρ (paper eq. 2) of a trajectory against "
@@ -64,6 +66,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--json", action="store_true",
                    help="print JSON (keys: rho, satisfaction, satisfied, at, semantics, critical, time_scale, ...)")
     r.set_defaults(func=cmd_robustness)
+    r.add_argument("--quiet", action="store_true", help=QUIET_RESULT_HELP)
+    r.set_defaults(silent_result=True)
 
 
 def _region_rows(m: Mission) -> list[dict]:
