@@ -86,7 +86,14 @@ def _errors() -> tuple[type[BaseException], ...]:
 
 
 def _stamp_ns(header: Any) -> int:
-    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+    """The header stamp [ns]; a stamp ROS 2 cannot hold (``nanosec`` outside [0, 10⁹), negative ``sec``) is a
+    ``ValueError``."""
+    sec, nsec = int(header.stamp.sec), int(header.stamp.nanosec)
+    if not 0 <= nsec < 1_000_000_000:
+        raise ValueError(f"invalid header stamp: nanosec = {nsec} (must be in [0, 999999999])")
+    if sec < 0:
+        raise ValueError(f"invalid header stamp: sec = {sec} is negative")
+    return sec * 1_000_000_000 + nsec
 
 
 def _pose_of(msg: Any, msgtype: str) -> tuple[list[float], list[float] | None, str]:
@@ -151,6 +158,9 @@ def read_bag(path: str | Path, topics: BagTopics | None = None, thruster_allocat
     errors = _errors()
     try:
         conns = {c.topic: c for c in reader.connections}
+        all_conns: dict[str, list[Any]] = {}
+        for c in reader.connections:
+            all_conns.setdefault(c.topic, []).append(c)
         available = ", ".join(f"{t} ({c.msgtype})" for t, c in sorted(conns.items())) or "none"
         wanted: dict[str, tuple[str, tuple[str, ...] | None]] = {"pose": (topics.pose, POSE_TYPES)}
         if topics.measurement and topics.measurement != topics.pose:
@@ -178,6 +188,11 @@ def read_bag(path: str | Path, topics: BagTopics | None = None, thruster_allocat
             if c is None:
                 raise SpacevalError(f"no topic {topic} for the {role} (topics in the bag: {available})",
                                     where=str(path))
+            kinds = sorted({x.msgtype for x in all_conns[topic]})
+            if len(kinds) > 1:
+                # one topic, one type: which of them is the pose (or the wrench) would be a guess
+                raise SpacevalError(f"topic {topic} has {len(all_conns[topic])} connections of different types "
+                                    f"({', '.join(kinds)}): one topic must carry one message type", where=str(path))
             if types is not None and c.msgtype not in types:
                 raise SpacevalError(f"topic {topic} has type {c.msgtype}; the {role} must be one of "
                                     f"{', '.join(types)}", where=str(path))
@@ -196,7 +211,7 @@ def read_bag(path: str | Path, topics: BagTopics | None = None, thruster_allocat
         frames: dict[str, str] = {}
         stamped: dict[str, bool] = {}
         start_done = False
-        sel = [conns[t] for t in by_topic]
+        sel = [c for t in by_topic for c in all_conns[t]]  # every connection of the topic (one type)
         it = reader.messages(connections=sel)
         while True:
             try:
@@ -215,6 +230,12 @@ def read_bag(path: str | Path, topics: BagTopics | None = None, thruster_allocat
             # a std_msgs/msg/Header is its own header (the start markers of write_bag and spaceval fly)
             header = msg if conn.msgtype == "std_msgs/msg/Header" else getattr(msg, "header", None)
             px4_us = getattr(msg, "timestamp_sample", None) if conn.msgtype.startswith("px4_msgs/") else None
+            try:
+                if header is not None:
+                    _stamp_ns(header)
+            except ValueError as exc:
+                raise SpacevalError(f"message at receive time {recv / 1e9:.9f} s: {exc}",
+                                    where=f"{path}:{conn.topic}") from None
             for role in by_topic[conn.topic]:
                 r = rows[role]
                 if role == "start":

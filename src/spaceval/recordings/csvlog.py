@@ -30,8 +30,9 @@ from __future__ import annotations
 import csv
 import io
 import math
+import re
 from collections.abc import Iterable
-from decimal import Decimal, InvalidOperation
+from decimal import Decimal
 from pathlib import Path
 
 import numpy as np
@@ -52,37 +53,94 @@ GROUPS = {
     "space_wrench": ("Fx_space", "Fy_space", "Fz_space", "tx_space", "ty_space", "tz_space"),
 }
 REQUIRED = ("pose", "wrench")
+#: the time column's name declares its unit (``t``: seconds); its value in nanoseconds per unit
+TIME_COLUMNS = {"t": 1_000_000_000, "t_s": 1_000_000_000, "t_ms": 1_000_000, "t_us": 1_000, "t_ns": 1}
+#: undeclared (``t``) times whose median pose interval falls outside this range [s] are not seconds: refused
+SECONDS_PERIOD_RANGE = (1e-5, 0.5)
+#: a number as a CSV reader reads it: optional sign, digits with an optional decimal point, optional exponent
+#: (no ``1_5``, which Python's float() reads as 15, no hex, no ``nan``/``inf``)
+NUMBER = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
 
 
-def _ns(cell: str, where: str) -> int:
+def number(cell: str, column: str, where: str) -> float:
+    """``cell`` as a finite float, if it is a plain decimal number (:data:`NUMBER`); else a ``SpacevalError``."""
+    c = cell.strip()
+    if not NUMBER.fullmatch(c):
+        what = "not a finite number" if c.lower().lstrip("+-") in ("nan", "inf", "infinity") else "not a number"
+        raise SpacevalError(f"column '{column}': '{c}' is {what}", where=where)
+    v = float(c)
+    if not math.isfinite(v):
+        raise SpacevalError(f"column '{column}': '{c}' is out of range", where=where)
+    return v
+
+
+def _decimal(cell: str, column: str, where: str) -> Decimal:
+    c = cell.strip()
+    if not NUMBER.fullmatch(c):
+        what = "not a finite number" if c.lower().lstrip("+-") in ("nan", "inf", "infinity") else "not a number"
+        raise SpacevalError(f"column '{column}': '{c}' is {what}", where=where)
+    return Decimal(c)
+
+
+def _ns(cell: str, where: str, column: str = "t") -> int:
+    d = _decimal(cell, column, where)
+    return int((d * TIME_COLUMNS[column]).to_integral_value())
+
+
+def _utf8_lines(p: Path) -> io.StringIO:
+    """The file as text; a byte that is not UTF-8 is a ``SpacevalError`` naming its line."""
     try:
-        d = Decimal(cell.strip())
-    except InvalidOperation:
-        raise SpacevalError(f"column 't': '{cell.strip()}' is not a number", where=where) from None
-    if not d.is_finite():
-        raise SpacevalError(f"column 't' is {cell.strip()}", where=where)
-    return int((d * 1_000_000_000).to_integral_value())
+        raw = p.read_bytes()
+    except FileNotFoundError:
+        raise SpacevalError("recording not found", where=str(p)) from None
+    except IsADirectoryError:
+        raise SpacevalError("is a directory, not a CSV log", where=str(p)) from None
+    except OSError as exc:
+        raise SpacevalError(f"cannot read the recording ({exc.strerror or exc})", where=str(p)) from None
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        raise SpacevalError(f"not UTF-8 text: byte 0x{raw[exc.start]:02x} cannot be decoded (save the log as UTF-8)",
+                            where=f"{p}:{line}") from None
+    return io.StringIO(text, newline="")
+
+
+def _check_seconds(t_ns: list[int], column: str, where: str) -> None:
+    """Refuse undeclared times that are not seconds: the pose rows' median interval must be a mocap's."""
+    if column != "t" or len(t_ns) < 3:
+        return
+    per = float(np.median(np.diff(np.sort(np.asarray(t_ns, np.int64))))) / 1e9
+    lo, hi = SECONDS_PERIOD_RANGE
+    if lo <= per <= hi:
+        return
+    guesses = "; ".join(f"as {u} {1.0 / (per * TIME_COLUMNS[c] / 1e9):.4g} Hz" for u, c in
+                        (("ms", "t_ms"), ("µs", "t_us"), ("ns", "t_ns")))
+    raise SpacevalError(f"column 't' is in seconds, but the pose rows are a median {per:g} s apart ({1 / per:.4g} Hz, "
+                        f"{guesses}): if the times are in ms, µs or ns name the column t_ms, t_us or t_ns",
+                        where=where)
 
 
 def read_csv(path: str | Path, world: str = "enu", body: str = "flu") -> Recording:
     """Read a CSV log (module docstring). Errors name the file and line."""
     p = Path(path)
-    try:
-        fh = p.open(newline="", encoding="utf-8")
-    except FileNotFoundError:
-        raise SpacevalError("recording not found", where=str(p)) from None
-    except OSError as exc:
-        raise SpacevalError(f"cannot read the recording ({exc})", where=str(p)) from None
+    fh = _utf8_lines(p)
     with fh:
         reader = csv.reader(fh)
         try:
             header = [h.strip() for h in next(reader)]
         except StopIteration:
             raise SpacevalError("the CSV file is empty", where=str(p)) from None
-        except (csv.Error, UnicodeDecodeError) as exc:
+        except csv.Error as exc:
             raise SpacevalError(f"not a CSV file ({exc})", where=f"{p}:1") from None
-        if "t" not in header:
-            raise SpacevalError(f"no 't' column (columns: {', '.join(header)})", where=f"{p}:1")
+        tcols = [h for h in header if h in TIME_COLUMNS]
+        if len(tcols) != 1:
+            raise SpacevalError(("no time column" if not tcols else f"{len(tcols)} time columns ({', '.join(tcols)})")
+                                + f": one of {', '.join(TIME_COLUMNS)} (t and t_s in seconds) (columns: "
+                                f"{', '.join(header)})", where=f"{p}:1")
+        if len(set(header)) != len(header):
+            raise SpacevalError("repeated column names", where=f"{p}:1")
+        tcol = tcols[0]
         col = {h: i for i, h in enumerate(header)}
         groups = {}
         for g, names in GROUPS.items():
@@ -104,7 +162,7 @@ def read_csv(path: str | Path, world: str = "enu", body: str = "flu") -> Recordi
                 where = f"{p}:{it}"
                 if len(row) != len(header):
                     raise SpacevalError(f"expected {len(header)} values, got {len(row)}", where=where)
-                t = _ns(row[col["t"]], where)
+                t = _ns(row[col[tcol]], where, tcol)
                 for g, idx in groups.items():
                     cells = [row[i].strip() for i in idx]
                     filled = [c != "" for c in cells]
@@ -114,15 +172,13 @@ def read_csv(path: str | Path, world: str = "enu", body: str = "flu") -> Recordi
                         empty = [GROUPS[g][k] for k, f in enumerate(filled) if not f]
                         raise SpacevalError(f"the {g} group is partly filled (empty: {', '.join(empty)})",
                                             where=where)
-                    try:
-                        vals = [float(c) for c in cells]
-                    except ValueError:
-                        bad = next(c for c in cells if not _isnum(c))
-                        raise SpacevalError(f"{g}: '{bad}' is not a number", where=where) from None
+                    vals = [number(c, GROUPS[g][k], where) for k, c in enumerate(cells)]
                     rows[g][0].append(t)
                     rows[g][1].append(vals)
         except csv.Error as exc:
             raise SpacevalError(f"not a CSV file ({exc})", where=f"{p}:{it}") from None
+    if rows["pose"][0]:
+        _check_seconds(rows["pose"][0], tcol, f"{p}:1")
     series: dict[str, Series] = {}
     meas_role = "measurement" if "measurement" in groups and rows["measurement"][0] else "pose"
     tw_t, tw_v = rows.get("twist", ([], []))
@@ -144,14 +200,6 @@ def read_csv(path: str | Path, world: str = "enu", body: str = "flu") -> Recordi
         series["measurement"] = Series("measurement", m.source, m.t_ns, m.values, np.asarray(tw_v, float),
                                        world=world, body=body)
     return Recording(str(p), "csv", series)
-
-
-def _isnum(c: str) -> bool:
-    try:
-        float(c)
-    except ValueError:
-        return False
-    return True
 
 
 def _t_text(ns: int) -> str:
@@ -267,20 +315,13 @@ def read_trajectory_signal(path: str | Path, required: Iterable[str] = (), inter
                                     where=where)
             vals = []
             for name, cell in zip(used, cells, strict=True):
-                try:
-                    v = float(cell)
-                except ValueError:
-                    raise SpacevalError(f"column '{name}': '{cell}' is not a number", where=where) from None
-                if not math.isfinite(v):
+                if cell.lower().lstrip("+-") in ("nan", "inf", "infinity"):
                     raise SpacevalError(f"column '{name}' is {cell} (NaN or infinite)", where=where)
-                vals.append(v)
+                vals.append(number(cell, name, where))
             cell = row[it].strip()
-            try:
-                stamp = Decimal(cell)
-            except InvalidOperation:
-                raise SpacevalError(f"column 't': '{cell}' is not a number", where=where) from None
-            if not stamp.is_finite():
+            if cell.lower().lstrip("+-") in ("nan", "inf", "infinity"):
                 raise SpacevalError(f"column 't' is {cell} (NaN or infinite)", where=where)
+            stamp = _decimal(cell, "t", where)
             if first is None:
                 first = stamp
             tau = float(stamp - first)  # exact in decimal, one rounding

@@ -147,6 +147,8 @@ class Conditioned:
     gaps: list[Gap]
     longest_s: dict[str, float]
     notes: list[str]
+    #: each role's own stamps [ns] (sorted, before any clock correction): how errors name a sample
+    stamps_ns: dict[str, np.ndarray] = field(default_factory=dict)
 
     def report(self) -> dict[str, Any]:
         """The summary's ``recording`` section: sources, rates, clock corrections, gaps and notes."""
@@ -181,10 +183,12 @@ def _clean(s: Series, opts: ConditionOptions, notes: list[str]) -> Series:
     if s.twist is not None:
         ok &= np.isfinite(s.twist).all(axis=1)
     if not ok.all():
-        notes.append(f"{s.source}: dropped {int((~ok).sum())} samples with NaN or infinite values")
-        s = s.take(ok)
-        if len(s) == 0:
-            raise SpacevalError(f"every {s.role} sample is NaN or infinite", where=s.source)
+        # refused, not dropped: a sample that is NaN or infinite says the pipeline failed there, and dropping it
+        # would hide what happened (docs/judge.md, "Plausibility")
+        k = int(np.argmax(~ok))
+        bad = s.values[k] if not np.isfinite(s.values[k]).all() else s.twist[k]
+        raise SpacevalError(f"{s.role} sample is not finite ({', '.join(f'{v:g}' for v in bad)}); "
+                            f"{int((~ok).sum())} such samples", where=_where(s, int(s.t_ns[k])))
     if s.role in ("pose", "measurement"):
         n = np.linalg.norm(s.values[:, 3:7], axis=1)
         bad = np.abs(n - 1.0) > opts.max_quat_norm_error
@@ -336,6 +340,12 @@ def condition(rec: Recording, t_f: float, opts: ConditionOptions | None = None) 
         if t[r][-1] < t_f - tol:
             raise SpacevalError(f"the last {r} sample is at mission time {t[r][-1]:.3f} s, before the mission "
                                 f"ends at t_f = {t_f:.3f} s", where=src)
+    tp = t["pose"]
+    if not np.any((tp > 0) & (tp < t_f)):
+        # samples before 0 and after t_f only: the mission itself was not seen
+        raise SpacevalError(f"no pose sample inside the mission window (0, {t_f:.3f}) s (samples up to "
+                            f"{tp[tp <= 0].max():.3f} s and from {tp[tp >= t_f].min():.3f} s mission time)",
+                            where=sources["pose"])
     tw = t["wrench"]
     if not np.any((tw >= 0) & (tw <= t_f)):
         raise SpacevalError(f"no wrench message inside the mission window [0, {t_f:.3f}] s (messages from "
@@ -345,10 +355,11 @@ def condition(rec: Recording, t_f: float, opts: ConditionOptions | None = None) 
     longest: dict[str, float] = {}
     for r in t:
         tt = t[r]
-        inside = (tt >= -period[r]) & (tt <= t_f + period[r]) if math.isfinite(period[r]) else np.ones(tt.size, bool)
-        i0, i1 = np.flatnonzero(inside)[[0, -1]] if inside.any() else (0, 0)
-        # the window with one sample either side, so a gap across 0 or t_f counts
-        lo, hi = max(0, i0 - 1), min(tt.size - 1, i1 + 1)
+        # the mission window from the last sample at or before 0 to the first at or after t_f, so a gap across
+        # 0 or t_f counts (and one over the whole mission, when no sample falls inside it)
+        lo = max(0, int(np.searchsorted(tt, 0.0, side="right")) - 1)
+        hi = min(tt.size - 1, int(np.searchsorted(tt, t_f, side="left")))
+        hi = max(hi, lo)
         w = tt[lo:hi + 1]
         d = np.diff(w)
         if r == "wrench":
@@ -370,7 +381,121 @@ def condition(rec: Recording, t_f: float, opts: ConditionOptions | None = None) 
                          f"{period[r] * 1e3:.1f} ms period), {sum(x.length_s for x in g):.3f} s in all, the longest "
                          f"{m.length_s:.3f} s from t = {m.start_s:.3f} s")
     return Conditioned(rec.file, rec.format, t, values, twist, sources, period, offsets, start / 1e9, gaps,
-                       longest, notes)
+                       longest, notes, {r: s.t_ns for r, s in series.items()})
+
+
+# --- plausibility and coverage ------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Plausibility:
+    """What a recorded sample may be (docs/judge.md, "Plausibility"): positions within ``position_m`` of the
+    origin; between consecutive pose samples ``dt`` apart a move of at most ``speed·dt + jump_m`` [m] and a turn of
+    at most ``rate·dt + jump_rad`` [rad]; a recorded twist of at most ``speed + twist_tol`` [m/s] and ``rate +
+    twist_tol`` [rad/s]; a command of at most ``wrench[j]`` on axis ``j``. ``speed``/``rate``/``wrench`` already
+    hold the generous factor over the platform's bounds (:func:`spaceval.validation.recorded.plausibility`)."""
+
+    speed: float
+    rate: float
+    wrench: np.ndarray
+    position_m: float = 1000.0
+    jump_m: float = 0.05
+    jump_rad: float = 0.1
+    twist_tol: float = 0.1
+
+
+def _stamp_text(c: Conditioned, role: str, k: int) -> str:
+    """``source at stamp S s (mission time T s)`` of sample ``k`` of ``role`` (S on the topic's own clock)."""
+    tm = float(c.t[role][k])
+    if role in c.stamps_ns:
+        ns = int(c.stamps_ns[role][k])
+        sign, a = ("-" if ns < 0 else ""), abs(ns)
+        return (f"{c.sources[role]} at stamp {sign}{a // 1_000_000_000}.{a % 1_000_000_000:09d} s (mission time "
+                f"{tm:.3f} s)")
+    raw = c.start_epoch_s + tm - c.offsets_s.get(role, 0.0)
+    return f"{c.sources[role]} at stamp {raw:.9f} s (mission time {tm:.3f} s)"
+
+
+def check_plausible(c: Conditioned, lim: Plausibility) -> None:
+    """Refuse (``SpacevalError`` naming topic and stamp) a sample the platform cannot produce: a position beyond
+    ``lim.position_m``, a jump or turn between consecutive pose (or measurement) samples beyond the speed and rate
+    bounds, a recorded twist beyond them, a command beyond ``lim.wrench``."""
+    for role in ("pose", "measurement"):
+        if role not in c.t:
+            continue
+        t, v = c.t[role], c.values[role]
+        far = np.abs(v[:, 0:3]) > lim.position_m
+        if far.any():
+            k = int(np.flatnonzero(far.any(axis=1))[0])
+            j = int(np.argmax(far[k]))
+            raise SpacevalError(f"{'xyz'[j]} = {v[k, j]:g} m is not a plausible position (beyond ±{lim.position_m:g} m "
+                                f"of the origin)", where=_stamp_text(c, role, k))
+        if t.size >= 2:
+            dt = np.diff(t)
+            step = np.linalg.norm(np.diff(v[:, 0:3], axis=0), axis=1)
+            cosang = np.clip(np.abs(np.sum(v[1:, 3:7] * v[:-1, 3:7], axis=1)), 0.0, 1.0)
+            turn = 2.0 * np.arccos(cosang)
+            jump = step > lim.speed * dt + lim.jump_m
+            spin = turn > lim.rate * dt + lim.jump_rad
+            if jump.any() or spin.any():
+                kj = int(np.argmax(jump)) if jump.any() else t.size
+                ks = int(np.argmax(spin)) if spin.any() else t.size
+                k = min(kj, ks)
+                what = (f"the position moves {step[k]:.4g} m in {dt[k]:.4g} s" if k == kj else
+                        f"the attitude turns {turn[k]:.4g} rad in {dt[k]:.4g} s")
+                lim_text = (f"{lim.speed * dt[k] + lim.jump_m:.4g} m" if k == kj else
+                            f"{lim.rate * dt[k] + lim.jump_rad:.4g} rad")
+                raise SpacevalError(f"{what} from the previous {role} sample: the platform cannot (at most "
+                                    f"{lim_text}: {lim.speed:.3g} m/s, {lim.rate:.3g} rad/s and "
+                                    f"{lim.jump_m:g} m / {lim.jump_rad:g} rad of sensor noise)",
+                                    where=_stamp_text(c, role, k + 1))
+    if c.twist is not None and "measurement" in c.t:
+        sp = np.linalg.norm(c.twist[:, 0:3], axis=1)
+        rt = np.linalg.norm(c.twist[:, 3:6], axis=1)
+        bad = (sp > lim.speed + lim.twist_tol) | (rt > lim.rate + lim.twist_tol)
+        if bad.any():
+            k = int(np.argmax(bad))
+            raise SpacevalError(f"the recorded twist ({sp[k]:.4g} m/s, {rt[k]:.4g} rad/s) is beyond what the platform "
+                                f"can reach ({lim.speed:.3g} m/s, {lim.rate:.3g} rad/s)",
+                                where=_stamp_text(c, "measurement", k))
+    for role in ("wrench", "space_wrench"):
+        if role not in c.t:
+            continue
+        big = np.abs(c.values[role]) > lim.wrench
+        if big.any():
+            k = int(np.flatnonzero(big.any(axis=1))[0])
+            j = int(np.argmax(big[k]))
+            raise SpacevalError(f"{('Fx', 'Fy', 'Fz', 'tx', 'ty', 'tz')[j]} = {c.values[role][k, j]:g} is not a "
+                                f"plausible command (beyond {lim.wrench[j]:.4g}, ten times what the platform's "
+                                "thrusters and the admissible disturbance can give)", where=_stamp_text(c, role, k))
+
+
+@dataclass(frozen=True)
+class Dropout:
+    """A stretch of the mission window without samples of ``role`` longer than the dropout threshold."""
+
+    role: str
+    start_s: float
+    end_s: float
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"role": self.role, "start_s": self.start_s, "end_s": self.end_s, "length_s": self.end_s - self.start_s}
+
+
+def dropouts(c: Conditioned, role: str, t_f: float, threshold_s: float) -> list[Dropout]:
+    """The stretches of ``[0, t_f]`` longer than ``threshold_s`` without a sample of ``role`` (from 0 to the first
+    sample, between samples, from the last sample to ``t_f``)."""
+    tt = c.t[role]
+    inside = tt[(tt > 0) & (tt < t_f)]
+    before, after = tt[tt <= 0], tt[tt >= t_f]
+    # for held commands (the wrench) the last command before 0 covers 0 onwards; for a measurement the one at or
+    # before 0 does; the stretch ends at the first sample at or after t_f
+    # without a sample at or before 0 the stretch starts at 0; without one at or after t_f it ends at t_f
+    pts = np.r_[before[-1:] if before.size else [0.0], inside, after[:1] if after.size else [t_f]]
+    out = []
+    for k in np.flatnonzero(np.diff(pts) > threshold_s):
+        out.append(Dropout(role, max(0.0, float(pts[k])), min(t_f, float(pts[k + 1]))))
+    return out
 
 
 # --- derived twist -----------------------------------------------------------------------------------------

@@ -213,7 +213,7 @@ def delivered_scale(t: np.ndarray, d_true: np.ndarray, d_bar: np.ndarray, alpha:
 #: verdict reason codes (:func:`verdict_reason`; a recorded run adds ``inconclusive_window`` and
 #: ``inconclusive_gap``, :mod:`spaceval.validation.recorded`)
 REASON_CODES = ("pass", "phi_violated", "premise_broken", "both", "boundary", "inconclusive_window",
-                "inconclusive_gap")
+                "inconclusive_gap", "inconclusive_measurements", "inconclusive_wrench")
 
 
 def verdict_reason(satisfied: bool | str, disturbances: DisturbanceCheck, rho: float,

@@ -69,7 +69,16 @@ from spaceval.mission import Mission, load_mission
 from spaceval.models.factory import nominal_model
 from spaceval.platforms import load_platform
 from spaceval.platforms.loader import Platform, check_platform_unchanged
-from spaceval.recordings.series import Conditioned, ConditionOptions, Recording, condition, twist_from_poses
+from spaceval.recordings.series import (
+    Conditioned,
+    ConditionOptions,
+    Plausibility,
+    Recording,
+    check_plausible,
+    condition,
+    dropouts,
+    twist_from_poses,
+)
 from spaceval.sim.registry import disturbance_plant_config
 from spaceval.sim.runner import RunLog, Stream
 from spaceval.spec import scale_intervals
@@ -85,6 +94,20 @@ STILL_POSITION_M = 0.05
 STILL_ANGLE_RAD = 0.1
 #: a hint is given when the robot stays at the start pose this much longer than the plan does [s]
 STILL_HINT_S = 1.0
+
+# plausibility and coverage of a recording (docs/judge.md, "Plausibility and coverage")
+#: a sample is plausible within this factor over the platform's speed and rate bounds v̄ (motion_bounds)
+PLAUSIBLE_FACTOR = 3.0
+#: ... and a command within this factor over the largest wrench that can act, max over the axes of Ū + α*·D̄
+PLAUSIBLE_WRENCH_FACTOR = 10.0
+#: a stretch without measurements or commands longer than this many nominal (median) periods is a dropout ...
+DROPOUT_PERIODS = 10.0
+#: ... or longer than this [s], whatever the rate
+DROPOUT_MAX_S = {"measurement": 0.25, "pose": 0.25, "wrench": 0.5}
+#: the recorded commands cannot explain the motion when on an axis whose drag along the recorded velocity peaks
+#: above DRAG_MIN_FRACTION of Ū the recorded command peaks below EXPLAIN_FRACTION of that drag
+DRAG_MIN_FRACTION = 0.05
+EXPLAIN_FRACTION = 0.1
 
 
 # --- the plan directory ------------------------------------------------------------------------------------
@@ -287,6 +310,72 @@ def still_hint(info: dict[str, Any] | None) -> str | None:
             f"--start-topic the first pose sample is taken as the start)")
 
 
+# --- plausibility and coverage ----------------------------------------------------------------------------
+
+
+def plausibility(plat: Platform, alpha: float, span_s: float) -> Plausibility:
+    """The limits a recorded sample of ``plat`` must keep (docs/judge.md, "Plausibility and coverage"): the speed
+    and rate bounds ``v̄`` of :func:`motion_bounds` (without the recorded commands: a wild command must not widen
+    them) times :data:`PLAUSIBLE_FACTOR` — where damping does not bound the speed (``v̄ = ∞``), the speed
+    reached at ``ā`` over the recording's ``span_s`` — and commands up to :data:`PLAUSIBLE_WRENCH_FACTOR` times
+    the largest force (torque) that can act on any axis."""
+    v, a = motion_bounds(plat, alpha)
+    v = np.minimum(v, a * max(span_s, 1.0))
+    fa, ta = [j for j in range(3)], [j for j in range(3, 6)]
+    speed = PLAUSIBLE_FACTOR * float(np.sqrt(np.sum(v[fa] ** 2)))
+    rate = PLAUSIBLE_FACTOR * float(np.max(v[ta]))
+    W = plat.U_bar + alpha * plat.D_bar
+    wr = np.r_[np.full(3, float(np.max(W[fa]))), np.full(3, float(np.max(W[ta])))] * PLAUSIBLE_WRENCH_FACTOR
+    return Plausibility(speed=speed, rate=rate, wrench=wr)
+
+
+def stream_coverage(c: Conditioned, t_f: float, plat: Platform) -> dict[str, Any]:
+    """Whether the measurements and commands cover the mission (docs/judge.md): ``dropouts`` (stretches of
+    ``[0, t_f]`` without a measurement or a command longer than the role's threshold
+    ``min(DROPOUT_PERIODS × median period, DROPOUT_MAX_S)``), ``single_wrench`` (one command in the whole
+    recording), ``unexplained_wrench`` (the axes whose drag along the recorded velocity the recorded commands do
+    not begin to explain) and ``wrench_reason`` (the sentence)."""
+    out: dict[str, Any] = {"dropouts": [], "thresholds_s": {}, "single_wrench": False, "unexplained_wrench": [],
+                           "wrench_reason": None}
+    meas = "measurement" if "measurement" in c.t else "pose"
+    for role in (meas, "wrench"):
+        per = c.period_s[role]
+        thr = min(DROPOUT_PERIODS * per, DROPOUT_MAX_S[role]) if math.isfinite(per) else DROPOUT_MAX_S[role]
+        out["thresholds_s"][role] = thr
+        out["dropouts"] += [{**d.as_dict(), "threshold_s": thr} for d in dropouts(c, role, t_f, thr)]
+    tc, uc = c.t["wrench"], c.values["wrench"]
+    if tc.size < 2:
+        out["single_wrench"] = True
+        out["wrench_reason"] = (f"the wrench topic holds a single command (at t = {tc[0]:.3f} s): the commands that "
+                                "drove the robot are not recorded, so the disturbance estimate means nothing")
+        return out
+    # the commands that acted in the mission: those inside it and the one held from before 0
+    k0 = max(0, int(np.searchsorted(tc, 0.0, side="right")) - 1)
+    k1 = int(np.searchsorted(tc, t_f, side="right"))
+    u_peak = np.abs(uc[k0:max(k1, k0 + 1)]).max(axis=0)
+    if plat.hydro is None:
+        return out
+    tp, xp = mission_window(c.t["pose"], c.values["pose"], t_f)
+    if tp.size < 3:
+        return out
+    nu = twist_from_poses(tp, xp)
+    lin, quad = np.asarray(plat.hydro.linear_damping, float), np.asarray(plat.hydro.quadratic_damping, float)
+    drag = np.abs(nu) * lin + nu ** 2 * quad
+    drag_peak = drag.max(axis=0)
+    U = np.asarray(plat.U_bar, float)
+    names = ("Fx", "Fy", "Fz", "tx", "ty", "tz")
+    bad = [j for j in range(6) if drag_peak[j] > DRAG_MIN_FRACTION * U[j] and u_peak[j] < EXPLAIN_FRACTION * drag_peak[j]]
+    if bad:
+        j = bad[0]
+        out["unexplained_wrench"] = [{"axis": names[j], "drag_peak": float(drag_peak[j]),
+                                      "command_peak": float(u_peak[j])} for j in bad]
+        out["wrench_reason"] = (f"the recorded commands cannot explain the recorded motion: along the recorded velocity "
+                                f"the drag reaches {drag_peak[j]:.3g} on {names[j]}, the commands only "
+                                f"{u_peak[j]:.3g} (less than {EXPLAIN_FRACTION:g} of it): the wrench topic is not "
+                                "what drove the robot, so the disturbance estimate means nothing")
+    return out
+
+
 # --- the judge ------------------------------------------------------------------------------------------------
 
 
@@ -476,6 +565,7 @@ def judge_recording(rec: Recording, plan_dir: str | Path | PlanDir, opts: JudgeO
         phi = scale_intervals(mission.spec, float(pd.mapping["time_scale"]))
         plan_t, t_f = pd.t, pd.t_f
     c = condition(rec, t_f, opts.condition)
+    check_plausible(c, plausibility(tested, alpha, float(c.t["pose"][-1] - c.t["pose"][0])))
     start_note = next((n for n in c.notes if n.startswith("mission start")), "mission start")
     log.info("recording %s: %d pose samples; %s; mission window [0, %.3f] s", Path(rec.file).name, c.t["pose"].size,
              start_note, t_f)
@@ -533,6 +623,22 @@ def judge_recording(rec: Recording, plan_dir: str | Path | PlanDir, opts: JudgeO
                              f"{'rad' if worst in ANGLE_AXIS else 'm'} ({worst}), which is not below the executed "
                              f"robustness ρ = {rho_exec:.3g}: a violation could hide in the gap (gaps up to "
                              f"{g_star:.3f} s are admissible)")
+    metrics["coverage"] = coverage = stream_coverage(c, t_f, tested)
+    if coverage["unexplained_wrench"] or coverage["single_wrench"]:
+        # the commands do not say what drove the robot: d̂ means nothing, only a violation seen stays a FAIL
+        if not rho_exec < 0:
+            metrics["verdict"] = "INCONCLUSIVE"
+            metrics["reason_code"] = "inconclusive_wrench"
+            metrics["reason"] = coverage["wrench_reason"]
+    elif metrics["verdict"] == "PASS" and coverage["dropouts"]:
+        d0 = max(coverage["dropouts"], key=lambda x: x["length_s"])
+        code = "inconclusive_wrench" if d0["role"] == "wrench" else "inconclusive_measurements"
+        what = "wrench command" if d0["role"] == "wrench" else "measurement for the EKF"
+        metrics["verdict"] = "INCONCLUSIVE"
+        metrics["reason_code"] = code
+        metrics["reason"] = (f"no {what} from t = {d0['start_s']:.3f} s to {d0['end_s']:.3f} s "
+                             f"({d0['length_s']:.3f} s, more than the {d0['threshold_s']:.3f} s dropout threshold): "
+                             "the disturbance estimate is not checked there, so it is not known to stay inside α*·D")
     metrics["recording"] = c.report()
     # a still pre-roll counted as mission time (only when the start is the first pose sample)
     hints: list[str] = []
