@@ -1,12 +1,14 @@
 """`spaceval export` never overwrites anything and writes its output complete or not at all.
 
-The plan directory is synthetic (export reads only ``underwater_plan.npz``), so no solver runs here; the
-round trip of a real plan through the bag and the CSV is in tests/test_judge.py.
+The CLI re-verifies the plan directory before exporting (spaceval.validation.integrity), so its tests export a
+real plan of the planar mission (planned and mapped once per module); the reader's own refusals of damaged files
+are tested on ``export_plan``. The round trip of a real plan through the bag and the CSV is in tests/test_judge.py.
 """
 
 from __future__ import annotations
 
 import math
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -17,21 +19,21 @@ from spaceval.errors import SpacevalError
 from spaceval.recordings import export as export_mod
 from spaceval.trajectory import read_trajectory
 
+from .conftest import ROOT
+
+
+@pytest.fixture(scope="module")
+def real_plan(tmp_path_factory) -> Path:
+    d = tmp_path_factory.mktemp("export") / "plan"
+    assert main(["plan", str(ROOT / "missions" / "planar.yaml"), "-o", str(d), "--quiet"]) == 0
+    assert main(["map", str(d), "--quiet"]) == 0
+    return d
+
 
 @pytest.fixture
-def plan_dir(tmp_path: Path) -> Path:
+def plan_dir(real_plan: Path, tmp_path: Path) -> Path:
     d = tmp_path / "plan"
-    d.mkdir()
-    n = 5
-    t = np.linspace(0.0, 4.0, n)
-    states = np.zeros((n, 13))
-    states[:, 0] = np.linspace(1.0, 2.0, n)
-    yaw = np.linspace(0.0, 0.5, n)
-    states[:, 3], states[:, 6] = np.cos(yaw / 2), np.sin(yaw / 2)
-    states[:, 7] = 0.25
-    inputs = np.zeros((n, 6))
-    inputs[:-1, 0] = 1.5
-    np.savez(d / "underwater_plan.npz", t=t, states=states, inputs=inputs)
+    shutil.copytree(real_plan, d)
     return d
 
 
@@ -52,7 +54,8 @@ def test_csv_is_written_once_and_never_overwritten(plan_dir: Path, tmp_path: Pat
     assert main(["export", str(plan_dir), "--format", "csv", "-o", str(out)]) == 0
     assert capsys.readouterr().out == f"wrote {out}\n"
     s = read_trajectory(out)
-    assert np.allclose(s["x"], np.linspace(1.0, 2.0, 5)) and np.allclose(s["Fx"][:-1], 1.5)
+    with np.load(plan_dir / "underwater_plan.npz") as z:
+        assert np.allclose(s["x"], z["states"][:, 0]) and np.allclose(s["Fx"], z["inputs"][:, 0])
     first = out.read_bytes()
     err = _fails(capsys, ["export", str(plan_dir), "--format", "csv", "-o", str(out), "--t0", "5"])
     assert err == f"spaceval: error: {out}: exists already: spaceval never replaces an existing file (not even one " \
@@ -142,11 +145,13 @@ def test_an_interrupted_export_leaves_nothing(plan_dir: Path, tmp_path: Path, mo
 @pytest.mark.parametrize("how, fragment", [
     ("truncated", "cannot read"),
     ("missing array", "damaged: no array 'inputs'"),
-    ("wrong shape", "damaged: t (5,), states (5, 12)"),
+    ("wrong shape", ", 12)"),
     ("nan", "damaged: non-finite values"),
     ("none", "no underwater_plan.npz: run `spaceval map`"),
 ])
 def test_a_damaged_plan_is_one_line(plan_dir: Path, tmp_path: Path, capsys, how: str, fragment: str) -> None:
+    """The reader's own refusals (export_plan, no re-verification); the CLI refuses the same files earlier, as
+    changed since planning (below)."""
     f = plan_dir / "underwater_plan.npz"
     with np.load(f) as z:
         arr = {k: z[k] for k in z.files}
@@ -163,9 +168,14 @@ def test_a_damaged_plan_is_one_line(plan_dir: Path, tmp_path: Path, capsys, how:
         np.savez(f, **arr)
     else:
         f.unlink()
-    err = _fails(capsys, ["export", str(plan_dir), "--format", "csv", "-o", str(tmp_path / "o.csv")])
-    assert fragment in err and str(plan_dir) in err, err
+    with pytest.raises(SpacevalError) as e:
+        export_mod.export_plan(plan_dir, tmp_path / "o.csv", "csv")
+    assert fragment in str(e.value) and str(plan_dir) in str(e.value) and "\n" not in str(e.value)
     assert not (tmp_path / "o.csv").exists()
+    if how != "none":  # the CLI: the file changed since it was mapped (its hash), one line, nothing written
+        err = _fails(capsys, ["export", str(plan_dir), "--format", "csv", "-o", str(tmp_path / "o.csv")])
+        assert "underwater_plan.npz" in err and ("changed since it was planned" in err or "not a readable" in err), err
+        assert not (tmp_path / "o.csv").exists()
 
 
 @pytest.mark.parametrize("t0", ["nan", "inf", "-1", "3e9"])

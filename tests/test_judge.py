@@ -411,12 +411,11 @@ def test_corrupted_and_wrong_bags_give_clear_errors(sim, tmp_path: Path, capsys)
         err = capsys.readouterr().err
         assert code == 2 and err.startswith(f"spaceval: error: {out}: {msg}") and "Traceback" not in err, err
     assert (foreign / "keep.txt").read_text() == "x"
-    # bad input found while judging: the error names the file, the note says the output was not written
+    # a plan directory that is not one: refused (it is verified before any work), nothing written
     code = main(["judge", str(f), "--plan", str(tmp_path / "noplan"), "-o", str(tmp_path / "o"), "--no-figures",
                  *TOPIC_ARGS])
     err = capsys.readouterr().err.strip().splitlines()
-    assert code == 2 and err[0] == f"spaceval: error: {tmp_path / 'noplan'}: plan directory not found", err
-    assert err[1:] == [f"spaceval: note: {tmp_path / 'o'}: nothing written"]
+    assert code == 2 and err == [f"spaceval: error: {tmp_path / 'noplan'}: plan directory not found"], err
     assert not (tmp_path / "o").exists()
 
 
@@ -678,7 +677,8 @@ def test_a_still_pre_roll_without_start_gives_a_hint(sim, tmp_path: Path, capsys
     out = tmp_path / "j"
     assert main(["judge", str(csv), "--plan", str(sim["plan"]), "-o", str(out), "--no-figures"]) == 0
     text = capsys.readouterr().out
-    assert text.startswith(f"reading {csv}\n")  # progress lines without --quiet
+    assert text.startswith(f"verifying {sim['plan']} against the mission")  # progress lines without --quiet
+    assert f"reading {csv}\n" in text
     assert "replaying the dual EKF" in text
     s = json.loads((out / "summary.json").read_text())
     (hint,) = s["hints"]

@@ -107,9 +107,11 @@ def test_without_margin_the_plan_stretches_and_map_warns(bigd, no_margin, tmp_pa
     assert ok.scaling.t_f_underwater <= SLOWDOWN_WARN * 75
     with pytest.warns(UserWarning):
         map_knots(m, res.pose(), res.velocity(), res.dt, good + 0.01, res.rho)
-    # the CLI prints it as a warning line and still writes the mapping (exit 0)
+    # the CLI prints it as a warning line and still writes the mapping (exit 0); the plan is written with a mission
+    # file that asks for it (alpha_cap: {underwater: 1.0}): map re-verifies the plan against its mission
+    m1 = load_mission(_big_d_mission(tmp_path, "{underwater: 1.0}"))
     out = tmp_path / "plan"
-    write_plan(res, out, m)
+    write_plan(res, out, m1)
     capsys.readouterr()
     assert main(["map", str(out)]) == 0
     err = capsys.readouterr().err

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from spaceval.cli.args import real
-from spaceval.recordings.export import FORMATS, export_plan
+from spaceval.recordings.export import FORMATS, check_new_output, export_plan
 
 #: the latest first-knot stamp: ROS 2 stamps hold whole seconds in an int32 (2³¹ − 1 s), with room for the plan
 T0_MAX = 2.0e9
@@ -28,11 +28,21 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="enu: ENU world / FLU body (default); ned: NED world / FRD body")
     p.add_argument("--t0", type=real(0.0, T0_MAX, name="stamp"), default=0.0, metavar="SECONDS",
                    help=f"stamp of the first knot [s], 0 to {T0_MAX:g} (default 0)")
+    p.add_argument("--mission", metavar="MISSION", help="mission file (default: the one the plan records)")
+    p.add_argument("--accept-changed", action="store_true",
+                   help="export even if the mission, plan or mapping files changed since planning (SHA-256 "
+                        "differs); a plan that no longer certifies or a mapping that is not the plan's is refused "
+                        "anyway")
     p.add_argument("--quiet", action="store_true", help="print nothing on success (errors still go to stderr)")
     p.set_defaults(func=cmd_export)
 
 
 def cmd_export(args: argparse.Namespace) -> int:
+    from spaceval.validation.recorded import load_plan_dir
+
+    check_new_output(args.out, args.format)  # a target that may not be written is refused before any work
+    # what the robot will fly is re-verified: hashes since planning, certification, the mapping recomputed
+    load_plan_dir(args.plan_dir, args.mission, accept_changed=args.accept_changed).require_mapping()
     out = export_plan(args.plan_dir, args.out, args.format, args.storage, args.frame, args.t0)
     if not args.quiet:
         print(f"wrote {out}")

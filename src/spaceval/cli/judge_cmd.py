@@ -57,6 +57,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-align-clocks", action="store_true",
                    help="do not estimate clock offsets between topics from the bag's receive times")
     p.add_argument("--no-figures", action="store_true", help="summary.json only")
+    p.add_argument("--accept-changed", action="store_true",
+                   help="judge even if the mission, plan or mapping files changed since planning (their SHA-256 "
+                        "differs from the one recorded then); the summary records what was accepted. A plan that "
+                        "no longer certifies against the mission, or a mapping that is not the plan's, is refused "
+                        "anyway")
     p.add_argument("--quiet", action="store_true",
                    help="no progress lines and no hints: only the verdict table (or errors); hints stay in "
                         "summary.json")
@@ -92,8 +97,8 @@ def read_recording(args: argparse.Namespace):
         return read_csv(path, world=args.world_frame, body=args.body_frame)
     from spaceval.validation.recorded import load_plan_dir, tested_platform
 
-    def tested():  # read only when the recording needs it (thruster forces, PX4 setpoints)
-        return tested_platform(load_plan_dir(args.plan, args.mission).mission, args.platform)
+    def tested():  # read only when the recording needs it (thruster forces, PX4 setpoints); verified by cmd_judge
+        return tested_platform(load_plan_dir(args.plan, args.mission, verify=False).mission, args.platform)
 
     topics = BagTopics(pose=args.pose_topic, measurement=args.measurement_topic, wrench=args.wrench_topic,
                        thrusters=args.thruster_topic, space_wrench=args.space_wrench_topic, start=args.start_topic,
@@ -115,10 +120,14 @@ def cmd_judge(args: argparse.Namespace) -> int:
                              align_clocks=not args.no_align_clocks)
     # a plan, a validate run, a recording of `spaceval fly`, or the directory of one of its inputs
     check_output_target(args.out, "judge", [args.run_log, args.plan, args.mission])
+    from spaceval.validation.recorded import load_plan_dir
+
+    log.info("verifying %s against the mission (hashes, certification, mapping recomputed)", args.plan)
+    pd = load_plan_dir(args.plan, args.mission, accept_changed=args.accept_changed)
     log.info("reading %s", args.run_log)
     rec = read_recording(args)
     opts = JudgeOptions(condition=copts, platform=args.platform, figures=not args.no_figures)
-    s = judge_to_dir(rec, args.plan, args.out, opts, args.mission)
+    s = judge_to_dir(rec, pd, args.out, opts, args.mission)
     if args.json:
         print_json(s)
         return 0

@@ -13,6 +13,7 @@ from spaceval.mapping.io import map_plan, write_mapping
 from spaceval.mission import load_mission
 from spaceval.planning.plan_io import read_plan
 from spaceval.platforms import load_platform
+from spaceval.validation.integrity import verify_plan_dir
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -24,6 +25,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--mission", metavar="MISSION", help="mission file (default: the one the plan records)")
     p.add_argument("--platform", metavar="NAME", help="underwater platform: a shipped name or a YAML file (relative "
                    "to the working directory; default: the mission's)")
+    p.add_argument("--accept-changed", action="store_true",
+                   help="map even if the mission or plan file changed since planning (SHA-256 differs); a plan that "
+                        "no longer certifies against the mission is refused anyway")
     p.add_argument("--json", action="store_true", help="print mapping.json")
     p.add_argument("--quiet", action="store_true", help="print nothing (errors still go to stderr)")
     p.set_defaults(func=cmd_map)
@@ -60,7 +64,10 @@ def cmd_map(args: argparse.Namespace) -> int:
     # under the directory's lock: read the plan, then add the mapping files to a copy and swap it in
     with output_dir(d, command="map", keep_existing=True) as stage:
         mission = load_mission(mission_of(d, args.mission))
-        plan = read_plan(d)
+        plan = read_plan(d)  # a damaged file is named as such first
+        # the plan re-verified against the mission (hashes since planning, ρ and the cheap certification)
+        verify_plan_dir(d, mission, json.loads((d / "summary.json").read_text(encoding="utf-8-sig")), None,
+                        args.accept_changed)
         m = map_plan(mission, plan, load_platform(args.platform) if args.platform else None)  # from here
         write_mapping(m, stage)
     s = m.summary()

@@ -17,6 +17,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from spaceval.atomic import file_sha256
 from spaceval.conventions import WRENCH_AXES
 from spaceval.errors import SpacevalError
 from spaceval.geometry import input_polytope
@@ -199,7 +200,11 @@ def write_mapping(m: Mapping, out_dir: str | Path) -> dict[str, Path]:
     paths = {"csv": d / "underwater_plan.csv", "npz": d / "underwater_plan.npz", "mapping": d / "mapping.json"}
     write_trajectory(paths["csv"], s.t, cols)
     np.savez(paths["npz"], t=s.t, states=s.states, inputs=u, dt=s.dt_underwater, alpha=s.alpha, n=n)
-    paths["mapping"].write_text(to_json(m.summary()) + "\n", encoding="utf-8")
+    summary = m.summary()
+    # what judge and export re-verify (spaceval.validation.integrity): the plan mapped, the underwater plan written
+    summary["plan_sha256"] = file_sha256(d / "plan.npz")
+    summary["underwater_plan_sha256"] = file_sha256(paths["npz"])
+    paths["mapping"].write_text(to_json(summary) + "\n", encoding="utf-8")
     return paths
 
 

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from spaceval.atomic import file_sha256
 from spaceval.errors import SpacevalError
 from spaceval.jsonio import number, to_json
 from spaceval.mission.loader import Mission
@@ -65,6 +66,9 @@ def write_plan(plan: PlanResult, out_dir: str | Path, mission: Mission | None = 
     summary["files"] = {k: p.name for k, p in paths.items()}
     if mission is not None:
         summary["mission_file"] = str(Path(mission.file).resolve())
+        # what judge, export and map re-verify (spaceval.validation.integrity): the bytes planned from and written
+        summary["mission_sha256"] = file_sha256(mission.file)
+    summary["files_sha256"] = {paths["npz"].name: file_sha256(paths["npz"])}
     if figure is not None:
         paths["figure"] = d / "plan.png"
         figure(paths["figure"])
@@ -122,6 +126,13 @@ def _read_plan(p: Path) -> PlanResult:
         raise ValueError("the metadata is not a mapping")
 
     num = number  # to_json writes NaN as null and ±inf as the strings "inf"/"-inf"
+    # the numbers stored twice (arrays for readers of the NPZ, metadata for this reader) must agree
+    for key in ("alpha", "rho", "rho_milp", "dt", "t_f"):
+        if key in arr and key in meta:
+            a, m = float(np.asarray(arr[key]).reshape(-1)[0]), num(meta[key])
+            if not (a == m or (math.isnan(a) and math.isnan(m))):
+                raise SpacevalError(f"damaged plan file: {key} is {a!r} in its array and {m!r} in its metadata "
+                                    "(edited?)", where=str(p))
 
     stages = [StageInfo(**s) for s in meta.get("stages", [])]
     return PlanResult(

@@ -55,6 +55,7 @@ import json
 import logging
 import math
 import time
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -125,6 +126,8 @@ class PlanDir:
     inputs: np.ndarray | None  # underwater feed-forward wrench per knot (6), zero on the last
     mapping: dict[str, Any] | None  # mapping.json
     plan_summary: dict[str, Any]  # summary.json of the plan
+    #: what was re-verified (spaceval.validation.integrity.Integrity.as_dict); None: not verified
+    integrity: dict[str, Any] | None = None
 
     @property
     def t_f(self) -> float:
@@ -147,9 +150,14 @@ def _json(path: Path) -> dict[str, Any]:
         raise SpacevalError(f"not valid JSON ({exc.msg}, line {exc.lineno})", where=str(path)) from None
 
 
-def load_plan_dir(path: str | Path, mission_file: str | None = None) -> PlanDir:
-    """Read a directory written by ``spaceval plan`` + ``spaceval map`` (or ``validate``: its ``plan/``)."""
+def load_plan_dir(path: str | Path, mission_file: str | None = None, *, verify: bool = True,
+                  accept_changed: bool = False) -> PlanDir:
+    """Read a directory written by ``spaceval plan`` + ``spaceval map`` (or ``validate``: its ``plan/``) and, with
+    ``verify``, re-verify it (:func:`spaceval.validation.integrity.verify_plan_dir`: the files' hashes since
+    planning — a change is refused unless ``accept_changed`` —, the plan certified against the mission as it is
+    now, the mapping recomputed); ``PlanDir.integrity`` records what was checked."""
     from spaceval.planning.plan_io import read_plan
+    from spaceval.validation.integrity import verify_plan_dir
 
     d = Path(path)
     if not d.is_dir():
@@ -172,13 +180,19 @@ def load_plan_dir(path: str | Path, mission_file: str | None = None) -> PlanDir:
         check_platform_unchanged(rec, mission.platform(role), "plan", where=str(d / "plan.npz"))
     if not ((d / "underwater_plan.npz").exists() and (d / "mapping.json").exists()):
         # a space plan only: enough to judge the space platform (ATMOS on its floor)
-        return PlanDir(d, mission, plan, None, None, None, None, summary)
-    with np.load(d / "underwater_plan.npz", allow_pickle=False) as z:
-        t, states, inputs = z["t"], z["states"], z["inputs"]
+        integrity = verify_plan_dir(d, mission, summary, None, accept_changed).as_dict() if verify else None
+        return PlanDir(d, mission, plan, None, None, None, None, summary, integrity)
+    try:
+        with np.load(d / "underwater_plan.npz", allow_pickle=False) as z:
+            t, states, inputs = z["t"], z["states"], z["inputs"]
+    except (OSError, EOFError, ValueError, KeyError, zipfile.BadZipFile) as exc:
+        raise SpacevalError(f"not a readable underwater plan ({type(exc).__name__}: {exc}): map it again",
+                            where=str(d / "underwater_plan.npz")) from None
     mapping = _json(d / "mapping.json")
     check_platform_unchanged(mapping.get("platform_id") or {"name": mapping.get("platform")}, mission.underwater,
                              "mapping", where=str(d / "mapping.json"))
-    return PlanDir(d, mission, plan, t, states, inputs, mapping, summary)
+    integrity = verify_plan_dir(d, mission, summary, mapping, accept_changed).as_dict() if verify else None
+    return PlanDir(d, mission, plan, t, states, inputs, mapping, summary, integrity)
 
 
 # --- options -------------------------------------------------------------------------------------------------
@@ -659,6 +673,7 @@ def judge_recording(rec: Recording, plan_dir: str | Path | PlanDir, opts: JudgeO
         "speedup": ms.get("speedup"), "disturbance_scale": None, "seed": None, "preroll_s": None,
         "plan_certified": pd.plan_summary.get("certified"), "mapping_certified": ms.get("certified"),
         "plan_rotation": getattr(plan, "extra", {}).get("rotation"), "plan_source": str(pd.path / "plan.npz"),
+        "integrity": pd.integrity,
         "platforms": {role: mission.platform(role).identity.as_dict() for role in ("underwater", "space")},
         "inputs": inputs, "claim": claim,
         "underwater": metrics if run == "underwater" else None, "space": metrics if run == "space" else None,
