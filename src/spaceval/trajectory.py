@@ -11,6 +11,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import re
 from collections.abc import Iterable, Iterator, Sequence
 from decimal import Decimal, InvalidOperation
 from pathlib import Path
@@ -62,15 +63,10 @@ def read_trajectory(path: str | Path, required: Iterable[str] = (), interpolate:
                 raise SpacevalError(f"expected {len(header)} values, got {len(row)}", where=f"{p}:{lineno}")
             vals = []
             for name, cell in zip(header, row, strict=True):
-                try:
-                    v = float(cell)
-                except ValueError:
-                    raise SpacevalError(f"column '{name}': '{cell.strip()}' is not a number",
-                                        where=f"{p}:{lineno}") from None
-                if not math.isfinite(v):
-                    raise SpacevalError(f"column '{name}' is {cell.strip()} (NaN or infinite)",
-                                        where=f"{p}:{lineno}")
-                vals.append(v)
+                c = cell.strip()
+                if c.lower().lstrip("+-") in ("nan", "inf", "infinity"):
+                    raise SpacevalError(f"column '{name}' is {c} (NaN or infinite)", where=f"{p}:{lineno}")
+                vals.append(csv_number(cell, name, f"{p}:{lineno}"))
             try:
                 stamp = Decimal(row[it].strip())
             except InvalidOperation:  # pragma: no cover - float() accepted it
@@ -88,6 +84,24 @@ def read_trajectory(path: str | Path, required: Iterable[str] = (), interpolate:
     data = np.array(rows)
     cols = {h: data[:, i] for i, h in enumerate(header) if h != "t"}
     return Signal(data[:, it], cols, interpolate=interpolate, origin=first if first is not None else Decimal(0))
+
+
+#: a number as a CSV reader reads it: optional sign, digits with an optional decimal point, optional exponent
+#: (no ``1_5``, which Python's float() reads as 15, no hex, no ``nan``/``inf``)
+NUMBER = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+
+
+def csv_number(cell: str, column: str, where: str) -> float:
+    """``cell`` as a finite float, if it is a plain decimal number (:data:`NUMBER`); else a ``SpacevalError``
+    naming the column (``where``: file and line)."""
+    c = cell.strip()
+    if not NUMBER.fullmatch(c):
+        what = "not a finite number" if c.lower().lstrip("+-") in ("nan", "inf", "infinity") else "not a number"
+        raise SpacevalError(f"column '{column}': '{c}' is {what}", where=where)
+    v = float(c)
+    if not math.isfinite(v):
+        raise SpacevalError(f"column '{column}': '{c}' is out of range", where=where)
+    return v
 
 
 def csv_rows(reader: Any, p: Path) -> Iterator[list[str]]:

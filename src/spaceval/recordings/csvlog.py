@@ -30,7 +30,6 @@ from __future__ import annotations
 import csv
 import io
 import math
-import re
 from collections.abc import Iterable
 from decimal import Decimal
 from pathlib import Path
@@ -42,7 +41,8 @@ from spaceval.models.quaternion import quat_to_euler
 from spaceval.recordings.series import Recording, Series
 from spaceval.spec.attitude import QUAT_DIMS
 from spaceval.spec.robustness import Signal
-from spaceval.trajectory import MAX_TRAJECTORY_BYTES, csv_rows
+from spaceval.trajectory import MAX_TRAJECTORY_BYTES, csv_number, csv_rows
+from spaceval.trajectory import NUMBER as TRAJECTORY_NUMBER
 from spaceval.yamlio import read_text
 
 GROUPS = {
@@ -57,21 +57,9 @@ REQUIRED = ("pose", "wrench")
 TIME_COLUMNS = {"t": 1_000_000_000, "t_s": 1_000_000_000, "t_ms": 1_000_000, "t_us": 1_000, "t_ns": 1}
 #: undeclared (``t``) times whose median pose interval falls outside this range [s] are not seconds: refused
 SECONDS_PERIOD_RANGE = (1e-5, 0.5)
-#: a number as a CSV reader reads it: optional sign, digits with an optional decimal point, optional exponent
-#: (no ``1_5``, which Python's float() reads as 15, no hex, no ``nan``/``inf``)
-NUMBER = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
-
-
-def number(cell: str, column: str, where: str) -> float:
-    """``cell`` as a finite float, if it is a plain decimal number (:data:`NUMBER`); else a ``SpacevalError``."""
-    c = cell.strip()
-    if not NUMBER.fullmatch(c):
-        what = "not a finite number" if c.lower().lstrip("+-") in ("nan", "inf", "infinity") else "not a number"
-        raise SpacevalError(f"column '{column}': '{c}' is {what}", where=where)
-    v = float(c)
-    if not math.isfinite(v):
-        raise SpacevalError(f"column '{column}': '{c}' is out of range", where=where)
-    return v
+#: a number as a CSV reader reads it, and the reader of one (one definition: :mod:`spaceval.trajectory`)
+NUMBER = TRAJECTORY_NUMBER
+number = csv_number
 
 
 def _decimal(cell: str, column: str, where: str) -> Decimal:
