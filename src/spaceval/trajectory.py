@@ -38,13 +38,7 @@ def read_trajectory(path: str | Path, required: Iterable[str] = (), interpolate:
     text = read_text(p, max_bytes=MAX_TRAJECTORY_BYTES, what="trajectory file")
     with io.StringIO(text, newline="") as fh:
         reader = csv.reader(fh)
-        try:
-            header = next(reader)
-        except StopIteration:
-            raise SpacevalError("trajectory file is empty", where=str(p)) from None
-        except csv.Error as exc:
-            raise SpacevalError(f"not a CSV file ({exc})", where=f"{p}:1") from None
-        header = [h.strip() for h in header]
+        header = csv_header(reader, p, "trajectory file is empty")
         if "t" not in header:
             raise SpacevalError(f"no 't' column (columns: {', '.join(header)})", where=f"{p}:1")
         if len(set(header)) != len(header):
@@ -102,6 +96,17 @@ def csv_number(cell: str, column: str, where: str) -> float:
     if not math.isfinite(v):
         raise SpacevalError(f"column '{column}': '{c}' is out of range", where=where)
     return v
+
+
+def csv_header(reader: Any, p: Path, empty: str = "the CSV file is empty") -> list[str]:
+    """The first row of a :mod:`csv` reader of ``p``, stripped; an empty file (``empty``) or a malformed row is a
+    :class:`SpacevalError`."""
+    try:
+        return [h.strip() for h in next(reader)]
+    except StopIteration:
+        raise SpacevalError(empty, where=str(p)) from None
+    except csv.Error as exc:
+        raise SpacevalError(f"not a CSV file ({exc})", where=f"{p}:1") from None
 
 
 def csv_rows(reader: Any, p: Path) -> Iterator[list[str]]:

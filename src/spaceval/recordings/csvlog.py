@@ -41,7 +41,7 @@ from spaceval.models.quaternion import quat_to_euler
 from spaceval.recordings.series import Recording, Series
 from spaceval.spec.attitude import QUAT_DIMS
 from spaceval.spec.robustness import Signal
-from spaceval.trajectory import MAX_TRAJECTORY_BYTES, csv_number, csv_rows
+from spaceval.trajectory import MAX_TRAJECTORY_BYTES, csv_header, csv_number, csv_rows
 from spaceval.trajectory import NUMBER as TRAJECTORY_NUMBER
 from spaceval.yamlio import read_text
 
@@ -115,12 +115,7 @@ def read_csv(path: str | Path, world: str = "enu", body: str = "flu") -> Recordi
     fh = _utf8_lines(p)
     with fh:
         reader = csv.reader(fh)
-        try:
-            header = [h.strip() for h in next(reader)]
-        except StopIteration:
-            raise SpacevalError("the CSV file is empty", where=str(p)) from None
-        except csv.Error as exc:
-            raise SpacevalError(f"not a CSV file ({exc})", where=f"{p}:1") from None
+        header = csv_header(reader, p, "the CSV file is empty")
         tcols = [h for h in header if h in TIME_COLUMNS]
         if len(tcols) != 1:
             raise SpacevalError(("no time column" if not tcols else f"{len(tcols)} time columns ({', '.join(tcols)})")
@@ -271,12 +266,7 @@ def read_trajectory_signal(path: str | Path, required: Iterable[str] = (), inter
     text = read_text(p, max_bytes=MAX_TRAJECTORY_BYTES, what="trajectory file")
     with io.StringIO(text, newline="") as fh:
         reader = csv.reader(fh)
-        try:
-            header = [h.strip() for h in next(reader)]
-        except StopIteration:
-            raise SpacevalError("trajectory file is empty", where=str(p)) from None
-        except csv.Error as exc:
-            raise SpacevalError(f"not a CSV file ({exc})", where=f"{p}:1") from None
+        header = csv_header(reader, p, "trajectory file is empty")
         if "t" not in header:
             raise SpacevalError(f"no 't' column (columns: {', '.join(header)})", where=f"{p}:1")
         if len(set(header)) != len(header):
