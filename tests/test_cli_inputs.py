@@ -418,3 +418,13 @@ def test_cli_logging_follows_the_current_stderr() -> None:
     with contextlib.redirect_stderr(second):
         logging.getLogger("spaceval.control.nmpc").warning("a warning after the first stream closed")
     assert "spaceval: WARNING: a warning after the first stream closed" in second.getvalue()
+
+
+@pytest.mark.parametrize("arg", [["--dashboard", "abc"], ["--dashboard", ":99999"], ["--scheduler", "notanaddress"],
+                                 ["--scheduler", "tcp://:8786"]])
+def test_campaign_addresses_are_checked_before_any_work(tmp_path: Path, capsys, arg: list[str]) -> None:
+    """Dask's own errors for these came as tracebacks after the plan was made."""
+    code = main(["campaign", str(ROOT / "missions" / "planar.yaml"), "--runs", "1", "-o", str(tmp_path / "c"), *arg])
+    err = capsys.readouterr().err
+    assert code == 2 and "Traceback" not in err and len(err.strip().splitlines()) == 1 and arg[0] in err, err
+    assert not (tmp_path / "c").exists()

@@ -154,14 +154,14 @@ def _cluster(workers: int, scheduler: str | None, processes: bool, dashboard: st
     if scheduler:
         try:
             return None, Client(scheduler, timeout="20s")
-        except OSError as exc:
+        except (OSError, TimeoutError, ValueError) as exc:  # unreachable, unresolvable, not an address
             raise SpacevalError(f"cannot reach the Dask scheduler ({exc})", where=scheduler) from None
     extra: dict[str, Any] = {"dashboard_address": dashboard} if dashboard else {
         "dashboard_address": ":0", "scheduler_kwargs": {"dashboard": False}}
     try:
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=processes,
                                silence_logs=logging.ERROR, **extra)
-    except OSError as exc:  # e.g. the dashboard's address cannot be bound
+    except (OSError, RuntimeError, ValueError) as exc:  # e.g. the dashboard's address cannot be bound or resolved
         raise SpacevalError(f"cannot start the local Dask cluster ({exc})", where=dashboard or "workers") from None
     if dashboard:
         logger.info("dashboard %s", cluster.dashboard_link)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from typing import Any
 
@@ -19,6 +20,21 @@ def _profiles(text: str) -> tuple[str, ...]:
     if bad or not names:
         raise argparse.ArgumentTypeError(f"expected a comma-separated selection of {','.join(PROFILES)}, got '{text}'")
     return names
+
+
+_ADDRESS = re.compile(r"(?:(?:tcp|tls|ucx|ws|wss)://)?(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]*):([0-9]{1,5})")
+
+
+def address(kind: str):
+    """An argparse type: a Dask address with a port (``--scheduler [tcp://]HOST:PORT``, ``--dashboard [HOST]:PORT``),
+    checked before any work (Dask's own errors come as tracebacks, after the plan)."""
+    def parse(text: str) -> str:
+        m = _ADDRESS.fullmatch(text.strip())
+        if not m or int(m.group(2)) > 65535 or (kind == "scheduler" and not m.group(1)):
+            form = "[tcp://]HOST:PORT, e.g. tcp://10.0.0.5:8786" if kind == "scheduler" else "[HOST]:PORT, e.g. :8787"
+            raise argparse.ArgumentTypeError(f"expected {form}, got {text!r}")
+        return text.strip()
+    return parse
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -38,9 +54,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     where = p.add_mutually_exclusive_group()
     where.add_argument("--workers", type=whole(1, 1024, "workers"), default=2, metavar="W",
                        help="local Dask worker processes, one thread each (default 2)")
-    where.add_argument("--scheduler", metavar="ADDRESS",
+    where.add_argument("--scheduler", metavar="ADDRESS", type=address("scheduler"),
                        help="an existing Dask scheduler, e.g. tcp://10.0.0.5:8786 (workers need spaceval installed)")
-    p.add_argument("--dashboard", metavar="ADDRESS", default=None,
+    p.add_argument("--dashboard", metavar="ADDRESS", default=None, type=address("dashboard"),
                    help="serve the local cluster's Dask dashboard there, e.g. :8787 (default: none)")
     p.add_argument("--seed", type=seed, default=0, help="campaign seed, 0 to 2^32 − 1 (default 0); run i's scenario "
                                                        "depends on (seed, i) only")
