@@ -26,6 +26,7 @@ from spaceval.mapping.time_scaling import TimeScaling, dynamics_residual, time_s
 from spaceval.mission import Mission
 from spaceval.models.factory import nominal_model
 from spaceval.models.quaternion import euler_rates_to_body, quat_from_euler, quat_to_euler, rotate_inverse
+from spaceval.npzio import open_npz
 from spaceval.platforms import Platform, load_platform
 from spaceval.platforms.loader import check_platform_unchanged
 from spaceval.spec import Signal, robustness, scale_intervals, to_text
@@ -222,7 +223,7 @@ def read_mapping(plan_dir: str | Path, plan_pose: np.ndarray | None = None) -> M
         if not f.is_file():
             raise SpacevalError("no mapping here (map the plan with `spaceval map`)", where=str(f))
     try:
-        with np.load(npz, allow_pickle=False) as z:
+        with open_npz(npz) as z:
             t, states, inputs = (np.asarray(z[k], float) for k in ("t", "states", "inputs"))
             dt, alpha = float(z["dt"]), float(z["alpha"])
     except (OSError, ValueError, KeyError) as exc:

@@ -25,6 +25,7 @@ from spaceval.atomic import file_sha256
 from spaceval.errors import SpacevalError
 from spaceval.jsonio import number, to_json
 from spaceval.mission.loader import Mission
+from spaceval.npzio import open_npz
 from spaceval.planning.planner import WRENCH_NAMES, PlanResult, StageInfo
 from spaceval.spec.formula import POSE_DIMS, VELOCITY_DIMS
 from spaceval.trajectory import write_trajectory
@@ -119,7 +120,7 @@ def _check_plan(res: PlanResult, p: Path) -> None:
 
 
 def _read_plan(p: Path) -> PlanResult:
-    with np.load(p, allow_pickle=False) as z:
+    with open_npz(p) as z:
         meta = json.loads(str(z["meta"]))
         arr = {k: z[k] for k in z.files}
     if not isinstance(meta, dict):

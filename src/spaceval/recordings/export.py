@@ -43,6 +43,7 @@ import numpy as np
 from spaceval.atomic import fsync_file
 from spaceval.errors import SpacevalError
 from spaceval.models.quaternion import rotate
+from spaceval.npzio import open_npz
 from spaceval.recordings.bag import MessageFactory, write_messages
 from spaceval.recordings.series import body_to_flu, pose_to_enu
 from spaceval.trajectory import write_trajectory
@@ -63,7 +64,7 @@ def plan_arrays(plan_dir: str | Path, frame: str = "enu") -> dict[str, np.ndarra
     if not f.exists():
         raise SpacevalError("no underwater_plan.npz: run `spaceval map` on the plan directory first", where=str(d))
     try:
-        with np.load(f, allow_pickle=False) as z:
+        with open_npz(f) as z:
             missing = [k for k in ("t", "states", "inputs") if k not in z.files]
             if missing:
                 raise SpacevalError(f"damaged: no array {', '.join(repr(k) for k in missing)}", where=str(f))

@@ -45,6 +45,7 @@ from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
 from spaceval.jsonio import to_json
+from spaceval.npzio import open_npz
 from spaceval.sim.runner import RunLog, Stream
 
 # --- NPZ ---------------------------------------------------------------------------------------------
@@ -71,7 +72,7 @@ def write_npz(log: RunLog, path: str | Path, compress: bool = False) -> Path:
 
 def read_npz(path: str | Path) -> RunLog:
     """Read a run log written by :func:`write_npz`."""
-    with np.load(Path(path), allow_pickle=False) as z:
+    with open_npz(Path(path)) as z:
         meta = json.loads(str(z["@meta"]))
         groups: dict[str, dict[str, np.ndarray]] = {}
         for key in z.files:

@@ -68,6 +68,7 @@ from spaceval.conventions import quat_slerp, wrap_angle
 from spaceval.errors import SpacevalError
 from spaceval.mission import Mission, load_mission
 from spaceval.models.factory import nominal_model
+from spaceval.npzio import open_npz
 from spaceval.platforms import load_platform
 from spaceval.platforms.loader import Platform, check_platform_unchanged
 from spaceval.recordings.series import (
@@ -183,7 +184,7 @@ def load_plan_dir(path: str | Path, mission_file: str | None = None, *, verify: 
         integrity = verify_plan_dir(d, mission, summary, None, accept_changed).as_dict() if verify else None
         return PlanDir(d, mission, plan, None, None, None, None, summary, integrity)
     try:
-        with np.load(d / "underwater_plan.npz", allow_pickle=False) as z:
+        with open_npz(d / "underwater_plan.npz") as z:
             t, states, inputs = z["t"], z["states"], z["inputs"]
     except (OSError, EOFError, ValueError, KeyError, zipfile.BadZipFile) as exc:
         raise SpacevalError(f"not a readable underwater plan ({type(exc).__name__}: {exc}): map it again",
