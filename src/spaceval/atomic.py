@@ -250,24 +250,7 @@ def check_output_target(target: str | Path, command: str = "", inputs: Sequence[
                                 f"`spaceval {command or 'this command'}`; choose another output directory",
                                 where=str(target))
     _check_target(t, keep_existing=False)
-    _refuse_resumable(t, command)
-    _refuse_other_command(t, command)
-
-
-def _refuse_resumable(target: Path, command: str) -> None:
-    """A directory kept by :func:`resumable_dir` (a campaign: hours of runs) is never replaced by another
-    job's output (e.g. ``campaign --rerun I -o`` the campaign's own directory)."""
-    marker = target / MARKER
-    if not marker.is_file():
-        return
-    try:
-        info = json.loads(marker.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return
-    if isinstance(info, dict) and info.get("resumable"):
-        raise SpacevalError(f"holds the results of `spaceval {info.get('command', '?')}` (kept run by run): "
-                            f"refusing to replace them with the output of `{command or 'this command'}`; "
-                            "choose another directory", where=str(target))
+    _refuse_others(t, command)
 
 
 #: commands whose outputs may replace each other's (``map`` adds to a plan's directory; ``save plan`` is the
@@ -275,19 +258,23 @@ def _refuse_resumable(target: Path, command: str) -> None:
 _FAMILIES = {"plan": "plan", "map": "plan", "save plan": "plan"}
 
 
-def _refuse_other_command(target: Path, command: str) -> None:
-    """No command replaces another command's output (``validate -o`` a judged pool run's directory): the marker
-    names who wrote ``target``; a directory without a command name (older outputs, tests) is not refused."""
-    if not command:
-        return
+def _refuse_others(target: Path, command: str) -> None:
+    """What ``target``'s marker says may not be replaced by ``command``'s output: a directory kept by
+    :func:`resumable_dir` (a campaign: hours of runs; e.g. ``campaign --rerun I -o`` the campaign's own directory),
+    never; another command's output (``validate -o`` a judged pool run's directory), neither. A directory without
+    a readable marker or a command name (older outputs, tests) is not refused here."""
     try:
         info = json.loads((target / MARKER).read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return
-    theirs = info.get("command") if isinstance(info, dict) else None
-    if not theirs or info.get("resumable"):
+    if not isinstance(info, dict):
         return
-    if _FAMILIES.get(theirs, theirs) != _FAMILIES.get(command, command):
+    if info.get("resumable"):
+        raise SpacevalError(f"holds the results of `spaceval {info.get('command', '?')}` (kept run by run): "
+                            f"refusing to replace them with the output of `{command or 'this command'}`; "
+                            "choose another directory", where=str(target))
+    theirs = info.get("command")
+    if command and theirs and _FAMILIES.get(theirs, theirs) != _FAMILIES.get(command, command):
         raise SpacevalError(f"holds the output of `spaceval {theirs}`: refusing to replace it with the output of "
                             f"`spaceval {command}`; choose another directory (or remove this one)", where=str(target))
 
@@ -331,8 +318,7 @@ def output_dir(target: str | Path, command: str = "", keep_existing: bool = Fals
     with DirLock(target, command):
         _recover_or_raise(target)
         _check_target(target, keep_existing)
-        _refuse_resumable(target, command)
-        _refuse_other_command(target, command)
+        _refuse_others(target, command)
         existed = target.exists()
         stage = target.parent / f".{target.name}.stage-{os.getpid()}-{secrets.token_hex(4)}"
         try:

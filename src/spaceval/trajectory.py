@@ -8,6 +8,7 @@ the first stamp is the signal's ``origin``.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import math
@@ -35,14 +36,7 @@ def read_trajectory(path: str | Path, required: Iterable[str] = (), interpolate:
     strictly increasing.
     """
     p = Path(path)
-    text = read_text(p, max_bytes=MAX_TRAJECTORY_BYTES, what="trajectory file")
-    with io.StringIO(text, newline="") as fh:
-        reader = csv.reader(fh)
-        header = csv_header(reader, p, "trajectory file is empty")
-        if "t" not in header:
-            raise SpacevalError(f"no 't' column (columns: {', '.join(header)})", where=f"{p}:1")
-        if len(set(header)) != len(header):
-            raise SpacevalError("repeated column names", where=f"{p}:1")
+    with trajectory_table(p) as (reader, header):
         for r in required:
             if r not in header:
                 raise SpacevalError(f"missing column '{r}' (columns: {', '.join(header)})", where=f"{p}:1")
@@ -96,6 +90,21 @@ def csv_number(cell: str, column: str, where: str) -> float:
     if not math.isfinite(v):
         raise SpacevalError(f"column '{column}': '{c}' is out of range", where=where)
     return v
+
+
+@contextlib.contextmanager
+def trajectory_table(p: Path) -> Iterator[tuple[Any, list[str]]]:
+    """``(reader, header)`` of the trajectory CSV ``p`` (UTF-8, at most :data:`MAX_TRAJECTORY_BYTES`), its header
+    checked: a ``t`` column, no name repeated (errors name the file and line)."""
+    text = read_text(p, max_bytes=MAX_TRAJECTORY_BYTES, what="trajectory file")
+    with io.StringIO(text, newline="") as fh:
+        reader = csv.reader(fh)
+        header = csv_header(reader, p, "trajectory file is empty")
+        if "t" not in header:
+            raise SpacevalError(f"no 't' column (columns: {', '.join(header)})", where=f"{p}:1")
+        if len(set(header)) != len(header):
+            raise SpacevalError("repeated column names", where=f"{p}:1")
+        yield reader, header
 
 
 def csv_header(reader: Any, p: Path, empty: str = "the CSV file is empty") -> list[str]:

@@ -6,6 +6,7 @@ import argparse
 import logging
 import math
 from pathlib import Path
+from typing import Any
 
 from spaceval.atomic import check_output_target
 from spaceval.cli.args import real
@@ -87,18 +88,20 @@ def _offsets(items: list[str]) -> dict[str, float]:
     return out
 
 
-def read_recording(args: argparse.Namespace):
-    """The recording named by ``args.run_log`` (bag or CSV) with the topics and frames of ``args``."""
+def read_recording(args: argparse.Namespace, pd: Any):
+    """The recording named by ``args.run_log`` (bag or CSV) with the topics and frames of ``args``; ``pd``: the
+    verified plan directory (its mission names the tested robot, whose allocation and setpoint scales a bag may
+    need)."""
     from spaceval.recordings.bag import BagTopics, read_bag
     from spaceval.recordings.csvlog import read_csv
 
     path = Path(args.run_log)
     if path.suffix.lower() == ".csv":
         return read_csv(path, world=args.world_frame, body=args.body_frame)
-    from spaceval.validation.recorded import load_plan_dir, tested_platform
+    from spaceval.validation.recorded import tested_platform
 
-    def tested():  # read only when the recording needs it (thruster forces, PX4 setpoints); verified by cmd_judge
-        return tested_platform(load_plan_dir(args.plan, args.mission, verify=False).mission, args.platform)
+    def tested():  # only when the recording needs it (thruster forces, PX4 setpoints)
+        return tested_platform(pd.mission, args.platform)
 
     topics = BagTopics(pose=args.pose_topic, measurement=args.measurement_topic, wrench=args.wrench_topic,
                        thrusters=args.thruster_topic, space_wrench=args.space_wrench_topic, start=args.start_topic,
@@ -125,7 +128,7 @@ def cmd_judge(args: argparse.Namespace) -> int:
     log.info("verifying %s against the mission (hashes, certification, mapping recomputed)", args.plan)
     pd = load_plan_dir(args.plan, args.mission, accept_changed=args.accept_changed)
     log.info("reading %s", args.run_log)
-    rec = read_recording(args)
+    rec = read_recording(args, pd)
     opts = JudgeOptions(condition=copts, platform=args.platform, figures=not args.no_figures)
     s = judge_to_dir(rec, pd, args.out, opts, args.mission)
     if args.json:

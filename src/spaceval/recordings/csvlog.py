@@ -41,9 +41,8 @@ from spaceval.models.quaternion import quat_to_euler
 from spaceval.recordings.series import Recording, Series
 from spaceval.spec.attitude import QUAT_DIMS
 from spaceval.spec.robustness import Signal
-from spaceval.trajectory import MAX_TRAJECTORY_BYTES, csv_header, csv_number, csv_rows
 from spaceval.trajectory import NUMBER as TRAJECTORY_NUMBER
-from spaceval.yamlio import read_text
+from spaceval.trajectory import csv_header, csv_number, csv_rows, trajectory_table
 
 GROUPS = {
     "pose": ("x", "y", "z", "qw", "qx", "qy", "qz"),
@@ -263,14 +262,7 @@ def read_trajectory_signal(path: str | Path, required: Iterable[str] = (), inter
     missing columns, a value that is not a number, NaN or infinite, time not strictly increasing).
     """
     p = Path(path)
-    text = read_text(p, max_bytes=MAX_TRAJECTORY_BYTES, what="trajectory file")
-    with io.StringIO(text, newline="") as fh:
-        reader = csv.reader(fh)
-        header = csv_header(reader, p, "trajectory file is empty")
-        if "t" not in header:
-            raise SpacevalError(f"no 't' column (columns: {', '.join(header)})", where=f"{p}:1")
-        if len(set(header)) != len(header):
-            raise SpacevalError("repeated column names", where=f"{p}:1")
+    with trajectory_table(p) as (reader, header):
         used, derive = _used_columns(header, [r for r in required if r != "t"], f"{p}:1")
         idx = [header.index(c) for c in used]
         it = header.index("t")

@@ -111,12 +111,9 @@ def verify_plan_dir(d: str | Path, mission: Mission, summary: dict[str, Any], ma
         rec.hashes = "changed" if rec.accepted_changes else "verified"
     # 2. the plan against the mission now (what validate --plan checks); 3. the mapping recomputed
     if mapping is None:
-        from spaceval.planning.certify import certify
-        from spaceval.validation.pipeline import _check_saved_rho, _saved_plan
+        from spaceval.validation.pipeline import check_saved_plan
 
-        res, source = _saved_plan(d, mission, ValidateOptions())
-        quick = certify(res, mission, nonlinear=False)
-        _check_saved_rho(quick, res, source)
+        _, source, quick = check_saved_plan(d, mission)
         bad = [c for c in quick.checks if not c.passed]
         if bad:
             raise SpacevalError(f"the plan fails its '{bad[0].name}' check against the mission ({bad[0].detail}): "

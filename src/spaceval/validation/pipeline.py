@@ -280,6 +280,17 @@ def _certification(summary_file: Path) -> CertificationReport:
                             where=str(summary_file)) from None
 
 
+def check_saved_plan(path: str | Path, mission: Mission, opts: ValidateOptions | None = None
+                     ) -> tuple[PlanResult, str, CertificationReport]:
+    """A saved plan (:func:`load_saved_plan`) checked against ``mission`` (:func:`check_plan_matches`, its ρ
+    recomputed on the mission's specification): the plan, the file it came from and its cheap certification now
+    (ρ, inputs, dynamics; no NLP), for the caller to judge."""
+    res, source = _saved_plan(path, mission, opts or ValidateOptions())
+    quick = certify(res, mission, nonlinear=False)
+    _check_saved_rho(quick, res, source)
+    return res, source, quick
+
+
 def load_prepared(path: str | Path, mission: Mission, opts: ValidateOptions | None = None) -> Prepared:
     """The offline stages :func:`save_prepared` wrote into ``path`` (or a ``spaceval validate`` run's ``plan/``),
     for ``mission``, without planning, certifying or mapping again. Checked as ``spaceval validate --plan``
@@ -287,10 +298,8 @@ def load_prepared(path: str | Path, mission: Mission, opts: ValidateOptions | No
     certification's cheap checks, which must pass) and the mapping against the plan and the mission's
     underwater platform: a mismatch is a :class:`SpacevalError` naming the file and the field."""
     opts = opts or ValidateOptions()
-    res, source = _saved_plan(path, mission, opts)
+    res, source, quick = check_saved_plan(path, mission, opts)
     f = Path(source)
-    quick = certify(res, mission, nonlinear=False)  # ρ, inputs, dynamics: no NLP
-    _check_saved_rho(quick, res, source)
     cert = _certification(f.parent / "summary.json")
     recorded = {c.name: c.passed for c in cert.checks}
     for c in quick.checks:

@@ -127,7 +127,7 @@ class PlanDir:
     inputs: np.ndarray | None  # underwater feed-forward wrench per knot (6), zero on the last
     mapping: dict[str, Any] | None  # mapping.json
     plan_summary: dict[str, Any]  # summary.json of the plan
-    #: what was re-verified (spaceval.validation.integrity.Integrity.as_dict); None: not verified
+    #: what was re-verified (spaceval.validation.integrity.Integrity.as_dict)
     integrity: dict[str, Any] | None = None
 
     @property
@@ -151,10 +151,9 @@ def _json(path: Path) -> dict[str, Any]:
         raise SpacevalError(f"not valid JSON ({exc.msg}, line {exc.lineno})", where=str(path)) from None
 
 
-def load_plan_dir(path: str | Path, mission_file: str | None = None, *, verify: bool = True,
-                  accept_changed: bool = False) -> PlanDir:
-    """Read a directory written by ``spaceval plan`` + ``spaceval map`` (or ``validate``: its ``plan/``) and, with
-    ``verify``, re-verify it (:func:`spaceval.validation.integrity.verify_plan_dir`: the files' hashes since
+def load_plan_dir(path: str | Path, mission_file: str | None = None, *, accept_changed: bool = False) -> PlanDir:
+    """Read a directory written by ``spaceval plan`` + ``spaceval map`` (or ``validate``: its ``plan/``) and re-verify
+    it (:func:`spaceval.validation.integrity.verify_plan_dir`: the files' hashes since
     planning — a change is refused unless ``accept_changed`` —, the plan certified against the mission as it is
     now, the mapping recomputed); ``PlanDir.integrity`` records what was checked."""
     from spaceval.planning.plan_io import read_plan
@@ -181,7 +180,7 @@ def load_plan_dir(path: str | Path, mission_file: str | None = None, *, verify: 
         check_platform_unchanged(rec, mission.platform(role), "plan", where=str(d / "plan.npz"))
     if not ((d / "underwater_plan.npz").exists() and (d / "mapping.json").exists()):
         # a space plan only: enough to judge the space platform (ATMOS on its floor)
-        integrity = verify_plan_dir(d, mission, summary, None, accept_changed).as_dict() if verify else None
+        integrity = verify_plan_dir(d, mission, summary, None, accept_changed).as_dict()
         return PlanDir(d, mission, plan, None, None, None, None, summary, integrity)
     try:
         with open_npz(d / "underwater_plan.npz") as z:
@@ -192,7 +191,7 @@ def load_plan_dir(path: str | Path, mission_file: str | None = None, *, verify: 
     mapping = _json(d / "mapping.json")
     check_platform_unchanged(mapping.get("platform_id") or {"name": mapping.get("platform")}, mission.underwater,
                              "mapping", where=str(d / "mapping.json"))
-    integrity = verify_plan_dir(d, mission, summary, mapping, accept_changed).as_dict() if verify else None
+    integrity = verify_plan_dir(d, mission, summary, mapping, accept_changed).as_dict()
     return PlanDir(d, mission, plan, t, states, inputs, mapping, summary, integrity)
 
 
