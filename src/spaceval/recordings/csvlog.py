@@ -41,8 +41,8 @@ from spaceval.models.quaternion import quat_to_euler
 from spaceval.recordings.series import Recording, Series
 from spaceval.spec.attitude import QUAT_DIMS
 from spaceval.spec.robustness import Signal
-from spaceval.trajectory import NUMBER as TRAJECTORY_NUMBER
-from spaceval.trajectory import csv_header, csv_number, csv_rows, trajectory_table
+from spaceval.trajectory import NUMBER, csv_header, csv_rows, trajectory_table
+from spaceval.trajectory import csv_number as number  # a number as a CSV reader reads it (one definition)
 
 GROUPS = {
     "pose": ("x", "y", "z", "qw", "qx", "qy", "qz"),
@@ -56,9 +56,6 @@ REQUIRED = ("pose", "wrench")
 TIME_COLUMNS = {"t": 1_000_000_000, "t_s": 1_000_000_000, "t_ms": 1_000_000, "t_us": 1_000, "t_ns": 1}
 #: undeclared (``t``) times whose median pose interval falls outside this range [s] are not seconds: refused
 SECONDS_PERIOD_RANGE = (1e-5, 0.5)
-#: a number as a CSV reader reads it, and the reader of one (one definition: :mod:`spaceval.trajectory`)
-NUMBER = TRAJECTORY_NUMBER
-number = csv_number
 
 
 def _decimal(cell: str, column: str, where: str) -> Decimal:
