@@ -305,6 +305,30 @@ def test_angles_are_interpolated_the_short_way() -> None:
     assert Evaluator(s, R).value(parse("in(R)"), 0.5) == pytest.approx(0.25, abs=1e-12)
 
 
+def test_raw_angles_are_interpolated_linearly_like_positions() -> None:
+    """With ``wrap_angles: false`` (comparisons on the raw value) an angle is interpolated as a position is: a
+    step 3.0 -> -3.0 passes through 0, not through π, so G over a linear predicate is attained at the samples
+    (checked against a dense evaluation of the same piecewise-linear signal) and a point window is continuous in
+    the sample times (moving the second sample by 1 µs moves the value by ~1 µs·6 rad/s, it does not flip)."""
+    yaw = np.array([3.0, -3.0])
+    s = Signal(np.array([0.0, 1.0]), {"yaw": yaw}, interpolate=True)
+    g = robustness(parse("G[0,1] yaw <= 3.1", ("yaw",)), s)[0]
+    dense = np.linspace(0.0, 1.0, 100001)
+    assert g == pytest.approx(float(np.min(3.1 - np.interp(dense, [0.0, 1.0], yaw))), abs=1e-12)
+    f = parse("F[1,1] yaw <= 3.1", ("yaw",))
+    moved = Signal(np.array([0.0, 1.0 + 1e-6]), {"yaw": yaw}, interpolate=True)
+    assert robustness(f, s)[0] == pytest.approx(6.1, abs=1e-12)
+    assert robustness(f, moved)[0] == pytest.approx(6.1 - 6e-6, abs=1e-9)
+    # half way the raw yaw is 0, not ±π
+    assert Evaluator(s, {}).value(parse("yaw <= 0.5", ("yaw",)), 0.5) == pytest.approx(0.5, abs=1e-12)
+    # a region compared on the circle (wrap) still takes the short way on the same samples
+    R = {"R": Region("R", ("yaw",), (0.0,), (1.0,))}
+    assert Evaluator(s, R).value(parse("in(R)", ("yaw",), regions=R), 0.5) == pytest.approx(0.5 - math.pi, abs=1e-12)
+    # the same region with wrap off compares raw values: half way the raw yaw is 0, the centre
+    Rr = {"R": Region("R", ("yaw",), (0.0,), (1.0,), wrap=(False,))}
+    assert Evaluator(s, Rr).value(parse("in(R)", ("yaw",), regions=Rr), 0.5) == pytest.approx(0.5, abs=1e-12)
+
+
 def test_epoch_csv_and_zero_based_csv_give_identical_signals(tmp_path: Path) -> None:
     rng = np.random.default_rng(5)
     ns = np.cumsum(rng.integers(7_000_000, 10_000_000, 400))  # nanoseconds, uneven ~120 Hz

@@ -46,7 +46,6 @@ from spaceval.conventions import quat_interp, wrap_angle  # wrap_angle: also spe
 from spaceval.errors import SpacevalError
 from spaceval.spec.attitude import ATTITUDE_NODES, QUAT_DIMS, attitude_rho
 from spaceval.spec.formula import (
-    ANGLE_DIMS,
     Always,
     And,
     Eventually,
@@ -435,14 +434,26 @@ class Evaluator:
             return self._until(f, g)
         if g is self.signal.tau:
             return self._eval(f)
-        dims = (tuple(k for k, _ in f.coefs) if isinstance(f, Linear)
-                else region_view_dims(self.region(f.region)) if isinstance(f, InRegion) else None)
-        return Evaluator(self._view(g, dims), self.regions)._eval(f)
+        dims: tuple[str, ...] | None = None
+        circle: frozenset[str] = frozenset()  # the angles this predicate compares on the circle
+        if isinstance(f, Linear):
+            dims = tuple(k for k, _ in f.coefs)  # raw values, angles included (wrap_angles: false)
+        elif isinstance(f, InRegion):
+            reg = self.region(f.region)
+            dims = region_view_dims(reg)
+            circle = frozenset(d for d, w in zip(reg.dims, reg.wrap, strict=True) if w)
+        return Evaluator(self._view(g, dims, circle), self.regions)._eval(f)
 
-    def _view(self, g: np.ndarray, dims: tuple[str, ...] | None = None) -> Signal:
+    def _view(self, g: np.ndarray, dims: tuple[str, ...] | None = None,
+              circle: frozenset[str] = frozenset()) -> Signal:
         """The interpolated signal at the times ``g`` (relative to the first sample; all columns, or ``dims``):
-        Euler angles linearly the short way, other columns linearly, the attitude ``qw..qz`` by slerp
-        (:func:`~spaceval.conventions.quat_interp`: the geodesic between the two samples, whatever their signs)."""
+        the angles in ``circle`` (those the predicate compares on the circle) linearly the short way (a step taken
+        in (−π, π]), every other column — raw angles included — linearly, the attitude ``qw..qz`` by slerp
+        (:func:`~spaceval.conventions.quat_interp`: the geodesic between the two samples, whatever their signs).
+        A raw angle is thus piecewise linear like a position (a step 3.0 → −3.0 passes through 0), so the
+        exactness of F and G over linear predicates holds for it too; a recording whose angles come from a
+        quaternion is made continuous in time before (the judge's executed signal, ``spec robustness`` on
+        ``qw..qz``), so a turn through π is seen as yaw > π there."""
         s = self.signal
         tau = s.tau
         j = np.clip(np.searchsorted(tau, g, side="right") - 1, 0, max(tau.size - 2, 0))
@@ -459,7 +470,7 @@ class Evaluator:
                 cols[d] = np.full(g.size, v[0])
                 continue
             step = np.diff(v)
-            if d in ANGLE_DIMS:
+            if d in circle:
                 step = wrap_angle(step)
             frac = (g - tau[j]) / (tau[j + 1] - tau[j])
             val = v[j] + frac * step[j]
