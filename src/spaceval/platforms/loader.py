@@ -22,6 +22,10 @@ Schema (SI units, FLU body frame; see the shipped files for commented examples):
        water_density: kg/m³, gravity: m/s² (optional, 9.81), r_g: [3] m, r_b: [3] m}
     orbit: {altitude: m, mu: m³/s² (optional), earth_radius: m (optional)}   # space, optional
     px4: {thrust_scale: [3] N, torque_scale: [3] N·m}   # optional: the wrench of a setpoint of 1 per FRD axis
+    ardusub:                       # optional: ArduSub's RC override normalisation (spaceval.platforms.ardusub)
+      {channels: {AXIS: RC channel}, pwm: {min, neutral, max} µs, full_stick: {AXIS: [6] N, N·m},
+       mixer_groups: [[AXIS, ...], ...], motors: [{output, sense}] per thruster,
+       thruster_curve: {deadband: µs, forward: [[µs, N], ...], reverse: [[µs, N], ...]}}
 """
 
 from __future__ import annotations
@@ -41,6 +45,8 @@ from spaceval.yamlio import Fields, YamlDoc, parse_yaml, read_text, to_number
 
 WRENCH_LABELS: tuple[str, ...] = WRENCH_AXES
 KINDS = ("space", "underwater")
+#: ArduSub's six motion axes, in the order of :mod:`spaceval.platforms.ardusub`'s arrays
+ARDUSUB_AXES = ("forward", "lateral", "throttle", "roll", "pitch", "yaw")
 UNIT_TOL = 1e-6  # allowed | ||direction|| − 1 |
 
 
@@ -84,6 +90,34 @@ class PlatformId:
 
 
 @dataclass(frozen=True, eq=False)
+class ArduSubMap:
+    """A platform's ArduSub normalisation (the file's ``ardusub`` block; docs/platforms.md), axes in the order
+    :data:`ARDUSUB_AXES`: the RC ``channels`` (1-based), the PWM range ``pwm_min < pwm_neutral < pwm_max`` [µs]
+    (symmetric), ``full_stick`` (6×6: column j the FLU body wrench [N, N·m] of full positive stick on axis j
+    alone), ``groups`` (axis indices sharing thrusters), per platform thruster its servo ``outputs`` and
+    ``sense`` (+1: a PWM above neutral pushes along its direction), and the thruster curve: no thrust within
+    ``deadband_us`` of neutral, then ``forward`` / ``reverse`` (k×2: µs from neutral, thrust [N] ≥ 0) along
+    the thruster's strong and weak side."""
+
+    channels: tuple[int, ...]
+    pwm_min: float
+    pwm_neutral: float
+    pwm_max: float
+    full_stick: np.ndarray
+    groups: tuple[tuple[int, ...], ...]
+    outputs: tuple[int, ...]
+    sense: np.ndarray
+    deadband_us: float
+    forward: np.ndarray
+    reverse: np.ndarray
+
+    @property
+    def span_us(self) -> float:
+        """µs from neutral to full stick (and to a thruster's full output)."""
+        return self.pwm_max - self.pwm_neutral
+
+
+@dataclass(frozen=True, eq=False)
 class Platform:
     """A robot platform: rigid body, thrusters, wrench limits U, disturbance box D (SI, FLU).
 
@@ -113,6 +147,8 @@ class Platform:
     #: PX4's normalisation ``(thrust_scale (3) [N], torque_scale (3) [N·m])``: a thrust (torque) setpoint of 1 on
     #: an FRD body axis is this force (torque); None: derived from the thrusters (:attr:`setpoint_scales`)
     px4: tuple[np.ndarray, np.ndarray] | None = None
+    #: ArduSub's RC override normalisation (the file's ``ardusub`` block), None without one
+    ardusub: ArduSubMap | None = None
 
     @property
     def axis_reach(self) -> tuple[np.ndarray, np.ndarray]:
@@ -392,12 +428,112 @@ def _orbit(f: Fields) -> OrbitParams:
     )
 
 
+def _curve(f: Fields, key: str, deadband: float, span: float) -> np.ndarray:
+    """A thruster curve side: pairs [µs from neutral, N], µs strictly increasing in (deadband, span] and ending at
+    span, thrust ≥ 0 and non-decreasing, positive at full output."""
+    raw = f.raw(key)
+    if not isinstance(raw, list) or not raw:
+        raise f.error(key, "expected a list of [µs from neutral, thrust N] pairs")
+    rows = []
+    for i, pair in enumerate(raw):
+        if not isinstance(pair, list) or len(pair) != 2:
+            raise f.error((key, i), "expected a pair [µs from neutral, thrust N]")
+        rows.append(_numbers(f, (key, i), pair))
+    c = np.array(rows)
+    for i in range(len(c)):
+        us, n = c[i]
+        lo = deadband if i == 0 else c[i - 1, 0]
+        if not us > lo:
+            raise f.error((key, i, 0), f"{us:g} µs must exceed {'the deadband' if i == 0 else 'the point before'} "
+                                       f"({lo:g} µs)")
+        if us > span:
+            raise f.error((key, i, 0), f"{us:g} µs is beyond full output ({span:g} µs from neutral)")
+        if n < 0 or (i > 0 and n < c[i - 1, 1]):
+            raise f.error((key, i, 1), f"thrust {n:g} N must be non-negative and not below the point before")
+    if c[-1, 0] != span:
+        raise f.error(key, f"the curve must end at full output ({span:g} µs from neutral), it ends at "
+                           f"{c[-1, 0]:g} µs")
+    if not c[-1, 1] > 0:
+        raise f.error((key, len(c) - 1, 1), "the thrust at full output must be positive")
+    return c
+
+
+def _ardusub(f: Fields, thr: Thrusters) -> ArduSubMap:
+    """The ``ardusub`` block (see :class:`ArduSubMap`)."""
+    a = f.sub("ardusub")
+    a.reject_unknown({"channels", "pwm", "full_stick", "mixer_groups", "motors", "thruster_curve"})
+    axes = set(ARDUSUB_AXES)
+    ch = a.sub("channels")
+    ch.reject_unknown(axes)
+    channels = []
+    for ax in ARDUSUB_AXES:
+        v = ch.number(ax)
+        if v != int(v) or not 1 <= v <= 18:
+            raise ch.error(ax, f"an RC channel is a whole number in [1, 18] (RC_CHANNELS_OVERRIDE), got {v:g}")
+        if int(v) in channels:
+            raise ch.error(ax, f"RC channel {int(v)} is already {ARDUSUB_AXES[channels.index(int(v))]}'s")
+        channels.append(int(v))
+    pw = a.sub("pwm")
+    pw.reject_unknown({"min", "neutral", "max"})
+    lo, mid, hi = (pw.number(k, positive=True) for k in ("min", "neutral", "max"))
+    if not lo < mid < hi:
+        raise pw.error("neutral", f"expected min < neutral < max, got {lo:g}, {mid:g}, {hi:g} µs")
+    if abs((hi - mid) - (mid - lo)) > 1e-9:
+        raise pw.error("max", f"the range must be symmetric about neutral (ArduSub's outputs are neutral ± the "
+                              f"same span): {mid - lo:g} µs below, {hi - mid:g} µs above")
+    fs = a.sub("full_stick")
+    fs.reject_unknown(axes)
+    M = np.array([fs.vector(ax, 6) for ax in ARDUSUB_AXES]).T
+    if np.linalg.cond(M) > 1e8:
+        raise a.error("full_stick", "the six axes' full-stick wrenches are not independent (the matrix is "
+                                    "singular): a wrench could not be turned into sticks")
+    groups_raw = a.raw("mixer_groups", [])
+    if not isinstance(groups_raw, list):
+        raise a.error("mixer_groups", "expected a list of lists of axis names")
+    groups, seen = [], set()
+    for i, g in enumerate(groups_raw):
+        if not isinstance(g, list) or not g or not all(isinstance(n, str) for n in g):
+            raise a.error(("mixer_groups", i), "expected a non-empty list of axis names")
+        for j, n in enumerate(g):
+            if n not in axes:
+                raise a.error(("mixer_groups", i, j), f"unknown axis '{n}' (axes: {', '.join(ARDUSUB_AXES)})")
+            if n in seen:
+                raise a.error(("mixer_groups", i, j), f"axis '{n}' is in two groups")
+            seen.add(n)
+        groups.append(tuple(ARDUSUB_AXES.index(n) for n in g))
+    mo = a.raw("motors")
+    if not isinstance(mo, list) or len(mo) != thr.count:
+        raise a.error("motors", f"expected one entry {{output, sense}} per thruster ({thr.count})")
+    outputs, sense = [], []
+    for i in range(len(mo)):
+        m = Fields(a.doc, (*a.path, "motors", i))
+        m.reject_unknown({"output", "sense"})
+        o = m.number("output")
+        if o != int(o) or not 1 <= o <= 32:
+            raise m.error("output", f"a servo output is a whole number in [1, 32], got {o:g}")
+        if int(o) in outputs:
+            raise m.error("output", f"servo output {int(o)} drives thruster {outputs.index(int(o)) + 1} already")
+        s_ = m.number("sense")
+        if s_ not in (1.0, -1.0):
+            raise m.error("sense", f"expected 1 or -1, got {s_:g}")
+        outputs.append(int(o))
+        sense.append(s_)
+    tc = a.sub("thruster_curve")
+    tc.reject_unknown({"deadband", "forward", "reverse"})
+    span = hi - mid
+    db = tc.number("deadband", nonneg=True)
+    if not db < span:
+        raise tc.error("deadband", f"the deadband ({db:g} µs) must be below full output ({span:g} µs)")
+    return ArduSubMap(tuple(channels), lo, mid, hi, M, tuple(groups), tuple(outputs), np.array(sense), db,
+                      _curve(tc, "forward", db, span), _curve(tc, "reverse", db, span))
+
+
 def platform_from_doc(doc: YamlDoc, default_name: str = "platform") -> Platform:
     """Validate a parsed platform YAML document and build the :class:`Platform`."""
     f = Fields(doc)
     f.reject_unknown(
         {"name", "kind", "planar", "description", "sources", "rigid_body", "thrusters", "limits", "hydro", "orbit",
-         "px4"}
+         "px4", "ardusub"}
     )
     name = f.string("name", default_name)
     kind = f.string("kind")
@@ -433,6 +569,7 @@ def platform_from_doc(doc: YamlDoc, default_name: str = "platform") -> Platform:
                 raise x.error(key, "setpoint scales must be positive finite numbers (N or N·m per unit setpoint)")
             scales.append(v)
         px4 = (scales[0], scales[1])
+    ardusub = _ardusub(f, thr) if f.has("ardusub") else None
     G = thr.allocation_matrix()
     return Platform(
         name=name,
@@ -449,4 +586,5 @@ def platform_from_doc(doc: YamlDoc, default_name: str = "platform") -> Platform:
         sources=sources,
         file=str(Path(doc.file).resolve()) if doc.file and not doc.file.startswith("<") else doc.file,
         px4=px4,
+        ardusub=ardusub,
     )

@@ -51,3 +51,56 @@ limits:
 px4:
   thrust_scale: [72.0, 72.0, 26.0]   # N
   torque_scale: [20.0, 14.0, 22.0]   # N·m
+# ArduSub over MAVLink (spaceval fly --robot ardusub:..., sil --serve mavlink:...): RC_CHANNELS_OVERRIDE in MANUAL
+# mode (custom mode 19), docs/platforms.md and docs/pool.md. Sources:
+#   [AS]   ArduPilot source: ArduSub/mode_manual.cpp (MANUAL hands each channel's norm_input() to the mixer;
+#          throttle as (norm_input + 1)/2, so 1500 µs is no vertical thrust), ArduSub/joystick.cpp (overrides
+#          0-5 = pitch, roll, throttle, yaw, forward, lateral: RCMAP's defaults), libraries/RC_Channel/
+#          RC_Channel.cpp (norm_input: (pwm - trim) / (max - trim), RCn_MIN/TRIM/MAX 1100/1500/1900 µs),
+#          libraries/AP_Motors/AP_Motors6DOF.cpp (frame SUB_FRAME_VECTORED_6DOF: motors 1-4 horizontal with
+#          factors ±1 on forward, lateral and yaw, motors 5-8 vertical with ±1 on throttle, roll and pitch; a
+#          thruster's output 1500 + 400 µs × its mix; each group scaled down when a mix exceeds 1)
+#   [T200] Blue Robotics, "T200 Public Performance Data 10-20V (September 2019)", sheet 16 V: bollard thrust
+#          of one T200 on the Basic ESC R3 in 4 µs steps, kgf × 9.80665 = N (read every 40 µs; the sheet
+#          drops rotation below 300 RPM to zero: no thrust through ±28 µs, thrust from ±32 µs)
+ardusub:
+  # RC channel (1-based) of each motion axis: ArduSub's RCMAP defaults [AS]
+  channels: {forward: 5, lateral: 6, throttle: 3, roll: 2, pitch: 1, yaw: 4}
+  # µs: RCn_MIN / RCn_TRIM / RCn_MAX defaults; a thruster's output is neutral ± 400 µs × its mix [AS]
+  pwm: {min: 1100, neutral: 1500, max: 1900}
+  # ArduSub's axis signs: forward +, lateral + = right, throttle + = up, roll + = right side down, pitch + =
+  # nose up, yaw + = nose right (clockwise seen from above) [AS]. The body wrench [Fx, Fy, Fz, τx, τy, τz]
+  # (N, N·m, FLU) of full positive stick on one axis alone: every thruster of the axis' group at ±400 µs
+  # [AS], two pushing along their strong (forward) side at 51.44 N and two along their weak side at 39.91 N
+  # [T200], through the thrusters' positions and directions above [vB]. The horizontal thrusters sit 8.5 cm
+  # below the CG, so forward and lateral thrust also pitch and roll the robot (the 10.98 N·m).
+  full_stick:
+    forward:  [129.188, 0.0, 0.0, 0.0, -10.981, 0.0]
+    lateral:  [0.0, -129.188, 0.0, -10.981, 0.0, 0.0]
+    throttle: [0.0, 0.0, 182.70, 0.0, 0.0, 0.0]
+    roll:     [0.0, 0.0, 0.0, 39.829, 0.0, 0.0]
+    pitch:    [0.0, 0.0, 0.0, 0.0, -21.924, 0.0]
+    yaw:      [0.0, 0.0, 0.0, 0.0, 0.0, -34.493]
+  # axes that share thrusters: ArduSub scales a group's sticks by 1 / max(1, Σ|stick|) (for this frame the
+  # largest mix of a thruster is that sum) [AS]
+  mixer_groups: [[forward, lateral, yaw], [throttle, roll, pitch]]
+  # the servo output driving each thruster above (in their order) and its sense: +1 if a PWM above neutral
+  # pushes along the thruster's direction, -1 if against it; from the frame's factors [AS] with T1..T8 at
+  # ArduSub's motor positions (1 front right, 2 front left, 3 rear right, 4 rear left; 5-8 the same)
+  motors:
+    - {output: 1, sense: -1}
+    - {output: 2, sense: -1}
+    - {output: 3, sense: -1}
+    - {output: 4, sense: -1}
+    - {output: 5, sense: -1}
+    - {output: 6, sense: 1}
+    - {output: 7, sense: 1}
+    - {output: 8, sense: -1}
+  # T200 at 16 V [T200]: [µs from neutral, N] along the thruster's strong side (forward: the direction above,
+  # its max) and its weak side (reverse, its min); linear between points, no thrust up to the deadband
+  thruster_curve:
+    deadband: 28
+    forward: [[32, 0.40], [40, 0.76], [80, 3.91], [120, 8.01], [160, 12.54], [200, 17.88], [240, 23.84],
+              [280, 30.47], [320, 37.45], [360, 45.59], [400, 51.44]]
+    reverse: [[32, 0.36], [40, 0.67], [80, 3.16], [120, 6.36], [160, 10.01], [200, 14.10], [240, 19.04],
+              [280, 24.06], [320, 29.36], [360, 35.85], [400, 39.91]]
