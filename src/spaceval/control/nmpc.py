@@ -51,6 +51,7 @@ from spaceval.control.codegen import compile_function
 from spaceval.control.feedback_equivalence import FeedbackEquivalence
 from spaceval.control.hpipm_ocp import STATUS_NAMES, HpipmOcpQP, HpipmUnavailable
 from spaceval.control.reference import Reference
+from spaceval.control.subspace import FULL, PLANAR, Subspace
 from spaceval.models.backend import CompiledFunction
 from spaceval.models.control_affine import ControlAffineModel
 from spaceval.models.hydrodynamics import UnderwaterModel
@@ -142,6 +143,10 @@ class NMPCSettings:
     # a step whose QP (SQP) fails from the shifted previous solution is solved once more from the reference-based
     # initial guess before it falls back (False: fall back at once, as before)
     restart: bool = True
+    # pose the QP on the plane (x, y, yaw; F_x, F_y, τ_z: 7 states and 3 inputs instead of 13 and 6): the same OCP
+    # for a planar platform, whose states, d̂ and reference stay in the plane (spaceval.control.subspace); space NMPC
+    # only (the underwater robot moves out of the plane)
+    planar: bool = False
     solver_options: dict[str, Any] = field(default_factory=dict)  # merged into the plugin's options
 
     def validate(self) -> None:
@@ -213,14 +218,19 @@ class _OCP:
 
     def __init__(self, model: ControlAffineModel, settings: NMPCSettings, fe: FeedbackEquivalence | None,
                  input_polytope: tuple[np.ndarray, np.ndarray] | None, uw_polytope_H: np.ndarray | None,
-                 name: str) -> None:
+                 name: str, sub: Subspace = FULL) -> None:
         st = settings
-        self.N, self.nx, self.nu = st.N, NX, NU
+        self.sub = sub
+        self.N, self.nx, self.nu = st.N, sub.nx, sub.nu
         ws = st.workspace
         self.ws_dims: list[int] = []
         if ws is not None:
             lo, hi = np.asarray(ws[0], dtype=float), np.asarray(ws[1], dtype=float)
             self.ws_dims = [j for j in range(3) if np.isfinite(lo[j]) or np.isfinite(hi[j])]
+            for j in [j for j in self.ws_dims if sub.state_index(j) is None]:  # a position the subspace holds at 0
+                if not lo[j] <= 0.0 <= hi[j]:
+                    raise ValueError(f"the workspace excludes {'xyz'[j]} = 0, where the {sub.name} QP holds the robot")
+                self.ws_dims.remove(j)
         self.ns = 1 if self.ws_dims else 0
         self.nz = self.nu + self.ns
         self.nxz = self.nx + self.nz
@@ -228,35 +238,44 @@ class _OCP:
         N, nx, nz, nxz = self.N, self.nx, self.nz, self.nxz
 
         F = casadi_rk4_step(model, st.dt, st.substeps, sym=ca.SX, name="F")
-        self.F = F
+        nu = self.nu
         x, z, d, r = ca.SX.sym("x", nx), ca.SX.sym("z", nz), ca.SX.sym("d", 6), ca.SX.sym("r", NR)
         wq, wr, wp = ca.SX.sym("wq", 12), ca.SX.sym("wr", 6), ca.SX.sym("wp", 12)
         l1, l2 = ca.SX.sym("l1"), ca.SX.sym("l2")
-        u = z[0:6]
+        u = z[0:nu]
+        # the full model on the subspace's embedding (the out-of-plane entries are exact zeros, which CasADi's SX
+        # folds away), its kept rows (spaceval.control.subspace)
+        xf, uf = (x, u) if sub.full else (sub.embed_x(x), sub.embed_u(u))
+        if not sub.full:
+            ur = ca.SX.sym("u", nu)
+            F = ca.Function("F", [x, ur, d], [F(sub.embed_x(x), sub.embed_u(ur), d)[list(sub.xs)]])
+        self.F = F
         xn = F(x, u, d)
-        e_x = state_error(x, r)
-        e_u = input_error(model, x, u, d, r)  # u − u_ref, u_ref = u_ff − K(x) d̂
-        e = ca.vertcat(ca.sqrt(wq) * e_x, ca.sqrt(wr) * e_u)
+        es, us = list(sub.es), list(sub.us)
+        e_x = state_error(xf, r)[es]
+        e_u = input_error(model, xf, uf, d, r)[us]  # u − u_ref, u_ref = u_ff − K(x) d̂
+        e = ca.vertcat(ca.sqrt(wq[es]) * e_x, ca.sqrt(wr[us]) * e_u)
         xz = ca.vertcat(x, z)
         J = ca.jacobian(e, xz)
         reg = st.regularization
         Hs = ca.mtimes(J.T, J) + reg * ca.SX.eye(nxz)
         gs = ca.mtimes(J.T, e)
         if self.ns:
-            s = z[6]
+            s = z[nu]
             sel = ca.DM.zeros(nxz)
-            sel[nx + 6] = 1.0
+            sel[nx + nu] = 1.0
             Hs = Hs + l2 * ca.mtimes(sel, sel.T)
             gs = gs + sel * (l1 + l2 * s)
         # path constraints h(x, z) ∈ [lh, uh]
         h_rows: list[Any] = []
         if input_polytope is not None and fe is None:
-            h_rows.append(ca.mtimes(ca.DM(np.asarray(input_polytope[0], dtype=float)), u))
+            h_rows.append(ca.mtimes(ca.DM(np.asarray(input_polytope[0], dtype=float)[:, us]), u))
         if fe is not None:
-            u_uw = fe(x, u)
+            u_uw = fe(xf, uf)
             h_rows.append(u_uw if uw_polytope_H is None else ca.mtimes(ca.DM(uw_polytope_H), u_uw))
         for j in self.ws_dims:
-            h_rows.append(ca.vertcat(x[j] - z[6], x[j] + z[6]))
+            xj = x[sub.state_index(j)]
+            h_rows.append(ca.vertcat(xj - z[nu], xj + z[nu]))
         h = ca.vertcat(*h_rows) if h_rows else ca.SX(0, 1)
         self.nh = int(h.shape[0])
         Ch = ca.jacobian(h, xz) if self.nh else ca.SX(0, nxz)
@@ -269,9 +288,9 @@ class _OCP:
             "stage_blocks", [x, z, d, r, wq, wr, l1, l2],
             [xn, dn(A_k), dn(B_k), dn(Hs[0:nx, 0:nx]), dn(Hs[nx:nxz, 0:nx]), dn(Hs[nx:nxz, nx:nxz]),
              dn(gs[0:nx]), dn(gs[nx:nxz]), dn(h), dn(Ch[:, 0:nx]), dn(Ch[:, nx:nxz])])
-        e_N = ca.sqrt(wp) * e_x
+        e_N = ca.sqrt(wp[es]) * e_x
         JN = ca.jacobian(e_N, x)
-        rN = r[0:nx]
+        rN = r[0:NX]
         term = ca.Function("terminal", [x, rN, wp],
                            [ca.mtimes(JN.T, JN) + reg * ca.SX.eye(nx), ca.mtimes(JN.T, e_N)])
         self.terminal = term
@@ -301,7 +320,7 @@ class _OCP:
         mapped = stage.map(N, "serial")
         xn_all, A_all, B_all, H_all, g_all, h_all, C_all = mapped(
             Xs, Zs, ca.repmat(Dm, 1, N), Rf[:, 0:N], ca.repmat(Qm, 1, N), ca.repmat(Rm, 1, N), L1, L2)
-        HN, gN = term(XN, Rf[0:nx, N], PPm)
+        HN, gN = term(XN, Rf[0:NX, N], PPm)
         Xnext = ca.horzcat(stages[0:nx, 1:N], XN) if N > 1 else XN
         gaps = xn_all - Xnext  # F(x_k, z_k) − x_{k+1}, (nx × N)
 
@@ -367,7 +386,7 @@ class _OCP:
         XN = W[N * nxz:]
         xn, A, B, Q, S, R, q, r, h, C, D = self.stage_blocks.map(N, "serial")(
             Xs, Zs, ca.repmat(Dm, 1, N), Rf[:, 0:N], ca.repmat(Qm, 1, N), ca.repmat(Rm, 1, N), L1, L2)
-        HN, gN = self.terminal(XN, Rf[0:nx, N], PPm)
+        HN, gN = self.terminal(XN, Rf[0:NX, N], PPm)
         Xnext = ca.horzcat(stages[0:nx, 1:N], XN) if N > 1 else XN
         idx = [int(j) for j in idxbu]
         if idx:
@@ -647,13 +666,20 @@ class _NMPCBase:
 
     def __init__(self, model: ControlAffineModel, settings: NMPCSettings, fe: FeedbackEquivalence | None,
                  lbu: np.ndarray, ubu: np.ndarray, input_polytope: tuple[np.ndarray, np.ndarray] | None,
-                 lh_extra: np.ndarray, uh_extra: np.ndarray, uw_polytope_H: np.ndarray | None, name: str) -> None:
+                 lh_extra: np.ndarray, uh_extra: np.ndarray, uw_polytope_H: np.ndarray | None, name: str,
+                 sub: Subspace = FULL) -> None:
         settings.validate()
         self.settings = settings
         self.model = model
         t_build = time.perf_counter()
-        self.ocp = _OCP(model, settings, fe, input_polytope, uw_polytope_H, name)
+        self.ocp = _OCP(model, settings, fe, input_polytope, uw_polytope_H, name, sub)
         ocp = self.ocp
+        #: the QP's coordinates (spaceval.control.subspace); ``_xs``/``_us``: the kept states and inputs, None if all
+        self.subspace = sub
+        self._xs = None if sub.full else np.array(sub.xs)
+        self._us = None if sub.full else np.array(sub.us)
+        self._x_out, self._u_out = list(sub.x_out), list(sub.u_out)
+        self.n_offplane = 0  # steps whose measured state or d̂ left the subspace (the reduced QP then ignores that)
         self._F = CompiledFunction(compile_function(ocp.F, settings.compiled))  # the warm start's tail
         xs = ca.SX.sym("x", NX)
         self._K = CompiledFunction(ca.Function("K", [xs], [ca.densify(model.K(xs))]))
@@ -662,8 +688,9 @@ class _NMPCBase:
         self._clip_hi = np.where(np.isfinite(self.ubu), self.ubu, 1e12)
         # parameter vector
         st = settings
-        lbz = np.r_[self.lbu, np.zeros(ocp.ns)]
-        ubz = np.r_[self.ubu, np.full(ocp.ns, np.inf)]
+        us = list(sub.us)
+        lbz = np.r_[self.lbu[us], np.zeros(ocp.ns)]
+        ubz = np.r_[self.ubu[us], np.full(ocp.ns, np.inf)]
         lh, uh = [np.asarray(lh_extra, dtype=float)], [np.asarray(uh_extra, dtype=float)]
         if ocp.ws_dims:
             lo, hi = np.asarray(st.workspace[0], dtype=float), np.asarray(st.workspace[1], dtype=float)
@@ -704,8 +731,7 @@ class _NMPCBase:
         self._wbuf = (np.zeros(ocp.nv), np.zeros(ocp.nv))
         self._wviews: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         for b in self._wbuf:
-            self._wviews[id(b)] = (self._stage_states(b, 3, 4), self._stage_states(b),
-                                   self._stage_states(b, ocp.nx, 6, ocp.N))
+            self._wviews[id(b)] = self._buffer_views(b)
         self.reset()
 
     # --- public API ------------------------------------------------------------------------------------
@@ -766,11 +792,14 @@ class _NMPCBase:
         st = w[: ocp.N * ocp.nxz].reshape(ocp.N, ocp.nxz)
         return st[:, : ocp.nx], st[:, ocp.nx:], w[ocp.N * ocp.nxz:]
 
-    def _stage_states(self, w: np.ndarray, first: int = 0, n: int = NX, rows: int | None = None) -> np.ndarray:
-        """The (rows, n) view of ``w[k·nxz + first : … + n]`` for k = 0..rows−1 (default N + 1: the stage states
-        or a part of them; the terminal state ``x_N`` sits at ``N·nxz``, on the same stride as the stage blocks)."""
+    def _stage_states(self, w: np.ndarray, first: int = 0, n: int | None = None, rows: int | None = None
+                      ) -> np.ndarray:
+        """The (rows, n) view of ``w[k·nxz + first : … + n]`` for k = 0..rows−1 (default N + 1 rows of nx: the stage
+        states or a part of them; the terminal state ``x_N`` sits at ``N·nxz``, on the same stride as the stage
+        blocks)."""
         ocp, b = self.ocp, w.itemsize
         rows = ocp.N + 1 if rows is None else rows
+        n = ocp.nx if n is None else n
         return np.ndarray((rows, n), dtype=w.dtype, buffer=w, offset=first * b, strides=(ocp.nxz * b, b))
 
     def _u_ref(self, x: np.ndarray, d: np.ndarray, u_ff: np.ndarray) -> np.ndarray:
@@ -778,15 +807,23 @@ class _NMPCBase:
         return u_ff - self._K(x) @ d
 
     def _initial_guess(self, x: np.ndarray, ref: np.ndarray, d: np.ndarray) -> np.ndarray:
+        """The reference-based start from the full measured state ``x`` (13)."""
         w = np.zeros(self.ocp.nv)
         X, Z, XN = self._views(w)
         r = ref.copy()
         flip = r[:, 3:7] @ x[3:7] < 0
         r[flip, 3:7] *= -1.0
-        X[:] = r[: self.ocp.N, :NX]
-        X[0] = x
-        XN[:] = r[self.ocp.N, :NX]
-        Z[:, :6] = self._clip_space(self._u_ref(x, d, r[: self.ocp.N, NX:]))
+        N, xs, us = self.ocp.N, self._xs, self._us
+        if xs is None:
+            X[:] = r[:N, :NX]
+            X[0] = x
+            XN[:] = r[N, :NX]
+            Z[:, :6] = self._clip_space(self._u_ref(x, d, r[:N, NX:]))
+        else:
+            X[:] = r[:N, xs]
+            X[0] = x[xs]
+            XN[:] = r[N, xs]
+            Z[:, :us.size] = self._clip_space(self._u_ref(x, d, r[:N, NX:]))[:, us]
         return w
 
     def _clip_space(self, u: np.ndarray) -> np.ndarray:
@@ -802,8 +839,9 @@ class _NMPCBase:
         persistent buffers)."""
         v = self._wviews.get(id(w))  # (the buffers live as long as the controller: their ids are theirs)
         if v is None:
-            N = self.ocp.N
-            v = (self._stage_states(w, 3, 4), self._stage_states(w), self._stage_states(w, self.ocp.nx, 6, N))
+            ocp, q = self.ocp, self.subspace.q
+            v = (self._stage_states(w, q.start, q.stop - q.start), self._stage_states(w),
+                 self._stage_states(w, ocp.nx, ocp.nu, ocp.N))
         return v
 
     def _shift(self, w: np.ndarray, k: int, d: np.ndarray) -> np.ndarray:
@@ -819,12 +857,13 @@ class _NMPCBase:
         keep = (N - k) * nxz
         out[:keep] = w[k * nxz:N * nxz]
         z_last = w[(N - 1) * nxz + nx:N * nxz]
+        u_last = z_last[:ocp.nu]
         x = w[N * nxz:]  # the old terminal state starts the tail
         for j in range(N - k, N):
             o = j * nxz
             out[o:o + nx] = x
             out[o + nx:o + nxz] = z_last
-            x = self._F(x, z_last[:6], d)
+            x = self._F(x, u_last, d)
         out[N * nxz:] = x
         return out
 
@@ -879,7 +918,7 @@ class _NMPCBase:
             if dw.shape != w.shape or not math.isfinite(dw.sum()):  # (a sum of finite steps does not overflow)
                 return w, it, "qp_nan", False
             w += dw
-            w[:NX] = x
+            w[:x.size] = x
             nrm = np.einsum("ij,ij->i", quats, quats)
             quats /= np.sqrt(nrm, out=nrm)[:, None]
             if tol is None:
@@ -901,6 +940,8 @@ class _NMPCBase:
         if not math.isfinite(d.sum()):
             log.warning("non-finite disturbance estimate at t=%.3f s: using zero", t)
             d = np.zeros(6)
+        if self._xs is not None:
+            self._check_subspace(t, x, d)
         # (N+1, 19): x_ref and u_ff per stage (the first u_ff over the control period: the first input is held for
         # that long only)
         ref = self._ref_window.sample(t)
@@ -914,25 +955,28 @@ class _NMPCBase:
             w0 = self._shift(self._w, k, d)
             if self._struct is not None:
                 self._struct.warm(k)
-        if float(w0[3:7] @ x[3:7]) < 0:  # same attitude, other sign: match the warm start
+        xr = x if self._xs is None else x[self._xs]  # the state in the QP's coordinates
+        q = self.subspace.q
+        if float(w0[q] @ xr[q]) < 0:  # same attitude, other sign: match the warm start
             x = x.copy()
             x[3:7] *= -1.0
+            xr = x if self._xs is None else x[self._xs]
         # the start for a fallback: an RTI step leaves w0 unchanged when its QP fails, the iterations of a cold start
         # or an SQP step may not
         w_start = w0.copy() if cold or st.mode != "rti" else w0
-        w0[:NX] = x
+        w0[:xr.size] = xr
         if not math.isfinite(x.sum()):
             w, its, status, ok = w0, 0, "state_nonfinite", False
         elif cold:
-            w, its, status, ok = self._iterate(w0, x, d, ref, max(st.init_iterations, 1), st.sqp_tol)
+            w, its, status, ok = self._iterate(w0, xr, d, ref, max(st.init_iterations, 1), st.sqp_tol)
             if status == "sqp_max_iter":  # a cold start needs not be converged; its last QP succeeded
                 status, ok = "ok", True
             if st.mode == "sqp" and ok:
                 status = "converged" if status == "converged" else status
         elif st.mode == "rti":
-            w, its, status, ok = self._iterate(w0, x, d, ref, 1, None)
+            w, its, status, ok = self._iterate(w0, xr, d, ref, 1, None)
         else:
-            w, its, status, ok = self._iterate(w0, x, d, ref, st.sqp_max_iter, st.sqp_tol)
+            w, its, status, ok = self._iterate(w0, xr, d, ref, st.sqp_max_iter, st.sqp_tol)
         failed = status
         # a failed QP (not an SQP that ran out of iterations) at the shifted previous solution: solve the step again
         # from the reference-based initial guess (see _restart)
@@ -942,7 +986,7 @@ class _NMPCBase:
         self._t_prev = t
         self.n_steps += 1
         self.last_status = status
-        nx = self.ocp.nx
+        nx, nu = self.ocp.nx, self.ocp.nu
         if ok:
             if status == "restarted":
                 self.n_restart += 1
@@ -953,7 +997,7 @@ class _NMPCBase:
                 self.last_status = status
             self._w = w
             self._have_solution = True
-            return w[nx:nx + 6].copy(), status, its, False, w
+            return self._input(w[nx:nx + nu]), status, its, False, w
         if failed != status:  # the restart failed too: report the warm-started QP's failure
             status = self.last_status = failed
         self.n_fallback += 1
@@ -965,8 +1009,8 @@ class _NMPCBase:
             say("NMPC solve failed at t=%.3f s (%s): using the shifted previous solution (%d fallbacks%s)",
                 t, status, n, more)
             self._w = w_start
-            self._w[:NX] = x
-            u = w_start[nx:nx + 6].copy()
+            self._w[:nx] = xr
+            u = self._input(w_start[nx:nx + nu])
         else:
             say("NMPC solve failed at t=%.3f s (%s) with no previous solution: using the clipped u_ref "
                 "(%d fallbacks%s)", t, status, n, more)
@@ -991,16 +1035,43 @@ class _NMPCBase:
         if self._struct is not None:
             self._struct.cold()
         w0 = self._initial_guess(x, ref, d)
+        xr = x if self._xs is None else x[self._xs]
         st = self.settings
         if st.mode == "rti":
-            w, its, status, ok = self._iterate(w0, x, d, ref, 1, None)
+            w, its, status, ok = self._iterate(w0, xr, d, ref, 1, None)
         else:
-            w, its, status, ok = self._iterate(w0, x, d, ref, st.sqp_max_iter, st.sqp_tol)
+            w, its, status, ok = self._iterate(w0, xr, d, ref, st.sqp_max_iter, st.sqp_tol)
         return w, its, ("restarted" if ok else status), ok
+
+    def _input(self, z: np.ndarray) -> np.ndarray:
+        """The full input (6) of the QP's input ``z`` (a copy)."""
+        if self._us is None:
+            return z.copy()
+        u = np.zeros(NU)
+        u[self._us] = z
+        return u
+
+    def _check_subspace(self, t: float, x: np.ndarray, d: np.ndarray) -> None:
+        """Count (and log once) a step whose measured state or d̂ is not on the QP's subspace: the reduced QP is the
+        full OCP only there (spaceval.control.subspace; a planar plant keeps both exactly on it)."""
+        if any(x[j] != 0.0 for j in self._x_out) or any(d[j] != 0.0 for j in self._u_out):
+            self.n_offplane += 1
+            if self.n_offplane == 1:
+                log.warning("t=%.3f s: the measured state or d̂ leaves the %s subspace the QP is posed in (its "
+                            "out-of-plane part is ignored)", t, self.subspace.name)
 
     def _prediction(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         _, X, U = self._buffer_views(w)
-        return X.copy(), U.copy()
+        sub = self.subspace
+        return sub.expand_states(X.copy()), sub.expand_inputs(U.copy())
+
+
+def planar_qp_exact(platform: Platform) -> bool:
+    """Whether the space NMPC of ``platform`` may pose its QP on the plane (``NMPCSettings.planar``) as the same
+    OCP: a planar platform (its plant and sensor keep the robot in the plane), no orbit (no Clohessy–Wiltshire
+    terms), and an inertia without x–z and y–z products (``ω × Jω`` horizontal-free for ``ω = (0, 0, r)``)."""
+    J = np.asarray(platform.rigid_body.inertia, dtype=float)
+    return bool(platform.planar) and platform.orbit is None and J[0, 2] == 0.0 and J[1, 2] == 0.0
 
 
 class SpaceNMPC(_NMPCBase):
@@ -1030,8 +1101,12 @@ class SpaceNMPC(_NMPCBase):
         lh = np.full(0 if input_polytope is None else len(input_polytope[1]), -np.inf)
         uh = np.zeros(0) if input_polytope is None else np.asarray(input_polytope[1], dtype=float)
         self.input_polytope = input_polytope
-        super().__init__(model, settings or NMPCSettings(), None, np.asarray(lo, dtype=float),
-                         np.asarray(hi, dtype=float), input_polytope, lh, uh, None, "nmpc_sp")
+        settings = settings or NMPCSettings()
+        if settings.planar and not planar_qp_exact(platform):
+            raise ValueError(f"planar=True needs a planar platform without an orbit whose inertia has no x–z or y–z "
+                             f"products (M_sp closed on the plane); {platform.name!r} is not")
+        super().__init__(model, settings, None, np.asarray(lo, dtype=float), np.asarray(hi, dtype=float),
+                         input_polytope, lh, uh, None, "nmpc_sp", PLANAR if settings.planar else FULL)
 
     def step(self, t: float, x: np.ndarray, d_hat: np.ndarray) -> ControlOutput:
         """One control step at time ``t`` [s] (reference time) from the measured state ``x`` (13) with the
@@ -1074,6 +1149,8 @@ class UnderwaterNMPC(_NMPCBase):
                 raise ValueError(f"platform {underwater_platform.name!r} has no hydrodynamics")
             underwater_model = UnderwaterModel(underwater_platform.rigid_body, underwater_platform.hydro)
         self.underwater_model = underwater_model
+        if settings is not None and settings.planar:
+            raise ValueError("planar=True is for the space NMPC: the underwater robot moves out of the plane")
         self.fe = FeedbackEquivalence(space_model, underwater_model)
         self._fe = self.fe.compiled()
         lo_uw, hi_uw = U_uw if U_uw is not None else underwater_platform.U
@@ -1100,4 +1177,4 @@ class UnderwaterNMPC(_NMPCBase):
 
 
 __all__ = ["DEFAULT_Q", "DEFAULT_R", "ControlOutput", "NMPCSettings", "QPFailure", "SpaceNMPC", "UnderwaterNMPC",
-           "input_error", "state_error"]
+           "input_error", "planar_qp_exact", "state_error"]

@@ -43,7 +43,7 @@ from typing import Any
 import numpy as np
 
 from spaceval.control.ekf import DisturbanceEKF, DualEKF, EKFSettings
-from spaceval.control.nmpc import NMPCSettings, SpaceNMPC, UnderwaterNMPC
+from spaceval.control.nmpc import NMPCSettings, SpaceNMPC, UnderwaterNMPC, planar_qp_exact
 from spaceval.control.reference import Reference
 from spaceval.errors import SpacevalError
 from spaceval.mapping.io import Mapping
@@ -277,9 +277,12 @@ def _common(mission: Mission, platform: Platform, alpha: float, disturbance_scal
     else:
         plant = disturbance_plant_config(platform, alpha, scale=disturbance_scale, seed=seed,
                                          sim_rate_hz=rates.sim_hz, **plant_options)
-    settings = dataclasses.replace(nmpc_settings(mission, role, nmpc), compiled=compiled,
-                                   workspace=_workspace(mission),
-                                   control_period=1.0 / rates.control_hz)
+    base = nmpc_settings(mission, role, nmpc)
+    # the space NMPC of a planar platform poses its QP on the plane: the same OCP, 7 states and 3 inputs instead of
+    # 13 and 6 (spaceval.control.subspace); settings given explicitly keep their own choice
+    planar = base.planar if nmpc is not None else role == "space" and planar_qp_exact(platform)
+    settings = dataclasses.replace(base, compiled=compiled, workspace=_workspace(mission),
+                                   control_period=1.0 / rates.control_hz, planar=planar)
     return {"plant": plant, "nmpc": settings, "ekf": ekf_settings(plant, compiled), "rates": rates,
             "controller": controller_spec(mission, role, controller)}
 
