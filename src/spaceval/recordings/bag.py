@@ -135,15 +135,12 @@ def bag_format(path: Path) -> str:
 
 
 def _px4_pose(msg: Any) -> tuple[list[float], list[float]]:
-    """A ``VehicleOdometry`` (NED/FRD) as ([p, q], [v_B, ω_B]) in ENU/FLU."""
-    from spaceval.models.frames import state_from_ned
+    """A ``VehicleOdometry`` (NED/FRD) as ([p, q], [v_B, ω_B]) in ENU/FLU (:mod:`spaceval.recordings.px4`)."""
+    from spaceval.recordings.px4 import check_odometry_frames, odometry_enu
 
-    if msg.pose_frame != 1 or msg.velocity_frame != 1:
-        raise ValueError(f"odometry in pose frame {msg.pose_frame} / velocity frame {msg.velocity_frame}: spaceval "
-                         "reads NED pose and NED velocity (frames 1 and 1)")
-    x = state_from_ned(np.asarray(msg.position, float), np.asarray(msg.q, float), np.asarray(msg.velocity, float),
-                       np.asarray(msg.angular_velocity, float))
-    return x[0:7].tolist(), x[7:13].tolist()
+    check_odometry_frames(msg.pose_frame, msg.velocity_frame)
+    pose, twist = odometry_enu(msg.position, msg.q, msg.velocity, msg.angular_velocity)
+    return pose[0].tolist(), twist[0].tolist()
 
 
 def read_bag(path: str | Path, topics: BagTopics | None = None, thruster_allocation: np.ndarray | None = None,
@@ -325,22 +322,16 @@ def read_bag(path: str | Path, topics: BagTopics | None = None, thruster_allocat
 
 def _pair_px4_setpoints(rows: dict[str, dict[str, list]], scales: Any, src: str) -> None:
     """Replace the wrench rows (PX4 thrust setpoints) by full FLU body wrenches: each thrust setpoint with the
-    torque setpoint of the same ``timestamp_sample`` (the last of repeats), times the setpoint scales."""
-    from spaceval.models.frames import body_to_flu
+    torque setpoint of the same ``timestamp_sample`` (the last of repeats), times the setpoint scales
+    (:func:`spaceval.recordings.px4.pair_setpoints`)."""
+    from spaceval.recordings.px4 import pair_setpoints
 
     th, tq = rows["wrench"], rows["torque"]
-    torque = {t: v for t, v in zip(tq["t"], tq["v"], strict=True)}
-    f_scale, t_scale = (np.asarray(s, float) for s in scales)
-    last: dict[int, tuple[int, list[float]]] = {}
-    for t, recv, v in zip(th["t"], th["recv"], th["v"], strict=True):
-        if t in torque:
-            w = np.concatenate([np.asarray(v) * f_scale, np.asarray(torque[t]) * t_scale])
-            last[t] = (recv, body_to_flu(w).tolist())
-    if not last:
+    keep, w = pair_setpoints(th["t"], th["v"], tq["t"], tq["v"], scales)
+    if not keep:
         raise SpacevalError("no thrust setpoint has a torque setpoint of the same timestamp_sample", where=src)
-    ts = sorted(last)
-    rows["wrench"] = {"t": ts, "recv": [last[t][0] for t in ts], "v": [last[t][1] for t in ts],
-                      "tw": [None] * len(ts), "px4": True}
+    rows["wrench"] = {"t": [th["t"][i] for i in keep], "recv": [th["recv"][i] for i in keep], "v": w.tolist(),
+                      "tw": [None] * len(keep), "px4": True}
 
 
 # --- writing -------------------------------------------------------------------------------------------------
