@@ -39,23 +39,25 @@ TOPICS = BagTopics(pose=POSE, measurement=ODOM, wrench=WRENCH, start=START)
 ARGS = ["--start-topic", START, "--measurement-topic", ODOM, "--no-figures"]
 
 
-def _run(tmp_path_factory, scale: float) -> dict:
+def _run(tmp_path_factory, scale: float, space_run: bool = False) -> dict:
     out = tmp_path_factory.mktemp(f"sim{scale}")
     full = []
     orig = scenario_mod.drop_preroll
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(scenario_mod, "drop_preroll", lambda log, p: (full.append(log), orig(log, p))[1])
-        opts = ValidateOptions(nonlinear_certificate=False, figures=False, logs=False, space_run=False,
+        opts = ValidateOptions(nonlinear_certificate=False, figures=False, logs=False, space_run=space_run,
                                compiled=False, preroll_s=PREROLL, disturbance_scale=scale)
         summary = validate(MISSION, out, opts)
-    log = [lg for lg in full if lg.meta["platform"] == summary["underwater"]["platform"]][-1]
-    rec = recording_from_runlog(log, mission_start_s=PREROLL)
-    return {"summary": summary, "rec": rec, "plan": out, "pd": load_plan_dir(out)}
+    recs = {side: recording_from_runlog([lg for lg in full if lg.meta["platform"] == summary[side]["platform"]][-1],
+                                        mission_start_s=PREROLL)
+            for side in ("underwater", "space") if summary[side] is not None}
+    return {"summary": summary, "rec": recs["underwater"], "rec_space": recs.get("space"), "plan": out,
+            "pd": load_plan_dir(out)}
 
 
 @pytest.fixture(scope="module")
 def good(tmp_path_factory):
-    return _run(tmp_path_factory, 0.5)
+    return _run(tmp_path_factory, 0.5, space_run=True)
 
 
 @pytest.fixture(scope="module")
@@ -129,9 +131,10 @@ def write(path: Path, msgs, extra_conns=()) -> Path:
     return path
 
 
-def judged(run: dict, path: Path) -> dict:
-    rec = read_bag(path, TOPICS)
-    return judge_recording(rec, run["pd"], JudgeOptions(figures=False, condition=ConditionOptions())).summary
+def judged(run: dict, path: Path, body: str = "flu", platform: str | None = None) -> dict:
+    rec = read_bag(path, BagTopics(pose=POSE, measurement=ODOM, wrench=WRENCH, start=START, body=body))
+    return judge_recording(rec, run["pd"], JudgeOptions(figures=False, condition=ConditionOptions(),
+                                                        platform=platform)).summary
 
 
 def refused(run: dict, path: Path, capsys, *fragments: str) -> str:
@@ -273,6 +276,68 @@ def test_a_failing_run_with_an_empty_wrench_topic_does_not_pass(bad, good, tmp_p
         assert u["verdict"] in ("INCONCLUSIVE", "FAIL"), u
         if u["robustness"] >= 0:
             assert u["verdict"] == "INCONCLUSIVE" and u["reason_code"] == "inconclusive_wrench", u
+
+
+# --- 2b. a wrench that cannot explain the motion, an EKF whose innovations do not fit ---------------------------
+
+
+def test_the_body_frame_frd_on_an_flu_recording_is_found(good, tmp_path: Path, capsys) -> None:
+    """``--body-frame frd`` on an FLU bag flips the wrench's y and z: the commands then push against the motion
+    (docs/judge.md, "A wrench that explains the motion")."""
+    path = write(tmp_path / "flu", messages(good["rec"]))
+    u = judged(good, path, body="frd")["underwater"]
+    assert u["verdict"] == "INCONCLUSIVE" and u["reason_code"] == "inconclusive_wrench", u["reason"]
+    f = {x["axis"]: x for x in u["coverage"]["unexplained_wrench"]}
+    assert f["Fy"]["finding"] == "opposes" and f["Fy"]["correlation"] < -0.9, f
+    assert "Fx" not in f and "--body-frame" in u["reason"]
+    # the right frame: every exercised axis follows the motion
+    axes = judged(good, path)["underwater"]["coverage"]["motion_fit"]["axes"]
+    assert all(a["correlation"] > 0.9 for a in axes.values() if a["exercised"]), axes
+    assert axes["Fx"]["exercised"] and axes["Fy"]["exercised"]
+    # from the command line: the verdict is printed (exit code 0 whatever the verdict, docs/judge.md)
+    code = main(["judge", str(path), "--plan", str(good["plan"]), "-o", str(tmp_path / "out"), *ARGS,
+                 "--body-frame", "frd", "--quiet"])
+    assert code == 0 and "INCONCLUSIVE" in capsys.readouterr().out
+
+
+def test_a_frozen_wrench_is_found(good, tmp_path: Path) -> None:
+    w = good["rec"]["wrench"]
+    frozen = (w.t_ns, np.tile(w.values.mean(axis=0), (len(w.t_ns), 1)))
+    u = judged(good, write(tmp_path / "frozen", messages(good["rec"], wrench=frozen)))["underwater"]
+    assert u["verdict"] == "INCONCLUSIVE" and u["reason_code"] == "inconclusive_wrench", u["reason"]
+    f = {x["axis"]: x["finding"] for x in u["coverage"]["unexplained_wrench"]}
+    assert f["Fx"] == "does_not_follow" and set(f.values()) <= {"does_not_follow", "no_command"}, f
+
+
+@pytest.mark.parametrize("case", ["zeros", "frozen", "flipped"])
+def test_atmos_without_hydrodynamics_checks_its_wrench_too(good, tmp_path: Path, case: str) -> None:
+    """ATMOS (no damping to explain the motion) is checked by its inertia: the space run of the same mission."""
+    rec = good["rec_space"]
+    w, m = rec["wrench"], rec["measurement"]
+    s0 = judged(good, write(tmp_path / "sp_ok", messages(rec)), platform="atmos")["space"]
+    assert s0["verdict"] == "PASS" and not s0["coverage"]["unexplained_wrench"], s0["reason"]
+    vals = {"zeros": np.zeros_like(w.values), "frozen": np.tile(w.values.mean(axis=0), (len(w.t_ns), 1)),
+            "flipped": w.values * np.array([1.0, -1.0, -1.0, 1.0, -1.0, -1.0])}[case]
+    u = judged(good, write(tmp_path / f"sp_{case}", messages(rec, meas=(m.t_ns, m.values, m.twist),
+                                                             wrench=(w.t_ns, vals))), platform="atmos")["space"]
+    assert u["verdict"] == "INCONCLUSIVE" and u["reason_code"] == "inconclusive_wrench", u["reason"]
+
+
+def test_measurements_noisier_than_the_filter_assumes_make_a_pass_inconclusive(good, tmp_path: Path) -> None:
+    """The EKF's NIS far above its χ² band: the measurement topic carries 8 mm / 0.08 m/s of noise the filter
+    does not assume (the pose topic, from which the motion is checked, is clean)."""
+    m = good["rec"]["measurement"]
+    rng = np.random.default_rng(3)
+    noisy_p = m.values.copy()
+    noisy_p[:, 0:3] += rng.normal(0.0, 0.008, (len(m.t_ns), 3))
+    noisy_tw = m.twist + np.c_[rng.normal(0.0, 0.08, (len(m.t_ns), 3)), np.zeros((len(m.t_ns), 3))]
+    u = judged(good, write(tmp_path / "noisy", messages(good["rec"], meas=(m.t_ns, noisy_p, noisy_tw))))["underwater"]
+    assert u["verdict"] == "INCONCLUSIVE" and u["reason_code"] == "inconclusive_estimator", u["reason"]
+    nis = u["coverage"]["nis"]
+    assert not nis["consistent"] and nis["mean"] > nis["bound"] and nis["dof"] == 6
+    # the clean recording is inside its band
+    clean = judged(good, write(tmp_path / "clean", messages(good["rec"])))["underwater"]["coverage"]["nis"]
+    assert clean["consistent"] and clean["mean"] < clean["bound"], clean
 
 
 # --- 3. one topic, one type -----------------------------------------------------------------------------------

@@ -85,6 +85,7 @@ from spaceval.sim.registry import disturbance_plant_config
 from spaceval.sim.runner import RunLog, Stream
 from spaceval.spec import scale_intervals
 from spaceval.spec.formula import POSE_DIMS, regions_used
+from spaceval.validation.consistency import motion_fit, motion_reason, nis_consistency
 
 ANGLE_AXIS = {"roll": 3, "pitch": 4, "yaw": 5}
 
@@ -106,10 +107,6 @@ PLAUSIBLE_WRENCH_FACTOR = 10.0
 DROPOUT_PERIODS = 10.0
 #: ... or longer than this [s], whatever the rate
 DROPOUT_MAX_S = {"measurement": 0.25, "pose": 0.25, "wrench": 0.5}
-#: the recorded commands cannot explain the motion when on an axis whose drag along the recorded velocity peaks
-#: above DRAG_MIN_FRACTION of Ū the recorded command peaks below EXPLAIN_FRACTION of that drag
-DRAG_MIN_FRACTION = 0.05
-EXPLAIN_FRACTION = 0.1
 
 
 # --- the plan directory ------------------------------------------------------------------------------------
@@ -347,8 +344,9 @@ def stream_coverage(c: Conditioned, t_f: float, plat: Platform) -> dict[str, Any
     """Whether the measurements and commands cover the mission (docs/judge.md): ``dropouts`` (stretches of
     ``[0, t_f]`` without a measurement or a command longer than the role's threshold
     ``min(DROPOUT_PERIODS × median period, DROPOUT_MAX_S)``), ``single_wrench`` (one command in the whole
-    recording), ``unexplained_wrench`` (the axes whose drag along the recorded velocity the recorded commands do
-    not begin to explain) and ``wrench_reason`` (the sentence)."""
+    recording), ``motion_fit`` (the recorded wrench against the recorded motion, per axis:
+    :func:`~spaceval.validation.consistency.motion_fit`), ``unexplained_wrench`` (its findings: the axes the
+    commands do not explain) and ``wrench_reason`` (the sentence)."""
     out: dict[str, Any] = {"dropouts": [], "thresholds_s": {}, "single_wrench": False, "unexplained_wrench": [],
                            "wrench_reason": None}
     meas = "measurement" if "measurement" in c.t else "pose"
@@ -363,30 +361,13 @@ def stream_coverage(c: Conditioned, t_f: float, plat: Platform) -> dict[str, Any
         out["wrench_reason"] = (f"the wrench topic holds a single command (at t = {tc[0]:.3f} s): the commands that "
                                 "drove the robot are not recorded, so the disturbance estimate means nothing")
         return out
-    # the commands that acted in the mission: those inside it and the one held from before 0
-    k0 = max(0, int(np.searchsorted(tc, 0.0, side="right")) - 1)
-    k1 = int(np.searchsorted(tc, t_f, side="right"))
-    u_peak = np.abs(uc[k0:max(k1, k0 + 1)]).max(axis=0)
-    if plat.hydro is None:
-        return out
     tp, xp = mission_window(c.t["pose"], c.values["pose"], t_f)
     if tp.size < 3:
         return out
-    nu = twist_from_poses(tp, xp)
-    lin, quad = np.asarray(plat.hydro.linear_damping, float), np.asarray(plat.hydro.quadratic_damping, float)
-    drag = np.abs(nu) * lin + nu ** 2 * quad
-    drag_peak = drag.max(axis=0)
-    U = np.asarray(plat.U_bar, float)
-    names = ("Fx", "Fy", "Fz", "tx", "ty", "tz")
-    bad = [j for j in range(6) if drag_peak[j] > DRAG_MIN_FRACTION * U[j] and u_peak[j] < EXPLAIN_FRACTION * drag_peak[j]]
-    if bad:
-        j = bad[0]
-        out["unexplained_wrench"] = [{"axis": names[j], "drag_peak": float(drag_peak[j]),
-                                      "command_peak": float(u_peak[j])} for j in bad]
-        out["wrench_reason"] = (f"the recorded commands cannot explain the recorded motion: along the recorded velocity "
-                                f"the drag reaches {drag_peak[j]:.3g} on {names[j]}, the commands only "
-                                f"{u_peak[j]:.3g} (less than {EXPLAIN_FRACTION:g} of it): the wrench topic is not "
-                                "what drove the robot, so the disturbance estimate means nothing")
+    x = np.column_stack([xp[:, 0:7], twist_from_poses(tp, xp)])
+    out["motion_fit"] = fit = motion_fit(tp, x, tc, uc, plat)
+    out["unexplained_wrench"] = fit["findings"]
+    out["wrench_reason"] = motion_reason(fit["findings"])
     return out
 
 
@@ -638,6 +619,8 @@ def judge_recording(rec: Recording, plan_dir: str | Path | PlanDir, opts: JudgeO
                              f"robustness ρ = {rho_exec:.3g}: a violation could hide in the gap (gaps up to "
                              f"{g_star:.3f} s are admissible)")
     metrics["coverage"] = coverage = stream_coverage(c, t_f, tested)
+    e_run = est[f"estimate/{scenario.estimator}"]  # the filter whose d̂ the verdict checked, over the mission
+    coverage["nis"] = nis_check = nis_consistency(e_run.data["nis"][(e_run.t >= 0.0) & (e_run.t <= t_f)])
     if coverage["unexplained_wrench"] or coverage["single_wrench"]:
         # the commands do not say what drove the robot: d̂ means nothing, only a violation seen stays a FAIL
         if not rho_exec < 0:
@@ -653,6 +636,14 @@ def judge_recording(rec: Recording, plan_dir: str | Path | PlanDir, opts: JudgeO
         metrics["reason"] = (f"no {what} from t = {d0['start_s']:.3f} s to {d0['end_s']:.3f} s "
                              f"({d0['length_s']:.3f} s, more than the {d0['threshold_s']:.3f} s dropout threshold): "
                              "the disturbance estimate is not checked there, so it is not known to stay inside α*·D")
+    elif metrics["verdict"] == "PASS" and not nis_check["consistent"]:
+        metrics["verdict"] = "INCONCLUSIVE"
+        metrics["reason_code"] = "inconclusive_estimator"
+        metrics["reason"] = (f"the EKF's innovations do not fit its model: their mean NIS over the mission is "
+                             f"{nis_check['mean']:.3g}, above the {nis_check['quantile']:g} bound "
+                             f"{nis_check['bound']:.3g} of χ²({nis_check['dof']}) — the recorded wrench or the "
+                             "measurement noise is not what the filter assumes, so d̂ is not an estimate of the "
+                             "disturbance")
     metrics["recording"] = c.report()
     # a still pre-roll counted as mission time (only when the start is the first pose sample)
     hints: list[str] = []
