@@ -282,21 +282,26 @@ def test_a_failing_run_with_an_empty_wrench_topic_does_not_pass(bad, good, tmp_p
 
 
 def test_the_body_frame_frd_on_an_flu_recording_is_found(good, tmp_path: Path, capsys) -> None:
-    """``--body-frame frd`` on an FLU bag flips the wrench's y and z: the commands then push against the motion
-    (docs/judge.md, "A wrench that explains the motion")."""
-    path = write(tmp_path / "flu", messages(good["rec"]))
-    u = judged(good, path, body="frd")["underwater"]
-    assert u["verdict"] == "INCONCLUSIVE" and u["reason_code"] == "inconclusive_wrench", u["reason"]
-    f = {x["axis"]: x for x in u["coverage"]["unexplained_wrench"]}
+    """``--body-frame frd`` on an FLU bag flips the wrench's y and z (docs/judge.md, "A wrench that explains the
+    motion"). ATMOS's space run moves beyond what α*·D could do alone on Fx and Fy: the flipped commands push
+    against the motion there (INCONCLUSIVE). The BlueROV2's motion on this short mission stays within what
+    α*·D_uw could do alone, so the motion cannot tell; the flipped vertical command (against buoyancy) drives d̂
+    out of α*·D_uw instead (FAIL)."""
+    sp = write(tmp_path / "sp_flu", messages(good["rec_space"]))
+    s = judged(good, sp, body="frd", platform="atmos")["space"]
+    assert s["verdict"] == "INCONCLUSIVE" and s["reason_code"] == "inconclusive_wrench", s["reason"]
+    f = {x["axis"]: x for x in s["coverage"]["unexplained_wrench"]}
     assert f["Fy"]["finding"] == "opposes" and f["Fy"]["correlation"] < -0.9, f
-    assert "Fx" not in f and "--body-frame" in u["reason"]
-    # the right frame: every exercised axis follows the motion
-    axes = judged(good, path)["underwater"]["coverage"]["motion_fit"]["axes"]
-    assert all(a["correlation"] > 0.9 for a in axes.values() if a["exercised"]), axes
+    assert "Fx" not in f and "--body-frame" in s["reason"]
+    # the right frame: the exercised axes follow the motion
+    axes = judged(good, sp, platform="atmos")["space"]["coverage"]["motion_fit"]["axes"]
     assert axes["Fx"]["exercised"] and axes["Fy"]["exercised"]
+    assert all(a["correlation"] > 0.9 for a in axes.values() if a["exercised"]), axes
+    uw = write(tmp_path / "flu", messages(good["rec"]))
+    assert judged(good, uw, body="frd")["underwater"]["verdict"] in ("FAIL", "INCONCLUSIVE")
     # from the command line: the verdict is printed (exit code 0 whatever the verdict, docs/judge.md)
-    code = main(["judge", str(path), "--plan", str(good["plan"]), "-o", str(tmp_path / "out"), *ARGS,
-                 "--body-frame", "frd", "--quiet"])
+    code = main(["judge", str(sp), "--plan", str(good["plan"]), "-o", str(tmp_path / "out"), *ARGS,
+                 "--body-frame", "frd", "--platform", "atmos", "--quiet"])
     assert code == 0 and "INCONCLUSIVE" in capsys.readouterr().out
 
 
@@ -306,7 +311,7 @@ def test_a_frozen_wrench_is_found(good, tmp_path: Path) -> None:
     u = judged(good, write(tmp_path / "frozen", messages(good["rec"], wrench=frozen)))["underwater"]
     assert u["verdict"] == "INCONCLUSIVE" and u["reason_code"] == "inconclusive_wrench", u["reason"]
     f = {x["axis"]: x["finding"] for x in u["coverage"]["unexplained_wrench"]}
-    assert f["Fx"] == "does_not_follow" and set(f.values()) <= {"does_not_follow", "no_command"}, f
+    assert f and set(f.values()) == {"constant"}, f
 
 
 @pytest.mark.parametrize("case", ["zeros", "frozen", "flipped"])

@@ -10,22 +10,31 @@ drove the robot. Two checks, both on what the judge already has:
   (:mod:`spaceval.models.control_affine`), so over a window ``[t, t + T]`` the *required* impulse
   ``R = M (ν(t+T) − ν(t)) − ∫ φ(x) dt`` (inertia, Coriolis, damping and restoring terms of the tested platform's
   nominal model, on the recorded states) equals the *commanded* impulse ``E = ∫ u dt`` plus the disturbance's.
-  Over every window of :data:`WINDOW_S` along the mission, per wrench axis of the platform that the motion
-  exercises (rms or spread of R above :data:`MOVING_FRACTION` of the full-authority impulse ``Ū_j T``):
+  Over every window of :data:`WINDOW_S` along the mission, per wrench axis of the platform:
+
+  - ``constant``: the commands of every axis are constant over the mission (zero included) while the motion
+    changes (the spread of R above :data:`MOVING_FRACTION` of the full-authority impulse ``Ū_j T``) — a frozen,
+    stale or silent topic; no closed loop holds its commands exactly still while the robot moves.
+
+  The other rules look only at axes the motion exercises beyond what a disturbance inside the premise could do
+  alone (rms or spread of R above ``max(MOVING_FRACTION·Ū_j, α*·D̄_j)·T``: a disturbance inside α*·D moves R by
+  at most α*·D̄_j·T), where the commands must be doing the work:
 
   - ``no_command``: the commands are far smaller than the motion needs (rms E below :data:`EXPLAIN_FRACTION`
-    of rms R) — an all-zero or near-silent wrench topic;
-  - ``opposes``: the commands move against the motion (correlation of R and E below −:data:`CORRELATION_MIN`)
+    of rms R) — near-silent commands, setpoints that were never de-normalised;
+  - ``opposes``: the commands move against the motion (correlation of R and E at most −:data:`CORRELATION_MIN`)
     — a wrong body frame (``--body-frame frd`` on an FLU recording flips y and z) or a sign error;
   - ``does_not_follow``: the motion changes and the commands do not change with it (|correlation| below
-    :data:`CORRELATION_MIN`) — a frozen or stale topic, commands of another run;
-  - ``scale``: they move together but at another scale (slope of R's variations on E's outside
-    :data:`SLOPE_RANGE`) — a gross unit or normalisation error (PX4 setpoints not de-normalised, N·m for
-    N·cm); a constant disturbance offsets R from E and does not tilt the slope.
+    :data:`CORRELATION_MIN`) — commands of another run, a topic stuck for part of the mission;
+  - ``scale``: they move together, but the commands far more than the motion needs (slope of R's variations on
+    E's below :data:`SLOPE_MIN`) — a gross unit error. With R's spread above the disturbance's, a disturbance
+    independent of the commands keeps the correlation above 0.7 and the slope above 0.5; one aligned with the
+    commands keeps the correlation at 1.
 
-  On the simulated runs of the shipped missions the correlation is 0.98–0.996 on every exercised axis and the
-  slope 0.5–1.1 (model mismatch, the thrusters' lag, and at S = 3 a disturbance the commands fight); frozen commands give |correlation| < 0.15, flipped
-  axes −0.98. A disturbance inside α*·D moves R by at most α*·D̄_j·T, which the thresholds leave room for.
+  On the simulated runs of the shipped and test missions, the exercised axes correlate at 0.99 and more. A
+  mission whose motion stays within what α*·D could do alone (the planar mission's ATMOS run: its disturbance
+  bound is 0.84 N against 1.42 N of thrust) exercises no axis, and there only ``constant`` can be found: what the
+  motion cannot tell apart (commands, or a disturbance inside the premise) it does not claim to.
 * **The innovations** (:func:`nis_consistency`). The EKF's normalised innovation squared is χ²(m) distributed
   when its model — the recorded wrench included — and its noise settings fit the measurements. The mission
   mean of the NIS is compared with the upper :data:`NIS_QUANTILE` quantile of the mean of ``n_eff = n /``
@@ -57,8 +66,8 @@ MOVING_FRACTION = 0.05
 EXPLAIN_FRACTION = 0.25
 #: the commands follow the motion when the correlation of the two impulses is at least this
 CORRELATION_MIN = 0.5
-#: the slope of the required on the commanded impulse must lie in this range
-SLOPE_RANGE = (0.4, 2.5)
+#: the slope of the required on the commanded impulse's variations must be at least this
+SLOPE_MIN = 0.4
 #: the NIS test's quantile and the number of consecutive innovations counted as one independent draw
 NIS_QUANTILE = 0.999
 NIS_CORRELATION = 10
@@ -95,40 +104,47 @@ def impulses(t: np.ndarray, x: np.ndarray, t_cmd: np.ndarray, u_cmd: np.ndarray,
     return R, E
 
 
-def motion_fit(t: np.ndarray, x: np.ndarray, t_cmd: np.ndarray, u_cmd: np.ndarray, plat: Platform,
+def motion_fit(t: np.ndarray, x: np.ndarray, t_cmd: np.ndarray, u_cmd: np.ndarray, plat: Platform, alpha: float,
                window_s: float = WINDOW_S) -> dict[str, Any]:
     """Per wrench axis of ``plat``: the impulses' rms, spread, correlation and slope, whether the axis is
-    exercised and the finding (module docstring); ``findings``: the exercised axes with a finding."""
+    exercised beyond what a disturbance inside ``alpha``·D could do, and the finding (module docstring);
+    ``findings``: the axes with a finding."""
     out: dict[str, Any] = {"window_s": window_s, "axes": {}, "findings": []}
     if t.size < 3 or t[-1] - t[0] < window_s:
         out["skipped"] = f"the mission window holds less than {window_s:g} s of poses"
         return out
     R, E = impulses(t, x, t_cmd, u_cmd, plat, window_s)
-    U = np.asarray(plat.U_bar, float)
-    for a in plat.wrench_axes:
+    U, D = np.asarray(plat.U_bar, float), np.asarray(plat.D_bar, float)
+    axes = list(plat.wrench_axes)
+    # commands that vary by less than a thousandth of the motion floor are constant (rounding is no variation)
+    moves = {a: MOVING_FRACTION * U[a] * window_s for a in axes}
+    constant = all(float(E[:, a].std()) <= 1e-3 * moves[a] for a in axes)
+    for a in axes:
         r, e = R[:, a], E[:, a]
         rms_r, rms_e = float(np.sqrt(np.mean(r ** 2))), float(np.sqrt(np.mean(e ** 2)))
         rc, ec = r - r.mean(), e - e.mean()
         sd_r, sd_e = float(rc.std()), float(ec.std())
-        floor = MOVING_FRACTION * U[a] * window_s
-        # commands that vary by less than a thousandth of the floor are constant (rounding is not a variation)
-        varies = sd_r > 0 and sd_e > 1e-3 * floor
+        varies = sd_r > 0 and sd_e > 1e-3 * moves[a]
         corr = float(rc @ ec / math.sqrt((rc @ rc) * (ec @ ec))) if varies else math.nan
         # the slope of the variations (a constant disturbance offsets R from E, it does not tilt the line)
         slope = float(rc @ ec / (ec @ ec)) if varies else math.nan
-        moving, varying = rms_r > floor, sd_r > floor
+        # beyond what the motion floor and a disturbance inside α*·D (its impulse ≤ α*·D̄_j·T) can make
+        floor = max(moves[a], alpha * D[a] * window_s)
+        moving, changing = rms_r > floor, sd_r > floor
         finding = None
-        if moving and rms_e < EXPLAIN_FRACTION * rms_r:
+        if constant and sd_r > moves[a]:
+            finding = "constant"
+        elif moving and rms_e < EXPLAIN_FRACTION * rms_r:
             finding = "no_command"
-        elif varying and math.isfinite(corr) and corr <= -CORRELATION_MIN:
+        elif changing and math.isfinite(corr) and corr <= -CORRELATION_MIN:
             finding = "opposes"
-        elif varying and not (math.isfinite(corr) and abs(corr) >= CORRELATION_MIN):
+        elif changing and not (math.isfinite(corr) and abs(corr) >= CORRELATION_MIN):
             finding = "does_not_follow"
-        elif (moving or varying) and not (SLOPE_RANGE[0] <= slope <= SLOPE_RANGE[1]):
+        elif changing and slope < SLOPE_MIN:
             finding = "scale"
         out["axes"][AXES[a]] = {"rms_required": rms_r, "rms_commanded": rms_e, "sd_required": sd_r,
-                                "sd_commanded": sd_e, "correlation": corr, "slope": slope,
-                                "exercised": bool(moving or varying), "finding": finding}
+                                "sd_commanded": sd_e, "correlation": corr, "slope": slope, "floor": floor,
+                                "exercised": bool(moving or changing), "finding": finding}
         if finding:
             out["findings"].append({"axis": AXES[a], "finding": finding, "correlation": corr, "slope": slope,
                                     "rms_required": rms_r, "rms_commanded": rms_e})
@@ -149,8 +165,10 @@ def motion_reason(findings: list[dict[str, Any]]) -> str | None:
                     "a wrong body frame (--body-frame) or a sign error"),
         "does_not_follow": (f"the recorded motion changes and the recorded commands do not change with it "
                             f"(correlation {f['correlation']:.2f}): a frozen or stale wrench topic"),
-        "scale": (f"the recorded commands move with the motion at another scale (slope {f['slope']:.2f}, outside "
-                  f"{SLOPE_RANGE[0]:g}–{SLOPE_RANGE[1]:g}): a unit or normalisation error"),
+        "scale": (f"the recorded commands move with the motion but far more than it needs (slope {f['slope']:.2f}, "
+                  f"below {SLOPE_MIN:g}): a unit or normalisation error"),
+        "constant": ("the recorded commands stay constant over the whole mission while the robot's motion "
+                     "changes: a frozen, stale or zero wrench topic"),
     }[f["finding"]]
     return (f"the wrench topic cannot explain the recorded motion on {axes}: on {f['axis']} {what}; the "
             "disturbance estimate therefore means nothing")

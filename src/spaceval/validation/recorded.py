@@ -340,7 +340,7 @@ def plausibility(plat: Platform, alpha: float, span_s: float) -> Plausibility:
     return Plausibility(speed=speed, rate=rate, wrench=wr)
 
 
-def stream_coverage(c: Conditioned, t_f: float, plat: Platform) -> dict[str, Any]:
+def stream_coverage(c: Conditioned, t_f: float, plat: Platform, alpha: float) -> dict[str, Any]:
     """Whether the measurements and commands cover the mission (docs/judge.md): ``dropouts`` (stretches of
     ``[0, t_f]`` without a measurement or a command longer than the role's threshold
     ``min(DROPOUT_PERIODS × median period, DROPOUT_MAX_S)``), ``single_wrench`` (one command in the whole
@@ -365,7 +365,7 @@ def stream_coverage(c: Conditioned, t_f: float, plat: Platform) -> dict[str, Any
     if tp.size < 3:
         return out
     x = np.column_stack([xp[:, 0:7], twist_from_poses(tp, xp)])
-    out["motion_fit"] = fit = motion_fit(tp, x, tc, uc, plat)
+    out["motion_fit"] = fit = motion_fit(tp, x, tc, uc, plat, alpha)
     out["unexplained_wrench"] = fit["findings"]
     out["wrench_reason"] = motion_reason(fit["findings"])
     return out
@@ -618,7 +618,7 @@ def judge_recording(rec: Recording, plan_dir: str | Path | PlanDir, opts: JudgeO
                              f"{'rad' if worst in ANGLE_AXIS else 'm'} ({worst}), which is not below the executed "
                              f"robustness ρ = {rho_exec:.3g}: a violation could hide in the gap (gaps up to "
                              f"{g_star:.3f} s are admissible)")
-    metrics["coverage"] = coverage = stream_coverage(c, t_f, tested)
+    metrics["coverage"] = coverage = stream_coverage(c, t_f, tested, alpha)
     e_run = est[f"estimate/{scenario.estimator}"]  # the filter whose d̂ the verdict checked, over the mission
     coverage["nis"] = nis_check = nis_consistency(e_run.data["nis"][(e_run.t >= 0.0) & (e_run.t <= t_f)])
     if coverage["unexplained_wrench"] or coverage["single_wrench"]:
