@@ -226,18 +226,41 @@ class ThrusterAllocator:
                 p = res  # gradient step when the free set is too small
             g = sum(a * b for a, b in zip(res, p, strict=True))
             step = 1.0
-            while True:
-                lam_new = [lk + step * pk for lk, pk in zip(lam, p, strict=True)]
-                f_new = self._dual_obj(lam_new, y)
-                if f_new <= f - 1e-4 * step * g or step < 1e-12:
-                    break
-                step *= 0.5
+            lam_new = [lk + pk for lk, pk in zip(lam, p, strict=True)]  # (lk + 1.0 * pk: the same number)
+            f_new = self._dual_obj(lam_new, y)
+            if not f_new <= f - 1e-4 * g:  # backtrack: the halved steps at once (_backtrack)
+                step, lam_new, f_new = self._backtrack(lam, p, y, f, g)
             if step < 1e-12:
                 return mu, lam, it, False
             lam, f = lam_new, f_new
         mu = self._clip(self._t_of(lam))
         res = [yk - sum(a * b for a, b in zip(row, mu, strict=True)) for yk, row in zip(y, rows, strict=True)]
         return mu, lam, max_iter, math.sqrt(sum(v * v for v in res)) <= tol
+
+    def _backtrack(self, lam: list[float], p: list[float], y: list[float], f: float, g: float
+                   ) -> tuple[float, list[float], float]:
+        """The Armijo backtracking of :meth:`_min_norm` after the full step failed: the first of the steps
+        ``2⁻¹, 2⁻², …`` with ``ψ(λ + step·p) ≤ f − 1e-4·step·g``, else the first below 1e-12 (2⁻⁴⁰) -> (step,
+        λ + step·p, ψ there). All 40 steps are evaluated at once in NumPy with the scalar loop's operations in its
+        order (elementwise IEEE products and sums, the sums over thrusters and axes accumulated one term at a time
+        as Python's ``sum`` does), so the result is the loop's bit for bit (tested) — near the boundary of the
+        thrusters' reach, where the saturation's polish lands, the scalar loop took ≈ 25 evaluations per iteration
+        for 60 iterations."""
+        steps = _HALVINGS
+        lam_k = [lk + steps * pk for lk, pk in zip(lam, p, strict=True)]  # (40,) each
+        Ar = self.Ar
+        t = lam_k[0][:, None] * Ar[0]  # (40, m): t_i = Σ_k a_ki λ_k, summed over k in order
+        for k in range(1, self._r):
+            t = t + lam_k[k][:, None] * Ar[k]
+        mu = np.minimum(np.maximum(t, self.lo), self.hi)
+        s = np.cumsum(t * mu - 0.5 * mu * mu, axis=1)[:, -1]  # a running sum over the thrusters (not pairwise)
+        dot = lam_k[0] * y[0]  # sum(): 0 + a₀ = a₀ exactly
+        for k in range(1, self._r):
+            dot = dot + lam_k[k] * y[k]
+        f_k = s - dot
+        ok = (f_k <= f - 1e-4 * steps * g) | (steps < 1e-12)
+        j = int(np.argmax(ok))
+        return float(steps[j]), [float(v[j]) for v in lam_k], float(f_k[j])
 
     # --- saturation LP ---------------------------------------------------------------------------
     def _build_highs(self) -> object | None:
@@ -465,6 +488,8 @@ class ThrusterAllocator:
 #: full Newton steps of the fast path before the line-searched method takes over (a slowly varying command
 #: converges in one)
 FAST_NEWTON_STEPS = 3
+#: the backtracking's steps after the full one: 2⁻¹ … 2⁻⁴⁰ (the first below 1e-12 ends it)
+_HALVINGS = 0.5 ** np.arange(1, 41)
 
 _STEP_CACHE: dict[bytes, ca.Function] = {}
 _MISSING = object()
