@@ -30,8 +30,12 @@ Schema (SI units, FLU body frame; see the shipped files for commented examples):
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import dataclasses
 import hashlib
+import logging
+from collections.abc import Iterator
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -260,11 +264,30 @@ def file_sha256(path: str | Path) -> str:
         return ""
 
 
+#: inside :func:`accept_platform_changes`: the list that records platform files accepted although they changed
+_ACCEPTED: contextvars.ContextVar[list[str] | None] = contextvars.ContextVar("accepted_platform_changes",
+                                                                              default=None)
+
+
+@contextlib.contextmanager
+def accept_platform_changes() -> Iterator[list[str]]:
+    """Within this block :func:`check_platform_unchanged` accepts a platform file whose content changed since the
+    plan or mapping was made (``--accept-changed``): it logs a warning and appends the file to the yielded list
+    instead of refusing. Another platform name is refused all the same; what the plan's numbers depend on is
+    re-checked by recomputation (certification, mapping) by the caller."""
+    accepted: list[str] = []
+    token = _ACCEPTED.set(accepted)
+    try:
+        yield accepted
+    finally:
+        _ACCEPTED.reset(token)
+
+
 def check_platform_unchanged(recorded: dict | PlatformId | None, platform: Platform, what: str,
                              where: str | None = None) -> None:
     """Refuse (:class:`SpacevalError`) when ``recorded`` — the platform identity a plan, mapping or run recorded
-    — is not ``platform``'s: another name, or the same file whose content changed since (SHA-256). An old record
-    without a hash is checked by name only."""
+    — is not ``platform``'s: another name, or the same file whose content changed since (SHA-256; accepted and
+    recorded inside :func:`accept_platform_changes`). An old record without a hash is checked by name only."""
     if recorded is None:
         return
     rec = recorded.as_dict() if isinstance(recorded, PlatformId) else dict(recorded)
@@ -274,6 +297,14 @@ def check_platform_unchanged(recorded: dict | PlatformId | None, platform: Platf
                             f"'{ident.name}' ({ident.file}): plan (map) it again", where=where)
     sha = rec.get("sha256")
     if sha and ident.sha256 and sha != ident.sha256:
+        accepted = _ACCEPTED.get()
+        if accepted is not None:
+            logging.getLogger(__name__).warning(
+                "%s: platform file %s changed since the %s was made (SHA-256 %s… then, %s… now): accepted "
+                "(--accept-changed)", where or what, ident.file, what, str(sha)[:12], ident.sha256[:12])
+            if str(ident.file) not in accepted:
+                accepted.append(str(ident.file))
+            return
         raise SpacevalError(f"platform file {ident.file} changed since the {what} was made (SHA-256 "
                             f"{str(sha)[:12]}… then, {ident.sha256[:12]}… now): plan (map) it again, or restore the "
                             "file", where=where)
