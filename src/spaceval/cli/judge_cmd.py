@@ -19,14 +19,18 @@ log = logging.getLogger("spaceval.cli.judge")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("judge", help="the verdict of a recorded run (ROS 2 bag or CSV) against a plan",
-                       description="Read a recorded pool test (a ROS 2 bag directory, .mcap or .db3 file, or a "
-                                   "CSV log), replay the dual EKF on its measurements, and write the same "
+    p = sub.add_parser("judge", help="the verdict of a recorded run (ROS 2 bag, CSV, PX4 ULog, ArduPilot .BIN or "
+                                     ".tlog) against a plan",
+                       description="Read a recorded pool test (a ROS 2 bag directory, .mcap or .db3 file, a CSV "
+                                   "log, or an autopilot's own log: PX4 .ulg, ArduPilot DataFlash .bin, MAVLink "
+                                   ".tlog), replay the dual EKF on its measurements, and write the same "
                                    "summary.json, figure and index.html as `spaceval validate` does for a "
                                    "simulated run. Gaps in the recording that could hide a violation make the "
                                    "verdict INCONCLUSIVE; a recording that begins with the robot still at the "
                                    "start (a pre-roll) without --start gets a hint. See docs/judge.md.")
-    p.add_argument("run_log", metavar="RUN_LOG", help="bag directory, .mcap, .db3 or .csv file")
+    p.add_argument("run_log", metavar="RUN_LOG",
+                   help="bag directory, .mcap, .db3, .csv, .ulg (PX4), .bin (ArduPilot DataFlash) or .tlog file; "
+                        "the format is told by the suffix")
     p.add_argument("--plan", required=True, metavar="DIR",
                    help="directory written by `spaceval plan` + `spaceval map` (or by `spaceval validate`)")
     p.add_argument("-o", "--out", required=True, metavar="OUT",
@@ -37,21 +41,34 @@ def register(sub: argparse._SubParsersAction) -> None:
     g = p.add_mutually_exclusive_group()
     g.add_argument("--start", type=real(0.0, 1e6, name="start"), metavar="T",
                    help="mission start, seconds after the first pose sample (default: the first pose sample)")
-    g.add_argument("--start-topic", metavar="TOPIC", help="topic whose first message marks the mission start")
-    p.add_argument("--pose-topic", default="/mocap/pose", metavar="TOPIC",
-                   help="executed pose: PoseStamped, Odometry, PoseWithCovarianceStamped or TransformStamped "
-                        "(default /mocap/pose)")
+    g.add_argument("--start-topic", metavar="TOPIC",
+                   help="topic (log: topic or message) whose first message marks the mission start; not for CSV")
+    p.add_argument("--pose-topic", metavar="TOPIC",
+                   help="executed pose. Bag: PoseStamped, Odometry, PoseWithCovarianceStamped, TransformStamped "
+                        "or px4_msgs VehicleOdometry (default /mocap/pose); ULog: an odometry topic or "
+                        "vehicle_local_position (default vehicle_odometry); tlog: ATT_POS_MOCAP, "
+                        "VISION_POSITION_ESTIMATE or LOCAL_POSITION_NED (default ATT_POS_MOCAP); BIN: VISP or "
+                        "XKF1 (default VISP). NAME.N picks instance (core) N. Not for CSV")
     p.add_argument("--measurement-topic", metavar="TOPIC",
-                   help="what the EKF sees (default: the pose topic); an Odometry topic's twist is used as is")
-    p.add_argument("--wrench-topic", default="/cmd/wrench", metavar="TOPIC",
-                   help="applied body wrench, WrenchStamped (default /cmd/wrench)")
+                   help="what the EKF sees, of the pose topic's kinds (default: the pose topic); an odometry's twist "
+                        "is used as is. Not for CSV")
+    p.add_argument("--wrench-topic", metavar="TOPIC",
+                   help="applied body wrench. Bag: WrenchStamped or px4_msgs VehicleThrustSetpoint (default "
+                        "/cmd/wrench); ULog: vehicle_thrust_setpoint (+ its torque setpoint, the default); tlog: "
+                        "RC_CHANNELS_OVERRIDE (default); BIN: RCIN (default), through the ArduSub normalisation. "
+                        "Not for CSV")
     p.add_argument("--thruster-topic", metavar="TOPIC",
-                   help="thruster forces [N] (Float64MultiArray) instead of a wrench: u = G f of the platform")
+                   help="per-thruster commands instead of a wrench, u = G f of the platform. Bag: forces [N] "
+                        "(Float64MultiArray); ULog: actuator_motors; tlog: SERVO_OUTPUT_RAW; BIN: RCOU (PWM through "
+                        "the thruster curve). Not for CSV")
     p.add_argument("--space-wrench-topic", metavar="TOPIC",
-                   help="spacecraft wrench before feedback equivalence (default: recovered from the applied wrench)")
-    p.add_argument("--world-frame", choices=("enu", "ned"), default="enu",
-                   help="frame of the pose topics: enu (with FLU body, default) or ned (with FRD body)")
-    p.add_argument("--body-frame", choices=("flu", "frd"), default="flu", help="frame of the wrench topics")
+                   help="spacecraft wrench before feedback equivalence (default: recovered from the applied wrench); "
+                        "bags only")
+    p.add_argument("--world-frame", choices=("enu", "ned"),
+                   help="frame of the pose topics: enu (with FLU body, default) or ned (with FRD body); bags and CSV "
+                        "(autopilot logs are NED/FRD by definition)")
+    p.add_argument("--body-frame", choices=("flu", "frd"),
+                   help="frame of the wrench topics: flu (default) or frd; bags and CSV")
     p.add_argument("--clock-offset", action="append", default=[], metavar="ROLE=SECONDS",
                    help="add SECONDS to the stamps of ROLE (measurement, wrench, space_wrench) to put them on the "
                         "pose clock; repeatable; overrides the automatic alignment")
@@ -88,24 +105,72 @@ def _offsets(items: list[str]) -> dict[str, float]:
     return out
 
 
-def read_recording(args: argparse.Namespace, pd: Any):
-    """The recording named by ``args.run_log`` (bag or CSV) with the topics and frames of ``args``; ``pd``: the
-    verified plan directory (its mission names the tested robot, whose allocation and setpoint scales a bag may
-    need)."""
-    from spaceval.recordings.bag import BagTopics, read_bag
-    from spaceval.recordings.csvlog import read_csv
+#: the recording's format by its suffix (a bag otherwise: a directory, .mcap or .db3)
+FORMATS = {".csv": "csv", ".ulg": "ulog", ".bin": "dataflash", ".tlog": "tlog"}
+#: the options each format takes besides the common ones (docs/judge.md, "Autopilot logs")
+_TOPIC_OPTIONS = ("pose_topic", "measurement_topic", "wrench_topic", "thruster_topic", "start_topic")
+_APPLIES = {
+    "bag": (*_TOPIC_OPTIONS, "space_wrench_topic", "world_frame", "body_frame"),
+    "csv": ("world_frame", "body_frame"),
+    "ulog": _TOPIC_OPTIONS, "dataflash": _TOPIC_OPTIONS, "tlog": _TOPIC_OPTIONS,
+}
+_WHY = {"csv": "a CSV log has fixed columns (docs/judge.md, \"The CSV log\")",
+        "ulog": "a PX4 ULog is NED/FRD and has no spacecraft wrench",
+        "dataflash": "an ArduPilot log is NED/FRD and has no spacecraft wrench",
+        "tlog": "a MAVLink tlog is NED/FRD and has no spacecraft wrench"}
 
-    path = Path(args.run_log)
-    if path.suffix.lower() == ".csv":
-        return read_csv(path, world=args.world_frame, body=args.body_frame)
+
+def recording_format(run_log: str) -> str:
+    """``bag``, ``csv``, ``ulog``, ``dataflash`` or ``tlog`` by the suffix of ``run_log`` (case-insensitive)."""
+    return FORMATS.get(Path(run_log).suffix.lower(), "bag")
+
+
+def check_options(args: argparse.Namespace) -> None:
+    """Refuse (one line) an option that does not apply to the recording's format."""
+    fmt = recording_format(args.run_log)
+    for opt in ("pose_topic", "measurement_topic", "wrench_topic", "thruster_topic", "start_topic",
+                "space_wrench_topic", "world_frame", "body_frame"):
+        if getattr(args, opt) is not None and opt not in _APPLIES[fmt]:
+            hint = "; give --start T" if opt == "start_topic" else ""
+            raise SpacevalError(f"--{opt.replace('_', '-')} does not apply to {Path(args.run_log).name}: "
+                                f"{_WHY[fmt]}{hint}")
+
+
+def read_recording(args: argparse.Namespace, pd: Any):
+    """The recording named by ``args.run_log`` (bag, CSV, ULog, DataFlash or tlog, by its suffix) with the topics
+    and frames of ``args``; ``pd``: the verified plan directory (its mission names the tested robot, whose
+    allocation, setpoint scales and ArduSub normalisation a recording may need)."""
     from spaceval.validation.recorded import tested_platform
 
-    def tested():  # only when the recording needs it (thruster forces, PX4 setpoints)
+    check_options(args)
+    path = Path(args.run_log)
+    fmt = recording_format(args.run_log)
+
+    def tested():  # only when the recording needs it (thruster commands, PX4 setpoints, RC overrides)
         return tested_platform(pd.mission, args.platform)
 
-    topics = BagTopics(pose=args.pose_topic, measurement=args.measurement_topic, wrench=args.wrench_topic,
-                       thrusters=args.thruster_topic, space_wrench=args.space_wrench_topic, start=args.start_topic,
-                       world=args.world_frame, body=args.body_frame)
+    if fmt == "csv":
+        from spaceval.recordings.csvlog import read_csv
+
+        return read_csv(path, world=args.world_frame or "enu", body=args.body_frame or "flu")
+    if fmt in ("ulog", "dataflash", "tlog"):
+        from spaceval.recordings.autopilot import LogTopics
+
+        topics = LogTopics(pose=args.pose_topic, measurement=args.measurement_topic, wrench=args.wrench_topic,
+                           thrusters=args.thruster_topic, start=args.start_topic)
+        if fmt == "ulog":
+            from spaceval.recordings.ulog import read_ulog
+
+            return read_ulog(path, topics, tested)
+        from spaceval.recordings.mavlog import read_dataflash, read_tlog
+
+        return (read_tlog if fmt == "tlog" else read_dataflash)(path, topics, tested)
+    from spaceval.recordings.bag import BagTopics, read_bag
+
+    topics = BagTopics(pose=args.pose_topic or "/mocap/pose", measurement=args.measurement_topic,
+                       wrench=args.wrench_topic or "/cmd/wrench", thrusters=args.thruster_topic,
+                       space_wrench=args.space_wrench_topic, start=args.start_topic,
+                       world=args.world_frame or "enu", body=args.body_frame or "flu")
     # the allocation turns thruster forces into a wrench; the setpoint scales turn PX4's normalised setpoints into one
     return read_bag(path, topics, tested().G if args.thruster_topic else None, lambda: tested().setpoint_scales)
 
@@ -117,8 +182,7 @@ def cmd_judge(args: argparse.Namespace) -> int:
 
     quiet = args.quiet or args.json
     configure_logging(verbose=not quiet)
-    if args.start_topic and Path(args.run_log).suffix.lower() == ".csv":
-        raise SpacevalError("--start-topic needs a bag; give --start T for a CSV log")
+    check_options(args)  # before any work: an option the recording's format does not take
     copts = ConditionOptions(start_s=args.start, clock_offsets=_offsets(args.clock_offset),
                              align_clocks=not args.no_align_clocks)
     # a plan, a validate run, a recording of `spaceval fly`, or the directory of one of its inputs

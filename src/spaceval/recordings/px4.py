@@ -20,29 +20,15 @@ from typing import Any
 
 import numpy as np
 
-from spaceval.models.frames import body_to_flu, state_from_ned
+from spaceval.models.frames import body_to_flu
+from spaceval.recordings.autopilot import ned_odometry_enu
 
 #: PX4's ``pose_frame`` / ``velocity_frame`` value of NED (the only one spaceval reads)
 FRAME_NED = 1
 
 
-def odometry_enu(position: np.ndarray, q: np.ndarray, velocity: np.ndarray, angular_velocity: np.ndarray
-                 ) -> tuple[np.ndarray, np.ndarray]:
-    """Odometry samples (n, 3), (n, 4 ``[w, x, y, z]`` FRD → NED), (n, 3 NED) and (n, 3 FRD) as the ENU/FLU pose
-    (n, 7) and body twist (n, 6). The attitude keeps its norm (the conditioning refuses one off by more than
-    10⁻³); a sample with a non-finite number or a zero quaternion is passed on as it is, unconverted, for the
-    conditioning to refuse naming its stamp."""
-    position, q = np.atleast_2d(np.asarray(position, float)), np.atleast_2d(np.asarray(q, float))
-    velocity = np.atleast_2d(np.asarray(velocity, float))
-    angular_velocity = np.atleast_2d(np.asarray(angular_velocity, float))
-    pose, twist = np.column_stack([position, q]), np.column_stack([velocity, angular_velocity])
-    norm = np.linalg.norm(q, axis=1)
-    ok = np.isfinite(pose).all(axis=1) & np.isfinite(twist).all(axis=1) & (norm > 0)
-    for k in np.flatnonzero(ok):
-        x = state_from_ned(position[k], q[k], velocity[k], angular_velocity[k])
-        pose[k], twist[k] = x[0:7], x[7:13]
-        pose[k, 3:7] *= norm[k]
-    return pose, twist
+#: a ``VehicleOdometry``'s quantities as spaceval's pose and twist (generic NED/FRD odometry: one conversion)
+odometry_enu = ned_odometry_enu
 
 
 def check_odometry_frames(pose_frame: int, velocity_frame: int) -> None:
