@@ -5,7 +5,9 @@ Run ``i`` of a campaign with seed ``S`` draws everything from ``numpy.random.See
 of workers or the order in which runs finish. A :class:`RunSample` holds the draw in *normalised* form (one
 disturbance for both robots); :func:`plant_options` turns it into each robot's plant configuration:
 
-* **external disturbance** ``d(t) = s·α*·D̄ ⊙ e · p(t)`` with the scale ``s ~ U[0, max_scale]``, a direction ``e``
+* **external disturbance** ``d(t) = s·α*·D̄ ⊙ e · p(t)`` with the scale ``s ~ U[0, max_scale]`` (or, with
+  ``scale_distribution = "premise"``, from a mixture that favours the claim's premise s ≤ 1, each run weighted
+  back to the uniform: :func:`draw_scale`), a direction ``e``
   (a Gaussian direction over the axes the space platform moves in, divided by its largest component, so
   ``max_j |e_j| = 1`` and the peak of ``|d_j| / (α* D̄_j)`` over the axes is exactly ``s``) and a time profile
   ``p`` (:class:`~spaceval.sim.config.WrenchProfileConfig`): constant, slow drift (a ramp to the peak), gusts
@@ -23,7 +25,11 @@ disturbance for both robots); :func:`plant_options` turns it into each robot's p
   difficulty: thruster 7 is one of ATMOS's +y thrusters but one of the BlueROV2's vertical ones); ``authority`` —
   thruster ⌊u·m_sp⌋ in space and, underwater, the thruster whose loss leaves the closest share of the inscribed
   force and torque envelope radii (:func:`authority_losses`; ties split by the same u), so that both robots lose
-  about the same share of their control authority.
+  about the same share of their control authority; ``alpha`` — the underwater fault (thruster, and for a weakened
+  fault its factor if needed) whose α under the fault, relative to the healthy α along the plan from the fault's
+  start on, is closest to the space robot's (:mod:`~spaceval.campaign.fault_match`; needs the campaign's plan:
+  :meth:`CampaignOptions.with_plan`). With the plan, every faulted run records both robots' α ratios, whatever
+  the match.
 """
 
 from __future__ import annotations
@@ -35,6 +41,7 @@ from typing import Any
 
 import numpy as np
 
+from spaceval.campaign.fault_match import FaultAlphas, FaultMatch
 from spaceval.conventions import WRENCH_AXES
 from spaceval.errors import SpacevalError
 from spaceval.mission import Mission
@@ -50,7 +57,10 @@ from spaceval.sim.registry import plant_entry
 from spaceval.sim.sizing import ATMOS_THRUSTERS, BLUEROV_THRUSTERS
 
 PROFILES = ("constant", "drift", "gusts", "switching")
-FAULT_MATCHES = ("index", "authority")
+FAULT_MATCHES = ("index", "authority", "alpha")
+#: how the disturbance scale is drawn: ``uniform`` on [0, max_scale]; ``premise``: the mixture of
+#: :func:`premise_scale` (a share on [0, min(1, max_scale)], the rest uniform on [0, max_scale]), weighted
+SCALE_DISTRIBUTIONS = ("uniform", "premise")
 FAULTS = ("stuck_off", "weakened", "stuck_on")
 #: the axes a planar space platform moves in (Fx, Fy, τz); a 3-D one uses all six
 PLANAR_AXES = (0, 1, 5)
@@ -62,7 +72,9 @@ class CampaignOptions:
 
     ``max_scale``: disturbance scales ``s ~ U[0, max_scale]`` (×α*·D̄); ``fault_probability``: share of runs
     with a thruster fault; ``profiles``: the time profiles drawn from (uniformly); ``preroll_s``, ``compiled``,
-    ``controller_velocity``, ``feedforward``: as for ``spaceval validate``.
+    ``controller_velocity``, ``feedforward``: as for ``spaceval validate``; ``scale_distribution`` and
+    ``premise_share``: :func:`draw_scale`; ``fault_match``: the module docstring; ``fault_alphas``: both robots'
+    α geometry for the plan (:meth:`with_plan`; derived from the plan, so not part of the manifest).
     """
 
     seed: int = 0
@@ -77,6 +89,9 @@ class CampaignOptions:
     #: the controller per run role overriding the mission's (``--controller``; empty: the mission's, else the
     #: built-in NMPC); every worker resolves the entry itself (a file, or a module it can import)
     controllers: dict[str, Any] = dataclasses.field(default_factory=dict)
+    scale_distribution: str = "uniform"
+    premise_share: float = 0.8
+    fault_alphas: FaultAlphas | None = dataclasses.field(default=None, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         if not (isinstance(self.seed, int) and 0 <= self.seed < 2**32):
@@ -95,14 +110,28 @@ class CampaignOptions:
                                 f"{', '.join(self.profiles) or 'none'}", where="profiles")
         if not self.preroll_s >= 0:
             raise SpacevalError(f"the pre-roll must be ≥ 0 s, got {self.preroll_s:g}", where="preroll_s")
+        if self.scale_distribution not in SCALE_DISTRIBUTIONS:
+            raise SpacevalError(f"scale_distribution must be one of {', '.join(SCALE_DISTRIBUTIONS)}, got "
+                                f"{self.scale_distribution!r}", where="scale_distribution")
+        if not (isinstance(self.premise_share, (int, float)) and 0 <= self.premise_share < 1):
+            raise SpacevalError(f"premise_share must be in [0, 1) (the rest of the runs keeps every scale up to "
+                                f"max_scale covered), got {self.premise_share!r}", where="premise_share")
 
     def as_dict(self) -> dict[str, Any]:
-        d = dataclasses.asdict(self)
-        d["profiles"] = list(self.profiles)
+        skip = {"controllers", "fault_alphas"}  # controllers: in the manifest's "controllers" (store.identity)
         if self.fault_match == "index":  # the default, left out: manifests written before the option still match
-            del d["fault_match"]
-        del d["controllers"]  # in the manifest's "controllers" (with the files' hashes; store.identity)
+            skip.add("fault_match")
+        if self.scale_distribution == "uniform":  # likewise
+            skip |= {"scale_distribution", "premise_share"}
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name not in skip}
+        d["profiles"] = list(self.profiles)
         return d
+
+    def with_plan(self, prepared: Any, underwater: Platform, space: Platform) -> CampaignOptions:
+        """These options with both robots' α geometry for ``prepared``'s plan and mapping (computed once per
+        campaign, shipped with the options): needed by ``fault_match = "alpha"``, and with it every faulted run
+        records both robots' α ratios."""
+        return dataclasses.replace(self, fault_alphas=FaultAlphas.of(prepared, underwater, space))
 
 
 @dataclass(frozen=True)
@@ -127,10 +156,16 @@ class RunSample:
     fault_onset: float
     fault_thruster_u: float  # uniform in [0, 1): picks the thruster (fault_thruster)
     fault_factor: float
+    #: p(s)/q(s): the uniform density of the scale over the density it was drawn from (1 for ``uniform``)
+    weight: float = 1.0
+    #: the fault's match (with the campaign's α geometry; None without a fault or without it)
+    matched: FaultMatch | None = None
+    fault_match: str = "index"
 
     def row(self) -> dict[str, Any]:
         """The sample as flat table columns."""
-        out: dict[str, Any] = {"index": self.index, "seed": self.seed, "scale": self.scale, "profile": self.profile}
+        out: dict[str, Any] = {"index": self.index, "seed": self.seed, "scale": self.scale, "weight": self.weight,
+                               "profile": self.profile}
         for j, a in enumerate(WRENCH_AXES):
             out[f"dir_{a}"] = self.direction[j]
         out.update({"onset": self.onset, "ramp": self.ramp, "gust_period": self.gust_period,
@@ -140,6 +175,9 @@ class RunSample:
                     "sensor_attitude_std_rad": self.sensor_attitude_std_rad,
                     "fault": self.fault, "fault_onset": self.fault_onset if self.fault != "none" else None,
                     "fault_factor": self.fault_factor if self.fault != "none" else None})
+        out.update(self.matched.row() if self.matched is not None else
+                   {"fault_match": self.fault_match, "fault_sp_thruster": None, "fault_uw_thruster": None,
+                    "fault_uw_factor": None, "fault_sp_alpha_ratio": None, "fault_uw_alpha_ratio": None})
         for side, mm in (("uw", self.mismatch_uw), ("sp", self.mismatch_sp)):
             for k, v in mm.items():
                 out[f"mismatch_{side}_{k}"] = list(v) if isinstance(v, tuple) else v
@@ -177,13 +215,39 @@ def _mismatch(kind: str, rng: np.random.Generator) -> dict[str, Any]:
             "cg_offset_m": tuple(float(v) for v in u(-0.005, 0.005, 3))}
 
 
+def premise_scale(u: float, max_scale: float, share: float) -> tuple[float, float]:
+    """``(s, weight)`` for the uniform draw ``u`` ∈ [0, 1): s from the mixture ``q = share·U[0, a] + (1 −
+    share)·U[0, S]`` (``a = min(1, S)``, ``S = max_scale``) by its inverse distribution function, and ``weight =
+    p(s)/q(s)`` with p = U[0, S] (the uniform campaign's density): ``(1/S) / (share/a + (1 − share)/S)`` for s ≤ a,
+    ``1/(1 − share)`` above. The uniform part keeps every scale up to S drawn (a defensive mixture: the weights
+    stay bounded by 1/(1 − share)); S ≤ 1 gives the uniform itself (weight 1)."""
+    S = float(max_scale)
+    if S <= 0:
+        return 0.0, 1.0
+    a = min(1.0, S)
+    low = share / a + (1.0 - share) / S  # q on [0, a]
+    cut = low * a  # q's mass on [0, a]
+    if u < cut:
+        return float(u / low), float((1.0 / S) / low)
+    return float(min(S, (u - share) * S / (1.0 - share))), float(1.0 / (1.0 - share))
+
+
+def draw_scale(opts: CampaignOptions, rng: np.random.Generator) -> tuple[float, float]:
+    """``(s, weight)``: ``uniform`` — s ~ U[0, max_scale], weight 1 (the draw of campaigns before the option);
+    ``premise`` — :func:`premise_scale` of one uniform draw, so the rest of the run's sample is the same as in the
+    uniform campaign of the same seed (only s moves, monotonically in the same draw)."""
+    if opts.scale_distribution == "uniform":
+        return float(rng.uniform(0.0, opts.max_scale)), 1.0
+    return premise_scale(float(rng.uniform()), opts.max_scale, opts.premise_share)
+
+
 def sample_run(opts: CampaignOptions, index: int, mission: Mission, underwater: Platform,
                space: Platform) -> RunSample:
     """The normalised scenario of run ``index`` (see the module docstring); a function of (seed, index) only."""
     ss = np.random.SeedSequence(opts.seed, spawn_key=(index,))
     rng = np.random.default_rng(ss)
     seed = int(ss.generate_state(1, np.uint32)[0]) % (2**32 - 1)  # seed + 1 stays a uint32
-    scale = float(rng.uniform(0.0, opts.max_scale))
+    scale, weight = draw_scale(opts, rng)
     axes = PLANAR_AXES if space.planar else tuple(range(6))
     g = rng.standard_normal(len(axes))
     g = g / np.max(np.abs(g))
@@ -215,11 +279,20 @@ def sample_run(opts: CampaignOptions, index: int, mission: Mission, underwater: 
     factor = float(rng.uniform(0.2, 0.7) if fault == "weakened" else rng.uniform(0.2, 0.6))
     if fault == "stuck_off":
         factor = 0.0
+    matched = None
+    if has_fault and opts.fault_alphas is not None:
+        j = (underwater_thruster(fault_u, underwater, space, opts.fault_match) if opts.fault_match != "alpha"
+             else -1)
+        matched = opts.fault_alphas.match(opts.fault_match, fault, fault_u, factor, fault_onset, j)
+    elif has_fault and opts.fault_match == "alpha":
+        raise SpacevalError("fault_match 'alpha' needs the campaign's plan: CampaignOptions.with_plan(prepared, "
+                            "underwater, space)", where="fault_match")
     return RunSample(index=index, seed=seed, scale=scale, direction=tuple(direction), profile=profile,
                      onset=onset, ramp=ramp, gust_period=gust_period, gust_width=gust_width, switches=switches,
                      sensor_position_std_m=pos_std, sensor_attitude_std_rad=att_std, mismatch_uw=mm_uw,
                      mismatch_sp=mm_sp, fault=fault if has_fault else "none", fault_onset=fault_onset,
-                     fault_thruster_u=fault_u, fault_factor=factor)
+                     fault_thruster_u=fault_u, fault_factor=factor, weight=weight, matched=matched,
+                     fault_match=opts.fault_match)
 
 
 def authority_losses(platform: Platform) -> np.ndarray:
@@ -246,14 +319,10 @@ def authority_losses(platform: Platform) -> np.ndarray:
 _AUTHORITY: dict[tuple[Any, ...], np.ndarray] = {}
 
 
-def fault_thruster(sample: RunSample, platform: Platform, role: str = "space", space: Platform | None = None,
-                   match: str = "index") -> int:
-    """The faulty thruster's index on ``platform`` (the robot of ``role``): ⌊u·m⌋, or with ``match`` =
-    ``authority`` underwater the thruster whose loss is closest to the space thruster's (see the module
-    docstring; ``space``: the space platform)."""
-    u = sample.fault_thruster_u
+def underwater_thruster(u: float, platform: Platform, space: Platform | None, match: str) -> int:
+    """The underwater thruster of the ``index`` or ``authority`` match for the uniform draw ``u``."""
     m = platform.thrusters.count
-    if match == "index" or role == "space":
+    if match == "index":
         return min(int(u * m), m - 1)
     if space is None:
         raise ValueError("fault_match 'authority' needs the space platform")
@@ -261,6 +330,23 @@ def fault_thruster(sample: RunSample, platform: Platform, role: str = "space", s
     dist = np.abs(authority_losses(platform) - target).sum(axis=1)
     ties = np.flatnonzero(dist <= dist.min() + 1e-9)
     return int(ties[min(int(u * ties.size), ties.size - 1)])
+
+
+def fault_thruster(sample: RunSample, platform: Platform, role: str = "space", space: Platform | None = None,
+                   match: str = "index") -> int:
+    """The faulty thruster's index on ``platform`` (the robot of ``role``): ⌊u·m⌋, or underwater with ``match`` =
+    ``authority`` the thruster whose loss is closest to the space thruster's, with ``alpha`` the sample's α match
+    (see the module docstring; ``space``: the space platform)."""
+    u = sample.fault_thruster_u
+    m = platform.thrusters.count
+    if role == "space":
+        return min(int(u * m), m - 1)
+    if match == "alpha":
+        if sample.matched is None:
+            raise SpacevalError("fault_match 'alpha' needs the campaign's plan: CampaignOptions.with_plan",
+                                where="fault_match")
+        return sample.matched.underwater_thruster
+    return underwater_thruster(u, platform, space, match)
 
 
 def plant_options(sample: RunSample, role: str, platform: Platform, alpha: float, duration_s: float,
@@ -274,10 +360,13 @@ def plant_options(sample: RunSample, role: str, platform: Platform, alpha: float
     default_thr = {"bluerov_water": BLUEROV_THRUSTERS, "cubesat_basilisk": CUBESAT_THRUSTERS}.get(kind, ATMOS_THRUSTERS)
     fault = ThrusterFaultConfig()
     if sample.fault != "none":
+        factor = sample.fault_factor
+        if role == "underwater" and fault_match == "alpha" and sample.matched is not None:
+            factor = sample.matched.underwater_factor  # solved for a weakened fault if no thruster matched
         fault = ThrusterFaultConfig(kind=sample.fault,
                                     thruster=fault_thruster(sample, platform, role, space, fault_match),
                                     t_start_s=preroll_s + sample.fault_onset * duration_s,
-                                    factor=sample.fault_factor)
+                                    factor=factor)
     opts: dict[str, Any] = {
         "mismatch": MismatchConfig(**mm),
         "sensor": SensorConfig(position_std_m=sample.sensor_position_std_m,
