@@ -4,13 +4,27 @@
   run's satisfaction of φ (satisfied / violated / boundary), over the runs that completed;
 * ``false_evidence_rate``: P(space violated | underwater PASS) — how often the underwater verdict vouches for a
   space run that fails; ``miss_rate``: P(underwater FAIL | space satisfied) — how often it is needlessly
-  pessimistic. Each with its count, the estimate k/n and the exact (Clopper–Pearson) 95 % interval
-  (``scipy.stats.binomtest(k, n).proportion_ci()``); with n = 0 the estimate and interval are ``null``;
+  pessimistic. Each with its count, the estimate k/n, the exact (Clopper–Pearson) two-sided 95 % interval
+  (``scipy.stats.binomtest(k, n).proportion_ci()``) and the exact one-sided 95 % upper bound ``upper95``
+  (``alternative="less"``: 1 − 0.05^(1/n) for k = 0, the "rule of three" 3/n; the bound a zero-count campaign
+  quotes); with n = 0 the estimate and interval are ``null``. These are rates under the campaign's own sampling
+  distribution;
+* ``design`` and ``weighted`` (campaigns drawn with ``scale_distribution = "premise"``): the sampling design, the
+  rows' importance weights w = p(s)/q(s) (p the uniform scale distribution on [0, max_scale], q the mixture drawn
+  from; :func:`~spaceval.campaign.sampling.premise_scale`) and both rates re-weighted to p (:func:`weighted_rate`:
+  the Hájek ratio estimate Σw·1[event] / Σw, with the Clopper–Pearson interval at Kish's effective sample size
+  n_eff = (Σw)²/Σw² and x = estimate·n_eff, the form Korn and Graubard (1998) give for survey proportions with few
+  events; for equal weights it is the exact interval of the counts);
 * ``faults``: runs with an injected thruster fault, how many the underwater verdict's estimator flagged (its d̂
   left α*·D at or after the fault's start), that fraction with its interval, and the detection delays
   (median, 90th percentile, max, all); the same for the space run's estimator;
 * ``within_space_bounds``: the same two rates over the runs whose space estimator's d̂ stayed inside α*·D_sp (the
-  premise of the paper's claim about the space mission);
+  premise of the paper's claim about the space mission), re-weighted too for a weighted design, and how many of
+  those runs had a true space disturbance above α*·D_sp all the same (``true_disturbance_outside``: d̂ missed it);
+* ``misses``: every miss by cause (:func:`~spaceval.campaign.misses.misses`);
+* ``fault_match``: how the faults were matched and, for rows that record them, the α ratios (α under the fault
+  over the healthy α, from the fault's start on) of both robots and their gap, per fault kind;
+* ``controllers``: the controllers that flew, per robot, as the rows name them;
 * ``by_scale``: the same rates in bins of the sampled disturbance scale s; ``by_delivered_scale``: in the same
   bins of the scale the underwater robot's environment delivered (``uw_delivered_scale``: the added profile and
   the tether, measured on the run; docs/validation.md), and ``delivered``: per robot the delivered scale against
@@ -36,20 +50,45 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from spaceval.atomic import atomic_file, atomic_write
+from spaceval.campaign.misses import misses
 
 VERDICTS = ("PASS", "FAIL", "UNDECIDED")
 SATISFACTIONS = ("satisfied", "violated", "boundary")
 
 
 def rate(k: int, n: int, confidence: float = 0.95) -> dict[str, Any]:
-    """k of n with the exact (Clopper–Pearson) interval; ``None`` estimate and interval when n = 0."""
+    """k of n with the exact (Clopper–Pearson) two-sided interval and one-sided upper bound; ``None`` estimate,
+    interval and bound when n = 0."""
     if n == 0:
-        return {"k": 0, "n": 0, "estimate": None, "ci95": None, "method": "clopper-pearson"}
+        return {"k": 0, "n": 0, "estimate": None, "ci95": None, "upper95": None, "method": "clopper-pearson"}
     from scipy.stats import binomtest
 
     ci = binomtest(int(k), int(n)).proportion_ci(confidence_level=confidence, method="exact")
+    up = binomtest(int(k), int(n), alternative="less").proportion_ci(confidence_level=confidence, method="exact")
     return {"k": int(k), "n": int(n), "estimate": k / n, "ci95": [float(ci.low), float(ci.high)],
-            "method": "clopper-pearson"}
+            "upper95": float(up.high), "method": "clopper-pearson"}
+
+
+def weighted_rate(events: list[bool], weights: list[float], confidence: float = 0.95) -> dict[str, Any]:
+    """The weighted share of ``events`` (module docstring: Hájek estimate, Clopper–Pearson at Kish's effective
+    size); ``k``, ``n``: the unweighted counts."""
+    from scipy.stats import beta
+
+    n = len(events)
+    if n == 0:
+        return {"k": 0, "n": 0, "estimate": None, "ci95": None, "upper95": None, "n_eff": 0.0,
+                "method": "hajek, clopper-pearson at kish n_eff"}
+    e = np.asarray(events, bool)
+    w = np.asarray(weights, float)
+    p = float((w * e).sum() / w.sum())
+    n_eff = float(w.sum() ** 2 / (w**2).sum())
+    x = p * n_eff
+    a = 1.0 - confidence
+    lo = 0.0 if x <= 0 else float(beta.ppf(a / 2, x, n_eff - x + 1))
+    hi = 1.0 if x >= n_eff else float(beta.ppf(1 - a / 2, x + 1, n_eff - x))
+    up = 1.0 if x >= n_eff else float(beta.ppf(confidence, x + 1, n_eff - x))
+    return {"k": int(e.sum()), "n": n, "estimate": p, "ci95": [lo, hi], "upper95": up, "n_eff": n_eff,
+            "sum_weights": float(w.sum()), "method": "hajek, clopper-pearson at kish n_eff"}
 
 
 def _delays(values: list[float]) -> dict[str, Any]:
@@ -81,6 +120,60 @@ def _rates(ok: list[dict[str, Any]]) -> tuple[dict[str, Any], dict[str, Any]]:
     return fe, miss
 
 
+def _weight(r: dict[str, Any]) -> float:
+    w = r.get("weight")
+    return 1.0 if w is None else float(w)
+
+
+def _weighted(ok: list[dict[str, Any]]) -> dict[str, Any]:
+    """Both rates re-weighted to the uniform scale distribution (:func:`weighted_rate`)."""
+    passed = [r for r in ok if r["uw_verdict"] == "PASS"]
+    sat = [r for r in ok if r["sp_satisfaction"] == "satisfied"]
+    return {"false_evidence_rate": weighted_rate([r["sp_satisfaction"] == "violated" for r in passed],
+                                                 [_weight(r) for r in passed]),
+            "miss_rate": weighted_rate([r["uw_verdict"] == "FAIL" for r in sat], [_weight(r) for r in sat])}
+
+
+def _design(ok: list[dict[str, Any]], options: dict[str, Any]) -> dict[str, Any]:
+    w = np.array([_weight(r) for r in ok], float)
+    return {"scale_distribution": options.get("scale_distribution", "uniform"),
+            "premise_share": options.get("premise_share") if options.get("scale_distribution") == "premise" else None,
+            "weights": ({"min": float(w.min()), "max": float(w.max()), "mean": float(w.mean()),
+                         "n_eff": float(w.sum() ** 2 / (w**2).sum())} if w.size else None),
+            "weighted": bool(w.size and np.any(w != 1.0))}
+
+
+def _fault_match(ok: list[dict[str, Any]], options: dict[str, Any]) -> dict[str, Any]:
+    """How the faults were matched, and the α ratios the rows record (α under the fault / healthy α)."""
+    out: dict[str, Any] = {"method": options.get("fault_match", "index"), "by_kind": {}}
+    for kind in sorted({str(r.get("fault")) for r in ok if str(r.get("fault", "none")) != "none"}):
+        sel = [r for r in ok if r.get("fault") == kind and r.get("fault_sp_alpha_ratio") is not None]
+        if not sel:
+            continue
+        sp = np.array([r["fault_sp_alpha_ratio"] for r in sel], float)
+        uw = np.array([r["fault_uw_alpha_ratio"] for r in sel], float)
+        gap = uw - sp
+        out["by_kind"][kind] = {"runs": len(sel), "space_ratio_median": float(np.median(sp)),
+                                "underwater_ratio_median": float(np.median(uw)),
+                                "gap_median": float(np.median(gap)), "abs_gap_median": float(np.median(np.abs(gap))),
+                                "gap_range": [float(gap.min()), float(gap.max())],
+                                "underwater_thrusters": {str(t): sum(r.get("fault_uw_thruster") == t for r in sel)
+                                                         for t in sorted({r.get("fault_uw_thruster") for r in sel})}}
+    return out
+
+
+def _controllers(ok: list[dict[str, Any]], manifest: dict[str, Any]) -> dict[str, Any]:
+    """Per robot the controllers the rows name (entry and file hash) and the manifest's record of them."""
+    out: dict[str, Any] = {}
+    for side, role in (("uw", "underwater"), ("sp", "space")):
+        names = sorted({str(r.get(f"{side}_controller")) for r in ok if r.get(f"{side}_controller") is not None})
+        out[role] = {"entries": names,
+                     "sha256": sorted({str(r[f"{side}_controller_sha256"]) for r in ok
+                                       if r.get(f"{side}_controller_sha256")}),
+                     "manifest": (manifest.get("controllers") or {}).get(role)}
+    return out
+
+
 def _group(sel: list[dict[str, Any]]) -> dict[str, Any]:
     """Counts and both rates of a group of completed rows (a scale bin, a fault kind)."""
     f, m = _rates(sel)
@@ -98,7 +191,9 @@ def summarise(rows: list[dict[str, Any]], runs: int, manifest: dict[str, Any], b
         confusion[r["uw_verdict"]][r["sp_satisfaction"]] += 1
     fe, miss = _rates(ok)
     # the claim's literal premise: the space run's own d̂ stayed inside α*·D_sp
-    fe_in, miss_in = _rates([r for r in ok if r.get("sp_within_bounds")])
+    premise = [r for r in ok if r.get("sp_within_bounds")]
+    fe_in, miss_in = _rates(premise)
+    design = _design(ok, manifest["options"])
     max_scale = float(manifest["options"]["max_scale"]) or 1.0
     edges = np.linspace(0.0, max_scale, bins + 1)
     by_scale = []
@@ -137,8 +232,15 @@ def summarise(rows: list[dict[str, Any]], runs: int, manifest: dict[str, Any], b
         "space_violated": sum(r["sp_satisfaction"] == "violated" for r in ok),
         "underwater_pass": sum(r["uw_verdict"] == "PASS" for r in ok),
         "false_evidence_rate": fe, "miss_rate": miss,
-        "within_space_bounds": {"runs": sum(bool(r.get("sp_within_bounds")) for r in ok),
-                                "false_evidence_rate": fe_in, "miss_rate": miss_in},
+        "design": design,
+        **({"weighted": _weighted(ok)} if design["weighted"] else {}),
+        "within_space_bounds": {"runs": len(premise), "false_evidence_rate": fe_in, "miss_rate": miss_in,
+                                "true_disturbance_outside": sum((r.get("sp_delivered_scale") or 0.0) > 1.0
+                                                                for r in premise),
+                                **({"weighted": _weighted(premise)} if design["weighted"] else {})},
+        "misses": misses(ok),
+        "fault_match": _fault_match(ok, manifest["options"]),
+        "controllers": _controllers(ok, manifest),
         "faults": {"underwater": _faults(ok, "uw"), "space": _faults(ok, "sp")},
         "by_scale": by_scale,
         "by_delivered_scale": by_delivered,
