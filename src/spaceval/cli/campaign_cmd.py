@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import re
 import sys
 from typing import Any
@@ -62,15 +63,23 @@ def register(sub: argparse._SubParsersAction) -> None:
                                                        "depends on (seed, i) only")
     p.add_argument("--max-scale", type=real(0.0, 10.0), default=2.0, metavar="S",
                    help="disturbance scales are drawn in [0, S]·α*·D (default 2)")
+    p.add_argument("--scale-distribution", choices=("uniform", "premise"), default="uniform",  # SCALE_DISTRIBUTIONS
+                   help="how the scale is drawn: uniform on [0, S] (default), or premise: a share (--premise-share) "
+                        "uniform on [0, 1] and the rest uniform on [0, S], each run weighted back to the uniform "
+                        "(docs/campaign_design.md)")
+    p.add_argument("--premise-share", type=real(0.0, 0.99), default=0.8, metavar="F",
+                   help="with --scale-distribution premise: the share of runs drawn on [0, 1] (default 0.8)")
     p.add_argument("--fault-probability", type=real(0.0, 1.0), default=0.3, metavar="P",
                    help="share of runs with a thruster fault (default 0.3)")
     p.add_argument("--profiles", type=_profiles, default=None, metavar="LIST",
                    help="disturbance time profiles drawn from (default constant,drift,gusts,switching)")
     p.add_argument("--preroll", type=real(0.0, 60.0), default=5.0, metavar="SECONDS",
                    help="the robots hold their start pose this long before the mission (default 5)")
-    p.add_argument("--fault-match", choices=("index", "authority"), default="index",  # sampling.FAULT_MATCHES (lazy import)
-                   help="which thruster fails on each robot: the same index (default), or underwater the one whose "
-                        "loss leaves the closest share of the control authority (force and torque envelopes)")
+    p.add_argument("--fault-match", choices=("index", "authority", "alpha"), default="index",  # sampling.FAULT_MATCHES
+                   help="which thruster fails on each robot: the same index (default); underwater the one whose "
+                        "loss leaves the closest share of the control authority (force and torque envelopes); or "
+                        "alpha: the underwater fault whose α under the fault along the plan keeps the space "
+                        "robot's share of α (docs/campaign_design.md)")
     add_controller_args(p)
     p.add_argument("--no-compile", action="store_true", help="do not compile the NMPC (slower, no C compiler)")
     p.add_argument("--worst", type=whole(0, 100, "worst"), default=3, metavar="K",
@@ -109,11 +118,25 @@ class Bar:
             self.bar.close()
 
 
-def _rate(r: dict[str, Any]) -> str:
+def _rate(r: dict[str, Any], bound: bool = False) -> str:
     if r["estimate"] is None:
         return "n/a (no run in the condition)"
     lo, hi = r["ci95"]
-    return f"{r['k']}/{r['n']} = {r['estimate']:.3f}  (95 % CI {lo:.3f}–{hi:.3f}, Clopper–Pearson)"
+    up = f"; one-sided 95 % upper bound {r['upper95']:.4f}" if bound and r.get("upper95") is not None else ""
+    return f"{r['k']}/{r['n']} = {r['estimate']:.3f}  (95 % CI {lo:.3f}–{hi:.3f}, Clopper–Pearson{up})"
+
+
+def _weighted(r: dict[str, Any]) -> str:
+    if r["estimate"] is None:
+        return "n/a (no run in the condition)"
+    lo, hi = r["ci95"]
+    return (f"{r['estimate']:.4f} over {r['n']} runs (n_eff {r['n_eff']:.0f}; 95 % CI {lo:.4f}–{hi:.4f}; "
+            f"one-sided upper bound {r['upper95']:.4f})")
+
+
+def _misses(m: dict[str, Any]) -> str:
+    parts = [f"{c.replace('_', ' ')} {v['runs']}" for c, v in m["by_cause"].items() if v["runs"]]
+    return f"{m['misses']} of {m['space_satisfied']}: " + (", ".join(parts) or "none")
 
 
 def cmd_campaign(args: argparse.Namespace) -> int:
@@ -126,13 +149,16 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     controllers = controllers_from_args(args, load_mission(args.mission))
     opts = CampaignOptions(seed=args.seed, max_scale=args.max_scale, fault_probability=args.fault_probability,
                            profiles=args.profiles or PROFILES, preroll_s=args.preroll, compiled=not args.no_compile,
-                           fault_match=args.fault_match, controllers=controllers)
+                           fault_match=args.fault_match, controllers=controllers,
+                           scale_distribution=args.scale_distribution, premise_share=args.premise_share)
     if args.plan is not None and args.rerun is None:
         raise SpacevalError("--plan goes with --rerun I (a campaign keeps and reuses its own plan in DIR/plan/)",
                             where="--plan")
     if args.rerun is not None:
         saved = None if args.plan is None else saved_plan_dir(args.plan)
-        s = rerun(context(load_mission(args.mission), opts, saved=saved), args.rerun, args.out)
+        ctx = context(load_mission(args.mission), opts, saved=saved)
+        ctx = dataclasses.replace(ctx, options=opts.with_plan(ctx.prepared, ctx.underwater, ctx.space))
+        s = rerun(ctx, args.rerun, args.out)
         if args.json:
             print_json(s)
         else:
@@ -157,11 +183,16 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     rows = [("runs", f"{s['completed']} completed, {s['failed']} failed of {s['runs']}"),
             ("confusion", "underwater PASS: space satisfied {} / violated {};  FAIL: satisfied {} / violated {}".format(
                 c["PASS"]["satisfied"], c["PASS"]["violated"], c["FAIL"]["satisfied"], c["FAIL"]["violated"])),
-            ("false evidence", _rate(s["false_evidence_rate"])),
+            ("false evidence", _rate(s["false_evidence_rate"], bound=True)),
             ("miss rate", _rate(s["miss_rate"])),
             (f"within α*·D_sp ({s['within_space_bounds']['runs']})",
-             f"false evidence {_rate(s['within_space_bounds']['false_evidence_rate'])}; "
+             f"false evidence {_rate(s['within_space_bounds']['false_evidence_rate'], bound=True)}; "
              f"miss {_rate(s['within_space_bounds']['miss_rate'])}"),
+            *([("weighted to uniform s", "false evidence within α*·D_sp "
+                + _weighted(s["within_space_bounds"]["weighted"]["false_evidence_rate"]))]
+              if "weighted" in s["within_space_bounds"] else []),
+            ("misses by cause", _misses(s["misses"]["all"])),
+            ("… within α*·D_sp", _misses(s["misses"]["within_space_bounds"])),
             ("faults flagged", _rate(fu["fraction_flagged"])),
             ("without faults", f"false evidence {_rate(s['by_fault']['none']['false_evidence_rate'])}"
              if "none" in s["by_fault"] else "every run had a fault"),
@@ -171,6 +202,8 @@ def cmd_campaign(args: argparse.Namespace) -> int:
                 "".join(f"; worst {side}: run {m[0]['index']} ({m[0]['fallbacks']} steps)"
                         for side, m in (("underwater", s["solver_fallbacks"]["underwater"]["most"]),
                                         ("space", s["solver_fallbacks"]["space"]["most"])) if m))),
+            ("controllers", "; ".join(f"{role} {', '.join(c['entries']) or '?'}"
+                                      for role, c in s["controllers"].items())),
             ("report", f"{args.out}/index.html")]
     print_rows(rows)
     for w in s["worst_runs"][:5]:

@@ -5,9 +5,11 @@ its rows (``runs.parquet``), its manifest (``campaign.json``) and the worst runs
 and reports; :func:`spaceval.campaign.summary.write_index` writes it atomically. Sections (docs/report.md): the
 headline rates with their 95 % intervals; the campaign's inputs; the confusion matrix (underwater verdict against
 the space run's satisfaction of φ) as a table and a heat map; the rates by disturbance-scale bin and by injected
-fault (tables and bar charts with the intervals); the estimators' fault detection; every run's verdicts and
-robustness against its disturbance scale (hover: the run id); the worst runs with links to their full reports
-and row files.
+fault (tables and bar charts with the intervals); the estimators' fault detection and how the faults were
+matched (the α ratios of both robots); the sampling design and the rates re-weighted to the uniform scale (for a
+weighted design); the misses by cause (overall and within the premise, by verdict reason and profile); every
+run's verdicts and robustness against its disturbance scale (hover: the run id); the worst runs with links to
+their full reports and row files.
 """
 
 from __future__ import annotations
@@ -36,12 +38,23 @@ SATISFACTIONS = ("satisfied", "violated", "boundary")
 VERDICT_COLORS = {"PASS": "#2ca02c", "FAIL": "#d62728", "UNDECIDED": "#7f7f7f"}
 
 
-def fmt_rate(r: dict[str, Any] | None) -> str:
-    """k/n = estimate (95 % CI lo–hi), or n/a without a run in the condition."""
+def fmt_rate(r: dict[str, Any] | None, bound: bool = False) -> str:
+    """k/n = estimate (95 % CI lo–hi), with ``bound`` the one-sided 95 % upper bound too; n/a without a run in the
+    condition."""
     if not r or r.get("estimate") is None:
         return "n/a (no run in the condition)"
     lo, hi = r["ci95"]
-    return f"{r['k']}/{r['n']} = {r['estimate']:.3f} (95 % CI {lo:.3f}–{hi:.3f})"
+    up = f"; one-sided upper bound {r['upper95']:.4f}" if bound and r.get("upper95") is not None else ""
+    return f"{r['k']}/{r['n']} = {r['estimate']:.3f} (95 % CI {lo:.3f}–{hi:.3f}{up})"
+
+
+def fmt_weighted(r: dict[str, Any] | None) -> str:
+    """A weighted rate: estimate over n runs (n_eff, 95 % CI, one-sided upper bound)."""
+    if not r or r.get("estimate") is None:
+        return "n/a (no run in the condition)"
+    lo, hi = r["ci95"]
+    return (f"{r['estimate']:.4f} over {r['n']} runs (Kish n_eff {r['n_eff']:.0f}; 95 % CI {lo:.4f}–{hi:.4f}; "
+            f"one-sided upper bound {r['upper95']:.4f})")
 
 
 def _layout(fig: Any, title: str, height: int) -> Any:
@@ -177,6 +190,10 @@ def _inputs(summary: dict[str, Any], manifest: dict[str, Any], rows: Sequence[di
     out.append("<h3>Platforms and controllers</h3>")
     out.append(table(prow, ("robot", "platform", "platform file", "platform SHA-256", "controller",
                             "controller file SHA-256"), row_header=True) if prow else f"<p>{NOT_RECORDED}</p>")
+    ctl = summary.get("controllers") or {}
+    if ctl:
+        out.append("<p class='note'>Controllers named by the rows: " + esc("; ".join(
+            f"{role} {', '.join(c.get('entries') or []) or 'not recorded'}" for role, c in ctl.items())) + "</p>")
     return "\n".join(out)
 
 
@@ -210,6 +227,96 @@ def _faults(summary: dict[str, Any]) -> str:
             "α*·D at or after the fault's start.</p>"
             + table(rows, ("estimator", "faults injected", "flagged (95 % CI)", "outside α*·D before the fault",
                            "detection delay", "by kind"), row_header=True))
+
+
+def _design(summary: dict[str, Any]) -> str:
+    d = summary.get("design") or {}
+    if not d:
+        return ""
+    w = d.get("weights") or {}
+    rows = [("scale distribution", d.get("scale_distribution")),
+            ("premise share (runs drawn on [0, 1])", "—" if d.get("premise_share") is None else d["premise_share"]),
+            ("row weights p(s)/q(s): min, mean, max", Raw(esc(f"{fmt(w.get('min'))}, {fmt(w.get('mean'))}, "
+                                                         f"{fmt(w.get('max'))}")) if w else Raw(NOT_RECORDED)),
+            ("Kish effective sample size of all rows", _nr(None if not w else round(w["n_eff"], 1)))]
+    out = ["<h2 id='design'>Sampling design</h2>",
+           "<p class='note'>Unweighted rates are rates under the design's own distribution. A weighted design also "
+           "re-weights every row to the uniform scale distribution on [0, max_scale] (Hájek estimate; Clopper–Pearson "
+           "interval at Kish's effective sample size; docs/campaign_design.md).</p>", table(rows, ("design", "value"),
+                                                                                           row_header=True)]
+    wt, wb = summary.get("weighted"), (summary.get("within_space_bounds") or {}).get("weighted")
+    if wt or wb:
+        out.append(table([("false evidence, all runs", fmt_weighted((wt or {}).get("false_evidence_rate"))),
+                          ("miss rate, all runs", fmt_weighted((wt or {}).get("miss_rate"))),
+                          ("false evidence within the premise", fmt_weighted((wb or {}).get("false_evidence_rate"))),
+                          ("miss rate within the premise", fmt_weighted((wb or {}).get("miss_rate")))],
+                         ("re-weighted to uniform s", "estimate"), row_header=True))
+    return "\n".join(out)
+
+
+CAUSE_TEXT = {"fault": "a thruster fault (outside the claim)",
+              "disturbance_outside": "the disturbance was outside α*·D (s > 1, delivered > 1): the verdict did its job",
+              "tether": "the tether pushed the delivered disturbance above α*·D_uw (s ≤ 1)",
+              "estimate_excess": "d̂ left α*·D_uw while the true disturbance stayed inside",
+              "tracking": "φ_uw lost with the true disturbance and d̂ inside α*·D_uw: the controller"}
+
+
+def _misses(summary: dict[str, Any]) -> str:
+    m = summary.get("misses")
+    if not m:
+        return ""
+    out = ["<h2 id='misses'>Misses by cause</h2>",
+           "<p class='note'>A miss: underwater FAIL while the space run satisfied φ. Each gets the first cause of the "
+           "list that applies (docs/campaign_design.md); reasons: φ_uw violated with d̂ inside, d̂ outside α*·D_uw "
+           "with φ_uw satisfied, or both.</p>"]
+    for key, title in (("all", "All runs"), ("within_space_bounds", "Within the premise (space d̂ inside α*·D_sp)")):
+        b = m.get(key) or {}
+        if not b:
+            continue
+        rate = b.get("miss_rate")
+        out.append(f"<h3>{esc(title)}: {esc(b.get('misses'))} misses of {esc(b.get('space_satisfied'))} space "
+                   f"successes ({'n/a' if rate is None else f'{rate:.3f}'})</h3>")
+        rows = []
+        for c, v in (b.get("by_cause") or {}).items():
+            share = v.get("share_of_space_satisfied")
+            rows.append((c, CAUSE_TEXT.get(c, c), v.get("runs"), "—" if share is None else f"{share:.3f}",
+                         ", ".join(f"{k.replace('_', ' ')} {n}" for k, n in (v.get("by_reason") or {}).items()),
+                         ", ".join(f"{k} {n}" for k, n in (v.get("by_profile") or {}).items())))
+        out.append(table(rows, ("cause", "meaning", "misses", "share of space successes", "by reason",
+                                "by profile"), row_header=True))
+    e = m.get("estimator") or {}
+    if e:
+        cap = "; ".join(f"{p}: {fmt(v.get('miss'))} in misses, {fmt(v.get('other'))} otherwise"
+                        for p, v in (e.get("peak_capture_median") or {}).items())
+        out.append(table([("d̂ outside α*·D_uw while the true disturbance stayed inside", e.get("dhat_outside_dtrue_inside")),
+                          ("the true disturbance outside while d̂ stayed inside", e.get("dtrue_outside_dhat_inside")),
+                          ("… of which underwater PASS (premise violations the judge could not see)",
+                           Raw(esc(f"{e.get('dtrue_outside_dhat_inside_pass')} "
+                                   f"(runs {', '.join(map(str, e.get('dtrue_outside_dhat_inside_pass_runs') or [])) or '—'})"))),
+                          ("median d̂ peak / true peak, by profile", cap)],
+                         ("the verdict's estimator against the truth", f"over {e.get('runs')} runs"), row_header=True))
+    sat = m.get("saturation") or {}
+    if not sat.get("recorded"):
+        out.append("<p class='note'>Thruster saturation is not recorded in these rows.</p>")
+    return "\n".join(out)
+
+
+def _fault_match(summary: dict[str, Any]) -> str:
+    fm = summary.get("fault_match") or {}
+    kinds = fm.get("by_kind") or {}
+    if not fm:
+        return ""
+    text = (f"<h3 id='fault-match'>How faults were matched: <code>{esc(fm.get('method'))}</code></h3>"
+            "<p class='note'>α ratio: α under the fault over the healthy α along the plan from the fault's start on "
+            "(U_fault ⊖ α·K·D at the plan's attitudes); equal ratios are faults of equal difficulty.</p>")
+    if not kinds:
+        return text + "<p>The rows record no α ratios (the campaign ran without its plan's α geometry).</p>"
+    return text + table([(k, v["runs"], fmt(v["space_ratio_median"]), fmt(v["underwater_ratio_median"]),
+                          fmt(v["abs_gap_median"]), f"{fmt(v['gap_range'][0])} – {fmt(v['gap_range'][1])}",
+                          ", ".join(f"T{int(t) + 1}: {n}" for t, n in v["underwater_thrusters"].items()))
+                         for k, v in kinds.items()],
+                        ("fault", "runs", "space α ratio (median)", "underwater α ratio (median)", "|gap| (median)",
+                         "gap range", "underwater thrusters"), row_header=True)
 
 
 def _worst(worst: Sequence[dict[str, Any]], commands: dict[int, str], reports: dict[int, str], out: Path) -> str:
@@ -250,16 +357,17 @@ def render_campaign(summary: dict[str, Any], worst: Sequence[dict[str, Any]], ro
     fu = (summary.get("faults") or {}).get("underwater") or {}
     head = [f"<h1>Campaign: <code>{esc(mission)}</code></h1>",
             "<nav class='toc'><a href='#rates'>Rates</a><a href='#inputs'>Inputs</a><a href='#confusion'>Confusion</a>"
-            "<a href='#scale'>By scale</a><a href='#fault'>By fault</a><a href='#runs'>Runs</a>"
+            "<a href='#scale'>By scale</a><a href='#fault'>By fault</a><a href='#misses'>Misses</a>"
+            "<a href='#runs'>Runs</a>"
             "<a href='#worst'>Worst runs</a><a href='#files'>Files</a></nav>",
             f"<p>{esc(summary.get('completed'))} of {esc(summary.get('runs'))} runs completed, "
             f"{esc(summary.get('failed'))} failed; α* = {fmt(summary.get('alpha'))}, ρ* = {fmt(summary.get('rho'))}, "
             f"seed {esc(summary.get('seed'))}.</p>",
             "<h2 id='rates'>Rates</h2>",
-            table([("false evidence: P(space violated | underwater PASS)", fmt_rate(fe)),
+            table([("false evidence: P(space violated | underwater PASS)", fmt_rate(fe, bound=True)),
                    ("miss rate: P(underwater FAIL | space satisfied)", fmt_rate(miss)),
                    (f"false evidence within the premise (the {wb.get('runs', '?')} runs whose space d̂ stayed inside "
-                    "α*·D_sp)", fmt_rate(wb.get("false_evidence_rate"))),
+                    "α*·D_sp)", fmt_rate(wb.get("false_evidence_rate"), bound=True)),
                    ("miss rate within the premise", fmt_rate(wb.get("miss_rate"))),
                    ("faults flagged by the underwater estimator", fmt_rate(fu.get("fraction_flagged")))],
                   ("rate", "k/n = estimate (95 % Clopper–Pearson interval)"), row_header=True)]
@@ -267,7 +375,7 @@ def render_campaign(summary: dict[str, Any], worst: Sequence[dict[str, Any]], ro
     if failed:
         head.append("<p><b>Runs that raised</b> (recorded, counted in failed):</p>"
                     + table([(f.get("index"), f.get("error")) for f in failed], ("run", "error")))
-    parts = [*head, _inputs(summary, manifest, rows)]
+    parts = [*head, _inputs(summary, manifest, rows), _design(summary)]
     conf = summary.get("confusion") or {}
     parts.append("<h2 id='confusion'>Confusion matrix</h2>")
     parts.append(table([(v, *[conf.get(v, {}).get(s, 0) for s in SATISFACTIONS]) for v in VERDICTS],
@@ -303,6 +411,8 @@ def render_campaign(summary: dict[str, Any], worst: Sequence[dict[str, Any]], ro
                                        "fault kind"), "campaign-by-fault", "Both rates per fault kind with their "
                             "95 % intervals."))
     parts.append(_faults(summary))
+    parts.append(_fault_match(summary))
+    parts.append(_misses(summary))
     if _ok(rows):
         parts.append("<h2 id='runs'>Every run</h2>")
         parts.append(figure(scatter_figure(rows), "campaign-runs", "One point per completed run; hover for its id, "
