@@ -164,3 +164,29 @@ def test_judge_export_and_map_refuse_on_one_line(work: Path, tmp_path: Path, cap
     assert main(["export", str(work / "plan"), "--format", "csv", "-o", str(tmp_path / "e.csv"),
                  "--accept-changed"]) == 2  # a plan whose ρ is not the mission's: refused even when accepted
     assert "ρ on this mission" in capsys.readouterr().err
+
+
+def test_a_changed_platform_file_is_refused_or_accepted_and_recorded(tmp_path: Path) -> None:
+    """The platform files' SHA-256 recorded at planning are checked too: a change is refused naming the file,
+    accepted with --accept-changed (recorded), and what the plan's numbers depend on is recomputed anyway."""
+    from spaceval.platforms.loader import data_dir
+
+    shutil.copy(data_dir() / "bluerov2_heavy.yaml", tmp_path / "rov.yaml")
+    text = PLANAR.read_text()
+    assert "underwater: bluerov2_heavy" in text
+    (tmp_path / "m.yaml").write_text(text.replace("underwater: bluerov2_heavy", "underwater: rov.yaml"))
+    assert main(["plan", str(tmp_path / "m.yaml"), "-o", str(tmp_path / "plan"), "--quiet"]) == 0
+    assert main(["map", str(tmp_path / "plan"), "--quiet"]) == 0
+    assert load_plan_dir(tmp_path / "plan").integrity["accepted_changes"] == []
+    _append(tmp_path / "rov.yaml", "\n# a comment added after planning\n")
+    with pytest.raises(SpacevalError, match=r"platform file .*rov\.yaml changed since the (plan|mapping)"):
+        load_plan_dir(tmp_path / "plan")
+    pd = load_plan_dir(tmp_path / "plan", accept_changed=True)
+    assert pd.integrity["hashes"] == "changed" and str(tmp_path / "rov.yaml") in pd.integrity["accepted_changes"]
+    assert pd.integrity["mapping_recomputed"]
+    # a change of substance (2 kg heavier: the restoring wrench at rest no longer fits): refused, even accepted
+    rov = (tmp_path / "rov.yaml").read_text()
+    mass = next(line for line in rov.splitlines() if line.strip().startswith("mass:"))
+    (tmp_path / "rov.yaml").write_text(rov.replace(mass, mass.split(":")[0] + ": 15.5", 1))
+    with pytest.raises(SpacevalError, match="again|feasible"):
+        load_plan_dir(tmp_path / "plan", accept_changed=True)

@@ -345,6 +345,41 @@ def test_measurements_noisier_than_the_filter_assumes_make_a_pass_inconclusive(g
     assert clean["consistent"] and clean["mean"] < clean["bound"], clean
 
 
+# --- 2c. a damaged MCAP file -------------------------------------------------------------------------------------
+
+
+def _mcap(path: Path, msgs) -> Path:
+    from rosbags.rosbag2 import StoragePlugin
+
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conns = {}
+        for topic, typ, ns, msg in sorted(msgs, key=lambda m: m[2]):
+            c = conns.get((topic, typ)) or conns.setdefault((topic, typ), w.add_connection(topic, typ, typestore=TS))
+            w.write(c, int(ns), TS.serialize_cdr(msg, typ))
+    return next(path.glob("*.mcap"))
+
+
+@pytest.mark.parametrize("damage", ["flipped_chunk", "zeroed_chunk", "corrupt_summary", "truncated"])
+def test_a_damaged_mcap_is_one_line_or_not_a_pass(good, tmp_path: Path, capsys, damage: str) -> None:
+    """Bytes flipped or zeroed inside a chunk, a corrupt length field near the end, a truncated file: a one-line
+    error (exit code 2) or a verdict that is not PASS — never a traceback (a flipped chunk raised OverflowError,
+    a corrupt length MemoryError, reported as 'out of memory')."""
+    f = _mcap(tmp_path / "b", messages(good["rec"]))
+    data = f.read_bytes()
+    n = len(data)
+    f.write_bytes({"flipped_chunk": data[:n // 3] + bytes(b ^ 0xFF for b in data[n // 3:n // 3 + 64]) + data[n // 3 + 64:],
+                   "zeroed_chunk": data[:n // 2] + bytes(200) + data[n // 2 + 200:],
+                   "corrupt_summary": data[:n - 300] + bytes(b ^ 0x5A for b in data[n - 300:n - 200]) + data[n - 200:],
+                   "truncated": data[:int(0.6 * n)]}[damage])
+    code = main(["judge", str(f), "--plan", str(good["plan"]), "-o", str(tmp_path / "out"), *ARGS, "--quiet"])
+    cap = capsys.readouterr()
+    assert "Traceback" not in cap.err and "out of memory" not in cap.err, cap.err
+    if code == 2:
+        assert cap.err.strip().splitlines()[0].startswith("spaceval: error:") and str(f.parent) in cap.err, cap.err
+    else:
+        assert code == 0 and "PASS" not in cap.out.split("VERDICT", 1)[-1].splitlines()[0], cap.out
+
+
 # --- 3. one topic, one type -----------------------------------------------------------------------------------
 
 

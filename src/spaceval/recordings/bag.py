@@ -81,8 +81,17 @@ def _errors() -> tuple[type[BaseException], ...]:
     from rosbags.serde import SerdeError
     from rosbags.typesys import TypesysError
 
+    # a damaged record (bytes flipped in a chunk, a corrupt length field) surfaces from the readers and the
+    # deserialiser as any of these; MemoryError and OverflowError come from a length that asks for more than exists
     return (ReaderError, SerdeError, TypesysError, sqlite3.Error, struct.error, ValueError, KeyError, OSError,
-            UnicodeDecodeError, EOFError, AssertionError)
+            UnicodeDecodeError, EOFError, AssertionError, OverflowError, MemoryError, IndexError)
+
+
+def _what(exc: BaseException) -> str:
+    """The reader's complaint in a few words (a MemoryError carries none: a damaged length field)."""
+    if isinstance(exc, MemoryError):
+        return "a record's length field asks for more memory than the machine has: the file is damaged"
+    return f"{type(exc).__name__}: {exc}"
 
 
 def _stamp_ns(header: Any) -> int:
@@ -122,7 +131,7 @@ def _open(path: Path):
         reader = Reader(path)
         reader.open()
     except _errors() as exc:
-        raise SpacevalError(f"not a readable ROS 2 bag ({type(exc).__name__}: {exc})", where=str(path)) from None
+        raise SpacevalError(f"not a readable ROS 2 bag ({_what(exc)})", where=str(path)) from None
     return reader
 
 
@@ -216,7 +225,7 @@ def read_bag(path: str | Path, topics: BagTopics | None = None, thruster_allocat
             except StopIteration:
                 break
             except errors as exc:
-                raise SpacevalError(f"the bag's storage is corrupt ({type(exc).__name__}: {exc})",
+                raise SpacevalError(f"the bag's storage is corrupt ({_what(exc)})",
                                     where=str(path)) from None
             conn, recv, raw = item
             try:

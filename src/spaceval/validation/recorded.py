@@ -70,7 +70,7 @@ from spaceval.mission import Mission, load_mission
 from spaceval.models.factory import nominal_model
 from spaceval.npzio import open_npz
 from spaceval.platforms import load_platform
-from spaceval.platforms.loader import Platform, check_platform_unchanged
+from spaceval.platforms.loader import Platform, accept_platform_changes, check_platform_unchanged
 from spaceval.recordings.series import (
     Conditioned,
     ConditionOptions,
@@ -150,9 +150,21 @@ def _json(path: Path) -> dict[str, Any]:
 
 def load_plan_dir(path: str | Path, mission_file: str | None = None, *, accept_changed: bool = False) -> PlanDir:
     """Read a directory written by ``spaceval plan`` + ``spaceval map`` (or ``validate``: its ``plan/``) and re-verify
-    it (:func:`spaceval.validation.integrity.verify_plan_dir`: the files' hashes since
-    planning — a change is refused unless ``accept_changed`` —, the plan certified against the mission as it is
-    now, the mapping recomputed); ``PlanDir.integrity`` records what was checked."""
+    it (:func:`spaceval.validation.integrity.verify_plan_dir`: the files' hashes since planning — the mission, the
+    plan files and the platform files; a change is refused unless ``accept_changed`` —, the plan certified
+    against the mission as it is now, the mapping recomputed); ``PlanDir.integrity`` records what was checked
+    and accepted."""
+    if not accept_changed:
+        return _load_plan_dir(path, mission_file, False)
+    with accept_platform_changes() as platforms:
+        pd = _load_plan_dir(path, mission_file, True)
+    if platforms:
+        pd.integrity["accepted_changes"] = [*pd.integrity["accepted_changes"], *platforms]
+        pd.integrity["hashes"] = "changed"
+    return pd
+
+
+def _load_plan_dir(path: str | Path, mission_file: str | None, accept_changed: bool) -> PlanDir:
     from spaceval.planning.plan_io import read_plan
     from spaceval.validation.integrity import verify_plan_dir
 
