@@ -459,11 +459,12 @@ def epoch_us(t_ns: np.ndarray) -> np.ndarray:
     return np.asarray(t_ns, np.int64) // 1000
 
 
-def write_tlog(run: dict, path: Path, *, pose=None, wrench_keep=None, v1=False) -> Path:
+def write_tlog(run: dict, path: Path, *, pose=None, wrench_keep=None, v1=False, start=False) -> Path:
     """The run as a ground station records it: the mocap pose (x_true) as ATT_POS_MOCAP stamped on the mocap PC's
     clock, the vehicle's estimate (x_meas and its twist) as LOCAL_POSITION_NED + ATTITUDE_QUATERNION stamped in ms
     since the vehicle booted, and the commands as RC_CHANNELS_OVERRIDE (no stamp); every record with its receive
-    time (µs since the epoch), in time order. ``wrench_keep``: a mask of the commands written."""
+    time (µs since the epoch), in time order. ``wrench_keep``: a mask of the commands written; ``start``: a
+    COMMAND_LONG (MAV_CMD_DO_SET_MODE) sent at the mission start."""
     from .mavlog_writer import TlogWriter
 
     rec = run["rec"]
@@ -486,6 +487,8 @@ def write_tlog(run: dict, path: Path, *, pose=None, wrench_keep=None, v1=False) 
     keep = np.ones(len(u), bool) if wrench_keep is None else wrench_keep
     for k in np.flatnonzero(keep):
         rows.append((int(epoch_us(u.t_ns[k:k + 1])[0]), 3, 255, "RC_CHANNELS_OVERRIDE", (1, 1, *pwm[k])))
+    if start:
+        rows.append((int(epoch_us([rec.start_ns])[0]), 4, 255, "COMMAND_LONG", (1, 1, 176, 0, 1, 19, 0, 0, 0, 0, 0)))
     if v1:
         from pymavlink.dialects.v10 import ardupilotmega as v1mav
 
@@ -557,6 +560,10 @@ def test_a_tlog_of_a_simulated_run_gives_validates_verdict_and_delta(sim, tmp_pa
     assert topics["measurement"]["source"].endswith("run.tlog:LOCAL_POSITION_NED+ATTITUDE_QUATERNION")
     # the clocks found from the receive times: vehicle boot (7 s) vs mocap clock (3 s), the overrides on the GCS clock
     assert abs(topics["measurement"]["clock_offset_s"] - (MOCAP_CLOCK_US - BOOT_US) / 1e6) < 1e-9
+    # the mission start from the COMMAND_LONG received at it (no own stamp: its receive time, on the pose clock)
+    j2 = judge_json(sim, write_tlog(sim, tmp_path / "start.tlog", start=True), "--measurement-topic",
+                    "LOCAL_POSITION_NED", "--start-topic", "COMMAND_LONG", capsys=capsys)
+    assert abs(j2["underwater"]["delta"] - j["underwater"]["delta"]) < 1e-12
     # MAVLink 1 packets are read by the same framing
     j1 = judge_json(sim, write_tlog(sim, tmp_path / "v1.tlog", v1=True), "--measurement-topic",
                     "LOCAL_POSITION_NED", "--start", str(PREROLL), capsys=capsys)
@@ -684,3 +691,87 @@ def test_a_dataflash_log_whose_rc_input_drops_to_zero_is_inconclusive(sim, tmp_p
                    "--measurement-topic", "VISP", "--start", str(PREROLL), capsys=capsys)
     uw = j["underwater"]
     assert uw["verdict"] == "INCONCLUSIVE" and uw["reason_code"] == "inconclusive_wrench", uw["reason"]
+
+
+# --- per-thruster PWM and the other pose messages, by hand ---------------------------------------------------------
+
+
+def test_servo_outputs_through_the_thruster_curve(sim, tmp_path: Path) -> None:
+    """Servo output 1 alone at 1900 µs drives thruster T1, whose sense is −1 (PWM above neutral pushes against its
+    direction: the weak side, 39.91 N at 400 µs on the platform's T200 curve): the wrench is −39.91 · G[:, 0]. An
+    output of 0 (not driven) is no thrust. The same from a tlog's SERVO_OUTPUT_RAW and a DataFlash RCOU."""
+    from spaceval.recordings.mavlog import read_dataflash, read_tlog
+
+    from .mavlog_writer import DataFlashWriter, TlogWriter
+
+    plat = sim["platform"]
+    expect = -39.91 * plat.G[:, 0]
+    t0 = 1_765_000_000_000_000
+    with TlogWriter(tmp_path / "servo.tlog") as w:
+        for k in range(2):
+            w.send(t0 + 10_000 * k, 255, "ATT_POS_MOCAP", 1000 + k, [1, 0, 0, 0], 0.0, 0.0, 0.0)
+        w.send(t0, 1, "SERVO_OUTPUT_RAW", 4_000_000, 0, 1900, *[1500] * 7)
+        w.send(t0 + 10_000, 1, "SERVO_OUTPUT_RAW", 4_010_000, 0, *[0] * 8)
+    a = read_tlog(tmp_path / "servo.tlog", LogTopics(thrusters="SERVO_OUTPUT_RAW"), lambda: plat)
+    assert np.allclose(a["wrench"].values, [expect, np.zeros(6)], atol=1e-9)
+    assert a["wrench"].t_ns.tolist() == [4_000_000_000, 4_010_000_000] and a["wrench"].stamped
+    with DataFlashWriter(tmp_path / "servo.BIN") as w:
+        w.define("VISP")
+        w.define("RCOU")
+        for k in range(2):
+            w.write("VISP", {"TimeUS": 1000 + k, "PX": 0.0})
+        w.write("RCOU", {"TimeUS": 1000, "C1": 1900, **{f"C{i}": 1500 for i in range(2, 15)}})
+    b = read_dataflash(tmp_path / "servo.BIN", LogTopics(thrusters="RCOU"), lambda: plat)
+    assert np.allclose(b["wrench"].values, [expect], atol=1e-9)
+
+
+def test_a_dataflash_run_with_per_thruster_outputs_gives_the_same_verdict(sim, tmp_path: Path, capsys) -> None:
+    """The commands as RCOU: each thruster's force (G f = u) through the inverse of the platform's T200 curve,
+    written here from the curve's table, rounded to whole µs."""
+    from .mavlog_writer import DataFlashWriter
+
+    plat = sim["platform"]
+    m = plat.ardusub
+    u = sim["rec"]["wrench"]
+    f = np.linalg.lstsq(plat.G, u.values.T, rcond=None)[0].T  # (n, 8) along each thruster's direction
+
+    def offset(thrust: np.ndarray, curve: np.ndarray) -> np.ndarray:  # µs from neutral giving |thrust| on a side
+        return np.interp(thrust, np.r_[0.0, curve[:, 1]], np.r_[m.deadband_us, curve[:, 0]])
+
+    d = np.where(f >= 0, offset(np.abs(f), m.forward), -offset(np.abs(f), m.reverse))  # µs along the direction
+    pwm = np.rint(m.pwm_neutral + d * m.sense).astype(int)
+    path = write_bin(sim, tmp_path / "rcou.BIN")
+    raw = path.read_bytes()
+    with DataFlashWriter(tmp_path / "extra.BIN") as w:
+        w.define("RCOU")
+        for k, t in enumerate(boot_us(u.t_ns)):
+            w.write("RCOU", {"TimeUS": int(t), **{f"C{o}": int(pwm[k, i]) for i, o in enumerate(m.outputs)}})
+    path.write_bytes(raw + (tmp_path / "extra.BIN").read_bytes()[89:])  # the RCOU messages after the run's
+    j = judge_json(sim, path, "--pose-topic", "XKF1", "--measurement-topic", "VISP", "--thruster-topic", "RCOU",
+                   "--start", str(PREROLL), capsys=capsys)
+    assert_same_run(j, sim["summary"], 1e-4, 0.02)
+
+
+def test_vision_position_and_euler_attitude_against_their_definitions(sim, tmp_path: Path) -> None:
+    """VISION_POSITION_ESTIMATE 1 m north, 2 m east, 3 m down, yaw +90° (facing east) is ENU (2, 1, −3) facing +x;
+    LOCAL_POSITION_NED with ATTITUDE (Euler) at yaw 90°, moving east at 0.5 m/s and turning at +0.1 rad/s (FRD,
+    clockwise from above) is v_B = (0.5, 0, 0), ω_B = (0, 0, −0.1); the attitude's samples at 10 and 30 ms are
+    interpolated to the position's 20 ms."""
+    from spaceval.recordings.mavlog import read_tlog
+
+    from .mavlog_writer import TlogWriter
+
+    t0 = 1_765_000_000_000_000
+    with TlogWriter(tmp_path / "vis.tlog") as w:
+        w.send(t0, 255, "VISION_POSITION_ESTIMATE", 5_000_000, 1.0, 2.0, 3.0, 0.0, 0.0, math.pi / 2)
+        w.send(t0 + 10_000, 1, "ATTITUDE", 10, 0.0, 0.0, math.pi / 2 - 0.001, 0.0, 0.0, 0.1)
+        w.send(t0 + 20_000, 1, "LOCAL_POSITION_NED", 20, 1.0, 2.0, 3.0, 0.0, 0.5, 0.0)
+        w.send(t0 + 30_000, 1, "ATTITUDE", 30, 0.0, 0.0, math.pi / 2 + 0.001, 0.0, 0.0, 0.1)
+        w.send(t0, 255, "RC_CHANNELS_OVERRIDE", 1, 1, *[1500] * 8)
+    a = read_tlog(tmp_path / "vis.tlog", LogTopics(pose="VISION_POSITION_ESTIMATE"), lambda: sim["platform"])
+    assert np.allclose(a["pose"].values, [[2.0, 1.0, -3.0, 1.0, 0.0, 0.0, 0.0]], atol=1e-7)
+    assert a["pose"].t_ns.tolist() == [5_000_000_000] and a["pose"].recv_ns.tolist() == [t0 * 1000]
+    b = read_tlog(tmp_path / "vis.tlog", LogTopics(pose="LOCAL_POSITION_NED"), lambda: sim["platform"])
+    assert b["pose"].source.endswith("LOCAL_POSITION_NED+ATTITUDE")
+    assert np.allclose(b["pose"].values, [[2.0, 1.0, -3.0, 1.0, 0.0, 0.0, 0.0]], atol=1e-6)
+    assert np.allclose(b["measurement"].twist, [[0.5, 0.0, 0.0, 0.0, 0.0, -0.1]], atol=1e-6)
