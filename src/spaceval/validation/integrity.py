@@ -14,7 +14,8 @@ What is checked
 2. **The plan certifies against the mission as it is now** (:func:`~spaceval.validation.pipeline.load_prepared`:
    the mission's name, platforms, Δt, t_f and planner options; ρ recomputed on the mission's specification
    must be the one recorded; the certification's cheap checks — robustness, inputs against α*, dynamics —
-   must pass where they passed at planning time). A plan with α ×2.5 fails the inputs check, ρ ×2 the
+   must pass where they passed at planning time: one rule, with or without a mapping, the one
+   ``validate --plan`` applies). A plan with α ×2.5 fails the inputs check, ρ ×2 the
    robustness check, a region widened in the mission the ρ check. This is never accepted: plan again.
 3. **The mapping is the plan's** (when the directory has one): the time scaling is recomputed from the plan and
    the mission (:func:`~spaceval.mapping.io.map_plan`) and must give the recorded Δt*, time scale and underwater
@@ -47,8 +48,9 @@ KNOT_TOL = 1e-9
 class Integrity:
     """What :func:`verify_plan_dir` checked and found: ``hashes`` ``"verified"``, ``"changed"`` (accepted with
     ``accept_changed``) or ``"not recorded"``; ``files``: per file its recorded and current SHA-256;
-    ``accepted_changes``: the files whose bytes changed since planning, accepted; ``plan_certified``: the
-    plan's cheap certification against the mission now; ``mapping_recomputed``: the time scaling recomputed and
+    ``accepted_changes``: the files whose bytes changed since planning, accepted; ``plan_certified``: whether
+    the plan was certified at planning (its cheap checks that passed then have just passed again; a plan whose
+    certification failed then is carried as uncertified, never as certified); ``mapping_recomputed``: the time scaling recomputed and
     equal (None: no mapping in the directory)."""
 
     hashes: str = "not recorded"
@@ -113,15 +115,11 @@ def verify_plan_dir(d: str | Path, mission: Mission, summary: dict[str, Any], ma
     if mapping is None:
         from spaceval.validation.pipeline import check_saved_plan
 
-        _, source, quick = check_saved_plan(d, mission)
-        bad = [c for c in quick.checks if not c.passed]
-        if bad:
-            raise SpacevalError(f"the plan fails its '{bad[0].name}' check against the mission ({bad[0].detail}): "
-                                "plan it again", where=source)
-        rec.plan_certified = True
+        check_saved_plan(d, mission)  # the same rule as load_prepared's
+        rec.plan_certified = bool(summary.get("certified"))
         return rec
     prep = load_prepared(d, mission, ValidateOptions(nonlinear_certificate=False))
-    rec.plan_certified = True
+    rec.plan_certified = bool(summary.get("certified"))
     fresh = map_plan(mission, prep.plan)
     saved, new = prep.mapping.scaling, fresh.scaling
     where = str(d / "mapping.json")

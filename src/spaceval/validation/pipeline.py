@@ -283,11 +283,19 @@ def _certification(summary_file: Path) -> CertificationReport:
 def check_saved_plan(path: str | Path, mission: Mission, opts: ValidateOptions | None = None
                      ) -> tuple[PlanResult, str, CertificationReport]:
     """A saved plan (:func:`load_saved_plan`) checked against ``mission`` (:func:`check_plan_matches`, its ρ
-    recomputed on the mission's specification): the plan, the file it came from and its cheap certification now
-    (ρ, inputs, dynamics; no NLP), for the caller to judge."""
+    recomputed on the mission's specification, and every cheap check that passed at certification passing
+    again): the plan, the file it came from and its cheap certification now (ρ, inputs, dynamics; no NLP)."""
     res, source = _saved_plan(path, mission, opts or ValidateOptions())
     quick = certify(res, mission, nonlinear=False)
     _check_saved_rho(quick, res, source)
+    # one rule for every reader of a saved plan: a check that passed when the plan was certified must pass now
+    # (one that failed then is carried as it was: the plan is uncertified, and says so)
+    recorded = {c.name: c.passed for c in _certification(Path(source).parent / "summary.json").checks}
+    for c in quick.checks:
+        if not c.passed and recorded.get(c.name, False):
+            raise SpacevalError(f"the plan fails its '{c.name}' check now ({c.detail}), its certification says it "
+                                "passed: it was made for another version of the mission or platform; plan it again",
+                                where=source)
     return res, source, quick
 
 
@@ -298,15 +306,9 @@ def load_prepared(path: str | Path, mission: Mission, opts: ValidateOptions | No
     certification's cheap checks, which must pass) and the mapping against the plan and the mission's
     underwater platform: a mismatch is a :class:`SpacevalError` naming the file and the field."""
     opts = opts or ValidateOptions()
-    res, source, quick = check_saved_plan(path, mission, opts)
+    res, source, _ = check_saved_plan(path, mission, opts)
     f = Path(source)
     cert = _certification(f.parent / "summary.json")
-    recorded = {c.name: c.passed for c in cert.checks}
-    for c in quick.checks:
-        if not c.passed and recorded.get(c.name, False):
-            raise SpacevalError(f"the plan fails its '{c.name}' check now ({c.detail}), its certification says it "
-                                "passed: it was made for another version of the mission or platform; plan it again",
-                                where=source)
     mp = read_mapping(f.parent, plan_pose=res.pose())
     where = str(f.parent / "mapping.json")
     mp.check_platform(mission.underwater, where)
