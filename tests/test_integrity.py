@@ -190,3 +190,12 @@ def test_a_changed_platform_file_is_refused_or_accepted_and_recorded(tmp_path: P
     (tmp_path / "rov.yaml").write_text(rov.replace(mass, mass.split(":")[0] + ": 15.5", 1))
     with pytest.raises(SpacevalError, match="again|feasible"):
         load_plan_dir(tmp_path / "plan", accept_changed=True)
+
+
+def test_a_summary_that_is_not_a_json_object_is_one_line(work: Path, tmp_path: Path, capsys) -> None:
+    (work / "plan" / "summary.json").write_text("[1, 2]")
+    rec = tmp_path / "run.csv"
+    rec.write_text("t,x,y,yaw\n0,1.5,0,0\n")
+    assert main(["judge", str(rec), "--plan", str(work / "plan"), "-o", str(tmp_path / "j")]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and "summary.json: expected a JSON object, found a list" in err, err

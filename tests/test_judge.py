@@ -757,14 +757,16 @@ def test_judge_and_fly_refuse_another_commands_output_directory(sim, tmp_path: P
     inside = write_csv(sim["rec"], holder / "run.csv")
     (holder / ".spaceval").write_text(json.dumps({"command": "judge", "complete": True}))
     cases = [(other, csv, "holds the output of `spaceval validate`"), (holder, inside, "which this command reads"),
-             (sim["plan"], csv, "which this command reads")]
+             (sim["plan"], csv, "which this command reads"),
+             (sim["plan"] / "judged", csv, "lies inside"),  # a judgement inside the plan directory it reads
+             (sim["plan"] / "plan" / "judged", csv, "lies inside")]
     for out, log, msg in cases:
         code = main(["judge", str(log), "--plan", str(sim["plan"]), "-o", str(out), "--start", "2", "--no-figures"])
         err = capsys.readouterr().err
         assert code == 2 and err.startswith(f"spaceval: error: {out}: ") and msg in err, err
         assert len(err.strip().splitlines()) == 1
     assert (other / "summary.json").read_text() == "{}" and inside.exists()
-    assert (sim["plan"] / "plan" / "mapping.json").exists()
+    assert (sim["plan"] / "plan" / "mapping.json").exists() and not (sim["plan"] / "judged").exists()
     code = main(["fly", str(MISSION), "--plan", str(sim["plan"]), "--robot", "px4:rov", "-o", str(other)])
     err = capsys.readouterr().err
     assert code == 2 and "holds the output of `spaceval validate`" in err and "refusing to replace" in err, err

@@ -239,7 +239,8 @@ def _check_target(target: Path, keep_existing: bool) -> None:
 def check_output_target(target: str | Path, command: str = "", inputs: Sequence[str | Path | None] = ()) -> None:
     """Raise now the error :func:`output_dir` would raise for ``target`` (not a directory, not spaceval's, not
     writable, a campaign's, another command's), for a job that computes for long before it writes; and refuse a
-    ``target`` that is or holds one of ``inputs`` (the files the command reads: replacing it would lose them)."""
+    ``target`` that is or holds one of ``inputs`` (the files the command reads: replacing it would lose them) or
+    lies inside an input directory (a judgement inside the plan directory it judges against)."""
     t = _resolve(target)
     for f in inputs:
         if not f:
@@ -249,6 +250,10 @@ def check_output_target(target: str | Path, command: str = "", inputs: Sequence[
             raise SpacevalError(f"holds {f}, which this command reads: refusing to replace it with the output of "
                                 f"`spaceval {command or 'this command'}`; choose another output directory",
                                 where=str(target))
+        if r.is_dir() and r in t.parents:
+            raise SpacevalError(f"lies inside {f}, which this command reads: refusing to write the output of "
+                                f"`spaceval {command or 'this command'}` into an input; choose a directory outside "
+                                "it", where=str(target))
     _check_target(t, keep_existing=False)
     _refuse_others(t, command)
 

@@ -141,11 +141,17 @@ class PlanDir:
 
 def _json(path: Path) -> dict[str, Any]:
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
+        doc = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise SpacevalError("not found", where=str(path)) from None
     except json.JSONDecodeError as exc:
         raise SpacevalError(f"not valid JSON ({exc.msg}, line {exc.lineno})", where=str(path)) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SpacevalError(f"not readable ({type(exc).__name__}: {exc})", where=str(path)) from None
+    if not isinstance(doc, dict):
+        raise SpacevalError(f"expected a JSON object, found a {type(doc).__name__}: is this a file spaceval wrote?",
+                            where=str(path))
+    return doc
 
 
 def load_plan_dir(path: str | Path, mission_file: str | None = None, *, accept_changed: bool = False) -> PlanDir:
