@@ -299,6 +299,8 @@ def file_sha256(path: str | Path | None) -> str | None:
 
 def _resolve(target: str | Path) -> Path:
     """The directory a job writes: a symlink's target (the link is kept), ``.``/``..`` made absolute."""
+    if not str(target).strip():  # Path('') is '.': the working directory, which nobody meant
+        raise SpacevalError("the output directory is empty: give the directory to write", where="-o")
     target = Path(target)
     if target.is_symlink():  # replace the directory the link points to, keep the link
         target = Path(os.path.realpath(target))

@@ -93,6 +93,8 @@ def _cannot_write(exc: OSError, out: Path) -> SpacevalError:
 def check_new_output(out: str | Path, kind: str = "file") -> Path:
     """Raise unless ``out`` may be created: ``kind`` ``file`` (or ``csv``): nothing at its path; ``ros2-bag``
     (a bag directory): nothing, or an empty directory. Nothing is ever overwritten."""
+    if not str(out).strip():
+        raise SpacevalError("the output path is empty: give the path to create", where="-o")
     out = Path(out)
     if kind in ("file", "csv"):
         if out.is_dir():
