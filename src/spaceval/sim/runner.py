@@ -213,6 +213,17 @@ def _initial_block(plant: Plant) -> StepBlock:
                      thruster_commands=np.asarray(info.thruster_commands), saturated=bool(info.saturated))
 
 
+def _start_block(plant: Plant) -> StepBlock:
+    """The plant's state and measurement at t = 0 (after ``reset``) as a block of one tick, without the actuator and
+    disturbance signals (what the first estimator update and control step read when t = 0 is not logged: the
+    plant's ``info`` there costs a BlueROV plant the build of its numeric functions)."""
+    meas, x, m = plant.measure(), plant.state, plant.n_thrusters
+    z6, zm = np.zeros((1, 6)), np.zeros((1, m))
+    return StepBlock(t=np.array([plant.t]), x=x[None, :], x_meas=meas.x[None, :], t_meas=np.array([meas.t]),
+                     applied=z6, thruster_forces=zm, disturbance=z6, disturbance_equivalent=z6, commanded=z6[0],
+                     achieved=z6[0], thruster_commands=zm[0], saturated=False)
+
+
 def _log_block(rec: _Recorder, blk: StepBlock, sel: np.ndarray | slice) -> None:
     if isinstance(sel, np.ndarray) and sel.size == 0:
         return
@@ -293,6 +304,7 @@ def run(
     reference: Callable[[float], Any] | bool | None = None,
     progress_every_s: float = 1.0,
     meta: Mapping[str, Any] | None = None,
+    log_from: float = 0.0,
 ) -> RunLog:
     """Run ``controller`` in closed loop on ``plant`` for ``duration`` [s]; see the module docstring.
 
@@ -324,6 +336,9 @@ def run(
     reference:
         ``t -> reference`` to log (default: the controller's ``reference_at(t)`` or ``reference.sample(t)``);
         ``False``: log none (e.g. when the caller adds it afterwards, vectorised).
+    log_from:
+        [s] log nothing before this time (every stream; e.g. a pre-roll its caller drops): the same log from
+        there on, without recording (and, from ``log_from > 0``, without the plant's signals at t = 0).
     """
     rates = rates or RunRates()
     estimators = dict(estimators or {})
@@ -384,7 +399,9 @@ def run(
     # The plant advances one controller period at a time (a block of ticks); within it the command is held, so
     # the logged ticks and the estimator updates of the period are processed after it, in tick order, before
     # the controller's next step: the same order of events as ticking one by one (see the module docstring).
-    blk = _initial_block(plant)
+    # the first tick logged; before it the run records nothing (log_from)
+    k_log = max(0, math.ceil(log_from / dt - 1e-9)) if log_from > 0 else 0
+    blk = _initial_block(plant) if k_log == 0 else _start_block(plant)
     k = 0
     # the block's ticks that log / update the estimators, by the block's first tick modulo the rate and its length
     picks: dict[tuple[int, int, int], np.ndarray] = {}
@@ -399,8 +416,13 @@ def run(
     while True:
         nb = len(blk)
         _check_finite(blk.x, blk.t)
-        _log_block(rec_p, blk, slice(None) if kl == 1 else pick(kl, k - nb + 1, nb))
-        js = pick(ke, k - nb + 1, nb) if estimators else ()
+        k0 = k - nb + 1  # the block's first tick
+        if k0 >= k_log:
+            _log_block(rec_p, blk, slice(None) if kl == 1 else pick(kl, k0, nb))
+        elif k >= k_log:  # the block straddles the first logged tick
+            sel = np.arange(nb) if kl == 1 else pick(kl, k0, nb)
+            _log_block(rec_p, blk, sel[sel >= k_log - k0])
+        js = pick(ke, k0, nb) if estimators else ()
         if len(js):
             c0 = time.perf_counter()
             for name, est in estimators.items():
@@ -410,7 +432,12 @@ def run(
                     xm = blk.x_meas[js]
                     eb = many(blk.t[js], xm[:, 7:13], u_in, xm[:, 3:7], p=xm[:, 0:3])
                     _check_estimate(name, eb.x, eb.t)
-                    rec_e[name].rows(eb.t, eb.d_hat, eb.d_cov_diag, eb.nis, eb.x, eb.P_diag, u_in)
+                    if k0 >= k_log:
+                        rec_e[name].rows(eb.t, eb.d_hat, eb.d_cov_diag, eb.nis, eb.x, eb.P_diag, u_in)
+                    elif k >= k_log:
+                        keep = np.flatnonzero(js >= k_log - k0)
+                        rec_e[name].rows(eb.t[keep], eb.d_hat[keep], eb.d_cov_diag[keep], eb.nis[keep], eb.x[keep],
+                                         eb.P_diag[keep], u_in)
                     last = eb.d_hat[-1]
                 else:
                     for j in js:
@@ -420,6 +447,9 @@ def run(
                         _check_estimate(name, np.concatenate([np.ravel(e.d_hat), np.ravel(getattr(e, "x", 0.0))]),
                                         np.array([t]))
                         nis = getattr(e, "nis", None)
+                        if k0 + int(j) < k_log:
+                            last = e.d_hat
+                            continue
                         rec_e[name].row(t, e.d_hat, np.diag(np.asarray(e.d_cov, dtype=float)),
                                         math.nan if nis is None else float(nis), e.x,
                                         np.diag(np.asarray(e.P, dtype=float)), u_in)
@@ -439,9 +469,10 @@ def run(
             row = [x_meas, d_hat, u, u_space, float(getattr(out, "solve_time_s", math.nan)),
                    float(getattr(out, "iterations", -1)), float(bool(getattr(out, "fallback", False))),
                    str(getattr(out, "status", ""))]
-            if sample_ref is not None:
-                row.append(_as_vector(sample_ref(t)))
-            rec_c.row(t, *row)
+            if k >= k_log:
+                if sample_ref is not None:
+                    row.append(_as_vector(sample_ref(t)))
+                rec_c.row(t, *row)
         if k >= N:
             break
         nxt = min(N, (k // kc + 1) * kc)

@@ -572,8 +572,9 @@ class Flight:
         """The keyword arguments of :func:`~spaceval.sim.runner.run` for this flight (besides plant and
         controller)."""
         sc = self.scenario
+        # the pre-roll is not logged: finish() drops it (drop_preroll), so the runner need not record it
         return {"duration": self.duration, "rates": sc.rates, "x0": self.x0, "seed": sc.seed, "feed": "space",
-                "verdict_estimator": sc.role, "reference": False}
+                "verdict_estimator": sc.role, "reference": False, "log_from": sc.preroll_s}
 
     def finish(self, rlog: RunLog, pool: ControllerPool | None, loop_cpu: tuple[float, float]) -> RunLog:
         """The run's log as :func:`fly` returns it: pooled NMPCs given back, the reference and the provenance
