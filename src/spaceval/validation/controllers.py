@@ -358,8 +358,16 @@ class CheckedController:
         self.reset()
 
 
+def _plain_wrench(v: Any) -> bool:
+    """A float64 NumPy 6-vector with finite entries (what the built-in NMPC returns): checked at once."""
+    return type(v) is np.ndarray and v.shape == (6,) and v.dtype == np.float64 and math.isfinite(float(v.sum()))
+
+
 def check_output(out: Any, entry: str, t: float) -> None:
     """Raise :class:`ControllerError` unless ``out`` has a finite 6-vector ``u`` (and, if given, ``u_space``)."""
+    us = getattr(out, "u_space", None)
+    if _plain_wrench(getattr(out, "u", None)) and (us is None or _plain_wrench(us)):
+        return  # (a sum of finite entries that overflows is sent on to the full check, which passes it)
     where = f"controller '{entry}' at t = {t:.2f} s"
     if isinstance(out, (np.ndarray, list, tuple)) or not hasattr(out, "u"):
         raise ControllerError(f"{where}: step() returned a {type(out).__name__}, not an object with a wrench u "
