@@ -23,8 +23,9 @@ Schema (SI units, FLU body frame; see the shipped files for commented examples):
     orbit: {altitude: m, mu: m³/s² (optional), earth_radius: m (optional)}   # space, optional
     px4: {thrust_scale: [3] N, torque_scale: [3] N·m}   # optional: the wrench of a setpoint of 1 per FRD axis
     ardusub:                       # optional: ArduSub's RC override normalisation (spaceval.platforms.ardusub)
-      {channels: {AXIS: RC channel}, pwm: {min, neutral, max} µs, full_stick: {AXIS: [6] N, N·m},
-       mixer_groups: [[AXIS, ...], ...], motors: [{output, sense}] per thruster,
+      {channels: {AXIS: RC channel}, pwm: {min, neutral, max} µs,
+       motors: [{output, sense: ±1, mix: {AXIS: factor}}] per thruster, mixer_groups: [[AXIS, ...], ...],
+       full_stick: {AXIS: [6] N, N·m} (checked against the rest),
        thruster_curve: {deadband: µs, forward: [[µs, N], ...], reverse: [[µs, N], ...]}}
 """
 
@@ -97,9 +98,10 @@ class PlatformId:
 class ArduSubMap:
     """A platform's ArduSub normalisation (the file's ``ardusub`` block; docs/platforms.md), axes in the order
     :data:`ARDUSUB_AXES`: the RC ``channels`` (1-based), the PWM range ``pwm_min < pwm_neutral < pwm_max`` [µs]
-    (symmetric), ``full_stick`` (6×6: column j the FLU body wrench [N, N·m] of full positive stick on axis j
-    alone), ``groups`` (axis indices sharing thrusters), per platform thruster its servo ``outputs`` and
-    ``sense`` (+1: a PWM above neutral pushes along its direction), and the thruster curve: no thrust within
+    (symmetric), per platform thruster its servo ``outputs``, ``sense`` (+1: a PWM above neutral pushes along
+    its direction) and ``mix`` (m×6: the factor of each axis' stick in its output), the mixer ``groups`` (axis
+    indices scaled together), ``full_stick`` (6×6: column j the FLU body wrench [N, N·m] of full positive stick
+    on axis j alone, as the file states it and the loader checks it), and the thruster curve: no thrust within
     ``deadband_us`` of neutral, then ``forward`` / ``reverse`` (k×2: µs from neutral, thrust [N] ≥ 0) along
     the thruster's strong and weak side."""
 
@@ -111,6 +113,7 @@ class ArduSubMap:
     groups: tuple[tuple[int, ...], ...]
     outputs: tuple[int, ...]
     sense: np.ndarray
+    mix: np.ndarray
     deadband_us: float
     forward: np.ndarray
     reverse: np.ndarray
@@ -534,11 +537,11 @@ def _ardusub(f: Fields, thr: Thrusters) -> ArduSubMap:
         groups.append(tuple(ARDUSUB_AXES.index(n) for n in g))
     mo = a.raw("motors")
     if not isinstance(mo, list) or len(mo) != thr.count:
-        raise a.error("motors", f"expected one entry {{output, sense}} per thruster ({thr.count})")
-    outputs, sense = [], []
+        raise a.error("motors", f"expected one entry {{output, sense, mix}} per thruster ({thr.count})")
+    outputs, sense, mix = [], [], []
     for i in range(len(mo)):
         m = Fields(a.doc, (*a.path, "motors", i))
-        m.reject_unknown({"output", "sense"})
+        m.reject_unknown({"output", "sense", "mix"})
         o = m.number("output")
         if o != int(o) or not 1 <= o <= 32:
             raise m.error("output", f"a servo output is a whole number in [1, 32], got {o:g}")
@@ -549,14 +552,36 @@ def _ardusub(f: Fields, thr: Thrusters) -> ArduSubMap:
             raise m.error("sense", f"expected 1 or -1, got {s_:g}")
         outputs.append(int(o))
         sense.append(s_)
+        mx = m.sub("mix")
+        mx.reject_unknown(axes)
+        row = []
+        for ax in ARDUSUB_AXES:
+            v = mx.number(ax, 0.0)
+            if not -1.0 <= v <= 1.0:
+                raise mx.error(ax, f"a mix factor is in [-1, 1], got {v:g}")
+            row.append(v)
+        mix.append(row)
+    F = np.array(mix)
+    if np.linalg.matrix_rank(F) < 6:
+        raise a.error("motors", "the motors' mixes do not act on all six axes independently (rank "
+                                f"{np.linalg.matrix_rank(F)} < 6)")
     tc = a.sub("thruster_curve")
     tc.reject_unknown({"deadband", "forward", "reverse"})
     span = hi - mid
     db = tc.number("deadband", nonneg=True)
     if not db < span:
         raise tc.error("deadband", f"the deadband ({db:g} µs) must be below full output ({span:g} µs)")
-    return ArduSubMap(tuple(channels), lo, mid, hi, M, tuple(groups), tuple(outputs), np.array(sense), db,
+    amap = ArduSubMap(tuple(channels), lo, mid, hi, M, tuple(groups), tuple(outputs), np.array(sense), F, db,
                       _curve(tc, "forward", db, span), _curve(tc, "reverse", db, span))
+    from spaceval.platforms.ardusub import mixer_full_stick
+
+    got = mixer_full_stick(amap, thr.allocation_matrix())
+    tol = 1e-3 * max(1.0, float(np.abs(got).max()))
+    for j, ax in enumerate(ARDUSUB_AXES):
+        if np.max(np.abs(got[:, j] - M[:, j])) > tol:
+            raise fs.error(ax, f"full stick on {ax} gives {np.round(got[:, j], 3).tolist()} through the motors, the "
+                               f"curve and the thrusters, not {M[:, j].tolist()}")
+    return amap
 
 
 def platform_from_doc(doc: YamlDoc, default_name: str = "platform") -> Platform:

@@ -69,11 +69,28 @@ ardusub:
   # µs: RCn_MIN / RCn_TRIM / RCn_MAX defaults; a thruster's output is neutral ± 400 µs × its mix [AS]
   pwm: {min: 1100, neutral: 1500, max: 1900}
   # ArduSub's axis signs: forward +, lateral + = right, throttle + = up, roll + = right side down, pitch + =
-  # nose up, yaw + = nose right (clockwise seen from above) [AS]. The body wrench [Fx, Fy, Fz, τx, τy, τz]
-  # (N, N·m, FLU) of full positive stick on one axis alone: every thruster of the axis' group at ±400 µs
-  # [AS], two pushing along their strong (forward) side at 51.44 N and two along their weak side at 39.91 N
-  # [T200], through the thrusters' positions and directions above [vB]. The horizontal thrusters sit 8.5 cm
-  # below the CG, so forward and lateral thrust also pitch and roll the robot (the 10.98 N·m).
+  # nose up, yaw + = nose right (clockwise seen from above) [AS].
+  # The mixer: per thruster above (in their order), the servo output driving it, its sense (+1 if a PWM above
+  # neutral pushes along the thruster's direction, -1 if against it) and its mix: the factor of each axis'
+  # stick in its output (frame SUB_FRAME_VECTORED_6DOF [AS]; T1..T8 are ArduSub's motors 1-8: 1 front right,
+  # 2 front left, 3 rear right, 4 rear left, 5-8 the same for the vertical ones; the senses make every
+  # factor push its axis its own way, which the tests check against the frame and the geometry).
+  motors:
+    - {output: 1, sense: -1, mix: {forward: -1, lateral: 1, yaw: 1}}
+    - {output: 2, sense: -1, mix: {forward: -1, lateral: -1, yaw: -1}}
+    - {output: 3, sense: -1, mix: {forward: 1, lateral: 1, yaw: -1}}
+    - {output: 4, sense: -1, mix: {forward: 1, lateral: -1, yaw: 1}}
+    - {output: 5, sense: -1, mix: {throttle: -1, roll: 1, pitch: -1}}
+    - {output: 6, sense: 1, mix: {throttle: -1, roll: -1, pitch: -1}}
+    - {output: 7, sense: 1, mix: {throttle: -1, roll: 1, pitch: 1}}
+    - {output: 8, sense: -1, mix: {throttle: -1, roll: -1, pitch: 1}}
+  # axes mixed together: ArduSub scales each group's mixes by their largest |mix| when it exceeds 1 [AS]
+  mixer_groups: [[forward, lateral, yaw], [throttle, roll, pitch]]
+  # What the mixer does with each channel: the body wrench [Fx, Fy, Fz, τx, τy, τz] (N, N·m, FLU) of full
+  # positive stick on one axis alone, every thruster of its group at ±400 µs, two on their strong side
+  # (51.44 N) and two on their weak side (39.91 N) [T200] through the thrusters' positions and directions
+  # [vB]. The horizontal thrusters sit 8.5 cm below the CG: forward and lateral thrust also pitch and roll
+  # the robot (the 10.98 N·m). A check the loader makes: it must be what the motors and the curve give.
   full_stick:
     forward:  [129.188, 0.0, 0.0, 0.0, -10.981, 0.0]
     lateral:  [0.0, -129.188, 0.0, -10.981, 0.0, 0.0]
@@ -81,21 +98,6 @@ ardusub:
     roll:     [0.0, 0.0, 0.0, 39.829, 0.0, 0.0]
     pitch:    [0.0, 0.0, 0.0, 0.0, -21.924, 0.0]
     yaw:      [0.0, 0.0, 0.0, 0.0, 0.0, -34.493]
-  # axes that share thrusters: ArduSub scales a group's sticks by 1 / max(1, Σ|stick|) (for this frame the
-  # largest mix of a thruster is that sum) [AS]
-  mixer_groups: [[forward, lateral, yaw], [throttle, roll, pitch]]
-  # the servo output driving each thruster above (in their order) and its sense: +1 if a PWM above neutral
-  # pushes along the thruster's direction, -1 if against it; from the frame's factors [AS] with T1..T8 at
-  # ArduSub's motor positions (1 front right, 2 front left, 3 rear right, 4 rear left; 5-8 the same)
-  motors:
-    - {output: 1, sense: -1}
-    - {output: 2, sense: -1}
-    - {output: 3, sense: -1}
-    - {output: 4, sense: -1}
-    - {output: 5, sense: -1}
-    - {output: 6, sense: 1}
-    - {output: 7, sense: 1}
-    - {output: 8, sense: -1}
   # T200 at 16 V [T200]: [µs from neutral, N] along the thruster's strong side (forward: the direction above,
   # its max) and its weak side (reverse, its min); linear between points, no thrust up to the deadband
   thruster_curve:
