@@ -46,8 +46,15 @@ def _run(tmp_path_factory, scale: float) -> dict:
     out = tmp_path_factory.mktemp(f"sim{scale}")
     full = []
     orig = scenario_mod.drop_preroll
+    orig_run = scenario_mod.run
+
+    def whole_run(*args, **kwargs):  # the pre-roll logged too: a pool recording starts before the mission
+        kwargs.pop("log_from", None)
+        return orig_run(*args, **kwargs)
+
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(scenario_mod, "drop_preroll", lambda log, p: (full.append(log), orig(log, p))[1])
+        mp.setattr(scenario_mod, "run", whole_run)
         opts = ValidateOptions(nonlinear_certificate=False, figures=False, logs=False, space_run=False,
                                compiled=False, preroll_s=PREROLL, disturbance_scale=scale)
         summary = validate(MISSION, out, opts)
@@ -185,15 +192,16 @@ def refused(run: dict, path: Path, capsys, *fragments: str, args=("--start", "2"
     return lines[0]
 
 
-def assert_same_run(j: dict, s: dict, tol: float, d_tol: float) -> None:
+def assert_same_run(j: dict, s: dict, tol: float, d_tol: float | dict[str, float]) -> None:
     """The judged run ``j`` has ``validate``'s verdict, δ and ρ within ``tol`` and its disturbance peak ratios
-    within ``d_tol``."""
+    within ``d_tol`` (one number, or one per axis)."""
     a, b = s["underwater"], j["underwater"]
     assert b["verdict"] == a["verdict"], (a["verdict"], b["verdict"], b.get("reason"))
     for k in ("delta", "robustness", "robustness_knots"):
         assert abs(b[k] - a[k]) <= tol, (k, a[k], b[k])
     for ax, v in a["disturbance"]["peak_ratio"].items():
-        assert abs(b["disturbance"]["peak_ratio"][ax] - v) <= d_tol, (ax, v, b["disturbance"]["peak_ratio"][ax])
+        t = d_tol[ax] if isinstance(d_tol, dict) else d_tol
+        assert abs(b["disturbance"]["peak_ratio"][ax] - v) <= t, (ax, v, b["disturbance"]["peak_ratio"][ax], t)
 
 
 # --- ULog: the oracle ----------------------------------------------------------------------------------------------
@@ -444,15 +452,46 @@ MOCAP_CLOCK_US = 3_000_000  # the mocap PC's clock (ATT_POS_MOCAP.time_usec) sta
 
 
 def rc_pwm(run: dict, u: np.ndarray) -> np.ndarray:
-    """Integer PWM [µs] on RC channels 1..8 (index 0..7) for the FLU wrenches ``u`` (n, 6), through the platform's
-    ArduSub normalisation; the two channels that are not motion channels are UINT16_MAX (ignore)."""
-    from spaceval.platforms.ardusub import wrench_to_rc
+    """Integer PWM [µs] on RC channels 1..8 (index 0..7) that make ArduSub produce the FLU wrenches ``u`` (n, 6) as
+    the platform's normalisation models it: ``rc_to_wrench`` inverted here by Newton steps (numerical Jacobian) from
+    ``wrench_to_rc``'s guess, then rounded to whole µs; the two channels that are not motion channels are
+    UINT16_MAX (ignore)."""
+    from spaceval.platforms.ardusub import rc_to_wrench, wrench_to_rc
 
-    axes = np.rint(wrench_to_rc(run["platform"], u)).astype(int)
+    plat = run["platform"]
+    pwm = np.asarray(wrench_to_rc(plat, u), float)
+
+    def err(p: np.ndarray) -> np.ndarray:
+        return np.abs(rc_to_wrench(plat, p) - u).max(axis=1)
+
+    for _ in range(10):  # damped: a sample takes a step (or a halved one) only if it lowers its error
+        w = rc_to_wrench(plat, pwm)
+        jac = np.stack([(rc_to_wrench(plat, pwm + 0.5 * np.eye(6)[i]) - w) / 0.5 for i in range(6)], axis=2)
+        step = np.einsum("nij,nj->ni", np.linalg.pinv(jac, rcond=1e-6), u - w)
+        e0 = err(pwm)
+        for scale in (1.0, 0.5, 0.25, 0.125):
+            cand = np.clip(pwm + scale * step, 1100.0, 1900.0)
+            better = err(cand) < e0
+            pwm[better] = cand[better]
+            step[better] = 0.0
+    axes = np.rint(pwm).astype(int)
     out = np.full((u.shape[0], 8), 65535, int)
     for j, ch in enumerate(RCMAP):
         out[:, ch - 1] = axes[:, j]
     return out
+
+
+def rc_tolerance(run: dict) -> dict[str, float]:
+    """How far d̂'s peak ratios may move when the commands are RC PWM: the wrench that the whole-µs PWM of
+    :func:`rc_pwm` makes ArduSub produce differs from the simulation's by ``e_j`` on axis j, which the disturbance
+    estimate may absorb: ``e_j / (α* D̄_j)``, plus 2·10⁻³ for the rest (float32, the replay)."""
+    from spaceval.platforms.ardusub import rc_to_wrench
+
+    u = run["rec"]["wrench"].values
+    pwm = rc_pwm(run, u)[:, [c - 1 for c in RCMAP]]
+    e = np.abs(rc_to_wrench(run["platform"], pwm) - u).max(axis=0)
+    bound = run["pd"].plan.alpha * run["platform"].D_bar
+    return {a: float(e[j] / bound[j]) + 2e-3 for j, a in enumerate(("Fx", "Fy", "Fz", "tx", "ty", "tz"))}
 
 
 def epoch_us(t_ns: np.ndarray) -> np.ndarray:
@@ -551,11 +590,12 @@ def write_bin(run: dict, path: Path, *, rcin_zero=None, cores=1, garbage_at=None
 
 def test_a_tlog_of_a_simulated_run_gives_validates_verdict_and_delta(sim, tmp_path: Path, capsys) -> None:
     """Three clocks (mocap PC, vehicle boot in ms, the GCS's receive times) put on the pose clock by the receive
-    times; float32 poses keep δ and ρ within 1e-6 (measured 3.5e-8); the overrides' 1 µs PWM steps move the wrench
-    by up to ≈ 0.3 N, which the disturbance estimate absorbs: its peak ratios move by < 0.01 (measured 3e-3)."""
+    times; float32 poses keep δ and ρ within 1e-6 (measured 3.5e-8); the overrides' whole-µs PWM moves the wrench
+    ArduSub produces by up to ≈ 0.3 N, which the disturbance estimate may absorb (:func:`rc_tolerance`; measured:
+    the peak ratios move by 3e-3)."""
     path = write_tlog(sim, tmp_path / "run.tlog")
     j = judge_json(sim, path, "--measurement-topic", "LOCAL_POSITION_NED", "--start", str(PREROLL), capsys=capsys)
-    assert_same_run(j, sim["summary"], 1e-6, 0.01)
+    assert_same_run(j, sim["summary"], 1e-6, rc_tolerance(sim))
     topics = j["recording"]["topics"]
     assert topics["measurement"]["source"].endswith("run.tlog:LOCAL_POSITION_NED+ATTITUDE_QUATERNION")
     # the clocks found from the receive times: vehicle boot (7 s) vs mocap clock (3 s), the overrides on the GCS clock
@@ -641,11 +681,11 @@ def test_damaged_and_truncated_tlogs_are_refused_on_one_line(sim, tmp_path: Path
 def test_a_dataflash_log_of_a_simulated_run_gives_validates_verdict_and_delta(sim, tmp_path: Path, capsys) -> None:
     """XKF1's attitude in centidegrees (±0.005°, 8.7e-5 rad) moves δ and ρ by < 1e-4 (measured 6e-5 and 5e-5); the
     vision position (float degrees) has no twist: the EKF derives it from the poses, as the simulated sensor does;
-    with the RCIN's 1 µs steps the peak ratios move by < 0.01 (measured 5e-3)."""
+    with the RCIN's whole-µs PWM the peak ratios move within :func:`rc_tolerance` (measured 5e-3)."""
     path = write_bin(sim, tmp_path / "run.BIN")
     j = judge_json(sim, path, "--pose-topic", "XKF1", "--measurement-topic", "VISP", "--start", str(PREROLL),
                    capsys=capsys)
-    assert_same_run(j, sim["summary"], 1e-4, 0.01)
+    assert_same_run(j, sim["summary"], 1e-4, rc_tolerance(sim))
     assert j["judged"]["format"] == "dataflash"
     # the mission start from a message: the MODE change logged at the mission start
     j2 = judge_json(sim, path, "--pose-topic", "XKF1", "--measurement-topic", "VISP", "--start-topic", "MODE",
