@@ -592,7 +592,7 @@ def test_a_tlog_of_a_simulated_run_gives_validates_verdict_and_delta(sim, tmp_pa
     """Three clocks (mocap PC, vehicle boot in ms, the GCS's receive times) put on the pose clock by the receive
     times; float32 poses keep δ and ρ within 1e-6 (measured 3.5e-8); the overrides' whole-µs PWM moves the wrench
     ArduSub produces by up to ≈ 0.3 N, which the disturbance estimate may absorb (:func:`rc_tolerance`; measured:
-    the peak ratios move by 3e-3)."""
+    the peak ratios move by 3e-3 to 1.3e-2 as the ArduSub model changed)."""
     path = write_tlog(sim, tmp_path / "run.tlog")
     j = judge_json(sim, path, "--measurement-topic", "LOCAL_POSITION_NED", "--start", str(PREROLL), capsys=capsys)
     assert_same_run(j, sim["summary"], 1e-6, rc_tolerance(sim))
@@ -681,7 +681,7 @@ def test_damaged_and_truncated_tlogs_are_refused_on_one_line(sim, tmp_path: Path
 def test_a_dataflash_log_of_a_simulated_run_gives_validates_verdict_and_delta(sim, tmp_path: Path, capsys) -> None:
     """XKF1's attitude in centidegrees (±0.005°, 8.7e-5 rad) moves δ and ρ by < 1e-4 (measured 6e-5 and 5e-5); the
     vision position (float degrees) has no twist: the EKF derives it from the poses, as the simulated sensor does;
-    with the RCIN's whole-µs PWM the peak ratios move within :func:`rc_tolerance` (measured 5e-3)."""
+    with the RCIN's whole-µs PWM the peak ratios move within :func:`rc_tolerance` (measured 5e-3 to 1.3e-2)."""
     path = write_bin(sim, tmp_path / "run.BIN")
     j = judge_json(sim, path, "--pose-topic", "XKF1", "--measurement-topic", "VISP", "--start", str(PREROLL),
                    capsys=capsys)
