@@ -76,7 +76,9 @@ class Series:
 class Recording:
     """A recorded run: ``file`` it came from, ``format`` (``mcap``, ``sqlite3``, ``csv``), one :class:`Series`
     per role, and the mission start if the recording marks one (``start_ns``, on the clock of
-    ``start_source``, and that source's receive time ``start_recv_ns``)."""
+    ``start_source``, and that source's receive time ``start_recv_ns``). ``notes``: what the reader did that
+    the judgement should say (samples it dropped or could not pair, a cut final message); :func:`condition`
+    puts them first in :attr:`Conditioned.notes`."""
 
     file: str
     format: str
@@ -85,6 +87,7 @@ class Recording:
     start_source: str | None = None
     start_recv_ns: int | None = None
     start_stamped: bool = True
+    notes: list[str] = field(default_factory=list)
 
     def __getitem__(self, role: str) -> Series:
         return self.series[role]
@@ -259,7 +262,7 @@ def condition(rec: Recording, t_f: float, opts: ConditionOptions | None = None) 
     wrench in the mission window.
     """
     opts = opts or ConditionOptions()
-    notes: list[str] = []
+    notes: list[str] = list(rec.notes)
     for role in ("pose", "wrench"):
         if role not in rec.series:
             raise SpacevalError(f"the recording has no {role} signal", where=rec.file)
