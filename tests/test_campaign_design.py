@@ -343,7 +343,12 @@ def test_misses_by_cause_against_hand_made_rows() -> None:
     assert (e["dhat_outside_dtrue_inside"], e["dtrue_outside_dhat_inside"]) == (1, 1)
     assert e["dtrue_outside_dhat_inside_pass_runs"] == [6]
     assert e["peak_capture_median"]["switching"]["miss"] == pytest.approx(0.5 / 0.6)
-    assert m["saturation"] == {"recorded": False}
+    assert m["saturation"] == {"recorded": False} and "by_deviation_dim" not in a["by_cause"]["tracking"]
+    rows[4]["uw_deviation_dim"], rows[5]["uw_deviation_dim"] = "yaw", "x"
+    rows[4]["uw_saturated_fraction"] = 0.2
+    m2 = misses(rows)
+    assert m2["all"]["by_cause"]["tracking"]["by_deviation_dim"] == {"x": 1, "yaw": 1}
+    assert m2["saturation"]["recorded"] and m2["saturation"]["tracking"] == 0.5 and m2["saturation"]["fault"] == 0.0
     assert m["by_parameter"]["runs"] == 3  # space satisfied, no fault, delivered ≤ 1: rows 3, 4, 5
 
 

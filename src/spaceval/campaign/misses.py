@@ -24,7 +24,8 @@ median of ``uw_peak_ratio_max / uw_delivered_scale`` (below 1: d̂'s peak falls 
 an estimator too slow for the profile). ``by_parameter``: the miss rate in terciles of each sampled scenario
 parameter (mismatch, sensor noise, scale) over the runs where the claim should hold underwater (no fault,
 delivered ≤ 1). ``saturation``: the share of each cause's misses whose row records saturated thrusters
-(``uw_saturated_fraction`` > 0) when the rows carry that column; ``recorded: false`` otherwise.
+(``uw_saturated_fraction`` > 0) when the rows carry that column; ``recorded: false`` otherwise; likewise, per
+cause, ``by_deviation_dim``: which dimension set δ (``uw_deviation_dim``), when the rows record it.
 """
 
 from __future__ import annotations
@@ -99,6 +100,9 @@ def _breakdown(ms: list[dict[str, Any]], sat: int) -> dict[str, Any]:
                        "by_reason": {x: sum(reason(r) == x for r in sel) for x in REASONS},
                        "by_profile": {p: sum(r.get("profile") == p for r in sel) for p in PROFILES},
                        "median_scale": float(np.median([r["scale"] for r in sel])) if sel else None}
+        dims = [str(r["uw_deviation_dim"]) for r in sel if r.get("uw_deviation_dim") is not None]
+        if dims:  # rows that record which dimension set δ (docs/campaign_design.md: a column asked of execute)
+            by_cause[c]["by_deviation_dim"] = {d: dims.count(d) for d in sorted(set(dims))}
     return {"misses": len(ms), "space_satisfied": sat, "miss_rate": _share(len(ms), sat), "by_cause": by_cause,
             "by_reason": {x: sum(reason(r) == x for r in ms) for x in REASONS}}
 
