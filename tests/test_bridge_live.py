@@ -309,7 +309,7 @@ from spaceval.errors import SpacevalError as SpacevalError_  # noqa: E402
 
 
 def test_fly_refuses_bad_input_on_one_line(plans, tmp_path: Path, capsys) -> None:
-    for args, fragment in ((["--robot", "ardusub:x"], "expected px4:NAMESPACE"),
+    for args, fragment in ((["--robot", "mavros:x"], "expected px4:NAMESPACE"),
                            (["--wait", "0"], "must be >")):
         base = ["fly", str(SMALL), "--plan", str(plans["small"]), "-o", str(tmp_path / "x"), "--loopback",
                 "--robot", "px4:rov"]

@@ -1,13 +1,17 @@
-"""``spaceval fly``: the validated EKF + controller (+ feedback equivalence underwater) on a PX4 vehicle over DDS.
+"""``spaceval fly``: the validated EKF + controller (+ feedback equivalence underwater) on a live vehicle: PX4 over
+DDS (``px4:NS``, :class:`~spaceval.bridge.vehicle.Px4Link`) or ArduSub over MAVLink (``ardusub:CONNECTION``,
+:class:`~spaceval.bridge.mavlink_link.MavlinkLink`). The two differ only in the link.
 
 :func:`fly_robot` builds the run exactly as ``spaceval validate`` does (:func:`~spaceval.validation.scenario.
 prepare_flight`: reference with feed-forward, controller from its entry, EKFs) and flies it with the closed-loop
-runner on a :class:`~spaceval.bridge.vehicle.DdsVehicle` instead of a simulated plant, under the
-:class:`~spaceval.bridge.supervisor.Supervisor`. Before the run it waits for the vehicle's odometry and status,
-streams the proof of life, optionally arms and switches to OFFBOARD (``arm``), waits until the vehicle is armed
-and in OFFBOARD and the start trigger (``start``: ``now`` or ``enter``). Every way out sends zero setpoints
-first. Everything sent and received goes to ``DIR/recording.mcap`` (ROS 2 CDR; Foxglove and ``ros2 bag`` open
-it); a completed run is judged with the same code as ``spaceval validate`` and written as its report.
+runner on a :class:`~spaceval.bridge.link_vehicle.LinkVehicle` instead of a simulated plant, under the
+:class:`~spaceval.bridge.supervisor.Supervisor`. Before the run it waits for the vehicle's pose and status, keeps
+the link alive (PX4's proof of life; ArduSub's heartbeat and neutral overrides), optionally arms and switches to
+the link's mode (``arm``: OFFBOARD, MANUAL), waits until the vehicle is armed in it and for the start trigger
+(``start``: ``now``, ``enter`` or a topic). Every way out sends zero (neutral) commands first; ArduSub's
+overrides are then released. Everything sent and received goes to ``DIR/recording.mcap`` (ROS 2 CDR; Foxglove and
+``ros2 bag`` open it; ArduSub adds ``DIR/mavlink.tlog``); a completed run is judged with the same code as
+``spaceval validate`` and written as its report.
 """
 
 from __future__ import annotations
@@ -28,8 +32,9 @@ import numpy as np
 
 from spaceval.bridge import px4_msgs as P
 from spaceval.bridge.dds import Participant, take_all
+from spaceval.bridge.link_vehicle import LinkVehicle
 from spaceval.bridge.supervisor import SafetyStop, SupervisedController, Supervisor, SupervisorSettings
-from spaceval.bridge.vehicle import DdsVehicle, Px4Link
+from spaceval.bridge.vehicle import Px4Link
 from spaceval.errors import SpacevalError
 from spaceval.sim.runner import run
 from spaceval.validation.judge import judge
@@ -38,17 +43,25 @@ from spaceval.validation.scenario import Scenario, prepare_flight, space_scenari
 
 logger = logging.getLogger(__name__)
 
-ROBOT_SCHEMES = ("px4",)
+ROBOT_SCHEMES = ("px4", "ardusub")
+ARDUSUB_EXAMPLE = "ardusub:udpin:0.0.0.0:14550"
 
 
-def parse_robot(text: str) -> tuple[str, str]:
-    """``px4:NAMESPACE`` (the namespace may be empty: ``px4:``) -> ``("px4", namespace)``."""
-    scheme, sep, ns = text.partition(":")
+def parse_robot(text: str, flag: str = "--robot") -> tuple[str, str]:
+    """``px4:NAMESPACE`` (the namespace may be empty: ``px4:``) -> ``("px4", namespace)``; ``ardusub:CONNECTION``
+    (pymavlink's ``udpin:HOST:PORT`` etc., :func:`~spaceval.bridge.mavlink_io.parse_connection`) ->
+    ``("ardusub", connection)``."""
+    scheme, sep, rest = text.partition(":")
+    if sep and scheme == "ardusub":
+        from spaceval.bridge.mavlink_io import parse_connection
+
+        return scheme, parse_connection(rest, flag, ARDUSUB_EXAMPLE)
     if not sep or scheme not in ROBOT_SCHEMES:
-        raise SpacevalError(f"--robot '{text}': expected px4:NAMESPACE (e.g. px4:itrl_rov_1)", where="--robot")
-    if any(c.isspace() for c in ns) or "//" in ns:
-        raise SpacevalError(f"--robot '{text}': '{ns}' is not a ROS namespace", where="--robot")
-    return scheme, ns.strip("/")
+        raise SpacevalError(f"{flag} '{text}': expected px4:NAMESPACE (e.g. px4:itrl_rov_1) or ardusub:CONNECTION "
+                            f"(e.g. {ARDUSUB_EXAMPLE})", where=flag)
+    if any(c.isspace() for c in rest) or "//" in rest:
+        raise SpacevalError(f"{flag} '{text}': '{rest}' is not a ROS namespace", where=flag)
+    return scheme, rest.strip("/")
 
 
 @dataclass(frozen=True)
@@ -70,6 +83,7 @@ class FlyOptions:
     controller: Any = None
     status: bool = True  # the terminal status line
     foxglove: str | None = None  # HOST:PORT of a live Foxglove view (spaceval.bridge.liveview)
+    mavlink_sysid: int = 255  # ArduSub: fly's MAVLink system id (the vehicle's SYSID_MYGCS)
 
     def __post_init__(self) -> None:
         if self.side not in ("underwater", "space"):
@@ -79,6 +93,8 @@ class FlyOptions:
                                 f"{self.start!r}", where="--start")
         if not 0 < self.wait_s <= 3600:
             raise SpacevalError(f"--wait must be in (0, 3600] s, got {self.wait_s}", where="--wait")
+        if not 1 <= self.mavlink_sysid <= 255:
+            raise SpacevalError(f"--mavlink-sysid must be in [1, 255], got {self.mavlink_sysid}", where="--mavlink-sysid")
 
 
 def flight_scenario(prepared: Prepared, side: str, seed: int = 0, compiled: bool = True,
@@ -107,13 +123,15 @@ def signals_as_interrupt() -> Iterator[None]:
         signal.signal(signal.SIGTERM, old)
 
 
-def _wait(link: Px4Link, until: Callable[[], bool], seconds: float, what: str) -> None:
-    """Stream the proof of life (10 Hz) until ``until()`` or ``seconds`` pass (then :class:`SpacevalError`)."""
+def _wait(link: Any, until: Callable[[], bool], seconds: float, what: str) -> None:
+    """Keep the link alive (10 Hz) until ``until()`` or ``seconds`` pass (then :class:`SpacevalError`)."""
     deadline = time.monotonic() + seconds
     while not until():
         if time.monotonic() > deadline:
-            raise SpacevalError(f"waited {seconds:g} s for {what} on {link.topics.odometry.rsplit('/fmu', 1)[0]}")
-        link.proof_of_life()
+            others = getattr(link, "describe_others", None)
+            seen = f" (heartbeats seen: {others()})" if others is not None and link.status is None else ""
+            raise SpacevalError(f"waited {seconds:g} s for {what} on {link.name}{seen}")
+        link.keepalive()
         link.poll_status()
         time.sleep(0.1)
 
@@ -129,7 +147,7 @@ class StatusLine:
     its maximum so far (1 = the claim's premise reached). On a terminal one line is rewritten; otherwise a line is
     printed every 5 s."""
 
-    def __init__(self, flight: Any, vehicle: DdsVehicle, enabled: bool = True, view: Any = None) -> None:
+    def __init__(self, flight: Any, vehicle: LinkVehicle, enabled: bool = True, view: Any = None) -> None:
         self.flight, self.vehicle, self.enabled, self.view = flight, vehicle, enabled, view
         sc = flight.scenario
         self.bound = sc.alpha * sc.platform.D_bar
@@ -177,14 +195,24 @@ class LiveResult:
     log: Any
 
 
+def open_link(robot: str, opts: FlyOptions, platform: Any) -> tuple[Any, Participant | None]:
+    """The link to ``robot`` (``px4:NS`` on DDS, ``ardusub:CONNECTION`` on MAVLink) and the DDS participant if
+    one was started."""
+    scheme, rest = parse_robot(robot)
+    if scheme == "px4":
+        dds = Participant(opts.domain)
+        return Px4Link(dds, P.Px4Topics(rest, opts.release), platform), dds
+    from spaceval.bridge.mavlink_link import MavlinkLink
+
+    return MavlinkLink(rest, platform, sysid=opts.mavlink_sysid), None
+
+
 def fly_robot(prepared: Prepared, robot: str, out_dir: Path, opts: FlyOptions) -> LiveResult:
-    """Fly ``prepared``'s plan on the PX4 vehicle ``robot`` (``px4:NS``) and write the run into ``out_dir`` (an
-    existing staging directory): see the module docstring."""
-    _, ns = parse_robot(robot)
+    """Fly ``prepared``'s plan on the vehicle ``robot`` (``px4:NS`` or ``ardusub:CONNECTION``) and write the run
+    into ``out_dir`` (an existing staging directory): see the module docstring."""
     sc = flight_scenario(prepared, opts.side, opts.seed, opts.compiled, opts.controller)
     flight = prepare_flight(sc)
-    dds = Participant(opts.domain)
-    link = Px4Link(dds, P.Px4Topics(ns, opts.release), sc.platform)
+    link, dds = open_link(robot, opts, sc.platform)
     ws = sc.mission.workspace
     lo = np.array([ws.get(d, (-math.inf, math.inf))[0] for d in ("x", "y", "z")])
     hi = np.array([ws.get(d, (-math.inf, math.inf))[1] for d in ("x", "y", "z")])
@@ -196,8 +224,8 @@ def fly_robot(prepared: Prepared, robot: str, out_dir: Path, opts: FlyOptions) -
     def stale(t: float, detail: str) -> None:
         raise sup.trip("stale", t, detail)
 
-    vehicle = DdsVehicle(link, sc.platform, sc.rates.sim_hz, settings.stale_s, on_stale=stale,
-                         start_timeout_s=opts.wait_s)
+    vehicle = LinkVehicle(link, sc.platform, sc.rates.sim_hz, settings.stale_s, on_stale=stale,
+                          start_timeout_s=opts.wait_s)
     controller = _VehicleWatch(SupervisedController(flight.controller, sup), link, sup)
     view = None
     if opts.foxglove:
@@ -208,18 +236,21 @@ def fly_robot(prepared: Prepared, robot: str, out_dir: Path, opts: FlyOptions) -
     rlog = None
     stop: SafetyStop | None = None
     t_run = 0.0
+    recorded = ["recording.mcap"]
+    mode = link.control_mode
     with signals_as_interrupt():
         try:
-            _wait(link, vehicle.has_odometry, opts.wait_s, "odometry")
+            _wait(link, vehicle.has_pose, opts.wait_s, "the vehicle's pose")
             _wait(link, lambda: link.status is not None, opts.wait_s, "the vehicle's status")
             if opts.arm:
                 _stream(link, 1.2)  # PX4 accepts OFFBOARD after a second of proof of life
-                link.arm_offboard()
-            _wait(link, lambda: link.in_offboard, opts.wait_s, "the vehicle armed and in OFFBOARD")
+                link.arm()
+            _wait(link, lambda: link.in_control, opts.wait_s, f"the vehicle armed and in {mode}")
             if opts.start == "enter":
-                print("spaceval: vehicle armed in OFFBOARD; press Enter to start the mission", file=sys.stderr)
+                print(f"spaceval: vehicle armed in {mode}; press Enter to start the mission", file=sys.stderr)
                 _wait(link, _enter_pressed, 3600.0, "Enter")
             elif opts.start != "now":  # a topic: the first std_msgs/Bool with data true on it starts the mission
+                dds = dds or Participant(opts.domain)
                 r_start = dds.reader("rt" + opts.start, P.std_bool_type(), "px4_in")
                 logger.info("fly       waiting for true on %s", opts.start)
                 _wait(link, lambda: any(m.data for m in take_all(r_start)), 3600.0, f"the start message on {opts.start}")
@@ -248,25 +279,36 @@ def fly_robot(prepared: Prepared, robot: str, out_dir: Path, opts: FlyOptions) -
             raise
         finally:
             sup.zero()
+            _release(link, sup)
             if view is not None:
                 view.close()
-            write_recording(out_dir / "recording.mcap", link, vehicle,
-                            None if vehicle.start_stamp_s is None else vehicle.start_stamp_s + sc.preroll_s)
-    summary = _write(prepared, sc, log, sup, stop, out_dir, robot, opts, vehicle)
+            recorded = link.write_recording(out_dir / "recording.mcap", vehicle.received,
+                                            None if vehicle.start_stamp_s is None else vehicle.start_stamp_s + sc.preroll_s)
+            link.close()
+    summary = _write(prepared, sc, log, sup, stop, out_dir, robot, opts, vehicle, recorded)
     return LiveResult(summary, sup.events, log)
 
 
-def _stream(link: Px4Link, seconds: float) -> None:
+def _release(link: Any, sup: Supervisor) -> None:
+    """Give the controls back after the zeros (ArduSub's overrides); a broken link is recorded, not raised."""
+    try:
+        link.release()
+    except OSError as exc:
+        sup.record("error", math.nan, f"releasing the controls failed: {type(exc).__name__}: {exc}")
+
+
+def _stream(link: Any, seconds: float) -> None:
     end = time.monotonic() + seconds
     while time.monotonic() < end:
-        link.proof_of_life()
+        link.keepalive()
         time.sleep(0.05)
 
 
 class _VehicleWatch:
-    """Trips ``vehicle`` when the vehicle leaves OFFBOARD or disarms during the run (checked every step)."""
+    """Trips ``vehicle`` when the vehicle leaves the link's mode (OFFBOARD, MANUAL) or disarms during the run
+    (checked every step)."""
 
-    def __init__(self, inner: Any, link: Px4Link, sup: Supervisor) -> None:
+    def __init__(self, inner: Any, link: Any, sup: Supervisor) -> None:
         self.inner, self.link, self.sup = inner, link, sup
 
     def __getattr__(self, name: str) -> Any:
@@ -277,65 +319,13 @@ class _VehicleWatch:
 
     def step(self, t: float, x: np.ndarray, d_hat: np.ndarray) -> Any:
         self.link.poll_status()
-        if not self.link.in_offboard:
-            s = self.link.status
-            raise self.sup.trip("vehicle", t, f"the vehicle left OFFBOARD or disarmed (arming state "
-                                              f"{getattr(s, 'arming_state', '?')}, nav state {getattr(s, 'nav_state', '?')})")
+        if not self.link.in_control:
+            raise self.sup.trip("vehicle", t, f"the vehicle left {self.link.control_mode} or disarmed "
+                                              f"({self.link.control_state()})")
         return self.inner.step(t, x, d_hat)
 
 
-#: the recording's marker of the mission start: a ``std_msgs/msg/Header`` stamped on the vehicle's clock
-MISSION_START_TOPIC = "/spaceval/mission_start"
-_HEADER_MSG = ("builtin_interfaces/Time stamp\nstring frame_id\n" + "=" * 80 +
-               "\nMSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n")
-
-
-def write_recording(path: Path, link: Px4Link, vehicle: DdsVehicle, mission_start_s: float | None = None) -> None:
-    """Every sample sent (``link.sent``) and received (``vehicle.received``) into one MCAP file, ROS 2 CDR
-    encoding with ``ros2msg`` schemas (the ``.msg`` text of :mod:`spaceval.bridge.px4_msgs`), by wall time; with
-    ``mission_start_s`` (the vehicle's clock) a ``std_msgs/msg/Header`` on :data:`MISSION_START_TOPIC`, so that
-    ``spaceval judge recording.mcap --start-topic /spaceval/mission_start`` finds the start (docs/pool.md)."""
-    from mcap.writer import Writer
-
-    entries = [(w, topic, s) for w, topic, s in link.sent]
-    last = -1
-    for w, s in vehicle.received:  # each odometry sample once (a waiting lockstep vehicle repeats its current one)
-        if int(s.timestamp_sample) > last:
-            entries.append((w, link.topics.odometry, s))
-            last = int(s.timestamp_sample)
-    entries.sort(key=lambda e: e[0])
-    with open(path, "wb") as f:
-        wr = Writer(f)
-        wr.start(profile="ros2", library="spaceval")
-        if mission_start_s is not None:
-            from rosbags.typesys import Stores, get_typestore
-
-            ts = get_typestore(Stores.ROS2_HUMBLE)
-            sec = int(mission_start_s // 1)
-            stamp = ts.types["builtin_interfaces/msg/Time"](sec=sec, nanosec=int(round((mission_start_s - sec) * 1e9)))
-            raw = bytes(ts.serialize_cdr(ts.types["std_msgs/msg/Header"](stamp=stamp, frame_id="mission_start"),
-                                         "std_msgs/msg/Header"))
-            sid = wr.register_schema(name="std_msgs/msg/Header", encoding="ros2msg", data=_HEADER_MSG.encode())
-            cid = wr.register_channel(topic=MISSION_START_TOPIC, message_encoding="cdr", schema_id=sid)
-            ns = int(entries[0][0] * 1e9) - 1 if entries else 0  # first in time and in the file
-            wr.add_message(cid, log_time=ns, data=raw, publish_time=ns)
-        schemas: dict[str, int] = {}
-        channels: dict[str, int] = {}
-        for wall, topic, sample in entries:
-            key = type(sample).__name__.rstrip("_")
-            table = key if key in P.FIELDS else next(k for k in P.FIELDS if P.dds_type(k).endswith(f"::{key}_"))
-            if table not in schemas:
-                schemas[table] = wr.register_schema(name=P.ros_type(table), encoding="ros2msg",
-                                                    data=P.msg_text(table).encode())
-            if topic not in channels:
-                channels[topic] = wr.register_channel(topic="/" + topic[3:], message_encoding="cdr",
-                                                      schema_id=schemas[table])
-            ns = int(wall * 1e9)
-            wr.add_message(channels[topic], log_time=ns, data=sample.serialize(), publish_time=ns)
-        wr.finish()
-
-
-def link_figures(vehicle: DdsVehicle, log: Any, preroll_s: float = 0.0) -> dict[str, Any]:
+def link_figures(vehicle: LinkVehicle, log: Any, preroll_s: float = 0.0) -> dict[str, Any]:
     """The link's timing: the turnaround from taking an odometry sample to sending the setpoint it answers, and
     that turnaround beyond the controller's own step time (``solve_time_s`` of the log, where the controller
     reports one): median and p99 [ms]; and the mission's start on the vehicle's clock (``mission_start_s``: the
@@ -358,7 +348,7 @@ def link_figures(vehicle: DdsVehicle, log: Any, preroll_s: float = 0.0) -> dict[
 
 
 def _write(prepared: Prepared, sc: Scenario, log: Any, sup: Supervisor, stop: SafetyStop | None, out_dir: Path,
-           robot: str, opts: FlyOptions, vehicle_: DdsVehicle) -> dict[str, Any]:
+           robot: str, opts: FlyOptions, vehicle_: LinkVehicle, recorded: list[str]) -> dict[str, Any]:
     """The report of a completed run (the validate job's, for the side flown) or, for a stopped one, the
     summary with the cause; both with the supervisor's events."""
     from spaceval.jsonio import to_json
@@ -376,8 +366,9 @@ def _write(prepared: Prepared, sc: Scenario, log: Any, sup: Supervisor, stop: Sa
     else:
         s = {"mission": prepared.mission.name, "alpha": prepared.plan.alpha, "rho": prepared.plan.rho,
              "underwater": None, "space": None, "verdict": "ABORTED",
-             "files": ["summary.json", "recording.mcap"], **extra}
-    if "recording.mcap" not in s.get("files", []):
-        s.setdefault("files", []).append("recording.mcap")
+             "files": ["summary.json"], **extra}
+    for name in recorded:
+        if name not in s.setdefault("files", []):
+            s["files"].append(name)
     (out_dir / "summary.json").write_text(to_json(s) + "\n", encoding="utf-8")
     return s

@@ -13,18 +13,13 @@ delay and all), ``fmu/out/vehicle_status`` at 5 Hz and ``fmu/out/vehicle_command
 * the failsafe: in OFFBOARD, a proof of life older than ``loss_s`` (PX4's ``COM_OF_LOSS_T``, 1 s) leaves
   OFFBOARD (the vehicle holds with its thrusters off) and is recorded.
 
-Real time (default): one simulation tick per ``dt`` of wall time, the latest setpoint held. ``lockstep``: the
-simulation advances one control period at a time, when the setpoint computed from the current odometry arrives
-(its ``timestamp_sample`` equals the odometry's stamp); while it waits, time stands still and the current odometry
-is repeated. Either way the run ends ``duration_s`` of simulated time after the first setpoint in OFFBOARD (counted from
-the odometry it answered)
-(before that, in real time, the robot drifts with its thrusters off, as a real one would), on ``stop()`` or a
-signal; what was simulated (true states, applied wrenches, events) is returned by :meth:`SilVehicle.serve`.
+Real time or lockstep, and the run's length, as :mod:`spaceval.bridge.served` serves every wire: in lockstep the
+setpoint that answers the current odometry is the one whose ``timestamp_sample`` equals its stamp (and the
+simulated time goes out on ``/clock``); the run counts from the first setpoint in OFFBOARD.
 """
 
 from __future__ import annotations
 
-import math
 import time
 from collections import deque
 from dataclasses import dataclass, field
@@ -34,33 +29,10 @@ import numpy as np
 
 from spaceval.bridge import px4_msgs as P
 from spaceval.bridge.dds import Participant, Waiter, take_all
+from spaceval.bridge.served import STATUS_HZ, ServedVehicle, SilResult
 from spaceval.bridge.vehicle import decode_setpoints, odometry_sample
-from spaceval.sim.registry import make_plant
 
-STATUS_HZ = 5.0
-
-
-@dataclass
-class SilResult:
-    """What a served run simulated: tick times ``t`` (n,), true states ``x_true`` (n, 13), measured states
-    ``x_meas`` (n, 13), applied commands ``u`` (n, 6) (held over the interval ending at each tick), the
-    vehicle's ``events`` (arming, mode changes, failsafes) and why it ended (``end``)."""
-
-    t: np.ndarray
-    x_true: np.ndarray
-    x_meas: np.ndarray
-    u: np.ndarray
-    events: list[dict[str, Any]]
-    end: str
-    #: wall time [s] from the controller's first setpoint to the end (the served run), and the simulated time in it
-    served_wall_s: float = math.nan
-    served_sim_s: float = math.nan
-
-    def as_dict(self) -> dict[str, Any]:
-        return {"ticks": int(self.t.size), "t_end": float(self.t[-1]) if self.t.size else 0.0,
-                "events": self.events, "end": self.end, "served_wall_s": self.served_wall_s,
-                "served_sim_s": self.served_sim_s,
-                "realtime_factor": self.served_sim_s / self.served_wall_s if self.served_wall_s > 0 else None}
+__all__ = ["STATUS_HZ", "SilResult", "SilVehicle"]
 
 
 @dataclass
@@ -76,23 +48,16 @@ class _State:
     torque_sample: int = -3
 
 
-class SilVehicle:
-    """See the module docstring. ``scenario``: the run whose plant is served (its platform, plant configuration,
-    start state and rates: :func:`~spaceval.validation.scenario.underwater_scenario` / ``space_scenario`` of the
-    mission and plan); ``topics``: the namespace and PX4 release spoken."""
+class SilVehicle(ServedVehicle):
+    """See the module docstring. ``scenario``: the run whose plant is served
+    (:class:`~spaceval.bridge.served.ServedVehicle`); ``topics``: the namespace and PX4 release spoken."""
 
     def __init__(self, dds: Participant, topics: P.Px4Topics, scenario: Any, x0: np.ndarray, *,
-                 lockstep: bool = False, duration_s: float | None = None, proof_s: float = 1.0, loss_s: float = 1.0,
-                 lockstep_timeout_s: float | None = None) -> None:
-        self.topics, self.sc, self.x0 = topics, scenario, np.asarray(x0, float)
-        self.platform = scenario.platform
-        self.lockstep = lockstep
-        self.rates = scenario.rates
-        self.dt = 1.0 / self.rates.sim_hz
-        self.kc = self.rates.ticks["control"]
-        self.duration_s = duration_s
+                 lockstep: bool = False, duration_s: float | None = None, proof_s: float = 1.0,
+                 loss_s: float = 1.0) -> None:
+        super().__init__(scenario, x0, lockstep=lockstep, duration_s=duration_s)
+        self.topics = topics
         self.proof_s, self.loss_s = proof_s, loss_s
-        self.lockstep_timeout_s = lockstep_timeout_s
         self.w_odom = dds.writer(topics.odometry, "VehicleOdometry", "px4_out")
         self.w_status = dds.writer(topics.status, topics.status_type, "px4_out")
         self.w_ack = dds.writer(topics.command_ack, "VehicleCommandAck", "px4_out")
@@ -104,23 +69,26 @@ class SilVehicle:
         # lockstep: the simulated time on /clock, for ROS 2 nodes running with use_sim_time
         self.w_clock = dds.writer("rt/clock", P.clock_type(), "px4_in") if lockstep else None
         self.s = _State()
-        self.events: list[dict[str, Any]] = []
-        self._stop: str | None = None
         self._pol_times: deque[float] = deque(maxlen=64)
 
-    def stop(self, why: str = "stopped") -> None:
-        """End :meth:`serve` at its next tick (thread- and signal-safe)."""
-        self._stop = why
-
     # --- the vehicle's logic ------------------------------------------------------------------------------
-    def _event(self, t: float, what: str, detail: str = "") -> None:
-        self.events.append({"t": float(t), "event": what, "detail": detail, "wall": time.time()})
-
     @property
     def offboard(self) -> bool:
         return self.s.armed and self.s.nav == P.NAVIGATION_STATE_OFFBOARD
 
-    def _inputs(self, t: float) -> None:
+    @property
+    def active(self) -> bool:
+        return self.offboard
+
+    @property
+    def sample_us(self) -> int:
+        return self.s.sp_sample
+
+    @property
+    def took_over(self) -> bool:
+        return self.s.sp_sample >= 0
+
+    def inputs(self, t: float) -> None:
         now = time.monotonic()
         s = self.s
         for m in take_all(self.r_mode):
@@ -167,93 +135,23 @@ class SilVehicle:
         self.w_ack.write(P.make("VehicleCommandAck", timestamp=self._stamp(t), command=c.command, result=result,
                                 target_system=c.source_system, target_component=c.source_component))
 
-    def _u(self) -> np.ndarray:
+    def command(self) -> np.ndarray:
         if not self.offboard:
             return np.zeros(6)
         return decode_setpoints(self.s.thrust, self.s.torque, self.platform)
 
-    @staticmethod
-    def _stamp(t: float) -> int:
-        return int(round(t * 1e6))
+    def publish(self, t: float, x_meas: np.ndarray) -> None:
+        self.w_odom.write(odometry_sample(x_meas, self._stamp(t)))
 
-    def _status(self, t: float) -> None:
+    def clock(self, t: float) -> None:
+        if self.w_clock is not None:
+            self.w_clock.write(P.clock_sample(t))
+
+    def wait(self, timeout_s: float) -> None:
+        self._waiter.wait(timeout_s)
+
+    def status(self, t: float) -> None:
         fields = dict(timestamp=self._stamp(t), arming_state=P.ARMING_STATE_ARMED if self.s.armed
                       else P.ARMING_STATE_DISARMED, nav_state=self.s.nav, system_id=1, component_id=1,
                       pre_flight_checks_pass=True)
         self.w_status.write(P.make(self.topics.status_type, **fields))
-
-    # --- serving --------------------------------------------------------------------------------------------
-    def serve(self) -> SilResult:
-        """Run the vehicle until ``duration_s`` of simulated time, :meth:`stop` or an exception; returns what it
-        simulated. The thrusters are off whenever the vehicle is not armed and in OFFBOARD."""
-        plant = make_plant(self.sc.plant, self.platform)
-        plant.reset(self.x0, self.sc.seed)
-        plant.advance(np.zeros(6), self.kc)  # load the plant's compiled code now, not within the first setpoint's
-        plant.reset(self.x0, self.sc.seed)  # time budget; reset(x0, seed) restores every state and random stream
-        n_run = math.inf if self.duration_s is None else int(round(self.duration_s / self.dt))
-        n_end: float = math.inf  # set when the vehicle first enters OFFBOARD
-        k = 0
-        ts, xt, xm, us = [0.0], [plant.state.copy()], [plant.measure().x.copy()], [np.zeros(6)]
-        status_every = max(1, int(round(self.rates.sim_hz / STATUS_HZ)))
-        next_wall = time.monotonic()
-        last_pub = -math.inf
-        end = "duration"
-        served: tuple[float, int] | None = None
-        wall_end = math.nan
-        try:
-            self.w_odom.write(odometry_sample(xm[-1], self._stamp(0.0)))
-            self._status(0.0)
-            while k < n_end:
-                if self._stop is not None:
-                    end = self._stop
-                    break
-                t = k * self.dt
-                self._inputs(t)
-                if n_end == math.inf and self.offboard and self.s.sp_sample >= 0:
-                    # the controller took over: its run's stamps count from the odometry it answered
-                    k0 = min(k, int(round(self.s.sp_sample * 1e-6 / self.dt)))
-                    n_end = k0 + n_run
-                    served = (time.monotonic(), k)
-                if self.lockstep:
-                    if not (self.offboard and self.s.sp_sample == self._stamp(t)):
-                        now = time.monotonic()
-                        if now - last_pub > 0.05:  # time stands still: repeat the current odometry and status
-                            self.w_odom.write(odometry_sample(xm[-1], self._stamp(t)))
-                            self._status(t)
-                            last_pub = now
-                        self._waiter.wait(0.01)
-                        continue
-                    n = int(min(self.kc, n_end - k))
-                else:
-                    n = 1
-                u = self._u()
-                blk = plant.advance(u, n)
-                for j in range(n):
-                    k += 1
-                    ts.append(k * self.dt)
-                    xt.append(blk.x[j].copy())
-                    xm.append(blk.x_meas[j].copy())
-                    us.append(u.copy())
-                    if self.w_clock is not None:
-                        self.w_clock.write(P.clock_sample(k * self.dt))
-                    self.w_odom.write(odometry_sample(blk.x_meas[j], self._stamp(k * self.dt)))
-                    if k % status_every == 0:
-                        self._status(k * self.dt)
-                last_pub = time.monotonic()
-                if not self.lockstep:
-                    next_wall += self.dt
-                    pause = next_wall - time.monotonic()
-                    if pause > 0:
-                        time.sleep(pause)
-            wall_end = time.monotonic()
-            # linger: the last samples must reach a best-effort reader before the writer goes away
-            linger = time.monotonic() + 0.5
-            while time.monotonic() < linger:
-                self.w_odom.write(odometry_sample(xm[-1], self._stamp(k * self.dt)))
-                time.sleep(0.05)
-        except KeyboardInterrupt:
-            end = "signal"
-        if served is not None and math.isnan(wall_end):
-            wall_end = time.monotonic()
-        sw, ss = ((wall_end - served[0], (k - served[1]) * self.dt) if served is not None else (math.nan, math.nan))
-        return SilResult(np.array(ts), np.array(xt), np.array(xm), np.array(us), self.events, end, sw, ss)

@@ -1,7 +1,6 @@
-"""A PX4 vehicle over DDS, both ends: :class:`Px4Link` (what a controller node publishes and reads) and
-:class:`DdsVehicle`, that link as a :class:`~spaceval.sim.plant.Plant` the closed-loop runner drives — so a live
-run steps exactly as a simulated one does (estimators, controller, logging in the runner's order), and only the
-transport differs.
+"""A PX4 vehicle over DDS: :class:`Px4Link`, what a controller node publishes and reads (the link a
+:class:`~spaceval.bridge.link_vehicle.LinkVehicle` drives), and the setpoint and odometry conversions the SIL
+vehicle (:mod:`spaceval.bridge.sil`) shares.
 
 Conventions on the wire (PX4, :mod:`spaceval.bridge.px4_msgs`): odometry in NED with the attitude FRD → NED,
 world-frame velocity (``VELOCITY_FRAME_NED``) and FRD body rates; setpoints normalised per FRD body axis by the
@@ -14,7 +13,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -24,8 +23,6 @@ from spaceval.bridge.dds import Participant, take_all
 from spaceval.errors import SpacevalError
 from spaceval.models.frames import body_to_flu, state_from_ned, state_to_ned
 from spaceval.platforms.loader import Platform
-from spaceval.sim.plant import StepBlock, StepInfo
-from spaceval.sim.sensors import Measurement
 
 
 def encode_setpoints(u_flu: np.ndarray, platform: Platform) -> tuple[np.ndarray, np.ndarray]:
@@ -66,12 +63,19 @@ def odometry_state(msg: Any) -> np.ndarray:
 
 
 class Px4Link:
-    """The controller's end of a PX4 vehicle on DDS (namespace and release in ``topics``)."""
+    """The controller's end of a PX4 vehicle on DDS (namespace and release in ``topics``): the link protocol of
+    :mod:`spaceval.bridge.link_vehicle` and what :func:`~spaceval.bridge.live.fly_robot` needs around the run
+    (proof of life, status, arming and OFFBOARD, zeros, the recording)."""
+
+    #: the mode the vehicle must be in while spaceval flies it
+    control_mode = "OFFBOARD"
 
     def __init__(self, dds: Participant, topics: P.Px4Topics, platform: Platform) -> None:
         from spaceval.bridge.dds import Waiter
 
         self.topics, self.platform = topics, platform
+        self.name = f"px4:{topics.ns or '/'}"
+        self.pose_name = topics.odometry
         self.w_mode = dds.writer(topics.offboard_mode, "OffboardControlMode", "px4_in")
         self.w_thrust = dds.writer(topics.thrust, "VehicleThrustSetpoint", "px4_in")
         self.w_torque = dds.writer(topics.torque, "VehicleTorqueSetpoint", "px4_in")
@@ -130,145 +134,43 @@ class Px4Link:
     def odometry(self) -> list[Any]:
         return take_all(self.r_odom)
 
+    # --- the link protocol (spaceval.bridge.link_vehicle) and fly's needs ---------------------------------------
+    def take_poses(self) -> list[tuple[int, np.ndarray, Any]]:
+        """New odometry as ``(timestamp_sample µs, 13-state ENU/FLU, message)``."""
+        return [(int(m.timestamp_sample), odometry_state(m), m) for m in self.odometry()]
 
-@dataclass
-class _Sample:
-    stamp_us: int
-    x: np.ndarray
-    recv: float = 0.0  # time.perf_counter() when it was taken from the reader
+    def wait_pose(self, timeout_s: float) -> None:
+        self.odometry_waiter.wait(timeout_s)
 
+    def applied(self, u_flu: np.ndarray) -> np.ndarray:
+        """The wrench a setpoint of ``u_flu`` asks for (the supervisor keeps it inside the setpoint range)."""
+        return np.asarray(u_flu, float)
 
-class DdsVehicle:
-    """:class:`Px4Link` as a :class:`~spaceval.sim.plant.Plant` (see the module docstring). There is no truth on
-    a real vehicle: ``state`` (and the log's ``x_true``) is the measured odometry; ``applied`` is the wrench
-    commanded; thruster forces and the true disturbance are unknown (zeros and NaN).
+    def keepalive(self) -> None:
+        """What keeps the vehicle listening while fly waits: the proof of life."""
+        self.proof_of_life()
 
-    ``stale_s``: wall time without a new sample after which :meth:`advance` calls ``on_stale`` (the supervisor's
-    trip); ``check`` (``t, x``) is called for every sample received (the supervisor's geofence), ``received``
-    keeps every odometry message with its wall time (for the recording)."""
-
-    def __init__(self, link: Px4Link, platform: Platform, sim_hz: float, stale_s: float = 0.2,
-                 on_stale: Any = None, start_timeout_s: float = 10.0) -> None:
-        self.link, self.platform = link, platform
-        self.name = f"px4:{link.topics.ns or '/'}"
-        self.dt = 1.0 / sim_hz
-        self.stale_s, self.on_stale, self.start_timeout_s = stale_s, on_stale, start_timeout_s
-        self.config = None
-        self._t0_us: int | None = None
-        self._last: _Sample | None = None
-        self._queue: list[_Sample] = []
-        self._u = np.zeros(6)
-        self.received: list[tuple[float, Any]] = []
-        #: per setpoint sent: (perf_counter when the odometry it answers was taken, perf_counter when sent)
-        self.turnaround: list[tuple[float, float]] = []
-
-    # --- the Plant protocol ----------------------------------------------------------------------------------
-    @property
-    def n_thrusters(self) -> int:
-        return self.platform.thrusters.count
+    def arm(self) -> None:
+        self.arm_offboard()
 
     @property
-    def t(self) -> float:
-        return 0.0 if self._last is None else self._time(self._last.stamp_us)
+    def in_control(self) -> bool:
+        return self.in_offboard
 
-    @property
-    def state(self) -> np.ndarray:
-        assert self._last is not None
-        return self._last.x.copy()
+    def control_state(self) -> str:
+        s = self.status
+        return f"arming state {getattr(s, 'arming_state', '?')}, nav state {getattr(s, 'nav_state', '?')}"
 
-    @property
-    def info(self) -> StepInfo:
-        m = self.n_thrusters
-        nan6 = np.full(6, math.nan)
-        return StepInfo(self.t, self._u.copy(), self._u.copy(), self._u.copy(), np.zeros(m), np.zeros(m), False,
-                        nan6, nan6)
+    def release(self) -> None:
+        """Nothing to give back: PX4 leaves OFFBOARD by its own failsafe when the proof of life stops."""
 
-    def measure(self) -> Measurement:
-        x = self.state
-        return Measurement(self.t, x[0:3], x[3:7], x[7:13])
+    def close(self) -> None:
+        """The participant is fly's (closed with it)."""
 
-    def reset(self, x0: np.ndarray, seed: int | None = None) -> Measurement:
-        """Wait for the vehicle's first odometry (the robot is where it is: ``x0`` is not imposed)."""
-        deadline = time.monotonic() + self.start_timeout_s
-        self._fill()
-        while not self._queue and time.monotonic() < deadline:
-            time.sleep(0.002)
-            self._fill()
-        if not self._queue:
-            raise SpacevalError(f"no odometry from the vehicle on {self.link.topics.odometry} within "
-                                f"{self.start_timeout_s:g} s")
-        first = self._queue.pop(-1)  # the newest: older ones are history before the run
-        self._queue.clear()
-        self._t0_us = first.stamp_us
-        self._last = first
-        return self.measure()
+    def write_recording(self, path: Path, received: list[tuple[float, int, np.ndarray, Any]],
+                        mission_start_s: float | None) -> list[str]:
+        """``recording.mcap`` (:func:`spaceval.bridge.recording.write_px4`); the files written."""
+        from spaceval.bridge.recording import write_px4
 
-    def step(self, u_cmd: np.ndarray, duration: float) -> None:
-        self.advance(u_cmd, int(round(duration / self.dt)))
-
-    def advance(self, u_cmd: np.ndarray, n: int) -> StepBlock:
-        """Send ``u_cmd`` (stamped with the latest sample) and return the next ``n`` ticks: each tick holds the
-        newest sample stamped at or before it (sample-and-hold, as a plant's sensor does), and the block ends
-        once a sample at or past its last tick has arrived (a lost or late sample is held over, not waited for)."""
-        assert self._last is not None and self._t0_us is not None
-        self._u = np.asarray(u_cmd, float).copy()
-        now_us = self._last.stamp_us
-        self.link.setpoint(self._u, now_us, now_us)
-        self.turnaround.append((self._last.recv, time.perf_counter()))
-        dt_us = self.dt * 1e6
-        ticks_us = now_us + dt_us * np.arange(1, n + 1)
-        half = 0.5 * dt_us
-        got: list[_Sample] = []
-        waited = time.monotonic()
-        while not got or got[-1].stamp_us < ticks_us[-1] - half:
-            if self._queue:
-                got.append(self._queue.pop(0))
-                waited = time.monotonic()
-                continue
-            if not self._fill():
-                if time.monotonic() - waited > self.stale_s:
-                    if self.on_stale is not None:
-                        self.on_stale(self.t, f"no odometry for {self.stale_s:g} s on {self.link.topics.odometry}")
-                    raise SpacevalError(f"no odometry for {self.stale_s:g} s")
-                self.link.odometry_waiter.wait(0.005)
-        stamps = np.array([g.stamp_us for g in got])
-        idx = np.searchsorted(stamps, ticks_us + half, side="right") - 1  # newest at or before each tick
-        rows = [got[i] if i >= 0 else self._last for i in idx]
-        self._last = got[-1]
-        t = (ticks_us - self._t0_us) * 1e-6
-        X = np.array([r.x for r in rows])
-        t_meas = np.array([self._time(r.stamp_us) for r in rows])
-        m = self.n_thrusters
-        nan = np.full((n, 6), math.nan)
-        return StepBlock(t=t, x=X, x_meas=X, t_meas=t_meas, applied=np.repeat(self._u[None, :], n, 0),
-                         thruster_forces=np.zeros((n, m)), disturbance=nan, disturbance_equivalent=nan.copy(),
-                         commanded=self._u.copy(), achieved=self._u.copy(), thruster_commands=np.zeros(m),
-                         saturated=False)
-
-    def has_odometry(self) -> bool:
-        """Whether any odometry has arrived (taking what is there now)."""
-        self._fill()
-        return bool(self._queue) or self._last is not None
-
-    @property
-    def start_stamp_s(self) -> float | None:
-        """The vehicle-clock stamp [s] of the run's first odometry sample (None before :meth:`reset`)."""
-        return None if self._t0_us is None else self._t0_us * 1e-6
-
-    # --- internals --------------------------------------------------------------------------------------------
-    def _time(self, stamp_us: int) -> float:
-        return (stamp_us - (self._t0_us or 0)) * 1e-6
-
-    def _fill(self) -> bool:
-        """Move newly received odometry into the queue (in stamp order, duplicates dropped); True if any."""
-        got = False
-        last = self._queue[-1].stamp_us if self._queue else (self._last.stamp_us if self._last else -1)
-        for msg in self.link.odometry():
-            self.received.append((time.time(), msg))
-            s = int(msg.timestamp_sample)
-            if s <= last:
-                continue
-            self._queue.append(_Sample(s, odometry_state(msg), time.perf_counter()))
-            last = s
-            got = True
-        return got
+        write_px4(path, self, received, mission_start_s)
+        return [path.name]
