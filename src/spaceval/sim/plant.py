@@ -32,6 +32,7 @@ import casadi as ca
 import numpy as np
 
 from spaceval.control.allocation import AllocationResult, ThrusterAllocator
+from spaceval.control.codegen import PORTABLE_FLAGS, compile_function
 from spaceval.errors import SpacevalError
 from spaceval.models.quaternion import rotmat_c
 from spaceval.platforms.loader import Platform
@@ -189,6 +190,7 @@ def equivalent_disturbance_c(nominal: Any, x: ca.SX, nu_dot: ca.SX, u_cmd: ca.SX
 
 _BLOCK_CACHE: dict[tuple[Any, ...], ca.Function] = {}
 _LIFTED_CACHE: dict[str, ca.Function] = {}
+_STEP_CACHE: dict[tuple[Any, ...], ca.Function] = {}
 
 
 def lift_constants(fn: ca.Function) -> tuple[str, np.ndarray, Any]:
@@ -445,6 +447,10 @@ class BasePlant(ABC):
         self._lifted_fns: dict[str, tuple[str, np.ndarray, ca.Function]] = {}
         # a compiled step samples the sensor itself when the sensor samples at every tick
         self._inline_sensor = self.compiled_step and config.sensor.enabled and self._sensor_every == 1
+        #: run the blocks of a CasADi step through the tick compiled to C (:meth:`_compiled_block`; set before the
+        #: first block, e.g. by :func:`spaceval.validation.scenario.fly` for a compiled scenario); False: the
+        #: CasADi VM. The same numbers either way (portable flags: no FMA contraction)
+        self.compiled = False
 
     # --- interface ---------------------------------------------------------------------------------
     @property
@@ -686,10 +692,12 @@ class BasePlant(ABC):
         if buf is None:
             digest, consts, tick = self._lifted("tick")
             sdigest, sconsts, sensor = self._lifted("sensor") if self._inline_sensor else (None, None, None)
-            key = (type(self).__name__, self.dt, n, sdigest, self.added.active, self.thrusters.m, digest)
+            key = (type(self).__name__, self.dt, n, sdigest, self.added.active, self.thrusters.m, digest,
+                   self.compiled)
             f = _BLOCK_CACHE.get(key)
             if f is None:
-                f = self._build_block(n, tick, sensor)
+                f = (self._compiled_block(n, key[:3] + key[4:7], tick, sensor) if self.compiled else
+                     self._build_block(n, tick, sensor))
                 if len(_BLOCK_CACHE) >= 64:
                     _BLOCK_CACHE.pop(next(iter(_BLOCK_CACHE)))
                 _BLOCK_CACHE[key] = f
@@ -753,25 +761,14 @@ class BasePlant(ABC):
             ins.append(A)
             names.append("added")
         C = ca.SX.sym("c", tick.size1_in(5)) if lifted else None
-        mask = ca.DM(self._mask6 if self._mask6 is not None else np.ones(6))
         cols = []
         xk, mu = x0, mu0
         for j in range(n):
-            mu = ca.if_else(alpha >= 1.0, MU[:, j], lag_step(mu, MU[:, j], alpha))
-            w_thr = ca.mtimes(G, mu)
-            wj = w_thr
-            if A is not None:  # [R(q)ᵀ F_W; τ_B] at the step start, added to the thrusters' wrench
-                R = rotmat_c(ca.vertsplit(xk[3:7]))
-                FB = [R[0][i] * A[0, j] + R[1][i] * A[1, j] + R[2][i] * A[2, j] for i in range(3)]
-                wj = wj + mask * ca.vertcat(*FB, A[3:6, j])
-            xk, d, deq = tick(xk, wj, u, E[:, j], P, C) if lifted else tick(xk, wj, u, E[:, j], P)
-            if A is not None:
-                d = d + mask * A[:, j + 1]  # reported at the tick after the step, as the environment's
-            col = [xk, d, deq, mu, w_thr]
-            if sample is not None:
-                S, z = sample(S, xk, NZ[:, j], CS) if CS is not None else sample(S, xk, NZ[:, j])
-                col.append(z)
-            cols.append(ca.vertcat(*col))
+            xk, mu, S, col = self._tick_ops(tick, sample, xk, mu, S if sample is not None else None, MU[:, j], G, alpha,
+                                            u, E[:, j], P, NZ[:, j] if sample is not None else None,
+                                            A[:, j] if A is not None else None,
+                                            A[:, j + 1] if A is not None else None, C, CS)
+            cols.append(col)
         outs = [ca.horzcat(*cols)]
         if sample is not None:
             outs.append(S)
@@ -782,6 +779,94 @@ class BasePlant(ABC):
         # common subexpressions (e.g. the drift at the new state, shared by the disturbance outputs) evaluated once:
         # the same numbers, a third fewer VM instructions for the BlueROV
         return ca.Function(f"{self.name}_block_{n}", ins, outs, names, ["out", "s_next"][:len(outs)], {"cse": True})
+
+    def _tick_ops(self, tick: ca.Function, sample: ca.Function | None, xk: Any, mu: Any, S: Any, MU_j: Any, G: Any,
+                  alpha: Any, u: Any, E_j: Any, P: Any, NZ_j: Any, A_j: Any, A_j1: Any, C: Any, CS: Any
+                  ) -> tuple[Any, Any, Any, Any]:
+        """One tick of a block (CasADi SX): the thrusters' lag and wrench, the added wrench at the step start
+        (``A_j``, d-convention; ``A_j1`` at its end), :meth:`_tick_function` (``C``: its lifted constants, None: not
+        lifted) and the sensor's sample (``sample``, memory ``S``, draws ``NZ_j``, constants ``CS``) -> (x⁺, μ, S⁺,
+        the tick's column of the block's output)."""
+        mask = ca.DM(self._mask6 if self._mask6 is not None else np.ones(6))
+        mu = ca.if_else(alpha >= 1.0, MU_j, lag_step(mu, MU_j, alpha))
+        w_thr = ca.mtimes(G, mu)
+        wj = w_thr
+        if A_j is not None:  # [R(q)ᵀ F_W; τ_B] at the step start, added to the thrusters' wrench
+            R = rotmat_c(ca.vertsplit(xk[3:7]))
+            FB = [R[0][i] * A_j[0] + R[1][i] * A_j[1] + R[2][i] * A_j[2] for i in range(3)]
+            wj = wj + mask * ca.vertcat(*FB, A_j[3:6])
+        xk, d, deq = tick(xk, wj, u, E_j, P, C) if C is not None else tick(xk, wj, u, E_j, P)
+        if A_j1 is not None:
+            d = d + mask * A_j1  # reported at the tick after the step, as the environment's
+        col = [xk, d, deq, mu, w_thr]
+        if sample is not None:
+            S, z = sample(S, xk, NZ_j, CS) if CS is not None else sample(S, xk, NZ_j)
+            col.append(z)
+        return xk, mu, S, ca.vertcat(*col)
+
+    def _compiled_block(self, n: int, key: tuple[Any, ...], tick: ca.Function, sensor: ca.Function | None
+                        ) -> ca.Function:
+        """:meth:`_build_block` (lifted) with each tick one call of the tick compiled to C: the function
+        ``(x, μ, μ_cmd,j, G, α, u_cmd, e_j, p, c[, s, noise_j, cs][, added_j, added_j+1]) -> (x⁺, μ, column[, s⁺])``
+        of :meth:`_tick_ops`, built with CasADi's code generator and the portable flags
+        (:data:`~spaceval.control.codegen.PORTABLE_FLAGS`: each operation rounded as the VM rounds it, no FMA
+        contraction, so the same numbers as the VM's block) once per machine for the same structure (its constants
+        are inputs: cached on disk by the generated source), then called n times in an MX function with the block's
+        inputs and outputs. ``key``: the structure (:meth:`_block_buffer`'s key without n and the flag)."""
+        step = _STEP_CACHE.get(key)
+        m = self.thrusters.m
+        sample = sensor if self._inline_sensor else None
+        has_a = self.added.active
+        if step is None:
+            x, mu, MUj = ca.SX.sym("x", 13), ca.SX.sym("mu", m), ca.SX.sym("mu_cmd", m)
+            G, alpha, u = ca.SX.sym("G", 6, m), ca.SX.sym("alpha"), ca.SX.sym("u_cmd", 6)
+            Ej, P, C = ca.SX.sym("e", tick.size1_in(3)), ca.SX.sym("p", tick.size1_in(4)), ca.SX.sym("c", tick.size1_in(5))
+            ins = [x, mu, MUj, G, alpha, u, Ej, P, C]
+            S = NZj = CS = A0 = A1 = None
+            if sample is not None:
+                S, NZj, CS = ca.SX.sym("s", sample.size1_in(0)), ca.SX.sym("noise", 6), ca.SX.sym("cs", sample.size1_in(3))
+                ins += [S, NZj, CS]
+            if has_a:
+                A0, A1 = ca.SX.sym("a0", 6), ca.SX.sym("a1", 6)
+                ins += [A0, A1]
+            xn, mun, Sn, col = self._tick_ops(tick, sample, x, mu, S, MUj, G, alpha, u, Ej, P, NZj, A0, A1, C, CS)
+            outs = [xn, mun, col] + ([Sn] if sample is not None else [])
+            fn = ca.Function(f"{self.name}_tick_step", ins, outs, {"cse": True})
+            step = compile_function(fn, True, PORTABLE_FLAGS)
+            if len(_STEP_CACHE) >= 32:
+                _STEP_CACHE.pop(next(iter(_STEP_CACHE)))
+            _STEP_CACHE[key] = step
+        X0, MU0, MU = ca.MX.sym("x", 13), ca.MX.sym("mu0", m), ca.MX.sym("mu_cmd", m, n)
+        G, alpha, u = ca.MX.sym("G", 6, m), ca.MX.sym("alpha"), ca.MX.sym("u_cmd", 6)
+        E, P, C = ca.MX.sym("e", tick.size1_in(3), n), ca.MX.sym("p", tick.size1_in(4)), ca.MX.sym("c", tick.size1_in(5))
+        ins, names = [X0, MU0, MU, G, alpha, u, E, P], ["x", "mu0", "mu_cmd", "G", "alpha", "u_cmd", "e", "p"]
+        if sample is not None:
+            S, NZ, CS = ca.MX.sym("s", sample.size1_in(0)), ca.MX.sym("noise", 6, n), ca.MX.sym("cs", sample.size1_in(3))
+            ins += [S, NZ]
+            names += ["s", "noise"]
+        if has_a:
+            A = ca.MX.sym("added", 6, n + 1)
+            ins.append(A)
+            names.append("added")
+        ins.append(C)
+        names.append("c")
+        if sample is not None:
+            ins.append(CS)
+            names.append("cs")
+        xk, muk, cols = X0, MU0, []
+        for j in range(n):
+            args = [xk, muk, MU[:, j], G, alpha, u, E[:, j], P, C]
+            if sample is not None:
+                args += [S, NZ[:, j], CS]
+            if has_a:
+                args += [A[:, j], A[:, j + 1]]
+            res = step(*args)
+            xk, muk = res[0], res[1]
+            cols.append(res[2])
+            if sample is not None:
+                S = res[3]
+        outs = [ca.horzcat(*cols)] + ([S] if sample is not None else [])
+        return ca.Function(f"{self.name}_block_{n}", ins, outs, names, ["out", "s_next"][:len(outs)])
 
     def _block_inputs(self, k0: int, n: int) -> tuple[np.ndarray, np.ndarray]:
         """For :meth:`_tick_function`: the environment's inputs of the steps from tick ``k0`` (n, k) and the

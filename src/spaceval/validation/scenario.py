@@ -59,6 +59,7 @@ from spaceval.sim.config import (
     TetherConfig,
     ThrusterConfig,
 )
+from spaceval.sim.plant import BasePlant
 from spaceval.sim.registry import disturbance_plant_config, make_plant, plant_entry
 from spaceval.sim.runner import RunLog, run
 from spaceval.sim.sensors import twist_noise_std
@@ -653,6 +654,8 @@ def fly(scenario: Scenario, progress: Progress | None = None, pool: ControllerPo
     sc = scenario
     fl = prepare_flight(sc, pool, controller)
     plant = make_plant(sc.plant, sc.platform)
+    if isinstance(plant, BasePlant):  # its blocks through the tick compiled to C (the same numbers as the VM's)
+        plant.compiled = bool(sc.ekf.compiled)
     clock = None
     if progress is not None:
         def clock(t: float, total: float) -> None:
