@@ -22,17 +22,15 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-import spaceval.validation.scenario as scenario_mod
 from spaceval.cli import main
 from spaceval.errors import SpacevalError
 from spaceval.recordings.autopilot import LogTopics
 from spaceval.recordings.simulated import EPOCH_NS, recording_from_runlog
 from spaceval.recordings.ulog import read_ulog
-from spaceval.report.writer import validate
 from spaceval.validation.pipeline import ValidateOptions
 from spaceval.validation.recorded import load_plan_dir
 
-from .conftest import ROOT
+from .conftest import ROOT, validate_with_preroll
 from .ulog_writer import PX4_FORMATS, ULogWriter
 
 MISSION = ROOT / "tests" / "data" / "judge_small.yaml"
@@ -44,20 +42,9 @@ R_BF = np.diag([1.0, -1.0, -1.0])  # FLU <-> FRD
 
 def _run(tmp_path_factory, scale: float) -> dict:
     out = tmp_path_factory.mktemp(f"sim{scale}")
-    full = []
-    orig = scenario_mod.drop_preroll
-    orig_run = scenario_mod.run
-
-    def whole_run(*args, **kwargs):  # the pre-roll logged too: a pool recording starts before the mission
-        kwargs.pop("log_from", None)
-        return orig_run(*args, **kwargs)
-
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(scenario_mod, "drop_preroll", lambda log, p: (full.append(log), orig(log, p))[1])
-        mp.setattr(scenario_mod, "run", whole_run)
-        opts = ValidateOptions(nonlinear_certificate=False, figures=False, logs=False, space_run=False,
-                               compiled=False, preroll_s=PREROLL, disturbance_scale=scale)
-        summary = validate(MISSION, out, opts)
+    opts = ValidateOptions(nonlinear_certificate=False, figures=False, logs=False, space_run=False,
+                           compiled=False, preroll_s=PREROLL, disturbance_scale=scale)
+    summary, full = validate_with_preroll(MISSION, out, opts)
     log = [lg for lg in full if lg.meta["platform"] == summary["underwater"]["platform"]][-1]
     rec = recording_from_runlog(log, mission_start_s=PREROLL)
     pd = load_plan_dir(out)

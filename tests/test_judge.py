@@ -17,7 +17,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import spaceval.validation.scenario as scenario_mod
 from spaceval.cli import main
 from spaceval.cli.output import verdict_rows
 from spaceval.errors import SpacevalError
@@ -33,7 +32,6 @@ from spaceval.recordings.series import (
 )
 from spaceval.recordings.simulated import recording_from_runlog
 from spaceval.report.recorded import judge_to_dir
-from spaceval.report.writer import validate
 from spaceval.validation.pipeline import ValidateOptions
 from spaceval.validation.recorded import (
     JudgeOptions,
@@ -44,7 +42,7 @@ from spaceval.validation.recorded import (
     replay_ekf,
 )
 
-from .conftest import ROOT
+from .conftest import ROOT, validate_with_preroll
 
 MISSION = ROOT / "tests" / "data" / "judge_small.yaml"
 PREROLL = 2.0
@@ -57,13 +55,9 @@ TOPIC_ARGS = ["--start-topic", "/mission/start", "--measurement-topic", "/odom",
 def sim(tmp_path_factory):
     """One simulated run (with its pre-roll, so the recording starts before the mission) and its plan dir."""
     out = tmp_path_factory.mktemp("sim")
-    full = []
-    orig = scenario_mod.drop_preroll
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(scenario_mod, "drop_preroll", lambda log, p: (full.append(log), orig(log, p))[1])
-        opts = ValidateOptions(nonlinear_certificate=False, figures=False, logs=False, space_run=True,
-                               compiled=False, preroll_s=PREROLL)
-        summary = validate(MISSION, out, opts)
+    opts = ValidateOptions(nonlinear_certificate=False, figures=False, logs=False, space_run=True,
+                           compiled=False, preroll_s=PREROLL)
+    summary, full = validate_with_preroll(MISSION, out, opts)
     # the runs flown, the last per platform: the judged ones (the disturbance calibration flies a run per iteration)
     last = {lg.meta["platform"]: lg for lg in full}
     log = last[summary["underwater"]["platform"]]

@@ -17,18 +17,16 @@ import pytest
 from rosbags.rosbag2 import Writer
 from rosbags.typesys import Stores, get_typestore
 
-import spaceval.validation.scenario as scenario_mod
 from spaceval.cli import main
 from spaceval.errors import SpacevalError
 from spaceval.recordings.bag import BagTopics, read_bag
 from spaceval.recordings.csvlog import read_csv
 from spaceval.recordings.series import ConditionOptions
 from spaceval.recordings.simulated import recording_from_runlog
-from spaceval.report.writer import validate
 from spaceval.validation.pipeline import ValidateOptions
 from spaceval.validation.recorded import JudgeOptions, judge_recording, load_plan_dir
 
-from .conftest import ROOT
+from .conftest import ROOT, validate_with_preroll
 
 MISSION = ROOT / "tests" / "data" / "judge_small.yaml"
 PREROLL = 2.0
@@ -41,13 +39,9 @@ ARGS = ["--start-topic", START, "--measurement-topic", ODOM, "--no-figures"]
 
 def _run(tmp_path_factory, scale: float, space_run: bool = False) -> dict:
     out = tmp_path_factory.mktemp(f"sim{scale}")
-    full = []
-    orig = scenario_mod.drop_preroll
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(scenario_mod, "drop_preroll", lambda log, p: (full.append(log), orig(log, p))[1])
-        opts = ValidateOptions(nonlinear_certificate=False, figures=False, logs=False, space_run=space_run,
-                               compiled=False, preroll_s=PREROLL, disturbance_scale=scale)
-        summary = validate(MISSION, out, opts)
+    opts = ValidateOptions(nonlinear_certificate=False, figures=False, logs=False, space_run=space_run,
+                           compiled=False, preroll_s=PREROLL, disturbance_scale=scale)
+    summary, full = validate_with_preroll(MISSION, out, opts)
     recs = {side: recording_from_runlog([lg for lg in full if lg.meta["platform"] == summary[side]["platform"]][-1],
                                         mission_start_s=PREROLL)
             for side in ("underwater", "space") if summary[side] is not None}
@@ -337,9 +331,17 @@ def test_measurements_noisier_than_the_filter_assumes_make_a_pass_inconclusive(g
     noisy_p[:, 0:3] += rng.normal(0.0, 0.008, (len(m.t_ns), 3))
     noisy_tw = m.twist + np.c_[rng.normal(0.0, 0.08, (len(m.t_ns), 3)), np.zeros((len(m.t_ns), 3))]
     u = judged(good, write(tmp_path / "noisy", messages(good["rec"], meas=(m.t_ns, noisy_p, noisy_tw))))["underwater"]
-    assert u["verdict"] == "INCONCLUSIVE" and u["reason_code"] == "inconclusive_estimator", u["reason"]
+    # never a PASS: the noise either drives d̂ out of α*·D (FAIL) or leaves it inside with a NIS out of its band
+    assert u["verdict"] in ("INCONCLUSIVE", "FAIL"), u["reason"]
+    assert u["verdict"] == "FAIL" or u["reason_code"] == "inconclusive_estimator", u["reason"]
     nis = u["coverage"]["nis"]
     assert not nis["consistent"] and nis["mean"] > nis["bound"] and nis["dof"] == 6
+    # told the recording's real noise (--pose-noise), the filter's innovations fit again: the PASS comes back
+    rec = read_bag(tmp_path / "noisy", BagTopics(pose=POSE, measurement=ODOM, wrench=WRENCH, start=START))
+    told = judge_recording(rec, good["pd"], JudgeOptions(figures=False, pose_noise=(0.008, 0.0035))).summary
+    assert told["underwater"]["coverage"]["nis"]["consistent"], told["underwater"]["coverage"]["nis"]
+    assert told["underwater"]["coverage"]["nis"]["mean"] < nis["mean"] / 5
+    assert told["judged"]["pose_noise"] == {"position_std_m": 0.008, "attitude_std_rad": 0.0035, "given": True}
     # the clean recording is inside its band
     clean = judged(good, write(tmp_path / "clean", messages(good["rec"])))["underwater"]["coverage"]["nis"]
     assert clean["consistent"] and clean["mean"] < clean["bound"], clean
@@ -381,6 +383,16 @@ def test_a_damaged_mcap_is_one_line_or_not_a_pass(good, tmp_path: Path, capsys, 
 
 
 # --- 3. one topic, one type -----------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("text", ["0.002", "a,b", "0,0.2", "-1,1", "nan,1", "2,1"])
+def test_a_bad_pose_noise_is_one_line(good, tmp_path: Path, capsys, text: str) -> None:
+    path = write(tmp_path / "b", messages(good["rec"]))
+    code = main(["judge", str(path), "--plan", str(good["plan"]), "-o", str(tmp_path / "out"), *ARGS,
+                 f"--pose-noise={text}"])
+    err = capsys.readouterr().err
+    assert code == 2 and "Traceback" not in err and len(err.strip().splitlines()) <= 2, err
+    assert "--pose-noise" in err and "METRES,DEGREES" in err and not (tmp_path / "out").exists(), err
 
 
 def test_two_types_on_the_pose_topic_are_refused(good, tmp_path: Path, capsys) -> None:

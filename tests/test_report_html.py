@@ -26,7 +26,7 @@ from spaceval.report.interactive import MAX_POINTS, _spans, decimate, region_box
 from spaceval.report.labels import Box2D, overlapping, place_labels
 from spaceval.report.page import table
 
-from .conftest import ROOT
+from .conftest import ROOT, validate_with_preroll
 
 SMALL = ROOT / "tests" / "data" / "judge_small.yaml"
 CAMPAIGN_SMALL = ROOT / "tests" / "data" / "campaign_small.yaml"
@@ -62,17 +62,11 @@ _DIRS: dict[str, Any] = {}
 def _validate_small(base: Path) -> dict[str, Any]:
     """The short planar mission validated with figures (both runs), and the underwater run's whole log (with its
     pre-roll: a recording starts before the mission) for the judge."""
-    import spaceval.validation.scenario as scenario_mod
-    from spaceval.report.writer import validate
     from spaceval.validation.pipeline import ValidateOptions
 
-    full = []
-    orig = scenario_mod.drop_preroll
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(scenario_mod, "drop_preroll", lambda log, p: (full.append(log), orig(log, p))[1])
-        out = base / "validate_small"
-        opts = ValidateOptions(nonlinear_certificate=False, logs=False, preroll_s=PREROLL)
-        summary = validate(SMALL, out, opts)
+    out = base / "validate_small"
+    opts = ValidateOptions(nonlinear_certificate=False, logs=False, preroll_s=PREROLL)
+    summary, full = validate_with_preroll(SMALL, out, opts)
     uw = [log for log in full if "estimate/underwater" in log.streams]  # the underwater flights (dual EKF)
     return {"dir": out, "summary": summary, "log": uw[-1]}
 

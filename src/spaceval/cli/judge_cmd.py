@@ -74,6 +74,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "pose clock; repeatable; overrides the automatic alignment")
     p.add_argument("--no-align-clocks", action="store_true",
                    help="do not estimate clock offsets between topics from the bag's receive times")
+    p.add_argument("--pose-noise", metavar="METRES,DEGREES", default=None,
+                   help="the measured pose's noise (1σ position [m], attitude [deg]) the replayed EKF assumes "
+                        "(default 0.001,0.2: the simulated mocap's); a mocap noisier than the filter assumes makes "
+                        "a PASS INCONCLUSIVE (NIS above its band)")
     p.add_argument("--no-figures", action="store_true", help="summary.json only")
     p.add_argument("--accept-changed", action="store_true",
                    help="judge even if the mission, plan or mapping files changed since planning (their SHA-256 "
@@ -136,6 +140,21 @@ def check_options(args: argparse.Namespace) -> None:
                                 f"{_WHY[fmt]}{hint}")
 
 
+def _pose_noise(text: str | None) -> tuple[float, float] | None:
+    """``--pose-noise METRES,DEGREES`` -> (σ position [m], σ attitude [rad])."""
+    if text is None:
+        return None
+    parts = text.split(",")
+    try:
+        vals = [float(p) for p in parts]
+    except ValueError:
+        vals = []
+    if len(vals) != 2 or not all(math.isfinite(v) and v > 0 for v in vals) or vals[0] > 1.0 or vals[1] > 30.0:
+        raise SpacevalError(f"--pose-noise '{text}': expected METRES,DEGREES, two positive numbers (at most 1 m and "
+                            "30°), e.g. 0.002,0.3", where="--pose-noise")
+    return vals[0], math.radians(vals[1])
+
+
 def read_recording(args: argparse.Namespace, pd: Any):
     """The recording named by ``args.run_log`` (bag, CSV, ULog, DataFlash or tlog, by its suffix) with the topics
     and frames of ``args``; ``pd``: the verified plan directory (its mission names the tested robot, whose
@@ -185,6 +204,7 @@ def cmd_judge(args: argparse.Namespace) -> int:
     check_options(args)  # before any work: an option the recording's format does not take
     copts = ConditionOptions(start_s=args.start, clock_offsets=_offsets(args.clock_offset),
                              align_clocks=not args.no_align_clocks)
+    pose_noise = _pose_noise(args.pose_noise)
     # a plan, a validate run, a recording of `spaceval fly`, or the directory of one of its inputs
     check_output_target(args.out, "judge", [args.run_log, args.plan, args.mission])
     from spaceval.validation.recorded import load_plan_dir
@@ -193,7 +213,8 @@ def cmd_judge(args: argparse.Namespace) -> int:
     pd = load_plan_dir(args.plan, args.mission, accept_changed=args.accept_changed)
     log.info("reading %s", args.run_log)
     rec = read_recording(args, pd)
-    opts = JudgeOptions(condition=copts, platform=args.platform, figures=not args.no_figures)
+    opts = JudgeOptions(condition=copts, platform=args.platform, figures=not args.no_figures,
+                        pose_noise=pose_noise)
     s = judge_to_dir(rec, pd, args.out, opts, args.mission)
     if args.json:
         print_json(s)

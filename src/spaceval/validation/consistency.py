@@ -88,7 +88,7 @@ def impulses(t: np.ndarray, x: np.ndarray, t_cmd: np.ndarray, u_cmd: np.ndarray,
     """(required, commanded) impulses (k, 6) over the windows ``[t_i, t_i + window_s]`` that fit in the
     samples: ``R = M Δν − ∫ φ(x) dt`` (trapezoid) and ``E = ∫ u dt`` (the commands held between their stamps,
     integrated exactly on the sample grid's intervals). ``x`` (n, 13) the recorded states [p, q, ν]."""
-    model = nominal_model(plat)
+    model = nominal_model(plat, orbital=True)  # a CubeSat's relative motion includes the CW terms
     phi = np.asarray(model.drift_wrench(x), float).reshape(-1, 6)
     M = np.asarray(model.mass_matrix, float)
     dt = np.diff(t)

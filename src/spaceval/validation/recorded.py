@@ -51,6 +51,7 @@ longer than the plan does (the plan linear between its knots), the summary's ``h
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import math
@@ -216,7 +217,9 @@ def _load_plan_dir(path: str | Path, mission_file: str | None, accept_changed: b
 @dataclass
 class JudgeOptions:
     """Options of :func:`judge_recording`. ``platform``: the tested robot (default: the one the plan was mapped
-    for); ``velocity_window_s``/``lowpass_tau_s``: the twist derivation when the recording has no twist."""
+    for); ``velocity_window_s``/``lowpass_tau_s``: the twist derivation when the recording has no twist;
+    ``pose_noise``: the measured pose's noise ``(σ_position [m], σ_attitude [rad])`` the replayed EKF assumes
+    (default: the simulated mocap's, :class:`~spaceval.sim.config.SensorConfig`)."""
 
     condition: ConditionOptions = field(default_factory=ConditionOptions)
     platform: str | None = None
@@ -224,6 +227,18 @@ class JudgeOptions:
     lowpass_tau_s: float = 0.05
     compiled: bool = False
     figures: bool = True
+    pose_noise: tuple[float, float] | None = None
+
+
+def judge_plant_config(tested: Platform, alpha: float, opts: JudgeOptions) -> Any:
+    """The plant configuration whose sensor the replayed EKF's noise settings come from (no disturbance: only
+    the sensor model is used), with ``opts.pose_noise`` if given."""
+    cfg = disturbance_plant_config(tested, alpha, scale=0.0, seed=0)
+    if opts.pose_noise is None:
+        return cfg
+    sp, sa = opts.pose_noise
+    return dataclasses.replace(cfg, sensor=dataclasses.replace(cfg.sensor, position_std_m=float(sp),
+                                                               attitude_std_rad=float(sa)))
 
 
 # --- motion bounds -------------------------------------------------------------------------------------------
@@ -434,12 +449,14 @@ def replay_ekf(c: Conditioned, space: Platform, tested: Platform, alpha: float, 
         us = _held(c.t["space_wrench"], c.values["space_wrench"], t)
     elif tested.name == space.name:
         us = u  # the space platform itself: its applied wrench is the spacecraft wrench
-    fe = FeedbackEquivalence(nominal_model(space), nominal_model(tested))
+    # the models the simulated runs estimate with (validation.scenario): M_sp with its orbit's CW terms
+    space_model = nominal_model(space, orbital=True)
+    fe = FeedbackEquivalence(space_model, nominal_model(tested, orbital=True))
     if "space_wrench" not in c.t and tested.name != space.name:
         c0 = np.asarray(fe(x, np.zeros((t.size, 6))))
         us = np.linalg.solve(fe.T, (u - c0).T).T
-    es = ekf_settings(disturbance_plant_config(tested, alpha, scale=0.0, seed=0), opts.compiled)
-    dual = DualEKF(nominal_model(space), nominal_model(tested), es, es)
+    es = ekf_settings(judge_plant_config(tested, alpha, opts), opts.compiled)
+    dual = DualEKF(space_model, nominal_model(tested, orbital=True), es, es)
     out = {}
     rec = {name: {"d_hat": [], "d_cov_diag": [], "nis": [], "x": [], "P_diag": []} for name in ("space", "underwater")}
     tc, uc = c.t["wrench"], c.values["wrench"]
@@ -594,7 +611,7 @@ def judge_recording(rec: Recording, plan_dir: str | Path | PlanDir, opts: JudgeO
     else:
         st = pd.states
         knots = Knots(pd.t, st[:, 0:3], np.asarray(rotate(st[:, 3:7], st[:, 7:10])), st[:, 3:7], st[:, 10:13])
-    cfg = disturbance_plant_config(tested, alpha, scale=0.0, seed=0)
+    cfg = judge_plant_config(tested, alpha, opts)
     scenario = Scenario(role=run, mission=mission, platform=tested, space_platform=sp, plant=cfg, knots=knots,
                         formula=phi, plan_t=plan_t, plan_pose=plan_pose, alpha=alpha, plan_rho=rho_plan,
                         ekf=ekf_settings(cfg, opts.compiled), preroll_s=0.0)
@@ -691,7 +708,10 @@ def judge_recording(rec: Recording, plan_dir: str | Path | PlanDir, opts: JudgeO
         "files": ["summary.json"] + ([figure, "index.html"] if opts.figures else []),
         "judged": {"recording": rec.file, "format": rec.format, "plan_dir": str(pd.path), "platform": tested.name,
                    "platform_id": tested.identity.as_dict(),
-                   "run": run},
+                   "run": run,
+                   "pose_noise": {"position_std_m": cfg.sensor.position_std_m,
+                                  "attitude_std_rad": cfg.sensor.attitude_std_rad,
+                                  "given": opts.pose_noise is not None}},
     }
     summary["wall_time_s"] = time.perf_counter() - t0
     return Judgement(summary, run_log, pd, tested, dev, run, plan_t, opts.figures, scenario, verdict)
