@@ -261,3 +261,356 @@ def test_an_address_in_use_is_one_line() -> None:
         port = s.getsockname()[1]
         with pytest.raises(SpacevalError, match=f"--robot: cannot open udpin:127.0.0.1:{port}: .*in use"):
             connect(f"udpin:127.0.0.1:{port}", 255, 190, "--robot")
+
+
+# --- on the wire: spaceval sil and spaceval fly over MAVLink on 127.0.0.1 -------------------------------------------
+#: the processes this module started (killed after each test if still running: never by name)
+_STARTED: list[subprocess.Popen] = []
+
+
+@pytest.fixture(autouse=True)
+def _no_stray_processes():
+    yield
+    while _STARTED:
+        proc = _STARTED.pop()
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def plan(tmp_path_factory) -> Path:
+    d = tmp_path_factory.mktemp("plans") / "small"
+    assert main(["plan", str(SMALL), "-o", str(d), "--quiet"]) == 0
+    assert main(["map", str(d), "--quiet"]) == 0
+    return d
+
+
+def _sil(plan: Path, connection: str, *extra: str, record: Path | None = None) -> subprocess.Popen:
+    args = [SPACEVAL, "sil", str(SMALL), "--plan", str(plan), "--serve", f"mavlink:{connection}", "--json", *extra]
+    if record is not None:
+        args += ["--record", str(record)]
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _STARTED.append(proc)
+    return proc
+
+
+def _fly_args(plan: Path, connection: str, out: Path, *extra: str) -> list[str]:
+    return ["fly", str(SMALL), "--plan", str(plan), "--robot", f"ardusub:{connection}", "--arm", "--start", "now",
+            "-o", str(out), "--json", "--no-compile", *extra]
+
+
+class Relay:
+    """The test's listener on the wire: fly (udpin on ``fly_port``) ↔ relay ↔ sil (udpout to ``sil_port``), every
+    datagram forwarded and decoded with pymavlink's own parser, with its arrival time (time.monotonic)."""
+
+    def __init__(self) -> None:
+        from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+        self.from_sil = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.from_sil.bind(("127.0.0.1", 0))
+        self.sil_port = self.from_sil.getsockname()[1]
+        self.to_fly = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.to_fly.bind(("127.0.0.1", 0))
+        self.fly_port = _free_port()
+        self.sil_addr = None
+        self.parsers = {"sil": mav2.MAVLink(None), "fly": mav2.MAVLink(None)}
+        for p in self.parsers.values():
+            p.robust_parsing = True
+        ch = A.channel_order(ROV)
+        self.channels = ch
+        self.overrides: list[tuple[float, list[int]]] = []  # fly's RC overrides: the six motion channels
+        self.tagged = 0
+        self.poses: list[tuple[float, float]] = []  # sil's LOCAL_POSITION_NED: (arrival, y ENU = x NED)
+        self._stop = False
+        self.thread = threading.Thread(target=self._loop, daemon=True)
+        self.thread.start()
+
+    def _decode(self, who: str, data: bytes, now: float) -> None:
+        for msg in self.parsers[who].parse_buffer(data) or []:
+            kind = msg.get_type()
+            if who == "fly" and kind == "RC_CHANNELS_OVERRIDE":
+                self.overrides.append((now, [getattr(msg, f"chan{c}_raw") for c in self.channels]))
+            elif who == "fly" and kind == "NAMED_VALUE_INT":
+                self.tagged += 1
+            elif who == "sil" and kind == "LOCAL_POSITION_NED":
+                self.poses.append((now, float(msg.x)))
+
+    def _loop(self) -> None:
+        while not self._stop:
+            ready, _, _ = select.select([self.from_sil, self.to_fly], [], [], 0.05)
+            for sock in ready:
+                try:
+                    data, addr = sock.recvfrom(65535)
+                except OSError:  # the sil is gone: its port refuses what was forwarded
+                    continue
+                now = time.monotonic()
+                if sock is self.from_sil:
+                    self.sil_addr = addr
+                    self.to_fly.sendto(data, ("127.0.0.1", self.fly_port))
+                    self._decode("sil", data, now)
+                else:
+                    if self.sil_addr is not None:
+                        try:
+                            self.from_sil.sendto(data, self.sil_addr)
+                        except OSError:
+                            pass  # the sil is gone; the datagram is still recorded
+                    self._decode("fly", data, now)
+
+    def neutral_after(self, t: float) -> float | None:
+        """The arrival of fly's first all-neutral override after ``t``."""
+        return next((w for w, v in self.overrides if w > t and v == [1500] * 6), None)
+
+    def close(self) -> None:
+        self._stop = True
+        self.thread.join(2)
+        self.from_sil.close()
+        self.to_fly.close()
+
+
+def test_the_sil_speaks_ardusub_to_a_plain_pymavlink_client(plan: Path) -> None:
+    """A lab's own controller, written with pymavlink alone: heartbeat, modes, arming with COMMAND_ACK, overrides
+    from the ground station's system only, the wrench they give, and the pilot-input failsafe."""
+    from pymavlink import mavutil
+
+    port = _free_port()
+    truth = Path(plan.parent / "client-truth.npz")
+    sil = _sil(plan, f"udpin:127.0.0.1:{port}", "--failsafe", "0.5", "--duration", "30", record=truth)
+    gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255, source_component=190)
+    other = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=7, source_component=1)
+    m = gcs.mav
+    try:
+        hb = None
+        deadline = time.monotonic() + 30
+        while hb is None and time.monotonic() < deadline:
+            gcs.mav.heartbeat_send(6, 8, 0, 0, 4)
+            hb = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
+        assert hb is not None and hb.type == 12 and hb.autopilot == 3 and hb.custom_mode == 19  # sub, ArduPilot, MANUAL
+        assert not hb.base_mode & 128  # disarmed
+
+        def command(cmd: int, *p: float) -> int:
+            m.command_long_send(1, 1, cmd, 0, *p, *[0.0] * (7 - len(p)))
+            ack = gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=5)
+            assert ack is not None and ack.command == cmd
+            return ack.result
+
+        assert command(176, 1, 0) == 3  # DO_SET_MODE STABILIZE: MAV_RESULT_UNSUPPORTED
+        assert command(176, 1, 19) == 0  # MANUAL: accepted
+        assert command(400, 1) == 0  # armed
+        t_end = time.monotonic() + 1.0
+        while time.monotonic() < t_end:  # forward 1700 µs from the ground station, 1900 from another system
+            m.rc_channels_override_send(1, 1, 1500, 1500, 1500, 1500, 1700, 1500, 65535, 65535)
+            other.mav.rc_channels_override_send(1, 1, 1500, 1500, 1500, 1500, 1900, 1500, 65535, 65535)
+            time.sleep(0.05)
+        armed = True
+        deadline = time.monotonic() + 5  # no more overrides: the failsafe disarms within 0.5 s (+ a heartbeat)
+        while armed and time.monotonic() < deadline:
+            hb = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=1.5)
+            armed = hb is not None and bool(hb.base_mode & 128)
+        assert not armed
+    finally:
+        sil.send_signal(signal.SIGINT)
+        so, se = sil.communicate(timeout=30)
+        gcs.close()
+        other.close()
+    s = json.loads(so)
+    events = [e["event"] for e in s["events"]]
+    assert events[:4] == ["mode denied", "armed", "override ignored", "failsafe"], s["events"]
+    assert "system 7" in s["events"][2]["detail"] and s["end"] == "signal"
+    z = np.load(truth)
+    u = z["u"]
+    moving = u[np.abs(u[:, 0]) > 0]
+    expect = A.rc_to_wrench(ROV, np.array([1700.0, 1500, 1500, 1500, 1500, 1500]))  # forward 1700 µs: not 1900
+    assert len(moving) > 50 and np.allclose(moving, expect)
+    t_fail = s["events"][3]["t"]
+    assert np.all(u[z["t"] > t_fail + 0.011] == 0)  # disarmed: thrusters off
+
+
+def test_fly_against_sil_in_lockstep_is_the_in_process_run(plan: Path, tmp_path: Path) -> None:
+    """Lockstep over MAVLink adds nothing beyond the RC normalisation and float32: the served truth follows an
+    in-process run whose plant gets each command through the override (wrench_to_rc, whole µs, rc_to_wrench) and
+    whose pose goes through the wire's float32 to 1 cm. Not to rounding: a command within 1e-15 of a whole µs (or of
+    the inverse's choice of start) rounds the other way and the two runs part by up to a few mm. The verdict
+    equals the plain in-process run's (the wrench applied as commanded) and δ is within 0.01 of it (printed);
+    judge reads the recording back to the same δ and ρ, and the tlog holds every override."""
+    import dataclasses
+
+    from spaceval.bridge.live import flight_scenario
+    from spaceval.mission import load_mission
+    from spaceval.models.frames import state_from_ned, state_to_ned
+    from spaceval.sim.registry import make_plant
+    from spaceval.sim.runner import run
+    from spaceval.validation.judge import judge
+    from spaceval.validation.pipeline import ValidateOptions, load_prepared
+    from spaceval.validation.scenario import fly, prepare_flight
+
+    port = _free_port()
+    truth = tmp_path / "truth.npz"
+    sil = _sil(plan, f"udpout:127.0.0.1:{port}", "--lockstep", record=truth)
+    out = tmp_path / "fly"
+    try:
+        assert main(_fly_args(plan, f"udpin:127.0.0.1:{port}", out)) == 0
+        so, _ = sil.communicate(timeout=60)
+    finally:
+        sil.kill()
+    s = json.loads((out / "summary.json").read_text())
+    assert s["stopped"] is None and [e["cause"] for e in s["supervisor_events"]] == ["end"]
+    served = json.loads(so)
+    assert served["end"] == "duration" and [e["event"] for e in served["events"]] == ["armed"]
+    prep = load_prepared(plan, load_mission(SMALL), ValidateOptions(compiled=False))
+    sc = flight_scenario(prep, "underwater", 0, compiled=False)
+
+    def wire(x: np.ndarray) -> np.ndarray:  # NED/FRD in float32 and back, as LOCAL_POSITION_NED + ATTITUDE_QUATERNION
+        return state_from_ned(*(np.float32(a).astype(float) for a in state_to_ned(x)))
+
+    class ThroughTheOverride:  # the simulated plant as fly sees it over MAVLink
+        def __init__(self, plant):
+            self.plant = plant
+
+        def __getattr__(self, name):
+            return getattr(self.plant, name)
+
+        def measure(self):
+            m = self.plant.measure()
+            x = wire(m.x)
+            return dataclasses.replace(m, p=x[0:3], q=x[3:7], nu=x[7:13])
+
+        def advance(self, u, n):
+            pwm = np.rint(A.wrench_to_rc(sc.platform, np.asarray(u, float)))
+            blk = self.plant.advance(A.rc_to_wrench(sc.platform, pwm), n)
+            return dataclasses.replace(blk, x_meas=np.array([wire(x) for x in blk.x_meas]))
+
+    fl = prepare_flight(sc)
+    rlog = fl.finish(run(ThroughTheOverride(make_plant(sc.plant, sc.platform)), fl.controller, fl.estimators,
+                         **fl.run_kwargs()), None, (0.0, 0.0))
+    z = np.load(truth)
+    xt = z["x_true"][z["t"] >= sc.preroll_s - 1e-9]
+    assert xt.shape == rlog.plant["x_true"].shape
+    apart = float(np.max(np.abs(xt[:, 0:3] - rlog.plant["x_true"][:, 0:3])))
+    plain = fly(sc)
+    plain.plant.data["x_true"] = plain.plant["x_meas"]  # judged on the measured pose, as the live run is
+    v = judge(sc, plain)
+    uw = s["underwater"]
+    print(f"ArduSub lockstep: {uw['verdict']} δ {uw['delta']:.5f} ρ {uw['robustness']:.5f}; in process, the wrench "
+          f"as commanded: {v.verdict} δ {v.delta:.5f} ρ {v.robustness:.5f}; the served path {apart * 1e3:.2f} mm "
+          "from the in-process one through the override")
+    assert apart < 0.01
+    assert uw["verdict"] == v.verdict and abs(uw["delta"] - v.delta) < 0.01
+    # the recording: judge reads it like any bag
+    judged = tmp_path / "judged"
+    assert main(["judge", str(out / "recording.mcap"), "--plan", str(plan), "-o", str(judged), "--pose-topic",
+                 "/ardusub/odometry", "--wrench-topic", "/ardusub/wrench", "--start-topic", "/spaceval/mission_start",
+                 "--no-figures", "--no-align-clocks", "--json"]) == 0
+    j = json.loads((judged / "summary.json").read_text())["underwater"]
+    assert abs(j["delta"] - uw["delta"]) < 1e-6 and abs(j["robustness"] - uw["robustness"]) < 1e-6
+    # judging a recording also checks the EKF's consistency, which this short mission fails on every transport
+    # (and in process: mean NIS ≈ 19 against the χ²(6) bound 9.04), so the verdict read back is INCONCLUSIVE
+    nis = float(np.nanmean(plain.estimates["underwater"]["nis"]))
+    assert j["verdict"] == "INCONCLUSIVE" and j["reason_code"] == "inconclusive_estimator" and nis > 9.04, (j, nis)
+    from pymavlink import mavutil
+
+    tlog = mavutil.mavlink_connection(str(out / "mavlink.tlog"))
+    kinds: dict[str, int] = {}
+    while (msg := tlog.recv_match()) is not None:
+        kinds[msg.get_type()] = kinds.get(msg.get_type(), 0) + 1
+    tlog.close()
+    assert kinds["NAMED_VALUE_INT"] == s["link"]["setpoints"] and kinds["RC_CHANNELS_OVERRIDE"] > kinds["NAMED_VALUE_INT"]
+    assert kinds["LOCAL_POSITION_NED"] >= served["ticks"] - 10 and kinds["HEARTBEAT"] >= 2
+
+
+def _flying(relay: Relay, timeout: float = 60.0) -> None:
+    deadline = time.monotonic() + timeout
+    while relay.tagged < 40 and time.monotonic() < deadline:  # 2 s of the controller's overrides at 20 Hz
+        time.sleep(0.01)
+    assert relay.tagged >= 40, "fly never flew"
+
+
+def _released_after_neutral(relay: Relay, t_neutral: float) -> None:
+    """After the neutral overrides, the channels are given back (0 on channels 1-8), and nothing moves again."""
+    after = [v for w, v in relay.overrides if w >= t_neutral]
+    assert after[-1] == [0] * 6
+    first_release = after.index([0] * 6)
+    assert all(v == [1500] * 6 for v in after[:first_release])
+
+
+def test_a_stale_pose_makes_the_overrides_neutral_within_0_3_s(plan: Path, tmp_path: Path) -> None:
+    relay = Relay()
+    sil = _sil(plan, f"udpout:127.0.0.1:{relay.sil_port}")
+    out = tmp_path / "fly"
+    killed: list[float] = []
+
+    def kill_when_flying() -> None:
+        _flying(relay)
+        killed.append(time.monotonic())
+        sil.kill()
+
+    th = threading.Thread(target=kill_when_flying, daemon=True)
+    th.start()
+    try:
+        rc = main(_fly_args(plan, f"udpin:127.0.0.1:{relay.fly_port}", out))
+    finally:
+        sil.kill()
+        th.join(5)
+        time.sleep(0.2)
+        relay.close()
+    assert rc == 1
+    s = json.loads((out / "summary.json").read_text())
+    assert s["stopped"]["cause"] == "stale" and s["verdict"] == "ABORTED"
+    last_pose = max(w for w, _ in relay.poses)
+    t_n = relay.neutral_after(last_pose)
+    print(f"stale: neutral overrides {(t_n - last_pose) * 1e3:.0f} ms after the last pose on the wire")
+    assert t_n is not None and t_n - last_pose < 0.3 and last_pose < killed[0] + 0.05
+    _released_after_neutral(relay, t_n)
+
+
+def test_leaving_the_geofence_makes_the_overrides_neutral_within_0_3_s(plan: Path, tmp_path: Path) -> None:
+    """A 150 N push along +y carries the robot out of the workspace (y ≤ 1 m, margin 0.2 m): from the first pose
+    beyond y = 1.2 m on the wire (decoded by the relay: y ENU = x NED) to fly's neutral overrides."""
+    relay = Relay()
+    sil = _sil(plan, f"udpout:127.0.0.1:{relay.sil_port}", "--lockstep", "--push", "0,150,0")
+    out = tmp_path / "fly"
+    try:
+        rc = main(_fly_args(plan, f"udpin:127.0.0.1:{relay.fly_port}", out, "--geofence-margin", "0.2"))
+    finally:
+        sil.kill()
+        time.sleep(0.2)
+        relay.close()
+    assert rc == 1
+    s = json.loads((out / "summary.json").read_text())
+    assert s["stopped"]["cause"] == "geofence" and "y = " in s["stopped"]["detail"], s["stopped"]
+    t_out = next(w for w, y in relay.poses if y > 1.2)
+    t_n = relay.neutral_after(t_out)
+    print(f"geofence: neutral overrides {(t_n - t_out) * 1e3:.0f} ms after the first pose outside on the wire")
+    assert t_n is not None and t_n - t_out < 0.3
+    _released_after_neutral(relay, t_n)
+
+
+def test_ctrl_c_makes_the_overrides_neutral_within_0_3_s(plan: Path, tmp_path: Path) -> None:
+    relay = Relay()
+    sil = _sil(plan, f"udpout:127.0.0.1:{relay.sil_port}")
+    out = tmp_path / "fly"
+    fly = subprocess.Popen([SPACEVAL, *_fly_args(plan, f"udpin:127.0.0.1:{relay.fly_port}", out)],
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _STARTED.append(fly)
+    try:
+        _flying(relay)
+        t_sig = time.monotonic()
+        fly.send_signal(signal.SIGINT)
+        so, se = fly.communicate(timeout=60)
+    finally:
+        fly.kill()
+        sil.kill()
+        time.sleep(0.2)
+        relay.close()
+    s = json.loads((out / "summary.json").read_text())
+    assert s["stopped"]["cause"] == "signal", se
+    t_n = relay.neutral_after(t_sig)
+    print(f"Ctrl-C: neutral overrides {(t_n - t_sig) * 1e3:.0f} ms after SIGINT")
+    assert t_n is not None and t_n - t_sig < 0.3
+    _released_after_neutral(relay, t_n)
