@@ -208,16 +208,23 @@ class BlueRovWaterPlant(BasePlant):
                                    lambda excess, L: ca.if_else(excess > 0.0, tc.pull_n_per_m * excess / L, 0.0))
             return ca.vertcat(*F, *tau)
 
+        # the true model's ẋ in the current and Δφ as SX functions, built once and expanded at each use (CasADi
+        # replays their operations: the same expression graph as writing the model out at every RK4 stage, for a
+        # fraction of the Python work a campaign pays per run)
+        xs, us, ds, vs, as_ = (ca.SX.sym(n, k) for n, k in (("x", 13), ("u", 6), ("d", 6), ("vc", 3), ("ac", 3)))
+        wxd = ca.Function("water_xdot", [xs, us, ds, vs, as_], [water_xdot(model, xs, us, ds, vs, as_)])
+        cwr = ca.Function("water_current", [xs, vs, as_], [current_wrench(model, xs, vs, as_)])
+
         def xdot(xx: ca.SX, uu: ca.SX, dd: ca.SX) -> ca.SX:
-            return water_xdot(model, xx, uu, dd, vcm, acm)
+            return wxd(xx, uu, dd, vcm, acm)
 
         xn = renormalize_quaternion(rk4_step(xdot, x, w, tether(x, vcm), self.dt, None))
         te = tether(xn, vce)
-        dphi = ca.vertsplit(current_wrench(model, xn, vce, ace))
+        dphi = ca.vertsplit(cwr(xn, vce, ace))
         R = rotmat_c(ca.vertsplit(xn[3:7]))
         d_ext = ca.vertcat(*[R[i][0] * dphi[0] + R[i][1] * dphi[1] + R[i][2] * dphi[2] for i in range(3)],
                            *dphi[3:6]) + te
-        nu_dot = water_xdot(model, xn, w, te, vce, ace)[7:13]
+        nu_dot = wxd(xn, w, te, vce, ace)[7:13]
         deq = equivalent_disturbance_c(self.nominal, xn, nu_dot, u, planar=False)
         return ca.Function("water_tick", [x, w, u, e, p], [xn, d_ext, deq])
 
