@@ -17,16 +17,38 @@ from spaceval.control.allocation import ThrusterAllocator
 from spaceval.platforms import load_platform
 
 
+def _t_of(al: ThrusterAllocator, lam: list[float]) -> list[float]:
+    rows = al._ar_rows
+    t = [rows[0][i] * lam[0] for i in range(al.m)]
+    for k in range(1, al._r):
+        lk = lam[k]
+        t = [ti + a * lk for ti, a in zip(t, rows[k], strict=True)]
+    return t
+
+
+def _clip(al: ThrusterAllocator, t: list[float]) -> list[float]:
+    return [lo if ti < lo else (hi if ti > hi else ti) for ti, lo, hi in zip(t, al._lo_f, al._hi_f, strict=True)]
+
+
+def _dual_obj(al: ThrusterAllocator, lam: list[float], y: list[float]) -> float:
+    t = _t_of(al, lam)
+    s = 0.0
+    for ti, mi in zip(t, _clip(al, t), strict=True):
+        s += ti * mi - 0.5 * mi * mi
+    return s - sum(lk * yk for lk, yk in zip(lam, y, strict=True))
+
+
 def _scalar_min_norm(al: ThrusterAllocator, y: list[float], lam0: list[float], max_iter: int = 60):
-    """:meth:`ThrusterAllocator._min_norm` with the scalar backtracking loop (the reference)."""
+    """:meth:`ThrusterAllocator._min_norm` as it was (generator sums, the scalar backtracking loop): the
+    reference; only the allocator's cached Cholesky factors and their solve are shared."""
     lo, hi, rows = al._lo_f, al._hi_f, al._ar_rows
     lam = list(lam0)
     tol = al.tol * al.scale
-    f = al._dual_obj(lam, y)
+    f = _dual_obj(al, lam, y)
     backtracked = 0
     for it in range(max_iter):
-        t = al._t_of(lam)
-        mu = al._clip(t)
+        t = _t_of(al, lam)
+        mu = _clip(al, t)
         res = [yk - sum(a * b for a, b in zip(row, mu, strict=True)) for yk, row in zip(y, rows, strict=True)]
         if math.sqrt(sum(v * v for v in res)) <= tol:
             return mu, lam, it, True, backtracked
@@ -41,7 +63,7 @@ def _scalar_min_norm(al: ThrusterAllocator, y: list[float], lam0: list[float], m
         step = 1.0
         while True:
             lam_new = [lk + step * pk for lk, pk in zip(lam, p, strict=True)]
-            f_new = al._dual_obj(lam_new, y)
+            f_new = _dual_obj(al, lam_new, y)
             if f_new <= f - 1e-4 * step * g or step < 1e-12:
                 break
             step *= 0.5
@@ -49,7 +71,7 @@ def _scalar_min_norm(al: ThrusterAllocator, y: list[float], lam0: list[float], m
         if step < 1e-12:
             return mu, lam, it, False, backtracked
         lam, f = lam_new, f_new
-    mu = al._clip(al._t_of(lam))
+    mu = _clip(al, _t_of(al, lam))
     res = [yk - sum(a * b for a, b in zip(row, mu, strict=True)) for yk, row in zip(y, rows, strict=True)]
     return mu, lam, max_iter, math.sqrt(sum(v * v for v in res)) <= tol, backtracked
 

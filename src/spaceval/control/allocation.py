@@ -38,6 +38,7 @@ import os
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
+from operator import mul
 
 import casadi as ca
 import numpy as np
@@ -154,7 +155,8 @@ class ThrusterAllocator:
     def _t_of(self, lam: list[float]) -> list[float]:
         """t = Arᵀ λ (m)."""
         rows = self._ar_rows
-        t = [rows[0][i] * lam[0] for i in range(self.m)]
+        l0 = lam[0]
+        t = [a * l0 for a in rows[0]]
         for k in range(1, self._r):
             lk = lam[k]
             t = [ti + a * lk for ti, a in zip(t, rows[k], strict=True)]
@@ -169,7 +171,7 @@ class ThrusterAllocator:
         s = 0.0
         for ti, mi in zip(t, self._clip(t), strict=True):
             s += ti * mi - 0.5 * mi * mi
-        return s - sum(lk * yk for lk, yk in zip(lam, y, strict=True))
+        return s - sum(map(mul, lam, y))  # (sum over map: the same additions in the same order as over a generator)
 
     def _factor(self, mask: int, free: list[bool]) -> list[list[float]] | None:
         """The Cholesky factor (lower, by rows) of ``A_F A_Fᵀ + 1e-14 I`` for the free set ``free`` (bit mask
@@ -214,17 +216,17 @@ class ThrusterAllocator:
         for it in range(max_iter):
             t = self._t_of(lam)
             mu = self._clip(t)
-            res = [yk - sum(a * b for a, b in zip(row, mu, strict=True)) for yk, row in zip(y, rows, strict=True)]
-            if math.sqrt(sum(v * v for v in res)) <= tol:
+            res = [yk - sum(map(mul, row, mu)) for yk, row in zip(y, rows, strict=True)]
+            if math.sqrt(sum(map(mul, res, res))) <= tol:
                 return mu, lam, it, True
             free = [lo_i < ti < hi_i for ti, lo_i, hi_i in zip(t, lo, hi, strict=True)]
             mask = sum(1 << i for i, fr in enumerate(free) if fr)
             L = self._factor(mask, free)
             p = self._chol_solve(L, res) if L is not None else None
-            if p is None or not all(math.isfinite(v) for v in p) or (
-                    math.sqrt(sum(v * v for v in p)) > 1e12 * (1 + math.sqrt(sum(v * v for v in lam)))):
+            if p is None or not all(map(math.isfinite, p)) or (
+                    math.sqrt(sum(map(mul, p, p))) > 1e12 * (1 + math.sqrt(sum(map(mul, lam, lam))))):
                 p = res  # gradient step when the free set is too small
-            g = sum(a * b for a, b in zip(res, p, strict=True))
+            g = sum(map(mul, res, p))
             step = 1.0
             lam_new = [lk + pk for lk, pk in zip(lam, p, strict=True)]  # (lk + 1.0 * pk: the same number)
             f_new = self._dual_obj(lam_new, y)
@@ -234,8 +236,8 @@ class ThrusterAllocator:
                 return mu, lam, it, False
             lam, f = lam_new, f_new
         mu = self._clip(self._t_of(lam))
-        res = [yk - sum(a * b for a, b in zip(row, mu, strict=True)) for yk, row in zip(y, rows, strict=True)]
-        return mu, lam, max_iter, math.sqrt(sum(v * v for v in res)) <= tol
+        res = [yk - sum(map(mul, row, mu)) for yk, row in zip(y, rows, strict=True)]
+        return mu, lam, max_iter, math.sqrt(sum(map(mul, res, res))) <= tol
 
     def _backtrack(self, lam: list[float], p: list[float], y: list[float], f: float, g: float
                    ) -> tuple[float, list[float], float]:
