@@ -126,7 +126,7 @@ def _side(prefix: str, sc: Scenario, log: Any, v: Verdict, sample: RunSample, du
 
 def _fly_and_judge(prefix: str, sc: Scenario, sample: RunSample, duration_s: float,
                    pool: ControllerPool | None) -> dict[str, Any]:
-    log = fly(sc, pool=pool)
+    log = fly(sc, pool=pool, lean=True)  # only what the verdict and the row read (the same row: tested)
     c0 = time.thread_time()
     v = judge(sc, log)
     return _side(prefix, sc, log, v, sample, duration_s, time.thread_time() - c0)

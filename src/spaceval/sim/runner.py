@@ -131,32 +131,42 @@ class _Recorder:
     named in ``held`` takes one row per block (the value held over it), repeated when stacked."""
 
     def __init__(self, rate_hz: float, keys: tuple[str, ...], objects: tuple[str, ...] = (),
-                 held: tuple[str, ...] = ()) -> None:
+                 held: tuple[str, ...] = (), keep: tuple[str, ...] | None = None) -> None:
         self.rate, self.keys, self.objects = rate_hz, keys, objects
         self._held = [k in held for k in keys]
         self._t: list[Any] = []
         self._cols: list[list[Any]] = [[] for _ in keys]
         self._counts: list[int] = []
         self._blocks = False
+        #: (position in the values, column) of the recorded keys (``keep``: only those; None: all)
+        self._kept = [(i, self._cols[i]) for i, k in enumerate(keys) if keep is None or k in keep]
+        self._n = len(keys)
 
     def row(self, t: float, *values: Any) -> None:
         """One sample at ``t``: one value per key, in the order of ``keys``."""
+        if len(values) != self._n:
+            raise ValueError(f"{len(values)} values for {self._n} signals")
         self._t.append(t)
-        for col, v in zip(self._cols, values, strict=True):
-            col.append(v)
+        for i, col in self._kept:
+            col.append(values[i])
 
     def rows(self, t: np.ndarray, *values: Any) -> None:
         """A block of samples at the times ``t`` (r,): one array (r, …) per key (one row for a held key)."""
+        if len(values) != self._n:
+            raise ValueError(f"{len(values)} values for {self._n} signals")
         self._blocks = True
         self._t.append(t)
         self._counts.append(t.shape[0])
-        for col, v in zip(self._cols, values, strict=True):
-            col.append(v)
+        for i, col in self._kept:
+            col.append(values[i])
 
     def stream(self) -> Stream:
         join = np.concatenate if self._blocks else np.array
         data: dict[str, np.ndarray] = {}
-        for key, col, held in zip(self.keys, self._cols, self._held, strict=True):
+        kept = {i for i, _ in self._kept}
+        for i, (key, col, held) in enumerate(zip(self.keys, self._cols, self._held, strict=True)):
+            if i not in kept:
+                continue
             if key in self.objects:
                 data[key] = np.array(col) if col else np.array([])
                 continue
@@ -179,6 +189,10 @@ PLANT_KEYS = ("x_true", "x_meas", "t_meas", "u_cmd", "achieved", "applied", "thr
               "saturated", "d_true", "d_equivalent")
 ESTIMATE_KEYS = ("d_hat", "d_cov_diag", "nis", "x", "P_diag", "u_in")
 CONTROL_KEYS = ("x_meas", "d_hat", "u", "u_space", "solve_time_s", "iterations", "fallback", "status")
+#: what a lean run records (``run(lean=True)``: what a verdict and a campaign's row read): the plant's true state,
+#: external disturbance and saturation, the estimators' d̂; the control stream whole
+LEAN_PLANT_KEYS = ("x_true", "saturated", "d_true")
+LEAN_ESTIMATE_KEYS = ("d_hat",)
 
 
 def _stepwise_block(plant: Plant, u: np.ndarray, n: int) -> StepBlock:
@@ -305,6 +319,7 @@ def run(
     progress_every_s: float = 1.0,
     meta: Mapping[str, Any] | None = None,
     log_from: float = 0.0,
+    lean: bool = False,
 ) -> RunLog:
     """Run ``controller`` in closed loop on ``plant`` for ``duration`` [s]; see the module docstring.
 
@@ -339,6 +354,9 @@ def run(
     log_from:
         [s] log nothing before this time (every stream; e.g. a pre-roll its caller drops): the same log from
         there on, without recording (and, from ``log_from > 0``, without the plant's signals at t = 0).
+    lean:
+        Record only :data:`LEAN_PLANT_KEYS` of the plant, :data:`LEAN_ESTIMATE_KEYS` of the estimators and the
+        whole control stream (a campaign's runs: what their verdicts and rows read); the same values.
     """
     rates = rates or RunRates()
     estimators = dict(estimators or {})
@@ -385,10 +403,12 @@ def run(
     for est in estimators.values():
         est.reset()
     m = plant.n_thrusters
-    rec_p = _Recorder(rates.sim_hz / kl, PLANT_KEYS, held=("u_cmd", "achieved", "thruster_commands", "saturated"))
+    rec_p = _Recorder(rates.sim_hz / kl, PLANT_KEYS, held=("u_cmd", "achieved", "thruster_commands", "saturated"),
+                      keep=LEAN_PLANT_KEYS if lean else None)
     rec_c = _Recorder(rates.sim_hz / kc, (*CONTROL_KEYS, *(("reference",) if sample_ref is not None else ())),
                       objects=("status",))
-    rec_e = {name: _Recorder(rates.sim_hz / ke, ESTIMATE_KEYS, held=("u_in",) if batch[name] is not None else ())
+    rec_e = {name: _Recorder(rates.sim_hz / ke, ESTIMATE_KEYS, held=("u_in",) if batch[name] is not None else (),
+                             keep=LEAN_ESTIMATE_KEYS if lean else None)
              for name in estimators}
     advance = getattr(plant, "advance", None)
     u = np.zeros(6)
@@ -515,5 +535,7 @@ def run(
                          "runner": max(0.0, wall - t_plant - t_ctrl - t_est)},
         "plant_realtime_factor": (N * dt) / t_plant if t_plant > 0 else math.inf,
     }
+    if lean:
+        info_meta["lean"] = True  # the plant and estimator streams hold only LEAN_PLANT_KEYS, LEAN_ESTIMATE_KEYS
     info_meta.update(meta or {})
     return RunLog(meta=info_meta, streams=streams)

@@ -634,7 +634,8 @@ def prepare_flight(scenario: Scenario, pool: ControllerPool | None = None,
 
 
 def fly(scenario: Scenario, progress: Progress | None = None, pool: ControllerPool | None = None,
-        controller: ControllerSpec | str | Callable[[ControllerContext], Any] | None = None) -> RunLog:
+        controller: ControllerSpec | str | Callable[[ControllerContext], Any] | None = None,
+        lean: bool = False) -> RunLog:
     """Fly ``scenario`` in closed loop (see the module docstring); ``progress(role, t, total)`` in mission time;
     ``pool``: take the built-in NMPCs from it and give them back after the run (:class:`ControllerPool`);
     ``controller``: fly this instead of ``scenario.controller`` (a spec, an entry string or a factory
@@ -649,7 +650,8 @@ def fly(scenario: Scenario, progress: Progress | None = None, pool: ControllerPo
     The returned log covers the mission ``[0, t_f]`` (the pre-roll dropped, ``meta["preroll_s"]`` records it);
     ``log.reference`` is the reference the controller tracked, in the run's time (pre-roll included);
     ``log.meta["controller_provenance"]`` names the controller (entry, module, file hash, version, parameters)
-    and ``log.meta["platforms"]`` the platforms' identities.
+    and ``log.meta["platforms"]`` the platforms' identities. ``lean``: record only what the verdict reads
+    (:func:`~spaceval.sim.runner.run`'s ``lean``: a campaign's runs; no report can be drawn from such a log).
     """
     sc = scenario
     fl = prepare_flight(sc, pool, controller)
@@ -661,5 +663,5 @@ def fly(scenario: Scenario, progress: Progress | None = None, pool: ControllerPo
         def clock(t: float, total: float) -> None:
             progress(sc.role, t - sc.preroll_s, total - sc.preroll_s)
     c1 = time.thread_time()
-    rlog = run(plant, fl.controller, fl.estimators, progress=clock, **fl.run_kwargs())
+    rlog = run(plant, fl.controller, fl.estimators, progress=clock, lean=lean, **fl.run_kwargs())
     return fl.finish(rlog, pool, (c1, time.thread_time()))
