@@ -484,8 +484,8 @@ class HpipmOcpQP:
             lam, t = self.sol_lam, self.sol_t
         else:
             lam, t = self._lam_on, self._t_on
-            np.take(self.sol_lam, self._on_idx, out=lam)
-            np.take(self.sol_t, self._on_idx, out=t)
+            self.sol_lam.take(self._on_idx, out=lam)
+            self.sol_t.take(self._on_idx, out=t)
         n = lam.size
         if not n:
             return False
@@ -512,13 +512,13 @@ class HpipmOcpQP:
             g = self._stage_gather(int(shift))
             if g is None:
                 return False
-            np.take(lam, g[0], out=lam)  # (np.take buffers an output that overlaps its input)
-            np.take(t, g[0], out=t)
-            np.take(self.sol_pi, g[1], out=self.sol_pi)
+            lam.take(g[0], out=lam)  # (take buffers an output that overlaps its input)
+            t.take(g[0], out=t)
+            self.sol_pi.take(g[1], out=self.sol_pi)
         on = self.constraint_on
         if slacks == "current":  # the slacks of the new QP at the primal start, where it is feasible
             t0 = self._t0
-            np.take(self._bounds, self._t0_src, out=t0)
+            self._bounds.take(self._t0_src, out=t0)
             t0 *= self._t0_sign
             if self._all_on:
                 t[:] = t0
@@ -562,7 +562,7 @@ class HpipmOcpQP:
         lib.d_ocp_qp_ipm_get_status(self._ws, self._p_status)
         lib.d_ocp_qp_ipm_get_iter(self._ws, self._p_iter)
         if self._ux_perm is not None:
-            np.take(self.sol_ux, self._ux_perm, out=self._ux_dst)
+            self.sol_ux.take(self._ux_perm, out=self._ux_dst)
         else:
             lib.d_ocp_qp_sol_get_all(*self._get_args)
         status = self._status.value

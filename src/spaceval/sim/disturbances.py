@@ -324,6 +324,10 @@ class WrenchProfile:
         """d(t) (6,) in the d-convention."""
         return self.amplitude * self.factor(t)
 
+    def d_many(self, times: Sequence[float]) -> np.ndarray:
+        """d(t) (n, 6) at each of ``times`` [s]: the rows of :meth:`d`, the same numbers (p(t)·a_j either way)."""
+        return np.outer([self.factor(t) for t in times], self.amplitude)
+
     def body_wrench(self, x: np.ndarray, t: float) -> np.ndarray:
         """d(t) as a body wrench on the state ``x`` (13,): ``[R(q)ᵀ F_W, τ_B]`` (what it adds to the thrusters')."""
         d = self.d(t)

@@ -572,7 +572,7 @@ class BasePlant(ABC):
             b.s[:] = self.sensor.memory
             b.noise[:] = self.sensor.noise.take(n)
         if b.added is not None:  # the added wrench at each step's start (d-convention), last: at the end
-            b.added[:] = [self.added.d((k0 + i) * dt) for i in range(n + 1)]
+            b.added[:] = self.added.d_many([(k0 + i) * dt for i in range(n + 1)])
         b.trigger()
         out = b.out.copy()
         m = thr.m
