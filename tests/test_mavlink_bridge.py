@@ -614,3 +614,25 @@ def test_ctrl_c_makes_the_overrides_neutral_within_0_3_s(plan: Path, tmp_path: P
     print(f"Ctrl-C: neutral overrides {(t_n - t_sig) * 1e3:.0f} ms after SIGINT")
     assert t_n is not None and t_n - t_sig < 0.3
     _released_after_neutral(relay, t_n)
+
+
+def test_without_arm_fly_waits_for_the_operator_and_says_what_the_vehicle_answered(plan: Path, tmp_path: Path) -> None:
+    """fly never arms by itself: without --arm it waits for the operator (here --wait 2 s), streaming neutral
+    overrides, and the stop names the vehicle's state and its answers (the pose's message interval accepted)."""
+    relay = Relay()
+    sil = _sil(plan, f"udpout:127.0.0.1:{relay.sil_port}")
+    out = tmp_path / "fly"
+    args = [a for a in _fly_args(plan, f"udpin:127.0.0.1:{relay.fly_port}", out, "--wait", "2") if a != "--arm"]
+    try:
+        rc = main(args)
+    finally:
+        sil.kill()
+        time.sleep(0.2)
+        relay.close()
+    s = json.loads((out / "summary.json").read_text())
+    assert rc == 1 and s["verdict"] == "ABORTED" and s["stopped"]["cause"] == "error"
+    detail = s["stopped"]["detail"]
+    assert "waited 2 s for the vehicle armed and in MANUAL" in detail, detail
+    assert "disarmed, custom mode 19; message interval: MAV_RESULT_ACCEPTED" in detail, detail
+    assert relay.tagged == 0 and len(relay.overrides) >= 10  # neutral overrides while waiting, then released
+    assert all(v == [1500] * 6 for _, v in relay.overrides[:-3]) and relay.overrides[-1][1] == [0] * 6

@@ -129,7 +129,10 @@ def _wait(link: Any, until: Callable[[], bool], seconds: float, what: str) -> No
     while not until():
         if time.monotonic() > deadline:
             others = getattr(link, "describe_others", None)
-            seen = f" (heartbeats seen: {others()})" if others is not None and link.status is None else ""
+            if link.status is None:
+                seen = f" (heartbeats seen: {others()})" if others is not None else ""
+            else:
+                seen = f" ({link.control_state()})"
             raise SpacevalError(f"waited {seconds:g} s for {what} on {link.name}{seen}")
         link.keepalive()
         link.poll_status()
@@ -195,16 +198,16 @@ class LiveResult:
     log: Any
 
 
-def open_link(robot: str, opts: FlyOptions, platform: Any) -> tuple[Any, Participant | None]:
-    """The link to ``robot`` (``px4:NS`` on DDS, ``ardusub:CONNECTION`` on MAVLink) and the DDS participant if
-    one was started."""
+def open_link(robot: str, opts: FlyOptions, platform: Any, pose_hz: float) -> tuple[Any, Participant | None]:
+    """The link to ``robot`` (``px4:NS`` on DDS, ``ardusub:CONNECTION`` on MAVLink: its pose asked for at
+    ``pose_hz``) and the DDS participant if one was started."""
     scheme, rest = parse_robot(robot)
     if scheme == "px4":
         dds = Participant(opts.domain)
         return Px4Link(dds, P.Px4Topics(rest, opts.release), platform), dds
     from spaceval.bridge.mavlink_link import MavlinkLink
 
-    return MavlinkLink(rest, platform, sysid=opts.mavlink_sysid), None
+    return MavlinkLink(rest, platform, sysid=opts.mavlink_sysid, pose_hz=pose_hz), None
 
 
 def fly_robot(prepared: Prepared, robot: str, out_dir: Path, opts: FlyOptions) -> LiveResult:
@@ -212,7 +215,7 @@ def fly_robot(prepared: Prepared, robot: str, out_dir: Path, opts: FlyOptions) -
     into ``out_dir`` (an existing staging directory): see the module docstring."""
     sc = flight_scenario(prepared, opts.side, opts.seed, opts.compiled, opts.controller)
     flight = prepare_flight(sc)
-    link, dds = open_link(robot, opts, sc.platform)
+    link, dds = open_link(robot, opts, sc.platform, sc.rates.sim_hz)
     ws = sc.mission.workspace
     lo = np.array([ws.get(d, (-math.inf, math.inf))[0] for d in ("x", "y", "z")])
     hi = np.array([ws.get(d, (-math.inf, math.inf))[1] for d in ("x", "y", "z")])

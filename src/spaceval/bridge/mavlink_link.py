@@ -15,7 +15,8 @@ As a ground station (system :data:`~spaceval.bridge.mavlink_io.GCS_SYSID`, ArduS
 * reads the pose from the vehicle's ``LOCAL_POSITION_NED`` (NED position and velocity) with the latest
   ``ATTITUDE_QUATERNION`` (FRD → NED attitude, FRD body rates) — ArduSub's estimate, fed with the lab's motion
   capture (``VISION_POSITION_ESTIMATE`` / ``ATT_POS_MOCAP`` into the autopilot) — converted to ENU/FLU by
-  :mod:`spaceval.models.frames`, stamped ``time_boot_ms``.
+  :mod:`spaceval.models.frames`, stamped ``time_boot_ms``; it asks for both at ``pose_hz`` with
+  ``MAV_CMD_SET_MESSAGE_INTERVAL`` (once a second while fly waits, until the vehicle accepts).
 
 :meth:`zero` sends neutral overrides (three times: UDP drops datagrams); :meth:`release` gives the channels back
 (0 on channels 1–8, as common.xml defines ``RC_CHANNELS_OVERRIDE``), after neutral. Everything sent and
@@ -68,7 +69,8 @@ class MavlinkLink:
 
     control_mode = "MANUAL"
 
-    def __init__(self, device: str, platform: Platform, sysid: int = GCS_SYSID, compid: int = GCS_COMPID) -> None:
+    def __init__(self, device: str, platform: Platform, sysid: int = GCS_SYSID, compid: int = GCS_COMPID,
+                 pose_hz: float = 100.0) -> None:
         self.platform = platform
         self.channels = ardusub.channel_order(platform)  # refuses a platform without the ardusub block
         self.mu = mavlink()
@@ -89,6 +91,9 @@ class MavlinkLink:
         self._last_hb = -math.inf
         self._pwm = [int(round(platform.ardusub.pwm_neutral))] * 6
         self.unpaired = 0  # LOCAL_POSITION_NED without an ATTITUDE_QUATERNION within MAX_SKEW_MS
+        self.pose_hz = pose_hz
+        self._intervals_set = False
+        self._last_interval_request = -math.inf
 
     # --- receiving --------------------------------------------------------------------------------------------
     def _pump(self, timeout_s: float = 0.0) -> None:
@@ -121,6 +126,8 @@ class MavlinkLink:
                 self._poses.append((int(msg.time_boot_ms) * 1000, x, (msg, a)))
         elif kind == "COMMAND_ACK":
             self.acks.append((time.time(), int(msg.command), int(msg.result)))
+            if int(msg.command) == self.m.MAV_CMD_SET_MESSAGE_INTERVAL and int(msg.result) == self.m.MAV_RESULT_ACCEPTED:
+                self._intervals_set = True
 
     def _heartbeat(self, msg: Any, src: int) -> None:
         m = self.m
@@ -187,9 +194,15 @@ class MavlinkLink:
             self._override(None)
 
     def keepalive(self) -> None:
-        """While fly waits: the heartbeat and neutral overrides."""
+        """While fly waits: the heartbeat, neutral overrides, and the pose's rate asked for until accepted."""
         self._tick()
         self._override([int(round(self.platform.ardusub.pwm_neutral))] * 6)
+        now = time.monotonic()
+        if self.status is not None and not self._intervals_set and now - self._last_interval_request >= 1.0:
+            m = self.m
+            for msg_id in (m.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, m.MAVLINK_MSG_ID_LOCAL_POSITION_NED):
+                self.command(m.MAV_CMD_SET_MESSAGE_INTERVAL, float(msg_id), 1e6 / self.pose_hz)
+            self._last_interval_request = now
         self._pump()
 
     def command(self, command: int, *params: float) -> None:
@@ -213,8 +226,16 @@ class MavlinkLink:
         return s is not None and s.armed and s.custom_mode == SUB_MODE_MANUAL
 
     def control_state(self) -> str:
+        """Armed or not, the custom mode, and the vehicle's last answer to each command fly sent."""
         s = self.status
-        return "no heartbeat" if s is None else f"{'armed' if s.armed else 'disarmed'}, custom mode {s.custom_mode}"
+        if s is None:
+            return "no heartbeat"
+        last = {cmd: res for _, cmd, res in self.acks}
+        names = {self.m.MAV_CMD_COMPONENT_ARM_DISARM: "arm", self.m.MAV_CMD_DO_SET_MODE: "set mode",
+                 self.m.MAV_CMD_SET_MESSAGE_INTERVAL: "message interval"}
+        answers = "".join(f"; {names.get(c, c)}: {self.m.enums['MAV_RESULT'][r].name if r in self.m.enums['MAV_RESULT'] else r}"
+                          for c, r in last.items())
+        return f"{'armed' if s.armed else 'disarmed'}, custom mode {s.custom_mode}{answers}"
 
     def take_poses(self) -> list[tuple[int, np.ndarray, Any]]:
         self._pump()

@@ -8,7 +8,8 @@ As ArduSub does (sources in docs/pool.md):
   the armed flag and the custom mode; it boots disarmed in MANUAL (custom mode 19);
 * ``COMMAND_LONG`` ``MAV_CMD_COMPONENT_ARM_DISARM`` arms and disarms, ``MAV_CMD_DO_SET_MODE`` (or ``SET_MODE``)
   sets the custom mode, each answered with a ``COMMAND_ACK``; only MANUAL is served (the modes that need
-  ArduSub's attitude and depth controllers are answered ``MAV_RESULT_UNSUPPORTED``), other commands too;
+  ArduSub's attitude and depth controllers are answered ``MAV_RESULT_UNSUPPORTED``), other commands too, except
+  ``MAV_CMD_SET_MESSAGE_INTERVAL`` for the pose's two messages (accepted; they go out every tick anyway);
 * ``RC_CHANNELS_OVERRIDE`` from the ground station (system ``gcs_sysid``, ArduSub's ``SYSID_MYGCS``, 255; others
   are ignored and recorded once) sets the six motion channels (UINT16_MAX: unchanged; 0: released — the SIL
   vehicle has no RC radio, so a released channel reads neutral); armed in MANUAL, the body wrench is
@@ -192,6 +193,9 @@ class MavlinkSilVehicle(ServedVehicle):
                 self._event(self._t, "armed" if arm else "disarmed")
         elif msg.command == m.MAV_CMD_DO_SET_MODE:
             result = self._set_mode(int(msg.param2))
+        elif msg.command == m.MAV_CMD_SET_MESSAGE_INTERVAL and int(msg.param1) in (
+                m.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, m.MAVLINK_MSG_ID_LOCAL_POSITION_NED):
+            pass  # accepted: the pose goes out every tick whatever the rate asked for
         else:
             result = m.MAV_RESULT_UNSUPPORTED
         self._ack(int(msg.command), result, src, msg.get_srcComponent())
