@@ -230,11 +230,13 @@ class MavlinkLink:
         s = self.status
         if s is None:
             return "no heartbeat"
-        last = {cmd: res for _, cmd, res in self.acks}
-        names = {self.m.MAV_CMD_COMPONENT_ARM_DISARM: "arm", self.m.MAV_CMD_DO_SET_MODE: "set mode",
-                 self.m.MAV_CMD_SET_MESSAGE_INTERVAL: "message interval"}
-        answers = "".join(f"; {names.get(c, c)}: {self.m.enums['MAV_RESULT'][r].name if r in self.m.enums['MAV_RESULT'] else r}"
-                          for c, r in last.items())
+        m = self.m
+        names = {m.MAV_CMD_COMPONENT_ARM_DISARM: "arm", m.MAV_CMD_DO_SET_MODE: "set mode",
+                 m.MAV_CMD_SET_MESSAGE_INTERVAL: "message interval"}
+        results = m.enums["MAV_RESULT"]
+        answers = ""
+        for cmd, res in {cmd: res for _, cmd, res in self.acks}.items():  # the last answer to each command
+            answers += f"; {names.get(cmd, cmd)}: {results[res].name if res in results else res}"
         return f"{'armed' if s.armed else 'disarmed'}, custom mode {s.custom_mode}{answers}"
 
     def take_poses(self) -> list[tuple[int, np.ndarray, Any]]:
