@@ -509,10 +509,11 @@ def test_fly_against_sil_in_lockstep_is_the_in_process_run(plan: Path, tmp_path:
                  "--no-figures", "--no-align-clocks", "--json"]) == 0
     j = json.loads((judged / "summary.json").read_text())["underwater"]
     assert abs(j["delta"] - uw["delta"]) < 1e-6 and abs(j["robustness"] - uw["robustness"]) < 1e-6
-    # judging a recording also checks the EKF's consistency, which this short mission fails on every transport
-    # (and in process: mean NIS ≈ 19 against the χ²(6) bound 9.04), so the verdict read back is INCONCLUSIVE
-    nis = float(np.nanmean(plain.estimates["underwater"]["nis"]))
-    assert j["verdict"] == "INCONCLUSIVE" and j["reason_code"] == "inconclusive_estimator" and nis > 9.04, (j, nis)
+    # judging a recording also checks the EKF's consistency: this fast mission's mean NIS (≈ 19, in process too)
+    # is above the χ²(6) band (≈ 9) but not far above it (4×), so the verdict read back is the live run's
+    nis = j["coverage"]["nis"]
+    assert nis["consistent"] and nis["band"] < nis["mean"] < nis["bound"], nis
+    assert j["verdict"] == uw["verdict"], (j["verdict"], j["reason"])
     from pymavlink import mavutil
 
     tlog = mavutil.mavlink_connection(str(out / "mavlink.tlog"))

@@ -675,10 +675,10 @@ def judge_recording(rec: Recording, plan_dir: str | Path | PlanDir, opts: JudgeO
         metrics["verdict"] = "INCONCLUSIVE"
         metrics["reason_code"] = "inconclusive_estimator"
         metrics["reason"] = (f"the EKF's innovations do not fit its model: their mean NIS over the mission is "
-                             f"{nis_check['mean']:.3g}, above the {nis_check['quantile']:g} bound "
-                             f"{nis_check['bound']:.3g} of χ²({nis_check['dof']}) — the recorded wrench or the "
-                             "measurement noise is not what the filter assumes, so d̂ is not an estimate of the "
-                             "disturbance")
+                             f"{nis_check['mean']:.3g}, more than {nis_check['far']:g}× the {nis_check['quantile']:g} "
+                             f"band {nis_check['band']:.3g} of χ²({nis_check['dof']}) — the recorded wrench or the "
+                             "measurement noise is not what the filter assumes (--pose-noise sets the latter), so d̂ "
+                             "is not an estimate of the disturbance")
     metrics["recording"] = c.report()
     # a still pre-roll counted as mission time (only when the start is the first pose sample)
     hints: list[str] = []
