@@ -3,10 +3,12 @@
 :func:`run_campaign` loads the mission, plans, certifies and maps it once (:func:`~spaceval.validation.pipeline.prepare`)
 and keeps that in ``DIR/plan/`` (:func:`~spaceval.validation.pipeline.save_prepared`), which a resume reads instead of
 planning again (:func:`~spaceval.validation.pipeline.load_prepared`: checked against the mission and the manifest),
-ships it (:class:`~spaceval.campaign.execute.CampaignContext`, scattered to every worker once) and submits one task
-per run not yet in the directory. By default the tasks run on a :class:`distributed.LocalCluster` of ``workers``
-processes with one thread each; ``scheduler`` (an address such as ``tcp://10.0.0.5:8786``) uses an existing
-cluster instead (workers started with ``dask worker ADDRESS`` on machines where spaceval is installed). The
+ships it (:class:`~spaceval.campaign.execute.CampaignContext`, held on the cluster as a task's result and copied to
+every worker: :func:`~spaceval.campaign.cluster.ship`) and submits one task per run not yet in the directory. By
+default the tasks run on a :class:`distributed.LocalCluster` of ``workers`` processes with one thread each;
+``scheduler`` (an address such as ``tcp://10.0.0.5:8786``) uses an existing cluster instead (workers started with
+``dask worker ADDRESS`` on machines where the same spaceval is installed: reached, identified and its workers'
+code checked before any work, :mod:`spaceval.campaign.cluster`). The
 client writes each row as its task finishes (:class:`~spaceval.campaign.store.CampaignStore`), so whatever stops
 the campaign (a worker killed — Dask reruns its task elsewhere —, Ctrl-C, ``kill -9`` of the command) loses only
 the runs in flight, and the same command resumes. At the end: ``runs.parquet``, ``summary.json``, the figures,
@@ -20,11 +22,20 @@ import json
 import logging
 import shlex
 import tempfile
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from spaceval.atomic import atomic_write, check_output_target, output_dir
+from spaceval.campaign.cluster import (
+    WorkerWatch,
+    as_they_finish,
+    close,
+    code_identity,
+    connect,
+    local_cluster,
+    ship,
+)
 from spaceval.campaign.execute import WORKER_POOL, CampaignContext, execute_run, fly_pair
 from spaceval.campaign.sampling import PROFILES, CampaignOptions, sample_run
 from spaceval.campaign.store import MANIFEST, PLAN_DIR, TABLE, CampaignStore, identity, manifest
@@ -145,59 +156,22 @@ def rerun(ctx: CampaignContext, index: int, out_dir: str | Path, logs: bool = Fa
     return report["summary"]
 
 
-def _cluster(workers: int, scheduler: str | None, processes: bool, dashboard: str | None) -> tuple[Any, Any]:
-    """(the LocalCluster or None, a client). The local scheduler's HTTP server listens on a free port and serves
-    no dashboard unless ``dashboard`` (an address such as ``:8787``) asks for one: Dask's default port 8787 is
-    often taken by another cluster, which Dask warns about."""
-    from distributed import Client, LocalCluster
-
-    if scheduler:
-        try:
-            return None, Client(scheduler, timeout="20s")
-        except (OSError, TimeoutError, ValueError) as exc:  # unreachable, unresolvable, not an address
-            raise SpacevalError(f"cannot reach the Dask scheduler ({exc})", where=scheduler) from None
-    extra: dict[str, Any] = {"dashboard_address": dashboard} if dashboard else {
-        "dashboard_address": ":0", "scheduler_kwargs": {"dashboard": False}}
-    try:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=processes,
-                               silence_logs=logging.ERROR, **extra)
-    except (OSError, RuntimeError, ValueError) as exc:  # e.g. the dashboard's address cannot be bound or resolved
-        raise SpacevalError(f"cannot start the local Dask cluster ({exc})", where=dashboard or "workers") from None
-    if dashboard:
-        logger.info("dashboard %s", cluster.dashboard_link)
-    return cluster, Client(cluster)
-
-
-def _as_they_finish(client: Any, fn: Any, shipped: Any, indices: list[int], key: str, *args: Any
-                    ) -> Iterator[tuple[int, Any, Exception | None]]:
-    """Submit ``fn(shipped, i, *args)`` for every run index ``i`` (task key ``{key}-{i}``) and yield ``(i, result,
-    None)``, or ``(i, None, exception)`` if the task failed, as the tasks finish; each future is released once
-    its result is taken."""
-    from distributed import as_completed
-
-    futures = [client.submit(fn, shipped, i, *args, key=f"{key}-{i}", pure=False) for i in indices]
-    index_of = {f.key: i for f, i in zip(futures, indices, strict=True)}
-    for fut in as_completed(futures):
-        i = index_of[fut.key]
-        try:
-            out, err = fut.result(), None
-        except Exception as exc:  # noqa: BLE001  (handed to the caller, which records it)
-            out, err = None, exc
-        fut.release()
-        yield i, out, err
-
-
 def run_campaign(mission_path: str | Path, out_dir: str | Path, runs: int, options: CampaignOptions | None = None,
                  *, workers: int = 2, scheduler: str | None = None, worst: int = 3,
                  progress: CampaignProgress | None = None, retry_failed: bool = False, processes: bool = True,
-                 dashboard: str | None = None,
+                 dashboard: str | None = None, worker_wait_s: float | None = None,
                  runner: Callable[..., dict[str, Any]] | None = None) -> dict[str, Any]:
     """Run (or resume) a campaign of ``runs`` runs into ``out_dir`` (see the module docstring); returns the summary.
 
     ``worst``: how many of the worst runs get a full report in ``worst/<i>/``; ``retry_failed``: run again the
     runs whose row records an error; ``processes=False``: a LocalCluster of threads (tests); ``dashboard``: the
-    address of the LocalCluster's Dask dashboard (e.g. ``:8787``; default none); ``runner``: replaces
-    :func:`~spaceval.campaign.execute.run_sample` (tests)."""
+    address of the LocalCluster's Dask dashboard (e.g. ``:8787``; default none); ``worker_wait_s``: how long the
+    runs wait while no worker is connected (at the start or after all left) before the campaign stops (default
+    :data:`~spaceval.campaign.cluster.WORKER_WAIT_S`); ``runner``: replaces
+    :func:`~spaceval.campaign.execute.run_sample` (tests).
+
+    With ``scheduler`` the address is reached (within :data:`~spaceval.campaign.cluster.CONNECT_TIMEOUT_S`) and
+    its workers checked before the directory is touched or the mission planned."""
     options = options or CampaignOptions()
     if not 1 <= runs <= 10**6:
         raise SpacevalError(f"the number of runs must be in [1, 10^6], got {runs}", where="runs")
@@ -206,42 +180,51 @@ def run_campaign(mission_path: str | Path, out_dir: str | Path, runs: int, optio
     if scheduler and dashboard:
         raise SpacevalError("--dashboard applies to the local cluster; an existing scheduler serves its own "
                             "(dask scheduler --dashboard-address)", where="dashboard")
+    if worker_wait_s is not None and not worker_wait_s > 0:
+        raise SpacevalError(f"the wait for workers must be positive, got {worker_wait_s} s", where="worker_wait_s")
     mission = load_mission(mission_path)
     from spaceval.atomic import resumable_dir
 
-    with resumable_dir(out_dir, command="campaign", kind_file=MANIFEST) as root:
-        store = CampaignStore(root)
-        store.precheck(identity(mission, options))  # another campaign's directory: refused before planning
-        saved = root / PLAN_DIR  # the plan, certification and mapping of the first start (a resume reads them)
-        ctx = context(mission, options, saved)
-        man = manifest(mission, ctx.prepared, options)
-        resumed = store.open(man)  # the plan's hash must be the manifest's
-        if ctx.prepared.plan_source is None:  # planned here: a new campaign, or one from before plan/ was saved
-            save_prepared(ctx.prepared, saved)
-        done = store.rows()
-        todo = [i for i in range(runs)
-                if i not in done or (retry_failed and done[i].get("status") != "ok")]
-        logger.info("campaign  %d runs: %d done%s, %d to run", runs, runs - len(todo),
-                    " (resumed)" if resumed else "", len(todo))
-        rows = {i: r for i, r in done.items() if i < runs and i not in todo}
+    # an existing scheduler is reached and its workers checked before the directory is touched or the mission
+    # planned (unreachable, not a scheduler, workers of another spaceval: one line at once)
+    client = connect(scheduler) if scheduler else None
+    expected = code_identity() if scheduler else None  # a LocalCluster's workers are this installation
+    cluster = None
+    try:
+        with resumable_dir(out_dir, command="campaign", kind_file=MANIFEST) as root:
+            store = CampaignStore(root)
+            store.precheck(identity(mission, options))  # another campaign's directory: refused before planning
+            saved = root / PLAN_DIR  # the plan, certification and mapping of the first start (a resume reads them)
+            ctx = context(mission, options, saved)
+            man = manifest(mission, ctx.prepared, options)
+            resumed = store.open(man)  # the plan's hash must be the manifest's
+            if ctx.prepared.plan_source is None:  # planned here: a new campaign, or one from before plan/ was saved
+                save_prepared(ctx.prepared, saved)
+            done = store.rows()
+            todo = [i for i in range(runs)
+                    if i not in done or (retry_failed and done[i].get("status") != "ok")]
+            logger.info("campaign  %d runs: %d done%s, %d to run", runs, runs - len(todo),
+                        " (resumed)" if resumed else "", len(todo))
+            rows = {i: r for i, r in done.items() if i < runs and i not in todo}
 
-        def report() -> None:
-            if progress is not None:
-                ok = [r for r in rows.values() if r.get("status") == "ok"]
-                passed = [r for r in ok if r["uw_verdict"] == "PASS"]
-                fe = sum(r["sp_satisfaction"] == "violated" for r in passed)
-                progress(len(rows), len(rows) - len(ok), fe, len(passed), runs)
+            def report() -> None:
+                if progress is not None:
+                    ok = [r for r in rows.values() if r.get("status") == "ok"]
+                    passed = [r for r in ok if r["uw_verdict"] == "PASS"]
+                    fe = sum(r["sp_satisfaction"] == "violated" for r in passed)
+                    progress(len(rows), len(rows) - len(ok), fe, len(passed), runs)
 
-        report()
-        cluster = client = None
-        try:
+            report()
             if todo or worst:
-                cluster, client = _cluster(workers, scheduler, processes, dashboard)
-                shipped = client.scatter(ctx, broadcast=True)
+                if client is None:
+                    cluster, client = local_cluster(workers, processes, dashboard)
+                watch = WorkerWatch(client, scheduler or "workers", worker_wait_s)
+                shipped = ship(client, ctx, f"spaceval-context-{man['hash'][:16]}", watch)
             if todo:
-                for i, row, exc in _as_they_finish(client, execute_run, shipped, todo,
-                                                   f"spaceval-run-{man['hash'][:8]}", runner):
-                    if exc is not None:  # the task itself failed, e.g. its workers died
+                for i, row, exc in as_they_finish(client, execute_run, shipped, todo,
+                                                  f"spaceval-run-{man['hash'][:8]}", watch, runner,
+                                                  expected=expected, tag=True):
+                    if exc is not None:  # the task itself failed: it killed every worker that tried it
                         row = {"index": i, "status": "error", "error": f"{type(exc).__name__}: {exc}",
                                "traceback": None, "wall_time_s": None}
                     store.write_row(row)
@@ -261,8 +244,8 @@ def run_campaign(mission_path: str | Path, out_dir: str | Path, runs: int, optio
             if chosen:  # flown again on the workers at once; the reports are written here as they come back
                 why = {r["index"]: r["why"] for r in bad}
                 logger.info("worst     runs %s: full reports in worst/<i>/", ", ".join(map(str, chosen)))
-                for i, made, exc in _as_they_finish(client, report_files, shipped, chosen,
-                                                    f"spaceval-worst-{man['hash'][:8]}"):
+                for i, made, exc in as_they_finish(client, report_files, shipped, chosen,
+                                                   f"spaceval-worst-{man['hash'][:8]}", watch, expected=expected):
                     if exc is not None:  # recorded in summary.json; the rows are kept
                         report_errors[i] = f"{type(exc).__name__}: {exc}"
                         logger.warning("worst     run %d: its full report failed (%s)", i, report_errors[i])
@@ -270,16 +253,13 @@ def run_campaign(mission_path: str | Path, out_dir: str | Path, runs: int, optio
                     logger.info("worst     run %d (%s): worst/%d/", i, why[i], i)
                     rerun(ctx, i, root / "worst" / str(i), report=made)
                     reports[i] = f"worst/{i}/index.html"
-        finally:
-            if client is not None:
-                client.close()
-            if cluster is not None:
-                cluster.close()
-        summary["worst_runs"] = [{"index": r["index"], "why": r["why"], "command": commands[r["index"]],
-                                  "report": reports.get(r["index"]),
-                                  **({"report_error": report_errors[r["index"]]} if r["index"] in report_errors
-                                     else {})} for r in bad]
-        summary["files"] = [TABLE, "summary.json", *figures, "index.html", MANIFEST, "runs/", f"{PLAN_DIR}/"]
-        write_index(summary, bad, figures, root, commands, reports)
-        atomic_write(root / "summary.json", to_json(summary) + "\n")
+            summary["worst_runs"] = [{"index": r["index"], "why": r["why"], "command": commands[r["index"]],
+                                      "report": reports.get(r["index"]),
+                                      **({"report_error": report_errors[r["index"]]} if r["index"] in report_errors
+                                         else {})} for r in bad]
+            summary["files"] = [TABLE, "summary.json", *figures, "index.html", MANIFEST, "runs/", f"{PLAN_DIR}/"]
+            write_index(summary, bad, figures, root, commands, reports)
+            atomic_write(root / "summary.json", to_json(summary) + "\n")
+    finally:
+        close(client, cluster)
     return summary
