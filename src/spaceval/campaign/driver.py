@@ -62,13 +62,16 @@ CampaignProgress = Callable[[int, int, int, int, int], None]
 def context(mission: Mission, options: CampaignOptions, saved: str | Path | None = None) -> CampaignContext:
     """The offline stages every run shares: read from ``saved`` (a campaign directory's ``plan/``, written by
     :func:`~spaceval.validation.pipeline.save_prepared`; checked against the mission) if it holds a plan, else
-    planned, certified and mapped here."""
+    planned, certified and mapped here. The options carry both robots' α geometry for that plan
+    (:meth:`~spaceval.campaign.sampling.CampaignOptions.with_plan`: ``--fault-match alpha`` needs it, and with it
+    every faulted run records both robots' α ratios)."""
     check_plants(mission)
     vopts = ValidateOptions(preroll_s=options.preroll_s, compiled=options.compiled)
     if saved is not None and (Path(saved) / "plan.npz").is_file():
         prepared = load_prepared(saved, mission, vopts)
     else:
         prepared = prepare(mission, vopts)
+    options = options.with_plan(prepared, mission.underwater, mission.space)
     return CampaignContext(mission, prepared, mission.underwater, mission.space, options)
 
 
