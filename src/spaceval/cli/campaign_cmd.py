@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import re
 import sys
 from typing import Any
@@ -156,9 +155,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
                             where="--plan")
     if args.rerun is not None:
         saved = None if args.plan is None else saved_plan_dir(args.plan)
-        ctx = context(load_mission(args.mission), opts, saved=saved)
-        ctx = dataclasses.replace(ctx, options=opts.with_plan(ctx.prepared, ctx.underwater, ctx.space))
-        s = rerun(ctx, args.rerun, args.out)
+        s = rerun(context(load_mission(args.mission), opts, saved=saved), args.rerun, args.out)
         if args.json:
             print_json(s)
         else:
