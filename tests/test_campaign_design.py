@@ -397,3 +397,30 @@ def test_rerun_with_the_alpha_match_records_it(tmp_path: Path, capsys) -> None:
     assert smp["fault"] == "weakened" and smp["fault_match"] == "alpha"
     assert 0 <= smp["fault_uw_factor"] <= 1 and math.isfinite(smp["fault_uw_alpha_ratio"])
     assert smp["weight"] > 0
+
+
+@pytest.mark.parametrize("kw", [
+    {},
+    {"scale_distribution": "premise"},
+    {"scale_distribution": "premise", "premise_share": 0.6, "fault_match": "alpha", "max_scale": 1.5,
+     "fault_probability": 0.1, "profiles": ("gusts", "switching"), "preroll_s": 3.0, "compiled": False},
+])
+def test_the_rerun_command_names_every_sampling_option(kw: dict) -> None:
+    """``cli_command`` (the worst runs' re-creating commands) parses back to the campaign's own options: a premise
+    design's --scale-distribution/--premise-share included (without them a rerun drew another sample)."""
+    import dataclasses
+    import shlex
+
+    from spaceval.campaign.driver import cli_command
+    from spaceval.campaign.sampling import CampaignOptions
+    from spaceval.cli import build_parser
+    from spaceval.cli.campaign_cmd import options_from_args
+
+    mission = ROOT / "tests" / "data" / "campaign_small.yaml"
+    opts = CampaignOptions(seed=7, **kw)
+    argv = shlex.split(cli_command(mission, opts, 17, "out/run17"))
+    assert argv[:2] == ["spaceval", "campaign"] and argv[argv.index("--rerun") + 1] == "17"
+    back = options_from_args(build_parser().parse_args(argv[1:]))
+    for f in dataclasses.fields(CampaignOptions):
+        if f.name not in ("fault_alphas",):
+            assert getattr(back, f.name) == getattr(opts, f.name), f.name

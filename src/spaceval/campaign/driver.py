@@ -104,6 +104,10 @@ def cli_command(mission_path: str | Path, options: CampaignOptions, index: int, 
         parts.append("--no-compile")
     if options.fault_match != d.fault_match:
         parts += ["--fault-match", options.fault_match]
+    if options.scale_distribution != d.scale_distribution:
+        parts += ["--scale-distribution", options.scale_distribution]
+        if options.premise_share != d.premise_share:
+            parts += ["--premise-share", repr(options.premise_share)]
     for role, spec in sorted(options.controllers.items()):
         entry = spec.entry
         target, sep, attr = entry.rpartition(":")

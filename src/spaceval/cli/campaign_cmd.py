@@ -138,18 +138,26 @@ def _misses(m: dict[str, Any]) -> str:
     return f"{m['misses']} of {m['space_satisfied']}: " + (", ".join(parts) or "none")
 
 
+def options_from_args(args: argparse.Namespace) -> Any:
+    """The :class:`~spaceval.campaign.sampling.CampaignOptions` the command line names (what
+    :func:`~spaceval.campaign.driver.cli_command` writes back for a rerun)."""
+    from spaceval.campaign.sampling import PROFILES, CampaignOptions
+    from spaceval.mission import load_mission
+
+    controllers = controllers_from_args(args, load_mission(args.mission))
+    return CampaignOptions(seed=args.seed, max_scale=args.max_scale, fault_probability=args.fault_probability,
+                           profiles=args.profiles or PROFILES, preroll_s=args.preroll, compiled=not args.no_compile,
+                           fault_match=args.fault_match, controllers=controllers,
+                           scale_distribution=args.scale_distribution, premise_share=args.premise_share)
+
+
 def cmd_campaign(args: argparse.Namespace) -> int:
     from spaceval.campaign.driver import context, rerun, run_campaign, saved_plan_dir
-    from spaceval.campaign.sampling import PROFILES, CampaignOptions
     from spaceval.mission import load_mission
 
     quiet = args.quiet or args.json
     configure_logging(verbose=not quiet)
-    controllers = controllers_from_args(args, load_mission(args.mission))
-    opts = CampaignOptions(seed=args.seed, max_scale=args.max_scale, fault_probability=args.fault_probability,
-                           profiles=args.profiles or PROFILES, preroll_s=args.preroll, compiled=not args.no_compile,
-                           fault_match=args.fault_match, controllers=controllers,
-                           scale_distribution=args.scale_distribution, premise_share=args.premise_share)
+    opts = options_from_args(args)
     if args.plan is not None and args.rerun is None:
         raise SpacevalError("--plan goes with --rerun I (a campaign keeps and reuses its own plan in DIR/plan/)",
                             where="--plan")
