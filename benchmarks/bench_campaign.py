@@ -222,6 +222,12 @@ def _differences(before: list[dict], after: list[dict]) -> list[tuple[str, str]]
         rows.append(("largest differences", ", ".join(f"{k} {v:.2g}" for k, v in worst)))
     else:
         rows.append(("largest differences", "none: every outcome column equal"))
+    for col in ("uw_robustness", "sp_robustness", "uw_delta", "sp_delta", "uw_delivered_scale", "sp_delivered_scale"):
+        d = sorted(abs(float(a[col]) - float(b[col])) for b, a in zip(before, after, strict=True)
+                   if isinstance(a.get(col), (int, float)) and isinstance(b.get(col), (int, float)))
+        if d:
+            rows.append((f"  |Δ {col}|", f"median {statistics.median(d):.2g}, max {d[-1]:.2g}, "
+                                         f"{sum(v > 1e-6 for v in d)} of {len(d)} runs above 1e-6"))
     return rows
 
 
@@ -260,6 +266,7 @@ def main() -> None:
                     help="measure the per-run build costs alone over K runs in this process (0: not)")
     ap.add_argument("--plan", type=Path, default=None, metavar="DIR",
                     help="a saved plan of the mission (`spaceval plan -o DIR`) for the build costs (default: plan)")
+    ap.add_argument("--rows", type=Path, default=None, metavar="FILE", help="write both codes' rows (JSON) here")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     mission = args.mission.resolve()
@@ -268,6 +275,8 @@ def main() -> None:
         return
     if not args.no_ab:
         before, after = ab(mission, args.runs, args.preroll, args.seed, args.before)
+        if args.rows is not None:
+            args.rows.write_text(json.dumps({"before": before, "after": after, "before_rev": args.before}))
         ab_report(mission, args.before, before, after)
     rows: list[tuple[str, str]] = []
     if args.builds:
