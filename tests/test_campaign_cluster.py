@@ -14,7 +14,7 @@ ports), as on the machines of a real cluster.
 * an address where no scheduler answers (a refused port, a port that never answers, one that answers HTTP, a
   worker's address) is one error line, within the bound (cluster.CONNECT_TIMEOUT_S).
 
-Kept cheap: the first three share one cluster (its two workers build their controllers once) and fly 4 runs
+Kept cheap: the first three share one cluster (its two workers build their controllers once) and fly 6 runs
 each; the reference is a LocalCluster of one thread in this process (test_campaign.py shows it gives the table of
 the default 2-process LocalCluster). Every process is started in its own session and killed with its group at
 the end of its test (or of the module), whatever happened.
@@ -49,7 +49,7 @@ from .conftest import ROOT
 
 SMALL = ROOT / "tests" / "data" / "campaign_small.yaml"
 ARGS = ["--preroll", "1", "--seed", "3"]
-RUNS = 4
+RUNS = 6  # a few more than the 2 workers' first rounds: a kill always finds runs still to fly
 DASK = Path(sys.executable).with_name("dask")  # the venv's `dask` command
 SRC = Path(spaceval.__file__).resolve().parents[1]  # where this spaceval is imported from
 DEADLINE_S = 300.0  # no step of these tests waits longer (a loaded machine is slow, not stuck)
@@ -358,23 +358,24 @@ def test_a_worker_killed_mid_campaign_loses_and_duplicates_nothing(shared: Share
 def test_when_every_worker_holding_the_context_died_a_new_one_gets_it(dask: Dask, reference: Path,
                                                                      tmp_path: Path) -> None:
     """The one worker dies while it flies run 1; it held the campaign's context (nobody else did). A worker that
-    joins then computes the context again and flies run 1: no run is lost or recorded as failed (a scattered
+    joins then computes the context again and flies the rest: no run is lost or recorded as failed (a scattered
     context would have been lost with its holder, and the runs waiting on it cancelled)."""
     address = dask.scheduler()
     first = dask.worker(address, "first")
     dask.workers(address, 1)
     out = _seeded(reference, tmp_path / "replaced")
-    campaign = Background(run_campaign, SMALL, out, 2, CampaignOptions(seed=3, preroll_s=1.0), scheduler=address,
+    campaign = Background(run_campaign, SMALL, out, 3, CampaignOptions(seed=3, preroll_s=1.0), scheduler=address,
                           worst=0)
     _until("the first row", lambda: _worker_of(out), [campaign])
     kill(first)
     dask.worker(address, "second")
     summary, error = campaign.outcome()
     assert error is None, error
-    assert (summary["completed"], summary["failed"]) == (2, 0)
+    assert (summary["completed"], summary["failed"]) == (3, 0)
     ref = _row_files(reference)
-    assert _row_files(out) == {k: ref[k] for k in ("run-000000.json", "run-000001.json")}
-    assert _worker_of(out)[1] == dask.names(address)["second"]
+    assert _row_files(out) == {f"run-{i:06d}.json": ref[f"run-{i:06d}.json"] for i in range(3)}
+    by = _worker_of(out)
+    assert by[0] != dask.names(address)["second"] and by[2] == dask.names(address)["second"]
 
 
 def test_a_lost_scheduler_stops_the_command_with_one_line(dask: Dask, reference: Path, tmp_path: Path) -> None:
