@@ -177,8 +177,9 @@ def run_campaign(mission_path: str | Path, out_dir: str | Path, runs: int, optio
     :data:`~spaceval.campaign.cluster.WORKER_WAIT_S`); ``runner``: replaces
     :func:`~spaceval.campaign.execute.run_sample` (tests).
 
-    With ``scheduler`` the address is reached (within :data:`~spaceval.campaign.cluster.CONNECT_TIMEOUT_S`) and
-    its workers checked before the directory is touched or the mission planned."""
+    With ``scheduler`` the address is reached (within :data:`~spaceval.campaign.cluster.CONNECT_TIMEOUT_S`), and
+    the scheduler and its workers checked for this spaceval, before the directory is touched or the mission
+    planned."""
     options = options or CampaignOptions()
     if not 1 <= runs <= 10**6:
         raise SpacevalError(f"the number of runs must be in [1, 10^6], got {runs}", where="runs")
@@ -192,8 +193,8 @@ def run_campaign(mission_path: str | Path, out_dir: str | Path, runs: int, optio
     mission = load_mission(mission_path)
     from spaceval.atomic import resumable_dir
 
-    # an existing scheduler is reached and its workers checked before the directory is touched or the mission
-    # planned (unreachable, not a scheduler, workers of another spaceval: one line at once)
+    # an existing scheduler is reached, and it and its workers checked, before the directory is touched or the
+    # mission planned (unreachable, not a scheduler, another spaceval: one line at once)
     client = connect(scheduler) if scheduler else None
     expected = code_identity() if scheduler else None  # a LocalCluster's workers are this installation
     cluster = None
