@@ -421,7 +421,8 @@ def test_cli_logging_follows_the_current_stderr() -> None:
 
 
 @pytest.mark.parametrize("arg", [["--dashboard", "abc"], ["--dashboard", ":99999"], ["--scheduler", "notanaddress"],
-                                 ["--scheduler", "tcp://:8786"]])
+                                 ["--scheduler", "tcp://:8786"], ["--wait-workers", "5"], ["--wait-workers", "0"],
+                                 ["--wait-workers", "nan"]])
 def test_campaign_addresses_are_checked_before_any_work(tmp_path: Path, capsys, arg: list[str]) -> None:
     """Dask's own errors for these came as tracebacks after the plan was made."""
     code = main(["campaign", str(ROOT / "missions" / "planar.yaml"), "--runs", "1", "-o", str(tmp_path / "c"), *arg])

@@ -55,7 +55,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     where.add_argument("--workers", type=whole(1, 1024, "workers"), default=2, metavar="W",
                        help="local Dask worker processes, one thread each (default 2)")
     where.add_argument("--scheduler", metavar="ADDRESS", type=address("scheduler"),
-                       help="an existing Dask scheduler, e.g. tcp://10.0.0.5:8786 (workers need spaceval installed)")
+                       help="an existing Dask scheduler, e.g. tcp://10.0.0.5:8786 (the scheduler and every worker "
+                            "need the same spaceval installed: checked before any run)")
+    p.add_argument("--wait-workers", type=real(0.0, 7 * 86400.0, lo_open=True, name="wait-workers"), default=None,
+                   metavar="SECONDS",
+                   help="with --scheduler: how long to wait for a worker to connect (at the start, or when every "
+                        "worker left) before stopping (default 600; a SLURM job may queue longer)")
     p.add_argument("--dashboard", metavar="ADDRESS", default=None, type=address("dashboard"),
                    help="serve the local cluster's Dask dashboard there, e.g. :8787 (default: none)")
     p.add_argument("--seed", type=seed, default=0, help="campaign seed, 0 to 2^32 − 1 (default 0); run i's scenario "
@@ -158,6 +163,9 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     quiet = args.quiet or args.json
     configure_logging(verbose=not quiet)
     opts = options_from_args(args)
+    if args.wait_workers is not None and args.scheduler is None:
+        raise SpacevalError("only with --scheduler (a local cluster starts its own workers)",
+                            where="--wait-workers")
     if args.plan is not None and args.rerun is None:
         raise SpacevalError("--plan goes with --rerun I (a campaign keeps and reuses its own plan in DIR/plan/)",
                             where="--plan")
@@ -177,7 +185,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     try:
         s = run_campaign(args.mission, args.out, args.runs, opts, workers=args.workers, scheduler=args.scheduler,
                          worst=args.worst, progress=bar, retry_failed=args.retry_failed,
-                         dashboard=args.dashboard)
+                         dashboard=args.dashboard, worker_wait_s=args.wait_workers)
     finally:
         bar.close()
     if args.json:
