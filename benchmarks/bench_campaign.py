@@ -261,6 +261,8 @@ def main() -> None:
     ap.add_argument("--preroll", type=float, default=5.0)
     ap.add_argument("--before", default=BEFORE, metavar="REV", help=f"the code before (git revision; default {BEFORE})")
     ap.add_argument("--no-ab", action="store_true", help="skip the before/after comparison")
+    ap.add_argument("--no-campaigns", action="store_true",
+                    help="the earlier spelling of --no-ab (e.g. with --builds K: only the build costs)")
     ap.add_argument("--cluster", action="store_true", help="also the Dask campaigns with 1 and 2 workers")
     ap.add_argument("--builds", type=int, default=0, metavar="K",
                     help="measure the per-run build costs alone over K runs in this process (0: not)")
@@ -273,7 +275,7 @@ def main() -> None:
     if args.worker:
         worker(mission, args.preroll, args.seed)
         return
-    if not args.no_ab:
+    if not (args.no_ab or args.no_campaigns):
         before, after = ab(mission, args.runs, args.preroll, args.seed, args.before)
         if args.rows is not None:
             args.rows.write_text(json.dumps({"before": before, "after": after, "before_rev": args.before}))
