@@ -101,7 +101,7 @@ def _breakdown(ms: list[dict[str, Any]], sat: int) -> dict[str, Any]:
                        "by_profile": {p: sum(r.get("profile") == p for r in sel) for p in PROFILES},
                        "median_scale": float(np.median([r["scale"] for r in sel])) if sel else None}
         dims = [str(r["uw_deviation_dim"]) for r in sel if r.get("uw_deviation_dim") is not None]
-        if dims:  # rows that record which dimension set δ (docs/campaign_design.md: a column asked of execute)
+        if dims:  # rows that record which dimension set δ (docs/campaigns.md: a column asked of execute)
             by_cause[c]["by_deviation_dim"] = {d: dims.count(d) for d in sorted(set(dims))}
     return {"misses": len(ms), "space_satisfied": sat, "miss_rate": _share(len(ms), sat), "by_cause": by_cause,
             "by_reason": {x: sum(reason(r) == x for r in ms) for x in REASONS}}

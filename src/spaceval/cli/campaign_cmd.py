@@ -70,7 +70,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--scale-distribution", choices=("uniform", "premise"), default="uniform",  # SCALE_DISTRIBUTIONS
                    help="how the scale is drawn: uniform on [0, S] (default), or premise: a share (--premise-share) "
                         "uniform on [0, 1] and the rest uniform on [0, S], each run weighted back to the uniform "
-                        "(docs/campaign_design.md)")
+                        "(docs/campaigns.md)")
     p.add_argument("--premise-share", type=real(0.0, 0.99), default=0.8, metavar="F",
                    help="with --scale-distribution premise: the share of runs drawn on [0, 1] (default 0.8)")
     p.add_argument("--fault-probability", type=real(0.0, 1.0), default=0.3, metavar="P",
@@ -83,7 +83,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="which thruster fails on each robot: the same index (default); underwater the one whose "
                         "loss leaves the closest share of the control authority (force and torque envelopes); or "
                         "alpha: the underwater fault whose α under the fault along the plan keeps the space "
-                        "robot's share of α (docs/campaign_design.md)")
+                        "robot's share of α (docs/campaigns.md)")
     add_controller_args(p)
     p.add_argument("--no-compile", action="store_true", help="do not compile the NMPC (slower, no C compiler)")
     p.add_argument("--worst", type=whole(0, 100, "worst"), default=3, metavar="K",

@@ -242,7 +242,7 @@ def _design(summary: dict[str, Any]) -> str:
     out = ["<h2 id='design'>Sampling design</h2>",
            "<p class='note'>Unweighted rates are rates under the design's own distribution. A weighted design also "
            "re-weights every row to the uniform scale distribution on [0, max_scale] (Hájek estimate; Clopper–Pearson "
-           "interval at Kish's effective sample size; docs/campaign_design.md).</p>", table(rows, ("design", "value"),
+           "interval at Kish's effective sample size; docs/campaigns.md).</p>", table(rows, ("design", "value"),
                                                                                            row_header=True)]
     wt, wb = summary.get("weighted"), (summary.get("within_space_bounds") or {}).get("weighted")
     if wt or wb:
@@ -267,7 +267,7 @@ def _misses(summary: dict[str, Any]) -> str:
         return ""
     out = ["<h2 id='misses'>Misses by cause</h2>",
            "<p class='note'>A miss: underwater FAIL while the space run satisfied φ. Each gets the first cause of the "
-           "list that applies (docs/campaign_design.md); reasons: φ_uw violated with d̂ inside, d̂ outside α*·D_uw "
+           "list that applies (docs/campaigns.md); reasons: φ_uw violated with d̂ inside, d̂ outside α*·D_uw "
            "with φ_uw satisfied, or both.</p>"]
     for key, title in (("all", "All runs"), ("within_space_bounds", "Within the premise (space d̂ inside α*·D_sp)")):
         b = m.get(key) or {}
