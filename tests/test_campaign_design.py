@@ -1,4 +1,4 @@
-"""Campaign design (docs/campaign_design.md): faults matched by α under the fault, the premise-favouring scale
+"""Campaign design (docs/campaigns.md): faults matched by α under the fault, the premise-favouring scale
 mixture and its weights, weighted rates, the misses by cause, and the CLI's new options."""
 
 from __future__ import annotations
