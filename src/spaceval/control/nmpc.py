@@ -1063,7 +1063,9 @@ class _NMPCBase:
     def _prediction(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         _, X, U = self._buffer_views(w)
         sub = self.subspace
-        return sub.expand_states(X.copy()), sub.expand_inputs(U.copy())
+        if sub.full:
+            return X.copy(), U.copy()
+        return sub.expand_states(X), sub.expand_inputs(U)  # (new arrays)
 
 
 def planar_qp_exact(platform: Platform) -> bool:

@@ -75,20 +75,32 @@ class Subspace:
         return self.xs.index(j) if j in self.xs else None
 
     def expand_states(self, X: np.ndarray) -> np.ndarray:
-        """Kept states (n, nx) -> full states (n, 13), the others 0."""
+        """Kept states (n, nx) -> full states (n, 13), the others 0 (``X`` itself for the full space)."""
         if self.full:
             return X
         out = np.zeros((X.shape[0], NX))
-        out[:, list(self.xs)] = X
+        out[:, _index(self.xs)] = X
         return out
 
     def expand_inputs(self, U: np.ndarray) -> np.ndarray:
-        """Kept inputs (n, nu) or (nu,) -> full inputs (n, 6) or (6,), the others 0."""
+        """Kept inputs (n, nu) or (nu,) -> full inputs (n, 6) or (6,), the others 0 (``U`` itself for the full
+        space)."""
         if self.full:
             return U
         out = np.zeros((*U.shape[:-1], NU))
-        out[..., list(self.us)] = U
+        out[..., _index(self.us)] = U
         return out
+
+
+_INDEX: dict[tuple[int, ...], np.ndarray] = {}
+
+
+def _index(idx: tuple[int, ...]) -> np.ndarray:
+    """``idx`` as an index array, made once."""
+    a = _INDEX.get(idx)
+    if a is None:
+        a = _INDEX[idx] = np.array(idx, dtype=np.intp)
+    return a
 
 
 def _embed(v: Any, idx: tuple[int, ...], n: int) -> Any:
