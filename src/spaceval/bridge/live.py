@@ -83,7 +83,9 @@ class FlyOptions:
     controller: Any = None
     status: bool = True  # the terminal status line
     foxglove: str | None = None  # HOST:PORT of a live Foxglove view (spaceval.bridge.liveview)
+    figures: bool = True  # the report's figures and index.html (off: summary.json, logs and the recording only)
     mavlink_sysid: int = 255  # ArduSub: fly's MAVLink system id (the vehicle's SYSID_MYGCS)
+    pose_source: str = "local_position_ned"  # ArduSub: where the pose comes from (spaceval.bridge.mavlink_pose)
 
     def __post_init__(self) -> None:
         if self.side not in ("underwater", "space"):
@@ -95,6 +97,9 @@ class FlyOptions:
             raise SpacevalError(f"--wait must be in (0, 3600] s, got {self.wait_s}", where="--wait")
         if not 1 <= self.mavlink_sysid <= 255:
             raise SpacevalError(f"--mavlink-sysid must be in [1, 255], got {self.mavlink_sysid}", where="--mavlink-sysid")
+        from spaceval.bridge.mavlink_pose import parse_pose_source
+
+        parse_pose_source(self.pose_source)
 
 
 def flight_scenario(prepared: Prepared, side: str, seed: int = 0, compiled: bool = True,
@@ -198,16 +203,39 @@ class LiveResult:
     log: Any
 
 
-def open_link(robot: str, opts: FlyOptions, platform: Any, pose_hz: float) -> tuple[Any, Participant | None]:
-    """The link to ``robot`` (``px4:NS`` on DDS, ``ardusub:CONNECTION`` on MAVLink: its pose asked for at
-    ``pose_hz``) and the DDS participant if one was started."""
+def pose_source(scheme: str, text: str) -> Any:
+    """``--pose-source`` for a robot of ``scheme`` (:func:`parse_robot`): a
+    :class:`~spaceval.bridge.mavlink_pose.PoseSource`; only the default for ``px4``."""
+    from spaceval.bridge.mavlink_pose import DEFAULT_SOURCE, parse_pose_source
+
+    source = parse_pose_source(text)
+    if scheme == "px4" and source.kind != DEFAULT_SOURCE:
+        raise SpacevalError(f"--pose-source {text}: only for ardusub: robots (a px4: robot's pose is its "
+                            "fmu/out/vehicle_odometry)", where="--pose-source")
+    return source
+
+
+def open_link(robot: str, opts: FlyOptions, platform: Any, pose_hz: float,
+              twist: tuple[float, float] = (0.04, 0.05)) -> tuple[Any, Participant | None]:
+    """The link to ``robot`` (``px4:NS`` on DDS, ``ardusub:CONNECTION`` on MAVLink: its pose from
+    ``opts.pose_source``, asked for at ``pose_hz``; ``twist``: the velocity window and low-pass [s] of a source
+    without velocities) and the DDS participant if one was started."""
     scheme, rest = parse_robot(robot)
+    source = pose_source(scheme, opts.pose_source)
     if scheme == "px4":
         dds = Participant(opts.domain)
         return Px4Link(dds, P.Px4Topics(rest, opts.release), platform), dds
     from spaceval.bridge.mavlink_link import MavlinkLink
 
-    return MavlinkLink(rest, platform, sysid=opts.mavlink_sysid, pose_hz=pose_hz), None
+    dds = Participant(opts.domain) if source.kind == "dds" else None
+    try:
+        link = MavlinkLink(rest, platform, sysid=opts.mavlink_sysid, pose_hz=pose_hz, pose=source, twist=twist,
+                           participant=dds)
+    except BaseException:
+        if dds is not None:
+            dds.close()
+        raise
+    return link, dds
 
 
 def fly_robot(prepared: Prepared, robot: str, out_dir: Path, opts: FlyOptions) -> LiveResult:
@@ -215,7 +243,8 @@ def fly_robot(prepared: Prepared, robot: str, out_dir: Path, opts: FlyOptions) -
     into ``out_dir`` (an existing staging directory): see the module docstring."""
     sc = flight_scenario(prepared, opts.side, opts.seed, opts.compiled, opts.controller)
     flight = prepare_flight(sc)
-    link, dds = open_link(robot, opts, sc.platform, sc.rates.sim_hz)
+    sensor = sc.plant.sensor
+    link, dds = open_link(robot, opts, sc.platform, sc.rates.sim_hz, (sensor.velocity_window_s, sensor.lowpass_tau_s))
     ws = sc.mission.workspace
     lo = np.array([ws.get(d, (-math.inf, math.inf))[0] for d in ("x", "y", "z")])
     hi = np.array([ws.get(d, (-math.inf, math.inf))[1] for d in ("x", "y", "z")])
@@ -246,7 +275,8 @@ def fly_robot(prepared: Prepared, robot: str, out_dir: Path, opts: FlyOptions) -
             _wait(link, vehicle.has_pose, opts.wait_s, "the vehicle's pose")
             _wait(link, lambda: link.status is not None, opts.wait_s, "the vehicle's status")
             if opts.arm:
-                _stream(link, 1.2)  # PX4 accepts OFFBOARD after a second of proof of life
+                if isinstance(link, Px4Link):
+                    _stream(link, 1.2)  # PX4 accepts OFFBOARD after a second of proof of life (ArduSub at once)
                 link.arm()
             _wait(link, lambda: link.in_control, opts.wait_s, f"the vehicle armed and in {mode}")
             if opts.start == "enter":
@@ -359,9 +389,10 @@ def _write(prepared: Prepared, sc: Scenario, log: Any, sup: Supervisor, stop: Sa
 
     extra = {"robot": robot, "side": opts.side,
              "stopped": None if stop is None else {"cause": stop.cause, "t": stop.t, "detail": stop.detail},
-             "supervisor_events": sup.events, "link": link_figures(vehicle_, log, sc.preroll_s)}
+             "supervisor_events": sup.events,
+             "link": {"pose": vehicle_.link.pose_name, **link_figures(vehicle_, log, sc.preroll_s)}}
     if log is not None:
-        result = ValidationResult(prepared.mission, ValidateOptions(seed=opts.seed, logs=True, figures=True),
+        result = ValidationResult(prepared.mission, ValidateOptions(seed=opts.seed, logs=True, figures=opts.figures),
                                   prepared.plan, prepared.certification, prepared.mapping,
                                   {opts.side: RunResult(sc, log, judge(sc, log))}, plan_source=prepared.plan_source,
                                   extra=extra)

@@ -12,11 +12,14 @@ As a ground station (system :data:`~spaceval.bridge.mavlink_io.GCS_SYSID`, ArduS
   after a ``NAMED_VALUE_INT`` :data:`~spaceval.bridge.mavlink_io.SAMPLE_TAG` naming the pose it answers; while
   fly waits it streams neutral (1500 µs) overrides at 10 Hz, so that ArduSub's pilot-input failsafe
   (``FS_PILOT_TIMEOUT``, 3 s: neutral and disarm) does not fire;
-* reads the pose from the vehicle's ``LOCAL_POSITION_NED`` (NED position and velocity) with the latest
-  ``ATTITUDE_QUATERNION`` (FRD → NED attitude, FRD body rates) — ArduSub's estimate, fed with the lab's motion
-  capture (``VISION_POSITION_ESTIMATE`` / ``ATT_POS_MOCAP`` into the autopilot) — converted to ENU/FLU by
-  :mod:`spaceval.models.frames`, stamped ``time_boot_ms``; it asks for both at ``pose_hz`` with
-  ``MAV_CMD_SET_MESSAGE_INTERVAL`` (once a second while fly waits, until the vehicle accepts).
+* reads the pose from its ``pose`` source (:mod:`spaceval.bridge.mavlink_pose`): by default the vehicle's
+  ``LOCAL_POSITION_NED`` with the latest ``ATTITUDE_QUATERNION`` — ArduSub's estimate, fed with the lab's motion
+  capture — for which it asks at ``pose_hz`` with ``MAV_CMD_SET_MESSAGE_INTERVAL`` (once a second while fly
+  waits, until the vehicle accepts); or the mocap's own ``ATT_POS_MOCAP``, ``VISION_POSITION_ESTIMATE`` or
+  ``ODOMETRY`` on the same link, or ``VehicleOdometry`` on a DDS topic; converted to ENU/FLU by
+  :mod:`spaceval.models.frames`, stamped with the source's stamp;
+* counts the vehicle as gone when its heartbeat has been silent for :data:`HEARTBEAT_LOST_S` (not in control: the
+  supervisor trips ``vehicle``), which a pose from elsewhere (the mocap) would not show.
 
 :meth:`zero` sends neutral overrides (three times: UDP drops datagrams); :meth:`release` gives the channels back
 (0 on channels 1–8, as common.xml defines ``RC_CHANNELS_OVERRIDE``), after neutral. Everything sent and
@@ -43,13 +46,13 @@ from spaceval.bridge.mavlink_io import (
     override_values,
     send_together,
 )
-from spaceval.models.frames import state_from_ned
+from spaceval.bridge.mavlink_pose import DEFAULT, PoseSource, make_reader
 from spaceval.platforms import ardusub
 from spaceval.platforms.loader import Platform
 
 HEARTBEAT_S = 1.0
-#: the largest gap [ms] between a LOCAL_POSITION_NED and the ATTITUDE_QUATERNION it is paired with
-MAX_SKEW_MS = 50
+#: the vehicle is gone after this long without its heartbeat (ArduSub sends it at 1 Hz) [s]
+HEARTBEAT_LOST_S = 3.0
 
 
 @dataclass
@@ -65,18 +68,21 @@ class VehicleStatus:
 
 class MavlinkLink:
     """See the module docstring. ``device``: a pymavlink connection string
-    (:func:`~spaceval.bridge.mavlink_io.parse_connection`); ``platform``: the robot (its ``ardusub`` block)."""
+    (:func:`~spaceval.bridge.mavlink_io.parse_connection`); ``platform``: the robot (its ``ardusub`` block);
+    ``pose``: where the pose comes from (``twist``: the sensor's velocity window and low-pass [s] for a source
+    without velocities; ``participant``: the DDS participant of a ``dds:`` source)."""
 
     control_mode = "MANUAL"
 
     def __init__(self, device: str, platform: Platform, sysid: int = GCS_SYSID, compid: int = GCS_COMPID,
-                 pose_hz: float = 100.0) -> None:
+                 pose_hz: float = 100.0, pose: PoseSource = DEFAULT,
+                 twist: tuple[float, float] = (0.04, 0.05), participant: Any = None) -> None:
         self.platform = platform
         self.channels = ardusub.channel_order(platform)  # refuses a platform without the ardusub block
         self.mu = mavlink()
         self.m = self.mu.mavlink
         self.name = f"ardusub:{device}"
-        self.pose_name = f"LOCAL_POSITION_NED + ATTITUDE_QUATERNION on {device}"
+        self.pose = make_reader(pose, device, *twist, participant=participant)
         self.conn = connect(device, sysid, compid, "--robot")
         self.sysid = sysid
         self.status: VehicleStatus | None = None
@@ -86,11 +92,9 @@ class MavlinkLink:
         self.received: list[tuple[float, Any]] = []
         #: per control step: (wall, stamp µs of the pose answered, the wrench the override is expected to produce)
         self.wrenches: list[tuple[float, int, np.ndarray]] = []
-        self._att: Any = None
-        self._poses: list[tuple[int, np.ndarray, Any]] = []
         self._last_hb = -math.inf
+        self._vehicle_hb = -math.inf  # time.monotonic() of the vehicle's last heartbeat
         self._pwm = [int(round(platform.ardusub.pwm_neutral))] * 6
-        self.unpaired = 0  # LOCAL_POSITION_NED without an ATTITUDE_QUATERNION within MAX_SKEW_MS
         self.pose_hz = pose_hz
         self._intervals_set = False
         self._last_interval_request = -math.inf
@@ -111,19 +115,10 @@ class MavlinkLink:
         src = msg.get_srcSystem()
         if kind == "HEARTBEAT":
             self._heartbeat(msg, src)
+        elif kind in self.pose.messages and src != self.sysid:
+            self.pose.handle(msg, None if self.status is None else self.status.system)
         elif self.status is None or src != self.status.system:
             return
-        elif kind == "ATTITUDE_QUATERNION":
-            self._att = msg
-        elif kind == "LOCAL_POSITION_NED":
-            a = self._att
-            if a is None or abs(int(msg.time_boot_ms) - int(a.time_boot_ms)) > MAX_SKEW_MS:
-                self.unpaired += 1
-                return
-            x = state_from_ned(np.array([msg.x, msg.y, msg.z]), np.array([a.q1, a.q2, a.q3, a.q4]),
-                               np.array([msg.vx, msg.vy, msg.vz]), np.array([a.rollspeed, a.pitchspeed, a.yawspeed]))
-            if np.all(np.isfinite(x)):
-                self._poses.append((int(msg.time_boot_ms) * 1000, x, (msg, a)))
         elif kind == "COMMAND_ACK":
             self.acks.append((time.time(), int(msg.command), int(msg.result)))
             if int(msg.command) == self.m.MAV_CMD_SET_MESSAGE_INTERVAL and int(msg.result) == self.m.MAV_RESULT_ACCEPTED:
@@ -138,6 +133,7 @@ class MavlinkLink:
             return
         self.status = VehicleStatus(src, msg.get_srcComponent(), bool(msg.base_mode & m.MAV_MODE_FLAG_SAFETY_ARMED),
                                     int(msg.custom_mode), int(msg.system_status))
+        self._vehicle_hb = time.monotonic()
 
     # --- sending ----------------------------------------------------------------------------------------------
     def _send(self, msg: Any) -> None:
@@ -198,9 +194,10 @@ class MavlinkLink:
         self._tick()
         self._override([int(round(self.platform.ardusub.pwm_neutral))] * 6)
         now = time.monotonic()
-        if self.status is not None and not self._intervals_set and now - self._last_interval_request >= 1.0:
+        if (self.pose.intervals and self.status is not None and not self._intervals_set
+                and now - self._last_interval_request >= 1.0):
             m = self.m
-            for msg_id in (m.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, m.MAVLINK_MSG_ID_LOCAL_POSITION_NED):
+            for msg_id in self.pose.intervals:
                 self.command(m.MAV_CMD_SET_MESSAGE_INTERVAL, float(msg_id), 1e6 / self.pose_hz)
             self._last_interval_request = now
         self._pump()
@@ -221,15 +218,27 @@ class MavlinkLink:
         return self.status
 
     @property
+    def pose_name(self) -> str:
+        """Where the pose comes from (for messages: the source, its sender, what was not read)."""
+        return self.pose.describe()
+
+    @property
+    def heartbeat_age_s(self) -> float:
+        return time.monotonic() - self._vehicle_hb
+
+    @property
     def in_control(self) -> bool:
         s = self.status
-        return s is not None and s.armed and s.custom_mode == SUB_MODE_MANUAL
+        return (s is not None and s.armed and s.custom_mode == SUB_MODE_MANUAL
+                and self.heartbeat_age_s <= HEARTBEAT_LOST_S)
 
     def control_state(self) -> str:
         """Armed or not, the custom mode, and the vehicle's last answer to each command fly sent."""
         s = self.status
         if s is None:
             return "no heartbeat"
+        if self.heartbeat_age_s > HEARTBEAT_LOST_S:
+            return f"no heartbeat for {self.heartbeat_age_s:.1f} s (the vehicle's link is lost)"
         m = self.m
         names = {m.MAV_CMD_COMPONENT_ARM_DISARM: "arm", m.MAV_CMD_DO_SET_MODE: "set mode",
                  m.MAV_CMD_SET_MESSAGE_INTERVAL: "message interval"}
@@ -241,11 +250,13 @@ class MavlinkLink:
 
     def take_poses(self) -> list[tuple[int, np.ndarray, Any]]:
         self._pump()
-        out, self._poses = self._poses, []
-        return out
+        return self.pose.take()
 
     def wait_pose(self, timeout_s: float) -> None:
-        self._pump(timeout_s)
+        if self.pose.wait(timeout_s):  # a DDS source: its wait set, then what came on the link meanwhile
+            self._pump()
+        else:
+            self._pump(timeout_s)
 
     def describe_others(self) -> str:
         """The heartbeats seen that were not an ArduPilot submarine (for the no-vehicle message)."""

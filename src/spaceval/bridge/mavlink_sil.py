@@ -18,8 +18,12 @@ As ArduSub does (sources in docs/pool.md):
 * the failsafe: armed, no override for ``failsafe_s`` (ArduSub's ``FS_PILOT_TIMEOUT``, 3 s; its overrides also
   expire after ``RC_OVERRIDE_TIME``, 3 s) neutralises the channels and disarms (``FS_PILOT_INPUT`` 2, the
   default), recorded as an event;
-* the pose goes out every tick as ``ATTITUDE_QUATERNION`` then ``LOCAL_POSITION_NED`` with the same
-  ``time_boot_ms`` (the sensor's measurement in NED/FRD: noise, delay and all; the simulated time in ms).
+* the pose goes out every tick as the ``pose`` source fly reads (:mod:`spaceval.bridge.mavlink_pose`): by default
+  ``ATTITUDE_QUATERNION`` then ``LOCAL_POSITION_NED`` with the same ``time_boot_ms``; or ``ATT_POS_MOCAP``,
+  ``VISION_POSITION_ESTIMATE`` or ``ODOMETRY`` stamped in µs, on the same link, as a mocap bridge sends them; or
+  ``VehicleOdometry`` on a DDS topic, as a ROS 2 mocap node publishes it — only that source (a real ArduSub also
+  streams its own estimate). What goes out is the sensor's measurement in NED/FRD (noise, delay and all) at the
+  simulated time.
 
 Lockstep over MAVLink: ``RC_CHANNELS_OVERRIDE`` carries no stamp, so the override that answers the current pose is
 the one right after a ``NAMED_VALUE_INT`` :data:`~spaceval.bridge.mavlink_io.SAMPLE_TAG` whose value is that pose's
@@ -45,9 +49,9 @@ from spaceval.bridge.mavlink_io import (
     read_override,
     send_together,
 )
+from spaceval.bridge.mavlink_pose import DEFAULT, DdsPoseWriter, PoseSource, mavlink_pose_messages
 from spaceval.bridge.served import ServedVehicle
 from spaceval.errors import SpacevalError
-from spaceval.models.frames import state_to_ned
 from spaceval.platforms import ardusub
 
 HEARTBEAT_S = 1.0
@@ -55,14 +59,20 @@ HEARTBEAT_S = 1.0
 
 class MavlinkSilVehicle(ServedVehicle):
     """See the module docstring. ``device``: the connection (:func:`~spaceval.bridge.mavlink_io.parse_connection`);
-    ``failsafe_s``: the pilot-input failsafe's timeout [s]."""
+    ``failsafe_s``: the pilot-input failsafe's timeout [s]; ``pose``: the pose source served (``participant``: the
+    DDS participant of a ``dds:`` source)."""
 
     def __init__(self, device: str, scenario: Any, x0: np.ndarray, *, lockstep: bool = False,
                  duration_s: float | None = None, failsafe_s: float = 3.0, sysid: int = 1, compid: int = 1,
-                 gcs_sysid: int = GCS_SYSID) -> None:
+                 gcs_sysid: int = GCS_SYSID, pose: PoseSource = DEFAULT,
+                 participant: Any = None) -> None:
         super().__init__(scenario, x0, lockstep=lockstep, duration_s=duration_s)
         if not 0 < failsafe_s <= 120:
             raise SpacevalError(f"the failsafe timeout must be in (0, 120] s, got {failsafe_s:g}", where="--failsafe")
+        if pose.kind == "dds" and participant is None:
+            raise ValueError("a dds: pose source needs the DDS participant")
+        self.pose = pose
+        self.dds_pose = DdsPoseWriter(participant, pose.dds_topic) if pose.kind == "dds" else None
         self.channels = ardusub.channel_order(self.platform)  # refuses a platform without the ardusub block
         self.neutral = float(self.platform.ardusub.pwm_neutral)
         self.m = mavlink().mavlink
@@ -108,11 +118,10 @@ class MavlinkSilVehicle(ServedVehicle):
         return ardusub.rc_to_wrench(self.platform, self.pwm) if self.active else np.zeros(6)
 
     def publish(self, t: float, x_meas: np.ndarray) -> None:
-        p, q, v, w = state_to_ned(x_meas)
-        ms = int(round(t * 1e3))
-        mav = self.conn.mav
-        self._out.append(mav.attitude_quaternion_encode(ms, *(float(c) for c in q), *(float(c) for c in w)))
-        self._out.append(mav.local_position_ned_encode(ms, *(float(c) for c in p), *(float(c) for c in v)))
+        if self.dds_pose is not None:
+            self.dds_pose.write(t, x_meas)
+            return
+        self._out.extend(mavlink_pose_messages(self.pose.kind, self.conn.mav, t, x_meas))
         if len(self._out) >= 40:  # a datagram stays small (≈ 2 kB)
             self.flush()
 

@@ -17,7 +17,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "and controller as `spaceval validate` (feedback equivalence underwater): PX4 over "
                                    "DDS (px4:NS: thrust and torque setpoints in OFFBOARD) or ArduSub over MAVLink "
                                    "(ardusub:CONNECTION: RC_CHANNELS_OVERRIDE in MANUAL through the platform's "
-                                   "ardusub normalisation, the pose from LOCAL_POSITION_NED + ATTITUDE_QUATERNION), "
+                                   "ardusub normalisation, the pose from ArduSub's LOCAL_POSITION_NED + "
+                                   "ATTITUDE_QUATERNION or, with --pose-source, the mocap's ATT_POS_MOCAP, "
+                                   "VISION_POSITION_ESTIMATE, ODOMETRY or a DDS topic), "
                                    "under a safety supervisor that sends zero (neutral 1500 µs) commands first on "
                                    "every way out (geofence, stale pose, controller failure, Ctrl-C/SIGTERM, maximum "
                                    "duration, the vehicle leaving OFFBOARD/MANUAL or disarming). Records everything to "
@@ -48,6 +50,13 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="abort when the robot leaves the mission's workspace by more than M metres (default 0.5)")
     p.add_argument("--stale", type=real(0.0, 10.0, lo_open=True), default=0.2, metavar="SECONDS",
                    help="abort after this long without a pose (default 0.2)")
+    p.add_argument("--pose-source", default="local_position_ned", metavar="SOURCE",
+                   help="ardusub: where the pose comes from: local_position_ned (default: the vehicle's "
+                        "LOCAL_POSITION_NED + ATTITUDE_QUATERNION, ArduSub's estimate), att_pos_mocap or "
+                        "vision_position_estimate (the mocap's messages on the same link; the twist differentiated "
+                        "from the poses), odometry (ODOMETRY, pose and twist) or dds:TOPIC (px4_msgs/VehicleOdometry "
+                        "from a ROS 2 mocap node over DDS, e.g. dds:/rov/fmu/in/vehicle_visual_odometry; --domain, "
+                        "--loopback apply); docs/pool.md")
     p.add_argument("--mavlink-sysid", type=whole(1, 255, "mavlink-sysid"), default=255, metavar="ID",
                    help="ardusub: fly's MAVLink system id; ArduSub takes RC overrides only from its SYSID_MYGCS "
                         "(default 255)")
@@ -59,19 +68,21 @@ def register(sub: argparse._SubParsersAction) -> None:
                                                            "MAVLink goes where --robot says)")
     add_controller_args(p)
     p.add_argument("--no-compile", action="store_true", help="do not compile the NMPC (slower, no C compiler)")
+    p.add_argument("--no-figures", action="store_true",
+                   help="no figures and no index.html (summary.json, the logs and the recording only; faster)")
     p.add_argument("--quiet", action="store_true", help="no progress output")
     p.add_argument("--json", action="store_true", help="print summary.json")
     p.set_defaults(func=cmd_fly)
 
 
 def cmd_fly(args: argparse.Namespace) -> int:
-    from spaceval.bridge.live import FlyOptions, fly_robot, parse_robot
+    from spaceval.bridge.live import FlyOptions, fly_robot, parse_robot, pose_source
     from spaceval.bridge.supervisor import SupervisorSettings
     from spaceval.mission import load_mission
     from spaceval.validation.pipeline import ValidateOptions, load_prepared
 
     configure_logging(verbose=not (args.quiet or args.json))
-    parse_robot(args.robot)
+    pose_source(parse_robot(args.robot)[0], args.pose_source)
     if args.foxglove is not None:
         from spaceval.bridge.liveview import parse_address
 
@@ -86,7 +97,8 @@ def cmd_fly(args: argparse.Namespace) -> int:
                       wait_s=args.wait, seed=args.seed, compiled=not args.no_compile,
                       supervisor=SupervisorSettings(args.geofence_margin, args.stale),
                       controller=controllers.get(args.side), status=not (args.quiet or args.json),
-                      foxglove=args.foxglove, mavlink_sysid=args.mavlink_sysid)
+                      foxglove=args.foxglove, mavlink_sysid=args.mavlink_sysid, pose_source=args.pose_source,
+                      figures=not args.no_figures)
     check_output_target(args.out, "fly", [args.plan, args.mission])  # a plan, a validate run, a judgement
     prepared = load_prepared(args.plan, mission, ValidateOptions(compiled=not args.no_compile))
     with output_dir(args.out, command="fly") as stage:
@@ -102,6 +114,6 @@ def cmd_fly(args: argparse.Namespace) -> int:
     st = s.get("stopped")
     rows.append(("stopped", "no (the mission finished)" if st is None else f"{st['cause']} at t = {st['t']:.2f} s: "
                                                                        f"{st['detail']}"))
-    rows.append(("report", f"{args.out}/" + ("index.html" if run else "summary.json")))
+    rows.append(("report", f"{args.out}/" + ("index.html" if run and not args.no_figures else "summary.json")))
     print_rows(rows)
     return 0 if st is None else 1

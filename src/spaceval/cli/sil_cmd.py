@@ -32,6 +32,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="which robot: the underwater platform (default) or the space platform")
     p.add_argument("--lockstep", action="store_true", help="advance only on setpoints (no real-time pacing); over "
                                                            "MAVLink on spaceval fly's tagged overrides")
+    p.add_argument("--pose-source", default="local_position_ned", metavar="SOURCE",
+                   help="mavlink: the pose the vehicle sends, what `fly --pose-source SOURCE` reads: "
+                        "local_position_ned (default: LOCAL_POSITION_NED + ATTITUDE_QUATERNION, ArduSub's estimate), "
+                        "att_pos_mocap, vision_position_estimate, odometry (the mocap's MAVLink messages, on the same "
+                        "link) or dds:TOPIC (px4_msgs/VehicleOdometry on that ROS 2 topic over DDS, e.g. "
+                        "dds:/rov/fmu/in/vehicle_visual_odometry; with --loopback in tests)")
     p.add_argument("--failsafe", type=real(0.0, 120.0, lo_open=True), default=3.0, metavar="SECONDS",
                    help="mavlink: without an RC override for this long, armed, the vehicle neutralises its controls "
                         "and disarms (ArduSub's FS_PILOT_TIMEOUT / FS_PILOT_INPUT; default 3)")
@@ -68,6 +74,12 @@ def cmd_sil(args: argparse.Namespace) -> int:
     if args.record:
         check_new_output(args.record)  # never overwritten: refused before the vehicle is served
     scheme, where = parse_serve(args.serve)
+    from spaceval.bridge.mavlink_pose import DEFAULT_SOURCE, parse_pose_source
+
+    pose = parse_pose_source(args.pose_source)
+    if scheme != "mavlink" and pose.kind != DEFAULT_SOURCE:
+        raise SpacevalError(f"--pose-source {args.pose_source}: only with --serve mavlink:CONNECTION (a px4: vehicle "
+                            "publishes fmu/out/vehicle_odometry)", where="--pose-source")
     if args.loopback:
         use_loopback()
     mission = load_mission(args.mission)
@@ -94,7 +106,8 @@ def cmd_sil(args: argparse.Namespace) -> int:
             raise SpacevalError(f"--serve {args.serve}: the {args.side} platform '{sc.platform.name}' has no ardusub "
                                 "block (its RC normalisation: docs/platforms.md)", where="--serve")
         veh = MavlinkSilVehicle(where, sc, start_state(sc), lockstep=args.lockstep, duration_s=duration,
-                                failsafe_s=args.failsafe)
+                                failsafe_s=args.failsafe, pose=pose,
+                                participant=Participant(args.domain) if pose.kind == "dds" else None)
     else:
         dds = Participant(args.domain)
         veh = SilVehicle(dds, P.Px4Topics(where, args.px4_release), sc, start_state(sc), lockstep=args.lockstep,
@@ -111,11 +124,13 @@ def cmd_sil(args: argparse.Namespace) -> int:
         np.savez(buf, t=res.t, x_true=res.x_true, x_meas=res.x_meas, u=res.u)
         with new_file(args.record) as tmp:  # complete or absent, and never over an existing file
             tmp.write_bytes(buf.getvalue())
-    s = {"serve": args.serve, "platform": sc.platform.identity.as_dict(), "lockstep": args.lockstep, **res.as_dict()}
+    s = {"serve": args.serve, "platform": sc.platform.identity.as_dict(), "lockstep": args.lockstep,
+         **({"pose_source": pose.label} if scheme == "mavlink" else {}), **res.as_dict()}
     if args.json:
         print_json(s)
     else:
         print_rows([("served", f"{args.serve} ({sc.platform.name}, {'lockstep' if args.lockstep else 'real time'})"),
+                    *([("pose", pose.label)] if scheme == "mavlink" else []),
                     ("simulated", f"{s['t_end']:.2f} s, {s['ticks']} ticks"), ("ended", s["end"]),
                     ("events", "; ".join(f"{e['event']} at {e['t']:.2f} s" for e in res.events) or "none")])
     return 0
