@@ -1,8 +1,10 @@
 """ArduSub over MAVLink: the RC normalisation against ArduSub's own mixer and a hand computation, the platform
 file's ardusub block and its errors, bad connection strings, the SIL vehicle's protocol with the test's own
-pymavlink client, and spaceval fly against spaceval sil on 127.0.0.1 (free ports): the in-process verdict, and
-every trip of the supervisor making the overrides neutral within 0.3 s, measured on the wire by a relay between
-the two that decodes every datagram."""
+pymavlink client, and spaceval fly against spaceval sil on 127.0.0.1 (free ports): the in-process verdict, every
+pose source (--pose-source: ArduSub's estimate, the mocap's ATT_POS_MOCAP, VISION_POSITION_ESTIMATE, ODOMETRY,
+VehicleOdometry over DDS on lo) flying to the default source's verdict, and every trip of the supervisor (a stale
+pose on each source among them) making the overrides neutral within 0.3 s, measured on the wire by a relay
+between the two that decodes every datagram (and by a DDS listener for the DDS source)."""
 
 from __future__ import annotations
 
@@ -15,11 +17,13 @@ import subprocess
 import sys
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from spaceval.bridge.dds import use_loopback
 from spaceval.cli import main
 from spaceval.errors import SpacevalError
 from spaceval.platforms import ardusub as A
@@ -32,6 +36,14 @@ SMALL = ROOT / "tests" / "data" / "campaign_small.yaml"
 SPACEVAL = str(Path(sys.executable).with_name("spaceval"))
 ROV = load_platform("bluerov2_heavy")
 S45 = math.sqrt(0.5)
+DDS_POSE = "dds:/svtest/fmu/in/vehicle_visual_odometry"
+#: per pose source, the MAVLink messages that carry it on the wire (none: over DDS)
+POSE_MESSAGES = {"local_position_ned": ("LOCAL_POSITION_NED", "ATTITUDE_QUATERNION"),
+                 "att_pos_mocap": ("ATT_POS_MOCAP",), "vision_position_estimate": ("VISION_POSITION_ESTIMATE",),
+                 "odometry": ("ODOMETRY",), DDS_POSE: ()}
+OTHER_SOURCES = ["att_pos_mocap", "vision_position_estimate", "odometry", DDS_POSE]
+
+use_loopback()  # this process's DDS participants (fly in process, the test's listener) stay on lo
 
 # --- the oracle: ArduSub's vectored-6DOF frame (libraries/AP_Motors/AP_Motors6DOF.cpp, SUB_FRAME_VECTORED_6DOF),
 # per motor the factors (roll, pitch, yaw, throttle, forward, lateral), and ArduSub's axis signs in spaceval's FLU:
@@ -242,6 +254,31 @@ def test_fly_refuses_bad_connections_on_one_line(tmp_path: Path, capsys, args: l
     assert rc == 2 and fragment in err and "\n" not in err and "Traceback" not in err, err
 
 
+def test_a_silent_heartbeat_takes_the_vehicle_out_of_control_whatever_the_pose_does() -> None:
+    """With the pose from the mocap, poses keep coming when the vehicle's link is gone: fly counts the vehicle as
+    out of control (the supervisor's ``vehicle`` trip) once its heartbeat has been silent for 3 s."""
+    from pymavlink import mavutil
+
+    from spaceval.bridge.mavlink_link import HEARTBEAT_LOST_S, MavlinkLink
+    from spaceval.bridge.mavlink_pose import parse_pose_source
+
+    port = _free_port()
+    link = MavlinkLink(f"udpin:127.0.0.1:{port}", ROV, pose=parse_pose_source("att_pos_mocap"))
+    vehicle = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1, source_component=1)
+    try:
+        deadline = time.monotonic() + 10
+        while link.poll_status() is None and time.monotonic() < deadline:
+            vehicle.mav.heartbeat_send(12, 3, 128 | 1, 19, 4)  # a submarine, ArduPilot, armed, MANUAL
+            time.sleep(0.02)
+        assert link.in_control and link.heartbeat_age_s < 1
+        link._vehicle_hb -= HEARTBEAT_LOST_S + 0.1  # 3.1 s later, without a heartbeat
+        assert not link.in_control
+        assert link.control_state().startswith("no heartbeat for 3.1 s"), link.control_state()
+    finally:
+        vehicle.close()
+        link.close()
+
+
 @pytest.mark.parametrize("serve,fragment", [
     ("mavlink:udpout:127.0.0.1", "expected udpin|udpout"),
     ("mavlink:udpout:127.0.0.1:0", "the port must be in [1, 65535]"),
@@ -276,6 +313,9 @@ def _no_stray_processes():
         if proc.poll() is None:
             proc.kill()
             proc.wait(timeout=10)
+        for f in (proc.stdout, proc.stderr):
+            if f is not None:
+                f.close()
 
 
 def _free_port() -> int:
@@ -292,8 +332,20 @@ def plan(tmp_path_factory) -> Path:
     return d
 
 
-def _sil(plan: Path, connection: str, *extra: str, record: Path | None = None) -> subprocess.Popen:
-    args = [SPACEVAL, "sil", str(SMALL), "--plan", str(plan), "--serve", f"mavlink:{connection}", "--json", *extra]
+def _domain() -> int:
+    return int(np.random.default_rng().integers(1, 230))
+
+
+def _source_args(source: str | None, domain: int) -> list[str]:
+    if source is None:
+        return []
+    return ["--pose-source", source, *(["--loopback", "--domain", str(domain)] if source.startswith("dds:") else [])]
+
+
+def _sil(plan: Path, connection: str, *extra: str, record: Path | None = None, source: str | None = None,
+         domain: int = 0) -> subprocess.Popen:
+    args = [SPACEVAL, "sil", str(SMALL), "--plan", str(plan), "--serve", f"mavlink:{connection}", "--json", *extra,
+            *_source_args(source, domain)]
     if record is not None:
         args += ["--record", str(record)]
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -301,17 +353,57 @@ def _sil(plan: Path, connection: str, *extra: str, record: Path | None = None) -
     return proc
 
 
-def _fly_args(plan: Path, connection: str, out: Path, *extra: str) -> list[str]:
+def _fly_args(plan: Path, connection: str, out: Path, *extra: str, source: str | None = None,
+              domain: int = 0) -> list[str]:
     return ["fly", str(SMALL), "--plan", str(plan), "--robot", f"ardusub:{connection}", "--arm", "--start", "now",
-            "-o", str(out), "--json", "--no-compile", *extra]
+            "-o", str(out), "--json", "--no-compile", "--no-figures", *extra, *_source_args(source, domain)]
+
+
+@dataclass
+class Flight:
+    """A lockstep run of fly against sil: fly's summary, sil's, the served truth and fly's output directory."""
+
+    summary: dict
+    served: dict
+    truth: Path
+    out: Path
+
+
+def _fly_lockstep(plan: Path, d: Path, source: str | None = None) -> Flight:
+    port, domain = _free_port(), _domain()
+    truth = d / "truth.npz"
+    sil = _sil(plan, f"udpout:127.0.0.1:{port}", "--lockstep", record=truth, source=source, domain=domain)
+    out = d / "fly"
+    try:
+        rc = main(_fly_args(plan, f"udpin:127.0.0.1:{port}", out, source=source, domain=domain))
+        so, se = sil.communicate(timeout=60)
+    finally:
+        sil.kill()
+    assert rc == 0, (out / "summary.json").read_text()
+    s = json.loads((out / "summary.json").read_text())
+    assert s["stopped"] is None and [e["cause"] for e in s["supervisor_events"]] == ["end"]
+    served = json.loads(so)
+    assert served["end"] == "duration" and [e["event"] for e in served["events"]] == ["armed"], se
+    return Flight(s, served, truth, out)
+
+
+@pytest.fixture(scope="module")
+def default_flight(plan: Path, tmp_path_factory) -> Flight:
+    """fly against sil in lockstep with the default pose source (ArduSub's LOCAL_POSITION_NED + ATTITUDE_QUATERNION)."""
+    return _fly_lockstep(plan, tmp_path_factory.mktemp("default-flight"))
 
 
 class Relay:
     """The test's listener on the wire: fly (udpin on ``fly_port``) ↔ relay ↔ sil (udpout to ``sil_port``), every
-    datagram forwarded and decoded with pymavlink's own parser, with its arrival time (time.monotonic)."""
+    datagram forwarded and decoded with pymavlink's own parser, with its arrival time (time.monotonic). ``poses``:
+    the sil's messages of ``pose_kinds`` forwarded; with ``drop_poses`` set, those are no longer forwarded (the rest
+    of each datagram is: the vehicle stays alive, only its pose stops)."""
 
-    def __init__(self) -> None:
+    def __init__(self, pose_kinds: tuple[str, ...] = ("LOCAL_POSITION_NED",)) -> None:
         from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+        self.pose_kinds = frozenset(pose_kinds)
+        self.drop_poses = False
 
         self.from_sil = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.from_sil.bind(("127.0.0.1", 0))
@@ -327,20 +419,24 @@ class Relay:
         self.channels = ch
         self.overrides: list[tuple[float, list[int]]] = []  # fly's RC overrides: the six motion channels
         self.tagged = 0
-        self.poses: list[tuple[float, float]] = []  # sil's LOCAL_POSITION_NED: (arrival, y ENU = x NED)
+        self.poses: list[tuple[float, float]] = []  # sil's pose messages forwarded: (arrival, y ENU = x NED)
         self._stop = False
         self.thread = threading.Thread(target=self._loop, daemon=True)
         self.thread.start()
 
-    def _decode(self, who: str, data: bytes, now: float) -> None:
-        for msg in self.parsers[who].parse_buffer(data) or []:
+    def _decode(self, who: str, data: bytes, now: float, drop: bool = False) -> bytes:
+        """Record what ``data`` holds; the bytes to forward (without the poses if ``drop``)."""
+        msgs = self.parsers[who].parse_buffer(data) or []
+        kept = [m for m in msgs if not (drop and m.get_type() in self.pose_kinds)]
+        for msg in kept:
             kind = msg.get_type()
             if who == "fly" and kind == "RC_CHANNELS_OVERRIDE":
                 self.overrides.append((now, [getattr(msg, f"chan{c}_raw") for c in self.channels]))
             elif who == "fly" and kind == "NAMED_VALUE_INT":
                 self.tagged += 1
-            elif who == "sil" and kind == "LOCAL_POSITION_NED":
+            elif who == "sil" and kind in self.pose_kinds and kind != "ATTITUDE_QUATERNION":
                 self.poses.append((now, float(msg.x)))
+        return data if len(kept) == len(msgs) else b"".join(bytes(m.get_msgbuf()) for m in kept)
 
     def _loop(self) -> None:
         while not self._stop:
@@ -353,8 +449,12 @@ class Relay:
                 now = time.monotonic()
                 if sock is self.from_sil:
                     self.sil_addr = addr
-                    self.to_fly.sendto(data, ("127.0.0.1", self.fly_port))
-                    self._decode("sil", data, now)
+                    drop = self.drop_poses
+                    if not drop:  # forwarded first, decoded after: the relay adds no parsing delay
+                        self.to_fly.sendto(data, ("127.0.0.1", self.fly_port))
+                        self._decode("sil", data, now)
+                    elif data := self._decode("sil", data, now, drop=True):
+                        self.to_fly.sendto(data, ("127.0.0.1", self.fly_port))
                 else:
                     if self.sil_addr is not None:
                         try:
@@ -432,7 +532,7 @@ def test_the_sil_speaks_ardusub_to_a_plain_pymavlink_client(plan: Path) -> None:
     assert np.all(u[z["t"] > t_fail + 0.011] == 0)  # disarmed: thrusters off
 
 
-def test_fly_against_sil_in_lockstep_is_the_in_process_run(plan: Path, tmp_path: Path) -> None:
+def test_fly_against_sil_in_lockstep_is_the_in_process_run(plan: Path, default_flight: Flight, tmp_path: Path) -> None:
     """Lockstep over MAVLink adds nothing beyond the RC normalisation and float32: the served truth follows an
     in-process run whose plant gets each command through the override (wrench_to_rc, whole µs, rc_to_wrench) and
     whose pose goes through the wire's float32 to 1 cm. Not to rounding: a command within 1e-15 of a whole µs (or of
@@ -450,19 +550,9 @@ def test_fly_against_sil_in_lockstep_is_the_in_process_run(plan: Path, tmp_path:
     from spaceval.validation.pipeline import ValidateOptions, load_prepared
     from spaceval.validation.scenario import fly, prepare_flight
 
-    port = _free_port()
-    truth = tmp_path / "truth.npz"
-    sil = _sil(plan, f"udpout:127.0.0.1:{port}", "--lockstep", record=truth)
-    out = tmp_path / "fly"
-    try:
-        assert main(_fly_args(plan, f"udpin:127.0.0.1:{port}", out)) == 0
-        so, _ = sil.communicate(timeout=60)
-    finally:
-        sil.kill()
-    s = json.loads((out / "summary.json").read_text())
-    assert s["stopped"] is None and [e["cause"] for e in s["supervisor_events"]] == ["end"]
-    served = json.loads(so)
-    assert served["end"] == "duration" and [e["event"] for e in served["events"]] == ["armed"]
+    s, served, truth, out = default_flight.summary, default_flight.served, default_flight.truth, default_flight.out
+    assert s["link"]["pose"].startswith("LOCAL_POSITION_NED + ATTITUDE_QUATERNION on udpin:127.0.0.1:")
+    assert not (out / "index.html").exists()  # --no-figures
     prep = load_prepared(plan, load_mission(SMALL), ValidateOptions(compiled=False))
     sc = flight_scenario(prep, "underwater", 0, compiled=False)
 
@@ -538,6 +628,106 @@ def _released_after_neutral(relay: Relay, t_neutral: float) -> None:
     assert after[-1] == [0] * 6
     first_release = after.index([0] * 6)
     assert all(v == [1500] * 6 for v in after[:first_release])
+
+
+@pytest.mark.parametrize("source", OTHER_SOURCES)
+def test_each_pose_source_flies_to_the_default_sources_verdict(plan: Path, default_flight: Flight, tmp_path: Path,
+                                                               source: str) -> None:
+    """The sil sends only the source's messages (or only VehicleOdometry on DDS), fly reads only them: the same
+    verdict as the default source, δ within 0.01 and the served path within 1 cm (the twist of ATT_POS_MOCAP and
+    VISION_POSITION_ESTIMATE is fly's differentiation of the poses, the sensor's own elsewhere: at most a whole-µs
+    rounding apart); the recording judges back to the live δ."""
+    f = _fly_lockstep(plan, tmp_path, source)
+    assert f.served["pose_source"] == source
+    uw, ref = f.summary["underwater"], default_flight.summary["underwater"]
+    xt, xt_ref = np.load(f.truth)["x_true"], np.load(default_flight.truth)["x_true"]
+    n = min(len(xt), len(xt_ref))
+    apart = float(np.max(np.abs(xt[:n, 0:3] - xt_ref[:n, 0:3])))
+    print(f"{source}: {uw['verdict']} δ {uw['delta']:.5f} (default source {ref['verdict']} δ {ref['delta']:.5f}); "
+          f"served path {apart * 1e3:.2f} mm from the default source's; pose {f.summary['link']['pose']}")
+    assert uw["verdict"] == ref["verdict"] and abs(uw["delta"] - ref["delta"]) < 0.01
+    assert abs(len(xt) - len(xt_ref)) <= 1 and apart < 0.01
+    name = {"att_pos_mocap": "ATT_POS_MOCAP on", "vision_position_estimate": "VISION_POSITION_ESTIMATE on",
+            "odometry": "ODOMETRY on", DDS_POSE: "VehicleOdometry on DDS /svtest/"}[source]
+    assert f.summary["link"]["pose"].startswith(name), f.summary["link"]["pose"]
+    judged = tmp_path / "judged"
+    assert main(["judge", str(f.out / "recording.mcap"), "--plan", str(plan), "-o", str(judged), "--pose-topic",
+                 "/ardusub/odometry", "--wrench-topic", "/ardusub/wrench", "--start-topic", "/spaceval/mission_start",
+                 "--no-figures", "--no-align-clocks", "--json"]) == 0
+    j = json.loads((judged / "summary.json").read_text())["underwater"]
+    assert abs(j["delta"] - uw["delta"]) < 1e-6
+
+
+class DdsListener:
+    """The test's own reader of the DDS pose (best effort, volatile): each sample's arrival (time.monotonic)."""
+
+    def __init__(self, domain: int, topic: str) -> None:
+        from spaceval.bridge.dds import Participant, Waiter
+
+        self.dp = Participant(domain)
+        self.reader = self.dp.reader("rt" + topic, "VehicleOdometry", "px4_in")
+        self.waiter = Waiter(self.dp, [self.reader])
+        self.arrivals: list[float] = []
+        self._stop = False
+        self.thread = threading.Thread(target=self._loop, daemon=True)
+        self.thread.start()
+
+    def _loop(self) -> None:
+        from spaceval.bridge.dds import take_all
+
+        while not self._stop:
+            self.waiter.wait(0.02)
+            got = take_all(self.reader)
+            if got:
+                self.arrivals.extend([time.monotonic()] * len(got))
+
+    def close(self) -> None:
+        self._stop = True
+        self.thread.join(2)
+        self.dp.close()
+
+
+@pytest.mark.parametrize("source", OTHER_SOURCES)
+def test_a_stale_pose_on_each_source_makes_the_overrides_neutral_within_0_3_s(plan: Path, tmp_path: Path,
+                                                                              source: str) -> None:
+    """Flying in lockstep, the pose stops: on MAVLink the relay stops forwarding the source's messages (the
+    vehicle's heartbeat goes on: only the pose is stale); over DDS the sil is killed (the test's own DDS reader
+    times the last pose). From the last pose to fly's neutral overrides on the wire, then released."""
+    relay = Relay(POSE_MESSAGES[source])
+    domain = _domain()
+    listener = DdsListener(domain, DDS_POSE[4:]) if source == DDS_POSE else None
+    sil = _sil(plan, f"udpout:127.0.0.1:{relay.sil_port}", "--lockstep", source=source, domain=domain)
+    out = tmp_path / "fly"
+    stopped: list[float] = []
+
+    def stop_the_pose_when_flying() -> None:
+        _flying(relay)
+        stopped.append(time.monotonic())
+        if listener is not None:
+            sil.kill()
+        else:
+            relay.drop_poses = True
+
+    th = threading.Thread(target=stop_the_pose_when_flying, daemon=True)
+    th.start()
+    try:
+        rc = main(_fly_args(plan, f"udpin:127.0.0.1:{relay.fly_port}", out, source=source, domain=domain))
+    finally:
+        sil.kill()
+        th.join(5)
+        time.sleep(0.2)
+        relay.close()
+        if listener is not None:
+            listener.close()
+    assert rc == 1
+    s = json.loads((out / "summary.json").read_text())
+    assert s["stopped"]["cause"] == "stale" and s["verdict"] == "ABORTED", s["stopped"]
+    last_pose = max(listener.arrivals) if listener is not None else max(w for w, _ in relay.poses)
+    t_n = relay.neutral_after(last_pose)
+    print(f"stale {source}: neutral overrides {(t_n - last_pose) * 1e3:.0f} ms after the last pose")
+    assert t_n is not None and t_n - last_pose < 0.3 and last_pose < stopped[0] + 0.05
+    assert source in s["stopped"]["detail"] or "no pose for 0.2 s" in s["stopped"]["detail"]
+    _released_after_neutral(relay, t_n)
 
 
 def test_a_stale_pose_makes_the_overrides_neutral_within_0_3_s(plan: Path, tmp_path: Path) -> None:
@@ -625,6 +815,9 @@ def test_without_arm_fly_waits_for_the_operator_and_says_what_the_vehicle_answer
     out = tmp_path / "fly"
     args = [a for a in _fly_args(plan, f"udpin:127.0.0.1:{relay.fly_port}", out, "--wait", "2") if a != "--arm"]
     try:
+        deadline = time.monotonic() + 60
+        while not relay.poses and time.monotonic() < deadline:  # the sil serves (its start is not fly's 2 s)
+            time.sleep(0.05)
         rc = main(args)
     finally:
         sil.kill()
