@@ -50,3 +50,31 @@ def test_a_lean_run_gives_the_full_runs_row():
     assert set(log.plant.data) == set(LEAN_PLANT_KEYS) and log.meta["lean"] is True
     assert all(set(s.data) == set(LEAN_ESTIMATE_KEYS) for s in log.estimates.values())
     assert "u" in log.control and "x_meas" not in log.plant
+
+
+def test_the_row_says_why_a_run_failed():
+    """The cause columns the miss breakdown reads (campaign.misses): what set δ and when (the verdict's own
+    deviation), the reason code, the thrusters' saturated share over the mission and d̂'s largest error against
+    the true disturbance in units of α*·D̄ — recomputed here from the full log by hand."""
+    import numpy as np
+
+    from spaceval.campaign.driver import context
+
+    ctx = context(load_mission(SMALL), CampaignOptions(seed=3, preroll_s=0.5, fault_probability=0.5))
+    sample = sample_run(ctx.options, 1, ctx.mission, ctx.underwater, ctx.space)
+    row = run_sample(ctx, sample, None)
+    sc = scenarios(ctx, sample)[0]
+    log = fly(sc)
+    v = judge(sc, log)
+    assert row["uw_deviation_dim"] == v.deviation.dim in ("x", "y", "yaw")
+    assert row["uw_deviation_time_s"] == v.deviation.time and row["uw_reason_code"] == v.reason_code
+    t = log.plant.t
+    m = (t >= 0) & (t <= float(ctx.prepared.mapping.scaling.t[-1]) + 1e-9)
+    assert row["uw_saturated_fraction"] == float(np.mean(log.plant["saturated"][m]))
+    est = log.streams["estimate/underwater"]
+    worst = 0.0
+    for j in sc.platform.wrench_axes:
+        truth = np.interp(est.t, t, log.plant["d_true"][:, j])
+        worst = max(worst, float(np.max(np.abs(est["d_hat"][:, j] - truth))) / (sc.alpha * sc.platform.D_bar[j]))
+    assert row["uw_dhat_error_max"] == worst > 0
+    assert row["sp_reason_code"] in ("pass", "phi_violated", "premise_broken", "both", "boundary")

@@ -24,6 +24,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from spaceval.campaign.sampling import CampaignOptions, RunSample, plant_options, sample_run
 from spaceval.conventions import WRENCH_AXES
 from spaceval.mission import Mission
@@ -100,6 +102,20 @@ def _side(prefix: str, sc: Scenario, log: Any, v: Verdict, sample: RunSample, du
         out["delivered_scale"] = dl.delivered
         out["delivered_axis"] = dl.peak_axis
         out.update({f"delivered_{a}": dl.per_axis.get(a) for a in WRENCH_AXES})
+    # why a run failed, from the rows alone (campaign.misses): what set δ and when, the verdict's reason, how often
+    # the thrusters saturated, and how far d̂ was from the true disturbance (max over time and axes, in α*·D̄)
+    out.update({"deviation_dim": v.deviation.dim, "deviation_time_s": v.deviation.time, "reason_code": v.reason_code})
+    plant = log.plant
+    mission = (plant.t >= 0.0) & (plant.t <= duration_s + 1e-9)
+    out["saturated_fraction"] = (float(np.mean(np.asarray(plant["saturated"], float)[mission]))
+                                 if "saturated" in plant and mission.any() else None)
+    est = log.streams[f"estimate/{sc.estimator}"]
+    if "d_true" in plant and est.t.size:
+        d_true = np.column_stack([np.interp(est.t, plant.t, plant["d_true"][:, j]) for j in range(6)])
+        scale = sc.alpha * np.asarray(sc.platform.D_bar, float)
+        axes = [j for j in sc.platform.wrench_axes if scale[j] > 0]
+        err = np.abs(np.asarray(est["d_hat"], float)[:, axes] - d_true[:, axes]) / scale[axes]
+        out["dhat_error_max"] = float(err.max()) if err.size else None
     if v.space_equivalent is not None:  # underwater: the space-model EKF's d̂ (what the NMPC fed) against α*·D_sp
         out["space_equivalent_peak_ratio_max"] = max(v.space_equivalent.peak_ratio.values())
     if sample.fault != "none":
