@@ -780,3 +780,18 @@ def test_judge_numbers_are_checked_where_they_enter(sim, tmp_path: Path, capsys,
     err = capsys.readouterr().err
     assert code == 2 and fragment in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
     assert not (tmp_path / "o").exists()
+
+
+def test_a_measurement_gap_over_several_commands_replays_each_with_the_space_wrench(sim) -> None:
+    """Where the EKF's measurements stop over several commands, the filter predicts through each command's own
+    stretch, the space-model filter with the recorded spacecraft wrench of that stretch (the branch that reads
+    the space wrench topic there)."""
+    rec = sim["rec"]
+    assert "space_wrench" in rec.series
+    m = rec["measurement"]
+    t = (m.t_ns - rec.start_ns) / 1e9
+    keep = ~((t > 2.0) & (t < 2.3))  # 0.3 s: three control periods of commands, a dropout (threshold 0.1 s)
+    j = _judge(_with(rec, "measurement", m.take(keep)), sim)["underwater"]
+    d = [x for x in j["coverage"]["dropouts"] if x["role"] == "measurement"]
+    assert d and d[0]["length_s"] == pytest.approx(0.31, abs=0.011)
+    assert j["verdict"] != "PASS" and np.isfinite(j["disturbance"]["peak_ratio"]["Fx"])

@@ -80,9 +80,9 @@ NIS_FAR = 4.0
 AXES = ("Fx", "Fy", "Fz", "tx", "ty", "tz")
 
 
-def _held(t_cmd: np.ndarray, u_cmd: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """The last command at or before each of ``t`` (zero before the first)."""
-    k = np.searchsorted(t_cmd, t, side="right") - 1
+def held(t_cmd: np.ndarray, u_cmd: np.ndarray, t: np.ndarray, strict: bool = False) -> np.ndarray:
+    """The last command at or before each of ``t`` (``strict``: strictly before; zero before the first)."""
+    k = np.searchsorted(t_cmd, t, side="left" if strict else "right") - 1
     out = np.zeros((t.size, u_cmd.shape[1]))
     ok = k >= 0
     out[ok] = u_cmd[k[ok]]
@@ -99,7 +99,7 @@ def impulses(t: np.ndarray, x: np.ndarray, t_cmd: np.ndarray, u_cmd: np.ndarray,
     M = np.asarray(model.mass_matrix, float)
     dt = np.diff(t)
     c_phi = np.vstack([np.zeros((1, 6)), np.cumsum(0.5 * (phi[1:] + phi[:-1]) * dt[:, None], axis=0)])
-    u = _held(t_cmd, u_cmd, t[:-1])  # the command acting over each interval [t_k, t_k+1)
+    u = held(t_cmd, u_cmd, t[:-1])  # the command acting over each interval [t_k, t_k+1)
     c_u = np.vstack([np.zeros((1, 6)), np.cumsum(u * dt[:, None], axis=0)])
     j = np.searchsorted(t, t + window_s - 1e-9, side="left")
     ok = j < t.size

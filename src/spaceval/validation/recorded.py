@@ -86,7 +86,7 @@ from spaceval.sim.registry import disturbance_plant_config
 from spaceval.sim.runner import RunLog, Stream
 from spaceval.spec import scale_intervals
 from spaceval.spec.formula import POSE_DIMS, regions_used
-from spaceval.validation.consistency import motion_fit, motion_reason, nis_consistency
+from spaceval.validation.consistency import held, motion_fit, motion_reason, nis_consistency
 
 ANGLE_AXIS = {"roll": 3, "pitch": 4, "yaw": 5}
 
@@ -407,15 +407,6 @@ def stream_coverage(c: Conditioned, t_f: float, plat: Platform, alpha: float) ->
 # --- the judge ------------------------------------------------------------------------------------------------
 
 
-def _held(t_cmd: np.ndarray, u_cmd: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """The last command strictly before each of ``t`` (zero before the first)."""
-    k = np.searchsorted(t_cmd, t, side="left") - 1
-    out = np.zeros((t.size, u_cmd.shape[1]))
-    ok = k >= 0
-    out[ok] = u_cmd[k[ok]]
-    return out
-
-
 def mission_window(t: np.ndarray, x: np.ndarray, t_f: float) -> tuple[np.ndarray, np.ndarray]:
     """Samples ``x`` (n, 7+) at ``t`` over ``[0, first sample ≥ t_f]``, with a sample at exactly 0 (interpolated
     between its neighbours if the recording has none there: linearly, the attitude by slerp)."""
@@ -443,10 +434,10 @@ def replay_ekf(c: Conditioned, space: Platform, tested: Platform, alpha: float, 
     tw = c.twist if role == "measurement" and c.twist is not None else None
     if tw is None:
         tw = twist_from_poses(t, pose, opts.velocity_window_s, opts.lowpass_tau_s)
-    u = _held(c.t["wrench"], c.values["wrench"], t)
+    u = held(c.t["wrench"], c.values["wrench"], t, strict=True)
     x = np.column_stack([pose, tw])
     if "space_wrench" in c.t:
-        us = _held(c.t["space_wrench"], c.values["space_wrench"], t)
+        us = held(c.t["space_wrench"], c.values["space_wrench"], t, strict=True)
     elif tested.name == space.name:
         us = u  # the space platform itself: its applied wrench is the spacecraft wrench
     # the models the simulated runs estimate with (validation.scenario): M_sp with its orbit's CW terms
@@ -463,7 +454,7 @@ def replay_ekf(c: Conditioned, space: Platform, tested: Platform, alpha: float, 
 
     def space_of(u_seg: np.ndarray, tt: float, x_prev: np.ndarray) -> np.ndarray:
         if "space_wrench" in c.t:
-            return _held(c.t["space_wrench"], c.values["space_wrench"], np.array([tt]))[0]
+            return held(c.t["space_wrench"], c.values["space_wrench"], np.array([tt]), strict=True)[0]
         if tested.name == space.name:
             return u_seg
         return np.linalg.solve(fe.T, u_seg - np.asarray(fe(x_prev, np.zeros(6))).reshape(6))
@@ -506,7 +497,7 @@ def recorded_log(c: Conditioned, estimates: dict[str, Stream], t_f: float, meta:
     tc, uc = tc[keep], uc[keep]
     k = np.clip(np.searchsorted(c.t["pose"], tc, side="right") - 1, 0, c.t["pose"].size - 1)
     xc = np.column_stack([c.values["pose"][k], np.zeros((tc.size, 6))])
-    us = _held(c.t["space_wrench"], c.values["space_wrench"], tc + 1e-12) if "space_wrench" in c.t else uc
+    us = held(c.t["space_wrench"], c.values["space_wrench"], tc + 1e-12, strict=True) if "space_wrench" in c.t else uc
     control = Stream(tc, {"x_meas": xc, "u": uc, "u_space": us, "solve_time_s": np.full(tc.size, math.nan),
                           "fallback": np.zeros(tc.size, bool), "iterations": np.full(tc.size, -1, np.int64),
                           "status": np.array([""] * tc.size)}, 1.0 / c.period_s["wrench"])
