@@ -254,6 +254,15 @@ def test_fly_refuses_bad_connections_on_one_line(tmp_path: Path, capsys, args: l
     assert rc == 2 and fragment in err and "\n" not in err and "Traceback" not in err, err
 
 
+def test_the_sample_tag_wraps_a_mocaps_unix_time_into_int32() -> None:
+    from spaceval.bridge.mavlink_io import tag_value
+
+    assert tag_value(5_000_000) == 5_000 and tag_value(0) == 0
+    unix_us = 1_798_194_981_971_256  # ATT_POS_MOCAP from a mocap PC stamping UNIX time: its ms overflow int32
+    v = tag_value(unix_us)
+    assert -2**31 <= v < 2**31 and (v - unix_us // 1000) % 2**32 == 0
+
+
 def test_a_silent_heartbeat_takes_the_vehicle_out_of_control_whatever_the_pose_does() -> None:
     """With the pose from the mocap, poses keep coming when the vehicle's link is gone: fly counts the vehicle as
     out of control (the supervisor's ``vehicle`` trip) once its heartbeat has been silent for 3 s."""
@@ -608,10 +617,17 @@ def test_fly_against_sil_in_lockstep_is_the_in_process_run(plan: Path, default_f
 
     tlog = mavutil.mavlink_connection(str(out / "mavlink.tlog"))
     kinds: dict[str, int] = {}
+    marks, last_tag = [], None
     while (msg := tlog.recv_match()) is not None:
         kinds[msg.get_type()] = kinds.get(msg.get_type(), 0) + 1
+        if msg.get_type() == "NAMED_VALUE_INT":
+            last_tag = msg.value
+        elif msg.get_type() == "STATUSTEXT" and msg.get_srcSystem() == 255:
+            marks.append((msg.text, last_tag))
     tlog.close()
     assert kinds["NAMED_VALUE_INT"] == s["link"]["setpoints"] and kinds["RC_CHANNELS_OVERRIDE"] > kinds["NAMED_VALUE_INT"]
+    # the mission start in the tlog: one STATUSTEXT from fly, with the command answering the pose at its stamp
+    assert marks == [("spaceval: mission start", round(s["link"]["mission_start_s"] * 1e3))], marks
     assert kinds["LOCAL_POSITION_NED"] >= served["ticks"] - 10 and kinds["HEARTBEAT"] >= 2
 
 

@@ -145,8 +145,14 @@ def _wait(link: Any, until: Callable[[], bool], seconds: float, what: str) -> No
 
 
 def _enter_pressed() -> bool:
+    """A line on standard input; its end (closed, ``< /dev/null``, a script's) is not an operator's Enter."""
     r, _, _ = select.select([sys.stdin], [], [], 0)
-    return bool(r) and sys.stdin.readline() is not None
+    if not r:
+        return False
+    if sys.stdin.readline() == "":
+        raise SpacevalError("standard input is closed, so nobody can press Enter (--start enter, the default): run "
+                            "fly in a terminal, or start with --start now or on a topic", where="--start")
+    return True
 
 
 class StatusLine:
@@ -216,10 +222,11 @@ def pose_source(scheme: str, text: str) -> Any:
 
 
 def open_link(robot: str, opts: FlyOptions, platform: Any, pose_hz: float,
-              twist: tuple[float, float] = (0.04, 0.05)) -> tuple[Any, Participant | None]:
+              twist: tuple[float, float] = (0.04, 0.05), preroll_s: float = 0.0) -> tuple[Any, Participant | None]:
     """The link to ``robot`` (``px4:NS`` on DDS, ``ardusub:CONNECTION`` on MAVLink: its pose from
     ``opts.pose_source``, asked for at ``pose_hz``; ``twist``: the velocity window and low-pass [s] of a source
-    without velocities) and the DDS participant if one was started."""
+    without velocities; ``preroll_s``: when the mission starts after the run's first command, for the tlog's
+    mark) and the DDS participant if one was started."""
     scheme, rest = parse_robot(robot)
     source = pose_source(scheme, opts.pose_source)
     if scheme == "px4":
@@ -230,7 +237,7 @@ def open_link(robot: str, opts: FlyOptions, platform: Any, pose_hz: float,
     dds = Participant(opts.domain) if source.kind == "dds" else None
     try:
         link = MavlinkLink(rest, platform, sysid=opts.mavlink_sysid, pose_hz=pose_hz, pose=source, twist=twist,
-                           participant=dds)
+                           participant=dds, preroll_s=preroll_s)
     except BaseException:
         if dds is not None:
             dds.close()
@@ -244,7 +251,8 @@ def fly_robot(prepared: Prepared, robot: str, out_dir: Path, opts: FlyOptions) -
     sc = flight_scenario(prepared, opts.side, opts.seed, opts.compiled, opts.controller)
     flight = prepare_flight(sc)
     sensor = sc.plant.sensor
-    link, dds = open_link(robot, opts, sc.platform, sc.rates.sim_hz, (sensor.velocity_window_s, sensor.lowpass_tau_s))
+    link, dds = open_link(robot, opts, sc.platform, sc.rates.sim_hz, (sensor.velocity_window_s, sensor.lowpass_tau_s),
+                          sc.preroll_s)
     ws = sc.mission.workspace
     lo = np.array([ws.get(d, (-math.inf, math.inf))[0] for d in ("x", "y", "z")])
     hi = np.array([ws.get(d, (-math.inf, math.inf))[1] for d in ("x", "y", "z")])

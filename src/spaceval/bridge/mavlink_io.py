@@ -22,6 +22,8 @@ GCS_COMPID = 190  # MAV_COMP_ID_MISSIONPLANNER, as ground stations identify them
 #: override answers, sent just before it (what the SIL vehicle's lockstep waits for; ArduSub ignores it)
 SAMPLE_TAG = "sv_sample"
 SUB_MODE_MANUAL = 19  # ArduSub's custom mode MANUAL (ardupilotmega.xml SUB_MODE)
+#: fly's mark of the mission start (the end of the pre-roll) in the tlog: a ``STATUSTEXT`` from fly's system
+START_TEXT = "spaceval: mission start"
 N_OVERRIDE = 18  # RC_CHANNELS_OVERRIDE's channels
 
 
@@ -42,6 +44,12 @@ def parse_connection(text: str, flag: str, example: str) -> str:
     if not 1 <= p <= 65535:
         raise SpacevalError(f"{flag} '{text}': the port must be in [1, 65535], got {p}", where=flag)
     return f"{scheme}:{host}:{p}"
+
+
+def tag_value(stamp_us: int) -> int:
+    """The :data:`SAMPLE_TAG` value of a pose stamped ``stamp_us`` [µs]: its ms, wrapped into the message's int32
+    (a mocap's UNIX-time stamps do not fit; the SIL vehicle's simulated ms, under 24 days, are unchanged)."""
+    return (int(stamp_us) // 1000 + 2**31) % 2**32 - 2**31
 
 
 def mavlink() -> Any:

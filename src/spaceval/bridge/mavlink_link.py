@@ -11,7 +11,10 @@ As a ground station (system :data:`~spaceval.bridge.mavlink_io.GCS_SYSID`, ArduS
   normalisation: :func:`spaceval.platforms.ardusub.wrench_to_rc`, rounded to whole µs), once per control step,
   after a ``NAMED_VALUE_INT`` :data:`~spaceval.bridge.mavlink_io.SAMPLE_TAG` naming the pose it answers; while
   fly waits it streams neutral (1500 µs) overrides at 10 Hz, so that ArduSub's pilot-input failsafe
-  (``FS_PILOT_TIMEOUT``, 3 s: neutral and disarm) does not fire;
+  (``FS_PILOT_TIMEOUT``, 3 s: neutral and disarm) does not fire; with the command that answers the pose at the
+  end of the pre-roll (``preroll_s`` after the run's first) goes a ``STATUSTEXT``
+  :data:`~spaceval.bridge.mavlink_io.START_TEXT`: the mission start in the tlog (``judge --start-topic
+  STATUSTEXT.255``), in ArduSub's DataFlash log (it logs a ground station's text as ``MSG``) and on QGroundControl;
 * reads the pose from its ``pose`` source (:mod:`spaceval.bridge.mavlink_pose`): by default the vehicle's
   ``LOCAL_POSITION_NED`` with the latest ``ATTITUDE_QUATERNION`` — ArduSub's estimate, fed with the lab's motion
   capture — for which it asks at ``pose_hz`` with ``MAV_CMD_SET_MESSAGE_INTERVAL`` (once a second while fly
@@ -40,11 +43,13 @@ from spaceval.bridge.mavlink_io import (
     GCS_COMPID,
     GCS_SYSID,
     SAMPLE_TAG,
+    START_TEXT,
     SUB_MODE_MANUAL,
     connect,
     mavlink,
     override_values,
     send_together,
+    tag_value,
 )
 from spaceval.bridge.mavlink_pose import DEFAULT, PoseSource, make_reader
 from spaceval.platforms import ardusub
@@ -76,7 +81,7 @@ class MavlinkLink:
 
     def __init__(self, device: str, platform: Platform, sysid: int = GCS_SYSID, compid: int = GCS_COMPID,
                  pose_hz: float = 100.0, pose: PoseSource = DEFAULT,
-                 twist: tuple[float, float] = (0.04, 0.05), participant: Any = None) -> None:
+                 twist: tuple[float, float] = (0.04, 0.05), participant: Any = None, preroll_s: float = 0.0) -> None:
         self.platform = platform
         self.channels = ardusub.channel_order(platform)  # refuses a platform without the ardusub block
         self.mu = mavlink()
@@ -95,6 +100,10 @@ class MavlinkLink:
         self._last_hb = -math.inf
         self._vehicle_hb = -math.inf  # time.monotonic() of the vehicle's last heartbeat
         self._pwm = [int(round(platform.ardusub.pwm_neutral))] * 6
+        self._applied = np.zeros(6)  # what the last override is expected to produce (neutral: nothing)
+        self.preroll_s = preroll_s
+        self._t0_us: int | None = None  # the stamp of the pose the run's first command answered
+        self.start_marked = False
         self.pose_hz = pose_hz
         self._intervals_set = False
         self._last_interval_request = -math.inf
@@ -163,18 +172,24 @@ class MavlinkLink:
         """The override of the FLU wrench ``u_flu``, tagged with the pose stamp ``sample_us`` it answers."""
         self._tick()
         pwm = [int(round(v)) for v in ardusub.wrench_to_rc(self.platform, np.asarray(u_flu, float))]
-        tag = self.conn.mav.named_value_int_encode(int(stamp_us // 1000) & 0xFFFFFFFF, SAMPLE_TAG.encode(),
-                                                   int(sample_us // 1000))
+        mav = self.conn.mav
+        tag = mav.named_value_int_encode(int(stamp_us // 1000) & 0xFFFFFFFF, SAMPLE_TAG.encode(), tag_value(sample_us))
         msgs = [tag, self._override_msg(pwm)]
+        if self._t0_us is None:
+            self._t0_us = int(sample_us)
+        if not self.start_marked and sample_us >= self._t0_us + self.preroll_s * 1e6 - 500:
+            msgs.append(mav.statustext_encode(self.m.MAV_SEVERITY_NOTICE, START_TEXT.encode()))
+            self.start_marked = True
         send_together(self.conn, msgs)  # one datagram: the vehicle wakes once per control step
         now = time.time()
         self.sent.extend((now, m) for m in msgs)
         self._pwm = pwm
-        self.wrenches.append((time.time(), int(sample_us), ardusub.rc_to_wrench(self.platform, np.array(pwm, float))))
+        self._applied = ardusub.rc_to_wrench(self.platform, np.array(pwm, float))
+        self.wrenches.append((now, int(sample_us), self._applied))
 
     def applied(self, u_flu: np.ndarray) -> np.ndarray:
         """The wrench the last override is expected to produce (whole µs, clipped, ArduSub's mixer scaling)."""
-        return ardusub.rc_to_wrench(self.platform, np.array(self._pwm, float))
+        return self._applied.copy()
 
     def zero(self, *_: Any) -> None:
         """Neutral (1500 µs) on the six channels, three times."""
@@ -182,6 +197,7 @@ class MavlinkLink:
         for _ in range(3):
             self._override(neutral)
         self._pwm = neutral
+        self._applied = np.zeros(6)
         self._tick()
 
     def release(self) -> None:

@@ -131,7 +131,11 @@ def cmd_sil(args: argparse.Namespace) -> int:
     else:
         print_rows([("served", f"{args.serve} ({sc.platform.name}, {'lockstep' if args.lockstep else 'real time'})"),
                     *([("pose", pose.label)] if scheme == "mavlink" else []),
-                    ("simulated", f"{s['t_end']:.2f} s, {s['ticks']} ticks"), ("ended", s["end"]),
+                    ("simulated", f"{s['t_end']:.2f} s, {s['ticks']} ticks"),
+                    *([("speed", f"{s['served_sim_s']:.2f} s simulated in {s['served_wall_s']:.2f} s of wall time from "
+                                 f"the controller's first command ({s['realtime_factor']:.1f}x real time)")]
+                      if s["realtime_factor"] else []),
+                    ("ended", s["end"]),
                     ("events", "; ".join(f"{e['event']} at {e['t']:.2f} s" for e in res.events) or "none")])
     return 0
 
