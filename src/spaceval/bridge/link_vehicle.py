@@ -145,6 +145,10 @@ class LinkVehicle:
                          commanded=self._u.copy(), achieved=self._applied.copy(), thruster_commands=np.zeros(m),
                          saturated=False)
 
+    def collect(self) -> bool:
+        """Take what has arrived (into :attr:`received`, the recording); True if a pose with a new stamp came."""
+        return self._fill()
+
     def has_pose(self) -> bool:
         """Whether any pose has arrived (taking what is there now)."""
         self._fill()

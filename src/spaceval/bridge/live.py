@@ -305,6 +305,7 @@ def fly_robot(prepared: Prepared, robot: str, out_dir: Path, opts: FlyOptions) -
             t_run = flight.duration
             sup.zero()
             sup.record("end", t_run, "the mission finished")
+            _record_tail(link, vehicle, getattr(link, "record_tail_s", 0.0))
             log = flight.finish(rlog, None, (c1, time.thread_time()))
         except SafetyStop as exc:
             stop = exc
@@ -336,6 +337,20 @@ def _release(link: Any, sup: Supervisor) -> None:
         link.release()
     except OSError as exc:
         sup.record("error", math.nan, f"releasing the controls failed: {type(exc).__name__}: {exc}")
+
+
+def _record_tail(link: Any, vehicle: LinkVehicle, seconds: float) -> None:
+    """After a finished mission (the zeros sent): keep the link alive for ``seconds`` (neutral overrides) and the
+    poses that come into the recording, so that it covers the mission's end against a start mark timed by its
+    receive time (the tlog's); over early when no new pose comes for 0.1 s (a lockstep vehicle that has ended)."""
+    now = time.monotonic()
+    end, fresh = now + seconds, now
+    while now < end and now - fresh < 0.1:
+        link.keepalive()
+        if vehicle.collect():
+            fresh = now
+        time.sleep(0.02)
+        now = time.monotonic()
 
 
 def _stream(link: Any, seconds: float) -> None:

@@ -78,6 +78,9 @@ class MavlinkLink:
     without velocities; ``participant``: the DDS participant of a ``dds:`` source)."""
 
     control_mode = "MANUAL"
+    #: after a finished mission fly records the poses for this long more, with neutral overrides (the tlog's mark of
+    #: the mission start is timed by its receive time, a few ms after the pose it answers)
+    record_tail_s = 0.5
 
     def __init__(self, device: str, platform: Platform, sysid: int = GCS_SYSID, compid: int = GCS_COMPID,
                  pose_hz: float = 100.0, pose: PoseSource = DEFAULT,

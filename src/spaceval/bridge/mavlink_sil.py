@@ -60,7 +60,10 @@ HEARTBEAT_S = 1.0
 class MavlinkSilVehicle(ServedVehicle):
     """See the module docstring. ``device``: the connection (:func:`~spaceval.bridge.mavlink_io.parse_connection`);
     ``failsafe_s``: the pilot-input failsafe's timeout [s]; ``pose``: the pose source served (``participant``: the
-    DDS participant of a ``dds:`` source)."""
+    DDS participant of a ``dds:`` source). In real time it goes on for a second after the run (``tail_s``): the
+    pose still streams, so that fly's recording and tlog cover the mission's end."""
+
+    tail_s = 1.0
 
     def __init__(self, device: str, scenario: Any, x0: np.ndarray, *, lockstep: bool = False,
                  duration_s: float | None = None, failsafe_s: float = 3.0, sysid: int = 1, compid: int = 1,

@@ -8,7 +8,8 @@ names the pose's stamp); while it waits, time stands still and the current pose 
 ends ``duration_s`` of simulated time after the controller took over (counted from the pose its first command
 answered; before that, in real time, the robot drifts with its thrusters off, as a real one would), on
 :meth:`ServedVehicle.stop` or a signal; what was simulated (true states, applied wrenches, events) is returned
-by :meth:`ServedVehicle.serve`.
+by :meth:`ServedVehicle.serve`. A wire may go on for :attr:`ServedVehicle.tail_s` after a real-time run's end
+(the MAVLink vehicle: 1 s), streaming its pose as a robot does after a mission (not in the result).
 
 A wire (a subclass) provides: :meth:`~ServedVehicle.inputs` (read what arrived, run the vehicle's logic),
 :attr:`~ServedVehicle.active` (the controller is in charge: armed in OFFBOARD / MANUAL),
@@ -114,6 +115,29 @@ class ServedVehicle:
     def close(self) -> None:
         """Give the transport back (nothing by default: DDS writers go with their participant)."""
 
+    #: real time: after the run the vehicle goes on for this long [s] (not in the result), its pose still
+    #: streamed, as a real one's is, so that a recording covers the run's end
+    tail_s: float = 0.0
+
+    def _tail(self, plant: Any, k: int, status_every: int) -> int:
+        """:attr:`tail_s` more ticks in real time, the vehicle's logic and commands as before; the last tick."""
+        next_wall = time.monotonic()
+        for _ in range(int(round(self.tail_s / self.dt))):
+            if self._stop is not None:
+                break
+            self.inputs(k * self.dt)
+            blk = plant.advance(self.command(), 1)
+            k += 1
+            self.publish(k * self.dt, blk.x_meas[0])
+            if k % status_every == 0:
+                self.status(k * self.dt)
+            self.flush()
+            next_wall += self.dt
+            pause = next_wall - time.monotonic()
+            if pause > 0:
+                time.sleep(pause)
+        return k
+
     # --- serving --------------------------------------------------------------------------------------------
     def serve(self) -> SilResult:
         """Run the vehicle until ``duration_s`` of simulated time, :meth:`stop` or an exception; returns what it
@@ -131,7 +155,7 @@ class ServedVehicle:
         last_pub = -math.inf
         end = "duration"
         served: tuple[float, int] | None = None
-        wall_end = math.nan
+        wall_end, k_end = math.nan, 0
         try:
             self.publish(0.0, xm[-1])
             self.status(0.0)
@@ -180,7 +204,9 @@ class ServedVehicle:
                     pause = next_wall - time.monotonic()
                     if pause > 0:
                         time.sleep(pause)
-            wall_end = time.monotonic()
+            wall_end, k_end = time.monotonic(), k
+            if not self.lockstep and end == "duration" and self.tail_s > 0:
+                k = self._tail(plant, k, status_every)
             # linger: the last samples must reach a best-effort reader before the writer goes away
             linger = time.monotonic() + 0.5
             while time.monotonic() < linger:
@@ -190,6 +216,7 @@ class ServedVehicle:
         except KeyboardInterrupt:
             end = "signal"
         if served is not None and math.isnan(wall_end):
-            wall_end = time.monotonic()
-        sw, ss = ((wall_end - served[0], (k - served[1]) * self.dt) if served is not None else (math.nan, math.nan))
+            wall_end, k_end = time.monotonic(), k
+        sw, ss = ((wall_end - served[0], (k_end - served[1]) * self.dt) if served is not None
+                  else (math.nan, math.nan))
         return SilResult(np.array(ts), np.array(xt), np.array(xm), np.array(us), self.events, end, sw, ss)
