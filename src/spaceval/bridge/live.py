@@ -69,7 +69,9 @@ class FlyOptions:
     """Options of :func:`fly_robot`. ``side``: the plan flown (``underwater``: the mapped plan, feedback-equivalent
     controller; ``space``: the space plan); ``arm``: arm and switch to OFFBOARD with ``VehicleCommand`` (off by
     default: on hardware the operator arms); ``start``: ``now`` or ``enter``; ``wait_s``: how long to wait for
-    the vehicle (odometry, armed and OFFBOARD); ``release``: the PX4 release spoken (topic names)."""
+    the vehicle (odometry, armed and OFFBOARD); ``release``: the PX4 release spoken (topic names); ``pose_source``:
+    where an ArduSub robot's pose comes from (:mod:`spaceval.bridge.mavlink_pose`); ``figures``: the report's
+    figures and index.html."""
 
     side: str = "underwater"
     domain: int = 0

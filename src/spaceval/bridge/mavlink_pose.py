@@ -11,8 +11,8 @@ source                      messages (frames on the wire)                       
 ``vision_position_estimate`` ``VISION_POSITION_ESTIMATE`` (NED position, ZYX Euler angles of    ``usec``         derived
                             the FRD body in NED)
 ``odometry``                ``ODOMETRY`` with ``frame_id`` ``MAV_FRAME_LOCAL_NED`` (1) or       ``time_usec``    given
-                            ``MAV_FRAME_LOCAL_FRD`` (20, read as NED: ArduPilot's and MAVROS's
-                            external-navigation frame), ``child_frame_id`` ``MAV_FRAME_BODY_FRD``
+                            ``MAV_FRAME_LOCAL_FRD`` (20, read as NED: the frame ArduPilot's
+                            ``handle_odometry`` accepts), ``child_frame_id`` ``MAV_FRAME_BODY_FRD``
                             (12): q FRD → local, velocity and rates in the FRD body
 ``dds:TOPIC``               ``px4_msgs/msg/VehicleOdometry`` on the ROS 2 topic TOPIC over      ``timestamp_     given
                             Cyclone DDS (NED pose, NED velocity, FRD rates: the PX4 path's      sample``
@@ -26,7 +26,8 @@ stale-pose limit, :class:`~spaceval.bridge.link_vehicle.LinkVehicle`). "Derived"
 the twist is differentiated from the poses as the simulated mocap sensor and ``spaceval judge`` do
 (:class:`~spaceval.bridge.derived_twist.DerivedTwist`). The vehicle's estimate is taken from the vehicle's system
 only; the mocap messages (a mocap bridge sends them to the autopilot, BlueOS's router forwards them to every
-endpoint) from the first system and component that sends them (others are counted, not read).
+endpoint: a message without a target system goes to all) from the first system and component that sends them
+(others are counted, not read).
 
 Readers (fly's side) expose ``name``, ``messages`` (the MAVLink types they read), ``intervals`` (the message ids fly
 asks the vehicle to stream at the simulation rate), ``handle(msg, vehicle_system)``, ``take()`` and ``wait()``.
@@ -201,9 +202,10 @@ class MocapReader(_Reader):
         else:
             stamp = int(msg.usec)
             q_ned = np.asarray(quat_from_euler(np.array([msg.roll, msg.pitch, msg.yaw], float)), float)
-        if stamp <= self._last_us or not (np.all(np.isfinite(p_ned)) and np.all(np.isfinite(q_ned))
-                                          and np.linalg.norm(q_ned) > 0):
-            self._put(stamp, np.full(13, math.nan), msg)  # a repeat (dropped) or not a pose (counted)
+        if stamp <= self._last_us:  # a repeat (a waiting lockstep vehicle) or older: not a new sample
+            return
+        if not (np.all(np.isfinite(p_ned)) and np.all(np.isfinite(q_ned)) and np.linalg.norm(q_ned) > 0):
+            self.dropped += 1  # not a pose: kept out of the derived twist too
             return
         pose = np.concatenate([world_to_enu(p_ned), quat_to_enu(q_ned)])
         self._put(stamp, np.concatenate([pose, self._twist.update(stamp * 1e-6, pose)]), msg)
