@@ -485,12 +485,14 @@ def epoch_us(t_ns: np.ndarray) -> np.ndarray:
     return np.asarray(t_ns, np.int64) // 1000
 
 
-def write_tlog(run: dict, path: Path, *, pose=None, wrench_keep=None, v1=False, start=False) -> Path:
+def write_tlog(run: dict, path: Path, *, pose=None, wrench_keep=None, v1=False, start=False,
+               release_at: float | None = None) -> Path:
     """The run as a ground station records it: the mocap pose (x_true) as ATT_POS_MOCAP stamped on the mocap PC's
     clock, the vehicle's estimate (x_meas and its twist) as LOCAL_POSITION_NED + ATTITUDE_QUATERNION stamped in ms
     since the vehicle booted, and the commands as RC_CHANNELS_OVERRIDE (no stamp); every record with its receive
     time (µs since the epoch), in time order. ``wrench_keep``: a mask of the commands written; ``start``: a
-    COMMAND_LONG (MAV_CMD_DO_SET_MODE) sent at the mission start."""
+    COMMAND_LONG (MAV_CMD_DO_SET_MODE) sent at the mission start; ``release_at``: mission time [s] at which the
+    GCS gives the channels back to the RC radio (an override of zeros on channels 1–8) and stops overriding."""
     from .mavlog_writer import TlogWriter
 
     rec = run["rec"]
@@ -511,6 +513,10 @@ def write_tlog(run: dict, path: Path, *, pose=None, wrench_keep=None, v1=False, 
     u = rec["wrench"]
     pwm = rc_pwm(run, u.values)
     keep = np.ones(len(u), bool) if wrench_keep is None else wrench_keep
+    if release_at is not None:
+        t_rel = rec.start_ns + int(release_at * 1e9)
+        keep = keep & (u.t_ns < t_rel)
+        rows.append((int(epoch_us([t_rel])[0]), 3, 255, "RC_CHANNELS_OVERRIDE", (1, 1, *([0] * 8))))
     for k in np.flatnonzero(keep):
         rows.append((int(epoch_us(u.t_ns[k:k + 1])[0]), 3, 255, "RC_CHANNELS_OVERRIDE", (1, 1, *pwm[k])))
     if start:
@@ -631,6 +637,22 @@ def test_a_tlog_whose_overrides_stop_mid_mission_is_inconclusive(sim, tmp_path: 
     assert uw["verdict"] == "INCONCLUSIVE" and uw["reason_code"] == "inconclusive_wrench", uw["reason"]
     d = max(uw["coverage"]["dropouts"], key=lambda x: x["length_s"])
     assert d["role"] == "wrench" and abs(d["start_s"] - 3.0) < 1e-6 and abs(d["end_s"] - 4.0) < 1e-6, d
+
+
+def test_overrides_released_to_the_radio_end_the_command_stream(sim, tmp_path: Path, capsys) -> None:
+    """A release (0 on the motion channels) gives the robot to the RC radio, whose values the log does not have:
+    the commands end there. After the mission (as fly releases, after its neutral overrides) the verdict is
+    validate's; inside the mission the rest of it is a wrench dropout (never a PASS)."""
+    t_f = sim["pd"].t_f
+    args = ("--measurement-topic", "LOCAL_POSITION_NED", "--start", str(PREROLL))
+    after = judge_json(sim, write_tlog(sim, tmp_path / "after.tlog", release_at=t_f + 0.3), *args, capsys=capsys)
+    assert after["underwater"]["verdict"] == sim["summary"]["underwater"]["verdict"] == "PASS"
+    inside = judge_json(sim, write_tlog(sim, tmp_path / "inside.tlog", release_at=t_f - 2.0), *args,
+                        capsys=capsys)["underwater"]
+    # never a PASS: INCONCLUSIVE over the dropout, or FAIL where the filter, fed the last command held, drives d̂ out
+    assert inside["verdict"] in ("INCONCLUSIVE", "FAIL"), inside["reason"]
+    d = max(inside["coverage"]["dropouts"], key=lambda x: x["length_s"])
+    assert d["role"] == "wrench" and abs(d["start_s"] - (t_f - 2.0)) < 0.02, d
 
 
 def test_damaged_and_truncated_tlogs_are_refused_on_one_line(sim, tmp_path: Path, capsys) -> None:

@@ -631,31 +631,12 @@ def test_fly_against_sil_in_lockstep_is_the_in_process_run(plan: Path, default_f
     assert kinds["LOCAL_POSITION_NED"] >= served["ticks"] - 10 and kinds["HEARTBEAT"] >= 2
 
 
-def _without_releases(tlog: Path, out: Path) -> int:
-    """A copy of ``tlog`` without the overrides that release the channels; how many were cut."""
-    import struct
-
-    from pymavlink import mavutil
-
-    src = mavutil.mavlink_connection(str(tlog))
-    cut = 0
-    with open(out, "wb") as f:
-        while (msg := src.recv_match()) is not None:
-            if msg.get_type() == "RC_CHANNELS_OVERRIDE" and msg.chan5_raw == 0:
-                cut += 1
-                continue
-            f.write(struct.pack(">Q", int(round(msg._timestamp * 1e6))) + bytes(msg.get_msgbuf()))
-    src.close()
-    return cut
-
-
 def test_a_real_time_flight_judges_back_from_its_tlog(plan: Path, tmp_path: Path) -> None:
     """Real time (a tlog's overrides carry no stamp: their receive times are their times, on the pose clock only in
     real time): fly marks the mission start in the tlog (a STATUSTEXT from system 255) and records past the
     mission's end (the sil goes on for a second); judge reads the tlog (LOCAL_POSITION_NED + ATTITUDE_QUATERNION,
-    RC_CHANNELS_OVERRIDE, --start-topic STATUSTEXT.255) to the live verdict, δ within 0.01. The tlog reader refuses
-    an override releasing the channels anywhere in a log: fly's last three (after the mission, after the neutral
-    ones) are cut from a copy here, until the reader accepts them after the mission."""
+    RC_CHANNELS_OVERRIDE, --start-topic STATUSTEXT.255) to the live verdict, δ within 0.01, fly's releases after the
+    mission included (the command stream ends there); the MCAP recording too, with the default clock alignment."""
     port = _free_port()
     sil = _sil(plan, f"udpout:127.0.0.1:{port}")
     out = tmp_path / "fly"
@@ -665,14 +646,20 @@ def test_a_real_time_flight_judges_back_from_its_tlog(plan: Path, tmp_path: Path
     finally:
         sil.kill()
     uw = json.loads((out / "summary.json").read_text())["underwater"]
-    cut = tmp_path / "cut.tlog"
-    assert _without_releases(out / "mavlink.tlog", cut) == 3
     judged = tmp_path / "judged"
-    assert main(["judge", str(cut), "--plan", str(plan), "-o", str(judged), "--pose-topic", "LOCAL_POSITION_NED",
-                 "--start-topic", "STATUSTEXT.255", "--no-figures", "--json"]) == 0
+    assert main(["judge", str(out / "mavlink.tlog"), "--plan", str(plan), "-o", str(judged), "--pose-topic",
+                 "LOCAL_POSITION_NED", "--start-topic", "STATUSTEXT.255", "--no-figures", "--json"]) == 0
     j = json.loads((judged / "summary.json").read_text())["underwater"]
     print(f"real time: live {uw['verdict']} δ {uw['delta']:.5f}; from the tlog {j['verdict']} δ {j['delta']:.5f}")
     assert j["verdict"] == uw["verdict"] and abs(j["delta"] - uw["delta"]) < 0.01, (j["verdict"], j["reason"])
+    # the MCAP recording with the judge's default clock alignment (its mission-start marker on the poses' clock
+    # offset: stamped with the file's first receive time it was moved to the first pose, a false FAIL)
+    judged = tmp_path / "judged_mcap"
+    assert main(["judge", str(out / "recording.mcap"), "--plan", str(plan), "-o", str(judged), "--pose-topic",
+                 "/ardusub/odometry", "--wrench-topic", "/ardusub/wrench", "--start-topic", "/spaceval/mission_start",
+                 "--no-figures", "--json"]) == 0
+    m = json.loads((judged / "summary.json").read_text())["underwater"]
+    assert m["verdict"] == uw["verdict"] and abs(m["delta"] - uw["delta"]) < 0.01, (m["verdict"], m["reason"])
 
 
 def _flying(relay: Relay, timeout: float = 60.0) -> None:

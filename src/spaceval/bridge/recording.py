@@ -75,6 +75,18 @@ class _Mcap:
         self.wr.finish()
 
 
+def _start_wall_ns(received: list[tuple[float, int, np.ndarray, Any]], seconds: float, fallback: int) -> int:
+    """The wall time [ns] at which the vehicle clock read ``seconds``: that of the pose received with the
+    nearest stamp (µs), moved by the difference. The marker then has the poses' own receive-minus-stamp offset, so
+    ``judge``'s clock alignment keeps it where it is (stamped with the file's first receive time it was moved to
+    the first pose: a false FAIL)."""
+    if not received:
+        return fallback
+    stamps = np.array([r[1] for r in received], float) * 1e-6
+    k = int(np.argmin(np.abs(stamps - seconds)))
+    return int(round((received[k][0] + (seconds - stamps[k])) * 1e9))
+
+
 def write_px4(path: Path, link: Any, received: list[tuple[float, int, np.ndarray, Any]],
               mission_start_s: float | None = None) -> None:
     """Every sample ``link`` (a :class:`~spaceval.bridge.vehicle.Px4Link`) sent (``link.sent``) and every odometry
@@ -90,7 +102,8 @@ def write_px4(path: Path, link: Any, received: list[tuple[float, int, np.ndarray
     with open(path, "wb") as f:
         out = _Mcap(f)
         if mission_start_s is not None:
-            out.mission_start(mission_start_s, int(entries[0][0] * 1e9) - 1 if entries else 0)  # first in the file
+            out.mission_start(mission_start_s, _start_wall_ns(received, mission_start_s,
+                                                              int(entries[0][0] * 1e9) - 1 if entries else 0))
         for wall, topic, sample in entries:
             key = type(sample).__name__.rstrip("_")
             table = key if key in P.FIELDS else next(k for k in P.FIELDS if P.dds_type(k).endswith(f"::{key}_"))
@@ -135,7 +148,8 @@ def write_mavlink(path: Path, received: list[tuple[float, int, np.ndarray, Any]]
     with open(path, "wb") as f:
         out = _Mcap(f)
         if mission_start_s is not None:
-            out.mission_start(mission_start_s, int(entries[0][0] * 1e9) - 1 if entries else 0)
+            out.mission_start(mission_start_s, _start_wall_ns(received, mission_start_s,
+                                                              int(entries[0][0] * 1e9) - 1 if entries else 0))
         for wall, topic, type_name, msgdef, raw in entries:
             out.add(topic, type_name, msgdef, raw, int(wall * 1e9))
         out.finish()

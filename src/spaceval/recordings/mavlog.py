@@ -38,7 +38,9 @@ first message of a start message type (``--start-topic``, e.g. ``MODE``).
 
 **RC values.** An override's ``chanN_raw`` of UINT16_MAX (channels 1–8; 0 or UINT16_MAX on 9–18) leaves that
 channel as it was (MAVLink: "ignore this field"); 0 (UINT16_MAX − 1 on 9–18) releases it to the RC radio, which a
-log does not show: refused. An ``RCIN`` sample with 0 on a motion channel (no input yet) is no command. A servo
+log does not show: the command stream ends at the first release (fly releases after its neutral overrides, past
+the mission's end; a release inside the mission leaves a wrench dropout, INCONCLUSIVE), and a log that releases
+in its first override is refused. An ``RCIN`` sample with 0 on a motion channel (no input yet) is no command. A servo
 output of 0 (not driven) is no thrust.
 
 **Damage.** A tlog record that does not frame (no MAVLink start byte after its timestamp) or whose packet fails
@@ -216,7 +218,10 @@ def _tlog_pose(log: _Tlog, topic: str, role: str) -> Series:
 
 
 def _override_pwm(msgs: list[_Msg], channels: tuple[int, ...], src: str) -> np.ndarray:
-    """(n, 6) µs of the motion channels from ``RC_CHANNELS_OVERRIDE`` messages (module docstring, "RC values")."""
+    """(k, 6) µs of the motion channels from the ``RC_CHANNELS_OVERRIDE`` messages ``msgs`` up to the first that
+    releases a motion channel to the RC radio (module docstring, "RC values"): the commands after it are the
+    radio's, which the log does not have, so the command stream ends there (``k`` the number kept; a release
+    before the mission's end is then a wrench dropout, which the coverage check makes INCONCLUSIVE)."""
     out = np.zeros((len(msgs), len(channels)))
     last: list[float | None] = [None] * len(channels)
     for i, m in enumerate(msgs):
@@ -225,8 +230,10 @@ def _override_pwm(msgs: list[_Msg], channels: tuple[int, ...], src: str) -> np.n
             ignore = v == UINT16_MAX if ch <= 8 else v in (0, UINT16_MAX)
             release = v == 0 if ch <= 8 else v == UINT16_MAX - 1
             if release:
-                raise SpacevalError(f"the override received at {m.recv_us / 1e6:.6f} s releases channel {ch} to the "
-                                    "RC radio, whose values the log does not have", where=src)
+                if i == 0:
+                    raise SpacevalError(f"the first override (received at {m.recv_us / 1e6:.6f} s) releases channel "
+                                        f"{ch} to the RC radio, whose values the log does not have", where=src)
+                return out[:i]
             if ignore:
                 if last[j] is None:
                     raise SpacevalError(f"the first override (received at {m.recv_us / 1e6:.6f} s) leaves channel "
@@ -277,7 +284,7 @@ def _tlog_wrench(log: _Tlog, topics: LogTopics, platform: Callable[[], Any]) -> 
     src = f"{log.path}:{shown}"
     plat = platform()
     pwm = _override_pwm(msgs, channel_order(plat), src)
-    recv = us_to_ns(np.array([m.recv_us for m in msgs], np.int64))
+    recv = us_to_ns(np.array([m.recv_us for m in msgs[:len(pwm)]], np.int64))
     return Series("wrench", src, recv, rc_to_wrench(plat, pwm), recv_ns=recv, stamped=False)
 
 
