@@ -280,6 +280,17 @@ def _certification(summary_file: Path) -> CertificationReport:
                             where=str(summary_file)) from None
 
 
+def _recorded_checks(summary_file: Path) -> list[CheckResult]:
+    """The checks a saved plan's certification recorded; none for a plan written without one (``certification:
+    null``, e.g. ``write_plan`` from Python): then nothing passed at planning that must pass again."""
+    try:
+        if json.loads(summary_file.read_text(encoding="utf-8")).get("certification") is None:
+            return []
+    except (OSError, ValueError, AttributeError):
+        pass  # _certification says what is wrong with the file
+    return _certification(summary_file).checks
+
+
 def check_saved_plan(path: str | Path, mission: Mission, opts: ValidateOptions | None = None
                      ) -> tuple[PlanResult, str, CertificationReport]:
     """A saved plan (:func:`load_saved_plan`) checked against ``mission`` (:func:`check_plan_matches`, its ρ
@@ -290,7 +301,7 @@ def check_saved_plan(path: str | Path, mission: Mission, opts: ValidateOptions |
     _check_saved_rho(quick, res, source)
     # one rule for every reader of a saved plan: a check that passed when the plan was certified must pass now
     # (one that failed then is carried as it was: the plan is uncertified, and says so)
-    recorded = {c.name: c.passed for c in _certification(Path(source).parent / "summary.json").checks}
+    recorded = {c.name: c.passed for c in _recorded_checks(Path(source).parent / "summary.json")}
     for c in quick.checks:
         if not c.passed and recorded.get(c.name, False):
             raise SpacevalError(f"the plan fails its '{c.name}' check now ({c.detail}), its certification says it "
