@@ -87,6 +87,21 @@ def _start_wall_ns(received: list[tuple[float, int, np.ndarray, Any]], seconds: 
     return int(round((received[k][0] + (seconds - stamps[k])) * 1e9))
 
 
+def _write_mcap(path: Path, entries: list[tuple[float, str, str, str, bytes]],
+                received: list[tuple[float, int, np.ndarray, Any]], mission_start_s: float | None) -> None:
+    """``entries`` (wall time [s], topic, ROS type, its ``.msg`` text, CDR bytes) into one MCAP file by wall time,
+    after the mission-start marker (:func:`_start_wall_ns`) when the start is known."""
+    entries = sorted(entries, key=lambda e: e[0])
+    with open(path, "wb") as f:
+        out = _Mcap(f)
+        if mission_start_s is not None:
+            out.mission_start(mission_start_s, _start_wall_ns(received, mission_start_s,
+                                                              int(entries[0][0] * 1e9) - 1 if entries else 0))
+        for wall, topic, type_name, msgdef, raw in entries:
+            out.add(topic, type_name, msgdef, raw, int(wall * 1e9))
+        out.finish()
+
+
 def write_px4(path: Path, link: Any, received: list[tuple[float, int, np.ndarray, Any]],
               mission_start_s: float | None = None) -> None:
     """Every sample ``link`` (a :class:`~spaceval.bridge.vehicle.Px4Link`) sent (``link.sent``) and every odometry
@@ -98,17 +113,12 @@ def write_px4(path: Path, link: Any, received: list[tuple[float, int, np.ndarray
         if stamp > last:
             entries.append((w, link.topics.odometry, msg))
             last = stamp
-    entries.sort(key=lambda e: e[0])
-    with open(path, "wb") as f:
-        out = _Mcap(f)
-        if mission_start_s is not None:
-            out.mission_start(mission_start_s, _start_wall_ns(received, mission_start_s,
-                                                              int(entries[0][0] * 1e9) - 1 if entries else 0))
-        for wall, topic, sample in entries:
-            key = type(sample).__name__.rstrip("_")
-            table = key if key in P.FIELDS else next(k for k in P.FIELDS if P.dds_type(k).endswith(f"::{key}_"))
-            out.add("/" + topic[3:], P.ros_type(table), P.msg_text(table), sample.serialize(), int(wall * 1e9))
-        out.finish()
+    rows = []
+    for wall, topic, sample in entries:
+        key = type(sample).__name__.rstrip("_")
+        table = key if key in P.FIELDS else next(k for k in P.FIELDS if P.dds_type(k).endswith(f"::{key}_"))
+        rows.append((wall, "/" + topic[3:], P.ros_type(table), P.msg_text(table), sample.serialize()))
+    _write_mcap(path, rows, received, mission_start_s)
 
 
 def write_mavlink(path: Path, received: list[tuple[float, int, np.ndarray, Any]],
@@ -144,15 +154,7 @@ def write_mavlink(path: Path, received: list[tuple[float, int, np.ndarray, Any]]
             force=_vec(T, w[0:3]), torque=_vec(T, w[3:6])))
         entries.append((wall, ARDUSUB_WRENCH_TOPIC, "geometry_msgs/msg/WrenchStamped", wrench_def,
                         bytes(ts.serialize_cdr(msg, "geometry_msgs/msg/WrenchStamped"))))
-    entries.sort(key=lambda e: e[0])
-    with open(path, "wb") as f:
-        out = _Mcap(f)
-        if mission_start_s is not None:
-            out.mission_start(mission_start_s, _start_wall_ns(received, mission_start_s,
-                                                              int(entries[0][0] * 1e9) - 1 if entries else 0))
-        for wall, topic, type_name, msgdef, raw in entries:
-            out.add(topic, type_name, msgdef, raw, int(wall * 1e9))
-        out.finish()
+    _write_mcap(path, entries, received, mission_start_s)
 
 
 def write_tlog(path: Path, messages: list[tuple[float, Any]]) -> None:
