@@ -241,8 +241,8 @@ def test_a_bad_platform_file_is_one_line_on_the_command_line(tmp_path: Path, cap
 
 @pytest.mark.parametrize("args,fragment", [
     (["--robot", "ardusub:x"], "expected udpin|udpout|udp|tcp|tcpin:HOST:PORT"),
-    (["--robot", "ardusub:udpin:0.0.0.0"], "expected udpin|udpout"),
-    (["--robot", "ardusub:udpin:0.0.0.0:port"], "the port 'port' is not a number"),
+    (["--robot", "ardusub:udpin:127.0.0.1"], "expected udpin|udpout"),
+    (["--robot", "ardusub:udpin:127.0.0.1:port"], "the port 'port' is not a number"),
     (["--robot", "ardusub:tcp:127.0.0.1:70000"], "the port must be in [1, 65535]"),
     (["--robot", "ardusub:serial:/dev/ttyACM0"], "expected udpin|udpout"),
     (["--robot", "mavros:/x"], "expected px4:NAMESPACE (e.g. px4:itrl_rov_1) or ardusub:CONNECTION"),
