@@ -10,6 +10,7 @@ Connection strings are pymavlink's: ``udpin:HOST:PORT`` (listen; replies go to t
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from typing import Any
 
 from spaceval.errors import SpacevalError
@@ -73,6 +74,14 @@ def connect(device: str, source_system: int, source_component: int, flag: str) -
     except OSError as exc:
         raise SpacevalError(f"{flag}: cannot open {device}: {exc.strerror or exc}", where=flag) from None
     return conn
+
+
+def pump(conn: Any, handle: Callable[[Any], None], timeout_s: float = 0.0) -> None:
+    """Hand every message waiting on ``conn`` now to ``handle`` (after at most ``timeout_s`` for the first)."""
+    msg = conn.recv_match(blocking=timeout_s > 0, timeout=timeout_s if timeout_s > 0 else None)
+    while msg is not None:
+        handle(msg)
+        msg = conn.recv_match(blocking=False)
 
 
 def send_together(conn: Any, msgs: list[Any]) -> None:

@@ -48,6 +48,7 @@ from spaceval.bridge.mavlink_io import (
     connect,
     mavlink,
     override_values,
+    pump,
     send_together,
     tag_value,
 )
@@ -114,10 +115,7 @@ class MavlinkLink:
     # --- receiving --------------------------------------------------------------------------------------------
     def _pump(self, timeout_s: float = 0.0) -> None:
         """Handle every message waiting now (after at most ``timeout_s`` for the first)."""
-        msg = self.conn.recv_match(blocking=timeout_s > 0, timeout=timeout_s if timeout_s > 0 else None)
-        while msg is not None:
-            self._handle(msg)
-            msg = self.conn.recv_match(blocking=False)
+        pump(self.conn, self._handle, timeout_s)
 
     def _handle(self, msg: Any) -> None:
         kind = msg.get_type()

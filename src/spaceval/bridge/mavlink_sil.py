@@ -46,6 +46,7 @@ from spaceval.bridge.mavlink_io import (
     SUB_MODE_MANUAL,
     connect,
     mavlink,
+    pump,
     read_override,
     send_together,
 )
@@ -151,10 +152,7 @@ class MavlinkSilVehicle(ServedVehicle):
 
     # --- the vehicle's logic ------------------------------------------------------------------------------
     def _pump(self, timeout_s: float) -> None:
-        msg = self.conn.recv_match(blocking=timeout_s > 0, timeout=timeout_s if timeout_s > 0 else None)
-        while msg is not None:
-            self._handle(msg)
-            msg = self.conn.recv_match(blocking=False)
+        pump(self.conn, self._handle, timeout_s)
 
     def _handle(self, msg: Any) -> None:
         kind = msg.get_type()
