@@ -92,6 +92,18 @@ class _Msg:
     msg: Any
 
 
+def _messages(by_name: dict[str, list[Any]], seen: set[str], topic: str, role: str, path: Path
+              ) -> tuple[str, list[Any]]:
+    """The message name of ``topic`` (``NAME`` or ``NAME.N``) and every message of that name in a log, or a
+    one-line error naming the messages the log has."""
+    name, _ = split_instance(topic)
+    msgs = by_name.get(name, [])
+    if not msgs:
+        have = ", ".join(sorted(seen)) or "none"
+        raise SpacevalError(f"no {name} message for the {role} (messages in the log: {have})", where=str(path))
+    return name, msgs
+
+
 @dataclass
 class _Tlog:
     path: Path
@@ -99,11 +111,7 @@ class _Tlog:
     seen: set[str] = field(default_factory=set)
 
     def instances(self, topic: str, role: str) -> tuple[str, list[_Msg]]:
-        name, _ = split_instance(topic)
-        msgs = self.by_name.get(name, [])
-        if not msgs:
-            have = ", ".join(sorted(self.seen)) or "none"
-            raise SpacevalError(f"no {name} message for the {role} (messages in the log: {have})", where=str(self.path))
+        name, msgs = _messages(self.by_name, self.seen, topic, role, self.path)
         systems = sorted({m.sysid for m in msgs})
         k = pick_instance(topic, systems, str(self.path))
         shown = name if len(systems) == 1 else f"{name}.{k}"
@@ -335,11 +343,7 @@ class _DataFlash:
     names: set[str] = field(default_factory=set)
 
     def instances(self, topic: str, role: str) -> tuple[str, list[Any]]:
-        name, _ = split_instance(topic)
-        msgs = self.rows.get(name, [])
-        if not msgs:
-            have = ", ".join(sorted(self.names)) or "none"
-            raise SpacevalError(f"no {name} message for the {role} (messages in the log: {have})", where=str(self.path))
+        name, msgs = _messages(self.rows, self.names, topic, role, self.path)
         col = _instance_column(msgs[0])
         if col is None:
             if split_instance(topic)[1] is not None:
