@@ -453,24 +453,24 @@ def test_csv_times_in_other_units_are_refused_unless_declared(good, tmp_path: Pa
     assert len(line) < 400
 
 
-def test_underscored_numbers_are_not_read_as_numbers(good, tmp_path: Path, capsys) -> None:
+def _set_cell(row: int, col: int, value: str):
+    """A ``_csv_text`` edit writing ``value`` into column ``col`` of line ``row`` (if that cell holds a number:
+    the time column always does)."""
     def edit(n: int, line: list[str]) -> list[str]:
-        if n == 50 and line[1]:
-            line[1] = "1_5"
+        if n == row and line[col]:
+            line[col] = value
         return line
+    return edit
 
+
+def test_underscored_numbers_are_not_read_as_numbers(good, tmp_path: Path, capsys) -> None:
     path = tmp_path / "underscore.csv"
-    path.write_text(_csv_text(good, edit=edit))
+    path.write_text(_csv_text(good, edit=_set_cell(50, 1, "1_5")))
     with pytest.raises(SpacevalError, match=r"column 'x': '1_5' is not a number"):
         read_csv(path)
     refused(good, path, capsys, f"{path}:51", "'1_5' is not a number")
 
-    def edit_t(n: int, line: list[str]) -> list[str]:
-        if n == 60:
-            line[0] = "0_5"
-        return line
-
-    path.write_text(_csv_text(good, edit=edit_t))
+    path.write_text(_csv_text(good, edit=_set_cell(60, 0, "0_5")))
     with pytest.raises(SpacevalError, match=r"column 't': '0_5' is not a number"):
         read_csv(path)
 
@@ -484,11 +484,6 @@ def test_a_latin1_byte_is_one_line_naming_the_line(good, tmp_path: Path, capsys)
 
 
 def test_nan_in_a_csv_log_is_refused_with_its_line(good, tmp_path: Path, capsys) -> None:
-    def edit(n: int, line: list[str]) -> list[str]:
-        if n == 70 and line[2]:
-            line[2] = "nan"
-        return line
-
     path = tmp_path / "nan.csv"
-    path.write_text(_csv_text(good, edit=edit))
+    path.write_text(_csv_text(good, edit=_set_cell(70, 2, "nan")))
     refused(good, path, capsys, f"{path}:71", "'nan' is not a finite number")
