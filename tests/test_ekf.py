@@ -176,3 +176,61 @@ def test_filters_share_their_functions_per_model_parameters_and_each_estimate_wi
     eb.update_many(np.arange(3) * 0.02, np.zeros((3, 6)), np.zeros(6), np.tile(q, (3, 1)))
     assert eb._many[3].function is ea._many[3].function and eh._many[3].function is not ea._many[3].function
     assert np.abs(out["a"] - out["heavy"]).max() > 1e-6  # other parameters, another estimate
+
+
+def test_disturbance_rate_sets_the_random_walk_in_units_of_the_bound(space_model):
+    bound = (1.0, 2.0, 3.0, 0.1, 0.2, 0.3)
+    e = DisturbanceEKF(space_model, EKFSettings(disturbance_rate=(0.5, 4.0), disturbance_bound=bound))
+    q = np.sqrt(np.diag(e.process_noise(0.1)))[6:12]
+    assert q == pytest.approx(np.r_[0.5 * np.array(bound[:3]), 4.0 * np.array(bound[3:])] * 0.1)
+    legacy = DisturbanceEKF(space_model, EKFSettings(disturbance_rate=(0.5, 4.0)))  # no bound: the fixed rates
+    assert np.sqrt(np.diag(legacy.process_noise(0.1)))[6:12] == pytest.approx(np.r_[[0.02] * 3, [0.005] * 3])
+    with pytest.raises(ValueError, match="positive and finite"):
+        DisturbanceEKF(space_model, EKFSettings(disturbance_rate=(0.5, -1.0), disturbance_bound=bound))
+
+
+def _yaw_step_rise_time(model, settings) -> float:
+    """Time [s] for d̂_τz to reach 63 % of a 1 N·m yaw torque step that starts after 10 s at rest (the filter's
+    covariance settled; noise-free measurements)."""
+    ekf = DisturbanceEKF(model, settings)
+    plant = compiled_rk4_step(model, DT)
+    x, t_step = _x0(), 10.0
+    for k in range(int(40.0 / DT)):
+        t = k * DT
+        est = ekf.update(t, x[7:13], np.zeros(6), x[3:7])
+        if t > t_step and est.d_hat[5] >= 0.63:
+            return t - t_step
+        x = plant(x, np.zeros(6), np.array([0.0, 0.0, 0.0, 0.0, 0.0, 1.0 if t >= t_step else 0.0]))
+    return np.inf
+
+
+def test_a_faster_random_walk_tracks_a_yaw_torque_step_sooner(uw_model):
+    """The trade the validation's DISTURBANCE_RATE makes: underwater the paper's 0.05 N·m/s walk needs seconds to
+    follow a 1 N·m torque step; the same filter with the walk at 0.12 · 5 N·m/s follows it several times sooner."""
+    slow = _yaw_step_rise_time(uw_model, EKFSettings())
+    fast = _yaw_step_rise_time(uw_model, EKFSettings(disturbance_rate=(0.24, 0.12),
+                                                     disturbance_bound=(10.0,) * 3 + (5.0,) * 3))
+    assert np.isfinite(slow) and fast < slow / 2
+
+
+def test_each_validation_filter_tracks_the_disturbance_in_its_own_model(space_model, uw_model):
+    """The space-model filter of a feedback-equivalent run sees the BlueROV2's α*·D̄ as the acceleration it gives:
+    its bound is diag(M_sp)/diag(M_uw) ⊙ α*·D̄_uw; the robot's own filter's is α*·D̄_uw; both get the same rate."""
+    from spaceval.validation.scenario import (
+        DISTURBANCE_RATE,
+        ekf_settings,
+        estimator_settings,
+        nominal_plant_config,
+    )
+
+    uw = load_platform("bluerov2_heavy")
+    base = ekf_settings(nominal_plant_config(uw, 1.3))
+    assert base.disturbance_rate == DISTURBANCE_RATE
+    own = estimator_settings(base, uw_model, uw, uw_model, 1.3)
+    sp = estimator_settings(base, space_model, uw, uw_model, 1.3)
+    assert own.disturbance_bound == pytest.approx(1.3 * uw.D_bar)
+    ratio = np.diag(space_model.mass_matrix) / np.diag(uw_model.mass_matrix)
+    assert sp.disturbance_bound == pytest.approx(ratio * 1.3 * uw.D_bar)
+    # the same acceleration: M_sp⁻¹ bound_sp = M_uw⁻¹ bound_uw, axis by axis
+    assert np.array(sp.disturbance_bound) / np.diag(space_model.mass_matrix) == pytest.approx(
+        np.array(own.disturbance_bound) / np.diag(uw_model.mass_matrix))

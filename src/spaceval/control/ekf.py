@@ -13,6 +13,9 @@ Noise (defaults: the settings of the authors' experiments, docs/control.md; read
 * process, rate: ``σ_ω,i = σ_τ / J_ii · dt`` with ``σ_τ = 0.12`` N·m (J from the model's mass matrix);
 * random walk of F_d: ``0.2 · dt`` N per step (×√15 for an underwater model: set automatically);
 * random walk of τ_d: ``0.05 · dt`` N·m per step;
+* or, with ``disturbance_rate = (k_F, k_τ)`` and ``disturbance_bound`` (6) set, the random walk of axis j is
+  ``k · bound_j · dt`` per step: a bandwidth in units of the disturbance the filter must track (a validation
+  sets the bound to what α*·D̄ looks like in the filter's model, :func:`spaceval.validation.scenario.estimator_settings`);
 * measurement: ``σ_z,v = 0.01 · dt_meas`` m/s and ``σ_z,ω = 0.05 · dt_meas`` rad/s, with ``dt_meas`` the nominal
   EKF period (default 0.02 s, the paper's 50 Hz). These are very small (mocap-grade velocities); increase them
   for noisier sensors — every number is a field of :class:`EKFSettings`.
@@ -75,6 +78,11 @@ class EKFSettings:
     sigma_Fd: float = 0.2  # F_d random-walk rate [N/s]: σ = sigma_Fd · dt per step
     sigma_taud: float = 0.05  # τ_d random-walk rate [N·m/s]: σ = sigma_taud · dt per step
     fd_scale: float | None = None  # multiplier on sigma_Fd (None: √15 underwater, 1 in space)
+    #: (k_F, k_τ) [1/s]: the disturbance random walk per second in units of ``disturbance_bound`` (replaces
+    #: sigma_Fd, fd_scale and sigma_taud when both are set)
+    disturbance_rate: tuple[float, float] | None = None
+    #: the disturbance the filter must track, per axis [N ×3, N·m ×3] (in the filter's own model)
+    disturbance_bound: tuple[float, ...] | None = None
     meas_v: float = 0.01  # measurement std of v: meas_v · dt [m/s]
     meas_w: float = 0.05  # measurement std of ω: meas_w · dt [rad/s]
     compiled: bool = False  # compile the update's generated C code (cached, see control/codegen.py)
@@ -283,12 +291,24 @@ class DisturbanceEKF:
         self._fd_scale = float(fd_scale)
         # the process noise's standard deviations per second of step: σ = _qstd · dt (module docstring)
         self._qstd = np.r_[np.full(3, st.sigma_force / self._mass), st.sigma_torque / self._J,
-                           np.full(3, st.sigma_Fd * self._fd_scale), np.full(3, st.sigma_taud)]
+                           self._random_walk(st)]
         self.R = np.diag(np.r_[np.full(3, st.meas_v * st.dt), np.full(3, st.meas_w * st.dt)] ** 2)
         self._rvar = np.ascontiguousarray(np.diag(self.R))
         self.reset()
 
     # --- noise -------------------------------------------------------------------------------------
+
+    def _random_walk(self, st: EKFSettings) -> np.ndarray:
+        """The disturbance random walk per second (6) [N/s, N·m/s] (module docstring)."""
+        if st.disturbance_rate is None or st.disturbance_bound is None:
+            return np.r_[np.full(3, st.sigma_Fd * self._fd_scale), np.full(3, st.sigma_taud)]
+        k = np.asarray(st.disturbance_rate, dtype=float)
+        bound = np.asarray(st.disturbance_bound, dtype=float)
+        if k.shape != (2,) or bound.shape != (6,) or not (np.all(k > 0) and np.all(bound > 0)
+                                                         and np.all(np.isfinite(k)) and np.all(np.isfinite(bound))):
+            raise ValueError(f"disturbance_rate (k_F, k_τ) and disturbance_bound (6) must be positive and finite, "
+                             f"got {st.disturbance_rate!r} and {st.disturbance_bound!r}")
+        return np.repeat(k, 3) * bound
 
     def process_noise(self, dt: float) -> np.ndarray:
         """Q (12×12) of one step of length ``dt`` [s] (see the module docstring)."""

@@ -426,7 +426,7 @@ def mission_window(t: np.ndarray, x: np.ndarray, t_f: float) -> tuple[np.ndarray
 def replay_ekf(c: Conditioned, space: Platform, tested: Platform, alpha: float, opts: JudgeOptions
                ) -> dict[str, Stream]:
     """The dual EKF on the recorded measurements: ``{"estimate/space": …, "estimate/underwater": …}``."""
-    from spaceval.validation.scenario import ekf_settings
+    from spaceval.validation.scenario import ekf_settings, estimator_settings
 
     role = "measurement" if "measurement" in c.t else "pose"
     t = c.t[role]
@@ -447,7 +447,9 @@ def replay_ekf(c: Conditioned, space: Platform, tested: Platform, alpha: float, 
         c0 = np.asarray(fe(x, np.zeros((t.size, 6))))
         us = np.linalg.solve(fe.T, (u - c0).T).T
     es = ekf_settings(judge_plant_config(tested, alpha, opts), opts.compiled)
-    dual = DualEKF(space_model, nominal_model(tested, orbital=True), es, es)
+    tested_model = nominal_model(tested, orbital=True)
+    dual = DualEKF(space_model, tested_model, estimator_settings(es, space_model, tested, tested_model, alpha),
+                   estimator_settings(es, tested_model, tested, tested_model, alpha))
     out = {}
     rec = {name: {"d_hat": [], "d_cov_diag": [], "nis": [], "x": [], "P_diag": []} for name in ("space", "underwater")}
     tc, uc = c.t["wrench"], c.values["wrench"]

@@ -202,17 +202,24 @@ class Scenario:
 # --- factories ---------------------------------------------------------------------------------------------
 
 
-def ekf_settings(plant: PlantConfig, compiled: bool = False) -> EKFSettings:
+#: (k_F, k_τ) [1/s]: every validation filter's disturbance random walk per second, in units of the disturbance it
+#: must track (:func:`estimator_settings`); docs/control.md has the measurements that chose it
+DISTURBANCE_RATE: tuple[float, float] | None = (0.24, 0.5)
+
+
+def ekf_settings(plant: PlantConfig, compiled: bool = False,
+                 disturbance_rate: tuple[float, float] | None = DISTURBANCE_RATE) -> EKFSettings:
     """EKF settings of the authors' experiments (docs/control.md) with the measurement noise matched to the plant's sensor.
 
     The paper's values (σ_v = 0.01·dt, σ_ω = 0.05·dt) describe mocap-grade velocities; the simulated
     sensor differentiates noisy poses, so the filter is told the derived-velocity noise it really gets
-    (:func:`~spaceval.sim.sensors.twist_noise_std`), floored at the paper's values.
+    (:func:`~spaceval.sim.sensors.twist_noise_std`), floored at the paper's values. The disturbance random walk
+    is ``disturbance_rate`` in units of each filter's bound (set per filter by :func:`estimator_settings`).
     """
     base = EKFSettings()
     sv, sw = twist_noise_std(plant.sensor)
     return dataclasses.replace(base, meas_v=max(base.meas_v, sv / base.dt), meas_w=max(base.meas_w, sw / base.dt),
-                               compiled=compiled)
+                               compiled=compiled, disturbance_rate=disturbance_rate)
 
 
 def nominal_plant_config(platform: Platform, alpha: float, seed: int = 0, sim_rate_hz: float = 100.0
@@ -596,13 +603,28 @@ class Flight:
         return drop_preroll(rlog, sc.preroll_s)
 
 
+def estimator_settings(base: EKFSettings, model: Any, robot: Platform, robot_model: Any, alpha: float
+                       ) -> EKFSettings:
+    """``base`` for a filter that estimates with ``model`` on ``robot`` (whose own model is ``robot_model``),
+    its disturbance bound set to what α*·D̄ of the robot looks like in the filter's model: ``α*·D̄`` for the
+    robot's own model, ``diag(M_model) / diag(M_robot) ⊙ α*·D̄`` for the space-model filter of a feedback-
+    equivalent run (the same acceleration). With :data:`DISTURBANCE_RATE` this gives every filter the same
+    bandwidth in units of the disturbance it must track (docs/control.md)."""
+    ratio = np.diag(model.mass_matrix) / np.diag(robot_model.mass_matrix)
+    bound = ratio * float(alpha) * np.asarray(robot.D_bar, dtype=float)
+    return dataclasses.replace(base, disturbance_bound=tuple(float(b) for b in bound))
+
+
 def estimators_for(sc: Scenario) -> dict[str, Any]:
     """The run's disturbance EKFs: underwater the dual EKF (the space-model filter fed to the controller, the
     underwater-model filter for the verdict), in space one space-model EKF (with the CW terms of an orbit)."""
     if sc.role == "underwater":
-        dual = DualEKF(nominal_model(sc.space_platform, orbital=True), nominal_model(sc.platform), sc.ekf, sc.ekf)
+        m_sp, m_uw = nominal_model(sc.space_platform, orbital=True), nominal_model(sc.platform)
+        dual = DualEKF(m_sp, m_uw, estimator_settings(sc.ekf, m_sp, sc.platform, m_uw, sc.alpha),
+                       estimator_settings(sc.ekf, m_uw, sc.platform, m_uw, sc.alpha))
         return {"space": dual.space, "underwater": dual.underwater}
-    return {"space": DisturbanceEKF(nominal_model(sc.platform, orbital=True), sc.ekf)}
+    m = nominal_model(sc.platform, orbital=True)
+    return {"space": DisturbanceEKF(m, estimator_settings(sc.ekf, m, sc.platform, m, sc.alpha))}
 
 
 def start_state(sc: Scenario) -> np.ndarray:
