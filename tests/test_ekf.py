@@ -205,7 +205,7 @@ def _yaw_step_rise_time(model, settings) -> float:
 
 
 def test_a_faster_random_walk_tracks_a_yaw_torque_step_sooner(uw_model):
-    """The trade the validation's DISTURBANCE_RATE makes: underwater the paper's 0.05 N·m/s walk needs seconds to
+    """The trade the validation's disturbance rates make: underwater the paper's 0.05 N·m/s walk needs seconds to
     follow a 1 N·m torque step; the same filter with the walk at 0.12 · 5 N·m/s follows it several times sooner."""
     slow = _yaw_step_rise_time(uw_model, EKFSettings())
     fast = _yaw_step_rise_time(uw_model, EKFSettings(disturbance_rate=(0.24, 0.12),
@@ -215,22 +215,26 @@ def test_a_faster_random_walk_tracks_a_yaw_torque_step_sooner(uw_model):
 
 def test_each_validation_filter_tracks_the_disturbance_in_its_own_model(space_model, uw_model):
     """The space-model filter of a feedback-equivalent run sees the BlueROV2's α*·D̄ as the acceleration it gives:
-    its bound is diag(M_sp)/diag(M_uw) ⊙ α*·D̄_uw; the robot's own filter's is α*·D̄_uw; both get the same rate."""
+    its bound is diag(M_sp)/diag(M_uw) ⊙ α*·D̄_uw, walked at the space-model rate (its d̂ is fed forward); the
+    robot's own filter's bound is α*·D̄_uw, walked at the robot-model rate; the space run's filter: α*·D̄_sp."""
     from spaceval.validation.scenario import (
-        DISTURBANCE_RATE,
+        ROBOT_MODEL_RATE,
+        SPACE_MODEL_RATE,
         ekf_settings,
         estimator_settings,
         nominal_plant_config,
     )
 
-    uw = load_platform("bluerov2_heavy")
+    uw, sp_platform = load_platform("bluerov2_heavy"), load_platform("atmos")
     base = ekf_settings(nominal_plant_config(uw, 1.3))
-    assert base.disturbance_rate == DISTURBANCE_RATE
     own = estimator_settings(base, uw_model, uw, uw_model, 1.3)
     sp = estimator_settings(base, space_model, uw, uw_model, 1.3)
-    assert own.disturbance_bound == pytest.approx(1.3 * uw.D_bar)
+    assert own.disturbance_bound == pytest.approx(1.3 * uw.D_bar) and own.disturbance_rate == ROBOT_MODEL_RATE
     ratio = np.diag(space_model.mass_matrix) / np.diag(uw_model.mass_matrix)
-    assert sp.disturbance_bound == pytest.approx(ratio * 1.3 * uw.D_bar)
+    assert sp.disturbance_bound == pytest.approx(ratio * 1.3 * uw.D_bar) and sp.disturbance_rate == SPACE_MODEL_RATE
     # the same acceleration: M_sp⁻¹ bound_sp = M_uw⁻¹ bound_uw, axis by axis
     assert np.array(sp.disturbance_bound) / np.diag(space_model.mass_matrix) == pytest.approx(
         np.array(own.disturbance_bound) / np.diag(uw_model.mass_matrix))
+    space_run = estimator_settings(base, space_model, sp_platform, space_model, 1.3)
+    assert space_run.disturbance_bound == pytest.approx(1.3 * sp_platform.D_bar)
+    assert space_run.disturbance_rate == SPACE_MODEL_RATE

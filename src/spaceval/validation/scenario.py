@@ -49,6 +49,7 @@ from spaceval.errors import SpacevalError
 from spaceval.mapping.io import Mapping
 from spaceval.mission import Mission
 from spaceval.models.factory import nominal_model
+from spaceval.models.hydrodynamics import UnderwaterModel
 from spaceval.models.quaternion import euler_rates_to_body, quat_from_euler, rotate
 from spaceval.platforms.loader import Platform
 from spaceval.sim.config import (
@@ -202,24 +203,26 @@ class Scenario:
 # --- factories ---------------------------------------------------------------------------------------------
 
 
-#: (k_F, k_τ) [1/s]: every validation filter's disturbance random walk per second, in units of the disturbance it
-#: must track (:func:`estimator_settings`); docs/control.md has the measurements that chose it
-DISTURBANCE_RATE: tuple[float, float] | None = (0.24, 0.5)
+#: every validation filter's disturbance random walk per second, (k_F, k_τ) [1/s] in units of the disturbance it
+#: must track (:func:`estimator_settings`): a filter on the space model, whose d̂ the NMPC feeds forward (the space
+#: run's EKF, the feedback-equivalent run's space-model filter), and the underwater robot's own-model filter, which
+#: gives the verdict its d̂ and the controller its velocity; docs/control.md has the measurements that chose them
+SPACE_MODEL_RATE: tuple[float, float] = (0.24, 0.5)
+ROBOT_MODEL_RATE: tuple[float, float] = (0.24, 0.12)
 
 
-def ekf_settings(plant: PlantConfig, compiled: bool = False,
-                 disturbance_rate: tuple[float, float] | None = DISTURBANCE_RATE) -> EKFSettings:
+def ekf_settings(plant: PlantConfig, compiled: bool = False) -> EKFSettings:
     """EKF settings of the authors' experiments (docs/control.md) with the measurement noise matched to the plant's sensor.
 
     The paper's values (σ_v = 0.01·dt, σ_ω = 0.05·dt) describe mocap-grade velocities; the simulated
     sensor differentiates noisy poses, so the filter is told the derived-velocity noise it really gets
     (:func:`~spaceval.sim.sensors.twist_noise_std`), floored at the paper's values. The disturbance random walk
-    is ``disturbance_rate`` in units of each filter's bound (set per filter by :func:`estimator_settings`).
+    is set per filter by :func:`estimator_settings`.
     """
     base = EKFSettings()
     sv, sw = twist_noise_std(plant.sensor)
     return dataclasses.replace(base, meas_v=max(base.meas_v, sv / base.dt), meas_w=max(base.meas_w, sw / base.dt),
-                               compiled=compiled, disturbance_rate=disturbance_rate)
+                               compiled=compiled)
 
 
 def nominal_plant_config(platform: Platform, alpha: float, seed: int = 0, sim_rate_hz: float = 100.0
@@ -605,14 +608,16 @@ class Flight:
 
 def estimator_settings(base: EKFSettings, model: Any, robot: Platform, robot_model: Any, alpha: float
                        ) -> EKFSettings:
-    """``base`` for a filter that estimates with ``model`` on ``robot`` (whose own model is ``robot_model``),
-    its disturbance bound set to what α*·D̄ of the robot looks like in the filter's model: ``α*·D̄`` for the
-    robot's own model, ``diag(M_model) / diag(M_robot) ⊙ α*·D̄`` for the space-model filter of a feedback-
-    equivalent run (the same acceleration). With :data:`DISTURBANCE_RATE` this gives every filter the same
-    bandwidth in units of the disturbance it must track (docs/control.md)."""
+    """``base`` for a filter that estimates with ``model`` on ``robot`` (whose own model is ``robot_model``): its
+    disturbance bound is what α*·D̄ of the robot looks like in the filter's model — ``α*·D̄`` for the robot's own
+    model, ``diag(M_model) / diag(M_robot) ⊙ α*·D̄`` for the space-model filter of a feedback-equivalent run (the
+    same acceleration) — and its random walk :data:`SPACE_MODEL_RATE` (a space model's filter: the one whose d̂
+    the NMPC feeds forward) or :data:`ROBOT_MODEL_RATE` (an underwater robot's own model), per second in units of
+    that bound. So the same normalised disturbance is tracked alike by both robots' controllers (docs/control.md)."""
     ratio = np.diag(model.mass_matrix) / np.diag(robot_model.mass_matrix)
     bound = ratio * float(alpha) * np.asarray(robot.D_bar, dtype=float)
-    return dataclasses.replace(base, disturbance_bound=tuple(float(b) for b in bound))
+    rate = ROBOT_MODEL_RATE if isinstance(model, UnderwaterModel) else SPACE_MODEL_RATE
+    return dataclasses.replace(base, disturbance_bound=tuple(float(b) for b in bound), disturbance_rate=rate)
 
 
 def estimators_for(sc: Scenario) -> dict[str, Any]:
