@@ -18,9 +18,12 @@ and its traceback: never an exception. :func:`fly_pair` flies a run again with i
 from __future__ import annotations
 
 import dataclasses
+import logging
+import threading
 import time
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -173,6 +176,31 @@ def fly_pair(ctx: CampaignContext, index: int, pool: ControllerPool | None = WOR
     return out
 
 
+class _OtherThreads(logging.Filter):
+    """Passes the records of every thread but the one that made it."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.thread = threading.get_ident()
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return record.thread != self.thread
+
+
+@contextmanager
+def _solver_notes_in_the_row() -> Iterator[None]:
+    """While this thread flies a run, the NMPC's notes of failed and restarted solves are not logged: the row
+    counts them (``uw_solver_fallbacks``, ``uw_solver_restarts``, …) and the summary reports the runs that had any,
+    while a line per run from every worker buried the campaign's progress. Other threads log as before."""
+    only_others = _OtherThreads()
+    nmpc_log = logging.getLogger("spaceval.control.nmpc")
+    nmpc_log.addFilter(only_others)
+    try:
+        yield
+    finally:
+        nmpc_log.removeFilter(only_others)
+
+
 def execute_run(ctx: CampaignContext, index: int,
                 runner: Callable[[CampaignContext, RunSample], dict[str, Any]] | None = None) -> dict[str, Any]:
     """Run ``index`` of the campaign -> its row (``status`` ``ok`` or ``error`` with ``error``, ``traceback``).
@@ -183,7 +211,8 @@ def execute_run(ctx: CampaignContext, index: int,
     try:
         sample = sample_run(ctx.options, index, ctx.mission, ctx.underwater, ctx.space)
         row.update(sample.row())
-        row.update((runner or run_sample)(ctx, sample))
+        with _solver_notes_in_the_row():
+            row.update((runner or run_sample)(ctx, sample))
         row.update({"status": "ok", "error": None, "traceback": None})
     except Exception as exc:  # noqa: BLE001  (recorded in the row with its traceback; the campaign goes on)
         row.update({"status": "error", "error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc()})
