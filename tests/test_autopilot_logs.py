@@ -642,17 +642,20 @@ def test_a_tlog_whose_overrides_stop_mid_mission_is_inconclusive(sim, tmp_path: 
 def test_overrides_released_to_the_radio_end_the_command_stream(sim, tmp_path: Path, capsys) -> None:
     """A release (0 on the motion channels) gives the robot to the RC radio, whose values the log does not have:
     the commands end there. After the mission (as fly releases, after its neutral overrides) the verdict is
-    validate's; inside the mission the rest of it is a wrench dropout (never a PASS)."""
+    validate's; inside the mission the rest of it is a wrench dropout: INCONCLUSIVE, never a PASS, and not a FAIL
+    either — the filter, fed the last command held, drives d̂ out of α*·D after the release, which says nothing
+    about the disturbance."""
     t_f = sim["pd"].t_f
     args = ("--measurement-topic", "LOCAL_POSITION_NED", "--start", str(PREROLL))
     after = judge_json(sim, write_tlog(sim, tmp_path / "after.tlog", release_at=t_f + 0.3), *args, capsys=capsys)
     assert after["underwater"]["verdict"] == sim["summary"]["underwater"]["verdict"] == "PASS"
     inside = judge_json(sim, write_tlog(sim, tmp_path / "inside.tlog", release_at=t_f - 2.0), *args,
                         capsys=capsys)["underwater"]
-    # never a PASS: INCONCLUSIVE over the dropout, or FAIL where the filter, fed the last command held, drives d̂ out
-    assert inside["verdict"] in ("INCONCLUSIVE", "FAIL"), inside["reason"]
+    assert (inside["verdict"], inside["reason_code"]) == ("INCONCLUSIVE", "inconclusive_wrench"), inside["reason"]
     d = max(inside["coverage"]["dropouts"], key=lambda x: x["length_s"])
     assert d["role"] == "wrench" and abs(d["start_s"] - (t_f - 2.0)) < 0.02, d
+    if not inside["disturbance_within_bounds"]:  # d̂ left after the release: the reason says so
+        assert inside["first_exceedance_s"] >= d["start_s"] and "after the wrench commands stopped" in inside["reason"]
 
 
 def test_damaged_and_truncated_tlogs_are_refused_on_one_line(sim, tmp_path: Path, capsys) -> None:

@@ -423,6 +423,12 @@ def mission_window(t: np.ndarray, x: np.ndarray, t_f: float) -> tuple[np.ndarray
     return tt, xx
 
 
+def _first_wrench_dropout(coverage: dict[str, Any]) -> dict[str, Any] | None:
+    """The earliest stretch of the mission without wrench commands (:func:`stream_coverage`), or None."""
+    ds = [d for d in coverage["dropouts"] if d["role"] == "wrench"]
+    return min(ds, key=lambda d: d["start_s"]) if ds else None
+
+
 def replay_ekf(c: Conditioned, space: Platform, tested: Platform, alpha: float, opts: JudgeOptions
                ) -> dict[str, Stream]:
     """The dual EKF on the recorded measurements: ``{"estimate/space": …, "estimate/underwater": …}``."""
@@ -655,6 +661,17 @@ def judge_recording(rec: Recording, plan_dir: str | Path | PlanDir, opts: JudgeO
             metrics["verdict"] = "INCONCLUSIVE"
             metrics["reason_code"] = "inconclusive_wrench"
             metrics["reason"] = coverage["wrench_reason"]
+    elif (metrics["verdict"] == "FAIL" and not rho_exec < 0 and (d_w := _first_wrench_dropout(coverage)) is not None
+          and metrics["first_exceedance_s"] is not None and metrics["first_exceedance_s"] >= d_w["start_s"]):
+        # φ held and d̂ left α*·D only once the commands stopped: the filter ran on the last command held, so its
+        # d̂ took up whatever the robot was really commanded (an RC radio, a lost link) — not a disturbance seen
+        metrics["verdict"] = "INCONCLUSIVE"
+        metrics["reason_code"] = "inconclusive_wrench"
+        metrics["reason"] = (f"the estimated disturbance left α*·D on {metrics['first_exceedance_axis']} at t = "
+                             f"{metrics['first_exceedance_s']:.3f} s, after the wrench commands stopped at t = "
+                             f"{d_w['start_s']:.3f} s (no command until {d_w['end_s']:.3f} s): the estimate ran on "
+                             "the last command held, so it does not show the disturbance; φ held (ρ = "
+                             f"{rho_exec:.3g})")
     elif metrics["verdict"] == "PASS" and coverage["dropouts"]:
         d0 = max(coverage["dropouts"], key=lambda x: x["length_s"])
         code = "inconclusive_wrench" if d0["role"] == "wrench" else "inconclusive_measurements"
