@@ -238,3 +238,30 @@ def test_each_validation_filter_tracks_the_disturbance_in_its_own_model(space_mo
     space_run = estimator_settings(base, space_model, sp_platform, space_model, 1.3)
     assert space_run.disturbance_bound == pytest.approx(1.3 * sp_platform.D_bar)
     assert space_run.disturbance_rate == SPACE_MODEL_RATE
+
+
+def test_with_a_bound_the_disturbance_prior_is_the_bound_and_the_start_stays_tame(space_model):
+    """P₀ of the disturbance states is bound² once a bound is set. ATMOS at rest, no disturbance, measurement
+    noise as the filter assumes it (the simulated sensor's derived twist: 0.011 m/s, 0.039 rad/s, as
+    validation.scenario.ekf_settings tells the filter): with P0 = 5 (σ 2.2 N·m against a 0.013 N·m torque bound)
+    the first estimates of τ_z reach tens of bounds; with the bound as the prior they stay inside it."""
+    bound = 1.318 * load_platform("atmos").D_bar
+    st = EKFSettings(disturbance_rate=(0.24, 0.5), disturbance_bound=tuple(bound), meas_v=0.011 / DT,
+                     meas_w=0.039 / DT)
+    e = DisturbanceEKF(space_model, st)
+    assert np.diag(e.P) == pytest.approx(np.r_[np.full(6, st.P0), bound ** 2])
+    plant = compiled_rk4_step(space_model, DT)
+    std_z = np.sqrt(np.diag(e.R))
+
+    def peak(P0) -> float:
+        rng = np.random.default_rng(4)
+        ekf = DisturbanceEKF(space_model, st)
+        ekf.reset(P0=P0)
+        x, worst = _x0(), 0.0
+        for k in range(int(0.5 / DT)):
+            est = ekf.update(k * DT, x[7:13] + std_z * rng.standard_normal(6), np.zeros(6), x[3:7])
+            worst = max(worst, abs(est.d_hat[5]) / bound[5])
+            x = plant(x, np.zeros(6), np.zeros(6))
+        return worst
+
+    assert peak(None) < 1.0 < 10.0 < peak(st.P0 * np.eye(12))

@@ -19,7 +19,7 @@ Noise (defaults: the settings of the authors' experiments, docs/control.md; read
 * measurement: ``σ_z,v = 0.01 · dt_meas`` m/s and ``σ_z,ω = 0.05 · dt_meas`` rad/s, with ``dt_meas`` the nominal
   EKF period (default 0.02 s, the paper's 50 Hz). These are very small (mocap-grade velocities); increase them
   for noisier sensors — every number is a field of :class:`EKFSettings`.
-* ``P₀ = 5 · I``.
+* ``P₀ = 5 · I`` (with a ``disturbance_bound``, the disturbance states start at bound_j²).
 """
 
 from __future__ import annotations
@@ -72,7 +72,7 @@ class EKFSettings:
     """
 
     dt: float = 0.02  # nominal EKF period [s] (scales the measurement noise)
-    P0: float = 5.0  # initial covariance, P₀ = P0·I [mixed units²]
+    P0: float = 5.0  # initial covariance, P₀ = P0·I [mixed units²] (disturbance states: bound² if a bound is set)
     sigma_force: float = 0.6  # process force noise [N]: σ_v = sigma_force / m · dt
     sigma_torque: float = 0.12  # process torque noise [N·m]: σ_ω,i = sigma_torque / J_ii · dt
     sigma_Fd: float = 0.2  # F_d random-walk rate [N/s]: σ = sigma_Fd · dt per step
@@ -316,10 +316,19 @@ class DisturbanceEKF:
 
     # --- state ----------------------------------------------------------------------------------------
 
+    def initial_covariance(self) -> np.ndarray:
+        """P₀ (12×12): ``P0·I``, except that with a ``disturbance_bound`` the disturbance states start at bound_j²
+        (the prior: the disturbance somewhere in the bound). A space robot's torque bound is about 0.013 N·m; P0 = 5
+        (σ 2.2 N·m) started its τ̂ at up to 300× the bound, and with the slow torque walk it was still above the bound
+        at the mission start, 5 s later, in a fifth of the planar campaign's space runs."""
+        st = self.settings
+        d0 = np.full(6, st.P0) if st.disturbance_bound is None else np.asarray(st.disturbance_bound, dtype=float) ** 2
+        return np.diag(np.r_[np.full(6, st.P0), d0])
+
     def reset(self, x0: np.ndarray | None = None, P0: np.ndarray | None = None) -> None:
-        """Restart with state ``x0`` (12; default zero) and covariance ``P0`` (default P0·I)."""
+        """Restart with state ``x0`` (12; default zero) and covariance ``P0`` (default :meth:`initial_covariance`)."""
         self.x = np.zeros(NS) if x0 is None else np.asarray(x0, dtype=float).reshape(NS).copy()
-        self.P = self.settings.P0 * np.eye(NS) if P0 is None else np.asarray(P0, dtype=float).copy()
+        self.P = self.initial_covariance() if P0 is None else np.asarray(P0, dtype=float).copy()
         self.t: float | None = None
         self.n_updates = 0
 
