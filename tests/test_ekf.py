@@ -185,8 +185,16 @@ def test_disturbance_rate_sets_the_random_walk_in_units_of_the_bound(space_model
     assert q == pytest.approx(np.r_[0.5 * np.array(bound[:3]), 4.0 * np.array(bound[3:])] * 0.1)
     legacy = DisturbanceEKF(space_model, EKFSettings(disturbance_rate=(0.5, 4.0)))  # no bound: the fixed rates
     assert np.sqrt(np.diag(legacy.process_noise(0.1)))[6:12] == pytest.approx(np.r_[[0.02] * 3, [0.005] * 3])
-    with pytest.raises(ValueError, match="positive and finite"):
+    with pytest.raises(ValueError, match="two positive numbers"):
         DisturbanceEKF(space_model, EKFSettings(disturbance_rate=(0.5, -1.0), disturbance_bound=bound))
+    with pytest.raises(ValueError, match="6 non-negative numbers"):
+        DisturbanceEKF(space_model, EKFSettings(disturbance_rate=(0.5, 4.0), disturbance_bound=(1.0, -1.0) * 3))
+    # an axis the platform expects no disturbance on (bound 0) keeps the fixed walk and P0: a disturbance there is
+    # still estimated (and leaves the bound)
+    z = DisturbanceEKF(space_model, EKFSettings(disturbance_rate=(0.5, 4.0), disturbance_bound=(1.0, 2.0, 0.0) * 2))
+    q = np.sqrt(np.diag(z.process_noise(0.1)))[6:12]
+    assert q == pytest.approx(np.array([0.05, 0.1, 0.02, 0.4, 0.8, 0.005]))
+    assert np.diag(z.P)[6:12] == pytest.approx([1.0, 4.0, 5.0, 1.0, 4.0, 5.0])
 
 
 def _yaw_step_rise_time(model, settings) -> float:

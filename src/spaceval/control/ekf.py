@@ -299,16 +299,26 @@ class DisturbanceEKF:
     # --- noise -------------------------------------------------------------------------------------
 
     def _random_walk(self, st: EKFSettings) -> np.ndarray:
-        """The disturbance random walk per second (6) [N/s, N·m/s] (module docstring)."""
-        if st.disturbance_rate is None or st.disturbance_bound is None:
-            return np.r_[np.full(3, st.sigma_Fd * self._fd_scale), np.full(3, st.sigma_taud)]
+        """The disturbance random walk per second (6) [N/s, N·m/s] (module docstring); an axis whose bound is 0 (a
+        platform that expects no disturbance there) keeps the fixed rate, so a disturbance on it is still seen."""
+        fixed = np.r_[np.full(3, st.sigma_Fd * self._fd_scale), np.full(3, st.sigma_taud)]
+        bound = self._bound(st)
+        if st.disturbance_rate is None or bound is None:
+            return fixed
         k = np.asarray(st.disturbance_rate, dtype=float)
+        if k.shape != (2,) or not (np.all(k > 0) and np.all(np.isfinite(k))):
+            raise ValueError(f"disturbance_rate (k_F, k_τ) must be two positive numbers, got {st.disturbance_rate!r}")
+        return np.where(bound > 0, np.repeat(k, 3) * bound, fixed)
+
+    @staticmethod
+    def _bound(st: EKFSettings) -> np.ndarray | None:
+        """``disturbance_bound`` (6) checked, or None."""
+        if st.disturbance_bound is None:
+            return None
         bound = np.asarray(st.disturbance_bound, dtype=float)
-        if k.shape != (2,) or bound.shape != (6,) or not (np.all(k > 0) and np.all(bound > 0)
-                                                         and np.all(np.isfinite(k)) and np.all(np.isfinite(bound))):
-            raise ValueError(f"disturbance_rate (k_F, k_τ) and disturbance_bound (6) must be positive and finite, "
-                             f"got {st.disturbance_rate!r} and {st.disturbance_bound!r}")
-        return np.repeat(k, 3) * bound
+        if bound.shape != (6,) or not (np.all(bound >= 0) and np.all(np.isfinite(bound))):
+            raise ValueError(f"disturbance_bound must be 6 non-negative numbers, got {st.disturbance_bound!r}")
+        return bound
 
     def process_noise(self, dt: float) -> np.ndarray:
         """Q (12×12) of one step of length ``dt`` [s] (see the module docstring)."""
@@ -318,11 +328,12 @@ class DisturbanceEKF:
 
     def initial_covariance(self) -> np.ndarray:
         """P₀ (12×12): ``P0·I``, except that with a ``disturbance_bound`` the disturbance states start at bound_j²
-        (the prior: the disturbance somewhere in the bound). A space robot's torque bound is about 0.013 N·m; P0 = 5
+        (the prior: the disturbance somewhere in the bound; P0 where the bound is 0). A space robot's torque bound is about 0.013 N·m; P0 = 5
         (σ 2.2 N·m) started its τ̂ at up to 300× the bound, and with the slow torque walk it was still above the bound
         at the mission start, 5 s later, in a fifth of the planar campaign's space runs."""
         st = self.settings
-        d0 = np.full(6, st.P0) if st.disturbance_bound is None else np.asarray(st.disturbance_bound, dtype=float) ** 2
+        bound = self._bound(st)
+        d0 = np.full(6, st.P0) if bound is None else np.where(bound > 0, bound ** 2, st.P0)
         return np.diag(np.r_[np.full(6, st.P0), d0])
 
     def reset(self, x0: np.ndarray | None = None, P0: np.ndarray | None = None) -> None:
