@@ -654,7 +654,9 @@ def test_overrides_released_to_the_radio_end_the_command_stream(sim, tmp_path: P
     assert (inside["verdict"], inside["reason_code"]) == ("INCONCLUSIVE", "inconclusive_wrench"), inside["reason"]
     d = max(inside["coverage"]["dropouts"], key=lambda x: x["length_s"])
     assert d["role"] == "wrench" and abs(d["start_s"] - (t_f - 2.0)) < 0.02, d
-    if not inside["disturbance_within_bounds"]:  # d̂ left after the release: the reason says so
+    if inside["disturbance_within_bounds"]:  # a PASS but for the dropout
+        assert inside["reason"].startswith("no wrench command from t = "), inside["reason"]
+    else:  # d̂ left only after the release: the reason says so
         assert inside["first_exceedance_s"] >= d["start_s"] and "after the wrench commands stopped" in inside["reason"]
 
 

@@ -257,6 +257,21 @@ def test_a_failing_run_with_its_measurements_dropped_where_it_fails_does_not_pas
         assert u["verdict"] == "FAIL" or u["reason_code"] == "inconclusive_measurements", u
 
 
+def test_a_wrench_dropout_does_not_excuse_an_exceedance_seen_with_commands_flowing(bad, tmp_path: Path) -> None:
+    """d̂ that leaves α*·D after a wrench dropout is excused (INCONCLUSIVE) only if it is outside nowhere else: a
+    short dropout early on, or one where the wrench topic starts late, leaves the FAIL of a run whose d̂ is out for
+    most of the mission a FAIL."""
+    u0 = bad["summary"]["underwater"]
+    assert u0["reason_code"] == "premise_broken" and u0["first_exceedance_s"] is not None
+    t_ex = float(u0["first_exceedance_s"])
+    late_start = _without(bad, "wrench", 0.0, 1.0)  # the commands start at t = 1 s: a dropout from the start
+    for name, wrench in (("short", _without(bad, "wrench", max(t_ex - 0.3, 0.05), t_ex + 0.6)),
+                         ("late_start", late_start)):
+        u = judged(bad, write(tmp_path / name, messages(bad["rec"], wrench=wrench)))["underwater"]
+        assert any(d["role"] == "wrench" for d in u["coverage"]["dropouts"]), (name, u["coverage"]["dropouts"])
+        assert u["verdict"] == "FAIL" and u["reason_code"] == "premise_broken", (name, u["reason"])
+
+
 @pytest.mark.parametrize("case", ["zeros", "single"])
 def test_a_failing_run_with_an_empty_wrench_topic_does_not_pass(bad, good, tmp_path: Path, case: str) -> None:
     for run in (bad, good):

@@ -108,6 +108,9 @@ PLAUSIBLE_WRENCH_FACTOR = 10.0
 DROPOUT_PERIODS = 10.0
 #: ... or longer than this [s], whatever the rate
 DROPOUT_MAX_S = {"measurement": 0.25, "pose": 0.25, "wrench": 0.5}
+#: after a wrench dropout the estimate still carries what the held command got wrong for this long [s] (the
+#: validation filters follow a step of their bound within about 1 s, docs/control.md)
+HELD_SETTLE_S = 2.0
 
 
 # --- the plan directory ------------------------------------------------------------------------------------
@@ -423,10 +426,23 @@ def mission_window(t: np.ndarray, x: np.ndarray, t_f: float) -> tuple[np.ndarray
     return tt, xx
 
 
-def _first_wrench_dropout(coverage: dict[str, Any]) -> dict[str, Any] | None:
-    """The earliest stretch of the mission without wrench commands (:func:`stream_coverage`), or None."""
+def _outside_only_without_commands(e_run: Stream, coverage: dict[str, Any], bound: np.ndarray, t_f: float
+                                   ) -> dict[str, Any] | None:
+    """The wrench dropout (:func:`stream_coverage`) in which d̂ first left ``bound``, if d̂ left it only during wrench
+    dropouts or within :data:`HELD_SETTLE_S` after one; None if it also left with commands flowing (or never)."""
     ds = [d for d in coverage["dropouts"] if d["role"] == "wrench"]
-    return min(ds, key=lambda d: d["start_s"]) if ds else None
+    if not ds:
+        return None
+    t = e_run.t
+    in_mission = (t >= 0.0) & (t <= t_f)
+    outside = ~np.all(np.abs(np.asarray(e_run.data["d_hat"])) <= bound[None, :] * (1 + 1e-12), axis=1) & in_mission
+    held = np.zeros(t.size, bool)
+    for d in ds:
+        held |= (t >= d["start_s"]) & (t <= d["end_s"] + HELD_SETTLE_S)
+    if not outside.any() or (outside & ~held).any():
+        return None
+    t_first = float(t[np.argmax(outside)])
+    return min((d for d in ds if d["start_s"] <= t_first), key=lambda d: t_first - d["start_s"])
 
 
 def replay_ekf(c: Conditioned, space: Platform, tested: Platform, alpha: float, opts: JudgeOptions
@@ -661,17 +677,18 @@ def judge_recording(rec: Recording, plan_dir: str | Path | PlanDir, opts: JudgeO
             metrics["verdict"] = "INCONCLUSIVE"
             metrics["reason_code"] = "inconclusive_wrench"
             metrics["reason"] = coverage["wrench_reason"]
-    elif (metrics["verdict"] == "FAIL" and not rho_exec < 0 and (d_w := _first_wrench_dropout(coverage)) is not None
-          and metrics["first_exceedance_s"] is not None and metrics["first_exceedance_s"] >= d_w["start_s"]):
-        # φ held and d̂ left α*·D only once the commands stopped: the filter ran on the last command held, so its
-        # d̂ took up whatever the robot was really commanded (an RC radio, a lost link) — not a disturbance seen
+    elif (metrics["verdict"] == "FAIL" and rho_exec > 0
+          and (d_w := _outside_only_without_commands(e_run, coverage, alpha * tested.D_bar, t_f)) is not None):
+        # φ held and d̂ left α*·D only while no commands came (and shortly after): the filter ran on the last command
+        # held, so its d̂ took up whatever the robot was really commanded (an RC radio, a lost link) — not a
+        # disturbance seen. An exceedance with commands flowing keeps the FAIL.
         metrics["verdict"] = "INCONCLUSIVE"
         metrics["reason_code"] = "inconclusive_wrench"
         metrics["reason"] = (f"the estimated disturbance left α*·D on {metrics['first_exceedance_axis']} at t = "
                              f"{metrics['first_exceedance_s']:.3f} s, after the wrench commands stopped at t = "
-                             f"{d_w['start_s']:.3f} s (no command until {d_w['end_s']:.3f} s): the estimate ran on "
-                             "the last command held, so it does not show the disturbance; φ held (ρ = "
-                             f"{rho_exec:.3g})")
+                             f"{d_w['start_s']:.3f} s (none until {d_w['end_s']:.3f} s), and nowhere else: the "
+                             "estimate ran on the last command held, so it does not show the disturbance; φ held "
+                             f"(ρ = {rho_exec:.3g})")
     elif metrics["verdict"] == "PASS" and coverage["dropouts"]:
         d0 = max(coverage["dropouts"], key=lambda x: x["length_s"])
         code = "inconclusive_wrench" if d0["role"] == "wrench" else "inconclusive_measurements"
