@@ -426,28 +426,34 @@ def test_faults_matched_by_authority() -> None:
 
 
 def test_a_runs_solver_notes_go_to_its_row_not_to_the_log(monkeypatch, caplog) -> None:
-    """A campaign run's NMPC notes (failed or restarted solves: counted in the row) are not logged from the thread
-    that flies it; other threads' notes are, and so are the same thread's once the run is over."""
+    """A campaign run's NMPC notes of failed or restarted solves (counted in the row) are not logged from the thread
+    that flies it; its other NMPC warnings are, other threads' notes are, and so are its own once the run is over."""
     import logging
     import threading
     from types import SimpleNamespace
 
     from spaceval.campaign import execute
+    from spaceval.control.nmpc import COUNTED_IN_SUMMARY
 
     nmpc_log = logging.getLogger("spaceval.control.nmpc")
     monkeypatch.setattr(execute, "sample_run", lambda *a: SimpleNamespace(row=lambda: {}))
     ctx = SimpleNamespace(options=None, mission=None, underwater=None, space=None)
 
+    def note(msg: str) -> None:
+        nmpc_log.warning(msg, extra=COUNTED_IN_SUMMARY)
+
     def runner(ctx, sample):
-        nmpc_log.warning("NMPC solve failed in the run")
-        t = threading.Thread(target=lambda: nmpc_log.warning("NMPC solve failed in another thread"))
+        note("NMPC solve failed in the run")
+        nmpc_log.warning("non-finite disturbance estimate in the run")  # not counted in the row: logged
+        t = threading.Thread(target=lambda: note("NMPC solve failed in another thread"))
         t.start()
         t.join()
         return {"uw_solver_restarts": 1}
 
     with caplog.at_level(logging.WARNING, logger="spaceval.control.nmpc"):
         row = execute.execute_run(ctx, 0, runner=runner)
-        nmpc_log.warning("NMPC solve failed after the run")
+        note("NMPC solve failed after the run")
     assert row["status"] == "ok" and row["uw_solver_restarts"] == 1
-    assert [r.getMessage() for r in caplog.records] == ["NMPC solve failed in another thread",
+    assert [r.getMessage() for r in caplog.records] == ["non-finite disturbance estimate in the run",
+                                                        "NMPC solve failed in another thread",
                                                         "NMPC solve failed after the run"]

@@ -176,29 +176,30 @@ def fly_pair(ctx: CampaignContext, index: int, pool: ControllerPool | None = WOR
     return out
 
 
-class _OtherThreads(logging.Filter):
-    """Passes the records of every thread but the one that made it."""
+class _NotCountedHere(logging.Filter):
+    """Drops the records of the thread that made it which its run counts (``COUNTED_IN_SUMMARY``); passes the rest."""
 
     def __init__(self) -> None:
         super().__init__()
         self.thread = threading.get_ident()
 
     def filter(self, record: logging.LogRecord) -> bool:
-        return record.thread != self.thread
+        return record.thread != self.thread or not getattr(record, "counted_in_summary", False)
 
 
 @contextmanager
 def _solver_notes_in_the_row() -> Iterator[None]:
     """While this thread flies a run, the NMPC's notes of failed and restarted solves are not logged: the row
     counts them (``uw_solver_fallbacks``, ``uw_solver_restarts``, …) and the summary reports the runs that had any,
-    while a line per run from every worker buried the campaign's progress. Other threads log as before."""
-    only_others = _OtherThreads()
+    while a line per run from every worker buried the campaign's progress. Every other record (a non-finite
+    estimate, a solver path's fallback) and other threads' notes are logged as before."""
+    not_counted = _NotCountedHere()
     nmpc_log = logging.getLogger("spaceval.control.nmpc")
-    nmpc_log.addFilter(only_others)
+    nmpc_log.addFilter(not_counted)
     try:
         yield
     finally:
-        nmpc_log.removeFilter(only_others)
+        nmpc_log.removeFilter(not_counted)
 
 
 def execute_run(ctx: CampaignContext, index: int,

@@ -579,11 +579,20 @@ class _StructuredRTI:
         return self.dw, status, iters
 
 
+#: the ``extra`` of the records of events a run counts in its summary (fallbacks, restarts; a campaign's row has the
+#: counts too, so its runs do not log them: :mod:`spaceval.campaign.execute`)
+COUNTED_IN_SUMMARY = {"counted_in_summary": True}
+
+
 def _sparse_log(n: int, what: str) -> tuple[Any, str]:
     """(the logging call, a suffix for the message) of the n-th event of a run: a warning for the first
     FALLBACK_LOG_FIRST, then for every FALLBACK_LOG_EVERY-th, debug otherwise (a saturated run can fail for minutes:
     one line per step buried a campaign's progress under 70 000 lines); the run's counts are in its summary."""
-    say = log.warning if n <= FALLBACK_LOG_FIRST or n % FALLBACK_LOG_EVERY == 0 else log.debug
+    level = logging.WARNING if n <= FALLBACK_LOG_FIRST or n % FALLBACK_LOG_EVERY == 0 else logging.DEBUG
+
+    def say(msg: str, *args: Any) -> None:
+        log.log(level, msg, *args, extra=COUNTED_IN_SUMMARY)
+
     return say, (f"; further {what} logged every {FALLBACK_LOG_EVERY}th" if n == FALLBACK_LOG_FIRST else "")
 
 
