@@ -218,7 +218,7 @@ def test_a_faster_random_walk_tracks_a_yaw_torque_step_sooner(uw_model):
     slow = _yaw_step_rise_time(uw_model, EKFSettings())
     fast = _yaw_step_rise_time(uw_model, EKFSettings(disturbance_rate=(0.24, 0.12),
                                                      disturbance_bound=(10.0,) * 3 + (5.0,) * 3))
-    assert np.isfinite(slow) and fast < slow / 2
+    assert np.isfinite(slow) and fast < slow / 5
 
 
 def test_each_validation_filter_tracks_the_disturbance_in_its_own_model(space_model, uw_model):
@@ -240,9 +240,6 @@ def test_each_validation_filter_tracks_the_disturbance_in_its_own_model(space_mo
     assert own.disturbance_bound == pytest.approx(1.3 * uw.D_bar) and own.disturbance_rate == ROBOT_MODEL_RATE
     ratio = np.diag(space_model.mass_matrix) / np.diag(uw_model.mass_matrix)
     assert sp.disturbance_bound == pytest.approx(ratio * 1.3 * uw.D_bar) and sp.disturbance_rate == SPACE_MODEL_RATE
-    # the same acceleration: M_sp⁻¹ bound_sp = M_uw⁻¹ bound_uw, axis by axis
-    assert np.array(sp.disturbance_bound) / np.diag(space_model.mass_matrix) == pytest.approx(
-        np.array(own.disturbance_bound) / np.diag(uw_model.mass_matrix))
     space_run = estimator_settings(base, space_model, sp_platform, space_model, 1.3)
     assert space_run.disturbance_bound == pytest.approx(1.3 * sp_platform.D_bar)
     assert space_run.disturbance_rate == SPACE_MODEL_RATE

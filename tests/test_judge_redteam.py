@@ -329,9 +329,9 @@ def test_atmos_without_hydrodynamics_checks_its_wrench_too(good, tmp_path: Path,
     rec = good["rec_space"]
     w, m = rec["wrench"], rec["measurement"]
     s0 = judged(good, write(tmp_path / "sp_ok", messages(rec)), platform="atmos")["space"]
-    # the valid recording: the simulation's verdict (on this short pre-roll ATMOS's torque estimate ends at the
-    # premise's edge, 1.01 × α*·D̄ on τ_z, in both), and its wrench explains the motion
-    assert s0["verdict"] == good["summary"]["space"]["verdict"] and s0["reason_code"] != "inconclusive_wrench"
+    # the valid recording passes, as its simulation does, and its wrench explains the motion (with P₀ = 5 on the
+    # disturbance states ATMOS's τ̂ was still at 1.01 × α*·D̄ 2 s after the start, and both FAILed)
+    assert s0["verdict"] == good["summary"]["space"]["verdict"] == "PASS", s0["reason"]
     assert not s0["coverage"]["unexplained_wrench"], s0["coverage"]
     vals = {"zeros": np.zeros_like(w.values), "frozen": np.tile(w.values.mean(axis=0), (len(w.t_ns), 1)),
             "flipped": w.values * np.array([1.0, -1.0, -1.0, 1.0, -1.0, -1.0])}[case]
