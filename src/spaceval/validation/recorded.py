@@ -426,6 +426,11 @@ def mission_window(t: np.ndarray, x: np.ndarray, t_f: float) -> tuple[np.ndarray
     return tt, xx
 
 
+def _inconclusive(metrics: dict[str, Any], code: str, reason: str) -> None:
+    """Make ``metrics``' verdict INCONCLUSIVE with ``code`` (an ``inconclusive_…`` reason code) and ``reason``."""
+    metrics["verdict"], metrics["reason_code"], metrics["reason"] = "INCONCLUSIVE", code, reason
+
+
 def _outside_only_without_commands(e_run: Stream, coverage: dict[str, Any], bound: np.ndarray, t_f: float
                                    ) -> dict[str, Any] | None:
     """The wrench dropout (:func:`stream_coverage`) in which d̂ first left ``bound``, if d̂ left it only during wrench
@@ -657,55 +662,48 @@ def judge_recording(rec: Recording, plan_dir: str | Path | PlanDir, opts: JudgeO
     if not math.isfinite(rho_exec) and metrics["disturbance_within_bounds"]:
         # a time window of φ holds no pose sample: nothing was observed there, so nothing is decided
         gap_info["conclusive"] = False
-        metrics["verdict"] = "INCONCLUSIVE"
-        metrics["reason_code"] = "inconclusive_window"
-        metrics["reason"] = "a time window of φ holds no pose sample (ρ = -inf): the recording does not show it"
+        _inconclusive(metrics, "inconclusive_window",
+                      "a time window of φ holds no pose sample (ρ = -inf): the recording does not show it")
     elif metrics["verdict"] == "PASS" and not conclusive:
-        metrics["verdict"] = "INCONCLUSIVE"
-        metrics["reason_code"] = "inconclusive_gap"
-        metrics["reason"] = (f"the pose was not seen for {g:.3f} s (longest interval between samples); in that time "
-                             f"the robot can leave the observed path by up to {exc[worst]:.3g} "
-                             f"{'rad' if worst in ANGLE_AXIS else 'm'} ({worst}), which is not below the executed "
-                             f"robustness ρ = {rho_exec:.3g}: a violation could hide in the gap (gaps up to "
-                             f"{g_star:.3f} s are admissible)")
+        _inconclusive(metrics, "inconclusive_gap", (
+            f"the pose was not seen for {g:.3f} s (longest interval between samples); in that time "
+            f"the robot can leave the observed path by up to {exc[worst]:.3g} "
+            f"{'rad' if worst in ANGLE_AXIS else 'm'} ({worst}), which is not below the executed "
+            f"robustness ρ = {rho_exec:.3g}: a violation could hide in the gap (gaps up to "
+            f"{g_star:.3f} s are admissible)"))
     metrics["coverage"] = coverage = stream_coverage(c, t_f, tested, alpha)
     e_run = est[f"estimate/{scenario.estimator}"]  # the filter whose d̂ the verdict checked, over the mission
     coverage["nis"] = nis_check = nis_consistency(e_run.data["nis"][(e_run.t >= 0.0) & (e_run.t <= t_f)])
     if coverage["unexplained_wrench"] or coverage["single_wrench"]:
         # the commands do not say what drove the robot: d̂ means nothing, only a violation seen stays a FAIL
         if not rho_exec < 0:
-            metrics["verdict"] = "INCONCLUSIVE"
-            metrics["reason_code"] = "inconclusive_wrench"
-            metrics["reason"] = coverage["wrench_reason"]
+            _inconclusive(metrics, "inconclusive_wrench", coverage["wrench_reason"])
     elif (metrics["verdict"] == "FAIL" and rho_exec > 0
           and (d_w := _outside_only_without_commands(e_run, coverage, alpha * tested.D_bar, t_f)) is not None):
-        # φ held and d̂ left α*·D only while no commands came (and shortly after): the filter ran on the last command
-        # held, so its d̂ took up whatever the robot was really commanded (an RC radio, a lost link) — not a
+        # φ held and d̂ left α*·D only while no commands came (and shortly after): the filter ran on the last
+        # command held, so its d̂ took up whatever the robot was really commanded (an RC radio, a lost link) — not a
         # disturbance seen. An exceedance with commands flowing keeps the FAIL.
-        metrics["verdict"] = "INCONCLUSIVE"
-        metrics["reason_code"] = "inconclusive_wrench"
-        metrics["reason"] = (f"the estimated disturbance left α*·D on {metrics['first_exceedance_axis']} at t = "
-                             f"{metrics['first_exceedance_s']:.3f} s, after the wrench commands stopped at t = "
-                             f"{d_w['start_s']:.3f} s (none until {d_w['end_s']:.3f} s), and nowhere else: the "
-                             "estimate ran on the last command held, so it does not show the disturbance; φ held "
-                             f"(ρ = {rho_exec:.3g})")
+        _inconclusive(metrics, "inconclusive_wrench", (
+            f"the estimated disturbance left α*·D on {metrics['first_exceedance_axis']} at t = "
+            f"{metrics['first_exceedance_s']:.3f} s, after the wrench commands stopped at t = "
+            f"{d_w['start_s']:.3f} s (none until {d_w['end_s']:.3f} s), and nowhere else: the "
+            "estimate ran on the last command held, so it does not show the disturbance; φ held "
+            f"(ρ = {rho_exec:.3g})"))
     elif metrics["verdict"] == "PASS" and coverage["dropouts"]:
         d0 = max(coverage["dropouts"], key=lambda x: x["length_s"])
         code = "inconclusive_wrench" if d0["role"] == "wrench" else "inconclusive_measurements"
         what = "wrench command" if d0["role"] == "wrench" else "measurement for the EKF"
-        metrics["verdict"] = "INCONCLUSIVE"
-        metrics["reason_code"] = code
-        metrics["reason"] = (f"no {what} from t = {d0['start_s']:.3f} s to {d0['end_s']:.3f} s "
-                             f"({d0['length_s']:.3f} s, more than the {d0['threshold_s']:.3f} s dropout threshold): "
-                             "the disturbance estimate is not checked there, so it is not known to stay inside α*·D")
+        _inconclusive(metrics, code, (
+            f"no {what} from t = {d0['start_s']:.3f} s to {d0['end_s']:.3f} s "
+            f"({d0['length_s']:.3f} s, more than the {d0['threshold_s']:.3f} s dropout threshold): "
+            "the disturbance estimate is not checked there, so it is not known to stay inside α*·D"))
     elif metrics["verdict"] == "PASS" and not nis_check["consistent"]:
-        metrics["verdict"] = "INCONCLUSIVE"
-        metrics["reason_code"] = "inconclusive_estimator"
-        metrics["reason"] = (f"the EKF's innovations do not fit its model: their mean NIS over the mission is "
-                             f"{nis_check['mean']:.3g}, more than {nis_check['far']:g}× the {nis_check['quantile']:g} "
-                             f"band {nis_check['band']:.3g} of χ²({nis_check['dof']}) — the recorded wrench or the "
-                             "measurement noise is not what the filter assumes (--pose-noise sets the latter), so d̂ "
-                             "is not an estimate of the disturbance")
+        _inconclusive(metrics, "inconclusive_estimator", (
+            f"the EKF's innovations do not fit its model: their mean NIS over the mission is "
+            f"{nis_check['mean']:.3g}, more than {nis_check['far']:g}× the {nis_check['quantile']:g} "
+            f"band {nis_check['band']:.3g} of χ²({nis_check['dof']}) — the recorded wrench or the "
+            "measurement noise is not what the filter assumes (--pose-noise sets the latter), so d̂ "
+            "is not an estimate of the disturbance"))
     metrics["recording"] = c.report()
     # a still pre-roll counted as mission time (only when the start is the first pose sample)
     hints: list[str] = []
