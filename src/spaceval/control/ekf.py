@@ -328,9 +328,10 @@ class DisturbanceEKF:
 
     def initial_covariance(self) -> np.ndarray:
         """P₀ (12×12): ``P0·I``, except that with a ``disturbance_bound`` the disturbance states start at bound_j²
-        (the prior: the disturbance somewhere in the bound; P0 where the bound is 0). A space robot's torque bound is about 0.013 N·m; P0 = 5
-        (σ 2.2 N·m) started its τ̂ at up to 300× the bound, and with the slow torque walk it was still above the bound
-        at the mission start, 5 s later, in a fifth of the planar campaign's space runs."""
+        (the prior: the disturbance somewhere in the bound; P0 where the bound is 0). A space robot's torque bound
+        is about 0.013 N·m; P0 = 5 (σ 2.2 N·m) started its τ̂ at up to 300× the bound, and with the slow torque walk
+        it was still above the bound at the mission start, 5 s later, in a fifth of the planar campaign's space
+        runs."""
         st = self.settings
         bound = self._bound(st)
         d0 = np.full(6, st.P0) if bound is None else np.where(bound > 0, bound ** 2, st.P0)

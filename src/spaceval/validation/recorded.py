@@ -63,7 +63,6 @@ from typing import Any
 
 import numpy as np
 
-from spaceval.control.ekf import DualEKF
 from spaceval.control.feedback_equivalence import FeedbackEquivalence
 from spaceval.conventions import quat_slerp, wrap_angle
 from spaceval.errors import SpacevalError
@@ -87,6 +86,7 @@ from spaceval.sim.runner import RunLog, Stream
 from spaceval.spec import scale_intervals
 from spaceval.spec.formula import POSE_DIMS, regions_used
 from spaceval.validation.consistency import held, motion_fit, motion_reason, nis_consistency
+from spaceval.validation.metrics import disturbance_check
 
 ANGLE_AXIS = {"roll": 3, "pitch": 4, "yaw": 5}
 
@@ -431,29 +431,26 @@ def _inconclusive(metrics: dict[str, Any], code: str, reason: str) -> None:
     metrics["verdict"], metrics["reason_code"], metrics["reason"] = "INCONCLUSIVE", code, reason
 
 
-def _outside_only_without_commands(e_run: Stream, coverage: dict[str, Any], bound: np.ndarray, t_f: float
-                                   ) -> dict[str, Any] | None:
-    """The wrench dropout (:func:`stream_coverage`) in which d̂ first left ``bound``, if d̂ left it only during wrench
-    dropouts or within :data:`HELD_SETTLE_S` after one; None if it also left with commands flowing (or never)."""
+def _outside_only_without_commands(est: Stream, coverage: dict[str, Any], robot: Platform, alpha: float,
+                                   first_exceedance_s: float | None) -> dict[str, Any] | None:
+    """The wrench dropout (:func:`stream_coverage`) in which the verdict's d̂ (``est``) first left α*·D, if it left
+    it only during wrench dropouts or within :data:`HELD_SETTLE_S` after one (the verdict's own check,
+    :func:`disturbance_check`, on the other samples); None if it also left with commands flowing (or never)."""
     ds = [d for d in coverage["dropouts"] if d["role"] == "wrench"]
-    if not ds:
+    if not ds or first_exceedance_s is None:
         return None
-    t = e_run.t
-    in_mission = (t >= 0.0) & (t <= t_f)
-    outside = ~np.all(np.abs(np.asarray(e_run.data["d_hat"])) <= bound[None, :] * (1 + 1e-12), axis=1) & in_mission
-    held = np.zeros(t.size, bool)
+    held = np.zeros(est.t.size, bool)
     for d in ds:
-        held |= (t >= d["start_s"]) & (t <= d["end_s"] + HELD_SETTLE_S)
-    if not outside.any() or (outside & ~held).any():
+        held |= (est.t >= d["start_s"]) & (est.t <= d["end_s"] + HELD_SETTLE_S)
+    if not disturbance_check(est.t[~held], est["d_hat"][~held], robot.D_bar, alpha).within_bounds:
         return None
-    t_first = float(t[np.argmax(outside)])
-    return min((d for d in ds if d["start_s"] <= t_first), key=lambda d: t_first - d["start_s"])
+    return min((d for d in ds if d["start_s"] <= first_exceedance_s), key=lambda d: first_exceedance_s - d["start_s"])
 
 
 def replay_ekf(c: Conditioned, space: Platform, tested: Platform, alpha: float, opts: JudgeOptions
                ) -> dict[str, Stream]:
     """The dual EKF on the recorded measurements: ``{"estimate/space": …, "estimate/underwater": …}``."""
-    from spaceval.validation.scenario import ekf_settings, estimator_settings
+    from spaceval.validation.scenario import dual_ekf, ekf_settings
 
     role = "measurement" if "measurement" in c.t else "pose"
     t = c.t[role]
@@ -474,9 +471,7 @@ def replay_ekf(c: Conditioned, space: Platform, tested: Platform, alpha: float, 
         c0 = np.asarray(fe(x, np.zeros((t.size, 6))))
         us = np.linalg.solve(fe.T, (u - c0).T).T
     es = ekf_settings(judge_plant_config(tested, alpha, opts), opts.compiled)
-    tested_model = nominal_model(tested, orbital=True)
-    dual = DualEKF(space_model, tested_model, estimator_settings(es, space_model, tested, tested_model, alpha),
-                   estimator_settings(es, tested_model, tested, tested_model, alpha))
+    dual = dual_ekf(space_model, nominal_model(tested, orbital=True), tested, es, alpha)
     out = {}
     rec = {name: {"d_hat": [], "d_cov_diag": [], "nis": [], "x": [], "P_diag": []} for name in ("space", "underwater")}
     tc, uc = c.t["wrench"], c.values["wrench"]
@@ -679,7 +674,8 @@ def judge_recording(rec: Recording, plan_dir: str | Path | PlanDir, opts: JudgeO
         if not rho_exec < 0:
             _inconclusive(metrics, "inconclusive_wrench", coverage["wrench_reason"])
     elif (metrics["verdict"] == "FAIL" and rho_exec > 0
-          and (d_w := _outside_only_without_commands(e_run, coverage, alpha * tested.D_bar, t_f)) is not None):
+          and (d_w := _outside_only_without_commands(run_log.streams[f"estimate/{scenario.estimator}"], coverage,
+                                                     tested, alpha, metrics["first_exceedance_s"])) is not None):
         # φ held and d̂ left α*·D only while no commands came (and shortly after): the filter ran on the last
         # command held, so its d̂ took up whatever the robot was really commanded (an RC radio, a lost link) — not a
         # disturbance seen. An exceedance with commands flowing keeps the FAIL.

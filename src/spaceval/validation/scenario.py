@@ -620,13 +620,19 @@ def estimator_settings(base: EKFSettings, model: Any, robot: Platform, robot_mod
     return dataclasses.replace(base, disturbance_bound=tuple(float(b) for b in bound), disturbance_rate=rate)
 
 
+def dual_ekf(space_model: Any, robot_model: Any, robot: Platform, base: EKFSettings, alpha: float) -> DualEKF:
+    """The dual EKF of a run on ``robot`` (simulated, or replayed by the judge): the space-model and the robot-model
+    filter, each with :func:`estimator_settings`."""
+    return DualEKF(space_model, robot_model, estimator_settings(base, space_model, robot, robot_model, alpha),
+                   estimator_settings(base, robot_model, robot, robot_model, alpha))
+
+
 def estimators_for(sc: Scenario) -> dict[str, Any]:
     """The run's disturbance EKFs: underwater the dual EKF (the space-model filter fed to the controller, the
     underwater-model filter for the verdict), in space one space-model EKF (with the CW terms of an orbit)."""
     if sc.role == "underwater":
-        m_sp, m_uw = nominal_model(sc.space_platform, orbital=True), nominal_model(sc.platform)
-        dual = DualEKF(m_sp, m_uw, estimator_settings(sc.ekf, m_sp, sc.platform, m_uw, sc.alpha),
-                       estimator_settings(sc.ekf, m_uw, sc.platform, m_uw, sc.alpha))
+        dual = dual_ekf(nominal_model(sc.space_platform, orbital=True), nominal_model(sc.platform), sc.platform,
+                        sc.ekf, sc.alpha)
         return {"space": dual.space, "underwater": dual.underwater}
     m = nominal_model(sc.platform, orbital=True)
     return {"space": DisturbanceEKF(m, estimator_settings(sc.ekf, m, sc.platform, m, sc.alpha))}
